@@ -1,0 +1,1 @@
+"""Motion-capture processing (thesis chapters 3-5): pure numpy/scipy, never imports rclpy."""
