@@ -7,7 +7,7 @@ import importlib
 import pkgutil
 import sys
 
-from wheelchair_ros import commands
+from wheelchair_ros import commands, rosenv
 
 
 def _command_modules() -> list:
@@ -24,8 +24,12 @@ def _command_modules() -> list:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wheelchair-ros",
-        description="The wheelchair racing model (Schenk 2000) in the motion-capture lab.",
+        description="The wheelchair racing model (Schenk, NJIT 2000) in the motion-capture lab.",
     )
+    parser.add_argument(rosenv.DISCOVERY_OPTION, dest="dds_discovery", default=rosenv.DEFAULT_DISCOVERY_RANGE,
+                        choices=rosenv.DISCOVERY_RANGES,
+                        help="DDS discovery range of every ROS process this command starts "
+                             "(default: localhost; 'subnet' for a multi-machine lab)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
@@ -41,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    rosenv.apply(args.dds_discovery)
     return int(args._run(args) or 0)
 
 

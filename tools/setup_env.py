@@ -1,0 +1,225 @@
+"""`make setup`: the project virtual environment with ROS 2 Kilted from PyPI wheels.
+
+Steps, each skipped when its inputs did not change (a stamp file holds the hash of the inputs):
+
+1. check the prerequisites (Linux x86_64, CPython 3.11/3.12 with headers, cmake, C and C++ compilers);
+2. create `.venv`;
+3. install requirements/requirements.in under requirements/constraints.txt (the lock);
+4. rewrite the message wheels' CMake exports that name the wheel builder's Python paths;
+5. build and install msg_schemas/ (wheelchair_msgs) into the venv with CMake;
+6. install wheelchair_ros itself in editable mode.
+
+Run with the Python the venv should use: `python3 tools/setup_env.py` (the Makefile does).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+VENV = ROOT / ".venv"
+STAMPS = VENV / ".wheelchair-stamps"
+REQUIREMENTS = ROOT / "requirements" / "requirements.in"
+CONSTRAINTS = ROOT / "requirements" / "constraints.txt"
+MSGS = ROOT / "msg_schemas"
+BUILD = ROOT / "build" / "wheelchair_msgs"
+SUPPORTED_PYTHONS = ((3, 11), (3, 12))
+
+
+class SetupError(RuntimeError):
+    """A prerequisite is missing or a step failed; the message says what to do."""
+
+
+def log(msg: str) -> None:
+    print(f"[setup] {msg}", flush=True)
+
+
+def check_prerequisites() -> None:
+    problems = []
+    if sys.platform != "linux" or platform.machine() != "x86_64":
+        problems.append(
+            f"the pip path supports Linux x86_64 only (this is {sys.platform}/{platform.machine()}); "
+            "on other platforms install ROS 2 Kilted and build with colcon (README, 'Full ROS 2 installation')")
+    if sys.version_info[:2] not in SUPPORTED_PYTHONS:
+        problems.append(
+            f"Python {sys.version_info.major}.{sys.version_info.minor} is not supported: the ROS 2 wheels "
+            "exist for CPython 3.11 and 3.12; run `make PYTHON=python3.11 ...` or install one of them")
+    header = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    if not header.exists():
+        problems.append(f"no Python headers ({header} missing): install python3-dev "
+                        f"(Debian/Ubuntu: apt-get install python{sys.version_info.major}."
+                        f"{sys.version_info.minor}-dev)")
+    for tool, package in (("cmake", "cmake"), ("cc", "gcc"), ("c++", "g++"), ("make", "make")):
+        if shutil.which(tool) is None:
+            problems.append(f"`{tool}` not found: install {package} (Debian/Ubuntu: apt-get install {package})")
+    if problems:
+        raise SetupError("missing prerequisites:\n  - " + "\n  - ".join(problems))
+
+
+def digest(*parts: object) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, Path):
+            files = sorted(p for p in part.rglob("*") if p.is_file()) if part.is_dir() else [part]
+            for f in files:
+                h.update(str(f.relative_to(ROOT)).encode())
+                h.update(f.read_bytes())
+        else:
+            h.update(str(part).encode())
+    return h.hexdigest()
+
+
+def stamp_ok(name: str, value: str) -> bool:
+    f = STAMPS / name
+    return f.exists() and f.read_text() == value
+
+
+def write_stamp(name: str, value: str) -> None:
+    STAMPS.mkdir(parents=True, exist_ok=True)
+    (STAMPS / name).write_text(value)
+
+
+def run(cmd: list[str], log_file: Path | None = None, **kw) -> None:
+    if log_file is None:
+        res = subprocess.run(cmd, **kw)
+    else:
+        log_file.parent.mkdir(parents=True, exist_ok=True)
+        with open(log_file, "w") as fh:
+            res = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, **kw)
+    if res.returncode != 0:
+        where = f" (log: {log_file.relative_to(ROOT)})" if log_file else ""
+        raise SetupError(f"command failed with exit code {res.returncode}{where}: {' '.join(cmd)}")
+
+
+def venv_python() -> Path:
+    return VENV / "bin" / "python"
+
+
+def clean_env() -> dict[str, str]:
+    """The caller's environment without another venv's or the ROS bootstrapper's variables."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "VIRTUAL_ENV", "PYTHONHOME")}
+    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+    return env
+
+
+def ensure_venv() -> None:
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    cfg = VENV / "pyvenv.cfg"
+    if cfg.exists() and re.search(rf"^version(_info)?\s*=\s*{re.escape(version)}\.", cfg.read_text(), re.M):
+        return
+    if VENV.exists():
+        log(f".venv was made by another Python; recreating it with Python {version}")
+        shutil.rmtree(VENV)
+    log(f"creating .venv with {sys.executable} (Python {version})")
+    run([sys.executable, "-m", "venv", str(VENV)])
+
+
+def install_requirements() -> bool:
+    key = digest(REQUIREMENTS, CONSTRAINTS, sys.version)
+    if stamp_ok("pip", key):
+        return False
+    log("installing the pinned requirements (ROS 2 Kilted wheels, numpy, scipy, mcap, ...)")
+    pip = [str(venv_python()), "-m", "pip"]
+    env = clean_env()
+    run(pip + ["install", "-q", "pip==26.3"], env=env)
+    run(pip + ["install", "-q", "-r", str(REQUIREMENTS), "-c", str(CONSTRAINTS)],
+        log_file=ROOT / "build" / "logs" / "pip.log", env=env)
+    write_stamp("pip", key)
+    return True
+
+
+PATCH_SCRIPT = r"""
+import glob, numpy, re, sys, sysconfig
+prefix = sys.prefix
+wanted = sysconfig.get_paths()["include"] + ";" + numpy.get_include()
+pattern = re.compile(r'INTERFACE_INCLUDE_DIRECTORIES "[^"]*"')
+changed = 0
+for path in glob.glob(prefix + "/share/*/cmake/*rosidl_generator_pyExport.cmake"):
+    text = open(path).read()
+    def fix(m):
+        dirs = m.group(0).split('"')[1].split(";")
+        if all(not d.startswith("/opt/python/") for d in dirs):
+            return m.group(0)
+        return 'INTERFACE_INCLUDE_DIRECTORIES "' + wanted + '"'
+    new = pattern.sub(fix, text)
+    if new != text:
+        open(path, "w").write(new)
+        changed += 1
+print(changed)
+"""
+
+
+def patch_cmake_exports() -> int:
+    """Point the wheels' generator_py CMake exports at this venv's Python and numpy headers."""
+    out = subprocess.run([str(venv_python()), "-c", PATCH_SCRIPT], env=clean_env(),
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SetupError(f"patching the CMake exports failed:\n{out.stderr}")
+    return int(out.stdout.strip().splitlines()[-1])
+
+
+def build_messages(force: bool) -> None:
+    key = digest(MSGS, CONSTRAINTS, sys.version, str(VENV))
+    if not force and stamp_ok("msgs", key):
+        return
+    log("building msg_schemas/ (wheelchair_msgs) into .venv with CMake")
+    t0 = time.monotonic()
+    if BUILD.exists():
+        shutil.rmtree(BUILD)
+    env = clean_env()
+    logs = ROOT / "build" / "logs"
+    run(["cmake", "-S", str(MSGS), "-B", str(BUILD), "-Wno-dev",
+         f"-DCMAKE_INSTALL_PREFIX={VENV}", f"-DCMAKE_PREFIX_PATH={VENV}",
+         f"-DPython3_EXECUTABLE={venv_python()}", "-DCMAKE_BUILD_TYPE=Release", "-DBUILD_TESTING=OFF"],
+        log_file=logs / "msgs-configure.log", env=env)
+    run(["cmake", "--build", str(BUILD), f"-j{os.cpu_count() or 2}"], log_file=logs / "msgs-build.log", env=env)
+    run(["cmake", "--install", str(BUILD)], log_file=logs / "msgs-install.log", env=env)
+    check = subprocess.run(
+        [str(venv_python()), "-c", "from wheelchair_msgs.msg import MarkerFrame; "
+                                  "from wheelchair_msgs.srv import SolveStroke; "
+                                  "from wheelchair_msgs.action import SearchMotionSpace"],
+        env=env, capture_output=True, text=True)
+    if check.returncode != 0:
+        raise SetupError(f"wheelchair_msgs was built but does not import:\n{check.stderr}")
+    write_stamp("msgs", key)
+    log(f"wheelchair_msgs built in {time.monotonic() - t0:.1f} s")
+
+
+def install_project(force: bool) -> None:
+    key = digest(ROOT / "setup.py", ROOT / "setup.cfg", sys.version)
+    if not force and stamp_ok("project", key):
+        return
+    log("installing wheelchair_ros in editable mode")
+    run([str(venv_python()), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "-e", str(ROOT)],
+        log_file=ROOT / "build" / "logs" / "project.log", env=clean_env())
+    write_stamp("project", key)
+
+
+def main() -> int:
+    t0 = time.monotonic()
+    try:
+        check_prerequisites()
+        ensure_venv()
+        reinstalled = install_requirements()
+        patched = patch_cmake_exports()
+        build_messages(force=patched > 0)
+        install_project(force=reinstalled)
+    except SetupError as exc:
+        print(f"[setup] ERROR: {exc}", file=sys.stderr)
+        return 1
+    log(f"ready in {time.monotonic() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Thin rclpy adapters: each node converts messages and calls wheelchair_ros.model / analysis."""

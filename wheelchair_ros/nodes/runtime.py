@@ -1,0 +1,86 @@
+"""Process runtime of the project's nodes: environment, rclpy init, signals, executor, teardown.
+
+rclpy's own signal handlers turn SIGTERM into an ExternalShutdownException that sometimes escapes
+as an RCLError, so the runtime installs its own handlers that only set an event, spins in short
+``spin_once`` steps and tears down in a fixed order (ROS2_PIP.md, section 6). SIGINT and SIGTERM
+both end the process with exit code 0.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+
+from wheelchair_ros import rosenv
+
+EXECUTORS = ("single", "events")
+
+
+def init(argv: Sequence[str]) -> tuple[list[str], threading.Event]:
+    """Apply the project's ROS environment, ``rclpy.init`` and signal handling.
+
+    Takes ``--dds-discovery`` out of ``argv``; returns the non-ROS arguments (for argparse) and
+    an event that is set on SIGINT/SIGTERM (or by a node that is done).
+    """
+    discovery, argv = rosenv.split_discovery_option(list(argv))
+    rosenv.apply(discovery)
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return remove_ros_args(args=argv), stop
+
+
+def make_executor(kind: str = "single"):
+    """A single-threaded executor, or rclpy's EventsExecutor (about 3.7x the message rate)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    if kind == "single":
+        return SingleThreadedExecutor()
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    raise ValueError(f"executor {kind!r}: choose one of {', '.join(EXECUTORS)}")
+
+
+def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "single") -> int:
+    """Spin ``nodes`` until ``stop`` is set, then destroy them and shut rclpy down."""
+    import rclpy
+
+    executor = make_executor(executor_kind)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
+              argv: Sequence[str] | None = None, executor_kind: str = "single") -> int:
+    """Entry point body of a node process: init, build the nodes, spin, tear down.
+
+    Each factory gets the stop event, so a node that is done (a finished bag source) can end
+    the process by setting it.
+    """
+    _, stop = init(sys.argv if argv is None else argv)
+    nodes = [factory(stop) for factory in factories]
+    return spin_until(nodes, stop, executor_kind)

@@ -1,0 +1,79 @@
+"""The environment every ROS process of the project runs with.
+
+DDS discovery stays on this machine unless a project setting (the ``--dds-discovery`` option of
+every command and node) says otherwise: the inherited ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is
+overridden, never trusted, because Fast DDS's default sends multicast out of the network interface.
+The shipped Fast DDS profile (``data/fastdds_profile.xml``) shortens initial discovery.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Mapping
+from importlib import resources
+
+DISCOVERY_RANGES = ("localhost", "subnet", "system_default", "off")
+DEFAULT_DISCOVERY_RANGE = "localhost"
+DISCOVERY_OPTION = "--dds-discovery"
+
+
+def fastdds_profile() -> str:
+    """Path of the Fast DDS XML profile shipped with the package."""
+    return str(resources.files("wheelchair_ros") / "data" / "fastdds_profile.xml")
+
+
+def ros_environment(base: Mapping[str, str] | None = None, *,
+                    discovery_range: str = DEFAULT_DISCOVERY_RANGE,
+                    domain_id: int | None = None,
+                    log_dir: str | None = None) -> dict[str, str]:
+    """Return ``base`` (default: ``os.environ``) with what the project's ROS processes need.
+
+    ``discovery_range`` is one of ``DISCOVERY_RANGES``; it always replaces an inherited
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE``. ``domain_id`` (1-101 for private test domains) and
+    ``log_dir`` (``ROS_LOG_DIR``) are set when given.
+    """
+    if discovery_range not in DISCOVERY_RANGES:
+        raise ValueError(f"discovery range {discovery_range!r} is not one of {', '.join(DISCOVERY_RANGES)}")
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range.upper()
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", fastdds_profile())
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        env["AMENT_PREFIX_PATH"] = os.pathsep.join([sys.prefix, *prefixes])
+    if domain_id is not None:
+        if not 0 <= domain_id <= 232:
+            raise ValueError(f"ROS domain id {domain_id} is outside 0-232")
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    if log_dir is not None:
+        env["ROS_LOG_DIR"] = log_dir
+    return env
+
+
+def apply(discovery_range: str = DEFAULT_DISCOVERY_RANGE, **kwargs) -> None:
+    """Set up this process's own environment; call before ``rclpy.init``."""
+    os.environ.update(ros_environment(discovery_range=discovery_range, **kwargs))
+
+
+def split_discovery_option(argv: list[str]) -> tuple[str, list[str]]:
+    """Take ``--dds-discovery RANGE`` (or ``--dds-discovery=RANGE``) out of ``argv``.
+
+    Returns the range (the default when absent) and the remaining arguments, so node entry points
+    can strip it before handing the rest to rclpy.
+    """
+    rest, value = [], DEFAULT_DISCOVERY_RANGE
+    it = iter(argv)
+    for arg in it:
+        if arg == DISCOVERY_OPTION:
+            value = next(it, None)
+            if value is None:
+                raise ValueError(f"{DISCOVERY_OPTION} needs a value: one of {', '.join(DISCOVERY_RANGES)}")
+        elif arg.startswith(DISCOVERY_OPTION + "="):
+            value = arg.split("=", 1)[1]
+        else:
+            rest.append(arg)
+    value = value.lower()
+    if value not in DISCOVERY_RANGES:
+        raise ValueError(f"{DISCOVERY_OPTION} {value!r}: choose one of {', '.join(DISCOVERY_RANGES)}")
+    return value, rest
