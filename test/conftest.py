@@ -1,0 +1,67 @@
+"""Test session set-up shared by every test module.
+
+Every test run gets a private ROS domain (1-101, held by a lock file so parallel runs on one
+machine never share one), localhost-only discovery, the project's Fast DDS profile and a
+temporary ROS_LOG_DIR, all through ``os.environ`` so child processes inherit them. At the end the
+Fast DDS shared-memory files left by killed processes are removed.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from wheelchair_ros import rosenv
+
+ROOT = Path(__file__).resolve().parents[1]
+_domain_lock = None
+
+
+def _reserve_domain_id() -> int:
+    global _domain_lock
+    ids = list(range(1, 102))
+    random.shuffle(ids)
+    for domain in ids:
+        fh = open(os.path.join(tempfile.gettempdir(), f"wheelchair_ros_domain_{domain}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _domain_lock = fh
+        return domain
+    raise RuntimeError("all ROS domain ids 1-101 are held by other test runs on this machine")
+
+
+def pytest_configure(config):
+    log_dir = tempfile.mkdtemp(prefix="wheelchair_ros_logs_")
+    os.environ.update(rosenv.ros_environment(domain_id=_reserve_domain_id(), log_dir=log_dir))
+    os.environ["PYTHONUNBUFFERED"] = "1"
+
+
+def pytest_unconfigure(config):
+    from ros_helpers import clean_fastdds_shm
+
+    clean_fastdds_shm()
+
+
+def pytest_report_header(config):
+    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
+
+
+@pytest.fixture
+def ros_context():
+    """An rclpy context of its own for one test, shut down afterwards."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    if ctx.ok():
+        rclpy.shutdown(context=ctx)
