@@ -1,0 +1,130 @@
+"""The environment every project process gets: localhost discovery, profile, imports, colcon, CLI."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+from ros_helpers import ROOT, spawn, stop
+
+from wheelchair_ros import rosenv
+
+SPDP_MULTICAST_HEX = "0100FFEF"  # 239.255.0.1, the Fast DDS discovery group, as /proc/net/igmp prints it
+
+
+def test_inherited_discovery_range_never_widens_discovery():
+    env = rosenv.ros_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "PATH": "/bin"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == rosenv.fastdds_profile()
+    assert os.path.exists(env["FASTDDS_DEFAULT_PROFILES_FILE"])
+    assert sys.prefix in env["AMENT_PREFIX_PATH"].split(os.pathsep)
+
+
+def test_only_the_project_option_widens_discovery():
+    assert rosenv.ros_environment({}, discovery_range="subnet")["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert rosenv.split_discovery_option(["--dds-discovery", "subnet", "--ros-args"]) == ("subnet", ["--ros-args"])
+    assert rosenv.split_discovery_option(["-x"]) == ("localhost", ["-x"])
+    with pytest.raises(ValueError, match="choose one of"):
+        rosenv.split_discovery_option(["--dds-discovery=everywhere"])
+    with pytest.raises(ValueError, match="outside 0-232"):
+        rosenv.ros_environment({}, domain_id=300)
+
+
+def test_test_session_environment_is_private_and_local():
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert 1 <= int(os.environ["ROS_DOMAIN_ID"]) <= 101
+    assert os.environ["ROS_LOG_DIR"].startswith(tempfile.gettempdir())
+
+
+def _multicast_memberships() -> list[str]:
+    """Interfaces other than loopback that have joined the Fast DDS discovery multicast group."""
+    joined, device = [], None
+    with open("/proc/net/igmp") as fh:
+        for line in fh.readlines()[1:]:
+            if not line.startswith(("\t", " ")):
+                device = line.split()[1]
+            elif line.split()[0] == SPDP_MULTICAST_HEX and device != "lo":
+                joined.append(device)
+    return joined
+
+
+@pytest.mark.timeout(60)
+def test_project_node_sends_no_discovery_beyond_loopback_even_if_the_shell_says_subnet():
+    """A node started through the project's entry point, from a shell that exported SUBNET, joins no
+    multicast group on a real interface (with SUBNET, Fast DDS joins 239.255.0.1 on eth0)."""
+    assert _multicast_memberships() == [], "another process already joined the discovery group"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+    node = spawn(["-m", "wheelchair_ros.nodes.echo"], env=env)
+    try:
+        time.sleep(2.0)
+        assert node.poll() is None, node.stdout.read()
+        assert _multicast_memberships() == []
+    finally:
+        rc, out = stop(node)
+    assert rc == 0, out
+
+
+def test_science_core_imports_without_rclpy():
+    code = ("import sys, pkgutil, importlib, wheelchair_ros.model as m, wheelchair_ros.analysis as a\n"
+            "for pkg in (m, a):\n"
+            "    for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+            "        importlib.import_module(info.name)\n"
+            "bad = sorted(k for k in sys.modules if k.split('.')[0] in ('rclpy', 'rosidl_parser', 'wheelchair_msgs'))\n"
+            "print(bad); sys.exit(1 if bad else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_colcon_lists_both_packages_in_dependency_order():
+    res = subprocess.run([os.path.join(sys.prefix, "bin", "colcon"), "--log-base", os.devnull, "list",
+                          "--topological-order", "--paths", ".", "msg_schemas"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    rows = [line.split("\t") for line in res.stdout.splitlines()]
+    assert [(r[0], r[2]) for r in rows] == [("wheelchair_msgs", "(ros.ament_cmake)"),
+                                            ("wheelchair_ros", "(ros.ament_python)")]
+
+
+def test_cli_help_lists_every_command():
+    res = subprocess.run([os.path.join(sys.prefix, "bin", "wheelchair-ros"), "--help"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0 and "dds-check" in res.stdout and "--dds-discovery" in res.stdout
+
+
+@pytest.mark.timeout(120)
+def test_dds_check_demo_measures_discovery_and_round_trips():
+    res = subprocess.run([os.path.join(sys.prefix, "bin", "wheelchair-ros"), "dds-check", "--count", "50"],
+                         capture_output=True, text=True, timeout=100)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "discovery: first echo" in res.stdout and "50 of 50" in res.stdout and "lost 0" in res.stdout
+
+
+@pytest.mark.timeout(60)
+def test_node_process_exits_cleanly_on_sigterm_and_sigint():
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        node = spawn(["-m", "wheelchair_ros.nodes.echo"])
+        time.sleep(1.0)
+        rc, out = stop(node, sig)
+        assert rc == 0, (sig, out)
+
+
+@pytest.mark.timeout(60)
+def test_shared_memory_left_by_a_killed_node_is_cleaned():
+    import signal
+
+    from ros_helpers import clean_fastdds_shm
+
+    before = set(os.listdir("/dev/shm"))
+    node = spawn(["-m", "wheelchair_ros.nodes.echo"])
+    time.sleep(1.5)
+    stop(node, signal.SIGKILL)
+    left = {f for f in set(os.listdir("/dev/shm")) - before if "fastdds" in f}
+    assert left, "a killed Fast DDS participant normally leaves its segments behind"
+    clean_fastdds_shm()
+    assert not left & set(os.listdir("/dev/shm"))
