@@ -1,0 +1,241 @@
+"""System description from YAML: the segment tree, the wheel and the fixed hub (thesis 6.2-6.3).
+
+A configuration file (see ``config/athlete_piston.yaml``) lists the body segments root first, or
+in any order where each parent is listed somewhere. Each segment gives its length and its mass
+either explicitly (``mass``, kg) or as a Dempster fraction of body mass (``mass_fraction``, Table
+4.1, optionally times ``share``, e.g. 0.5 for one side of the trunk); its centre of mass either as a
+distance from the proximal end (``com``, m) or as a fraction of the length (``com_fraction``). The
+root segment says which of its ends is the model origin (``origin_end``: proximal or distal). The
+wheel is a uniform disk with its own wheel radius (inertia, distance travelled) and pushrim
+radius (the push chain), attached during push to the distal end of ``attached_to``. Angles in the
+file are degrees (keys ending in ``_deg``); everything the loader returns is SI, radians.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import yaml
+
+from wheelchair_ros.model.errors import ConfigError, InvalidParameterError, UnknownSegmentError
+
+CONFIG_DIR = pathlib.Path(__file__).resolve().parents[2] / "config"
+
+
+@dataclass(frozen=True)
+class SegmentSpec:
+    """One body segment: a point mass at ``com`` from the proximal end (thesis 6.2)."""
+
+    name: str
+    parent: str | None
+    length: float
+    mass: float
+    com: float
+    origin_end: str = "proximal"
+    joint_viscosity: float = 0.0
+    proximal_radius: float | None = None
+    distal_radius: float | None = None
+
+
+@dataclass(frozen=True)
+class JointRangeSpec:
+    """Anatomical range of the joint between ``proximal`` and its child ``distal`` (radians)."""
+
+    proximal: str
+    distal: str
+    minimum: float
+    maximum: float
+
+
+@dataclass(frozen=True)
+class WheelSpec:
+    """The half chair as one uniform disk plus the hub point mass (thesis 6.3, Table 4.3).
+
+    ``hub_mass`` is m_wh + m_rest / 2; ``hub_distance`` / ``hub_angle`` place the fixed hub relative
+    to the model origin (D and theta_hub of 6.5.2); ``free_deceleration`` (rad/s^2) is the
+    coasting wheel's constant deceleration (Eq. 3.1).
+    """
+
+    mass: float
+    radius: float
+    pushrim_radius: float
+    hub_mass: float
+    attached_to: str
+    hub_distance: float
+    hub_angle: float
+    free_deceleration: float
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    """A validated system description: the segment tree and (optionally) the wheel."""
+
+    name: str
+    body_mass: float
+    gravity: float
+    segments: tuple[SegmentSpec, ...]
+    wheel: WheelSpec | None
+    joint_ranges: tuple[JointRangeSpec, ...] = ()
+
+    @property
+    def segment_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.segments)
+
+    def segment(self, name: str) -> SegmentSpec:
+        for s in self.segments:
+            if s.name == name:
+                return s
+        raise UnknownSegmentError(name, self.segment_names)
+
+
+def config_path(name: str) -> pathlib.Path:
+    """Path of a configuration shipped in the repository's ``config/`` (``.yaml`` optional)."""
+    path = CONFIG_DIR / (name if name.endswith((".yaml", ".yml")) else f"{name}.yaml")
+    if not path.is_file():
+        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+        raise ConfigError(f"no configuration {name!r} in {CONFIG_DIR}; available: {known}")
+    return path
+
+
+def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
+    """Read and validate a system description from a YAML path, a config name or a mapping."""
+    if isinstance(source, Mapping):
+        return parse_config(source)
+    path = pathlib.Path(source)
+    if not path.is_file():
+        path = config_path(str(source))
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
+    return parse_config(data, default_name=path.stem)
+
+
+def _number(where: str, data: Mapping[str, Any], key: str, *, sign: str = "positive",
+            default: float | None = None) -> float:
+    """A finite number; ``sign`` is "positive", "nonnegative" or "any"."""
+    if key not in data:
+        if default is None:
+            raise ConfigError(f"{where}: missing required key {key!r}")
+        return default
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidParameterError(f"{where}.{key}", value, "must be a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InvalidParameterError(f"{where}.{key}", value, "must be finite")
+    if sign == "positive" and not value > 0.0:
+        raise InvalidParameterError(f"{where}.{key}", value, "must be positive")
+    if sign == "nonnegative" and value < 0.0:
+        raise InvalidParameterError(f"{where}.{key}", value, "must not be negative")
+    return value
+
+
+def _segment(data: Mapping[str, Any], body_mass: float) -> SegmentSpec:
+    if not isinstance(data, Mapping) or "name" not in data:
+        raise ConfigError(f"each segment must be a mapping with a 'name'; got {data!r}")
+    name = str(data["name"])
+    where = f"segments.{name}"
+    length = _number(where, data, "length")
+    if "mass" in data:
+        mass = _number(where, data, "mass")
+    elif "mass_fraction" in data:
+        mass = (_number(where, data, "mass_fraction") * _number(where, data, "share", default=1.0)
+                * body_mass)
+    else:
+        raise ConfigError(f"{where}: give 'mass' (kg) or 'mass_fraction' (of body mass)")
+    if "com" in data:
+        com = _number(where, data, "com")
+    elif "com_fraction" in data:
+        com = _number(where, data, "com_fraction") * length
+    else:
+        raise ConfigError(f"{where}: give 'com' (m from proximal end) or 'com_fraction'")
+    if com > length:
+        raise InvalidParameterError(f"{where}.com", com, f"must not exceed the length {length}")
+    origin_end = str(data.get("origin_end", "proximal"))
+    if origin_end not in ("proximal", "distal"):
+        raise InvalidParameterError(f"{where}.origin_end", origin_end, "must be proximal or distal")
+    parent = data.get("parent")
+    radii = {k: (_number(where, data, k) if k in data else None)
+             for k in ("proximal_radius", "distal_radius")}
+    return SegmentSpec(name=name, parent=None if parent is None else str(parent), length=length,
+                       mass=mass, com=com, origin_end=origin_end,
+                       joint_viscosity=_number(where, data, "joint_viscosity", sign="nonnegative",
+                                               default=0.0), **radii)
+
+
+def _tree_order(segments: list[SegmentSpec]) -> tuple[SegmentSpec, ...]:
+    """Parents before children, otherwise in file order; exactly one root."""
+    names = [s.name for s in segments]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"duplicate segment names in {names}")
+    for s in segments:
+        if s.parent is not None and s.parent not in names:
+            raise UnknownSegmentError(s.parent, names)
+    roots = [s.name for s in segments if s.parent is None]
+    if len(roots) != 1:
+        raise ConfigError(f"need exactly one root segment (parent: null); got {roots}")
+    ordered: list[SegmentSpec] = []
+    placed: set[str] = set()
+    while len(ordered) < len(segments):
+        ready = [s for s in segments if s.name not in placed and (s.parent is None or s.parent in placed)]
+        if not ready:
+            raise ConfigError(f"segment tree has a cycle among {sorted(set(names) - placed)}")
+        for s in ready:
+            ordered.append(s)
+            placed.add(s.name)
+    return tuple(ordered)
+
+
+def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyConfig:
+    """Validate a configuration mapping (the parsed YAML) into a :class:`BodyConfig`."""
+    if "segments" not in data or not data["segments"]:
+        raise ConfigError("configuration needs a non-empty 'segments' list")
+    body_mass = _number("config", data, "body_mass")
+    gravity = _number("config", data, "gravity", default=9.81)
+    segments = _tree_order([_segment(s, body_mass) for s in data["segments"]])
+    names = [s.name for s in segments]
+    wheel = None
+    if data.get("wheel") is not None:
+        w = data["wheel"]
+        attached = str(w.get("attached_to", segments[-1].name))
+        if attached not in names:
+            raise UnknownSegmentError(attached, names)
+        mass = _number("wheel", w, "mass")
+        hub = w.get("hub") or {}
+        seg_total = sum(s.mass for s in segments) + mass
+        if "rest_mass" in w:
+            rest = _number("wheel", w, "rest_mass", sign="nonnegative")
+        else:
+            # Thesis 6.3: the athlete/chair mass not carried by the modelled segments of both
+            # sides (symmetric stroke), half of it at each hub.
+            rest = body_mass + _number("wheel", w, "chair_mass", sign="nonnegative", default=0.0) \
+                - 2.0 * seg_total
+            if rest < 0.0:
+                raise InvalidParameterError("wheel.rest_mass", rest,
+                                            "body + chair mass is less than the modelled segments")
+        wheel = WheelSpec(
+            mass=mass, radius=_number("wheel", w, "radius"),
+            pushrim_radius=_number("wheel", w, "pushrim_radius"), hub_mass=mass + 0.5 * rest,
+            attached_to=attached, hub_distance=_number("wheel.hub", hub, "distance"),
+            hub_angle=math.radians(_number("wheel.hub", hub, "angle_deg", sign="any")),
+            free_deceleration=math.radians(_number("wheel", w, "free_deceleration_deg",
+                                                   sign="nonnegative", default=0.0)))
+    ranges = []
+    for r in data.get("joint_ranges") or ():
+        for key in ("proximal", "distal"):
+            if r.get(key) not in names:
+                raise UnknownSegmentError(str(r.get(key)), names)
+        distal = segments[names.index(r["distal"])]
+        if distal.parent != r["proximal"]:
+            raise ConfigError(f"joint range: {r['distal']!r} is not a child of {r['proximal']!r}")
+        lo = _number("joint_ranges", r, "min_deg", sign="any")
+        hi = _number("joint_ranges", r, "max_deg", sign="any")
+        if not lo < hi:
+            raise InvalidParameterError("joint_ranges.min_deg", lo, f"must be below max_deg {hi}")
+        ranges.append(JointRangeSpec(r["proximal"], r["distal"], math.radians(lo), math.radians(hi)))
+    return BodyConfig(name=str(data.get("name", default_name)), body_mass=body_mass,
+                      gravity=gravity, segments=segments, wheel=wheel, joint_ranges=tuple(ranges))
