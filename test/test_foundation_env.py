@@ -127,4 +127,19 @@ def test_shared_memory_left_by_a_killed_node_is_cleaned():
     left = {f for f in set(os.listdir("/dev/shm")) - before if "fastdds" in f}
     assert left, "a killed Fast DDS participant normally leaves its segments behind"
     clean_fastdds_shm()
-    assert not left & set(os.listdir("/dev/shm"))
+    remaining = left & set(os.listdir("/dev/shm"))
+    in_use = _mapped_by_live_processes()
+    zombies = {f for f in remaining if f.removesuffix("_el") not in in_use and f not in in_use}
+    assert not zombies, "zombie shared memory was not removed"
+
+
+def _mapped_by_live_processes() -> set[str]:
+    """Names of /dev/shm files that some running process has mapped (other test runs' participants)."""
+    names = set()
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/maps") as fh:
+                names.update(line.split("/dev/shm/", 1)[1].strip() for line in fh if "/dev/shm/" in line)
+        except OSError:
+            continue
+    return names
