@@ -16,12 +16,16 @@ from typing import Sequence
 import numpy as np
 
 from wheelchair_ros.model.body import System
-from wheelchair_ros.model.errors import (ConstraintViolationError, InvalidParameterError,
-                                         SingularConstraintError)
+from wheelchair_ros.model.errors import (ConstraintViolationError, FastPathUnsupportedError,
+                                         InvalidParameterError, SingularConstraintError)
 
 DEFAULT_POSITION_TOLERANCE = 1e-3          # m
 DEFAULT_ANGLE_TOLERANCE = math.radians(0.1)  # rad
 RANK_TOLERANCE = 1e-9                      # on column-normalized singular values
+
+# Row kinds for the compiled fast path (wheelchair_ros.model.fast): every row here is
+# LINEAR: G = a . Theta + c,  COS: G = c - a . cos(Theta),  SIN: G = c - a . sin(Theta).
+LINEAR, COS, SIN = 0, 1, 2
 
 
 class Constraint(ABC):
@@ -56,6 +60,13 @@ class Constraint(ABC):
         Applied to impulse multipliers (:mod:`~wheelchair_ros.model.impact`) the same entries are
         impulses: N becomes N s and N m becomes N m s.
         """
+
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        """(kind, a, c) per row for :func:`wheelchair_ros.model.fast.pack` (see LINEAR, COS, SIN).
+
+        Constraints of another form are not supported by the fast path.
+        """
+        raise FastPathUnsupportedError(self.name)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
@@ -111,6 +122,9 @@ class JointLimit(Constraint):
 
     def reactions(self, theta: np.ndarray, multipliers: np.ndarray) -> dict[str, float]:
         return {"lock_torque": float(multipliers[0])}
+
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        return [(LINEAR, self.jacobian(np.zeros(self.system.n))[:, 0], math.pi - self.limit)]
 
     def holds(self, multiplier: float) -> bool:
         """True while the lock torque has the sign the limit can supply (else: release it)."""
@@ -196,6 +210,10 @@ class FixedHub(Constraint):
 
     def reactions(self, theta: np.ndarray, multipliers: np.ndarray) -> dict[str, float]:
         return {"hub_x": -float(multipliers[0]), "hub_y": -float(multipliers[1])}
+
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        target = self.hub - self.origin
+        return [(COS, self.row.copy(), float(target[0])), (SIN, self.row.copy(), float(target[1]))]
 
 
 def check_satisfied(constraints: Sequence[Constraint], theta: np.ndarray) -> np.ndarray:

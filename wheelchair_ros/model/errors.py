@@ -83,3 +83,12 @@ class StateShapeError(ModelError):
         self.shape = tuple(shape)
         self.expected = int(expected)
         super().__init__(f"{name} has shape {self.shape}; expected ({self.expected},)")
+
+
+class FastPathUnsupportedError(ModelError):
+    """A constraint has no row form the compiled fast path understands."""
+
+    def __init__(self, constraint: str) -> None:
+        self.constraint = constraint
+        super().__init__(f"constraint {constraint!r} is not supported by the fast path; "
+                         "use the reference dynamics")

@@ -1,0 +1,163 @@
+"""The numba fast path equals the reference matrix form to 1e-12 relative."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+
+from model_fixtures import config, relative_error
+from wheelchair_ros.model import (Constraint, FixedHub, JointLimit, build_system,
+                                  constrained_acceleration, kinetic_energy, state_derivative)
+from wheelchair_ros.model import fast
+from wheelchair_ros.model.errors import FastPathUnsupportedError
+from wheelchair_ros.model.impact import tangent_basis
+
+TOL = 1e-12
+
+
+def _viscous(name):
+    raw = config(name)
+    segs = tuple(type(s)(**{**s.__dict__, "joint_viscosity": 0.05 * (i + 1)})
+                 for i, s in enumerate(raw.segments))
+    return type(raw)(**{**raw.__dict__, "segments": segs})
+
+
+def _cases():
+    rng = np.random.default_rng(20)
+    for name, wheel, constrained, viscous in [
+            ("athlete_piston", "none", None, False), ("athlete_trunk", "none", None, True),
+            ("athlete_piston", "free", None, False), ("athlete_trunk", "free", None, True),
+            ("athlete_piston", "none", "lock", False), ("athlete_trunk", "attached", "lock", True),
+            ("athlete_piston", "attached", "hub", False), ("athlete_trunk", "attached", "hub", True),
+            ("athlete_trunk", "attached", "hub+lock", False)]:
+        system = build_system(_viscous(name) if viscous else config(name), wheel)
+        count = 0
+        while count < 20:
+            theta = rng.uniform(-math.pi, math.pi, system.n)
+            omega = rng.uniform(-15, 15, system.n)
+            cons = []
+            if constrained and "hub" in constrained:
+                cons.append(FixedHub.at_configuration(system, theta))
+            if constrained and "lock" in constrained:
+                lock = JointLimit(system, "upper_arm", "forearm", 0.0)
+                cons.append(JointLimit(system, "upper_arm", "forearm", lock.angle(theta)))
+            if cons:
+                jac = np.column_stack([c.jacobian(theta) for c in cons])
+                sv = np.linalg.svd(jac / np.linalg.norm(jac, axis=0), compute_uv=False)
+                if sv[-1] < 0.05:
+                    continue
+                a = tangent_basis(jac)
+                omega = a @ (a.T @ omega)
+            count += 1
+            yield f"{name}-{wheel}-{constrained}-{viscous}", system, cons, theta, omega
+
+
+CASES = list(_cases())
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("unrolled", [True, False])
+def test_accelerations_and_multipliers_equal_reference(unrolled):
+    for label, system, cons, theta, omega in CASES:
+        p = fast.pack(system, cons)
+        assert p[4] >= 0                      # every case here has an unrolled kernel
+        if not unrolled:
+            p[4] = -1.0                       # force the generic loops
+        out = np.empty(fast.output_size(p))
+        fast.accelerations(p, theta, omega, out)
+        ref = constrained_acceleration(system, cons, theta, omega)
+        assert relative_error(out[:system.n], ref.acceleration) <= TOL, label
+        if cons:
+            assert relative_error(out[system.n:], ref.multipliers) <= TOL, label
+        work = np.empty(fast.work_size(p))
+        again = np.empty_like(out)
+        fast.accelerations_work(p, theta, omega, again, work)
+        assert np.array_equal(again, out)
+        res = np.empty(len(out) - system.n)
+        fast.residual(p, theta, res)
+        ref_res = np.concatenate([c.residual(theta) for c in cons]) if cons else np.zeros(0)
+        assert res == pytest.approx(ref_res, abs=1e-14)
+        assert fast.kinetic_energy(p, theta, omega) == pytest.approx(
+            kinetic_energy(system, theta, omega), rel=TOL)
+
+
+@njit(cache=False)  # a cached caller would keep stale copies of the kernels after edits
+def _euler(p, y0, dt, steps):
+    """A compiled integrator loop calling the fast path (what the solver does)."""
+    y = y0.copy()
+    dy = np.empty_like(y)
+    work = np.empty(fast.work_size(p))
+    for _ in range(steps):
+        fast.derivative(p, y, dy, work)
+        for i in range(y.shape[0]):
+            y[i] += dt * dy[i]
+    return y
+
+
+@pytest.mark.timeout(120)
+def test_callable_inside_njit_loop():
+    system = build_system(config("athlete_piston"), "attached", rolling_resistance=True)
+    theta = np.radians([-43.575, -85.825, 37.711])
+    hub = FixedHub.at_configuration(system, theta)
+    a = tangent_basis(hub.jacobian(theta))[:, 0]
+    y0 = np.concatenate((theta, a * (16.0 / a[2])))
+    dt, steps = 1e-4, 50
+    compiled = _euler(fast.pack(system, [hub]), y0, dt, steps)
+    y = y0.copy()
+    for _ in range(steps):
+        y = y + dt * state_derivative(system, y, [hub])
+    assert relative_error(compiled, y) <= 1e-11
+
+
+def test_unsupported_constraint_is_reported():
+    class Custom(Constraint):
+        size = 1
+        units = ("m",)
+        tolerance = (1e-3,)
+        reaction_units = ("N",)
+        name = "custom"
+
+        def residual(self, theta):
+            return np.zeros(1)
+
+        def jacobian(self, theta):
+            return np.ones((self.system.n, 1))
+
+        def hessian_term(self, theta, omega):
+            return np.zeros(1)
+
+        def reactions(self, theta, multipliers):
+            return {"f": float(multipliers[0])}
+
+    system = build_system(config("athlete_piston"), "none")
+    with pytest.raises(FastPathUnsupportedError) as info:
+        fast.pack(system, [Custom(system)])
+    assert info.value.constraint == "custom"
+    # the generic interface still works in the reference dynamics
+    res = constrained_acceleration(system, [Custom(system)], np.zeros(2), np.zeros(2))
+    assert res.acceleration @ np.ones(2) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_generated_kernels_are_current():
+    from wheelchair_ros.model import fastgen
+    assert fastgen.OUTPUT.read_text(encoding="utf-8") == fastgen.generate_module()
+    assert fastgen.HEADER == fast.HEADER
+
+
+def test_uncommon_structure_uses_generic_loops():
+    system = build_system(config("athlete_trunk"), "attached")
+    theta = np.radians([50.0, -43.575, -85.825, 37.711])
+    cons = [JointLimit(system, "upper_arm", "forearm", math.pi - (theta[1] - theta[2])),
+            FixedHub.at_configuration(system, theta)]      # lock first: not in STRUCTURES
+    p = fast.pack(system, cons)
+    assert p[4] == -1
+    a = tangent_basis(np.column_stack([c.jacobian(theta) for c in cons]))
+    omega = a @ (a.T @ np.array([1.0, -2.0, 3.0, 15.0]))
+    out = np.empty(fast.output_size(p))
+    fast.accelerations(p, theta, omega, out)
+    ref = constrained_acceleration(system, cons, theta, omega)
+    assert relative_error(out[:4], ref.acceleration) <= TOL
+    assert relative_error(out[4:], ref.multipliers) <= TOL
