@@ -80,6 +80,13 @@ def test_accelerations_and_multipliers_equal_reference(unrolled):
         fast.residual(p, theta, res)
         ref_res = np.concatenate([c.residual(theta) for c in cons]) if cons else np.zeros(0)
         assert res == pytest.approx(ref_res, abs=1e-14)
+        for c in cons:                        # a lock off by 0.3 rad, across the seam too
+            if isinstance(c, JointLimit):
+                shifted = theta.copy()
+                shifted[c.distal] += 0.3 + 2 * math.pi
+                fast.residual(p, shifted, res)
+                ref_res = np.concatenate([cc.residual(shifted) for cc in cons])
+                assert res == pytest.approx(ref_res, abs=1e-12)
         assert fast.kinetic_energy(p, theta, omega) == pytest.approx(
             kinetic_energy(system, theta, omega), rel=TOL)
 

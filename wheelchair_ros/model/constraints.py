@@ -24,7 +24,8 @@ DEFAULT_ANGLE_TOLERANCE = math.radians(0.1)  # rad
 RANK_TOLERANCE = 1e-9                      # on column-normalized singular values
 
 # Row kinds for the compiled fast path (wheelchair_ros.model.fast): every row here is
-# LINEAR: G = a . Theta + c,  COS: G = c - a . cos(Theta),  SIN: G = c - a . sin(Theta).
+# LINEAR: G = a . Theta + c (wrapped into [-pi, pi)),  COS: G = c - a . cos(Theta),
+# SIN: G = c - a . sin(Theta).
 LINEAR, COS, SIN = 0, 1, 2
 
 
@@ -105,11 +106,13 @@ class JointLimit(Constraint):
         self.name = f"{distal}_{bound}_limit"
 
     def angle(self, theta: np.ndarray) -> float:
-        """Joint angle alpha, rad (pi when the two segments are aligned)."""
-        return math.pi - (float(theta[self.proximal]) - float(theta[self.distal]))
+        """Joint angle alpha in [0, 2 pi), rad (pi when the two segments are aligned)."""
+        return (math.pi - (float(theta[self.proximal]) - float(theta[self.distal]))) % (2 * math.pi)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
-        return np.array([self.angle(theta) - self.limit])
+        """alpha - limit, wrapped into [-pi, pi) (horizon angles are periodic)."""
+        raw = math.pi - (float(theta[self.proximal]) - float(theta[self.distal])) - self.limit
+        return np.array([(raw + math.pi) % (2 * math.pi) - math.pi])
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         j = np.zeros((self.system.n, 1))
