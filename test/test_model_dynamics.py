@@ -142,6 +142,8 @@ def test_kinematics_are_consistent():
     assert pos[2] == pytest.approx(wrist + 0.186 * u[2], abs=1e-15)
     assert segment_ends(system, theta)[1] == pytest.approx(wrist, abs=1e-15)
     h = 1e-6
-    fd = (point_positions(system, theta + h * omega) - point_positions(system, theta - h * omega)) / (2 * h)
+    fd = (point_positions(system, theta + h * omega)
+          - point_positions(system, theta - h * omega)) / (2 * h)
     real = system.real_points
-    assert point_velocities(system, theta, omega)[real] == pytest.approx(fd[real], rel=1e-8, abs=1e-9)
+    assert point_velocities(system, theta, omega)[real] == pytest.approx(fd[real], rel=1e-8,
+                                                                           abs=1e-9)

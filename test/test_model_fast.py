@@ -31,7 +31,8 @@ def _cases():
             ("athlete_piston", "none", None, False), ("athlete_trunk", "none", None, True),
             ("athlete_piston", "free", None, False), ("athlete_trunk", "free", None, True),
             ("athlete_piston", "none", "lock", False), ("athlete_trunk", "attached", "lock", True),
-            ("athlete_piston", "attached", "hub", False), ("athlete_trunk", "attached", "hub", True),
+            ("athlete_piston", "attached", "hub", False),
+            ("athlete_trunk", "attached", "hub", True),
             ("athlete_trunk", "attached", "hub+lock", False)]:
         system = build_system(_viscous(name) if viscous else config(name), wheel)
         count = 0

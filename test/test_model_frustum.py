@@ -43,7 +43,8 @@ def _thesis_closed_form(mass, length, big, small):
     return z_cm, ix, iz
 
 
-@pytest.mark.parametrize("params", [UPPER_ARM, FOREARM, (3.0, 0.4, 0.02, 0.05), (1.0, 0.3, 0.04, 0.04)])
+@pytest.mark.parametrize("params", [UPPER_ARM, FOREARM, (3.0, 0.4, 0.02, 0.05),
+                                    (1.0, 0.3, 0.04, 0.04)])
 def test_matches_quadrature(params):
     f = frustum_inertia(*params)
     z_cm, ix, iz = _by_quadrature(*params)

@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{n:12s} {result['velocity_before_deg_s'][i]:14.3f} "
               f"{result['velocity_after_deg_s'][i]:14.3f} {res.generalized_impulse[i]:14.5f}")
     for c, imp in zip(constraints, res.impulses):
-        parts = ", ".join(f"{k} = {v:.5f} {u} s" for (k, v), u in zip(imp.items(), c.reaction_units))
+        parts = ", ".join(f"{k} = {v:.5f} {u} s"
+                          for (k, v), u in zip(imp.items(), c.reaction_units))
         print(f"impulse of {c.name}: {parts}")
     print(f"kinetic energy: {res.energy_before:.4f} J before, {res.energy_after:.4f} J after, "
           f"{res.energy_loss:.4f} J lost")

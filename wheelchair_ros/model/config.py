@@ -181,7 +181,8 @@ def _tree_order(segments: list[SegmentSpec]) -> tuple[SegmentSpec, ...]:
     ordered: list[SegmentSpec] = []
     placed: set[str] = set()
     while len(ordered) < len(segments):
-        ready = [s for s in segments if s.name not in placed and (s.parent is None or s.parent in placed)]
+        ready = [s for s in segments
+                 if s.name not in placed and (s.parent is None or s.parent in placed)]
         if not ready:
             raise ConfigError(f"segment tree has a cycle among {sorted(set(names) - placed)}")
         for s in ready:
@@ -236,6 +237,7 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyC
         hi = _number("joint_ranges", r, "max_deg", sign="any")
         if not lo < hi:
             raise InvalidParameterError("joint_ranges.min_deg", lo, f"must be below max_deg {hi}")
-        ranges.append(JointRangeSpec(r["proximal"], r["distal"], math.radians(lo), math.radians(hi)))
+        ranges.append(JointRangeSpec(r["proximal"], r["distal"], math.radians(lo),
+                                     math.radians(hi)))
     return BodyConfig(name=str(data.get("name", default_name)), body_mass=body_mass,
                       gravity=gravity, segments=segments, wheel=wheel, joint_ranges=tuple(ranges))

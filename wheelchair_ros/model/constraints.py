@@ -246,8 +246,8 @@ def check_independent(constraints: Sequence[Constraint], jac: np.ndarray) -> Non
     names = [c.name for c in constraints]
     if jac.shape[1] > jac.shape[0] or np.any(norms == 0.0):
         sv = np.linalg.svd(jac, compute_uv=False)
-        raise SingularConstraintError(names, int(np.sum(sv > RANK_TOLERANCE * max(sv.max(), 1e-300))),
-                                      jac.shape[1], sv)
+        rank = int(np.sum(sv > RANK_TOLERANCE * max(sv.max(initial=0.0), 1e-300)))
+        raise SingularConstraintError(names, rank, jac.shape[1], sv)
     sv = np.linalg.svd(jac / norms, compute_uv=False)
     if sv[-1] < RANK_TOLERANCE * sv[0]:
         raise SingularConstraintError(names, int(np.sum(sv >= RANK_TOLERANCE * sv[0])),

@@ -22,6 +22,11 @@ STRUCTURES = tuple((s, kinds) for s in (2, 3, 4)
 OUTPUT = pathlib.Path(__file__).with_name("_fast_kernels.py")
 
 
+def _minus(head: str, products: list[str]) -> str:
+    """``head - p1 - p2 ...`` in parentheses."""
+    return "(" + head + "".join(f" - {x}" for x in products) + ")"
+
+
 def kernel_name(s: int, kinds: tuple[int, ...]) -> str:
     return f"accel_s{s}_" + ("".join("lcs"[k] for k in kinds) or "free")
 
@@ -59,11 +64,13 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
             trig = "" if i == j else f" * (c{i} * c{j} + s{i} * s{j})"
             emit(f"    m{i}{j} = p[{oc + i * s + j}]{trig}")
     for j in range(s):
-        emit(f"    r{j} = 1.0 / math.sqrt(m{j}{j}" + "".join(f" - l{j}{m} * l{j}{m}" for m in range(j)) + ")")
+        pivot = _minus(f"m{j}{j}", [f"l{j}{m} * l{j}{m}" for m in range(j)])
+        emit(f"    r{j} = 1.0 / math.sqrt{pivot}")
         for i in range(j + 1, s):
-            emit(f"    l{i}{j} = (m{i}{j}" + "".join(f" - l{i}{m} * l{j}{m}" for m in range(j)) + f") * r{j}")
+            emit(f"    l{i}{j} = " + _minus(f"m{i}{j}", [f"l{i}{m} * l{j}{m}" for m in range(j)])
+                 + f" * r{j}")
     for i in range(s):
-        emit(f"    z{i} = (f{i}" + "".join(f" - l{i}{m} * z{m}" for m in range(i)) + f") * r{i}")
+        emit(f"    z{i} = " + _minus(f"f{i}", [f"l{i}{m} * z{m}" for m in range(i)]) + f" * r{i}")
     for r, kind in enumerate(kinds):
         hterms = []
         for i in range(s):
@@ -76,25 +83,30 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
             else:
                 jv = f"-{a} * c{i}"
                 hterms.append(f"{a} * s{i} * q{i}")
-            emit(f"    y{i}_{r} = ({jv}" + "".join(f" - l{i}{m} * y{m}_{r}" for m in range(i)) + f") * r{i}")
+            emit(f"    y{i}_{r} = " + _minus(jv, [f"l{i}{m} * y{m}_{r}" for m in range(i)])
+                 + f" * r{i}")
         h = " + ".join(hterms) if hterms else "0.0"
         emit(f"    b{r} = -({h})" + "".join(f" - y{i}_{r} * z{i}" for i in range(s)))
         for q in range(r + 1):
             emit(f"    n{r}{q} = " + " + ".join(f"y{i}_{r} * y{i}_{q}" for i in range(s)))
     for j in range(k):
-        emit(f"    t{j} = 1.0 / math.sqrt(n{j}{j}" + "".join(f" - g{j}{m} * g{j}{m}" for m in range(j)) + ")")
+        pivot = _minus(f"n{j}{j}", [f"g{j}{m} * g{j}{m}" for m in range(j)])
+        emit(f"    t{j} = 1.0 / math.sqrt{pivot}")
         for i in range(j + 1, k):
-            emit(f"    g{i}{j} = (n{i}{j}" + "".join(f" - g{i}{m} * g{j}{m}" for m in range(j)) + f") * t{j}")
+            emit(f"    g{i}{j} = " + _minus(f"n{i}{j}", [f"g{i}{m} * g{j}{m}" for m in range(j)])
+                 + f" * t{j}")
     for i in range(k):
-        emit(f"    u{i} = (b{i}" + "".join(f" - g{i}{m} * u{m}" for m in range(i)) + f") * t{i}")
+        emit(f"    u{i} = " + _minus(f"b{i}", [f"g{i}{m} * u{m}" for m in range(i)]) + f" * t{i}")
     for i in reversed(range(k)):
-        emit(f"    v{i} = (u{i}" + "".join(f" - g{m}{i} * v{m}" for m in range(i + 1, k)) + f") * t{i}")
+        emit(f"    v{i} = " + _minus(f"u{i}", [f"g{m}{i} * v{m}" for m in range(i + 1, k)])
+             + f" * t{i}")
         emit(f"    out[{s + i}] = v{i}")
     for i in range(s):
         if k:
             emit(f"    z{i} += " + " + ".join(f"y{i}_{r} * v{r}" for r in range(k)))
     for i in reversed(range(s)):
-        emit(f"    a{i} = (z{i}" + "".join(f" - l{m}{i} * a{m}" for m in range(i + 1, s)) + f") * r{i}")
+        emit(f"    a{i} = " + _minus(f"z{i}", [f"l{m}{i} * a{m}" for m in range(i + 1, s)])
+             + f" * r{i}")
         emit(f"    out[{i}] = a{i}")
     return "\n".join(lines) + "\n"
 
@@ -117,7 +129,8 @@ def generate_module() -> str:
               '    """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""']
     for code, (s, kinds) in enumerate(STRUCTURES):
         word = "if" if code == 0 else "elif"
-        parts += [f"    {word} code == {code}:", f"        {kernel_name(s, kinds)}(p, theta, omega, out)"]
+        parts += [f"    {word} code == {code}:",
+                  f"        {kernel_name(s, kinds)}(p, theta, omega, out)"]
     return "\n".join(parts) + "\n"
 
 
