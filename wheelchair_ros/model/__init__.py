@@ -59,8 +59,18 @@ Impacts (projection theorem 8.18 as in 8.5)::
     pushrim_contact(cfg, theta, omega_minus, hub=None)  # recovery -> push at the pushrim
     project_velocity(M_after, J, omega_minus, M_before=None), tangent_basis(J)
 
-Fast path (numba; pack once, call from Python or from inside your own njit code): see
-:mod:`wheelchair_ros.model.fast`.
+Fast path (numba; ``from wheelchair_ros.model import fast``, imported on demand so the core
+loads without numba). Pack once, then call from Python or from inside your own ``@njit`` code::
+
+    p = fast.pack(system, constraints)        # float64 1-D parameter vector (layout in fast)
+    out = np.empty(fast.output_size(p))       # s + k: [theta_ddot, Lambda]
+    work = np.empty(fast.work_size(p))
+    fast.accelerations(p, theta, omega, out)             # Eq. 6.24 / 6.30
+    fast.accelerations_work(p, theta, omega, out, work)  # no allocation
+    fast.derivative(p, y, dy, work)           # dy = [omega, theta_ddot]; Lambda in work[:k]
+    fast.residual(p, theta, g_out); fast.kinetic_energy(p, theta, omega)
+Multipliers have the reference's signs (fixed hub: Lambda = -axle force on the hub, N;
+joint limit: lock torque, N m). Tested equal to the reference to 1e-12 relative.
 
 Frustum inertia (Appendix A): ``frustum_inertia(mass, length, proximal_radius, distal_radius)``.
 

@@ -11,10 +11,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import linalg
-
 from wheelchair_ros.model.body import System
-from wheelchair_ros.model.constraints import Constraint, check_satisfied, stack
+from wheelchair_ros.model.constraints import (Constraint, check_independent, check_satisfied,
+                                              stack)
 
 
 def mass_matrix(system: System, theta: np.ndarray) -> np.ndarray:
@@ -63,10 +62,9 @@ def unconstrained_acceleration(system: System, theta: np.ndarray,
                                omega: np.ndarray) -> np.ndarray:
     """Theta-ddot from M Theta-ddot = -S Theta-dot^2 - cos(Theta) Gamma + Q (Eq. 6.24), rad/s^2.
 
-    Solved by a Cholesky factorization of M (no inverse is formed).
+    Solved as a linear system (LU); no inverse is formed.
     """
-    m = mass_matrix(system, theta)
-    return linalg.cho_solve(linalg.cho_factor(m), applied_forces(system, theta, omega))
+    return np.linalg.solve(mass_matrix(system, theta), applied_forces(system, theta, omega))
 
 
 @dataclass(frozen=True)
@@ -95,27 +93,29 @@ def constrained_acceleration(system: System, constraints: Sequence[Constraint],
                              check: bool = True) -> ConstrainedAcceleration:
     """Accelerations and Lagrange multipliers with active constraints (Eq. 6.29-6.31).
 
-    Solves [[M, J], [J^T, 0]] [Theta-ddot; -Lambda] = [f; -H] with J = dG/dTheta (s x k) through
-    a Cholesky factor of M and the Schur complement J^T M^-1 J (no inverse is formed). With
-    ``check`` the configuration must satisfy every constraint within its tolerance
-    (ConstraintViolationError) and the rows must be independent (SingularConstraintError).
+    Solves the saddle-point system of Eq. 6.30, [[M, J], [J^T, 0]] [Theta-ddot; -Lambda] =
+    [f; -H] with J = dG/dTheta (s x k), by LU factorization (Eq. 6.31's inverse is never
+    formed). With ``check`` the configuration must satisfy every constraint within its tolerance
+    (ConstraintViolationError) and the rows must be independent; dependent rows always raise
+    SingularConstraintError.
     """
     theta, omega = system.check_state(theta, omega)
     f = applied_forces(system, theta, omega)
-    factor = linalg.cho_factor(mass_matrix(system, theta))
+    m = mass_matrix(system, theta)
     if not constraints:
-        acc = linalg.cho_solve(factor, f)
+        acc = np.linalg.solve(m, f)
         return ConstrainedAcceleration(acc, np.zeros(0), np.zeros(system.n), (), np.zeros(0))
-    if check:
-        residual = check_satisfied(constraints, theta)
+    residual = (check_satisfied(constraints, theta) if check
+                else np.concatenate([c.residual(theta) for c in constraints]))
     jac, h = stack(constraints, theta, omega, check_rank=check)
-    if not check:
-        residual = np.concatenate([c.residual(theta) for c in constraints])
-    minv_f = linalg.cho_solve(factor, f)
-    minv_j = linalg.cho_solve(factor, jac)
-    schur = jac.T @ minv_j
-    lam = linalg.solve(schur, -h - jac.T @ minv_f, assume_a="pos")
-    acc = minv_f + minv_j @ lam
+    k = jac.shape[1]
+    kkt = np.block([[m, jac], [jac.T, np.zeros((k, k))]])
+    try:
+        sol = np.linalg.solve(kkt, np.concatenate((f, -h)))
+    except np.linalg.LinAlgError:
+        check_independent(constraints, jac)
+        raise
+    acc, lam = sol[:system.n], -sol[system.n:]
     reactions = []
     start = 0
     for c in constraints:
