@@ -147,3 +147,19 @@ def test_kinematics_are_consistent():
     real = system.real_points
     assert point_velocities(system, theta, omega)[real] == pytest.approx(fd[real], rel=1e-8,
                                                                            abs=1e-9)
+
+
+def test_root_with_origin_at_its_distal_end_matches_sympy():
+    """A trunk whose origin (hip) is its distal end: the chain runs back along the root."""
+    raw = config("athlete_trunk")
+    trunk = type(raw.segments[0])(**{**raw.segments[0].__dict__, "origin_end": "distal"})
+    cfg = type(raw)(**{**raw.__dict__, "segments": (trunk,) + raw.segments[1:]})
+    from model_fixtures import SympyModel
+    for wheel in ("none", "attached"):
+        system = build_system(cfg, wheel, rolling_resistance=False)
+        ref = SympyModel(cfg, wheel)
+        for theta, omega in random_states(system.n, 6)[:6]:
+            assert relative_error(unconstrained_acceleration(system, theta, omega),
+                                  ref.free_acceleration(theta, omega)) <= TOL
+            assert potential_energy(system, theta) == pytest.approx(ref.potential(theta),
+                                                                    rel=1e-12, abs=1e-12)

@@ -106,6 +106,9 @@ def test_pushrim_contact_energy_and_impulse():
     jac = FixedHub(push).jacobian(CONTACT)
     assert res.generalized_impulse == pytest.approx(jac @ res.multipliers, abs=1e-10)
     assert res.impulses[0]["hub_x"] == pytest.approx(-res.multipliers[0])
+    # braking to the thesis's Push start velocities: about -18.4 J (thesis -18.725 J, fact 7)
+    start = kinetic_energy(push, CONTACT, np.radians([-228.405, 294.406, 272.450]))
+    assert start - res.energy_after == pytest.approx(-18.4, abs=0.15)
 
 
 def test_push_start_velocities_lie_in_tangent_space():
