@@ -158,6 +158,10 @@ def _segment(data: Mapping[str, Any], body_mass: float) -> SegmentSpec:
     origin_end = str(data.get("origin_end", "proximal"))
     if origin_end not in ("proximal", "distal"):
         raise InvalidParameterError(f"{where}.origin_end", origin_end, "must be proximal or distal")
+    if origin_end == "distal" and not com < length:
+        # the point mass would sit on the origin and the segment would carry no inertia
+        raise InvalidParameterError(f"{where}.com", com, "must be below the length when the "
+                                    "origin is the distal end")
     parent = data.get("parent")
     radii = {k: (_number(where, data, k) if k in data else None)
              for k in ("proximal_radius", "distal_radius")}
