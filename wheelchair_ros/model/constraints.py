@@ -16,12 +16,17 @@ from typing import Sequence
 import numpy as np
 
 from wheelchair_ros.model.body import System
-from wheelchair_ros.model.errors import (ConstraintViolationError, InvalidParameterError,
-                                         SingularConstraintError)
+from wheelchair_ros.model.errors import (ConstraintViolationError, FastPathUnsupportedError,
+                                         InvalidParameterError, SingularConstraintError)
 
 DEFAULT_POSITION_TOLERANCE = 1e-3          # m
 DEFAULT_ANGLE_TOLERANCE = math.radians(0.1)  # rad
 RANK_TOLERANCE = 1e-9                      # on column-normalized singular values
+
+# Row kinds for the compiled fast path (wheelchair_ros.model.fast): every row here is
+# LINEAR: G = a . Theta + c (wrapped into [-pi, pi)),  COS: G = c - a . cos(Theta),
+# SIN: G = c - a . sin(Theta).
+LINEAR, COS, SIN = 0, 1, 2
 
 
 class Constraint(ABC):
@@ -56,6 +61,13 @@ class Constraint(ABC):
         Applied to impulse multipliers (:mod:`~wheelchair_ros.model.impact`) the same entries are
         impulses: N becomes N s and N m becomes N m s.
         """
+
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        """(kind, a, c) per row for :func:`wheelchair_ros.model.fast.pack` (see LINEAR, COS, SIN).
+
+        Constraints of another form are not supported by the fast path.
+        """
+        raise FastPathUnsupportedError(self.name)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
@@ -94,11 +106,13 @@ class JointLimit(Constraint):
         self.name = f"{distal}_{bound}_limit"
 
     def angle(self, theta: np.ndarray) -> float:
-        """Joint angle alpha, rad (pi when the two segments are aligned)."""
-        return math.pi - (float(theta[self.proximal]) - float(theta[self.distal]))
+        """Joint angle alpha in [0, 2 pi), rad (pi when the two segments are aligned)."""
+        return (math.pi - (float(theta[self.proximal]) - float(theta[self.distal]))) % (2 * math.pi)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
-        return np.array([self.angle(theta) - self.limit])
+        """alpha - limit, wrapped into [-pi, pi) (horizon angles are periodic)."""
+        raw = math.pi - (float(theta[self.proximal]) - float(theta[self.distal])) - self.limit
+        return np.array([(raw + math.pi) % (2 * math.pi) - math.pi])
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         j = np.zeros((self.system.n, 1))
@@ -111,6 +125,9 @@ class JointLimit(Constraint):
 
     def reactions(self, theta: np.ndarray, multipliers: np.ndarray) -> dict[str, float]:
         return {"lock_torque": float(multipliers[0])}
+
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        return [(LINEAR, self.jacobian(np.zeros(self.system.n))[:, 0], math.pi - self.limit)]
 
     def holds(self, multiplier: float) -> bool:
         """True while the lock torque has the sign the limit can supply (else: release it)."""
@@ -197,6 +214,10 @@ class FixedHub(Constraint):
     def reactions(self, theta: np.ndarray, multipliers: np.ndarray) -> dict[str, float]:
         return {"hub_x": -float(multipliers[0]), "hub_y": -float(multipliers[1])}
 
+    def fast_rows(self) -> list[tuple[int, np.ndarray, float]]:
+        target = self.hub - self.origin
+        return [(COS, self.row.copy(), float(target[0])), (SIN, self.row.copy(), float(target[1]))]
+
 
 def check_satisfied(constraints: Sequence[Constraint], theta: np.ndarray) -> np.ndarray:
     """Stacked residuals; raises ConstraintViolationError if any exceeds its tolerance."""
@@ -225,8 +246,8 @@ def check_independent(constraints: Sequence[Constraint], jac: np.ndarray) -> Non
     names = [c.name for c in constraints]
     if jac.shape[1] > jac.shape[0] or np.any(norms == 0.0):
         sv = np.linalg.svd(jac, compute_uv=False)
-        raise SingularConstraintError(names, int(np.sum(sv > RANK_TOLERANCE * max(sv.max(), 1e-300))),
-                                      jac.shape[1], sv)
+        rank = int(np.sum(sv > RANK_TOLERANCE * max(sv.max(initial=0.0), 1e-300)))
+        raise SingularConstraintError(names, rank, jac.shape[1], sv)
     sv = np.linalg.svd(jac / norms, compute_uv=False)
     if sv[-1] < RANK_TOLERANCE * sv[0]:
         raise SingularConstraintError(names, int(np.sum(sv >= RANK_TOLERANCE * sv[0])),

@@ -1,0 +1,145 @@
+"""Generator of the unrolled fast-path kernels in ``_fast_kernels.py``.
+
+The compiled fast path (:mod:`wheelchair_ros.model.fast`) solves Eq. 6.30 with loops over the
+coordinates; for the small systems of this project that is dominated by loop overhead. This
+module writes the same algorithm (Cholesky of M, forward/back substitution, Schur complement for
+the multipliers) as straight-line code for each common structure (number of coordinates s and
+the kinds of the constraint rows), so the compiler sees scalars only. The output is committed so
+numba can cache it; a test checks it is current. Regenerate with
+``python -m wheelchair_ros.model.fastgen``.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+from wheelchair_ros.model.constraints import COS, LINEAR, SIN
+
+HEADER = 5
+# (s, row kinds): the arm / trunk systems, free or with a joint lock, a fixed hub, or both.
+STRUCTURES = tuple((s, kinds) for s in (2, 3, 4)
+                   for kinds in ((), (LINEAR,), (COS, SIN), (COS, SIN, LINEAR)))
+OUTPUT = pathlib.Path(__file__).with_name("_fast_kernels.py")
+
+
+def _minus(head: str, products: list[str]) -> str:
+    """``head - p1 - p2 ...`` in parentheses."""
+    return "(" + head + "".join(f" - {x}" for x in products) + ")"
+
+
+def kernel_name(s: int, kinds: tuple[int, ...]) -> str:
+    return f"accel_s{s}_" + ("".join("lcs"[k] for k in kinds) or "free")
+
+
+def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
+    """Source of one ``@njit`` kernel ``(p, theta, omega, out)`` for s coordinates and rows."""
+    k = len(kinds)
+    oc = HEADER
+    og, ob = oc + s * s, oc + s * s + s
+    oa = ob + s * s + k
+    lines = [f"@njit(**_JIT)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
+    emit = lines.append
+    for i in range(s):
+        emit(f"    c{i} = math.cos(theta[{i}])")
+        emit(f"    s{i} = math.sin(theta[{i}])")
+        emit(f"    w{i} = omega[{i}]")
+        emit(f"    q{i} = w{i} * w{i}")
+    emit("    iw = int(p[3])")
+    emit("    rr = 0.0")
+    emit("    if iw >= 0:")
+    emit("        if omega[iw] > 0.0:")
+    emit("            rr = p[2]")
+    emit("        elif omega[iw] < 0.0:")
+    emit("            rr = -p[2]")
+    for i in range(s):
+        terms = [f"-c{i} * p[{og + i}]"]
+        terms += [f"p[{oc + i * s + j}] * (s{i} * c{j} - c{i} * s{j}) * q{j}"
+                  for j in range(s) if j != i]
+        terms += [f"p[{ob + i * s + j}] * w{j}" for j in range(s)]
+        emit(f"    f{i} = " + " - ".join(terms))
+        emit(f"    if iw == {i}:")
+        emit(f"        f{i} -= rr")
+    for i in range(s):
+        for j in range(i + 1):
+            trig = "" if i == j else f" * (c{i} * c{j} + s{i} * s{j})"
+            emit(f"    m{i}{j} = p[{oc + i * s + j}]{trig}")
+    for j in range(s):
+        pivot = _minus(f"m{j}{j}", [f"l{j}{m} * l{j}{m}" for m in range(j)])
+        emit(f"    r{j} = 1.0 / math.sqrt{pivot}")
+        for i in range(j + 1, s):
+            emit(f"    l{i}{j} = " + _minus(f"m{i}{j}", [f"l{i}{m} * l{j}{m}" for m in range(j)])
+                 + f" * r{j}")
+    for i in range(s):
+        emit(f"    z{i} = " + _minus(f"f{i}", [f"l{i}{m} * z{m}" for m in range(i)]) + f" * r{i}")
+    for r, kind in enumerate(kinds):
+        hterms = []
+        for i in range(s):
+            a = f"p[{oa + r * s + i}]"
+            if kind == LINEAR:
+                jv = a
+            elif kind == COS:
+                jv = f"{a} * s{i}"
+                hterms.append(f"{a} * c{i} * q{i}")
+            else:
+                jv = f"-{a} * c{i}"
+                hterms.append(f"{a} * s{i} * q{i}")
+            emit(f"    y{i}_{r} = " + _minus(jv, [f"l{i}{m} * y{m}_{r}" for m in range(i)])
+                 + f" * r{i}")
+        h = " + ".join(hterms) if hterms else "0.0"
+        emit(f"    b{r} = -({h})" + "".join(f" - y{i}_{r} * z{i}" for i in range(s)))
+        for q in range(r + 1):
+            emit(f"    n{r}{q} = " + " + ".join(f"y{i}_{r} * y{i}_{q}" for i in range(s)))
+    for j in range(k):
+        pivot = _minus(f"n{j}{j}", [f"g{j}{m} * g{j}{m}" for m in range(j)])
+        emit(f"    t{j} = 1.0 / math.sqrt{pivot}")
+        for i in range(j + 1, k):
+            emit(f"    g{i}{j} = " + _minus(f"n{i}{j}", [f"g{i}{m} * g{j}{m}" for m in range(j)])
+                 + f" * t{j}")
+    for i in range(k):
+        emit(f"    u{i} = " + _minus(f"b{i}", [f"g{i}{m} * u{m}" for m in range(i)]) + f" * t{i}")
+    for i in reversed(range(k)):
+        emit(f"    v{i} = " + _minus(f"u{i}", [f"g{m}{i} * v{m}" for m in range(i + 1, k)])
+             + f" * t{i}")
+        emit(f"    out[{s + i}] = v{i}")
+    for i in range(s):
+        if k:
+            emit(f"    z{i} += " + " + ".join(f"y{i}_{r} * v{r}" for r in range(k)))
+    for i in reversed(range(s)):
+        emit(f"    a{i} = " + _minus(f"z{i}", [f"l{m}{i} * a{m}" for m in range(i + 1, s)])
+             + f" * r{i}")
+        emit(f"    out[{i}] = a{i}")
+    return "\n".join(lines) + "\n"
+
+
+def generate_module() -> str:
+    """The whole generated module: imports, one kernel per structure, and ``dispatch``."""
+    parts = [
+        '"""GENERATED by wheelchair_ros.model.fastgen; do not edit. Unrolled Eq. 6.30 kernels."""',
+        "",
+        "import math",
+        "",
+        "from numba import njit",
+        "",
+        "from wheelchair_ros.model._jit import JIT as _JIT",
+        "",
+    ]
+    for s, kinds in STRUCTURES:
+        parts += ["", generate_kernel(s, kinds)]
+    parts += ["", "@njit(**_JIT)", "def dispatch(code, p, theta, omega, out):",
+              '    """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""']
+    for code, (s, kinds) in enumerate(STRUCTURES):
+        word = "if" if code == 0 else "elif"
+        parts += [f"    {word} code == {code}:",
+                  f"        {kernel_name(s, kinds)}(p, theta, omega, out)"]
+    return "\n".join(parts) + "\n"
+
+
+def main() -> None:
+    """Write the generated module and touch fast.py so numba's cache of its callers is redone."""
+    OUTPUT.write_text(generate_module(), encoding="utf-8")
+    OUTPUT.with_name("fast.py").touch()
+    print(f"wrote {OUTPUT}")
+
+
+if __name__ == "__main__":
+    main()
