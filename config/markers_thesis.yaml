@@ -1,0 +1,25 @@
+# Thesis marker set (Table 3.1 plus a hub and a rim marker per wheel): 18 markers.
+# Each role lists lab labels in order of preference; the first one present in a trial serves it.
+name: thesis_table_3_1
+side: L                 # body side analysed (Table 4.2 is the left side)
+up_axis: z              # lab's vertical axis as recorded (y for Y-up labs); converted to z-up
+horizon_reference: [-1.0, 0.0, 0.0]   # lab direction that horizon angle 0 points along (Eq. 5.2: -x)
+roles:
+  C7:    {labels: [C7]}
+  L5:    {labels: [L5, T8]}              # T8 may serve when L5 is not taped
+  LTUB:  {labels: [LTUB, LACR]}          # acromion as the alternative shoulder landmark
+  RTUB:  {labels: [RTUB, RACR]}
+  LLEP:  {labels: [LLEP, LELB]}
+  LMEP:  {labels: [LMEP]}
+  LRAD:  {labels: [LRAD]}
+  LULN:  {labels: [LULN]}
+  LMET1: {labels: [LMET1, LMCP1], optional: true}
+  RLEP:  {labels: [RLEP, RELB], optional: true}
+  RMEP:  {labels: [RMEP], optional: true}
+  RRAD:  {labels: [RRAD], optional: true}
+  RULN:  {labels: [RULN], optional: true}
+  RMET1: {labels: [RMET1, RMCP1], optional: true}
+  LHUB:  {labels: [LHUB]}
+  LRIM:  {labels: [LRIM, LWHL], optional: true}   # without it wheel energy is reported unavailable
+  RHUB:  {labels: [RHUB], optional: true}
+  RRIM:  {labels: [RRIM, RWHL], optional: true}

@@ -1,0 +1,96 @@
+"""Planar angles in the sagittal frame (thesis 5.4, Eq. 5.2-5.4) and joint centres (3.1.1).
+
+Points are (..., 2) in-plane coordinates from :func:`wheelchair_ros.analysis.sagittal.planar`
+(x along the horizon reference, y up), so every function works on one frame or a whole trial.
+Two angles are kept apart by name:
+
+* :func:`wheel_contact_angle` -- the *wheel* contact/release angle of the clinical parameters
+  6-7 (thesis 9.1): the horizon angle of the direction from the wrist to the hub;
+* :func:`pushrim_contact_angle` -- alpha_wh (Eq. 4.1/5.4): the angle at the wrist between the
+  forearm (wrist -> elbow) and the wrist -> hub line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def joint_centres(tub: np.ndarray, lep: np.ndarray, mep: np.ndarray, rad: np.ndarray,
+                  uln: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Shoulder = TUB, elbow = mean(LEP, MEP), wrist = mean(RAD, ULN) (thesis 3.1.1, 4.3.2)."""
+    return tub, 0.5 * (lep + mep), 0.5 * (rad + uln)
+
+
+def horizon_angle(prox: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Segment horizon angle theta (5.4.1): direction prox -> dist, counterclockwise from e_x."""
+    d = dist - prox
+    return np.arctan2(d[..., 1], d[..., 0])
+
+
+def horizon_angle_eq52(prox: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Eq. 5.2 literally, on projected *lab* (x, y, z) points: measured from the lab's -x axis.
+
+    theta = sign(z_d - z_p) atan2(sqrt((y_p - y_d)^2 + (z_p - z_d)^2), x_p - x_d). Kept to show that
+    :func:`horizon_angle` in the in-plane basis equals it for an untilted plane.
+    """
+    dy, dz = prox[..., 1] - dist[..., 1], prox[..., 2] - dist[..., 2]
+    return np.sign(-dz) * np.arctan2(np.hypot(dy, dz), prox[..., 0] - dist[..., 0])
+
+
+def vector_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between vectors, Eq. 5.3/5.4/4.1 (arccos of the normalised dot product).
+
+    Evaluated as atan2(|a x b|, a.b), which is the same angle without arccos's loss of precision
+    near 0 and 180 degrees. Works for 2D and 3D vectors.
+    """
+    dot = np.sum(a * b, axis=-1)
+    if a.shape[-1] == 2:
+        cross = np.abs(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
+    else:
+        cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    return np.arctan2(cross, dot)
+
+
+def shoulder_angle(shoulder: np.ndarray, elbow: np.ndarray, l5: np.ndarray) -> np.ndarray:
+    """Shoulder flexion/extension alpha_sh (Eq. 5.3): trunk (shoulder -> L5) vs upper arm."""
+    return vector_angle(l5 - shoulder, elbow - shoulder)
+
+
+def elbow_angle(shoulder: np.ndarray, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
+    """Elbow angle alpha_eb (Eq. 5.3): elbow -> shoulder vs elbow -> wrist (pi = straight arm)."""
+    return vector_angle(shoulder - elbow, wrist - elbow)
+
+
+def pushrim_contact_angle(elbow: np.ndarray, wrist: np.ndarray, hub: np.ndarray) -> np.ndarray:
+    """alpha_wh (Eq. 5.4 in 2D, Eq. 4.1 in 3D): wrist -> elbow vs wrist -> hub."""
+    return vector_angle(elbow - wrist, hub - wrist)
+
+
+def wheel_contact_angle(wrist: np.ndarray, hub: np.ndarray) -> np.ndarray:
+    """Wheel angle of clinical parameters 6-7: horizon angle of the wrist -> hub direction."""
+    return horizon_angle(wrist, hub)
+
+
+def wheel_axis(hub: np.ndarray, rim: np.ndarray) -> np.ndarray:
+    """Unit normal of the wheel plane: the least-variance direction of the rim marker about the
+    hub over the trial (SVD), so a cambered wheel is measured in its own plane."""
+    rel = rim - hub
+    rel = rel[np.isfinite(rel).all(axis=1)]
+    rel = rel - rel.mean(axis=0)
+    return np.linalg.svd(rel, full_matrices=False)[2][-1]
+
+
+def wheel_rotation_angle(hub: np.ndarray, rim: np.ndarray, axis: np.ndarray, e_x: np.ndarray,
+                         e_y: np.ndarray) -> np.ndarray:
+    """Rotation angle of the rim marker about the hub in the wheel's own plane (radians).
+
+    The in-wheel basis is the sagittal e_x made perpendicular to ``axis`` and the in-wheel
+    direction closest to e_y, so the angle turns the same way as planar horizon angles. Not
+    unwrapped (one frame at a time works); unwrap along time before differencing.
+    """
+    u = e_x - np.sum(e_x * axis, axis=-1, keepdims=True) * axis
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = np.cross(axis, u)
+    v = v * np.sign(np.sum(v * e_y, axis=-1, keepdims=True))
+    rel = rim - hub
+    return np.arctan2(np.sum(rel * v, axis=-1), np.sum(rel * u, axis=-1))

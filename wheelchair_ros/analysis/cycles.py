@@ -1,0 +1,193 @@
+"""Push periods, stroke cycles and the ten clinical parameters (thesis 3.1.1, 9.1).
+
+Push detection (3.1.1): the wrist centre rides on the pushrim during push, so its distance to
+the hub is constant there and larger elsewhere. With ``d`` the wrist-hub distance in the sagittal
+plane (lateral offsets between the hub marker and the pushrim drop out), ``d_push`` the push
+distance (the pushrim radius if known, else the median of the per-dip minima of ``d``) and a
+tolerance band: *contact* is the first frame with d <= d_push + ``tolerance``; *release* is the
+last frame before d exceeds d_push + ``tolerance`` + ``hysteresis``. A cycle runs from one contact
+to the next. The offline detector and :class:`OnlineCycleDetector` implement the same state
+machine and give the same frames.
+
+Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are the algorithms):
+
+1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s), plus
+   ``wheel_speed_at_release`` (the thesis's Release 1 start speed);
+2. ``hub_distance`` D and 3. ``hub_angle`` -- shoulder -> hub vector at release (length, horizon
+   angle);
+4. ``cycle_time`` contact to next contact; 5. ``recovery_time`` release to next contact;
+6. ``wheel_contact_angle`` / 7. ``wheel_release_angle`` -- horizon angle of the wrist -> hub
+   direction at contact / release;
+8. ``elbow_limit`` -- the largest elbow angle (Eq. 5.3) in the first half of the recovery: the
+   stiff-arm plateau of Release 1;
+9. ``release1_upper_arm_angle`` and 10. ``release1_time`` -- Release 1 ends at the first frame
+   after that maximum at which the elbow angle has dropped ``ELBOW_DROP`` below the limit (the
+   arm is no longer stiff); the upper-arm horizon angle there and the time from release to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wheelchair_ros.analysis.angles import horizon_angle
+
+DEFAULT_TOLERANCE = 0.004     # m above the push distance that still counts as on the pushrim
+DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
+ELBOW_DROP = np.deg2rad(5.0)
+
+
+def estimate_push_distance(d: np.ndarray) -> float:
+    """Median of the minima of the dips of ``d`` below halfway between its minimum and median."""
+    d = np.asarray(d, float)
+    ok = np.isfinite(d)
+    lo, med = np.nanmin(d), np.nanmedian(d)
+    below = ok & (d < lo + 0.5 * (med - lo))
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(np.int8), [0]])))
+    minima = [np.nanmin(d[a:b]) for a, b in zip(edges[::2], edges[1::2])]
+    return float(np.median(minima))
+
+
+@dataclass(frozen=True)
+class PushDetection:
+    contacts: np.ndarray      # frame indices
+    releases: np.ndarray      # frame indices (last frame on the pushrim)
+    push_distance: float
+    threshold: float
+
+
+def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: float = DEFAULT_TOLERANCE,
+                  hysteresis: float = DEFAULT_HYSTERESIS) -> PushDetection:
+    """Contact and release frames from the wrist-hub distance (see module docstring).
+
+    A push still open at the end of the trial is dropped (its release is unknown).
+    """
+    d = np.asarray(d, float)
+    dp = estimate_push_distance(d) if push_distance is None else float(push_distance)
+    enter, leave = dp + tolerance, dp + tolerance + hysteresis
+    inside = np.where(np.isfinite(d), d <= leave, False)
+    core = np.where(np.isfinite(d), d <= enter, False)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
+    contacts, releases = [], []
+    for a, b in zip(edges[::2], edges[1::2]):
+        hit = np.flatnonzero(core[a:b])
+        if hit.size and b < len(d):
+            contacts.append(a + hit[0])
+            releases.append(b - 1)
+    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter)
+
+
+class OnlineCycleDetector:
+    """The push state machine frame by frame: ``step(t, wrist, hub)`` returns a list of events.
+
+    Events are ``("contact", t, frame)``, ``("release", t_last_on_rim, frame)`` and
+    ``("cycle", t, frame)`` (a new cycle starts at every contact after the first). ``wrist`` and
+    ``hub`` are planar (2,) or lab (3,) points; ``push_distance`` must be given (the pushrim
+    radius), since a stream cannot look ahead to estimate it. Same rule as :func:`detect_pushes`:
+    a non-finite distance ends a push like a distance outside the band.
+    """
+
+    def __init__(self, push_distance: float, tolerance: float = DEFAULT_TOLERANCE,
+                 hysteresis: float = DEFAULT_HYSTERESIS) -> None:
+        self.enter = push_distance + tolerance
+        self.leave = push_distance + tolerance + hysteresis
+        self.in_band = False      # d <= leave since the band was entered
+        self.on_rim = False       # contact fired in the current band visit
+        self.frame = -1
+        self.last_t = float("nan")
+        self.contacts = 0
+
+    def step(self, t: float, wrist: np.ndarray, hub: np.ndarray) -> list[tuple[str, float, int]]:
+        self.frame += 1
+        d = float(np.linalg.norm(np.asarray(wrist, float) - np.asarray(hub, float)))
+        events: list[tuple[str, float, int]] = []
+        if np.isfinite(d) and d <= self.leave:
+            if not self.in_band:
+                self.in_band, self.on_rim = True, False
+            if not self.on_rim and d <= self.enter:
+                self.on_rim = True
+                if self.contacts:
+                    events.append(("cycle", t, self.frame))
+                events.append(("contact", t, self.frame))
+                self.contacts += 1
+        else:
+            if self.in_band and self.on_rim:
+                events.append(("release", self.last_t, self.frame - 1))
+            self.in_band = self.on_rim = False
+        self.last_t = t
+        return events
+
+
+@dataclass
+class CycleParameters:
+    """The ten clinical parameters of one cycle (SI; ``as_dict`` adds ``_deg`` forms)."""
+
+    contact_frame: int
+    release_frame: int
+    next_contact_frame: int
+    wheel_speed: float
+    wheel_speed_at_release: float
+    hub_distance: float
+    hub_angle: float
+    cycle_time: float
+    recovery_time: float
+    wheel_contact_angle: float
+    wheel_release_angle: float
+    elbow_limit: float
+    release1_upper_arm_angle: float
+    release1_time: float
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        out = {}
+        for k, v in vars(self).items():
+            if k in ("hub_angle", "wheel_contact_angle", "wheel_release_angle", "elbow_limit",
+                     "release1_upper_arm_angle"):
+                out[f"{k}_deg"] = float(np.rad2deg(v))
+            elif k in ("wheel_speed", "wheel_speed_at_release"):
+                out[k] = float(v)
+                out[f"{k}_deg_s"] = float(np.rad2deg(v))
+            elif k == "notes":
+                out[k] = list(v)
+            else:
+                out[k] = v if isinstance(v, int) else float(v)
+        return out
+
+
+def cycle_parameters(contact: int, release: int, next_contact: int, rate: float, shoulder: np.ndarray,
+                     wrist: np.ndarray, hub: np.ndarray, theta_up: np.ndarray, elbow: np.ndarray,
+                     wheel_omega: np.ndarray | None) -> CycleParameters:
+    """The ten parameters for the cycle [contact, next_contact) from planar trajectories.
+
+    ``shoulder``, ``wrist``, ``hub`` are (n, 2) planar points of the whole trial (or of a buffer
+    that holds the cycle), ``theta_up`` the upper-arm horizon angle, ``elbow`` the elbow angle
+    (Eq. 5.3), ``wheel_omega`` the signed wheel speed (rad/s) or None when no rim marker exists.
+    """
+    notes = []
+    sh_hub = hub[release] - shoulder[release]
+    if wheel_omega is None:
+        speed = speed_rel = float("nan")
+        notes.append("wheel speed unavailable (no rim marker)")
+    else:
+        speed = float(np.nanmean(np.abs(wheel_omega[contact:next_contact])))
+        speed_rel = float(abs(wheel_omega[release]))
+    half = release + max(1, (next_contact - release) // 2)
+    seg = elbow[release:half]
+    peak = release + int(np.nanargmax(seg))
+    limit = float(elbow[peak])
+    after = np.flatnonzero(elbow[peak:next_contact] < limit - ELBOW_DROP)
+    if after.size:
+        r1_end = peak + int(after[0])
+    else:
+        r1_end = next_contact - 1
+        notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
+    return CycleParameters(
+        contact_frame=int(contact), release_frame=int(release), next_contact_frame=int(next_contact),
+        wheel_speed=speed, wheel_speed_at_release=speed_rel,
+        hub_distance=float(np.hypot(*sh_hub)), hub_angle=float(np.arctan2(sh_hub[1], sh_hub[0])),
+        cycle_time=(next_contact - contact) / rate, recovery_time=(next_contact - release) / rate,
+        wheel_contact_angle=float(horizon_angle(wrist[contact], hub[contact])),
+        wheel_release_angle=float(horizon_angle(wrist[release], hub[release])),
+        elbow_limit=limit, release1_upper_arm_angle=float(theta_up[r1_end]),
+        release1_time=(r1_end - release) / rate, notes=notes)

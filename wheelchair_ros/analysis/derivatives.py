@@ -1,0 +1,32 @@
+"""Central differences (thesis Eq. 4.2, 4.6, 4.12, 5.5, 5.7), offline and streaming."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def central_difference(x: np.ndarray, dt: float) -> np.ndarray:
+    """d x/dt along axis 0: (x[t+1] - x[t-1]) / (2 dt) inside; second-order one-sided at the ends."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[0] < 3:
+        return np.full_like(x, np.nan)
+    return np.gradient(x, dt, axis=0, edge_order=2)
+
+
+class StreamingCentralDifference:
+    """Central difference on a stream: ``step(x)`` returns the derivative at the *previous* frame.
+
+    The centred formula needs frame t+1, so its output is one frame late (None until three
+    frames have been seen). Inside the trial it equals :func:`central_difference` exactly.
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self._prev2: np.ndarray | None = None
+        self._prev: np.ndarray | None = None
+
+    def step(self, x: np.ndarray) -> np.ndarray | None:
+        x = np.asarray(x, dtype=np.float64)
+        out = None if self._prev2 is None else (x - self._prev2) / (2.0 * self.dt)
+        self._prev2, self._prev = self._prev, x
+        return out

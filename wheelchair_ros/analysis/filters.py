@@ -1,0 +1,289 @@
+"""Low-pass filtering of marker trajectories and the choice of its cutoff (thesis 3.2.1).
+
+Filter. A Butterworth low-pass whose *designed* order is 2 (the thesis's "second-order"
+filter). Two forms share one design function:
+
+* **zero-lag offline** (:func:`filter_zero_lag`): the order-2 filter run forward and backward
+  (``scipy.signal.sosfiltfilt``). The passes multiply, so the *effective* magnitude response is
+  order 4 (the square of the order-2 one) with zero phase. Two passes would put the -3 dB point
+  below the requested cutoff, so the cutoff is corrected (Winter's multi-pass correction) on the
+  pre-warped analogue frequency: with Omega_c = tan(pi f_c / f_s) and
+  C = (2^(1/passes) - 1)^(1/(2 order)), the single pass is designed at
+  Omega_d = Omega_c / C, i.e. f_d = (f_s/pi) atan(tan(pi f_c/f_s) / C), which makes the
+  two-pass response exactly -3 dB at f_c (checked in the tests).
+* **causal** (:func:`filter_causal`, :class:`StreamingButterworth`): one forward pass of the same
+  order-2 design at f_c itself (no correction; -3 dB at f_c, effective order 2), started in
+  steady state at the first sample. It lags: its group delay at low frequency is
+  sqrt(2) / (2 pi f_c) (about 22 ms = 2.7 frames at 10 Hz), and it attenuates less above f_c.
+  So the streaming result equals :func:`filter_causal` (to round-off) but *not* the zero-lag
+  offline result: expect a time shift of about that delay on fast movements.
+
+Cutoff. Two automatic criteria, both returning their evidence:
+
+* :func:`spectrum_cutoff`: the thesis's visual reading of the FFT spectrum per axis, made
+  reproducible as the lowest frequency below which ``CUMULATIVE_POWER_FRACTION`` of the
+  (detrended) signal power lies.
+* :func:`residual_cutoff`: Winter's residual analysis per marker and axis: the RMS residual
+  between raw and filtered data as a function of cutoff, a straight line fitted to its
+  noise-dominated high-frequency tail, and the cutoff at which the residual falls to that
+  line's intercept (the noise level).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from wheelchair_ros.analysis.errors import FilterDesignError, ShapeError
+
+DEFAULT_ORDER = 2
+CUMULATIVE_POWER_FRACTION = 0.99
+
+
+@dataclass(frozen=True)
+class FilterDesign:
+    """A Butterworth low-pass design: ``sos`` is the single-pass filter actually applied."""
+
+    sos: np.ndarray
+    fs: float
+    cutoff: float          # requested -3 dB frequency of the whole (all passes) filter, Hz
+    design_cutoff: float   # cutoff of each pass after the multi-pass correction, Hz
+    order: int             # designed order of one pass
+    passes: int            # 1 = causal, 2 = forward-backward zero-lag
+
+    @property
+    def effective_order(self) -> int:
+        """Order of the overall magnitude response (designed order times passes)."""
+        return self.order * self.passes
+
+
+def design_lowpass(fs: float, cutoff: float, order: int = DEFAULT_ORDER, passes: int = 1) -> FilterDesign:
+    """Butterworth low-pass of designed ``order``; for ``passes > 1`` the cutoff is corrected.
+
+    The correction divides the pre-warped analogue cutoff tan(pi f_c/f_s) by
+    C = (2^(1/passes) - 1)^(1/(2 order)) so that ``passes`` applications are -3 dB at ``cutoff``.
+    """
+    if not (fs > 0 and np.isfinite(fs)):
+        raise FilterDesignError("sampling rate must be positive", fs=fs)
+    if not (0 < cutoff < fs / 2):
+        raise FilterDesignError("cutoff must lie between 0 and the Nyquist frequency", cutoff=cutoff,
+                                nyquist=fs / 2)
+    if passes < 1 or order < 1:
+        raise FilterDesignError("order and passes must be at least 1", order=order, passes=passes)
+    correction = (2.0 ** (1.0 / passes) - 1.0) ** (1.0 / (2.0 * order))
+    warped = np.tan(np.pi * cutoff / fs) / correction
+    design_cutoff = fs / np.pi * np.arctan(warped)
+    if not design_cutoff < fs / 2 * 0.999:
+        raise FilterDesignError("corrected cutoff reaches Nyquist", cutoff=cutoff, corrected=design_cutoff)
+    sos = signal.butter(order, design_cutoff, btype="low", fs=fs, output="sos")
+    return FilterDesign(sos=sos, fs=float(fs), cutoff=float(cutoff), design_cutoff=float(design_cutoff),
+                        order=order, passes=passes)
+
+
+def causal_group_delay(design: FilterDesign, frequency: float = 0.0) -> float:
+    """Group delay (s) of one causal pass at ``frequency`` (Hz); the lag of the streaming form."""
+    b, a = signal.sos2tf(design.sos)
+    w = 2 * np.pi * max(frequency, 1e-6 * design.fs) / design.fs
+    _, gd = signal.group_delay((b, a), w=[w])
+    return float(gd[0] / design.fs)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open [start, stop) index ranges where a 1-D boolean mask is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(edges[::2], edges[1::2]))
+
+
+def _apply(x: np.ndarray, valid: np.ndarray, design: FilterDesign) -> np.ndarray:
+    """Filter (n, k) channels along axis 0; channels with gaps are filtered per valid run."""
+    out = np.full_like(x, np.nan)
+    whole = valid.all(axis=0)
+    run = (lambda seg: signal.sosfiltfilt(design.sos, seg, axis=0)) if design.passes == 2 else \
+        (lambda seg: signal.sosfilt(design.sos, seg, axis=0,
+                                    zi=signal.sosfilt_zi(design.sos)[:, :, None] * seg[0][None, None, :])[0])
+    if whole.any():
+        out[:, whole] = run(x[:, whole])
+    pad = 3 * (2 * len(design.sos) + 1)
+    for k in np.flatnonzero(~whole):
+        for a, b in _runs(valid[:, k]):
+            if b - a > pad or design.passes == 1:
+                out[a:b, k] = run(x[a:b, k][:, None])[:, 0]
+    return out
+
+
+def _check(positions: np.ndarray, valid: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3:
+        raise ShapeError("positions", positions.shape, "(n_frames, n_markers, 3)")
+    if valid is None:
+        valid = np.isfinite(positions).all(axis=2)
+    return positions, np.asarray(valid, dtype=bool)
+
+
+def filter_markers(positions: np.ndarray, valid: np.ndarray | None, fs: float,
+                   cutoff: float | np.ndarray, passes: int = 2, order: int = DEFAULT_ORDER) -> np.ndarray:
+    """Low-pass (n_frames, n_markers, 3) positions; ``cutoff`` is a scalar or (n_markers, 3).
+
+    Invalid samples stay NaN; a marker with gaps is filtered run by run (runs too short for the
+    forward-backward padding are left NaN rather than filtered badly).
+    """
+    positions, valid = _check(positions, valid)
+    n, m, _ = positions.shape
+    cut = np.broadcast_to(np.asarray(cutoff, dtype=float), (m, 3))
+    x = positions.reshape(n, m * 3)
+    vmask = np.repeat(valid, 3, axis=1)
+    out = np.full_like(x, np.nan)
+    flat_cut = cut.reshape(-1)
+    for c in np.unique(flat_cut):
+        cols = np.flatnonzero(flat_cut == c)
+        out[:, cols] = _apply(x[:, cols], vmask[:, cols], design_lowpass(fs, float(c), order, passes))
+    return out.reshape(n, m, 3)
+
+
+def filter_zero_lag(positions: np.ndarray, fs: float, cutoff: float | np.ndarray,
+                    valid: np.ndarray | None = None) -> np.ndarray:
+    """Zero-lag offline filter (order 2 designed, forward-backward, cutoff corrected)."""
+    return filter_markers(positions, valid, fs, cutoff, passes=2)
+
+
+def filter_causal(positions: np.ndarray, fs: float, cutoff: float | np.ndarray,
+                  valid: np.ndarray | None = None) -> np.ndarray:
+    """Causal offline filter: exactly what :class:`StreamingButterworth` produces frame by frame."""
+    return filter_markers(positions, valid, fs, cutoff, passes=1)
+
+
+class StreamingButterworth:
+    """Causal order-2 Butterworth with explicit per-marker state, one frame per :meth:`step`.
+
+    ``step(frame, valid)`` takes (n_markers, 3) positions and returns the filtered (n_markers, 3).
+    Each marker's state starts in steady state at its first valid sample (as
+    :func:`filter_causal` does); an invalid sample returns NaN for that marker, leaves its state
+    untouched, and the next valid sample restarts it in steady state.
+    """
+
+    def __init__(self, n_markers: int, fs: float, cutoff: float | np.ndarray) -> None:
+        cut = np.broadcast_to(np.asarray(cutoff, dtype=float), (n_markers, 3))
+        if not np.all(cut == cut.flat[0]):
+            raise FilterDesignError("StreamingButterworth takes one cutoff for all channels; "
+                                    "use one instance per cutoff")
+        self.design = design_lowpass(fs, float(cut.flat[0]), DEFAULT_ORDER, passes=1)
+        sos = self.design.sos
+        self._b = sos[:, :3].copy()
+        self._a = sos[:, 4:].copy()
+        self._zi = signal.sosfilt_zi(sos)
+        self.n_markers = n_markers
+        self.state = np.zeros((len(sos), 2, n_markers, 3))
+        self.started = np.zeros(n_markers, dtype=bool)
+
+    def reset(self) -> None:
+        self.state[:] = 0.0
+        self.started[:] = False
+
+    def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        x = np.asarray(frame, dtype=np.float64)
+        if valid is None:
+            valid = np.isfinite(x).all(axis=1)
+        new = valid & ~self.started
+        if new.any():
+            self.state[:, :, new, :] = self._zi[:, :, None, None] * x[None, None, new, :]
+            self.started |= new
+        y = np.where(valid[:, None], x, 0.0)
+        z = self.state
+        for s in range(len(self._b)):
+            b0, b1, b2 = self._b[s]
+            a1, a2 = self._a[s]
+            xs = y
+            y = b0 * xs + z[s, 0]
+            z0 = b1 * xs - a1 * y + z[s, 1]
+            z1 = b2 * xs - a2 * y
+            z[s, 0] = np.where(valid[:, None], z0, z[s, 0])
+            z[s, 1] = np.where(valid[:, None], z1, z[s, 1])
+        invalid = ~valid
+        self.started &= valid
+        if invalid.any():
+            y = y.copy()
+            y[invalid] = np.nan
+        return y
+
+
+# --------------------------------------------------------------------------- cutoff selection
+
+@dataclass(frozen=True)
+class SpectrumCutoff:
+    """Spectrum-based cutoff per marker and axis with its evidence."""
+
+    frequencies: np.ndarray     # (n_freq,)
+    power: np.ndarray           # (n_freq, n_markers, 3) periodogram of the detrended data
+    cumulative: np.ndarray      # (n_freq, n_markers, 3) cumulative power fraction
+    cutoff: np.ndarray          # (n_markers, 3) Hz
+    fraction: float
+
+
+def spectrum_cutoff(positions: np.ndarray, fs: float, fraction: float = CUMULATIVE_POWER_FRACTION,
+                    valid: np.ndarray | None = None) -> SpectrumCutoff:
+    """FFT spectrum per axis (thesis 3.2.1) and the frequency holding ``fraction`` of the power.
+
+    Markers must be gap-free (fill first); a marker with any invalid sample gets a NaN cutoff.
+    """
+    positions, valid = _check(positions, valid)
+    ok = valid.all(axis=0)
+    x = np.where(ok[None, :, None], positions, 0.0)
+    f, p = signal.periodogram(x, fs=fs, detrend="linear", axis=0, window="hann")
+    total = p.sum(axis=0)
+    cum = np.cumsum(p, axis=0) / np.where(total > 0, total, 1.0)
+    idx = np.argmax(cum >= fraction, axis=0)
+    cut = f[idx].astype(float)
+    cut[~ok] = np.nan
+    return SpectrumCutoff(frequencies=f, power=p, cumulative=cum, cutoff=cut, fraction=fraction)
+
+
+@dataclass(frozen=True)
+class ResidualCutoff:
+    """Winter's residual analysis per marker and axis with its evidence."""
+
+    cutoffs: np.ndarray      # (n_fc,) trial cutoffs, Hz
+    residual: np.ndarray     # (n_fc, n_markers, 3) RMS residual raw - filtered, m
+    intercept: np.ndarray    # (n_markers, 3) noise-line intercept at 0 Hz, m
+    slope: np.ndarray        # (n_markers, 3) noise-line slope, m/Hz
+    cutoff: np.ndarray       # (n_markers, 3) chosen cutoff, Hz
+    tail: tuple[float, float]
+
+
+def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None = None,
+                    tail: tuple[float, float] | None = None, valid: np.ndarray | None = None) -> ResidualCutoff:
+    """Winter's residual method with the zero-lag filter of :func:`filter_zero_lag`.
+
+    ``cutoffs`` defaults to 1 Hz steps up to 0.4 f_s; ``tail`` (the frequency band assumed
+    noise-only, where the line is fitted) defaults to (0.25 f_s, 0.4 f_s). The chosen cutoff is
+    the first trial cutoff at which the residual has fallen to the intercept, refined by linear
+    interpolation between trial cutoffs. Markers with invalid samples get NaN.
+    """
+    positions, valid = _check(positions, valid)
+    ok = valid.all(axis=0)
+    n, m, _ = positions.shape
+    fc = np.arange(1.0, 0.4 * fs + 1e-9, 1.0) if cutoffs is None else np.asarray(cutoffs, float)
+    lo, hi = tail if tail is not None else (0.25 * fs, 0.4 * fs)
+    x = np.where(ok[None, :, None], positions, 0.0).reshape(n, m * 3)
+    res = np.empty((len(fc), m * 3))
+    for i, c in enumerate(fc):
+        y = signal.sosfiltfilt(design_lowpass(fs, float(c), DEFAULT_ORDER, 2).sos, x, axis=0)
+        res[i] = np.sqrt(np.mean((x - y) ** 2, axis=0))
+    sel = (fc >= lo) & (fc <= hi)
+    if sel.sum() < 2:
+        raise FilterDesignError("residual tail band holds fewer than two trial cutoffs", low=lo, high=hi)
+    slope, intercept = np.polyfit(fc[sel], res[sel], 1)
+    below = res <= intercept[None, :]
+    first = np.argmax(below, axis=0)
+    chosen = fc[first].astype(float)
+    j = first > 0
+    r0, r1 = res[first[j] - 1, np.flatnonzero(j)], res[first[j], np.flatnonzero(j)]
+    t = (r0 - intercept[j]) / np.where(r0 - r1 != 0, r0 - r1, 1.0)
+    chosen[j] = fc[first[j] - 1] + t * (fc[first[j]] - fc[first[j] - 1])
+    chosen[~below.any(axis=0)] = np.nan
+    shape = (m, 3)
+    chosen = chosen.reshape(shape)
+    chosen[~ok] = np.nan
+    return ResidualCutoff(cutoffs=fc, residual=res.reshape(len(fc), m, 3), intercept=intercept.reshape(shape),
+                          slope=slope.reshape(shape), cutoff=chosen, tail=(lo, hi))

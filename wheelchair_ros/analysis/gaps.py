@@ -1,0 +1,209 @@
+"""Occlusion gaps: detection, filling up to a limit, and a report of every fill.
+
+Offline (:func:`fill_gaps`): an interior gap of at most ``max_gap`` frames is filled
+
+1. *rigid-body* when at least three other markers of the same segment (``SEGMENT_ROLES``) are
+   valid throughout the gap and, together with the missing marker, in a frame before and/or after
+   it: the marker's position relative to them in those reference frames is carried through the
+   gap by the closest rigid motion (Appendix B), blending the before and after predictions
+   linearly so the fill joins both ends;
+2. otherwise by a *cubic spline* (``scipy.interpolate.CubicSpline``) through up to
+   ``context`` valid samples on each side.
+
+Longer gaps, and gaps touching the start or end of the trial without a rigid-body fill, stay
+invalid and are reported. Every fill is recorded as a :class:`Fill` (marker, frames, method):
+nothing is invented silently.
+
+Streaming (:class:`StreamingGapFiller`): the same limit on a live stream, where the future is not
+known. Modes: ``"flag"`` (pass the gap on as invalid), ``"hold"`` (repeat the last valid sample)
+and ``"bridge"`` (rigid-body from the segment's other markers as seen in the last frame where all
+were valid; falls back to hold). Each frame reports what it did per marker.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from wheelchair_ros.analysis.filters import _runs
+from wheelchair_ros.analysis.rigid import rigid_fit
+from wheelchair_ros.analysis.trial import Trial
+
+DEFAULT_MAX_GAP = 12      # frames (0.1 s at 120 Hz)
+DEFAULT_CONTEXT = 10      # valid samples each side used by the spline
+
+
+@dataclass(frozen=True)
+class Gap:
+    marker: str
+    start: int    # first missing frame (0-based)
+    stop: int     # one past the last missing frame
+
+    @property
+    def length(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class Fill:
+    marker: str
+    start: int
+    stop: int
+    method: str   # "rigid-body" or "cubic-spline"
+
+
+@dataclass
+class GapReport:
+    """What was filled and what was left (with the reason)."""
+
+    fills: list[Fill] = field(default_factory=list)
+    unfilled: list[tuple[Gap, str]] = field(default_factory=list)
+    missing_markers: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"fills": [vars(f) for f in self.fills],
+                "unfilled": [dict(vars(g), reason=r) for g, r in self.unfilled],
+                "missing_for_whole_trial": list(self.missing_markers)}
+
+
+def find_gaps(trial: Trial) -> list[Gap]:
+    """Every run of invalid samples of every marker, in marker then frame order."""
+    out = []
+    for k, label in enumerate(trial.labels):
+        out += [Gap(label, int(a), int(b)) for a, b in _runs(~trial.valid[:, k])]
+    return out
+
+
+def _reference(valid_all: np.ndarray, frame: int, step: int) -> int | None:
+    idx = np.flatnonzero(valid_all[frame::step] if step > 0 else valid_all[frame::-1])
+    if idx.size == 0:
+        return None
+    return int(frame + step * idx[0])
+
+
+def _rigid_fill(pos: np.ndarray, valid: np.ndarray, k: int, others: list[int], gap: Gap) -> np.ndarray | None:
+    inside = valid[gap.start:gap.stop][:, others]
+    ok = [o for j, o in enumerate(others) if inside[:, j].all()]
+    if len(ok) < 3:
+        return None
+    all_ok = valid[:, ok].all(axis=1) & valid[:, k]
+    before = _reference(all_ok, gap.start - 1, -1) if gap.start > 0 else None
+    after = _reference(all_ok, gap.stop, 1) if gap.stop < len(pos) else None
+    if before is None and after is None:
+        return None
+    frames = np.arange(gap.start, gap.stop)
+    cur = pos[frames][:, ok]
+    preds, weights = [], []
+    for ref in (before, after):
+        if ref is None:
+            continue
+        rot, t = rigid_fit(np.broadcast_to(pos[ref, ok], cur.shape), cur)
+        preds.append(np.einsum("fij,j->fi", rot, pos[ref, k]) + t)
+        weights.append(np.abs(frames - ref).astype(float))
+    if len(preds) == 1:
+        return preds[0]
+    wb = weights[1] / (weights[0] + weights[1])   # closer to 'before' -> weight on before
+    return wb[:, None] * preds[0] + (1 - wb)[:, None] * preds[1]
+
+
+def _spline_fill(pos: np.ndarray, valid: np.ndarray, k: int, gap: Gap, context: int) -> np.ndarray | None:
+    if gap.start == 0 or gap.stop >= len(pos):
+        return None
+    left = np.flatnonzero(valid[:gap.start, k])[-context:]
+    right = gap.stop + np.flatnonzero(valid[gap.stop:, k])[:context]
+    if len(left) < 2 or len(right) < 2:
+        return None
+    t = np.concatenate([left, right])
+    return CubicSpline(t, pos[t, k], axis=0)(np.arange(gap.start, gap.stop))
+
+
+def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, tuple[str, ...]] | None = None,
+              context: int = DEFAULT_CONTEXT) -> tuple[Trial, GapReport]:
+    """Fill gaps of at most ``max_gap`` frames (see module docstring); return the trial and report.
+
+    ``segments`` maps a segment name to the *labels* of its markers (used for rigid-body fills).
+    """
+    pos = trial.positions.copy()
+    valid = trial.valid.copy()
+    report = GapReport()
+    seg_of: dict[int, list[int]] = {}
+    for labels in (segments or {}).values():
+        idx = [trial.labels.index(x) for x in labels if x in trial.labels]
+        for i in idx:
+            seg_of.setdefault(i, [])
+            seg_of[i] += [j for j in idx if j != i and j not in seg_of[i]]
+    for k, label in enumerate(trial.labels):
+        if not trial.valid[:, k].any():
+            report.missing_markers.append(label)
+    for gap in find_gaps(trial):
+        k = trial.labels.index(gap.marker)
+        if gap.marker in report.missing_markers:
+            continue
+        if gap.length > max_gap:
+            report.unfilled.append((gap, f"longer than the fill limit of {max_gap} frames"))
+            continue
+        filled, method = None, ""
+        if seg_of.get(k):
+            filled, method = _rigid_fill(trial.positions, trial.valid, k, seg_of[k], gap), "rigid-body"
+        if filled is None:
+            filled, method = _spline_fill(trial.positions, trial.valid, k, gap, context), "cubic-spline"
+        if filled is None:
+            report.unfilled.append((gap, "at the trial edge or without valid samples on both sides"))
+            continue
+        pos[gap.start:gap.stop, k] = filled
+        valid[gap.start:gap.stop, k] = True
+        report.fills.append(Fill(gap.marker, gap.start, gap.stop, method))
+    return trial.with_positions(pos, valid), report
+
+
+MEASURED, HELD, BRIDGED, MISSING = 0, 1, 2, 3
+
+
+class StreamingGapFiller:
+    """Short-gap handling on a stream, with explicit state (see module docstring).
+
+    ``step(frame, valid)`` with (n_markers, 3) positions and (n_markers,) validity returns
+    ``(positions, valid, status)`` where status per marker is MEASURED, HELD, BRIDGED or MISSING.
+    A gap is handled for at most ``max_gap`` consecutive frames, then reported MISSING.
+    """
+
+    def __init__(self, n_markers: int, max_gap: int = DEFAULT_MAX_GAP, mode: str = "hold",
+                 segments: list[list[int]] | None = None) -> None:
+        if mode not in ("flag", "hold", "bridge"):
+            raise ValueError(f"mode must be 'flag', 'hold' or 'bridge', got {mode!r}")
+        self.mode = mode
+        self.max_gap = max_gap
+        self.last = np.full((n_markers, 3), np.nan)
+        self.gap_length = np.zeros(n_markers, dtype=int)
+        self.segments = [list(s) for s in (segments or [])]
+        self.reference = [None] * len(self.segments)   # last frame's positions where all were valid
+
+    def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = np.asarray(frame, dtype=np.float64)
+        valid = np.isfinite(x).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(x).all(axis=1)
+        out = np.where(valid[:, None], x, np.nan)
+        status = np.where(valid, MEASURED, MISSING)
+        self.gap_length = np.where(valid, 0, self.gap_length + 1)
+        usable = ~valid & (self.gap_length <= self.max_gap) & np.isfinite(self.last).all(axis=1)
+        if self.mode != "flag" and usable.any():
+            if self.mode == "bridge":
+                for s, members in enumerate(self.segments):
+                    ref = self.reference[s]
+                    for k in members:
+                        if not usable[k] or ref is None:
+                            continue
+                        others = [o for o in members if o != k and valid[o]]
+                        if len(others) >= 3:
+                            rot, t = rigid_fit(ref[[members.index(o) for o in others]], x[others])
+                            out[k] = rot @ ref[members.index(k)] + t
+                            status[k] = BRIDGED
+                            usable[k] = False
+            out[usable] = self.last[usable]
+            status[usable] = HELD
+        for s, members in enumerate(self.segments):
+            if valid[members].all():
+                self.reference[s] = x[members].copy()
+        self.last = np.where(valid[:, None], x, self.last)
+        return out, status != MISSING, status

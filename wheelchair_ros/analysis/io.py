@@ -1,0 +1,349 @@
+"""Reading and writing marker trials: C3D (through ezc3d), TRC and CSV.
+
+Every reader returns a :class:`~wheelchair_ros.analysis.trial.Trial` in metres in a z-up lab
+frame, with the frame rate and first frame kept. Missing samples may arrive as NaN, as all-zero
+coordinates (the VICON/C3D convention), as empty fields or as a negative C3D residual: all of
+them become ``valid == False``.
+
+C3D isolation: the C library can crash the interpreter on a corrupt file, so the header is
+validated in Python first (magic byte, block pointers, and that the declared frames fit in the
+file); a file that fails is rejected with :class:`C3DReadError` before ezc3d sees it. With
+``isolate=True`` ezc3d additionally runs in a child process, so even a crash inside the library
+comes back as a :class:`C3DReadError`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from wheelchair_ros.analysis.errors import C3DReadError, FrameRateMismatchError, TrialFormatError
+from wheelchair_ros.analysis.trial import Trial
+
+UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+RATE_TOLERANCE = 1e-3  # relative; declared rate vs time-column spacing
+
+
+def to_metres(positions: np.ndarray, units: str, path: str = "") -> np.ndarray:
+    """Scale positions given in ``units`` (m, cm or mm) to metres."""
+    key = units.strip().lower()
+    if key not in UNIT_SCALE:
+        raise TrialFormatError(path, f"unknown length unit {units!r}; known: {', '.join(UNIT_SCALE)}")
+    return positions * UNIT_SCALE[key]
+
+
+def to_z_up(positions: np.ndarray, up_axis: str = "z") -> np.ndarray:
+    """Rotate lab coordinates so the given up axis becomes +z (a proper rotation, no mirror).
+
+    ``"y"``: (x, y, z) -> (x, -z, y); ``"x"``: (x, y, z) -> (y, z, x); ``"z"``: unchanged.
+    """
+    if up_axis == "z":
+        return positions
+    if up_axis == "y":
+        return np.stack([positions[..., 0], -positions[..., 2], positions[..., 1]], axis=-1)
+    if up_axis == "x":
+        return np.stack([positions[..., 1], positions[..., 2], positions[..., 0]], axis=-1)
+    raise ValueError(f"up_axis must be 'x', 'y' or 'z', got {up_axis!r}")
+
+
+def missing_mask(positions: np.ndarray) -> np.ndarray:
+    """True where a sample is usable: finite and not the all-zero 'no data' convention."""
+    finite = np.isfinite(positions).all(axis=-1)
+    zero = (positions == 0.0).all(axis=-1)
+    return finite & ~zero
+
+
+def _check_rate_against_times(path: str, rate: float, times: np.ndarray) -> None:
+    steps = np.diff(times[np.isfinite(times)])
+    if steps.size == 0:
+        return
+    if np.any(steps <= 0):
+        raise TrialFormatError(path, "time column is not strictly increasing")
+    found = 1.0 / np.median(steps)
+    if abs(found - rate) > RATE_TOLERANCE * rate:
+        raise FrameRateMismatchError(path, rate, found)
+    if np.max(np.abs(steps - 1.0 / rate)) > 0.25 / rate:
+        raise TrialFormatError(path, "time column is not uniformly spaced (dropped or repeated frames)")
+
+
+def _finish(path: str, labels: list[str], rate: float, raw: np.ndarray, units: str,
+            first_frame: int, up_axis: str, expected_rate: float | None) -> Trial:
+    if expected_rate is not None and abs(rate - expected_rate) > RATE_TOLERANCE * expected_rate:
+        raise FrameRateMismatchError(path, expected_rate, rate)
+    valid = missing_mask(raw)
+    pos = to_z_up(to_metres(raw, units, path), up_axis)
+    return Trial(labels=tuple(labels), rate=rate, positions=pos, valid=valid,
+                 first_frame=int(first_frame), units="m", source=str(path))
+
+
+# --------------------------------------------------------------------------- C3D
+
+def validate_c3d_header(path: str | os.PathLike) -> dict:
+    """Check a C3D file's header before any C library reads it; return the header fields.
+
+    Checks: at least one 512-byte block, the 0x50 magic byte, parameter and data blocks inside
+    the file, a sane frame range, and that the declared frames fit in the bytes present.
+    """
+    path = str(path)
+    size = os.path.getsize(path)
+    if size < 512:
+        raise C3DReadError(path, f"file is {size} bytes, shorter than one 512-byte header block")
+    with open(path, "rb") as fh:
+        header = fh.read(512)
+        param_block = header[0]
+        if header[1] != 0x50:
+            raise C3DReadError(path, f"not a C3D file (byte 2 is 0x{header[1]:02x}, expected 0x50)")
+        if param_block < 2 or (param_block - 1) * 512 + 4 > size:
+            raise C3DReadError(path, f"parameter block {param_block} lies outside the {size}-byte file")
+        fh.seek((param_block - 1) * 512)
+        processor = fh.read(4)[3]
+    if processor not in (84, 85, 86):
+        raise C3DReadError(path, f"unknown processor type {processor} in the parameter header")
+    endian = ">" if processor == 86 else "<"
+    words = struct.unpack(endian + "10H", header[2:22])
+    n_points, n_analog, first, last, _gap = words[:5]
+    scale = struct.unpack(endian + "f", header[12:16])[0] if processor != 85 else -1.0
+    data_block = words[8]
+    if last < first:
+        raise C3DReadError(path, f"last frame {last} precedes first frame {first}")
+    if data_block <= param_block or (data_block - 1) * 512 > size:
+        raise C3DReadError(path, f"data block {data_block} lies outside the {size}-byte file")
+    word_bytes = 4 if scale < 0 else 2
+    n_frames = last - first + 1
+    frame_bytes = word_bytes * (4 * n_points + n_analog)
+    needed = (data_block - 1) * 512 + n_frames * frame_bytes
+    if needed > size:
+        raise C3DReadError(path, f"truncated: {n_frames} frames of {n_points} points need "
+                                 f"{needed} bytes, file has {size}")
+    return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames}
+
+
+_CHILD = r"""
+import sys, json, numpy as np, ezc3d
+c = ezc3d.c3d(sys.argv[1])
+p = c['parameters']['POINT']
+np.savez(sys.argv[2], points=c['data']['points'], residuals=c['data']['meta_points']['residuals'])
+json.dump({'labels': list(p['LABELS']['value']), 'rate': float(c['header']['points']['frame_rate']),
+           'units': (list(p['UNITS']['value']) or ['mm'])[0] if 'UNITS' in p else 'mm',
+           'first_frame': int(c['header']['points']['first_frame'])}, open(sys.argv[3], 'w'))
+"""
+
+
+def _c3d_contents(path: str, isolate: bool) -> tuple[np.ndarray, np.ndarray, dict]:
+    if not isolate:
+        import ezc3d
+        try:
+            c = ezc3d.c3d(path)
+        except Exception as exc:  # ezc3d raises plain RuntimeError/IOError on bad content
+            raise C3DReadError(path, f"ezc3d could not read the file: {exc}") from exc
+        p = c["parameters"]["POINT"]
+        meta = {"labels": list(p["LABELS"]["value"]), "rate": float(c["header"]["points"]["frame_rate"]),
+                "units": (list(p["UNITS"]["value"]) or ["mm"])[0] if "UNITS" in p else "mm",
+                "first_frame": int(c["header"]["points"]["first_frame"])}
+        return c["data"]["points"], c["data"]["meta_points"]["residuals"], meta
+    with tempfile.TemporaryDirectory() as tmp:
+        arrays, meta_file = os.path.join(tmp, "a.npz"), os.path.join(tmp, "m.json")
+        proc = subprocess.run([sys.executable, "-c", _CHILD, path, arrays, meta_file],
+                              capture_output=True, text=True, timeout=120)
+        if proc.returncode != 0:
+            how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit {proc.returncode}"
+            last = (proc.stderr.strip().splitlines() or ["no message"])[-1]
+            raise C3DReadError(path, f"the C3D reader failed in its child process ({how}): {last}")
+        with np.load(arrays) as data:
+            points, residuals = data["points"], data["residuals"]
+        with open(meta_file) as fh:
+            meta = json.load(fh)
+    return points, residuals, meta
+
+
+def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None,
+             isolate: bool = False) -> Trial:
+    """Read marker points from a C3D file (ezc3d) after validating its header."""
+    path = str(path)
+    validate_c3d_header(path)
+    points, residuals, meta = _c3d_contents(path, isolate)
+    raw = np.transpose(points[:3], (2, 1, 0)).astype(np.float64)
+    res = np.transpose(residuals[0], (1, 0)) if residuals.size else np.zeros(raw.shape[:2])
+    raw[res < 0] = np.nan
+    if len(meta["labels"]) != raw.shape[1]:
+        raise C3DReadError(path, f"{len(meta['labels'])} labels for {raw.shape[1]} points")
+    return _finish(path, [str(x).strip() for x in meta["labels"]], meta["rate"], raw, meta["units"],
+                   meta["first_frame"] + 1, up_axis, expected_rate)
+
+
+def write_c3d(trial: Trial, path: str | os.PathLike) -> None:
+    """Write a trial to C3D (millimetres, invalid samples with residual -1)."""
+    import ezc3d
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [trial.rate]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(trial.labels)
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    pts = np.ones((4, trial.n_markers, trial.n_frames))
+    pts[:3] = np.transpose(trial.positions * 1000.0, (2, 1, 0))
+    pts[:3][:, ~trial.valid.T] = np.nan
+    c["data"]["points"] = pts
+    c["header"]["points"]["first_frame"] = max(trial.first_frame - 1, 0)
+    c.write(str(path))
+
+
+# --------------------------------------------------------------------------- TRC
+
+def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None) -> Trial:
+    """Read an OpenSim/Motion-Analysis TRC file (tab separated, 5 header lines)."""
+    path = str(path)
+    with open(path, newline="") as fh:
+        lines = fh.read().splitlines()
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise TrialFormatError(path, "not a TRC file (first line must start with 'PathFileType')")
+    keys = lines[1].split("\t")
+    vals = lines[2].split("\t")
+    if len(vals) < len(keys):
+        raise TrialFormatError(path, f"header has {len(keys)} keys but {len(vals)} values")
+    head = dict(zip([k.strip() for k in keys], [v.strip() for v in vals]))
+    try:
+        rate = float(head["DataRate"])
+        n_markers = int(head["NumMarkers"])
+        n_frames = int(head["NumFrames"])
+        units = head.get("Units", "mm")
+        first = int(head.get("OrigDataStartFrame", 1) or 1)
+    except (KeyError, ValueError) as exc:
+        raise TrialFormatError(path, f"bad TRC header value: {exc}") from exc
+    labels = [x.strip() for x in lines[3].split("\t")[2:] if x.strip()]
+    if len(labels) != n_markers:
+        raise TrialFormatError(path, f"header says NumMarkers={n_markers} but {len(labels)} "
+                                     f"marker labels are listed")
+    rows = [r for r in lines[5:] if r.strip()]
+    if len(rows) != n_frames:
+        raise TrialFormatError(path, f"header says NumFrames={n_frames} but {len(rows)} data rows follow")
+    width = 2 + 3 * n_markers
+    data = np.full((n_frames, width), np.nan)
+    for i, row in enumerate(rows):
+        fields = row.split("\t")
+        if len(fields) > width and any(f.strip() for f in fields[width:]):
+            raise TrialFormatError(path, f"data row {i + 1} has {len(fields)} columns, header implies {width}")
+        for j, f in enumerate(fields[:width]):
+            f = f.strip()
+            if f:
+                try:
+                    data[i, j] = float(f)
+                except ValueError:
+                    raise TrialFormatError(path, f"data row {i + 1} column {j + 1}: {f!r} is not a number") from None
+    _check_rate_against_times(path, rate, data[:, 1])
+    raw = data[:, 2:].reshape(n_frames, n_markers, 3)
+    return _finish(path, labels, rate, raw, units, first, up_axis, expected_rate)
+
+
+def write_trc(trial: Trial, path: str | os.PathLike) -> None:
+    """Write a trial to TRC in millimetres (invalid samples as empty fields)."""
+    mm = trial.positions * 1000.0
+    with open(path, "w", newline="") as fh:
+        fh.write(f"PathFileType\t4\t(X/Y/Z)\t{Path(path).name}\n")
+        fh.write("DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
+                 "OrigDataStartFrame\tOrigNumFrames\n")
+        fh.write(f"{trial.rate:g}\t{trial.rate:g}\t{trial.n_frames}\t{trial.n_markers}\tmm\t"
+                 f"{trial.rate:g}\t{trial.first_frame}\t{trial.n_frames}\n")
+        fh.write("Frame#\tTime\t" + "\t".join(f"{x}\t\t" for x in trial.labels) + "\n")
+        fh.write("\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(trial.n_markers)) + "\n")
+        for f in range(trial.n_frames):
+            cells = [str(trial.first_frame + f), f"{f / trial.rate:.6f}"]
+            for m in range(trial.n_markers):
+                cells += [f"{v:.4f}" for v in mm[f, m]] if trial.valid[f, m] else ["", "", ""]
+            fh.write("\t".join(cells) + "\n")
+
+
+# --------------------------------------------------------------------------- CSV
+
+def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None) -> Trial:
+    """Read the project's CSV layout.
+
+    Optional leading comment lines ``# rate: 120``, ``# units: mm``, ``# first_frame: 1``; then a
+    header ``frame,time,<label>_x,<label>_y,<label>_z,...``; empty fields are missing samples. The
+    rate comes from the comment or, failing that, from the time column; when both exist they must
+    agree.
+    """
+    path = str(path)
+    meta: dict[str, str] = {}
+    with open(path, newline="") as fh:
+        lines = fh.read().splitlines()
+    body = []
+    for line in lines:
+        if line.startswith("#"):
+            key, _, val = line[1:].partition(":")
+            meta[key.strip().lower()] = val.strip()
+        elif line.strip():
+            body.append(line)
+    if not body:
+        raise TrialFormatError(path, "no header row")
+    reader = list(csv.reader(body))
+    header = [h.strip() for h in reader[0]]
+    if header[:2] != ["frame", "time"]:
+        raise TrialFormatError(path, f"header must start with 'frame,time', got {header[:2]}")
+    cols = header[2:]
+    if len(cols) % 3:
+        raise TrialFormatError(path, f"{len(cols)} coordinate columns is not a multiple of 3")
+    labels = []
+    for i in range(0, len(cols), 3):
+        stems = {c.rsplit("_", 1)[0] for c in cols[i:i + 3]}
+        axes = [c.rsplit("_", 1)[-1].lower() for c in cols[i:i + 3]]
+        if len(stems) != 1 or axes != ["x", "y", "z"]:
+            raise TrialFormatError(path, f"columns {cols[i:i + 3]} are not one marker's _x,_y,_z")
+        labels.append(stems.pop())
+    data = np.full((len(reader) - 1, len(header)), np.nan)
+    for i, row in enumerate(reader[1:]):
+        if len(row) != len(header):
+            raise TrialFormatError(path, f"data row {i + 1} has {len(row)} fields, header has {len(header)}")
+        for j, f in enumerate(row):
+            f = f.strip()
+            if f and f.lower() != "nan":
+                try:
+                    data[i, j] = float(f)
+                except ValueError:
+                    raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} is not a number") from None
+    if "rate" in meta:
+        rate = float(meta["rate"])
+        _check_rate_against_times(path, rate, data[:, 1])
+    else:
+        steps = np.diff(data[:, 1])
+        if steps.size == 0 or not np.all(np.isfinite(steps)):
+            raise TrialFormatError(path, "no '# rate:' line and no usable time column")
+        rate = 1.0 / float(np.median(steps))
+        _check_rate_against_times(path, rate, data[:, 1])
+    first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
+    raw = data[:, 2:].reshape(len(data), len(labels), 3)
+    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate)
+
+
+def write_csv(trial: Trial, path: str | os.PathLike) -> None:
+    """Write a trial in the project's CSV layout (metres; invalid samples as empty fields)."""
+    with open(path, "w", newline="") as fh:
+        fh.write(f"# rate: {trial.rate:g}\n# units: m\n# first_frame: {trial.first_frame}\n")
+        w = csv.writer(fh)
+        w.writerow(["frame", "time"] + [f"{x}_{a}" for x in trial.labels for a in "xyz"])
+        for f in range(trial.n_frames):
+            row = [trial.first_frame + f, f"{f / trial.rate:.6f}"]
+            for m in range(trial.n_markers):
+                row += [f"{v:.6f}" for v in trial.positions[f, m]] if trial.valid[f, m] else ["", "", ""]
+            w.writerow(row)
+
+
+def read_trial(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None,
+               isolate: bool = False) -> Trial:
+    """Read a C3D, TRC or CSV file, chosen by its suffix."""
+    suffix = Path(path).suffix.lower()
+    if not Path(path).is_file():
+        raise TrialFormatError(str(path), "no such file")
+    if suffix == ".c3d":
+        return read_c3d(path, up_axis, expected_rate, isolate)
+    if suffix == ".trc":
+        return read_trc(path, up_axis, expected_rate)
+    if suffix == ".csv":
+        return read_csv(path, up_axis, expected_rate)
+    raise TrialFormatError(str(path), f"unknown trial format {suffix!r} (use .c3d, .trc or .csv)")

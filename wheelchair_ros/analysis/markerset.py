@@ -1,0 +1,137 @@
+"""Marker sets: lab labels -> the roles the thesis needs (Table 3.1), with alternatives.
+
+A marker-set YAML file (``config/markers_*.yaml``) lists, per role, candidate labels in order of
+preference (e.g. ``[LTUB, LACR]``: acromion when the tubercle marker is absent), whether the role
+is optional, the lab's up axis and the side analysed (Table 4.2 is the left side). Roles:
+
+=========  ==========================================================
+C7, L5     trunk and sagittal plane (with the mean of the two TUBs)
+<S>TUB     greater tubercle (shoulder joint centre)
+<S>LEP/MEP lateral/medial epicondyle (elbow joint centre = their mean)
+<S>RAD/ULN radius/ulna styloid (wrist joint centre = their mean)
+<S>MET1    first metacarpal (hand)
+<S>HUB     wheel hub marker; <S>RIM marker on the wheel
+=========  ==========================================================
+
+with ``<S>`` = ``L`` or ``R``. :func:`resolve` maps roles to marker indices of a trial and fails
+with :class:`MissingRoleError` (naming the role and the labels found) for a missing required role.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
+from wheelchair_ros.analysis.trial import Trial
+
+SIDE_ROLES = ("TUB", "LEP", "MEP", "RAD", "ULN", "MET1", "HUB", "RIM")
+ROLES = ("C7", "L5") + tuple(f"{s}{r}" for s in "LR" for r in SIDE_ROLES)
+SEGMENT_ROLES = {  # markers moving with one segment, for rigid-body gap filling (Table 3.1)
+    "trunk": ("C7", "L5", "LTUB", "RTUB"),
+    "L_upper_arm": ("LTUB", "LLEP", "LMEP"), "R_upper_arm": ("RTUB", "RLEP", "RMEP"),
+    "L_forearm": ("LLEP", "LMEP", "LRAD", "LULN"), "R_forearm": ("RLEP", "RMEP", "RRAD", "RULN"),
+    "L_hand": ("LRAD", "LULN", "LMET1"), "R_hand": ("RRAD", "RULN", "RMET1"),
+}
+
+
+def config_path(name: str) -> Path:
+    """Path of a file in the repository's ``config/`` directory."""
+    return Path(__file__).resolve().parents[2] / "config" / name
+
+
+@dataclass(frozen=True)
+class RoleSpec:
+    labels: tuple[str, ...]
+    optional: bool = False
+
+
+@dataclass(frozen=True)
+class MarkerSet:
+    """Roles -> candidate labels; ``side`` is the body side analysed ('L' or 'R')."""
+
+    name: str
+    roles: dict[str, RoleSpec]
+    side: str = "L"
+    up_axis: str = "z"
+    horizon_reference: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+    segments: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(SEGMENT_ROLES))
+
+    def role(self, generic: str) -> str:
+        """Side-specific role name for the analysed side (``'LEP'`` -> ``'LLEP'``)."""
+        return generic if generic in ROLES else f"{self.side}{generic}"
+
+
+def load_marker_set(path: str | Path | None = None) -> MarkerSet:
+    """Load a marker-set YAML file (default: ``config/markers_thesis.yaml``)."""
+    path = Path(path) if path is not None else config_path("markers_thesis.yaml")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise MarkerSetError(str(path), f"cannot read: {exc}") from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("roles"), dict):
+        raise MarkerSetError(str(path), "expected a mapping with a 'roles' mapping")
+    roles = {}
+    for role, spec in doc["roles"].items():
+        if role not in ROLES:
+            raise MarkerSetError(str(path), f"unknown role {role!r}; known roles: {', '.join(ROLES)}")
+        if isinstance(spec, (str, list)):
+            spec = {"labels": spec}
+        labels = spec.get("labels")
+        labels = [labels] if isinstance(labels, str) else labels
+        if not labels or not all(isinstance(x, str) for x in labels):
+            raise MarkerSetError(str(path), f"role {role!r} needs a non-empty list of labels")
+        roles[role] = RoleSpec(tuple(labels), bool(spec.get("optional", False)))
+    side = str(doc.get("side", "L")).upper()[:1]
+    if side not in ("L", "R"):
+        raise MarkerSetError(str(path), f"side must be L or R, got {doc.get('side')!r}")
+    up = str(doc.get("up_axis", "z")).lower()
+    if up not in ("x", "y", "z"):
+        raise MarkerSetError(str(path), f"up_axis must be x, y or z, got {up!r}")
+    ref = tuple(float(v) for v in doc.get("horizon_reference", (-1.0, 0.0, 0.0)))
+    if len(ref) != 3 or not np.any(ref):
+        raise MarkerSetError(str(path), f"horizon_reference must be a non-zero 3-vector, got {ref}")
+    for needed in ("C7", "L5", "LTUB", "RTUB") + tuple(f"{side}{r}" for r in ("LEP", "MEP", "RAD", "ULN", "HUB")):
+        if needed not in roles or roles[needed].optional:
+            raise MarkerSetError(str(path), f"role {needed!r} is needed for side {side} and may not "
+                                            f"be optional or absent")
+    return MarkerSet(name=str(doc.get("name", path.stem)), roles=roles, side=side, up_axis=up,
+                     horizon_reference=ref)
+
+
+@dataclass(frozen=True)
+class RoleMap:
+    """Result of matching a marker set to a trial: role -> marker index (absent roles omitted)."""
+
+    index: dict[str, int]
+    label: dict[str, str]
+    unavailable: tuple[str, ...]
+
+    def has(self, role: str) -> bool:
+        return role in self.index
+
+
+def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
+    """Match roles to the trial's labels.
+
+    The first candidate label that is present and has at least one valid sample serves the role.
+    A required role with no such label raises :class:`MissingRoleError` (no label at all) or
+    :class:`EmptyMarkerError` (label present, never valid). Optional roles that cannot be served
+    are listed in ``unavailable``.
+    """
+    index, label, unavailable = {}, {}, []
+    for role, spec in markers.roles.items():
+        present = [x for x in spec.labels if x in trial.labels]
+        usable = [x for x in present if trial.valid[:, trial.index(x)].any()]
+        if usable:
+            index[role], label[role] = trial.index(usable[0]), usable[0]
+        elif spec.optional:
+            unavailable.append(role)
+        elif present:
+            raise EmptyMarkerError(role, present[0])
+        else:
+            raise MissingRoleError(role, spec.labels, trial.labels)
+    return RoleMap(index=index, label=label, unavailable=tuple(unavailable))

@@ -1,0 +1,284 @@
+"""The offline chain on a whole trial and the same chain frame by frame.
+
+:func:`analyze` runs gap fill -> cutoff selection -> zero-lag filter -> sagittal projection ->
+2D and 3D angles -> energies -> push/cycle detection -> clinical parameters and returns an
+:class:`AnalysisResult`. :class:`StreamingAnalyzer` runs gap handling -> causal filter ->
+projection -> angles -> rates (one frame late) -> energies -> online events, one frame per
+``step``; see the package docstring for how the two differ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wheelchair_ros.analysis import angles as a2
+from wheelchair_ros.analysis import angles3d as a3
+from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
+                                            PushDetection, cycle_parameters, detect_pushes)
+from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
+from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
+                                             filter_zero_lag, residual_cutoff, spectrum_cutoff)
+from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, StreamingGapFiller, fill_gaps
+from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
+from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
+from wheelchair_ros.analysis.trial import Trial
+
+CUTOFF_LIMITS = (2.0, 20.0)  # Hz: automatic cutoffs are clipped to this band
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """Choices of the offline chain. ``cutoff``: a frequency (Hz), ``"residual"`` (Winter, per
+    marker and axis) or ``"spectrum"`` (cumulative-power criterion, per marker and axis)."""
+
+    cutoff: float | str = "residual"
+    max_gap: int = DEFAULT_MAX_GAP
+    push_distance: float | None = None
+    tolerance: float = DEFAULT_TOLERANCE
+    params: en.BodyParameters = en.BodyParameters()
+    floor: float = 0.0
+
+
+@dataclass
+class AnalysisResult:
+    """Everything the offline chain produced; ``messages`` says what was unavailable and why."""
+
+    trial: Trial
+    filled: Trial
+    roles: RoleMap
+    gaps: GapReport
+    cutoff: np.ndarray                               # (n_markers, 3) Hz used
+    cutoff_evidence: ResidualCutoff | SpectrumCutoff | None
+    filtered: np.ndarray
+    plane: SagittalPlane
+    points2d: dict[str, np.ndarray]                  # planar joint centres and hub
+    angles: dict[str, np.ndarray]                    # radians, per frame
+    joint3d: dict[str, a3.JointAngles]
+    energies: dict[str, en.Energies]                 # "2d", "3d_point", "3d_frustum"
+    pushes: PushDetection
+    cycles: list[CycleParameters]
+    messages: list[str] = field(default_factory=list)
+
+
+def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str]):
+    if not isinstance(options.cutoff, str):
+        return np.full((filled.n_markers, 3), float(options.cutoff)), None
+    if options.cutoff == "residual":
+        ev = residual_cutoff(filled.positions, filled.rate, valid=filled.valid)
+    elif options.cutoff == "spectrum":
+        ev = spectrum_cutoff(filled.positions, filled.rate, valid=filled.valid)
+    else:
+        raise ValueError(f"cutoff must be a number, 'residual' or 'spectrum', got {options.cutoff!r}")
+    cut = ev.cutoff.copy()
+    bad = ~np.isfinite(cut)
+    if bad.all():
+        raise ValueError("no marker is gap-free after filling: cannot choose a cutoff automatically")
+    if bad.any():
+        fallback = float(np.nanmedian(cut))
+        messages.append(f"{options.cutoff} cutoff unavailable for {int(bad.sum())} marker axes (unfilled "
+                        f"gaps); the median {fallback:.2f} Hz is used for them")
+        cut[bad] = fallback
+    return np.clip(cut, *CUTOFF_LIMITS), ev
+
+
+def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions()) -> AnalysisResult:
+    """Run the whole offline chain on a trial (see module docstring)."""
+    messages: list[str] = []
+    roles = resolve(markers, trial)
+    segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
+    filled, gaps = fill_gaps(trial, options.max_gap, segs)
+    for g, why in gaps.unfilled:
+        messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
+    cutoff, evidence = _choose_cutoff(filled, options, messages)
+    pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
+    dt = 1.0 / trial.rate
+    p = lambda role: pos[:, roles.index[markers.role(role)]]
+    side = markers.side
+    plane = sagittal_plane(p("LTUB"), p("RTUB"), p("C7"), p("L5"), markers.horizon_reference)
+    sh3, el3, wr3 = a2.joint_centres(p("TUB"), p("LEP"), p("MEP"), p("RAD"), p("ULN"))
+    hub3 = p("HUB")
+    pts = {"shoulder": planar(sh3, plane), "elbow": planar(el3, plane), "wrist": planar(wr3, plane),
+           "hub": planar(hub3, plane), "l5": planar(p("L5"), plane)}
+    ang = {"theta_up": np.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
+           "theta_fore": np.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
+           "wheel_contact_angle": a2.wheel_contact_angle(pts["wrist"], pts["hub"]),
+           "shoulder_angle": a2.shoulder_angle(pts["shoulder"], pts["elbow"], pts["l5"]),
+           "elbow_angle": a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"]),
+           "pushrim_contact_angle": a2.pushrim_contact_angle(pts["elbow"], pts["wrist"], pts["hub"]),
+           "pushrim_contact_angle_3d": a2.pushrim_contact_angle(el3, wr3, hub3)}
+    ang["omega_up"] = central_difference(ang["theta_up"], dt)
+    ang["omega_fore"] = central_difference(ang["theta_fore"], dt)
+    wheel_omega = None
+    has_rim = roles.has(markers.role("RIM"))
+    if has_rim:
+        rim3 = p("RIM")
+        axis = a2.wheel_axis(hub3, rim3)
+        ang["wheel_angle"] = np.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
+        wheel_omega = central_difference(ang["wheel_angle"], dt)
+        ang["wheel_omega"] = wheel_omega
+    else:
+        messages.append(f"no rim marker for side {side}: wheel speed and wheel energy unavailable")
+
+    trunk = a3.trunk_frame(p("C7"), p("L5"), plane.normal)
+    upper = a3.upper_arm_frame(p("TUB"), p("LEP"), p("MEP"), side)
+    fore = a3.forearm_frame(p("LEP"), p("MEP"), p("RAD"), p("ULN"), side)
+    joint3d = {"shoulder": a3.grood_suntay(trunk, upper, side), "elbow": a3.grood_suntay(upper, fore, side)}
+
+    prm = options.params
+    e2 = en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm, shoulder_height=sh3[:, 2] - options.floor)
+    e3p = {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=options.floor),
+           "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=options.floor)}
+    up_mk = np.stack([p("TUB"), p("LEP"), p("MEP")], axis=1)
+    fo_mk = np.stack([p("LEP"), p("MEP"), p("RAD"), p("ULN")], axis=1)
+    up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
+    fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
+    e3f = {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, options.floor),
+           "forearm": en.frustum_energy_3d(el3, wr3, fo_rot, prm.forearm, dt, prm.g, options.floor)}
+    energies = {"2d": en.Energies(e2), "3d_point": en.Energies(e3p), "3d_frustum": en.Energies(e3f)}
+    if has_rim:
+        height = hub3[:, 2] - options.floor
+        energies["2d"].segments["wheel"] = en.wheel_energy(height, wheel_omega, prm)
+        w3 = en.wheel_speed_3d(hub3, p("RIM"), dt)
+        for key in ("3d_point", "3d_frustum"):
+            energies[key].segments["wheel"] = en.wheel_energy(height, w3, prm)
+    else:
+        for e in energies.values():
+            e.unavailable["wheel"] = "no rim marker"
+
+    d = np.linalg.norm(pts["wrist"] - pts["hub"], axis=1)
+    pushes = detect_pushes(d, options.push_distance, options.tolerance)
+    cycles = [cycle_parameters(c, r, n, trial.rate, pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"],
+                               ang["elbow_angle"], wheel_omega)
+              for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]
+    if not cycles:
+        messages.append(f"{len(pushes.contacts)} push(es) detected: no complete cycle")
+    return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
+                          cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
+                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, messages=messages)
+
+
+@dataclass
+class StreamFrame:
+    """What one :meth:`StreamingAnalyzer.step` returns.
+
+    ``filtered`` and ``points2d`` are for the current frame; ``angles`` hold the current frame's
+    angles; ``rates`` and ``energies`` belong to the *previous* frame (central differences need
+    one frame of look-ahead) and are None until three frames have been seen.
+    """
+
+    frame: int
+    filtered: np.ndarray
+    status: np.ndarray
+    points2d: dict[str, np.ndarray]
+    angles: dict[str, float]
+    rates: dict[str, float] | None
+    energies: dict[str, float] | None
+    events: list[tuple[str, float, int]]
+    cycle: CycleParameters | None
+
+
+class StreamingAnalyzer:
+    """The chain frame by frame with explicit state (gap handler, filter, differences, detector)."""
+
+    def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
+                 push_distance: float, max_gap: int = DEFAULT_MAX_GAP, gap_mode: str = "hold",
+                 params: en.BodyParameters = en.BodyParameters(), tolerance: float = DEFAULT_TOLERANCE,
+                 buffer_frames: int | None = None) -> None:
+        probe = Trial(labels=labels, rate=rate, positions=np.zeros((1, len(labels), 3)),
+                      valid=np.ones((1, len(labels)), bool))
+        self.roles = resolve(markers, probe)
+        self.markers = markers
+        self.rate, self.dt = rate, 1.0 / rate
+        segs = [[self.roles.index[r] for r in members if self.roles.has(r)] for members in markers.segments.values()]
+        self.gaps = StreamingGapFiller(len(labels), max_gap, gap_mode, [s for s in segs if len(s) >= 4])
+        self.filter = StreamingButterworth(len(labels), rate, cutoff)
+        self.diff = StreamingCentralDifference(self.dt)
+        self.detector = OnlineCycleDetector(push_distance, tolerance)
+        self.params = params
+        self.frame = -1
+        self._prev_angles: dict[str, float] | None = None
+        self._prev_height = 0.0
+        self._buffer: list[tuple] = []
+        self._max_buffer = buffer_frames or int(4 * rate)
+        self._contact: int | None = None
+        self._release: int | None = None
+
+    def _angles(self, x: np.ndarray) -> tuple[dict, dict]:
+        r = lambda role: x[self.roles.index[self.markers.role(role)]]
+        plane = sagittal_plane(r("LTUB"), r("RTUB"), r("C7"), r("L5"), self.markers.horizon_reference)
+        sh, el, wr = a2.joint_centres(r("TUB"), r("LEP"), r("MEP"), r("RAD"), r("ULN"))
+        pts = {"shoulder": planar(sh, plane), "elbow": planar(el, plane), "wrist": planar(wr, plane),
+               "hub": planar(r("HUB"), plane), "l5": planar(r("L5"), plane)}
+        ang = {"theta_up": float(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
+               "theta_fore": float(a2.horizon_angle(pts["elbow"], pts["wrist"])),
+               "wheel_contact_angle": float(a2.wheel_contact_angle(pts["wrist"], pts["hub"])),
+               "elbow_angle": float(a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"])),
+               "pushrim_contact_angle": float(a2.pushrim_contact_angle(pts["elbow"], pts["wrist"], pts["hub"]))}
+        if self.roles.has(self.markers.role("RIM")):
+            ang["wheel_angle"] = float(a2.wheel_rotation_angle(r("HUB"), r("RIM"), plane.normal, plane.e_x, plane.e_y))
+        return pts, ang, float(sh[2])
+
+    def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:
+        self.frame += 1
+        x, ok, status = self.gaps.step(frame, valid)
+        y = self.filter.step(x, ok)
+        pts, ang, height = self._angles(y)
+        if self._prev_angles is not None:       # keep angles continuous for differencing
+            for k in ("theta_up", "theta_fore", "wheel_angle"):
+                if k in ang:
+                    ang[k] = self._prev_angles[k] + float(np.angle(np.exp(1j * (ang[k] - self._prev_angles[k]))))
+        vec = np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)])
+        d = self.diff.step(vec)
+        rates = energies = None
+        if d is not None:
+            rates = {"omega_up": float(d[0]), "omega_fore": float(d[1])}
+            prev = self._prev_angles
+            e = en.arm_energies_2d(np.array([prev["theta_up"]] * 3), np.array([prev["theta_fore"]] * 3), self.dt,
+                                   self.params, self._prev_height)
+            energies = {}
+            up, fo = self.params.upper_arm, self.params.forearm
+            w_up, w_fo = d[0], d[1]
+            energies["upper_arm_potential"] = float(e["upper_arm"].potential[0])
+            energies["forearm_potential"] = float(e["forearm"].potential[0])
+            energies["upper_arm_kinetic"] = 0.5 * up.mass * up.com_from_proximal ** 2 * w_up ** 2
+            energies["forearm_kinetic"] = 0.5 * fo.mass * (
+                fo.com_from_proximal ** 2 * w_fo ** 2 + up.length ** 2 * w_up ** 2
+                + 2 * up.length * fo.com_from_proximal * np.cos(prev["theta_up"] - prev["theta_fore"]) * w_up * w_fo)
+            if "wheel_angle" in ang:
+                rates["wheel_omega"] = float(d[2])
+                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * d[2] ** 2
+        events = self.detector.step(self.frame * self.dt, pts["wrist"], pts["hub"])
+        self._buffer.append((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
+                             rates["wheel_omega"] if rates and "wheel_omega" in rates else np.nan))
+        cycle = None
+        for kind, _, f in events:
+            if kind == "release":
+                self._release = f
+            elif kind == "contact":
+                if self._contact is not None and self._release is not None:
+                    cycle = self._close_cycle(f)
+                self._contact, self._release = f, None
+                self._buffer = self._buffer[-1:]
+        if len(self._buffer) > self._max_buffer:
+            self._buffer = self._buffer[-self._max_buffer:]
+            self._contact = None
+        self._prev_angles, self._prev_height = ang, height
+        return StreamFrame(self.frame, y, status, pts, ang, rates, energies, events, cycle)
+
+    def _close_cycle(self, next_contact: int) -> CycleParameters:
+        buf = self._buffer
+        base = next_contact - (len(buf) - 1)
+        cols = list(zip(*buf))
+        sh, wr, hub = (np.array(c) for c in cols[:3])
+        th_up, elbow = np.array(cols[3]), np.array(cols[4])
+        omega = np.array(cols[5])
+        omega[:-1] = omega[1:]                  # rates arrive one frame late
+        omega[-1] = np.nan
+        has_wheel = np.isfinite(omega).any()
+        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
+                              hub, th_up, elbow, omega if has_wheel else None)
+        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
+        return cp

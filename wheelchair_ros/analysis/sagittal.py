@@ -1,0 +1,67 @@
+"""The athlete's sagittal plane and projection into it (thesis 3.2.2, 5.2, Eq. 5.1).
+
+The plane passes through TubMid (the mean of the two tubercle markers), C7 and L5; its normal is
+(C7 - TubMid) x (L5 - TubMid), oriented here toward the athlete's left (toward LTUB - RTUB).
+Planar coordinates use an in-plane basis: ``e_y`` is the lab vertical with its normal component
+removed, ``e_x`` is perpendicular to it in the plane on the side of ``horizon_reference`` (the lab
+direction horizon angle 0 points along; Eq. 5.2 measures from the lab's -x axis). With an
+untilted plane (normal along the lab y axis) angles in this basis equal Eq. 5.2 exactly; with a
+tilted plane they stay true in-plane angles where Eq. 5.2 would mix in the tilt.
+
+All functions broadcast over leading axes, so one frame ((3,) arrays) or a whole trial
+((n_frames, 3)) go through the same code: that is the streaming form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wheelchair_ros.analysis.errors import AnalysisError
+
+LAB_UP = np.array([0.0, 0.0, 1.0])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, np.nan)
+
+
+@dataclass(frozen=True)
+class SagittalPlane:
+    """Plane origin (TubMid), unit normal (to the left) and in-plane basis, per frame."""
+
+    origin: np.ndarray
+    normal: np.ndarray
+    e_x: np.ndarray
+    e_y: np.ndarray
+
+
+def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.ndarray,
+                   horizon_reference: np.ndarray = (-1.0, 0.0, 0.0), up: np.ndarray = LAB_UP) -> SagittalPlane:
+    """Sagittal plane from the tubercles, C7 and L5 (5.2 step 1), per frame."""
+    tubmid = 0.5 * (np.asarray(ltub, float) + np.asarray(rtub, float))
+    n = np.cross(c7 - tubmid, l5 - tubmid)
+    left = np.sign(np.sum(n * (ltub - rtub), axis=-1, keepdims=True))
+    n = _unit(n * np.where(left == 0, 1.0, left))
+    up = np.asarray(up, float)
+    e_y = _unit(up - np.sum(up * n, axis=-1, keepdims=True) * n)
+    e_x = np.cross(e_y, n)
+    ref = np.asarray(horizon_reference, float)
+    flip = np.sign(np.sum(e_x * ref, axis=-1, keepdims=True))
+    if np.any(flip == 0):
+        raise AnalysisError("horizon_reference is perpendicular to the sagittal plane's horizontal")
+    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * flip, e_y=e_y)
+
+
+def project(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
+    """Eq. 5.1: x_sag = TubMid + v - (n.v) n with v = x - TubMid (n unit). Lab coordinates."""
+    v = points - plane.origin
+    return plane.origin + v - np.sum(plane.normal * v, axis=-1, keepdims=True) * plane.normal
+
+
+def planar(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
+    """(..., 2) in-plane coordinates (along e_x, e_y) of points relative to TubMid."""
+    v = points - plane.origin
+    return np.stack([np.sum(v * plane.e_x, axis=-1), np.sum(v * plane.e_y, axis=-1)], axis=-1)

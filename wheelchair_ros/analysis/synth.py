@@ -1,0 +1,261 @@
+"""Lab in a box: synthetic 3D marker trials with known truth (no recorded data needed).
+
+The arm moves in the athlete's sagittal plane (a chain shoulder -> elbow -> wrist, thesis 5.4)
+around a fixed wheel hub. The wrist path is designed in polar coordinates about the hub: it rides
+the pushrim (radius ``pushrim_radius``) at the push and leaves it during recovery; the two-link
+inverse kinematics (flexed elbow branch, THESIS_NOTES fact 3) gives the horizon angles, which are
+then truncated to ``harmonics`` Fourier harmonics of the cycle frequency. So the motion is exactly
+band-limited: its highest frequency is ``harmonics / cycle_time`` (``SynthTruth.highest_frequency``),
+and the angles' rates are known in closed form. A solved stroke can replace the designed path
+(pass ``angles=(theta_up(t), theta_fore(t))`` callables).
+
+The plane is tilted in the lab (``tilt``: roll about x, yaw about z), markers sit on the segments
+as a real set would (Table 3.1, both sides, epicondyles and styloids across the joint, hub and
+rim markers per wheel with camber), and the recording gets Gaussian noise, a smooth skin-motion
+artefact on the body markers and occlusion gaps. Truth holds the joint centres the markers were
+made from, angles, rates, wheel speed, energies (Table 5.1) and the push events.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+
+from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, detect_pushes
+from wheelchair_ros.analysis.energies import BodyParameters
+from wheelchair_ros.analysis.errors import AnalysisError
+from wheelchair_ros.analysis.trial import Trial
+
+LABELS = ("C7", "L5", "LTUB", "LLEP", "LMEP", "LRAD", "LULN", "LMET1",
+          "RTUB", "RLEP", "RMEP", "RRAD", "RULN", "RMET1", "LHUB", "LRIM", "RHUB", "RRIM")
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Every knob of the generator (SI units, radians)."""
+
+    rate: float = 120.0
+    duration: float = 10.0
+    cycle_time: float = 0.483                     # Piston Cycle 1 (9.1)
+    harmonics: int = 4
+    first_contact: float = 0.15                   # s, mid-push of the first cycle
+    hub_distance: float = 0.490                   # D (9.1)
+    hub_angle: float = np.deg2rad(-41.971)
+    pushrim_radius: float = 0.186                 # THESIS_NOTES fact 2
+    upper_arm_length: float = 0.275
+    forearm_length: float = 0.253
+    mid_push_wheel_angle: float = np.deg2rad(42.5)  # wrist -> hub direction at mid-push
+    recovery_lift: float = 0.20                   # m, how far the wrist leaves the rim
+    recovery_swing: float = np.deg2rad(36.0)
+    push_sweep_rate: float = 4.2                  # rad/s of the wrist about the hub at mid-push
+    wheel_speed: float = np.deg2rad(1226.7)       # mean (9.1)
+    wheel_speed_swing: float = 0.3                # rad/s
+    rim_marker_radius: float = 0.25
+    camber: float = np.deg2rad(10.0)
+    shoulder_half_width: float = 0.19
+    hub_lateral: float = 0.24
+    shoulder_height: float = 0.655
+    tilt: tuple[float, float] = (np.deg2rad(4.0), np.deg2rad(3.0))
+    noise: float = 0.001                          # m, RMS per coordinate
+    skin_artefact: float = 0.001                  # m, amplitude per coordinate of the smooth artefact
+    n_gaps: int = 6                               # short occlusions (fillable)
+    gap_length: tuple[int, int] = (2, 10)
+    long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
+    seed: int = 1
+
+
+@dataclass
+class SynthTruth:
+    """Ground truth of a synthetic trial (planar = in-plane coordinates about TubMid)."""
+
+    times: np.ndarray
+    highest_frequency: float
+    shoulder: np.ndarray          # planar (n, 2)
+    elbow: np.ndarray
+    wrist: np.ndarray
+    hub: np.ndarray
+    l5: np.ndarray
+    theta_up: np.ndarray
+    theta_fore: np.ndarray
+    omega_up: np.ndarray
+    omega_fore: np.ndarray
+    wheel_angle: np.ndarray       # rim marker rotation angle (rad, unwrapped)
+    wheel_omega: np.ndarray
+    joint_centres_3d: dict[str, np.ndarray]
+    contacts: np.ndarray
+    releases: np.ndarray
+    plane_origin: np.ndarray
+    plane_normal: np.ndarray
+    plane_e_x: np.ndarray
+    plane_e_y: np.ndarray
+    config: SynthConfig
+    gaps: list[tuple[str, int, int]] = field(default_factory=list)
+
+
+def _fourier(values: np.ndarray, harmonics: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cosine and sine coefficients (k = 0..harmonics) of samples over one period."""
+    spec = np.fft.rfft(values) / len(values)
+    a = 2 * spec.real[:harmonics + 1]
+    b = -2 * spec.imag[:harmonics + 1]
+    a[0] /= 2
+    return a, b
+
+
+def _series(a: np.ndarray, b: np.ndarray, s: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(len(a))[:, None]
+    ph = 2 * np.pi * k * s[None, :]
+    val = (a[:, None] * np.cos(ph) + b[:, None] * np.sin(ph)).sum(axis=0)
+    rate = (2 * np.pi * k / period * (-a[:, None] * np.sin(ph) + b[:, None] * np.cos(ph))).sum(axis=0)
+    return val, rate
+
+
+def designed_angles(cfg: SynthConfig, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Horizon angles (theta_up, theta_fore) of the designed wrist path at cycle phases ``s``."""
+    hub = cfg.hub_distance * np.array([np.cos(cfg.hub_angle), np.sin(cfg.hub_angle)])
+    phi_mid = cfg.mid_push_wheel_angle + np.pi                     # hub -> wrist direction
+    sweep = cfg.push_sweep_rate * cfg.cycle_time / (2 * np.pi)
+    phi = phi_mid - cfg.recovery_swing * (1 - np.cos(2 * np.pi * s)) + sweep * np.sin(2 * np.pi * s)
+    r = cfg.pushrim_radius + cfg.recovery_lift * np.sin(np.pi * s) ** 2
+    w = hub[:, None] + r * np.array([np.cos(phi), np.sin(phi)])
+    c = np.hypot(*w)
+    lu, lf = cfg.upper_arm_length, cfg.forearm_length
+    cos_g = (lu ** 2 + c ** 2 - lf ** 2) / (2 * lu * c)
+    if np.any(np.abs(cos_g) > 1):
+        raise AnalysisError(f"designed wrist path leaves the arm's reach (|cos| up to {np.max(np.abs(cos_g)):.3f})")
+    th_up = np.arctan2(w[1], w[0]) + np.arccos(cos_g)
+    e = lu * np.array([np.cos(th_up), np.sin(th_up)])
+    th_fore = np.arctan2(w[1] - e[1], w[0] - e[0])
+    return np.unwrap(th_up), np.unwrap(th_fore)
+
+
+def _basis(cfg: SynthConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    roll, yaw = cfg.tilt
+    rx = np.array([[1, 0, 0], [0, np.cos(roll), -np.sin(roll)], [0, np.sin(roll), np.cos(roll)]])
+    rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    rot = rz @ rx
+    return rot @ np.array([-1.0, 0, 0]), rot @ np.array([0, 0, 1.0]), rot @ np.array([0, 1.0, 0])
+
+
+def generate(cfg: SynthConfig = SynthConfig(),
+             angles: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None
+             ) -> tuple[Trial, SynthTruth]:
+    """A synthetic trial and its truth (see module docstring)."""
+    rng = np.random.default_rng(cfg.seed)
+    n = int(round(cfg.duration * cfg.rate))
+    t = np.arange(n) / cfg.rate
+    s = ((t - cfg.first_contact) / cfg.cycle_time) % 1.0
+    if angles is None:
+        grid = np.arange(1024) / 1024
+        up_d, fo_d = designed_angles(cfg, grid)
+        cu, cf = _fourier(up_d, cfg.harmonics), _fourier(fo_d, cfg.harmonics)
+        th_up, w_up = _series(*cu, s, cfg.cycle_time)
+        th_fo, w_fo = _series(*cf, s, cfg.cycle_time)
+        highest = cfg.harmonics / cfg.cycle_time
+    else:
+        th_up, th_fo = angles[0](t), angles[1](t)
+        w_up, w_fo = np.gradient(th_up, t), np.gradient(th_fo, t)
+        highest = float("nan")
+    lu, lf = cfg.upper_arm_length, cfg.forearm_length
+    u = lambda a: np.stack([np.cos(a), np.sin(a)], axis=-1)
+    sh_p = np.zeros((n, 2))
+    el_p = lu * u(th_up)
+    wr_p = el_p + lf * u(th_fo)
+    hub_p = np.broadcast_to(cfg.hub_distance * u(np.array(cfg.hub_angle)), (n, 2)).copy()
+    c7_p = np.broadcast_to([-0.05, 0.06], (n, 2))
+    l5_p = np.broadcast_to([-0.25, -0.40], (n, 2)).copy()
+    wheel_omega = cfg.wheel_speed + cfg.wheel_speed_swing * np.sin(2 * np.pi * s)
+    wheel_angle = cfg.wheel_speed * t - cfg.wheel_speed_swing * cfg.cycle_time / (2 * np.pi) * np.cos(2 * np.pi * s)
+
+    ex, ey, left = _basis(cfg)
+    origin = np.array([0.0, 0.0, cfg.shoulder_height])
+    to3 = lambda p, lat: origin + p[..., :1] * ex + p[..., 1:2] * ey + lat * left
+    w = cfg.shoulder_half_width
+    truth3d, markers = {}, {}
+    markers["C7"], markers["L5"] = to3(c7_p, 0.0), to3(l5_p, 0.0)
+    pron = np.deg2rad(20.0) + np.deg2rad(15.0) * np.sin(2 * np.pi * s + 0.5)
+    fore_perp = np.stack([-np.sin(th_fo), np.cos(th_fo)], axis=-1)
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        sh, el, wr = to3(sh_p, sign * w), to3(el_p, sign * w), to3(wr_p, sign * w)
+        hub = to3(hub_p, sign * cfg.hub_lateral)
+        truth3d.update({f"{side}shoulder": sh, f"{side}elbow": el, f"{side}wrist": wr, f"{side}hub": hub})
+        lat = sign * left
+        styl = np.cos(pron)[:, None] * lat + np.sin(pron)[:, None] * (fore_perp[:, :1] * ex + fore_perp[:, 1:] * ey)
+        hand_dir = u(th_fo + np.deg2rad(10.0))
+        markers[f"{side}TUB"] = sh
+        markers[f"{side}LEP"], markers[f"{side}MEP"] = el + 0.035 * lat, el - 0.035 * lat
+        markers[f"{side}RAD"], markers[f"{side}ULN"] = wr + 0.025 * styl, wr - 0.025 * styl
+        markers[f"{side}MET1"] = wr + 0.08 * (hand_dir[:, :1] * ex + hand_dir[:, 1:] * ey) + 0.02 * styl
+        wheel_up = np.cos(cfg.camber) * ey - sign * np.sin(cfg.camber) * left
+        markers[f"{side}HUB"] = hub
+        markers[f"{side}RIM"] = hub + cfg.rim_marker_radius * (np.cos(wheel_angle)[:, None] * ex
+                                                               + np.sin(wheel_angle)[:, None] * wheel_up)
+    pos = np.stack([markers[x] for x in LABELS], axis=1)
+    body = np.array([not x.endswith(("HUB", "RIM")) for x in LABELS])
+    f0 = 1.0 / cfg.cycle_time
+    phase = rng.uniform(0, 2 * np.pi, size=(len(LABELS), 3))
+    art = cfg.skin_artefact * np.sin(2 * np.pi * f0 * t[:, None, None] + phase[None])
+    pos = pos + art * body[None, :, None] + rng.normal(0.0, cfg.noise, size=pos.shape)
+    valid = np.ones(pos.shape[:2], bool)
+    gaps = []
+    body_idx = np.flatnonzero(body)
+    for _ in range(cfg.n_gaps):
+        k = int(rng.choice(body_idx))
+        length = int(rng.integers(cfg.gap_length[0], cfg.gap_length[1] + 1))
+        start = int(rng.integers(20, n - 20 - length))
+        valid[start:start + length, k] = False
+        gaps.append((LABELS[k], start, start + length))
+    if cfg.long_gap:
+        k = LABELS.index("LMET1")
+        start = n // 2
+        valid[start:start + cfg.long_gap, k] = False
+        gaps.append(("LMET1", start, start + cfg.long_gap))
+    trial = Trial(labels=LABELS, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
+                  source="synthetic", meta={"generator": "wheelchair_ros.analysis.synth"})
+    d = np.linalg.norm(wr_p - hub_p, axis=1)
+    events = detect_pushes(d, push_distance=cfg.pushrim_radius, tolerance=DEFAULT_TOLERANCE)
+    truth = SynthTruth(times=t, highest_frequency=highest, shoulder=sh_p, elbow=el_p, wrist=wr_p, hub=hub_p,
+                       l5=l5_p, theta_up=th_up, theta_fore=th_fo, omega_up=w_up, omega_fore=w_fo,
+                       wheel_angle=wheel_angle, wheel_omega=wheel_omega, joint_centres_3d=truth3d,
+                       contacts=events.contacts, releases=events.releases, plane_origin=origin,
+                       plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps)
+    return trial, truth
+
+
+def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters()) -> dict[str, np.ndarray]:
+    """Table 5.1 energies from the truth's angles and closed-form rates (no differencing)."""
+    up, fo = params.upper_arm, params.forearm
+    h = truth.plane_origin[2] + truth.plane_e_y[2] * truth.shoulder[:, 1]
+    g = params.g
+    a, b, wa, wb = truth.theta_up, truth.theta_fore, truth.omega_up, truth.omega_fore
+    return {
+        "upper_arm_potential": up.mass * g * (h + up.com_from_proximal * np.sin(a)),
+        "upper_arm_kinetic": 0.5 * up.mass * up.com_from_proximal ** 2 * wa ** 2,
+        "forearm_potential": fo.mass * g * (h + up.length * np.sin(a) + fo.com_from_proximal * np.sin(b)),
+        "forearm_kinetic": 0.5 * fo.mass * (fo.com_from_proximal ** 2 * wb ** 2 + up.length ** 2 * wa ** 2
+                                            + 2 * up.length * fo.com_from_proximal * np.cos(a - b) * wa * wb),
+    }
+
+
+def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synthetic") -> dict[str, Path]:
+    """Write the trial as C3D and CSV and the truth beside it (NPZ arrays + YAML summary)."""
+    from wheelchair_ros.analysis import io
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"c3d": out / f"{stem}.c3d", "csv": out / f"{stem}.csv",
+             "truth_npz": out / f"{stem}_truth.npz", "truth_yaml": out / f"{stem}_truth.yaml"}
+    io.write_c3d(trial, paths["c3d"])
+    io.write_csv(trial, paths["csv"])
+    arrays = {k: v for k, v in vars(truth).items() if isinstance(v, np.ndarray)}
+    arrays.update({f"jc_{k}": v for k, v in truth.joint_centres_3d.items()})
+    np.savez_compressed(paths["truth_npz"], **arrays)
+    cfg = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(truth.config).items()}
+    summary = {"highest_frequency_hz": float(truth.highest_frequency),
+               "contact_frames": truth.contacts.tolist(), "release_frames": truth.releases.tolist(),
+               "gaps": [list(g) for g in truth.gaps], "config": cfg,
+               "frame_numbering": "0-based frame index (C3D/CSV frame number = index + first_frame)"}
+    paths["truth_yaml"].write_text(yaml.safe_dump(summary, sort_keys=False))
+    return paths
