@@ -33,7 +33,7 @@ import numpy as np
 
 from wheelchair_ros.analysis.angles import horizon_angle
 
-DEFAULT_TOLERANCE = 0.004     # m above the push distance that still counts as on the pushrim
+DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
 
