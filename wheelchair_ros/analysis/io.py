@@ -111,7 +111,7 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
     words = struct.unpack(endian + "10H", header[2:22])
     n_points, n_analog, first, last, _gap = words[:5]
     scale = struct.unpack(endian + "f", header[12:16])[0] if processor != 85 else -1.0
-    data_block = words[8]
+    data_block = words[7]
     if last < first:
         raise C3DReadError(path, f"last frame {last} precedes first frame {first}")
     if data_block <= param_block or (data_block - 1) * 512 > size:

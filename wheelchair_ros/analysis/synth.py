@@ -85,6 +85,8 @@ class SynthTruth:
     omega_fore: np.ndarray
     wheel_angle: np.ndarray       # rim marker rotation angle (rad, unwrapped)
     wheel_omega: np.ndarray
+    forearm_twist: np.ndarray     # rotation of the styloid line about the forearm axis (rad)
+    forearm_twist_rate: np.ndarray
     joint_centres_3d: dict[str, np.ndarray]
     contacts: np.ndarray
     releases: np.ndarray
@@ -177,6 +179,7 @@ def generate(cfg: SynthConfig = SynthConfig(),
     truth3d, markers = {}, {}
     markers["C7"], markers["L5"] = to3(c7_p, 0.0), to3(l5_p, 0.0)
     pron = np.deg2rad(20.0) + np.deg2rad(15.0) * np.sin(2 * np.pi * s + 0.5)
+    pron_rate = np.deg2rad(15.0) * 2 * np.pi / cfg.cycle_time * np.cos(2 * np.pi * s + 0.5)
     fore_perp = np.stack([-np.sin(th_fo), np.cos(th_fo)], axis=-1)
     for side, sign in (("L", 1.0), ("R", -1.0)):
         sh, el, wr = to3(sh_p, sign * w), to3(el_p, sign * w), to3(wr_p, sign * w)
@@ -219,24 +222,40 @@ def generate(cfg: SynthConfig = SynthConfig(),
     events = detect_pushes(d, push_distance=cfg.pushrim_radius, tolerance=DEFAULT_TOLERANCE)
     truth = SynthTruth(times=t, highest_frequency=highest, shoulder=sh_p, elbow=el_p, wrist=wr_p, hub=hub_p,
                        l5=l5_p, theta_up=th_up, theta_fore=th_fo, omega_up=w_up, omega_fore=w_fo,
-                       wheel_angle=wheel_angle, wheel_omega=wheel_omega, joint_centres_3d=truth3d,
+                       wheel_angle=wheel_angle, wheel_omega=wheel_omega, forearm_twist=pron,
+                       forearm_twist_rate=pron_rate, joint_centres_3d=truth3d,
                        contacts=events.contacts, releases=events.releases, plane_origin=origin,
                        plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps)
     return trial, truth
 
 
-def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters()) -> dict[str, np.ndarray]:
-    """Table 5.1 energies from the truth's angles and closed-form rates (no differencing)."""
+def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters(),
+                      side: str = "L") -> dict[str, np.ndarray]:
+    """Energies of the truth from its angles and closed-form rates (no differencing).
+
+    Point mass: Table 5.1 with the shoulder's lab height. Distributed mass adds the rotation
+    about the centre of mass: the segments turn at their horizon-angle rate about the plane
+    normal and the forearm also twists about its long axis, so
+    T_rot = 1/2 I_x omega_seg^2 (+ 1/2 I_z twist_rate^2 for the forearm), with the frustum
+    inertias of Appendix A.
+    """
+    from wheelchair_ros.model.frustum import frustum_inertia
     up, fo = params.upper_arm, params.forearm
-    h = truth.plane_origin[2] + truth.plane_e_y[2] * truth.shoulder[:, 1]
+    h = truth.joint_centres_3d[f"{side}shoulder"][:, 2]
     g = params.g
     a, b, wa, wb = truth.theta_up, truth.theta_fore, truth.omega_up, truth.omega_fore
+    fu = frustum_inertia(up.mass, up.length, up.proximal_radius, up.distal_radius)
+    ff = frustum_inertia(fo.mass, fo.length, fo.proximal_radius, fo.distal_radius)
     return {
         "upper_arm_potential": up.mass * g * (h + up.com_from_proximal * np.sin(a)),
         "upper_arm_kinetic": 0.5 * up.mass * up.com_from_proximal ** 2 * wa ** 2,
         "forearm_potential": fo.mass * g * (h + up.length * np.sin(a) + fo.com_from_proximal * np.sin(b)),
         "forearm_kinetic": 0.5 * fo.mass * (fo.com_from_proximal ** 2 * wb ** 2 + up.length ** 2 * wa ** 2
                                             + 2 * up.length * fo.com_from_proximal * np.cos(a - b) * wa * wb),
+        "upper_arm_rotational": 0.5 * fu.transverse_inertia * wa ** 2,
+        "forearm_rotational": 0.5 * ff.transverse_inertia * wb ** 2
+        + 0.5 * ff.axial_inertia * truth.forearm_twist_rate ** 2,
+        "wheel_kinetic": 0.25 * params.wheel_mass * params.wheel_radius ** 2 * truth.wheel_omega ** 2,
     }
 
 
