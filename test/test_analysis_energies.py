@@ -1,0 +1,69 @@
+"""Energies against independent computations (positions, closed forms, Table 4.5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
+from wheelchair_ros.model.frustum import frustum_inertia
+
+P = en.BodyParameters()
+
+
+def test_table51_energies_equal_point_masses_moving_on_the_chain():
+    t = np.linspace(0, 1, 2001)
+    dt = t[1] - t[0]
+    a, b = -0.6 + 0.5 * np.sin(4 * t), -1.4 + 0.7 * np.sin(4 * t + 1)
+    wa, wb = 2.0 * np.cos(4 * t), 2.8 * np.cos(4 * t + 1)
+    e = en.arm_energies_2d(a, b, dt, P, shoulder_height=0.7)
+    up, fo = P.upper_arm, P.forearm
+    u = lambda x: np.stack([np.cos(x), np.sin(x)], 1)
+    du = lambda x, w: np.stack([-np.sin(x), np.cos(x)], 1) * w[:, None]
+    v_up = up.com_from_proximal * du(a, wa)
+    v_fo = up.length * du(a, wa) + fo.com_from_proximal * du(b, wb)
+    com_fo = up.length * u(a) + fo.com_from_proximal * u(b)
+    inner = slice(1, -1)
+    assert np.allclose(e["upper_arm"].kinetic[inner], 0.5 * up.mass * np.sum(v_up ** 2, 1)[inner], rtol=1e-4)
+    assert np.allclose(e["forearm"].kinetic[inner], 0.5 * fo.mass * np.sum(v_fo ** 2, 1)[inner], rtol=1e-4)
+    assert np.allclose(e["forearm"].potential, fo.mass * P.g * (0.7 + com_fo[:, 1]), atol=1e-12)
+
+
+def test_wheel_speed_and_energy_eq42_to_45():
+    t = np.arange(240) / 120.0
+    omega = 21.4
+    hub = np.array([0.4, 0.24, 0.33])
+    rim = hub + 0.25 * np.stack([np.cos(omega * t), np.zeros_like(t), np.sin(omega * t)], 1)
+    w = en.wheel_speed_3d(np.broadcast_to(hub, rim.shape), rim, 1 / 120)
+    h = 1 / 120
+    assert np.allclose(w[1:-1], omega * np.sin(omega * h) / (omega * h), rtol=1e-12)  # central-difference bias
+    e = en.wheel_energy(np.full(240, 0.33), np.full(240, omega), P)
+    assert e.rotational[0] == pytest.approx(0.25 * P.wheel_mass * (omega * P.wheel_radius) ** 2)
+    assert e.potential[0] == pytest.approx(P.g * (P.wheel_mass + 0.5 * P.rest_mass) * 0.33)
+
+
+def test_frustum_inertias_match_table_4_5_within_3_percent():
+    up = frustum_inertia(2.077, 0.275, 0.054, 0.042)
+    fo = frustum_inertia(1.692, 0.253, 0.038, 0.029)
+    for got, table in ((up.transverse_inertia, 0.0139), (up.axial_inertia, 0.00247), (up.com_fraction, 0.459),
+                       (fo.transverse_inertia, 0.00931), (fo.axial_inertia, 0.000994), (fo.com_fraction, 0.457)):
+        assert got == pytest.approx(table, rel=0.03)
+
+
+def test_rotational_energy_of_a_spinning_segment():
+    t = np.arange(121) / 120.0
+    w = np.array([1.2, -0.7, 3.0])                      # constant body angular velocity
+    axes = Rotation.from_rotvec(t[:, None] * w).as_matrix()
+    ke = en.rotational_energy(axes, 1 / 120, transverse=0.014, axial=0.0025)
+    exact = 0.5 * (0.014 * (w[0] ** 2 + w[1] ** 2) + 0.0025 * w[2] ** 2)
+    assert np.allclose(ke[5:-5], exact, rtol=2e-3)
+
+
+def test_streaming_central_difference_equals_offline_inside():
+    x = np.sin(np.linspace(0, 3, 50))
+    sd = StreamingCentralDifference(0.1)
+    out = [sd.step(v) for v in x]
+    assert out[0] is None and out[1] is None
+    assert np.allclose(np.array(out[2:]), central_difference(x, 0.1)[1:-1], atol=1e-15)

@@ -1,0 +1,149 @@
+"""Trial files (C3D, TRC, CSV), units, axes, validity masks, marker sets and their errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wheelchair_ros.analysis import io, markerset, synth
+from wheelchair_ros.analysis.errors import (C3DReadError, EmptyMarkerError, FrameRateMismatchError,
+                                            MarkerSetError, MissingRoleError, TrialFormatError)
+from wheelchair_ros.analysis.trial import Trial
+
+
+@pytest.fixture(scope="module")
+def small():
+    trial, _ = synth.generate(synth.SynthConfig(duration=0.5, seed=4))
+    return trial
+
+
+def _same(a: Trial, b: Trial, tol: float) -> None:
+    assert a.labels == b.labels and a.rate == b.rate and a.first_frame == b.first_frame
+    assert np.array_equal(a.valid, b.valid)
+    assert np.nanmax(np.abs(a.positions - b.positions)) < tol
+
+
+@pytest.mark.timeout(60)
+def test_round_trips_keep_positions_mask_rate_and_first_frame(small, tmp_path):
+    io.write_c3d(small, tmp_path / "t.c3d")
+    io.write_csv(small, tmp_path / "t.csv")
+    io.write_trc(small, tmp_path / "t.trc")
+    _same(small, io.read_trial(tmp_path / "t.c3d"), 1e-6)          # float32 millimetres
+    _same(small, io.read_trial(tmp_path / "t.c3d", isolate=True), 1e-6)
+    _same(small, io.read_trial(tmp_path / "t.csv"), 1e-6)
+    _same(small, io.read_trial(tmp_path / "t.trc"), 1e-6)
+    assert not small.valid.all()
+
+
+def test_zeros_nan_and_empty_fields_become_invalid(tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("# rate: 100\n# units: mm\nframe,time,A_x,A_y,A_z,B_x,B_y,B_z\n"
+                    "1,0.00,1,2,3,0,0,0\n2,0.01,,,,4,5,6\n3,0.02,nan,1,1,4,5,6\n")
+    t = io.read_csv(path)
+    assert t.valid.tolist() == [[True, False], [False, True], [False, True]]
+    assert np.allclose(t.positions[0, 0], [0.001, 0.002, 0.003])
+    assert np.isnan(t.positions[1, 0]).all()
+
+
+def test_y_up_lab_is_rotated_to_z_up():
+    p = np.array([[1.0, 2.0, 3.0]])
+    out = io.to_z_up(p, "y")
+    assert np.allclose(out, [[1.0, -3.0, 2.0]])
+    assert np.linalg.det(np.stack([io.to_z_up(np.eye(3)[i], "y") for i in range(3)])) == pytest.approx(1.0)
+
+
+def test_truncated_and_corrupted_c3d_give_specific_errors(small, tmp_path):
+    good = tmp_path / "g.c3d"
+    io.write_c3d(small, good)
+    data = good.read_bytes()
+    (tmp_path / "trunc.c3d").write_bytes(data[:len(data) // 2])
+    with pytest.raises(C3DReadError, match="truncated"):
+        io.read_c3d(tmp_path / "trunc.c3d")
+    (tmp_path / "tiny.c3d").write_bytes(data[:100])
+    with pytest.raises(C3DReadError, match="shorter than one"):
+        io.read_c3d(tmp_path / "tiny.c3d")
+    bad_magic = bytearray(data)
+    bad_magic[1] = 0x00
+    (tmp_path / "magic.c3d").write_bytes(bytes(bad_magic))
+    with pytest.raises(C3DReadError, match="not a C3D"):
+        io.read_c3d(tmp_path / "magic.c3d")
+    garbled = bytearray(data)
+    garbled[516:1024] = np.random.default_rng(0).integers(0, 256, 508, dtype=np.uint8).tobytes()
+    (tmp_path / "params.c3d").write_bytes(bytes(garbled))
+    with pytest.raises(C3DReadError, match="child process"):
+        io.read_c3d(tmp_path / "params.c3d", isolate=True)
+
+
+def test_a_crashing_reader_does_not_take_the_caller_down(small, tmp_path, monkeypatch):
+    good = tmp_path / "g.c3d"
+    io.write_c3d(small, good)
+    monkeypatch.setattr(io, "_CHILD", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
+    with pytest.raises(C3DReadError, match="signal 11"):
+        io.read_c3d(good, isolate=True)
+
+
+def test_trc_header_disagreeing_with_columns(small, tmp_path):
+    path = tmp_path / "t.trc"
+    io.write_trc(small, path)
+    lines = path.read_text().splitlines()
+    vals = lines[2].split("\t")
+    vals[3] = str(small.n_markers + 2)
+    (tmp_path / "bad.trc").write_text("\n".join(lines[:2] + ["\t".join(vals)] + lines[3:]) + "\n")
+    with pytest.raises(TrialFormatError, match="NumMarkers"):
+        io.read_trc(tmp_path / "bad.trc")
+    (tmp_path / "short.trc").write_text("\n".join(lines[:-3]) + "\n")
+    with pytest.raises(TrialFormatError, match="NumFrames"):
+        io.read_trc(tmp_path / "short.trc")
+
+
+def test_frame_rate_mismatches(small, tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text("# rate: 120\nframe,time,A_x,A_y,A_z\n1,0.0,1,1,1\n2,0.01,1,1,1\n3,0.02,1,1,1\n")
+    with pytest.raises(FrameRateMismatchError) as err:
+        io.read_csv(path)
+    assert err.value.declared == 120 and err.value.found == pytest.approx(100)
+    io.write_csv(small, tmp_path / "ok.csv")
+    with pytest.raises(FrameRateMismatchError):
+        io.read_trial(tmp_path / "ok.csv", expected_rate=100.0)
+    with pytest.raises(TrialFormatError, match="unknown trial format"):
+        (tmp_path / "x.mat").write_text("")
+        io.read_trial(tmp_path / "x.mat")
+
+
+def test_missing_role_names_role_and_labels(small):
+    ms = markerset.load_marker_set()
+    without = small.select([x for x in small.labels if x != "LLEP"])
+    with pytest.raises(MissingRoleError) as err:
+        markerset.resolve(ms, without)
+    assert err.value.role == "LLEP" and "LELB" in err.value.candidates and "C7" in err.value.found
+    assert "LLEP" in str(err.value) and "RLEP" in str(err.value)
+
+
+def test_marker_missing_for_the_whole_trial(small):
+    ms = markerset.load_marker_set()
+    valid = small.valid.copy()
+    valid[:, small.index("LRAD")] = False
+    with pytest.raises(EmptyMarkerError, match="LRAD"):
+        markerset.resolve(ms, small.with_positions(small.positions, valid))
+    valid = small.valid.copy()
+    valid[:, small.index("LRIM")] = False
+    roles = markerset.resolve(ms, small.with_positions(small.positions, valid))
+    assert "LRIM" in roles.unavailable
+
+
+def test_alternative_landmark_serves_a_role(small):
+    labels = tuple("LACR" if x == "LTUB" else x for x in small.labels)
+    renamed = Trial(labels=labels, rate=small.rate, positions=small.positions, valid=small.valid)
+    roles = markerset.resolve(markerset.load_marker_set(), renamed)
+    assert roles.label["LTUB"] == "LACR"
+
+
+def test_bad_marker_set_files(tmp_path):
+    (tmp_path / "a.yaml").write_text("roles: {XX: [A]}\n")
+    with pytest.raises(MarkerSetError, match="unknown role"):
+        markerset.load_marker_set(tmp_path / "a.yaml")
+    (tmp_path / "b.yaml").write_text("roles: {C7: [C7]}\n")
+    with pytest.raises(MarkerSetError, match="needed"):
+        markerset.load_marker_set(tmp_path / "b.yaml")
+    yup = markerset.load_marker_set(markerset.config_path("markers_yup.yaml"))
+    assert yup.side == "R" and yup.up_axis == "y"
