@@ -271,7 +271,8 @@ def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synt
     arrays = {k: v for k, v in vars(truth).items() if isinstance(v, np.ndarray)}
     arrays.update({f"jc_{k}": v for k, v in truth.joint_centres_3d.items()})
     np.savez_compressed(paths["truth_npz"], **arrays)
-    cfg = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(truth.config).items()}
+    cfg = {k: ([float(x) for x in v] if isinstance(v, tuple) else v if isinstance(v, int) else float(v))
+           for k, v in asdict(truth.config).items()}
     summary = {"highest_frequency_hz": float(truth.highest_frequency),
                "contact_frames": truth.contacts.tolist(), "release_frames": truth.releases.tolist(),
                "gaps": [list(g) for g in truth.gaps], "config": cfg,

@@ -1,0 +1,1 @@
+"""Writing analysis results: tables (CSV + YAML) and plots (matplotlib, Agg)."""

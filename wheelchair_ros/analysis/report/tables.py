@@ -1,0 +1,78 @@
+"""CSV and YAML outputs of :func:`wheelchair_ros.analysis.pipeline.analyze`."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from wheelchair_ros.analysis.pipeline import AnalysisResult
+
+
+def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[k], float) for k in names])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in data:
+            w.writerow(["" if not np.isfinite(v) else f"{v:.6g}" for v in row])
+
+
+def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
+    """angles.csv (radians and _deg), energies.csv (J), cycles.csv/.yaml, report.yaml."""
+    out.mkdir(parents=True, exist_ok=True)
+    t = result.trial.times
+    frame = result.trial.first_frame + np.arange(result.trial.n_frames)
+    ang = {"frame": frame, "time": t}
+    for k, v in result.angles.items():
+        ang[k] = v
+        if "omega" not in k:
+            ang[f"{k}_deg"] = np.rad2deg(v)
+    for joint, ja in result.joint3d.items():
+        for comp in ("flexion", "abduction", "rotation"):
+            ang[f"{joint}_{comp}_3d_deg"] = np.rad2deg(getattr(ja, comp))
+        ang[f"{joint}_gimbal_flag"] = ja.gimbal.astype(float)
+    en = {"frame": frame, "time": t}
+    for model, e in result.energies.items():
+        for seg, s in e.segments.items():
+            en[f"{model}_{seg}_potential"] = s.potential
+            en[f"{model}_{seg}_kinetic"] = s.kinetic
+            en[f"{model}_{seg}_rotational"] = s.rotational
+        en[f"{model}_total"] = e.total
+    paths = {"angles": out / "angles.csv", "energies": out / "energies.csv", "cycles_csv": out / "cycles.csv",
+             "cycles_yaml": out / "cycles.yaml", "report": out / "report.yaml"}
+    _write_columns(paths["angles"], ang)
+    _write_columns(paths["energies"], en)
+    rows = [c.as_dict() for c in result.cycles]
+    for r in rows:   # capture frame numbers, like report.yaml
+        for k in ("contact_frame", "release_frame", "next_contact_frame"):
+            r[k] += result.trial.first_frame
+    with open(paths["cycles_csv"], "w", newline="") as fh:
+        if rows:
+            keys = [k for k in rows[0] if k != "notes"]
+            w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+    paths["cycles_yaml"].write_text(yaml.safe_dump({"cycles": rows}, sort_keys=False))
+    ev = result.cutoff_evidence
+    report = {
+        "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
+        "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
+        "unavailable_roles": list(result.roles.unavailable),
+        "gaps": result.gaps.as_dict(),
+        "filter": {"kind": "Butterworth low-pass, designed order 2, forward-backward (zero lag, effective order 4),"
+                           " cutoff corrected on the pre-warped frequency",
+                   "cutoff_method": type(ev).__name__ if ev is not None else "fixed",
+                   "cutoff_hz": {lab: [round(float(c), 3) for c in result.cutoff[i]]
+                                 for i, lab in enumerate(result.trial.labels)}},
+        "push_detection": {"push_distance_m": result.pushes.push_distance, "threshold_m": result.pushes.threshold,
+                           "contacts": (result.pushes.contacts + result.trial.first_frame).tolist(),
+                           "releases": (result.pushes.releases + result.trial.first_frame).tolist(),
+                           "frame_numbering": "capture frame numbers (first_frame based)"},
+        "messages": result.messages,
+    }
+    paths["report"].write_text(yaml.safe_dump(report, sort_keys=False))
+    return paths
