@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from wheelchair_ros.analysis.sagittal import _cross, _dot
+
 
 def joint_centres(tub: np.ndarray, lep: np.ndarray, mep: np.ndarray, rad: np.ndarray,
                   uln: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -43,11 +45,12 @@ def vector_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Evaluated as atan2(|a x b|, a.b), which is the same angle without arccos's loss of precision
     near 0 and 180 degrees. Works for 2D and 3D vectors.
     """
-    dot = np.sum(a * b, axis=-1)
+    dot = _dot(a, b)
     if a.shape[-1] == 2:
         cross = np.abs(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
     else:
-        cross = np.linalg.norm(np.cross(a, b), axis=-1)
+        c = _cross(a, b)
+        cross = np.sqrt(_dot(c, c))
     return np.arctan2(cross, dot)
 
 
@@ -88,9 +91,9 @@ def wheel_rotation_angle(hub: np.ndarray, rim: np.ndarray, axis: np.ndarray, e_x
     direction closest to e_y, so the angle turns the same way as planar horizon angles. Not
     unwrapped (one frame at a time works); unwrap along time before differencing.
     """
-    u = e_x - np.sum(e_x * axis, axis=-1, keepdims=True) * axis
-    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
-    v = np.cross(axis, u)
-    v = v * np.sign(np.sum(v * e_y, axis=-1, keepdims=True))
+    u = e_x - _dot(e_x, axis)[..., None] * axis
+    u = u / np.sqrt(_dot(u, u))[..., None]
+    v = _cross(axis, u)
+    v = v * np.sign(_dot(v, e_y))[..., None]
     rel = rim - hub
-    return np.arctan2(np.sum(rel * v, axis=-1), np.sum(rel * u, axis=-1))
+    return np.arctan2(_dot(rel, v), _dot(rel, u))

@@ -27,6 +27,7 @@ Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are t
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,7 +101,7 @@ class OnlineCycleDetector:
 
     def step(self, t: float, wrist: np.ndarray, hub: np.ndarray) -> list[tuple[str, float, int]]:
         self.frame += 1
-        d = float(np.linalg.norm(np.asarray(wrist, float) - np.asarray(hub, float)))
+        d = math.dist(np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist())
         events: list[tuple[str, float, int]] = []
         if np.isfinite(d) and d <= self.leave:
             if not self.in_band:

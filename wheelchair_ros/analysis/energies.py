@@ -98,21 +98,27 @@ def wheel_energy(hub_height: np.ndarray, omega: np.ndarray, params: BodyParamete
 
 # --------------------------------------------------------------------------- 2D (Table 5.1)
 
-def arm_energies_2d(theta_up: np.ndarray, theta_fore: np.ndarray, dt: float, params: BodyParameters,
-                    shoulder_height: np.ndarray | float = 0.0) -> dict[str, SegmentEnergy]:
-    """Point-mass upper arm and forearm energies of Table 5.1 from horizon angles.
+def table51(theta_up, theta_fore, omega_up, omega_fore, params: BodyParameters, shoulder_height=0.0):
+    """Table 5.1 for point-mass upper arm and forearm from horizon angles and their rates.
 
-    Rates by Eq. 5.7; the shoulder is the fixed origin of the planar chain (its height above the
-    floor is added to the potential energy), as in the model.
+    Returns (V_up, T_up, V_fore, T_fore); scalars or arrays alike (the streaming form calls it
+    with one frame's floats). The shoulder is the chain's fixed origin at ``shoulder_height``.
     """
     up, fo = params.upper_arm, params.forearm
-    w_up, w_fo = central_difference(theta_up, dt), central_difference(theta_fore, dt)
     z_up, z_fo, l_up = up.com_from_proximal, fo.com_from_proximal, up.length
     v_up = up.mass * params.g * (shoulder_height + z_up * np.sin(theta_up))
     v_fo = fo.mass * params.g * (shoulder_height + l_up * np.sin(theta_up) + z_fo * np.sin(theta_fore))
-    t_up = 0.5 * up.mass * z_up ** 2 * w_up ** 2
-    t_fo = 0.5 * fo.mass * (z_fo ** 2 * w_fo ** 2 + l_up ** 2 * w_up ** 2
-                            + 2 * l_up * z_fo * np.cos(theta_up - theta_fore) * w_up * w_fo)
+    t_up = 0.5 * up.mass * z_up ** 2 * omega_up ** 2
+    t_fo = 0.5 * fo.mass * (z_fo ** 2 * omega_fore ** 2 + l_up ** 2 * omega_up ** 2
+                            + 2 * l_up * z_fo * np.cos(theta_up - theta_fore) * omega_up * omega_fore)
+    return v_up, t_up, v_fo, t_fo
+
+
+def arm_energies_2d(theta_up: np.ndarray, theta_fore: np.ndarray, dt: float, params: BodyParameters,
+                    shoulder_height: np.ndarray | float = 0.0) -> dict[str, SegmentEnergy]:
+    """Point-mass upper arm and forearm energies of Table 5.1 over a trial (rates by Eq. 5.7)."""
+    w_up, w_fo = central_difference(theta_up, dt), central_difference(theta_fore, dt)
+    v_up, t_up, v_fo, t_fo = table51(theta_up, theta_fore, w_up, w_fo, params, shoulder_height)
     zero = np.zeros_like(t_up)
     return {"upper_arm": SegmentEnergy(v_up, t_up, zero), "forearm": SegmentEnergy(v_fo, t_fo, zero.copy())}
 

@@ -185,6 +185,17 @@ class StreamingButterworth:
         x = np.asarray(frame, dtype=np.float64)
         if valid is None:
             valid = np.isfinite(x).all(axis=1)
+        if valid.all() and self.started.all():   # common case: plain DF2T update of every channel
+            z = self.state
+            y = x
+            for s in range(len(self._b)):
+                b0, b1, b2 = self._b[s]
+                a1, a2 = self._a[s]
+                xs = y
+                y = b0 * xs + z[s, 0]
+                z[s, 0] = b1 * xs - a1 * y + z[s, 1]
+                z[s, 1] = b2 * xs - a2 * y
+            return y
         new = valid & ~self.started
         if new.any():
             self.state[:, :, new, :] = self._zi[:, :, None, None] * x[None, None, new, :]

@@ -183,6 +183,12 @@ class StreamingGapFiller:
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(frame, dtype=np.float64)
         valid = np.isfinite(x).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(x).all(axis=1)
+        if valid.all():                       # nothing to bridge: update the state and pass through
+            self.gap_length[:] = 0
+            for s, members in enumerate(self.segments):
+                self.reference[s] = x[members]
+            self.last = x.copy()
+            return self.last, valid, np.zeros(len(x), dtype=int)
         out = np.where(valid[:, None], x, np.nan)
         status = np.where(valid, MEASURED, MISSING)
         self.gap_length = np.where(valid, 0, self.gap_length + 1)

@@ -205,20 +205,25 @@ class StreamingAnalyzer:
         self._max_buffer = buffer_frames or int(4 * rate)
         self._contact: int | None = None
         self._release: int | None = None
+        roles = ["LTUB", "RTUB", "C7", "L5"] + [markers.role(r) for r in ("TUB", "LEP", "MEP", "RAD", "ULN", "HUB")]
+        if self.roles.has(markers.role("RIM")):
+            roles.append(markers.role("RIM"))
+        self._rows = np.array([self.roles.index[r] for r in roles])
 
-    def _angles(self, x: np.ndarray) -> tuple[dict, dict]:
-        r = lambda role: x[self.roles.index[self.markers.role(role)]]
-        plane = sagittal_plane(r("LTUB"), r("RTUB"), r("C7"), r("L5"), self.markers.horizon_reference)
-        sh, el, wr = a2.joint_centres(r("TUB"), r("LEP"), r("MEP"), r("RAD"), r("ULN"))
-        pts = {"shoulder": planar(sh, plane), "elbow": planar(el, plane), "wrist": planar(wr, plane),
-               "hub": planar(r("HUB"), plane), "l5": planar(r("L5"), plane)}
-        ang = {"theta_up": float(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
-               "theta_fore": float(a2.horizon_angle(pts["elbow"], pts["wrist"])),
-               "wheel_contact_angle": float(a2.wheel_contact_angle(pts["wrist"], pts["hub"])),
-               "elbow_angle": float(a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"])),
-               "pushrim_contact_angle": float(a2.pushrim_contact_angle(pts["elbow"], pts["wrist"], pts["hub"]))}
-        if self.roles.has(self.markers.role("RIM")):
-            ang["wheel_angle"] = float(a2.wheel_rotation_angle(r("HUB"), r("RIM"), plane.normal, plane.e_x, plane.e_y))
+    def _angles(self, x: np.ndarray) -> tuple[dict, dict, float]:
+        rows = x[self._rows]
+        ltub, rtub, c7, l5, tub, lep, mep, rad, uln, hub = rows[:10]
+        plane = sagittal_plane(ltub, rtub, c7, l5, self.markers.horizon_reference)
+        sh, el, wr = a2.joint_centres(tub, lep, mep, rad, uln)
+        flat = planar(np.stack([sh, el, wr, hub, l5]), plane)
+        pts = dict(zip(("shoulder", "elbow", "wrist", "hub", "l5"), flat))
+        ang = {"theta_up": float(a2.horizon_angle(flat[0], flat[1])),
+               "theta_fore": float(a2.horizon_angle(flat[1], flat[2])),
+               "wheel_contact_angle": float(a2.wheel_contact_angle(flat[2], flat[3])),
+               "elbow_angle": float(a2.vector_angle(flat[0] - flat[1], flat[2] - flat[1])),
+               "pushrim_contact_angle": float(a2.vector_angle(flat[1] - flat[2], flat[3] - flat[2]))}
+        if len(rows) > 10:
+            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub, rows[10], plane.normal, plane.e_x, plane.e_y))
         return pts, ang, float(sh[2])
 
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:
@@ -226,33 +231,26 @@ class StreamingAnalyzer:
         x, ok, status = self.gaps.step(frame, valid)
         y = self.filter.step(x, ok)
         pts, ang, height = self._angles(y)
-        if self._prev_angles is not None:       # keep angles continuous for differencing
+        prev = self._prev_angles
+        if prev is not None:       # keep angles continuous for differencing
             for k in ("theta_up", "theta_fore", "wheel_angle"):
                 if k in ang:
-                    ang[k] = self._prev_angles[k] + float(np.angle(np.exp(1j * (ang[k] - self._prev_angles[k]))))
-        vec = np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)])
-        d = self.diff.step(vec)
+                    ang[k] = prev[k] + (ang[k] - prev[k] + np.pi) % (2 * np.pi) - np.pi
+        d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)]))
         rates = energies = None
         if d is not None:
-            rates = {"omega_up": float(d[0]), "omega_fore": float(d[1])}
-            prev = self._prev_angles
-            e = en.arm_energies_2d(np.array([prev["theta_up"]] * 3), np.array([prev["theta_fore"]] * 3), self.dt,
-                                   self.params, self._prev_height)
-            energies = {}
-            up, fo = self.params.upper_arm, self.params.forearm
-            w_up, w_fo = d[0], d[1]
-            energies["upper_arm_potential"] = float(e["upper_arm"].potential[0])
-            energies["forearm_potential"] = float(e["forearm"].potential[0])
-            energies["upper_arm_kinetic"] = 0.5 * up.mass * up.com_from_proximal ** 2 * w_up ** 2
-            energies["forearm_kinetic"] = 0.5 * fo.mass * (
-                fo.com_from_proximal ** 2 * w_fo ** 2 + up.length ** 2 * w_up ** 2
-                + 2 * up.length * fo.com_from_proximal * np.cos(prev["theta_up"] - prev["theta_fore"]) * w_up * w_fo)
+            w_up, w_fo, w_wh = (float(v) for v in d)
+            rates = {"omega_up": w_up, "omega_fore": w_fo}
+            v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], w_up, w_fo, self.params,
+                                                self._prev_height)
+            energies = {"upper_arm_potential": v_up, "upper_arm_kinetic": t_up,
+                        "forearm_potential": v_fo, "forearm_kinetic": t_fo}
             if "wheel_angle" in ang:
-                rates["wheel_omega"] = float(d[2])
-                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * d[2] ** 2
+                rates["wheel_omega"] = w_wh
+                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * w_wh ** 2
         events = self.detector.step(self.frame * self.dt, pts["wrist"], pts["hub"])
         self._buffer.append((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
-                             rates["wheel_omega"] if rates and "wheel_omega" in rates else np.nan))
+                             rates.get("wheel_omega", np.nan) if rates else np.nan))
         cycle = None
         for kind, _, f in events:
             if kind == "release":

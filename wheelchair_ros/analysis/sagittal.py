@@ -23,8 +23,24 @@ from wheelchair_ros.analysis.errors import AnalysisError
 LAB_UP = np.array([0.0, 0.0, 1.0])
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.ndim == 1 and b.ndim == 1:
+        return a @ b
+    return (a * b).sum(axis=-1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (cheaper than np.cross, above all for single frames)."""
+    if a.ndim == 1 and b.ndim == 1:
+        (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = np.sqrt(_dot(v, v))[..., None]
     return v / np.where(n > 0, n, np.nan)
 
 
@@ -42,14 +58,14 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
                    horizon_reference: np.ndarray = (-1.0, 0.0, 0.0), up: np.ndarray = LAB_UP) -> SagittalPlane:
     """Sagittal plane from the tubercles, C7 and L5 (5.2 step 1), per frame."""
     tubmid = 0.5 * (np.asarray(ltub, float) + np.asarray(rtub, float))
-    n = np.cross(c7 - tubmid, l5 - tubmid)
-    left = np.sign(np.sum(n * (ltub - rtub), axis=-1, keepdims=True))
+    n = _cross(c7 - tubmid, l5 - tubmid)
+    left = np.sign(_dot(n, ltub - rtub))[..., None]
     n = _unit(n * np.where(left == 0, 1.0, left))
     up = np.asarray(up, float)
-    e_y = _unit(up - np.sum(up * n, axis=-1, keepdims=True) * n)
-    e_x = np.cross(e_y, n)
+    e_y = _unit(up - _dot(up, n)[..., None] * n)
+    e_x = _cross(e_y, n)
     ref = np.asarray(horizon_reference, float)
-    flip = np.sign(np.sum(e_x * ref, axis=-1, keepdims=True))
+    flip = np.sign(_dot(e_x, ref))[..., None]
     if np.any(flip == 0):
         raise AnalysisError("horizon_reference is perpendicular to the sagittal plane's horizontal")
     return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * flip, e_y=e_y)
@@ -58,10 +74,13 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
 def project(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
     """Eq. 5.1: x_sag = TubMid + v - (n.v) n with v = x - TubMid (n unit). Lab coordinates."""
     v = points - plane.origin
-    return plane.origin + v - np.sum(plane.normal * v, axis=-1, keepdims=True) * plane.normal
+    return plane.origin + v - _dot(plane.normal, v)[..., None] * plane.normal
 
 
 def planar(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
-    """(..., 2) in-plane coordinates (along e_x, e_y) of points relative to TubMid."""
+    """(..., 2) in-plane coordinates (along e_x, e_y) of points relative to TubMid.
+
+    ``points`` may carry extra leading axes before the plane's (e.g. (k, 3) points of one frame).
+    """
     v = points - plane.origin
-    return np.stack([np.sum(v * plane.e_x, axis=-1), np.sum(v * plane.e_y, axis=-1)], axis=-1)
+    return np.stack([_dot(v, plane.e_x), _dot(v, plane.e_y)], axis=-1)

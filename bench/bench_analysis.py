@@ -1,0 +1,106 @@
+"""Speed of the marker analysis (issue 5).
+
+Prints, for a 10-minute 120 Hz synthetic 18-marker trial:
+  * frames/s of the full offline chain (gap fill, filter, projection, 2D+3D angles, energies,
+    cycles) with a fixed cutoff, and the automatic (residual) cutoff selection timed separately;
+  * microseconds per frame of the streaming chain (StreamingAnalyzer.step);
+  * the same work as a naive per-frame Python loop (pure-Python biquads, projection and angles
+    frame by frame), measured in this run on a slice and given as frames/s, with the ratios.
+Run: PYTHONPATH=. python bench/bench_analysis.py [--minutes 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from wheelchair_ros.analysis import filters, markerset, pipeline, synth
+
+
+def naive_chain(pos: np.ndarray, labels: tuple[str, ...], fs: float, cutoff: float) -> list[tuple[float, float]]:
+    """The per-frame loop a first implementation would write (causal filter, plane, angles)."""
+    sos = filters.design_lowpass(fs, cutoff).sos[0]
+    b0, b1, b2, _, a1, a2 = (float(v) for v in sos)
+    n, m, _ = pos.shape
+    z1 = [[0.0] * 3 for _ in range(m)]
+    z2 = [[0.0] * 3 for _ in range(m)]
+    idx = {k: labels.index(k) for k in ("LTUB", "RTUB", "C7", "L5", "LLEP", "LMEP", "LRAD", "LULN")}
+    out = []
+    for f in range(n):
+        y = [[0.0] * 3 for _ in range(m)]
+        for k in range(m):
+            for a in range(3):
+                x = float(pos[f, k, a])
+                v = b0 * x + z1[k][a]
+                z1[k][a] = b1 * x - a1 * v + z2[k][a]
+                z2[k][a] = b2 * x - a2 * v
+                y[k][a] = v
+        tl, tr, c7, l5 = (y[idx[k]] for k in ("LTUB", "RTUB", "C7", "L5"))
+        mid = [(tl[i] + tr[i]) / 2 for i in range(3)]
+        u = [c7[i] - mid[i] for i in range(3)]
+        w = [l5[i] - mid[i] for i in range(3)]
+        nrm = [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]]
+        nn = math.sqrt(sum(c * c for c in nrm))
+        nrm = [c / nn for c in nrm]
+
+        def proj(p):
+            v = [p[i] - mid[i] for i in range(3)]
+            d = sum(v[i] * nrm[i] for i in range(3))
+            return [v[i] - d * nrm[i] for i in range(3)]
+
+        sh = proj(tl)
+        el = proj([(y[idx["LLEP"]][i] + y[idx["LMEP"]][i]) / 2 for i in range(3)])
+        wr = proj([(y[idx["LRAD"]][i] + y[idx["LULN"]][i]) / 2 for i in range(3)])
+        out.append((math.atan2(el[2] - sh[2], -(el[0] - sh[0])), math.atan2(wr[2] - el[2], -(wr[0] - el[0]))))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--minutes", type=float, default=10.0, help="trial length in minutes (default 10)")
+    ap.add_argument("--stream-frames", type=int, default=6000, help="frames timed for streaming (default 6000)")
+    ap.add_argument("--naive-frames", type=int, default=3000, help="frames timed for the naive loop (default 3000)")
+    ap.add_argument("--repeat", type=int, default=3, help="offline repeats, best taken (default 3)")
+    args = ap.parse_args()
+
+    trial, _ = synth.generate(synth.SynthConfig(duration=60.0 * args.minutes, n_gaps=int(20 * args.minutes)))
+    ms = markerset.load_marker_set()
+    n = trial.n_frames
+    print(f"trial: {n} frames x {trial.n_markers} markers at {trial.rate:g} Hz ({args.minutes:g} min)")
+
+    best = min(_timed(lambda: pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=10.0)))
+               for _ in range(args.repeat))
+    offline_fps = n / best
+    t_cut = _timed(lambda: filters.residual_cutoff(trial.positions, trial.rate, valid=trial.valid))
+    sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, ms, 10.0, push_distance=0.186)
+    k = min(args.stream_frames, n)
+    t0 = time.perf_counter()
+    for f in range(k):
+        sa.step(trial.positions[f], trial.valid[f])
+    stream_us = (time.perf_counter() - t0) / k * 1e6
+    kn = min(args.naive_frames, n)
+    pos = np.nan_to_num(trial.positions[:kn])
+    t_naive = _timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0))
+    naive_fps = kn / t_naive
+    naive_us = t_naive / kn * 1e6
+
+    print(f"offline chain (fixed 10 Hz cutoff): {best:.3f} s = {offline_fps:,.0f} frames/s (target >= 50,000)")
+    print(f"automatic cutoff (Winter residual, 54 channels x {len(np.arange(1.0, 0.4 * trial.rate + 1e-9))} "
+          f"trial cutoffs): {t_cut:.2f} s")
+    print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames")
+    print(f"naive per-frame Python loop (filter+plane+2 angles only): {naive_fps:,.0f} frames/s = {naive_us:.1f} us/frame")
+    print(f"ratios: offline / naive = {offline_fps / naive_fps:.1f}x faster; "
+          f"streaming / naive per frame = {naive_us / stream_us:.2f}x")
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    main()
