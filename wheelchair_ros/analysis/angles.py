@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wheelchair_ros.analysis.sagittal import _cross, _dot
+from wheelchair_ros.analysis.sagittal import _cross, _dot, _unit
 
 
 def joint_centres(tub: np.ndarray, lep: np.ndarray, mep: np.ndarray, rad: np.ndarray,
@@ -91,8 +91,7 @@ def wheel_rotation_angle(hub: np.ndarray, rim: np.ndarray, axis: np.ndarray, e_x
     direction closest to e_y, so the angle turns the same way as planar horizon angles. Not
     unwrapped (one frame at a time works); unwrap along time before differencing.
     """
-    u = e_x - _dot(e_x, axis)[..., None] * axis
-    u = u / np.sqrt(_dot(u, u))[..., None]
+    u = _unit(e_x - _dot(e_x, axis)[..., None] * axis)
     v = _cross(axis, u)
     v = v * np.sign(_dot(v, e_y))[..., None]
     rel = rim - hub

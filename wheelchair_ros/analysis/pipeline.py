@@ -181,12 +181,17 @@ class StreamFrame:
 
 
 class StreamingAnalyzer:
-    """The chain frame by frame with explicit state (gap handler, filter, differences, detector)."""
+    """The chain frame by frame with explicit state (gap handler, filter, differences, detector).
+
+    ``wheel_axis`` is the wheel's axle direction in the lab (e.g. ``angles.wheel_axis`` from an
+    offline run); without it the sagittal normal is used, which ignores camber (a cambered rim
+    marker then traces an ellipse and the wheel speed ripples by about 1 - cos(camber)).
+    """
 
     def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
                  push_distance: float, max_gap: int = DEFAULT_MAX_GAP, gap_mode: str = "hold",
                  params: en.BodyParameters = en.BodyParameters(), tolerance: float = DEFAULT_TOLERANCE,
-                 buffer_frames: int | None = None) -> None:
+                 buffer_frames: int | None = None, wheel_axis: np.ndarray | None = None) -> None:
         probe = Trial(labels=labels, rate=rate, positions=np.zeros((1, len(labels), 3)),
                       valid=np.ones((1, len(labels)), bool))
         self.roles = resolve(markers, probe)
@@ -209,6 +214,7 @@ class StreamingAnalyzer:
         if self.roles.has(markers.role("RIM")):
             roles.append(markers.role("RIM"))
         self._rows = np.array([self.roles.index[r] for r in roles])
+        self.wheel_axis = None if wheel_axis is None else np.asarray(wheel_axis, float) / np.linalg.norm(wheel_axis)
 
     def _angles(self, x: np.ndarray) -> tuple[dict, dict, float]:
         rows = x[self._rows]
@@ -223,7 +229,8 @@ class StreamingAnalyzer:
                "elbow_angle": float(a2.vector_angle(flat[0] - flat[1], flat[2] - flat[1])),
                "pushrim_contact_angle": float(a2.vector_angle(flat[1] - flat[2], flat[3] - flat[2]))}
         if len(rows) > 10:
-            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub, rows[10], plane.normal, plane.e_x, plane.e_y))
+            axis = plane.normal if self.wheel_axis is None else self.wheel_axis
+            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub, rows[10], axis, plane.e_x, plane.e_y))
         return pts, ang, float(sh[2])
 
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:

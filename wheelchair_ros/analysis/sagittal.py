@@ -40,6 +40,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
+    if v.ndim == 1:
+        n = float(v @ v) ** 0.5
+        return v / n if n > 0 else np.full(3, np.nan)
     n = np.sqrt(_dot(v, v))[..., None]
     return v / np.where(n > 0, n, np.nan)
 
@@ -66,7 +69,7 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
     e_x = _cross(e_y, n)
     ref = np.asarray(horizon_reference, float)
     flip = np.sign(_dot(e_x, ref))[..., None]
-    if np.any(flip == 0):
+    if not flip.all():
         raise AnalysisError("horizon_reference is perpendicular to the sagittal plane's horizontal")
     return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * flip, e_y=e_y)
 
@@ -83,4 +86,6 @@ def planar(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
     ``points`` may carry extra leading axes before the plane's (e.g. (k, 3) points of one frame).
     """
     v = points - plane.origin
+    if plane.e_x.ndim == 1:             # one frame: a single (k, 3) @ (3, 2) product
+        return v @ np.array([plane.e_x, plane.e_y]).T
     return np.stack([_dot(v, plane.e_x), _dot(v, plane.e_y)], axis=-1)

@@ -1,0 +1,61 @@
+"""`wheelchair-ros synth` and `wheelchair-ros analyze` end to end, and a Y-up right-side lab."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from wheelchair_ros import cli
+from wheelchair_ros.analysis import io, markerset, pipeline, synth
+from wheelchair_ros.analysis.trial import Trial
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.timeout(120)
+def test_synth_then_analyze_writes_every_output(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "synth", "--out", str(tmp_path / "s"),
+                           "--duration", "3"], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    truth = yaml.safe_load((tmp_path / "s" / "synthetic_truth.yaml").read_text())
+    assert cli.main(["analyze", str(tmp_path / "s" / "synthetic.c3d"), "--out", str(tmp_path / "a")]) == 0
+    out = tmp_path / "a"
+    for name in ("angles.csv", "energies.csv", "cycles.csv", "cycles.yaml", "report.yaml",
+                 "angles.png", "energies.png", "cutoff.png"):
+        assert (out / name).stat().st_size > 0, name
+    report = yaml.safe_load((out / "report.yaml").read_text())
+    contacts = np.array(report["push_detection"]["contacts"]) - 1          # capture frames -> indices
+    assert np.max(np.abs(contacts - np.array(truth["contact_frames"]))) <= 1
+    cyc = yaml.safe_load((out / "cycles.yaml").read_text())["cycles"]
+    assert len(cyc) == len(contacts) - 1 and "wheel_contact_angle_deg" in cyc[0]
+    header = (out / "angles.csv").read_text().splitlines()[0].split(",")
+    assert {"theta_up", "theta_up_deg", "pushrim_contact_angle_deg", "wheel_contact_angle_deg"} <= set(header)
+
+
+def test_analyze_reports_a_bad_file_without_a_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.c3d"
+    bad.write_bytes(b"\x02\x50" + b"\x00" * 100)
+    assert cli.main(["analyze", str(bad), "--out", str(tmp_path / "a"), "--no-plots"]) == 1
+    assert "shorter than one 512-byte header block" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(120)
+def test_y_up_lab_right_side_marker_set(tmp_path):
+    trial, truth = synth.generate(synth.SynthConfig(duration=3.0, seed=9))
+    p = trial.positions
+    yup = Trial(labels=trial.labels, rate=trial.rate, positions=np.stack([p[..., 0], p[..., 2], -p[..., 1]], -1),
+                valid=trial.valid)
+    io.write_trc(yup, tmp_path / "yup.trc")
+    ms = markerset.load_marker_set(markerset.config_path("markers_yup.yaml"))
+    back = io.read_trial(tmp_path / "yup.trc", up_axis=ms.up_axis)
+    assert np.nanmax(np.abs(back.positions - trial.positions)) < 1e-6
+    res = pipeline.analyze(back, ms, pipeline.AnalysisOptions(cutoff=10.0))
+    err = np.rad2deg(np.sqrt(np.mean((res.angles["theta_up"] - truth.theta_up)[5:-5] ** 2)))
+    assert err < 0.5
