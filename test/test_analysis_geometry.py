@@ -109,9 +109,12 @@ def test_body_angular_velocity_derivation_with_sympy():
     assert abs(printed_411[0] - num[0]) > 0.1   # Eq. 4.11 as printed has the other th2 sign
 
 
+def _theta(t):
+    return np.stack([0.6 * np.sin(2.0 * t), 0.4 * np.cos(3.0 * t), 1.5 * t], axis=-1)
+
+
 def _orientation(t):
-    theta = np.stack([0.6 * np.sin(2.0 * t), 0.4 * np.cos(3.0 * t), 1.5 * t], axis=-1)
-    return np.swapaxes(a3.euler_matrix(theta), -1, -2)
+    return np.swapaxes(a3.euler_matrix(_theta(t)), -1, -2)
 
 
 def test_body_angular_velocity_from_fitted_markers_converges_at_second_order():
@@ -132,6 +135,7 @@ def test_body_angular_velocity_from_fitted_markers_converges_at_second_order():
         rot = a3.orientation_from_reference(markers, cloud)
         assert np.max(np.abs(rot - _orientation(ts))) < 1e-9          # closest rotation = closed form
         theta = a3.euler_xyz(rot)
+        assert np.max(np.abs(theta - _theta(ts))) < 1e-9                # Euler angles = closed form
         rates = (theta[2] - theta[0]) / (2 * h)                        # Eq. 4.12
         errs.append(np.linalg.norm(a3.body_angular_velocity(theta[1], rates) - omega_exact(t_eval)))
     assert errs[0] < 1e-3

@@ -90,7 +90,7 @@ def causal_group_delay(design: FilterDesign, frequency: float = 0.0) -> float:
     return float(gd[0] / design.fs)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Half-open [start, stop) index ranges where a 1-D boolean mask is True."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
     return list(zip(edges[::2], edges[1::2]))
@@ -107,7 +107,7 @@ def _apply(x: np.ndarray, valid: np.ndarray, design: FilterDesign) -> np.ndarray
         out[:, whole] = run(x[:, whole])
     pad = 3 * (2 * len(design.sos) + 1)
     for k in np.flatnonzero(~whole):
-        for a, b in _runs(valid[:, k]):
+        for a, b in true_runs(valid[:, k]):
             if b - a > pad or design.passes == 1:
                 out[a:b, k] = run(x[a:b, k][:, None])[:, 0]
     return out

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from wheelchair_ros.analysis.filters import _runs
+from wheelchair_ros.analysis.filters import true_runs
 from wheelchair_ros.analysis.rigid import rigid_fit
 from wheelchair_ros.analysis.trial import Trial
 
@@ -72,7 +72,7 @@ def find_gaps(trial: Trial) -> list[Gap]:
     """Every run of invalid samples of every marker, in marker then frame order."""
     out = []
     for k, label in enumerate(trial.labels):
-        out += [Gap(label, int(a), int(b)) for a, b in _runs(~trial.valid[:, k])]
+        out += [Gap(label, int(a), int(b)) for a, b in true_runs(~trial.valid[:, k])]
     return out
 
 
