@@ -185,3 +185,29 @@ def test_nan_burst_longer_than_fill_limit_is_reported_not_invented():
     assert np.all(np.isnan(res.filtered[gap.start:gap.stop, k]))
     assert not res.filled.valid[gap.start:gap.stop, k].any()
     assert any("LMET1" in m for m in res.messages)
+
+
+@pytest.mark.timeout(120)
+def test_clinical_parameters_match_those_of_the_truth(case):
+    trial, truth, res = case
+    el = a2.elbow_angle(truth.shoulder, truth.elbow, truth.wrist)
+    for cp in res.cycles[1:-1]:
+        ref = cycles.cycle_parameters(cp.contact_frame, cp.release_frame, cp.next_contact_frame, trial.rate,
+                                      truth.shoulder, truth.wrist, truth.hub, truth.theta_up, el, truth.wheel_omega)
+        for name in ("hub_angle", "wheel_contact_angle", "wheel_release_angle"):
+            assert np.rad2deg(abs(getattr(cp, name) - getattr(ref, name))) < 1.0, name
+        # a maximum of the low-passed elbow angle: the filter flattens the peak a little
+        assert np.rad2deg(abs(cp.elbow_limit - ref.elbow_limit)) < 1.5
+        assert abs(cp.hub_distance - ref.hub_distance) < 0.002
+        assert abs(cp.wheel_speed - ref.wheel_speed) < 0.01 * ref.wheel_speed
+        assert abs(cp.release1_time - ref.release1_time) <= 2 / trial.rate
+
+
+def test_release1_speed_from_the_mean_reproduces_section_91():
+    n = 59                     # Piston Cycle 1: 59 frames = 0.483 s at 120 Hz
+    t = np.arange(n + 1)
+    pts = np.zeros((n + 1, 2))
+    cp = cycles.cycle_parameters(0, 4, n + 1 - 1, 120.0, pts, pts + [0, -0.2], pts + [0.3, -0.3], np.zeros(n + 1),
+                                 np.pi - 0.1 * np.sin(t / 10.0), np.full(n + 1, np.deg2rad(1226.7)))
+    assert np.rad2deg(cp.wheel_speed) == pytest.approx(1226.7)
+    assert np.rad2deg(cp.wheel_speed_release_eq31) == pytest.approx(1244.1, abs=0.5)

@@ -11,8 +11,10 @@ machine and give the same frames.
 
 Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are the algorithms):
 
-1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s), plus
-   ``wheel_speed_at_release`` (the thesis's Release 1 start speed);
+1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s); the thesis turns it into
+   the Release 1 start speed with the roller's constant deceleration (Eq. 3.1) over half a cycle,
+   ``wheel_speed_release_eq31`` = mean + ROLLER_DECELERATION * cycle_time / 2 (1226.7 deg/s over
+   0.483 s -> 1244.1 deg/s); ``wheel_speed_at_release`` is the measured speed at release;
 2. ``hub_distance`` D and 3. ``hub_angle`` -- shoulder -> hub vector at release (length, horizon
    angle);
 4. ``cycle_time`` contact to next contact; 5. ``recovery_time`` release to next contact;
@@ -37,6 +39,7 @@ from wheelchair_ros.analysis.angles import horizon_angle
 DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
+ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, CompuTrainer wheel (3.1.2, Eq. 3.1)
 
 
 def estimate_push_distance(d: np.ndarray) -> float:
@@ -128,6 +131,7 @@ class CycleParameters:
     release_frame: int
     next_contact_frame: int
     wheel_speed: float
+    wheel_speed_release_eq31: float
     wheel_speed_at_release: float
     hub_distance: float
     hub_angle: float
@@ -146,7 +150,7 @@ class CycleParameters:
             if k in ("hub_angle", "wheel_contact_angle", "wheel_release_angle", "elbow_limit",
                      "release1_upper_arm_angle"):
                 out[f"{k}_deg"] = float(np.rad2deg(v))
-            elif k in ("wheel_speed", "wheel_speed_at_release"):
+            elif k.startswith("wheel_speed"):
                 out[k] = float(v)
                 out[f"{k}_deg_s"] = float(np.rad2deg(v))
             elif k == "notes":
@@ -185,7 +189,8 @@ def cycle_parameters(contact: int, release: int, next_contact: int, rate: float,
         notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
     return CycleParameters(
         contact_frame=int(contact), release_frame=int(release), next_contact_frame=int(next_contact),
-        wheel_speed=speed, wheel_speed_at_release=speed_rel,
+        wheel_speed=speed, wheel_speed_release_eq31=speed + ROLLER_DECELERATION * (next_contact - contact) / rate / 2,
+        wheel_speed_at_release=speed_rel,
         hub_distance=float(np.hypot(*sh_hub)), hub_angle=float(np.arctan2(sh_hub[1], sh_hub[0])),
         cycle_time=(next_contact - contact) / rate, recovery_time=(next_contact - release) / rate,
         wheel_contact_angle=float(horizon_angle(wrist[contact], hub[contact])),
