@@ -42,10 +42,18 @@ same code as a trial's (n, 3). Stateful steps:
 * ``cycles.cycle_parameters(contact, release, next_contact, rate, shoulder, wrist, hub, theta_up,
   elbow_angle, wheel_omega) -> CycleParameters`` (``.as_dict()`` gives ``_deg`` fields): call it
   on a buffer holding one cycle when the next contact arrives.
-* ``pipeline.StreamingAnalyzer(labels, rate, markers, cutoff, push_distance, gap_mode="hold")``
-  ``.step(frame, valid) -> StreamFrame`` chains all of the above (filtered markers, planar points,
-  angles; rates and Table 5.1 energies of the previous frame; events; a finished
-  ``CycleParameters`` when a cycle closes).
+* ``pipeline.StreamingAnalyzer(labels, rate, markers, cutoff, push_distance, gap_mode="hold",
+  wheel_axis=None)`` ``.step(frame, valid) -> StreamFrame`` chains all of the above (filtered
+  markers, planar points, angles; rates and Table 5.1 energies of the previous frame; events; a
+  finished ``CycleParameters`` when a cycle closes). ``wheel_axis`` (lab axle direction, e.g.
+  ``angles.wheel_axis(hub, rim)`` from an offline run) removes the camber ripple of the wheel speed.
+
+Frames are 0-based indices everywhere in the API; files written by the CLI use capture frame
+numbers (index + ``first_frame``).
+
+Sample data: ``synth.generate(synth.SynthConfig(duration=10.0)) -> (Trial, SynthTruth)`` gives a
+10 s, 120 Hz, 18-marker trial with its truth; ``synth.save(trial, truth, out_dir)`` writes C3D, CSV
+and the truth (NPZ + YAML).
 
 Offline vs streaming
 --------------------
