@@ -4,8 +4,9 @@ Prints, for a 10-minute 120 Hz synthetic 18-marker trial:
   * frames/s of the full offline chain (gap fill, filter, projection, 2D+3D angles, energies,
     cycles) with a fixed cutoff, and the automatic (residual) cutoff selection timed separately;
   * microseconds per frame of the streaming chain (StreamingAnalyzer.step);
-  * the same work as a naive per-frame Python loop (pure-Python biquads, projection and angles
-    frame by frame), measured in this run on a slice and given as frames/s, with the ratios.
+  * a naive per-frame pure-Python loop doing the streaming chain's work (biquads, plane,
+    projection, angles, rates, Table 5.1 energies, push band), measured in this run on a slice,
+    with the ratios (the offline chain does more: gap fill, 3D frames and energies, cycles).
 Run: PYTHONPATH=. python bench/bench_analysis.py [--minutes 10]
 """
 
@@ -18,17 +19,24 @@ import time
 import numpy as np
 
 from wheelchair_ros.analysis import filters, markerset, pipeline, synth
+from wheelchair_ros.analysis.energies import BodyParameters
 
 
-def naive_chain(pos: np.ndarray, labels: tuple[str, ...], fs: float, cutoff: float) -> list[tuple[float, float]]:
-    """The per-frame loop a first implementation would write (causal filter, plane, angles)."""
+def naive_chain(pos: np.ndarray, labels: tuple[str, ...], fs: float, cutoff: float, push_distance: float) -> list:
+    """The per-frame loop a first implementation would write, doing the streaming chain's work:
+    causal biquad per channel, sagittal plane and projection, five planar angles, central
+    differences one frame late, Table 5.1 energies and the wrist-hub push band."""
+    prm = BodyParameters()
+    up, fo = prm.upper_arm, prm.forearm
     sos = filters.design_lowpass(fs, cutoff).sos[0]
     b0, b1, b2, _, a1, a2 = (float(v) for v in sos)
     n, m, _ = pos.shape
     z1 = [[0.0] * 3 for _ in range(m)]
     z2 = [[0.0] * 3 for _ in range(m)]
-    idx = {k: labels.index(k) for k in ("LTUB", "RTUB", "C7", "L5", "LLEP", "LMEP", "LRAD", "LULN")}
-    out = []
+    names = ("LTUB", "RTUB", "C7", "L5", "LLEP", "LMEP", "LRAD", "LULN", "LHUB")
+    idx = {k: labels.index(k) for k in names}
+    hist: list[tuple[float, float]] = []
+    on_rim, out = False, []
     for f in range(n):
         y = [[0.0] * 3 for _ in range(m)]
         for k in range(m):
@@ -45,16 +53,42 @@ def naive_chain(pos: np.ndarray, labels: tuple[str, ...], fs: float, cutoff: flo
         nrm = [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]]
         nn = math.sqrt(sum(c * c for c in nrm))
         nrm = [c / nn for c in nrm]
+        ey = [-nrm[2] * nrm[0], -nrm[2] * nrm[1], 1.0 - nrm[2] * nrm[2]]
+        ny = math.sqrt(sum(c * c for c in ey))
+        ey = [c / ny for c in ey]
+        ex = [ey[1] * nrm[2] - ey[2] * nrm[1], ey[2] * nrm[0] - ey[0] * nrm[2], ey[0] * nrm[1] - ey[1] * nrm[0]]
 
-        def proj(p):
+        def flat(p):
             v = [p[i] - mid[i] for i in range(3)]
-            d = sum(v[i] * nrm[i] for i in range(3))
-            return [v[i] - d * nrm[i] for i in range(3)]
+            return (sum(v[i] * ex[i] for i in range(3)), sum(v[i] * ey[i] for i in range(3)))
 
-        sh = proj(tl)
-        el = proj([(y[idx["LLEP"]][i] + y[idx["LMEP"]][i]) / 2 for i in range(3)])
-        wr = proj([(y[idx["LRAD"]][i] + y[idx["LULN"]][i]) / 2 for i in range(3)])
-        out.append((math.atan2(el[2] - sh[2], -(el[0] - sh[0])), math.atan2(wr[2] - el[2], -(wr[0] - el[0]))))
+        def mean(a, b):
+            return [(y[idx[a]][i] + y[idx[b]][i]) / 2 for i in range(3)]
+
+        sh, el, wr, hub, lo = flat(tl), flat(mean("LLEP", "LMEP")), flat(mean("LRAD", "LULN")), \
+            flat(y[idx["LHUB"]]), flat(l5)
+
+        def ang(o, p, q):
+            ax, ay, bx, by = p[0] - o[0], p[1] - o[1], q[0] - o[0], q[1] - o[1]
+            return math.atan2(abs(ax * by - ay * bx), ax * bx + ay * by)
+
+        th_up = math.atan2(el[1] - sh[1], el[0] - sh[0])
+        th_fo = math.atan2(wr[1] - el[1], wr[0] - el[0])
+        angles = (th_up, th_fo, math.atan2(hub[1] - wr[1], hub[0] - wr[0]), ang(sh, el, lo), ang(el, sh, wr),
+                  ang(wr, el, hub))
+        hist.append((th_up, th_fo))
+        energy = None
+        if len(hist) >= 3:
+            (u0, f0), (u1, f1) = hist[-3], hist[-2]
+            wu, wf = (th_up - u0) * fs / 2, (th_fo - f0) * fs / 2
+            energy = (0.5 * up.mass * up.com_from_proximal ** 2 * wu ** 2,
+                      0.5 * fo.mass * (fo.com_from_proximal ** 2 * wf ** 2 + up.length ** 2 * wu ** 2
+                                       + 2 * up.length * fo.com_from_proximal * math.cos(u1 - f1) * wu * wf),
+                      up.mass * prm.g * up.com_from_proximal * math.sin(u1))
+        d = math.hypot(wr[0] - hub[0], wr[1] - hub[1])
+        contact = not on_rim and d <= push_distance + 0.006
+        on_rim = d <= push_distance + 0.008 if on_rim else contact
+        out.append((angles, energy, contact))
     return out
 
 
@@ -83,7 +117,7 @@ def main() -> None:
     stream_us = (time.perf_counter() - t0) / k * 1e6
     kn = min(args.naive_frames, n)
     pos = np.nan_to_num(trial.positions[:kn])
-    t_naive = _timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0))
+    t_naive = _timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0, 0.186))
     naive_fps = kn / t_naive
     naive_us = t_naive / kn * 1e6
 
@@ -91,7 +125,8 @@ def main() -> None:
     print(f"automatic cutoff (Winter residual, 54 channels x {len(np.arange(1.0, 0.4 * trial.rate + 1e-9))} "
           f"trial cutoffs): {t_cut:.2f} s")
     print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames")
-    print(f"naive per-frame Python loop (filter+plane+2 angles only): {naive_fps:,.0f} frames/s = {naive_us:.1f} us/frame")
+    print(f"naive per-frame Python loop (filter, plane, 6 angles, rates, Table 5.1, push band; no gaps, no 3D): "
+          f"{naive_fps:,.0f} frames/s = {naive_us:.1f} us/frame")
     print(f"ratios: offline / naive = {offline_fps / naive_fps:.1f}x faster; "
           f"streaming / naive per frame = {naive_us / stream_us:.2f}x")
 

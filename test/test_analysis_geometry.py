@@ -165,3 +165,32 @@ def test_segment_frames_point_the_documented_way():
     rad, uln = np.array([0.253, 0.215, 0.725]), np.array([0.253, 0.165, 0.725])
     fore = a3.forearm_frame(lep, mep, rad, uln, "L")
     assert np.rad2deg(a3.grood_suntay(up, fore).flexion) == pytest.approx(90.0, abs=1e-9)
+
+
+def test_single_frame_kernel_equals_the_vectorised_functions():
+    from wheelchair_ros.analysis.frame import frame_geometry
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        rot = Rotation.from_euler("xyz", rng.uniform(-12, 12, 3), degrees=True).as_matrix()
+        t = _trunk(rot)
+        arm = rot @ np.array([[0.02, 0.19, 1.0], [0.2, 0.225, 0.8], [0.2, 0.155, 0.8], [0.3, 0.23, 0.6],
+                              [0.3, 0.18, 0.58], [0.36, 0.26, 0.33], [0.5, 0.25, 0.4]]).T
+        arm = arm.T + rng.normal(scale=0.01, size=(7, 3))
+        rows = [t["LTUB"], t["RTUB"], t["C7"], t["L5"], *arm]
+        axis = rot @ np.array([0.0, np.cos(0.17), np.sin(0.17)])
+        pts, ang, height = frame_geometry([list(r) for r in rows], wheel_axis=list(axis))
+        plane = sagittal_plane(t["LTUB"], t["RTUB"], t["C7"], t["L5"])
+        sh, el, wr = a2.joint_centres(arm[0], arm[1], arm[2], arm[3], arm[4])
+        p = {k: planar(v, plane) for k, v in (("shoulder", sh), ("elbow", el), ("wrist", wr), ("hub", arm[5]),
+                                              ("l5", t["L5"]))}
+        for k in p:
+            assert np.allclose(pts[k], p[k], atol=1e-12)
+        ref = {"theta_up": a2.horizon_angle(p["shoulder"], p["elbow"]),
+               "theta_fore": a2.horizon_angle(p["elbow"], p["wrist"]),
+               "wheel_contact_angle": a2.wheel_contact_angle(p["wrist"], p["hub"]),
+               "elbow_angle": a2.elbow_angle(p["shoulder"], p["elbow"], p["wrist"]),
+               "pushrim_contact_angle": a2.pushrim_contact_angle(p["elbow"], p["wrist"], p["hub"]),
+               "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], axis, plane.e_x, plane.e_y)}
+        for k, v in ref.items():
+            assert ang[k] == pytest.approx(float(v), abs=1e-12), k
+        assert height == arm[0][2]

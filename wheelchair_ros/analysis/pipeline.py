@@ -21,6 +21,7 @@ from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, 
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
 from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
                                              filter_zero_lag, residual_cutoff, spectrum_cutoff)
+from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, StreamingGapFiller, fill_gaps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
@@ -210,28 +211,16 @@ class StreamingAnalyzer:
         self._max_buffer = buffer_frames or int(4 * rate)
         self._contact: int | None = None
         self._release: int | None = None
-        roles = ["LTUB", "RTUB", "C7", "L5"] + [markers.role(r) for r in ("TUB", "LEP", "MEP", "RAD", "ULN", "HUB")]
-        if self.roles.has(markers.role("RIM")):
-            roles.append(markers.role("RIM"))
+        roles = [markers.role(r) for r in ROW_ORDER]
+        if not self.roles.has(roles[-1]):
+            roles.pop()
         self._rows = np.array([self.roles.index[r] for r in roles])
-        self.wheel_axis = None if wheel_axis is None else np.asarray(wheel_axis, float) / np.linalg.norm(wheel_axis)
+        self.wheel_axis = None if wheel_axis is None else (np.asarray(wheel_axis, float)
+                                                           / np.linalg.norm(wheel_axis)).tolist()
 
     def _angles(self, x: np.ndarray) -> tuple[dict, dict, float]:
-        rows = x[self._rows]
-        ltub, rtub, c7, l5, tub, lep, mep, rad, uln, hub = rows[:10]
-        plane = sagittal_plane(ltub, rtub, c7, l5, self.markers.horizon_reference)
-        sh, el, wr = a2.joint_centres(tub, lep, mep, rad, uln)
-        flat = planar(np.stack([sh, el, wr, hub, l5]), plane)
-        pts = dict(zip(("shoulder", "elbow", "wrist", "hub", "l5"), flat))
-        ang = {"theta_up": float(a2.horizon_angle(flat[0], flat[1])),
-               "theta_fore": float(a2.horizon_angle(flat[1], flat[2])),
-               "wheel_contact_angle": float(a2.wheel_contact_angle(flat[2], flat[3])),
-               "elbow_angle": float(a2.vector_angle(flat[0] - flat[1], flat[2] - flat[1])),
-               "pushrim_contact_angle": float(a2.vector_angle(flat[1] - flat[2], flat[3] - flat[2]))}
-        if len(rows) > 10:
-            axis = plane.normal if self.wheel_axis is None else self.wheel_axis
-            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub, rows[10], axis, plane.e_x, plane.e_y))
-        return pts, ang, float(sh[2])
+        pts, ang, height = frame_geometry(x[self._rows].tolist(), self.markers.horizon_reference, self.wheel_axis)
+        return {k: np.array(v) for k, v in pts.items()}, ang, height
 
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:
         self.frame += 1
