@@ -78,6 +78,8 @@ def test_closest_rotation_recovers_an_exact_rotation_and_matches_scipy_with_nois
     assert np.allclose(np.linalg.det(ours), 1.0)
     # a mirrored cloud still gets a proper rotation (the det(P Q^T) factor of Eq. 4.10)
     assert np.linalg.det(closest_rotation(pts[0], pts[0] * [1, 1, -1])) == pytest.approx(1.0)
+    three = pts[:, :3] - pts[:, :3].mean(axis=1, keepdims=True)          # a three-marker cluster: rank-2 C
+    assert np.max(np.abs(closest_rotation(three, np.einsum("nij,nmj->nmi", r0, three)) - r0)) < 1e-9
     rot, t = rigid_fit(pts[0], moved[0] + [1.0, 2.0, 3.0])
     assert np.allclose(t, [1, 2, 3], atol=1e-12)
 
