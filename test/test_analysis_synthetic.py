@@ -211,3 +211,41 @@ def test_release1_speed_from_the_mean_reproduces_section_91():
                                  np.pi - 0.1 * np.sin(t / 10.0), np.full(n + 1, np.deg2rad(1226.7)))
     assert np.rad2deg(cp.wheel_speed) == pytest.approx(1226.7)
     assert np.rad2deg(cp.wheel_speed_release_eq31) == pytest.approx(1244.1, abs=0.5)
+
+
+@pytest.mark.timeout(120)
+def test_long_gap_in_an_arm_marker_leaves_nan_there_and_good_numbers_elsewhere():
+    trial, truth = synth.generate(synth.SynthConfig(duration=4.0, n_gaps=0, seed=8))
+    valid = trial.valid.copy()
+    k = trial.labels.index("LRAD")
+    valid[200:260, k] = False                     # 0.5 s, far beyond the fill limit
+    res = pipeline.analyze(trial.with_positions(trial.positions, valid), markerset.load_marker_set(),
+                           pipeline.AnalysisOptions(cutoff=10.0))
+    fore = res.angles["theta_fore"]
+    assert np.isnan(fore[200:260]).all()
+    ok = np.isfinite(fore)
+    ok[:5] = ok[-5:] = False
+    err = np.rad2deg(np.sqrt(np.mean((fore[ok] - truth.theta_fore[ok]) ** 2)))
+    assert err < 0.5                               # no NaN leak, no 2 pi jumps after the gap
+    assert np.isfinite(res.energies["3d_frustum"].segments["forearm"].rotational[300:]).all()
+    inside = [c for c in truth.contacts if not 195 <= c <= 265]
+    found = [c for c in res.pushes.contacts if any(abs(c - t) <= 1 for t in inside)]
+    assert len(found) == len(inside)
+    assert any("LRAD" in m for m in res.messages)
+
+
+@pytest.mark.timeout(120)
+def test_stream_recovers_after_a_gap_longer_than_it_bridges():
+    trial, truth = synth.generate(synth.SynthConfig(duration=3.0, n_gaps=0, seed=6))
+    valid = trial.valid.copy()
+    valid[100:140, trial.labels.index("LLEP")] = False
+    sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, markerset.load_marker_set(), 10.0,
+                                    push_distance=0.186, max_gap=12, gap_mode="hold")
+    frames = [sa.step(trial.positions[f], valid[f]) for f in range(trial.n_frames)]
+    th = np.array([fr.angles["theta_up"] for fr in frames])
+    assert np.isfinite(th[105:112]).all()              # held for up to 12 frames
+    assert np.isnan(th[115:140]).all()                 # then reported missing, not invented
+    assert np.isfinite(th[140:]).all()
+    lag_free = np.abs(np.angle(np.exp(1j * (th[200:] - truth.theta_up[200:]))))
+    assert np.rad2deg(np.max(lag_free)) < 15.0         # back on track (causal lag only)
+    assert np.isfinite(frames[-1].rates["omega_up"])

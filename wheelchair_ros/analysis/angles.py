@@ -17,6 +17,18 @@ import numpy as np
 from wheelchair_ros.analysis.sagittal import _cross, _dot, _unit
 
 
+def unwrap(angles: np.ndarray) -> np.ndarray:
+    """``np.unwrap`` along axis 0 over the finite samples only (a NaN gap would otherwise turn
+    every later sample into NaN); NaNs stay where they are."""
+    a = np.asarray(angles, dtype=np.float64)
+    out = a.copy()
+    cols = out.reshape(len(a), -1)
+    for j in range(cols.shape[1]):
+        ok = np.isfinite(cols[:, j])
+        cols[ok, j] = np.unwrap(cols[ok, j])
+    return out
+
+
 def joint_centres(tub: np.ndarray, lep: np.ndarray, mep: np.ndarray, rad: np.ndarray,
                   uln: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shoulder = TUB, elbow = mean(LEP, MEP), wrist = mean(RAD, ULN) (thesis 3.1.1, 4.3.2)."""

@@ -179,14 +179,19 @@ def cycle_parameters(contact: int, release: int, next_contact: int, rate: float,
         speed_rel = float(abs(wheel_omega[release]))
     half = release + max(1, (next_contact - release) // 2)
     seg = elbow[release:half]
-    peak = release + int(np.nanargmax(seg))
-    limit = float(elbow[peak])
-    after = np.flatnonzero(elbow[peak:next_contact] < limit - ELBOW_DROP)
-    if after.size:
-        r1_end = peak + int(after[0])
+    if not np.isfinite(seg).any():
+        notes.append("elbow angle unavailable in the first half of the recovery (unfilled gap): "
+                     "parameters 8-10 unavailable")
+        peak, limit, r1_end = release, float("nan"), None
     else:
-        r1_end = next_contact - 1
-        notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
+        peak = release + int(np.nanargmax(seg))
+        limit = float(elbow[peak])
+        after = np.flatnonzero(elbow[peak:next_contact] < limit - ELBOW_DROP)
+        if after.size:
+            r1_end = peak + int(after[0])
+        else:
+            r1_end = next_contact - 1
+            notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
     return CycleParameters(
         contact_frame=int(contact), release_frame=int(release), next_contact_frame=int(next_contact),
         wheel_speed=speed, wheel_speed_release_eq31=speed + ROLLER_DECELERATION * (next_contact - contact) / rate / 2,
@@ -195,5 +200,6 @@ def cycle_parameters(contact: int, release: int, next_contact: int, rate: float,
         cycle_time=(next_contact - contact) / rate, recovery_time=(next_contact - release) / rate,
         wheel_contact_angle=float(horizon_angle(wrist[contact], hub[contact])),
         wheel_release_angle=float(horizon_angle(wrist[release], hub[release])),
-        elbow_limit=limit, release1_upper_arm_angle=float(theta_up[r1_end]),
-        release1_time=(r1_end - release) / rate, notes=notes)
+        elbow_limit=limit,
+        release1_upper_arm_angle=float("nan") if r1_end is None else float(theta_up[r1_end]),
+        release1_time=float("nan") if r1_end is None else (r1_end - release) / rate, notes=notes)

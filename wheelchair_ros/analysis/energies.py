@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wheelchair_ros.analysis import angles3d
+from wheelchair_ros.analysis.angles import unwrap
 from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.model.frustum import frustum_inertia
 
@@ -142,7 +143,7 @@ def rotational_energy(axes: np.ndarray, dt: float, transverse: float, axial: flo
     Euler xyz angles of the orientation (Eq. 4.9), unwrapped and differenced (Eq. 4.12), give the
     body angular velocity (the form consistent with Eq. 4.9, see :mod:`angles3d`).
     """
-    theta = np.unwrap(angles3d.euler_xyz(axes), axis=0)
+    theta = unwrap(angles3d.euler_xyz(axes))
     omega = angles3d.body_angular_velocity(theta, central_difference(theta, dt))
     return 0.5 * (transverse * (omega[..., 0] ** 2 + omega[..., 1] ** 2) + axial * omega[..., 2] ** 2)
 

@@ -103,8 +103,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     hub3 = p("HUB")
     pts = {"shoulder": planar(sh3, plane), "elbow": planar(el3, plane), "wrist": planar(wr3, plane),
            "hub": planar(hub3, plane), "l5": planar(p("L5"), plane)}
-    ang = {"theta_up": np.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
-           "theta_fore": np.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
+    ang = {"theta_up": a2.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
+           "theta_fore": a2.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
            "wheel_contact_angle": a2.wheel_contact_angle(pts["wrist"], pts["hub"]),
            "shoulder_angle": a2.shoulder_angle(pts["shoulder"], pts["elbow"], pts["l5"]),
            "elbow_angle": a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"]),
@@ -117,7 +117,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     if has_rim:
         rim3 = p("RIM")
         axis = a2.wheel_axis(hub3, rim3)
-        ang["wheel_angle"] = np.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
+        ang["wheel_angle"] = a2.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
         wheel_omega = central_difference(ang["wheel_angle"], dt)
         ang["wheel_omega"] = wheel_omega
     else:
@@ -230,7 +230,7 @@ class StreamingAnalyzer:
         prev = self._prev_angles
         if prev is not None:       # keep angles continuous for differencing
             for k in ("theta_up", "theta_fore", "wheel_angle"):
-                if k in ang:
+                if k in ang and np.isfinite(prev[k]):
                     ang[k] = prev[k] + (ang[k] - prev[k] + np.pi) % (2 * np.pi) - np.pi
         d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)]))
         rates = energies = None
