@@ -4,7 +4,7 @@ Offline (:func:`fill_gaps`): an interior gap of at most ``max_gap`` frames is fi
 
 1. *rigid-body* when at least three other markers of the same segment (``SEGMENT_ROLES``) are
    valid throughout the gap and, together with the missing marker, in a frame before and/or after
-   it: the marker's position relative to them in those reference frames is carried through the
+   it (within ``REFERENCE_WINDOW`` frames): the marker's position relative to them in those reference frames is carried through the
    gap by the closest rigid motion (Appendix B), blending the before and after predictions
    linearly so the fill joins both ends;
 2. otherwise by a *cubic spline* (``scipy.interpolate.CubicSpline``) through up to
@@ -33,6 +33,7 @@ from wheelchair_ros.analysis.trial import Trial
 
 DEFAULT_MAX_GAP = 12      # frames (0.1 s at 120 Hz)
 DEFAULT_CONTEXT = 10      # valid samples each side used by the spline
+REFERENCE_WINDOW = 240    # frames each side searched for a rigid-body reference frame
 
 
 @dataclass(frozen=True)
@@ -76,21 +77,18 @@ def find_gaps(trial: Trial) -> list[Gap]:
     return out
 
 
-def _reference(valid_all: np.ndarray, frame: int, step: int) -> int | None:
-    idx = np.flatnonzero(valid_all[frame::step] if step > 0 else valid_all[frame::-1])
-    if idx.size == 0:
-        return None
-    return int(frame + step * idx[0])
-
-
-def _rigid_fill(pos: np.ndarray, valid: np.ndarray, k: int, others: list[int], gap: Gap) -> np.ndarray | None:
+def _rigid_fill(pos: np.ndarray, valid: np.ndarray, k: int, others: list[int], gap: Gap,
+                window: int) -> np.ndarray | None:
     inside = valid[gap.start:gap.stop][:, others]
     ok = [o for j, o in enumerate(others) if inside[:, j].all()]
     if len(ok) < 3:
         return None
-    all_ok = valid[:, ok].all(axis=1) & valid[:, k]
-    before = _reference(all_ok, gap.start - 1, -1) if gap.start > 0 else None
-    after = _reference(all_ok, gap.stop, 1) if gap.stop < len(pos) else None
+    lo, hi = max(0, gap.start - window), min(len(pos), gap.stop + window)
+    all_ok = valid[lo:hi, ok].all(axis=1) & valid[lo:hi, k]
+    left = np.flatnonzero(all_ok[:gap.start - lo])
+    right = np.flatnonzero(all_ok[gap.stop - lo:])
+    before = int(lo + left[-1]) if left.size else None
+    after = int(gap.stop + right[0]) if right.size else None
     if before is None and after is None:
         return None
     frames = np.arange(gap.start, gap.stop)
@@ -146,7 +144,8 @@ def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, 
             continue
         filled, method = None, ""
         if seg_of.get(k):
-            filled, method = _rigid_fill(trial.positions, trial.valid, k, seg_of[k], gap), "rigid-body"
+            filled, method = _rigid_fill(trial.positions, trial.valid, k, seg_of[k], gap, REFERENCE_WINDOW), \
+                "rigid-body"
         if filled is None:
             filled, method = _spline_fill(trial.positions, trial.valid, k, gap, context), "cubic-spline"
         if filled is None:
