@@ -65,7 +65,8 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
                   hysteresis: float = DEFAULT_HYSTERESIS) -> PushDetection:
     """Contact and release frames from the wrist-hub distance (see module docstring).
 
-    A push still open at the end of the trial is dropped (its release is unknown).
+    A push already under way in the first frame or still open at the end of the trial is dropped
+    (its contact or release is unknown).
     """
     d = np.asarray(d, float)
     dp = estimate_push_distance(d) if push_distance is None else float(push_distance)
@@ -76,7 +77,7 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
     contacts, releases = [], []
     for a, b in zip(edges[::2], edges[1::2]):
         hit = np.flatnonzero(core[a:b])
-        if hit.size and b < len(d):
+        if hit.size and 0 < a and b < len(d):
             contacts.append(a + hit[0])
             releases.append(b - 1)
     return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter)
@@ -98,6 +99,7 @@ class OnlineCycleDetector:
         self.leave = push_distance + tolerance + hysteresis
         self.in_band = False      # d <= leave since the band was entered
         self.on_rim = False       # contact fired in the current band visit
+        self.partial = False      # the current band visit began in the stream's first frame
         self.frame = -1
         self.last_t = float("nan")
         self.contacts = 0
@@ -109,7 +111,8 @@ class OnlineCycleDetector:
         if np.isfinite(d) and d <= self.leave:
             if not self.in_band:
                 self.in_band, self.on_rim = True, False
-            if not self.on_rim and d <= self.enter:
+                self.partial = self.frame == 0      # under way before the stream began: not a push
+            if not self.on_rim and d <= self.enter and not self.partial:
                 self.on_rim = True
                 if self.contacts:
                     events.append(("cycle", t, self.frame))
@@ -118,7 +121,7 @@ class OnlineCycleDetector:
         else:
             if self.in_band and self.on_rim:
                 events.append(("release", self.last_t, self.frame - 1))
-            self.in_band = self.on_rim = False
+            self.in_band = self.on_rim = self.partial = False
         self.last_t = t
         return events
 
