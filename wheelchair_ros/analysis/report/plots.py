@@ -52,10 +52,12 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     ev = result.cutoff_evidence
     if isinstance(ev, ResidualCutoff):
         for i, lab in enumerate(result.trial.labels):
-            ax.plot(ev.cutoffs, 1000 * ev.residual[:, i, 0], lw=0.8, label=f"{lab} x")
+            line, = ax.semilogy(ev.cutoffs, 1000 * ev.residual[:, i, 0], lw=0.8, label=lab)
+            ax.plot(ev.cutoff[i, 0], 1000 * ev.intercept[i, 0], "o", ms=3, color=line.get_color())
         ax.set_xlabel("cutoff (Hz)")
-        ax.set_ylabel("RMS residual (mm)")
-        ax.set_title("Winter residual analysis (x axis of each marker)")
+        ax.set_ylabel("RMS residual, x axis (mm)")
+        ax.set_title("Winter residual analysis (dots: chosen cutoff at the noise intercept)")
+        ax.legend(fontsize=6, ncol=3)
     elif isinstance(ev, SpectrumCutoff):
         ax.semilogy(ev.frequencies, ev.power[:, :, 0] + 1e-18, lw=0.8)
         ax.set_xlabel("frequency (Hz)")
