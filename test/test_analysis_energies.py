@@ -67,3 +67,26 @@ def test_streaming_central_difference_equals_offline_inside():
     out = [sd.step(v) for v in x]
     assert out[0] is None and out[1] is None
     assert np.allclose(np.array(out[2:]), central_difference(x, 0.1)[1:-1], atol=1e-15)
+
+
+def test_reference_pose_orientation_vs_the_thesis_frame_to_frame_increment():
+    """Eq. 4.10 as printed fits frame t to t+1; Euler angles of that increment are about
+    omega dt, so differencing them (Eq. 4.12) loses the rotation. Fitting every frame to a
+    reference pose gives the orientation itself and the right energy."""
+    from wheelchair_ros.analysis import angles3d as a3
+    from wheelchair_ros.analysis.rigid import closest_rotation
+    dt = 1 / 120
+    t = np.arange(240) * dt
+    w = np.array([2.0, -1.0, 4.0])
+    rot = Rotation.from_rotvec(t[:, None] * w).as_matrix()
+    cloud = np.array([[0.0, 0, 0.12], [0.03, 0, -0.1], [-0.03, 0.02, 0.0], [0.0, -0.03, 0.02]])
+    cloud -= cloud.mean(0)
+    markers = np.einsum("nij,mj->nmi", rot, cloud)
+    exact = 0.5 * (0.014 * (w[0] ** 2 + w[1] ** 2) + 0.0025 * w[2] ** 2)
+    ours = en.rotational_energy(a3.orientation_from_reference(markers, cloud), dt, 0.014, 0.0025)
+    increment = closest_rotation(markers[:-1], markers[1:])            # frame t -> t+1 (Eq. 4.10)
+    theta_inc = a3.euler_xyz(increment)
+    omega_inc = a3.body_angular_velocity(theta_inc, central_difference(theta_inc, dt))
+    ke_inc = 0.5 * (0.014 * (omega_inc[:, 0] ** 2 + omega_inc[:, 1] ** 2) + 0.0025 * omega_inc[:, 2] ** 2)
+    assert np.allclose(ours[5:-5], exact, rtol=2e-3)
+    assert np.max(ke_inc[5:-5]) < 0.01 * exact
