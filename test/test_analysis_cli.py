@@ -53,7 +53,7 @@ def test_y_up_lab_right_side_marker_set(tmp_path):
     yup = Trial(labels=trial.labels, rate=trial.rate, positions=np.stack([p[..., 0], p[..., 2], -p[..., 1]], -1),
                 valid=trial.valid)
     io.write_trc(yup, tmp_path / "yup.trc")
-    ms = markerset.load_marker_set(markerset.config_path("markers_yup.yaml"))
+    ms = markerset.load_marker_set(ROOT / "config" / "markers_yup.yaml")
     back = io.read_trial(tmp_path / "yup.trc", up_axis=ms.up_axis)
     assert np.nanmax(np.abs(back.positions - trial.positions)) < 1e-6
     res = pipeline.analyze(back, ms, pipeline.AnalysisOptions(cutoff=10.0))

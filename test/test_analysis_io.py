@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,8 @@ from wheelchair_ros.analysis import io, markerset, synth
 from wheelchair_ros.analysis.errors import (C3DReadError, EmptyMarkerError, FrameRateMismatchError,
                                             MarkerSetError, MissingRoleError, TrialFormatError)
 from wheelchair_ros.analysis.trial import Trial
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -145,5 +149,5 @@ def test_bad_marker_set_files(tmp_path):
     (tmp_path / "b.yaml").write_text("roles: {C7: [C7]}\n")
     with pytest.raises(MarkerSetError, match="needed"):
         markerset.load_marker_set(tmp_path / "b.yaml")
-    yup = markerset.load_marker_set(markerset.config_path("markers_yup.yaml"))
+    yup = markerset.load_marker_set(ROOT / "config" / "markers_yup.yaml")
     assert yup.side == "R" and yup.up_axis == "y"

@@ -99,7 +99,11 @@ def wheel_energy(hub_height: np.ndarray, omega: np.ndarray, params: BodyParamete
 
 # --------------------------------------------------------------------------- 2D (Table 5.1)
 
-def table51(theta_up, theta_fore, omega_up, omega_fore, params: BodyParameters, shoulder_height=0.0):
+Number = float | np.ndarray
+
+
+def table51(theta_up: Number, theta_fore: Number, omega_up: Number, omega_fore: Number,
+            params: BodyParameters, shoulder_height: Number = 0.0) -> tuple[Number, Number, Number, Number]:
     """Table 5.1 for point-mass upper arm and forearm from horizon angles and their rates.
 
     Returns (V_up, T_up, V_fore, T_fore); scalars or arrays alike (the streaming form calls it

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from wheelchair_ros.analysis import config_path
 from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
 from wheelchair_ros.analysis.trial import Trial
 
@@ -36,11 +37,6 @@ SEGMENT_ROLES = {  # markers moving with one segment, for rigid-body gap filling
     "L_forearm": ("LLEP", "LMEP", "LRAD", "LULN"), "R_forearm": ("RLEP", "RMEP", "RRAD", "RULN"),
     "L_hand": ("LRAD", "LULN", "LMET1"), "R_hand": ("RRAD", "RULN", "RMET1"),
 }
-
-
-def config_path(name: str) -> Path:
-    """Path of a file in the repository's ``config/`` directory."""
-    return Path(__file__).resolve().parents[2] / "config" / name
 
 
 @dataclass(frozen=True)
