@@ -35,6 +35,15 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
     assert np.max(np.abs(contacts - np.array(truth["contact_frames"]))) <= 1
     cyc = yaml.safe_load((out / "cycles.yaml").read_text())["cycles"]
     assert len(cyc) == len(contacts) - 1 and "wheel_contact_angle_deg" in cyc[0]
+    stroke = yaml.safe_load((out / "stroke_parameters.yaml").read_text())
+    assert set(stroke["parameters"]) == {"wheel_speed_deg_s", "hub_distance_m", "hub_angle_deg", "cycle_time_s",
+                                         "recovery_time_s", "contact_angle_deg", "release_angle_deg",
+                                         "elbow_limit_deg", "upper_arm_end_deg", "release1_time_s"}
+    assert stroke["parameters"]["hub_distance_m"] == pytest.approx(0.490, abs=0.003)
+    inv = (out / "inverse" / "cycle_000.csv").read_text().splitlines()
+    assert inv[0].startswith("# release_time_s:") and inv[1] == "t_s,upper_arm_deg,forearm_deg,wheel_deg"
+    rows = np.loadtxt(inv[2:], delimiter=",")
+    assert rows[0, 0] == 0.0 and np.all(np.diff(rows[:, 3]) > 0)          # the wheel turns on
     header = (out / "angles.csv").read_text().splitlines()[0].split(",")
     assert {"theta_up", "theta_up_deg", "pushrim_contact_angle_deg", "wheel_contact_angle_deg"} <= set(header)
 

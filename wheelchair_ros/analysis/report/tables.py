@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from wheelchair_ros.analysis.cycles import inverse_trajectory, stroke_parameters
 from wheelchair_ros.analysis.pipeline import AnalysisResult
 
 
@@ -57,6 +58,7 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
             w.writeheader()
             w.writerows(rows)
     paths["cycles_yaml"].write_text(yaml.safe_dump({"cycles": rows}, sort_keys=False))
+    paths.update(_write_solver_inputs(result, out))
     ev = result.cutoff_evidence
     report = {
         "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
@@ -75,4 +77,34 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
         "messages": result.messages,
     }
     paths["report"].write_text(yaml.safe_dump(report, sort_keys=False))
+    return paths
+
+
+def _write_solver_inputs(result: AnalysisResult, out: Path) -> dict[str, Path]:
+    """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
+    inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
+    if not result.cycles:
+        return {}
+    per = [stroke_parameters(c) for c in result.cycles]
+    median = {k: float(np.nanmedian([p[k] for p in per])) for k in per[0]}
+    doc = {"source": result.trial.source, "cycles": len(per),
+           "note": "median over the trial's cycles; wheel speed by Eq. 3.1 from the cycle mean; "
+                   "pushrim radius = the planar wrist-hub push distance",
+           "system": "athlete_piston.yaml", "pushrim_radius_m": float(result.pushes.push_distance),
+           "parameters": median}
+    paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
+    paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
+    if "wheel_angle" not in result.angles:
+        return paths
+    inv = out / "inverse"
+    inv.mkdir(exist_ok=True)
+    for i, cp in enumerate(result.cycles):
+        tr = inverse_trajectory(cp, result.trial.rate, result.angles["theta_up"], result.angles["theta_fore"],
+                                result.angles["wheel_contact_angle"], result.angles["wheel_angle"])
+        body = np.column_stack([tr["t_s"], np.degrees(tr["upper_arm"]), np.degrees(tr["forearm"]),
+                                np.degrees(tr["wheel"])])
+        path = inv / f"cycle_{i:03d}.csv"
+        np.savetxt(path, body, delimiter=",", fmt="%.10g", comments="",
+                   header=f"# release_time_s: {tr['release_time_s']!r}\nt_s,upper_arm_deg,forearm_deg,wheel_deg")
+        paths[f"inverse_{i:03d}"] = path
     return paths
