@@ -190,6 +190,7 @@ def test_single_frame_kernel_equals_the_vectorised_functions():
         ref = {"theta_up": a2.horizon_angle(p["shoulder"], p["elbow"]),
                "theta_fore": a2.horizon_angle(p["elbow"], p["wrist"]),
                "wheel_contact_angle": a2.wheel_contact_angle(p["wrist"], p["hub"]),
+               "shoulder_angle": a2.shoulder_angle(p["shoulder"], p["elbow"], p["l5"]),
                "elbow_angle": a2.elbow_angle(p["shoulder"], p["elbow"], p["wrist"]),
                "pushrim_contact_angle": a2.pushrim_contact_angle(p["elbow"], p["wrist"], p["hub"]),
                "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], axis, plane.e_x, plane.e_y)}

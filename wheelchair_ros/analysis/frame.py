@@ -48,7 +48,8 @@ def frame_geometry(rows: Sequence[Vec], horizon_reference: Vec = (-1.0, 0.0, 0.0
 
     ``rows`` holds lab points in ``ROW_ORDER`` (the analysed side's TUB ... HUB, then RIM if
     present). Returns ``(points, angles, shoulder_height)``: planar shoulder/elbow/wrist/hub/l5,
-    the angles theta_up, theta_fore, wheel_contact_angle, elbow_angle, pushrim_contact_angle
+    the angles theta_up, theta_fore, wheel_contact_angle, shoulder_angle, elbow_angle,
+    pushrim_contact_angle
     (and wheel_angle with a rim marker; about ``wheel_axis``, default the sagittal normal).
     """
     ltub, rtub, c7, l5, tub, lep, mep, rad, uln, hub = rows[:10]
@@ -72,6 +73,7 @@ def frame_geometry(rows: Sequence[Vec], horizon_reference: Vec = (-1.0, 0.0, 0.0
     ang = {"theta_up": math.atan2(el[1] - sh[1], el[0] - sh[0]),
            "theta_fore": math.atan2(wr[1] - el[1], wr[0] - el[0]),
            "wheel_contact_angle": math.atan2(hb[1] - wr[1], hb[0] - wr[0]),
+           "shoulder_angle": _angle2((pts["l5"][0] - sh[0], pts["l5"][1] - sh[1]), (el[0] - sh[0], el[1] - sh[1])),
            "elbow_angle": _angle2((sh[0] - el[0], sh[1] - el[1]), (wr[0] - el[0], wr[1] - el[1])),
            "pushrim_contact_angle": _angle2((el[0] - wr[0], el[1] - wr[1]), (hb[0] - wr[0], hb[1] - wr[1]))}
     if len(rows) > 10:

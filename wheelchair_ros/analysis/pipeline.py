@@ -232,11 +232,12 @@ class StreamingAnalyzer:
             for k in ("theta_up", "theta_fore", "wheel_angle"):
                 if k in ang and np.isfinite(prev[k]):
                     ang[k] = prev[k] + (ang[k] - prev[k] + np.pi) % (2 * np.pi) - np.pi
-        d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)]))
+        d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0),
+                                     ang["shoulder_angle"], ang["elbow_angle"]]))
         rates = energies = None
         if d is not None:
-            w_up, w_fo, w_wh = (float(v) for v in d)
-            rates = {"omega_up": w_up, "omega_fore": w_fo}
+            w_up, w_fo, w_wh, w_sh, w_eb = (float(v) for v in d)
+            rates = {"omega_up": w_up, "omega_fore": w_fo, "shoulder_angle_rate": w_sh, "elbow_angle_rate": w_eb}
             v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], w_up, w_fo, self.params,
                                                 self._prev_height)
             energies = {"upper_arm_potential": v_up, "upper_arm_kinetic": t_up,
