@@ -24,6 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tilt-deg", type=float, nargs=2, default=(4.0, 3.0), metavar=("ROLL", "YAW"),
                         help="sagittal plane roll and yaw in the lab, degrees (default 4 3)")
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    parser.add_argument("--plot", metavar="PNG", help="also plot the true horizon angles and wrist-hub distance")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,5 +35,27 @@ def run(args: argparse.Namespace) -> int:
                             tilt=tuple(np.deg2rad(args.tilt_deg)), seed=args.seed)
     trial, truth = synth.generate(cfg)
     paths = synth.save(trial, truth, args.out, args.stem)
+    if args.plot:
+        _plot(truth, args.plot)
     print(f"{trial.n_frames} frames, {len(truth.contacts)} pushes; wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
+
+
+def _plot(truth, path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    ax[0].plot(truth.times, np.degrees(truth.theta_up), label="theta_up")
+    ax[0].plot(truth.times, np.degrees(truth.theta_fore), label="theta_fore")
+    ax[0].set_ylabel("horizon angle (deg)")
+    ax[0].legend(fontsize=7)
+    ax[1].plot(truth.times, 1000 * np.linalg.norm(truth.wrist - truth.hub, axis=1))
+    for c in truth.contacts:
+        ax[1].axvline(truth.times[c], color="0.8", lw=0.8)
+    ax[1].set_ylabel("wrist-hub distance (mm)")
+    ax[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
