@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_synth_then_analyze_writes_every_output(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "synth", "--out", str(tmp_path / "s"),
-                           "--duration", "3", "--plot", str(tmp_path / "truth.png")], cwd=ROOT, env=env, capture_output=True, text=True)
+                           "--duration", "3", "--plot", str(tmp_path / "truth.png")],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "truth.png").stat().st_size > 0
     truth = yaml.safe_load((tmp_path / "s" / "synthetic_truth.yaml").read_text())

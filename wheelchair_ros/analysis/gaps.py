@@ -4,9 +4,9 @@ Offline (:func:`fill_gaps`): an interior gap of at most ``max_gap`` frames is fi
 
 1. *rigid-body* when at least three other markers of the same segment (``SEGMENT_ROLES``) are
    valid throughout the gap and, together with the missing marker, in a frame before and/or after
-   it (within ``REFERENCE_WINDOW`` frames): the marker's position relative to them in those reference frames is carried through the
-   gap by the closest rigid motion (Appendix B), blending the before and after predictions
-   linearly so the fill joins both ends;
+   it (within ``REFERENCE_WINDOW`` frames): the marker's position relative to them in those
+   reference frames is carried through the gap by the closest rigid motion (Appendix B),
+   blending the before and after predictions linearly so the fill joins both ends;
 2. otherwise by a *cubic spline* (``scipy.interpolate.CubicSpline``) through up to
    ``context`` valid samples on each side.
 

@@ -306,7 +306,8 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                 try:
                     data[i, j] = float(f)
                 except ValueError:
-                    raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} is not a number") from None
+                    raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} "
+                                                 f"is not a number") from None
     if "rate" in meta:
         rate = float(meta["rate"])
         _check_rate_against_times(path, rate, data[:, 1])
