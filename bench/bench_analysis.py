@@ -97,7 +97,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0, help="trial length in minutes (default 10)")
     ap.add_argument("--stream-frames", type=int, default=6000, help="frames timed for streaming (default 6000)")
     ap.add_argument("--naive-frames", type=int, default=3000, help="frames timed for the naive loop (default 3000)")
-    ap.add_argument("--repeat", type=int, default=3, help="offline repeats, best taken (default 3)")
+    ap.add_argument("--repeat", type=int, default=3, help="repeats of each timing, best taken (default 3)")
     args = ap.parse_args()
 
     trial, _ = synth.generate(synth.SynthConfig(duration=60.0 * args.minutes, n_gaps=int(20 * args.minutes)))
@@ -109,22 +109,24 @@ def main() -> None:
                for _ in range(args.repeat))
     offline_fps = n / best
     t_cut = _timed(lambda: filters.residual_cutoff(trial.positions, trial.rate, valid=trial.valid))
-    sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, ms, 10.0, push_distance=0.186)
     k = min(args.stream_frames, n)
-    t0 = time.perf_counter()
-    for f in range(k):
-        sa.step(trial.positions[f], trial.valid[f])
-    stream_us = (time.perf_counter() - t0) / k * 1e6
+
+    def stream() -> None:
+        sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, ms, 10.0, push_distance=0.186)
+        for f in range(k):
+            sa.step(trial.positions[f], trial.valid[f])
+
+    stream_us = min(_timed(stream) for _ in range(args.repeat)) / k * 1e6
     kn = min(args.naive_frames, n)
     pos = np.nan_to_num(trial.positions[:kn])
-    t_naive = _timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0, 0.186))
+    t_naive = min(_timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0, 0.186)) for _ in range(args.repeat))
     naive_fps = kn / t_naive
     naive_us = t_naive / kn * 1e6
 
     print(f"offline chain (fixed 10 Hz cutoff): {best:.3f} s = {offline_fps:,.0f} frames/s (target >= 50,000)")
     print(f"automatic cutoff (Winter residual, 54 channels x {len(np.arange(1.0, 0.4 * trial.rate + 1e-9))} "
           f"trial cutoffs): {t_cut:.2f} s")
-    print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames")
+    print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames, best of {args.repeat}")
     print(f"naive per-frame Python loop (filter, plane, 6 angles, rates, Table 5.1, push band; no gaps, no 3D): "
           f"{naive_fps:,.0f} frames/s = {naive_us:.1f} us/frame")
     print(f"ratios: offline / naive = {offline_fps / naive_fps:.1f}x faster; "
