@@ -24,7 +24,9 @@ Every geometric function (``sagittal_plane``, ``planar``, ``project``, ``horizon
 ``elbow_angle``, ``shoulder_angle``, ``pushrim_contact_angle``, ``wheel_contact_angle``,
 ``wheel_rotation_angle``, ``trunk_frame``/``upper_arm_frame``/``forearm_frame``,
 ``grood_suntay``) broadcasts over leading axes, so a single frame's (3,) points go through the
-same code as a trial's (n, 3). Stateful steps:
+same code as a trial's (n, 3). For speed the stream uses :func:`frame.frame_geometry`, the same
+plane/projection/planar-angle formulas in plain Python floats for one frame (tested equal to the
+vectorised functions to 1e-12; ~5x cheaper than numpy on 18 markers). Stateful steps:
 
 * ``gaps.StreamingGapFiller(n_markers, max_gap=12, mode="hold"|"flag"|"bridge", segments=[[idx..]])``
   ``.step(frame (n,3), valid (n,)) -> (positions, valid, status)``; status per marker is
@@ -41,7 +43,9 @@ same code as a trial's (n, 3). Stateful steps:
   :func:`cycles.detect_pushes`, so offline and online events are the same frames on the same data.
 * ``cycles.cycle_parameters(contact, release, next_contact, rate, shoulder, wrist, hub, theta_up,
   elbow_angle, wheel_omega) -> CycleParameters`` (``.as_dict()`` gives ``_deg`` fields): call it
-  on a buffer holding one cycle when the next contact arrives.
+  on a buffer holding one cycle when the next contact arrives. ``cycles.stroke_parameters(cp)``
+  renames them for the stroke solver (``StrokeParameters`` keys); ``cycles.inverse_trajectory``
+  gives the cycle as the inverse solution (9.3) reads it.
 * ``pipeline.StreamingAnalyzer(labels, rate, markers, cutoff, push_distance, gap_mode="hold",
   wheel_axis=None)`` ``.step(frame, valid) -> StreamFrame`` chains all of the above (filtered
   markers, planar points, angles; rates and Table 5.1 energies of the previous frame; events; a
