@@ -22,8 +22,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_synth_then_analyze_writes_every_output(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "synth", "--out", str(tmp_path / "s"),
-                           "--duration", "3"], cwd=ROOT, env=env, capture_output=True, text=True)
+                           "--duration", "3", "--plot", str(tmp_path / "truth.png")],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "truth.png").stat().st_size > 0
     truth = yaml.safe_load((tmp_path / "s" / "synthetic_truth.yaml").read_text())
     assert cli.main(["analyze", str(tmp_path / "s" / "synthetic.c3d"), "--out", str(tmp_path / "a")]) == 0
     out = tmp_path / "a"
@@ -35,6 +37,15 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
     assert np.max(np.abs(contacts - np.array(truth["contact_frames"]))) <= 1
     cyc = yaml.safe_load((out / "cycles.yaml").read_text())["cycles"]
     assert len(cyc) == len(contacts) - 1 and "wheel_contact_angle_deg" in cyc[0]
+    stroke = yaml.safe_load((out / "stroke_parameters.yaml").read_text())
+    assert set(stroke["parameters"]) == {"wheel_speed_deg_s", "hub_distance_m", "hub_angle_deg", "cycle_time_s",
+                                         "recovery_time_s", "contact_angle_deg", "release_angle_deg",
+                                         "elbow_limit_deg", "upper_arm_end_deg", "release1_time_s"}
+    assert stroke["parameters"]["hub_distance_m"] == pytest.approx(0.490, abs=0.003)
+    inv = (out / "inverse" / "cycle_000.csv").read_text().splitlines()
+    assert inv[0].startswith("# release_time_s:") and inv[1] == "t_s,upper_arm_deg,forearm_deg,wheel_deg"
+    rows = np.loadtxt(inv[2:], delimiter=",")
+    assert rows[0, 0] == 0.0 and np.all(np.diff(rows[:, 3]) > 0)          # the wheel turns on
     header = (out / "angles.csv").read_text().splitlines()[0].split(",")
     assert {"theta_up", "theta_up_deg", "pushrim_contact_angle_deg", "wheel_contact_angle_deg"} <= set(header)
 
@@ -53,7 +64,7 @@ def test_y_up_lab_right_side_marker_set(tmp_path):
     yup = Trial(labels=trial.labels, rate=trial.rate, positions=np.stack([p[..., 0], p[..., 2], -p[..., 1]], -1),
                 valid=trial.valid)
     io.write_trc(yup, tmp_path / "yup.trc")
-    ms = markerset.load_marker_set(markerset.config_path("markers_yup.yaml"))
+    ms = markerset.load_marker_set(ROOT / "config" / "markers_yup.yaml")
     back = io.read_trial(tmp_path / "yup.trc", up_axis=ms.up_axis)
     assert np.nanmax(np.abs(back.positions - trial.positions)) < 1e-6
     res = pipeline.analyze(back, ms, pipeline.AnalysisOptions(cutoff=10.0))

@@ -78,6 +78,8 @@ def test_closest_rotation_recovers_an_exact_rotation_and_matches_scipy_with_nois
     assert np.allclose(np.linalg.det(ours), 1.0)
     # a mirrored cloud still gets a proper rotation (the det(P Q^T) factor of Eq. 4.10)
     assert np.linalg.det(closest_rotation(pts[0], pts[0] * [1, 1, -1])) == pytest.approx(1.0)
+    three = pts[:, :3] - pts[:, :3].mean(axis=1, keepdims=True)          # a three-marker cluster: rank-2 C
+    assert np.max(np.abs(closest_rotation(three, np.einsum("nij,nmj->nmi", r0, three)) - r0)) < 1e-9
     rot, t = rigid_fit(pts[0], moved[0] + [1.0, 2.0, 3.0])
     assert np.allclose(t, [1, 2, 3], atol=1e-12)
 
@@ -188,6 +190,7 @@ def test_single_frame_kernel_equals_the_vectorised_functions():
         ref = {"theta_up": a2.horizon_angle(p["shoulder"], p["elbow"]),
                "theta_fore": a2.horizon_angle(p["elbow"], p["wrist"]),
                "wheel_contact_angle": a2.wheel_contact_angle(p["wrist"], p["hub"]),
+               "shoulder_angle": a2.shoulder_angle(p["shoulder"], p["elbow"], p["l5"]),
                "elbow_angle": a2.elbow_angle(p["shoulder"], p["elbow"], p["wrist"]),
                "pushrim_contact_angle": a2.pushrim_contact_angle(p["elbow"], p["wrist"], p["hub"]),
                "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], axis, plane.e_x, plane.e_y)}

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wheelchair_ros.analysis import angles3d
+from wheelchair_ros.analysis.angles import unwrap
 from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.model.frustum import frustum_inertia
 
@@ -98,7 +99,11 @@ def wheel_energy(hub_height: np.ndarray, omega: np.ndarray, params: BodyParamete
 
 # --------------------------------------------------------------------------- 2D (Table 5.1)
 
-def table51(theta_up, theta_fore, omega_up, omega_fore, params: BodyParameters, shoulder_height=0.0):
+Number = float | np.ndarray
+
+
+def table51(theta_up: Number, theta_fore: Number, omega_up: Number, omega_fore: Number,
+            params: BodyParameters, shoulder_height: Number = 0.0) -> tuple[Number, Number, Number, Number]:
     """Table 5.1 for point-mass upper arm and forearm from horizon angles and their rates.
 
     Returns (V_up, T_up, V_fore, T_fore); scalars or arrays alike (the streaming form calls it
@@ -142,7 +147,7 @@ def rotational_energy(axes: np.ndarray, dt: float, transverse: float, axial: flo
     Euler xyz angles of the orientation (Eq. 4.9), unwrapped and differenced (Eq. 4.12), give the
     body angular velocity (the form consistent with Eq. 4.9, see :mod:`angles3d`).
     """
-    theta = np.unwrap(angles3d.euler_xyz(axes), axis=0)
+    theta = unwrap(angles3d.euler_xyz(axes))
     omega = angles3d.body_angular_velocity(theta, central_difference(theta, dt))
     return 0.5 * (transverse * (omega[..., 0] ** 2 + omega[..., 1] ** 2) + axial * omega[..., 2] ** 2)
 
