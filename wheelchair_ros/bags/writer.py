@@ -31,6 +31,11 @@ class BagWriter:
         self.flush_interval = flush_interval
         self._last_flush = time.monotonic()
         self.message_count = 0
+        self.counts: dict[str, int] = {}
+        self.types: dict[str, str] = {}
+        self.qos: dict[str, str] = {}
+        self.first_time_ns: int | None = None
+        self.last_time_ns: int | None = None
 
     def add_topic(self, topic: str, type_name: str, offered_qos_profiles: str = "") -> None:
         """Register ``topic`` of ``type_name`` (``pkg/msg/Name``) with its QoS as rosbag2 writes it (YAML)."""
@@ -44,6 +49,9 @@ class BagWriter:
             topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
             metadata={"offered_qos_profiles": offered_qos_profiles})
         self._sequence[topic] = 0
+        self.counts[topic] = 0
+        self.types[topic] = type_name
+        self.qos[topic] = offered_qos_profiles
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic."""
@@ -51,16 +59,31 @@ class BagWriter:
                                  publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
                                  sequence=self._sequence[topic])
         self._sequence[topic] += 1
+        self.counts[topic] += 1
         self.message_count += 1
-        now = time.monotonic()
-        if now - self._last_flush >= self.flush_interval:
+        if self.first_time_ns is None or log_time_ns < self.first_time_ns:
+            self.first_time_ns = log_time_ns
+        if self.last_time_ns is None or log_time_ns > self.last_time_ns:
+            self.last_time_ns = log_time_ns
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Flush when ``flush_interval`` has passed since the last flush (call it from a timer too)."""
+        if time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
 
     def flush(self) -> None:
         """Close the open chunk and push it to the file."""
+        if self._file.closed:
+            return
         self._writer.flush()
         self._file.flush()
         self._last_flush = time.monotonic()
+
+    @property
+    def size(self) -> int:
+        """Bytes in the file so far (after the last flush)."""
+        return self._file.tell() if not self._file.closed else self.path.stat().st_size
 
     @property
     def topics(self) -> list[str]:

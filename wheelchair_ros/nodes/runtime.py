@@ -18,7 +18,25 @@ from wheelchair_ros import rosenv
 EXECUTORS = ("single", "events")
 
 
-def init(argv: Sequence[str]) -> tuple[list[str], threading.Event]:
+class StopEvent(threading.Event):
+    """The event that ends a node process; ``finish(code)`` also sets the process's exit code.
+
+    A node that is done (a bag source at its end) calls ``finish()``; one that cannot go on (a
+    lost capture-system connection) calls ``finish(1, reason)`` so a launcher can restart it.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.exit_code = 0
+        self.reason = ""
+
+    def finish(self, code: int = 0, reason: str = "") -> None:
+        if not self.is_set():
+            self.exit_code, self.reason = code, reason
+        self.set()
+
+
+def init(argv: Sequence[str]) -> tuple[list[str], StopEvent]:
     """Apply the project's ROS environment, ``rclpy.init`` and signal handling.
 
     Takes ``--dds-discovery`` out of ``argv``; returns the non-ROS arguments (for argparse) and
@@ -31,7 +49,7 @@ def init(argv: Sequence[str]) -> tuple[list[str], threading.Event]:
     from rclpy.utilities import remove_ros_args
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    stop = StopEvent()
 
     def handler(signum, frame):
         stop.set()
@@ -55,7 +73,10 @@ def make_executor(kind: str = "single"):
 
 
 def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "single") -> int:
-    """Spin ``nodes`` until ``stop`` is set, then destroy them and shut rclpy down."""
+    """Spin ``nodes`` until ``stop`` is set, then destroy them and shut rclpy down.
+
+    Returns the exit code: ``stop.exit_code`` for a :class:`StopEvent`, else 0.
+    """
     import rclpy
 
     executor = make_executor(executor_kind)
@@ -71,7 +92,7 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
         executor.shutdown()
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+    return getattr(stop, "exit_code", 0)
 
 
 def run_nodes(factories: Sequence[Callable[[threading.Event], object]],

@@ -1,0 +1,198 @@
+"""A rosbag2 bag directory: split MCAP files plus rosbag2's ``metadata.yaml``.
+
+Layout, as ``ros2 bag record -s mcap`` writes it::
+
+    DIR/metadata.yaml
+    DIR/DIR_0.mcap, DIR/DIR_1.mcap, ...
+
+A new file starts when the current one exceeds ``split_size`` bytes or ``split_duration`` seconds.
+``metadata.yaml`` is rewritten at every split and at close, so even after a kill the files it lists
+are there (the last one may be truncated: see :mod:`wheelchair_ros.bags.recover`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import yaml
+
+from wheelchair_ros.bags.definitions import _prefixes, normalise
+from wheelchair_ros.bags.writer import BagWriter
+
+METADATA = "metadata.yaml"
+ROSBAG2_VERSION = 9
+
+
+@lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """The RIHS01 type hash rosidl generated for ``type_name`` ('' when not installed)."""
+    pkg, kind, name = normalise(type_name).split("/")
+    for prefix in _prefixes():
+        f = prefix / "share" / pkg / kind / f"{name}.json"
+        if f.exists():
+            for entry in json.loads(f.read_text()).get("type_hashes", []):
+                if entry.get("type_name") == normalise(type_name):
+                    return entry["hash_string"]
+    return ""
+
+
+@dataclass
+class FileSummary:
+    """What one MCAP file of a bag holds (for metadata.yaml)."""
+
+    path: str
+    message_count: int = 0
+    start_ns: int = 0
+    end_ns: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
+    qos: dict[str, str] = field(default_factory=dict)
+
+
+def write_metadata(directory: Path, files: list[FileSummary]) -> Path:
+    """Write rosbag2's ``metadata.yaml`` (version 9, storage mcap) for ``files`` in ``directory``."""
+    counts: dict[str, int] = {}
+    types: dict[str, str] = {}
+    qos: dict[str, str] = {}
+    for f in files:
+        for topic, n in f.counts.items():
+            counts[topic] = counts.get(topic, 0) + n
+        types.update(f.types)
+        qos.update({t: q for t, q in f.qos.items() if q or t not in qos})
+    used = [f for f in files if f.message_count]
+    start = min((f.start_ns for f in used), default=0)
+    end = max((f.end_ns for f in used), default=0)
+    info = {
+        "version": ROSBAG2_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": end - start},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(f.message_count for f in files),
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t, "type": types[t], "serialization_format": "cdr",
+                                "offered_qos_profiles": yaml.safe_load(qos.get(t) or "[]") or [],
+                                "type_description_hash": type_hash(types[t])},
+             "message_count": counts[t]}
+            for t in sorted(types)],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f.path for f in files],
+        "files": [{"path": f.path, "starting_time": {"nanoseconds_since_epoch": f.start_ns},
+                   "duration": {"nanoseconds": f.end_ns - f.start_ns}, "message_count": f.message_count}
+                  for f in files],
+        "custom_data": None,
+        "ros_distro": "kilted",
+    }
+    path = directory / METADATA
+    tmp = path.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    tmp.replace(path)
+    return path
+
+
+def summary_of(writer: BagWriter, relative_path: str) -> FileSummary:
+    return FileSummary(path=relative_path, message_count=writer.message_count,
+                       start_ns=writer.first_time_ns or 0, end_ns=writer.last_time_ns or 0,
+                       counts=dict(writer.counts), types=dict(writer.types), qos=dict(writer.qos))
+
+
+def fresh_directory(path: str | Path) -> Path:
+    """``path`` if it does not exist or is empty, else ``path_1``, ``path_2``, ... (never overwrite)."""
+    base = Path(path)
+    candidate, k = base, 0
+    while candidate.exists() and any(candidate.iterdir()):
+        k += 1
+        candidate = base.with_name(f"{base.name}_{k}")
+    candidate.mkdir(parents=True, exist_ok=True)
+    return candidate
+
+
+class Recording:
+    """Writes serialized messages into a rosbag2 directory, splitting files by size or duration.
+
+    ``split_size`` in bytes and ``split_duration`` in seconds (0: no split by that criterion).
+    """
+
+    def __init__(self, directory: str | Path, *, split_size: int = 0, split_duration: float = 0.0,
+                 flush_interval: float = 0.5, chunk_size: int = 256 * 1024):
+        self.directory = fresh_directory(directory)
+        self.split_size = split_size
+        self.split_duration = split_duration
+        self.flush_interval = flush_interval
+        self.chunk_size = chunk_size
+        self._topics: dict[str, tuple[str, str]] = {}
+        self._done: list[FileSummary] = []
+        self._writer: BagWriter | None = None
+        self._opened_at = 0.0
+        self._open_next()
+
+    @property
+    def files(self) -> list[Path]:
+        return [self.directory / f.path for f in self._done] + ([self._writer.path] if self._writer else [])
+
+    @property
+    def message_count(self) -> int:
+        return sum(f.message_count for f in self._done) + (self._writer.message_count if self._writer else 0)
+
+    def _relative(self, index: int) -> str:
+        return f"{self.directory.name}_{index}.mcap"
+
+    def _open_next(self) -> None:
+        name = self._relative(len(self._done))
+        self._writer = BagWriter(self.directory / name, flush_interval=self.flush_interval,
+                                 chunk_size=self.chunk_size)
+        for topic, (type_name, qos) in self._topics.items():
+            self._writer.add_topic(topic, type_name, qos)
+        self._opened_at = time.monotonic()
+        write_metadata(self.directory, self._summaries())
+
+    def _summaries(self) -> list[FileSummary]:
+        current = [summary_of(self._writer, self._writer.path.name)] if self._writer else []
+        return self._done + current
+
+    def add_topic(self, topic: str, type_name: str, offered_qos_profiles: str = "") -> None:
+        """Register a topic (its definition goes into every file from now on)."""
+        if topic in self._topics:
+            return
+        self._topics[topic] = (normalise(type_name), offered_qos_profiles)
+        self._writer.add_topic(topic, type_name, offered_qos_profiles)
+        write_metadata(self.directory, self._summaries())
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self._topics)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        self._writer.write(topic, data, log_time_ns, publish_time_ns)
+        self.maybe_split()
+
+    def maybe_split(self) -> None:
+        """Start the next file when the current one is over its size or duration limit."""
+        w = self._writer
+        if not w.message_count:
+            return
+        too_big = self.split_size and w.size >= self.split_size
+        too_long = self.split_duration and time.monotonic() - self._opened_at >= self.split_duration
+        if too_big or too_long:
+            w.close()
+            self._done.append(summary_of(w, w.path.name))
+            self._writer = None
+            self._open_next()
+
+    def tick(self) -> None:
+        """Call periodically: flushes when due and splits by duration even while idle."""
+        self._writer.flush_if_due()
+        self.maybe_split()
+
+    def close(self) -> Path:
+        """Finish the open file and write the final metadata.yaml; returns the directory."""
+        if self._writer is not None:
+            self._writer.close()
+            self._done.append(summary_of(self._writer, self._writer.path.name))
+            self._writer = None
+            write_metadata(self.directory, self._done)
+        return self.directory

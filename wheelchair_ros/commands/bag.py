@@ -1,0 +1,44 @@
+"""`wheelchair-ros bag info|recover`: look into a bag, or repair what a killed recorder left.
+
+    wheelchair-ros bag info out/trial              topics, types, counts, QoS and duration
+    wheelchair-ros bag recover out/trial/trial_0.mcap [-o fixed.mcap]
+    wheelchair-ros bag recover out/trial           every damaged file of a bag directory, in place
+
+A bag is one MCAP file or a rosbag2 directory (metadata.yaml + MCAP files).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "bag"
+HELP = "bag info / bag recover: inspect a bag, or repair a truncated one from a killed recorder"
+DESCRIPTION = __doc__
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
+    info = sub.add_parser("info", help="print topics, types, message counts, QoS and time range")
+    info.add_argument("path", help="an MCAP file or a rosbag2 directory")
+    rec = sub.add_parser("recover", help="rewrite a truncated MCAP file (or a directory's damaged files)")
+    rec.add_argument("path", help="an MCAP file or a rosbag2 directory")
+    rec.add_argument("-o", "--output", help="output file for a single MCAP file (default: <stem>.recovered.mcap)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.bags.reading import BagReadError, bag_info
+    from wheelchair_ros.bags.recover import recover
+
+    try:
+        if args.bag_command == "info":
+            print(bag_info(args.path).describe())
+            return 0
+        results = recover(args.path, args.output)
+    except BagReadError as exc:
+        print(f"bag {args.bag_command}: {exc}", file=sys.stderr)
+        return 1
+    for r in results:
+        where = f" -> {r.output}" if r.output and r.output != r.source else ""
+        print(f"{r.source}: {r.status}{where}: {r.message}")
+    return 0

@@ -1,0 +1,264 @@
+"""marker_source: publishes ``wheelchair_msgs/MarkerFrame`` on ``markers/raw``.
+
+Sources (parameter ``source``): ``bag:FILE`` (MarkerFrame messages of an MCAP bag, paced by their
+capture stamps), ``file:TRIAL`` (C3D/TRC/CSV at the capture rate), ``qtm:HOST[:PORT]`` (Qualisys
+QTM, RT protocol 1.25 via qtm-rt), ``mocap4r2:TOPIC`` (relay of ``mocap4r2_msgs/Markers``).
+
+Semantics: header stamp = capture time, the capture system's frame number, occluded markers
+invalid (NaN, never zeros). Dropped frames (frame-number gaps) and bad input (NaN positions,
+unknown markers, wrong lengths, time going backwards: logged once per kind, skipped) are counted
+on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once per ``diagnostics_period`` and at the end).
+A bag or file source without ``loop`` ends the process (exit code 0) after its last frame; a live
+source that loses its capture system ends it with exit code 1, so the launcher can restart it.
+
+Parameters: source, rate (playback speed factor), loop, bag_topic, frame_id, marker_names
+(the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
+stamp), wait_for_subscribers / wait_timeout (hold a bag/file stream until that many subscribers
+matched), diagnostics_period, qos.markers_raw.{profile,depth} (default: reliable for bag/file,
+sensor_data for live sources), qos.mocap4r2.{profile,depth}.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from wheelchair_ros.nodes.convert import arrays_to_marker_frame, ns_to_stamp, stamp_to_ns
+from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
+from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
+                                          bag_marker_frames, trial_frames)
+
+NODE_NAME = "marker_source"
+DEFAULT_NAMESPACE = "/wheelchair"
+TOPIC = "markers/raw"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+
+def make_node(stop, parameter_overrides=None):
+    """Build the marker_source node; ``stop`` (a :class:`~wheelchair_ros.nodes.runtime.StopEvent`) ends the process."""
+    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes.qos import declare_qos
+
+    class MarkerSource(Node):
+        def __init__(self):
+            super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
+                             parameter_overrides=list(parameter_overrides or []))
+            p = self.declare_parameter
+            strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+            self.spec = SourceSpec.parse(p("source", "").value or "missing:")
+            self.rate = float(p("rate", 1.0).value)
+            self.loop = bool(p("loop", False).value)
+            self.bag_topic = p("bag_topic", "").value
+            self.frame_id = p("frame_id", "lab").value
+            names = p("marker_names", Parameter.Type.STRING_ARRAY, strings).value or []
+            self.capture_rate = float(p("capture_rate", 0.0).value)
+            self.wait_for = int(p("wait_for_subscribers", 0).value)
+            self.wait_timeout = float(p("wait_timeout", 10.0).value)
+            period = float(p("diagnostics_period", 1.0).value)
+            if self.rate <= 0:
+                raise SourceError(f"rate must be > 0 (a playback speed factor), got {self.rate}")
+            self.qos = declare_qos(self, "markers_raw", "sensor_data" if self.spec.live else "reliable")
+            self.pub = self.create_publisher(MarkerFrame, TOPIC, self.qos)
+            self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+            self.stop = stop
+            self.guard = MarkerFrameGuard(names)
+            self.bad = BadInputLog(self.get_logger().warning, "frame")
+            self.gaps = FrameGapCounter()
+            self.published = 0
+            self._reported = (0, 0, 0)
+            self._last_diag = (time.monotonic(), 0)
+            self.stamp_rule = "capture time"
+            self.create_timer(period, self.report)
+            self._thread = None
+            self._qtm = None
+            getattr(self, f"_start_{self.spec.kind}")()
+
+        # ---------------------------------------------------------------- publishing
+        def emit(self, msg) -> None:
+            """Check, count and publish one MarkerFrame."""
+            problem = self.guard.check_msg(msg)
+            if problem:
+                self.bad.report(*problem)
+                return
+            self.gaps.update(int(msg.frame_number))
+            self.pub.publish(msg)
+            self.published += 1
+
+        def emit_arrays(self, frame) -> None:
+            self.emit(arrays_to_marker_frame(frame))
+
+        def report(self, final: bool = False) -> None:
+            now = time.monotonic()
+            state = (self.gaps.dropped, self.bad.total, self.published)
+            t0, n0 = self._last_diag
+            rate = (self.published - n0) / (now - t0) if now > t0 else 0.0
+            worse = state[0] > self._reported[0] or state[1] > self._reported[1]
+            values = {"source": f"{self.spec.kind}:{self.spec.target}", "frames_published": self.published,
+                      "frames_dropped": self.gaps.dropped, "gap_events": self.gaps.gaps,
+                      "last_frame_number": self.gaps.last if self.gaps.last is not None else "",
+                      "publish_rate_hz": f"{rate:.1f}", "stamp": self.stamp_rule,
+                      "bad_input_total": self.bad.total,
+                      **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())}}
+            message = (f"{self.published} frames, {self.gaps.dropped} dropped in {self.gaps.gaps} gaps, "
+                       f"bad input: {self.bad.summary()}" + ("; source ended" if final else ""))
+            self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
+                                                   message, values, "warn" if worse else "ok",
+                                                   hardware_id=values["source"]))
+            self._reported, self._last_diag = state, (now, self.published)
+
+        # ---------------------------------------------------------------- paced sources (bag, file)
+        def _wait_for_subscribers(self) -> None:
+            deadline = time.monotonic() + self.wait_timeout
+            while (self.pub.get_subscription_count() < self.wait_for and time.monotonic() < deadline
+                   and not self.stop.is_set()):
+                time.sleep(0.02)
+            if self.pub.get_subscription_count() < self.wait_for:
+                self.get_logger().warning(f"only {self.pub.get_subscription_count()} of {self.wait_for} "
+                                          f"subscribers after {self.wait_timeout:g} s; streaming anyway")
+
+        def _pace(self, passes) -> None:
+            """Publish frames at their capture spacing divided by ``rate``; ``passes`` yields iterators."""
+            try:
+                self._wait_for_subscribers()
+                t_wall0, t_cap0 = time.monotonic(), None
+                for frames in passes:
+                    for item in frames:
+                        if self.stop.is_set():
+                            return
+                        t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
+                        t_cap0 = t_cap if t_cap0 is None else t_cap0
+                        delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
+                        if delay > 0 and self.stop.wait(delay):
+                            return
+                        (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
+                if self.qos.reliability.name == "RELIABLE":
+                    self.pub.wait_for_all_acked()
+                self.report(final=True)
+                self.get_logger().info(f"source ended after {self.published} frames "
+                                       f"({self.gaps.dropped} dropped, bad input: {self.bad.summary()})")
+                self.stop.finish(0)
+            except Exception as exc:  # end the process with the reason instead of a silent thread death
+                self.get_logger().error(f"source failed: {type(exc).__name__}: {exc}")
+                self.stop.finish(1, str(exc))
+
+        def _start_thread(self, passes) -> bool:
+            self._thread = threading.Thread(target=self._pace, args=(passes,), name="marker_source", daemon=True)
+            self._thread.start()
+            return True
+
+        def _start_bag(self) -> bool:
+            path = self.spec.target
+            topic, first = bag_marker_frames(path, self.bag_topic)
+            self.get_logger().info(f"streaming {topic} of {path} at {self.rate:g}x" + (" in a loop" if self.loop else ""))
+            origin: list[tuple[int, int]] = []
+
+            def recorded(frames):
+                for msg in frames:
+                    if not origin:
+                        origin.append((stamp_to_ns(msg.header.stamp), int(msg.frame_number)))
+                    yield msg
+
+            def continued(frames, base_t, base_n, period_ns):
+                # a looped bag continues the stream: stamps and frame numbers keep increasing
+                start = None
+                for msg in frames:
+                    t, n = stamp_to_ns(msg.header.stamp), int(msg.frame_number)
+                    start = start or (t, n)
+                    msg.header.stamp = ns_to_stamp(base_t + period_ns + t - start[0])
+                    msg.frame_number = base_n + 1 + n - start[1]
+                    yield msg
+
+            def passes():
+                yield recorded(first)
+                while self.loop and self.guard.last_frame is not None and origin:
+                    base_t, base_n = self.guard.last_stamp_ns, self.guard.last_frame
+                    frames_spanned = max(base_n - origin[0][1], 1)
+                    period_ns = (base_t - origin[0][0]) // frames_spanned
+                    yield continued(bag_marker_frames(path, topic)[1], base_t, base_n, period_ns)
+
+            return self._start_thread(passes())
+
+        def _start_file(self) -> bool:
+            start = time.time_ns()
+            rate, first = trial_frames(self.spec.target, start, self.frame_id)
+            self.stamp_rule = f"capture time (file at {rate:g} Hz from {start} ns)"
+            self.get_logger().info(f"streaming {self.spec.target} ({rate:g} Hz) at {self.rate:g}x"
+                                   + (" in a loop" if self.loop else ""))
+
+            def passes():
+                yield first
+                k = 0
+                while self.loop:
+                    k += 1
+                    yield trial_frames(self.spec.target, start, self.frame_id, loop_index=k)[1]
+
+            return self._start_thread(passes())
+
+        # ---------------------------------------------------------------- live sources
+        def _start_qtm(self) -> bool:
+            host, _, port = self.spec.target.partition(":")
+            self._qtm = QtmStream(host, int(port or QTM_PORT), self.emit_arrays, self._live_ended,
+                                  frame_id=self.frame_id, log=self.get_logger().info)
+            self.stamp_rule = "QTM capture timestamp anchored at the first packet's receipt"
+            self._qtm.start()
+            return True
+
+        def _live_ended(self, code: int, reason: str) -> None:
+            if self.stop.is_set():
+                return
+            (self.get_logger().error if code else self.get_logger().info)(f"source ended: {reason}")
+            self.report(final=True)
+            self.stop.finish(code, reason)
+
+        def _start_mocap4r2(self) -> bool:
+            try:
+                from mocap4r2_msgs.msg import Markers
+            except ImportError as exc:
+                raise SourceError("source mocap4r2: the mocap4r2_msgs package is not importable "
+                                  "(install MOCAP4ROS2 or build its interfaces)") from exc
+            self.relay = Mocap4r2Relay(self.capture_rate, self.frame_id)
+            self.stamp_rule = self.relay.stamp_rule
+            qos = declare_qos(self, "mocap4r2", "sensor_data")
+            self.create_subscription(Markers, self.spec.target, self._relay, qos)
+            self.get_logger().info(f"relaying {self.spec.target} (mocap4r2_msgs/Markers); stamp: {self.stamp_rule}")
+            return True
+
+        def _relay(self, msg) -> None:
+            names, pos = self.relay.names_and_positions(msg)
+            occluded = (pos == 0.0).all(axis=1)
+            problem = self.guard.check(names, pos, ~occluded, self.relay.stamp(msg), int(msg.frame_number))
+            if problem:
+                self.bad.report(*problem)
+                return
+            self.gaps.update(int(msg.frame_number))
+            self.pub.publish(arrays_to_marker_frame(self.relay.convert(names, pos, self.guard.last_stamp_ns, msg)))
+            self.published += 1
+
+        def destroy_node(self):
+            if self._qtm is not None:
+                self._qtm.stop()
+            if self._thread is not None:
+                self._thread.join(timeout=2.0)
+            return super().destroy_node()
+
+    return MarkerSource()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ros.nodes.runtime import run_nodes
+
+    try:
+        return run_nodes([make_node], argv)
+    except SourceError as exc:
+        print(f"marker_source: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""recorder: writes topics to a rosbag2 bag directory (MCAP files + metadata.yaml) from serialized messages.
+
+Subscribes with ``raw=True`` (the CDR bytes are written as received, never deserialized), to
+every topic matching ``topics`` (fnmatch patterns; default: everything under the node's namespace
+and ``/diagnostics``) minus ``exclude``, including topics that appear later (checked every
+``discovery_period`` s). Each channel stores the complete message definition (ros2msg) and the
+publishers' offered QoS; the subscription QoS is adapted to them (reliable only if every publisher
+is). Files are zstd-chunked and flushed every ``flush_interval`` s (default 0.5), so a SIGKILL loses
+at most about that much (recover with ``wheelchair-ros bag recover DIR``); ``split_size_mb`` /
+``split_duration`` start new files. SIGINT/SIGTERM close the bag cleanly.
+
+Parameters: output (bag directory; never overwritten: an existing one gets ``_1``, ``_2``, ...),
+topics, exclude, split_size_mb, split_duration, flush_interval, discovery_period, queue_depth.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import sys
+import time
+
+NODE_NAME = "recorder"
+DEFAULT_NAMESPACE = "/wheelchair"
+
+
+def topic_selected(topic: str, patterns, exclude=()) -> bool:
+    """fnmatch selection (``*`` also matches ``/``)."""
+    return (any(fnmatch.fnmatchcase(topic, p) for p in patterns)
+            and not any(fnmatch.fnmatchcase(topic, p) for p in exclude))
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Name`` -> the Python message class (ImportError/AttributeError when not installed)."""
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def make_node(stop, parameter_overrides=None):
+    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from wheelchair_ros.bags.definitions import DefinitionNotFound
+    from wheelchair_ros.bags.recording import Recording
+    from wheelchair_ros.nodes.qos import qos_list_to_yaml, subscription_qos_for
+
+    class Recorder(Node):
+        def __init__(self):
+            super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
+                             parameter_overrides=list(parameter_overrides or []))
+            p = self.declare_parameter
+            strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+            ns = self.get_namespace().rstrip("/")
+            self.patterns = p("topics", Parameter.Type.STRING_ARRAY, strings).value or [f"{ns}/*", "/diagnostics"]
+            self.exclude = p("exclude", Parameter.Type.STRING_ARRAY, strings).value or []
+            self.depth = int(p("queue_depth", 1000).value)
+            self.recording = Recording(
+                p("output", "out/recording").value,
+                split_size=int(float(p("split_size_mb", 0.0).value) * 1e6),
+                split_duration=float(p("split_duration", 0.0).value),
+                flush_interval=float(p("flush_interval", 0.5).value))
+            self.subs = {}
+            self.skipped: set[str] = set()
+            self.get_logger().info(f"recording {', '.join(self.patterns)} to {self.recording.directory}")
+            self.discover()
+            self.create_timer(float(p("discovery_period", 0.5).value), self.discover)
+            self.create_timer(0.1, self.recording.tick)
+
+        def discover(self) -> None:
+            for topic, types in self.get_topic_names_and_types():
+                if topic in self.subs or topic in self.skipped or not topic_selected(topic, self.patterns, self.exclude):
+                    continue
+                infos = self.get_publishers_info_by_topic(topic)
+                if not infos:
+                    continue  # only subscribers so far: the offered QoS is not known yet
+                type_name = types[0]
+                try:
+                    cls = message_class(type_name)
+                    offered = [i.qos_profile for i in infos]
+                    self.recording.add_topic(topic, type_name, qos_list_to_yaml(offered))
+                except (ImportError, AttributeError, DefinitionNotFound, ValueError) as exc:
+                    self.get_logger().warning(f"not recording {topic} ({type_name}): {exc}")
+                    self.skipped.add(topic)
+                    continue
+                qos = subscription_qos_for(offered, self.depth)
+                self.subs[topic] = self.create_subscription(
+                    cls, topic, lambda data, info, t=topic: self.write(t, data, info), qos, raw=True)
+                self.get_logger().info(f"recording {topic} ({type_name}, {qos.reliability.name.lower()})")
+
+        def write(self, topic: str, data: bytes, info) -> None:
+            received = info.get("received_timestamp") or time.time_ns()
+            self.recording.write(topic, data, received, info.get("source_timestamp") or received)
+
+        def destroy_node(self):
+            for sub in self.subs.values():
+                self.destroy_subscription(sub)
+            directory = self.recording.close()
+            self.get_logger().info(f"closed {directory}: {self.recording.message_count} messages")
+            return super().destroy_node()
+
+    return Recorder()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ros.nodes.runtime import run_nodes
+
+    return run_nodes([make_node], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
