@@ -37,12 +37,12 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 
 def make_node(stop, parameter_overrides=None):
     """Build the marker_source node; ``stop`` (a :class:`~wheelchair_ros.nodes.runtime.StopEvent`) ends the process."""
-    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-
+    from rclpy.duration import Duration
     from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+
     from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import declare_qos
 
     class MarkerSource(Node):
@@ -50,13 +50,12 @@ def make_node(stop, parameter_overrides=None):
             super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
                              parameter_overrides=list(parameter_overrides or []))
             p = self.declare_parameter
-            strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
             self.spec = SourceSpec.parse(p("source", "").value or "missing:")
             self.rate = float(p("rate", 1.0).value)
             self.loop = bool(p("loop", False).value)
             self.bag_topic = p("bag_topic", "").value
             self.frame_id = p("frame_id", "lab").value
-            names = p("marker_names", Parameter.Type.STRING_ARRAY, strings).value or []
+            names = declare_string_list(self, "marker_names")
             self.capture_rate = float(p("capture_rate", 0.0).value)
             self.wait_for = int(p("wait_for_subscribers", 0).value)
             self.wait_timeout = float(p("wait_timeout", 10.0).value)
@@ -138,7 +137,7 @@ def make_node(stop, parameter_overrides=None):
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
                 if self.qos.reliability.name == "RELIABLE":
-                    self.pub.wait_for_all_acked()
+                    self.pub.wait_for_all_acked(Duration(seconds=5.0))
                 self.report(final=True)
                 self.get_logger().info(f"source ended after {self.published} frames "
                                        f"({self.gaps.dropped} dropped, bad input: {self.bad.summary()})")

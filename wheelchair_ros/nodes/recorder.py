@@ -38,12 +38,11 @@ def message_class(type_name: str):
 
 
 def make_node(stop, parameter_overrides=None):
-    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
 
     from wheelchair_ros.bags.definitions import DefinitionNotFound
     from wheelchair_ros.bags.recording import Recording
+    from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import qos_list_to_yaml, subscription_qos_for
 
     class Recorder(Node):
@@ -51,10 +50,9 @@ def make_node(stop, parameter_overrides=None):
             super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
                              parameter_overrides=list(parameter_overrides or []))
             p = self.declare_parameter
-            strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
             ns = self.get_namespace().rstrip("/")
-            self.patterns = p("topics", Parameter.Type.STRING_ARRAY, strings).value or [f"{ns}/*", "/diagnostics"]
-            self.exclude = p("exclude", Parameter.Type.STRING_ARRAY, strings).value or []
+            self.patterns = declare_string_list(self, "topics") or [f"{ns}/*", "/diagnostics"]
+            self.exclude = declare_string_list(self, "exclude")
             self.depth = int(p("queue_depth", 1000).value)
             self.recording = Recording(
                 p("output", "out/recording").value,

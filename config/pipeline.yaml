@@ -1,0 +1,45 @@
+# Parameters of the pipeline's nodes (ROS 2 params file). `wheelchair-ros launch pipeline` passes it
+# to every node; a node alone takes it with `--ros-args --params-file config/pipeline.yaml`.
+# Keys "/**/<node>" match the node in any namespace (default namespace: /wheelchair).
+# QoS per stream: qos.<stream>.profile is reliable | best_effort | sensor_data | latched |
+# system_default; qos.<stream>.depth 0 = the profile's default depth.
+
+/**/marker_source:
+  ros__parameters:
+    source: ""               # bag:FILE | file:TRIAL | qtm:HOST[:PORT] | mocap4r2:TOPIC (the launcher sets it)
+    rate: 1.0                # playback speed factor of bag/file sources
+    loop: false
+    bag_topic: ""            # MarkerFrame topic of a bag source (empty: its only one)
+    frame_id: lab
+    marker_names: [""]       # the marker set; [""] or [] accepts any marker name
+    capture_rate: 0.0        # mocap4r2: restamp frames from frame numbers at this rate [Hz]; 0 keeps the driver's stamp
+    wait_for_subscribers: 0  # bag/file: hold the stream until this many subscribers matched
+    wait_timeout: 10.0       # [s]
+    diagnostics_period: 1.0  # [s]
+    qos:
+      markers_raw: {profile: reliable, depth: 100}   # live sources in the lab may prefer sensor_data
+      mocap4r2: {profile: sensor_data, depth: 0}
+
+/**/recorder:
+  ros__parameters:
+    output: out/recording    # bag directory (never overwritten; the launcher sets a fresh one)
+    topics: [""]             # fnmatch patterns; [""] or [] = everything under the namespace + /diagnostics
+    exclude: [""]
+    split_size_mb: 0.0       # start a new file above this size (0: never)
+    split_duration: 0.0      # [s] start a new file after this long (0: never)
+    flush_interval: 0.5      # [s] a kill -9 loses at most about this much
+    discovery_period: 0.5    # [s] how often new topics are looked for
+    queue_depth: 1000
+
+/**/player:
+  ros__parameters:
+    bag: ""
+    rate: 1.0
+    loop: false
+    topics: [""]             # exact topic names; [""] or [] = all
+    start_offset: 0.0        # [s] into the bag
+    clock: false             # publish /clock (rosgraph_msgs/Clock) from the recorded time
+    clock_period: 0.01       # [s]
+    wait_for_subscribers: 0
+    wait_timeout: 10.0
+    qos_override: ""         # a profile name replaces the recorded QoS of every topic

@@ -1,0 +1,58 @@
+"""`wheelchair-ros launch pipeline`: start the pipeline's nodes and supervise them.
+
+    wheelchair-ros launch pipeline --source bag:bags/SAMPLE.mcap --record out/
+    wheelchair-ros launch pipeline --source file:trial.c3d --rate 2 --loop
+    wheelchair-ros launch pipeline --source qtm:192.168.1.20 --record out/ --dds-discovery subnet
+
+Each node runs as its own process (logs prefixed with its name; a node that dies is restarted up to
+three times and reported while the others keep running), or all in one process with
+--one-process. Ctrl-C stops everything cleanly (the recorder closes its bag); a bag or file source
+without --loop ends the pipeline when it reaches its end. DDS discovery stays on this machine
+unless `wheelchair-ros --dds-discovery subnet launch ...` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "launch"
+HELP = "start the node pipeline (separate processes or one) from a bag, a trial file or QTM"
+DESCRIPTION = __doc__
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("what", choices=["pipeline"], help="what to launch (the only launch: pipeline)")
+    parser.add_argument("--source", required=True,
+                        help="bag:FILE (MarkerFrame bag), file:TRIAL (.c3d/.trc/.csv), qtm:HOST[:PORT] "
+                             "(Qualisys QTM) or mocap4r2:TOPIC (relay of mocap4r2_msgs/Markers)")
+    parser.add_argument("--record", metavar="DIR", help="record every topic of the pipeline into a bag under DIR")
+    parser.add_argument("--one-process", action="store_true", help="run all nodes in this process, one executor")
+    parser.add_argument("--executor", choices=["single", "events"], default="single",
+                        help="executor of --one-process (default: single)")
+    parser.add_argument("--nodes", help="comma-separated node names to run (default: every installed node)")
+    parser.add_argument("--params-file", help="ROS parameters for the nodes (default: config/pipeline.yaml)")
+    parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1)")
+    parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
+
+
+def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.launch import LaunchError, Launcher, default_params_file, pipeline_specs, run_one_process
+
+    source_params = {}
+    if args.rate is not None:
+        source_params["rate"] = args.rate
+    if args.loop:
+        source_params["loop"] = True
+    try:
+        specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
+                               source_params)
+    except LaunchError as exc:
+        print(f"launch: {exc}", file=sys.stderr)
+        return 2
+    params_file = args.params_file or default_params_file()
+    print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
+          + (f"; parameters from {params_file}" if params_file else ""), flush=True)
+    if args.one_process:
+        return run_one_process(specs, params_file, args.executor)
+    return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()

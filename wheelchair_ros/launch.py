@@ -1,0 +1,278 @@
+"""Start the pipeline's nodes: as separate processes (supervised) or together in one process.
+
+A pipeline is a list of :class:`NodeSpec`. Nodes are known by name in :data:`NODES` (module with
+``main(argv)`` and ``make_node(stop, parameter_overrides)``); :func:`pipeline_specs` builds the
+pipeline from the nodes whose modules exist, so nodes added later join by name.
+
+Separate processes (:class:`Launcher`): every child gets :func:`wheelchair_ros.rosenv.ros_environment`
+(localhost discovery unless the launcher was given another range), runs in its own process group,
+and its output is shown line by line with a ``[name]`` prefix. A child that dies (non-zero exit or
+a signal) is restarted up to ``max_restarts`` times while the others keep running, and reported;
+a child with ``ends_launch`` that exits cleanly (a bag source at its end) shuts the pipeline down.
+Shutdown (Ctrl-C, SIGTERM, or that end) stops children in reverse start order with SIGINT, so the
+source stops first and the recorder, started first, closes its bag last.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from wheelchair_ros import rosenv
+
+NODES = {
+    "recorder": "wheelchair_ros.nodes.recorder",
+    "filter_projection": "wheelchair_ros.nodes.filter_projection",
+    "kinematics": "wheelchair_ros.nodes.kinematics",
+    "stroke_solver": "wheelchair_ros.nodes.stroke_solver",
+    "marker_source": "wheelchair_ros.nodes.marker_source",
+    "player": "wheelchair_ros.nodes.player",
+}
+PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source")
+RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
+
+
+class LaunchError(RuntimeError):
+    """A pipeline that cannot be started (unknown node, bad source)."""
+
+
+@dataclass
+class NodeSpec:
+    """One node of a launch: ``name`` (a key of :data:`NODES`, or any label with ``module`` set)."""
+
+    name: str
+    params: dict = field(default_factory=dict)
+    module: str = ""
+    restart: bool = True
+    max_restarts: int = 3
+    ends_launch: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.module:
+            if self.name not in NODES:
+                raise LaunchError(f"unknown node {self.name!r}; known: {', '.join(NODES)}")
+            self.module = NODES[self.name]
+
+
+def node_available(name: str) -> bool:
+    return importlib.util.find_spec(NODES[name]) is not None
+
+
+def default_params_file() -> Path | None:
+    """``config/pipeline.yaml`` of the source tree, when there is one."""
+    f = Path(__file__).resolve().parents[1] / "config" / "pipeline.yaml"
+    return f if f.exists() else None
+
+
+def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] | None = None,
+                   source_params: dict | None = None) -> list[NodeSpec]:
+    """The pipeline for ``source`` (``bag:FILE``, ``file:TRIAL``, ``qtm:HOST``, ``mocap4r2:TOPIC``).
+
+    ``nodes``: names to run (default: every node of :data:`PIPELINE_ORDER` whose module exists,
+    the recorder only with ``record``). ``record``: a directory; the bag goes into
+    ``record/<source name>_<UTC time>``.
+    """
+    from wheelchair_ros.nodes.sources import SourceError, SourceSpec
+
+    try:
+        spec = SourceSpec.parse(source)
+    except SourceError as exc:
+        raise LaunchError(str(exc)) from exc
+    names = list(nodes) if nodes else [n for n in PIPELINE_ORDER if n != "recorder" or record]
+    unknown = [n for n in names if n not in NODES]
+    if unknown:
+        raise LaunchError(f"unknown node(s) {', '.join(unknown)}; known: {', '.join(NODES)}")
+    if nodes is None:
+        names = [n for n in names if node_available(n)]
+    missing = [n for n in names if not node_available(n)]
+    if missing:
+        raise LaunchError(f"node(s) {', '.join(missing)} are not installed in this version")
+    if "recorder" in names and not record:
+        raise LaunchError("the recorder needs --record DIR")
+    names.sort(key=lambda n: PIPELINE_ORDER.index(n) if n in PIPELINE_ORDER else len(PIPELINE_ORDER))
+    specs = []
+    for name in names:
+        params: dict = {}
+        if name == "recorder":
+            stem = Path(spec.target).stem if spec.kind in ("bag", "file") else spec.kind
+            params["output"] = str(Path(record) / f"{stem}_{time.strftime('%Y%m%d_%H%M%S', time.gmtime())}")
+        if name == "marker_source":
+            params.update({"source": source, **(source_params or {})})
+            if not spec.live:
+                params.setdefault("wait_for_subscribers", sum(n in RAW_MARKER_SUBSCRIBERS for n in names))
+        specs.append(NodeSpec(name, params, ends_launch=name == "marker_source" and not spec.live))
+    return specs
+
+
+def ros_args(params: dict, params_file: str | Path | None) -> list[str]:
+    """``--ros-args [--params-file F] -p k:=v ...`` (values written as YAML scalars)."""
+    import yaml
+
+    args = ["--ros-args"]
+    if params_file:
+        args += ["--params-file", str(params_file)]
+    for key, value in params.items():
+        text = value if isinstance(value, str) else yaml.safe_dump(value, default_flow_style=True).strip()
+        if text.endswith("\n...") or text.endswith(" ..."):
+            text = text.rsplit("...", 1)[0].strip()
+        args += ["-p", f"{key}:={text}"]
+    return args
+
+
+@dataclass
+class _Child:
+    spec: NodeSpec
+    proc: subprocess.Popen
+    restarts: int = 0
+    reader: threading.Thread | None = None
+
+
+class Launcher:
+    """Runs ``specs`` as supervised child processes; :meth:`run` returns the launch's exit code."""
+
+    def __init__(self, specs: Sequence[NodeSpec], params_file: str | Path | None = None,
+                 discovery_range: str = rosenv.DEFAULT_DISCOVERY_RANGE, out: TextIO = sys.stdout,
+                 restart_delay: float = 0.5):
+        self.specs = list(specs)
+        self.params_file = params_file
+        self.discovery_range = discovery_range
+        self.out = out
+        self.restart_delay = restart_delay
+        self.children: list[_Child] = []
+        self.failed: list[str] = []
+        self.stop = threading.Event()
+        self._lock = threading.Lock()
+
+    def say(self, name: str, line: str) -> None:
+        with self._lock:
+            self.out.write(f"[{name}] {line}\n")
+            self.out.flush()
+
+    def command(self, spec: NodeSpec) -> list[str]:
+        return [sys.executable, "-m", spec.module, rosenv.DISCOVERY_OPTION, self.discovery_range,
+                *ros_args(spec.params, self.params_file)]
+
+    def _spawn(self, spec: NodeSpec) -> subprocess.Popen:
+        env = rosenv.ros_environment(discovery_range=self.discovery_range)
+        env["PYTHONUNBUFFERED"] = "1"
+        proc = subprocess.Popen(self.command(spec), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+        self.say("launch", f"started {spec.name} (pid {proc.pid})")
+        return proc
+
+    def _pipe(self, child: _Child) -> None:
+        for line in child.proc.stdout:
+            self.say(child.spec.name, line.rstrip("\n"))
+
+    def _watch(self, child: _Child) -> None:
+        child.reader = threading.Thread(target=self._pipe, args=(child,), daemon=True)
+        child.reader.start()
+
+    def start(self) -> None:
+        for spec in self.specs:
+            child = _Child(spec, self._spawn(spec))
+            self.children.append(child)
+            self._watch(child)
+
+    def _exited(self, child: _Child, rc: int) -> None:
+        how = f"signal {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
+        if child.reader is not None:
+            child.reader.join(timeout=1.0)
+        if rc == 0 and child.spec.ends_launch:
+            self.say("launch", f"{child.spec.name} finished; shutting the pipeline down")
+            self.stop.set()
+            return
+        if rc == 0:
+            self.say("launch", f"{child.spec.name} exited ({how})")
+            self.children.remove(child)
+            return
+        if child.spec.restart and child.restarts < child.spec.max_restarts:
+            child.restarts += 1
+            self.say("launch", f"{child.spec.name} died ({how}); restarting "
+                               f"({child.restarts} of {child.spec.max_restarts}); the other nodes keep running")
+            time.sleep(self.restart_delay)
+            child.proc = self._spawn(child.spec)
+            self._watch(child)
+            return
+        self.say("launch", f"{child.spec.name} died ({how}) and is not restarted "
+                           f"({child.restarts} restarts used); the other nodes keep running")
+        self.failed.append(child.spec.name)
+        self.children.remove(child)
+
+    def supervise(self) -> None:
+        """Watch the children until :attr:`stop` is set or none is left."""
+        while not self.stop.is_set() and self.children:
+            for child in list(self.children):
+                rc = child.proc.poll()
+                if rc is not None:
+                    self._exited(child, rc)
+                    if self.stop.is_set():
+                        break
+            self.stop.wait(0.1)
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        """SIGINT every child in reverse start order and wait; SIGKILL what is left after ``timeout``."""
+        for child in reversed(self.children):
+            if child.proc.poll() is None:
+                try:
+                    os.killpg(child.proc.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+                try:
+                    child.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    self.say("launch", f"{child.spec.name} did not stop within {timeout:g} s; killing it")
+                    os.killpg(child.proc.pid, signal.SIGKILL)
+                    child.proc.wait()
+                    self.failed.append(child.spec.name)
+            rc = child.proc.returncode
+            if child.reader is not None:
+                child.reader.join(timeout=2.0)
+            if rc not in (0, None) and not (rc < 0 and -rc == signal.SIGINT):
+                self.failed.append(child.spec.name)
+            self.say("launch", f"{child.spec.name} stopped (exit code {rc})")
+
+    def run(self) -> int:
+        """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down; 0 if no node failed."""
+        previous = {s: signal.signal(s, lambda *_: self.stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.start()
+            self.supervise()
+        finally:
+            self.shutdown()
+            for s, h in previous.items():
+                signal.signal(s, h)
+        if self.failed:
+            self.say("launch", f"failed: {', '.join(dict.fromkeys(self.failed))}")
+        return 1 if self.failed else 0
+
+
+def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = None,
+                    executor: str = "single") -> int:
+    """Every node of ``specs`` in this process, in one executor (single-threaded or events).
+
+    The in-process MultiThreadedExecutor is not offered: it was measured losing reliable messages
+    (ROS2_PIP.md section 3). A source that ends (bag/file) ends the process.
+    """
+    from rclpy.parameter import Parameter
+
+    from wheelchair_ros.nodes import runtime
+
+    argv = [sys.argv[0], "--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
+    _, stop = runtime.init(argv)
+    nodes = []
+    for spec in specs:
+        module = importlib.import_module(spec.module)
+        overrides = [Parameter(k, value=v) for k, v in spec.params.items()]
+        nodes.append(module.make_node(stop, overrides))
+    return runtime.spin_until(nodes, stop, executor)
