@@ -10,7 +10,7 @@
     rate: 1.0                # playback speed factor of bag/file sources
     loop: false
     bag_topic: ""            # MarkerFrame topic of a bag source (empty: its only one)
-    frame_id: lab
+    frame_id: ""             # empty: "lab" for file/QTM sources, the driver's frame_id for a relay
     marker_names: [""]       # the marker set; [""] or [] accepts any marker name
     capture_rate: 0.0        # mocap4r2: restamp frames from frame numbers at this rate [Hz]; 0 keeps the driver's stamp
     wait_for_subscribers: 0  # bag/file: hold the stream until this many subscribers matched

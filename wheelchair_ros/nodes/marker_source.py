@@ -11,9 +11,9 @@ on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once per ``diagnostics_per
 A bag or file source without ``loop`` ends the process (exit code 0) after its last frame; a live
 source that loses its capture system ends it with exit code 1, so the launcher can restart it.
 
-Parameters: source, rate (playback speed factor), loop, bag_topic, frame_id, marker_names
+Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
-stamp), wait_for_subscribers / wait_timeout (hold a bag/file stream until that many subscribers
+stamp), frame_id (empty: "lab" for file and QTM, the driver's frame for a relay), wait_for_subscribers / wait_timeout (hold a bag/file stream until that many subscribers
 matched), diagnostics_period, qos.markers_raw.{profile,depth} (default: reliable for bag/file,
 sensor_data for live sources), qos.mocap4r2.{profile,depth}.
 """
@@ -54,7 +54,7 @@ def make_node(stop, parameter_overrides=None):
             self.rate = float(p("rate", 1.0).value)
             self.loop = bool(p("loop", False).value)
             self.bag_topic = p("bag_topic", "").value
-            self.frame_id = p("frame_id", "lab").value
+            self.frame_id = p("frame_id", "").value  # empty: "lab", or the driver's frame for a relay
             names = declare_string_list(self, "marker_names")
             self.capture_rate = float(p("capture_rate", 0.0).value)
             self.wait_for = int(p("wait_for_subscribers", 0).value)
@@ -185,7 +185,7 @@ def make_node(stop, parameter_overrides=None):
 
         def _start_file(self) -> bool:
             start = time.time_ns()
-            rate, first = trial_frames(self.spec.target, start, self.frame_id)
+            rate, first = trial_frames(self.spec.target, start, self.frame_id or "lab")
             self.stamp_rule = f"capture time (file at {rate:g} Hz from {start} ns)"
             self.get_logger().info(f"streaming {self.spec.target} ({rate:g} Hz) at {self.rate:g}x"
                                    + (" in a loop" if self.loop else ""))
@@ -195,7 +195,7 @@ def make_node(stop, parameter_overrides=None):
                 k = 0
                 while self.loop:
                     k += 1
-                    yield trial_frames(self.spec.target, start, self.frame_id, loop_index=k)[1]
+                    yield trial_frames(self.spec.target, start, self.frame_id or "lab", loop_index=k)[1]
 
             return self._start_thread(passes())
 
@@ -203,7 +203,7 @@ def make_node(stop, parameter_overrides=None):
         def _start_qtm(self) -> bool:
             host, _, port = self.spec.target.partition(":")
             self._qtm = QtmStream(host, int(port or QTM_PORT), self.emit_arrays, self._live_ended,
-                                  frame_id=self.frame_id, log=self.get_logger().info)
+                                  frame_id=self.frame_id or "lab", log=self.get_logger().info)
             self.stamp_rule = "QTM capture timestamp anchored at the first packet's receipt"
             self._qtm.start()
             return True
