@@ -6,7 +6,7 @@ import time
 
 import pytest
 from nodes_io_fixtures import T0_NS, OutputWatcher, marker_frame, node_cmd
-from ros_helpers import spawn, spin_until, stop
+from ros_helpers import spawn, spin_until
 
 MARKERS_TOPIC = "/wheelchair/markers/raw"
 OTHER_TOPIC = "/wheelchair/note"
@@ -95,7 +95,7 @@ def test_player_start_offset_and_loop(bag, node_and_executor):
     try:
         assert spin_until(ex, lambda: len(got["markers"]) >= 120, 30.0), out.text
     finally:
-        rc, _ = stop(proc)
+        rc = out.stop()
     assert rc == 0, out.text
     numbers = [m.frame_number for _, m in got["markers"]]
     assert numbers[:50] == list(range(1050, 1100))         # from 0.5 s into the bag to its end

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from nodes_io_fixtures import (MARKERS, T0_NS, OutputWatcher, marker_frame, node_cmd, read_bag_messages,
                                write_marker_bag)
-from ros_helpers import spawn, spin_until, stop
+from ros_helpers import spawn, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
 
@@ -68,20 +68,18 @@ def test_bag_source_to_recorder_round_trip(tmp_path, node, executor):
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
     rec = spawn(node_cmd("recorder", f"output:={tmp_path}/rec", "flush_interval:=0.2"))
     rec_out = OutputWatcher(rec)
-    src = None
+    src = spawn(node_cmd("marker_source", f"source:=bag:{tmp_path}/in.mcap", "wait_for_subscribers:=2",
+                         "rate:=3.0", "diagnostics_period:=0.2"))
+    src_out = OutputWatcher(src)
     try:
-        src = spawn(node_cmd("marker_source", f"source:=bag:{tmp_path}/in.mcap", "wait_for_subscribers:=2",
-                             "rate:=3.0", "diagnostics_period:=0.2"))
-        src_out = OutputWatcher(src)
         assert spin_until(executor, lambda: src.poll() is not None, 40.0), src_out.text
         assert src.returncode == 0, src_out.text
         assert spin_until(executor, lambda: len(live) >= len(sent), 5.0)
         assert rec_out.wait_for("recording /wheelchair/markers/raw", 5.0), rec_out.text
         time.sleep(0.5)
     finally:
-        rc, _ = stop(rec)
-        if src is not None:
-            stop(src)
+        rc = rec_out.stop()
+        src_out.stop()
     assert rc == 0, rec_out.text
     _assert_same_frames(live, sent)
     occluded = _arrays(live[11])
@@ -141,14 +139,15 @@ def test_recorder_killed_mid_stream_is_recovered(tmp_path, node, executor):
     rec = spawn(node_cmd("recorder", f"output:={tmp_path}/rec", f"flush_interval:={flush}"))
     rec_out = OutputWatcher(rec)
     src = spawn(node_cmd("marker_source", f"source:=bag:{tmp_path}/in.mcap", "wait_for_subscribers:=2"))
+    src_out = OutputWatcher(src)
     try:
-        assert spin_until(executor, lambda: len(seen) >= 500, 30.0), OutputWatcher(src).text
+        assert spin_until(executor, lambda: len(seen) >= 500, 30.0), src_out.text
         rec.send_signal(signal.SIGKILL)
         t_kill = time.monotonic()
         rec.wait(5)
     finally:
-        stop(src)
-        stop(rec)
+        src_out.stop()
+        rec_out.stop()
     bag = next(tmp_path.glob("rec*"))
     with pytest.raises(BagReadError):
         list(iter_messages(bag))
@@ -207,7 +206,7 @@ def test_bad_input_is_logged_once_per_kind_and_skipped(tmp_path, node, executor)
     out = OutputWatcher(src)
     assert spin_until(executor, lambda: src.poll() is not None, 30.0), out.text
     spin_until(executor, lambda: False, 0.5)
-    rc, _ = stop(src)
+    rc = out.stop()
     assert rc == 0, out.text
     _assert_same_frames(live, sent)
     for kind in ("nan_position", "length_mismatch", "unknown_marker", "time_backwards"):

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from nodes_io_fixtures import MARKERS, ROOT, OutputWatcher, node_cmd
-from ros_helpers import spawn, spin_until, stop
+from ros_helpers import spawn, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
 
@@ -71,7 +71,7 @@ def test_file_source_streams_at_capture_rate_and_loops(tmp_path, node_and_execut
     try:
         assert spin_until(ex, lambda: len(got["frames"]) >= 2 * n + 5, 30.0), out.text
     finally:
-        rc, _ = stop(proc)
+        rc = out.stop()
     assert rc == 0, out.text
     frames = got["frames"]
     assert [f.frame_number for f in frames[:2 * n + 5]] == list(range(7, 7 + 2 * n + 5))   # loops continue numbering
@@ -178,7 +178,7 @@ def test_qtm_source_against_a_local_rt_peer(node_and_executor):
         spin_until(ex, lambda: False, 0.3)
     finally:
         peer.go.set()
-        stop(proc)
+        out.stop()
         peer.close()
     assert proc.returncode == 1 and "closed the connection" in out.text, out.text   # lost capture system: restartable
     assert peer.commands[:3] == ["version 1.25", "getparameters general 3d", "streamframes allframes 3d"]
@@ -287,8 +287,8 @@ def test_mocap4r2_relay(node_and_executor, mocap4r2_env):
         assert spin_until(ex, lambda: len(got["frames"]) >= len(good), 10.0), relay_out.text
         spin_until(ex, lambda: False, 0.5)
     finally:
-        stop(driver)
-        rc, _ = stop(relay)
+        driver_out.stop()
+        rc = relay_out.stop()
     assert rc == 0, relay_out.text
     frames = got["frames"]
     assert [f.frame_number for f in frames] == [n for n, _ in good]

@@ -72,11 +72,17 @@ def make_executor(kind: str = "single"):
     raise ValueError(f"executor {kind!r}: choose one of {', '.join(EXECUTORS)}")
 
 
-def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "single") -> int:
+def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "single",
+               drain_s: float = 0.3) -> int:
     """Spin ``nodes`` until ``stop`` is set, then destroy them and shut rclpy down.
 
-    Returns the exit code: ``stop.exit_code`` for a :class:`StopEvent`, else 0.
+    After the stop the executor spins ``drain_s`` seconds more, so messages already delivered
+    (the last frames of a finished source, or what a recorder still has queued on SIGINT) are
+    processed before the nodes go. Returns the exit code: ``stop.exit_code`` for a
+    :class:`StopEvent`, else 0.
     """
+    import time
+
     import rclpy
 
     executor = make_executor(executor_kind)
@@ -85,6 +91,9 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        deadline = time.monotonic() + drain_s
+        while rclpy.ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
     finally:
         for node in nodes:
             executor.remove_node(node)

@@ -1,0 +1,88 @@
+"""The launcher: a killed node is restarted and reported while the others keep running; Ctrl-C and
+the end of a bag source shut the pipeline down cleanly (separate processes and one process)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import time
+
+import pytest
+from nodes_io_fixtures import OutputWatcher, write_marker_bag
+from ros_helpers import spawn, spin_until
+
+TOPIC = "/wheelchair/markers/raw"
+
+
+@pytest.fixture
+def node_and_executor(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    n = Node("launch_test", context=ros_context)
+    ex.add_node(n)
+    yield n, ex
+    n.destroy_node()
+    ex.shutdown()
+
+
+def _launch(*args):
+    return spawn(["-m", "wheelchair_ros.cli", "launch", "pipeline", *args])
+
+
+@pytest.mark.timeout(90)
+def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_executor):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.bags.reading import bag_info
+    from wheelchair_ros.bags.recover import recover
+
+    node, ex = node_and_executor
+    write_marker_bag(tmp_path / "in.mcap", n=240)
+    frames: list[float] = []
+    node.create_subscription(MarkerFrame, TOPIC, lambda m: frames.append(time.monotonic()),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    proc = _launch("--source", f"bag:{tmp_path}/in.mcap", "--loop", "--record", str(tmp_path / "out"))
+    out = OutputWatcher(proc)
+    try:
+        assert out.wait_for("[recorder] ", 30.0) and out.wait_for("recording /wheelchair/markers/raw", 30.0), out.text
+        assert spin_until(ex, lambda: len(frames) > 60, 30.0), out.text
+        pid = int(re.search(r"started recorder \(pid (\d+)\)", out.text).group(1))
+        os.killpg(pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        assert out.wait_for("recorder died (signal SIGKILL); restarting (1 of 3)", 10.0), out.text
+        assert out.wait_for("started recorder", 10.0, count=2), out.text
+        assert out.wait_for("recording /wheelchair/markers/raw", 30.0, count=2), out.text
+        t_again = time.monotonic()
+        # a late-joining reader is matched by the running source about 1 s later: give it 4 s of frames
+        assert spin_until(ex, lambda: sum(t > t_again for t in frames) > 480, 30.0), out.text
+    finally:
+        rc = out.stop(timeout=30.0)
+    text = out.text
+    assert rc == 0, text
+    assert "started marker_source" in text and text.count("started marker_source") == 1   # never restarted
+    assert text.index("marker_source stopped") < text.index("recorder stopped")          # source first
+    killed, restarted = sorted((tmp_path / "out").iterdir())
+    assert bag_info(restarted).topics[TOPIC].message_count > 60                         # closed cleanly
+    assert recover(killed)[0].status == "recovered"
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("mode", ["processes", "one-process"])
+def test_pipeline_ends_with_its_bag_source(tmp_path, mode):
+    from wheelchair_ros.bags.reading import bag_info
+
+    write_marker_bag(tmp_path / "in.mcap", n=120, rate=240.0)
+    extra = ["--one-process"] if mode == "one-process" else []
+    proc = _launch("--source", f"bag:{tmp_path}/in.mcap", "--record", str(tmp_path / "out"), *extra)
+    out = OutputWatcher(proc)
+    try:
+        rc = proc.wait(60)
+    finally:
+        out.stop()
+    assert rc == 0, out.text
+    (bag,) = (tmp_path / "out").iterdir()
+    assert bag_info(bag).topics[TOPIC].message_count == 120, out.text
