@@ -262,9 +262,16 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
     """Every node of ``specs`` in this process, in one executor (single-threaded or events).
 
     The in-process MultiThreadedExecutor is not offered: it was measured losing reliable messages
-    (ROS2_PIP.md section 3). A source that ends (bag/file) ends the process.
+    (ROS2_PIP.md section 3). rclpy 9.1.2's EventsExecutor fails ("SystemError: null argument to
+    internal routine") as soon as a node creates a subscription after it was added to it, which
+    the recorder does for every topic it discovers, so "events" is refused with the recorder.
+    A source that ends (bag/file) ends the process.
     """
     from rclpy.parameter import Parameter
+
+    if executor == "events" and any(s.name == "recorder" for s in specs):
+        raise LaunchError("the events executor cannot run the recorder (it subscribes to topics as they "
+                          "appear, which rclpy's EventsExecutor does not support); use the single executor")
 
     from wheelchair_ros.nodes import runtime
 

@@ -54,5 +54,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)
     if args.one_process:
-        return run_one_process(specs, params_file, args.executor)
+        try:
+            return run_one_process(specs, params_file, args.executor)
+        except LaunchError as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
     return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()
