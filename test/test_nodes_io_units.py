@@ -155,3 +155,35 @@ def test_pipeline_specs_and_ros_args(tmp_path):
     assert ros_args({"rate": 2.0, "loop": True, "topics": ["/a", "/b"], "source": "bag:x"}, "p.yaml") == [
         "--ros-args", "--params-file", "p.yaml", "-p", "rate:=2.0", "-p", "loop:=true",
         "-p", "topics:=[/a, /b]", "-p", "source:=bag:x"]
+
+
+def test_recording_splits_by_duration_while_idle(tmp_path):
+    import time
+
+    from rclpy.serialization import serialize_message
+
+    from wheelchair_ros.bags.reading import bag_info
+    from wheelchair_ros.bags.recording import Recording
+
+    rec = Recording(tmp_path / "bag", split_duration=0.2, flush_interval=0.05)
+    rec.add_topic("/wheelchair/markers/raw", "wheelchair_msgs/msg/MarkerFrame")
+    for k in range(3):
+        rec.write("/wheelchair/markers/raw", serialize_message(marker_frame(k, k, T0_NS + k)), T0_NS + k)
+        time.sleep(0.25)
+        rec.tick()
+    rec.close()
+    assert len(rec.files) == 3 and bag_info(tmp_path / "bag").message_count == 3
+    again = Recording(tmp_path / "bag")            # an existing bag is never overwritten
+    assert again.directory.name == "bag_1"
+    again.close()
+
+
+def test_launcher_children_get_the_launchers_discovery_range():
+    from wheelchair_ros.launch import Launcher, NodeSpec
+
+    spec = NodeSpec("recorder", {"output": "out/x"})
+    local = Launcher([spec]).command(spec)
+    assert local[local.index("--dds-discovery") + 1] == "localhost"
+    wide = Launcher([spec], discovery_range="subnet").command(spec)
+    assert wide[wide.index("--dds-discovery") + 1] == "subnet"
+    assert wide[1:3] == ["-m", "wheelchair_ros.nodes.recorder"] and "output:=out/x" in wide

@@ -192,7 +192,10 @@ class Recording:
         """Finish the open file and write the final metadata.yaml; returns the directory."""
         if self._writer is not None:
             self._writer.close()
-            self._done.append(summary_of(self._writer, self._writer.path.name))
+            if self._writer.message_count or not self._done:
+                self._done.append(summary_of(self._writer, self._writer.path.name))
+            else:
+                self._writer.path.unlink()  # an empty file opened by the last split
             self._writer = None
             write_metadata(self.directory, self._done)
         return self.directory
