@@ -2,7 +2,7 @@
 
     wheelchair-ros launch pipeline --source bag:bags/SAMPLE.mcap --record out/
     wheelchair-ros launch pipeline --source file:trial.c3d --rate 2 --loop
-    wheelchair-ros launch pipeline --source qtm:192.168.1.20 --record out/ --dds-discovery subnet
+    wheelchair-ros --dds-discovery subnet launch pipeline --source qtm:192.168.1.20 --record out/
 
 Each node runs as its own process (logs prefixed with its name; a node that dies is restarted up to
 three times and reported while the others keep running), or all in one process with
