@@ -1,0 +1,562 @@
+"""Phase boundary-value problems (thesis chapter 7): shooting, multiple shooting, relaxation, events.
+
+A phase is ballistic (7.1): a system, its active constraints, an initial and a final
+configuration and a duration; the unknowns are the initial velocities.  This module solves
+
+* free phases (:func:`shoot_free`): Newton on the initial velocities, with the Jacobian from a
+  batch of perturbed trajectories sharing one step sequence (:mod:`.integrate`), a backtracking
+  line search and a step cap (damping), and *multiple shooting* (``segments`` > 1: node states in
+  the middle of the phase become unknowns, which tames the far-from-linear end map of a long arm
+  phase, THESIS_NOTES fact 11); the converged multiple-shooting solution is polished by single
+  shooting so that one trajectory from the reported initial velocities hits the end configuration;
+* constrained phases in their free coordinates (:func:`shoot_constrained`): the initial velocity
+  is ``basis @ y`` for a tangent-space basis of the constraints at the start, and the aim is the
+  subset ``aim`` of the end coordinates (Push: one speed, aimed at the wheel angle; fact 17);
+* phases with a joint lock at a prescribed time (:func:`shoot_locked`): free motion until
+  ``t_lock``, where the joint must be at its limit, the impact projection (8.18), then the locked
+  system to the end; the lock time is the member index of fact 12's one-parameter family;
+* the same three problems by relaxation with :func:`scipy.integrate.solve_bvp` (``relax_*``), the
+  fallback when shooting fails and an independent check of it;
+* forward simulation with events (:func:`simulate_with_limit`): a joint crossing its (armed) limit
+  triggers the projection and the motion continues on the constraint; the constraint releases when
+  its multiplier changes sign (6.5.1).
+
+Every solver returns a :class:`PhaseSolution` (converged, residual, iterations, method, message,
+initial velocities, the dense trajectory as arcs).  Systems are :class:`CompiledSystem` objects: a
+compiled right-hand side (:data:`.integrate.RHS_SIGNATURE`) with its parameter array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numba as nb
+import numpy as np
+from scipy.integrate import solve_bvp
+
+from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate
+
+
+class PhaseConvergenceError(RuntimeError):
+    """A phase BVP did not converge (raised only where a caller asks for a solution or nothing)."""
+
+    def __init__(self, phase: str, message: str, residual: float) -> None:
+        self.phase = phase
+        self.residual = residual
+        super().__init__(f"phase {phase!r} did not converge: {message} (residual {residual:.3g} rad)")
+
+
+@dataclass(frozen=True)
+class CompiledSystem:
+    """A dynamical system in compiled form: ``rhs`` of :data:`RHS_SIGNATURE`, parameters ``params``,
+    ``n`` coordinates (state = n angles then n angular velocities), ``n_aux`` multipliers in aux."""
+
+    name: str
+    rhs: object
+    params: np.ndarray
+    n: int
+    n_aux: int = 0
+
+    def flow(self, t0: float, t1: float, y0: np.ndarray, **kw) -> Flow:
+        return integrate(self.rhs, t0, t1, y0, self.params, n_aux=self.n_aux, **kw)
+
+    def derivatives(self, t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """dy/dt and aux at states Y (shape (m, 2n)) and times t, in one compiled loop."""
+        t = np.broadcast_to(np.asarray(t, dtype=float), (Y.shape[0],)).copy()
+        return _rhs_many(self.rhs, t, np.ascontiguousarray(Y, dtype=float), self.params, self.n_aux)
+
+
+@nb.njit(cache=True)
+def _rhs_many(rhs, t, Y, p, n_aux):
+    out = np.empty_like(Y)
+    aux = np.zeros((Y.shape[0], n_aux))
+    for i in range(Y.shape[0]):
+        a = np.zeros(n_aux)
+        rhs(t[i], Y[i], p, out[i], a)
+        aux[i] = a
+    return out, aux
+
+
+@dataclass(frozen=True)
+class Arc:
+    """One stretch of a phase on one system: the integrator's nominal run, time from phase start."""
+
+    system: str
+    flow: Flow
+
+    @property
+    def t0(self) -> float:
+        return float(self.flow.t[0])
+
+    @property
+    def t1(self) -> float:
+        return float(self.flow.t[-1])
+
+
+@dataclass(frozen=True)
+class PhaseEvent:
+    """An event inside a phase: ``kind`` 'lock' (impact projection onto a joint limit) or 'release'
+    (the lock's multiplier changed sign); velocities before and after (rad/s)."""
+
+    kind: str
+    time: float
+    q: np.ndarray
+    v_before: np.ndarray
+    v_after: np.ndarray
+
+
+@dataclass
+class PhaseSolution:
+    """Result of a phase BVP.
+
+    ``residual`` is the largest end-configuration error (rad) of the single trajectory started
+    from ``v0``; ``method`` names the solver that produced it; ``arcs`` hold the dense trajectory;
+    ``events`` the impacts/releases inside the phase; ``rule`` how a non-unique member was chosen."""
+
+    name: str
+    converged: bool
+    message: str
+    method: str
+    iterations: int
+    residual: float
+    q0: np.ndarray
+    qf: np.ndarray
+    duration: float
+    v0: np.ndarray
+    arcs: list[Arc] = field(default_factory=list)
+    events: list[PhaseEvent] = field(default_factory=list)
+    rule: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def y_end(self) -> np.ndarray:
+        """State at the end of the phase (angles, velocities)."""
+        return self.arcs[-1].flow.y[-1].copy()
+
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        """States at phase times ``times`` (each from the arc containing it)."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        out = np.empty((len(times), self.arcs[0].flow.y.shape[1]))
+        for i, t in enumerate(times):
+            arc = next((a for a in self.arcs if t <= a.t1 + 1e-15), self.arcs[-1])
+            out[i] = arc.flow.sample(np.array([min(max(t, arc.t0), arc.t1)]))[0]
+        return out
+
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """All integrator steps of the phase (times, states), arcs concatenated."""
+        return (np.concatenate([a.flow.t for a in self.arcs]),
+                np.concatenate([a.flow.y for a in self.arcs]))
+
+
+# ----------------------------------------------------------------------------------------------
+# Damped Gauss-Newton
+
+
+@dataclass(frozen=True)
+class NewtonOutcome:
+    x: np.ndarray
+    residual: float
+    iterations: int
+    converged: bool
+    message: str
+
+
+def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray, *,
+           tol: float = 1e-11, max_iter: int = 40, max_step: float = np.inf) -> NewtonOutcome:
+    """Damped Gauss-Newton for ``fun(x) -> (r, J)``; least-squares steps handle consistent
+    over-determined systems (a rank-deficient end map on a constraint manifold).  The step is
+    capped at ``max_step`` (inf-norm) and halved until ||r|| decreases (Armijo)."""
+    x = np.array(x0, dtype=float)
+    r, J = fun(x)
+    norm = _norm(r)
+    for it in range(1, max_iter + 1):
+        if norm <= tol:
+            return NewtonOutcome(x, norm, it - 1, True, "converged")
+        dx = -np.linalg.lstsq(J, r, rcond=1e-13)[0]
+        big = np.max(np.abs(dx))
+        if not np.isfinite(big):
+            return NewtonOutcome(x, norm, it, False, "singular Jacobian")
+        if big > max_step:
+            dx *= max_step / big
+        alpha = 1.0
+        for _ in range(30):
+            x_try = x + alpha * dx
+            r_try, J_try = fun(x_try)
+            n_try = _norm(r_try)
+            if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
+                break
+            alpha *= 0.5
+        else:
+            return NewtonOutcome(x, norm, it, False, "line search failed to reduce the residual")
+        x, r, J, norm = x_try, r_try, J_try, n_try
+        if alpha * big < 1e-15 * max(1.0, np.max(np.abs(x))):
+            break
+    return NewtonOutcome(x, norm, max_iter, norm <= tol,
+                         "converged" if norm <= tol else f"no convergence in {max_iter} iterations")
+
+
+def _norm(r: np.ndarray) -> float:
+    return float(np.max(np.abs(r))) if len(r) else 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Single and multiple shooting for free phases
+
+
+def _perturbed(y: np.ndarray, cols: Sequence[int], h: np.ndarray) -> np.ndarray:
+    Y = np.repeat(y[None, :], len(cols) + 1, axis=0)
+    for k, c in enumerate(cols):
+        Y[k + 1, c] += h[k]
+    return Y
+
+
+def _fd_steps(y: np.ndarray, cols: Sequence[int]) -> np.ndarray:
+    return 1e-7 * np.maximum(1.0, np.abs(y[list(cols)]))
+
+
+def _end_map(system: CompiledSystem, t0: float, t1: float, y: np.ndarray, cols: Sequence[int],
+             rtol: float) -> tuple[np.ndarray, np.ndarray, Flow]:
+    """End state of the run from y and its derivative with respect to y[cols] (batched, IND)."""
+    h = _fd_steps(y, cols)
+    fl = system.flow(t0, t1, _perturbed(y, cols, h), rtol=rtol, atol=rtol * 0.1)
+    if not fl.ok or abs(fl.t_end - t1) > 1e-12:
+        bad = np.full(len(y), np.nan)
+        return bad, np.full((len(y), len(cols)), np.nan), fl
+    end = fl.y_end[0]
+    D = (fl.y_end[1:] - end[None, :]).T / h[None, :]
+    return end, D, fl
+
+
+def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
+               v_guess: np.ndarray | None = None, *, segments: int = 1, name: str = "phase",
+               tol: float = 1e-10, rtol: float = 1e-11, max_iter: int = 40,
+               max_step: float = 20.0) -> PhaseSolution:
+    """Free-phase BVP q(0)=q0, q(T)=qf by (multiple) shooting on the initial velocities.
+
+    ``v_guess`` defaults to the straight line (qf - q0)/T; with ``segments`` = K > 1 the node
+    states at K-1 interior times start on that straight line too."""
+    n = system.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    v_line = (qf - q0) / duration
+    v_guess = v_line.copy() if v_guess is None else np.asarray(v_guess, float)
+    total = 0
+    if segments > 1:
+        v_start, total, ms_msg = _multiple_shooting(system, q0, qf, duration, v_guess, segments, tol,
+                                                    rtol, max_iter, max_step)
+        if v_start is not None:
+            v_guess = v_start
+    n_cols = list(range(n, 2 * n))
+
+    def fun(v):
+        y = np.concatenate([q0, v])
+        end, D, _ = _end_map(system, 0.0, duration, y, n_cols, rtol)
+        return end[:n] - qf, D[:n]
+
+    out = newton(fun, v_guess, tol=tol, max_iter=max_iter, max_step=max_step)
+    method = "shooting" if segments == 1 else f"multiple shooting ({segments} segments) + shooting"
+    return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name, rtol)
+
+
+def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name, rtol):
+    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
+    converged = bool(out.converged and fl.ok)
+    msg = out.message if fl.ok else f"integration failed: {fl.message}"
+    return PhaseSolution(name, converged, msg, method, iterations, res, q0, qf, duration, np.asarray(v0),
+                         [Arc(system.name, fl)])
+
+
+def _multiple_shooting(system, q0, qf, duration, v_guess, K, tol, rtol, max_iter, max_step):
+    """Multiple shooting with K segments; returns (v0, iterations, message) or (None, ...)."""
+    n = system.n
+    d = 2 * n
+    times = np.linspace(0.0, duration, K + 1)
+    v_line = (qf - q0) / duration
+    nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
+    z0 = np.concatenate([v_guess] + nodes)
+
+    def fun(z):
+        v0 = z[:n]
+        states = [np.concatenate([q0, v0])] + [z[n + k * d: n + (k + 1) * d] for k in range(K - 1)]
+        m_rows = d * (K - 1) + n
+        r = np.empty(m_rows)
+        J = np.zeros((m_rows, len(z)))
+        for k in range(K):
+            cols = list(range(n, d)) if k == 0 else list(range(d))
+            end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, rtol)
+            row = slice(k * d, k * d + (d if k < K - 1 else n))
+            if k < K - 1:
+                r[row] = end - states[k + 1]
+            else:
+                r[row] = end[:n] - qf
+            rows = d if k < K - 1 else n
+            col0 = 0 if k == 0 else n + (k - 1) * d
+            J[row, col0:col0 + len(cols)] = D[:rows]
+            if k < K - 1:
+                J[row, n + k * d: n + (k + 1) * d] -= np.eye(d)
+        return r, J
+
+    out = newton(fun, z0, tol=tol, max_iter=max_iter, max_step=max_step)
+    if not np.all(np.isfinite(out.x)) or out.residual > 1e-3:
+        return None, out.iterations, out.message
+    return out.x[:n], out.iterations, out.message
+
+
+# ----------------------------------------------------------------------------------------------
+# Constrained phases in free coordinates
+
+
+def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
+                      basis: np.ndarray, aim: Sequence[int], y_guess: np.ndarray | None = None, *,
+                      name: str = "phase", tol: float = 1e-10, rtol: float = 1e-11,
+                      max_iter: int = 40, max_step: float = 20.0) -> PhaseSolution:
+    """Constrained phase: v0 = basis @ y (basis spans the constraint tangent space at q0) and the
+    end residual is q(T)[aim] - qf[aim] (one coordinate per degree of freedom, fact 17)."""
+    n = system.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    basis = np.atleast_2d(np.asarray(basis, float).reshape(n, -1))
+    aim = list(aim)
+    if y_guess is None:
+        y_guess = np.linalg.lstsq(basis, (qf - q0) / duration, rcond=None)[0]
+
+    def fun(yv):
+        y = np.concatenate([q0, basis @ yv])
+        end, D, _ = _end_map(system, 0.0, duration, y, list(range(n, 2 * n)), rtol)
+        return end[aim] - qf[aim], D[aim] @ basis
+
+    out = newton(fun, np.asarray(y_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
+    sol = _free_solution(system, q0, qf, duration, basis @ out.x, out, out.iterations,
+                         "shooting in free coordinates", name, rtol)
+    sol.notes.append(f"aimed at coordinates {aim}; other end errors are checked in `residual`")
+    return sol
+
+
+# ----------------------------------------------------------------------------------------------
+# Phases with a joint lock at a prescribed time
+
+
+@dataclass(frozen=True)
+class JointLimit:
+    """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1); ``project(q, v)`` returns the
+    post-impact velocities on the limit (the model's projection, 8.18)."""
+
+    a: np.ndarray
+    b: float
+    project: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    name: str = "joint limit"
+
+    def g(self, q: np.ndarray) -> float:
+        return float(self.a @ q - self.b)
+
+    def events(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
+
+
+def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+                 qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
+                 name: str = "phase", tol: float = 1e-10, rtol: float = 1e-11, max_iter: int = 40,
+                 max_step: float = 20.0) -> PhaseSolution:
+    """Free motion on [0, t_lock] ending on the limit (g = 0), impact projection, locked motion on
+    [t_lock, T] ending with q[aim] = qf[aim] (the other coordinates follow from the lock).
+
+    Jacobian: the batch of perturbed runs is carried through the projection row by row."""
+    n = free.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+
+    def run(v):
+        h = _fd_steps(v, range(n))
+        Y0 = _perturbed(np.concatenate([q0, v]), range(n, 2 * n), np.concatenate([np.zeros(0), h]))
+        f1 = free.flow(0.0, t_lock, Y0, rtol=rtol, atol=rtol * 0.1)
+        if not f1.ok:
+            return None
+        Yc = f1.y_end.copy()
+        for k in range(Yc.shape[0]):
+            Yc[k, n:] = limit.project(Yc[k, :n], Yc[k, n:])
+        f2 = locked.flow(t_lock, duration, Yc, rtol=rtol, atol=rtol * 0.1)
+        if not f2.ok or abs(f2.t_end - duration) > 1e-12:
+            return None
+        return h, f1, f2
+
+    def fun(v):
+        out = run(v)
+        if out is None:
+            return np.full(2, np.nan), np.full((2, n), np.nan)
+        h, f1, f2 = out
+        g = f1.y_end[:, :n] @ limit.a - limit.b
+        e = f2.y_end[:, aim] - qf[aim]
+        r = np.array([g[0], e[0]])
+        J = np.vstack([(g[1:] - g[0]) / h, (e[1:] - e[0]) / h])
+        return r, J
+
+    out = newton(fun, np.asarray(v_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
+    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x, out, name, rtol,
+                            "shooting through the lock")
+
+
+def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, rtol, method):
+    n = free.n
+    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+    qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
+    vp = limit.project(qc, vc)
+    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=rtol, atol=rtol * 0.1)
+    ok = f1.ok and f2.ok
+    res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc)))) if ok else np.inf
+    sol = PhaseSolution(name, bool(out.converged and ok), out.message if ok else "integration failed",
+                        method, out.iterations, res, q0, qf, duration, np.asarray(v0),
+                        [Arc(free.name, f1), Arc(locked.name, f2)],
+                        [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), vp.copy())])
+    return sol
+
+
+# ----------------------------------------------------------------------------------------------
+# Forward simulation with limit events and multiplier release
+
+
+def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit,
+                        q0: np.ndarray, v0: np.ndarray, duration: float, *, policy: str = "arm_from_inside",
+                        rtol: float = 1e-11, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
+    """Integrate from (q0, v0): free until the armed limit is reached, project, continue locked
+    until the lock multiplier (aux[0] of ``locked``) changes sign, release, and so on.
+
+    ``policy`` 'arm_from_inside' arms a limit the start state is on or past the first time the
+    joint is inside; 'strict' raises ValueError for such a start (THESIS_NOTES fact 13)."""
+    n = free.n
+    if policy == "strict" and limit.g(q0) >= 0.0:
+        raise ValueError(f"{limit.name}: start state is on or past the limit (g = {limit.g(q0):.3g}) "
+                         f"and the policy is 'strict'")
+    A, b = limit.events(n)
+    arcs: list[Arc] = []
+    events: list[PhaseEvent] = []
+    t, y, on_limit = 0.0, np.concatenate([q0, v0]), False
+    for _ in range(max_events + 1):
+        if not on_limit:
+            fl = free.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1, events=(A, b))
+            arcs.append(Arc(free.name, fl))
+            if fl.status == STATUS_LIMIT and fl.t_end < duration - 1e-12:
+                qc, vc = fl.y_end[0, :n], fl.y_end[0, n:]
+                vp = limit.project(qc, vc)
+                events.append(PhaseEvent("lock", fl.t_end, qc.copy(), vc.copy(), vp.copy()))
+                t, y, on_limit = fl.t_end, np.concatenate([qc, vp]), True
+                continue
+        else:
+            fl = locked.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1,
+                             watch_aux=np.ones(locked.n_aux, dtype=bool))
+            arcs.append(Arc(locked.name, fl))
+            if fl.status == STATUS_RELEASE and fl.t_end < duration - 1e-12:
+                yc = fl.y_end[0]
+                events.append(PhaseEvent("release", fl.t_end, yc[:n].copy(), yc[n:].copy(), yc[n:].copy()))
+                t, y, on_limit = fl.t_end, yc.copy(), False
+                continue
+        if not fl.ok:
+            raise RuntimeError(f"integration failed at t = {fl.t_end:.6g} s: {fl.message}")
+        break
+    return arcs, events
+
+
+# ----------------------------------------------------------------------------------------------
+# Relaxation (scipy.integrate.solve_bvp)
+
+
+def _mesh_guess(sol: PhaseSolution | None, q0, qf, duration, n, nodes):
+    tau = np.linspace(0.0, 1.0, nodes)
+    if sol is not None:
+        return tau, sol.sample(tau * duration).T
+    v = (qf - q0) / duration
+    Y = np.vstack([q0[:, None] + (qf - q0)[:, None] * tau[None, :], np.repeat(v[:, None], nodes, 1)])
+    return tau, Y
+
+
+def _relaxed_solution(bvp_sol, system, q0, qf, duration, name, rtol, method, v0):
+    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
+    out = PhaseSolution(name, bool(bvp_sol.success), bvp_sol.message, method, int(bvp_sol.niter), res,
+                        q0, qf, duration, v0, [Arc(system.name, fl)])
+    out.notes.append("the trajectory is re-integrated from the relaxation's initial velocities")
+    return out
+
+
+def relax_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
+               guess: PhaseSolution | None = None, *, name: str = "phase", tol: float = 1e-9,
+               nodes: int = 30, max_nodes: int = 20000, rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+    """Free phase by relaxation (solve_bvp, collocation); returns the phase solution (re-integrated
+    from the relaxed initial velocities) and the raw solve_bvp result (for comparisons)."""
+    n = system.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    T = duration
+
+    def f(tau, Y):
+        dY, _ = system.derivatives(tau * T, Y.T)
+        return T * dY.T
+
+    def bc(ya, yb):
+        return np.concatenate([ya[:n] - q0, yb[:n] - qf])
+
+    tau, Y = _mesh_guess(guess, q0, qf, T, n, nodes)
+    s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
+    return _relaxed_solution(s, system, q0, qf, T, name, rtol, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
+
+
+def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
+                      basis: np.ndarray, aim: Sequence[int], guess: PhaseSolution | None = None, *,
+                      name: str = "phase", tol: float = 1e-9, nodes: int = 20, max_nodes: int = 20000,
+                      rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+    """Constrained phase by relaxation: q(0) = q0, v(0) orthogonal to the constraint normals at q0
+    (the complement of ``basis``), q(T)[aim] = qf[aim]; the index-1 dynamics keep the constraint."""
+    from scipy.linalg import null_space
+
+    n = system.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    basis = np.asarray(basis, float).reshape(n, -1)
+    normals = null_space(basis.T)
+    aim = list(aim)
+    T = duration
+
+    def f(tau, Y):
+        dY, _ = system.derivatives(tau * T, Y.T)
+        return T * dY.T
+
+    def bc(ya, yb):
+        return np.concatenate([ya[:n] - q0, normals.T @ ya[n:], yb[aim] - qf[aim]])
+
+    tau, Y = _mesh_guess(guess, q0, qf, T, n, nodes)
+    if guess is None:
+        Y[n:] = (basis @ np.linalg.lstsq(basis, (qf - q0) / T, rcond=None)[0])[:, None]
+    s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
+    return _relaxed_solution(s, system, q0, qf, T, name, rtol, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
+
+
+def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+                 qf: np.ndarray, duration: float, t_lock: float, guess: PhaseSolution | None = None, *,
+                 aim: int = 0, name: str = "phase", tol: float = 1e-9, nodes: int = 30,
+                 max_nodes: int = 20000, rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+    """The lock-at-t_lock phase by relaxation: both arcs rescaled to [0, 1] and stacked, coupled by
+    the limit condition, configuration continuity and the projection at the interface."""
+    n = free.n
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    T1, T2 = t_lock, duration - t_lock
+    d = 2 * n
+
+    def f(tau, Y):
+        a, _ = free.derivatives(tau * T1, Y[:d].T)
+        b, _ = locked.derivatives(T1 + tau * T2, Y[d:].T)
+        return np.vstack([T1 * a.T, T2 * b.T])
+
+    def bc(ya, yb):
+        qc, vc = yb[:n], yb[n:d]
+        return np.concatenate([ya[:n] - q0, [limit.g(qc)], ya[d:d + n] - qc,
+                               ya[d + n:] - limit.project(qc, vc), [yb[d + aim] - qf[aim]]])
+
+    tau = np.linspace(0.0, 1.0, nodes)
+    if guess is not None:
+        Y = np.vstack([guess.sample(tau * T1).T, guess.sample(T1 + tau * T2).T])
+    else:
+        _, Y1 = _mesh_guess(None, q0, qf, duration, n, nodes)
+        Y = np.vstack([Y1, Y1])
+    s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
+    v0 = s.sol(0.0)[n:d]
+    out = NewtonOutcome(v0, 0.0, int(s.niter), bool(s.success), s.message)
+    sol = _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, rtol,
+                           "relaxation (solve_bvp)")
+    sol.notes.append("the trajectory is re-integrated from the relaxation's initial velocities")
+    return sol, s

@@ -1,0 +1,344 @@
+"""Compiled Dormand-Prince 5(4) integration of a batch of states (the inner loop of every phase BVP).
+
+The phase BVPs of thesis chapter 7 need the end state of a ballistic phase, and its derivative with
+respect to the unknown initial velocities, thousands of times.  This module integrates, in one numba
+loop, a *batch* of states that share one step-size sequence: row 0 is the nominal trajectory (the
+step size is controlled on it alone), the other rows are perturbed copies.  Because every row sees
+the same steps, the difference quotient of rows k and 0 is the exact derivative of one smooth
+discrete map ("internal numerical differentiation"), so the shooting Jacobian is free of the step
+control noise that spoils finite differences over an adaptive solver (the thesis-style baseline of
+7.2).
+
+Right-hand sides are numba ``cfunc`` objects of :data:`RHS_SIGNATURE`, ``rhs(t, y, p, out, aux)``
+(a first-class function type, so the integrator is compiled and cached once for every system):
+``y`` is the state (angles then angular velocities), ``p`` a float64 parameter array, ``out``
+receives dy/dt and ``aux`` receives by-products the loop can watch (Lagrange multipliers of active
+constraints, Eq. 6.31); ``aux`` may have length 0.
+
+Two kinds of events stop a run (on the nominal row):
+
+* a *linear* event ``g_j(y) = A[j] . y - b[j]`` crossing from negative (inside the admissible
+  range) to non-negative (a joint reaching its limit, 6.5.1).  A row of A is armed only while the
+  state is inside (``g < 0``): a start state on or past a limit arms it the first time the joint
+  comes back inside (THESIS_NOTES fact 13).  The crossing is located to round-off by a Newton
+  iteration on the length of the last step.
+* a sign change of a watched ``aux`` entry (a joint-lock torque changing direction: the
+  constraint releases, 6.5.1), located the same way by secant iteration.
+
+Public entry point: :func:`integrate`, a thin Python wrapper returning a :class:`Flow`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from numba import types
+
+RHS_SIGNATURE = types.void(types.float64, types.float64[::1], types.float64[::1], types.float64[::1],
+                           types.float64[::1])
+"""Signature of a compiled right-hand side: rhs(t, y, p, out, aux) -> None."""
+
+# Dormand & Prince (1980) RK5(4)7FM coefficients (Hairer, Norsett & Wanner, Table II.5.2).
+_C2, _C3, _C4, _C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+_A21 = 1.0 / 5.0
+_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
+_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+_A61, _A62, _A63, _A64, _A65 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0
+_B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+_E1, _E3, _E4, _E5, _E6, _E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
+                                22.0 / 525.0, -1.0 / 40.0)
+
+STATUS_DONE = 0
+STATUS_LIMIT = 1
+STATUS_RELEASE = 2
+STATUS_MAX_STEPS = -1
+STATUS_STEP_TOO_SMALL = -2
+STATUS_NOT_FINITE = -3
+
+STATUS_TEXT = {
+    STATUS_DONE: "reached the end time",
+    STATUS_LIMIT: "a joint reached its limit",
+    STATUS_RELEASE: "a constraint multiplier changed sign",
+    STATUS_MAX_STEPS: "step limit reached",
+    STATUS_STEP_TOO_SMALL: "step size underflow",
+    STATUS_NOT_FINITE: "state became non-finite",
+}
+
+
+@nb.njit(cache=True)
+def _step(rhs, t, Y, F0, h, p, K, Ynew, Fnew, aux, err_row0):
+    """One Dormand-Prince step of size h for every row; returns the scaled error norm of row 0
+    (``err_row0`` holds rtol, atol on entry)."""
+    m, d = Y.shape
+    tmp = np.empty(d)
+    err = 0.0
+    for r in range(m):
+        y = Y[r]
+        for i in range(d):
+            tmp[i] = y[i] + h * _A21 * F0[r, i]
+        rhs(t + _C2 * h, tmp, p, K[0], aux)
+        for i in range(d):
+            tmp[i] = y[i] + h * (_A31 * F0[r, i] + _A32 * K[0, i])
+        rhs(t + _C3 * h, tmp, p, K[1], aux)
+        for i in range(d):
+            tmp[i] = y[i] + h * (_A41 * F0[r, i] + _A42 * K[0, i] + _A43 * K[1, i])
+        rhs(t + _C4 * h, tmp, p, K[2], aux)
+        for i in range(d):
+            tmp[i] = y[i] + h * (_A51 * F0[r, i] + _A52 * K[0, i] + _A53 * K[1, i] + _A54 * K[2, i])
+        rhs(t + _C5 * h, tmp, p, K[3], aux)
+        for i in range(d):
+            tmp[i] = y[i] + h * (_A61 * F0[r, i] + _A62 * K[0, i] + _A63 * K[1, i] + _A64 * K[2, i]
+                                 + _A65 * K[3, i])
+        rhs(t + h, tmp, p, K[4], aux)
+        for i in range(d):
+            Ynew[r, i] = y[i] + h * (_B1 * F0[r, i] + _B3 * K[1, i] + _B4 * K[2, i] + _B5 * K[3, i]
+                                     + _B6 * K[4, i])
+        rhs(t + h, Ynew[r], p, Fnew[r], aux)
+        if r == 0:
+            rtol = err_row0[0]
+            atol = err_row0[1]
+            acc = 0.0
+            for i in range(d):
+                e = h * (_E1 * F0[0, i] + _E3 * K[1, i] + _E4 * K[2, i] + _E5 * K[3, i]
+                         + _E6 * K[4, i] + _E7 * Fnew[0, i])
+                sc = atol + rtol * max(abs(y[i]), abs(Ynew[0, i]))
+                acc += (e / sc) ** 2
+            err = np.sqrt(acc / d)
+    # aux must describe row 0 at the step end: re-evaluate it last.
+    rhs(t + h, Ynew[0], p, Fnew[0], aux)
+    return err
+
+
+@nb.njit(cache=True)
+def _event_values(A, b, y):
+    g = np.empty(A.shape[0])
+    for j in range(A.shape[0]):
+        s = -b[j]
+        for i in range(A.shape[1]):
+            s += A[j, i] * y[i]
+        g[j] = s
+    return g
+
+
+@nb.njit(cache=True)
+def integrate_batch(rhs, t0, t1, Y0, p, rtol, atol, hmax, max_steps, A, b, armed_in,
+                    n_aux, watch_aux, T_out, Y_out, F_out):
+    """Integrate every row of Y0 from t0 to t1 (see module docstring).
+
+    Returns (status, n_stored, t_end, Y_end, event_index); the nominal trajectory is written to
+    T_out[:n], Y_out[:n] (states) and F_out[:n] (derivatives, for Hermite dense output)."""
+    m, d = Y0.shape
+    Y = Y0.copy()
+    F = np.empty((m, d))
+    Ynew = np.empty((m, d))
+    Fnew = np.empty((m, d))
+    K = np.empty((5, d))
+    aux = np.zeros(n_aux)
+    aux_old = np.zeros(n_aux)
+    tol = np.array([rtol, atol])
+    for r in range(m):
+        rhs(t0, Y[r], p, F[r], aux)
+    rhs(t0, Y[0], p, F[0], aux)
+    aux_old[:] = aux
+    armed = armed_in.copy()
+    g_old = _event_values(A, b, Y[0])
+    for j in range(A.shape[0]):
+        if g_old[j] < 0.0:
+            armed[j] = True
+    t = t0
+    span = t1 - t0
+    # initial step from the derivative scale (Hairer's heuristic, simplified)
+    fn = 0.0
+    yn = 0.0
+    for i in range(d):
+        sc = atol + rtol * abs(Y[0, i])
+        fn += (F[0, i] / sc) ** 2
+        yn += (Y[0, i] / sc) ** 2
+    fn = np.sqrt(fn / d)
+    yn = np.sqrt(yn / d)
+    h = 0.01 * yn / fn if (fn > 1e-10 and yn > 1e-10) else 1e-6 * max(span, 1e-3)
+    h = min(h, hmax, span)
+    n = 0
+    T_out[0] = t
+    Y_out[0] = Y[0]
+    F_out[0] = F[0]
+    n = 1
+    event = -1
+    status = STATUS_DONE
+    steps = 0
+    while t < t1:
+        if steps >= max_steps:
+            status = STATUS_MAX_STEPS
+            break
+        if h < 1e-14 * max(1.0, abs(t)):
+            status = STATUS_STEP_TOO_SMALL
+            break
+        last = False
+        if t + h >= t1 - 1e-14 * max(1.0, abs(t1)):
+            h = t1 - t
+            last = True
+        err = _step(rhs, t, Y, F, h, p, K, Ynew, Fnew, aux, tol)
+        if not np.isfinite(err):
+            h *= 0.25
+            steps += 1
+            if steps >= max_steps:
+                status = STATUS_NOT_FINITE
+                break
+            continue
+        if err > 1.0:
+            h *= max(0.2, 0.9 * err ** -0.2)
+            steps += 1
+            continue
+        # accepted: check events on the nominal row
+        g_new = _event_values(A, b, Ynew[0])
+        hit = -1
+        for j in range(A.shape[0]):
+            if armed[j] and g_new[j] >= 0.0:
+                hit = j
+                break
+        rel = -1
+        for j in range(n_aux):
+            if watch_aux[j] and aux_old[j] * aux[j] < 0.0:
+                rel = j
+                break
+        if hit >= 0:
+            # Newton on the step length so that g_hit(step(h_e)) = 0
+            he = h * (-g_old[hit]) / (g_new[hit] - g_old[hit])
+            for it in range(30):
+                _step(rhs, t, Y, F, he, p, K, Ynew, Fnew, aux, tol)
+                gv = _event_values(A, b, Ynew[0])[hit]
+                dg = 0.0
+                for i in range(d):
+                    dg += A[hit, i] * Fnew[0, i]
+                if abs(gv) < 1e-15 or dg == 0.0:
+                    break
+                he_new = he - gv / dg
+                if he_new <= 0.0:
+                    he_new = 0.5 * he
+                if he_new > h:
+                    he_new = h
+                if abs(he_new - he) < 1e-16 * max(1.0, abs(t)):
+                    he = he_new
+                    break
+                he = he_new
+            _step(rhs, t, Y, F, he, p, K, Ynew, Fnew, aux, tol)
+            t = t + he
+            Y[:, :] = Ynew
+            F[:, :] = Fnew
+            T_out[n] = t
+            Y_out[n] = Y[0]
+            F_out[n] = F[0]
+            n += 1
+            status = STATUS_LIMIT
+            event = hit
+            break
+        if rel >= 0:
+            # secant on the step length so that aux_rel(step(h_r)) = 0
+            a_lo, h_lo = aux_old[rel], 0.0
+            a_hi, h_hi = aux[rel], h
+            hr = h
+            for it in range(40):
+                hr = h_lo - a_lo * (h_hi - h_lo) / (a_hi - a_lo)
+                _step(rhs, t, Y, F, hr, p, K, Ynew, Fnew, aux, tol)
+                av = aux[rel]
+                if abs(av) < 1e-12 or abs(h_hi - h_lo) < 1e-15:
+                    break
+                if av * a_lo < 0.0:
+                    h_hi, a_hi = hr, av
+                else:
+                    h_lo, a_lo = hr, av
+            t = t + hr
+            Y[:, :] = Ynew
+            F[:, :] = Fnew
+            T_out[n] = t
+            Y_out[n] = Y[0]
+            F_out[n] = F[0]
+            n += 1
+            status = STATUS_RELEASE
+            event = rel
+            break
+        for j in range(A.shape[0]):
+            if g_new[j] < 0.0:
+                armed[j] = True
+        g_old = g_new
+        aux_old[:] = aux
+        t = t1 if last else t + h
+        Y[:, :] = Ynew
+        F[:, :] = Fnew
+        if n < T_out.shape[0]:
+            T_out[n] = t
+            Y_out[n] = Y[0]
+            F_out[n] = F[0]
+            n += 1
+        steps += 1
+        h = min(hmax, h * min(5.0, 0.9 * max(err, 1e-10) ** -0.2))
+    return status, n, t, Y, event
+
+
+@dataclass(frozen=True)
+class Flow:
+    """Result of :func:`integrate`: the end states of every batch row and the nominal trajectory.
+
+    ``t``, ``y``, ``f`` are the accepted steps of row 0 (time, state, derivative); ``status`` is one
+    of the STATUS_* codes, ``event`` the index of the event row or watched aux entry that stopped
+    the run (-1 if none)."""
+
+    status: int
+    t_end: float
+    y_end: np.ndarray
+    t: np.ndarray
+    y: np.ndarray
+    f: np.ndarray
+    event: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status >= 0
+
+    @property
+    def message(self) -> str:
+        return STATUS_TEXT[self.status]
+
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        """Cubic Hermite interpolation of the nominal state at ``times`` (inside the run)."""
+        from scipy.interpolate import CubicHermiteSpline
+
+        if len(self.t) < 2:
+            return np.repeat(self.y[:1], len(np.atleast_1d(times)), axis=0)
+        return CubicHermiteSpline(self.t, self.y, self.f, axis=0)(times)
+
+
+_NO_EVENTS = np.zeros((0, 1))
+
+
+def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol: float = 1e-11,
+              atol: float = 1e-12, hmax: float = np.inf, max_steps: int = 20000,
+              events: tuple[np.ndarray, np.ndarray] | None = None, armed: np.ndarray | None = None,
+              n_aux: int = 0, watch_aux: np.ndarray | None = None) -> Flow:
+    """Integrate ``rhs`` (compiled, see module docstring) from t0 to t1.
+
+    ``y0`` is one state (shape (d,)) or a batch (m, d) sharing row 0's steps.  ``events`` is
+    (A, b) for linear event functions A y - b (stop when one crosses to >= 0 from inside);
+    ``armed`` marks rows already armed at the start (default: armed iff inside at t0).
+    ``watch_aux`` flags the aux entries whose sign change stops the run."""
+    Y0 = np.ascontiguousarray(np.atleast_2d(np.asarray(y0, dtype=float)))
+    d = Y0.shape[1]
+    if events is None:
+        A, b = np.zeros((0, d)), np.zeros(0)
+    else:
+        A = np.ascontiguousarray(np.atleast_2d(np.asarray(events[0], dtype=float)))
+        b = np.ascontiguousarray(np.asarray(events[1], dtype=float).ravel())
+    arm = np.zeros(A.shape[0], dtype=np.bool_) if armed is None else np.asarray(armed, dtype=np.bool_)
+    watch = np.zeros(n_aux, dtype=np.bool_) if watch_aux is None else np.asarray(watch_aux, dtype=np.bool_)
+    cap = max_steps + 2
+    T_out = np.empty(cap)
+    Y_out = np.empty((cap, d))
+    F_out = np.empty((cap, d))
+    status, n, t_end, Y_end, event = integrate_batch(
+        rhs, float(t0), float(t1), Y0, np.ascontiguousarray(p, dtype=float), rtol, atol,
+        float(min(hmax, 1e300)), int(max_steps), A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
+    return Flow(int(status), float(t_end), Y_end, T_out[:n].copy(), Y_out[:n].copy(), F_out[:n].copy(),
+                int(event))
