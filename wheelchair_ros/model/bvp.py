@@ -112,7 +112,8 @@ class PhaseSolution:
 
     ``residual`` is the largest end-configuration error (rad) of the single trajectory started
     from ``v0``; ``method`` names the solver that produced it; ``arcs`` hold the dense trajectory;
-    ``events`` the impacts/releases inside the phase; ``rule`` how a non-unique member was chosen."""
+    ``events`` the impacts/releases inside the phase; ``rule`` how a non-unique member was chosen
+    (``on_family_edge``: the member sits where the family ends, see :mod:`.stroke`)."""
 
     name: str
     converged: bool
@@ -128,6 +129,7 @@ class PhaseSolution:
     events: list[PhaseEvent] = field(default_factory=list)
     rule: str = ""
     notes: list[str] = field(default_factory=list)
+    on_family_edge: bool = False
 
     @property
     def y_end(self) -> np.ndarray:
@@ -152,6 +154,11 @@ class PhaseSolution:
 # ----------------------------------------------------------------------------------------------
 # Damped Gauss-Newton
 
+LOOSE_RTOL = 1e-8
+"""Integrator tolerance while Newton iterates (the end map only has to point the right way)."""
+TIGHT_RTOL = 1e-10
+"""Integrator tolerance of the final polish and of the reported trajectory."""
+
 
 @dataclass(frozen=True)
 class NewtonOutcome:
@@ -160,6 +167,7 @@ class NewtonOutcome:
     iterations: int
     converged: bool
     message: str
+    jacobian: np.ndarray | None = None
 
 
 def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray, *,
@@ -170,13 +178,15 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     x = np.array(x0, dtype=float)
     r, J = fun(x)
     norm = _norm(r)
+    if not np.isfinite(norm):
+        return NewtonOutcome(x, norm, 0, False, "the first guess cannot be integrated", None)
     for it in range(1, max_iter + 1):
         if norm <= tol:
-            return NewtonOutcome(x, norm, it - 1, True, "converged")
+            return NewtonOutcome(x, norm, it - 1, True, "converged", J)
         dx = -np.linalg.lstsq(J, r, rcond=1e-13)[0]
         big = np.max(np.abs(dx))
         if not np.isfinite(big):
-            return NewtonOutcome(x, norm, it, False, "singular Jacobian")
+            return NewtonOutcome(x, norm, it, False, "singular Jacobian", J)
         if big > max_step:
             dx *= max_step / big
         alpha = 1.0
@@ -188,16 +198,34 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
                 break
             alpha *= 0.5
         else:
-            return NewtonOutcome(x, norm, it, False, "line search failed to reduce the residual")
+            return NewtonOutcome(x, norm, it, False, "line search failed to reduce the residual", J)
         x, r, J, norm = x_try, r_try, J_try, n_try
         if alpha * big < 1e-15 * max(1.0, np.max(np.abs(x))):
             break
     return NewtonOutcome(x, norm, max_iter, norm <= tol,
-                         "converged" if norm <= tol else f"no convergence in {max_iter} iterations")
+                         "converged" if norm <= tol else f"no convergence in {max_iter} iterations", J)
 
 
 def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if len(r) else 0.0
+
+
+def _solve(problem, x0, *, tol, max_iter, max_step) -> NewtonOutcome:
+    """Newton at LOOSE_RTOL, then chord iterations (the loose Jacobian) at TIGHT_RTOL; a full
+    tight Newton only if the chord stalls.  ``problem(x, rtol, jac) -> (r, J or None)``."""
+    out = newton(lambda x: problem(x, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
+                 max_step=max_step)
+    if not out.converged:
+        return out
+    x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
+    for k in range(1, 6):
+        r, _ = problem(x, TIGHT_RTOL, False)
+        if _norm(r) <= tol:
+            return NewtonOutcome(x, _norm(r), out.iterations + k, True, "converged", out.jacobian)
+        x = x - pinv @ r
+    full = newton(lambda x: problem(x, TIGHT_RTOL, True), x, tol=tol, max_iter=max_iter, max_step=max_step)
+    return NewtonOutcome(full.x, full.residual, out.iterations + 5 + full.iterations, full.converged,
+                         full.message, full.jacobian)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -216,50 +244,51 @@ def _fd_steps(y: np.ndarray, cols: Sequence[int]) -> np.ndarray:
 
 
 def _end_map(system: CompiledSystem, t0: float, t1: float, y: np.ndarray, cols: Sequence[int],
-             rtol: float) -> tuple[np.ndarray, np.ndarray, Flow]:
-    """End state of the run from y and its derivative with respect to y[cols] (batched, IND)."""
+             rtol: float, jac: bool = True) -> tuple[np.ndarray, np.ndarray | None, Flow]:
+    """End state of the run from y and (``jac``) its derivative with respect to y[cols], from
+    the batch of perturbed runs that share the nominal run's steps."""
+    cols = list(cols) if jac else []
     h = _fd_steps(y, cols)
     fl = system.flow(t0, t1, _perturbed(y, cols, h), rtol=rtol, atol=rtol * 0.1)
     if not fl.ok or abs(fl.t_end - t1) > 1e-12:
-        bad = np.full(len(y), np.nan)
-        return bad, np.full((len(y), len(cols)), np.nan), fl
+        return np.full(len(y), np.nan), np.full((len(y), len(cols)), np.nan), fl
     end = fl.y_end[0]
-    D = (fl.y_end[1:] - end[None, :]).T / h[None, :]
+    D = (fl.y_end[1:] - end[None, :]).T / h[None, :] if jac else None
     return end, D, fl
 
 
 def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
                v_guess: np.ndarray | None = None, *, segments: int = 1, name: str = "phase",
-               tol: float = 1e-10, rtol: float = 1e-11, max_iter: int = 40,
-               max_step: float = 20.0) -> PhaseSolution:
+               tol: float = 1e-10, max_iter: int = 40, max_step: float = 20.0) -> PhaseSolution:
     """Free-phase BVP q(0)=q0, q(T)=qf by (multiple) shooting on the initial velocities.
 
     ``v_guess`` defaults to the straight line (qf - q0)/T; with ``segments`` = K > 1 the node
     states at K-1 interior times start on that straight line too."""
     n = system.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    v_line = (qf - q0) / duration
-    v_guess = v_line.copy() if v_guess is None else np.asarray(v_guess, float)
+    v_guess = (qf - q0) / duration if v_guess is None else np.asarray(v_guess, float)
     total = 0
     if segments > 1:
-        v_start, total, ms_msg = _multiple_shooting(system, q0, qf, duration, v_guess, segments, tol,
-                                                    rtol, max_iter, max_step)
-        if v_start is not None:
-            v_guess = v_start
-    n_cols = list(range(n, 2 * n))
+        v_start, total, ms_message = _multiple_shooting(system, q0, qf, duration, v_guess, segments,
+                                                        max_iter, max_step)
+        if v_start is None:
+            fl = system.flow(0.0, duration, np.concatenate([q0, v_guess]), rtol=TIGHT_RTOL)
+            return PhaseSolution(name, False, f"multiple shooting: {ms_message}",
+                                 f"multiple shooting ({segments} segments)", total, np.inf, q0, qf, duration,
+                                 v_guess, [Arc(system.name, fl)])
+        v_guess = v_start
 
-    def fun(v):
-        y = np.concatenate([q0, v])
-        end, D, _ = _end_map(system, 0.0, duration, y, n_cols, rtol)
-        return end[:n] - qf, D[:n]
+    def problem(v, rtol, jac):
+        end, D, _ = _end_map(system, 0.0, duration, np.concatenate([q0, v]), range(n, 2 * n), rtol, jac)
+        return end[:n] - qf, (D[:n] if jac else None)
 
-    out = newton(fun, v_guess, tol=tol, max_iter=max_iter, max_step=max_step)
+    out = _solve(problem, v_guess, tol=tol, max_iter=max_iter, max_step=max_step)
     method = "shooting" if segments == 1 else f"multiple shooting ({segments} segments) + shooting"
-    return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name, rtol)
+    return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name)
 
 
-def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name, rtol):
-    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name):
+    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
     converged = bool(out.converged and fl.ok)
     msg = out.message if fl.ok else f"integration failed: {fl.message}"
@@ -267,8 +296,9 @@ def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name, 
                          [Arc(system.name, fl)])
 
 
-def _multiple_shooting(system, q0, qf, duration, v_guess, K, tol, rtol, max_iter, max_step):
-    """Multiple shooting with K segments; returns (v0, iterations, message) or (None, ...)."""
+def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step):
+    """Multiple shooting with K segments at LOOSE_RTOL; returns (v0, iterations, message), v0 None
+    on failure."""
     n = system.n
     d = 2 * n
     times = np.linspace(0.0, duration, K + 1)
@@ -277,28 +307,24 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, tol, rtol, max_iter
     z0 = np.concatenate([v_guess] + nodes)
 
     def fun(z):
-        v0 = z[:n]
-        states = [np.concatenate([q0, v0])] + [z[n + k * d: n + (k + 1) * d] for k in range(K - 1)]
+        states = [np.concatenate([q0, z[:n]])] + [z[n + k * d: n + (k + 1) * d] for k in range(K - 1)]
         m_rows = d * (K - 1) + n
         r = np.empty(m_rows)
         J = np.zeros((m_rows, len(z)))
         for k in range(K):
             cols = list(range(n, d)) if k == 0 else list(range(d))
-            end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, rtol)
-            row = slice(k * d, k * d + (d if k < K - 1 else n))
-            if k < K - 1:
-                r[row] = end - states[k + 1]
-            else:
-                r[row] = end[:n] - qf
+            end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
             rows = d if k < K - 1 else n
+            row = slice(k * d, k * d + rows)
+            r[row] = end - states[k + 1] if k < K - 1 else end[:n] - qf
             col0 = 0 if k == 0 else n + (k - 1) * d
             J[row, col0:col0 + len(cols)] = D[:rows]
             if k < K - 1:
                 J[row, n + k * d: n + (k + 1) * d] -= np.eye(d)
         return r, J
 
-    out = newton(fun, z0, tol=tol, max_iter=max_iter, max_step=max_step)
-    if not np.all(np.isfinite(out.x)) or out.residual > 1e-3:
+    out = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=max_step)
+    if not out.converged:
         return None, out.iterations, out.message
     return out.x[:n], out.iterations, out.message
 
@@ -309,26 +335,26 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, tol, rtol, max_iter
 
 def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
                       basis: np.ndarray, aim: Sequence[int], y_guess: np.ndarray | None = None, *,
-                      name: str = "phase", tol: float = 1e-10, rtol: float = 1e-11,
-                      max_iter: int = 40, max_step: float = 20.0) -> PhaseSolution:
+                      name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
+                      max_step: float = 20.0) -> PhaseSolution:
     """Constrained phase: v0 = basis @ y (basis spans the constraint tangent space at q0) and the
     end residual is q(T)[aim] - qf[aim] (one coordinate per degree of freedom, fact 17)."""
     n = system.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    basis = np.atleast_2d(np.asarray(basis, float).reshape(n, -1))
+    basis = np.asarray(basis, float).reshape(n, -1)
     aim = list(aim)
     if y_guess is None:
         y_guess = np.linalg.lstsq(basis, (qf - q0) / duration, rcond=None)[0]
 
-    def fun(yv):
-        y = np.concatenate([q0, basis @ yv])
-        end, D, _ = _end_map(system, 0.0, duration, y, list(range(n, 2 * n)), rtol)
-        return end[aim] - qf[aim], D[aim] @ basis
+    def problem(yv, rtol, jac):
+        end, D, _ = _end_map(system, 0.0, duration, np.concatenate([q0, basis @ yv]), range(n, 2 * n),
+                             rtol, jac)
+        return end[aim] - qf[aim], (D[aim] @ basis if jac else None)
 
-    out = newton(fun, np.asarray(y_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
+    out = _solve(problem, np.asarray(y_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
     sol = _free_solution(system, q0, qf, duration, basis @ out.x, out, out.iterations,
-                         "shooting in free coordinates", name, rtol)
-    sol.notes.append(f"aimed at coordinates {aim}; other end errors are checked in `residual`")
+                         "shooting in free coordinates", name)
+    sol.notes.append(f"aimed at coordinates {aim}; `residual` is the largest end error of all coordinates")
     return sol
 
 
@@ -338,12 +364,16 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
 
 @dataclass(frozen=True)
 class JointLimit:
-    """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1); ``project(q, v)`` returns the
-    post-impact velocities on the limit (the model's projection, 8.18)."""
+    """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1), with what the impact needs:
+    ``project(q, v)`` the post-impact velocities (the model's projection, 8.18), ``basis`` the
+    tangent space of the limit (constant for a linear limit) and ``mass(q)`` the mass matrix, for
+    the projection theorem's condition B^T M (v+ - v-) = 0 (8.16) used as a shooting equation."""
 
     a: np.ndarray
     b: float
     project: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    basis: np.ndarray
+    mass: Callable[[np.ndarray], np.ndarray]
     name: str = "joint limit"
 
     def g(self, q: np.ndarray) -> float:
@@ -355,51 +385,63 @@ class JointLimit:
 
 def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
-                 name: str = "phase", tol: float = 1e-10, rtol: float = 1e-11, max_iter: int = 40,
+                 name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
                  max_step: float = 20.0) -> PhaseSolution:
-    """Free motion on [0, t_lock] ending on the limit (g = 0), impact projection, locked motion on
+    """Free motion on [0, t_lock] ending on the limit (g = 0), impact, locked motion on
     [t_lock, T] ending with q[aim] = qf[aim] (the other coordinates follow from the lock).
 
-    Jacobian: the batch of perturbed runs is carried through the projection row by row."""
+    Two-arc shooting: unknowns are the initial velocities v0 and the post-impact tangent speeds s
+    (v+ = basis @ s); equations are g(q(t_lock)) = 0, the projection condition
+    basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate."""
     n = free.n
+    B = np.asarray(limit.basis, float).reshape(n, -1)
+    m = B.shape[1]
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    aims = [aim] if np.ndim(aim) == 0 else list(aim)
 
-    def run(v):
-        h = _fd_steps(v, range(n))
-        Y0 = _perturbed(np.concatenate([q0, v]), range(n, 2 * n), np.concatenate([np.zeros(0), h]))
-        f1 = free.flow(0.0, t_lock, Y0, rtol=rtol, atol=rtol * 0.1)
+    def problem(x, rtol, jac):
+        v, sp = x[:n], x[n:]
+        cols = list(range(n)) if jac else []
+        h = _fd_steps(v, cols)
+        f1 = free.flow(0.0, t_lock, _perturbed(np.concatenate([q0, v]), [n + c for c in cols], h),
+                       rtol=rtol, atol=rtol * 0.1)
+        bad = (np.full(n + m, np.nan), np.full((n + m, n + m), np.nan))
         if not f1.ok:
-            return None
-        Yc = f1.y_end.copy()
-        for k in range(Yc.shape[0]):
-            Yc[k, n:] = limit.project(Yc[k, :n], Yc[k, n:])
-        f2 = locked.flow(t_lock, duration, Yc, rtol=rtol, atol=rtol * 0.1)
+            return bad
+        qc, vc = f1.y_end[:, :n], f1.y_end[:, n:]
+        hs = _fd_steps(sp, range(m)) if jac else np.zeros(0)
+        starts = [np.concatenate([qc[k], B @ sp]) for k in range(len(qc))]
+        starts += [np.concatenate([qc[0], B @ (sp + hs[j] * np.eye(m)[j])]) for j in range(len(hs))]
+        f2 = locked.flow(t_lock, duration, np.array(starts), rtol=rtol, atol=rtol * 0.1)
         if not f2.ok or abs(f2.t_end - duration) > 1e-12:
-            return None
-        return h, f1, f2
-
-    def fun(v):
-        out = run(v)
-        if out is None:
-            return np.full(2, np.nan), np.full((2, n), np.nan)
-        h, f1, f2 = out
-        g = f1.y_end[:, :n] @ limit.a - limit.b
-        e = f2.y_end[:, aim] - qf[aim]
-        r = np.array([g[0], e[0]])
-        J = np.vstack([(g[1:] - g[0]) / h, (e[1:] - e[0]) / h])
+            return bad
+        g = qc @ limit.a - limit.b
+        proj = np.array([B.T @ limit.mass(qc[k]) @ (B @ sp - vc[k]) for k in range(len(qc))])
+        e = f2.y_end[:, aims] - qf[aims]
+        r = np.concatenate([[g[0]], proj[0], e[0]])
+        if not jac:
+            return r, None
+        J = np.zeros((len(r), n + m))
+        J[0, :n] = (g[1:] - g[0]) / h
+        J[1:1 + m, :n] = ((proj[1:] - proj[0]) / h[:, None]).T
+        J[1:1 + m, n:] = B.T @ limit.mass(qc[0]) @ B
+        J[1 + m:, :n] = ((e[1:1 + n] - e[0]) / h[:, None]).T
+        J[1 + m:, n:] = ((e[1 + n:] - e[0]) / hs[:, None]).T
         return r, J
 
-    out = newton(fun, np.asarray(v_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
-    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x, out, name, rtol,
-                            "shooting through the lock")
+    f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
+    s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.ok else np.zeros(m)
+    out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step)
+    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name,
+                            "two-arc shooting through the lock")
 
 
-def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, rtol, method):
+def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method):
     n = free.n
-    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     vp = limit.project(qc, vc)
-    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=rtol, atol=rtol * 0.1)
+    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     ok = f1.ok and f2.ok
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc)))) if ok else np.inf
     sol = PhaseSolution(name, bool(out.converged and ok), out.message if ok else "integration failed",
@@ -415,7 +457,7 @@ def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, nam
 
 def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit,
                         q0: np.ndarray, v0: np.ndarray, duration: float, *, policy: str = "arm_from_inside",
-                        rtol: float = 1e-11, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
+                        rtol: float = TIGHT_RTOL, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
     """Integrate from (q0, v0): free until the armed limit is reached, project, continue locked
     until the lock multiplier (aux[0] of ``locked``) changes sign, release, and so on.
 
@@ -467,8 +509,8 @@ def _mesh_guess(sol: PhaseSolution | None, q0, qf, duration, n, nodes):
     return tau, Y
 
 
-def _relaxed_solution(bvp_sol, system, q0, qf, duration, name, rtol, method, v0):
-    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+def _relaxed_solution(bvp_sol, system, q0, qf, duration, name, method, v0):
+    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
     out = PhaseSolution(name, bool(bvp_sol.success), bvp_sol.message, method, int(bvp_sol.niter), res,
                         q0, qf, duration, v0, [Arc(system.name, fl)])
@@ -478,7 +520,7 @@ def _relaxed_solution(bvp_sol, system, q0, qf, duration, name, rtol, method, v0)
 
 def relax_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
                guess: PhaseSolution | None = None, *, name: str = "phase", tol: float = 1e-9,
-               nodes: int = 30, max_nodes: int = 20000, rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+               nodes: int = 30, max_nodes: int = 20000) -> tuple[PhaseSolution, object]:
     """Free phase by relaxation (solve_bvp, collocation); returns the phase solution (re-integrated
     from the relaxed initial velocities) and the raw solve_bvp result (for comparisons)."""
     n = system.n
@@ -494,13 +536,13 @@ def relax_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
 
     tau, Y = _mesh_guess(guess, q0, qf, T, n, nodes)
     s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
-    return _relaxed_solution(s, system, q0, qf, T, name, rtol, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
+    return _relaxed_solution(s, system, q0, qf, T, name, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
 
 
 def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
                       basis: np.ndarray, aim: Sequence[int], guess: PhaseSolution | None = None, *,
                       name: str = "phase", tol: float = 1e-9, nodes: int = 20, max_nodes: int = 20000,
-                      rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+                      ) -> tuple[PhaseSolution, object]:
     """Constrained phase by relaxation: q(0) = q0, v(0) orthogonal to the constraint normals at q0
     (the complement of ``basis``), q(T)[aim] = qf[aim]; the index-1 dynamics keep the constraint."""
     from scipy.linalg import null_space
@@ -523,13 +565,13 @@ def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     if guess is None:
         Y[n:] = (basis @ np.linalg.lstsq(basis, (qf - q0) / T, rcond=None)[0])[:, None]
     s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
-    return _relaxed_solution(s, system, q0, qf, T, name, rtol, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
+    return _relaxed_solution(s, system, q0, qf, T, name, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
 
 
 def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, guess: PhaseSolution | None = None, *,
                  aim: int = 0, name: str = "phase", tol: float = 1e-9, nodes: int = 30,
-                 max_nodes: int = 20000, rtol: float = 1e-11) -> tuple[PhaseSolution, object]:
+                 max_nodes: int = 20000) -> tuple[PhaseSolution, object]:
     """The lock-at-t_lock phase by relaxation: both arcs rescaled to [0, 1] and stacked, coupled by
     the limit condition, configuration continuity and the projection at the interface."""
     n = free.n
@@ -556,7 +598,7 @@ def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit
     s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
     v0 = s.sol(0.0)[n:d]
     out = NewtonOutcome(v0, 0.0, int(s.niter), bool(s.success), s.message)
-    sol = _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, rtol,
+    sol = _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name,
                            "relaxation (solve_bvp)")
     sol.notes.append("the trajectory is re-integrated from the relaxation's initial velocities")
     return sol, s

@@ -1,0 +1,518 @@
+"""The three-phase stroke of thesis 9.1-9.2: Release 1, Release 2 and Push, assembled into a cycle.
+
+Library entry point (used by the CLI and by the ROS service nodes)::
+
+    from wheelchair_ros.model.stroke import solve_stroke, load_stroke_parameters
+    params = load_stroke_parameters("piston_cycle_1.yaml")      # or StrokeParameters(...)
+    result = solve_stroke(params)                               # -> StrokeResult
+    result.converged, result.message, result.ledger.table(), result.phases["release1"].v0
+    result.trajectory(500)                                      # dense cycle, Figures 9.5-9.9
+
+``solve_stroke(params, system_config=None, *, guess=None)``: ``system_config`` is a
+:class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
+``guess`` a neighbouring :class:`StrokeResult` whose velocities seed every phase (continuation,
+e.g. in the Table 9.2 grid).  Bad parameters raise
+:class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that does not converge gives
+``converged = False`` and a message naming the phase (nothing raises, nothing hangs).
+
+Modelling choices (each is named in ``result.notes``):
+
+* cycle order Push -> Release 1 -> Release 2; the boundary configurations come from
+  :mod:`.clinical` (inverse kinematics onto the pushrim with the configured R_p, elbow-lock
+  relation for the end of Release 1);
+* Push is shot in its one free coordinate (a tangent-space speed aimed at the release wheel angle);
+  a zero-length Push is the bare projection (contact = release angle);
+* Release 2 is a free-arm BVP, solved by multiple shooting from the straight line, with
+  solve_bvp relaxation as the fallback;
+* Release 1 is free motion until the elbow reaches its limit (armed from inside when the release
+  elbow is already past it, policy ``arm_from_inside``; ``strict`` refuses), the lock impact
+  (projection 8.18), then the locked arm.  Its end lies on the lock manifold, so the lock time
+  indexes a one-parameter family (THESIS_NOTES fact 12): ``params.lock_time_s`` fixes it, the
+  default picks the member of least stroke muscle energy (rule ``min_cost``);
+* the free wheel decelerates at the configured constant rate in recovery; during Push the model
+  core's resistive torque acts on the coupled wheel; dE = dKE at every jump (fact 16).
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numba as nb
+import numpy as np
+import yaml
+from scipy.optimize import brentq, minimize_scalar
+
+from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, impact,
+                                  kinetic_energy, load_config, mass_matrix, potential_energy,
+                                  project_velocity, push_system, recovery_system, tangent_basis)
+from wheelchair_ros.model import fast
+from wheelchair_ros.model.bvp import (LOOSE_RTOL, CompiledSystem, PhaseSolution, relax_constrained,
+                                      relax_free, relax_locked, shoot_constrained, shoot_free, shoot_locked)
+from wheelchair_ros.model.bvp import JointLimit as LimitEvent
+from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
+from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
+                                           StrokeParameters, boundary_configurations)
+from wheelchair_ros.model.ledger import Ledger, LedgerEntry
+
+PHASES = ("push", "release1", "release2")
+
+
+# ----------------------------------------------------------------------------------------------
+# Parameters and systems
+
+
+def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any] | None = None
+                           ) -> StrokeParameters:
+    """Read a stroke parameter file (see ``config/piston_cycle_1.yaml``); ``overrides`` replace
+    single values (the CLI's ``--set name=value``)."""
+    p = pathlib.Path(path)
+    if not p.exists():
+        p = config_path(str(path))
+    with open(p) as fh:
+        data = yaml.safe_load(fh) or {}
+    flat: dict[str, Any] = {}
+    for section in ("parameters", "solver"):
+        flat.update(data.get(section) or {})
+    for key in ("system", "pushrim_radius_m"):
+        if key in data:
+            flat[key] = data[key]
+    flat.update(overrides or {})
+    return StrokeParameters.from_mapping(flat)
+
+
+@nb.cfunc(RHS_SIGNATURE, cache=True)
+def _model_rhs(t, y, p, out, aux):
+    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch]."""
+    n_packed = int(p[0])
+    fast.derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
+    for r in range(aux.shape[0]):
+        aux[r] = p[1 + n_packed + r]
+
+
+def compiled_system(name: str, system: Any, constraints: Sequence[Any] = ()) -> CompiledSystem:
+    """A model system with active constraints as a :class:`CompiledSystem` (aux = multipliers)."""
+    packed = fast.pack(system, constraints)
+    scratch = np.zeros(fast.work_size(packed))
+    params = np.concatenate([[float(len(packed))], packed, scratch])
+    return CompiledSystem(name, _model_rhs, params, system.n, n_aux=int(packed[1]))
+
+
+@dataclass(frozen=True)
+class StrokeSystems:
+    """Everything the three phases need, built once per (configuration, R_p, hub, elbow limit)."""
+
+    config: BodyConfig
+    arm: Any
+    recovery: Any
+    push: Any
+    hub: FixedHub
+    elbow: JointLimit
+    arm_c: CompiledSystem
+    locked_c: CompiledSystem
+    push_c: CompiledSystem
+    limit: LimitEvent
+
+
+def _configured(params: StrokeParameters, system_config: BodyConfig | str | None) -> BodyConfig:
+    cfg = system_config if isinstance(system_config, BodyConfig) else load_config(system_config or params.system)
+    if cfg.wheel is None:
+        raise StrokeParameterError("system", cfg.name, "the configuration has no wheel")
+    wheel = replace(cfg.wheel, hub_distance=params.hub_distance_m, hub_angle=math.radians(params.hub_angle_deg),
+                    **({} if params.pushrim_radius_m is None else {"pushrim_radius": params.pushrim_radius_m}))
+    return replace(cfg, wheel=wheel)
+
+
+def build_systems(params: StrokeParameters, system_config: BodyConfig | str | None = None) -> StrokeSystems:
+    """Model systems (reference, for energies and impacts) and compiled systems (for the BVPs)."""
+    cfg = _configured(params, system_config)
+    arm, rec, push = arm_system(cfg), recovery_system(cfg), push_system(cfg)
+    if arm.n != 2:
+        raise StrokeParameterError("system", cfg.name, f"the three-phase stroke needs the 2-segment arm, got {arm.coordinates}")
+    hub = FixedHub(push)
+    elbow = JointLimit(arm, arm.coordinates[0], arm.coordinates[1], math.radians(params.elbow_limit_deg), "max")
+    arm_c = compiled_system("arm", arm)
+    locked_c = compiled_system("arm locked at the elbow limit", arm, [elbow])
+    push_c = compiled_system("push (fixed hub)", push, [hub])
+
+    def project(q, v):
+        # the lock's tangent space does not depend on q, so off-limit iterates project cleanly
+        return project_velocity(mass_matrix(arm, q), elbow.jacobian(q), v)
+
+    # elbow <= alpha  <=>  g(q) = -(q_up - q_fore) + (pi - alpha) <= 0
+    limit = LimitEvent(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
+                       tangent_basis(elbow.jacobian(np.zeros(2))), lambda q: mass_matrix(arm, q), "elbow limit")
+    return StrokeSystems(cfg, arm, rec, push, hub, elbow, arm_c, locked_c, push_c, limit)
+
+
+# ----------------------------------------------------------------------------------------------
+# The three phases
+
+
+def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
+    from wheelchair_ros.model.bvp import Arc
+    from wheelchair_ros.model.integrate import Flow
+
+    y = np.concatenate([q, v])[None, :]
+    flow = Flow(0, 0.0, y, np.zeros(1), y.copy(), np.zeros_like(y), -1)
+    return PhaseSolution("push", True, "zero-length Push: the pushrim projection only", "projection", 0,
+                         0.0, q, q, 0.0, v.copy(), [Arc(S.push_c.name, flow)])
+
+
+def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
+               ) -> PhaseSolution:
+    """Push: contact -> release with the hub fixed, shot on its one tangent-space speed (fact 17)."""
+    q0, qf, T = bc.contact, bc.release, bc.push_time
+    basis = tangent_basis(S.hub.jacobian(q0))
+    if basis[2, 0] < 0:
+        basis = -basis
+    y0 = basis.T @ guess.v0 if guess is not None else np.array([(qf[2] - q0[2]) / T / basis[2, 0]])
+    sol = shoot_constrained(S.push_c, q0, qf, T, basis, [2], y0, name="push")
+    if not sol.converged:
+        relaxed, _ = relax_constrained(S.push_c, q0, qf, T, basis, [2], name="push")
+        retry = shoot_constrained(S.push_c, q0, qf, T, basis, [2], basis.T @ relaxed.v0, name="push")
+        sol = retry if retry.converged else relaxed
+        sol.method += " (seeded by relaxation)"
+    return sol
+
+
+def solve_release2(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
+                   ) -> PhaseSolution:
+    """Release 2: free arm from the end of Release 1 to the contact configuration."""
+    q0, qf, T = bc.release1_end, bc.contact[:2], bc.release2_time
+    if guess is not None:
+        sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name="release2")
+        if sol.converged:
+            return sol
+    for segments in (8, 16):
+        sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name="release2")
+        if sol.converged:
+            return sol
+    relaxed, _ = relax_free(S.arm_c, q0, qf, T, name="release2")
+    retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name="release2")
+    sol = retry if retry.converged else relaxed
+    sol.method += " (seeded by relaxation)"
+    return sol
+
+
+@dataclass
+class _Member:
+    """One member of the Release 1 family: its solution, approach speed into the limit at the lock
+    (rad/s, > 0 for a lock reached from inside), objective value (inf if inadmissible), reason."""
+
+    solution: PhaseSolution
+    approach: float
+    value: float
+    reason: str
+
+
+def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective) -> _Member:
+    """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
+    must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
+    the lock torque must keep the sign that holds it until the end (else it would release)."""
+    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name="release1")
+    if not sol.converged:
+        return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
+    ev = sol.events[0]
+    approach = float(S.limit.a @ ev.v_before)
+    if approach <= 0.0:
+        return _Member(sol, approach, math.inf,
+                       f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
+    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=LOOSE_RTOL,
+                         atol=LOOSE_RTOL * 0.1, events=S.limit.events(2))
+    if early.status == STATUS_LIMIT:
+        return _Member(sol, approach, math.inf,
+                       f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
+    t_arc, y_arc = sol.arcs[1].flow.t, sol.arcs[1].flow.y
+    _, lam = S.locked_c.derivatives(t_arc, y_arc)
+    holds = np.array([S.elbow.holds(x) for x in lam[:, 0]])
+    if not holds.all():
+        return _Member(sol, approach, math.inf,
+                       f"the lock torque changes sign at {t_arc[np.argmin(holds)]:.5f} s (the lock would release)")
+    return _Member(sol, approach, objective(sol), "")
+
+
+def _check_start(S, q0, params) -> list[str]:
+    if S.limit.g(q0) < -1e-12:
+        return []
+    elbow0 = math.degrees(S.elbow.angle(q0))
+    if params.limit_policy == "strict":
+        raise StrokeParameterError(
+            "limit_policy", "strict",
+            f"the release elbow {elbow0:.3f} deg is at or past the Release 1 limit {params.elbow_limit_deg:g} deg; "
+            f"policy 'arm_from_inside' would arm the limit when the elbow comes back inside")
+    return [f"release elbow {elbow0:.3f} deg is past the {params.elbow_limit_deg:g} deg limit: limit armed "
+            f"when the elbow first comes back inside (policy arm_from_inside)"]
+
+
+def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeParameters,
+                   objective, guess: PhaseSolution | None = None) -> PhaseSolution:
+    """Release 1 with the elbow lock and the lock-time rule of THESIS_NOTES fact 12.
+
+    With ``params.lock_time_s`` the member is fixed.  Otherwise (rule ``min_cost``)
+    ``objective(solution)`` (the stroke's muscle energy) is minimised over the admissible lock
+    times: a scan, the family's edge where the approach speed into the limit vanishes (located by
+    Brent's root finder on that speed; the lock loss vanishes there), and a bounded Brent search
+    around an interior minimum.  ``guess`` (a neighbouring Release 1) seeds velocities and lock time."""
+    q0, qf, T = bc.release[:2], bc.release1_end, bc.release1_time
+    notes = _check_start(S, q0, params)
+    v_line = (qf - q0) / T
+    if params.lock_time_s is not None:
+        t_lock = params.lock_time_s
+        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective)
+        if not m.solution.converged:
+            relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name="release1")
+            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective)
+        sol = m.solution
+        sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
+        if m.reason:
+            sol.converged, sol.message = False, f"inadmissible lock time: {m.reason}"
+        sol.notes.extend(notes)
+        return sol
+    family: dict[float, _Member] = {}
+
+    def member(t_lock: float) -> _Member:
+        t_lock = float(t_lock)
+        if t_lock not in family:
+            done = [t for t in family if family[t].solution.converged]
+            seed = family[min(done, key=lambda t: abs(t - t_lock))].solution.v0 if done else \
+                (guess.v0 if guess is not None else v_line)
+            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective)
+        return family[t_lock]
+
+    lo_t, hi_t = 0.01 * T, 0.995 * T
+    if guess is not None and guess.events:
+        t_prev = guess.events[0].time
+        scan = np.clip(t_prev + T * np.array([0.0, -0.04, 0.04, -0.12, 0.12]), lo_t, hi_t)
+    else:
+        scan = np.linspace(0.06 * T, 0.98 * T, 4)
+    for t in scan:
+        member(t)
+    edge = None
+    times = sorted(family)
+    for a, b in zip(times[:-1], times[1:]):
+        ma, mb = family[a], family[b]
+        if ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
+            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-6 * T)
+            edge = t_star + 1e-6 * T
+            member(edge)
+            break
+    admissible = [t for t in family if math.isfinite(family[t].value)]
+    if not admissible:
+        reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
+        sol = family[max(family)].solution
+        sol.converged, sol.message, sol.rule = False, f"no admissible lock time ({reasons})", "min_cost"
+        sol.notes.extend(notes)
+        return sol
+    best = min(admissible, key=lambda t: family[t].value)
+    if edge is not None and family[edge].value <= family[best].value + 1e-9:
+        best = edge
+    times = sorted(family)
+    i = times.index(best)
+    if best != edge and 0 < i < len(times) - 1 and all(math.isfinite(family[t].value) for t in times[i - 1:i + 2]):
+        minimize_scalar(lambda t: member(t).value, bounds=(times[i - 1], times[i + 1]), method="bounded",
+                        options={"xatol": 1e-5 * T, "maxiter": 30})
+        best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
+    sol = family[best].solution
+    where = "the family's edge (zero approach speed, no lock loss)" if best == edge else "an interior minimum"
+    sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
+                f"lock times, at {where}; {len(family)} members solved")
+    sol.on_family_edge = best == edge
+    sol.iterations = sum(m.solution.iterations for m in family.values())
+    sol.notes.extend(notes)
+    return sol
+
+
+# ----------------------------------------------------------------------------------------------
+# Assembly of the cycle
+
+
+@dataclass
+class StrokeResult:
+    """A solved (or failed) three-phase stroke.
+
+    ``phases`` maps 'push', 'release1', 'release2' to :class:`PhaseSolution` (phase time from the
+    phase's start); ``ledger`` is None when a phase failed; ``pushrim_impact`` holds the Table 9.1
+    velocities (deg/s) and the loss (J); ``notes`` name every modelling choice that was applied."""
+
+    converged: bool
+    message: str
+    parameters: StrokeParameters
+    boundaries: BoundaryConfigurations
+    phases: dict[str, PhaseSolution]
+    ledger: Ledger | None
+    pushrim_impact: dict[str, Any]
+    notes: list[str]
+    systems: StrokeSystems = field(repr=False)
+
+    @property
+    def lock_time(self) -> float | None:
+        r1 = self.phases.get("release1")
+        locks = [e for e in r1.events if e.kind == "lock"] if r1 else []
+        return locks[0].time if locks else None
+
+    def wheel_angle(self, t_recovery: np.ndarray) -> np.ndarray:
+        """Free wheel's angle (rad) at recovery time t (from release), Eq. 3.1 integrated."""
+        a = self.systems.config.wheel.free_deceleration
+        return self.boundaries.release[2] + self.boundaries.wheel_speed * t_recovery - 0.5 * a * t_recovery ** 2
+
+    def trajectory(self, samples: int = 400) -> dict[str, np.ndarray]:
+        """The cycle (Push, Release 1, Release 2) sampled uniformly: time (s), horizon angles
+        (rad; upper arm, forearm, wheel turned since contact), angular velocities (rad/s), system
+        kinetic energy (J) and the phase boundary times (Figures 9.5-9.9)."""
+        bc = self.boundaries
+        tp, t1, t2 = bc.push_time, bc.release1_time, bc.release2_time
+        t = np.linspace(0.0, tp + t1 + t2, samples)
+        theta = np.empty((samples, 3))
+        omega = np.empty((samples, 3))
+        ke = np.empty(samples)
+        S = self.systems
+        a = S.config.wheel.free_deceleration
+        push, r1, r2 = (self.phases[k] for k in PHASES)
+        for i, ti in enumerate(t):
+            if ti < tp:
+                y = push.sample(np.array([ti]))[0]
+                theta[i], omega[i] = y[:3], y[3:]
+                theta[i, 2] -= bc.contact[2]
+                ke[i] = kinetic_energy(S.push, y[:3], y[3:])
+                continue
+            tr = ti - tp
+            y = r1.sample(np.array([tr]))[0] if tr <= t1 else r2.sample(np.array([tr - t1]))[0]
+            w = bc.wheel_speed - a * tr
+            theta[i] = (y[0], y[1], float(self.wheel_angle(tr)) - bc.contact[2])
+            omega[i] = (y[2], y[3], w)
+            ke[i] = kinetic_energy(S.recovery, theta[i], omega[i])
+        return {"t": t, "theta": theta, "omega": omega, "kinetic_energy": ke,
+                "boundaries": np.array([tp, tp + t1, tp + t1 + t2])}
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the CLI's --json)."""
+        deg = np.degrees
+        phases = {}
+        for name, ph in self.phases.items():
+            phases[name] = {"converged": ph.converged, "message": ph.message, "method": ph.method,
+                            "iterations": ph.iterations, "residual_rad": ph.residual,
+                            "duration_s": ph.duration, "initial_velocities_deg_s": deg(ph.v0).tolist(),
+                            "final_velocities_deg_s": deg(ph.y_end[len(ph.q0):]).tolist(),
+                            "rule": ph.rule,
+                            "events": [{"kind": e.kind, "time_s": e.time,
+                                        "velocities_before_deg_s": deg(e.v_before).tolist(),
+                                        "velocities_after_deg_s": deg(e.v_after).tolist()} for e in ph.events],
+                            "notes": list(ph.notes)}
+        bc = self.boundaries
+        out = {"converged": self.converged, "message": self.message, "phases": phases,
+               "boundaries": {"release_deg": deg(bc.release).tolist(), "contact_deg": deg(bc.contact).tolist(),
+                              "release1_end_deg": deg(bc.release1_end).tolist(),
+                              "durations_s": {"push": bc.push_time, "release1": bc.release1_time,
+                                              "release2": bc.release2_time}},
+               "pushrim_impact": self.pushrim_impact, "notes": list(self.notes)}
+        if self.ledger is not None:
+            led = self.ledger.as_dict()
+            out.update({k: led[k] for k in ("muscle_energy_J", "impact_loss_J", "distance_m", "cost_J_per_m",
+                                            "power_W_per_m", "dissipated_J", "balance_residual_J")})
+            out["ledger"] = led["entries"]
+        else:
+            out.update({k: None for k in ("muscle_energy_J", "impact_loss_J", "distance_m", "cost_J_per_m",
+                                          "power_W_per_m")})
+        return out
+
+
+def _ke_rec(S, q_arm, v_arm, th_w, w):
+    return kinetic_energy(S.recovery, np.array([q_arm[0], q_arm[1], th_w]), np.array([v_arm[0], v_arm[1], w]))
+
+
+def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | None = None, *,
+                 guess: StrokeResult | None = None, systems: StrokeSystems | None = None) -> StrokeResult:
+    """Solve the three-phase stroke for the ten clinical parameters (see module docstring).
+
+    ``systems`` reuses systems built by :func:`build_systems` for the same configuration, hub
+    and elbow limit (the grid search does)."""
+    params = params.coerced()
+    S = systems if systems is not None else build_systems(params, system_config)
+    w = S.config.wheel
+    bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
+                                                     S.arm.config.segments[1].length, w.pushrim_radius),
+                                 w.free_deceleration)
+    notes = list(bc.notes)
+    notes.append(f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)")
+    g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.converged else None)
+    phases: dict[str, PhaseSolution] = {}
+    a = w.free_deceleration
+    t1, t2 = bc.release1_time, bc.release2_time
+    w1, w2 = bc.wheel_speed - a * t1, bc.wheel_speed - a * (t1 + t2)
+    th_w1 = bc.release[2] + bc.wheel_speed * t1 - 0.5 * a * t1 ** 2
+    th_w2 = bc.release[2] + bc.wheel_speed * (t1 + t2) - 0.5 * a * (t1 + t2) ** 2
+
+    # Release 2 and the pushrim impact do not depend on Release 1
+    r2 = solve_release2(S, bc, g_phase("release2"))
+    phases["release2"] = r2
+    pre = np.array([*r2.y_end[2:], w2])
+    hit = impact(S.push, [S.hub], bc.contact, pre, before=S.recovery)
+    if bc.push_time > 0.0:
+        push = solve_push(S, bc, g_phase("push"))
+    else:
+        push = _zero_push(S, bc.contact, hit.omega_plus)
+    phases["push"] = push
+    ke_push_end = kinetic_energy(S.push, bc.release, push.y_end[3:])
+    ke_r2_start = _ke_rec(S, bc.release1_end, r2.v0, th_w1, w1)
+
+    def muscle_cost(r1: PhaseSolution) -> float:
+        ke0 = _ke_rec(S, bc.release[:2], r1.v0, bc.release[2], bc.wheel_speed)
+        ke1 = _ke_rec(S, bc.release1_end, r1.y_end[2:], th_w1, w1)
+        return abs(ke0 - ke_push_end) + abs(ke_r2_start - ke1)
+
+    r1 = solve_release1(S, bc, params, muscle_cost, g_phase("release1"))
+    phases["release1"] = r1
+    phases = {k: phases[k] for k in PHASES}
+    impact_info = {"pre_deg_s": np.degrees(pre).tolist(), "post_deg_s": np.degrees(hit.omega_plus).tolist(),
+                   "energy_before_J": hit.energy_before, "energy_after_J": hit.energy_after,
+                   "energy_loss_J": hit.energy_loss}
+    failed = [k for k, ph in phases.items() if not ph.converged]
+    if failed:
+        msg = "; ".join(f"{k}: {phases[k].message}" for k in failed)
+        return StrokeResult(False, f"phase(s) did not converge: {msg}", params, bc, phases, None, impact_info,
+                            notes, S)
+    ledger = _ledger(S, bc, params, phases, hit, pre, (w1, w2, th_w1))
+    notes += [f"Release 1 lock rule: {r1.rule}"] + r1.notes
+    return StrokeResult(True, "converged", params, bc, phases, ledger, impact_info, notes, S)
+
+
+def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:
+    w1, w2, th_w1 = wheel
+    push, r1, r2 = (phases[k] for k in PHASES)
+    tp, t1, t2 = bc.push_time, bc.release1_time, bc.release2_time
+    a = S.config.wheel.free_deceleration
+    coords3 = S.recovery.coordinates
+    entries = []
+    v_push_end = push.y_end[3:]
+    v_r1_0 = np.array([*r1.v0, bc.wheel_speed])
+    entries.append(LedgerEntry("release (push -> release 1)", "muscle", tp,
+                               kinetic_energy(S.push, bc.release, v_push_end),
+                               kinetic_energy(S.recovery, bc.release, v_r1_0), coords3, v_push_end, v_r1_0))
+    for e in r1.events:
+        wl = bc.wheel_speed - a * e.time
+        thl = bc.release[2] + bc.wheel_speed * e.time - 0.5 * a * e.time ** 2
+        entries.append(LedgerEntry("elbow lock (release 1)", "impact", tp + e.time,
+                                   _ke_rec(S, e.q, e.v_before, thl, wl), _ke_rec(S, e.q, e.v_after, thl, wl),
+                                   coords3, np.array([*e.v_before, wl]), np.array([*e.v_after, wl])))
+    v_r1_end = np.array([*r1.y_end[2:], w1])
+    v_r2_0 = np.array([*r2.v0, w1])
+    entries.append(LedgerEntry("release 1 -> release 2", "muscle", tp + t1,
+                               _ke_rec(S, bc.release1_end, r1.y_end[2:], th_w1, w1),
+                               _ke_rec(S, bc.release1_end, r2.v0, th_w1, w1), coords3, v_r1_end, v_r2_0))
+    t_c = tp + t1 + t2
+    entries.append(LedgerEntry("pushrim contact", "impact", t_c, hit.energy_before, hit.energy_after, coords3,
+                               pre, hit.omega_plus))
+    entries.append(LedgerEntry("braking at contact (-> push)", "muscle", t_c, hit.energy_after,
+                               kinetic_energy(S.push, bc.contact, push.v0), coords3, hit.omega_plus, push.v0))
+    tau = S.recovery.rolling_torque
+    turn_rec = bc.wheel_speed * (t1 + t2) - 0.5 * a * (t1 + t2) ** 2
+    turn_push = bc.release[2] - bc.contact[2]
+    dissipated = tau * turn_rec + S.push.rolling_torque * turn_push
+    distance = (turn_rec + turn_push) * S.config.wheel.radius
+    notes = ("dE = dKE at every jump (configurations are continuous)",
+             "pushrim contact: recovery-system kinetic energy before, push-system after (fact 7)",
+             "dissipated = rolling torque x wheel turn, recovery and Push")
+    return Ledger(tuple(entries), distance, tp + t1 + t2, dissipated, notes)
