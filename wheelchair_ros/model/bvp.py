@@ -154,7 +154,7 @@ class PhaseSolution:
 # ----------------------------------------------------------------------------------------------
 # Damped Gauss-Newton
 
-LOOSE_RTOL = 1e-8
+LOOSE_RTOL = 1e-7
 """Integrator tolerance while Newton iterates (the end map only has to point the right way)."""
 TIGHT_RTOL = 1e-10
 """Integrator tolerance of the final polish and of the reported trajectory."""
@@ -210,12 +210,13 @@ def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if len(r) else 0.0
 
 
-def _solve(problem, x0, *, tol, max_iter, max_step) -> NewtonOutcome:
-    """Newton at LOOSE_RTOL, then chord iterations (the loose Jacobian) at TIGHT_RTOL; a full
-    tight Newton only if the chord stalls.  ``problem(x, rtol, jac) -> (r, J or None)``."""
+def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> NewtonOutcome:
+    """Newton at LOOSE_RTOL, then (``polish``) chord iterations with the loose Jacobian at
+    TIGHT_RTOL; a full tight Newton only if the chord stalls.
+    ``problem(x, rtol, jac) -> (r, J or None)``."""
     out = newton(lambda x: problem(x, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
                  max_step=max_step)
-    if not out.converged:
+    if not out.converged or not polish:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
     for k in range(1, 6):
@@ -386,9 +387,10 @@ class JointLimit:
 def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
-                 max_step: float = 20.0) -> PhaseSolution:
+                 max_step: float = 20.0, polish: bool = True) -> PhaseSolution:
     """Free motion on [0, t_lock] ending on the limit (g = 0), impact, locked motion on
     [t_lock, T] ending with q[aim] = qf[aim] (the other coordinates follow from the lock).
+    Without ``polish`` the solution stays at the loose iteration tolerance (family searches).
 
     Two-arc shooting: unknowns are the initial velocities v0 and the post-impact tangent speeds s
     (v+ = basis @ s); equations are g(q(t_lock)) = 0, the projection condition
@@ -431,17 +433,18 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit
 
     f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
     s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.ok else np.zeros(m)
-    out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step)
+    out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
+                 polish=polish)
     return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name,
-                            "two-arc shooting through the lock")
+                            "two-arc shooting through the lock", TIGHT_RTOL if polish else LOOSE_RTOL)
 
 
-def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method):
+def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method, rtol=TIGHT_RTOL):
     n = free.n
-    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     vp = limit.project(qc, vc)
-    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=rtol, atol=rtol * 0.1)
     ok = f1.ok and f2.ok
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc)))) if ok else np.inf
     sol = PhaseSolution(name, bool(out.converged and ok), out.message if ok else "integration failed",

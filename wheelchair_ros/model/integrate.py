@@ -311,7 +311,22 @@ class Flow:
         return CubicHermiteSpline(self.t, self.y, self.f, axis=0)(times)
 
 
-_NO_EVENTS = np.zeros((0, 1))
+_ENTRY: list = []
+
+
+def _compiled_entry():
+    """The compiled integrate_batch without the dispatcher's per-call argument typing (every
+    call uses the same argument types, and cfuncs share one first-class function type)."""
+    if _ENTRY:
+        return _ENTRY[0]
+    if not integrate_batch.signatures:
+        return _first_call
+    _ENTRY.append(integrate_batch.overloads[integrate_batch.signatures[0]].entry_point)
+    return _ENTRY[0]
+
+
+def _first_call(*args):
+    return integrate_batch(*args)
 
 
 def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol: float = 1e-11,
@@ -337,8 +352,8 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
     T_out = np.empty(cap)
     Y_out = np.empty((cap, d))
     F_out = np.empty((cap, d))
-    status, n, t_end, Y_end, event = integrate_batch(
-        rhs, float(t0), float(t1), Y0, np.ascontiguousarray(p, dtype=float), rtol, atol,
-        float(min(hmax, 1e300)), int(max_steps), A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
+    args = (rhs, float(t0), float(t1), Y0, np.ascontiguousarray(p, dtype=float), float(rtol), float(atol),
+            float(min(hmax, 1e300)), int(max_steps), A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
+    status, n, t_end, Y_end, event = _compiled_entry()(*args)
     return Flow(int(status), float(t_end), Y_end, T_out[:n].copy(), Y_out[:n].copy(), F_out[:n].copy(),
                 int(event))

@@ -208,11 +208,12 @@ class _Member:
     reason: str
 
 
-def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective) -> _Member:
+def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True) -> _Member:
     """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
     the lock torque must keep the sign that holds it until the end (else it would release)."""
-    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name="release1")
+    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name="release1",
+                       polish=polish)
     if not sol.converged:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
@@ -247,6 +248,27 @@ def _check_start(S, q0, params) -> list[str]:
             f"when the elbow first comes back inside (policy arm_from_inside)"]
 
 
+def _track_edge(member, t_prev, lo, hi, T):
+    """Warm start: the family's edge near a neighbour's edge, by secant iteration on the approach
+    speed (then one member just inside); None if the secant leaves the bracket or fails."""
+    a, b = t_prev, min(hi, t_prev + 0.02 * T)
+    fa, fb = member(a).approach, member(b).approach
+    for _ in range(12):
+        if not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
+            return None
+        c = b - fb * (b - a) / (fb - fa)
+        if not lo < c < hi:
+            return None
+        a, fa, b = b, fb, c
+        fb = member(b).approach
+        if abs(b - a) < 1e-6 * T:
+            edge = b + 1e-6 * T
+            member(edge)
+            member(min(hi, edge + 0.05 * T))
+            return edge
+    return None
+
+
 def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeParameters,
                    objective, guess: PhaseSolution | None = None) -> PhaseSolution:
     """Release 1 with the elbow lock and the lock-time rule of THESIS_NOTES fact 12.
@@ -276,25 +298,26 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
     def member(t_lock: float) -> _Member:
         t_lock = float(t_lock)
         if t_lock not in family:
-            done = [t for t in family if family[t].solution.converged]
-            seed = family[min(done, key=lambda t: abs(t - t_lock))].solution.v0 if done else \
-                (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective)
+            done = sorted((t for t in family if family[t].solution.converged), key=lambda t: abs(t - t_lock))
+            if len(done) >= 2:  # secant predictor along the family
+                (ta, tb), (va, vb) = done[:2], (family[done[0]].solution.v0, family[done[1]].solution.v0)
+                seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
+            else:
+                seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
+            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False)
         return family[t_lock]
 
     lo_t, hi_t = 0.01 * T, 0.995 * T
-    if guess is not None and guess.events:
-        t_prev = guess.events[0].time
-        scan = np.clip(t_prev + T * np.array([0.0, -0.04, 0.04, -0.12, 0.12]), lo_t, hi_t)
-    else:
-        scan = np.linspace(0.06 * T, 0.98 * T, 4)
-    for t in scan:
-        member(t)
     edge = None
+    if guess is not None and guess.events and guess.on_family_edge:
+        edge = _track_edge(member, guess.events[0].time, lo_t, hi_t, T)
+    if edge is None:
+        for t in np.linspace(0.06 * T, 0.98 * T, 4):
+            member(t)
     times = sorted(family)
     for a, b in zip(times[:-1], times[1:]):
         ma, mb = family[a], family[b]
-        if ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
+        if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
             t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-6 * T)
             edge = t_star + 1e-6 * T
             member(edge)
@@ -315,7 +338,10 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
         minimize_scalar(lambda t: member(t).value, bounds=(times[i - 1], times[i + 1]), method="bounded",
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
-    sol = family[best].solution
+    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective)
+    if polished.reason:
+        polished.solution.converged, polished.solution.message = False, polished.reason
+    sol = polished.solution
     where = "the family's edge (zero approach speed, no lock loss)" if best == edge else "an interior minimum"
     sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
                 f"lock times, at {where}; {len(family)} members solved")
