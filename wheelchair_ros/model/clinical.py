@@ -23,7 +23,7 @@ would stop during the recovery.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -148,7 +148,6 @@ class BoundaryConfigurations:
     elbow_limit: float
     hub_distance: float
     hub_angle: float
-    notes: tuple[str, ...] = field(default=())
 
 
 def elbow_angle(th_up: float, th_fore: float) -> float:
@@ -250,13 +249,8 @@ def boundary_configurations(p: StrokeParameters, geometry: ArmGeometry,
         raise StrokeParameterError("wheel_speed_deg_s", p.wheel_speed_deg_s,
                                    f"the coasting wheel would stop before contact (deceleration "
                                    f"{math.degrees(free_deceleration):.2f} deg/s^2 over {p.recovery_time_s} s)")
-    notes = []
-    release_elbow = math.degrees(elbow_angle(release[0], release[1]))
-    if release_elbow > p.elbow_limit_deg:
-        notes.append(f"release elbow {release_elbow:.2f} deg is past the {p.elbow_limit_deg:g} deg limit "
-                     f"(policy {p.limit_policy})")
     return BoundaryConfigurations(release=release, contact=contact, release1_end=r1_end,
                                   release1_time=p.release1_time_s, release2_time=p.release2_time_s,
                                   push_time=p.push_time_s, wheel_speed=w0,
                                   elbow_limit=math.radians(p.elbow_limit_deg), hub_distance=D,
-                                  hub_angle=th_hub, notes=tuple(notes))
+                                  hub_angle=th_hub)

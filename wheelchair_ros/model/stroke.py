@@ -461,8 +461,7 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
     bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
                                                      S.arm.config.segments[1].length, w.pushrim_radius),
                                  w.free_deceleration)
-    notes = list(bc.notes)
-    notes.append(f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)")
+    notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
     g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.converged else None)
     phases: dict[str, PhaseSolution] = {}
     a = w.free_deceleration

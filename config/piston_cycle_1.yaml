@@ -1,0 +1,39 @@
+# Piston Cycle 1: the ten clinical stroke parameters of Schenk (2000), section 9.1, and the
+# solver's modelling choices.  Read by `wheelchair-ros solve --params config/piston_cycle_1.yaml`
+# and by wheelchair_ros.model.stroke.load_stroke_parameters.  Units: SI, degrees where the key
+# ends in _deg.
+#
+# The athlete and chair (segment data, wheel, deceleration) come from `system`; the hub position
+# (D, theta_hub) and the pushrim radius given here replace the system file's values.
+system: athlete_piston.yaml
+
+# Pushrim radius R_p (m).  NOT the 0.328 m of Table 4.3 (the wheel radius, used for the disk
+# inertia and the distance travelled): with 0.328 m the wrist cannot reach the rim.  0.186 m is
+# what the fixed-hub constraint and the Table 9.1 post-impact velocities imply
+# (THESIS_NOTES fact 2).  With it the release elbow is 162.4 deg, past the 160-deg Release 1 limit
+# (fact 4); 0.1807 m would put it exactly at 160 deg.
+pushrim_radius_m: 0.186
+
+parameters:
+  wheel_speed_deg_s: 1244.1    # 1) wheel speed at release (start of Release 1); 1226.7 deg/s mean
+  hub_distance_m: 0.490        # 2) shoulder-hub distance D
+  hub_angle_deg: -41.971       # 3) shoulder-hub angle theta_hub
+  cycle_time_s: 0.483          # 4) 59 frames at 120 Hz
+  recovery_time_s: 0.450       # 5) Release 1 + Release 2; Push lasts 0.033 s
+  contact_angle_deg: 37.711    # 6) wheel (segment) horizon angle at pushrim contact
+  release_angle_deg: 47.265    # 7) ... at pushrim release
+  elbow_limit_deg: 160.0       # 8) maximal elbow angle during Release 1
+  upper_arm_end_deg: -31.0     # 9) upper-arm horizon angle at the end of Release 1
+  # 10) Release 1 time.  Section 9.1 reads 0.175 s off Figure 9.4; the section 9.2 solution was
+  # probably computed with 0.17 s (Table 9.3 labels it "0.17, -31, 160" and Table 9.2's -31 row
+  # interpolates to 39.846 J there; THESIS_NOTES fact 14).  Try it with --set release1_time_s=0.17.
+  release1_time_s: 0.175
+
+solver:
+  # Release 1 ends on the elbow-lock manifold, so its solutions form a one-parameter family
+  # indexed by the lock time (fact 12).  null: the member of least stroke muscle energy
+  # (rule min_cost); a number (s after release) fixes the lock time.
+  lock_time_s: null
+  # A release elbow on or past the limit: arm_from_inside arms the limit when the elbow first
+  # comes back inside (fact 13); strict refuses such a start.
+  limit_policy: arm_from_inside

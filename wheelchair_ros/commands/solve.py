@@ -1,0 +1,127 @@
+"""`wheelchair-ros solve`: the three-phase stroke from the ten clinical parameters (thesis 9.1-9.2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+NAME = "solve"
+HELP = "solve the three-phase stroke (Release 1, Release 2, Push) and print its energy ledger"
+DESCRIPTION = """\
+Solve the three ballistic phases of a stroke (thesis 9.1-9.2) from a parameter file with the ten
+clinical parameters (wheel speed, hub distance and angle, cycle and recovery times, contact and
+release angles, elbow limit, upper-arm angle at the end of Release 1, Release 1 time) and print
+the energy ledger: every velocity jump (muscle or impact) with its energy change, the muscle
+energy, the impact loss, the distance, the cost per metre and the mean muscle power per metre.
+
+Example (Piston Cycle 1, and its 0.17 s variant):
+  wheelchair-ros solve --params config/piston_cycle_1.yaml
+  wheelchair-ros solve --params config/piston_cycle_1.yaml --set release1_time_s=0.17 --json
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", required=True, metavar="FILE",
+                        help="stroke parameter file (YAML), e.g. config/piston_cycle_1.yaml")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one parameter (repeatable), e.g. release1_time_s=0.17, "
+                             "lock_time_s=0.05, limit_policy=strict, pushrim_radius_m=0.1807")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object (keys converged, phases, boundaries, muscle_energy_J, "
+                             "impact_loss_J, distance_m, cost_J_per_m, power_W_per_m, pushrim_impact, ...)")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="also plot horizon angles, angular velocities and kinetic energy over the "
+                             "cycle with the phase boundaries (Figures 9.5-9.9) into this PNG file")
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    """``["a=1", "b=x"]`` -> ``{"a": "1", "b": "x"}``; a malformed item raises ValueError."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.model import ModelError
+    from wheelchair_ros.model.clinical import StrokeParameterError
+    from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
+
+    try:
+        params = load_stroke_parameters(args.params, parse_overrides(args.set))
+        print("solving the three-phase stroke ...", file=sys.stderr)
+        result = solve_stroke(params)
+    except (StrokeParameterError, ModelError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+    else:
+        print(format_result(result))
+    if args.plot:
+        if not result.converged:
+            print("error: nothing to plot, the stroke did not converge", file=sys.stderr)
+        else:
+            plot_stroke(result, args.plot)
+            print(f"plot written to {args.plot}", file=sys.stderr)
+    if not result.converged:
+        print(f"error: {result.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def format_result(result) -> str:
+    """Phases, pushrim impact (Table 9.1 layout) and the ledger as text."""
+    import numpy as np
+
+    lines = [f"converged: {result.converged} ({result.message})", ""]
+    for name, ph in result.phases.items():
+        lines.append(f"{name:<9} {ph.duration:6.3f} s  {ph.method:<46} iterations {ph.iterations:4d}  "
+                     f"end error {ph.residual:.1e} rad  v0 (deg/s) {np.round(np.degrees(ph.v0), 3).tolist()}")
+        if ph.rule:
+            lines.append(f"          rule: {ph.rule}")
+    imp = result.pushrim_impact
+    lines += ["", "pushrim impact (deg/s)      upper arm    forearm      wheel",
+              "  pre-impact            " + "".join(f"{v:11.3f}" for v in imp["pre_deg_s"]),
+              "  post-impact           " + "".join(f"{v:11.3f}" for v in imp["post_deg_s"]),
+              f"  energy loss {imp['energy_loss_J']:.4f} J", ""]
+    if result.ledger is not None:
+        lines.append(result.ledger.table())
+    lines += [""] + [f"note: {n}" for n in result.notes]
+    return "\n".join(lines)
+
+
+def plot_stroke(result, path: str) -> None:
+    """Horizon angles, angular velocities and system kinetic energy over the cycle (Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tr = result.trajectory(600)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    labels = ("upper arm", "forearm", "wheel (turned since contact)")
+    for i in range(2):
+        axes[0].plot(tr["t"], np.degrees(tr["theta"][:, i]), label=labels[i])
+        axes[1].plot(tr["t"], np.degrees(tr["omega"][:, i]), label=labels[i])
+    axes[1].plot(tr["t"], np.degrees(tr["omega"][:, 2]), label="wheel")
+    axes[2].plot(tr["t"], tr["kinetic_energy"], color="k")
+    axes[0].set_ylabel("horizon angle (deg)")
+    axes[1].set_ylabel("angular velocity (deg/s)")
+    axes[2].set_ylabel("kinetic energy (J)")
+    axes[2].set_xlabel("time in cycle (s): Push, Release 1, Release 2")
+    for ax in axes:
+        for b in tr["boundaries"][:-1]:
+            ax.axvline(b, ls="--", color="0.5", lw=0.8)
+    axes[0].legend()
+    axes[1].legend()
+    led = result.ledger
+    fig.suptitle(f"three-phase stroke: {led.muscle_energy:.3f} J muscle, {led.cost_per_metre:.3f} J/m")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
