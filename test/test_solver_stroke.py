@@ -1,0 +1,208 @@
+"""The three-phase stroke of thesis 9.2 (Piston Cycle 1): ledger, balance, conservation, agreement.
+
+Thesis numbers and what explains each difference (THESIS_NOTES facts 12-16) are listed in
+THESIS_9_2 below; the closing note of the solver piece repeats the comparison.
+"""
+
+import math
+import pathlib
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from wheelchair_ros.model import (FixedHub, impact, kinetic_energy, potential_energy, state_derivative)
+from wheelchair_ros.model.bvp import relax_constrained, relax_free, relax_locked, shoot_free
+from wheelchair_ros.model.clinical import StrokeParameterError
+from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
+
+CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
+
+# Section 9.2 (J, m, J/m, W/m)
+THESIS_9_2 = {"release (push -> release 1)": 18.824, "elbow lock (release 1)": -0.374,
+              "release 1 -> release 2": 2.297, "pushrim contact": -1.897,
+              "braking at contact (-> push)": -18.725}
+TABLE_9_1_PRE = np.array([-509.160, 686.557, 1211.613])
+TABLE_9_1_POST = np.array([-788.842, 1016.789, 940.960])
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_stroke_parameters(CONFIG / "piston_cycle_1.yaml")
+
+
+@pytest.fixture(scope="module")
+def pc1(params):
+    result = solve_stroke(params)
+    assert result.converged, result.message
+    return result
+
+
+@pytest.mark.timeout(300)
+def test_section_9_2_totals(pc1):
+    led = pc1.ledger
+    assert led.distance == pytest.approx(3.218, abs=1e-3)
+    assert pc1.pushrim_impact["pre_deg_s"][2] == pytest.approx(1211.6, abs=0.05)
+    assert led.muscle_energy == pytest.approx(39.846, rel=0.03)
+    assert led.cost_per_metre == pytest.approx(12.382, rel=0.03)
+    assert led.power_per_metre == pytest.approx(25.636, rel=0.03)
+
+
+def test_section_9_2_entries(pc1):
+    """Every entry within 15 % except the elbow lock: the min-cost rule picks the family member
+    with (almost) no lock loss, where the thesis's 0.374 J is another member (fact 12)."""
+    led = pc1.ledger
+    for name, thesis in THESIS_9_2.items():
+        ours = led.entry(name).delta
+        assert np.sign(ours) == np.sign(thesis) or abs(ours) < 1e-6
+        if name != "elbow lock (release 1)":
+            assert ours == pytest.approx(thesis, rel=0.15), name
+    assert -led.entry("elbow lock (release 1)").delta < 0.01
+    # impact loss = lock + pushrim; the pushrim part matches, the lock part is the rule's choice
+    assert -led.entry("pushrim contact").delta == pytest.approx(1.897, rel=0.03)
+    assert led.impact_loss == pytest.approx(-led.entry("pushrim contact").delta - led.entry("elbow lock (release 1)").delta)
+    assert "min_cost" in pc1.phases["release1"].rule
+
+
+def test_release1_family_contains_the_thesis_lock_loss(params):
+    """The lock loss grows along the family; the thesis's 0.374 J lies inside its range."""
+    losses = []
+    for t_lock in (0.04, 0.10, 0.16):
+        r = solve_stroke(params.with_values(lock_time_s=t_lock))
+        assert r.converged, r.message
+        assert r.lock_time == pytest.approx(t_lock)
+        assert "fixed" in r.phases["release1"].rule
+        losses.append(-r.ledger.entry("elbow lock (release 1)").delta)
+        # the family's invariants (fact 12): release jump minus lock loss and R1->R2 stay put
+        assert r.ledger.entry("release 1 -> release 2").delta == pytest.approx(2.2459, abs=2e-3)
+    assert all(x >= 0 for x in losses) and losses == sorted(losses)
+    assert losses[0] < 0.374 < losses[-1]
+
+
+def test_cycle_energy_balance(pc1):
+    """Fact 15: the jumps sum to the energy the wheel's resistance dissipated."""
+    led = pc1.ledger
+    assert abs(led.balance_residual) < 1e-6
+    w = pc1.systems.config.wheel
+    I = 0.5 * w.mass * w.radius ** 2
+    w0 = pc1.boundaries.wheel_speed
+    w1 = w0 - w.free_deceleration * 0.450
+    recovery = 0.5 * I * (w0 ** 2 - w1 ** 2)
+    assert recovery == pytest.approx(1.005, abs=2e-3)
+    assert 0 < led.dissipated - recovery < 0.02  # a few mJ more during Push
+
+
+def test_arm_energy_conserved_inside_ballistic_phases(pc1):
+    S = pc1.systems
+    for name in ("release1", "release2"):
+        for arc in pc1.phases[name].arcs:
+            E = [kinetic_energy(S.arm, y[:2], y[2:]) + potential_energy(S.arm, y[:2]) for y in arc.flow.y]
+            ke = max(kinetic_energy(S.arm, y[:2], y[2:]) for y in arc.flow.y)
+            assert np.ptp(E) < 1e-8 * ke, (name, arc.system)
+    push = pc1.phases["push"].arcs[0].flow
+    tau = S.push.rolling_torque
+    E = [kinetic_energy(S.push, y[:3], y[3:]) + potential_energy(S.push, y[:3]) + tau * (y[2] - push.y[0, 2])
+         for y in push.y]
+    ke = max(kinetic_energy(S.push, y[:3], y[3:]) for y in push.y)
+    assert np.ptp(E) < 1e-8 * ke
+
+
+def test_every_bvp_hits_its_end_and_matches_the_reference_dynamics(pc1):
+    """End error <= 1e-8 rad; re-integrating each free/constrained phase from its initial velocity
+    with scipy (DOP853) over the model's reference equations lands on the same end."""
+    S = pc1.systems
+    for name, ph in pc1.phases.items():
+        assert ph.converged and ph.residual < 1e-8, name
+    cases = [("release2", S.arm, ()), ("push", S.push, (S.hub,))]
+    for name, system, cons in cases:
+        ph = pc1.phases[name]
+        y0 = np.concatenate([ph.q0, ph.v0])
+        ref = solve_ivp(lambda t, y: state_derivative(system, y, cons), (0, ph.duration), y0,
+                        method="DOP853", rtol=1e-12, atol=1e-12)
+        assert np.max(np.abs(ref.y[:system.n, -1] - ph.qf)[[0, 1] if name == "release2" else [2]]) < 1e-7
+    push_end = pc1.phases["push"].y_end[:3]
+    assert np.max(np.abs(push_end - pc1.boundaries.release)) < 1e-8  # the other two land too (fact 17)
+
+
+def test_lock_impact_loses_energy_and_push_starts_in_tangent_space(pc1):
+    S = pc1.systems
+    ev = pc1.phases["release1"].events[0]
+    assert ev.kind == "lock"
+    loss = kinetic_energy(S.arm, ev.q, ev.v_before) - kinetic_energy(S.arm, ev.q, ev.v_after)
+    assert loss >= 0.0
+    assert abs(S.elbow.residual(ev.q)[0]) < 1e-9
+    v0 = pc1.phases["push"].v0
+    assert np.max(np.abs(S.hub.jacobian(pc1.boundaries.contact).T @ v0)) < 1e-9
+    # fact 16: the exact Push BVP needs a start wheel speed of about 300.6 deg/s
+    assert math.degrees(v0[2]) == pytest.approx(300.6, rel=0.01)
+
+
+def test_pushrim_projection_of_table_9_1_at_the_ik_contact(pc1):
+    """Table 9.1's pre-impact velocities projected at our contact configuration (from inverse
+    kinematics) land within 0.5 % of its post-impact velocities."""
+    S = pc1.systems
+    post = impact(S.push, [S.hub], pc1.boundaries.contact, np.radians(TABLE_9_1_PRE), before=S.recovery)
+    assert np.allclose(np.degrees(post.omega_plus), TABLE_9_1_POST, rtol=5e-3)
+
+
+@pytest.mark.timeout(300)
+def test_shooting_and_relaxation_agree(pc1, params):
+    S = pc1.systems
+    ts = np.linspace(0.0, 1.0, 41)
+    r2 = pc1.phases["release2"]
+    relaxed, raw = relax_free(S.arm_c, r2.q0, r2.qf, r2.duration, guess=r2, tol=1e-10)
+    assert relaxed.converged
+    assert np.max(np.abs(r2.sample(ts * r2.duration)[:, :2] - raw.sol(ts)[:2].T)) < 1e-6
+    push = pc1.phases["push"]
+    from wheelchair_ros.model import tangent_basis
+    basis = tangent_basis(S.hub.jacobian(push.q0))
+    relaxed, raw = relax_constrained(S.push_c, push.q0, push.qf, push.duration, basis, [2], tol=1e-10)
+    assert relaxed.converged
+    assert np.max(np.abs(push.sample(ts * push.duration)[:, :3] - raw.sol(ts)[:3].T)) < 1e-6
+    fixed = solve_stroke(params.with_values(lock_time_s=0.1))
+    r1 = fixed.phases["release1"]
+    relaxed, raw = relax_locked(S.arm_c, S.locked_c, S.limit, r1.q0, r1.qf, r1.duration, 0.1, tol=1e-10)
+    assert relaxed.converged
+    d = 4
+    free = r1.sample(ts * 0.1)[:, :2] - raw.sol(ts)[:2].T
+    locked = r1.sample(0.1 + ts * (r1.duration - 0.1))[:, :2] - raw.sol(ts)[d:d + 2].T
+    assert max(np.max(np.abs(free)), np.max(np.abs(locked))) < 1e-6
+
+
+def test_fact_11_multiple_shooting_finds_the_small_solution(pc1):
+    """Fact 11: single shooting from the straight line fails; multiple shooting finds the only
+    solution with |v0| <= 20 rad/s, (9.3706, -10.4845) rad/s."""
+    S = pc1.systems
+    q0, qf = np.array([-0.5, -1.2]), np.array([-0.2, -0.9])
+    single = shoot_free(S.arm_c, q0, qf, 0.275)
+    multi = shoot_free(S.arm_c, q0, qf, 0.275, segments=8)
+    assert not single.converged and single.message
+    assert multi.converged and np.allclose(multi.v0, [9.3706, -10.4845], atol=1e-4)
+
+
+def test_release1_time_017_variant(params):
+    """Fact 14: the section 9.2 solution was probably run with 0.17 s; its total is 39.846 J."""
+    r = solve_stroke(params.with_values(release1_time_s=0.17))
+    assert r.converged
+    assert r.ledger.muscle_energy == pytest.approx(39.846, rel=0.01)
+
+
+def test_strict_policy_refuses_a_start_past_the_limit(params):
+    with pytest.raises(StrokeParameterError) as err:
+        solve_stroke(params.with_values(limit_policy="strict"))
+    assert err.value.parameter == "limit_policy" and "162.39" in str(err.value)
+
+
+def test_zero_length_push_is_the_bare_projection(params):
+    p = params.with_values(recovery_time_s=0.483, release_angle_deg=37.711)
+    r = solve_stroke(p)
+    assert r.converged and r.phases["push"].method == "projection"
+    assert r.ledger.entry("braking at contact (-> push)").delta == pytest.approx(0.0, abs=1e-12)
+    assert abs(r.ledger.balance_residual) < 1e-6
+
+
+def test_trajectory_is_continuous_in_angles(pc1):
+    tr = pc1.trajectory(800)
+    step = np.max(np.abs(np.diff(tr["theta"], axis=0)), axis=0)
+    assert np.all(step < math.radians(3.0))
+    assert tr["kinetic_energy"].min() > 0 and len(tr["boundaries"]) == 3
