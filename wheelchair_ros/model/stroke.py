@@ -181,17 +181,23 @@ def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolutio
 def solve_release2(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
                    ) -> PhaseSolution:
     """Release 2: free arm from the end of Release 1 to the contact configuration."""
-    q0, qf, T = bc.release1_end, bc.contact[:2], bc.release2_time
+    return solve_free_phase(S, bc.release1_end, bc.contact[:2], bc.release2_time, guess, name="release2")
+
+
+def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
+                     guess: PhaseSolution | None = None, *, name: str = "release2") -> PhaseSolution:
+    """A free-arm phase: shooting from the guess's velocities if given, else multiple shooting
+    from the straight line (8, then 16 segments), else relaxation (solve_bvp) seeding shooting."""
     if guess is not None:
-        sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name="release2")
+        sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name=name)
         if sol.converged:
             return sol
     for segments in (8, 16):
-        sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name="release2")
+        sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name=name)
         if sol.converged:
             return sol
-    relaxed, _ = relax_free(S.arm_c, q0, qf, T, name="release2")
-    retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name="release2")
+    relaxed, _ = relax_free(S.arm_c, q0, qf, T, name=name)
+    retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name=name)
     sol = retry if retry.converged else relaxed
     sol.method += " (seeded by relaxation)"
     return sol
@@ -208,12 +214,11 @@ class _Member:
     reason: str
 
 
-def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True) -> _Member:
+def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
     """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
     the lock torque must keep the sign that holds it until the end (else it would release)."""
-    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name="release1",
-                       polish=polish)
+    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
     if not sol.converged:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
@@ -271,22 +276,29 @@ def _track_edge(member, t_prev, lo, hi, T):
 
 def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeParameters,
                    objective, guess: PhaseSolution | None = None) -> PhaseSolution:
-    """Release 1 with the elbow lock and the lock-time rule of THESIS_NOTES fact 12.
+    """Release 1 (release configuration to the end of Release 1 on the lock manifold): see
+    :func:`solve_lock_phase`."""
+    return solve_lock_phase(S, bc.release[:2], bc.release1_end, bc.release1_time, params, objective, guess,
+                            name="release1")
+
+
+def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float, params: StrokeParameters,
+                     objective, guess: PhaseSolution | None = None, *, name: str = "release1") -> PhaseSolution:
+    """A free-arm phase that ends on the elbow limit, with the lock-time rule of fact 12.
 
     With ``params.lock_time_s`` the member is fixed.  Otherwise (rule ``min_cost``)
     ``objective(solution)`` (the stroke's muscle energy) is minimised over the admissible lock
     times: a scan, the family's edge where the approach speed into the limit vanishes (located by
     Brent's root finder on that speed; the lock loss vanishes there), and a bounded Brent search
-    around an interior minimum.  ``guess`` (a neighbouring Release 1) seeds velocities and lock time."""
-    q0, qf, T = bc.release[:2], bc.release1_end, bc.release1_time
+    around an interior minimum.  ``guess`` (a neighbouring solution) seeds velocities and lock time."""
     notes = _check_start(S, q0, params)
     v_line = (qf - q0) / T
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
-        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective)
+        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
         if not m.solution.converged:
-            relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name="release1")
-            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective)
+            relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
+            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
         sol = m.solution
         sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
         if m.reason:
@@ -304,7 +316,7 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
                 seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
             else:
                 seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False)
+            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
         return family[t_lock]
 
     lo_t, hi_t = 0.01 * T, 0.995 * T
@@ -338,7 +350,7 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
         minimize_scalar(lambda t: member(t).value, bounds=(times[i - 1], times[i + 1]), method="bounded",
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
-    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective)
+    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
     if polished.reason:
         polished.solution.converged, polished.solution.message = False, polished.reason
     sol = polished.solution
@@ -384,34 +396,39 @@ class StrokeResult:
         a = self.systems.config.wheel.free_deceleration
         return self.boundaries.release[2] + self.boundaries.wheel_speed * t_recovery - 0.5 * a * t_recovery ** 2
 
+    def sample_cycle(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Horizon angles (rad; upper arm, forearm, wheel), angular velocities (rad/s) and system
+        kinetic energy (J) at cycle times (0 = pushrim contact).  The wheel angle is absolute: the
+        wheel segment's angle during Push, then the free wheel's angle turning on from release."""
+        bc, S = self.boundaries, self.systems
+        tp, t1 = bc.push_time, bc.release1_time
+        a = S.config.wheel.free_deceleration
+        push, r1, r2 = (self.phases[k] for k in PHASES)
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        theta, omega, ke = np.empty((len(times), 3)), np.empty((len(times), 3)), np.empty(len(times))
+        for i, ti in enumerate(times):
+            if ti < tp:
+                y = push.sample(np.array([ti]))[0]
+                theta[i], omega[i] = y[:3], y[3:]
+                ke[i] = kinetic_energy(S.push, y[:3], y[3:])
+                continue
+            tr = ti - tp
+            y = r1.sample(np.array([tr]))[0] if tr <= t1 else r2.sample(np.array([tr - t1]))[0]
+            theta[i] = (y[0], y[1], float(self.wheel_angle(tr)))
+            omega[i] = (y[2], y[3], bc.wheel_speed - a * tr)
+            ke[i] = kinetic_energy(S.recovery, theta[i], omega[i])
+        return theta, omega, ke
+
     def trajectory(self, samples: int = 400) -> dict[str, np.ndarray]:
         """The cycle (Push, Release 1, Release 2) sampled uniformly: time (s), horizon angles
         (rad; upper arm, forearm, wheel turned since contact), angular velocities (rad/s), system
         kinetic energy (J) and the phase boundary times (Figures 9.5-9.9)."""
         bc = self.boundaries
-        tp, t1, t2 = bc.push_time, bc.release1_time, bc.release2_time
-        t = np.linspace(0.0, tp + t1 + t2, samples)
-        theta = np.empty((samples, 3))
-        omega = np.empty((samples, 3))
-        ke = np.empty(samples)
-        S = self.systems
-        a = S.config.wheel.free_deceleration
-        push, r1, r2 = (self.phases[k] for k in PHASES)
-        for i, ti in enumerate(t):
-            if ti < tp:
-                y = push.sample(np.array([ti]))[0]
-                theta[i], omega[i] = y[:3], y[3:]
-                theta[i, 2] -= bc.contact[2]
-                ke[i] = kinetic_energy(S.push, y[:3], y[3:])
-                continue
-            tr = ti - tp
-            y = r1.sample(np.array([tr]))[0] if tr <= t1 else r2.sample(np.array([tr - t1]))[0]
-            w = bc.wheel_speed - a * tr
-            theta[i] = (y[0], y[1], float(self.wheel_angle(tr)) - bc.contact[2])
-            omega[i] = (y[2], y[3], w)
-            ke[i] = kinetic_energy(S.recovery, theta[i], omega[i])
+        t = np.linspace(0.0, bc.push_time + bc.release1_time + bc.release2_time, samples)
+        theta, omega, ke = self.sample_cycle(t)
+        theta[:, 2] -= bc.contact[2]
         return {"t": t, "theta": theta, "omega": omega, "kinetic_energy": ke,
-                "boundaries": np.array([tp, tp + t1, tp + t1 + t2])}
+                "boundaries": np.array([bc.push_time, bc.push_time + bc.release1_time, t[-1]])}
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the CLI's --json)."""
