@@ -95,7 +95,8 @@ class SampledTrajectory:
                 release_time = float(line.split(":", 1)[1])
         if release_time is None:
             raise StrokeParameterError("release_time", None, f"{path}: no '# release_time_s: X' line and none given")
-        data = np.loadtxt(path, delimiter=",", comments="#", skiprows=1, ndmin=2)
+        rows = [line for line in text if line.strip() and not line.startswith("#")]
+        data = np.loadtxt(rows[1:], delimiter=",", ndmin=2)
         return cls(data[:, 0], np.radians(data[:, 1:4]), float(release_time))
 
     def to_csv(self, path: str | pathlib.Path) -> None:
