@@ -319,12 +319,17 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
         return family[t_lock]
 
-    lo_t, hi_t = 0.01 * T, 0.995 * T
+    lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
-    if guess is not None and guess.events and guess.on_family_edge:
-        edge = _track_edge(member, guess.events[0].time, lo_t, hi_t, T)
-    if edge is None:
-        for t in np.linspace(0.06 * T, 0.98 * T, 4):
+    if guess is not None and guess.events:
+        t_prev = min(max(guess.events[0].time, lo_t), hi_t)
+        if guess.on_family_edge:
+            edge = _track_edge(member, t_prev, lo_t, hi_t, T)
+        else:
+            member(t_prev)
+        member(hi_t)
+    if edge is None and not any(math.isfinite(m.value) for m in family.values()):
+        for t in np.linspace(0.06 * T, hi_t, 5):
             member(t)
     times = sorted(family)
     for a, b in zip(times[:-1], times[1:]):
@@ -342,7 +347,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         sol.notes.extend(notes)
         return sol
     best = min(admissible, key=lambda t: family[t].value)
-    if edge is not None and family[edge].value <= family[best].value + 1e-9:
+    if edge is not None and math.isfinite(family[edge].value) and family[edge].value <= family[best].value + 1e-9:
         best = edge
     times = sorted(family)
     i = times.index(best)
@@ -350,14 +355,22 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         minimize_scalar(lambda t: member(t).value, bounds=(times[i - 1], times[i + 1]), method="bounded",
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
+    at_edge = best == edge or family[best].approach < 1e-3
     polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
+    nudge = 1e-5 * T
+    while at_edge and polished.approach <= 0.0 and nudge < 1e-2 * T:
+        # the tight integration moved the edge past the loose one: step inside the family
+        best += nudge
+        polished = _release1_at(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
+        nudge *= 4.0
     if polished.reason:
         polished.solution.converged, polished.solution.message = False, polished.reason
     sol = polished.solution
-    where = "the family's edge (zero approach speed, no lock loss)" if best == edge else "an interior minimum"
+    where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
+             "the end of the phase (lock on arrival)" if best >= hi_t else "an interior minimum")
     sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
                 f"lock times, at {where}; {len(family)} members solved")
-    sol.on_family_edge = best == edge
+    sol.on_family_edge = at_edge
     sol.iterations = sum(m.solution.iterations for m in family.values())
     sol.notes.extend(notes)
     return sol
