@@ -321,16 +321,10 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
 
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
-    if guess is not None and guess.events:
-        t_prev = min(max(guess.events[0].time, lo_t), hi_t)
-        if guess.on_family_edge:
-            edge = _track_edge(member, t_prev, lo_t, hi_t, T)
-        else:
-            member(t_prev)
-        member(hi_t)
-    if edge is None and not any(math.isfinite(m.value) for m in family.values()):
-        for t in np.linspace(0.06 * T, hi_t, 5):
-            member(t)
+    if guess is not None and guess.events and guess.on_family_edge:
+        edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
+    for t in np.linspace(0.06 * T, hi_t, 5):
+        member(t)
     times = sorted(family)
     for a, b in zip(times[:-1], times[1:]):
         ma, mb = family[a], family[b]
