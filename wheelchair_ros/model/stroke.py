@@ -58,6 +58,12 @@ from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, 
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 
 PHASES = ("push", "release1", "release2")
+PHASE_PARAMETERS = {
+    "push": ("contact_angle_deg", "release_angle_deg", "cycle_time_s", "recovery_time_s"),
+    "release1": ("release_angle_deg", "elbow_limit_deg", "upper_arm_end_deg", "release1_time_s", "lock_time_s"),
+    "release2": ("upper_arm_end_deg", "elbow_limit_deg", "contact_angle_deg", "recovery_time_s", "release1_time_s"),
+}
+"""The clinical parameters that define each phase's BVP (named when a phase fails)."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -520,7 +526,7 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
                    "energy_loss_J": hit.energy_loss}
     failed = [k for k, ph in phases.items() if not ph.converged]
     if failed:
-        msg = "; ".join(f"{k}: {phases[k].message}" for k in failed)
+        msg = "; ".join(f"{k} (set by {', '.join(PHASE_PARAMETERS[k])}): {phases[k].message}" for k in failed)
         return StrokeResult(False, f"phase(s) did not converge: {msg}", params, bc, phases, None, impact_info,
                             notes, S)
     ledger = _ledger(S, bc, params, phases, hit, pre, (w1, w2, th_w1))

@@ -1,0 +1,82 @@
+"""`wheelchair-ros inverse`: the N-phase "inverse" solution of a recorded cycle (thesis 9.3)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+NAME = "inverse"
+HELP = "cost of a recorded stroke: solve N ballistic phases between its frames (thesis 9.3)"
+DESCRIPTION = """\
+Cut one recorded cycle (pushrim contact to the next contact) into N ballistic phases, solve each
+phase between the recorded configurations and print the energy ledger of the velocity jumps at the
+boundaries: the muscular energy cost of the performed stroke (thesis 9.3, Lagrangian inverse
+method of 7.3).
+
+TRAJECTORY is a CSV file with a header line t_s,upper_arm_deg,forearm_deg,wheel_deg (time from
+contact; horizon angles; the wheel angle is the wheel segment's during Push and the free wheel's,
+turning on, during recovery) and a comment line '# release_time_s: X' (end of Push), or give
+--release-time.  The system, hub, pushrim radius and elbow limit come from --params.
+
+Example (the thesis's 20 phases: 2 in Push, 18 in recovery):
+  wheelchair-ros inverse cycle.csv --phases 20 --params config/piston_cycle_1.yaml
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trajectory", metavar="TRAJECTORY", help="recorded cycle, CSV (see above)")
+    parser.add_argument("--phases", type=int, default=None,
+                        help="number of phases, split equally within Push and within recovery")
+    parser.add_argument("--push-phases", type=int, default=None,
+                        help="how many of them lie in Push (default 2 when --phases >= 4, else 1)")
+    parser.add_argument("--boundaries", default=None, metavar="T0,T1,...",
+                        help="explicit phase boundary times in s (from 0 to the cycle end, including "
+                             "the release time) instead of --phases")
+    parser.add_argument("--release-time", type=float, default=None,
+                        help="end of Push in s (overrides the file's '# release_time_s' line)")
+    parser.add_argument("--params", default="piston_cycle_1.yaml", metavar="FILE",
+                        help="stroke parameter file for the system, hub, pushrim radius, elbow limit "
+                             "and lock rule (default: %(default)s)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one parameter of --params (repeatable)")
+    parser.add_argument("--no-elbow-limit", action="store_true",
+                        help="solve every recovery phase as a free arm, without the elbow lock "
+                             "(as the thesis's 9.3 solution)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.commands.solve import parse_overrides
+    from wheelchair_ros.model import ModelError
+    from wheelchair_ros.model.clinical import StrokeParameterError
+    from wheelchair_ros.model.inverse import SampledTrajectory, phase_boundaries, solve_inverse
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+
+    try:
+        params = load_stroke_parameters(args.params, parse_overrides(args.set))
+        traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
+        if args.boundaries:
+            bounds = [float(x) for x in args.boundaries.split(",")]
+        elif args.phases:
+            bounds = phase_boundaries(traj, args.phases, args.push_phases)
+        else:
+            raise StrokeParameterError("--phases", None, "give --phases N or --boundaries")
+        print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
+        result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
+    except (StrokeParameterError, ModelError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+    else:
+        for k, (kind, ph) in enumerate(zip(result.kinds, result.phases)):
+            print(f"phase {k + 1:2d} {kind:<7} {ph.duration:6.4f} s  {ph.method:<40} end error {ph.residual:.1e} rad"
+                  + (f"  {ph.message}" if not ph.converged else ""))
+        if result.ledger is not None:
+            print()
+            print(result.ledger.table())
+    if not result.converged:
+        print(f"error: {result.message}", file=sys.stderr)
+        return 1
+    return 0
