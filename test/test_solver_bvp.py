@@ -84,3 +84,21 @@ def test_newton_reports_failure_without_hanging():
     out = newton(lambda x: (np.array([x[0] ** 2 + 1.0]), np.array([[2 * x[0]]])), np.array([1.0]),
                  max_iter=15)
     assert not out.converged and out.iterations <= 15 and out.message
+
+
+@nb.cfunc(RHS_SIGNATURE, cache=True)
+def _oscillator_watched(t, y, p, out, aux):
+    out[0] = y[1]
+    out[1] = -p[0] * y[0]
+    aux[0] = y[0]
+
+
+@pytest.mark.timeout(120)
+def test_multiplier_sign_change_stops_the_run_at_the_zero():
+    from wheelchair_ros.model.integrate import STATUS_RELEASE
+
+    w = math.sqrt(G_OVER_L)
+    fl = integrate(_oscillator_watched, 0.0, 2.0, np.array([0.3, 0.0]), OSC.params, n_aux=1,
+                   watch_aux=np.array([True]))
+    assert fl.status == STATUS_RELEASE
+    assert abs(fl.t_end - math.pi / (2 * w)) < 1e-9

@@ -206,3 +206,23 @@ def test_trajectory_is_continuous_in_angles(pc1):
     step = np.max(np.abs(np.diff(tr["theta"], axis=0)), axis=0)
     assert np.all(step < math.radians(3.0))
     assert tr["kinetic_energy"].min() > 0 and len(tr["boundaries"]) == 3
+
+
+def test_event_driven_simulation_reproduces_release1(pc1, params):
+    """Forward simulation from the Release 1 initial velocities, with the limit armed from inside,
+    the impact projection at the crossing and the lock held until its torque would change sign,
+    reproduces the BVP solution: same lock time, same end, no release.  (At the family's edge the
+    elbow dips inside its range for less than a step, which a step-end event check cannot see; the
+    default member is therefore judged by the two-arc conditions, see stroke._release1_at.)"""
+    from wheelchair_ros.model.bvp import simulate_with_limit
+
+    S = pc1.systems
+    for t_lock in (0.05, 0.1):
+        r = solve_stroke(params.with_values(lock_time_s=t_lock))
+        r1 = r.phases["release1"]
+        arcs, events = simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, r1.v0, r1.duration)
+        assert [e.kind for e in events] == ["lock"]
+        assert events[0].time == pytest.approx(r1.events[0].time, abs=1e-6)
+        assert np.max(np.abs(arcs[-1].flow.y[-1, :2] - r1.qf)) < 1e-6
+    with pytest.raises(ValueError, match="strict"):
+        simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, r1.v0, r1.duration, policy="strict")

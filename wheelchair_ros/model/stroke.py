@@ -89,9 +89,12 @@ def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any
     return StrokeParameters.from_mapping(flat)
 
 
-@nb.cfunc(RHS_SIGNATURE, cache=True)
+@nb.cfunc(RHS_SIGNATURE)
 def _model_rhs(t, y, p, out, aux):
-    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch]."""
+    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch].
+
+    Not cached on purpose: numba's cache only tracks this file, so a cached copy would keep an
+    old version of the model's kernels after they change (about 1.5 s to compile per process)."""
     n_packed = int(p[0])
     fast.derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
     for r in range(aux.shape[0]):
@@ -335,8 +338,8 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     for a, b in zip(times[:-1], times[1:]):
         ma, mb = family[a], family[b]
         if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
-            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-6 * T)
-            edge = t_star + 1e-6 * T
+            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
+            edge = t_star + 1e-5 * T
             member(edge)
             break
     admissible = [t for t in family if math.isfinite(family[t].value)]
