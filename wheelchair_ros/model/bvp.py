@@ -158,6 +158,8 @@ LOOSE_RTOL = 1e-7
 """Integrator tolerance while Newton iterates (the end map only has to point the right way)."""
 TIGHT_RTOL = 1e-10
 """Integrator tolerance of the final polish and of the reported trajectory."""
+SEARCH_RTOL = 1e-6
+"""Integrator tolerance of unpolished solutions (members compared in a family search)."""
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NewtonOutcome(x, norm, it - 1, True, "converged", J)
-        dx = -np.linalg.lstsq(J, r, rcond=1e-13)[0]
+        dx = -_step_solve(J, r)
         big = np.max(np.abs(dx))
         if not np.isfinite(big):
             return NewtonOutcome(x, norm, it, False, "singular Jacobian", J)
@@ -206,16 +208,27 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
                          "converged" if norm <= tol else f"no convergence in {max_iter} iterations", J)
 
 
+def _step_solve(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Newton step: LU for a square Jacobian, least squares when it is singular or not square
+    (a consistent over-determined system on a constraint manifold)."""
+    if J.shape[0] == J.shape[1] and np.all(np.isfinite(J)):
+        try:
+            return np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.lstsq(J, r, rcond=1e-13)[0]
+
+
 def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if len(r) else 0.0
 
 
 def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> NewtonOutcome:
     """Newton at LOOSE_RTOL, then (``polish``) chord iterations with the loose Jacobian at
-    TIGHT_RTOL; a full tight Newton only if the chord stalls.
-    ``problem(x, rtol, jac) -> (r, J or None)``."""
-    out = newton(lambda x: problem(x, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
-                 max_step=max_step)
+    TIGHT_RTOL; a full tight Newton only if the chord stalls.  Without ``polish`` Newton runs at
+    SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``."""
+    out = newton(lambda x: problem(x, LOOSE_RTOL if polish else SEARCH_RTOL, True), x0,
+                 tol=max(tol, 1e-8 if polish else 1e-7), max_iter=max_iter, max_step=max_step)
     if not out.converged or not polish:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
@@ -436,7 +449,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit
     out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
                  polish=polish)
     return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name,
-                            "two-arc shooting through the lock", TIGHT_RTOL if polish else LOOSE_RTOL)
+                            "two-arc shooting through the lock", TIGHT_RTOL if polish else SEARCH_RTOL)
 
 
 def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method, rtol=TIGHT_RTOL):

@@ -49,7 +49,7 @@ from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, 
                                   kinetic_energy, load_config, mass_matrix, potential_energy,
                                   project_velocity, push_system, recovery_system, tangent_basis)
 from wheelchair_ros.model import fast
-from wheelchair_ros.model.bvp import (LOOSE_RTOL, CompiledSystem, PhaseSolution, relax_constrained,
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, PhaseSolution, relax_constrained,
                                       relax_free, relax_locked, shoot_constrained, shoot_free, shoot_locked)
 from wheelchair_ros.model.bvp import JointLimit as LimitEvent
 from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
@@ -235,8 +235,9 @@ def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
-    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=LOOSE_RTOL,
-                         atol=LOOSE_RTOL * 0.1, events=S.limit.events(2))
+    rtol = TIGHT_RTOL if polish else SEARCH_RTOL
+    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
+                         events=S.limit.events(2))
     if early.status == STATUS_LIMIT:
         return _Member(sol, approach, math.inf,
                        f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
@@ -332,7 +333,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
         edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
-    for t in np.linspace(0.06 * T, hi_t, 5):
+    for t in np.linspace(0.06 * T, hi_t, 3):
         member(t)
     times = sorted(family)
     for a, b in zip(times[:-1], times[1:]):
