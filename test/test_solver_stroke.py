@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wheelchair_ros.model import (FixedHub, impact, kinetic_energy, potential_energy, state_derivative)
+from wheelchair_ros.model import impact, kinetic_energy, potential_energy, state_derivative
 from wheelchair_ros.model.bvp import relax_constrained, relax_free, relax_locked, shoot_free
 from wheelchair_ros.model.clinical import StrokeParameterError
 from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
@@ -143,6 +143,10 @@ def test_pushrim_projection_of_table_9_1_at_the_ik_contact(pc1):
     S = pc1.systems
     post = impact(S.push, [S.hub], pc1.boundaries.contact, np.radians(TABLE_9_1_PRE), before=S.recovery)
     assert np.allclose(np.degrees(post.omega_plus), TABLE_9_1_POST, rtol=5e-3)
+    # the stroke's own Release 2 ends 2 % off the table's arm velocities; its projection lands
+    # within about 1 % (upper arm 0.1 %, forearm 0.3 %, wheel 1.0 %)
+    assert np.allclose(pc1.pushrim_impact["pre_deg_s"], TABLE_9_1_PRE, rtol=0.025)
+    assert np.allclose(pc1.pushrim_impact["post_deg_s"], TABLE_9_1_POST, rtol=0.012)
 
 
 @pytest.mark.timeout(300)

@@ -377,7 +377,7 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
 
 
 @dataclass(frozen=True)
-class JointLimit:
+class LinearLimit:
     """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1), with what the impact needs:
     ``project(q, v)`` the post-impact velocities (the model's projection, 8.18), ``basis`` the
     tangent space of the limit (constant for a linear limit) and ``mass(q)`` the mass matrix, for
@@ -397,7 +397,7 @@ class JointLimit:
         return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
 
 
-def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
                  max_step: float = 20.0, polish: bool = True) -> PhaseSolution:
@@ -471,7 +471,7 @@ def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, nam
 # Forward simulation with limit events and multiplier release
 
 
-def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit,
+def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit,
                         q0: np.ndarray, v0: np.ndarray, duration: float, *, policy: str = "arm_from_inside",
                         rtol: float = TIGHT_RTOL, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
     """Integrate from (q0, v0): free until the armed limit is reached, project, continue locked
@@ -584,7 +584,7 @@ def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     return _relaxed_solution(s, system, q0, qf, T, name, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
 
 
-def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, guess: PhaseSolution | None = None, *,
                  aim: int = 0, name: str = "phase", tol: float = 1e-9, nodes: int = 30,
                  max_nodes: int = 20000) -> tuple[PhaseSolution, object]:

@@ -40,7 +40,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_ros.model import impact, kinetic_energy, tangent_basis
-from wheelchair_ros.model.bvp import PhaseSolution, shoot_constrained, shoot_free
+from wheelchair_ros.model.bvp import PhaseSolution, shoot_constrained
 from wheelchair_ros.model.clinical import ArmGeometry, StrokeParameterError, StrokeParameters, push_chain_ik
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 from wheelchair_ros.model.stroke import StrokeSystems, build_systems, solve_free_phase, solve_lock_phase

@@ -45,16 +45,15 @@ import numpy as np
 import yaml
 from scipy.optimize import brentq, minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, impact,
-                                  kinetic_energy, load_config, mass_matrix, potential_energy,
-                                  project_velocity, push_system, recovery_system, tangent_basis)
-from wheelchair_ros.model import fast
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, PhaseSolution, relax_constrained,
-                                      relax_free, relax_locked, shoot_constrained, shoot_free, shoot_locked)
-from wheelchair_ros.model.bvp import JointLimit as LimitEvent
-from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
+from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
+                                  kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
+                                  recovery_system, tangent_basis)
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, LinearLimit, PhaseSolution,
+                                      relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
+                                      shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, boundary_configurations)
+from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 
 PHASES = ("push", "release1", "release2")
@@ -122,7 +121,7 @@ class StrokeSystems:
     arm_c: CompiledSystem
     locked_c: CompiledSystem
     push_c: CompiledSystem
-    limit: LimitEvent
+    limit: LinearLimit
 
 
 def _configured(params: StrokeParameters, system_config: BodyConfig | str | None) -> BodyConfig:
@@ -151,7 +150,7 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
         return project_velocity(mass_matrix(arm, q), elbow.jacobian(q), v)
 
     # elbow <= alpha  <=>  g(q) = -(q_up - q_fore) + (pi - alpha) <= 0
-    limit = LimitEvent(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
+    limit = LinearLimit(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
                        tangent_basis(elbow.jacobian(np.zeros(2))), lambda q: mass_matrix(arm, q), "elbow limit")
     return StrokeSystems(cfg, arm, rec, push, hub, elbow, arm_c, locked_c, push_c, limit)
 
