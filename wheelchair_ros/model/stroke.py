@@ -8,12 +8,20 @@ Library entry point (used by the CLI and by the ROS service nodes)::
     result.converged, result.message, result.ledger.table(), result.phases["release1"].v0
     result.trajectory(500)                                      # dense cycle, Figures 9.5-9.9
 
-``solve_stroke(params, system_config=None, *, guess=None)``: ``system_config`` is a
-:class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
+``solve_stroke(params, system_config=None, *, guess=None, systems=None)``: ``system_config`` is
+a :class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
 ``guess`` a neighbouring :class:`StrokeResult` whose velocities seed every phase (continuation,
-e.g. in the Table 9.2 grid).  Bad parameters raise
-:class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that does not converge gives
-``converged = False`` and a message naming the phase (nothing raises, nothing hangs).
+e.g. in the Table 9.2 grid); ``systems`` reuses :func:`build_systems` output (one per thread).
+Bad parameters raise :class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that
+does not converge gives ``converged = False`` and a message naming the phase and the parameters
+that set it (nothing raises, nothing hangs).  ``result.as_dict()`` is the JSON form.
+
+The default lock rule (``min_cost``) scans the family, locates its edge (where the elbow reaches
+the limit with zero speed: no lock loss) with Brent's method and refines an interior minimum with a
+bounded Brent search; for the Piston-Cycle-1 parameters the minimum is the edge (lock about
+0.017 s after release, lock loss about 0 J), for short Release 1 times with a high end angle it can
+be the end of the phase.  The section 9.2 text's 0.374 J lock loss is another member of the family
+(lock about 0.12 s); set ``lock_time_s`` to choose a member explicitly.
 
 Modelling choices (each is named in ``result.notes``):
 
@@ -48,12 +56,12 @@ from scipy.optimize import brentq, minimize_scalar
 from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
                                   kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, LinearLimit, PhaseSolution,
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
                                       relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
                                       shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, boundary_configurations)
-from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
+from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT, Flow
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 
 PHASES = ("push", "release1", "release2")
@@ -110,7 +118,10 @@ def compiled_system(name: str, system: Any, constraints: Sequence[Any] = ()) -> 
 
 @dataclass(frozen=True)
 class StrokeSystems:
-    """Everything the three phases need, built once per (configuration, R_p, hub, elbow limit)."""
+    """Everything the three phases need, built once per (configuration, R_p, hub, elbow limit).
+
+    Not thread-safe: the compiled systems carry their scratch space in their parameter arrays, so
+    concurrent solves need one StrokeSystems each."""
 
     config: BodyConfig
     arm: Any
@@ -160,9 +171,6 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
 
 
 def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
-    from wheelchair_ros.model.bvp import Arc
-    from wheelchair_ros.model.integrate import Flow
-
     y = np.concatenate([q, v])[None, :]
     flow = Flow(0, 0.0, y, np.zeros(1), y.copy(), np.zeros_like(y), -1)
     return PhaseSolution("push", True, "zero-length Push: the pushrim projection only", "projection", 0,
