@@ -106,12 +106,15 @@ def baseline_stroke(params, S, t_lock, guess=None):
 
 
 def _median_time(fn, repeats):
-    times = []
+    """Median wall-clock and CPU seconds of ``repeats`` calls (CPU time is less sensitive to the
+    other processes sharing the machine)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def jit_first_call() -> float:
@@ -138,21 +141,22 @@ def main() -> None:
     first = jit_first_call()
     ref = solve_stroke(params, systems=S)
     t_lock = ref.lock_time
-    ours = _median_time(lambda: solve_stroke(params, systems=S), args.repeats)
-    base = _median_time(lambda: baseline_stroke(params, S, t_lock), args.baseline_repeats)
+    ours, ours_cpu = _median_time(lambda: solve_stroke(params, systems=S), args.repeats)
+    base, base_cpu = _median_time(lambda: baseline_stroke(params, S, t_lock), args.baseline_repeats)
     vel, ok = baseline_stroke(params, S, t_lock)
     basis = tangent_basis(S.hub.jacobian(ref.boundaries.contact))
     basis = basis if basis[2, 0] > 0 else -basis
     agree = max(np.max(np.abs(basis @ vel["push"] - ref.phases["push"].v0)),
                 *(np.max(np.abs(vel[k] - ref.phases[k].v0)) for k in ("release1", "release2")))
     print("one three-phase stroke, cold (straight-line first guesses; median):")
-    print(f"  library  {ours * 1e3:9.2f} ms   (min-cost lock-time search included)")
-    print(f"  baseline {base * 1e3:9.2f} ms   (converged: {ok}; initial velocities agree to {agree:.1e} rad/s)")
-    print(f"  ratio    {base / ours:9.1f} x")
+    print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU   (min-cost lock-time search included)")
+    print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU   (converged: {ok}; "
+          f"initial velocities agree to {agree:.1e} rad/s)")
+    print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU")
     print(f"  JIT compile + import (first call, empty cache, excluded above): {first:.2f} s")
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     grid = grid_search(params, TIMES, ANGLES, [160.0], keep_results=True)
-    t_grid = time.perf_counter() - t
+    t_grid, c_grid = time.perf_counter() - t, time.process_time() - c
     failed = len(grid.failed())
     # baseline: a spread of cells, each warm-started from the library's neighbouring solution
     idx = np.linspace(1, len(grid.cells) - 1, args.baseline_cells).astype(int)
@@ -170,7 +174,8 @@ def main() -> None:
         per_cell.append(time.perf_counter() - t)
     base_grid = float(np.median(per_cell)) * len(grid.cells)
     print("Table 9.2 grid, 63 cells, warm starts from neighbouring cells:")
-    print(f"  library  {t_grid:9.2f} s    ({failed} cells failed)")
+    print(f"  library  {t_grid:9.2f} s wall, {c_grid:6.2f} s CPU   ({failed} cells failed; min-cost lock "
+          f"search in every cell, the baseline is given the lock times)")
     print(f"  baseline {base_grid:9.2f} s    (median of {len(per_cell)} warm-started cells x 63)")
     print(f"  ratio    {base_grid / t_grid:9.1f} x")
 
