@@ -73,3 +73,13 @@ def test_axis_specs():
     assert np.allclose(axis([-20, -51]), [-20, -51])
     with pytest.raises(ValueError, match="num"):
         axis({"start": 0, "stop": 1})
+
+
+def test_grid_dict_is_strict_json():
+    import json
+
+    params = load_stroke_parameters(CONFIG / "piston_cycle_1.yaml")
+    result = grid_search(params, [0.13], [-31.0], [160.0, 100.0])
+    cells = json.loads(json.dumps(result.as_dict(), allow_nan=False))["cells"]
+    assert [c["converged"] for c in cells] == [True, False]
+    assert cells[1]["muscle_energy_J"] is None and "no admissible lock time" in cells[1]["message"]

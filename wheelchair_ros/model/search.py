@@ -68,9 +68,11 @@ class GridCell:
     result: StrokeResult | None = field(default=None, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in ("release1_time_s", "upper_arm_end_deg", "elbow_limit_deg", "converged",
-                                                "message", "muscle_energy_J", "impact_loss_J", "cost_J_per_m",
-                                                "lock_time_s")}
+        """JSON-ready (missing numbers are None, not NaN)."""
+        out = {k: getattr(self, k) for k in ("release1_time_s", "upper_arm_end_deg", "elbow_limit_deg", "converged",
+                                               "message", "muscle_energy_J", "impact_loss_J", "cost_J_per_m",
+                                               "lock_time_s")}
+        return {k: (None if isinstance(v, float) and v != v else v) for k, v in out.items()}
 
 
 @dataclass
