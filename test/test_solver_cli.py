@@ -54,7 +54,7 @@ def test_solve_bad_input_exits_nonzero(setting, words, capsys):
 
 
 def test_solve_nonconverging_phase_exits_one(capsys):
-    assert main(["solve", "--params", PARAMS, "--set", "elbow_limit_deg=100"]) == 1
+    assert main(["solve", "--params", PARAMS, "--set", "elbow_limit_deg=60"]) == 1
     err = capsys.readouterr().err
     assert "release1" in err and "elbow_limit_deg" in err and "no admissible lock time" in err
 

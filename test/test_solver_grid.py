@@ -79,7 +79,7 @@ def test_grid_dict_is_strict_json():
     import json
 
     params = load_stroke_parameters(CONFIG / "piston_cycle_1.yaml")
-    result = grid_search(params, [0.13], [-31.0], [160.0, 100.0])
+    result = grid_search(params, [0.13], [-31.0], [160.0, 60.0])
     cells = json.loads(json.dumps(result.as_dict(), allow_nan=False))["cells"]
     assert [c["converged"] for c in cells] == [True, False]
     assert cells[1]["muscle_energy_J"] is None and "no admissible lock time" in cells[1]["message"]

@@ -340,16 +340,19 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
         edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
-    for t in np.linspace(0.06 * T, hi_t, 3):
-        member(t)
-    times = sorted(family)
-    for a, b in zip(times[:-1], times[1:]):
-        ma, mb = family[a], family[b]
-        if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
-            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
-            edge = t_star + 1e-5 * T
-            member(edge)
-            break
+    for scan in (np.linspace(0.06 * T, hi_t, 3), np.linspace(lo_t, hi_t, 16)):
+        for t in scan:
+            member(t)
+        times = sorted(family)
+        for a, b in zip(times[:-1], times[1:]):
+            ma, mb = family[a], family[b]
+            if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
+                t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
+                edge = t_star + 1e-5 * T
+                member(edge)
+                break
+        if any(math.isfinite(m.value) for m in family.values()):
+            break  # otherwise look again on a finer scan before giving up
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
         reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
