@@ -52,6 +52,13 @@ def test_section_9_2_entries(pc1):
     """Every entry within 15 % except the elbow lock: the min-cost rule picks the family member
     with (almost) no lock loss, where the thesis's 0.374 J is another member (fact 12)."""
     led = pc1.ledger
+    print("\nsection 9.2, thesis vs ours (J):")
+    for name, thesis in THESIS_9_2.items():
+        print(f"  {name:<30} {thesis:9.3f} {led.entry(name).delta:9.3f}")
+    for name, thesis, ours in (("muscle energy", 39.846, led.muscle_energy), ("impact loss", 2.271, led.impact_loss),
+                               ("distance (m)", 3.218, led.distance), ("cost (J/m)", 12.382, led.cost_per_metre),
+                               ("power (W/m)", 25.636, led.power_per_metre)):
+        print(f"  {name:<30} {thesis:9.3f} {ours:9.3f}")
     for name, thesis in THESIS_9_2.items():
         ours = led.entry(name).delta
         assert np.sign(ours) == np.sign(thesis) or abs(ours) < 1e-6
