@@ -38,15 +38,6 @@ from scipy.integrate import solve_bvp
 from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate
 
 
-class PhaseConvergenceError(RuntimeError):
-    """A phase BVP did not converge (raised only where a caller asks for a solution or nothing)."""
-
-    def __init__(self, phase: str, message: str, residual: float) -> None:
-        self.phase = phase
-        self.residual = residual
-        super().__init__(f"phase {phase!r} did not converge: {message} (residual {residual:.3g} rad)")
-
-
 @dataclass(frozen=True)
 class CompiledSystem:
     """A dynamical system in compiled form: ``rhs`` of :data:`RHS_SIGNATURE`, parameters ``params``,
@@ -145,11 +136,6 @@ class PhaseSolution:
             out[i] = arc.flow.sample(np.array([min(max(t, arc.t0), arc.t1)]))[0]
         return out
 
-    def knots(self) -> tuple[np.ndarray, np.ndarray]:
-        """All integrator steps of the phase (times, states), arcs concatenated."""
-        return (np.concatenate([a.flow.t for a in self.arcs]),
-                np.concatenate([a.flow.y for a in self.arcs]))
-
 
 # ----------------------------------------------------------------------------------------------
 # Damped Gauss-Newton
@@ -164,6 +150,8 @@ SEARCH_RTOL = 1e-6
 
 @dataclass(frozen=True)
 class NewtonOutcome:
+    """Result of :func:`newton`: solution, residual (inf-norm), iterations, status, last Jacobian."""
+
     x: np.ndarray
     residual: float
     iterations: int
