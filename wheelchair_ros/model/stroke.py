@@ -230,8 +230,8 @@ class _Member:
     reason: str
 
 
-def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
-    """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
+def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
+    """Solve the lock phase with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
     the lock torque must keep the sign that holds it until the end (else it would release)."""
     sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
@@ -312,10 +312,10 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     v_line = (qf - q0) / T
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
-        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
+        m = _lock_member(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
         if not m.solution.converged:
             relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
-            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
+            m = _lock_member(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
         sol = m.solution
         sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
         if m.reason:
@@ -333,7 +333,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                 seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
             else:
                 seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
+            family[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
         return family[t_lock]
 
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
@@ -370,12 +370,12 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
     at_edge = best == edge or family[best].approach < 1e-3
-    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
+    polished = _lock_member(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
     nudge = 1e-5 * T
     while at_edge and polished.approach <= 0.0 and nudge < 1e-2 * T:
         # the tight integration moved the edge past the loose one: step inside the family
         best += nudge
-        polished = _release1_at(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
+        polished = _lock_member(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
         nudge *= 4.0
     if polished.reason:
         polished.solution.converged, polished.solution.message = False, polished.reason
