@@ -224,7 +224,7 @@ def test_event_driven_simulation_reproduces_release1(pc1, params):
     the impact projection at the crossing and the lock held until its torque would change sign,
     reproduces the BVP solution: same lock time, same end, no release.  (At the family's edge the
     elbow dips inside its range for less than a step, which a step-end event check cannot see; the
-    default member is therefore judged by the two-arc conditions, see stroke._release1_at.)"""
+    default member is therefore judged by the two-arc conditions, see stroke._lock_member.)"""
     from wheelchair_ros.model.bvp import simulate_with_limit
 
     S = pc1.systems
