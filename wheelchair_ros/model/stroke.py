@@ -230,15 +230,19 @@ class _Member:
     reason: str
 
 
-def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
+def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1",
+                 judge=True) -> _Member:
     """Solve the lock phase with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
-    the lock torque must keep the sign that holds it until the end (else it would release)."""
+    the lock torque must keep the sign that holds it until the end (else it would release).
+    Without ``judge`` only the approach speed is computed (value nan: not yet judged)."""
     sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
     if not sol.converged:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
     approach = float(S.limit.a @ ev.v_before)
+    if not judge:
+        return _Member(sol, approach, math.nan, "not judged")
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
@@ -270,11 +274,11 @@ def _check_start(S, q0, params) -> list[str]:
             f"when the elbow first comes back inside (policy arm_from_inside)"]
 
 
-def _track_edge(member, t_prev, lo, hi, T):
+def _track_edge(member, approach, t_prev, lo, hi, T):
     """Warm start: the family's edge near a neighbour's edge, by secant iteration on the approach
     speed (then one member just inside); None if the secant leaves the bracket or fails."""
     a, b = t_prev, min(hi, t_prev + 0.02 * T)
-    fa, fb = member(a).approach, member(b).approach
+    fa, fb = approach(a), approach(b)
     for _ in range(12):
         if not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
             return None
@@ -282,7 +286,7 @@ def _track_edge(member, t_prev, lo, hi, T):
         if not lo < c < hi:
             return None
         a, fa, b = b, fb, c
-        fb = member(b).approach
+        fb = approach(b)
         if abs(b - a) < 1e-6 * T:
             edge = b + 1e-6 * T
             member(edge)
@@ -323,23 +327,34 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         sol.notes.extend(notes)
         return sol
     family: dict[float, _Member] = {}
+    probes: dict[float, _Member] = {}
+
+    def seed_for(t_lock: float) -> np.ndarray:
+        pool = {**probes, **family}
+        done = sorted((t for t in pool if pool[t].solution.converged), key=lambda t: abs(t - t_lock))
+        if len(done) >= 2:  # secant predictor along the family
+            (ta, tb), (va, vb) = done[:2], (pool[done[0]].solution.v0, pool[done[1]].solution.v0)
+            return va + (vb - va) * (t_lock - ta) / (tb - ta)
+        return pool[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
 
     def member(t_lock: float) -> _Member:
         t_lock = float(t_lock)
         if t_lock not in family:
-            done = sorted((t for t in family if family[t].solution.converged), key=lambda t: abs(t - t_lock))
-            if len(done) >= 2:  # secant predictor along the family
-                (ta, tb), (va, vb) = done[:2], (family[done[0]].solution.v0, family[done[1]].solution.v0)
-                seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
-            else:
-                seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
+            family[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False, name=name)
         return family[t_lock]
+
+    def approach(t_lock: float) -> float:
+        """Approach speed only (root finding for the family's edge)."""
+        t_lock = float(t_lock)
+        if t_lock not in family and t_lock not in probes:
+            probes[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False,
+                                          name=name, judge=False)
+        return (family.get(t_lock) or probes[t_lock]).approach
 
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
-        edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
+        edge = _track_edge(member, approach, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
     for scan in (np.linspace(0.06 * T, hi_t, 3), np.linspace(lo_t, hi_t, 16)):
         for t in scan:
             member(t)
@@ -347,7 +362,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         for a, b in zip(times[:-1], times[1:]):
             ma, mb = family[a], family[b]
             if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
-                t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
+                t_star = brentq(approach, a, b, xtol=1e-5 * T)
                 edge = t_star + 1e-5 * T
                 member(edge)
                 break
@@ -383,9 +398,9 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
              "the end of the phase (lock on arrival)" if best >= hi_t else "an interior minimum")
     sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
-                f"lock times, at {where}; {len(family)} members solved")
+                f"lock times, at {where}; {len(family) + len(probes)} members solved")
     sol.on_family_edge = at_edge
-    sol.iterations = sum(m.solution.iterations for m in family.values())
+    sol.iterations = sum(m.solution.iterations for m in (*family.values(), *probes.values()))
     sol.notes.extend(notes)
     return sol
 
