@@ -11,7 +11,7 @@ for the grid both walk the cells in the same serpentine order from the neighbour
 JIT compilation is excluded from the medians and reported separately: a child process with an
 empty numba cache times its first stroke.
 
-    PYTHONPATH=. python bench/bench_solver.py [--repeats 15] [--baseline-cells 9]
+    PYTHONPATH=. python bench/bench_solver.py [--repeats 5] [--baseline-repeats 5] [--baseline-cells 9]
 """
 
 from __future__ import annotations
@@ -105,16 +105,20 @@ def baseline_stroke(params, S, t_lock, guess=None):
     return {"push": push, "release1": rel1, "release2": rel2}, ok1 and ok2 and ok3
 
 
-def _median_time(fn, repeats):
-    """Median wall-clock and CPU seconds of ``repeats`` calls (CPU time is less sensitive to the
-    other processes sharing the machine)."""
-    wall, cpu = [], []
-    for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return float(np.median(wall)), float(np.median(cpu))
+def _interleaved(fns_repeats, rounds):
+    """Median wall-clock and CPU seconds per function, the functions taking turns for ``rounds``
+    rounds (each round calls function i ``repeats_i`` times), so that both see the same load from
+    the other processes sharing the machine; CPU time is the less load-sensitive figure."""
+    wall = [[] for _ in fns_repeats]
+    cpu = [[] for _ in fns_repeats]
+    for _ in range(rounds):
+        for i, (fn, repeats) in enumerate(fns_repeats):
+            for _ in range(repeats):
+                t, c = time.perf_counter(), time.process_time()
+                fn()
+                wall[i].append(time.perf_counter() - t)
+                cpu[i].append(time.process_time() - c)
+    return [(float(np.median(w)), float(np.median(c))) for w, c in zip(wall, cpu)]
 
 
 def jit_first_call() -> float:
@@ -130,8 +134,10 @@ def jit_first_call() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=15, help="repeats for the library's median (default 15)")
-    ap.add_argument("--baseline-repeats", type=int, default=3, help="repeats for the baseline stroke (default 3)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="library strokes per round, between two baseline strokes (default 5)")
+    ap.add_argument("--baseline-repeats", type=int, default=5,
+                    help="rounds, i.e. baseline strokes (default 5)")
     ap.add_argument("--baseline-cells", type=int, default=9,
                     help="grid cells the baseline solves (its grid time is the per-cell median x 63; default 9)")
     args = ap.parse_args()
@@ -141,8 +147,9 @@ def main() -> None:
     first = jit_first_call()
     ref = solve_stroke(params, systems=S)
     t_lock = ref.lock_time
-    ours, ours_cpu = _median_time(lambda: solve_stroke(params, systems=S), args.repeats)
-    base, base_cpu = _median_time(lambda: baseline_stroke(params, S, t_lock), args.baseline_repeats)
+    (ours, ours_cpu), (base, base_cpu) = _interleaved(
+        [(lambda: solve_stroke(params, systems=S), args.repeats), (lambda: baseline_stroke(params, S, t_lock), 1)],
+        args.baseline_repeats)
     vel, ok = baseline_stroke(params, S, t_lock)
     basis = tangent_basis(S.hub.jacobian(ref.boundaries.contact))
     basis = basis if basis[2, 0] > 0 else -basis

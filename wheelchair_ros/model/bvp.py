@@ -422,6 +422,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
         proj = np.array([B.T @ limit.mass(qc[k]) @ (B @ sp - vc[k]) for k in range(len(qc))])
         e = f2.y_end[:, aims] - qf[aims]
         r = np.concatenate([[g[0]], proj[0], e[0]])
+        last.update(x=x.copy(), flows=(f1, f2))
         if not jac:
             return r, None
         J = np.zeros((len(r), n + m))
@@ -432,20 +433,31 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
         J[1 + m:, n:] = ((e[1 + n:] - e[0]) / hs[:, None]).T
         return r, J
 
+    last: dict = {}
     f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
     s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.ok else np.zeros(m)
     out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
                  polish=polish)
-    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name,
-                            "two-arc shooting through the lock", TIGHT_RTOL if polish else SEARCH_RTOL)
+    method = "two-arc shooting through the lock"
+    if polish or not out.converged or not np.array_equal(last.get("x"), out.x):
+        return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name, method)
+    # search member: keep Newton's last runs, post-impact velocities from the solved tangent speeds
+    f1, f2 = last["flows"]
+    qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
+    res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
+    return PhaseSolution(name, True, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,
+                         duration, out.x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
+                         [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ out.x[n:])])
 
 
-def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method, rtol=TIGHT_RTOL):
+def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method):
+    """The reported two-arc trajectory: re-integrated at TIGHT_RTOL from v0, with the model's
+    projection at the lock."""
     n = free.n
-    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=rtol, atol=rtol * 0.1)
+    f1 = free.flow(0.0, t_lock, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     vp = limit.project(qc, vc)
-    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=rtol, atol=rtol * 0.1)
+    f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
     ok = f1.ok and f2.ok
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc)))) if ok else np.inf
     sol = PhaseSolution(name, bool(out.converged and ok), out.message if ok else "integration failed",
