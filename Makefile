@@ -21,6 +21,7 @@ test: setup
 	$(VPY) -m pytest -q
 
 demo: setup
+	$(VENV)/bin/wheelchair-ros solve --params config/piston_cycle_1.yaml
 	$(VENV)/bin/wheelchair-ros dds-check
 
 bench: setup
