@@ -57,6 +57,8 @@ def test_help_explains_every_option(capsys):
     (TABLE_9_1[:4] + ["--velocities-deg", "1", "2", "3", "--hub", "0.5,0.5"], "fixed_hub"),
     (TABLE_9_1 + ["--config", "no_such"], "no configuration"),
     (TABLE_9_1 + ["--lock", "upper_arm:hand"], "unknown segment 'hand'"),
+    (TABLE_9_1[:4] + ["--velocities-deg", "1", "nan", "3"], "must be finite numbers"),
+    (TABLE_9_1 + ["--config", str(ROOT)], "no configuration"),
 ])
 def test_bad_input_exits_2_with_message(capsys, args, fragment):
     assert cli.main(["impact", *args]) == 2

@@ -135,3 +135,31 @@ def test_all_are_model_errors():
     for cls in (ConfigError, ConstraintViolationError, InvalidParameterError,
                 SingularConstraintError, UnknownSegmentError, StateShapeError):
         assert issubclass(cls, ModelError) and issubclass(cls, ValueError)
+
+
+@pytest.mark.parametrize("path, value, fragment", [
+    (("wheel",), 5, "wheel: expected a mapping"),
+    (("wheel", "hub"), [0.49, -41.971], "wheel.hub: expected a mapping"),
+    (("joint_ranges", 0), "elbow", "joint_ranges entry: expected a mapping"),
+    (("segments",), {"name": "upper_arm"}, "non-empty 'segments' list"),
+])
+def test_wrongly_shaped_sections(raw, path, value, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        load_config(_with(raw, path, value))
+
+
+def test_unreadable_yaml_is_a_config_error(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("segments: [\n")
+    with pytest.raises(ConfigError, match="broken.yaml: not valid YAML") as info:
+        load_config(path)
+    assert "\n" not in str(info.value)
+
+
+def test_non_finite_impact_state_names_the_values():
+    push = build_system(config("athlete_piston"), "attached")
+    with pytest.raises(InvalidParameterError) as info:
+        impact(push, [FixedHub.at_configuration(push, CONTACT)], CONTACT, np.array([1.0, np.nan, 0.0]))
+    assert info.value.name == "omega_minus" and math.isnan(info.value.value[1])
+    with pytest.raises(InvalidParameterError, match="theta"):
+        impact(push, [], np.array([0.0, np.inf, 0.0]), np.zeros(3))

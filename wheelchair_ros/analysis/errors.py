@@ -29,12 +29,13 @@ class C3DReadError(TrialFormatError):
 class FrameRateMismatchError(AnalysisError):
     """Two sources of the frame rate disagree (declared rate vs time column, trial vs expected)."""
 
-    def __init__(self, source: str, declared: float, found: float) -> None:
+    def __init__(self, source: str, declared: float, found: float,
+                 wording: tuple[str, str] = ("declared", "found")) -> None:
         self.source = source
         self.declared = float(declared)
         self.found = float(found)
-        super().__init__(f"{source}: frame rate {self.declared:g} Hz declared but "
-                         f"{self.found:g} Hz found")
+        super().__init__(f"{source}: frame rate {self.declared:g} Hz {wording[0]} but "
+                         f"{self.found:g} Hz {wording[1]}")
 
 
 class MissingRoleError(AnalysisError):

@@ -77,7 +77,7 @@ def _check_rate_against_times(path: str, rate: float, times: np.ndarray) -> None
 def _finish(path: str, labels: list[str], rate: float, raw: np.ndarray, units: str,
             first_frame: int, up_axis: str, expected_rate: float | None) -> Trial:
     if expected_rate is not None and abs(rate - expected_rate) > RATE_TOLERANCE * expected_rate:
-        raise FrameRateMismatchError(path, expected_rate, rate)
+        raise FrameRateMismatchError(path, expected_rate, rate, wording=("expected", "in the trial"))
     valid = missing_mask(raw)
     pos = to_z_up(to_metres(raw, units, path), up_axis)
     return Trial(labels=tuple(labels), rate=rate, positions=pos, valid=valid,
@@ -288,7 +288,8 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         raise TrialFormatError(path, f"header must start with 'frame,time', got {header[:2]}")
     cols = header[2:]
     if len(cols) % 3:
-        raise TrialFormatError(path, f"{len(cols)} coordinate columns is not a multiple of 3")
+        raise TrialFormatError(path, f"{len(cols)} coordinate columns is not a multiple of 3"
+                                     f"{_incomplete_markers(cols)}")
     labels = []
     for i in range(0, len(cols), 3):
         stems = {c.rsplit("_", 1)[0] for c in cols[i:i + 3]}
@@ -309,7 +310,7 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                     raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} "
                                                  f"is not a number") from None
     if "rate" in meta:
-        rate = float(meta["rate"])
+        rate = _positive_rate(path, meta["rate"])
         _check_rate_against_times(path, rate, data[:, 1])
     else:
         steps = np.diff(data[:, 1])
@@ -320,6 +321,26 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
     first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
     raw = data[:, 2:].reshape(len(data), len(labels), 3)
     return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate)
+
+
+def _incomplete_markers(cols: list[str]) -> str:
+    """Markers lacking exactly one _x, _y and _z column, as a message suffix ('' when none)."""
+    axes: dict[str, list[str]] = {}
+    for c in cols:
+        stem, _, axis = c.rpartition("_")
+        axes.setdefault(stem or c, []).append(axis.lower())
+    bad = [f"{stem} has {'/'.join(a) or 'none'}" for stem, a in axes.items() if sorted(a) != ["x", "y", "z"]]
+    return f"; markers without exactly one _x, _y and _z column: {', '.join(bad)}" if bad else ""
+
+
+def _positive_rate(path: str, text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise TrialFormatError(path, f"'# rate: {text}' is not a number") from None
+    if not rate > 0 or not np.isfinite(rate):
+        raise TrialFormatError(path, f"'# rate: {text}' must be a positive frame rate in Hz")
+    return rate
 
 
 def write_csv(trial: Trial, path: str | os.PathLike) -> None:
@@ -339,6 +360,8 @@ def read_trial(path: str | os.PathLike, up_axis: str = "z", expected_rate: float
                isolate: bool = False) -> Trial:
     """Read a C3D, TRC or CSV file, chosen by its suffix."""
     suffix = Path(path).suffix.lower()
+    if Path(path).is_dir():
+        raise TrialFormatError(str(path), "is a directory, not a trial file")
     if not Path(path).is_file():
         raise TrialFormatError(str(path), "no such file")
     if suffix == ".c3d":

@@ -66,8 +66,10 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     path = Path(path) if path is not None else config_path("markers_thesis.yaml")
     try:
         doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise MarkerSetError(str(path), f"cannot read: {exc}") from exc
+    except OSError as exc:
+        raise MarkerSetError(str(path), f"cannot read: {exc.strerror or exc}") from exc
+    except yaml.YAMLError as exc:
+        raise MarkerSetError(str(path), f"not valid YAML: {' '.join(str(exc).split())}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("roles"), dict):
         raise MarkerSetError(str(path), "expected a mapping with a 'roles' mapping")
     roles = {}
@@ -76,18 +78,28 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
             raise MarkerSetError(str(path), f"unknown role {role!r}; known roles: {', '.join(ROLES)}")
         if isinstance(spec, (str, list)):
             spec = {"labels": spec}
+        if not isinstance(spec, dict):
+            raise MarkerSetError(str(path), f"role {role!r}: expected a label, a list of labels or a "
+                                            f"mapping with 'labels', got {spec!r}")
         labels = spec.get("labels")
         labels = [labels] if isinstance(labels, str) else labels
         if not labels or not all(isinstance(x, str) for x in labels):
             raise MarkerSetError(str(path), f"role {role!r} needs a non-empty list of labels")
-        roles[role] = RoleSpec(tuple(labels), bool(spec.get("optional", False)))
+        optional = spec.get("optional", False)
+        if not isinstance(optional, bool):
+            raise MarkerSetError(str(path), f"role {role!r}: optional must be true or false, got {optional!r}")
+        roles[role] = RoleSpec(tuple(labels), optional)
     side = str(doc.get("side", "L")).upper()[:1]
     if side not in ("L", "R"):
         raise MarkerSetError(str(path), f"side must be L or R, got {doc.get('side')!r}")
     up = str(doc.get("up_axis", "z")).lower()
     if up not in ("x", "y", "z"):
         raise MarkerSetError(str(path), f"up_axis must be x, y or z, got {up!r}")
-    ref = tuple(float(v) for v in doc.get("horizon_reference", (-1.0, 0.0, 0.0)))
+    raw_ref = doc.get("horizon_reference", (-1.0, 0.0, 0.0))
+    try:
+        ref = tuple(float(v) for v in raw_ref)
+    except (TypeError, ValueError):
+        raise MarkerSetError(str(path), f"horizon_reference must be three numbers, got {raw_ref!r}") from None
     if len(ref) != 3 or not np.any(ref):
         raise MarkerSetError(str(path), f"horizon_reference must be a non-zero 3-vector, got {ref}")
     for needed in ("C7", "L5", "LTUB", "RTUB") + tuple(f"{side}{r}" for r in ("LEP", "MEP", "RAD", "ULN", "HUB")):

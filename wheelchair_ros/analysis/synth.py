@@ -67,6 +67,25 @@ class SynthConfig:
     long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
     seed: int = 1
 
+    def __post_init__(self) -> None:
+        for name in ("rate", "duration", "cycle_time", "pushrim_radius", "upper_arm_length", "forearm_length"):
+            if not getattr(self, name) > 0:
+                raise AnalysisError(f"synthetic trial: {name} must be positive, got {getattr(self, name)!r}")
+        for name in ("noise", "skin_artefact", "n_gaps", "long_gap"):
+            if getattr(self, name) < 0:
+                raise AnalysisError(f"synthetic trial: {name} must not be negative, got {getattr(self, name)!r}")
+        if self.harmonics < 1 or not 1 <= self.gap_length[0] <= self.gap_length[1]:
+            raise AnalysisError(f"synthetic trial: need harmonics >= 1 and 1 <= gap_length[0] <= gap_length[1], "
+                                f"got {self.harmonics!r} and {self.gap_length!r}")
+        n = int(round(self.duration * self.rate))
+        if self.n_gaps and n < 41 + self.gap_length[1]:
+            raise AnalysisError(f"synthetic trial: {n} frames ({self.duration:g} s at {self.rate:g} Hz) are too "
+                                f"few to place occlusions of up to {self.gap_length[1]} frames; need at least "
+                                f"{41 + self.gap_length[1]} (or no gaps)")
+        if self.long_gap > n - n // 2:
+            raise AnalysisError(f"synthetic trial: long_gap of {self.long_gap} frames does not fit in the second "
+                                f"half of {n} frames")
+
 
 @dataclass
 class SynthTruth:
@@ -260,13 +279,14 @@ def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters
 
 
 def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synthetic") -> dict[str, Path]:
-    """Write the trial as C3D and CSV and the truth beside it (NPZ arrays + YAML summary)."""
+    """Write the trial as C3D, TRC and CSV and the truth beside it (NPZ arrays + YAML summary)."""
     from wheelchair_ros.analysis import io
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"c3d": out / f"{stem}.c3d", "csv": out / f"{stem}.csv",
+    paths = {"c3d": out / f"{stem}.c3d", "trc": out / f"{stem}.trc", "csv": out / f"{stem}.csv",
              "truth_npz": out / f"{stem}_truth.npz", "truth_yaml": out / f"{stem}_truth.yaml"}
     io.write_c3d(trial, paths["c3d"])
+    io.write_trc(trial, paths["trc"])
     io.write_csv(trial, paths["csv"])
     arrays = {k: v for k, v in vars(truth).items() if isinstance(v, np.ndarray)}
     arrays.update({f"jc_{k}": v for k, v in truth.joint_centres_3d.items()})

@@ -13,16 +13,46 @@ sagittal plane and writes angles.csv, energies.csv, cycles.csv/.yaml (the ten cl
 parameters per cycle), report.yaml (gaps, filter, detection, messages) and plots to --out."""
 
 
+def _cutoff(text: str) -> str | float:
+    if text in ("residual", "spectrum"):
+        return text
+    try:
+        return _positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a positive number (Hz) nor 'residual' or "
+                                         "'spectrum'") from None
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
+    return value
+
+
+def _frames(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trial", help="trial file (.c3d, .trc or .csv)")
     parser.add_argument("--markers", help="marker-set YAML (default config/markers_thesis.yaml)")
     parser.add_argument("--out", default="out/analysis", help="output directory (default out/analysis)")
-    parser.add_argument("--cutoff", default="residual",
+    parser.add_argument("--cutoff", default="residual", type=_cutoff,
                         help="filter cutoff in Hz, or 'residual' (Winter) or 'spectrum' (default residual)")
-    parser.add_argument("--max-gap", type=int, default=12, help="longest gap filled, frames (default 12)")
-    parser.add_argument("--push-distance", type=float, default=None,
+    parser.add_argument("--max-gap", type=_frames, default=12, help="longest gap filled, frames (default 12)")
+    parser.add_argument("--push-distance", type=_positive, default=None,
                         help="wrist-hub distance on the pushrim, m (default: estimated from the trial)")
-    parser.add_argument("--expected-rate", type=float, default=None,
+    parser.add_argument("--expected-rate", type=_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
@@ -36,18 +66,23 @@ def run(args: argparse.Namespace) -> int:
         ms = markerset.load_marker_set(args.markers)
         print(f"reading {args.trial}", file=sys.stderr)
         trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-        cutoff = args.cutoff if args.cutoff in ("residual", "spectrum") else float(args.cutoff)
         print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
-        result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=cutoff, max_gap=args.max_gap,
+        result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
                                                                       push_distance=args.push_distance))
     except (AnalysisError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
-    paths = write_tables(result, out)
-    if not args.no_plots:
-        from wheelchair_ros.analysis.report.plots import write_plots
-        paths.update(write_plots(result, out))
+    print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
+    try:
+        paths = write_tables(result, out)
+        if not args.no_plots:
+            from wheelchair_ros.analysis.report.plots import write_plots
+            paths.update(write_plots(result, out))
+    except OSError as exc:
+        print(f"wheelchair-ros analyze: error: cannot write {exc.filename or out}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 1
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")

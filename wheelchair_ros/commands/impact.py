@@ -95,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
             if len(values) != system.n:
                 raise InvalidParameterError(option, values, f"needs {system.n} values, one per "
                                             f"coordinate ({', '.join(system.coordinates)})")
+            if not all(math.isfinite(v) for v in values):
+                raise InvalidParameterError(option, values, "must be finite numbers")
         theta = np.radians(np.asarray(args.angles_deg, dtype=float))
         omega = np.radians(np.asarray(args.velocities_deg, dtype=float))
         constraints = _constraints(args, system, theta)

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
 NAME = "synth"
-HELP = "write a synthetic 18-marker trial (C3D + CSV) with known truth beside it"
+HELP = "write a synthetic 18-marker trial (C3D, TRC, CSV) with known truth beside it"
 DESCRIPTION = """Generates a periodic arm and wheel motion in a tilted sagittal plane with markers on the
 segments, noise, skin artefact and occlusions (wheelchair_ros.analysis.synth) and writes
-<stem>.c3d, <stem>.csv, <stem>_truth.npz and <stem>_truth.yaml to --out."""
+<stem>.c3d, <stem>.trc, <stem>.csv, <stem>_truth.npz and <stem>_truth.yaml to --out."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,14 +30,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import synth
+    from wheelchair_ros.analysis.errors import AnalysisError
 
-    cfg = synth.SynthConfig(rate=args.rate, duration=args.duration, noise=args.noise_mm / 1000.0,
-                            skin_artefact=args.skin_mm / 1000.0, n_gaps=args.gaps,
-                            tilt=tuple(np.deg2rad(args.tilt_deg)), seed=args.seed)
-    trial, truth = synth.generate(cfg)
-    paths = synth.save(trial, truth, args.out, args.stem)
-    if args.plot:
-        _plot(truth, args.plot)
+    try:
+        cfg = synth.SynthConfig(rate=args.rate, duration=args.duration, noise=args.noise_mm / 1000.0,
+                                skin_artefact=args.skin_mm / 1000.0, n_gaps=args.gaps,
+                                tilt=tuple(np.deg2rad(args.tilt_deg)), seed=args.seed)
+        trial, truth = synth.generate(cfg)
+        paths = synth.save(trial, truth, args.out, args.stem)
+        if args.plot:
+            _plot(truth, args.plot)
+    except AnalysisError as exc:
+        print(f"wheelchair-ros synth: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"wheelchair-ros synth: error: cannot write {exc.filename or args.out}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 1
     print(f"{trial.n_frames} frames, {len(truth.contacts)} pushes; wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 

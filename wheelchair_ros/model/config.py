@@ -107,8 +107,13 @@ def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
     path = pathlib.Path(source)
     if not path.is_file():
         path = config_path(str(source))
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from exc
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
     return parse_config(data, default_name=path.stem)
@@ -131,6 +136,12 @@ def _number(where: str, data: Mapping[str, Any], key: str, *, sign: str = "posit
         raise InvalidParameterError(f"{where}.{key}", value, "must be positive")
     if sign == "nonnegative" and value < 0.0:
         raise InvalidParameterError(f"{where}.{key}", value, "must not be negative")
+    return value
+
+
+def _mapping(where: str, value: Any) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of keys, got {value!r}")
     return value
 
 
@@ -197,7 +208,7 @@ def _tree_order(segments: list[SegmentSpec]) -> tuple[SegmentSpec, ...]:
 
 def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyConfig:
     """Validate a configuration mapping (the parsed YAML) into a :class:`BodyConfig`."""
-    if "segments" not in data or not data["segments"]:
+    if not isinstance(data.get("segments"), list) or not data["segments"]:
         raise ConfigError("configuration needs a non-empty 'segments' list")
     body_mass = _number("config", data, "body_mass")
     gravity = _number("config", data, "gravity", default=9.81)
@@ -205,12 +216,12 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyC
     names = [s.name for s in segments]
     wheel = None
     if data.get("wheel") is not None:
-        w = data["wheel"]
+        w = _mapping("wheel", data["wheel"])
         attached = str(w.get("attached_to", segments[-1].name))
         if attached not in names:
             raise UnknownSegmentError(attached, names)
         mass = _number("wheel", w, "mass")
-        hub = w.get("hub") or {}
+        hub = _mapping("wheel.hub", w.get("hub") or {})
         seg_total = sum(s.mass for s in segments) + mass
         if "rest_mass" in w:
             rest = _number("wheel", w, "rest_mass", sign="nonnegative")
@@ -231,6 +242,7 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyC
                                                    sign="nonnegative", default=0.0)))
     ranges = []
     for r in data.get("joint_ranges") or ():
+        r = _mapping("joint_ranges entry", r)
         for key in ("proximal", "distal"):
             if r.get(key) not in names:
                 raise UnknownSegmentError(str(r.get(key)), names)

@@ -25,7 +25,7 @@ from wheelchair_ros.model.config import BodyConfig
 from wheelchair_ros.model.constraints import (Constraint, FixedHub, check_independent,
                                               check_satisfied)
 from wheelchair_ros.model.dynamics import mass_matrix
-from wheelchair_ros.model.errors import IncompatibleSystemsError
+from wheelchair_ros.model.errors import IncompatibleSystemsError, InvalidParameterError
 
 
 def tangent_basis(jacobian: np.ndarray) -> np.ndarray:
@@ -90,6 +90,9 @@ def impact(system: System, constraints: Sequence[Constraint], theta: np.ndarray,
     if before.coordinates != system.coordinates:
         raise IncompatibleSystemsError(before.coordinates, system.coordinates)
     theta, omega_minus = system.check_state(theta, omega_minus)
+    for name, value in (("theta", theta), ("omega_minus", omega_minus)):
+        if not np.all(np.isfinite(value)):
+            raise InvalidParameterError(name, value.tolist(), "must be finite (no NaN or inf)")
     m_after = mass_matrix(system, theta)
     m_before = mass_matrix(before, theta)
     if constraints:
