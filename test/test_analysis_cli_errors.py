@@ -140,3 +140,11 @@ def test_error_types_carry_the_values(tmp_path):
     with pytest.raises(TrialFormatError, match="C7 has x/y") as exc:
         io.read_csv(path)
     assert exc.value.path == str(path)
+
+
+def test_synth_skips_the_c3d_of_a_trial_too_long_for_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(io, "C3D_MAX_FRAMES", 100)
+    trial, truth = synth.generate(synth.SynthConfig(duration=1.0, n_gaps=0))
+    paths = synth.save(trial, truth, tmp_path)
+    assert "c3d" not in paths and not (tmp_path / "synthetic.c3d").exists()
+    assert io.read_trial(paths["trc"]).n_frames == io.read_trial(paths["csv"]).n_frames == 120

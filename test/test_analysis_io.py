@@ -151,3 +151,21 @@ def test_bad_marker_set_files(tmp_path):
         markerset.load_marker_set(tmp_path / "b.yaml")
     yup = markerset.load_marker_set(ROOT / "config" / "markers_yup.yaml")
     assert yup.side == "R" and yup.up_axis == "y"
+
+
+@pytest.mark.timeout(60)
+def test_c3d_frame_count_limit_is_an_error_not_a_silent_cut(tmp_path):
+    n = io.C3D_MAX_FRAMES + 65
+    long = Trial(labels=("A",), rate=120.0, positions=np.ones((n, 1, 3)), valid=np.ones((n, 1), bool))
+    with pytest.raises(TrialFormatError, match="do not fit in a C3D file"):
+        io.write_c3d(long, tmp_path / "long.c3d")
+    import ezc3d                      # a file whose 16-bit header count stops short of its data
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [120.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("A",)
+    c["data"]["points"] = np.ones((4, 1, n))
+    c.write(str(tmp_path / "cut.c3d"))
+    with pytest.raises(C3DReadError, match="16-bit frame count"):
+        io.read_trial(tmp_path / "cut.c3d")
+    io.write_csv(long, tmp_path / "long.csv")
+    assert io.read_trial(tmp_path / "long.csv").n_frames == n

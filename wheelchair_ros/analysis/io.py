@@ -30,6 +30,7 @@ from wheelchair_ros.analysis.trial import Trial
 
 UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 RATE_TOLERANCE = 1e-3  # relative; declared rate vs time-column spacing
+C3D_MAX_FRAMES = 65535  # the C3D header and POINT:FRAMES hold a 16-bit frame count
 
 
 def to_metres(positions: np.ndarray, units: str, path: str = "") -> np.ndarray:
@@ -123,6 +124,10 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
     if needed > size:
         raise C3DReadError(path, f"truncated: {n_frames} frames of {n_points} points need "
                                  f"{needed} bytes, file has {size}")
+    if n_frames >= C3D_MAX_FRAMES and size >= needed + frame_bytes:
+        raise C3DReadError(path, f"the header's 16-bit frame count stops at {n_frames} frames but the file holds "
+                                 f"about {(size - (data_block - 1) * 512) // frame_bytes}; the reader would drop "
+                                 f"the rest (export the trial as TRC or CSV)")
     return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames}
 
 
@@ -180,7 +185,14 @@ def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
 
 
 def write_c3d(trial: Trial, path: str | os.PathLike) -> None:
-    """Write a trial to C3D (millimetres, invalid samples with residual -1)."""
+    """Write a trial to C3D (millimetres, invalid samples with residual -1).
+
+    A trial longer than :data:`C3D_MAX_FRAMES` raises :class:`TrialFormatError` (the C3D writer
+    would silently keep only the first 65535 frames); write TRC or CSV instead.
+    """
+    if trial.n_frames > C3D_MAX_FRAMES:
+        raise TrialFormatError(str(path), f"{trial.n_frames} frames do not fit in a C3D file (at most "
+                                          f"{C3D_MAX_FRAMES}); write TRC or CSV instead")
     import ezc3d
     c = ezc3d.c3d()
     c["parameters"]["POINT"]["RATE"]["value"] = [trial.rate]

@@ -279,13 +279,19 @@ def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters
 
 
 def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synthetic") -> dict[str, Path]:
-    """Write the trial as C3D, TRC and CSV and the truth beside it (NPZ arrays + YAML summary)."""
+    """Write the trial as C3D, TRC and CSV and the truth beside it (NPZ arrays + YAML summary).
+
+    A trial longer than a C3D file can hold (``io.C3D_MAX_FRAMES``) gets no C3D (no ``"c3d"`` key).
+    """
     from wheelchair_ros.analysis import io
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"c3d": out / f"{stem}.c3d", "trc": out / f"{stem}.trc", "csv": out / f"{stem}.csv",
              "truth_npz": out / f"{stem}_truth.npz", "truth_yaml": out / f"{stem}_truth.yaml"}
-    io.write_c3d(trial, paths["c3d"])
+    if trial.n_frames <= io.C3D_MAX_FRAMES:
+        io.write_c3d(trial, paths["c3d"])
+    else:
+        del paths["c3d"]
     io.write_trc(trial, paths["trc"])
     io.write_csv(trial, paths["csv"])
     arrays = {k: v for k, v in vars(truth).items() if isinstance(v, np.ndarray)}

@@ -47,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"wheelchair-ros synth: error: cannot write {exc.filename or args.out}: {exc.strerror or exc}",
               file=sys.stderr)
         return 1
+    if "c3d" not in paths:
+        print(f"note: no C3D written: {trial.n_frames} frames exceed the format's 65535", file=sys.stderr)
     print(f"{trial.n_frames} frames, {len(truth.contacts)} pushes; wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
