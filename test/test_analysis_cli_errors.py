@@ -148,3 +148,31 @@ def test_synth_skips_the_c3d_of_a_trial_too_long_for_it(tmp_path, monkeypatch):
     paths = synth.save(trial, truth, tmp_path)
     assert "c3d" not in paths and not (tmp_path / "synthetic.c3d").exists()
     assert io.read_trial(paths["trc"]).n_frames == io.read_trial(paths["csv"]).n_frames == 120
+
+
+@pytest.mark.timeout(120)
+def test_energy_plot_has_arm_kinetic_potential_and_wheel_panels(tmp_path, monkeypatch):
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from wheelchair_ros.analysis import pipeline
+    from wheelchair_ros.analysis.report.plots import write_plots
+
+    trial, _ = synth.generate(synth.SynthConfig(duration=2.0, n_gaps=0, seed=7))
+    keep = [x for x in trial.labels if not x.endswith("RIM")]
+    res = pipeline.analyze(trial.select(keep), markerset.load_marker_set(), pipeline.AnalysisOptions(cutoff=10.0))
+    saved = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        saved[Path(path).name] = [(a.get_ylabel(), [t.get_text() for t in a.texts]) for a in fig.axes]
+        return real_savefig(fig, path, **kw)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    write_plots(res, tmp_path)
+    panels = saved["energies.png"]
+    assert [label.split("\n")[0] for label, _ in panels] == ["arm kinetic (J)", "arm potential (J)",
+                                                              "wheel kinetic (J)"]
+    assert "no rim marker" in panels[2][1][0]                      # says why the wheel panel is empty
+    assert all("(deg)" in label for label, _ in saved["angles.png"])

@@ -36,14 +36,29 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     fig.savefig(paths["angles"], dpi=100)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for model, e in result.energies.items():
         for seg, s in e.segments.items():
-            if seg != "wheel":
-                ax.plot(t, s.kinetic + s.rotational, label=f"{model} {seg} kinetic")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("energy (J)")
-    ax.legend(fontsize=7)
+            if seg == "wheel":
+                ax[2].plot(t, s.kinetic + s.rotational, lw=1, label=model)
+            else:
+                ax[0].plot(t, s.kinetic + s.rotational, lw=1, label=f"{model} {seg}")
+                ax[1].plot(t, s.potential, lw=1, label=f"{model} {seg}")
+    missing = {why for e in result.energies.values() for seg, why in e.unavailable.items() if seg == "wheel"}
+    if missing:
+        ax[2].text(0.5, 0.5, f"wheel energy unavailable: {'; '.join(sorted(missing))}", ha="center",
+                   transform=ax[2].transAxes)
+    ax[0].set_ylabel("arm kinetic (J)\ntranslation + rotation")
+    ax[1].set_ylabel("arm potential (J)\nabove the lab floor")
+    ax[2].set_ylabel("wheel kinetic (J)")
+    ax[2].set_xlabel("time (s)")
+    for a in ax:
+        for c in result.pushes.contacts:
+            a.axvline(t[c], color="0.85", lw=0.6, zorder=0)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=6, ncol=3, loc="upper right")
+    ax[0].set_title("segment energies (Table 5.1 planar, 3D point mass, 3D frustum; vertical lines: contacts)",
+                    fontsize=9)
     fig.tight_layout()
     fig.savefig(paths["energies"], dpi=100)
     plt.close(fig)
