@@ -59,7 +59,6 @@ from wheelchair_ros.model.fastgen import STRUCTURES
 HEADER = 5
 
 
-
 def pack(system: System, constraints: Sequence[Constraint] = ()) -> np.ndarray:
     """Pack a system and its active constraints into the parameter vector ``p`` (see module)."""
     s = system.n
@@ -96,6 +95,32 @@ def accelerations_work(p, theta, omega, out, work):
         dispatch(code, p, theta, omega, out)
     else:
         generic_accelerations(p, theta, omega, out, work)
+
+
+@njit(**_JIT)
+def _cholesky_in_place(a, base, n):
+    """Lower Cholesky factor of the n x n row-major matrix at a[base:] (lower triangle), in place."""
+    for j in range(n):
+        d = a[base + j * n + j]
+        for m in range(j):
+            d -= a[base + j * n + m] * a[base + j * n + m]
+        d = math.sqrt(d)
+        a[base + j * n + j] = d
+        for i in range(j + 1, n):
+            v = a[base + i * n + j]
+            for m in range(j):
+                v -= a[base + i * n + m] * a[base + j * n + m]
+            a[base + i * n + j] = v / d
+
+
+@njit(**_JIT)
+def _forward_in_place(a, base, n, rhs):
+    """Solve L x = b in place, L the factor at a[base:] and b at a[rhs:rhs + n]."""
+    for i in range(n):
+        v = a[rhs + i]
+        for m in range(i):
+            v -= a[base + i * n + m] * a[rhs + m]
+        a[rhs + i] = v / a[base + i * n + i]
 
 
 @njit(**_JIT)
@@ -146,22 +171,8 @@ def generic_accelerations(p, theta, omega, out, work):
         elif omega[iw] < 0.0:
             work[wz + iw] += p[2]
     # Cholesky M = L L^T in place, then z = L^-1 f
-    for j in range(s):
-        d = work[wl + j * s + j]
-        for m in range(j):
-            d -= work[wl + j * s + m] * work[wl + j * s + m]
-        d = math.sqrt(d)
-        work[wl + j * s + j] = d
-        for i in range(j + 1, s):
-            v = work[wl + i * s + j]
-            for m in range(j):
-                v -= work[wl + i * s + m] * work[wl + j * s + m]
-            work[wl + i * s + j] = v / d
-    for i in range(s):
-        v = work[wz + i]
-        for m in range(i):
-            v -= work[wl + i * s + m] * work[wz + m]
-        work[wz + i] = v / work[wl + i * s + i]
+    _cholesky_in_place(work, wl, s)
+    _forward_in_place(work, wl, s, wz)
     if k > 0:
         # J = dG/dTheta and H per row, then Y = L^-1 J column by column
         for r in range(k):
@@ -190,22 +201,8 @@ def generic_accelerations(p, theta, omega, out, work):
                 for i in range(s):
                     v += work[wy + i * k + r] * work[wy + i * k + q]
                 work[wsc + r * k + q] = v
-        for j in range(k):
-            d = work[wsc + j * k + j]
-            for m in range(j):
-                d -= work[wsc + j * k + m] * work[wsc + j * k + m]
-            d = math.sqrt(d)
-            work[wsc + j * k + j] = d
-            for i in range(j + 1, k):
-                v = work[wsc + i * k + j]
-                for m in range(j):
-                    v -= work[wsc + i * k + m] * work[wsc + j * k + m]
-                work[wsc + i * k + j] = v / d
-        for i in range(k):
-            v = work[wr + i]
-            for m in range(i):
-                v -= work[wsc + i * k + m] * work[wr + m]
-            work[wr + i] = v / work[wsc + i * k + i]
+        _cholesky_in_place(work, wsc, k)
+        _forward_in_place(work, wsc, k, wr)
         for i in range(k - 1, -1, -1):
             v = work[wr + i]
             for m in range(i + 1, k):

@@ -12,6 +12,7 @@ numba can cache it; a test checks it is current. Regenerate with
 from __future__ import annotations
 
 import pathlib
+from typing import Callable
 
 from wheelchair_ros.model.constraints import COS, LINEAR, SIN
 
@@ -25,6 +26,25 @@ OUTPUT = pathlib.Path(__file__).with_name("_fast_kernels.py")
 def _minus(head: str, products: list[str]) -> str:
     """``head - p1 - p2 ...`` in parentheses."""
     return "(" + head + "".join(f" - {x}" for x in products) + ")"
+
+
+def _emit_cholesky(emit: Callable[[str], None], n: int, matrix: str, factor: str, reciprocal: str) -> None:
+    """Straight-line lower Cholesky factor of the scalars ``{matrix}ij`` (j <= i) into
+    ``{factor}ij``, keeping the reciprocal diagonal in ``{reciprocal}j``."""
+    for j in range(n):
+        pivot = _minus(f"{matrix}{j}{j}", [f"{factor}{j}{m} * {factor}{j}{m}" for m in range(j)])
+        emit(f"    {reciprocal}{j} = 1.0 / math.sqrt{pivot}")
+        for i in range(j + 1, n):
+            emit(f"    {factor}{i}{j} = "
+                 + _minus(f"{matrix}{i}{j}", [f"{factor}{i}{m} * {factor}{j}{m}" for m in range(j)])
+                 + f" * {reciprocal}{j}")
+
+
+def _emit_forward(emit: Callable[[str], None], n: int, factor: str, reciprocal: str, rhs: str, out: str) -> None:
+    """Straight-line forward substitution ``{out} = L^-1 {rhs}`` with the factor of _emit_cholesky."""
+    for i in range(n):
+        emit(f"    {out}{i} = " + _minus(f"{rhs}{i}", [f"{factor}{i}{m} * {out}{m}" for m in range(i)])
+             + f" * {reciprocal}{i}")
 
 
 def kernel_name(s: int, kinds: tuple[int, ...]) -> str:
@@ -63,14 +83,8 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
         for j in range(i + 1):
             trig = "" if i == j else f" * (c{i} * c{j} + s{i} * s{j})"
             emit(f"    m{i}{j} = p[{oc + i * s + j}]{trig}")
-    for j in range(s):
-        pivot = _minus(f"m{j}{j}", [f"l{j}{m} * l{j}{m}" for m in range(j)])
-        emit(f"    r{j} = 1.0 / math.sqrt{pivot}")
-        for i in range(j + 1, s):
-            emit(f"    l{i}{j} = " + _minus(f"m{i}{j}", [f"l{i}{m} * l{j}{m}" for m in range(j)])
-                 + f" * r{j}")
-    for i in range(s):
-        emit(f"    z{i} = " + _minus(f"f{i}", [f"l{i}{m} * z{m}" for m in range(i)]) + f" * r{i}")
+    _emit_cholesky(emit, s, matrix="m", factor="l", reciprocal="r")
+    _emit_forward(emit, s, factor="l", reciprocal="r", rhs="f", out="z")
     for r, kind in enumerate(kinds):
         hterms = []
         for i in range(s):
@@ -89,14 +103,8 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
         emit(f"    b{r} = -({h})" + "".join(f" - y{i}_{r} * z{i}" for i in range(s)))
         for q in range(r + 1):
             emit(f"    n{r}{q} = " + " + ".join(f"y{i}_{r} * y{i}_{q}" for i in range(s)))
-    for j in range(k):
-        pivot = _minus(f"n{j}{j}", [f"g{j}{m} * g{j}{m}" for m in range(j)])
-        emit(f"    t{j} = 1.0 / math.sqrt{pivot}")
-        for i in range(j + 1, k):
-            emit(f"    g{i}{j} = " + _minus(f"n{i}{j}", [f"g{i}{m} * g{j}{m}" for m in range(j)])
-                 + f" * t{j}")
-    for i in range(k):
-        emit(f"    u{i} = " + _minus(f"b{i}", [f"g{i}{m} * u{m}" for m in range(i)]) + f" * t{i}")
+    _emit_cholesky(emit, k, matrix="n", factor="g", reciprocal="t")
+    _emit_forward(emit, k, factor="g", reciprocal="t", rhs="b", out="u")
     for i in reversed(range(k)):
         emit(f"    v{i} = " + _minus(f"u{i}", [f"g{m}{i} * v{m}" for m in range(i + 1, k)])
              + f" * t{i}")
