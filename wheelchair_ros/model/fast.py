@@ -88,7 +88,8 @@ def work_size(p: np.ndarray) -> int:
 
 
 @njit(**_JIT)
-def accelerations_work(p, theta, omega, out, work):
+def accelerations_work(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
+                       work: np.ndarray) -> None:
     """Theta-ddot and Lambda (Eq. 6.30) into ``out`` (length s + k); ``work`` is scratch."""
     code = int(p[4])
     if code >= 0:
@@ -98,8 +99,8 @@ def accelerations_work(p, theta, omega, out, work):
 
 
 @njit(**_JIT)
-def _cholesky_in_place(a, base, n):
-    """Lower Cholesky factor of the n x n row-major matrix at a[base:] (lower triangle), in place."""
+def _cholesky_in_place(a: np.ndarray, base: int, n: int) -> None:
+    """Lower Cholesky factor of the n x n row-major matrix at a[base:], in place (lower part)."""
     for j in range(n):
         d = a[base + j * n + j]
         for m in range(j):
@@ -114,7 +115,7 @@ def _cholesky_in_place(a, base, n):
 
 
 @njit(**_JIT)
-def _forward_in_place(a, base, n, rhs):
+def _forward_in_place(a: np.ndarray, base: int, n: int, rhs: int) -> None:
     """Solve L x = b in place, L the factor at a[base:] and b at a[rhs:rhs + n]."""
     for i in range(n):
         v = a[rhs + i]
@@ -124,7 +125,8 @@ def _forward_in_place(a, base, n, rhs):
 
 
 @njit(**_JIT)
-def generic_accelerations(p, theta, omega, out, work):
+def generic_accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
+                           work: np.ndarray) -> None:
     """The loop form of :func:`accelerations_work`, for any s and any row kinds.
 
     Cholesky factor L of M, Y = L^-1 J, Schur complement Y^T Y for Lambda, then
@@ -222,7 +224,7 @@ def generic_accelerations(p, theta, omega, out, work):
 
 
 @njit(**_JIT)
-def accelerations(p, theta, omega, out):
+def accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray) -> None:
     """Theta-ddot into out[:s] and Lambda into out[s:s+k] (allocates scratch only if generic)."""
     code = int(p[4])
     if code >= 0:
@@ -232,7 +234,7 @@ def accelerations(p, theta, omega, out):
 
 
 @njit(**_JIT)
-def derivative(p, y, dy, work):
+def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
     """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
     s = int(p[0])
     k = int(p[1])
@@ -248,7 +250,7 @@ def derivative(p, y, dy, work):
 
 
 @njit(**_JIT)
-def residual(p, theta, out):
+def residual(p: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
     """Constraint residuals G(Theta) into out[:k] (same units and signs as the reference)."""
     s = int(p[0])
     k = int(p[1])
@@ -274,7 +276,7 @@ def residual(p, theta, out):
 
 
 @njit(**_JIT)
-def kinetic_energy(p, theta, omega):
+def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float:
     """T = 1/2 omega^T M omega (Eq. 6.15), J."""
     s = int(p[0])
     e = 0.0

@@ -28,7 +28,8 @@ def _minus(head: str, products: list[str]) -> str:
     return "(" + head + "".join(f" - {x}" for x in products) + ")"
 
 
-def _emit_cholesky(emit: Callable[[str], None], n: int, matrix: str, factor: str, reciprocal: str) -> None:
+def _emit_cholesky(emit: Callable[[str], None], n: int, matrix: str, factor: str,
+                   reciprocal: str) -> None:
     """Straight-line lower Cholesky factor of the scalars ``{matrix}ij`` (j <= i) into
     ``{factor}ij``, keeping the reciprocal diagonal in ``{reciprocal}j``."""
     for j in range(n):
@@ -40,11 +41,12 @@ def _emit_cholesky(emit: Callable[[str], None], n: int, matrix: str, factor: str
                  + f" * {reciprocal}{j}")
 
 
-def _emit_forward(emit: Callable[[str], None], n: int, factor: str, reciprocal: str, rhs: str, out: str) -> None:
-    """Straight-line forward substitution ``{out} = L^-1 {rhs}`` with the factor of _emit_cholesky."""
+def _emit_forward(emit: Callable[[str], None], n: int, factor: str, reciprocal: str, rhs: str,
+                  out: str) -> None:
+    """Straight-line forward substitution ``{out} = L^-1 {rhs}`` (factor of _emit_cholesky)."""
     for i in range(n):
-        emit(f"    {out}{i} = " + _minus(f"{rhs}{i}", [f"{factor}{i}{m} * {out}{m}" for m in range(i)])
-             + f" * {reciprocal}{i}")
+        products = [f"{factor}{i}{m} * {out}{m}" for m in range(i)]
+        emit(f"    {out}{i} = " + _minus(f"{rhs}{i}", products) + f" * {reciprocal}{i}")
 
 
 def kernel_name(s: int, kinds: tuple[int, ...]) -> str:
