@@ -176,3 +176,15 @@ def test_energy_plot_has_arm_kinetic_potential_and_wheel_panels(tmp_path, monkey
                                                               "wheel kinetic (J)"]
     assert "no rim marker" in panels[2][1][0]                      # says why the wheel panel is empty
     assert all("(deg)" in label for label, _ in saved["angles.png"])
+
+
+@pytest.mark.timeout(120)
+def test_analyze_prints_the_ten_clinical_parameters(trial_dir, tmp_path, capsys):
+    assert cli.main(["analyze", str(trial_dir / "synthetic.csv"), "--out", str(tmp_path), "--no-plots"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = {line.split()[0]: line.split() for line in out if line.startswith("  ")}
+    assert sorted(rows, key=int) == [str(i) for i in range(1, 11)]
+    stroke = yaml.safe_load((tmp_path / "stroke_parameters.yaml").read_text())["parameters"]
+    assert float(rows["2"][-2]) == pytest.approx(stroke["hub_distance_m"], abs=5e-4)
+    assert float(rows["2"][-2]) == pytest.approx(0.490, abs=0.003) and rows["2"][-1] == "m"
+    assert float(rows["1"][-2]) == pytest.approx(1244.1, rel=0.01) and rows["1"][-1] == "deg/s"

@@ -60,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
     from wheelchair_ros.analysis.errors import AnalysisError
-    from wheelchair_ros.analysis.report.tables import write_tables
+    from wheelchair_ros.analysis.report.tables import median_stroke_parameters, write_tables
 
     try:
         ms = markerset.load_marker_set(args.markers)
@@ -86,4 +86,22 @@ def run(args: argparse.Namespace) -> int:
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
+    if result.cycles:
+        print(_summary(median_stroke_parameters(result)))
     return 0
+
+
+def _summary(p: dict[str, float]) -> str:
+    """The ten clinical parameters (thesis 9.1) in one readable block."""
+    rows = (("1  wheel speed at Release 1 start (Eq. 3.1)", p["wheel_speed_deg_s"], "deg/s"),
+            ("2  hub-shoulder distance D", p["hub_distance_m"], "m"),
+            ("3  hub-shoulder angle", p["hub_angle_deg"], "deg"),
+            ("4  cycle time", p["cycle_time_s"], "s"),
+            ("5  recovery time", p["recovery_time_s"], "s"),
+            ("6  wheel contact angle", p["contact_angle_deg"], "deg"),
+            ("7  wheel release angle", p["release_angle_deg"], "deg"),
+            ("8  elbow limit in Release 1", p["elbow_limit_deg"], "deg"),
+            ("9  upper-arm angle at Release 1 end", p["upper_arm_end_deg"], "deg"),
+            ("10 Release 1 time", p["release1_time_s"], "s"))
+    return "clinical parameters (median over cycles):\n" + "\n".join(
+        f"  {name:44s} {value:9.3f} {unit}" for name, value, unit in rows)

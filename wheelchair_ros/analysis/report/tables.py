@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -80,14 +81,25 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
     return paths
 
 
+def median_stroke_parameters(result: AnalysisResult) -> dict[str, float]:
+    """The ten clinical parameters (stroke solver's names and units), median over the cycles."""
+    per = [stroke_parameters(c) for c in result.cycles]
+    if not per:
+        return {}
+    keys = list(per[0])
+    with warnings.catch_warnings():          # a parameter unavailable in every cycle stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        median = np.nanmedian(np.array([[p[k] for k in keys] for p in per]), axis=0)
+    return {k: float(v) for k, v in zip(keys, median)}
+
+
 def _write_solver_inputs(result: AnalysisResult, out: Path) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
     inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
     if not result.cycles:
         return {}
-    per = [stroke_parameters(c) for c in result.cycles]
-    median = {k: float(np.nanmedian([p[k] for p in per])) for k in per[0]}
-    doc = {"source": result.trial.source, "cycles": len(per),
+    median = median_stroke_parameters(result)
+    doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": "median over the trial's cycles; wheel speed by Eq. 3.1 from the cycle mean; "
                    "pushrim radius = the planar wrist-hub push distance",
            "system": "athlete_piston.yaml", "pushrim_radius_m": float(result.pushes.push_distance),
