@@ -157,7 +157,7 @@ def test_energy_plot_has_arm_kinetic_potential_and_wheel_panels(tmp_path, monkey
     from matplotlib import pyplot as plt
 
     from wheelchair_ros.analysis import pipeline
-    from wheelchair_ros.analysis.report.plots import write_plots
+    from wheelchair_ros.analysis.report import plots
 
     trial, _ = synth.generate(synth.SynthConfig(duration=2.0, n_gaps=0, seed=7))
     keep = [x for x in trial.labels if not x.endswith("RIM")]
@@ -166,16 +166,20 @@ def test_energy_plot_has_arm_kinetic_potential_and_wheel_panels(tmp_path, monkey
     real_savefig = plt.Figure.savefig
 
     def spy(fig, path, **kw):
-        saved[Path(path).name] = [(a.get_ylabel(), [t.get_text() for t in a.texts]) for a in fig.axes]
+        saved[Path(path).name] = [(a.get_ylabel(), [t.get_text() for t in a.texts], a.get_title(),
+                                   max((len(line.get_xdata()) for line in a.lines), default=0)) for a in fig.axes]
         return real_savefig(fig, path, **kw)
 
     monkeypatch.setattr(plt.Figure, "savefig", spy)
-    write_plots(res, tmp_path)
+    monkeypatch.setattr(plots, "PLOT_SECONDS", 1.0)       # a "long" trial: only its start is drawn
+    plots.write_plots(res, tmp_path)
     panels = saved["energies.png"]
-    assert [label.split("\n")[0] for label, _ in panels] == ["arm kinetic (J)", "arm potential (J)",
-                                                              "wheel kinetic (J)"]
+    assert [p[0].split("\n")[0] for p in panels] == ["arm kinetic (J)", "arm potential (J)", "wheel kinetic (J)"]
     assert "no rim marker" in panels[2][1][0]                      # says why the wheel panel is empty
-    assert all("(deg)" in label for label, _ in saved["angles.png"])
+    assert all("(deg)" in p[0] for p in saved["angles.png"])
+    for name in ("angles.png", "energies.png"):
+        assert "(first 1 s of 2 s)" in saved[name][0][2]
+        assert saved[name][0][3] == 120                             # 1 s at 120 Hz drawn
 
 
 @pytest.mark.timeout(120)

@@ -10,23 +10,37 @@ from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff
 from wheelchair_ros.analysis.pipeline import AnalysisResult
 
 
+PLOT_SECONDS = 20.0   # time series show at most this much of the trial (the tables hold all of it)
+LABELS = {"theta_up": "upper arm", "theta_fore": "forearm", "wheel_contact_angle": "wrist -> hub (wheel angle)",
+          "shoulder_angle": "shoulder (Eq. 5.3)", "elbow_angle": "elbow (Eq. 5.3)",
+          "pushrim_contact_angle": "pushrim contact alpha_wh (Eq. 5.4)"}
+
+
 def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
-    """angles.png, energies.png and cutoff.png in ``out``."""
+    """angles.png, energies.png and cutoff.png in ``out``.
+
+    The time series show the first :data:`PLOT_SECONDS` of a longer trial (said in the title).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    t = result.trial.times
+    shown = min(result.trial.n_frames, int(PLOT_SECONDS * result.trial.rate))
+    t = result.trial.times[:shown]
+    contacts = [c for c in result.pushes.contacts if c < shown]
+    span = "" if shown == result.trial.n_frames else \
+        f" (first {t[-1]:.0f} s of {result.trial.n_frames / result.trial.rate:.0f} s)"
     paths = {"angles": out / "angles.png", "energies": out / "energies.png", "cutoff": out / "cutoff.png"}
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for k in ("theta_up", "theta_fore", "wheel_contact_angle"):
-        ax[0].plot(t, np.rad2deg(result.angles[k]), label=k)
+        ax[0].plot(t, np.rad2deg(result.angles[k][:shown]), label=LABELS[k])
     for k in ("shoulder_angle", "elbow_angle", "pushrim_contact_angle"):
-        ax[1].plot(t, np.rad2deg(result.angles[k]), label=k)
-    for c in result.pushes.contacts:
+        ax[1].plot(t, np.rad2deg(result.angles[k][:shown]), label=LABELS[k])
+    for c in contacts:
         for a in ax:
             a.axvline(t[c], color="0.8", lw=0.8)
+    ax[0].set_title(f"sagittal-plane angles{span}; vertical lines: pushrim contacts", fontsize=9)
     ax[0].set_ylabel("horizon angle (deg)")
     ax[1].set_ylabel("joint angle (deg)")
     ax[1].set_xlabel("time (s)")
@@ -39,11 +53,12 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for model, e in result.energies.items():
         for seg, s in e.segments.items():
+            kinetic = (s.kinetic + s.rotational)[:shown]
             if seg == "wheel":
-                ax[2].plot(t, s.kinetic + s.rotational, lw=1, label=model)
+                ax[2].plot(t, kinetic, lw=1, label=model)
             else:
-                ax[0].plot(t, s.kinetic + s.rotational, lw=1, label=f"{model} {seg}")
-                ax[1].plot(t, s.potential, lw=1, label=f"{model} {seg}")
+                ax[0].plot(t, kinetic, lw=1, label=f"{model} {seg}")
+                ax[1].plot(t, s.potential[:shown], lw=1, label=f"{model} {seg}")
     missing = {why for e in result.energies.values() for seg, why in e.unavailable.items() if seg == "wheel"}
     if missing:
         ax[2].text(0.5, 0.5, f"wheel energy unavailable: {'; '.join(sorted(missing))}", ha="center",
@@ -53,12 +68,12 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     ax[2].set_ylabel("wheel kinetic (J)")
     ax[2].set_xlabel("time (s)")
     for a in ax:
-        for c in result.pushes.contacts:
+        for c in contacts:
             a.axvline(t[c], color="0.85", lw=0.6, zorder=0)
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=6, ncol=3, loc="upper right")
-    ax[0].set_title("segment energies (Table 5.1 planar, 3D point mass, 3D frustum; vertical lines: contacts)",
-                    fontsize=9)
+    ax[0].set_title(f"segment energies{span} (Table 5.1 planar, 3D point mass, 3D frustum; "
+                    "vertical lines: contacts)", fontsize=9)
     fig.tight_layout()
     fig.savefig(paths["energies"], dpi=100)
     plt.close(fig)
