@@ -47,7 +47,8 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
     rows = np.loadtxt(inv[2:], delimiter=",")
     assert rows[0, 0] == 0.0 and np.all(np.diff(rows[:, 3]) > 0)          # the wheel turns on
     header = (out / "angles.csv").read_text().splitlines()[0].split(",")
-    assert {"theta_up", "theta_up_deg", "pushrim_contact_angle_deg", "wheel_contact_angle_deg"} <= set(header)
+    assert {"theta_up", "theta_up_deg", "pushrim_contact_angle_deg", "wheel_contact_angle_deg", "omega_up",
+            "omega_up_deg_s", "wheel_omega_deg_s"} <= set(header)
 
 
 def test_analyze_reports_a_bad_file_without_a_traceback(tmp_path, capsys):

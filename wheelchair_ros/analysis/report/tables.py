@@ -24,15 +24,15 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 
 def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
-    """angles.csv (radians and _deg), energies.csv (J), cycles.csv/.yaml, report.yaml."""
+    """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml,
+    report.yaml."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial.times
     frame = result.trial.first_frame + np.arange(result.trial.n_frames)
     ang = {"frame": frame, "time": t}
     for k, v in result.angles.items():
         ang[k] = v
-        if "omega" not in k:
-            ang[f"{k}_deg"] = np.rad2deg(v)
+        ang[f"{k}_deg_s" if "omega" in k else f"{k}_deg"] = np.rad2deg(v)
     for joint, ja in result.joint3d.items():
         for comp in ("flexion", "abduction", "rotation"):
             ang[f"{joint}_{comp}_3d_deg"] = np.rad2deg(getattr(ja, comp))
