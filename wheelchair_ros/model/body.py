@@ -59,7 +59,7 @@ class System:
         segment_origin: s x 2 fixed pivot of each segment's chain, m.
         mass_coupling: C = R^T M R, s x s (Eq. 6.9), kg m^2.
         gamma: Gamma = g R^T M ones_tilde, s (Eq. 6.22), N m.
-        viscosity: s x s joint viscous matrix B; Q_visc = -B Theta-dot (6.20, 6.6), N m s.
+        viscosity: s x s joint viscous matrix B; Q_visc = -B Theta-dot (Eq. 6.20, sec. 6.6), N m s.
         wheel_index: position of the wheel coordinate, -1 without a wheel.
         rolling_torque: constant resistive torque on the wheel coordinate, N m (Eq. 3.1).
         hub: configured fixed hub position relative to the origin (D, theta_hub), m, or None.

@@ -47,8 +47,8 @@ def potential_energy(system: System, theta: np.ndarray) -> float:
 def applied_forces(system: System, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Right-hand side of Eq. 6.24: -S Theta-dot^2 - cos(Theta) Gamma + Q_nc, N m.
 
-    Q_nc holds the joint viscous torques -B Theta-dot (6.20, 6.6) and the wheel's constant
-    rolling-resistance torque, opposing the wheel's spin (Eq. 3.1 for the free wheel).
+    Q_nc holds the joint viscous torques -B Theta-dot (Eq. 6.20, sec. 6.6) and the wheel's
+    constant rolling-resistance torque, opposing the wheel's spin (Eq. 3.1 for the free wheel).
     """
     theta, omega = system.check_state(theta, omega)
     f = -sine_matrix(system, theta) @ (omega * omega) - np.cos(theta) * system.gamma
