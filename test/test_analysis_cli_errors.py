@@ -192,3 +192,27 @@ def test_analyze_prints_the_ten_clinical_parameters(trial_dir, tmp_path, capsys)
     assert float(rows["2"][-2]) == pytest.approx(stroke["hub_distance_m"], abs=5e-4)
     assert float(rows["2"][-2]) == pytest.approx(0.490, abs=0.003) and rows["2"][-1] == "m"
     assert float(rows["1"][-2]) == pytest.approx(1244.1, rel=0.01) and rows["1"][-1] == "deg/s"
+
+
+@pytest.mark.timeout(120)
+def test_analyze_takes_the_athlete_from_a_config(trial_dir, tmp_path, capsys):
+    text = (ROOT / "config" / "athlete_piston.yaml").read_text()
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text(text.replace("mass: 1.692", "mass: 3.384"))          # forearm mass doubled
+    energies = {}
+    for name, athlete in (("thesis", "athlete_piston"), ("heavy", str(heavy))):
+        out = tmp_path / name
+        assert cli.main(["analyze", str(trial_dir / "synthetic.csv"), "--out", str(out), "--no-plots",
+                         "--athlete", athlete]) == 0
+        header, *rows = (out / "energies.csv").read_text().splitlines()
+        col = header.split(",").index("2d_forearm_kinetic")
+        energies[name] = [float(r.split(",")[col]) for r in rows[5:50]]
+    assert energies["heavy"] == pytest.approx([2 * e for e in energies["thesis"]], rel=1e-4)
+    negative = tmp_path / "negative.yaml"
+    negative.write_text(text.replace("mass: 2.077", "mass: -2.077"))
+    _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--athlete", str(negative), "--no-plots",
+                    "--out", str(tmp_path / "n")], "'segments.upper_arm.mass' = -2.077: must be positive")
+    stroke = yaml.safe_load((tmp_path / "heavy" / "stroke_parameters.yaml").read_text())
+    assert stroke["system"] == str(heavy)           # the solver gets the athlete the energies used
+    stroke = yaml.safe_load((tmp_path / "thesis" / "stroke_parameters.yaml").read_text())
+    assert stroke["system"] == "athlete_piston.yaml"

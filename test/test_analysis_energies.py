@@ -90,3 +90,13 @@ def test_reference_pose_orientation_vs_the_thesis_frame_to_frame_increment():
     ke_inc = 0.5 * (0.014 * (omega_inc[:, 0] ** 2 + omega_inc[:, 1] ** 2) + 0.0025 * omega_inc[:, 2] ** 2)
     assert np.allclose(ours[5:-5], exact, rtol=2e-3)
     assert np.max(ke_inc[5:-5]) < 0.01 * exact
+
+
+def test_body_parameters_from_the_athlete_config_equal_tables_4_2_and_4_3():
+    for name in ("athlete_piston", "athlete_trunk"):     # the trunk counts in m_rest for arm-only energies
+        got = en.BodyParameters.from_config(name)
+        ref = en.BodyParameters()
+        assert got.upper_arm == ref.upper_arm and got.forearm == ref.forearm
+        assert (got.wheel_mass, got.wheel_radius, got.body_mass, got.g) == (1.538, 0.328, 76.9, 9.81)
+        assert got.chair_mass == pytest.approx(3.167, abs=1e-12)
+        assert got.rest_mass == pytest.approx(ref.rest_mass, abs=1e-12)

@@ -15,6 +15,8 @@ import numpy as np
 from wheelchair_ros.analysis import angles3d
 from wheelchair_ros.analysis.angles import unwrap
 from wheelchair_ros.analysis.derivatives import central_difference
+from wheelchair_ros.analysis.errors import AnalysisError
+from wheelchair_ros.model.config import BodyConfig, load_config
 from wheelchair_ros.model.frustum import frustum_inertia
 
 G = 9.81
@@ -46,6 +48,31 @@ class BodyParameters:
     body_mass: float = 76.9
     chair_mass: float = 3.167
     g: float = G
+
+    @classmethod
+    def from_config(cls, config: BodyConfig | str) -> BodyParameters:
+        """The same parameters from a model configuration (``config/athlete_*.yaml`` name or path).
+
+        Needs segments ``upper_arm`` and ``forearm`` with frustum radii and a wheel. The chair mass
+        is recovered from the configuration's hub mass m_wh + m_rest/2 and all its modelled
+        segments (thesis 6.3), so with the arm-only energies here any other modelled segment (a
+        trunk) counts in ``rest_mass``.
+        """
+        cfg = config if isinstance(config, BodyConfig) else load_config(config)
+        if cfg.wheel is None:
+            raise AnalysisError(f"athlete configuration {cfg.name!r} has no wheel")
+        arm = []
+        for name in ("upper_arm", "forearm"):
+            seg = cfg.segment(name)
+            if seg.proximal_radius is None or seg.distal_radius is None:
+                raise AnalysisError(f"athlete configuration {cfg.name!r}: segment {name!r} needs proximal_radius "
+                                    f"and distal_radius (frustum, Appendix A)")
+            arm.append(SegmentParameters(seg.mass, seg.length, seg.com, seg.proximal_radius, seg.distal_radius))
+        w = cfg.wheel
+        rest = 2.0 * (w.hub_mass - w.mass)
+        chair = rest - cfg.body_mass + 2.0 * (sum(seg.mass for seg in cfg.segments) + w.mass)
+        return cls(upper_arm=arm[0], forearm=arm[1], wheel_mass=w.mass, wheel_radius=w.radius,
+                   body_mass=cfg.body_mass, chair_mass=chair, g=cfg.gravity)
 
     @property
     def rest_mass(self) -> float:

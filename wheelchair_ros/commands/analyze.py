@@ -54,28 +54,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wrist-hub distance on the pushrim, m (default: estimated from the trial)")
     parser.add_argument("--expected-rate", type=_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
+    parser.add_argument("--athlete", default="athlete_piston",
+                        help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
+                             "upper_arm and forearm (mass, length, com, frustum radii) and a wheel "
+                             "(default: %(default)s, thesis Tables 4.2-4.3)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
+    from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.report.tables import median_stroke_parameters, write_tables
 
     try:
         ms = markerset.load_marker_set(args.markers)
+        params = BodyParameters.from_config(args.athlete)
         print(f"reading {args.trial}", file=sys.stderr)
         trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
         print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
         result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
-                                                                      push_distance=args.push_distance))
+                                                                      push_distance=args.push_distance,
+                                                                      params=params))
     except (AnalysisError, ValueError, OSError) as exc:
         print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
     try:
-        paths = write_tables(result, out)
+        system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
+        paths = write_tables(result, out, system=system)
         if not args.no_plots:
             from wheelchair_ros.analysis.report.plots import write_plots
             paths.update(write_plots(result, out))

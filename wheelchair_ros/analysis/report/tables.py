@@ -23,9 +23,9 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
             w.writerow(["" if not np.isfinite(v) else f"{v:.6g}" for v in row])
 
 
-def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
+def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml") -> dict[str, Path]:
     """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml,
-    report.yaml."""
+    report.yaml, and the solver inputs (``system`` names the model configuration they are for)."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial.times
     frame = result.trial.first_frame + np.arange(result.trial.n_frames)
@@ -59,7 +59,7 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
             w.writeheader()
             w.writerows(rows)
     paths["cycles_yaml"].write_text(yaml.safe_dump({"cycles": rows}, sort_keys=False))
-    paths.update(_write_solver_inputs(result, out))
+    paths.update(_write_solver_inputs(result, out, system))
     ev = result.cutoff_evidence
     report = {
         "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
@@ -93,7 +93,7 @@ def median_stroke_parameters(result: AnalysisResult) -> dict[str, float]:
     return {k: float(v) for k, v in zip(keys, median)}
 
 
-def _write_solver_inputs(result: AnalysisResult, out: Path) -> dict[str, Path]:
+def _write_solver_inputs(result: AnalysisResult, out: Path, system: str) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
     inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
     if not result.cycles:
@@ -102,7 +102,7 @@ def _write_solver_inputs(result: AnalysisResult, out: Path) -> dict[str, Path]:
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": "median over the trial's cycles; wheel speed by Eq. 3.1 from the cycle mean; "
                    "pushrim radius = the planar wrist-hub push distance",
-           "system": "athlete_piston.yaml", "pushrim_radius_m": float(result.pushes.push_distance),
+           "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
            "parameters": median}
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
     paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
