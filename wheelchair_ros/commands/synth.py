@@ -36,7 +36,9 @@ def run(args: argparse.Namespace) -> int:
         cfg = synth.SynthConfig(rate=args.rate, duration=args.duration, noise=args.noise_mm / 1000.0,
                                 skin_artefact=args.skin_mm / 1000.0, n_gaps=args.gaps,
                                 tilt=tuple(np.deg2rad(args.tilt_deg)), seed=args.seed)
+        print(f"generating {cfg.duration:g} s at {cfg.rate:g} Hz", file=sys.stderr)
         trial, truth = synth.generate(cfg)
+        print(f"writing {trial.n_frames} frames to {args.out}", file=sys.stderr)
         paths = synth.save(trial, truth, args.out, args.stem)
         if args.plot:
             _plot(truth, args.plot)
