@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import warnings
 from pathlib import Path
 
@@ -19,8 +20,8 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)
-        for row in data:
-            w.writerow(["" if not np.isfinite(v) else f"{v:.6g}" for v in row])
+        isfinite = math.isfinite
+        w.writerows(["" if not isfinite(v) else f"{v:.6g}" for v in row] for row in data.tolist())
 
 
 def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml") -> dict[str, Path]:
