@@ -75,3 +75,12 @@ def test_residual_cutoff_on_a_band_limited_signal_with_white_noise():
     res = filters.residual_cutoff(pos, FS)
     assert np.all((res.cutoff > 6.0) & (res.cutoff < 12.0)), res.cutoff
     assert res.intercept[0, 0] == pytest.approx(0.001, rel=0.2)     # the intercept is the noise RMS
+
+
+def test_trial_too_short_for_zero_lag_filtering_names_the_frames():
+    x = np.zeros((5, 1, 3))
+    for call in (lambda: filters.filter_zero_lag(x, 120.0, 10.0), lambda: filters.residual_cutoff(x, 120.0)):
+        with pytest.raises(FilterDesignError, match="too short") as info:
+            call()
+        assert info.value.values == {"frames": 5, "needed": 10}
+    assert np.isfinite(filters.filter_causal(x, 120.0, 10.0)).all()      # the causal form has no padding

@@ -96,6 +96,16 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2], edges[1::2]))
 
 
+def _padding(design: FilterDesign) -> int:
+    """Samples ``sosfiltfilt`` pads each end with: a run must be longer to be filtered."""
+    return 3 * (2 * len(design.sos) + 1)
+
+
+def _require_frames(n: int, design: FilterDesign) -> None:
+    if n <= _padding(design):
+        raise FilterDesignError("trial too short for zero-lag filtering", frames=n, needed=_padding(design) + 1)
+
+
 def _apply(x: np.ndarray, valid: np.ndarray, design: FilterDesign) -> np.ndarray:
     """Filter (n, k) channels along axis 0; channels with gaps are filtered per valid run."""
     out = np.full_like(x, np.nan)
@@ -105,7 +115,7 @@ def _apply(x: np.ndarray, valid: np.ndarray, design: FilterDesign) -> np.ndarray
                                     zi=signal.sosfilt_zi(design.sos)[:, :, None] * seg[0][None, None, :])[0])
     if whole.any():
         out[:, whole] = run(x[:, whole])
-    pad = 3 * (2 * len(design.sos) + 1)
+    pad = _padding(design)
     for k in np.flatnonzero(~whole):
         for a, b in true_runs(valid[:, k]):
             if b - a > pad or design.passes == 1:
@@ -138,7 +148,10 @@ def filter_markers(positions: np.ndarray, valid: np.ndarray | None, fs: float,
     flat_cut = cut.reshape(-1)
     for c in np.unique(flat_cut):
         cols = np.flatnonzero(flat_cut == c)
-        out[:, cols] = _apply(x[:, cols], vmask[:, cols], design_lowpass(fs, float(c), order, passes))
+        design = design_lowpass(fs, float(c), order, passes)
+        if passes > 1:
+            _require_frames(n, design)
+        out[:, cols] = _apply(x[:, cols], vmask[:, cols], design)
     return out.reshape(n, m, 3)
 
 
@@ -279,7 +292,9 @@ def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None
     x = np.where(ok[None, :, None], positions, 0.0).reshape(n, m * 3)
     res = np.empty((len(fc), m * 3))
     for i, c in enumerate(fc):
-        y = signal.sosfiltfilt(design_lowpass(fs, float(c), DEFAULT_ORDER, 2).sos, x, axis=0)
+        design = design_lowpass(fs, float(c), DEFAULT_ORDER, 2)
+        _require_frames(n, design)
+        y = signal.sosfiltfilt(design.sos, x, axis=0)
         res[i] = np.sqrt(np.mean((x - y) ** 2, axis=0))
     sel = (fc >= lo) & (fc <= hi)
     if sel.sum() < 2:
