@@ -55,6 +55,8 @@ def test_help_explains_every_option(capsys):
 @pytest.mark.parametrize("args, fragment", [
     (["--angles-deg", "-43.575", "-85.825", "--velocities-deg", "1", "2", "3"], "--angles-deg"),
     (TABLE_9_1[:4] + ["--velocities-deg", "1", "2", "3", "--hub", "0.5,0.5"], "fixed_hub"),
+    (["--angles-deg", "-43.575", "-80", "37.711"] + TABLE_9_1[4:], "'fixed_hub': residual |-0.0260018| > 0.001 m"),
+    (["--angles-deg", "-43.575", "-80", "37.711"] + TABLE_9_1[4:], "--hub chain puts the hub where"),
     (TABLE_9_1 + ["--config", "no_such"], "no configuration"),
     (TABLE_9_1 + ["--lock", "upper_arm:hand"], "unknown segment 'hand'"),
     (TABLE_9_1[:4] + ["--velocities-deg", "1", "nan", "3"], "must be finite numbers"),

@@ -81,8 +81,8 @@ def _constraints(args, system, theta):
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.model import (InvalidParameterError, ModelError, build_system, impact,
-                                      load_config)
+    from wheelchair_ros.model import (ConstraintViolationError, InvalidParameterError, ModelError,
+                                      build_system, impact, load_config)
 
     try:
         cfg = load_config(args.config)
@@ -102,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
         constraints = _constraints(args, system, theta)
         res = impact(system, constraints, theta, omega, before=before)
     except ModelError as exc:
-        print(f"wheelchair-ros impact: error: {exc}", file=sys.stderr)
+        off_hub = (isinstance(exc, ConstraintViolationError) and exc.constraint == "fixed_hub"
+                   and args.hub == "configured")
+        hint = "; --hub chain puts the hub where the chain ends" if off_hub else ""
+        print(f"wheelchair-ros impact: error: {exc}{hint}", file=sys.stderr)
         return 2
     names = system.coordinates
     result = {
