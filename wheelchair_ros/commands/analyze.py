@@ -9,8 +9,11 @@ from pathlib import Path
 NAME = "analyze"
 HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical parameters"
 DESCRIPTION = """Reads a trial, fills short gaps, chooses the filter cutoff, filters, projects into the
-sagittal plane and writes angles.csv, energies.csv, cycles.csv/.yaml (the ten clinical
-parameters per cycle), report.yaml (gaps, filter, detection, messages) and plots to --out."""
+sagittal plane and writes to --out: angles.csv (rad, rad/s and _deg, _deg_s copies), energies.csv (J),
+cycles.csv/.yaml (the ten clinical parameters of thesis 9.1 per cycle), report.yaml (gaps and fills,
+filter cutoffs, push detection, messages), the stroke solver's inputs (stroke_parameters.yaml,
+inverse/cycle_NNN.csv) and plots (angles.png, energies.png, cutoff.png). Prints the median clinical
+parameters; progress and notes go to stderr."""
 
 
 def _cutoff(text: str) -> str | float:
