@@ -56,8 +56,12 @@ Frames are 0-based indices everywhere in the API; files written by the CLI use c
 numbers (index + ``first_frame``).
 
 Sample data: ``synth.generate(synth.SynthConfig(duration=10.0)) -> (Trial, SynthTruth)`` gives a
-10 s, 120 Hz, 18-marker trial with its truth; ``synth.save(trial, truth, out_dir)`` writes C3D, CSV
-and the truth (NPZ + YAML).
+10 s, 120 Hz, 18-marker trial with its truth; ``synth.save(trial, truth, out_dir)`` writes C3D, TRC,
+CSV and the truth (NPZ + YAML); a trial over ``io.C3D_MAX_FRAMES`` (65535) frames gets no C3D, and
+``io.write_c3d`` refuses it rather than cut it.
+
+Athlete parameters: ``energies.BodyParameters()`` holds Tables 4.2-4.3;
+``energies.BodyParameters.from_config("athlete_piston")`` reads them from a model configuration.
 
 Offline vs streaming
 --------------------
