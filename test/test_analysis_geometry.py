@@ -9,6 +9,8 @@ from scipy.spatial.transform import Rotation
 
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
+from wheelchair_ros.analysis import synth
+from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.rigid import closest_rotation, rigid_fit
 from wheelchair_ros.analysis.sagittal import planar, project, sagittal_plane
 
@@ -197,3 +199,15 @@ def test_single_frame_kernel_equals_the_vectorised_functions():
         for k, v in ref.items():
             assert ang[k] == pytest.approx(float(v), abs=1e-12), k
         assert height == arm[0][2]
+
+
+def test_horizon_reference_nearly_perpendicular_to_the_plane_is_an_error_not_a_mirror():
+    cfg = synth.SynthConfig(duration=0.5, n_gaps=0, noise=0.0005, tilt=(0.0, np.deg2rad(90.0)))
+    trial, truth = synth.generate(cfg)
+    t = {lab: trial.positions[:, i] for i, lab in enumerate(trial.labels)}
+    with pytest.raises(AnalysisError, match="horizon_reference .* 9[0-9].[0-9] deg from") as info:
+        sagittal_plane(t["LTUB"], t["RTUB"], t["C7"], t["L5"], (-1.0, 0.0, 0.0))
+    assert "marker set" in str(info.value)
+    plane = sagittal_plane(t["LTUB"], t["RTUB"], t["C7"], t["L5"], (0.0, -1.0, 0.0))   # the athlete's axis
+    th = a2.horizon_angle(planar(t["LTUB"], plane), planar(t["LLEP"], plane))
+    assert np.max(np.abs(th - truth.theta_up)) < np.deg2rad(5.0)       # not mirrored (LEP is off the axis)

@@ -21,6 +21,7 @@ import numpy as np
 from wheelchair_ros.analysis.errors import AnalysisError
 
 LAB_UP = np.array([0.0, 0.0, 1.0])
+MIN_REFERENCE_ALIGNMENT = 0.1   # |cos| between horizon_reference and the plane's horizontal (84 deg)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -68,10 +69,14 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
     e_y = _unit(up - _dot(up, n)[..., None] * n)
     e_x = _cross(e_y, n)
     ref = np.asarray(horizon_reference, float)
-    flip = np.sign(_dot(e_x, ref))[..., None]
-    if not flip.all():
-        raise AnalysisError("horizon_reference is perpendicular to the sagittal plane's horizontal")
-    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * flip, e_y=e_y)
+    along = _dot(e_x, ref / np.linalg.norm(ref))
+    worst = np.nanmin(np.abs(along)) if np.isfinite(along).any() else 1.0
+    if worst < MIN_REFERENCE_ALIGNMENT:
+        raise AnalysisError(f"horizon_reference {tuple(ref.tolist())} is {np.degrees(np.arccos(worst)):.1f} deg from "
+                            f"the sagittal plane's horizontal, so it cannot tell forward from backward (at most "
+                            f"{np.degrees(np.arccos(MIN_REFERENCE_ALIGNMENT)):.0f} deg): set horizon_reference in the "
+                            f"marker set to the lab direction the athlete faces or its opposite")
+    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
 
 
 def project(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:
