@@ -92,6 +92,8 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
 
     Checks: at least one 512-byte block, the 0x50 magic byte, parameter and data blocks inside
     the file, a sane frame range, and that the declared frames fit in the bytes present.
+    ``frames_in_file`` is how many frames the data section could hold (more than the header's
+    16-bit count in a trial longer than :data:`C3D_MAX_FRAMES`).
     """
     path = str(path)
     size = os.path.getsize(path)
@@ -124,11 +126,8 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
     if needed > size:
         raise C3DReadError(path, f"truncated: {n_frames} frames of {n_points} points need "
                                  f"{needed} bytes, file has {size}")
-    if n_frames >= C3D_MAX_FRAMES and size >= needed + frame_bytes:
-        raise C3DReadError(path, f"the header's 16-bit frame count stops at {n_frames} frames but the file holds "
-                                 f"about {(size - (data_block - 1) * 512) // frame_bytes}; the reader would drop "
-                                 f"the rest (export the trial as TRC or CSV)")
-    return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames}
+    return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames,
+            "frames_in_file": (size - (data_block - 1) * 512) // frame_bytes if frame_bytes else n_frames}
 
 
 _CHILD = r"""
@@ -173,8 +172,11 @@ def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
              isolate: bool = False) -> Trial:
     """Read marker points from a C3D file (ezc3d) after validating its header."""
     path = str(path)
-    validate_c3d_header(path)
+    header = validate_c3d_header(path)
     points, residuals, meta = _c3d_contents(path, isolate)
+    if points.shape[2] == C3D_MAX_FRAMES and header["frames_in_file"] > C3D_MAX_FRAMES:
+        raise C3DReadError(path, f"the C3D reader stopped at the 16-bit frame count ({C3D_MAX_FRAMES} frames) but "
+                                 f"the file holds about {header['frames_in_file']}; export the trial as TRC or CSV")
     raw = np.transpose(points[:3], (2, 1, 0)).astype(np.float64)
     res = np.transpose(residuals[0], (1, 0)) if residuals.size else np.zeros(raw.shape[:2])
     raw[res < 0] = np.nan
