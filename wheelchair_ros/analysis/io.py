@@ -30,6 +30,7 @@ from wheelchair_ros.analysis.trial import Trial
 
 UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 RATE_TOLERANCE = 1e-3  # relative; declared rate vs time-column spacing
+C3D_MAX_FRAMES = 65535  # the C3D header and POINT:FRAMES hold a 16-bit frame count
 
 
 def to_metres(positions: np.ndarray, units: str, path: str = "") -> np.ndarray:
@@ -77,7 +78,7 @@ def _check_rate_against_times(path: str, rate: float, times: np.ndarray) -> None
 def _finish(path: str, labels: list[str], rate: float, raw: np.ndarray, units: str,
             first_frame: int, up_axis: str, expected_rate: float | None) -> Trial:
     if expected_rate is not None and abs(rate - expected_rate) > RATE_TOLERANCE * expected_rate:
-        raise FrameRateMismatchError(path, expected_rate, rate)
+        raise FrameRateMismatchError(path, expected_rate, rate, wording=("expected", "in the trial"))
     valid = missing_mask(raw)
     pos = to_z_up(to_metres(raw, units, path), up_axis)
     return Trial(labels=tuple(labels), rate=rate, positions=pos, valid=valid,
@@ -91,6 +92,8 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
 
     Checks: at least one 512-byte block, the 0x50 magic byte, parameter and data blocks inside
     the file, a sane frame range, and that the declared frames fit in the bytes present.
+    ``frames_in_file`` is how many frames the data section could hold (more than the header's
+    16-bit count in a trial longer than :data:`C3D_MAX_FRAMES`).
     """
     path = str(path)
     size = os.path.getsize(path)
@@ -123,7 +126,8 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
     if needed > size:
         raise C3DReadError(path, f"truncated: {n_frames} frames of {n_points} points need "
                                  f"{needed} bytes, file has {size}")
-    return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames}
+    return {"n_points": n_points, "first_frame": first, "last_frame": last, "n_frames": n_frames,
+            "frames_in_file": (size - (data_block - 1) * 512) // frame_bytes if frame_bytes else n_frames}
 
 
 _CHILD = r"""
@@ -168,8 +172,11 @@ def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
              isolate: bool = False) -> Trial:
     """Read marker points from a C3D file (ezc3d) after validating its header."""
     path = str(path)
-    validate_c3d_header(path)
+    header = validate_c3d_header(path)
     points, residuals, meta = _c3d_contents(path, isolate)
+    if points.shape[2] == C3D_MAX_FRAMES and header["frames_in_file"] > C3D_MAX_FRAMES:
+        raise C3DReadError(path, f"the C3D reader stopped at the 16-bit frame count ({C3D_MAX_FRAMES} frames) but "
+                                 f"the file holds about {header['frames_in_file']}; export the trial as TRC or CSV")
     raw = np.transpose(points[:3], (2, 1, 0)).astype(np.float64)
     res = np.transpose(residuals[0], (1, 0)) if residuals.size else np.zeros(raw.shape[:2])
     raw[res < 0] = np.nan
@@ -180,7 +187,14 @@ def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
 
 
 def write_c3d(trial: Trial, path: str | os.PathLike) -> None:
-    """Write a trial to C3D (millimetres, invalid samples with residual -1)."""
+    """Write a trial to C3D (millimetres, invalid samples with residual -1).
+
+    A trial longer than :data:`C3D_MAX_FRAMES` raises :class:`TrialFormatError` (the C3D writer
+    would silently keep only the first 65535 frames); write TRC or CSV instead.
+    """
+    if trial.n_frames > C3D_MAX_FRAMES:
+        raise TrialFormatError(str(path), f"{trial.n_frames} frames do not fit in a C3D file (at most "
+                                          f"{C3D_MAX_FRAMES}); write TRC or CSV instead")
     import ezc3d
     c = ezc3d.c3d()
     c["parameters"]["POINT"]["RATE"]["value"] = [trial.rate]
@@ -288,7 +302,8 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         raise TrialFormatError(path, f"header must start with 'frame,time', got {header[:2]}")
     cols = header[2:]
     if len(cols) % 3:
-        raise TrialFormatError(path, f"{len(cols)} coordinate columns is not a multiple of 3")
+        raise TrialFormatError(path, f"{len(cols)} coordinate columns is not a multiple of 3"
+                                     f"{_incomplete_markers(cols)}")
     labels = []
     for i in range(0, len(cols), 3):
         stems = {c.rsplit("_", 1)[0] for c in cols[i:i + 3]}
@@ -309,7 +324,7 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                     raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} "
                                                  f"is not a number") from None
     if "rate" in meta:
-        rate = float(meta["rate"])
+        rate = _positive_rate(path, meta["rate"])
         _check_rate_against_times(path, rate, data[:, 1])
     else:
         steps = np.diff(data[:, 1])
@@ -320,6 +335,26 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
     first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
     raw = data[:, 2:].reshape(len(data), len(labels), 3)
     return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate)
+
+
+def _incomplete_markers(cols: list[str]) -> str:
+    """Markers lacking exactly one _x, _y and _z column, as a message suffix ('' when none)."""
+    axes: dict[str, list[str]] = {}
+    for c in cols:
+        stem, _, axis = c.rpartition("_")
+        axes.setdefault(stem or c, []).append(axis.lower())
+    bad = [f"{stem} has {'/'.join(a) or 'none'}" for stem, a in axes.items() if sorted(a) != ["x", "y", "z"]]
+    return f"; markers without exactly one _x, _y and _z column: {', '.join(bad)}" if bad else ""
+
+
+def _positive_rate(path: str, text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise TrialFormatError(path, f"'# rate: {text}' is not a number") from None
+    if not rate > 0 or not np.isfinite(rate):
+        raise TrialFormatError(path, f"'# rate: {text}' must be a positive frame rate in Hz")
+    return rate
 
 
 def write_csv(trial: Trial, path: str | os.PathLike) -> None:
@@ -339,6 +374,8 @@ def read_trial(path: str | os.PathLike, up_axis: str = "z", expected_rate: float
                isolate: bool = False) -> Trial:
     """Read a C3D, TRC or CSV file, chosen by its suffix."""
     suffix = Path(path).suffix.lower()
+    if Path(path).is_dir():
+        raise TrialFormatError(str(path), "is a directory, not a trial file")
     if not Path(path).is_file():
         raise TrialFormatError(str(path), "no such file")
     if suffix == ".c3d":

@@ -9,46 +9,110 @@ from pathlib import Path
 NAME = "analyze"
 HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical parameters"
 DESCRIPTION = """Reads a trial, fills short gaps, chooses the filter cutoff, filters, projects into the
-sagittal plane and writes angles.csv, energies.csv, cycles.csv/.yaml (the ten clinical
-parameters per cycle), report.yaml (gaps, filter, detection, messages) and plots to --out."""
+sagittal plane and writes to --out: angles.csv (rad, rad/s and _deg, _deg_s copies), energies.csv (J),
+cycles.csv/.yaml (the ten clinical parameters of thesis 9.1 per cycle), report.yaml (gaps and fills,
+filter cutoffs, push detection, messages), the stroke solver's inputs (stroke_parameters.yaml,
+inverse/cycle_NNN.csv) and plots (angles.png, energies.png, cutoff.png). Prints the median clinical
+parameters; progress and notes go to stderr."""
+
+
+def _cutoff(text: str) -> str | float:
+    if text in ("residual", "spectrum"):
+        return text
+    try:
+        return _positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a positive number (Hz) nor 'residual' or "
+                                         "'spectrum'") from None
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
+    return value
+
+
+def _frames(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trial", help="trial file (.c3d, .trc or .csv)")
     parser.add_argument("--markers", help="marker-set YAML (default config/markers_thesis.yaml)")
     parser.add_argument("--out", default="out/analysis", help="output directory (default out/analysis)")
-    parser.add_argument("--cutoff", default="residual",
+    parser.add_argument("--cutoff", default="residual", type=_cutoff,
                         help="filter cutoff in Hz, or 'residual' (Winter) or 'spectrum' (default residual)")
-    parser.add_argument("--max-gap", type=int, default=12, help="longest gap filled, frames (default 12)")
-    parser.add_argument("--push-distance", type=float, default=None,
+    parser.add_argument("--max-gap", type=_frames, default=12, help="longest gap filled, frames (default 12)")
+    parser.add_argument("--push-distance", type=_positive, default=None,
                         help="wrist-hub distance on the pushrim, m (default: estimated from the trial)")
-    parser.add_argument("--expected-rate", type=float, default=None,
+    parser.add_argument("--expected-rate", type=_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
+    parser.add_argument("--athlete", default="athlete_piston",
+                        help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
+                             "upper_arm and forearm (mass, length, com, frustum radii) and a wheel "
+                             "(default: %(default)s, thesis Tables 4.2-4.3)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
+    from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.errors import AnalysisError
-    from wheelchair_ros.analysis.report.tables import write_tables
+    from wheelchair_ros.analysis.report.tables import median_stroke_parameters, write_tables
 
     try:
         ms = markerset.load_marker_set(args.markers)
+        params = BodyParameters.from_config(args.athlete)
         print(f"reading {args.trial}", file=sys.stderr)
         trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-        cutoff = args.cutoff if args.cutoff in ("residual", "spectrum") else float(args.cutoff)
         print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
-        result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=cutoff, max_gap=args.max_gap,
-                                                                      push_distance=args.push_distance))
+        result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
+                                                                      push_distance=args.push_distance,
+                                                                      params=params))
     except (AnalysisError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
-    paths = write_tables(result, out)
-    if not args.no_plots:
-        from wheelchair_ros.analysis.report.plots import write_plots
-        paths.update(write_plots(result, out))
+    print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
+    try:
+        system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
+        paths = write_tables(result, out, system=system)
+        if not args.no_plots:
+            from wheelchair_ros.analysis.report.plots import write_plots
+            paths.update(write_plots(result, out))
+    except OSError as exc:
+        print(f"wheelchair-ros analyze: error: cannot write {exc.filename or out}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 1
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
+    if result.cycles:
+        print(_summary(median_stroke_parameters(result)))
     return 0
+
+
+def _summary(p: dict[str, float]) -> str:
+    """The ten clinical parameters (thesis 9.1) in one readable block."""
+    rows = (("1  wheel speed at Release 1 start (Eq. 3.1)", p["wheel_speed_deg_s"], "deg/s"),
+            ("2  hub-shoulder distance D", p["hub_distance_m"], "m"),
+            ("3  hub-shoulder angle", p["hub_angle_deg"], "deg"),
+            ("4  cycle time", p["cycle_time_s"], "s"),
+            ("5  recovery time", p["recovery_time_s"], "s"),
+            ("6  wheel contact angle", p["contact_angle_deg"], "deg"),
+            ("7  wheel release angle", p["release_angle_deg"], "deg"),
+            ("8  elbow limit in Release 1", p["elbow_limit_deg"], "deg"),
+            ("9  upper-arm angle at Release 1 end", p["upper_arm_end_deg"], "deg"),
+            ("10 Release 1 time", p["release1_time_s"], "s"))
+    return "clinical parameters (median over cycles):\n" + "\n".join(
+        f"  {name:44s} {value:9.3f} {unit}" for name, value, unit in rows)

@@ -59,7 +59,6 @@ from wheelchair_ros.model.fastgen import STRUCTURES
 HEADER = 5
 
 
-
 def pack(system: System, constraints: Sequence[Constraint] = ()) -> np.ndarray:
     """Pack a system and its active constraints into the parameter vector ``p`` (see module)."""
     s = system.n
@@ -89,7 +88,8 @@ def work_size(p: np.ndarray) -> int:
 
 
 @njit(**_JIT)
-def accelerations_work(p, theta, omega, out, work):
+def accelerations_work(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
+                       work: np.ndarray) -> None:
     """Theta-ddot and Lambda (Eq. 6.30) into ``out`` (length s + k); ``work`` is scratch."""
     code = int(p[4])
     if code >= 0:
@@ -99,7 +99,34 @@ def accelerations_work(p, theta, omega, out, work):
 
 
 @njit(**_JIT)
-def generic_accelerations(p, theta, omega, out, work):
+def _cholesky_in_place(a: np.ndarray, base: int, n: int) -> None:
+    """Lower Cholesky factor of the n x n row-major matrix at a[base:], in place (lower part)."""
+    for j in range(n):
+        d = a[base + j * n + j]
+        for m in range(j):
+            d -= a[base + j * n + m] * a[base + j * n + m]
+        d = math.sqrt(d)
+        a[base + j * n + j] = d
+        for i in range(j + 1, n):
+            v = a[base + i * n + j]
+            for m in range(j):
+                v -= a[base + i * n + m] * a[base + j * n + m]
+            a[base + i * n + j] = v / d
+
+
+@njit(**_JIT)
+def _forward_in_place(a: np.ndarray, base: int, n: int, rhs: int) -> None:
+    """Solve L x = b in place, L the factor at a[base:] and b at a[rhs:rhs + n]."""
+    for i in range(n):
+        v = a[rhs + i]
+        for m in range(i):
+            v -= a[base + i * n + m] * a[rhs + m]
+        a[rhs + i] = v / a[base + i * n + i]
+
+
+@njit(**_JIT)
+def generic_accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
+                           work: np.ndarray) -> None:
     """The loop form of :func:`accelerations_work`, for any s and any row kinds.
 
     Cholesky factor L of M, Y = L^-1 J, Schur complement Y^T Y for Lambda, then
@@ -146,22 +173,8 @@ def generic_accelerations(p, theta, omega, out, work):
         elif omega[iw] < 0.0:
             work[wz + iw] += p[2]
     # Cholesky M = L L^T in place, then z = L^-1 f
-    for j in range(s):
-        d = work[wl + j * s + j]
-        for m in range(j):
-            d -= work[wl + j * s + m] * work[wl + j * s + m]
-        d = math.sqrt(d)
-        work[wl + j * s + j] = d
-        for i in range(j + 1, s):
-            v = work[wl + i * s + j]
-            for m in range(j):
-                v -= work[wl + i * s + m] * work[wl + j * s + m]
-            work[wl + i * s + j] = v / d
-    for i in range(s):
-        v = work[wz + i]
-        for m in range(i):
-            v -= work[wl + i * s + m] * work[wz + m]
-        work[wz + i] = v / work[wl + i * s + i]
+    _cholesky_in_place(work, wl, s)
+    _forward_in_place(work, wl, s, wz)
     if k > 0:
         # J = dG/dTheta and H per row, then Y = L^-1 J column by column
         for r in range(k):
@@ -190,22 +203,8 @@ def generic_accelerations(p, theta, omega, out, work):
                 for i in range(s):
                     v += work[wy + i * k + r] * work[wy + i * k + q]
                 work[wsc + r * k + q] = v
-        for j in range(k):
-            d = work[wsc + j * k + j]
-            for m in range(j):
-                d -= work[wsc + j * k + m] * work[wsc + j * k + m]
-            d = math.sqrt(d)
-            work[wsc + j * k + j] = d
-            for i in range(j + 1, k):
-                v = work[wsc + i * k + j]
-                for m in range(j):
-                    v -= work[wsc + i * k + m] * work[wsc + j * k + m]
-                work[wsc + i * k + j] = v / d
-        for i in range(k):
-            v = work[wr + i]
-            for m in range(i):
-                v -= work[wsc + i * k + m] * work[wr + m]
-            work[wr + i] = v / work[wsc + i * k + i]
+        _cholesky_in_place(work, wsc, k)
+        _forward_in_place(work, wsc, k, wr)
         for i in range(k - 1, -1, -1):
             v = work[wr + i]
             for m in range(i + 1, k):
@@ -225,7 +224,7 @@ def generic_accelerations(p, theta, omega, out, work):
 
 
 @njit(**_JIT)
-def accelerations(p, theta, omega, out):
+def accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray) -> None:
     """Theta-ddot into out[:s] and Lambda into out[s:s+k] (allocates scratch only if generic)."""
     code = int(p[4])
     if code >= 0:
@@ -235,7 +234,7 @@ def accelerations(p, theta, omega, out):
 
 
 @njit(**_JIT)
-def derivative(p, y, dy, work):
+def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
     """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
     s = int(p[0])
     k = int(p[1])
@@ -251,7 +250,7 @@ def derivative(p, y, dy, work):
 
 
 @njit(**_JIT)
-def residual(p, theta, out):
+def residual(p: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
     """Constraint residuals G(Theta) into out[:k] (same units and signs as the reference)."""
     s = int(p[0])
     k = int(p[1])
@@ -277,7 +276,7 @@ def residual(p, theta, out):
 
 
 @njit(**_JIT)
-def kinetic_energy(p, theta, omega):
+def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float:
     """T = 1/2 omega^T M omega (Eq. 6.15), J."""
     s = int(p[0])
     e = 0.0

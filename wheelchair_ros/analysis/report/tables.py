@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,20 +20,20 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)
-        for row in data:
-            w.writerow(["" if not np.isfinite(v) else f"{v:.6g}" for v in row])
+        isfinite = math.isfinite
+        w.writerows(["" if not isfinite(v) else f"{v:.6g}" for v in row] for row in data.tolist())
 
 
-def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
-    """angles.csv (radians and _deg), energies.csv (J), cycles.csv/.yaml, report.yaml."""
+def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml") -> dict[str, Path]:
+    """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml,
+    report.yaml, and the solver inputs (``system`` names the model configuration they are for)."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial.times
     frame = result.trial.first_frame + np.arange(result.trial.n_frames)
     ang = {"frame": frame, "time": t}
     for k, v in result.angles.items():
         ang[k] = v
-        if "omega" not in k:
-            ang[f"{k}_deg"] = np.rad2deg(v)
+        ang[f"{k}_deg_s" if "omega" in k else f"{k}_deg"] = np.rad2deg(v)
     for joint, ja in result.joint3d.items():
         for comp in ("flexion", "abduction", "rotation"):
             ang[f"{joint}_{comp}_3d_deg"] = np.rad2deg(getattr(ja, comp))
@@ -58,7 +60,7 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
             w.writeheader()
             w.writerows(rows)
     paths["cycles_yaml"].write_text(yaml.safe_dump({"cycles": rows}, sort_keys=False))
-    paths.update(_write_solver_inputs(result, out))
+    paths.update(_write_solver_inputs(result, out, system))
     ev = result.cutoff_evidence
     report = {
         "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
@@ -80,17 +82,28 @@ def write_tables(result: AnalysisResult, out: Path) -> dict[str, Path]:
     return paths
 
 
-def _write_solver_inputs(result: AnalysisResult, out: Path) -> dict[str, Path]:
+def median_stroke_parameters(result: AnalysisResult) -> dict[str, float]:
+    """The ten clinical parameters (stroke solver's names and units), median over the cycles."""
+    per = [stroke_parameters(c) for c in result.cycles]
+    if not per:
+        return {}
+    keys = list(per[0])
+    with warnings.catch_warnings():          # a parameter unavailable in every cycle stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        median = np.nanmedian(np.array([[p[k] for k in keys] for p in per]), axis=0)
+    return {k: float(v) for k, v in zip(keys, median)}
+
+
+def _write_solver_inputs(result: AnalysisResult, out: Path, system: str) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
     inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
     if not result.cycles:
         return {}
-    per = [stroke_parameters(c) for c in result.cycles]
-    median = {k: float(np.nanmedian([p[k] for p in per])) for k in per[0]}
-    doc = {"source": result.trial.source, "cycles": len(per),
+    median = median_stroke_parameters(result)
+    doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": "median over the trial's cycles; wheel speed by Eq. 3.1 from the cycle mean; "
                    "pushrim radius = the planar wrist-hub push distance",
-           "system": "athlete_piston.yaml", "pushrim_radius_m": float(result.pushes.push_distance),
+           "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
            "parameters": median}
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
     paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
