@@ -116,8 +116,10 @@ def phase_boundaries(traj: SampledTrajectory, phases: int, push_phases: int | No
     t0, tr, tc = traj.t[0], traj.release_time, traj.t[-1]
     b = np.concatenate([np.linspace(t0, tr, push_phases + 1), np.linspace(tr, tc, phases - push_phases + 1)[1:]])
     for k in range(1, len(b) - 1):
+        if k == push_phases:
+            continue  # the release boundary stays the release time exactly
         i = int(np.argmin(np.abs(traj.t - b[k])))
-        if abs(traj.t[i] - b[k]) < 1e-3 and traj.t[i] != tr:
+        if abs(traj.t[i] - b[k]) < 1e-3:
             b[k] = traj.t[i]
     return b
 
