@@ -1,0 +1,231 @@
+"""filter_projection node: raw markers -> short-gap handling -> causal filter -> sagittal projection.
+
+Subscribes ``markers/raw`` (MarkerFrame) and publishes, per frame, ``markers/filtered``
+(MarkerFrame) and ``sagittal`` (SagittalFrame: plane of thesis 5.2 and every marker's in-plane
+coordinates, Eq. 5.1). The science is the analysis library's streaming form:
+:class:`~wheelchair_ros.analysis.gaps.StreamingGapFiller` (``gap_mode`` flag / hold / bridge, up
+to ``max_gap`` frames), :class:`~wheelchair_ros.analysis.filters.StreamingButterworth` (causal
+order 2, per-marker state) and :func:`~wheelchair_ros.analysis.sagittal.sagittal_plane` /
+:func:`~wheelchair_ros.analysis.sagittal.planar` on the filtered frame.
+
+Parameters (``config/nodes.yaml``): ``rate`` (Hz), ``cutoff`` (Hz), ``gap_mode``, ``max_gap``
+(frames), ``marker_set`` (a file in config/ or a path; "" = markers_thesis.yaml), ``labels``
+(the marker labels in order; empty = those of the first frame), and ``qos.<stream>.profile`` /
+``.depth`` for ``markers_raw``, ``markers_filtered`` and ``sagittal``.
+
+Bad input (see :mod:`wheelchair_ros.nodes.guard`): a NaN sample flagged valid is treated as
+occluded; unknown labels are ignored (configured labels absent from a frame are occluded);
+parallel arrays of different lengths, duplicate labels and stamps that do not increase skip the
+frame.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wheelchair_ros.analysis.filters import StreamingButterworth
+from wheelchair_ros.analysis.gaps import StreamingGapFiller
+from wheelchair_ros.analysis.markerset import MarkerSet, config_path, load_marker_set, resolve
+from wheelchair_ros.analysis.sagittal import planar, sagittal_plane
+from wheelchair_ros.analysis.trial import Trial
+
+NODE_NAME = "filter_projection"
+
+
+def marker_set_from_parameter(value: str) -> MarkerSet:
+    """``""`` -> the default set; a bare file name -> ``config/<name>``; else a path."""
+    if not value:
+        return load_marker_set()
+    path = Path(value)
+    return load_marker_set(path if path.exists() or path.is_absolute() else config_path(value))
+
+
+@dataclass
+class Projected:
+    """One processed frame: filtered lab positions and the sagittal projection of every marker."""
+
+    filtered: np.ndarray        # (n, 3) m, NaN where unavailable
+    valid: np.ndarray           # (n,) bool
+    status: np.ndarray          # (n,) StreamingGapFiller status (MEASURED/HELD/BRIDGED/MISSING)
+    origin: np.ndarray          # (3,) TubMid
+    normal: np.ndarray          # (3,)
+    e_x: np.ndarray             # (3,)
+    e_y: np.ndarray             # (3,)
+    xy: np.ndarray              # (n, 2) in-plane coordinates about TubMid
+    out_of_plane: np.ndarray    # (n,) signed distance from the plane
+
+
+class FilterProjection:
+    """The per-frame chain with its state (gap handler and filter); no ROS in here."""
+
+    def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
+                 max_gap: int, gap_mode: str) -> None:
+        probe = Trial(labels=tuple(labels), rate=rate, positions=np.zeros((1, len(labels), 3)),
+                      valid=np.ones((1, len(labels)), bool))
+        roles = resolve(markers, probe)
+        self.labels = tuple(labels)
+        self.markers = markers
+        self._plane_idx = [roles.index[r] for r in ("LTUB", "RTUB", "C7", "L5")]
+        segments = [[roles.index[r] for r in members if roles.has(r)] for members in markers.segments.values()]
+        self.gaps = StreamingGapFiller(len(labels), max_gap, gap_mode, [s for s in segments if len(s) >= 4])
+        self.filter = StreamingButterworth(len(labels), rate, cutoff)
+
+    def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
+        x, ok, status = self.gaps.step(positions, valid)
+        y = self.filter.step(x, ok)
+        ok = ok & np.isfinite(y).all(axis=1)
+        lt, rt, c7, l5 = (y[i] for i in self._plane_idx)
+        plane = sagittal_plane(lt, rt, c7, l5, self.markers.horizon_reference)
+        xy = planar(y, plane)
+        oop = (y - plane.origin) @ plane.normal
+        ok = ok & np.isfinite(xy).all(axis=1)
+        return Projected(y, ok, status, plane.origin, plane.normal, plane.e_x, plane.e_y, xy, oop)
+
+
+class LabelAligner:
+    """Maps a message's labels onto the configured order (cached per distinct label tuple)."""
+
+    def __init__(self, labels: tuple[str, ...]) -> None:
+        self.labels = labels
+        self._index = {name: i for i, name in enumerate(labels)}
+        self._cache: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, tuple[str, ...]]] = {}
+
+    def plan(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """(source rows, target rows, unknown names) for a message with ``names``."""
+        if names not in self._cache:
+            src, dst = [], []
+            for i, name in enumerate(names):
+                j = self._index.get(name)
+                if j is not None:
+                    src.append(i)
+                    dst.append(j)
+            unknown = tuple(n for n in names if n not in self._index)
+            self._cache[names] = (np.array(src, int), np.array(dst, int), unknown)
+        return self._cache[names]
+
+    def align(self, names: tuple[str, ...], positions: np.ndarray, valid: np.ndarray):
+        src, dst, unknown = self.plan(names)
+        pos = np.full((len(self.labels), 3), np.nan)
+        ok = np.zeros(len(self.labels), bool)
+        pos[dst] = positions[src]
+        ok[dst] = valid[src]
+        return pos, ok, unknown
+
+
+def read_frame(msg, guard, last_stamp_ns: int | None):
+    """Validate a MarkerFrame: returns (names, positions (n,3), valid (n,), stamp_ns) or None (skipped)."""
+    from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.convert import stamp_to_ns
+
+    n = len(msg.names)
+    if len(msg.positions) != n or len(msg.valid) != n:
+        guard.report(g.WRONG_LENGTH, f"frame {msg.frame_number}: {n} names, {len(msg.positions)} positions, "
+                                     f"{len(msg.valid)} valid flags")
+        return None
+    names = tuple(msg.names)
+    if len(set(names)) != n:
+        guard.report(g.DUPLICATE_NAME, f"frame {msg.frame_number}: labels {sorted(names)}")
+        return None
+    stamp = stamp_to_ns(msg.header.stamp)
+    if last_stamp_ns is not None and stamp <= last_stamp_ns:
+        guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {stamp} ns after {last_stamp_ns} ns")
+        return None
+    pos = np.array([(p.x, p.y, p.z) for p in msg.positions], dtype=np.float64).reshape(n, 3)
+    valid = np.array(msg.valid, dtype=bool)
+    finite = np.isfinite(pos).all(axis=1)
+    bad = valid & ~finite
+    if bad.any():
+        guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite positions flagged valid for "
+                                     f"{[names[i] for i in np.flatnonzero(bad)]}", int(bad.sum()))
+    return names, pos, valid & finite, stamp
+
+
+def make_filter_projection_node(stop: threading.Event):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes`)."""
+    from geometry_msgs.msg import Point, Vector3
+    from rclpy.node import Node
+
+    from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
+    from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.qos import declare_qos
+
+    def point(v) -> Point:
+        return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def vector(v) -> Vector3:
+        return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    class FilterProjectionNode(Node):
+        def __init__(self) -> None:
+            super().__init__(NODE_NAME)
+            self.rate = float(self.declare_parameter("rate", 120.0).value)
+            self.cutoff = float(self.declare_parameter("cutoff", 10.0).value)
+            self.gap_mode = str(self.declare_parameter("gap_mode", "hold").value)
+            self.max_gap = int(self.declare_parameter("max_gap", 12).value)
+            self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
+            labels = [x for x in self.declare_parameter("labels", [""]).value if x]
+            qos_in = declare_qos(self, "markers_raw", "reliable")
+            self.pub_filtered = self.create_publisher(MarkerFrame, "markers/filtered",
+                                                      declare_qos(self, "markers_filtered", "reliable"))
+            self.pub_sagittal = self.create_publisher(SagittalFrame, "sagittal", declare_qos(self, "sagittal", "reliable"))
+            self.guard = g.InputGuard(self.get_logger(), "markers/raw")
+            self.chain: FilterProjection | None = None
+            self.last_stamp: int | None = None
+            if labels:
+                self.setup(tuple(labels))
+            self.create_subscription(MarkerFrame, "markers/raw", self.on_frame, qos_in)
+            self.create_timer(10.0, self.guard.log_summary)
+
+        def setup(self, labels: tuple[str, ...]) -> None:
+            self.chain = FilterProjection(labels, self.rate, self.markers, self.cutoff, self.max_gap, self.gap_mode)
+            self.aligner = LabelAligner(labels)
+            self.get_logger().info(f"processing {len(labels)} markers at {self.rate} Hz, cutoff {self.cutoff} Hz, "
+                                   f"gaps: {self.gap_mode} up to {self.max_gap} frames")
+
+        def on_frame(self, msg) -> None:
+            frame = read_frame(msg, self.guard, self.last_stamp)
+            if frame is None:
+                return
+            names, pos, valid, stamp = frame
+            if self.chain is None:
+                try:
+                    self.setup(names)
+                except ValueError as exc:   # the first frame lacks a required role: wait for a usable one
+                    self.guard.report(g.UNUSABLE_LABELS, str(exc))
+                    return
+            pos, valid, unknown = self.aligner.align(names, pos, valid)
+            if unknown:
+                self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {list(unknown)} ignored", len(unknown))
+            self.last_stamp = stamp
+            out = self.chain.step(pos, valid)
+            labels = list(self.chain.labels)
+            ok = out.valid.tolist()
+            self.pub_filtered.publish(MarkerFrame(
+                header=msg.header, frame_number=msg.frame_number, names=labels,
+                positions=[Point(x=a, y=b, z=c) for a, b, c in out.filtered.tolist()], valid=ok))
+            self.pub_sagittal.publish(SagittalFrame(
+                header=msg.header, frame_number=msg.frame_number, plane_origin=point(out.origin),
+                plane_normal=vector(out.normal), plane_x_axis=vector(out.e_x), plane_y_axis=vector(out.e_y),
+                names=labels, x=out.xy[:, 0].tolist(), y=out.xy[:, 1].tolist(),
+                out_of_plane=out.out_of_plane.tolist(), valid=ok))
+
+        def destroy_node(self):
+            self.guard.log_summary(False)
+            return super().destroy_node()
+
+    return FilterProjectionNode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ros.nodes.runtime import run_nodes
+
+    return run_nodes([make_filter_projection_node], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

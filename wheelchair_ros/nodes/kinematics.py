@@ -1,0 +1,389 @@
+"""kinematics node: sagittal points -> angles, rates, energies, stroke events, cycles, stick figure.
+
+Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
+
+* ``angles`` (sensor_msgs/JointState): the horizon angles of upper arm and forearm (5.4.1),
+  the wheel rotation angle, the shoulder and elbow angles (Eq. 5.3), the pushrim contact angle
+  alpha_wh (Eq. 5.4) and the wheel contact angle (wrist -> hub direction, clinical parameters
+  6-7), with their rates (central differences, Eq. 4.2/5.7);
+* ``energies`` (SegmentEnergies): Table 5.1 point-mass upper arm and forearm, and the wheel
+  (4.5.1/5.5.1, Eq. 5.6);
+* ``events`` (StrokeEvent): contact, release and cycle from the wrist-hub distance (3.1.1);
+* ``cycles`` (CycleSummary): the ten clinical parameters of each closed cycle (9.1);
+* ``stick_figure`` (visualization_msgs/MarkerArray): arm, wheel, pushrim and wrist path in the lab
+  frame for RViz / Foxglove.
+
+Central differences need the next frame, so ``angles`` and ``energies`` of frame k are published
+when frame k+1 arrives (one frame late; the message's stamp and frame_number are frame k's).
+:class:`KinematicsStream` is the computation without ROS; it calls the analysis library
+(:mod:`~wheelchair_ros.analysis.angles`, :func:`~wheelchair_ros.analysis.energies.arm_energies_2d`,
+:class:`~wheelchair_ros.analysis.cycles.OnlineCycleDetector`,
+:func:`~wheelchair_ros.analysis.cycles.cycle_parameters`) in the same way as
+:class:`~wheelchair_ros.analysis.pipeline.StreamingAnalyzer`, so a replayed trial gives the same
+numbers as that analyzer run on the same raw frames.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from wheelchair_ros.analysis import angles as a2
+from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector, cycle_parameters
+from wheelchair_ros.analysis.markerset import MarkerSet, resolve
+from wheelchair_ros.analysis.trial import Trial
+
+NODE_NAME = "kinematics"
+ANGLE_NAMES = ("upper_arm_horizon", "forearm_horizon", "wheel_rotation", "shoulder", "elbow",
+               "pushrim_contact", "wheel_contact")
+_KEYS = ("theta_up", "theta_fore", "wheel_angle", "shoulder_angle", "elbow_angle",
+         "pushrim_contact_angle", "wheel_contact_angle")
+SEGMENTS = ("upper_arm", "forearm", "wheel")
+CONTINUOUS = ("theta_up", "theta_fore", "wheel_angle")   # unwrapped frame to frame before differencing
+
+
+@dataclass
+class Plane:
+    """The sagittal plane of one frame (lab frame): origin, unit normal, in-plane basis."""
+
+    origin: np.ndarray
+    normal: np.ndarray
+    e_x: np.ndarray
+    e_y: np.ndarray
+
+    def to_lab(self, xy: np.ndarray, out_of_plane: np.ndarray | float = 0.0) -> np.ndarray:
+        """Lab points from in-plane coordinates (and the distance from the plane)."""
+        xy = np.asarray(xy, float)
+        return (self.origin + xy[..., :1] * self.e_x + xy[..., 1:2] * self.e_y
+                + np.asarray(out_of_plane, float)[..., None] * self.normal)
+
+
+@dataclass
+class KinematicsFrame:
+    """What one :meth:`KinematicsStream.step` returns (``step`` counts frames from 0).
+
+    ``angles``/``points`` are the current frame's; ``previous`` holds the angles of the previous
+    frame, ``rates`` and ``energies`` belong to that previous frame (None for the first two).
+    """
+
+    step: int
+    angles: dict[str, float]
+    points: dict[str, np.ndarray]          # planar shoulder, elbow, wrist, hub
+    lab: dict[str, np.ndarray]             # the same points in the lab frame
+    wrist_hub_distance: float
+    previous: dict[str, float] | None
+    rates: dict[str, float] | None
+    energies: dict[str, en.SegmentEnergy] | None
+    events: list[tuple[str, float, int]]
+    cycle: CycleParameters | None
+
+
+class KinematicsStream:
+    """Angles, rates, energies, events and cycles frame by frame, with explicit state."""
+
+    def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, push_distance: float,
+                 tolerance: float = DEFAULT_TOLERANCE, params: en.BodyParameters = en.BodyParameters(),
+                 buffer_frames: int | None = None) -> None:
+        probe = Trial(labels=tuple(labels), rate=rate, positions=np.zeros((1, len(labels), 3)),
+                      valid=np.ones((1, len(labels)), bool))
+        roles = resolve(markers, probe)
+        self.labels = tuple(labels)
+        idx = lambda generic: roles.index[markers.role(generic)]
+        self._arm = [idx(r) for r in ("TUB", "LEP", "MEP", "RAD", "ULN")]
+        self._hub, self._l5 = idx("HUB"), idx("L5")
+        self._rim = idx("RIM") if roles.has(markers.role("RIM")) else None
+        self.rate, self.dt = rate, 1.0 / rate
+        self.params = params
+        self.detector = OnlineCycleDetector(push_distance, tolerance)
+        self.frame = -1
+        self._window: deque = deque(maxlen=3)          # (angles, shoulder height, hub height) of the last frames
+        self._prev: dict[str, float] | None = None
+        self._buffer: list[tuple] = []
+        self._max_buffer = buffer_frames or int(4 * rate)
+        self._contact: int | None = None
+        self._release: int | None = None
+
+    @property
+    def has_wheel(self) -> bool:
+        return self._rim is not None
+
+    def step(self, xy: np.ndarray, plane: Plane, out_of_plane: np.ndarray) -> KinematicsFrame:
+        """One frame: ``xy`` (n, 2) in-plane coordinates of the markers (NaN = unavailable)."""
+        self.frame += 1
+        tub, lep, mep, rad, uln = (xy[i] for i in self._arm)
+        sh, el, wr = a2.joint_centres(tub, lep, mep, rad, uln)
+        hub, l5 = xy[self._hub], xy[self._l5]
+        ang = {"theta_up": float(a2.horizon_angle(sh, el)), "theta_fore": float(a2.horizon_angle(el, wr)),
+               "shoulder_angle": float(a2.shoulder_angle(sh, el, l5)), "elbow_angle": float(a2.elbow_angle(sh, el, wr)),
+               "pushrim_contact_angle": float(a2.pushrim_contact_angle(el, wr, hub)),
+               "wheel_contact_angle": float(a2.wheel_contact_angle(wr, hub))}
+        hub3 = plane.to_lab(hub, out_of_plane[self._hub])
+        if self._rim is not None:
+            rim3 = plane.to_lab(xy[self._rim], out_of_plane[self._rim])
+            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub3, rim3, plane.normal, plane.e_x, plane.e_y))
+        else:
+            ang["wheel_angle"] = float("nan")
+        if self._prev is not None:
+            for k in CONTINUOUS:
+                ang[k] = self._prev[k] + float(np.angle(np.exp(1j * (ang[k] - self._prev[k]))))
+        sh3 = plane.to_lab(sh, out_of_plane[self._arm[0]])
+        self._window.append((ang, float(sh3[2]), float(hub3[2])))
+        rates = energies = None
+        if len(self._window) == 3:
+            rates, energies = self._differences()
+        events = self.detector.step(self.frame * self.dt, wr, hub)
+        self._buffer.append((sh, wr, hub, ang["theta_up"], ang["elbow_angle"],
+                             rates["wheel_angle"] if rates and self.has_wheel else np.nan))
+        cycle = None
+        for kind, _, f in events:
+            if kind == "release":
+                self._release = f
+            elif kind == "contact":
+                if self._contact is not None and self._release is not None:
+                    cycle = self._close_cycle(f)
+                self._contact, self._release = f, None
+                self._buffer = self._buffer[-1:]
+        if len(self._buffer) > self._max_buffer:
+            self._buffer = self._buffer[-self._max_buffer:]
+            self._contact = None
+        previous, self._prev = self._prev, ang
+        el3 = plane.to_lab(el, 0.5 * (out_of_plane[self._arm[1]] + out_of_plane[self._arm[2]]))
+        wr3 = plane.to_lab(wr, 0.5 * (out_of_plane[self._arm[3]] + out_of_plane[self._arm[4]]))
+        return KinematicsFrame(step=self.frame, angles=ang, points={"shoulder": sh, "elbow": el, "wrist": wr, "hub": hub},
+                               lab={"shoulder": sh3, "elbow": el3, "wrist": wr3, "hub": hub3},
+                               wrist_hub_distance=float(np.linalg.norm(wr - hub)), previous=previous,
+                               rates=rates, energies=energies, events=events, cycle=cycle)
+
+    def _differences(self) -> tuple[dict[str, float], dict[str, en.SegmentEnergy]]:
+        """Rates and Table 5.1 energies of the middle frame of the last three (Eq. 4.2/5.7)."""
+        angs = [w[0] for w in self._window]
+        series = {k: np.array([a[k] for a in angs]) for k in _KEYS}
+        rates = {k: float((v[2] - v[0]) / (2.0 * self.dt)) for k, v in series.items()}
+        arm = en.arm_energies_2d(series["theta_up"], series["theta_fore"], self.dt, self.params,
+                                 shoulder_height=np.array([w[1] for w in self._window]))
+        energies = {name: en.SegmentEnergy(*(float(getattr(e, f)[1]) for f in ("potential", "kinetic", "rotational")))
+                    for name, e in arm.items()}
+        if self.has_wheel:
+            w = en.wheel_energy(np.array(self._window[1][2]), np.array(rates["wheel_angle"]), self.params)
+            energies["wheel"] = en.SegmentEnergy(float(w.potential), float(w.kinetic), float(w.rotational))
+        return rates, energies
+
+    def _close_cycle(self, next_contact: int) -> CycleParameters:
+        buf = self._buffer
+        base = next_contact - (len(buf) - 1)
+        cols = list(zip(*buf))
+        sh, wr, hub = (np.array(c) for c in cols[:3])
+        th_up, elbow = np.array(cols[3]), np.array(cols[4])
+        omega = np.array(cols[5])
+        omega[:-1] = omega[1:]                  # rates arrive one frame late
+        omega[-1] = np.nan
+        has_wheel = np.isfinite(omega).any()
+        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
+                              hub, th_up, elbow, omega if has_wheel else None)
+        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
+        return cp
+
+
+def stroke_parameters_fields(cp: CycleParameters) -> dict[str, float]:
+    """The fields of ``wheelchair_msgs/StrokeParameters`` (SI) from a cycle's parameters.
+
+    Parameter 1 of thesis 9.1 is the wheel speed at the start of Release 1, i.e. at release.
+    """
+    return {"wheel_speed": cp.wheel_speed_at_release, "hub_distance": cp.hub_distance, "hub_angle": cp.hub_angle,
+            "cycle_time": cp.cycle_time, "recovery_time": cp.recovery_time,
+            "wheel_contact_angle": cp.wheel_contact_angle, "wheel_release_angle": cp.wheel_release_angle,
+            "elbow_limit": cp.elbow_limit, "upper_arm_end_angle": cp.release1_upper_arm_angle,
+            "release1_time": cp.release1_time}
+
+
+def circle(centre: np.ndarray, radius: float, plane: Plane, n: int = 36) -> np.ndarray:
+    """(n+1, 3) closed circle of ``radius`` about a lab point, in the sagittal plane."""
+    a = np.linspace(0.0, 2 * np.pi, n + 1)
+    return centre + radius * (np.cos(a)[:, None] * plane.e_x + np.sin(a)[:, None] * plane.e_y)
+
+
+def make_kinematics_node(stop: threading.Event):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes`)."""
+    from geometry_msgs.msg import Point
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
+    from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
+    from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
+    from wheelchair_ros.nodes.qos import declare_qos
+
+    kinds = {"contact": StrokeEvent.CONTACT, "release": StrokeEvent.RELEASE, "cycle": StrokeEvent.CYCLE}
+
+    class KinematicsNode(Node):
+        def __init__(self) -> None:
+            super().__init__(NODE_NAME)
+            self.rate = float(self.declare_parameter("rate", 120.0).value)
+            self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
+            self.push_distance = float(self.declare_parameter("push_distance", 0.186).value)
+            self.tolerance = float(self.declare_parameter("tolerance", DEFAULT_TOLERANCE).value)
+            stick_rate = float(self.declare_parameter("stick_figure_rate", 30.0).value)
+            self.stick_every = max(1, int(round(self.rate / stick_rate))) if stick_rate > 0 else 0
+            self.path = deque(maxlen=int(self.declare_parameter("wrist_path_frames", 120).value))
+            qos_in = declare_qos(self, "sagittal", "reliable")
+            self.pub_angles = self.create_publisher(JointState, "angles", declare_qos(self, "angles", "reliable"))
+            self.pub_energies = self.create_publisher(SegmentEnergies, "energies", declare_qos(self, "energies", "reliable"))
+            self.pub_events = self.create_publisher(StrokeEvent, "events", declare_qos(self, "events", "reliable"))
+            self.pub_cycles = self.create_publisher(CycleSummary, "cycles", declare_qos(self, "cycles", "reliable"))
+            self.pub_stick = self.create_publisher(MarkerArray, "stick_figure", declare_qos(self, "stick_figure", "reliable"))
+            self.guard = g.InputGuard(self.get_logger(), "sagittal")
+            self.stream: KinematicsStream | None = None
+            self.last_stamp: int | None = None
+            self.last_number: int | None = None
+            self.recent: deque = deque(maxlen=2)       # (header, frame_number, angles, distance) of the last frames
+            self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
+            self.cycle_index = -1
+            self.create_subscription(SagittalFrame, "sagittal", self.on_frame, qos_in)
+            self.create_timer(10.0, self.guard.log_summary)
+
+        def read(self, msg):
+            n = len(msg.names)
+            if not (len(msg.x) == len(msg.y) == len(msg.out_of_plane) == len(msg.valid) == n):
+                self.guard.report(g.WRONG_LENGTH, f"frame {msg.frame_number}: {n} names, {len(msg.x)} x, {len(msg.y)} y, "
+                                                  f"{len(msg.out_of_plane)} out_of_plane, {len(msg.valid)} valid")
+                return None
+            stamp = stamp_to_ns(msg.header.stamp)
+            if self.last_stamp is not None and stamp <= self.last_stamp:
+                self.guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {stamp} ns after {self.last_stamp} ns")
+                return None
+            names = tuple(msg.names)
+            if self.stream is None:
+                try:
+                    self.stream = KinematicsStream(names, self.rate, self.markers, self.push_distance, self.tolerance)
+                except ValueError as exc:
+                    self.guard.report(g.UNUSABLE_LABELS, str(exc))
+                    return None
+            xy = np.column_stack([np.asarray(msg.x, float), np.asarray(msg.y, float)])
+            oop = np.asarray(msg.out_of_plane, float)
+            valid = np.asarray(msg.valid, bool)
+            if names != self.stream.labels:
+                index = {name: i for i, name in enumerate(names)}
+                unknown = [x for x in names if x not in self.stream.labels]
+                if unknown:
+                    self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {unknown} ignored", len(unknown))
+                rows = [index.get(x, -1) for x in self.stream.labels]
+                take = np.array([r if r >= 0 else 0 for r in rows])
+                missing = np.array([r < 0 for r in rows])
+                xy, oop, valid = xy[take], oop[take], valid[take] & ~missing
+            bad = valid & ~(np.isfinite(xy).all(axis=1) & np.isfinite(oop))
+            if bad.any():
+                self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
+                                  int(bad.sum()))
+            xy = np.where(valid[:, None] & ~bad[:, None], xy, np.nan)
+            plane = Plane(*(np.array([v.x, v.y, v.z]) for v in (msg.plane_origin, msg.plane_normal,
+                                                                 msg.plane_x_axis, msg.plane_y_axis)))
+            return stamp, xy, oop, plane
+
+        def on_frame(self, msg) -> None:
+            got = self.read(msg)
+            if got is None:
+                return
+            stamp, xy, oop, plane = got
+            if self.last_number is not None and msg.frame_number != self.last_number + 1:
+                self.guard.report("frame_gap", f"frame {msg.frame_number} after {self.last_number}: rates span the gap")
+            self.last_stamp, self.last_number = stamp, msg.frame_number
+            out = self.stream.step(xy, plane, oop)
+            self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
+            if out.rates is not None:
+                header, number, angles, _ = self.recent[0]
+                self.publish_angles(header, angles, out.rates)
+                self.publish_energies(header, number, out.energies)
+            for kind, _, f in out.events:
+                self.publish_event(kind, 0 if f == out.step else 1)
+            if out.cycle is not None:
+                self.publish_cycle(msg.header, out.cycle)
+            self.path.append(out.lab["wrist"])
+            if self.stick_every and out.step % self.stick_every == 0:
+                self.publish_stick(msg.header, out, plane)
+
+        def publish_angles(self, header, angles, rates) -> None:
+            self.pub_angles.publish(JointState(header=header, name=list(ANGLE_NAMES),
+                                               position=[angles[k] for k in _KEYS], velocity=[rates[k] for k in _KEYS]))
+
+        def publish_energies(self, header, number, energies) -> None:
+            names = [s for s in SEGMENTS if s in energies]
+            vals = [energies[s] for s in names]
+            terms = [(e.potential, e.kinetic, e.rotational) for e in vals]
+            ok = [bool(np.isfinite(t).all()) for t in terms]
+            self.pub_energies.publish(SegmentEnergies(
+                header=header, frame_number=number, segment_names=names, potential=[t[0] for t in terms],
+                kinetic_translational=[t[1] for t in terms], kinetic_rotational=[t[2] for t in terms], valid=ok,
+                total=float(sum(sum(t) for t, v in zip(terms, ok) if v))))
+
+        def publish_event(self, kind: str, back: int) -> None:
+            header, number, angles, distance = self.recent[-1 - back]
+            stamp = stamp_to_ns(header.stamp)
+            duration = 0.0
+            if kind == "contact":
+                self.cycle_index += 1
+                index = self.cycle_index
+                self.marks["contact"] = (stamp, number)
+            elif kind == "release":
+                index = self.cycle_index
+                if "contact" in self.marks:
+                    duration = (stamp - self.marks["contact"][0]) * 1e-9
+                self.marks["release"] = (stamp, number)
+            else:                                   # fired just before the contact that closes it
+                index = self.cycle_index
+                if "contact" in self.marks:
+                    duration = (stamp - self.marks["contact"][0]) * 1e-9
+            self.pub_events.publish(StrokeEvent(
+                header=header, kind=kinds[kind], cycle_index=max(index, 0), frame_number=number,
+                wheel_angle=angles["wheel_contact_angle"], pushrim_contact_angle=angles["pushrim_contact_angle"],
+                wrist_hub_distance=distance, duration=duration))
+
+        def publish_cycle(self, header, cp: CycleParameters) -> None:
+            first = stamp_to_ns(header.stamp) - round((cp.next_contact_frame - cp.contact_frame) * 1e9 / self.rate)
+            rel = first + round((cp.release_frame - cp.contact_frame) * 1e9 / self.rate)
+            notes = list(cp.notes) + [f"mean wheel speed over the cycle {cp.wheel_speed:.6g} rad/s; "
+                                      f"wheel_speed is the speed at release (Release 1 start)"]
+            self.pub_cycles.publish(CycleSummary(
+                header=header, cycle_index=max(self.cycle_index - 1, 0), contact_stamp=ns_to_stamp(first),
+                release_stamp=ns_to_stamp(rel), next_contact_stamp=header.stamp,
+                parameters=StrokeParameters(**stroke_parameters_fields(cp)), notes=notes))
+
+        def publish_stick(self, header, out: KinematicsFrame, plane: Plane) -> None:
+            def marker(mid: int, ns: str, pts, rgb, width: float) -> Marker:
+                m = Marker(header=header, ns=ns, id=mid, type=Marker.LINE_STRIP, action=Marker.ADD)
+                m.pose.orientation.w = 1.0
+                m.scale.x = width
+                m.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
+                m.points = [Point(x=a, y=b, z=c) for a, b, c in np.asarray(pts, float).tolist()]
+                return m
+
+            arm = np.stack([out.lab["shoulder"], out.lab["elbow"], out.lab["wrist"]])
+            hub = out.lab["hub"]
+            self.pub_stick.publish(MarkerArray(markers=[
+                marker(0, "arm", arm, (0.9, 0.6, 0.1), 0.02),
+                marker(1, "wheel", circle(hub, self.stream.params.wheel_radius, plane), (0.3, 0.3, 0.3), 0.01),
+                marker(2, "pushrim", circle(hub, self.push_distance, plane), (0.2, 0.5, 0.9), 0.01),
+                marker(3, "wrist_path", np.array(self.path), (0.8, 0.2, 0.2), 0.005)]))
+
+        def destroy_node(self):
+            self.guard.log_summary(False)
+            return super().destroy_node()
+
+    return KinematicsNode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ros.nodes.runtime import run_nodes
+
+    return run_nodes([make_kinematics_node], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
