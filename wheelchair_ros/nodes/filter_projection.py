@@ -34,6 +34,7 @@ from wheelchair_ros.analysis.markerset import MarkerSet, config_path, load_marke
 from wheelchair_ros.analysis.sagittal import planar, sagittal_plane
 from wheelchair_ros.analysis.trial import Trial
 
+DEFAULT_NAMESPACE = "/wheelchair"   # topics are relative: remap with --ros-args -r __ns:=/other
 NODE_NAME = "filter_projection"
 
 
@@ -145,13 +146,14 @@ def read_frame(msg, guard, last_stamp_ns: int | None):
     return names, pos, valid & finite, stamp
 
 
-def make_filter_projection_node(stop: threading.Event):
-    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes`)."""
+def make_node(stop: threading.Event, parameter_overrides=None):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
     from geometry_msgs.msg import Point, Vector3
     from rclpy.node import Node
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
     from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import declare_qos
 
     def point(v) -> Point:
@@ -162,13 +164,14 @@ def make_filter_projection_node(stop: threading.Event):
 
     class FilterProjectionNode(Node):
         def __init__(self) -> None:
-            super().__init__(NODE_NAME)
+            super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
+                             parameter_overrides=list(parameter_overrides or []))
             self.rate = float(self.declare_parameter("rate", 120.0).value)
             self.cutoff = float(self.declare_parameter("cutoff", 10.0).value)
             self.gap_mode = str(self.declare_parameter("gap_mode", "hold").value)
             self.max_gap = int(self.declare_parameter("max_gap", 12).value)
             self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
-            labels = [x for x in self.declare_parameter("labels", [""]).value if x]
+            labels = declare_string_list(self, "labels")
             qos_in = declare_qos(self, "markers_raw", "reliable")
             self.pub_filtered = self.create_publisher(MarkerFrame, "markers/filtered",
                                                       declare_qos(self, "markers_filtered", "reliable"))
@@ -224,7 +227,7 @@ def make_filter_projection_node(stop: threading.Event):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_filter_projection_node], argv)
+    return run_nodes([make_node], argv)
 
 
 if __name__ == "__main__":

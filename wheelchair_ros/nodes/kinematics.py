@@ -38,6 +38,7 @@ from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, O
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
 from wheelchair_ros.analysis.trial import Trial
 
+DEFAULT_NAMESPACE = "/wheelchair"   # topics are relative: remap with --ros-args -r __ns:=/other
 NODE_NAME = "kinematics"
 ANGLE_NAMES = ("upper_arm_horizon", "forearm_horizon", "wheel_rotation", "shoulder", "elbow",
                "pushrim_contact", "wheel_contact")
@@ -207,8 +208,8 @@ def circle(centre: np.ndarray, radius: float, plane: Plane, n: int = 36) -> np.n
     return centre + radius * (np.cos(a)[:, None] * plane.e_x + np.sin(a)[:, None] * plane.e_y)
 
 
-def make_kinematics_node(stop: threading.Event):
-    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes`)."""
+def make_node(stop: threading.Event, parameter_overrides=None):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
     from geometry_msgs.msg import Point
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -225,7 +226,8 @@ def make_kinematics_node(stop: threading.Event):
 
     class KinematicsNode(Node):
         def __init__(self) -> None:
-            super().__init__(NODE_NAME)
+            super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
+                             parameter_overrides=list(parameter_overrides or []))
             self.rate = float(self.declare_parameter("rate", 120.0).value)
             self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
             self.push_distance = float(self.declare_parameter("push_distance", 0.186).value)
@@ -305,7 +307,8 @@ def make_kinematics_node(stop: threading.Event):
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
                 self.publish_cycle(msg.header, out.cycle)
-            self.path.append(out.lab["wrist"])
+            if np.isfinite(out.lab["wrist"]).all():
+                self.path.append(out.lab["wrist"])
             if self.stick_every and out.step % self.stick_every == 0:
                 self.publish_stick(msg.header, out, plane)
 
@@ -382,7 +385,7 @@ def make_kinematics_node(stop: threading.Event):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_kinematics_node], argv)
+    return run_nodes([make_node], argv)
 
 
 if __name__ == "__main__":
