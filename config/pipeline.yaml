@@ -43,3 +43,42 @@
     wait_for_subscribers: 0
     wait_timeout: 10.0
     qos_override: ""         # a profile name replaces the recorded QoS of every topic
+
+/**/filter_projection:
+  ros__parameters:
+    rate: 120.0              # capture rate [Hz] of markers/raw (the filter is designed for it)
+    cutoff: 10.0             # [Hz] causal 2nd-order Butterworth (the stream cannot choose it from the future)
+    gap_mode: hold           # short gaps on the stream: flag | hold | bridge (rigid segment fit)
+    max_gap: 12              # [frames] longest gap held/bridged; longer ones stay invalid
+    marker_set: ""           # file in config/ or a path; "" = markers_thesis.yaml
+    labels: [""]             # marker labels in order; [""] = those of the first frame
+    qos:
+      markers_raw: {profile: reliable, depth: 100}
+      markers_filtered: {profile: reliable, depth: 100}
+      sagittal: {profile: reliable, depth: 100}
+
+/**/kinematics:
+  ros__parameters:
+    rate: 120.0              # capture rate [Hz] (central differences use 1/rate)
+    marker_set: ""
+    push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, THESIS_NOTES fact 2)
+    tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
+    stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
+    wrist_path_frames: 120   # frames of wrist path drawn
+    qos:
+      sagittal: {profile: reliable, depth: 100}
+      angles: {profile: reliable, depth: 100}
+      energies: {profile: reliable, depth: 100}
+      events: {profile: reliable, depth: 100}
+      cycles: {profile: reliable, depth: 100}
+      stick_figure: {profile: reliable, depth: 10}
+
+/**/stroke_solver:
+  ros__parameters:
+    default_config: athlete_piston.yaml   # athlete/chair when a request names none
+    trajectory_samples: 200  # samples of the returned trajectory
+    max_grid_points: 2000    # a larger search is refused (limit named in the result)
+    max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
+    warm_up: true            # solve once at start (numba compile) on the worker thread
+    qos:
+      cycles: {profile: reliable, depth: 100}

@@ -1,0 +1,415 @@
+"""stroke_solver node: the stroke solver of :mod:`wheelchair_ros.model.stroke` behind a service and an action.
+
+* ``solve_stroke`` (SolveStroke): the ten clinical parameters (SI, thesis 9.1) plus model options
+  and the athlete/chair configuration (``config_name``: a file in config/; ``config_yaml``: inline)
+  -> phases, sampled trajectory and energy ledger. Bad input answers ``success=false`` with the
+  reason (the offending parameter and value).
+* ``search_motion_space`` (SearchMotionSpace action): the Cartesian grid of the requested axes
+  (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
+  are unevenly spaced), each point a solved stroke warm-started from the previous one; feedback
+  after every point (done, total, best so far); cancel is checked between points (one solve, tens
+  of ms). A grid above ``max_grid_points`` or a search estimated (or found) to take longer than
+  ``max_search_seconds`` is refused with the limit named.
+* ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
+
+Solves run on worker threads (one for service calls, one for a search), so the executor keeps
+serving callbacks (a cancel, another service call, the ``cycles`` subscription) during long work;
+the in-process MultiThreadedExecutor is avoided (ROS2_PIP.md section 3). The first solve compiles
+the numba kernels; the node does one warm-up solve on its worker at start.
+
+Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
+athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
+``warm_up`` and ``qos.cycles.profile``/``.depth``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_NAMESPACE = "/wheelchair"
+NODE_NAME = "stroke_solver"
+PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
+CLINICAL_FIELDS = ("wheel_speed", "hub_distance", "hub_angle", "cycle_time", "recovery_time", "wheel_contact_angle",
+                   "wheel_release_angle", "elbow_limit", "upper_arm_end_angle", "release1_time")
+_ANGLES = {"wheel_speed", "hub_angle", "wheel_contact_angle", "wheel_release_angle", "elbow_limit",
+           "upper_arm_end_angle"}     # SI radians (or rad/s) on the wire, degrees in the model's parameters
+_MODEL_NAMES = {"wheel_speed": "wheel_speed_deg_s", "hub_distance": "hub_distance_m", "hub_angle": "hub_angle_deg",
+                "cycle_time": "cycle_time_s", "recovery_time": "recovery_time_s",
+                "wheel_contact_angle": "contact_angle_deg", "wheel_release_angle": "release_angle_deg",
+                "elbow_limit": "elbow_limit_deg", "upper_arm_end_angle": "upper_arm_end_deg",
+                "release1_time": "release1_time_s"}
+OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
+_SYSTEM_AXES = {"hub_distance", "hub_angle", "elbow_limit"}   # axes that change the solver's systems
+
+
+class RequestError(ValueError):
+    """A request the node refuses; the message names the field, its value and the limit or rule."""
+
+
+@dataclass(frozen=True)
+class Request:
+    """The parameters of one stroke as the solver takes them (clinical units) and the config."""
+
+    parameters: object                 # wheelchair_ros.model.clinical.StrokeParameters
+    config: object                     # BodyConfig or a config file name
+
+
+def config_from_request(config_name: str, config_yaml: str, default: str):
+    """A BodyConfig (inline YAML) or a config file name from config/ (no paths)."""
+    import yaml
+
+    from wheelchair_ros.model import load_config
+
+    if config_yaml.strip():
+        try:
+            data = yaml.safe_load(config_yaml)
+        except yaml.YAMLError as exc:
+            raise RequestError(f"config_yaml: not valid YAML ({exc})") from None
+        if not isinstance(data, dict):
+            raise RequestError(f"config_yaml: expected a mapping, got {type(data).__name__}")
+        return load_config(data)
+    name = config_name or default
+    if Path(name).name != name:
+        raise RequestError(f"config_name = {name!r}: give a file name in config/, not a path")
+    if not name.endswith((".yaml", ".yml")):
+        name += ".yaml"
+    from wheelchair_ros.model import config_path
+
+    if not config_path(name).is_file():
+        raise RequestError(f"config_name = {name!r}: no such file in config/")
+    return name
+
+
+def to_request(fields: dict, lock_rule: str, lock_time: float, limit_policy: str, config_name: str,
+               config_yaml: str, default_config: str) -> Request:
+    """``wheelchair_msgs/StrokeParameters`` fields (SI) -> the model's parameters (clinical units)."""
+    from wheelchair_ros.model.clinical import LIMIT_POLICIES, StrokeParameters
+
+    values = {}
+    for name in CLINICAL_FIELDS:
+        v = float(fields[name])
+        if not math.isfinite(v):
+            raise RequestError(f"{name} = {v}: must be finite")
+        values[_MODEL_NAMES[name]] = math.degrees(v) if name in _ANGLES else v
+    rule = lock_rule or "min_cost"
+    if rule not in ("min_cost", "lock_time"):
+        raise RequestError(f"lock_rule = {lock_rule!r}: choose min_cost or lock_time")
+    policy = limit_policy or LIMIT_POLICIES[0]
+    if policy not in LIMIT_POLICIES:
+        raise RequestError(f"limit_policy = {limit_policy!r}: choose one of {', '.join(LIMIT_POLICIES)}")
+    config = config_from_request(config_name, config_yaml, default_config)
+    params = StrokeParameters(**values, lock_time_s=float(lock_time) if rule == "lock_time" else None,
+                              limit_policy=policy, system=config if isinstance(config, str) else default_config)
+    return Request(params, config)
+
+
+def solve(request: Request, guess=None, systems=None):
+    """Solve one stroke; bad parameters raise StrokeParameterError (a ValueError)."""
+    from wheelchair_ros.model.stroke import solve_stroke
+
+    return solve_stroke(request.parameters, request.config, guess=guess, systems=systems)
+
+
+@dataclass
+class Axis:
+    name: str
+    values: np.ndarray
+
+
+def grid_axes(axes: Sequence[tuple[str, Sequence[float], float, float, int]]) -> list[Axis]:
+    """Axes from (name, values, start, stop, count): explicit values win over the range."""
+    out = []
+    if not axes:
+        raise RequestError("axes: at least one axis is needed")
+    for name, values, start, stop, count in axes:
+        if name not in CLINICAL_FIELDS:
+            raise RequestError(f"axis name {name!r}: not a clinical parameter; choose from {', '.join(CLINICAL_FIELDS)}")
+        if any(a.name == name for a in out):
+            raise RequestError(f"axis {name!r} given twice")
+        if len(values):
+            v = np.asarray(values, float)
+        else:
+            if count < 1:
+                raise RequestError(f"axis {name!r}: count = {count} (needs >= 1 or explicit values)")
+            v = np.linspace(start, stop, count) if count > 1 else np.array([float(start)])
+        if not np.isfinite(v).all():
+            raise RequestError(f"axis {name!r}: values must be finite, got {v.tolist()}")
+        out.append(Axis(name, v))
+    return out
+
+
+@dataclass
+class SearchResult:
+    axis_names: list[str]
+    points: np.ndarray
+    objective: np.ndarray
+    impact_loss: np.ndarray
+    converged: np.ndarray
+    reasons: list[str]
+    cancelled: bool = False
+    timed_out: bool = False
+    done: int = 0
+
+    @property
+    def best_index(self) -> int:
+        ok = np.isfinite(self.objective)
+        return int(np.nanargmin(np.where(ok, self.objective, np.nan))) if ok.any() else -1
+
+
+def run_search(base_fields: dict, axes: list[Axis], objective: str, make_request: Callable[[dict], Request],
+               progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
+               time_limit: float) -> SearchResult:
+    """Solve every grid point (row-major over ``axes``), continuing from the previous solution."""
+    if objective not in OBJECTIVES:
+        raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+    from wheelchair_ros.model.stroke import build_systems
+
+    points = np.array(list(itertools.product(*(a.values for a in axes))), float).reshape(-1, len(axes))
+    n = len(points)
+    res = SearchResult([a.name for a in axes], points, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool),
+                       [""] * n)
+    reuse = not (_SYSTEM_AXES & {a.name for a in axes})
+    systems = guess = None
+    best = math.nan
+    t0 = time.monotonic()
+    for i, p in enumerate(points):
+        if cancelled():
+            res.cancelled = True
+            break
+        if time.monotonic() - t0 > time_limit:
+            res.timed_out = True
+            break
+        fields = dict(base_fields, **{a.name: float(v) for a, v in zip(axes, p)})
+        try:
+            req = make_request(fields)
+            if reuse and systems is None:
+                systems = build_systems(req.parameters, req.config)
+            r = solve(req, guess=guess, systems=systems if reuse else None)
+        except ValueError as exc:
+            res.reasons[i] = str(exc)
+        else:
+            if r.converged and r.ledger is not None:
+                res.converged[i] = True
+                res.objective[i] = getattr(r.ledger, objective)
+                res.impact_loss[i] = r.ledger.impact_loss
+                guess = r
+                if not math.isfinite(best) or res.objective[i] < best:
+                    best = float(res.objective[i])
+            else:
+                res.reasons[i] = r.message or "did not converge"
+        res.done = i + 1
+        b = res.best_index
+        progress(i + 1, n, best, points[b].tolist() if b >= 0 else [])
+    return res
+
+
+def make_node(stop: threading.Event, parameter_overrides=None):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
+    from rclpy.action import ActionServer, CancelResponse, GoalResponse
+    from rclpy.node import Node
+    from rclpy.task import Future
+
+    from wheelchair_msgs.action import SearchMotionSpace
+    from wheelchair_msgs.msg import CycleSummary, LedgerEntry, StrokePhase, StrokeSolution
+    from wheelchair_msgs.srv import SolveLastCycle, SolveStroke
+    from wheelchair_ros.nodes.qos import declare_qos
+
+    def solution_msg(result, samples: int) -> StrokeSolution:
+        msg = StrokeSolution(converged=bool(result.converged), message=result.message)
+        bc = result.boundaries
+        starts = {"push": 0.0, "release1": bc.push_time, "release2": bc.push_time + bc.release1_time}
+        for key, ph in result.phases.items():
+            msg.phases.append(StrokePhase(name=PHASE_NAMES.get(key, key), start_time=float(starts.get(key, 0.0)),
+                                          duration=float(ph.duration), converged=bool(ph.converged), method=ph.method,
+                                          residual=float(ph.residual), iterations=int(ph.iterations),
+                                          message=ph.message))
+        if not result.converged or result.ledger is None:
+            return msg
+        traj = result.trajectory(samples)
+        msg.coordinate_names = ["upper_arm", "forearm", "wheel"]
+        msg.time = traj["t"].tolist()
+        msg.angles = traj["theta"].ravel().tolist()
+        msg.velocities = traj["omega"].ravel().tolist()
+        msg.kinetic_energy = traj["kinetic_energy"].tolist()
+        for e in result.ledger.entries:
+            if e.kind == "muscle":
+                kind = LedgerEntry.MUSCLE_PROPULSIVE if e.delta >= 0 else LedgerEntry.MUSCLE_BRAKING
+            else:
+                kind = LedgerEntry.IMPACT_JOINT_LOCK if "lock" in e.boundary else LedgerEntry.IMPACT_PUSHRIM
+            msg.ledger.append(LedgerEntry(time=float(e.time), label=e.boundary, kind=kind, energy_change=float(e.delta),
+                                          velocities_before=np.asarray(e.velocities_before, float).tolist(),
+                                          velocities_after=np.asarray(e.velocities_after, float).tolist()))
+        led = result.ledger
+        msg.muscle_energy, msg.impact_loss, msg.distance = led.muscle_energy, led.impact_loss, led.distance
+        msg.cost_per_metre, msg.power_per_metre = led.cost_per_metre, led.power_per_metre
+        imp = result.pushrim_impact
+        msg.pushrim_pre_impact_velocities = np.radians(imp.get("pre_deg_s", [])).tolist()
+        msg.pushrim_post_impact_velocities = np.radians(imp.get("post_deg_s", [])).tolist()
+        return msg
+
+    def fields_of(p) -> dict:
+        return {name: getattr(p, name) for name in CLINICAL_FIELDS}
+
+    class StrokeSolverNode(Node):
+        def __init__(self) -> None:
+            super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE,
+                             parameter_overrides=list(parameter_overrides or []))
+            p = self.declare_parameter
+            self.default_config = str(p("default_config", "athlete_piston.yaml").value)
+            self.samples = int(p("trajectory_samples", 200).value)
+            self.max_points = int(p("max_grid_points", 2000).value)
+            self.max_seconds = float(p("max_search_seconds", 600.0).value)
+            self.solve_seconds = float("nan")         # median-ish time of one solve, from the warm-up
+            self.solver_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_solve")
+            self.search_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_search")
+            self.search_busy = threading.Lock()
+            self.last_cycle: CycleSummary | None = None
+            self.create_service(SolveStroke, "solve_stroke", self.on_solve_stroke)
+            self.create_service(SolveLastCycle, "solve_last_cycle", self.on_solve_last_cycle)
+            self.create_subscription(CycleSummary, "cycles", self.on_cycle, declare_qos(self, "cycles", "reliable"))
+            self.action = ActionServer(self, SearchMotionSpace, "search_motion_space", execute_callback=self.execute,
+                                       goal_callback=lambda goal: GoalResponse.ACCEPT,
+                                       cancel_callback=lambda handle: CancelResponse.ACCEPT)
+            if bool(p("warm_up", True).value):
+                self.solver_pool.submit(self.warm_up)
+
+        def warm_up(self) -> None:
+            from wheelchair_ros.model.clinical import StrokeParameters
+
+            t0 = time.monotonic()
+            try:
+                solve(Request(StrokeParameters(), self.default_config))
+                t1 = time.monotonic()
+                solve(Request(StrokeParameters(), self.default_config))
+                self.solve_seconds = time.monotonic() - t1
+                self.get_logger().info(f"solver ready: warm-up {t1 - t0:.1f} s (compile), one solve "
+                                       f"{1e3 * self.solve_seconds:.0f} ms")
+            except Exception as exc:          # the node still answers; each request reports its own failure
+                self.get_logger().warning(f"warm-up solve failed: {exc}")
+
+        def in_thread(self, pool: ThreadPoolExecutor, fn, *args) -> Future:
+            """Run ``fn`` on ``pool``; the returned rclpy Future completes on the executor's side."""
+            fut = Future(executor=self.executor)
+
+            def done(cf) -> None:
+                exc = cf.exception()
+                if exc is not None:
+                    fut.set_exception(exc)
+                else:
+                    fut.set_result(cf.result())
+
+            pool.submit(fn, *args).add_done_callback(done)
+            return fut
+
+        def request_of(self, p, config_name: str | None = None) -> Request:
+            return to_request(fields_of(p), p.lock_rule, p.lock_time, p.limit_policy,
+                              p.config_name if config_name is None else config_name, p.config_yaml, self.default_config)
+
+        def solve_to(self, p, response, config_name: str | None = None):
+            try:
+                result = solve(self.request_of(p, config_name))
+            except ValueError as exc:
+                response.success, response.message = False, str(exc)
+                return response
+            response.solution = solution_msg(result, self.samples)
+            response.success = bool(result.converged)
+            response.message = result.message if result.converged else f"no solution: {result.message}"
+            return response
+
+        async def on_solve_stroke(self, request, response):
+            return await self.in_thread(self.solver_pool, self.solve_to, request.parameters, response)
+
+        def on_cycle(self, msg) -> None:
+            self.last_cycle = msg
+
+        async def on_solve_last_cycle(self, request, response):
+            cycle = self.last_cycle
+            if cycle is None:
+                response.success, response.message = False, "no cycle received on 'cycles' yet"
+                return response
+            response.cycle = cycle
+            return await self.in_thread(self.solver_pool, self.solve_to, cycle.parameters, response,
+                                        request.config_name or "")
+
+        def refuse(self, handle, message: str):
+            self.get_logger().warning(f"search refused: {message}")
+            handle.abort()
+            return SearchMotionSpace.Result(success=False, message=message, best_index=-1)
+
+        async def execute(self, handle):
+            goal = handle.request
+            try:
+                axes = grid_axes([(a.name, list(a.values), a.start, a.stop, a.count) for a in goal.axes])
+                objective = goal.objective or OBJECTIVES[0]
+                if objective not in OBJECTIVES:
+                    raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+                base = goal.base
+                self.request_of(base)                        # the base itself must be acceptable
+            except ValueError as exc:
+                return self.refuse(handle, str(exc))
+            total = int(np.prod([len(a.values) for a in axes]))
+            if total > self.max_points:
+                return self.refuse(handle, f"grid of {total} points exceeds the limit max_grid_points = {self.max_points}")
+            if math.isfinite(self.solve_seconds) and total * self.solve_seconds > self.max_seconds:
+                return self.refuse(handle, f"grid of {total} points needs about {total * self.solve_seconds:.0f} s, "
+                                           f"above the limit max_search_seconds = {self.max_seconds:g}")
+            if not self.search_busy.acquire(blocking=False):
+                return self.refuse(handle, "another search is running (one at a time)")
+
+            def feedback(done: int, n: int, best: float, point: list[float]) -> None:
+                handle.publish_feedback(SearchMotionSpace.Feedback(done=done, total=n, best_value=best, best_point=point))
+
+            def work() -> SearchResult:
+                try:
+                    return run_search(fields_of(base), axes, objective,
+                                      lambda f: to_request(f, base.lock_rule, base.lock_time, base.limit_policy,
+                                                           base.config_name, base.config_yaml, self.default_config),
+                                      feedback, lambda: handle.is_cancel_requested or stop.is_set(), self.max_seconds)
+                finally:
+                    self.search_busy.release()
+
+            res = await self.in_thread(self.search_pool, work)
+            out = SearchMotionSpace.Result(axis_names=res.axis_names, points=res.points.ravel().tolist(),
+                                           objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
+                                           converged=res.converged.tolist(), failure_reasons=res.reasons,
+                                           best_index=res.best_index)
+            if res.cancelled:
+                handle.canceled()
+                out.success, out.message = False, f"cancelled after {res.done} of {total} points"
+            elif res.timed_out:
+                handle.abort()
+                out.success, out.message = False, (f"stopped after {res.done} of {total} points: the limit "
+                                                   f"max_search_seconds = {self.max_seconds:g} was reached")
+            else:
+                handle.succeed()
+                n_ok = int(res.converged.sum())
+                out.success, out.message = n_ok > 0, f"{n_ok} of {total} points solved"
+            return out
+
+        def destroy_node(self):
+            self.action.destroy()
+            self.solver_pool.shutdown(wait=False, cancel_futures=True)
+            self.search_pool.shutdown(wait=False, cancel_futures=True)
+            return super().destroy_node()
+
+    return StrokeSolverNode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ros.nodes.runtime import run_nodes
+
+    return run_nodes([make_node], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
