@@ -53,9 +53,9 @@
     marker_set: ""           # file in config/ or a path; "" = markers_thesis.yaml
     labels: [""]             # marker labels in order; [""] = those of the first frame
     qos:
-      markers_raw: {profile: reliable, depth: 100}
-      markers_filtered: {profile: reliable, depth: 100}
-      sagittal: {profile: reliable, depth: 100}
+      markers_raw: {profile: reliable, depth: 1000}
+      markers_filtered: {profile: reliable, depth: 1000}
+      sagittal: {profile: reliable, depth: 1000}
 
 /**/kinematics:
   ros__parameters:
@@ -66,11 +66,11 @@
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn
     qos:
-      sagittal: {profile: reliable, depth: 100}
-      angles: {profile: reliable, depth: 100}
-      energies: {profile: reliable, depth: 100}
-      events: {profile: reliable, depth: 100}
-      cycles: {profile: reliable, depth: 100}
+      sagittal: {profile: reliable, depth: 1000}
+      angles: {profile: reliable, depth: 1000}
+      energies: {profile: reliable, depth: 1000}
+      events: {profile: reliable, depth: 1000}
+      cycles: {profile: reliable, depth: 1000}
       stick_figure: {profile: reliable, depth: 10}
 
 /**/stroke_solver:
@@ -81,4 +81,4 @@
     max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
     warm_up: true            # solve once at start (numba compile) on the worker thread
     qos:
-      cycles: {profile: reliable, depth: 100}
+      cycles: {profile: reliable, depth: 1000}

@@ -1,0 +1,219 @@
+"""The node suite over real DDS: the sample bag replayed through filter_projection, kinematics,
+stroke_solver and the recorder, each its own process on the private domain.
+
+What is compared with what:
+
+* *Same computation* (to 1e-9): the analysis library's StreamingAnalyzer run in this process on the
+  raw frames decoded from the bag. The nodes split that chain in two processes (filter_projection ->
+  SagittalFrame -> kinematics), so equality checks the split, the messages and the node code.
+* *Zero-lag offline* (``pipeline.analyze`` with the same 10 Hz cutoff): the stream can only filter
+  forward (order 2), so its angles lag by the filter's group delay, sqrt(2)/(2 pi f_c) = 22.5 ms
+  = 2.7 frames at 120 Hz, and its order-2 magnitude response differs from the zero-lag order 4. Bounded
+  here (measured 0.67 deg upper arm, 1.61 deg elbow): events within 4 frames, angles within 2 deg RMS once
+  shifted by 3 frames, every cycle found by both.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from nodes_sci_fixtures import (BAG, GOLDEN, bag_trial, start_pipeline, stop_pipeline, stream_reference,
+                                wait_closed)
+
+from wheelchair_ros.nodes.kinematics import ANGLE_NAMES
+
+pytestmark = pytest.mark.timeout(240)
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return bag_trial()[0]
+
+
+@pytest.fixture(scope="module")
+def reference(trial):
+    return stream_reference(trial)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    r = start_pipeline(ctx, tmp_path_factory.mktemp("nodes_sci") / "bag")
+    yield r
+    stop_pipeline(r)
+    r.executor.shutdown()
+    r.node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def angles_by_frame(run):
+    out = {}
+    for m in run.capture.messages["angles"]:
+        out[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = (np.array(m.position), np.array(m.velocity))
+    return out
+
+
+def stamps(run):
+    return [t for t, _ in run.frames]
+
+
+def test_every_frame_arrives(run):
+    n = len(run.frames)
+    c = run.capture
+    assert c.count("markers/filtered") == n and c.count("sagittal") == n
+    assert c.count("angles") == n - 2 and c.count("energies") == n - 2   # central differences: no rate at either end
+    assert c.count("stick_figure") > 0
+
+
+def test_stream_equals_streaming_analyzer(run, reference):
+    by_stamp = angles_by_frame(run)
+    st = stamps(run)
+    idx = {name: i for i, name in enumerate(ANGLE_NAMES)}
+    worst = {}
+    for k in range(1, len(st) - 1):
+        pos, vel = by_stamp[st[k]]
+        ref = reference[k]
+        rates = reference[k + 1].rates                       # the analyzer reports frame k's rates at k+1
+        pairs = [(pos[idx["upper_arm_horizon"]], ref.angles["theta_up"]),
+                 (pos[idx["forearm_horizon"]], ref.angles["theta_fore"]),
+                 (pos[idx["elbow"]], ref.angles["elbow_angle"]),
+                 (pos[idx["pushrim_contact"]], ref.angles["pushrim_contact_angle"]),
+                 (pos[idx["wheel_contact"]], ref.angles["wheel_contact_angle"]),
+                 (pos[idx["wheel_rotation"]], ref.angles["wheel_angle"]),
+                 (vel[idx["upper_arm_horizon"]], rates["omega_up"]), (vel[idx["forearm_horizon"]], rates["omega_fore"]),
+                 (vel[idx["wheel_rotation"]], rates["wheel_omega"])]
+        for j, (a, b) in enumerate(pairs):
+            worst[j] = max(worst.get(j, 0.0), abs(a - b))
+    assert max(worst.values()) < 1e-9, worst
+
+    energies = run.capture.messages["energies"]
+    e_worst = 0.0
+    for m in energies:
+        k = st.index(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        ref = reference[k + 1].energies
+        seg = dict(zip(m.segment_names, zip(m.potential, m.kinetic_translational, m.kinetic_rotational)))
+        e_worst = max(e_worst, abs(seg["upper_arm"][0] - ref["upper_arm_potential"]),
+                      abs(seg["forearm"][0] - ref["forearm_potential"]),
+                      abs(seg["upper_arm"][1] - ref["upper_arm_kinetic"]),
+                      abs(seg["forearm"][1] - ref["forearm_kinetic"]), abs(seg["wheel"][2] - ref["wheel_kinetic"]))
+    assert e_worst < 1e-9 * 100, e_worst       # J; wheel kinetic energy is ~20 J, so this is < 1e-9 relative
+
+    ref_events = [(kind, f) for r in reference for kind, _, f in r.events]
+    got = [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1) for e in run.capture.messages["events"]]
+    assert got == ref_events
+
+    ref_cycles = [r.cycle for r in reference if r.cycle is not None]
+    cycles = run.capture.messages["cycles"]
+    assert len(cycles) == len(ref_cycles) > 0
+    for msg, cp in zip(cycles, ref_cycles):
+        p = msg.parameters
+        np.testing.assert_allclose(
+            [p.wheel_speed, p.hub_distance, p.hub_angle, p.cycle_time, p.recovery_time, p.wheel_contact_angle,
+             p.wheel_release_angle, p.elbow_limit, p.upper_arm_end_angle, p.release1_time],
+            [cp.wheel_speed_at_release, cp.hub_distance, cp.hub_angle, cp.cycle_time, cp.recovery_time,
+             cp.wheel_contact_angle, cp.wheel_release_angle, cp.elbow_limit, cp.release1_upper_arm_angle,
+             cp.release1_time], rtol=0, atol=1e-9)
+
+
+def test_stream_vs_zero_lag_offline(run, trial):
+    from wheelchair_ros.analysis.markerset import load_marker_set
+    from wheelchair_ros.analysis.pipeline import AnalysisOptions, analyze
+
+    off = analyze(trial, load_marker_set(), AnalysisOptions(cutoff=10.0, push_distance=0.186))
+    by_stamp = angles_by_frame(run)
+    st = stamps(run)
+    lag = 3
+    ks = np.arange(20, len(st) - 20)
+    stream_up = np.array([by_stamp[st[k]][0][0] for k in ks])
+    stream_el = np.array([by_stamp[st[k]][0][4] for k in ks])
+    rms_up = np.sqrt(np.mean((stream_up - off.angles["theta_up"][ks - lag]) ** 2))
+    rms_el = np.sqrt(np.mean((stream_el - off.angles["elbow_angle"][ks - lag]) ** 2))
+    assert np.degrees(rms_up) < 2.0 and np.degrees(rms_el) < 2.0, (np.degrees(rms_up), np.degrees(rms_el))
+    contacts = [int(e.frame_number) - 1 for e in run.capture.messages["events"] if e.kind == 0]
+    assert len(contacts) == len(off.pushes.contacts)
+    assert np.max(np.abs(np.array(contacts) - off.pushes.contacts)) <= 4
+    assert len(run.capture.messages["cycles"]) == len(off.cycles)
+
+
+def test_every_cycle_of_the_sample_is_detected(run):
+    from wheelchair_ros.analysis import synth
+
+    _, truth = synth.generate(synth.SynthConfig(duration=10.0, seed=1))     # how tools/make_sample_bag.py made it
+    contacts = np.array([int(e.frame_number) - 1 for e in run.capture.messages["events"] if e.kind == 0])
+    assert len(contacts) == len(truth.contacts)
+    assert np.all(contacts - truth.contacts >= 0) and np.all(contacts - truth.contacts <= 4)   # causal filter lag
+    assert len(run.capture.messages["cycles"]) == len(truth.contacts) - 1
+
+
+def test_matches_golden(run):
+    golden = json.loads(GOLDEN.read_text())
+    tol = golden["tolerances"]
+    events = [[e.kind, int(e.frame_number)] for e in run.capture.messages["events"]]
+    assert events == golden["events"]
+    by_stamp = angles_by_frame(run)
+    for stamp, pos, vel in golden["angles"]:
+        np.testing.assert_allclose(by_stamp[stamp][0], pos, rtol=0, atol=tol["angle_rad"])
+        np.testing.assert_allclose(by_stamp[stamp][1], vel, rtol=0, atol=tol["rate_rad_s"])
+    totals = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m.total for m in run.capture.messages["energies"]}
+    for stamp, total in golden["energy_totals"]:
+        assert abs(totals[stamp] - total) <= tol["energy_J"]
+    cycles = [[getattr(m.parameters, k) for k in golden["cycle_fields"]] for m in run.capture.messages["cycles"]]
+    np.testing.assert_allclose(cycles, golden["cycles"], rtol=0, atol=tol["cycle_parameter"])
+
+
+def test_recorded_bag_reads_back_in_mcap_and_rosbags(run):
+    stop_pipeline(run)
+    files = wait_closed(run.bag_dir)
+    assert files, f"no bag in {run.bag_dir}: {run.outputs['recorder']}"
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    counts: dict[str, int] = {}
+    for f in files:
+        with open(f, "rb") as fh:
+            for _, channel, _, decoded in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                assert decoded is not None
+    expected = {f"/wheelchair/{t}": run.capture.count(t) for t in run.capture.messages}
+    expected["/wheelchair/markers/raw"] = len(run.frames)
+    expected["/wheelchair/stick_figure"] = -(-len(run.frames) // 4)   # 30 Hz of 120 Hz; the test's own reader may drop some
+    for t, n in expected.items():
+        assert counts.get(t) == n, (t, counts.get(t), n)
+
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    rb_counts: dict[str, int] = {}
+    with Reader(run.bag_dir) as reader:
+        for conn in reader.connections:
+            if conn.msgtype.startswith("wheelchair_msgs/"):
+                store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        for conn, _, raw in reader.messages():
+            store.deserialize_cdr(raw, conn.msgtype)
+            rb_counts[conn.topic] = rb_counts.get(conn.topic, 0) + 1
+    for t, n in expected.items():
+        assert rb_counts.get(t) == n, (t, rb_counts.get(t), n)
+
+
+def test_nodes_stop_cleanly(run):
+    stop_pipeline(run)
+    for name, (rc, out) in run.outputs.items():
+        assert rc == 0, f"{name}: rc {rc}\n{out}"
+        assert "Traceback" not in out, f"{name}:\n{out}"
+
+
+def test_sample_bag_is_small_and_reproducible(tmp_path):
+    import subprocess
+    import sys
+
+    assert BAG.stat().st_size < 5e6
+    out = tmp_path / "again.mcap"
+    subprocess.run([sys.executable, "tools/make_sample_bag.py", "--out", str(out)], cwd=BAG.parents[1], check=True,
+                   capture_output=True)
+    assert out.read_bytes() == BAG.read_bytes()
