@@ -85,7 +85,7 @@ def start_pipeline(ctx, bag_dir: Path) -> PipelineRun:
     pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
     extra = {session.topic(t): ("nodes_sci_test",) for t in session.OUTPUT_TOPICS}
     session.wait_for_subscribers(node, executor, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
-    session.spin_until(executor, lambda: pub.get_subscription_count() >= 2, 10.0)
+    session.wait_for_subscribers(node, executor, {session.topic("markers/raw"): ("filter_projection", "recorder")}, 30.0)
     frames = session.bag_frames(BAG)
     session.replay(executor, pub, frames, REPLAY_SPEED)
     n = len(frames)

@@ -59,10 +59,14 @@ def wait_for_subscribers(node, executor, required: Mapping[str, Iterable[str]], 
 
 def pipeline_requirements(namespace: str = NAMESPACE, recorder: bool = False,
                           extra: Mapping[str, Iterable[str]] | None = None) -> dict[str, tuple[str, ...]]:
-    """Subscriptions that must exist before a replay: the nodes' inputs (and the recorder's topics)."""
+    """Subscriptions that must exist before a replay: the nodes' inputs (and the recorder's topics).
+
+    The recorder subscribes to a topic once it has a publisher, so ``markers/raw`` is left to the
+    source (marker_source's ``wait_for_subscribers``, or a client that created its publisher first).
+    """
     req = {topic(t, namespace): tuple(s) for t, s in PIPELINE_SUBSCRIPTIONS.items()}
     if recorder:
-        for t in ("markers/raw", *OUTPUT_TOPICS):
+        for t in OUTPUT_TOPICS:
             req[topic(t, namespace)] = req.get(topic(t, namespace), ()) + ("recorder",)
     for t, s in (extra or {}).items():
         req[t] = req.get(t, ()) + tuple(s)

@@ -1,0 +1,170 @@
+"""`wheelchair-ros demo`: the sample trial through the whole pipeline, recorded, solved, summarised.
+
+Starts recorder, filter_projection, kinematics and stroke_solver as separate processes, waits
+until every subscription is in place (so the recording and the nodes miss nothing), replays
+bags/sample_trial.mcap through marker_source at the capture rate, calls ``solve_stroke`` with the
+clinical parameters of the last cycle, stops everything cleanly and prints the cycles, their
+clinical parameters, the solved stroke's energy ledger and where the recorded bag is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+NAME = "demo"
+HELP = "replay the sample trial through the node pipeline, record it, solve the last stroke, summarise"
+DESCRIPTION = __doc__
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "sample_trial.mcap",
+                        help="MarkerFrame bag to replay (default: bags/sample_trial.mcap)")
+    parser.add_argument("--out", type=Path, default=Path("out") / "demo",
+                        help="directory for the recorded bag (a new sub-directory per run; default out/demo)")
+    parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1: capture rate)")
+    parser.add_argument("--quiet", action="store_true", help="do not show the nodes' own log lines")
+
+
+def _deg(x: float) -> float:
+    return math.degrees(x)
+
+
+def _cycle_table(cycles) -> str:
+    cols = [("cycle", lambda c: f"{c.cycle_index:5d}"),
+            ("wheel speed deg/s", lambda c: f"{_deg(c.parameters.wheel_speed):17.1f}"),
+            ("D m", lambda c: f"{c.parameters.hub_distance:6.3f}"),
+            ("hub deg", lambda c: f"{_deg(c.parameters.hub_angle):7.2f}"),
+            ("cycle s", lambda c: f"{c.parameters.cycle_time:7.3f}"),
+            ("recov s", lambda c: f"{c.parameters.recovery_time:7.3f}"),
+            ("contact deg", lambda c: f"{_deg(c.parameters.wheel_contact_angle):11.2f}"),
+            ("release deg", lambda c: f"{_deg(c.parameters.wheel_release_angle):11.2f}"),
+            ("elbow lim deg", lambda c: f"{_deg(c.parameters.elbow_limit):13.2f}"),
+            ("R1 up-arm deg", lambda c: f"{_deg(c.parameters.upper_arm_end_angle):13.2f}"),
+            ("R1 time s", lambda c: f"{c.parameters.release1_time:9.3f}")]
+    widths = [max(len(name), len(f(cycles[0]))) for name, f in cols]
+    lines = ["  ".join(name.rjust(w) for (name, _), w in zip(cols, widths))]
+    lines += ["  ".join(f(c).rjust(w) for (_, f), w in zip(cols, widths)) for c in cycles]
+    return "\n".join(lines)
+
+
+def _ledger_table(sol) -> str:
+    kinds = {0: "muscle (propulsive)", 1: "muscle (braking)", 2: "impact (joint lock)", 3: "impact (pushrim)"}
+    lines = [f"{'boundary':<30}{'kind':<22}{'t (s)':>8}{'dE (J)':>10}"]
+    lines += [f"{e.label:<30}{kinds.get(e.kind, e.kind):<22}{e.time:8.4f}{e.energy_change:10.4f}" for e in sol.ledger]
+    lines += [f"{'muscle energy':<60}{sol.muscle_energy:10.4f} J", f"{'impact loss':<60}{sol.impact_loss:10.4f} J",
+              f"{'distance':<60}{sol.distance:10.4f} m", f"{'cost':<60}{sol.cost_per_metre:10.4f} J/m",
+              f"{'mean muscle power':<60}{sol.power_per_metre:10.4f} W/m"]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    import io
+    import threading
+
+    from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file
+    from wheelchair_ros.nodes import runtime, session
+
+    if not args.bag.exists():
+        print(f"demo: no bag {args.bag} (make it with tools/make_sample_bag.py)", file=sys.stderr)
+        return 2
+    bag_dir = args.out.resolve() / time.strftime("sample_trial_%Y%m%d_%H%M%S", time.gmtime())
+    params = default_params_file()
+    logs = io.StringIO() if args.quiet else sys.stdout
+    nodes = Launcher([NodeSpec("recorder", {"output": str(bag_dir)}), NodeSpec("filter_projection"),
+                      NodeSpec("kinematics"), NodeSpec("stroke_solver")], params, args.dds_discovery, out=logs)
+    _, stop = runtime.init([sys.argv[0], "--dds-discovery", args.dds_discovery])
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelchair_msgs.srv import SolveStroke
+
+    node = Node("demo", namespace=session.NAMESPACE)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    capture = session.Capture()
+    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    capture.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("energies", "events", "cycles")}, qos)
+    t_start = time.monotonic()
+    source = None
+    supervisor = threading.Thread(target=nodes.supervise, daemon=True)
+    try:
+        print("[demo] starting recorder, filter_projection, kinematics, stroke_solver", file=sys.stderr)
+        nodes.start()
+        supervisor.start()
+        extra = {session.topic(t): ("demo",) for t in ("energies", "events", "cycles")}
+        session.wait_for_subscribers(node, ex, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
+        print(f"[demo] pipeline ready after {time.monotonic() - t_start:.1f} s; replaying {args.bag}", file=sys.stderr)
+        source = Launcher([NodeSpec("marker_source", {"source": f"bag:{args.bag}", "rate": args.rate,
+                                                      "wait_for_subscribers": 2}, ends_launch=True)],
+                          params, args.dds_discovery, out=logs)
+        source.start()
+        proc = source.children[0].proc
+        while proc.poll() is None and not stop.is_set():
+            ex.spin_once(timeout_sec=0.1)
+        last = -1
+        while capture.count("energies") != last and not stop.is_set():     # let the tail of the stream arrive
+            last = capture.count("energies")
+            session.spin_until(ex, lambda: False, 0.5)
+        cycles = capture.messages["cycles"]
+        print(f"[demo] stream done: {capture.count('energies')} energy frames, {capture.count('events')} events, "
+              f"{len(cycles)} cycles", file=sys.stderr)
+        solution = None
+        if cycles and not stop.is_set():
+            client = node.create_client(SolveStroke, "solve_stroke")
+            session.spin_until(ex, client.service_is_ready, 30.0)
+            fut = client.call_async(SolveStroke.Request(parameters=cycles[-1].parameters))
+            session.spin_until(ex, fut.done, 120.0)
+            solution = fut.result()
+    except TimeoutError as exc:
+        print(f"demo: the pipeline did not come up: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if source is not None:
+            source.shutdown()
+        nodes.stop.set()
+        supervisor.join(timeout=2.0)
+        nodes.shutdown()
+        ex.remove_node(node)
+        node.destroy_node()
+        ex.shutdown()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed)
+
+
+def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]) -> int:
+    from wheelchair_ros.bags.reading import iter_messages
+
+    cycles = capture.messages["cycles"]
+    print(f"\n== wheelchair_ros demo: sample trial through the node pipeline ({elapsed:.1f} s)\n")
+    kinds = [e.kind for e in capture.messages["events"]]
+    print(f"pushes detected: {kinds.count(0)} contacts, {kinds.count(1)} releases; complete cycles: {len(cycles)}\n")
+    if cycles:
+        print("clinical parameters per cycle (thesis 9.1):")
+        print(_cycle_table(cycles))
+    if solution is None:
+        print("\nno cycle completed: nothing to solve")
+    else:
+        print(f"\nsolve_stroke with the last cycle's parameters: success={solution.success} ({solution.message})")
+        if solution.solution.ledger:
+            print(_ledger_table(solution.solution))
+    counts: dict[str, int] = {}
+    try:
+        for m in iter_messages(bag_dir):
+            counts[m.topic] = counts.get(m.topic, 0) + 1
+    except Exception as exc:
+        print(f"\nrecorded bag {bag_dir}: could not be read back ({exc})")
+        return 1
+    print(f"\nrecorded bag: {bag_dir}")
+    for t in sorted(counts):
+        print(f"  {t:<40}{counts[t]:7d} messages")
+    if failed:
+        print(f"\nnodes that failed: {', '.join(failed)}")
+    return 0 if solution is not None and solution.success and not failed else 1
