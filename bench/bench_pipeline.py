@@ -1,0 +1,232 @@
+"""Markers through the node pipeline at 120 Hz and 1000 Hz with the recorder running.
+
+For each rate and for both layouts (every node its own process; all nodes in one process) this
+streams a synthetic 18-marker trial (analysis.synth at that rate) as MarkerFrames stamped with
+the wall-clock capture time, and prints
+
+* messages lost per topic (reliable QoS), counted at the bench's own subscriber and in the
+  recorder's bag;
+* latency p50/p99 from the capture stamp to ``energies`` received here: "e2e" from the frame the
+  energies belong to (includes the one-frame wait of the central difference, 1/rate), and
+  "processing" from the frame whose arrival produced them;
+* the one-hop baseline measured in the same run (capture stamp -> ``markers/filtered``) and the
+  ratio of the processing latency to it;
+* CPU per process (% of one core over the streaming window, from /proc).
+
+    .venv/bin/python bench/bench_pipeline.py [--duration 60] [--rates 120 1000] [--modes processes one]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+COUNTED = ("markers/filtered", "sagittal", "angles", "energies", "events", "cycles")
+
+
+def cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def start_nodes(mode: str, rate: float, bag_dir: Path):
+    """The pipeline's processes (name -> Popen); ``one``: a single process running every node."""
+    import subprocess
+
+    from wheelchair_ros import rosenv
+    from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file
+
+    specs = [NodeSpec("recorder", {"output": str(bag_dir)}), NodeSpec("filter_projection", {"rate": rate}),
+             NodeSpec("kinematics", {"rate": rate}), NodeSpec("stroke_solver", {"warm_up": False})]
+    params = default_params_file()
+    if mode == "processes":
+        launcher = Launcher(specs, params, out=open(os.devnull, "w"))
+        launcher.start()
+        return {c.spec.name: c.proc for c in launcher.children}
+    code = ("import sys; from wheelchair_ros.launch import NodeSpec, run_one_process; "
+            f"specs = [NodeSpec(n, p) for n, p in {[(s.name, s.params) for s in specs]!r}]; "
+            f"sys.exit(run_one_process(specs, {str(params)!r}, 'single'))")
+    env = rosenv.ros_environment()
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    return {"one_process": proc}
+
+
+def stop_nodes(procs) -> None:
+    import signal
+
+    for name in ("stroke_solver", "kinematics", "filter_projection", "recorder", "one_process"):
+        p = procs.get(name)
+        if p is None or p.poll() is not None:
+            continue
+        os.killpg(p.pid, signal.SIGINT)
+        try:
+            p.wait(20)
+        except Exception:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def bag_counts(bag_dir: Path) -> dict[str, int]:
+    from wheelchair_ros.bags.reading import iter_messages
+
+    deadline = time.monotonic() + 10
+    while not (bag_dir / "metadata.yaml").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    counts: dict[str, int] = {}
+    for m in iter_messages(bag_dir):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    return counts
+
+
+def run_case(mode: str, rate: float, duration: float) -> dict:
+    import rclpy
+    from geometry_msgs.msg import Point
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
+
+    from wheelchair_msgs.msg import MarkerFrame, SegmentEnergies
+    from wheelchair_ros.analysis import synth
+    from wheelchair_ros.nodes import runtime, session
+
+    trial, _ = synth.generate(synth.SynthConfig(rate=rate, duration=max(2.0, min(duration, 10.0)), n_gaps=0, seed=3))
+    n_frames = int(round(duration * rate))
+    bag_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_")) / "bag"
+    procs = start_nodes(mode, rate, bag_dir)
+    node = Node("bench_pipeline", namespace=session.NAMESPACE)
+    ex = runtime.make_executor("events")
+    ex.add_node(node)
+    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    counts = {t: 0 for t in COUNTED}
+    sent_ns: dict[int, int] = {}
+    e2e, proc_lat, hop = [], [], []
+
+    def counter(t):
+        def cb(data):
+            counts[t] += 1
+        return cb
+
+    for t in COUNTED:
+        if t not in ("energies", "markers/filtered"):
+            node.create_subscription(session.message_class(session.OUTPUT_TOPICS[t]),
+                                     session.topic(t), counter(t), qos, raw=True)
+
+    def on_energies(m):
+        now = time.time_ns()
+        counts["energies"] += 1
+        fn = int(m.frame_number)
+        if fn in sent_ns:
+            e2e.append((now - sent_ns[fn]) * 1e-6)
+        if fn + 1 in sent_ns:
+            proc_lat.append((now - sent_ns[fn + 1]) * 1e-6)
+
+    def on_filtered(m):
+        now = time.time_ns()
+        counts["markers/filtered"] += 1
+        hop.append((now - (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)) * 1e-6)
+
+    node.create_subscription(SegmentEnergies, session.topic("energies"), on_energies, qos)
+    node.create_subscription(MarkerFrame, session.topic("markers/filtered"), on_filtered, qos)
+    pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
+    required = session.pipeline_requirements(recorder=True, extra={session.topic(t): ("bench_pipeline",) for t in COUNTED})
+    required[session.topic("markers/raw")] = ("filter_projection", "recorder")
+    session.wait_for_subscribers(node, ex, required, 90.0)
+    session.spin_until(ex, lambda: False, 1.0)
+    pids = {name: p.pid for name, p in procs.items()}
+    cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    points = [[Point(x=float(a), y=float(b), z=float(c)) for a, b, c in trial.positions[k]] for k in range(trial.n_frames)]
+    labels = list(trial.labels)
+    done = threading.Event()
+
+    def publisher() -> None:
+        t0 = time.monotonic()
+        for k in range(n_frames):
+            due = t0 + k / rate
+            left = due - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+            stamp = time.time_ns()
+            msg = MarkerFrame(frame_number=k + 1, names=labels, positions=points[k % trial.n_frames],
+                              valid=[True] * len(labels))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+            msg.header.frame_id = "lab"
+            sent_ns[k + 1] = stamp
+            pub.publish(msg)
+        done.set()
+
+    t_start = time.monotonic()
+    th = threading.Thread(target=publisher, daemon=True)
+    th.start()
+    while not done.is_set():
+        ex.spin_once(timeout_sec=0.05)
+    window = time.monotonic() - t_start
+    cpu1 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    session.spin_until(ex, lambda: counts["energies"] >= n_frames - 2, 15.0)
+    session.spin_until(ex, lambda: False, 1.0)
+    stop_nodes(procs)
+    recorded = bag_counts(bag_dir)
+    ex.remove_node(node)
+    node.destroy_node()
+    ex.shutdown()
+    expected = {"markers/raw": n_frames, "markers/filtered": n_frames, "sagittal": n_frames, "angles": n_frames - 2,
+                "energies": n_frames - 2}
+    return {"mode": mode, "rate": rate, "frames": n_frames, "window_s": window,
+            "lost_bench": {t: expected[t] - counts[t] for t in expected if t != "markers/raw"},
+            "lost_recorder": {t: expected[t] - recorded.get(session.topic(t), 0) for t in expected},
+            "events": counts["events"], "cycles": counts["cycles"],
+            "e2e": np.percentile(e2e, [50, 99]) if e2e else [np.nan] * 2,
+            "processing": np.percentile(proc_lat, [50, 99]) if proc_lat else [np.nan] * 2,
+            "hop": np.percentile(hop, [50, 99]) if hop else [np.nan] * 2,
+            "cpu": {name: 100.0 * (cpu1[name] - cpu0[name]) / window for name in pids}}
+
+
+def report(r: dict) -> None:
+    print(f"\n== {r['rate']:.0f} Hz, {r['mode']}: {r['frames']} frames in {r['window_s']:.1f} s")
+    print("  lost at the bench subscriber: " + ", ".join(f"{t} {n}" for t, n in r["lost_bench"].items()))
+    print("  lost in the recorder's bag:   " + ", ".join(f"{t} {n}" for t, n in r["lost_recorder"].items()))
+    print(f"  events {r['events']}, cycles {r['cycles']}")
+    print(f"  latency to energies, e2e (incl. 1 frame = {1e3 / r['rate']:.1f} ms of central difference): "
+          f"p50 {r['e2e'][0]:.2f} ms, p99 {r['e2e'][1]:.2f} ms")
+    print(f"  latency to energies from the frame that produced them: p50 {r['processing'][0]:.2f} ms, "
+          f"p99 {r['processing'][1]:.2f} ms")
+    print(f"  baseline one hop (raw -> markers/filtered): p50 {r['hop'][0]:.2f} ms, p99 {r['hop'][1]:.2f} ms; "
+          f"processing / baseline p50 {r['processing'][0] / r['hop'][0]:.2f}x")
+    print("  CPU (% of one core): " + ", ".join(f"{n} {c:.0f}" for n, c in r["cpu"].items()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds streamed per case (default 60)")
+    ap.add_argument("--rates", type=float, nargs="+", default=[120.0, 1000.0], help="capture rates in Hz")
+    ap.add_argument("--modes", nargs="+", default=["processes", "one"], choices=["processes", "one"],
+                    help="separate processes and/or one process")
+    args = ap.parse_args(argv)
+    from wheelchair_ros.nodes import runtime
+
+    runtime.init([sys.argv[0]])
+    try:
+        for rate in args.rates:
+            for mode in args.modes:
+                report(run_case(mode, rate, args.duration))
+    finally:
+        import rclpy
+
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
