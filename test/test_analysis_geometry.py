@@ -78,6 +78,8 @@ def test_closest_rotation_recovers_an_exact_rotation_and_matches_scipy_with_nois
     assert np.allclose(np.linalg.det(ours), 1.0)
     # a mirrored cloud still gets a proper rotation (the det(P Q^T) factor of Eq. 4.10)
     assert np.linalg.det(closest_rotation(pts[0], pts[0] * [1, 1, -1])) == pytest.approx(1.0)
+    three = pts[:, :3] - pts[:, :3].mean(axis=1, keepdims=True)          # a three-marker cluster: rank-2 C
+    assert np.max(np.abs(closest_rotation(three, np.einsum("nij,nmj->nmi", r0, three)) - r0)) < 1e-9
     rot, t = rigid_fit(pts[0], moved[0] + [1.0, 2.0, 3.0])
     assert np.allclose(t, [1, 2, 3], atol=1e-12)
 
@@ -109,9 +111,12 @@ def test_body_angular_velocity_derivation_with_sympy():
     assert abs(printed_411[0] - num[0]) > 0.1   # Eq. 4.11 as printed has the other th2 sign
 
 
+def _theta(t):
+    return np.stack([0.6 * np.sin(2.0 * t), 0.4 * np.cos(3.0 * t), 1.5 * t], axis=-1)
+
+
 def _orientation(t):
-    theta = np.stack([0.6 * np.sin(2.0 * t), 0.4 * np.cos(3.0 * t), 1.5 * t], axis=-1)
-    return np.swapaxes(a3.euler_matrix(theta), -1, -2)
+    return np.swapaxes(a3.euler_matrix(_theta(t)), -1, -2)
 
 
 def test_body_angular_velocity_from_fitted_markers_converges_at_second_order():
@@ -132,6 +137,7 @@ def test_body_angular_velocity_from_fitted_markers_converges_at_second_order():
         rot = a3.orientation_from_reference(markers, cloud)
         assert np.max(np.abs(rot - _orientation(ts))) < 1e-9          # closest rotation = closed form
         theta = a3.euler_xyz(rot)
+        assert np.max(np.abs(theta - _theta(ts))) < 1e-9                # Euler angles = closed form
         rates = (theta[2] - theta[0]) / (2 * h)                        # Eq. 4.12
         errs.append(np.linalg.norm(a3.body_angular_velocity(theta[1], rates) - omega_exact(t_eval)))
     assert errs[0] < 1e-3
@@ -161,3 +167,33 @@ def test_segment_frames_point_the_documented_way():
     rad, uln = np.array([0.253, 0.215, 0.725]), np.array([0.253, 0.165, 0.725])
     fore = a3.forearm_frame(lep, mep, rad, uln, "L")
     assert np.rad2deg(a3.grood_suntay(up, fore).flexion) == pytest.approx(90.0, abs=1e-9)
+
+
+def test_single_frame_kernel_equals_the_vectorised_functions():
+    from wheelchair_ros.analysis.frame import frame_geometry
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        rot = Rotation.from_euler("xyz", rng.uniform(-12, 12, 3), degrees=True).as_matrix()
+        t = _trunk(rot)
+        arm = rot @ np.array([[0.02, 0.19, 1.0], [0.2, 0.225, 0.8], [0.2, 0.155, 0.8], [0.3, 0.23, 0.6],
+                              [0.3, 0.18, 0.58], [0.36, 0.26, 0.33], [0.5, 0.25, 0.4]]).T
+        arm = arm.T + rng.normal(scale=0.01, size=(7, 3))
+        rows = [t["LTUB"], t["RTUB"], t["C7"], t["L5"], *arm]
+        axis = rot @ np.array([0.0, np.cos(0.17), np.sin(0.17)])
+        pts, ang, height = frame_geometry([list(r) for r in rows], wheel_axis=list(axis))
+        plane = sagittal_plane(t["LTUB"], t["RTUB"], t["C7"], t["L5"])
+        sh, el, wr = a2.joint_centres(arm[0], arm[1], arm[2], arm[3], arm[4])
+        p = {k: planar(v, plane) for k, v in (("shoulder", sh), ("elbow", el), ("wrist", wr), ("hub", arm[5]),
+                                              ("l5", t["L5"]))}
+        for k in p:
+            assert np.allclose(pts[k], p[k], atol=1e-12)
+        ref = {"theta_up": a2.horizon_angle(p["shoulder"], p["elbow"]),
+               "theta_fore": a2.horizon_angle(p["elbow"], p["wrist"]),
+               "wheel_contact_angle": a2.wheel_contact_angle(p["wrist"], p["hub"]),
+               "shoulder_angle": a2.shoulder_angle(p["shoulder"], p["elbow"], p["l5"]),
+               "elbow_angle": a2.elbow_angle(p["shoulder"], p["elbow"], p["wrist"]),
+               "pushrim_contact_angle": a2.pushrim_contact_angle(p["elbow"], p["wrist"], p["hub"]),
+               "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], axis, plane.e_x, plane.e_y)}
+        for k, v in ref.items():
+            assert ang[k] == pytest.approx(float(v), abs=1e-12), k
+        assert height == arm[0][2]

@@ -11,8 +11,10 @@ machine and give the same frames.
 
 Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are the algorithms):
 
-1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s), plus
-   ``wheel_speed_at_release`` (the thesis's Release 1 start speed);
+1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s); the thesis turns it into
+   the Release 1 start speed with the roller's constant deceleration (Eq. 3.1) over half a cycle,
+   ``wheel_speed_release_eq31`` = mean + ROLLER_DECELERATION * cycle_time / 2 (1226.7 deg/s over
+   0.483 s -> 1244.1 deg/s); ``wheel_speed_at_release`` is the measured speed at release;
 2. ``hub_distance`` D and 3. ``hub_angle`` -- shoulder -> hub vector at release (length, horizon
    angle);
 4. ``cycle_time`` contact to next contact; 5. ``recovery_time`` release to next contact;
@@ -27,15 +29,17 @@ Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are t
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from wheelchair_ros.analysis.angles import horizon_angle
+from wheelchair_ros.analysis.angles import horizon_angle, unwrap
 
 DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
+ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, CompuTrainer wheel (3.1.2, Eq. 3.1)
 
 
 def estimate_push_distance(d: np.ndarray) -> float:
@@ -61,7 +65,8 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
                   hysteresis: float = DEFAULT_HYSTERESIS) -> PushDetection:
     """Contact and release frames from the wrist-hub distance (see module docstring).
 
-    A push still open at the end of the trial is dropped (its release is unknown).
+    A push already under way in the first frame or still open at the end of the trial is dropped
+    (its contact or release is unknown).
     """
     d = np.asarray(d, float)
     dp = estimate_push_distance(d) if push_distance is None else float(push_distance)
@@ -72,7 +77,7 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
     contacts, releases = [], []
     for a, b in zip(edges[::2], edges[1::2]):
         hit = np.flatnonzero(core[a:b])
-        if hit.size and b < len(d):
+        if hit.size and 0 < a and b < len(d):
             contacts.append(a + hit[0])
             releases.append(b - 1)
     return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter)
@@ -94,18 +99,20 @@ class OnlineCycleDetector:
         self.leave = push_distance + tolerance + hysteresis
         self.in_band = False      # d <= leave since the band was entered
         self.on_rim = False       # contact fired in the current band visit
+        self.partial = False      # the current band visit began in the stream's first frame
         self.frame = -1
         self.last_t = float("nan")
         self.contacts = 0
 
     def step(self, t: float, wrist: np.ndarray, hub: np.ndarray) -> list[tuple[str, float, int]]:
         self.frame += 1
-        d = float(np.linalg.norm(np.asarray(wrist, float) - np.asarray(hub, float)))
+        d = math.dist(np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist())
         events: list[tuple[str, float, int]] = []
         if np.isfinite(d) and d <= self.leave:
             if not self.in_band:
                 self.in_band, self.on_rim = True, False
-            if not self.on_rim and d <= self.enter:
+                self.partial = self.frame == 0      # under way before the stream began: not a push
+            if not self.on_rim and d <= self.enter and not self.partial:
                 self.on_rim = True
                 if self.contacts:
                     events.append(("cycle", t, self.frame))
@@ -114,7 +121,7 @@ class OnlineCycleDetector:
         else:
             if self.in_band and self.on_rim:
                 events.append(("release", self.last_t, self.frame - 1))
-            self.in_band = self.on_rim = False
+            self.in_band = self.on_rim = self.partial = False
         self.last_t = t
         return events
 
@@ -127,6 +134,7 @@ class CycleParameters:
     release_frame: int
     next_contact_frame: int
     wheel_speed: float
+    wheel_speed_release_eq31: float
     wheel_speed_at_release: float
     hub_distance: float
     hub_angle: float
@@ -145,7 +153,7 @@ class CycleParameters:
             if k in ("hub_angle", "wheel_contact_angle", "wheel_release_angle", "elbow_limit",
                      "release1_upper_arm_angle"):
                 out[f"{k}_deg"] = float(np.rad2deg(v))
-            elif k in ("wheel_speed", "wheel_speed_at_release"):
+            elif k.startswith("wheel_speed"):
                 out[k] = float(v)
                 out[f"{k}_deg_s"] = float(np.rad2deg(v))
             elif k == "notes":
@@ -174,20 +182,55 @@ def cycle_parameters(contact: int, release: int, next_contact: int, rate: float,
         speed_rel = float(abs(wheel_omega[release]))
     half = release + max(1, (next_contact - release) // 2)
     seg = elbow[release:half]
-    peak = release + int(np.nanargmax(seg))
-    limit = float(elbow[peak])
-    after = np.flatnonzero(elbow[peak:next_contact] < limit - ELBOW_DROP)
-    if after.size:
-        r1_end = peak + int(after[0])
+    if not np.isfinite(seg).any():
+        notes.append("elbow angle unavailable in the first half of the recovery (unfilled gap): "
+                     "parameters 8-10 unavailable")
+        peak, limit, r1_end = release, float("nan"), None
     else:
-        r1_end = next_contact - 1
-        notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
+        peak = release + int(np.nanargmax(seg))
+        limit = float(elbow[peak])
+        after = np.flatnonzero(elbow[peak:next_contact] < limit - ELBOW_DROP)
+        if after.size:
+            r1_end = peak + int(after[0])
+        else:
+            r1_end = next_contact - 1
+            notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
     return CycleParameters(
         contact_frame=int(contact), release_frame=int(release), next_contact_frame=int(next_contact),
-        wheel_speed=speed, wheel_speed_at_release=speed_rel,
+        wheel_speed=speed, wheel_speed_release_eq31=speed + ROLLER_DECELERATION * (next_contact - contact) / rate / 2,
+        wheel_speed_at_release=speed_rel,
         hub_distance=float(np.hypot(*sh_hub)), hub_angle=float(np.arctan2(sh_hub[1], sh_hub[0])),
         cycle_time=(next_contact - contact) / rate, recovery_time=(next_contact - release) / rate,
         wheel_contact_angle=float(horizon_angle(wrist[contact], hub[contact])),
         wheel_release_angle=float(horizon_angle(wrist[release], hub[release])),
-        elbow_limit=limit, release1_upper_arm_angle=float(theta_up[r1_end]),
-        release1_time=(r1_end - release) / rate, notes=notes)
+        elbow_limit=limit,
+        release1_upper_arm_angle=float("nan") if r1_end is None else float(theta_up[r1_end]),
+        release1_time=float("nan") if r1_end is None else (r1_end - release) / rate, notes=notes)
+
+
+def stroke_parameters(cp: CycleParameters, wheel_speed: str = "eq31") -> dict[str, float]:
+    """The cycle's ten parameters under the stroke solver's names (``config/piston_cycle_1.yaml``).
+
+    ``wheel_speed``: ``"eq31"`` (the thesis's Release 1 start speed from the cycle mean) or
+    ``"measured"`` (the speed measured at release).
+    """
+    speed = cp.wheel_speed_release_eq31 if wheel_speed == "eq31" else cp.wheel_speed_at_release
+    deg = math.degrees
+    return {"wheel_speed_deg_s": deg(speed), "hub_distance_m": cp.hub_distance, "hub_angle_deg": deg(cp.hub_angle),
+            "cycle_time_s": cp.cycle_time, "recovery_time_s": cp.recovery_time,
+            "contact_angle_deg": deg(cp.wheel_contact_angle), "release_angle_deg": deg(cp.wheel_release_angle),
+            "elbow_limit_deg": deg(cp.elbow_limit), "upper_arm_end_deg": deg(cp.release1_upper_arm_angle),
+            "release1_time_s": cp.release1_time}
+
+
+def inverse_trajectory(cp: CycleParameters, rate: float, theta_up: np.ndarray, theta_fore: np.ndarray,
+                       wheel_contact: np.ndarray, wheel_angle: np.ndarray) -> dict[str, np.ndarray | float]:
+    """One cycle as the inverse solution (9.3) reads it: time from contact, the horizon angles and
+    the wheel angle -- the wheel segment (wrist -> hub) angle up to release, then that angle turned on
+    by the rim marker's rotation since release -- with the release time."""
+    c, r, n = cp.contact_frame, cp.release_frame, cp.next_contact_frame
+    frames = np.arange(c, n + 1)
+    seg = unwrap(wheel_contact[c:r + 1])
+    wheel = np.concatenate([seg, seg[-1] + (wheel_angle[r + 1:n + 1] - wheel_angle[r])])
+    return {"t_s": (frames - c) / rate, "upper_arm": theta_up[frames], "forearm": theta_fore[frames],
+            "wheel": wheel, "release_time_s": (r - c) / rate}

@@ -21,6 +21,7 @@ from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, 
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
 from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
                                              filter_zero_lag, residual_cutoff, spectrum_cutoff)
+from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, StreamingGapFiller, fill_gaps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
@@ -102,8 +103,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     hub3 = p("HUB")
     pts = {"shoulder": planar(sh3, plane), "elbow": planar(el3, plane), "wrist": planar(wr3, plane),
            "hub": planar(hub3, plane), "l5": planar(p("L5"), plane)}
-    ang = {"theta_up": np.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
-           "theta_fore": np.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
+    ang = {"theta_up": a2.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
+           "theta_fore": a2.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
            "wheel_contact_angle": a2.wheel_contact_angle(pts["wrist"], pts["hub"]),
            "shoulder_angle": a2.shoulder_angle(pts["shoulder"], pts["elbow"], pts["l5"]),
            "elbow_angle": a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"]),
@@ -116,7 +117,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     if has_rim:
         rim3 = p("RIM")
         axis = a2.wheel_axis(hub3, rim3)
-        ang["wheel_angle"] = np.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
+        ang["wheel_angle"] = a2.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
         wheel_omega = central_difference(ang["wheel_angle"], dt)
         ang["wheel_omega"] = wheel_omega
     else:
@@ -181,12 +182,17 @@ class StreamFrame:
 
 
 class StreamingAnalyzer:
-    """The chain frame by frame with explicit state (gap handler, filter, differences, detector)."""
+    """The chain frame by frame with explicit state (gap handler, filter, differences, detector).
+
+    ``wheel_axis`` is the wheel's axle direction in the lab (e.g. ``angles.wheel_axis`` from an
+    offline run); without it the sagittal normal is used, which ignores camber (a cambered rim
+    marker then traces an ellipse and the wheel speed ripples by about 1 - cos(camber)).
+    """
 
     def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
                  push_distance: float, max_gap: int = DEFAULT_MAX_GAP, gap_mode: str = "hold",
                  params: en.BodyParameters = en.BodyParameters(), tolerance: float = DEFAULT_TOLERANCE,
-                 buffer_frames: int | None = None) -> None:
+                 buffer_frames: int | None = None, wheel_axis: np.ndarray | None = None) -> None:
         probe = Trial(labels=labels, rate=rate, positions=np.zeros((1, len(labels), 3)),
                       valid=np.ones((1, len(labels)), bool))
         self.roles = resolve(markers, probe)
@@ -205,54 +211,43 @@ class StreamingAnalyzer:
         self._max_buffer = buffer_frames or int(4 * rate)
         self._contact: int | None = None
         self._release: int | None = None
+        roles = [markers.role(r) for r in ROW_ORDER]
+        if not self.roles.has(roles[-1]):
+            roles.pop()
+        self._rows = np.array([self.roles.index[r] for r in roles])
+        self.wheel_axis = None if wheel_axis is None else (np.asarray(wheel_axis, float)
+                                                           / np.linalg.norm(wheel_axis)).tolist()
 
-    def _angles(self, x: np.ndarray) -> tuple[dict, dict]:
-        r = lambda role: x[self.roles.index[self.markers.role(role)]]
-        plane = sagittal_plane(r("LTUB"), r("RTUB"), r("C7"), r("L5"), self.markers.horizon_reference)
-        sh, el, wr = a2.joint_centres(r("TUB"), r("LEP"), r("MEP"), r("RAD"), r("ULN"))
-        pts = {"shoulder": planar(sh, plane), "elbow": planar(el, plane), "wrist": planar(wr, plane),
-               "hub": planar(r("HUB"), plane), "l5": planar(r("L5"), plane)}
-        ang = {"theta_up": float(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
-               "theta_fore": float(a2.horizon_angle(pts["elbow"], pts["wrist"])),
-               "wheel_contact_angle": float(a2.wheel_contact_angle(pts["wrist"], pts["hub"])),
-               "elbow_angle": float(a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"])),
-               "pushrim_contact_angle": float(a2.pushrim_contact_angle(pts["elbow"], pts["wrist"], pts["hub"]))}
-        if self.roles.has(self.markers.role("RIM")):
-            ang["wheel_angle"] = float(a2.wheel_rotation_angle(r("HUB"), r("RIM"), plane.normal, plane.e_x, plane.e_y))
-        return pts, ang, float(sh[2])
+    def _angles(self, x: np.ndarray) -> tuple[dict, dict, float]:
+        pts, ang, height = frame_geometry(x[self._rows].tolist(), self.markers.horizon_reference, self.wheel_axis)
+        return {k: np.array(v) for k, v in pts.items()}, ang, height
 
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:
         self.frame += 1
         x, ok, status = self.gaps.step(frame, valid)
         y = self.filter.step(x, ok)
         pts, ang, height = self._angles(y)
-        if self._prev_angles is not None:       # keep angles continuous for differencing
+        prev = self._prev_angles
+        if prev is not None:       # keep angles continuous for differencing
             for k in ("theta_up", "theta_fore", "wheel_angle"):
-                if k in ang:
-                    ang[k] = self._prev_angles[k] + float(np.angle(np.exp(1j * (ang[k] - self._prev_angles[k]))))
-        vec = np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0)])
-        d = self.diff.step(vec)
+                if k in ang and np.isfinite(prev[k]):
+                    ang[k] = prev[k] + (ang[k] - prev[k] + np.pi) % (2 * np.pi) - np.pi
+        d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0),
+                                     ang["shoulder_angle"], ang["elbow_angle"]]))
         rates = energies = None
         if d is not None:
-            rates = {"omega_up": float(d[0]), "omega_fore": float(d[1])}
-            prev = self._prev_angles
-            e = en.arm_energies_2d(np.array([prev["theta_up"]] * 3), np.array([prev["theta_fore"]] * 3), self.dt,
-                                   self.params, self._prev_height)
-            energies = {}
-            up, fo = self.params.upper_arm, self.params.forearm
-            w_up, w_fo = d[0], d[1]
-            energies["upper_arm_potential"] = float(e["upper_arm"].potential[0])
-            energies["forearm_potential"] = float(e["forearm"].potential[0])
-            energies["upper_arm_kinetic"] = 0.5 * up.mass * up.com_from_proximal ** 2 * w_up ** 2
-            energies["forearm_kinetic"] = 0.5 * fo.mass * (
-                fo.com_from_proximal ** 2 * w_fo ** 2 + up.length ** 2 * w_up ** 2
-                + 2 * up.length * fo.com_from_proximal * np.cos(prev["theta_up"] - prev["theta_fore"]) * w_up * w_fo)
+            w_up, w_fo, w_wh, w_sh, w_eb = (float(v) for v in d)
+            rates = {"omega_up": w_up, "omega_fore": w_fo, "shoulder_angle_rate": w_sh, "elbow_angle_rate": w_eb}
+            v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], w_up, w_fo, self.params,
+                                                self._prev_height)
+            energies = {"upper_arm_potential": v_up, "upper_arm_kinetic": t_up,
+                        "forearm_potential": v_fo, "forearm_kinetic": t_fo}
             if "wheel_angle" in ang:
-                rates["wheel_omega"] = float(d[2])
-                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * d[2] ** 2
+                rates["wheel_omega"] = w_wh
+                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * w_wh ** 2
         events = self.detector.step(self.frame * self.dt, pts["wrist"], pts["hub"])
         self._buffer.append((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
-                             rates["wheel_omega"] if rates and "wheel_omega" in rates else np.nan))
+                             rates.get("wheel_omega", np.nan) if rates else np.nan))
         cycle = None
         for kind, _, f in events:
             if kind == "release":
