@@ -158,6 +158,8 @@ LOOSE_RTOL = 1e-7
 """Integrator tolerance while Newton iterates (the end map only has to point the right way)."""
 TIGHT_RTOL = 1e-10
 """Integrator tolerance of the final polish and of the reported trajectory."""
+SEARCH_RTOL = 1e-6
+"""Integrator tolerance of unpolished solutions (members compared in a family search)."""
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NewtonOutcome(x, norm, it - 1, True, "converged", J)
-        dx = -np.linalg.lstsq(J, r, rcond=1e-13)[0]
+        dx = -_step_solve(J, r)
         big = np.max(np.abs(dx))
         if not np.isfinite(big):
             return NewtonOutcome(x, norm, it, False, "singular Jacobian", J)
@@ -206,16 +208,27 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
                          "converged" if norm <= tol else f"no convergence in {max_iter} iterations", J)
 
 
+def _step_solve(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Newton step: LU for a square Jacobian, least squares when it is singular or not square
+    (a consistent over-determined system on a constraint manifold)."""
+    if J.shape[0] == J.shape[1] and np.all(np.isfinite(J)):
+        try:
+            return np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.lstsq(J, r, rcond=1e-13)[0]
+
+
 def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if len(r) else 0.0
 
 
 def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> NewtonOutcome:
     """Newton at LOOSE_RTOL, then (``polish``) chord iterations with the loose Jacobian at
-    TIGHT_RTOL; a full tight Newton only if the chord stalls.
-    ``problem(x, rtol, jac) -> (r, J or None)``."""
-    out = newton(lambda x: problem(x, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
-                 max_step=max_step)
+    TIGHT_RTOL; a full tight Newton only if the chord stalls.  Without ``polish`` Newton runs at
+    SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``."""
+    out = newton(lambda x: problem(x, LOOSE_RTOL if polish else SEARCH_RTOL, True), x0,
+                 tol=max(tol, 1e-8 if polish else 1e-7), max_iter=max_iter, max_step=max_step)
     if not out.converged or not polish:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
@@ -364,7 +377,7 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
 
 
 @dataclass(frozen=True)
-class JointLimit:
+class LinearLimit:
     """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1), with what the impact needs:
     ``project(q, v)`` the post-impact velocities (the model's projection, 8.18), ``basis`` the
     tangent space of the limit (constant for a linear limit) and ``mass(q)`` the mass matrix, for
@@ -384,7 +397,7 @@ class JointLimit:
         return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
 
 
-def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
                  max_step: float = 20.0, polish: bool = True) -> PhaseSolution:
@@ -436,7 +449,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit
     out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
                  polish=polish)
     return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name,
-                            "two-arc shooting through the lock", TIGHT_RTOL if polish else LOOSE_RTOL)
+                            "two-arc shooting through the lock", TIGHT_RTOL if polish else SEARCH_RTOL)
 
 
 def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method, rtol=TIGHT_RTOL):
@@ -458,7 +471,7 @@ def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, nam
 # Forward simulation with limit events and multiplier release
 
 
-def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit,
+def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit,
                         q0: np.ndarray, v0: np.ndarray, duration: float, *, policy: str = "arm_from_inside",
                         rtol: float = TIGHT_RTOL, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
     """Integrate from (q0, v0): free until the armed limit is reached, project, continue locked
@@ -571,7 +584,7 @@ def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     return _relaxed_solution(s, system, q0, qf, T, name, "relaxation (solve_bvp)", s.sol(0.0)[n:]), s
 
 
-def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: JointLimit, q0: np.ndarray,
+def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, guess: PhaseSolution | None = None, *,
                  aim: int = 0, name: str = "phase", tol: float = 1e-9, nodes: int = 30,
                  max_nodes: int = 20000) -> tuple[PhaseSolution, object]:

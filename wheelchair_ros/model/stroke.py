@@ -45,19 +45,24 @@ import numpy as np
 import yaml
 from scipy.optimize import brentq, minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, impact,
-                                  kinetic_energy, load_config, mass_matrix, potential_energy,
-                                  project_velocity, push_system, recovery_system, tangent_basis)
-from wheelchair_ros.model import fast
-from wheelchair_ros.model.bvp import (LOOSE_RTOL, CompiledSystem, PhaseSolution, relax_constrained,
-                                      relax_free, relax_locked, shoot_constrained, shoot_free, shoot_locked)
-from wheelchair_ros.model.bvp import JointLimit as LimitEvent
-from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
+from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
+                                  kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
+                                  recovery_system, tangent_basis)
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, LinearLimit, PhaseSolution,
+                                      relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
+                                      shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, boundary_configurations)
+from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 
 PHASES = ("push", "release1", "release2")
+PHASE_PARAMETERS = {
+    "push": ("contact_angle_deg", "release_angle_deg", "cycle_time_s", "recovery_time_s"),
+    "release1": ("release_angle_deg", "elbow_limit_deg", "upper_arm_end_deg", "release1_time_s", "lock_time_s"),
+    "release2": ("upper_arm_end_deg", "elbow_limit_deg", "contact_angle_deg", "recovery_time_s", "release1_time_s"),
+}
+"""The clinical parameters that define each phase's BVP (named when a phase fails)."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -83,9 +88,12 @@ def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any
     return StrokeParameters.from_mapping(flat)
 
 
-@nb.cfunc(RHS_SIGNATURE, cache=True)
+@nb.cfunc(RHS_SIGNATURE)
 def _model_rhs(t, y, p, out, aux):
-    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch]."""
+    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch].
+
+    Not cached on purpose: numba's cache only tracks this file, so a cached copy would keep an
+    old version of the model's kernels after they change (about 1.5 s to compile per process)."""
     n_packed = int(p[0])
     fast.derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
     for r in range(aux.shape[0]):
@@ -113,7 +121,7 @@ class StrokeSystems:
     arm_c: CompiledSystem
     locked_c: CompiledSystem
     push_c: CompiledSystem
-    limit: LimitEvent
+    limit: LinearLimit
 
 
 def _configured(params: StrokeParameters, system_config: BodyConfig | str | None) -> BodyConfig:
@@ -142,7 +150,7 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
         return project_velocity(mass_matrix(arm, q), elbow.jacobian(q), v)
 
     # elbow <= alpha  <=>  g(q) = -(q_up - q_fore) + (pi - alpha) <= 0
-    limit = LimitEvent(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
+    limit = LinearLimit(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
                        tangent_basis(elbow.jacobian(np.zeros(2))), lambda q: mass_matrix(arm, q), "elbow limit")
     return StrokeSystems(cfg, arm, rec, push, hub, elbow, arm_c, locked_c, push_c, limit)
 
@@ -181,17 +189,23 @@ def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolutio
 def solve_release2(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
                    ) -> PhaseSolution:
     """Release 2: free arm from the end of Release 1 to the contact configuration."""
-    q0, qf, T = bc.release1_end, bc.contact[:2], bc.release2_time
+    return solve_free_phase(S, bc.release1_end, bc.contact[:2], bc.release2_time, guess, name="release2")
+
+
+def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
+                     guess: PhaseSolution | None = None, *, name: str = "release2") -> PhaseSolution:
+    """A free-arm phase: shooting from the guess's velocities if given, else multiple shooting
+    from the straight line (8, then 16 segments), else relaxation (solve_bvp) seeding shooting."""
     if guess is not None:
-        sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name="release2")
+        sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name=name)
         if sol.converged:
             return sol
     for segments in (8, 16):
-        sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name="release2")
+        sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name=name)
         if sol.converged:
             return sol
-    relaxed, _ = relax_free(S.arm_c, q0, qf, T, name="release2")
-    retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name="release2")
+    relaxed, _ = relax_free(S.arm_c, q0, qf, T, name=name)
+    retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name=name)
     sol = retry if retry.converged else relaxed
     sol.method += " (seeded by relaxation)"
     return sol
@@ -208,12 +222,11 @@ class _Member:
     reason: str
 
 
-def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True) -> _Member:
+def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
     """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
     the lock torque must keep the sign that holds it until the end (else it would release)."""
-    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name="release1",
-                       polish=polish)
+    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
     if not sol.converged:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
@@ -221,8 +234,9 @@ def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
-    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=LOOSE_RTOL,
-                         atol=LOOSE_RTOL * 0.1, events=S.limit.events(2))
+    rtol = TIGHT_RTOL if polish else SEARCH_RTOL
+    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
+                         events=S.limit.events(2))
     if early.status == STATUS_LIMIT:
         return _Member(sol, approach, math.inf,
                        f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
@@ -271,22 +285,29 @@ def _track_edge(member, t_prev, lo, hi, T):
 
 def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeParameters,
                    objective, guess: PhaseSolution | None = None) -> PhaseSolution:
-    """Release 1 with the elbow lock and the lock-time rule of THESIS_NOTES fact 12.
+    """Release 1 (release configuration to the end of Release 1 on the lock manifold): see
+    :func:`solve_lock_phase`."""
+    return solve_lock_phase(S, bc.release[:2], bc.release1_end, bc.release1_time, params, objective, guess,
+                            name="release1")
+
+
+def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float, params: StrokeParameters,
+                     objective, guess: PhaseSolution | None = None, *, name: str = "release1") -> PhaseSolution:
+    """A free-arm phase that ends on the elbow limit, with the lock-time rule of fact 12.
 
     With ``params.lock_time_s`` the member is fixed.  Otherwise (rule ``min_cost``)
     ``objective(solution)`` (the stroke's muscle energy) is minimised over the admissible lock
     times: a scan, the family's edge where the approach speed into the limit vanishes (located by
     Brent's root finder on that speed; the lock loss vanishes there), and a bounded Brent search
-    around an interior minimum.  ``guess`` (a neighbouring Release 1) seeds velocities and lock time."""
-    q0, qf, T = bc.release[:2], bc.release1_end, bc.release1_time
+    around an interior minimum.  ``guess`` (a neighbouring solution) seeds velocities and lock time."""
     notes = _check_start(S, q0, params)
     v_line = (qf - q0) / T
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
-        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective)
+        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
         if not m.solution.converged:
-            relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name="release1")
-            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective)
+            relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
+            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
         sol = m.solution
         sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
         if m.reason:
@@ -304,22 +325,21 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
                 seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
             else:
                 seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False)
+            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
         return family[t_lock]
 
-    lo_t, hi_t = 0.01 * T, 0.995 * T
+    lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
-        edge = _track_edge(member, guess.events[0].time, lo_t, hi_t, T)
-    if edge is None:
-        for t in np.linspace(0.06 * T, 0.98 * T, 4):
-            member(t)
+        edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
+    for t in np.linspace(0.06 * T, hi_t, 3):
+        member(t)
     times = sorted(family)
     for a, b in zip(times[:-1], times[1:]):
         ma, mb = family[a], family[b]
         if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
-            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-6 * T)
-            edge = t_star + 1e-6 * T
+            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
+            edge = t_star + 1e-5 * T
             member(edge)
             break
     admissible = [t for t in family if math.isfinite(family[t].value)]
@@ -330,7 +350,7 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
         sol.notes.extend(notes)
         return sol
     best = min(admissible, key=lambda t: family[t].value)
-    if edge is not None and family[edge].value <= family[best].value + 1e-9:
+    if edge is not None and math.isfinite(family[edge].value) and family[edge].value <= family[best].value + 1e-9:
         best = edge
     times = sorted(family)
     i = times.index(best)
@@ -338,14 +358,22 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
         minimize_scalar(lambda t: member(t).value, bounds=(times[i - 1], times[i + 1]), method="bounded",
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
-    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective)
+    at_edge = best == edge or family[best].approach < 1e-3
+    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
+    nudge = 1e-5 * T
+    while at_edge and polished.approach <= 0.0 and nudge < 1e-2 * T:
+        # the tight integration moved the edge past the loose one: step inside the family
+        best += nudge
+        polished = _release1_at(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
+        nudge *= 4.0
     if polished.reason:
         polished.solution.converged, polished.solution.message = False, polished.reason
     sol = polished.solution
-    where = "the family's edge (zero approach speed, no lock loss)" if best == edge else "an interior minimum"
+    where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
+             "the end of the phase (lock on arrival)" if best >= hi_t else "an interior minimum")
     sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
                 f"lock times, at {where}; {len(family)} members solved")
-    sol.on_family_edge = best == edge
+    sol.on_family_edge = at_edge
     sol.iterations = sum(m.solution.iterations for m in family.values())
     sol.notes.extend(notes)
     return sol
@@ -384,34 +412,39 @@ class StrokeResult:
         a = self.systems.config.wheel.free_deceleration
         return self.boundaries.release[2] + self.boundaries.wheel_speed * t_recovery - 0.5 * a * t_recovery ** 2
 
+    def sample_cycle(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Horizon angles (rad; upper arm, forearm, wheel), angular velocities (rad/s) and system
+        kinetic energy (J) at cycle times (0 = pushrim contact).  The wheel angle is absolute: the
+        wheel segment's angle during Push, then the free wheel's angle turning on from release."""
+        bc, S = self.boundaries, self.systems
+        tp, t1 = bc.push_time, bc.release1_time
+        a = S.config.wheel.free_deceleration
+        push, r1, r2 = (self.phases[k] for k in PHASES)
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        theta, omega, ke = np.empty((len(times), 3)), np.empty((len(times), 3)), np.empty(len(times))
+        for i, ti in enumerate(times):
+            if ti < tp:
+                y = push.sample(np.array([ti]))[0]
+                theta[i], omega[i] = y[:3], y[3:]
+                ke[i] = kinetic_energy(S.push, y[:3], y[3:])
+                continue
+            tr = ti - tp
+            y = r1.sample(np.array([tr]))[0] if tr <= t1 else r2.sample(np.array([tr - t1]))[0]
+            theta[i] = (y[0], y[1], float(self.wheel_angle(tr)))
+            omega[i] = (y[2], y[3], bc.wheel_speed - a * tr)
+            ke[i] = kinetic_energy(S.recovery, theta[i], omega[i])
+        return theta, omega, ke
+
     def trajectory(self, samples: int = 400) -> dict[str, np.ndarray]:
         """The cycle (Push, Release 1, Release 2) sampled uniformly: time (s), horizon angles
         (rad; upper arm, forearm, wheel turned since contact), angular velocities (rad/s), system
         kinetic energy (J) and the phase boundary times (Figures 9.5-9.9)."""
         bc = self.boundaries
-        tp, t1, t2 = bc.push_time, bc.release1_time, bc.release2_time
-        t = np.linspace(0.0, tp + t1 + t2, samples)
-        theta = np.empty((samples, 3))
-        omega = np.empty((samples, 3))
-        ke = np.empty(samples)
-        S = self.systems
-        a = S.config.wheel.free_deceleration
-        push, r1, r2 = (self.phases[k] for k in PHASES)
-        for i, ti in enumerate(t):
-            if ti < tp:
-                y = push.sample(np.array([ti]))[0]
-                theta[i], omega[i] = y[:3], y[3:]
-                theta[i, 2] -= bc.contact[2]
-                ke[i] = kinetic_energy(S.push, y[:3], y[3:])
-                continue
-            tr = ti - tp
-            y = r1.sample(np.array([tr]))[0] if tr <= t1 else r2.sample(np.array([tr - t1]))[0]
-            w = bc.wheel_speed - a * tr
-            theta[i] = (y[0], y[1], float(self.wheel_angle(tr)) - bc.contact[2])
-            omega[i] = (y[2], y[3], w)
-            ke[i] = kinetic_energy(S.recovery, theta[i], omega[i])
+        t = np.linspace(0.0, bc.push_time + bc.release1_time + bc.release2_time, samples)
+        theta, omega, ke = self.sample_cycle(t)
+        theta[:, 2] -= bc.contact[2]
         return {"t": t, "theta": theta, "omega": omega, "kinetic_energy": ke,
-                "boundaries": np.array([tp, tp + t1, tp + t1 + t2])}
+                "boundaries": np.array([bc.push_time, bc.push_time + bc.release1_time, t[-1]])}
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the CLI's --json)."""
@@ -461,8 +494,7 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
     bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
                                                      S.arm.config.segments[1].length, w.pushrim_radius),
                                  w.free_deceleration)
-    notes = list(bc.notes)
-    notes.append(f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)")
+    notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
     g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.converged else None)
     phases: dict[str, PhaseSolution] = {}
     a = w.free_deceleration
@@ -497,7 +529,7 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
                    "energy_loss_J": hit.energy_loss}
     failed = [k for k, ph in phases.items() if not ph.converged]
     if failed:
-        msg = "; ".join(f"{k}: {phases[k].message}" for k in failed)
+        msg = "; ".join(f"{k} (set by {', '.join(PHASE_PARAMETERS[k])}): {phases[k].message}" for k in failed)
         return StrokeResult(False, f"phase(s) did not converge: {msg}", params, bc, phases, None, impact_info,
                             notes, S)
     ledger = _ledger(S, bc, params, phases, hit, pre, (w1, w2, th_w1))
