@@ -2,7 +2,7 @@
 
     wheelchair-ros launch pipeline --source bag:bags/SAMPLE.mcap --record out/
     wheelchair-ros launch pipeline --source file:trial.c3d --rate 2 --loop
-    wheelchair-ros launch pipeline --source qtm:192.168.1.20 --record out/ --dds-discovery subnet
+    wheelchair-ros --dds-discovery subnet launch pipeline --source qtm:192.168.1.20 --record out/
 
 Each node runs as its own process (logs prefixed with its name; a node that dies is restarted up to
 three times and reported while the others keep running), or all in one process with
@@ -54,5 +54,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)
     if args.one_process:
-        return run_one_process(specs, params_file, args.executor)
+        try:
+            return run_one_process(specs, params_file, args.executor)
+        except LaunchError as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
     return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()
