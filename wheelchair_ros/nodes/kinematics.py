@@ -16,7 +16,7 @@ Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
 Central differences need the next frame, so ``angles`` and ``energies`` of frame k are published
 when frame k+1 arrives (one frame late; the message's stamp and frame_number are frame k's).
 :class:`KinematicsStream` is the computation without ROS; it calls the analysis library
-(:mod:`~wheelchair_ros.analysis.angles`, :func:`~wheelchair_ros.analysis.energies.arm_energies_2d`,
+(:func:`~wheelchair_ros.analysis.frame.frame_geometry`, :func:`~wheelchair_ros.analysis.energies.table51`,
 :class:`~wheelchair_ros.analysis.cycles.OnlineCycleDetector`,
 :func:`~wheelchair_ros.analysis.cycles.cycle_parameters`) in the same way as
 :class:`~wheelchair_ros.analysis.pipeline.StreamingAnalyzer`, so a replayed trial gives the same
@@ -25,6 +25,7 @@ numbers as that analyzer run on the same raw frames.
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 from collections import deque
@@ -32,9 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector, cycle_parameters
+from wheelchair_ros.analysis.derivatives import StreamingCentralDifference
+from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
 from wheelchair_ros.analysis.trial import Trial
 
@@ -70,12 +72,13 @@ class KinematicsFrame:
 
     ``angles``/``points`` are the current frame's; ``previous`` holds the angles of the previous
     frame, ``rates`` and ``energies`` belong to that previous frame (None for the first two).
+    ``rows`` are the current frame's lab points in :data:`~wheelchair_ros.analysis.frame.ROW_ORDER`.
     """
 
     step: int
     angles: dict[str, float]
-    points: dict[str, np.ndarray]          # planar shoulder, elbow, wrist, hub
-    lab: dict[str, np.ndarray]             # the same points in the lab frame
+    points: dict[str, tuple[float, float]]      # planar shoulder, elbow, wrist, hub, l5
+    rows: list[list[float]]
     wrist_hub_distance: float
     previous: dict[str, float] | None
     rates: dict[str, float] | None
@@ -83,9 +86,20 @@ class KinematicsFrame:
     events: list[tuple[str, float, int]]
     cycle: CycleParameters | None
 
+    def lab(self) -> dict[str, np.ndarray]:
+        """Shoulder, elbow, wrist (joint centres, 3.1.1) and hub in the lab frame (for drawing)."""
+        r = np.asarray(self.rows, float)
+        return {"shoulder": r[4], "elbow": 0.5 * (r[5] + r[6]), "wrist": 0.5 * (r[7] + r[8]), "hub": r[9]}
+
 
 class KinematicsStream:
-    """Angles, rates, energies, events and cycles frame by frame, with explicit state."""
+    """Angles, rates, energies, events and cycles frame by frame, with explicit state.
+
+    Each frame's geometry is :func:`~wheelchair_ros.analysis.frame.frame_geometry` on the lab
+    points rebuilt from the sagittal frame (origin + x e_x + y e_y + d n: exact up to rounding),
+    so the numbers are those of :class:`~wheelchair_ros.analysis.pipeline.StreamingAnalyzer`
+    (wheel angle about the sagittal normal, as there by default).
+    """
 
     def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, push_distance: float,
                  tolerance: float = DEFAULT_TOLERANCE, params: en.BodyParameters = en.BodyParameters(),
@@ -94,52 +108,47 @@ class KinematicsStream:
                       valid=np.ones((1, len(labels)), bool))
         roles = resolve(markers, probe)
         self.labels = tuple(labels)
-        idx = lambda generic: roles.index[markers.role(generic)]
-        self._arm = [idx(r) for r in ("TUB", "LEP", "MEP", "RAD", "ULN")]
-        self._hub, self._l5 = idx("HUB"), idx("L5")
-        self._rim = idx("RIM") if roles.has(markers.role("RIM")) else None
+        self.markers = markers
+        names = [markers.role(r) for r in ROW_ORDER]
+        self.has_wheel = roles.has(names[-1])
+        self._rows = np.array([roles.index[r] for r in (names if self.has_wheel else names[:-1])])
         self.rate, self.dt = rate, 1.0 / rate
         self.params = params
         self.detector = OnlineCycleDetector(push_distance, tolerance)
+        self.diff = StreamingCentralDifference(self.dt)
         self.frame = -1
-        self._window: deque = deque(maxlen=3)          # (angles, shoulder height, hub height) of the last frames
         self._prev: dict[str, float] | None = None
+        self._prev_heights = (math.nan, math.nan)      # shoulder and hub height of the previous frame
         self._buffer: list[tuple] = []
         self._max_buffer = buffer_frames or int(4 * rate)
         self._contact: int | None = None
         self._release: int | None = None
 
-    @property
-    def has_wheel(self) -> bool:
-        return self._rim is not None
-
     def step(self, xy: np.ndarray, plane: Plane, out_of_plane: np.ndarray) -> KinematicsFrame:
         """One frame: ``xy`` (n, 2) in-plane coordinates of the markers (NaN = unavailable)."""
         self.frame += 1
-        tub, lep, mep, rad, uln = (xy[i] for i in self._arm)
-        sh, el, wr = a2.joint_centres(tub, lep, mep, rad, uln)
-        hub, l5 = xy[self._hub], xy[self._l5]
-        ang = {"theta_up": float(a2.horizon_angle(sh, el)), "theta_fore": float(a2.horizon_angle(el, wr)),
-               "shoulder_angle": float(a2.shoulder_angle(sh, el, l5)), "elbow_angle": float(a2.elbow_angle(sh, el, wr)),
-               "pushrim_contact_angle": float(a2.pushrim_contact_angle(el, wr, hub)),
-               "wheel_contact_angle": float(a2.wheel_contact_angle(wr, hub))}
-        hub3 = plane.to_lab(hub, out_of_plane[self._hub])
-        if self._rim is not None:
-            rim3 = plane.to_lab(xy[self._rim], out_of_plane[self._rim])
-            ang["wheel_angle"] = float(a2.wheel_rotation_angle(hub3, rim3, plane.normal, plane.e_x, plane.e_y))
-        else:
-            ang["wheel_angle"] = float("nan")
-        if self._prev is not None:
+        rows = plane.to_lab(xy[self._rows], out_of_plane[self._rows]).tolist()
+        pts, ang, height = frame_geometry(rows, self.markers.horizon_reference)
+        ang.setdefault("wheel_angle", math.nan)
+        prev = self._prev
+        if prev is not None:                      # keep angles continuous for differencing
             for k in CONTINUOUS:
-                ang[k] = self._prev[k] + float(np.angle(np.exp(1j * (ang[k] - self._prev[k]))))
-        sh3 = plane.to_lab(sh, out_of_plane[self._arm[0]])
-        self._window.append((ang, float(sh3[2]), float(hub3[2])))
+                if math.isfinite(prev[k]):
+                    ang[k] = prev[k] + (ang[k] - prev[k] + math.pi) % (2 * math.pi) - math.pi
+        d = self.diff.step(np.array([ang[k] for k in _KEYS]))
         rates = energies = None
-        if len(self._window) == 3:
-            rates, energies = self._differences()
+        if d is not None:
+            rates = dict(zip(_KEYS, d.tolist()))
+            v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], rates["theta_up"],
+                                                rates["theta_fore"], self.params, self._prev_heights[0])
+            energies = {"upper_arm": en.SegmentEnergy(v_up, t_up, 0.0), "forearm": en.SegmentEnergy(v_fo, t_fo, 0.0)}
+            if self.has_wheel:
+                w = en.wheel_energy(self._prev_heights[1], rates["wheel_angle"], self.params)
+                energies["wheel"] = en.SegmentEnergy(float(w.potential), float(w.kinetic), float(w.rotational))
+        wr, hub = pts["wrist"], pts["hub"]
         events = self.detector.step(self.frame * self.dt, wr, hub)
-        self._buffer.append((sh, wr, hub, ang["theta_up"], ang["elbow_angle"],
-                             rates["wheel_angle"] if rates and self.has_wheel else np.nan))
+        self._buffer.append((pts["shoulder"], wr, hub, ang["theta_up"], ang["elbow_angle"],
+                             rates["wheel_angle"] if rates and self.has_wheel else math.nan))
         cycle = None
         for kind, _, f in events:
             if kind == "release":
@@ -152,27 +161,10 @@ class KinematicsStream:
         if len(self._buffer) > self._max_buffer:
             self._buffer = self._buffer[-self._max_buffer:]
             self._contact = None
-        previous, self._prev = self._prev, ang
-        el3 = plane.to_lab(el, 0.5 * (out_of_plane[self._arm[1]] + out_of_plane[self._arm[2]]))
-        wr3 = plane.to_lab(wr, 0.5 * (out_of_plane[self._arm[3]] + out_of_plane[self._arm[4]]))
-        return KinematicsFrame(step=self.frame, angles=ang, points={"shoulder": sh, "elbow": el, "wrist": wr, "hub": hub},
-                               lab={"shoulder": sh3, "elbow": el3, "wrist": wr3, "hub": hub3},
-                               wrist_hub_distance=float(np.linalg.norm(wr - hub)), previous=previous,
+        self._prev, self._prev_heights = ang, (height, rows[9][2])
+        return KinematicsFrame(step=self.frame, angles=ang, points=pts, rows=rows,
+                               wrist_hub_distance=math.hypot(wr[0] - hub[0], wr[1] - hub[1]), previous=prev,
                                rates=rates, energies=energies, events=events, cycle=cycle)
-
-    def _differences(self) -> tuple[dict[str, float], dict[str, en.SegmentEnergy]]:
-        """Rates and Table 5.1 energies of the middle frame of the last three (Eq. 4.2/5.7)."""
-        angs = [w[0] for w in self._window]
-        series = {k: np.array([a[k] for a in angs]) for k in _KEYS}
-        rates = {k: float((v[2] - v[0]) / (2.0 * self.dt)) for k, v in series.items()}
-        arm = en.arm_energies_2d(series["theta_up"], series["theta_fore"], self.dt, self.params,
-                                 shoulder_height=np.array([w[1] for w in self._window]))
-        energies = {name: en.SegmentEnergy(*(float(getattr(e, f)[1]) for f in ("potential", "kinetic", "rotational")))
-                    for name, e in arm.items()}
-        if self.has_wheel:
-            w = en.wheel_energy(np.array(self._window[1][2]), np.array(rates["wheel_angle"]), self.params)
-            energies["wheel"] = en.SegmentEnergy(float(w.potential), float(w.kinetic), float(w.rotational))
-        return rates, energies
 
     def _close_cycle(self, next_contact: int) -> CycleParameters:
         buf = self._buffer
@@ -307,10 +299,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
                 self.publish_cycle(msg.header, out.cycle)
-            if np.isfinite(out.lab["wrist"]).all():
-                self.path.append(out.lab["wrist"])
+            lab = out.lab()
+            if np.isfinite(lab["wrist"]).all():
+                self.path.append(lab["wrist"])
             if self.stick_every and out.step % self.stick_every == 0:
-                self.publish_stick(msg.header, out, plane)
+                self.publish_stick(msg.header, lab, plane)
 
         def publish_angles(self, header, angles, rates) -> None:
             self.pub_angles.publish(JointState(header=header, name=list(ANGLE_NAMES),
@@ -358,7 +351,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 release_stamp=ns_to_stamp(rel), next_contact_stamp=header.stamp,
                 parameters=StrokeParameters(**stroke_parameters_fields(cp)), notes=notes))
 
-        def publish_stick(self, header, out: KinematicsFrame, plane: Plane) -> None:
+        def publish_stick(self, header, lab: dict[str, np.ndarray], plane: Plane) -> None:
             def marker(mid: int, ns: str, pts, rgb, width: float) -> Marker:
                 m = Marker(header=header, ns=ns, id=mid, type=Marker.LINE_STRIP, action=Marker.ADD)
                 m.pose.orientation.w = 1.0
@@ -367,8 +360,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 m.points = [Point(x=a, y=b, z=c) for a, b, c in np.asarray(pts, float).tolist()]
                 return m
 
-            arm = np.stack([out.lab["shoulder"], out.lab["elbow"], out.lab["wrist"]])
-            hub = out.lab["hub"]
+            arm = np.stack([lab["shoulder"], lab["elbow"], lab["wrist"]])
+            hub = lab["hub"]
             self.pub_stick.publish(MarkerArray(markers=[
                 marker(0, "arm", arm, (0.9, 0.6, 0.1), 0.02),
                 marker(1, "wheel", circle(hub, self.stream.params.wheel_radius, plane), (0.3, 0.3, 0.3), 0.01),
@@ -385,7 +378,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv)
+    return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate of the single-threaded one
 
 
 if __name__ == "__main__":
