@@ -118,49 +118,44 @@ class LabelAligner:
         return pos, ok, unknown
 
 
-def read_frame(msg, guard, last_stamp_ns: int | None):
-    """Validate a MarkerFrame: returns (names, positions (n,3), valid (n,), stamp_ns) or None (skipped)."""
+def read_frame(raw: bytes, reader, guard, last_stamp_ns: int | None):
+    """Parse and validate a serialized MarkerFrame: (frame, valid (n,)) or None (skipped)."""
     from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.convert import stamp_to_ns
+    from wheelchair_ros.nodes.cdr import CdrError
 
+    try:
+        msg = reader.read(raw)
+    except CdrError as exc:
+        guard.report(g.MALFORMED, str(exc))
+        return None
     n = len(msg.names)
     if len(msg.positions) != n or len(msg.valid) != n:
         guard.report(g.WRONG_LENGTH, f"frame {msg.frame_number}: {n} names, {len(msg.positions)} positions, "
                                      f"{len(msg.valid)} valid flags")
         return None
-    names = tuple(msg.names)
-    if len(set(names)) != n:
-        guard.report(g.DUPLICATE_NAME, f"frame {msg.frame_number}: labels {sorted(names)}")
+    if len(set(msg.names)) != n:
+        guard.report(g.DUPLICATE_NAME, f"frame {msg.frame_number}: labels {sorted(msg.names)}")
         return None
-    stamp = stamp_to_ns(msg.header.stamp)
-    if last_stamp_ns is not None and stamp <= last_stamp_ns:
-        guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {stamp} ns after {last_stamp_ns} ns")
+    if last_stamp_ns is not None and msg.stamp_ns <= last_stamp_ns:
+        guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {msg.stamp_ns} ns after {last_stamp_ns} ns")
         return None
-    pos = np.array([(p.x, p.y, p.z) for p in msg.positions], dtype=np.float64).reshape(n, 3)
-    valid = np.array(msg.valid, dtype=bool)
-    finite = np.isfinite(pos).all(axis=1)
-    bad = valid & ~finite
+    finite = np.isfinite(msg.positions).all(axis=1)
+    bad = msg.valid & ~finite
     if bad.any():
         guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite positions flagged valid for "
-                                     f"{[names[i] for i in np.flatnonzero(bad)]}", int(bad.sum()))
-    return names, pos, valid & finite, stamp
+                                     f"{[msg.names[i] for i in np.flatnonzero(bad)]}", int(bad.sum()))
+    return msg, msg.valid & finite
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
     """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
-    from geometry_msgs.msg import Point, Vector3
     from rclpy.node import Node
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
     from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import declare_qos
-
-    def point(v) -> Point:
-        return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
-    def vector(v) -> Vector3:
-        return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     class FilterProjectionNode(Node):
         def __init__(self) -> None:
@@ -177,11 +172,12 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                                       declare_qos(self, "markers_filtered", "reliable"))
             self.pub_sagittal = self.create_publisher(SagittalFrame, "sagittal", declare_qos(self, "sagittal", "reliable"))
             self.guard = g.InputGuard(self.get_logger(), "markers/raw")
+            self.reader, self.writer = MarkerFrameReader(), MarkerWriter()
             self.chain: FilterProjection | None = None
             self.last_stamp: int | None = None
             if labels:
                 self.setup(tuple(labels))
-            self.create_subscription(MarkerFrame, "markers/raw", self.on_frame, qos_in)
+            self.create_subscription(MarkerFrame, "markers/raw", self.on_frame, qos_in, raw=True)
             self.create_timer(10.0, self.guard.log_summary)
 
         def setup(self, labels: tuple[str, ...]) -> None:
@@ -190,32 +186,28 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.get_logger().info(f"processing {len(labels)} markers at {self.rate} Hz, cutoff {self.cutoff} Hz, "
                                    f"gaps: {self.gap_mode} up to {self.max_gap} frames")
 
-        def on_frame(self, msg) -> None:
-            frame = read_frame(msg, self.guard, self.last_stamp)
+        def on_frame(self, raw: bytes) -> None:
+            frame = read_frame(raw, self.reader, self.guard, self.last_stamp)
             if frame is None:
                 return
-            names, pos, valid, stamp = frame
+            msg, valid = frame
             if self.chain is None:
                 try:
-                    self.setup(names)
+                    self.setup(msg.names)
                 except ValueError as exc:   # the first frame lacks a required role: wait for a usable one
                     self.guard.report(g.UNUSABLE_LABELS, str(exc))
                     return
-            pos, valid, unknown = self.aligner.align(names, pos, valid)
+            pos, valid, unknown = self.aligner.align(msg.names, msg.positions, valid)
             if unknown:
                 self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {list(unknown)} ignored", len(unknown))
-            self.last_stamp = stamp
+            self.last_stamp = msg.stamp_ns
             out = self.chain.step(pos, valid)
-            labels = list(self.chain.labels)
-            ok = out.valid.tolist()
-            self.pub_filtered.publish(MarkerFrame(
-                header=msg.header, frame_number=msg.frame_number, names=labels,
-                positions=[Point(x=a, y=b, z=c) for a, b, c in out.filtered.tolist()], valid=ok))
-            self.pub_sagittal.publish(SagittalFrame(
-                header=msg.header, frame_number=msg.frame_number, plane_origin=point(out.origin),
-                plane_normal=vector(out.normal), plane_x_axis=vector(out.e_x), plane_y_axis=vector(out.e_y),
-                names=labels, x=out.xy[:, 0].tolist(), y=out.xy[:, 1].tolist(),
-                out_of_plane=out.out_of_plane.tolist(), valid=ok))
+            labels = self.chain.labels
+            self.pub_filtered.publish(self.writer.marker_frame(msg.header, msg.frame_number, labels, out.filtered,
+                                                               out.valid))
+            self.pub_sagittal.publish(self.writer.sagittal_frame(msg.header, msg.frame_number, out.origin, out.normal,
+                                                                 out.e_x, out.e_y, labels, out.xy, out.out_of_plane,
+                                                                 out.valid))
 
         def destroy_node(self):
             self.guard.log_summary(False)

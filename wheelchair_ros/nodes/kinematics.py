@@ -205,11 +205,12 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from geometry_msgs.msg import Point
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import ColorRGBA
+    from std_msgs.msg import ColorRGBA, Header
     from visualization_msgs.msg import Marker, MarkerArray
 
     from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
     from wheelchair_ros.nodes import guard as g
+    from wheelchair_ros.nodes.cdr import CdrError, SagittalFrameReader, frame_id_of
     from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
     from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.qos import declare_qos
@@ -234,38 +235,42 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.pub_cycles = self.create_publisher(CycleSummary, "cycles", declare_qos(self, "cycles", "reliable"))
             self.pub_stick = self.create_publisher(MarkerArray, "stick_figure", declare_qos(self, "stick_figure", "reliable"))
             self.guard = g.InputGuard(self.get_logger(), "sagittal")
+            self.reader = SagittalFrameReader()
             self.stream: KinematicsStream | None = None
             self.last_stamp: int | None = None
             self.last_number: int | None = None
             self.recent: deque = deque(maxlen=2)       # (header, frame_number, angles, distance) of the last frames
             self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
             self.cycle_index = -1
-            self.create_subscription(SagittalFrame, "sagittal", self.on_frame, qos_in)
+            self.create_subscription(SagittalFrame, "sagittal", self.on_frame, qos_in, raw=True)
             self.create_timer(10.0, self.guard.log_summary)
 
-        def read(self, msg):
+        def read(self, raw: bytes):
+            try:
+                msg = self.reader.read(raw)
+            except CdrError as exc:
+                self.guard.report(g.MALFORMED, str(exc))
+                return None
             n = len(msg.names)
             if not (len(msg.x) == len(msg.y) == len(msg.out_of_plane) == len(msg.valid) == n):
                 self.guard.report(g.WRONG_LENGTH, f"frame {msg.frame_number}: {n} names, {len(msg.x)} x, {len(msg.y)} y, "
                                                   f"{len(msg.out_of_plane)} out_of_plane, {len(msg.valid)} valid")
                 return None
-            stamp = stamp_to_ns(msg.header.stamp)
-            if self.last_stamp is not None and stamp <= self.last_stamp:
-                self.guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {stamp} ns after {self.last_stamp} ns")
+            if self.last_stamp is not None and msg.stamp_ns <= self.last_stamp:
+                self.guard.report(g.TIME_BACKWARDS, f"frame {msg.frame_number}: stamp {msg.stamp_ns} ns after "
+                                                    f"{self.last_stamp} ns")
                 return None
-            names = tuple(msg.names)
             if self.stream is None:
                 try:
-                    self.stream = KinematicsStream(names, self.rate, self.markers, self.push_distance, self.tolerance)
+                    self.stream = KinematicsStream(msg.names, self.rate, self.markers, self.push_distance, self.tolerance)
                 except ValueError as exc:
                     self.guard.report(g.UNUSABLE_LABELS, str(exc))
                     return None
-            xy = np.column_stack([np.asarray(msg.x, float), np.asarray(msg.y, float)])
-            oop = np.asarray(msg.out_of_plane, float)
-            valid = np.asarray(msg.valid, bool)
-            if names != self.stream.labels:
-                index = {name: i for i, name in enumerate(names)}
-                unknown = [x for x in names if x not in self.stream.labels]
+            xy = np.column_stack([msg.x, msg.y])
+            oop, valid = msg.out_of_plane, msg.valid
+            if msg.names != self.stream.labels:
+                index = {name: i for i, name in enumerate(msg.names)}
+                unknown = [x for x in msg.names if x not in self.stream.labels]
                 if unknown:
                     self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {unknown} ignored", len(unknown))
                 rows = [index.get(x, -1) for x in self.stream.labels]
@@ -276,34 +281,33 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if bad.any():
                 self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
                                   int(bad.sum()))
-            xy = np.where(valid[:, None] & ~bad[:, None], xy, np.nan)
-            plane = Plane(*(np.array([v.x, v.y, v.z]) for v in (msg.plane_origin, msg.plane_normal,
-                                                                 msg.plane_x_axis, msg.plane_y_axis)))
-            return stamp, xy, oop, plane
+            xy = np.where((valid & ~bad)[:, None], xy, np.nan)
+            header = Header(stamp=ns_to_stamp(msg.stamp_ns), frame_id=frame_id_of(msg.header))
+            return msg.stamp_ns, msg.frame_number, header, xy, oop, Plane(msg.origin, msg.normal, msg.e_x, msg.e_y)
 
-        def on_frame(self, msg) -> None:
-            got = self.read(msg)
+        def on_frame(self, raw: bytes) -> None:
+            got = self.read(raw)
             if got is None:
                 return
-            stamp, xy, oop, plane = got
-            if self.last_number is not None and msg.frame_number != self.last_number + 1:
-                self.guard.report("frame_gap", f"frame {msg.frame_number} after {self.last_number}: rates span the gap")
-            self.last_stamp, self.last_number = stamp, msg.frame_number
+            stamp, number, header, xy, oop, plane = got
+            if self.last_number is not None and number != self.last_number + 1:
+                self.guard.report("frame_gap", f"frame {number} after {self.last_number}: rates span the gap")
+            self.last_stamp, self.last_number = stamp, number
             out = self.stream.step(xy, plane, oop)
-            self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
+            self.recent.append((header, number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
-                header, number, angles, _ = self.recent[0]
-                self.publish_angles(header, angles, out.rates)
-                self.publish_energies(header, number, out.energies)
+                header0, number0, angles, _ = self.recent[0]
+                self.publish_angles(header0, angles, out.rates)
+                self.publish_energies(header0, number0, out.energies)
             for kind, _, f in out.events:
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
-                self.publish_cycle(msg.header, out.cycle)
+                self.publish_cycle(header, out.cycle)
             lab = out.lab()
             if np.isfinite(lab["wrist"]).all():
                 self.path.append(lab["wrist"])
             if self.stick_every and out.step % self.stick_every == 0:
-                self.publish_stick(msg.header, lab, plane)
+                self.publish_stick(header, lab, plane)
 
         def publish_angles(self, header, angles, rates) -> None:
             self.pub_angles.publish(JointState(header=header, name=list(ANGLE_NAMES),

@@ -1,0 +1,78 @@
+"""The nodes' direct CDR reading and writing of MarkerFrame/SagittalFrame equals rclpy's serialization."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+NAMES = [["a"], ["C7", "L5", "LTUB", "xxxxxxx"], []]
+FRAME_IDS = ["", "lab", "abcdefg"]
+
+
+def _marker_frame(rng, frame_id, names):
+    from geometry_msgs.msg import Point
+
+    from wheelchair_msgs.msg import MarkerFrame
+
+    pos = rng.normal(size=(len(names), 3))
+    valid = rng.random(len(names)) > 0.3
+    m = MarkerFrame(frame_number=123456789012, names=names, positions=[Point(x=a, y=b, z=c) for a, b, c in pos],
+                    valid=valid.tolist())
+    m.header.frame_id, m.header.stamp.sec, m.header.stamp.nanosec = frame_id, 17, 999
+    return m, pos.reshape(-1, 3), valid
+
+
+@pytest.mark.parametrize("frame_id", FRAME_IDS)
+@pytest.mark.parametrize("names", NAMES)
+def test_marker_frame_both_ways(frame_id, names):
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter, frame_id_of
+
+    m, pos, valid = _marker_frame(np.random.default_rng(len(names) + len(frame_id)), frame_id, names)
+    f = MarkerFrameReader().read(serialize_message(m))
+    assert f.names == tuple(names) and f.frame_number == 123456789012 and f.stamp_ns == 17 * 10**9 + 999
+    assert np.array_equal(f.positions, pos) and np.array_equal(f.valid, valid) and frame_id_of(f.header) == frame_id
+    out = MarkerWriter().marker_frame(f.header, f.frame_number, f.names, f.positions, f.valid)
+    assert deserialize_message(out, MarkerFrame) == m
+
+
+@pytest.mark.parametrize("frame_id", FRAME_IDS)
+@pytest.mark.parametrize("names", NAMES)
+def test_sagittal_frame_both_ways(frame_id, names):
+    from geometry_msgs.msg import Point, Vector3
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from wheelchair_msgs.msg import SagittalFrame
+    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter, SagittalFrameReader
+
+    rng = np.random.default_rng(7)
+    m, _, valid = _marker_frame(rng, frame_id, names)
+    header = MarkerFrameReader().read(serialize_message(m)).header
+    n = len(names)
+    xy, oop, pl = rng.normal(size=(n, 2)), rng.normal(size=n), rng.normal(size=(4, 3))
+    s = SagittalFrame(header=m.header, frame_number=5, plane_origin=Point(x=pl[0, 0], y=pl[0, 1], z=pl[0, 2]),
+                      plane_normal=Vector3(x=pl[1, 0], y=pl[1, 1], z=pl[1, 2]),
+                      plane_x_axis=Vector3(x=pl[2, 0], y=pl[2, 1], z=pl[2, 2]),
+                      plane_y_axis=Vector3(x=pl[3, 0], y=pl[3, 1], z=pl[3, 2]), names=names, x=xy[:, 0].tolist(),
+                      y=xy[:, 1].tolist(), out_of_plane=oop.tolist(), valid=valid.tolist())
+    out = MarkerWriter().sagittal_frame(header, 5, pl[0], pl[1], pl[2], pl[3], tuple(names), xy, oop, valid)
+    assert deserialize_message(out, SagittalFrame) == s
+    r = SagittalFrameReader().read(serialize_message(s))
+    assert r.names == tuple(names) and r.frame_number == 5
+    for got, want in ((r.x, xy[:, 0]), (r.y, xy[:, 1]), (r.out_of_plane, oop), (r.origin, pl[0]), (r.normal, pl[1]),
+                      (r.e_x, pl[2]), (r.e_y, pl[3]), (r.valid, valid)):
+        assert np.array_equal(got, want)
+
+
+def test_malformed_bytes_raise_cdr_error():
+    from rclpy.serialization import serialize_message
+
+    from wheelchair_ros.nodes.cdr import CdrError, MarkerFrameReader
+
+    m, _, _ = _marker_frame(np.random.default_rng(1), "lab", ["C7", "L5"])
+    raw = serialize_message(m)
+    for bad in (raw[:len(raw) // 2], b"\x01\x00\x00\x00" + raw[4:], raw[:6]):
+        with pytest.raises(CdrError):
+            MarkerFrameReader().read(bad)
