@@ -40,7 +40,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def start_nodes(mode: str, rate: float, bag_dir: Path):
+def start_nodes(mode: str, rate: float, bag_dir: Path, executor: str = "single"):
     """The pipeline's processes (name -> Popen); ``one``: a single process running every node."""
     import subprocess
 
@@ -56,7 +56,7 @@ def start_nodes(mode: str, rate: float, bag_dir: Path):
         return {c.spec.name: c.proc for c in launcher.children}
     code = ("import sys; from wheelchair_ros.launch import NodeSpec, run_one_process; "
             f"specs = [NodeSpec(n, p) for n, p in {[(s.name, s.params) for s in specs]!r}]; "
-            f"sys.exit(run_one_process(specs, {str(params)!r}, 'single'))")
+            f"sys.exit(run_one_process(specs, {str(params)!r}, {executor!r}))")
     env = rosenv.ros_environment()
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
@@ -90,7 +90,7 @@ def bag_counts(bag_dir: Path) -> dict[str, int]:
     return counts
 
 
-def run_case(mode: str, rate: float, duration: float) -> dict:
+def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     import rclpy
     from geometry_msgs.msg import Point
     from rclpy.node import Node
@@ -98,13 +98,14 @@ def run_case(mode: str, rate: float, duration: float) -> dict:
     from rclpy.serialization import serialize_message
 
     from wheelchair_msgs.msg import MarkerFrame, SegmentEnergies
+    from wheelchair_ros.nodes.cdr import stamp_and_frame_number
     from wheelchair_ros.analysis import synth
     from wheelchair_ros.nodes import runtime, session
 
     trial, _ = synth.generate(synth.SynthConfig(rate=rate, duration=max(2.0, min(duration, 10.0)), n_gaps=0, seed=3))
     n_frames = int(round(duration * rate))
     bag_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_")) / "bag"
-    procs = start_nodes(mode, rate, bag_dir)
+    procs = start_nodes(mode, rate, bag_dir, executor)
     node = Node("bench_pipeline", namespace=session.NAMESPACE)
     ex = runtime.make_executor("events")
     ex.add_node(node)
@@ -123,22 +124,22 @@ def run_case(mode: str, rate: float, duration: float) -> dict:
             node.create_subscription(session.message_class(session.OUTPUT_TOPICS[t]),
                                      session.topic(t), counter(t), qos, raw=True)
 
-    def on_energies(m):
+    def on_energies(raw):
         now = time.time_ns()
         counts["energies"] += 1
-        fn = int(m.frame_number)
+        fn = stamp_and_frame_number(raw)[1]
         if fn in sent_ns:
             e2e.append((now - sent_ns[fn]) * 1e-6)
         if fn + 1 in sent_ns:
             proc_lat.append((now - sent_ns[fn + 1]) * 1e-6)
 
-    def on_filtered(m):
+    def on_filtered(raw):
         now = time.time_ns()
         counts["markers/filtered"] += 1
-        hop.append((now - (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)) * 1e-6)
+        hop.append((now - stamp_and_frame_number(raw)[0]) * 1e-6)
 
-    node.create_subscription(SegmentEnergies, session.topic("energies"), on_energies, qos)
-    node.create_subscription(MarkerFrame, session.topic("markers/filtered"), on_filtered, qos)
+    node.create_subscription(SegmentEnergies, session.topic("energies"), on_energies, qos, raw=True)
+    node.create_subscription(MarkerFrame, session.topic("markers/filtered"), on_filtered, qos, raw=True)
     pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
     required = session.pipeline_requirements(recorder=True, extra={session.topic(t): ("bench_pipeline",) for t in COUNTED})
     required[session.topic("markers/raw")] = ("filter_projection", "recorder")
@@ -193,7 +194,8 @@ def run_case(mode: str, rate: float, duration: float) -> dict:
 
 
 def report(r: dict) -> None:
-    print(f"\n== {r['rate']:.0f} Hz, {r['mode']}: {r['frames']} frames in {r['window_s']:.1f} s")
+    print(f"\n== {r['rate']:.0f} Hz, {r['mode']}: {r['frames']} frames in {r['window_s']:.1f} s "
+          f"(load average before: {os.getloadavg()[0]:.2f})")
     print("  lost at the bench subscriber: " + ", ".join(f"{t} {n}" for t, n in r["lost_bench"].items()))
     print("  lost in the recorder's bag:   " + ", ".join(f"{t} {n}" for t, n in r["lost_recorder"].items()))
     print(f"  events {r['events']}, cycles {r['cycles']}")
@@ -212,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[120.0, 1000.0], help="capture rates in Hz")
     ap.add_argument("--modes", nargs="+", default=["processes", "one"], choices=["processes", "one"],
                     help="separate processes and/or one process")
+    ap.add_argument("--executor", choices=["single", "events"], default="single",
+                    help="executor of the one-process mode (default single; the recorder needs it)")
     args = ap.parse_args(argv)
     from wheelchair_ros.nodes import runtime
 
@@ -219,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for rate in args.rates:
             for mode in args.modes:
-                report(run_case(mode, rate, args.duration))
+                report(run_case(mode, rate, args.duration, args.executor))
     finally:
         import rclpy
 

@@ -28,12 +28,12 @@ def test_marker_frame_both_ways(frame_id, names):
     from rclpy.serialization import deserialize_message, serialize_message
 
     from wheelchair_msgs.msg import MarkerFrame
-    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter, frame_id_of
+    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter, header_fields
 
     m, pos, valid = _marker_frame(np.random.default_rng(len(names) + len(frame_id)), frame_id, names)
     f = MarkerFrameReader().read(serialize_message(m))
     assert f.names == tuple(names) and f.frame_number == 123456789012 and f.stamp_ns == 17 * 10**9 + 999
-    assert np.array_equal(f.positions, pos) and np.array_equal(f.valid, valid) and frame_id_of(f.header) == frame_id
+    assert np.array_equal(f.positions, pos) and np.array_equal(f.valid, valid) and header_fields(f.header) == (f.stamp_ns, frame_id)
     out = MarkerWriter().marker_frame(f.header, f.frame_number, f.names, f.positions, f.valid)
     assert deserialize_message(out, MarkerFrame) == m
 
@@ -76,3 +76,27 @@ def test_malformed_bytes_raise_cdr_error():
     for bad in (raw[:len(raw) // 2], b"\x01\x00\x00\x00" + raw[4:], raw[:6]):
         with pytest.raises(CdrError):
             MarkerFrameReader().read(bad)
+
+
+@pytest.mark.parametrize("frame_id", FRAME_IDS)
+def test_joint_state_and_segment_energies(frame_id):
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from wheelchair_msgs.msg import SegmentEnergies
+    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter
+
+    rng = np.random.default_rng(3)
+    m, _, _ = _marker_frame(rng, frame_id, ["a"])
+    header = MarkerFrameReader().read(serialize_message(m)).header
+    names = ("upper_arm_horizon", "forearm_horizon", "wheel")
+    pos, vel = rng.normal(size=3), rng.normal(size=3)
+    w = MarkerWriter()
+    js = deserialize_message(w.joint_state(header, names, pos, vel), JointState)
+    assert js == JointState(header=m.header, name=list(names), position=pos.tolist(), velocity=vel.tolist())
+    p, t, r = rng.normal(size=(3, 2))
+    e = deserialize_message(w.segment_energies(header, 42, ("upper_arm", "forearm"), p, t, r, [True, False], 1.5),
+                            SegmentEnergies)
+    assert e == SegmentEnergies(header=m.header, frame_number=42, segment_names=["upper_arm", "forearm"],
+                                potential=p.tolist(), kinetic_translational=t.tolist(), kinetic_rotational=r.tolist(),
+                                valid=[True, False], total=1.5)

@@ -103,10 +103,20 @@ def _encode_strings(names: tuple[str, ...], start: int) -> bytes:
     return bytes(out)
 
 
-def frame_id_of(header: bytes) -> str:
-    """The ``frame_id`` of a header kept by the readers below."""
-    n, = _U32.unpack_from(header, 8)
-    return bytes(header[12:11 + n]).decode()
+def header_fields(header: bytes) -> tuple[int, str]:
+    """(stamp ns, frame_id) of a header kept by the readers below."""
+    sec, nsec, n = struct.unpack_from("<iII", header, 0)
+    return sec * 1_000_000_000 + nsec, bytes(header[12:11 + n]).decode()
+
+
+def stamp_and_frame_number(data: bytes) -> tuple[int, int]:
+    """(stamp ns, frame_number) of a serialized message that starts with a Header and a uint64
+    frame_number (MarkerFrame, SagittalFrame, SegmentEnergies)."""
+    r = _Reader(data)
+    sec, nsec = struct.unpack_from("<iI", r.buf, 0)
+    r.pos = 8
+    r.skip_string()
+    return sec * 1_000_000_000 + nsec, int(r.f64(1).view("<u8")[0])
 
 
 @dataclass
@@ -216,6 +226,28 @@ class MarkerWriter:
         w.f64_seq(np.ascontiguousarray(xy[:, 1]))
         w.f64_seq(out_of_plane)
         w.bool_seq(valid)
+        return bytes(w.out)
+
+
+    def joint_state(self, header: bytes, names: tuple[str, ...], position, velocity) -> bytes:
+        """``sensor_msgs/JointState`` (no efforts)."""
+        w = _Writer(header)
+        w.strings(names, self._names)
+        w.f64_seq(np.asarray(position, float))
+        w.f64_seq(np.asarray(velocity, float))
+        w.f64_seq(np.empty(0))
+        return bytes(w.out)
+
+    def segment_energies(self, header: bytes, frame_number: int, names: tuple[str, ...], potential, translational,
+                         rotational, valid, total: float) -> bytes:
+        """``wheelchair_msgs/SegmentEnergies``."""
+        w = _Writer(header)
+        w.u64(frame_number)
+        w.strings(names, self._names)
+        for a in (potential, translational, rotational):
+            w.f64_seq(np.asarray(a, float))
+        w.bool_seq(np.asarray(valid, bool))
+        w.f64(np.array([total]))
         return bytes(w.out)
 
 

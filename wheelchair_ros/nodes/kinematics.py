@@ -210,10 +210,14 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
     from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
     from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.cdr import CdrError, SagittalFrameReader, frame_id_of
+    from wheelchair_ros.nodes.cdr import CdrError, MarkerWriter, SagittalFrameReader, header_fields
     from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
     from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.qos import declare_qos
+
+    def header_of(raw: bytes) -> Header:
+        stamp, frame_id = header_fields(raw)
+        return Header(stamp=ns_to_stamp(stamp), frame_id=frame_id)
 
     kinds = {"contact": StrokeEvent.CONTACT, "release": StrokeEvent.RELEASE, "cycle": StrokeEvent.CYCLE}
 
@@ -235,7 +239,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.pub_cycles = self.create_publisher(CycleSummary, "cycles", declare_qos(self, "cycles", "reliable"))
             self.pub_stick = self.create_publisher(MarkerArray, "stick_figure", declare_qos(self, "stick_figure", "reliable"))
             self.guard = g.InputGuard(self.get_logger(), "sagittal")
-            self.reader = SagittalFrameReader()
+            self.reader, self.writer = SagittalFrameReader(), MarkerWriter()
             self.stream: KinematicsStream | None = None
             self.last_stamp: int | None = None
             self.last_number: int | None = None
@@ -282,23 +286,26 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
                                   int(bad.sum()))
             xy = np.where((valid & ~bad)[:, None], xy, np.nan)
-            header = Header(stamp=ns_to_stamp(msg.stamp_ns), frame_id=frame_id_of(msg.header))
-            return msg.stamp_ns, msg.frame_number, header, xy, oop, Plane(msg.origin, msg.normal, msg.e_x, msg.e_y)
+            return msg.stamp_ns, msg.frame_number, msg.header, xy, oop, Plane(msg.origin, msg.normal, msg.e_x, msg.e_y)
 
         def on_frame(self, raw: bytes) -> None:
             got = self.read(raw)
             if got is None:
                 return
-            stamp, number, header, xy, oop, plane = got
+            stamp, number, raw_header, xy, oop, plane = got
             if self.last_number is not None and number != self.last_number + 1:
                 self.guard.report("frame_gap", f"frame {number} after {self.last_number}: rates span the gap")
             self.last_stamp, self.last_number = stamp, number
             out = self.stream.step(xy, plane, oop)
-            self.recent.append((header, number, out.angles, out.wrist_hub_distance))
+            self.recent.append((raw_header, number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
                 header0, number0, angles, _ = self.recent[0]
-                self.publish_angles(header0, angles, out.rates)
+                self.pub_angles.publish(self.writer.joint_state(header0, ANGLE_NAMES, [angles[k] for k in _KEYS],
+                                                                [out.rates[k] for k in _KEYS]))
                 self.publish_energies(header0, number0, out.energies)
+            header = None
+            if out.events or out.cycle is not None or (self.stick_every and out.step % self.stick_every == 0):
+                header = header_of(raw_header)
             for kind, _, f in out.events:
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
@@ -309,22 +316,17 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if self.stick_every and out.step % self.stick_every == 0:
                 self.publish_stick(header, lab, plane)
 
-        def publish_angles(self, header, angles, rates) -> None:
-            self.pub_angles.publish(JointState(header=header, name=list(ANGLE_NAMES),
-                                               position=[angles[k] for k in _KEYS], velocity=[rates[k] for k in _KEYS]))
-
-        def publish_energies(self, header, number, energies) -> None:
-            names = [s for s in SEGMENTS if s in energies]
-            vals = [energies[s] for s in names]
-            terms = [(e.potential, e.kinetic, e.rotational) for e in vals]
-            ok = [bool(np.isfinite(t).all()) for t in terms]
-            self.pub_energies.publish(SegmentEnergies(
-                header=header, frame_number=number, segment_names=names, potential=[t[0] for t in terms],
-                kinetic_translational=[t[1] for t in terms], kinetic_rotational=[t[2] for t in terms], valid=ok,
-                total=float(sum(sum(t) for t, v in zip(terms, ok) if v))))
+        def publish_energies(self, raw_header: bytes, number: int, energies) -> None:
+            names = tuple(s for s in SEGMENTS if s in energies)
+            terms = [(energies[s].potential, energies[s].kinetic, energies[s].rotational) for s in names]
+            ok = [all(math.isfinite(v) for v in t) for t in terms]
+            self.pub_energies.publish(self.writer.segment_energies(
+                raw_header, number, names, [t[0] for t in terms], [t[1] for t in terms], [t[2] for t in terms], ok,
+                float(sum(sum(t) for t, v in zip(terms, ok) if v))))
 
         def publish_event(self, kind: str, back: int) -> None:
-            header, number, angles, distance = self.recent[-1 - back]
+            raw_header, number, angles, distance = self.recent[-1 - back]
+            header = header_of(raw_header)
             stamp = stamp_to_ns(header.stamp)
             duration = 0.0
             if kind == "contact":
