@@ -15,8 +15,12 @@ Parameters (``config/nodes.yaml``): ``rate`` (Hz), ``cutoff`` (Hz), ``gap_mode``
 
 Bad input (see :mod:`wheelchair_ros.nodes.guard`): a NaN sample flagged valid is treated as
 occluded; unknown labels are ignored (configured labels absent from a frame are occluded);
-parallel arrays of different lengths, duplicate labels and stamps that do not increase skip the
-frame.
+parallel arrays of different lengths, duplicate labels, stamps that do not increase and bytes that
+do not parse skip the frame.
+
+Messages are read and written as CDR directly (:mod:`wheelchair_ros.nodes.cdr`, a raw
+subscription): at 1 kHz building Point objects would cost more than the filtering. The process
+runs rclpy's EventsExecutor (about three times the message rate of the single-threaded one).
 """
 
 from __future__ import annotations

@@ -1,0 +1,62 @@
+"""filter_projection, kinematics and stroke_solver together in one process (the launcher's
+--one-process form, single-threaded executor) give the same stream as the analysis library."""
+
+from __future__ import annotations
+
+import signal
+
+import numpy as np
+import pytest
+from nodes_sci_fixtures import BAG, PARAMS, bag_trial, stream_reference
+from ros_helpers import spawn, stop
+
+CODE = ("import sys; from wheelchair_ros.launch import NodeSpec, run_one_process; "
+        "sys.exit(run_one_process([NodeSpec('filter_projection'), NodeSpec('kinematics'), NodeSpec('stroke_solver')], "
+        f"{str(PARAMS)!r}, 'single'))")
+FRAMES = 360
+
+
+@pytest.mark.timeout(120)
+def test_one_process_pipeline_matches_the_library(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_msgs.srv import SolveStroke
+    from wheelchair_ros.nodes import session
+
+    proc = spawn(["-c", CODE])
+    node = Node("one_process_test", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        cap = session.Capture()
+        cap.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("angles", "events")}, qos)
+        pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
+        session.wait_for_subscribers(node, ex, {session.topic("markers/raw"): ("filter_projection",),
+                                                session.topic("sagittal"): ("kinematics",)}, 60.0)
+        session.spin_until(ex, lambda: node.count_publishers(session.topic("angles")) >= 1, 10.0)
+        session.spin_until(ex, lambda: False, 0.3)
+        frames = session.bag_frames(BAG)[:FRAMES]
+        session.replay(ex, pub, frames, 4.0)
+        assert session.spin_until(ex, lambda: cap.count("angles") >= FRAMES - 2, 30.0), cap.count("angles")
+        client = node.create_client(SolveStroke, session.topic("solve_stroke"))
+        assert session.spin_until(ex, client.service_is_ready, 30.0)
+        fut = client.call_async(SolveStroke.Request())          # all zeros: refused, with the reason
+        assert session.spin_until(ex, fut.done, 60.0)
+        assert not fut.result().success and fut.result().message
+    finally:
+        rc, out = stop(proc, signal.SIGINT, 20.0)
+        ex.shutdown()
+        node.destroy_node()
+    assert rc == 0, out
+    trial, _ = bag_trial()
+    ref = stream_reference(trial)[:FRAMES]
+    got = np.array([m.position[0] for m in cap.messages["angles"]])
+    want = np.array([r.angles["theta_up"] for r in ref[1:FRAMES - 1]])
+    assert np.max(np.abs(got - want)) < 1e-9
+    ref_events = [(kind, f) for r in ref for kind, _, f in r.events]
+    assert [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
+            for e in cap.messages["events"]] == ref_events
