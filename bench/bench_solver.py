@@ -11,7 +11,7 @@ for the grid both walk the cells in the same serpentine order from the neighbour
 JIT compilation is excluded from the medians and reported separately: a child process with an
 empty numba cache times its first stroke.
 
-    PYTHONPATH=. python bench/bench_solver.py [--repeats 15] [--baseline-cells 9]
+    PYTHONPATH=. python bench/bench_solver.py [--repeats 5] [--baseline-repeats 5] [--baseline-cells 9]
 """
 
 from __future__ import annotations
@@ -105,13 +105,20 @@ def baseline_stroke(params, S, t_lock, guess=None):
     return {"push": push, "release1": rel1, "release2": rel2}, ok1 and ok2 and ok3
 
 
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+def _interleaved(fns_repeats, rounds):
+    """Median wall-clock and CPU seconds per function, the functions taking turns for ``rounds``
+    rounds (each round calls function i ``repeats_i`` times), so that both see the same load from
+    the other processes sharing the machine; CPU time is the less load-sensitive figure."""
+    wall = [[] for _ in fns_repeats]
+    cpu = [[] for _ in fns_repeats]
+    for _ in range(rounds):
+        for i, (fn, repeats) in enumerate(fns_repeats):
+            for _ in range(repeats):
+                t, c = time.perf_counter(), time.process_time()
+                fn()
+                wall[i].append(time.perf_counter() - t)
+                cpu[i].append(time.process_time() - c)
+    return [(float(np.median(w)), float(np.median(c))) for w, c in zip(wall, cpu)]
 
 
 def jit_first_call() -> float:
@@ -127,8 +134,10 @@ def jit_first_call() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=15, help="repeats for the library's median (default 15)")
-    ap.add_argument("--baseline-repeats", type=int, default=3, help="repeats for the baseline stroke (default 3)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="library strokes per round, between two baseline strokes (default 5)")
+    ap.add_argument("--baseline-repeats", type=int, default=5,
+                    help="rounds, i.e. baseline strokes (default 5)")
     ap.add_argument("--baseline-cells", type=int, default=9,
                     help="grid cells the baseline solves (its grid time is the per-cell median x 63; default 9)")
     args = ap.parse_args()
@@ -138,21 +147,23 @@ def main() -> None:
     first = jit_first_call()
     ref = solve_stroke(params, systems=S)
     t_lock = ref.lock_time
-    ours = _median_time(lambda: solve_stroke(params, systems=S), args.repeats)
-    base = _median_time(lambda: baseline_stroke(params, S, t_lock), args.baseline_repeats)
+    (ours, ours_cpu), (base, base_cpu) = _interleaved(
+        [(lambda: solve_stroke(params, systems=S), args.repeats), (lambda: baseline_stroke(params, S, t_lock), 1)],
+        args.baseline_repeats)
     vel, ok = baseline_stroke(params, S, t_lock)
     basis = tangent_basis(S.hub.jacobian(ref.boundaries.contact))
     basis = basis if basis[2, 0] > 0 else -basis
     agree = max(np.max(np.abs(basis @ vel["push"] - ref.phases["push"].v0)),
                 *(np.max(np.abs(vel[k] - ref.phases[k].v0)) for k in ("release1", "release2")))
     print("one three-phase stroke, cold (straight-line first guesses; median):")
-    print(f"  library  {ours * 1e3:9.2f} ms   (min-cost lock-time search included)")
-    print(f"  baseline {base * 1e3:9.2f} ms   (converged: {ok}; initial velocities agree to {agree:.1e} rad/s)")
-    print(f"  ratio    {base / ours:9.1f} x")
+    print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU   (min-cost lock-time search included)")
+    print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU   (converged: {ok}; "
+          f"initial velocities agree to {agree:.1e} rad/s)")
+    print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU")
     print(f"  JIT compile + import (first call, empty cache, excluded above): {first:.2f} s")
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     grid = grid_search(params, TIMES, ANGLES, [160.0], keep_results=True)
-    t_grid = time.perf_counter() - t
+    t_grid, c_grid = time.perf_counter() - t, time.process_time() - c
     failed = len(grid.failed())
     # baseline: a spread of cells, each warm-started from the library's neighbouring solution
     idx = np.linspace(1, len(grid.cells) - 1, args.baseline_cells).astype(int)
@@ -170,7 +181,8 @@ def main() -> None:
         per_cell.append(time.perf_counter() - t)
     base_grid = float(np.median(per_cell)) * len(grid.cells)
     print("Table 9.2 grid, 63 cells, warm starts from neighbouring cells:")
-    print(f"  library  {t_grid:9.2f} s    ({failed} cells failed)")
+    print(f"  library  {t_grid:9.2f} s wall, {c_grid:6.2f} s CPU   ({failed} cells failed; min-cost lock "
+          f"search in every cell, the baseline is given the lock times)")
     print(f"  baseline {base_grid:9.2f} s    (median of {len(per_cell)} warm-started cells x 63)")
     print(f"  ratio    {base_grid / t_grid:9.1f} x")
 

@@ -8,12 +8,20 @@ Library entry point (used by the CLI and by the ROS service nodes)::
     result.converged, result.message, result.ledger.table(), result.phases["release1"].v0
     result.trajectory(500)                                      # dense cycle, Figures 9.5-9.9
 
-``solve_stroke(params, system_config=None, *, guess=None)``: ``system_config`` is a
-:class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
+``solve_stroke(params, system_config=None, *, guess=None, systems=None)``: ``system_config`` is
+a :class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
 ``guess`` a neighbouring :class:`StrokeResult` whose velocities seed every phase (continuation,
-e.g. in the Table 9.2 grid).  Bad parameters raise
-:class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that does not converge gives
-``converged = False`` and a message naming the phase (nothing raises, nothing hangs).
+e.g. in the Table 9.2 grid); ``systems`` reuses :func:`build_systems` output (one per thread).
+Bad parameters raise :class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that
+does not converge gives ``converged = False`` and a message naming the phase and the parameters
+that set it (nothing raises, nothing hangs).  ``result.as_dict()`` is the JSON form.
+
+The default lock rule (``min_cost``) scans the family, locates its edge (where the elbow reaches
+the limit with zero speed: no lock loss) with Brent's method and refines an interior minimum with a
+bounded Brent search; for the Piston-Cycle-1 parameters the minimum is the edge (lock about
+0.017 s after release, lock loss about 0 J), for short Release 1 times with a high end angle it can
+be the end of the phase.  The section 9.2 text's 0.374 J lock loss is another member of the family
+(lock about 0.12 s); set ``lock_time_s`` to choose a member explicitly.
 
 Modelling choices (each is named in ``result.notes``):
 
@@ -48,12 +56,12 @@ from scipy.optimize import brentq, minimize_scalar
 from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
                                   kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, CompiledSystem, LinearLimit, PhaseSolution,
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
                                       relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
                                       shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, boundary_configurations)
-from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT
+from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT, Flow
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 
 PHASES = ("push", "release1", "release2")
@@ -110,7 +118,10 @@ def compiled_system(name: str, system: Any, constraints: Sequence[Any] = ()) -> 
 
 @dataclass(frozen=True)
 class StrokeSystems:
-    """Everything the three phases need, built once per (configuration, R_p, hub, elbow limit)."""
+    """Everything the three phases need, built once per (configuration, R_p, hub, elbow limit).
+
+    Not thread-safe: the compiled systems carry their scratch space in their parameter arrays, so
+    concurrent solves need one StrokeSystems each."""
 
     config: BodyConfig
     arm: Any
@@ -160,9 +171,6 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
 
 
 def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
-    from wheelchair_ros.model.bvp import Arc
-    from wheelchair_ros.model.integrate import Flow
-
     y = np.concatenate([q, v])[None, :]
     flow = Flow(0, 0.0, y, np.zeros(1), y.copy(), np.zeros_like(y), -1)
     return PhaseSolution("push", True, "zero-length Push: the pushrim projection only", "projection", 0,
@@ -222,15 +230,19 @@ class _Member:
     reason: str
 
 
-def _release1_at(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1") -> _Member:
-    """Solve Release 1 with the lock at ``t_lock`` and judge the member's admissibility: the elbow
+def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1",
+                 judge=True) -> _Member:
+    """Solve the lock phase with the lock at ``t_lock`` and judge the member's admissibility: the elbow
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
-    the lock torque must keep the sign that holds it until the end (else it would release)."""
+    the lock torque must keep the sign that holds it until the end (else it would release).
+    Without ``judge`` only the approach speed is computed (value nan: not yet judged)."""
     sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
     if not sol.converged:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
     approach = float(S.limit.a @ ev.v_before)
+    if not judge:
+        return _Member(sol, approach, math.nan, "not judged")
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
@@ -262,11 +274,11 @@ def _check_start(S, q0, params) -> list[str]:
             f"when the elbow first comes back inside (policy arm_from_inside)"]
 
 
-def _track_edge(member, t_prev, lo, hi, T):
+def _track_edge(member, approach, t_prev, lo, hi, T):
     """Warm start: the family's edge near a neighbour's edge, by secant iteration on the approach
     speed (then one member just inside); None if the secant leaves the bracket or fails."""
     a, b = t_prev, min(hi, t_prev + 0.02 * T)
-    fa, fb = member(a).approach, member(b).approach
+    fa, fb = approach(a), approach(b)
     for _ in range(12):
         if not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
             return None
@@ -274,7 +286,7 @@ def _track_edge(member, t_prev, lo, hi, T):
         if not lo < c < hi:
             return None
         a, fa, b = b, fb, c
-        fb = member(b).approach
+        fb = approach(b)
         if abs(b - a) < 1e-6 * T:
             edge = b + 1e-6 * T
             member(edge)
@@ -304,10 +316,10 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     v_line = (qf - q0) / T
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
-        m = _release1_at(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
+        m = _lock_member(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
         if not m.solution.converged:
             relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
-            m = _release1_at(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
+            m = _lock_member(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
         sol = m.solution
         sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
         if m.reason:
@@ -315,33 +327,47 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         sol.notes.extend(notes)
         return sol
     family: dict[float, _Member] = {}
+    probes: dict[float, _Member] = {}
+
+    def seed_for(t_lock: float) -> np.ndarray:
+        pool = {**probes, **family}
+        done = sorted((t for t in pool if pool[t].solution.converged), key=lambda t: abs(t - t_lock))
+        if len(done) >= 2:  # secant predictor along the family
+            (ta, tb), (va, vb) = done[:2], (pool[done[0]].solution.v0, pool[done[1]].solution.v0)
+            return va + (vb - va) * (t_lock - ta) / (tb - ta)
+        return pool[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
 
     def member(t_lock: float) -> _Member:
         t_lock = float(t_lock)
         if t_lock not in family:
-            done = sorted((t for t in family if family[t].solution.converged), key=lambda t: abs(t - t_lock))
-            if len(done) >= 2:  # secant predictor along the family
-                (ta, tb), (va, vb) = done[:2], (family[done[0]].solution.v0, family[done[1]].solution.v0)
-                seed = va + (vb - va) * (t_lock - ta) / (tb - ta)
-            else:
-                seed = family[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
-            family[t_lock] = _release1_at(S, q0, qf, T, t_lock, seed, objective, polish=False, name=name)
+            family[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False, name=name)
         return family[t_lock]
+
+    def approach(t_lock: float) -> float:
+        """Approach speed only (root finding for the family's edge)."""
+        t_lock = float(t_lock)
+        if t_lock not in family and t_lock not in probes:
+            probes[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False,
+                                          name=name, judge=False)
+        return (family.get(t_lock) or probes[t_lock]).approach
 
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
-        edge = _track_edge(member, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
-    for t in np.linspace(0.06 * T, hi_t, 3):
-        member(t)
-    times = sorted(family)
-    for a, b in zip(times[:-1], times[1:]):
-        ma, mb = family[a], family[b]
-        if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
-            t_star = brentq(lambda t: member(t).approach, a, b, xtol=1e-5 * T)
-            edge = t_star + 1e-5 * T
-            member(edge)
-            break
+        edge = _track_edge(member, approach, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
+    for scan in (np.linspace(0.06 * T, hi_t, 3), np.linspace(lo_t, hi_t, 16)):
+        for t in scan:
+            member(t)
+        times = sorted(family)
+        for a, b in zip(times[:-1], times[1:]):
+            ma, mb = family[a], family[b]
+            if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
+                t_star = brentq(approach, a, b, xtol=1e-5 * T)
+                edge = t_star + 1e-5 * T
+                member(edge)
+                break
+        if any(math.isfinite(m.value) for m in family.values()):
+            break  # otherwise look again on a finer scan before giving up
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
         reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
@@ -359,12 +385,12 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
     at_edge = best == edge or family[best].approach < 1e-3
-    polished = _release1_at(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
+    polished = _lock_member(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
     nudge = 1e-5 * T
     while at_edge and polished.approach <= 0.0 and nudge < 1e-2 * T:
         # the tight integration moved the edge past the loose one: step inside the family
         best += nudge
-        polished = _release1_at(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
+        polished = _lock_member(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
         nudge *= 4.0
     if polished.reason:
         polished.solution.converged, polished.solution.message = False, polished.reason
@@ -372,9 +398,9 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
              "the end of the phase (lock on arrival)" if best >= hi_t else "an interior minimum")
     sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
-                f"lock times, at {where}; {len(family)} members solved")
+                f"lock times, at {where}; {len(family) + len(probes)} members solved")
     sol.on_family_edge = at_edge
-    sol.iterations = sum(m.solution.iterations for m in family.values())
+    sol.iterations = sum(m.solution.iterations for m in (*family.values(), *probes.values()))
     sol.notes.extend(notes)
     return sol
 
