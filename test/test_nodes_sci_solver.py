@@ -277,3 +277,26 @@ def test_bad_input_is_counted_logged_once_and_skipped(ros):
     km_rc, km_out = outs["kinematics"]
     assert km_rc == 0, km_out
     assert km_out.count("(wrong_array_length)") == 1 and "wrong_array_length: 2" in km_out, km_out
+
+
+def test_search_over_any_clinical_parameter(ros, solver):
+    """Axes outside Table 9.2's three are solved point by point (continuation from the previous)."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+
+    from wheelchair_msgs.action import SearchMotionSpace
+    from wheelchair_ros.nodes.session import spin_until
+
+    client = ActionClient(ros[0], SearchMotionSpace, "/wheelchair/search_motion_space")
+    values = [0.445, 0.450, 0.600]                 # a recovery not shorter than the cycle (0.483 s) cannot solve
+    goal = SearchMotionSpace.Goal(base=thesis_parameters(), objective="muscle_energy",
+                                  axes=[_axis("recovery_time", values=values)])
+    handle, feedback = _send(ros, client, goal)
+    res_fut = handle.get_result_async()
+    assert spin_until(ros[1], res_fut.done, 120.0)
+    res = res_fut.result()
+    assert res.status == GoalStatus.STATUS_SUCCEEDED, res.result.message
+    r = res.result
+    assert r.points == pytest.approx(values) and [f.done for f in feedback] == [1, 2, 3]
+    assert list(r.converged[:2]) == [True, True] and all(np.isfinite(r.objective_values[:2]))
+    assert not r.converged[2] and "recovery_time" in r.failure_reasons[2]    # reported with its reason, not dropped

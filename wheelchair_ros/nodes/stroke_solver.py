@@ -166,28 +166,99 @@ class SearchResult:
         return int(np.nanargmin(np.where(ok, self.objective, np.nan))) if ok.any() else -1
 
 
+TABLE_AXES = ("release1_time", "upper_arm_end_angle", "elbow_limit")   # the axes of Table 9.2 (model.search)
+_CELL_OBJECTIVE = {"cost_per_metre": "cost_J_per_m", "muscle_energy": "muscle_energy_J", "impact_loss": "impact_loss_J"}
+
+
 def run_search(base_fields: dict, axes: list[Axis], objective: str, make_request: Callable[[dict], Request],
                progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
-    """Solve every grid point (row-major over ``axes``), continuing from the previous solution."""
+    """Solve every grid point (row-major over ``axes``, each axis in the order given).
+
+    Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit) go to
+    :func:`wheelchair_ros.model.search.grid_search` (serpentine continuation from neighbouring
+    cells); any other clinical parameter is searched point by point, each solve starting from
+    the previous solution.
+    """
     if objective not in OBJECTIVES:
         raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
-    from wheelchair_ros.model.stroke import build_systems
-
     points = np.array(list(itertools.product(*(a.values for a in axes))), float).reshape(-1, len(axes))
     n = len(points)
     res = SearchResult([a.name for a in axes], points, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool),
                        [""] * n)
-    reuse = not (_SYSTEM_AXES & {a.name for a in axes})
-    systems = guess = None
-    best = math.nan
     t0 = time.monotonic()
-    for i, p in enumerate(points):
+
+    def stop_now() -> bool:
         if cancelled():
             res.cancelled = True
-            break
-        if time.monotonic() - t0 > time_limit:
+        elif time.monotonic() - t0 > time_limit:
             res.timed_out = True
+        return res.cancelled or res.timed_out
+
+    if {a.name for a in axes} <= set(TABLE_AXES):
+        _table_search(base_fields, axes, objective, make_request, progress, stop_now, res)
+    else:
+        _point_search(base_fields, axes, objective, make_request, progress, stop_now, res)
+    return res
+
+
+def _record(res: SearchResult, i: int, objective: float, impact: float, reason: str) -> None:
+    if reason:
+        res.reasons[i] = reason
+    else:
+        res.converged[i] = True
+        res.objective[i], res.impact_loss[i] = objective, impact
+
+
+def _report(res: SearchResult, progress) -> None:
+    b = res.best_index
+    progress(res.done, len(res.points), float(res.objective[b]) if b >= 0 else math.nan,
+             res.points[b].tolist() if b >= 0 else [])
+
+
+def _table_search(base_fields, axes, objective, make_request, progress, stop_now, res) -> None:
+    from wheelchair_ros.model.search import grid_search
+
+    values = {a.name: a.values for a in axes}
+    req = make_request(base_fields)
+    base = req.parameters
+    per_axis = {"release1_time": values.get("release1_time", np.array([base.release1_time_s])),
+                "upper_arm_end_angle": np.degrees(values["upper_arm_end_angle"]) if "upper_arm_end_angle" in values
+                else np.array([base.upper_arm_end_deg]),
+                "elbow_limit": np.degrees(values["elbow_limit"]) if "elbow_limit" in values
+                else np.array([base.elbow_limit_deg])}
+    index = {}
+    for i, p in enumerate(res.points):
+        named = dict(zip(res.axis_names, p))
+        key = (named.get("release1_time", base.release1_time_s),
+               math.degrees(named["upper_arm_end_angle"]) if "upper_arm_end_angle" in named else base.upper_arm_end_deg,
+               math.degrees(named["elbow_limit"]) if "elbow_limit" in named else base.elbow_limit_deg)
+        index[tuple(round(k, 9) for k in key)] = i
+
+    def cell_index(cell) -> int:
+        return index[tuple(round(k, 9) for k in (cell.release1_time_s, cell.upper_arm_end_deg, cell.elbow_limit_deg))]
+
+    def on_cell(done: int, total: int, cell) -> None:
+        _record(res, cell_index(cell), getattr(cell, _CELL_OBJECTIVE[objective]), cell.impact_loss_J,
+                "" if cell.converged else cell.message or "did not converge")
+        res.done = done
+        _report(res, progress)
+
+    grid = grid_search(base, per_axis["release1_time"], per_axis["upper_arm_end_angle"], per_axis["elbow_limit"],
+                       progress=on_cell, cancel=stop_now, system_config=req.config)
+    for cell in grid.cells:
+        i = cell_index(cell)
+        if not res.converged[i] and not res.reasons[i]:
+            res.reasons[i] = cell.message
+
+
+def _point_search(base_fields, axes, objective, make_request, progress, stop_now, res) -> None:
+    from wheelchair_ros.model.stroke import build_systems
+
+    reuse = not (_SYSTEM_AXES & {a.name for a in axes})
+    systems = guess = None
+    for i, p in enumerate(res.points):
+        if stop_now():
             break
         fields = dict(base_fields, **{a.name: float(v) for a, v in zip(axes, p)})
         try:
@@ -196,21 +267,17 @@ def run_search(base_fields: dict, axes: list[Axis], objective: str, make_request
                 systems = build_systems(req.parameters, req.config)
             r = solve(req, guess=guess, systems=systems if reuse else None)
         except ValueError as exc:
-            res.reasons[i] = str(exc)
+            _record(res, i, math.nan, math.nan, str(exc))
         else:
             if r.converged and r.ledger is not None:
-                res.converged[i] = True
-                res.objective[i] = getattr(r.ledger, objective)
-                res.impact_loss[i] = r.ledger.impact_loss
+                _record(res, i, getattr(r.ledger, objective), r.ledger.impact_loss, "")
                 guess = r
-                if not math.isfinite(best) or res.objective[i] < best:
-                    best = float(res.objective[i])
             else:
-                res.reasons[i] = r.message or "did not converge"
+                _record(res, i, math.nan, math.nan, r.message or "did not converge")
         res.done = i + 1
-        b = res.best_index
-        progress(i + 1, n, best, points[b].tolist() if b >= 0 else [])
-    return res
+        _report(res, progress)
+    for i in range(res.done, len(res.points)):
+        res.reasons[i] = "cancelled before this point" if res.cancelled else "not reached (time limit)"
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
