@@ -76,7 +76,7 @@
 /**/stroke_solver:
   ros__parameters:
     default_config: athlete_piston.yaml   # athlete/chair when a request names none
-    trajectory_samples: 200  # samples of the returned trajectory
+    trajectory_samples: 100  # samples of the returned trajectory (StrokeResult.trajectory: ~0.2 ms each)
     max_grid_points: 2000    # a larger search is refused (limit named in the result)
     max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
     warm_up: true            # solve once at start (numba compile) on the worker thread

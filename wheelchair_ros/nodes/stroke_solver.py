@@ -6,10 +6,12 @@
   reason (the offending parameter and value).
 * ``search_motion_space`` (SearchMotionSpace action): the Cartesian grid of the requested axes
   (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
-  are unevenly spaced), each point a solved stroke warm-started from the previous one; feedback
-  after every point (done, total, best so far); cancel is checked between points (one solve, tens
-  of ms). A grid above ``max_grid_points`` or a search estimated (or found) to take longer than
-  ``max_search_seconds`` is refused with the limit named.
+  are unevenly spaced). Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit)
+  run through :func:`wheelchair_ros.model.search.grid_search`; other clinical parameters are
+  solved point by point, each warm-started from the previous solution. Feedback after every point
+  (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
+  above ``max_grid_points`` or a search estimated (or found) to take longer than
+  ``max_search_seconds`` is refused (or stopped) with the limit named.
 * ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
 
 Solves run on worker threads (one for service calls, one for a search), so the executor keeps
@@ -333,7 +335,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                              parameter_overrides=list(parameter_overrides or []))
             p = self.declare_parameter
             self.default_config = str(p("default_config", "athlete_piston.yaml").value)
-            self.samples = int(p("trajectory_samples", 200).value)
+            self.samples = int(p("trajectory_samples", 100).value)
             self.max_points = int(p("max_grid_points", 2000).value)
             self.max_seconds = float(p("max_search_seconds", 600.0).value)
             self.solve_seconds = float("nan")         # median-ish time of one solve, from the warm-up
@@ -365,8 +367,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.get_logger().warning(f"warm-up solve failed: {exc}")
 
         def in_thread(self, pool: ThreadPoolExecutor, fn, *args) -> Future:
-            """Run ``fn`` on ``pool``; the returned rclpy Future completes on the executor's side."""
+            """Run ``fn`` on ``pool``; the returned rclpy Future completes on the executor's side.
+
+            A coroutine awaiting an rclpy Future is only resumed when the executor wakes up; the
+            no-op done callback makes ``set_result`` schedule a task, which wakes it at once.
+            """
             fut = Future(executor=self.executor)
+            fut.add_done_callback(lambda _: None)
 
             def done(cf) -> None:
                 exc = cf.exception()
