@@ -86,6 +86,7 @@ def start_pipeline(ctx, bag_dir: Path) -> PipelineRun:
     extra = {session.topic(t): ("nodes_sci_test",) for t in session.OUTPUT_TOPICS}
     session.wait_for_subscribers(node, executor, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
     session.wait_for_subscribers(node, executor, {session.topic("markers/raw"): ("filter_projection", "recorder")}, 30.0)
+    session.spin_until(executor, lambda: False, session.MATCH_GRACE)
     frames = session.bag_frames(BAG)
     session.replay(executor, pub, frames, REPLAY_SPEED)
     n = len(frames)

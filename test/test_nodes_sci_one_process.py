@@ -38,7 +38,7 @@ def test_one_process_pipeline_matches_the_library(ros_context):
         session.wait_for_subscribers(node, ex, {session.topic("markers/raw"): ("filter_projection",),
                                                 session.topic("sagittal"): ("kinematics",)}, 60.0)
         session.spin_until(ex, lambda: node.count_publishers(session.topic("angles")) >= 1, 10.0)
-        session.spin_until(ex, lambda: False, 0.3)
+        session.spin_until(ex, lambda: False, session.MATCH_GRACE)
         frames = session.bag_frames(BAG)[:FRAMES]
         session.replay(ex, pub, frames, 4.0)
         assert session.spin_until(ex, lambda: cap.count("angles") >= FRAMES - 2, 30.0), cap.count("angles")

@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         supervisor.start()
         extra = {session.topic(t): ("demo",) for t in ("energies", "events", "cycles")}
         session.wait_for_subscribers(node, ex, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
+        session.spin_until(ex, lambda: False, session.MATCH_GRACE)
         print(f"[demo] pipeline ready after {time.monotonic() - t_start:.1f} s; replaying {args.bag}", file=sys.stderr)
         source = Launcher([NodeSpec("marker_source", {"source": f"bag:{args.bag}", "rate": args.rate,
                                                       "wait_for_subscribers": 2}, ends_launch=True)],

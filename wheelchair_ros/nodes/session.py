@@ -17,6 +17,7 @@ OUTPUT_TOPICS = {"markers/filtered": "wheelchair_msgs/msg/MarkerFrame", "sagitta
                  "angles": "sensor_msgs/msg/JointState", "energies": "wheelchair_msgs/msg/SegmentEnergies",
                  "events": "wheelchair_msgs/msg/StrokeEvent", "cycles": "wheelchair_msgs/msg/CycleSummary",
                  "stick_figure": "visualization_msgs/msg/MarkerArray"}
+MATCH_GRACE = 1.0   # [s] after the graph shows a subscription, for the publisher of another process to match it
 PIPELINE_SUBSCRIPTIONS = {"markers/raw": ("filter_projection",), "sagittal": ("kinematics",),
                           "cycles": ("stroke_solver",)}
 
@@ -51,7 +52,11 @@ def missing_subscribers(node, required: Mapping[str, Iterable[str]]) -> list[str
 
 
 def wait_for_subscribers(node, executor, required: Mapping[str, Iterable[str]], timeout: float = 30.0) -> None:
-    """Spin until every (topic, node) subscription in ``required`` exists; TimeoutError names the missing."""
+    """Spin until every (topic, node) subscription in ``required`` exists; TimeoutError names the missing.
+
+    This process's graph view does not prove that a publisher in another process has matched the
+    subscription yet: give it :data:`MATCH_GRACE` before streaming (the demo and the tests do).
+    """
     ok = spin_until(executor, lambda: not missing_subscribers(node, required), timeout, 0.05)
     if not ok:
         raise TimeoutError(f"after {timeout:g} s still missing: {', '.join(missing_subscribers(node, required))}")
