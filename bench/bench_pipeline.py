@@ -91,11 +91,9 @@ def bag_counts(bag_dir: Path) -> dict[str, int]:
 
 
 def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
-    import rclpy
     from geometry_msgs.msg import Point
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import serialize_message
 
     from wheelchair_msgs.msg import MarkerFrame, SegmentEnergies
     from wheelchair_ros.nodes.cdr import stamp_and_frame_number

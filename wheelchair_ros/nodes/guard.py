@@ -15,6 +15,7 @@ UNKNOWN_NAME = "unknown_marker_name"     # a label the node was not configured w
 WRONG_LENGTH = "wrong_array_length"      # parallel arrays of different lengths: message skipped
 TIME_BACKWARDS = "time_not_increasing"   # stamp <= the previous one: message skipped
 DUPLICATE_NAME = "duplicate_marker_name"  # a label twice in one message: message skipped
+FRAME_GAP = "frame_gap"                   # frame numbers jump: rates span the gap (processed, reported)
 MALFORMED = "malformed_message"           # bytes that do not parse as the topic's type: skipped
 UNUSABLE_LABELS = "unusable_labels"      # the labels cannot serve the marker set's required roles
 

@@ -243,7 +243,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.stream: KinematicsStream | None = None
             self.last_stamp: int | None = None
             self.last_number: int | None = None
-            self.recent: deque = deque(maxlen=2)       # (header, frame_number, angles, distance) of the last frames
+            self.recent: deque = deque(maxlen=2)       # (CDR header, frame_number, angles, distance) of the last frames
             self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
             self.cycle_index = -1
             self.create_subscription(SagittalFrame, "sagittal", self.on_frame, qos_in, raw=True)
@@ -294,7 +294,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return
             stamp, number, raw_header, xy, oop, plane = got
             if self.last_number is not None and number != self.last_number + 1:
-                self.guard.report("frame_gap", f"frame {number} after {self.last_number}: rates span the gap")
+                self.guard.report(g.FRAME_GAP, f"frame {number} after {self.last_number}: rates span the gap")
             self.last_stamp, self.last_number = stamp, number
             out = self.stream.step(xy, plane, oop)
             self.recent.append((raw_header, number, out.angles, out.wrist_hub_distance))
@@ -303,18 +303,15 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.pub_angles.publish(self.writer.joint_state(header0, ANGLE_NAMES, [angles[k] for k in _KEYS],
                                                                 [out.rates[k] for k in _KEYS]))
                 self.publish_energies(header0, number0, out.energies)
-            header = None
-            if out.events or out.cycle is not None or (self.stick_every and out.step % self.stick_every == 0):
-                header = header_of(raw_header)
             for kind, _, f in out.events:
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
-                self.publish_cycle(header, out.cycle)
+                self.publish_cycle(header_of(raw_header), out.cycle)
             lab = out.lab()
             if np.isfinite(lab["wrist"]).all():
                 self.path.append(lab["wrist"])
             if self.stick_every and out.step % self.stick_every == 0:
-                self.publish_stick(header, lab, plane)
+                self.publish_stick(header_of(raw_header), lab, plane)
 
         def publish_energies(self, raw_header: bytes, number: int, energies) -> None:
             names = tuple(s for s in SEGMENTS if s in energies)
