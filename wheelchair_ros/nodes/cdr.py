@@ -93,6 +93,26 @@ def _decode_strings(raw: bytes) -> tuple[str, ...]:
     return tuple(out)
 
 
+class _LabelCache:
+    """Decodes a ``string[]`` of labels; when the bytes equal the previous message's (the usual
+    case on a stream) they are neither walked nor decoded again."""
+
+    def __init__(self) -> None:
+        self._last = b""
+        self._names: tuple[str, ...] = ()
+
+    def read(self, r: "_Reader") -> tuple[str, ...]:
+        start = _align(r.pos, 4)
+        n = len(self._last)
+        if n and r.buf[start:start + n] == self._last:
+            r.pos = start + n
+            return self._names
+        _, start, end = r.strings()
+        self._last = bytes(r.buf[start:end])
+        self._names = _decode_strings(self._last)
+        return self._names
+
+
 def _encode_strings(names: tuple[str, ...], start: int) -> bytes:
     """``string[]`` encoded for a stream position ``start`` (which must be aligned to 4)."""
     out = bytearray(_U32.pack(len(names)))
@@ -135,7 +155,7 @@ class MarkerFrameReader:
     """Parses serialized MarkerFrames; the label tuple is decoded once per distinct label bytes."""
 
     def __init__(self) -> None:
-        self._names: dict[bytes, tuple[str, ...]] = {}
+        self._labels = _LabelCache()
 
     def read(self, data: bytes) -> RawMarkerFrame:
         r = _Reader(data)
@@ -147,13 +167,7 @@ class MarkerFrameReader:
         r.skip_string()
         header = bytes(r.buf[:r.pos])
         number = int(r.f64(1).view("<u8")[0])
-        _, start, end = r.strings()
-        key = bytes(r.buf[start:end])
-        names = self._names.get(key)
-        if names is None:
-            names = _decode_strings(key)
-            if len(self._names) < 64:
-                self._names[key] = names
+        names = self._labels.read(r)
         positions = r.f64(3 * r.u32()).reshape(-1, 3)
         valid = r.bool_seq()
         return RawMarkerFrame(header, sec * 1_000_000_000 + nsec, number, names, positions, valid)
@@ -271,7 +285,7 @@ class SagittalFrameReader:
     """Parses serialized SagittalFrames (label tuple decoded once per distinct label bytes)."""
 
     def __init__(self) -> None:
-        self._names: dict[bytes, tuple[str, ...]] = {}
+        self._labels = _LabelCache()
 
     def read(self, data: bytes) -> RawSagittalFrame:
         r = _Reader(data)
@@ -284,13 +298,7 @@ class SagittalFrameReader:
         header = bytes(r.buf[:r.pos])
         number = int(r.f64(1).view("<u8")[0])
         plane = r.f64(12)
-        _, start, end = r.strings()
-        key = bytes(r.buf[start:end])
-        names = self._names.get(key)
-        if names is None:
-            names = _decode_strings(key)
-            if len(self._names) < 64:
-                self._names[key] = names
+        names = self._labels.read(r)
         x, y, oop = r.f64_seq(), r.f64_seq(), r.f64_seq()
         valid = r.bool_seq()
         return RawSagittalFrame(header, sec * 1_000_000_000 + nsec, number, plane[0:3], plane[3:6], plane[6:9],
