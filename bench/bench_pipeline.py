@@ -144,6 +144,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     session.wait_for_subscribers(node, ex, required, 90.0)
     session.spin_until(ex, lambda: False, 1.0)
     pids = {name: p.pid for name, p in procs.items()}
+    pids["bench (publisher + subscriber)"] = os.getpid()
     cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
     points = [[Point(x=float(a), y=float(b), z=float(c)) for a, b, c in trial.positions[k]] for k in range(trial.n_frames)]
     labels = list(trial.labels)
