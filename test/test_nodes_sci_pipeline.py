@@ -68,6 +68,13 @@ def test_every_frame_arrives(run):
     assert c.count("markers/filtered") == n and c.count("sagittal") == n
     assert c.count("angles") == n - 2 and c.count("energies") == n - 2   # central differences: no rate at either end
     assert c.count("stick_figure") > 0
+    fig = c.messages["stick_figure"][-1]
+    assert [m.ns for m in fig.markers] == ["arm", "wheel", "pushrim", "wrist_path"]
+    arm, wheel, rim, path = fig.markers
+    assert len(arm.points) == 3 and len(path.points) > 10 and fig.markers[0].header.frame_id == "lab"
+    hub = np.mean([[p.x, p.y, p.z] for p in rim.points[:-1]], axis=0)
+    radius = np.linalg.norm([[p.x - hub[0], p.y - hub[1], p.z - hub[2]] for p in rim.points], axis=1)
+    assert np.allclose(radius, 0.186, atol=1e-3)                        # the pushrim drawn at push_distance
 
 
 def test_stream_equals_streaming_analyzer(run, reference):
