@@ -21,8 +21,7 @@ test: setup
 	$(VPY) -m pytest -q
 
 demo: setup
-	$(VENV)/bin/wheelchair-ros solve --params config/piston_cycle_1.yaml
-	$(VENV)/bin/wheelchair-ros dds-check
+	$(VENV)/bin/wheelchair-ros demo
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
