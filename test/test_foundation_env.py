@@ -143,3 +143,32 @@ def _mapped_by_live_processes() -> set[str]:
         except OSError:
             continue
     return names
+
+
+BUSY_NODE = """
+import threading, time
+from wheelchair_ros.nodes.runtime import run_nodes
+
+def make(stop):
+    from rclpy.node import Node
+    threading.Thread(target=time.sleep, args=(120,), name="busy_compile").start()
+    print("ready", flush=True)
+    return Node("busy_worker_node")
+
+raise SystemExit(run_nodes([make], ["busy"]))
+"""
+
+
+@pytest.mark.timeout(60)
+def test_node_process_stops_promptly_while_a_worker_thread_is_busy():
+    """A node whose worker is stuck in uninterruptible work (a numba compile) still ends on SIGINT."""
+    import signal
+
+    node = spawn(["-c", BUSY_NODE])
+    assert node.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    rc, out = stop(node, signal.SIGINT, timeout=20.0)
+    assert rc == 0, out
+    assert time.monotonic() - t0 < 10.0
+    assert "busy worker thread(s): busy_compile" in out

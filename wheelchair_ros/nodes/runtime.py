@@ -8,6 +8,7 @@ both end the process with exit code 0.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -113,4 +114,22 @@ def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
     """
     _, stop = init(sys.argv if argv is None else argv)
     nodes = [factory(stop) for factory in factories]
-    return spin_until(nodes, stop, executor_kind)
+    code = spin_until(nodes, stop, executor_kind)
+    _exit_without_busy_workers(code)
+    return code
+
+
+def _exit_without_busy_workers(code: int) -> None:
+    """End the process now if a worker thread is still busy after the nodes were torn down.
+
+    Python joins worker threads at exit, and one inside compiled code (the solver's first numba
+    compile takes 15-30 s) cannot be interrupted, so a stopped node would linger and be killed
+    by the launcher. The nodes are already destroyed here, so nothing is lost by not waiting.
+    """
+    busy = [t for t in threading.enumerate()
+            if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if busy:
+        print(f"exiting without waiting for {len(busy)} busy worker thread(s): "
+              f"{', '.join(t.name for t in busy)}", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(code)
