@@ -20,6 +20,16 @@ parameters:
   hub_angle_deg: -41.971       # 3) shoulder-hub angle theta_hub
   cycle_time_s: 0.483          # 4) 59 frames at 120 Hz
   recovery_time_s: 0.450       # 5) Release 1 + Release 2; Push lasts 0.033 s
+  # Release 2 (0.275 s) ends about 2 % faster than Table 9.1's pre-impact arm velocities
+  # (-519.5, 699.3 against -509.160, 686.557 deg/s).  The gap is in speed only: the directions
+  # agree to 0.06 deg (mass metric) and ours scaled to the table's arm kinetic energy (3.702 J,
+  # ours 3.856 J) land within 0.2 %.  The thesis's numbers cannot all hold: Release 2 conserves
+  # the arm's energy, the arm loses 1.608 J of potential energy between (-31, -51) and the
+  # contact, so after its +2.297 J Release 1 -> Release 2 jump it reaches contact with at least
+  # 3.905 J, not 3.702 J.  The phase has one solution below 40 rad/s, and no single input
+  # (fact 2's contact angles, Release 1 = 0.17 s, g, Dempster COM, body-mass masses) closes the
+  # gap; a 0.270 s Release 2 would, at the price of a 2.15 J jump.  Nothing is tuned here
+  # (test/test_solver_release2_gap.py).
   contact_angle_deg: 37.711    # 6) wheel (segment) horizon angle at pushrim contact
   release_angle_deg: 47.265    # 7) ... at pushrim release
   elbow_limit_deg: 160.0       # 8) maximal elbow angle during Release 1
