@@ -18,7 +18,16 @@ energy, the impact loss, the distance, the cost per metre and the mean muscle po
 Example (Piston Cycle 1, and its 0.17 s variant):
   wheelchair-ros solve --params config/piston_cycle_1.yaml
   wheelchair-ros solve --params config/piston_cycle_1.yaml --set release1_time_s=0.17 --json
+
+Release 1 ends on the elbow-lock manifold, so its solutions form a one-parameter family indexed
+by the lock time (the default rule takes the member of least muscle energy).  --lock-family solves
+the stroke across that family and prints (with --plot: plots) lock loss and muscle energy against
+lock time, and the lock time at which the thesis's 0.374 J lock loss (section 9.2) occurs:
+  wheelchair-ros solve --params config/piston_cycle_1.yaml --lock-family --plot family.png
 """
+
+THESIS_LOCK_LOSS_J = 0.374
+"""Section 9.2's elbow-lock loss, located on the family by --lock-family."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "impact_loss_J, distance_m, cost_J_per_m, power_W_per_m, pushrim_impact, ...)")
     parser.add_argument("--plot", metavar="PNG",
                         help="also plot horizon angles, angular velocities and kinetic energy over the "
-                             "cycle with the phase boundaries (Figures 9.5-9.9) into this PNG file")
+                             "cycle with the phase boundaries (Figures 9.5-9.9) into this PNG file; with "
+                             "--lock-family: lock loss and muscle energy against lock time instead")
+    parser.add_argument("--lock-family", action="store_true",
+                        help="also solve the stroke across the Release 1 family (lock time fixed at "
+                             "--family-samples times) and report lock loss and muscle energy per lock time")
+    parser.add_argument("--family-samples", type=int, default=24, metavar="N",
+                        help="number of lock times spread over Release 1 for --lock-family (default 24)")
 
 
 def parse_overrides(items: list[str]) -> dict[str, str]:
@@ -49,20 +64,37 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.model import ModelError
     from wheelchair_ros.model.clinical import StrokeParameterError
-    from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
+    from wheelchair_ros.model.stroke import load_stroke_parameters, lock_family, solve_stroke
 
+    family = None
     try:
         params = load_stroke_parameters(args.params, parse_overrides(args.set))
+        if args.family_samples < 2:
+            raise ValueError(f"--family-samples must be at least 2, got {args.family_samples}")
         print("solving the three-phase stroke ...", file=sys.stderr)
-        result = solve_stroke(params)
+        if args.lock_family:
+            family = lock_family(params, samples=args.family_samples, progress=_progress)
+            result = family.chosen
+        else:
+            result = solve_stroke(params)
     except (StrokeParameterError, ModelError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2))
+        data = result.as_dict()
+        if family is not None:
+            data["lock_family"] = family.as_dict()
+            data["lock_family"]["thesis_lock_loss_J"] = THESIS_LOCK_LOSS_J
+            data["lock_family"]["thesis_lock_time_s"] = family.lock_time_for_loss(THESIS_LOCK_LOSS_J)
+        print(json.dumps(data, indent=2))
     else:
         print(format_result(result))
-    if args.plot:
+        if family is not None:
+            print("\n" + format_family(family))
+    if args.plot and family is not None:
+        plot_family(family, args.plot)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    elif args.plot:
         if not result.converged:
             print("error: nothing to plot, the stroke did not converge", file=sys.stderr)
         else:
@@ -72,6 +104,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {result.message}", file=sys.stderr)
         return 1
     return 0
+
+
+def _progress(done: int, total: int) -> None:
+    print(f"\rRelease 1 family: {done}/{total} lock times", end="\n" if done == total else "", file=sys.stderr)
+
+
+def format_family(family) -> str:
+    """The Release 1 family table and where the thesis's lock loss lies on it."""
+    t = family.lock_time_for_loss(THESIS_LOCK_LOSS_J)
+    where = (f"the thesis's {THESIS_LOCK_LOSS_J} J lock loss (section 9.2) occurs at a lock {t:.4f} s after release"
+             if t is not None else f"no admissible member has the thesis's {THESIS_LOCK_LOSS_J} J lock loss")
+    return "\n".join(["Release 1 family (lock time fixed, THESIS_NOTES fact 12)", family.table(), where])
 
 
 def format_result(result) -> str:
@@ -122,6 +166,39 @@ def plot_stroke(result, path: str) -> None:
     axes[1].legend()
     led = result.ledger
     fig.suptitle(f"three-phase stroke: {led.muscle_energy:.3f} J muscle, {led.cost_per_metre:.3f} J/m")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_family(family, path: str) -> None:
+    """Lock loss and muscle energy against lock time across the Release 1 family (Agg backend),
+    with the rule's member and the thesis's lock loss marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = family.admissible
+    t = [m.lock_time for m in ok]
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    axes[0].plot(t, [m.lock_loss for m in ok], "o-", ms=3, label="lock loss")
+    axes[1].plot(t, [m.muscle_energy for m in ok], "o-", ms=3, color="C1", label="muscle energy")
+    c = family.chosen
+    if c.ledger is not None:
+        for ax, y in zip(axes, (family.chosen_lock_loss, c.ledger.muscle_energy)):
+            ax.plot([c.lock_time], [y], "k*", ms=12, label="chosen by the lock rule")
+    axes[0].axhline(THESIS_LOCK_LOSS_J, ls="--", color="0.5", lw=0.8, label=f"thesis {THESIS_LOCK_LOSS_J} J")
+    t_thesis = family.lock_time_for_loss(THESIS_LOCK_LOSS_J)
+    if t_thesis is not None:
+        for ax in axes:
+            ax.axvline(t_thesis, ls=":", color="0.5", lw=0.8)
+    axes[0].set_ylabel("elbow-lock loss (J)")
+    axes[1].set_ylabel("stroke muscle energy (J)")
+    axes[1].set_xlabel("lock time after release (s)")
+    for ax in axes:
+        ax.legend(fontsize=8)
+    fig.suptitle("Release 1 family: one stroke per lock time")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -21,7 +21,9 @@ the limit with zero speed: no lock loss) with Brent's method and refines an inte
 bounded Brent search; for the Piston-Cycle-1 parameters the minimum is the edge (lock about
 0.017 s after release, lock loss about 0 J), for short Release 1 times with a high end angle it can
 be the end of the phase.  The section 9.2 text's 0.374 J lock loss is another member of the family
-(lock about 0.12 s); set ``lock_time_s`` to choose a member explicitly.
+(lock about 0.12 s); set ``lock_time_s`` to choose a member explicitly.  :func:`lock_family`
+solves one stroke per lock time across the family (lock loss, muscle energy, cost per member, plus
+the rule's choice) so that the family is visible (``wheelchair-ros solve --lock-family``).
 
 Modelling choices (each is named in ``result.notes``):
 
@@ -600,3 +602,115 @@ def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:
              "pushrim contact: recovery-system kinetic energy before, push-system after (fact 7)",
              "dissipated = rolling torque x wheel turn, recovery and Push")
     return Ledger(tuple(entries), distance, tp + t1 + t2, dissipated, notes)
+
+
+# ----------------------------------------------------------------------------------------------
+# The Release 1 family made visible (THESIS_NOTES fact 12)
+
+
+@dataclass(frozen=True)
+class LockFamilyMember:
+    """One stroke of the Release 1 family: the lock time fixed (s after release), its lock loss,
+    muscle energy, impact loss (J) and cost (J/m); nan where the member is inadmissible or did not
+    converge (``message`` says why)."""
+
+    lock_time: float
+    converged: bool
+    lock_loss: float
+    muscle_energy: float
+    impact_loss: float
+    cost_per_metre: float
+    message: str
+
+    def as_dict(self) -> dict[str, Any]:
+        nan_none = (lambda x: None if not math.isfinite(x) else x)
+        return {"lock_time_s": self.lock_time, "converged": self.converged, "lock_loss_J": nan_none(self.lock_loss),
+                "muscle_energy_J": nan_none(self.muscle_energy), "impact_loss_J": nan_none(self.impact_loss),
+                "cost_J_per_m": nan_none(self.cost_per_metre), "message": self.message}
+
+
+@dataclass
+class LockFamily:
+    """The Release 1 family of a stroke (one member per lock time) and the stroke the lock rule
+    chose (``chosen``: the min-cost member, or the fixed lock time of the parameters)."""
+
+    members: tuple[LockFamilyMember, ...]
+    chosen: StrokeResult
+
+    @property
+    def admissible(self) -> tuple[LockFamilyMember, ...]:
+        return tuple(m for m in self.members if m.converged)
+
+    @property
+    def chosen_lock_loss(self) -> float | None:
+        """Lock loss (J) of the chosen stroke; None if it did not converge."""
+        return _lock_loss(self.chosen) if self.chosen.ledger is not None else None
+
+    def lock_time_for_loss(self, loss: float) -> float | None:
+        """Lock time (s) at which the lock loss equals ``loss`` (J), interpolated between the two
+        admissible members that bracket it; None when no pair does."""
+        ok = self.admissible
+        for a, b in zip(ok[:-1], ok[1:]):
+            if (a.lock_loss - loss) * (b.lock_loss - loss) <= 0.0 and a.lock_loss != b.lock_loss:
+                return a.lock_time + (loss - a.lock_loss) * (b.lock_time - a.lock_time) / (b.lock_loss - a.lock_loss)
+        return None
+
+    def as_dict(self) -> dict[str, Any]:
+        c = self.chosen
+        return {"members": [m.as_dict() for m in self.members],
+                "chosen": {"lock_time_s": c.lock_time, "rule": c.phases["release1"].rule,
+                           "muscle_energy_J": c.ledger.muscle_energy if c.ledger else None,
+                           "lock_loss_J": self.chosen_lock_loss}}
+
+    def table(self) -> str:
+        """The family as a plain-text table (lock time, lock loss, muscle energy, cost)."""
+        lines = [f"{'lock time (s)':>13} {'lock loss (J)':>14} {'muscle (J)':>11} {'impact (J)':>11} "
+                 f"{'cost (J/m)':>11}  note"]
+        for m in self.members:
+            if m.converged:
+                lines.append(f"{m.lock_time:13.4f} {m.lock_loss:14.4f} {m.muscle_energy:11.4f} {m.impact_loss:11.4f} "
+                             f"{m.cost_per_metre:11.4f}")
+            else:
+                lines.append(f"{m.lock_time:13.4f} {'-':>14} {'-':>11} {'-':>11} {'-':>11}  {m.message[:70]}")
+        c = self.chosen
+        if c.ledger is not None:
+            lines.append(f"chosen: lock time {c.lock_time:.4f} s, lock loss {self.chosen_lock_loss:.4f} J, muscle "
+                         f"{c.ledger.muscle_energy:.4f} J ({c.phases['release1'].rule})")
+        return "\n".join(lines)
+
+
+def _lock_loss(result: StrokeResult) -> float:
+    return float(-sum(e.delta for e in result.ledger.entries if e.boundary == "elbow lock (release 1)"))
+
+
+def lock_family(params: StrokeParameters, lock_times: Sequence[float] | None = None,
+                system_config: BodyConfig | str | None = None, *, samples: int = 24,
+                systems: StrokeSystems | None = None, progress=None) -> LockFamily:
+    """Solve the stroke with the Release 1 lock fixed at each of ``lock_times`` (s after release;
+    default ``samples`` times spread over Release 1) and with the parameters' own rule.
+
+    Members are solved in order of lock time, each seeded by the last converged one (continuation
+    along the family); lock times before the family's edge are reported as inadmissible with the
+    reason.  ``progress(i, n)`` is called after each member."""
+    params = params.coerced()
+    S = systems if systems is not None else build_systems(params, system_config)
+    t1 = params.release1_time_s
+    times = (np.linspace(0.02 * t1, 0.98 * t1, samples) if lock_times is None
+             else np.asarray(sorted(float(t) for t in lock_times)))
+    chosen = solve_stroke(params, systems=S)
+    members = []
+    guess = chosen if chosen.converged else None
+    for i, t_lock in enumerate(times):
+        r = solve_stroke(params.with_values(lock_time_s=float(t_lock)), systems=S, guess=guess)
+        if r.converged:
+            led = r.ledger
+            members.append(LockFamilyMember(float(t_lock), True, _lock_loss(r), led.muscle_energy, led.impact_loss,
+                                            led.cost_per_metre, r.message))
+            guess = r
+        else:
+            nan = math.nan
+            members.append(LockFamilyMember(float(t_lock), False, nan, nan, nan, nan,
+                                            r.phases["release1"].message))
+        if progress is not None:
+            progress(i + 1, len(times))
+    return LockFamily(tuple(members), chosen)
