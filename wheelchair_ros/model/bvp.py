@@ -402,33 +402,45 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     aims = [aim] if np.ndim(aim) == 0 else list(aim)
 
+    d = 2 * n
+
     def problem(x, rtol, jac):
         v, sp = x[:n], x[n:]
-        cols = list(range(n)) if jac else []
-        h = _fd_steps(v, cols)
-        f1 = free.flow(0.0, t_lock, _perturbed(np.concatenate([q0, v]), [n + c for c in cols], h),
-                       rtol=rtol, atol=rtol * 0.1)
-        bad = (np.full(n + m, np.nan), np.full((n + m, n + m), np.nan))
+        vp = B @ sp
+        Y1 = np.empty((n + 1 if jac else 1, d))
+        Y1[:, :n] = q0
+        Y1[:, n:] = v
+        if jac:
+            h = _fd_steps(v, range(n))
+            Y1[1:, n:] += np.diag(h)
+        f1 = free.flow(0.0, t_lock, Y1, rtol=rtol, atol=rtol * 0.1)
         if not f1.ok:
-            return bad
+            return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
         qc, vc = f1.y_end[:, :n], f1.y_end[:, n:]
-        hs = _fd_steps(sp, range(m)) if jac else np.zeros(0)
-        starts = [np.concatenate([qc[k], B @ sp]) for k in range(len(qc))]
-        starts += [np.concatenate([qc[0], B @ (sp + hs[j] * np.eye(m)[j])]) for j in range(len(hs))]
-        f2 = locked.flow(t_lock, duration, np.array(starts), rtol=rtol, atol=rtol * 0.1)
+        rows = len(qc)
+        Y2 = np.empty((rows + (m if jac else 0), d))
+        Y2[:rows, :n] = qc
+        Y2[:, n:] = vp
+        if jac:
+            hs = _fd_steps(sp, range(m))
+            Y2[rows:, :n] = qc[0]
+            Y2[rows:, n:] += (B * hs).T
+        f2 = locked.flow(t_lock, duration, Y2, rtol=rtol, atol=rtol * 0.1)
         if not f2.ok or abs(f2.t_end - duration) > 1e-12:
-            return bad
+            return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
         g = qc @ limit.a - limit.b
-        proj = np.array([B.T @ limit.mass(qc[k]) @ (B @ sp - vc[k]) for k in range(len(qc))])
+        BtM0 = B.T @ limit.mass(qc[0])
+        proj0 = BtM0 @ (vp - vc[0])
         e = f2.y_end[:, aims] - qf[aims]
-        r = np.concatenate([[g[0]], proj[0], e[0]])
+        r = np.concatenate([g[:1], proj0, e[0]])
         last.update(x=x.copy(), flows=(f1, f2))
         if not jac:
             return r, None
+        proj = np.array([B.T @ limit.mass(qc[k]) @ (vp - vc[k]) for k in range(1, rows)])
         J = np.zeros((len(r), n + m))
         J[0, :n] = (g[1:] - g[0]) / h
-        J[1:1 + m, :n] = ((proj[1:] - proj[0]) / h[:, None]).T
-        J[1:1 + m, n:] = B.T @ limit.mass(qc[0]) @ B
+        J[1:1 + m, :n] = ((proj - proj0) / h[:, None]).T
+        J[1:1 + m, n:] = BtM0 @ B
         J[1 + m:, :n] = ((e[1:1 + n] - e[0]) / h[:, None]).T
         J[1 + m:, n:] = ((e[1 + n:] - e[0]) / hs[:, None]).T
         return r, J

@@ -329,6 +329,19 @@ def _first_call(*args):
     return integrate_batch(*args)
 
 
+_NO_EVENTS: dict = {}
+
+
+def _no_events(d: int, n_aux: int) -> tuple:
+    """Shared empty event/watch arrays for a state of size d (the compiled loop only reads them;
+    they stay writeable so that numba sees the one array type it was compiled for)."""
+    key = (d, n_aux)
+    if key not in _NO_EVENTS:
+        _NO_EVENTS[key] = (np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_),
+                           np.zeros(n_aux, dtype=np.bool_))
+    return _NO_EVENTS[key]
+
+
 def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol: float = 1e-11,
               atol: float = 1e-12, hmax: float = np.inf, max_steps: int = 20000,
               events: tuple[np.ndarray, np.ndarray] | None = None, armed: np.ndarray | None = None,
@@ -339,21 +352,26 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
     (A, b) for linear event functions A y - b (stop when one crosses to >= 0 from inside);
     ``armed`` marks rows already armed at the start (default: armed iff inside at t0).
     ``watch_aux`` flags the aux entries whose sign change stops the run."""
-    Y0 = np.ascontiguousarray(np.atleast_2d(np.asarray(y0, dtype=float)))
+    Y0 = y0 if (type(y0) is np.ndarray and y0.ndim == 2 and y0.dtype == np.float64
+                and y0.flags.c_contiguous) else np.ascontiguousarray(np.atleast_2d(np.asarray(y0, dtype=float)))
     d = Y0.shape[1]
-    if events is None:
-        A, b = np.zeros((0, d)), np.zeros(0)
-    else:
+    A, b, arm, watch = _no_events(d, n_aux)
+    if events is not None:
         A = np.ascontiguousarray(np.atleast_2d(np.asarray(events[0], dtype=float)))
         b = np.ascontiguousarray(np.asarray(events[1], dtype=float).ravel())
-    arm = np.zeros(A.shape[0], dtype=np.bool_) if armed is None else np.asarray(armed, dtype=np.bool_)
-    watch = np.zeros(n_aux, dtype=np.bool_) if watch_aux is None else np.asarray(watch_aux, dtype=np.bool_)
+        arm = np.zeros(A.shape[0], dtype=np.bool_)
+    if armed is not None:
+        arm = np.asarray(armed, dtype=np.bool_)
+    if watch_aux is not None:
+        watch = np.asarray(watch_aux, dtype=np.bool_)
+    if not (type(p) is np.ndarray and p.dtype == np.float64 and p.flags.c_contiguous):
+        p = np.ascontiguousarray(p, dtype=float)
     cap = max_steps + 2
     T_out = np.empty(cap)
     Y_out = np.empty((cap, d))
     F_out = np.empty((cap, d))
-    args = (rhs, float(t0), float(t1), Y0, np.ascontiguousarray(p, dtype=float), float(rtol), float(atol),
-            float(min(hmax, 1e300)), int(max_steps), A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
-    status, n, t_end, Y_end, event = _compiled_entry()(*args)
+    status, n, t_end, Y_end, event = _compiled_entry()(
+        rhs, float(t0), float(t1), Y0, p, float(rtol), float(atol), float(min(hmax, 1e300)), int(max_steps),
+        A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
     return Flow(int(status), float(t_end), Y_end, T_out[:n].copy(), Y_out[:n].copy(), F_out[:n].copy(),
                 int(event))

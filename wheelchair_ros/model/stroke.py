@@ -256,8 +256,8 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
                        f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
     t_arc, y_arc = sol.arcs[1].flow.t, sol.arcs[1].flow.y
     _, lam = S.locked_c.derivatives(t_arc, y_arc)
-    holds = np.array([S.elbow.holds(x) for x in lam[:, 0]])
-    if not holds.all():
+    if not (S.elbow.holds(float(lam[:, 0].min())) and S.elbow.holds(float(lam[:, 0].max()))):
+        holds = np.array([S.elbow.holds(x) for x in lam[:, 0]])  # the lock's sign test is a threshold
         return _Member(sol, approach, math.inf,
                        f"the lock torque changes sign at {t_arc[np.argmin(holds)]:.5f} s (the lock would release)")
     return _Member(sol, approach, objective(sol), "")
