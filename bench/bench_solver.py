@@ -106,9 +106,10 @@ def baseline_stroke(params, S, t_lock, guess=None):
 
 
 def _interleaved(fns_repeats, rounds):
-    """Median wall-clock and CPU seconds per function, the functions taking turns for ``rounds``
-    rounds (each round calls function i ``repeats_i`` times), so that both see the same load from
-    the other processes sharing the machine; CPU time is the less load-sensitive figure."""
+    """Median wall-clock and CPU seconds and the best wall-clock time per function, the functions
+    taking turns for ``rounds`` rounds (each round calls function i ``repeats_i`` times), so that
+    both see the same load from the other processes sharing the machine; CPU time is the less
+    load-sensitive figure, the best time what an idle machine gives."""
     wall = [[] for _ in fns_repeats]
     cpu = [[] for _ in fns_repeats]
     for _ in range(rounds):
@@ -118,7 +119,7 @@ def _interleaved(fns_repeats, rounds):
                 fn()
                 wall[i].append(time.perf_counter() - t)
                 cpu[i].append(time.process_time() - c)
-    return [(float(np.median(w)), float(np.median(c))) for w, c in zip(wall, cpu)]
+    return [(float(np.median(w)), float(np.median(c)), float(np.min(w))) for w, c in zip(wall, cpu)]
 
 
 def jit_first_call() -> float:
@@ -147,7 +148,8 @@ def main() -> None:
     first = jit_first_call()
     ref = solve_stroke(params, systems=S)
     t_lock = ref.lock_time
-    (ours, ours_cpu), (base, base_cpu) = _interleaved(
+    load_start = os.getloadavg()[0]
+    (ours, ours_cpu, ours_best), (base, base_cpu, base_best) = _interleaved(
         [(lambda: solve_stroke(params, systems=S), args.repeats), (lambda: baseline_stroke(params, S, t_lock), 1)],
         args.baseline_repeats)
     vel, ok = baseline_stroke(params, S, t_lock)
@@ -156,10 +158,13 @@ def main() -> None:
     agree = max(np.max(np.abs(basis @ vel["push"] - ref.phases["push"].v0)),
                 *(np.max(np.abs(vel[k] - ref.phases[k].v0)) for k in ("release1", "release2")))
     print("one three-phase stroke, cold (straight-line first guesses; median):")
-    print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU   (min-cost lock-time search included)")
-    print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU   (converged: {ok}; "
-          f"initial velocities agree to {agree:.1e} rad/s)")
-    print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU")
+    print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU, best {ours_best * 1e3:7.2f} ms   "
+          f"(min-cost lock-time search included)")
+    print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU, best {base_best * 1e3:7.2f} ms   "
+          f"(converged: {ok}; initial velocities agree to {agree:.1e} rad/s)")
+    print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU, {base_best / ours_best:6.1f} x best")
+    print(f"  machine load (1-min average) {load_start:.2f} at the start, {os.getloadavg()[0]:.2f} at the end, "
+          f"{os.cpu_count()} cores")
     print(f"  JIT compile + import (first call, empty cache, excluded above): {first:.2f} s")
     t, c = time.perf_counter(), time.process_time()
     grid = grid_search(params, TIMES, ANGLES, [160.0], keep_results=True)
