@@ -94,6 +94,10 @@ def test_table_9_1_contradicts_energy_conservation_in_release2(r2):
     # the thesis's jump alone (Release 1 ending at rest) already needs more than Table 9.1 holds
     needed = THESIS_R1_R2_JUMP + drop
     assert needed - ke_table > 0.2
+    # the same holds at fact 2's contact angles (the configuration Table 9.1's post-impact row implies)
+    q_fact2 = np.radians([-43.575, -85.825])
+    drop2 = potential_energy(S.arm, q_start) - potential_energy(S.arm, q_fact2)
+    assert THESIS_R1_R2_JUMP + drop2 - kinetic_energy(S.arm, q_fact2, TABLE_9_1_PRE_ARM) > 0.2
     assert kinetic_energy(S.arm, q_start, sol.v0) == pytest.approx(2.248, abs=2e-3)
 
 

@@ -151,7 +151,8 @@ def test_pushrim_projection_of_table_9_1_at_the_ik_contact(pc1):
     post = impact(S.push, [S.hub], pc1.boundaries.contact, np.radians(TABLE_9_1_PRE), before=S.recovery)
     assert np.allclose(np.degrees(post.omega_plus), TABLE_9_1_POST, rtol=5e-3)
     # the stroke's own Release 2 ends 2 % off the table's arm velocities; its projection lands
-    # within about 1 % (upper arm 0.1 %, forearm 0.3 %, wheel 1.0 %)
+    # within about 1 % (upper arm 0.1 %, forearm 0.3 %, wheel 1.0 %).  The gap is an energy gap that
+    # the thesis's own numbers cannot close: see test_solver_release2_gap.py
     assert np.allclose(pc1.pushrim_impact["pre_deg_s"], TABLE_9_1_PRE, rtol=0.025)
     assert np.allclose(pc1.pushrim_impact["post_deg_s"], TABLE_9_1_POST, rtol=0.012)
 
