@@ -74,6 +74,7 @@ def test_cli_lock_family_table_json_and_plot(tmp_path, capsys):
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "8", "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "Release 1 family" in out and "lock loss (J)" in out and "inadmissible" in out
+    assert "see --lock-family" in out
     assert "0.374 J lock loss (section 9.2) occurs at a lock 0.12" in out
     assert png.stat().st_size > 10000
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "6", "--json"]) == 0

@@ -128,6 +128,8 @@ def format_result(result) -> str:
                      f"end error {ph.residual:.1e} rad  v0 (deg/s) {np.round(np.degrees(ph.v0), 3).tolist()}")
         if ph.rule:
             lines.append(f"          rule: {ph.rule}")
+        if ph.rule.startswith("min_cost"):
+            lines.append("          (one member of a family indexed by the lock time: see --lock-family)")
     imp = result.pushrim_impact
     lines += ["", "pushrim impact (deg/s)      upper arm    forearm      wheel",
               "  pre-impact            " + "".join(f"{v:11.3f}" for v in imp["pre_deg_s"]),
