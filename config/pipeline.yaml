@@ -13,8 +13,10 @@
     frame_id: ""             # empty: "lab" for file/QTM sources, the driver's frame_id for a relay
     marker_names: [""]       # the marker set; [""] or [] accepts any marker name
     capture_rate: 0.0        # mocap4r2: restamp frames from frame numbers at this rate [Hz]; 0 keeps the driver's stamp
-    wait_for_subscribers: 0  # bag/file: hold the stream until this many subscribers matched
-    wait_timeout: 10.0       # [s]
+    wait_for_subscribers: 0  # bag/file: hold the stream until this many subscribers matched markers/raw
+    wait_for_graph: [""]     # bag/file: "TOPIC NODE" subscriptions to wait for (the launcher fills it in)
+    match_grace: 1.0         # [s] after wait_for_graph holds, for publishers in other processes to match
+    wait_timeout: 10.0       # [s] then stream anyway, naming what is missing (the launcher sets 120)
     diagnostics_period: 1.0  # [s]
     qos:
       markers_raw: {profile: reliable, depth: 100}   # live sources in the lab may prefer sensor_data

@@ -10,7 +10,7 @@ import time
 
 import pytest
 from nodes_io_fixtures import OutputWatcher, write_marker_bag
-from ros_helpers import spawn, spin_until
+from ros_helpers import ROOT, spawn, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
 
@@ -70,19 +70,31 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     assert recover(killed)[0].status == "recovered"
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(120)
 @pytest.mark.parametrize("mode", ["processes", "one-process"])
-def test_pipeline_ends_with_its_bag_source(tmp_path, mode):
+def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
+    """The source waits until the recorder and the downstream nodes are subscribed, so the bag holds
+    every frame of every topic (a recorder that matched late lost the first outputs) and the
+    pipeline ends with its bag source."""
+    import json
+
     from wheelchair_ros.bags.reading import bag_info
 
-    write_marker_bag(tmp_path / "in.mcap", n=120, rate=240.0)
+    golden = json.loads((ROOT / "test" / "golden" / "sample_trial.json").read_text())
     extra = ["--one-process"] if mode == "one-process" else []
-    proc = _launch("--source", f"bag:{tmp_path}/in.mcap", "--record", str(tmp_path / "out"), *extra)
+    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "3", "--record",
+                   str(tmp_path / "out"), *extra)
     out = OutputWatcher(proc)
     try:
-        rc = proc.wait(60)
+        rc = proc.wait(100)
     finally:
         out.stop()
     assert rc == 0, out.text
+    assert "pipeline ready after" in out.text, out.text
     (bag,) = (tmp_path / "out").iterdir()
-    assert bag_info(bag).topics[TOPIC].message_count == 120, out.text
+    counts = {t: i.message_count for t, i in bag_info(bag).topics.items()}
+    n = 1200
+    want = {"markers/raw": n, "markers/filtered": n, "sagittal": n, "angles": n - 2, "energies": n - 2,
+            "events": len(golden["events"]), "cycles": len(golden["cycles"]), "stick_figure": n // 4}
+    assert {t: counts.get(f"/wheelchair/{t}") for t in want} == want, out.text
+    assert counts["/diagnostics"] >= 1

@@ -147,6 +147,9 @@ def test_pipeline_specs_and_ros_args(tmp_path):
     source = specs[-1]
     assert source.ends_launch and source.params["source"] == f"bag:{tmp_path}/x.mcap"
     assert source.params["wait_for_subscribers"] >= 1
+    graph = set(source.params["wait_for_graph"])     # inputs of the nodes, every published topic at the recorder
+    assert {"sagittal kinematics", "cycles stroke_solver", "angles recorder", "/diagnostics recorder"} <= graph
+    assert not any(e.endswith(" recorder") for e in pipeline_specs(f"bag:{tmp_path}/x.mcap")[-1].params["wait_for_graph"])
     assert not pipeline_specs("qtm:10.0.0.5")[-1].ends_launch          # a live source never "ends" the launch
     with pytest.raises(LaunchError, match="KIND:TARGET"):
         pipeline_specs("camera:0")

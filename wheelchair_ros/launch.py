@@ -40,6 +40,12 @@ NODES = {
 }
 PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source")
 RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
+# topics each node publishes and subscribes (relative to the namespace); the source waits for them
+PUBLISHES = {"marker_source": ("markers/raw", "/diagnostics"),
+             "filter_projection": ("markers/filtered", "sagittal"),
+             "kinematics": ("angles", "energies", "events", "cycles", "stick_figure")}
+SUBSCRIBES = {"filter_projection": ("markers/raw",), "kinematics": ("sagittal",), "stroke_solver": ("cycles",)}
+SOURCE_WAIT_TIMEOUT = 120.0   # [s] a loaded machine may take tens of seconds to start five Python nodes
 
 
 class LaunchError(RuntimeError):
@@ -110,8 +116,24 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
             params.update({"source": source, **(source_params or {})})
             if not spec.live:
                 params.setdefault("wait_for_subscribers", sum(n in RAW_MARKER_SUBSCRIBERS for n in names))
+                if graph_requirements(names):
+                    params.setdefault("wait_for_graph", graph_requirements(names))
+                params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         specs.append(NodeSpec(name, params, ends_launch=name == "marker_source" and not spec.live))
     return specs
+
+
+def graph_requirements(names: Sequence[str]) -> list[str]:
+    """``"TOPIC NODE"`` for every subscription that must exist before a bag/file source streams.
+
+    Each downstream node in ``names`` must have subscribed to its inputs, and the recorder (when
+    in ``names``) to every topic the launched nodes publish, so neither a node nor the recording
+    misses the first frames. Topics are relative to the namespace (``/diagnostics`` is absolute).
+    """
+    req = [f"{t} {n}" for n in names for t in SUBSCRIBES.get(n, ())]
+    if "recorder" in names:
+        req += [f"{t} recorder" for n in names for t in PUBLISHES.get(n, ())]
+    return req
 
 
 def ros_args(params: dict, params_file: str | Path | None) -> list[str]:

@@ -13,9 +13,18 @@ source that loses its capture system ends it with exit code 1, so the launcher c
 
 Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
-stamp), frame_id (empty: "lab" for file and QTM, the driver's frame for a relay), wait_for_subscribers / wait_timeout (hold a bag/file stream until that many subscribers
-matched), diagnostics_period, qos.markers_raw.{profile,depth} (default: reliable for bag/file,
-sensor_data for live sources), qos.mocap4r2.{profile,depth}.
+stamp), frame_id (empty: "lab" for file and QTM, the driver's frame for a relay),
+wait_for_subscribers / wait_for_graph / match_grace / wait_timeout (see below),
+diagnostics_period, qos.markers_raw.{profile,depth} (default: reliable for bag/file, sensor_data
+for live sources), qos.mocap4r2.{profile,depth}.
+
+A bag/file stream is held until the pipeline is ready, so no node and no recording misses its
+first frames: ``markers/raw`` has matched ``wait_for_subscribers`` subscriptions, every
+``"TOPIC NODE"`` entry of ``wait_for_graph`` is a subscription in the ROS graph (the launcher lists
+the downstream nodes' inputs and the recorder's topics), this node's own publishers have matched
+the subscriptions listed for them, and then ``match_grace`` seconds more: the graph shows a
+subscription before a publisher in another process has matched it (ROS2_PIP.md). After
+``wait_timeout`` it streams anyway, naming what is missing.
 """
 
 from __future__ import annotations
@@ -59,6 +68,11 @@ def make_node(stop, parameter_overrides=None):
             self.capture_rate = float(p("capture_rate", 0.0).value)
             self.wait_for = int(p("wait_for_subscribers", 0).value)
             self.wait_timeout = float(p("wait_timeout", 10.0).value)
+            self.wait_graph = [tuple(entry.split()) for entry in declare_string_list(self, "wait_for_graph")]
+            bad = [" ".join(e) for e in self.wait_graph if len(e) != 2]
+            if bad:
+                raise SourceError(f"wait_for_graph entries are 'TOPIC NODE'; got {bad}")
+            self.match_grace = float(p("match_grace", 1.0).value)
             period = float(p("diagnostics_period", 1.0).value)
             if self.rate <= 0:
                 raise SourceError(f"rate must be > 0 (a playback speed factor), got {self.rate}")
@@ -112,14 +126,40 @@ def make_node(stop, parameter_overrides=None):
             self._reported, self._last_diag = state, (now, self.published)
 
         # ---------------------------------------------------------------- paced sources (bag, file)
+        def not_ready(self) -> list[str]:
+            """What the stream still waits for (empty: ready)."""
+            missing = []
+            own = {self.pub.topic_name: self.pub, self.diag_pub.topic_name: self.diag_pub}
+            needed = {self.pub.topic_name: self.wait_for}
+            for topic, node in self.wait_graph:
+                name = self.resolve_topic_name(topic)
+                if node not in {i.node_name for i in self.get_subscriptions_info_by_topic(name)}:
+                    missing.append(f"{name} <- {node}")
+                if name in own:
+                    needed[name] = max(needed.get(name, 0), sum(self.resolve_topic_name(t) == name
+                                                                for t, _ in self.wait_graph))
+            for name, n in needed.items():
+                matched = own[name].get_subscription_count()
+                if matched < n:
+                    missing.append(f"{name}: {matched} of {n} subscribers matched")
+            return missing
+
         def _wait_for_subscribers(self) -> None:
-            deadline = time.monotonic() + self.wait_timeout
-            while (self.pub.get_subscription_count() < self.wait_for and time.monotonic() < deadline
-                   and not self.stop.is_set()):
+            if not self.wait_for and not self.wait_graph:
+                return
+            t0 = time.monotonic()
+            deadline = t0 + self.wait_timeout
+            while self.not_ready() and time.monotonic() < deadline and not self.stop.is_set():
                 time.sleep(0.02)
-            if self.pub.get_subscription_count() < self.wait_for:
-                self.get_logger().warning(f"only {self.pub.get_subscription_count()} of {self.wait_for} "
-                                          f"subscribers after {self.wait_timeout:g} s; streaming anyway")
+            missing = self.not_ready()
+            if missing:
+                self.get_logger().warning(f"after {self.wait_timeout:g} s still waiting for {', '.join(missing)}; "
+                                          f"streaming anyway (those will miss the first frames)")
+                return
+            if self.wait_graph and self.match_grace > 0:
+                self.stop.wait(self.match_grace)
+            self.get_logger().info(f"pipeline ready after {time.monotonic() - t0:.1f} s "
+                                   f"({len(self.wait_graph)} subscriptions in place); streaming")
 
         def _pace(self, passes) -> None:
             """Publish frames at their capture spacing divided by ``rate``; ``passes`` yields iterators."""
