@@ -27,6 +27,7 @@
     output: out/recording    # bag directory (never overwritten; the launcher sets a fresh one)
     topics: [""]             # fnmatch patterns; [""] or [] = everything under the namespace + /diagnostics
     exclude: [""]
+    include_hidden: false    # also record hidden topics (an action's _action/status, _action/feedback)
     split_size_mb: 0.0       # start a new file above this size (0: never)
     split_duration: 0.0      # [s] start a new file after this long (0: never)
     flush_interval: 0.5      # [s] a kill -9 loses at most about this much

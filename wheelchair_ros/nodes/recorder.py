@@ -10,7 +10,8 @@ at most about that much (recover with ``wheelchair-ros bag recover DIR``); ``spl
 ``split_duration`` start new files. SIGINT/SIGTERM close the bag cleanly.
 
 Parameters: output (bag directory; never overwritten: an existing one gets ``_1``, ``_2``, ...),
-topics, exclude, split_size_mb, split_duration, flush_interval, discovery_period, queue_depth.
+topics, exclude, include_hidden (also record hidden topics such as an action's ``_action/status``;
+default false, as ``ros2 bag record``), split_size_mb, split_duration, flush_interval, discovery_period, queue_depth.
 """
 
 from __future__ import annotations
@@ -23,9 +24,16 @@ NODE_NAME = "recorder"
 DEFAULT_NAMESPACE = "/wheelchair"
 
 
-def topic_selected(topic: str, patterns, exclude=()) -> bool:
-    """fnmatch selection (``*`` also matches ``/``)."""
-    return (any(fnmatch.fnmatchcase(topic, p) for p in patterns)
+def is_hidden(topic: str) -> bool:
+    """A hidden topic has a name token starting with ``_`` (an action's ``_action/feedback``, ...)."""
+    return any(token.startswith("_") for token in topic.split("/"))
+
+
+def topic_selected(topic: str, patterns, exclude=(), include_hidden: bool = False) -> bool:
+    """fnmatch selection (``*`` also matches ``/``); hidden topics only with ``include_hidden``, as
+    ``ros2 bag record`` does."""
+    return ((include_hidden or not is_hidden(topic))
+            and any(fnmatch.fnmatchcase(topic, p) for p in patterns)
             and not any(fnmatch.fnmatchcase(topic, p) for p in exclude))
 
 
@@ -54,6 +62,7 @@ def make_node(stop, parameter_overrides=None):
             self.patterns = declare_string_list(self, "topics") or [f"{ns}/*", "/diagnostics"]
             self.exclude = declare_string_list(self, "exclude")
             self.depth = int(p("queue_depth", 1000).value)
+            self.include_hidden = bool(p("include_hidden", False).value)
             self.recording = Recording(
                 p("output", "out/recording").value,
                 split_size=int(float(p("split_size_mb", 0.0).value) * 1e6),
@@ -68,7 +77,8 @@ def make_node(stop, parameter_overrides=None):
 
         def discover(self) -> None:
             for topic, types in self.get_topic_names_and_types():
-                if topic in self.subs or topic in self.skipped or not topic_selected(topic, self.patterns, self.exclude):
+                if topic in self.subs or topic in self.skipped or not topic_selected(
+                        topic, self.patterns, self.exclude, self.include_hidden):
                     continue
                 infos = self.get_publishers_info_by_topic(topic)
                 if not infos:

@@ -17,7 +17,8 @@
 Solves run on worker threads (one for service calls, one for a search), so the executor keeps
 serving callbacks (a cancel, another service call, the ``cycles`` subscription) during long work;
 the in-process MultiThreadedExecutor is avoided (ROS2_PIP.md section 3). The first solve compiles
-the numba kernels; the node does one warm-up solve on its worker at start.
+the numba kernels; the node does one warm-up solve at start, on a daemon thread so that Ctrl-C
+during a long first compile ends the process at once.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
@@ -349,8 +350,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.action = ActionServer(self, SearchMotionSpace, "search_motion_space", execute_callback=self.execute,
                                        goal_callback=lambda goal: GoalResponse.ACCEPT,
                                        cancel_callback=lambda handle: CancelResponse.ACCEPT)
-            if bool(p("warm_up", True).value):
-                self.solver_pool.submit(self.warm_up)
+            if bool(p("warm_up", True).value):   # a daemon thread: Ctrl-C during a long first compile ends at once
+                threading.Thread(target=self.warm_up, name="stroke_warm_up", daemon=True).start()
 
         def warm_up(self) -> None:
             from wheelchair_ros.model.clinical import StrokeParameters
@@ -361,6 +362,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 t1 = time.monotonic()
                 solve(Request(StrokeParameters(), self.default_config))
                 self.solve_seconds = time.monotonic() - t1
+                if stop.is_set():
+                    return
                 self.get_logger().info(f"solver ready: warm-up {t1 - t0:.1f} s (compile), one solve "
                                        f"{1e3 * self.solve_seconds:.0f} ms")
             except Exception as exc:          # the node still answers; each request reports its own failure
