@@ -100,6 +100,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     from wheelchair_ros.analysis import synth
     from wheelchair_ros.nodes import runtime, session
 
+    load_start = os.getloadavg()[0]
     trial, _ = synth.generate(synth.SynthConfig(rate=rate, duration=max(2.0, min(duration, 10.0)), n_gaps=0, seed=3))
     n_frames = int(round(duration * rate))
     bag_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_")) / "bag"
@@ -107,7 +108,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     node = Node("bench_pipeline", namespace=session.NAMESPACE)
     ex = runtime.make_executor("events")
     ex.add_node(node)
-    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    qos = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)   # a lag never overwrites history
     counts = {t: 0 for t in COUNTED}
     sent_ns: dict[int, int] = {}
     e2e, proc_lat, hop = [], [], []
@@ -182,7 +183,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     ex.shutdown()
     expected = {"markers/raw": n_frames, "markers/filtered": n_frames, "sagittal": n_frames, "angles": n_frames - 2,
                 "energies": n_frames - 2}
-    return {"mode": mode, "rate": rate, "frames": n_frames, "window_s": window,
+    return {"mode": mode, "executor": executor, "rate": rate, "load": (load_start, os.getloadavg()[0]), "frames": n_frames, "window_s": window,
             "lost_bench": {t: expected[t] - counts[t] for t in expected if t != "markers/raw"},
             "lost_recorder": {t: expected[t] - recorded.get(session.topic(t), 0) for t in expected},
             "events": counts["events"], "cycles": counts["cycles"],
@@ -193,8 +194,8 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
 
 
 def report(r: dict) -> None:
-    print(f"\n== {r['rate']:.0f} Hz, {r['mode']}: {r['frames']} frames in {r['window_s']:.1f} s "
-          f"(load average before: {os.getloadavg()[0]:.2f})")
+    print(f"\n== {r['rate']:.0f} Hz, {r['mode']}{' (' + r['executor'] + ' executor)' if r['mode'] == 'one' else ''}: {r['frames']} frames in {r['window_s']:.1f} s "
+          f"(1-min load average at start {r['load'][0]:.2f}, at end {r['load'][1]:.2f}; 2 cores)")
     print("  lost at the bench subscriber: " + ", ".join(f"{t} {n}" for t, n in r["lost_bench"].items()))
     print("  lost in the recorder's bag:   " + ", ".join(f"{t} {n}" for t, n in r["lost_recorder"].items()))
     print(f"  events {r['events']}, cycles {r['cycles']}")
@@ -213,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[120.0, 1000.0], help="capture rates in Hz")
     ap.add_argument("--modes", nargs="+", default=["processes", "one"], choices=["processes", "one"],
                     help="separate processes and/or one process")
-    ap.add_argument("--executor", choices=["single", "events"], default="single",
-                    help="executor of the one-process mode (default single; the recorder needs it)")
+    ap.add_argument("--executor", choices=["single", "events"], default="events",
+                    help="executor of the one-process mode (default events)")
     args = ap.parse_args(argv)
     from wheelchair_ros.nodes import runtime
 

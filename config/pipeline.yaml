@@ -2,7 +2,9 @@
 # to every node; a node alone takes it with `--ros-args --params-file config/pipeline.yaml`.
 # Keys "/**/<node>" match the node in any namespace (default namespace: /wheelchair).
 # QoS per stream: qos.<stream>.profile is reliable | best_effort | sensor_data | latched |
-# system_default; qos.<stream>.depth 0 = the profile's default depth.
+# system_default; qos.<stream>.depth 0 = the profile's default depth. Reliable KEEP_LAST still drops
+# what a reader lags behind by more than the depth: 10000 = 10 s at 1 kHz (measured: a reader stalled
+# 4 s got 2257 of 12000 messages with depth 1000, all with 20000).
 
 /**/marker_source:
   ros__parameters:
@@ -19,7 +21,7 @@
     wait_timeout: 10.0       # [s] then stream anyway, naming what is missing (the launcher sets 120)
     diagnostics_period: 1.0  # [s]
     qos:
-      markers_raw: {profile: reliable, depth: 100}   # live sources in the lab may prefer sensor_data
+      markers_raw: {profile: reliable, depth: 10000} # live sources in the lab may prefer sensor_data
       mocap4r2: {profile: sensor_data, depth: 0}
 
 /**/recorder:
@@ -32,7 +34,7 @@
     split_duration: 0.0      # [s] start a new file after this long (0: never)
     flush_interval: 0.5      # [s] a kill -9 loses at most about this much
     discovery_period: 0.5    # [s] how often new topics are looked for
-    queue_depth: 1000
+    queue_depth: 10000       # per topic: 10 s at 1 kHz before a slow disk/CPU loses messages
 
 /**/player:
   ros__parameters:
@@ -56,9 +58,9 @@
     marker_set: ""           # file in config/ or a path; "" = markers_thesis.yaml
     labels: [""]             # marker labels in order; [""] = those of the first frame
     qos:
-      markers_raw: {profile: reliable, depth: 1000}
-      markers_filtered: {profile: reliable, depth: 1000}
-      sagittal: {profile: reliable, depth: 1000}
+      markers_raw: {profile: reliable, depth: 10000}
+      markers_filtered: {profile: reliable, depth: 10000}
+      sagittal: {profile: reliable, depth: 10000}
 
 /**/kinematics:
   ros__parameters:
@@ -69,11 +71,11 @@
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn
     qos:
-      sagittal: {profile: reliable, depth: 1000}
-      angles: {profile: reliable, depth: 1000}
-      energies: {profile: reliable, depth: 1000}
-      events: {profile: reliable, depth: 1000}
-      cycles: {profile: reliable, depth: 1000}
+      sagittal: {profile: reliable, depth: 10000}
+      angles: {profile: reliable, depth: 10000}
+      energies: {profile: reliable, depth: 10000}
+      events: {profile: reliable, depth: 10000}
+      cycles: {profile: reliable, depth: 10000}
       stick_figure: {profile: reliable, depth: 10}
 
 /**/stroke_solver:
@@ -84,4 +86,4 @@
     max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
     warm_up: true            # solve once at start (numba compile) on the worker thread
     qos:
-      cycles: {profile: reliable, depth: 1000}
+      cycles: {profile: reliable, depth: 10000}

@@ -65,6 +65,7 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     assert rc == 0, text
     assert "started marker_source" in text and text.count("started marker_source") == 1   # never restarted
     assert text.index("marker_source stopped") < text.index("recorder stopped")          # source first
+    assert "restarted during the run: recorder (1x)" in text                            # said at the end
     killed, restarted = sorted((tmp_path / "out").iterdir())
     assert bag_info(restarted).topics[TOPIC].message_count > 60                         # closed cleanly
     assert recover(killed)[0].status == "recovered"
@@ -98,3 +99,29 @@ def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
             "events": len(golden["events"]), "cycles": len(golden["cycles"]), "stick_figure": n // 4}
     assert {t: counts.get(f"/wheelchair/{t}") for t in want} == want, out.text
     assert counts["/diagnostics"] >= 1
+
+
+@pytest.mark.timeout(90)
+def test_ctrl_c_midway_leaves_a_consistent_bag(tmp_path):
+    """SIGINT to the launcher mid-stream: it says so, the source stops first, and the bag holds every
+    output of every frame that was streamed (the recorder closes last)."""
+    from wheelchair_ros.bags.reading import bag_info
+
+    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
+    out = OutputWatcher(proc)
+    try:
+        assert out.wait_for("pipeline ready after", 60.0), out.text
+        time.sleep(1.5)
+        rc = out.stop(signal.SIGINT, timeout=40.0)
+    finally:
+        out.stop()
+    text = out.text
+    assert rc == 0, text
+    assert "[launch] SIGINT: stopping the pipeline" in text and "stopped after" in text, text
+    assert "[launch] failed" not in text, text
+    (bag,) = (tmp_path / "out").iterdir()
+    counts = {t.rsplit("/wheelchair/", 1)[-1]: i.message_count for t, i in bag_info(bag).topics.items()}
+    n = counts["markers/raw"]
+    assert 0 < n < 1200, counts
+    assert counts["markers/filtered"] == counts["sagittal"] == n, counts
+    assert counts["angles"] == counts["energies"] == n - 2, counts

@@ -172,7 +172,7 @@ def test_qtm_source_against_a_local_rt_peer(node_and_executor):
     out = OutputWatcher(proc)
     try:
         assert spin_until(ex, lambda: node.count_publishers(TOPIC) >= 1, 20.0), out.text
-        spin_until(ex, lambda: False, 0.3)
+        spin_until(ex, lambda: False, 1.0)   # the source's publisher may match us ~1 s after the graph shows it
         peer.go.set()
         assert spin_until(ex, lambda: proc.poll() is not None, 30.0), out.text
         spin_until(ex, lambda: False, 0.3)

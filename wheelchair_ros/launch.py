@@ -172,6 +172,8 @@ class Launcher:
         self.restart_delay = restart_delay
         self.children: list[_Child] = []
         self.failed: list[str] = []
+        self.restarted: dict[str, int] = {}
+        self.interrupted = ""
         self.stop = threading.Event()
         self._lock = threading.Lock()
 
@@ -220,6 +222,7 @@ class Launcher:
             return
         if child.spec.restart and child.restarts < child.spec.max_restarts:
             child.restarts += 1
+            self.restarted[child.spec.name] = child.restarts
             self.say("launch", f"{child.spec.name} died ({how}); restarting "
                                f"({child.restarts} of {child.spec.max_restarts}); the other nodes keep running")
             time.sleep(self.restart_delay)
@@ -266,14 +269,23 @@ class Launcher:
 
     def run(self) -> int:
         """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down; 0 if no node failed."""
-        previous = {s: signal.signal(s, lambda *_: self.stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+        def interrupt(signum, frame) -> None:
+            self.interrupted = signal.Signals(signum).name
+            self.stop.set()
+
+        previous = {s: signal.signal(s, interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.start()
             self.supervise()
+            if self.interrupted:
+                self.say("launch", f"{self.interrupted}: stopping the pipeline (source first, recorder last)")
         finally:
             self.shutdown()
             for s, h in previous.items():
                 signal.signal(s, h)
+        if self.restarted:
+            self.say("launch", "restarted during the run: " + ", ".join(
+                f"{n} ({k}x)" for n, k in self.restarted.items()) + "; their outputs have a gap while they were down")
         if self.failed:
             self.say("launch", f"failed: {', '.join(dict.fromkeys(self.failed))}")
         return 1 if self.failed else 0
@@ -284,16 +296,9 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
     """Every node of ``specs`` in this process, in one executor (single-threaded or events).
 
     The in-process MultiThreadedExecutor is not offered: it was measured losing reliable messages
-    (ROS2_PIP.md section 3). rclpy 9.1.2's EventsExecutor fails ("SystemError: null argument to
-    internal routine") as soon as a node creates a subscription after it was added to it, which
-    the recorder does for every topic it discovers, so "events" is refused with the recorder.
-    A source that ends (bag/file) ends the process.
+    (ROS2_PIP.md section 3). A source that ends (bag/file) ends the process.
     """
     from rclpy.parameter import Parameter
-
-    if executor == "events" and any(s.name == "recorder" for s in specs):
-        raise LaunchError("the events executor cannot run the recorder (it subscribes to topics as they "
-                          "appear, which rclpy's EventsExecutor does not support); use the single executor")
 
     from wheelchair_ros.nodes import runtime
 

@@ -168,12 +168,11 @@ def make_node(stop, parameter_overrides=None):
                 t_wall0, t_cap0 = time.monotonic(), None
                 for frames in passes:
                     for item in frames:
-                        if self.stop.is_set():
-                            return
                         t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
                         t_cap0 = t_cap if t_cap0 is None else t_cap0
                         delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
-                        if delay > 0 and self.stop.wait(delay):
+                        if self.stop.is_set() or (delay > 0 and self.stop.wait(delay)):
+                            self.get_logger().info(f"stopped after {self.published} frames (interrupted)")
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
                 if self.qos.reliability.name == "RELIABLE":

@@ -9,6 +9,12 @@ is). Files are zstd-chunked and flushed every ``flush_interval`` s (default 0.5)
 at most about that much (recover with ``wheelchair-ros bag recover DIR``); ``split_size_mb`` /
 ``split_duration`` start new files. SIGINT/SIGTERM close the bag cleanly.
 
+The process runs rclpy's EventsExecutor: a pipeline at 1 kHz sends the recorder about 5000
+messages/s, above what the single-threaded executor delivers. rclpy 9.1.2's EventsExecutor fails
+("SystemError: null argument to internal routine") on a callback that takes the MessageInfo, so
+each message's log and publish time is its receipt time here (``time.time_ns()`` in the callback,
+microseconds after DDS received it), not the publisher's source timestamp.
+
 Parameters: output (bag directory; never overwritten: an existing one gets ``_1``, ``_2``, ...),
 topics, exclude, include_hidden (also record hidden topics such as an action's ``_action/status``;
 default false, as ``ros2 bag record``), split_size_mb, split_duration, flush_interval, discovery_period, queue_depth.
@@ -94,12 +100,8 @@ def make_node(stop, parameter_overrides=None):
                     continue
                 qos = subscription_qos_for(offered, self.depth)
                 self.subs[topic] = self.create_subscription(
-                    cls, topic, lambda data, info, t=topic: self.write(t, data, info), qos, raw=True)
+                    cls, topic, lambda data, t=topic: self.recording.write(t, data, time.time_ns()), qos, raw=True)
                 self.get_logger().info(f"recording {topic} ({type_name}, {qos.reliability.name.lower()})")
-
-        def write(self, topic: str, data: bytes, info) -> None:
-            received = info.get("received_timestamp") or time.time_ns()
-            self.recording.write(topic, data, received, info.get("source_timestamp") or received)
 
         def destroy_node(self):
             for sub in self.subs.values():
@@ -114,7 +116,7 @@ def make_node(stop, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv)
+    return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate (1 kHz pipelines)
 
 
 if __name__ == "__main__":
