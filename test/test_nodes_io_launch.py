@@ -72,7 +72,7 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("mode", ["processes", "one-process"])
+@pytest.mark.parametrize("mode", ["processes", "one-process", "one-process-events"])
 def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
     """The source waits until the recorder and the downstream nodes are subscribed, so the bag holds
     every frame of every topic (a recorder that matched late lost the first outputs) and the
@@ -82,7 +82,8 @@ def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
     from wheelchair_ros.bags.reading import bag_info
 
     golden = json.loads((ROOT / "test" / "golden" / "sample_trial.json").read_text())
-    extra = ["--one-process"] if mode == "one-process" else []
+    extra = {"processes": [], "one-process": ["--one-process"],
+             "one-process-events": ["--one-process", "--executor", "events"]}[mode]
     proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "3", "--record",
                    str(tmp_path / "out"), *extra)
     out = OutputWatcher(proc)

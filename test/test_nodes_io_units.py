@@ -190,3 +190,16 @@ def test_launcher_children_get_the_launchers_discovery_range():
     wide = Launcher([spec], discovery_range="subnet").command(spec)
     assert wide[wide.index("--dds-discovery") + 1] == "subnet"
     assert wide[1:3] == ["-m", "wheelchair_ros.nodes.recorder"] and "output:=out/x" in wide
+
+
+def test_recorder_selection_skips_hidden_topics():
+    from wheelchair_ros.nodes.recorder import is_hidden, topic_selected
+
+    patterns = ["/wheelchair/*", "/diagnostics"]
+    assert topic_selected("/wheelchair/markers/raw", patterns) and topic_selected("/diagnostics", patterns)
+    assert not topic_selected("/rosout", patterns)
+    assert not topic_selected("/wheelchair/markers/raw", patterns, exclude=["*/raw"])
+    action_status = "/wheelchair/search_motion_space/_action/status"
+    assert is_hidden(action_status) and not is_hidden("/wheelchair/angles")
+    assert not topic_selected(action_status, patterns)                    # as ros2 bag record
+    assert topic_selected(action_status, patterns, include_hidden=True)

@@ -300,3 +300,26 @@ def test_search_over_any_clinical_parameter(ros, solver):
     assert r.points == pytest.approx(values) and [f.done for f in feedback] == [1, 2, 3]
     assert list(r.converged[:2]) == [True, True] and all(np.isfinite(r.objective_values[:2]))
     assert not r.converged[2] and "recovery_time" in r.failure_reasons[2]    # reported with its reason, not dropped
+
+
+def test_ctrl_c_during_the_warm_up_compile_ends_the_node(ros, tmp_path):
+    """The warm-up solve runs on a daemon thread: SIGINT while numba still compiles (an empty cache
+    forces the compile) ends the process at once instead of waiting for the compile to finish."""
+    import os
+    import subprocess
+
+    from wheelchair_ros.nodes.session import spin_until
+
+    node, ex = ros
+    proc = spawn(node_args("stroke_solver", "warm_up:=true"), env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
+    try:
+        assert spin_until(ex, lambda: node.count_subscribers("/wheelchair/cycles") >= 1, 60.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=10.0)    # the compile alone takes well over 10 s here
+        except subprocess.TimeoutExpired:
+            pytest.fail("stroke_solver still running 10 s after SIGINT (waiting for its warm-up?)")
+    finally:
+        rc, rest = stop(proc, signal.SIGKILL, 5.0)
+    assert rc == 0, out
+    assert "solver ready" not in out        # the signal did arrive during the warm-up
