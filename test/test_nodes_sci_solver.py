@@ -311,9 +311,10 @@ def test_ctrl_c_during_the_warm_up_compile_ends_the_node(ros, tmp_path):
     from wheelchair_ros.nodes.session import spin_until
 
     node, ex = ros
+    before = node.count_subscribers("/wheelchair/cycles")      # the module's solver may be running too
     proc = spawn(node_args("stroke_solver", "warm_up:=true"), env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
     try:
-        assert spin_until(ex, lambda: node.count_subscribers("/wheelchair/cycles") >= 1, 60.0)
+        assert spin_until(ex, lambda: node.count_subscribers("/wheelchair/cycles") > before, 60.0)
         os.killpg(proc.pid, signal.SIGINT)
         try:
             out, _ = proc.communicate(timeout=10.0)    # the compile alone takes well over 10 s here

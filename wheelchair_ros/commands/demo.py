@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     import io
     import threading
 
-    from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file
+    from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file, graph_requirements
     from wheelchair_ros.nodes import runtime, session
 
     if not args.bag.exists():
@@ -102,8 +102,10 @@ def run(args: argparse.Namespace) -> int:
         session.wait_for_subscribers(node, ex, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
         session.spin_until(ex, lambda: False, session.MATCH_GRACE)
         print(f"[demo] pipeline ready after {time.monotonic() - t_start:.1f} s; replaying {args.bag}", file=sys.stderr)
+        graph = graph_requirements(["recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source"])
         source = Launcher([NodeSpec("marker_source", {"source": f"bag:{args.bag}", "rate": args.rate,
-                                                      "wait_for_subscribers": 2}, ends_launch=True)],
+                                                      "wait_for_subscribers": 2, "wait_for_graph": graph},
+                                    ends_launch=True)],
                           params, args.dds_discovery, out=logs)
         source.start()
         proc = source.children[0].proc
