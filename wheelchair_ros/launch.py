@@ -40,6 +40,12 @@ NODES = {
 }
 PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source")
 RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
+# topics each node publishes and subscribes (relative to the namespace); the source waits for them
+PUBLISHES = {"marker_source": ("markers/raw", "/diagnostics"),
+             "filter_projection": ("markers/filtered", "sagittal"),
+             "kinematics": ("angles", "energies", "events", "cycles", "stick_figure")}
+SUBSCRIBES = {"filter_projection": ("markers/raw",), "kinematics": ("sagittal",), "stroke_solver": ("cycles",)}
+SOURCE_WAIT_TIMEOUT = 120.0   # [s] a loaded machine may take tens of seconds to start five Python nodes
 
 
 class LaunchError(RuntimeError):
@@ -110,8 +116,24 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
             params.update({"source": source, **(source_params or {})})
             if not spec.live:
                 params.setdefault("wait_for_subscribers", sum(n in RAW_MARKER_SUBSCRIBERS for n in names))
+                if graph_requirements(names):
+                    params.setdefault("wait_for_graph", graph_requirements(names))
+                params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         specs.append(NodeSpec(name, params, ends_launch=name == "marker_source" and not spec.live))
     return specs
+
+
+def graph_requirements(names: Sequence[str]) -> list[str]:
+    """``"TOPIC NODE"`` for every subscription that must exist before a bag/file source streams.
+
+    Each downstream node in ``names`` must have subscribed to its inputs, and the recorder (when
+    in ``names``) to every topic the launched nodes publish, so neither a node nor the recording
+    misses the first frames. Topics are relative to the namespace (``/diagnostics`` is absolute).
+    """
+    req = [f"{t} {n}" for n in names for t in SUBSCRIBES.get(n, ())]
+    if "recorder" in names:
+        req += [f"{t} recorder" for n in names for t in PUBLISHES.get(n, ())]
+    return req
 
 
 def ros_args(params: dict, params_file: str | Path | None) -> list[str]:
@@ -150,6 +172,8 @@ class Launcher:
         self.restart_delay = restart_delay
         self.children: list[_Child] = []
         self.failed: list[str] = []
+        self.restarted: dict[str, int] = {}
+        self.interrupted = ""
         self.stop = threading.Event()
         self._lock = threading.Lock()
 
@@ -198,6 +222,7 @@ class Launcher:
             return
         if child.spec.restart and child.restarts < child.spec.max_restarts:
             child.restarts += 1
+            self.restarted[child.spec.name] = child.restarts
             self.say("launch", f"{child.spec.name} died ({how}); restarting "
                                f"({child.restarts} of {child.spec.max_restarts}); the other nodes keep running")
             time.sleep(self.restart_delay)
@@ -244,14 +269,23 @@ class Launcher:
 
     def run(self) -> int:
         """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down; 0 if no node failed."""
-        previous = {s: signal.signal(s, lambda *_: self.stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+        def interrupt(signum, frame) -> None:
+            self.interrupted = signal.Signals(signum).name
+            self.stop.set()
+
+        previous = {s: signal.signal(s, interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.start()
             self.supervise()
+            if self.interrupted:
+                self.say("launch", f"{self.interrupted}: stopping the pipeline (source first, recorder last)")
         finally:
             self.shutdown()
             for s, h in previous.items():
                 signal.signal(s, h)
+        if self.restarted:
+            self.say("launch", "restarted during the run: " + ", ".join(
+                f"{n} ({k}x)" for n, k in self.restarted.items()) + "; their outputs have a gap while they were down")
         if self.failed:
             self.say("launch", f"failed: {', '.join(dict.fromkeys(self.failed))}")
         return 1 if self.failed else 0
@@ -262,16 +296,9 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
     """Every node of ``specs`` in this process, in one executor (single-threaded or events).
 
     The in-process MultiThreadedExecutor is not offered: it was measured losing reliable messages
-    (ROS2_PIP.md section 3). rclpy 9.1.2's EventsExecutor fails ("SystemError: null argument to
-    internal routine") as soon as a node creates a subscription after it was added to it, which
-    the recorder does for every topic it discovers, so "events" is refused with the recorder.
-    A source that ends (bag/file) ends the process.
+    (ROS2_PIP.md section 3). A source that ends (bag/file) ends the process.
     """
     from rclpy.parameter import Parameter
-
-    if executor == "events" and any(s.name == "recorder" for s in specs):
-        raise LaunchError("the events executor cannot run the recorder (it subscribes to topics as they "
-                          "appear, which rclpy's EventsExecutor does not support); use the single executor")
 
     from wheelchair_ros.nodes import runtime
 
