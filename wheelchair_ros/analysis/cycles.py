@@ -234,3 +234,26 @@ def inverse_trajectory(cp: CycleParameters, rate: float, theta_up: np.ndarray, t
     wheel = np.concatenate([seg, seg[-1] + (wheel_angle[r + 1:n + 1] - wheel_angle[r])])
     return {"t_s": (frames - c) / rate, "upper_arm": theta_up[frames], "forearm": theta_fore[frames],
             "wheel": wheel, "release_time_s": (r - c) / rate}
+
+
+def cycle_from_stream_buffer(buffer: list, contact: int, release: int, next_contact: int,
+                             rate: float) -> CycleParameters:
+    """The clinical parameters of the cycle a streaming analyser has buffered.
+
+    ``buffer`` holds one row per frame from the contact to ``next_contact`` (frame numbers),
+    each starting with shoulder, wrist and hub (planar points), upper-arm horizon angle, elbow
+    angle and the wheel rate; rates arrive one frame late (central differences), so they are
+    shifted back by one frame before :func:`cycle_parameters` reads them.
+    """
+    base = next_contact - (len(buffer) - 1)
+    cols = list(zip(*buffer))
+    sh, wr, hub = (np.array(c) for c in cols[:3])
+    th_up, elbow = np.array(cols[3]), np.array(cols[4])
+    omega = np.array(cols[5])
+    omega[:-1] = omega[1:]
+    omega[-1] = np.nan
+    has_wheel = np.isfinite(omega).any()
+    cp = cycle_parameters(contact - base, release - base, next_contact - base, rate, sh, wr,
+                          hub, th_up, elbow, omega if has_wheel else None)
+    cp.contact_frame, cp.release_frame, cp.next_contact_frame = contact, release, next_contact
+    return cp

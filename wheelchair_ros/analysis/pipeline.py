@@ -17,7 +17,8 @@ from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
-                                            PushDetection, cycle_parameters, detect_pushes)
+                                            PushDetection, cycle_from_stream_buffer, cycle_parameters,
+                                            detect_pushes)
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
 from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
                                              filter_zero_lag, residual_cutoff, spectrum_cutoff)
@@ -264,16 +265,4 @@ class StreamingAnalyzer:
         return StreamFrame(self.frame, y, status, pts, ang, rates, energies, events, cycle)
 
     def _close_cycle(self, next_contact: int) -> CycleParameters:
-        buf = self._buffer
-        base = next_contact - (len(buf) - 1)
-        cols = list(zip(*buf))
-        sh, wr, hub = (np.array(c) for c in cols[:3])
-        th_up, elbow = np.array(cols[3]), np.array(cols[4])
-        omega = np.array(cols[5])
-        omega[:-1] = omega[1:]                  # rates arrive one frame late
-        omega[-1] = np.nan
-        has_wheel = np.isfinite(omega).any()
-        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
-                              hub, th_up, elbow, omega if has_wheel else None)
-        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
-        return cp
+        return cycle_from_stream_buffer(self._buffer, self._contact, self._release, next_contact, self.rate)

@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from wheelchair_ros.analysis import energies as en
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector, cycle_parameters
+from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
+                                            cycle_from_stream_buffer)
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference
 from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
@@ -167,19 +168,7 @@ class KinematicsStream:
                                rates=rates, energies=energies, events=events, cycle=cycle)
 
     def _close_cycle(self, next_contact: int) -> CycleParameters:
-        buf = self._buffer
-        base = next_contact - (len(buf) - 1)
-        cols = list(zip(*buf))
-        sh, wr, hub = (np.array(c) for c in cols[:3])
-        th_up, elbow = np.array(cols[3]), np.array(cols[4])
-        omega = np.array(cols[5])
-        omega[:-1] = omega[1:]                  # rates arrive one frame late
-        omega[-1] = np.nan
-        has_wheel = np.isfinite(omega).any()
-        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
-                              hub, th_up, elbow, omega if has_wheel else None)
-        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
-        return cp
+        return cycle_from_stream_buffer(self._buffer, self._contact, self._release, next_contact, self.rate)
 
 
 def stroke_parameters_fields(cp: CycleParameters) -> dict[str, float]:
