@@ -65,3 +65,24 @@ def ros_context():
     yield ctx
     if ctx.ok():
         rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def executor(ros_context):
+    """A single-threaded executor on the test's own context."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    ex.shutdown()
+
+
+@pytest.fixture
+def node(ros_context, executor):
+    """A node of the test process, added to ``executor``."""
+    from rclpy.node import Node
+
+    n = Node("test_client", context=ros_context)
+    executor.add_node(n)
+    yield n
+    n.destroy_node()

@@ -24,25 +24,6 @@ def _wait_ready(proc, timeout=30.0):
     raise AssertionError("peer did not get ready")
 
 
-@pytest.fixture
-def executor(ros_context):
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ros_context)
-    yield ex
-    ex.shutdown()
-
-
-@pytest.fixture
-def node(ros_context, executor):
-    from rclpy.node import Node
-
-    n = Node("foundation_test", context=ros_context)
-    executor.add_node(n)
-    yield n
-    n.destroy_node()
-
-
 def _reliable():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 

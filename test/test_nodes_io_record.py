@@ -14,25 +14,6 @@ from ros_helpers import spawn, spin_until
 TOPIC = "/wheelchair/markers/raw"
 
 
-@pytest.fixture
-def executor(ros_context):
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ros_context)
-    yield ex
-    ex.shutdown()
-
-
-@pytest.fixture
-def node(ros_context, executor):
-    from rclpy.node import Node
-
-    n = Node("nodes_io_test", context=ros_context)
-    executor.add_node(n)
-    yield n
-    n.destroy_node()
-
-
 def _arrays(msg):
     from wheelchair_ros.nodes.convert import marker_frame_to_arrays
 
