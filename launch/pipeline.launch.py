@@ -17,6 +17,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from wheelchair_ros.launch import RAW_MARKER_SUBSCRIBERS, SOURCE_WAIT_TIMEOUT, graph_requirements
+
 EXECUTABLES = {
     "recorder": "wheelchair-recorder",
     "marker_source": "wheelchair-marker-source",
@@ -42,10 +44,17 @@ def _nodes(context):
                             namespace=namespace, output="screen", respawn=True, respawn_delay=0.5,
                             parameters=[params_file]))
     live = source.split(":", 1)[0] in ("qtm", "mocap4r2")
+    source_params = {"source": source}
+    names = (["recorder"] if record else []) + wanted + ["marker_source"]
+    if not live:
+        # a bag/file source streams only when the recorder and the downstream nodes have subscribed
+        source_params["wait_for_subscribers"] = sum(n in RAW_MARKER_SUBSCRIBERS for n in names)
+        if graph_requirements(names):
+            source_params["wait_for_graph"] = graph_requirements(names)
+        source_params["wait_timeout"] = SOURCE_WAIT_TIMEOUT
     actions.append(Node(package="wheelchair_ros", executable=EXECUTABLES["marker_source"], name="marker_source",
                         namespace=namespace, output="screen", respawn=live,
-                        parameters=[params_file, {"source": source,
-                                                  "wait_for_subscribers": 0 if live else int(bool(record))}]))
+                        parameters=[params_file, source_params]))
     return actions
 
 
