@@ -74,16 +74,15 @@ def make_executor(kind: str = "single"):
 
 
 def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "single",
-               drain_s: float = 0.3) -> int:
+               drain_idle_s: float = 0.2, drain_max_s: float = 3.0) -> int:
     """Spin ``nodes`` until ``stop`` is set, then destroy them and shut rclpy down.
 
-    After the stop the executor spins ``drain_s`` seconds more, so messages already delivered
-    (the last frames of a finished source, or what a recorder still has queued on SIGINT) are
-    processed before the nodes go. Returns the exit code: ``stop.exit_code`` for a
-    :class:`StopEvent`, else 0.
+    After the stop the executor goes on until nothing has been ready for ``drain_idle_s`` (at
+    most ``drain_max_s``), so messages already delivered (the last frames of a finished source,
+    or what a recorder still has queued on SIGINT) are processed before the nodes go, even when
+    another thread (a first numba compile) slows this one down. Returns the exit code:
+    ``stop.exit_code`` for a :class:`StopEvent`, else 0.
     """
-    import time
-
     import rclpy
 
     executor = make_executor(executor_kind)
@@ -92,9 +91,7 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-        deadline = time.monotonic() + drain_s
-        while rclpy.ok() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+        _drain(executor, drain_idle_s, drain_max_s)
     finally:
         for node in nodes:
             executor.remove_node(node)
@@ -103,6 +100,24 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
         if rclpy.ok():
             rclpy.shutdown()
     return getattr(stop, "exit_code", 0)
+
+
+def _drain(executor, idle_s: float, max_s: float, step_s: float = 0.02) -> None:
+    """Spin until no callback has run for ``idle_s`` (a ``spin_once`` that waits its whole
+    timeout found nothing ready), or for ``max_s`` at most."""
+    import time
+
+    import rclpy
+
+    start = idle_since = time.monotonic()
+    while rclpy.ok() and time.monotonic() - start < max_s:
+        t0 = time.monotonic()
+        executor.spin_once(timeout_sec=step_s)
+        now = time.monotonic()
+        if now - t0 < 0.9 * step_s:
+            idle_since = now
+        elif now - idle_since >= idle_s:
+            return
 
 
 def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
@@ -120,16 +135,20 @@ def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
 
 
 def _exit_without_busy_workers(code: int) -> None:
-    """End the process now if a worker thread is still busy after the nodes were torn down.
+    """End the process now if another thread is still alive after the nodes were torn down.
 
     Python joins worker threads at exit, and one inside compiled code (the solver's first numba
     compile takes 15-30 s) cannot be interrupted, so a stopped node would linger and be killed
-    by the launcher. The nodes are already destroyed here, so nothing is lost by not waiting.
+    by the launcher; a daemon thread caught in LLVM while the interpreter finalizes aborts the
+    process. The nodes are already destroyed here, so nothing is lost by not waiting.
     """
-    busy = [t for t in threading.enumerate()
-            if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and t.is_alive()]
+    if not others:
+        return
+    busy = [t.name for t in others if not t.daemon]
     if busy:
-        print(f"exiting without waiting for {len(busy)} busy worker thread(s): "
-              f"{', '.join(t.name for t in busy)}", file=sys.stderr, flush=True)
-        sys.stdout.flush()
-        os._exit(code)
+        print(f"exiting without waiting for {len(busy)} busy worker thread(s): {', '.join(busy)}",
+              file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
