@@ -236,24 +236,50 @@ def inverse_trajectory(cp: CycleParameters, rate: float, theta_up: np.ndarray, t
             "wheel": wheel, "release_time_s": (r - c) / rate}
 
 
-def cycle_from_stream_buffer(buffer: list, contact: int, release: int, next_contact: int,
-                             rate: float) -> CycleParameters:
-    """The clinical parameters of the cycle a streaming analyser has buffered.
 
-    ``buffer`` holds one row per frame from the contact to ``next_contact`` (frame numbers),
-    each starting with shoulder, wrist and hub (planar points), upper-arm horizon angle, elbow
-    angle and the wheel rate; rates arrive one frame late (central differences), so they are
-    shifted back by one frame before :func:`cycle_parameters` reads them.
+class CycleCollector:
+    """Explicit state of the streaming cycle bookkeeping: rows from the last contact, the open
+    contact and release, and the clinical parameters when the next contact closes a cycle.
+
+    Each row holds shoulder, wrist and hub (planar points), upper-arm horizon angle, elbow angle
+    and the wheel rate; rates arrive one frame late (central differences), so they are shifted
+    back by one frame before :func:`cycle_parameters` reads them. A cycle longer than
+    ``max_frames`` is dropped.
     """
-    base = next_contact - (len(buffer) - 1)
-    cols = list(zip(*buffer))
-    sh, wr, hub = (np.array(c) for c in cols[:3])
-    th_up, elbow = np.array(cols[3]), np.array(cols[4])
-    omega = np.array(cols[5])
-    omega[:-1] = omega[1:]
-    omega[-1] = np.nan
-    has_wheel = np.isfinite(omega).any()
-    cp = cycle_parameters(contact - base, release - base, next_contact - base, rate, sh, wr,
-                          hub, th_up, elbow, omega if has_wheel else None)
-    cp.contact_frame, cp.release_frame, cp.next_contact_frame = contact, release, next_contact
-    return cp
+
+    def __init__(self, rate: float, max_frames: int):
+        self.rate, self.max_frames = rate, max_frames
+        self._rows: list[tuple] = []
+        self._contact: int | None = None
+        self._release: int | None = None
+
+    def add(self, row: tuple, events: list) -> CycleParameters | None:
+        """Append this frame's row; handle its ``(kind, t, frame)`` events; return a closed cycle."""
+        self._rows.append(row)
+        cycle = None
+        for kind, _, f in events:
+            if kind == "release":
+                self._release = f
+            elif kind == "contact":
+                if self._contact is not None and self._release is not None:
+                    cycle = self._close(f)
+                self._contact, self._release = f, None
+                self._rows = self._rows[-1:]
+        if len(self._rows) > self.max_frames:
+            self._rows = self._rows[-self.max_frames:]
+            self._contact = None
+        return cycle
+
+    def _close(self, next_contact: int) -> CycleParameters:
+        base = next_contact - (len(self._rows) - 1)
+        cols = list(zip(*self._rows))
+        sh, wr, hub = (np.array(c) for c in cols[:3])
+        th_up, elbow = np.array(cols[3]), np.array(cols[4])
+        omega = np.array(cols[5])
+        omega[:-1] = omega[1:]
+        omega[-1] = np.nan
+        has_wheel = np.isfinite(omega).any()
+        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
+                              hub, th_up, elbow, omega if has_wheel else None)
+        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
+        return cp

@@ -17,7 +17,7 @@ from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
-                                            PushDetection, cycle_from_stream_buffer, cycle_parameters,
+                                            PushDetection, CycleCollector, cycle_parameters,
                                             detect_pushes)
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
 from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
@@ -208,10 +208,7 @@ class StreamingAnalyzer:
         self.frame = -1
         self._prev_angles: dict[str, float] | None = None
         self._prev_height = 0.0
-        self._buffer: list[tuple] = []
-        self._max_buffer = buffer_frames or int(4 * rate)
-        self._contact: int | None = None
-        self._release: int | None = None
+        self._cycles = CycleCollector(rate, buffer_frames or int(4 * rate))
         roles = [markers.role(r) for r in ROW_ORDER]
         if not self.roles.has(roles[-1]):
             roles.pop()
@@ -247,22 +244,8 @@ class StreamingAnalyzer:
                 rates["wheel_omega"] = w_wh
                 energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * w_wh ** 2
         events = self.detector.step(self.frame * self.dt, pts["wrist"], pts["hub"])
-        self._buffer.append((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
-                             rates.get("wheel_omega", np.nan) if rates else np.nan))
-        cycle = None
-        for kind, _, f in events:
-            if kind == "release":
-                self._release = f
-            elif kind == "contact":
-                if self._contact is not None and self._release is not None:
-                    cycle = self._close_cycle(f)
-                self._contact, self._release = f, None
-                self._buffer = self._buffer[-1:]
-        if len(self._buffer) > self._max_buffer:
-            self._buffer = self._buffer[-self._max_buffer:]
-            self._contact = None
+        cycle = self._cycles.add((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
+                                  rates.get("wheel_omega", np.nan) if rates else np.nan), events)
         self._prev_angles, self._prev_height = ang, height
         return StreamFrame(self.frame, y, status, pts, ang, rates, energies, events, cycle)
 
-    def _close_cycle(self, next_contact: int) -> CycleParameters:
-        return cycle_from_stream_buffer(self._buffer, self._contact, self._release, next_contact, self.rate)

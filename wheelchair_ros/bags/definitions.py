@@ -37,15 +37,23 @@ def normalise(type_name: str) -> str:
     raise ValueError(f"not a ROS message type name: {type_name!r}")
 
 
+def interface_file(type_name: str, suffix: str) -> Path | None:
+    """``share/<pkg>/<kind>/<Name><suffix>`` of ``type_name`` in the first ROS prefix that has it."""
+    pkg, kind, name = normalise(type_name).split("/")
+    for prefix in _prefixes():
+        f = prefix / "share" / pkg / kind / f"{name}{suffix}"
+        if f.exists():
+            return f
+    return None
+
+
 @lru_cache(maxsize=None)
 def msg_text(type_name: str) -> str:
     """The .msg text of one type, as installed in a ROS prefix."""
-    pkg, kind, name = normalise(type_name).split("/")
-    for prefix in _prefixes():
-        f = prefix / "share" / pkg / kind / f"{name}.msg"
-        if f.exists():
-            return f.read_text()
-    raise DefinitionNotFound(f"no definition of {type_name} under {', '.join(map(str, _prefixes()))}")
+    f = interface_file(type_name, ".msg")
+    if f is None:
+        raise DefinitionNotFound(f"no definition of {type_name} under {', '.join(map(str, _prefixes()))}")
+    return f.read_text()
 
 
 def _dependencies(type_name: str, text: str) -> list[str]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from wheelchair_ros.bags.definitions import _prefixes, normalise
+from wheelchair_ros.bags.definitions import interface_file, normalise
 from wheelchair_ros.bags.writer import BagWriter
 
 METADATA = "metadata.yaml"
@@ -30,13 +30,11 @@ ROSBAG2_VERSION = 9
 @lru_cache(maxsize=None)
 def type_hash(type_name: str) -> str:
     """The RIHS01 type hash rosidl generated for ``type_name`` ('' when not installed)."""
-    pkg, kind, name = normalise(type_name).split("/")
-    for prefix in _prefixes():
-        f = prefix / "share" / pkg / kind / f"{name}.json"
-        if f.exists():
-            for entry in json.loads(f.read_text()).get("type_hashes", []):
-                if entry.get("type_name") == normalise(type_name):
-                    return entry["hash_string"]
+    f = interface_file(type_name, ".json")
+    if f is not None:
+        for entry in json.loads(f.read_text()).get("type_hashes", []):
+            if entry.get("type_name") == normalise(type_name):
+                return entry["hash_string"]
     return ""
 
 

@@ -151,6 +151,19 @@ class RawMarkerFrame:
     valid: np.ndarray        # (n_valid,)
 
 
+def _read_header_and_frame_number(r: "_Reader") -> tuple[int, int, bytes, int]:
+    """The std_msgs/Header (stamp and its raw bytes) and the uint64 frame_number that open
+    MarkerFrame and SagittalFrame."""
+    try:
+        sec, nsec = struct.unpack_from("<iI", r.buf, 0)
+    except struct.error:
+        raise CdrError("message shorter than its header") from None
+    r.pos = 8
+    r.skip_string()
+    header = bytes(r.buf[:r.pos])
+    return sec, nsec, header, int(r.f64(1).view("<u8")[0])
+
+
 class MarkerFrameReader:
     """Parses serialized MarkerFrames; the label tuple is decoded once per distinct label bytes."""
 
@@ -159,14 +172,7 @@ class MarkerFrameReader:
 
     def read(self, data: bytes) -> RawMarkerFrame:
         r = _Reader(data)
-        try:
-            sec, nsec = struct.unpack_from("<iI", r.buf, 0)
-        except struct.error:
-            raise CdrError("message shorter than its header") from None
-        r.pos = 8
-        r.skip_string()
-        header = bytes(r.buf[:r.pos])
-        number = int(r.f64(1).view("<u8")[0])
+        sec, nsec, header, number = _read_header_and_frame_number(r)
         names = self._labels.read(r)
         positions = r.f64(3 * r.u32()).reshape(-1, 3)
         valid = r.bool_seq()
@@ -289,14 +295,7 @@ class SagittalFrameReader:
 
     def read(self, data: bytes) -> RawSagittalFrame:
         r = _Reader(data)
-        try:
-            sec, nsec = struct.unpack_from("<iI", r.buf, 0)
-        except struct.error:
-            raise CdrError("message shorter than its header") from None
-        r.pos = 8
-        r.skip_string()
-        header = bytes(r.buf[:r.pos])
-        number = int(r.f64(1).view("<u8")[0])
+        sec, nsec, header, number = _read_header_and_frame_number(r)
         plane = r.f64(12)
         names = self._labels.read(r)
         x, y, oop = r.f64_seq(), r.f64_seq(), r.f64_seq()

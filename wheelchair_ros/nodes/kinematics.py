@@ -35,7 +35,7 @@ import numpy as np
 
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
-                                            cycle_from_stream_buffer)
+                                            CycleCollector)
 from wheelchair_ros.analysis.derivatives import StreamingCentralDifference
 from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
@@ -120,10 +120,7 @@ class KinematicsStream:
         self.frame = -1
         self._prev: dict[str, float] | None = None
         self._prev_heights = (math.nan, math.nan)      # shoulder and hub height of the previous frame
-        self._buffer: list[tuple] = []
-        self._max_buffer = buffer_frames or int(4 * rate)
-        self._contact: int | None = None
-        self._release: int | None = None
+        self._cycles = CycleCollector(rate, buffer_frames or int(4 * rate))
 
     def step(self, xy: np.ndarray, plane: Plane, out_of_plane: np.ndarray) -> KinematicsFrame:
         """One frame: ``xy`` (n, 2) in-plane coordinates of the markers (NaN = unavailable)."""
@@ -148,27 +145,12 @@ class KinematicsStream:
                 energies["wheel"] = en.SegmentEnergy(float(w.potential), float(w.kinetic), float(w.rotational))
         wr, hub = pts["wrist"], pts["hub"]
         events = self.detector.step(self.frame * self.dt, wr, hub)
-        self._buffer.append((pts["shoulder"], wr, hub, ang["theta_up"], ang["elbow_angle"],
-                             rates["wheel_angle"] if rates and self.has_wheel else math.nan))
-        cycle = None
-        for kind, _, f in events:
-            if kind == "release":
-                self._release = f
-            elif kind == "contact":
-                if self._contact is not None and self._release is not None:
-                    cycle = self._close_cycle(f)
-                self._contact, self._release = f, None
-                self._buffer = self._buffer[-1:]
-        if len(self._buffer) > self._max_buffer:
-            self._buffer = self._buffer[-self._max_buffer:]
-            self._contact = None
+        cycle = self._cycles.add((pts["shoulder"], wr, hub, ang["theta_up"], ang["elbow_angle"],
+                                  rates["wheel_angle"] if rates and self.has_wheel else math.nan), events)
         self._prev, self._prev_heights = ang, (height, rows[9][2])
         return KinematicsFrame(step=self.frame, angles=ang, points=pts, rows=rows,
                                wrist_hub_distance=math.hypot(wr[0] - hub[0], wr[1] - hub[1]), previous=prev,
                                rates=rates, energies=energies, events=events, cycle=cycle)
-
-    def _close_cycle(self, next_contact: int) -> CycleParameters:
-        return cycle_from_stream_buffer(self._buffer, self._contact, self._release, next_contact, self.rate)
 
 
 def stroke_parameters_fields(cp: CycleParameters) -> dict[str, float]:
