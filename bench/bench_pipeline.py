@@ -91,12 +91,11 @@ def bag_counts(bag_dir: Path) -> dict[str, int]:
 
 
 def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
-    from geometry_msgs.msg import Point
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from wheelchair_msgs.msg import MarkerFrame, SegmentEnergies
-    from wheelchair_ros.nodes.cdr import stamp_and_frame_number
+    from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes, stamp_and_frame_number
     from wheelchair_ros.analysis import synth
     from wheelchair_ros.nodes import runtime, session
 
@@ -147,11 +146,12 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     pids = {name: p.pid for name, p in procs.items()}
     pids["bench (publisher + subscriber)"] = os.getpid()
     cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-    points = [[Point(x=float(a), y=float(b), z=float(c)) for a, b, c in trial.positions[k]] for k in range(trial.n_frames)]
-    labels = list(trial.labels)
+    labels, valid = tuple(trial.labels), np.ones(len(trial.labels), bool)
+    writer = MarkerWriter()
     done = threading.Event()
 
     def publisher() -> None:
+        """The capture system: each frame serialized as it would arrive from a driver (CDR)."""
         t0 = time.monotonic()
         for k in range(n_frames):
             due = t0 + k / rate
@@ -159,12 +159,9 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
             if left > 0:
                 time.sleep(left)
             stamp = time.time_ns()
-            msg = MarkerFrame(frame_number=k + 1, names=labels, positions=points[k % trial.n_frames],
-                              valid=[True] * len(labels))
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
-            msg.header.frame_id = "lab"
             sent_ns[k + 1] = stamp
-            pub.publish(msg)
+            pub.publish(writer.marker_frame(header_bytes(stamp, "lab"), k + 1, labels,
+                                            trial.positions[k % trial.n_frames], valid))
         done.set()
 
     t_start = time.monotonic()

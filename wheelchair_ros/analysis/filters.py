@@ -183,8 +183,8 @@ class StreamingButterworth:
                                     "use one instance per cutoff")
         self.design = design_lowpass(fs, float(cut.flat[0]), DEFAULT_ORDER, passes=1)
         sos = self.design.sos
-        self._b = sos[:, :3].copy()
-        self._a = sos[:, 4:].copy()
+        self._b = sos[:, :3].tolist()       # Python floats: cheaper per frame than numpy scalars
+        self._a = sos[:, 4:].tolist()
         self._zi = signal.sosfilt_zi(sos)
         self.n_markers = n_markers
         self.state = np.zeros((len(sos), 2, n_markers, 3))

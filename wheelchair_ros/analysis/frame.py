@@ -42,6 +42,27 @@ def _angle2(a: Vec, b: Vec) -> float:
     return math.atan2(abs(a[0] * b[1] - a[1] * b[0]), a[0] * b[0] + a[1] * b[1])
 
 
+def frame_plane(ltub: Vec, rtub: Vec, c7: Vec, l5: Vec, horizon_reference: Vec = (-1.0, 0.0, 0.0)
+                ) -> tuple[list[float], list[float], list[float], list[float]]:
+    """One frame's sagittal plane (5.2 step 1): origin TubMid, unit normal toward the left,
+    in-plane basis e_x (toward ``horizon_reference``), e_y (lab vertical in the plane).
+
+    The formulas of :func:`sagittal.sagittal_plane` for one frame, without its check that
+    ``horizon_reference`` is not perpendicular to the plane's horizontal (callers check
+    ``abs(dot(e_x, reference))`` themselves).
+    """
+    origin = _mid(ltub, rtub)
+    n = _cross(_sub(c7, origin), _sub(l5, origin))
+    if _dot(n, _sub(ltub, rtub)) < 0:
+        n = [-n[0], -n[1], -n[2]]
+    n = _unit(n)
+    e_y = _unit([-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]])
+    e_x = _cross(e_y, n)
+    if _dot(e_x, horizon_reference) < 0:
+        e_x = [-e_x[0], -e_x[1], -e_x[2]]
+    return origin, n, e_x, e_y
+
+
 def frame_geometry(rows: Sequence[Vec], horizon_reference: Vec = (-1.0, 0.0, 0.0),
                    wheel_axis: Vec | None = None) -> tuple[dict[str, tuple[float, float]], dict[str, float], float]:
     """Planar points, angles and the shoulder height of one frame.
@@ -53,15 +74,7 @@ def frame_geometry(rows: Sequence[Vec], horizon_reference: Vec = (-1.0, 0.0, 0.0
     (and wheel_angle with a rim marker; about ``wheel_axis``, default the sagittal normal).
     """
     ltub, rtub, c7, l5, tub, lep, mep, rad, uln, hub = rows[:10]
-    origin = _mid(ltub, rtub)
-    n = _cross(_sub(c7, origin), _sub(l5, origin))
-    if _dot(n, _sub(ltub, rtub)) < 0:
-        n = [-n[0], -n[1], -n[2]]
-    n = _unit(n)
-    e_y = _unit([-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]])
-    e_x = _cross(e_y, n)
-    if _dot(e_x, horizon_reference) < 0:
-        e_x = [-e_x[0], -e_x[1], -e_x[2]]
+    origin, n, e_x, e_y = frame_plane(ltub, rtub, c7, l5, horizon_reference)
 
     def flat(p: Vec) -> tuple[float, float]:
         v = _sub(p, origin)

@@ -177,16 +177,15 @@ class StreamingGapFiller:
         self.last = np.full((n_markers, 3), np.nan)
         self.gap_length = np.zeros(n_markers, dtype=int)
         self.segments = [list(s) for s in (segments or [])]
-        self.reference = [None] * len(self.segments)   # last frame's positions where all were valid
+        self.reference = [None] * len(self.segments)   # per segment: the last frame in which it was whole
 
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(frame, dtype=np.float64)
         valid = np.isfinite(x).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(x).all(axis=1)
         if valid.all():                       # nothing to bridge: update the state and pass through
             self.gap_length[:] = 0
-            for s, members in enumerate(self.segments):
-                self.reference[s] = x[members]
-            self.last = x.copy()
+            self.last = x.copy()              # replaced, never modified in place: safe to share
+            self.reference = [self.last] * len(self.segments)
             return self.last, valid, np.zeros(len(x), dtype=int)
         out = np.where(valid[:, None], x, np.nan)
         status = np.where(valid, MEASURED, MISSING)
@@ -201,14 +200,15 @@ class StreamingGapFiller:
                             continue
                         others = [o for o in members if o != k and valid[o]]
                         if len(others) >= 3:
-                            rot, t = rigid_fit(ref[[members.index(o) for o in others]], x[others])
-                            out[k] = rot @ ref[members.index(k)] + t
+                            rot, t = rigid_fit(ref[others], x[others])
+                            out[k] = rot @ ref[k] + t
                             status[k] = BRIDGED
                             usable[k] = False
             out[usable] = self.last[usable]
             status[usable] = HELD
+        current = x.copy()
         for s, members in enumerate(self.segments):
             if valid[members].all():
-                self.reference[s] = x[members].copy()
+                self.reference[s] = current
         self.last = np.where(valid[:, None], x, self.last)
         return out, status != MISSING, status

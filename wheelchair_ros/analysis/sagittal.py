@@ -70,13 +70,23 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
     e_x = _cross(e_y, n)
     ref = np.asarray(horizon_reference, float)
     along = _dot(e_x, ref / np.linalg.norm(ref))
-    worst = np.nanmin(np.abs(along)) if np.isfinite(along).any() else 1.0
+    check_reference_alignment(along, ref)
+    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
+
+
+def check_reference_alignment(along: np.ndarray | float, horizon_reference: np.ndarray) -> None:
+    """Raise :class:`AnalysisError` when ``horizon_reference`` is too close to perpendicular to the
+    plane's horizontal in some frame (``along``: cosine between them per frame; NaN frames skipped)."""
+    along = np.abs(np.asarray(along, float))
+    if not np.isfinite(along).any():
+        return
+    worst = float(np.nanmin(along))
     if worst < MIN_REFERENCE_ALIGNMENT:
-        raise AnalysisError(f"horizon_reference {tuple(ref.tolist())} is {np.degrees(np.arccos(worst)):.1f} deg from "
+        ref = tuple(np.asarray(horizon_reference, float).tolist())
+        raise AnalysisError(f"horizon_reference {ref} is {np.degrees(np.arccos(worst)):.1f} deg from "
                             f"the sagittal plane's horizontal, so it cannot tell forward from backward (at most "
                             f"{np.degrees(np.arccos(MIN_REFERENCE_ALIGNMENT)):.0f} deg): set horizon_reference in the "
                             f"marker set to the lab direction the athlete faces or its opposite")
-    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
 
 
 def project(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:

@@ -5,7 +5,8 @@ Subscribes ``markers/raw`` (MarkerFrame) and publishes, per frame, ``markers/fil
 coordinates, Eq. 5.1). The science is the analysis library's streaming form:
 :class:`~wheelchair_ros.analysis.gaps.StreamingGapFiller` (``gap_mode`` flag / hold / bridge, up
 to ``max_gap`` frames), :class:`~wheelchair_ros.analysis.filters.StreamingButterworth` (causal
-order 2, per-marker state) and :func:`~wheelchair_ros.analysis.sagittal.sagittal_plane` /
+order 2, per-marker state) and the plane of :func:`~wheelchair_ros.analysis.sagittal.sagittal_plane`
+(one frame: :func:`~wheelchair_ros.analysis.frame.frame_plane`) with the in-plane coordinates of
 :func:`~wheelchair_ros.analysis.sagittal.planar` on the filtered frame.
 
 Parameters (``config/nodes.yaml``): ``rate`` (Hz), ``cutoff`` (Hz), ``gap_mode``, ``max_gap``
@@ -25,6 +26,7 @@ runs rclpy's EventsExecutor (about three times the message rate of the single-th
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 from dataclasses import dataclass
@@ -35,8 +37,11 @@ import numpy as np
 from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
 from wheelchair_ros.analysis.markerset import MarkerSet, config_path, load_marker_set, resolve
-from wheelchair_ros.analysis.sagittal import planar, sagittal_plane
+from wheelchair_ros.analysis.frame import frame_plane
+from wheelchair_ros.analysis.sagittal import MIN_REFERENCE_ALIGNMENT, check_reference_alignment
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.nodes import guard as g
+from wheelchair_ros.nodes.cdr import CdrError, MarkerFrameReader
 
 DEFAULT_NAMESPACE = "/wheelchair"   # topics are relative: remap with --ros-args -r __ns:=/other
 NODE_NAME = "filter_projection"
@@ -79,17 +84,24 @@ class FilterProjection:
         segments = [[roles.index[r] for r in members if roles.has(r)] for members in markers.segments.values()]
         self.gaps = StreamingGapFiller(len(labels), max_gap, gap_mode, [s for s in segments if len(s) >= 4])
         self.filter = StreamingButterworth(len(labels), rate, cutoff)
+        ref = np.asarray(markers.horizon_reference, float)
+        self._reference, self._reference_unit = ref.tolist(), (ref / np.linalg.norm(ref)).tolist()
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
+        """One frame: gaps, filter, then the plane of the filtered frame (5.2) and every marker's
+        coordinates in it (Eq. 5.1): one product with the basis (e_x, e_y, normal)."""
         x, ok, status = self.gaps.step(positions, valid)
         y = self.filter.step(x, ok)
         ok = ok & np.isfinite(y).all(axis=1)
-        lt, rt, c7, l5 = (y[i] for i in self._plane_idx)
-        plane = sagittal_plane(lt, rt, c7, l5, self.markers.horizon_reference)
-        xy = planar(y, plane)
-        oop = (y - plane.origin) @ plane.normal
+        origin, normal, e_x, e_y = frame_plane(*y[self._plane_idx].tolist(), self._reference)
+        along = sum(a * b for a, b in zip(e_x, self._reference_unit))
+        if abs(along) < MIN_REFERENCE_ALIGNMENT:
+            check_reference_alignment(along, self._reference)
+        local = (y - origin) @ np.array([e_x, e_y, normal]).T
+        xy = local[:, :2]
         ok = ok & np.isfinite(xy).all(axis=1)
-        return Projected(y, ok, status, plane.origin, plane.normal, plane.e_x, plane.e_y, xy, oop)
+        return Projected(y, ok, status, np.array(origin), np.array(normal), np.array(e_x), np.array(e_y), xy,
+                         local[:, 2])
 
 
 class LabelAligner:
@@ -114,6 +126,8 @@ class LabelAligner:
         return self._cache[names]
 
     def align(self, names: tuple[str, ...], positions: np.ndarray, valid: np.ndarray):
+        if names == self.labels:            # the usual stream: already in the configured order
+            return positions, valid, ()
         src, dst, unknown = self.plan(names)
         pos = np.full((len(self.labels), 3), np.nan)
         ok = np.zeros(len(self.labels), bool)
@@ -122,11 +136,13 @@ class LabelAligner:
         return pos, ok, unknown
 
 
-def read_frame(raw: bytes, reader, guard, last_stamp_ns: int | None):
-    """Parse and validate a serialized MarkerFrame: (frame, valid (n,)) or None (skipped)."""
-    from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.cdr import CdrError
+@functools.lru_cache(maxsize=64)
+def _distinct(names: tuple[str, ...]) -> bool:
+    return len(set(names)) == len(names)
 
+
+def read_frame(raw: bytes, reader: MarkerFrameReader, guard: g.InputGuard, last_stamp_ns: int | None):
+    """Parse and validate a serialized MarkerFrame: (frame, valid (n,)) or None (skipped)."""
     try:
         msg = reader.read(raw)
     except CdrError as exc:
@@ -137,7 +153,7 @@ def read_frame(raw: bytes, reader, guard, last_stamp_ns: int | None):
         guard.report(g.WRONG_LENGTH, f"frame {msg.frame_number}: {n} names, {len(msg.positions)} positions, "
                                      f"{len(msg.valid)} valid flags")
         return None
-    if len(set(msg.names)) != n:
+    if not _distinct(msg.names):
         guard.report(g.DUPLICATE_NAME, f"frame {msg.frame_number}: labels {sorted(msg.names)}")
         return None
     if last_stamp_ns is not None and msg.stamp_ns <= last_stamp_ns:
@@ -156,8 +172,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from rclpy.node import Node
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
-    from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.cdr import MarkerFrameReader, MarkerWriter
+    from wheelchair_ros.nodes.cdr import MarkerWriter
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import declare_qos
 
