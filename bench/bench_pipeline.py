@@ -110,7 +110,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     qos = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)   # a lag never overwrites history
     counts = {t: 0 for t in COUNTED}
     sent_ns: dict[int, int] = {}
-    e2e, proc_lat, hop = [], [], []
+    e2e, proc_lat, hop, e2e_frames = [], [], [], []
 
     def counter(t):
         def cb(data):
@@ -128,6 +128,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
         fn = stamp_and_frame_number(raw)[1]
         if fn in sent_ns:
             e2e.append((now - sent_ns[fn]) * 1e-6)
+            e2e_frames.append(fn)
         if fn + 1 in sent_ns:
             proc_lat.append((now - sent_ns[fn + 1]) * 1e-6)
 
@@ -185,6 +186,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
             "lost_recorder": {t: expected[t] - recorded.get(session.topic(t), 0) for t in expected},
             "events": counts["events"], "cycles": counts["cycles"],
             "e2e": np.percentile(e2e, [50, 99]) if e2e else [np.nan] * 2,
+            "e2e_series": (np.array(e2e_frames), np.array(e2e)),
             "processing": np.percentile(proc_lat, [50, 99]) if proc_lat else [np.nan] * 2,
             "hop": np.percentile(hop, [50, 99]) if hop else [np.nan] * 2,
             "cpu": {name: 100.0 * (cpu1[name] - cpu0[name]) / window for name in pids}}
@@ -205,6 +207,15 @@ def report(r: dict) -> None:
     print("  CPU (% of one core): " + ", ".join(f"{n} {c:.0f}" for n, c in r["cpu"].items()))
 
 
+def save_series(directory: Path, r: dict) -> None:
+    """frame_number, e2e latency [ms] of every energies message of one case (to find what causes the tail)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    frames, lat = r["e2e_series"]
+    path = directory / f"{r['rate']:.0f}_{r['mode']}.csv"
+    np.savetxt(path, np.column_stack([frames, lat]), fmt=["%d", "%.4f"], delimiter=",", header="frame,e2e_ms", comments="")
+    print(f"  per-frame latency: {path}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds streamed per case (default 60)")
@@ -213,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="separate processes and/or one process")
     ap.add_argument("--executor", choices=["single", "events"], default="events",
                     help="executor of the one-process mode (default events)")
+    ap.add_argument("--save", metavar="DIR", help="also write each case's per-frame latency to DIR/<rate>_<mode>.csv")
     args = ap.parse_args(argv)
     from wheelchair_ros.nodes import runtime
 
@@ -220,7 +232,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for rate in args.rates:
             for mode in args.modes:
-                report(run_case(mode, rate, args.duration, args.executor))
+                result = run_case(mode, rate, args.duration, args.executor)
+                report(result)
+                if args.save:
+                    save_series(Path(args.save), result)
     finally:
         import rclpy
 

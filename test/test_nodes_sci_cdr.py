@@ -100,3 +100,25 @@ def test_joint_state_and_segment_energies(frame_id):
     assert e == SegmentEnergies(header=m.header, frame_number=42, segment_names=["upper_arm", "forearm"],
                                 potential=p.tolist(), kinetic_translational=t.tolist(), kinetic_rotational=r.tolist(),
                                 valid=[True, False], total=1.5)
+
+
+def test_point_lists_writer_equals_rclpy_serialization_on_every_reuse():
+    """The stick figure's template (built once per list lengths) deserializes to the message rclpy
+    would send for new points and stamps (byte equality is not expected: rclpy leaves padding
+    bytes uninitialised, so two of its own serializations of one message differ)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from visualization_msgs.msg import MarkerArray
+    from wheelchair_ros.nodes.cdr import PointListsWriter
+    from wheelchair_ros.nodes.kinematics import stick_figure_message
+
+    rng = np.random.default_rng(11)
+    writer = PointListsWriter(stick_figure_message)
+    for lengths in ((3, 37, 37, 0), (3, 37, 37, 1), (3, 37, 37, 5), (3, 37, 37, 5), (3, 37, 37, 5), (1, 2, 0, 3)):
+        for frame_id in ("lab", ""):
+            lists = [rng.normal(size=(k, 3)) for k in lengths]
+            stamp = int(rng.integers(0, 2**60))   # int32 seconds
+            got = deserialize_message(writer.serialize(frame_id, stamp, lists), MarkerArray)
+            want = deserialize_message(serialize_message(stick_figure_message(frame_id, stamp, lists)), MarkerArray)
+            assert got == want
+    assert len(writer._templates) == 8      # one per (frame_id, lengths): reused, not rebuilt

@@ -404,3 +404,60 @@ class SagittalFrameReader(_StreamReader):
         return RawSagittalFrame(header, stamp, int(lay.read(data, "frame_number")[0]), plane[0:3], plane[3:6],
                                 plane[6:9], plane[9:12], self._names, lay.read(data, "x"), lay.read(data, "y"),
                                 lay.read(data, "out_of_plane"), lay.read(data, "valid").astype(bool))
+
+
+_SENTINEL = 1.0e300     # point coordinates no real message carries: they mark where the points go
+_SENTINEL_STAMP = (1_234_567_891, 987_654_321)
+
+
+class PointListsWriter:
+    """Serializes a message made of Python objects in which only the stamps and some lists of
+    ``geometry_msgs/Point`` change from one message to the next (a MarkerArray stick figure).
+
+    ``make(frame_id, stamp_ns, lists)`` builds the Python message from ``lists``, one (k, 3) array per
+    point list. Per frame_id and list lengths it is called once with marker coordinates and a
+    marker stamp and serialized by rclpy; the offsets of those markers give the template, and each
+    later message only copies its stamp and points into it (:class:`_Template`).
+    """
+
+    def __init__(self, make) -> None:
+        self.make = make
+        self._templates: dict[tuple, tuple[bytearray, list[int], list[np.ndarray]]] = {}
+
+    def _build(self, frame_id: str, lengths: tuple[int, ...]):
+        from rclpy.serialization import serialize_message
+
+        lists = [np.zeros((k, 3)) for k in lengths]
+        for i, pts in enumerate(lists):
+            if len(pts):
+                pts[0] = (_SENTINEL * (1 + i), _SENTINEL * (1.25 + i), _SENTINEL * (1.5 + i))
+        sec, nsec = _SENTINEL_STAMP
+        buf = bytearray(serialize_message(self.make(frame_id, sec * 1_000_000_000 + nsec, lists)))
+        stamp = _STAMP.pack(sec, nsec)
+        stamps, pos = [], buf.find(stamp)
+        while pos >= 0:
+            stamps.append(pos)
+            pos = buf.find(stamp, pos + 1)
+        views = []
+        for pts in lists:
+            if not len(pts):
+                views.append(np.empty((0, 3)))
+                continue
+            pos = buf.find(pts[0].astype("<f8").tobytes())
+            if pos < 0 or buf.find(pts[0].astype("<f8").tobytes(), pos + 1) >= 0:
+                raise CdrError("point list not found exactly once in the serialized template")
+            views.append(np.ndarray((len(pts), 3), "<f8", buffer=buf, offset=pos))
+        return buf, stamps, views
+
+    def serialize(self, frame_id: str, stamp_ns: int, lists: list[np.ndarray]) -> bytes:
+        key = (frame_id, tuple(len(p) for p in lists))
+        t = self._templates.get(key)
+        if t is None:
+            t = self._templates[key] = self._build(frame_id, key[1])
+        buf, stamps, views = t
+        stamp = _STAMP.pack(*divmod(stamp_ns, 1_000_000_000))
+        for pos in stamps:
+            buf[pos:pos + 8] = stamp
+        for view, pts in zip(views, lists):
+            view[...] = pts
+        return bytes(buf)

@@ -48,7 +48,9 @@ ANGLE_NAMES = ("upper_arm_horizon", "forearm_horizon", "wheel_rotation", "should
 _KEYS = ("theta_up", "theta_fore", "wheel_angle", "shoulder_angle", "elbow_angle",
          "pushrim_contact_angle", "wheel_contact_angle")
 SEGMENTS = ("upper_arm", "forearm", "wheel")
-CONTINUOUS = ("theta_up", "theta_fore", "wheel_angle")   # unwrapped frame to frame before differencing
+CONTINUOUS = ("theta_up", "theta_fore", "wheel_angle")
+STICK_STYLE = (("arm", (0.9, 0.6, 0.1), 0.02), ("wheel", (0.3, 0.3, 0.3), 0.01), ("pushrim", (0.2, 0.5, 0.9), 0.01),
+               ("wrist_path", (0.8, 0.2, 0.2), 0.005))   # marker namespace, colour, line width [m]   # unwrapped frame to frame before differencing
 
 
 @dataclass
@@ -171,17 +173,37 @@ def circle(centre: np.ndarray, radius: float, plane: Plane, n: int = 36) -> np.n
     return centre + radius * (np.cos(a)[:, None] * plane.e_x + np.sin(a)[:, None] * plane.e_y)
 
 
-def make_node(stop: threading.Event, parameter_overrides=None):
-    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
+def stick_figure_message(frame_id: str, stamp_ns: int, lists: list[np.ndarray]):
+    """visualization_msgs/MarkerArray: arm, wheel, pushrim and wrist path (``lists``: (k, 3) lab
+    points each, in :data:`STICK_STYLE` order) as LINE_STRIP markers."""
     from geometry_msgs.msg import Point
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import ColorRGBA, Header
     from visualization_msgs.msg import Marker, MarkerArray
 
+    from wheelchair_ros.nodes.convert import ns_to_stamp
+
+    header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame_id)
+    markers = []
+    for mid, (ns, rgb, width) in enumerate(STICK_STYLE):
+        m = Marker(header=header, ns=ns, id=mid, type=Marker.LINE_STRIP, action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        m.scale.x = width
+        m.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
+        m.points = [Point(x=a, y=b, z=c) for a, b, c in np.asarray(lists[mid], float).tolist()]
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+def make_node(stop: threading.Event, parameter_overrides=None):
+    """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+    from visualization_msgs.msg import MarkerArray
+
     from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
     from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.cdr import CdrError, MarkerWriter, SagittalFrameReader, header_fields
+    from wheelchair_ros.nodes.cdr import CdrError, MarkerWriter, PointListsWriter, SagittalFrameReader, header_fields
     from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
     from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.qos import declare_qos
@@ -211,6 +233,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.pub_stick = self.create_publisher(MarkerArray, "stick_figure", declare_qos(self, "stick_figure", "reliable"))
             self.guard = g.InputGuard(self.get_logger(), "sagittal")
             self.reader, self.writer = SagittalFrameReader(), MarkerWriter()
+            self.stick_writer = PointListsWriter(stick_figure_message)
             self.stream: KinematicsStream | None = None
             self.last_stamp: int | None = None
             self.last_number: int | None = None
@@ -241,7 +264,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 except ValueError as exc:
                     self.guard.report(g.UNUSABLE_LABELS, str(exc))
                     return None
-            xy = np.column_stack([msg.x, msg.y])
+            xy = np.empty((n, 2))
+            xy[:, 0], xy[:, 1] = msg.x, msg.y
             oop, valid = msg.out_of_plane, msg.valid
             if msg.names != self.stream.labels:
                 index = {name: i for i, name in enumerate(msg.names)}
@@ -252,11 +276,14 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 take = np.array([r if r >= 0 else 0 for r in rows])
                 missing = np.array([r < 0 for r in rows])
                 xy, oop, valid = xy[take], oop[take], valid[take] & ~missing
-            bad = valid & ~(np.isfinite(xy).all(axis=1) & np.isfinite(oop))
+            usable = np.isfinite(xy).all(axis=1) & np.isfinite(oop)
+            bad = valid & ~usable
             if bad.any():
                 self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
                                   int(bad.sum()))
-            xy = np.where((valid & ~bad)[:, None], xy, np.nan)
+            usable &= valid
+            if not usable.all():
+                xy[~usable] = np.nan
             return msg.stamp_ns, msg.frame_number, msg.header, xy, oop, Plane(msg.origin, msg.normal, msg.e_x, msg.e_y)
 
         def on_frame(self, raw: bytes) -> None:
@@ -278,19 +305,18 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
                 self.publish_cycle(header_of(raw_header), out.cycle)
-            lab = out.lab()
-            if np.isfinite(lab["wrist"]).all():
-                self.path.append(lab["wrist"])
+            wrist = [0.5 * (a + b) for a, b in zip(out.rows[7], out.rows[8])]    # RAD, ULN (3.1.1)
+            if all(map(math.isfinite, wrist)):
+                self.path.append(wrist)
             if self.stick_every and out.step % self.stick_every == 0:
-                self.publish_stick(header_of(raw_header), lab, plane)
+                self.publish_stick(raw_header, out.lab(), plane)
 
         def publish_energies(self, raw_header: bytes, number: int, energies) -> None:
-            names = tuple(s for s in SEGMENTS if s in energies)
-            terms = [(energies[s].potential, energies[s].kinetic, energies[s].rotational) for s in names]
-            ok = [all(math.isfinite(v) for v in t) for t in terms]
+            names = SEGMENTS if len(energies) == len(SEGMENTS) else tuple(s for s in SEGMENTS if s in energies)
+            terms = np.array([(energies[s].potential, energies[s].kinetic, energies[s].rotational) for s in names])
+            ok = np.isfinite(terms).all(axis=1)
             self.pub_energies.publish(self.writer.segment_energies(
-                raw_header, number, names, [t[0] for t in terms], [t[1] for t in terms], [t[2] for t in terms], ok,
-                float(sum(sum(t) for t, v in zip(terms, ok) if v))))
+                raw_header, number, names, terms[:, 0], terms[:, 1], terms[:, 2], ok, float(terms[ok].sum())))
 
         def publish_event(self, kind: str, back: int) -> None:
             raw_header, number, angles, distance = self.recent[-1 - back]
@@ -325,22 +351,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 release_stamp=ns_to_stamp(rel), next_contact_stamp=header.stamp,
                 parameters=StrokeParameters(**stroke_parameters_fields(cp)), notes=notes))
 
-        def publish_stick(self, header, lab: dict[str, np.ndarray], plane: Plane) -> None:
-            def marker(mid: int, ns: str, pts, rgb, width: float) -> Marker:
-                m = Marker(header=header, ns=ns, id=mid, type=Marker.LINE_STRIP, action=Marker.ADD)
-                m.pose.orientation.w = 1.0
-                m.scale.x = width
-                m.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
-                m.points = [Point(x=a, y=b, z=c) for a, b, c in np.asarray(pts, float).tolist()]
-                return m
-
-            arm = np.stack([lab["shoulder"], lab["elbow"], lab["wrist"]])
+        def publish_stick(self, raw_header: bytes, lab: dict[str, np.ndarray], plane: Plane) -> None:
             hub = lab["hub"]
-            self.pub_stick.publish(MarkerArray(markers=[
-                marker(0, "arm", arm, (0.9, 0.6, 0.1), 0.02),
-                marker(1, "wheel", circle(hub, self.stream.params.wheel_radius, plane), (0.3, 0.3, 0.3), 0.01),
-                marker(2, "pushrim", circle(hub, self.push_distance, plane), (0.2, 0.5, 0.9), 0.01),
-                marker(3, "wrist_path", np.array(self.path), (0.8, 0.2, 0.2), 0.005)]))
+            lists = [np.stack([lab["shoulder"], lab["elbow"], lab["wrist"]]),
+                     circle(hub, self.stream.params.wheel_radius, plane), circle(hub, self.push_distance, plane),
+                     np.array(self.path, float).reshape(-1, 3)]
+            stamp, frame_id = header_fields(raw_header)
+            self.pub_stick.publish(self.stick_writer.serialize(frame_id, stamp, lists))
 
         def destroy_node(self):
             self.guard.log_summary(False)

@@ -88,6 +88,9 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
     executor = make_executor(executor_kind)
     for node in nodes:
         executor.add_node(node)
+        # also warms rclpy's logging: its first call inspects every loaded module (~0.1 s), which
+        # must not happen while the first frames of a 1 kHz stream wait
+        node.get_logger().info(f"running ({executor_kind} executor, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')})")
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
