@@ -40,6 +40,14 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def cpu_policy(pid: int) -> str:
+    """The Linux scheduling policy of a process's main thread (runtime.CPU_POLICIES names)."""
+    from wheelchair_ros.nodes.runtime import CPU_POLICIES
+
+    policy = os.sched_getscheduler(pid)
+    return next((name for name, const in CPU_POLICIES.items() if getattr(os, const) == policy), str(policy))
+
+
 def start_nodes(mode: str, rate: float, bag_dir: Path, executor: str = "single"):
     """The pipeline's processes (name -> Popen); ``one``: a single process running every node."""
     import subprocess
@@ -147,6 +155,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     pids = {name: p.pid for name, p in procs.items()}
     pids["bench (publisher + subscriber)"] = os.getpid()
     cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    policies = {name: cpu_policy(pid) for name, pid in pids.items()}
     labels, valid = tuple(trial.labels), np.ones(len(trial.labels), bool)
     writer = MarkerWriter()
     done = threading.Event()
@@ -186,10 +195,10 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
             "lost_recorder": {t: expected[t] - recorded.get(session.topic(t), 0) for t in expected},
             "events": counts["events"], "cycles": counts["cycles"],
             "e2e": np.percentile(e2e, [50, 99]) if e2e else [np.nan] * 2,
-            "e2e_series": (np.array(e2e_frames), np.array(e2e)),
+            "e2e_series": (np.array(e2e_frames), np.array([sent_ns[f] for f in e2e_frames]), np.array(e2e)),
             "processing": np.percentile(proc_lat, [50, 99]) if proc_lat else [np.nan] * 2,
             "hop": np.percentile(hop, [50, 99]) if hop else [np.nan] * 2,
-            "cpu": {name: 100.0 * (cpu1[name] - cpu0[name]) / window for name in pids}}
+            "cpu": {name: 100.0 * (cpu1[name] - cpu0[name]) / window for name in pids}, "policies": policies}
 
 
 def report(r: dict) -> None:
@@ -205,14 +214,17 @@ def report(r: dict) -> None:
     print(f"  baseline one hop (raw -> markers/filtered): p50 {r['hop'][0]:.2f} ms, p99 {r['hop'][1]:.2f} ms; "
           f"processing / baseline p50 {r['processing'][0] / r['hop'][0]:.2f}x")
     print("  CPU (% of one core): " + ", ".join(f"{n} {c:.0f}" for n, c in r["cpu"].items()))
+    batch = [n for n, p in r["policies"].items() if p != "normal"]
+    print("  CPU policy: " + (", ".join(f"{n} {r['policies'][n]}" for n in batch) + "; others normal" if batch else "all normal"))
 
 
 def save_series(directory: Path, r: dict) -> None:
-    """frame_number, e2e latency [ms] of every energies message of one case (to find what causes the tail)."""
+    """frame_number, capture time, e2e latency [ms] of every energies message of one case (to find what causes the tail)."""
     directory.mkdir(parents=True, exist_ok=True)
-    frames, lat = r["e2e_series"]
+    frames, sent, lat = r["e2e_series"]
     path = directory / f"{r['rate']:.0f}_{r['mode']}.csv"
-    np.savetxt(path, np.column_stack([frames, lat]), fmt=["%d", "%.4f"], delimiter=",", header="frame,e2e_ms", comments="")
+    np.savetxt(path, np.column_stack([frames, sent, lat]), fmt=["%d", "%d", "%.4f"], delimiter=",",
+               header="frame,capture_time_ns,e2e_ms", comments="")
     print(f"  per-frame latency: {path}")
 
 

@@ -172,3 +172,29 @@ def test_node_process_stops_promptly_while_a_worker_thread_is_busy():
     assert rc == 0, out
     assert time.monotonic() - t0 < 10.0
     assert "busy worker thread(s): busy_compile" in out
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux scheduling policies")
+def test_cpu_policy_is_set_before_rclpy_so_every_thread_has_it():
+    """The recorder runs SCHED_BATCH by default (all threads, DDS ones included); --cpu-policy overrides."""
+    import signal
+
+    for extra, policy in (([], os.SCHED_BATCH), (["--cpu-policy", "normal"], os.SCHED_OTHER),
+                          (["--cpu-policy=idle"], os.SCHED_IDLE)):
+        out_dir = tempfile.mkdtemp(prefix="policy_")
+        node = spawn(["-m", "wheelchair_ros.nodes.recorder", *extra, "--ros-args", "-p", f"output:={out_dir}/bag"])
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and not any(
+                    open(f"/proc/{node.pid}/task/{t}/comm").read().startswith("dds.")
+                    for t in os.listdir(f"/proc/{node.pid}/task")):
+                time.sleep(0.1)
+            threads = os.listdir(f"/proc/{node.pid}/task")
+            assert len(threads) > 3
+            assert {os.sched_getscheduler(int(t)) for t in threads} == {policy}
+        finally:
+            rc, out = stop(node, signal.SIGINT)
+        assert rc == 0, out
+    rc = subprocess.run([sys.executable, "-m", "wheelchair_ros.nodes.recorder", "--cpu-policy", "fast"],
+                        capture_output=True, text=True, timeout=60)
+    assert rc.returncode != 0 and "--cpu-policy 'fast': choose one of normal, batch, idle" in rc.stderr

@@ -313,10 +313,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
         def publish_energies(self, raw_header: bytes, number: int, energies) -> None:
             names = SEGMENTS if len(energies) == len(SEGMENTS) else tuple(s for s in SEGMENTS if s in energies)
-            terms = np.array([(energies[s].potential, energies[s].kinetic, energies[s].rotational) for s in names])
-            ok = np.isfinite(terms).all(axis=1)
+            terms = [(float(e.potential), float(e.kinetic), float(e.rotational)) for e in map(energies.get, names)]
+            ok = [math.isfinite(v + t + r) for v, t, r in terms]
             self.pub_energies.publish(self.writer.segment_energies(
-                raw_header, number, names, terms[:, 0], terms[:, 1], terms[:, 2], ok, float(terms[ok].sum())))
+                raw_header, number, names, [t[0] for t in terms], [t[1] for t in terms], [t[2] for t in terms], ok,
+                float(sum(sum(t) for t, v in zip(terms, ok) if v))))
 
         def publish_event(self, kind: str, back: int) -> None:
             raw_header, number, angles, distance = self.recent[-1 - back]

@@ -4,6 +4,12 @@ rclpy's own signal handlers turn SIGTERM into an ExternalShutdownException that 
 as an RCLError, so the runtime installs its own handlers that only set an event, spins in short
 ``spin_once`` steps and tears down in a fixed order (ROS2_PIP.md, section 6). SIGINT and SIGTERM
 both end the process with exit code 0.
+
+CPU policy (``--cpu-policy normal|batch|idle``, Linux): nodes whose work is throughput, not latency
+(the recorder, the stroke solver) run ``batch`` by default. They keep their full share of the CPU
+but, as SCHED_BATCH, do not preempt the live chain (source -> filter_projection -> kinematics)
+when they wake; on 2 cores at 1 kHz that took the pipeline's p99 latency from 30-45 ms to about
+9 ms (bench/bench_pipeline.py). The policy is set before rclpy starts, so the DDS threads inherit it.
 """
 
 from __future__ import annotations
@@ -17,6 +23,8 @@ from collections.abc import Callable, Sequence
 from wheelchair_ros import rosenv
 
 EXECUTORS = ("single", "events")
+CPU_POLICY_OPTION = "--cpu-policy"
+CPU_POLICIES = {"normal": "SCHED_OTHER", "batch": "SCHED_BATCH", "idle": "SCHED_IDLE"}
 
 
 class StopEvent(threading.Event):
@@ -30,6 +38,7 @@ class StopEvent(threading.Event):
         super().__init__()
         self.exit_code = 0
         self.reason = ""
+        self.cpu_policy = "normal"
 
     def finish(self, code: int = 0, reason: str = "") -> None:
         if not self.is_set():
@@ -37,13 +46,47 @@ class StopEvent(threading.Event):
         self.set()
 
 
-def init(argv: Sequence[str]) -> tuple[list[str], StopEvent]:
-    """Apply the project's ROS environment, ``rclpy.init`` and signal handling.
+def split_cpu_policy_option(argv: list[str], default: str = "normal") -> tuple[str, list[str]]:
+    """Take ``--cpu-policy POLICY`` (or ``--cpu-policy=POLICY``) out of ``argv``."""
+    policy, rest, it = default, [], iter(argv)
+    for arg in it:
+        if arg == CPU_POLICY_OPTION:
+            policy = next(it, "")
+        elif arg.startswith(CPU_POLICY_OPTION + "="):
+            policy = arg.split("=", 1)[1]
+        else:
+            rest.append(arg)
+    if policy not in CPU_POLICIES:
+        raise SystemExit(f"{CPU_POLICY_OPTION} {policy!r}: choose one of {', '.join(CPU_POLICIES)}")
+    return policy, rest
 
-    Takes ``--dds-discovery`` out of ``argv``; returns the non-ROS arguments (for argparse) and
-    an event that is set on SIGINT/SIGTERM (or by a node that is done).
+
+def apply_cpu_policy(policy: str) -> str:
+    """Give the calling thread (and every thread it starts later) a Linux scheduling policy.
+
+    Returns what was applied, or why nothing was: ``batch``/``idle`` need no privileges, but other
+    systems have no ``sched_setscheduler``.
     """
-    discovery, argv = rosenv.split_discovery_option(list(argv))
+    if policy == "normal":
+        return policy
+    if not hasattr(os, "sched_setscheduler"):
+        return f"normal ({policy} is Linux only)"
+    try:
+        os.sched_setscheduler(0, getattr(os, CPU_POLICIES[policy]), os.sched_param(0))
+    except OSError as exc:
+        return f"normal (could not set {policy}: {exc.strerror})"
+    return policy
+
+
+def init(argv: Sequence[str], cpu_policy: str = "normal") -> tuple[list[str], StopEvent]:
+    """Apply the CPU policy, the project's ROS environment, ``rclpy.init`` and signal handling.
+
+    Takes ``--cpu-policy`` and ``--dds-discovery`` out of ``argv``; returns the non-ROS arguments
+    (for argparse) and an event that is set on SIGINT/SIGTERM (or by a node that is done).
+    """
+    policy, argv = split_cpu_policy_option(list(argv), cpu_policy)
+    applied = apply_cpu_policy(policy)
+    discovery, argv = rosenv.split_discovery_option(argv)
     rosenv.apply(discovery)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -51,6 +94,7 @@ def init(argv: Sequence[str]) -> tuple[list[str], StopEvent]:
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopEvent()
+    stop.cpu_policy = applied
 
     def handler(signum, frame):
         stop.set()
@@ -90,7 +134,8 @@ def spin_until(nodes: Sequence, stop: threading.Event, executor_kind: str = "sin
         executor.add_node(node)
         # also warms rclpy's logging: its first call inspects every loaded module (~0.1 s), which
         # must not happen while the first frames of a 1 kHz stream wait
-        node.get_logger().info(f"running ({executor_kind} executor, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')})")
+        node.get_logger().info(f"running ({executor_kind} executor, CPU policy {getattr(stop, 'cpu_policy', 'normal')}, "
+                               f"ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')})")
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
@@ -124,13 +169,13 @@ def _drain(executor, idle_s: float, max_s: float, step_s: float = 0.02) -> None:
 
 
 def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
-              argv: Sequence[str] | None = None, executor_kind: str = "single") -> int:
+              argv: Sequence[str] | None = None, executor_kind: str = "single", cpu_policy: str = "normal") -> int:
     """Entry point body of a node process: init, build the nodes, spin, tear down.
 
     Each factory gets the stop event, so a node that is done (a finished bag source) can end
-    the process by setting it.
+    the process by setting it. ``cpu_policy`` is the default of ``--cpu-policy``.
     """
-    _, stop = init(sys.argv if argv is None else argv)
+    _, stop = init(sys.argv if argv is None else argv, cpu_policy)
     nodes = [factory(stop) for factory in factories]
     code = spin_until(nodes, stop, executor_kind)
     _exit_without_busy_workers(code)

@@ -485,7 +485,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv)
+    return run_nodes([make_node], argv, cpu_policy="batch")   # solves and searches: throughput work
 
 
 if __name__ == "__main__":
