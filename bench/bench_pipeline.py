@@ -7,19 +7,21 @@ the wall-clock capture time, and prints
 * messages lost per topic (reliable QoS), counted at the bench's own subscriber and in the
   recorder's bag;
 * latency p50/p99 from the capture stamp to ``energies`` received here: "e2e" from the frame the
-  energies belong to (includes the one-frame wait of the central difference, 1/rate), and
-  "processing" from the frame whose arrival produced them;
+  energies belong to (includes the one-frame wait of the central difference, 1/rate, unless
+  ``--rate-estimate backward``), and "processing" from the frame whose arrival produced them;
 * the one-hop baseline measured in the same run (capture stamp -> ``markers/filtered``) and the
   ratio of the processing latency to it;
-* CPU per process (% of one core over the streaming window, from /proc).
+* CPU per process (% of one core over the streaming window, from /proc) and its CPU policy.
 
     .venv/bin/python bench/bench_pipeline.py [--duration 60] [--rates 120 1000] [--modes processes one]
+        [--rate-estimate central|backward] [--save DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -48,7 +50,7 @@ def cpu_policy(pid: int) -> str:
     return next((name for name, const in CPU_POLICIES.items() if getattr(os, const) == policy), str(policy))
 
 
-def start_nodes(mode: str, rate: float, bag_dir: Path, executor: str = "single"):
+def start_nodes(mode: str, rate: float, bag_dir: Path, executor: str = "single", rate_estimate: str = "central"):
     """The pipeline's processes (name -> Popen); ``one``: a single process running every node."""
     import subprocess
 
@@ -56,7 +58,7 @@ def start_nodes(mode: str, rate: float, bag_dir: Path, executor: str = "single")
     from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file
 
     specs = [NodeSpec("recorder", {"output": str(bag_dir)}), NodeSpec("filter_projection", {"rate": rate}),
-             NodeSpec("kinematics", {"rate": rate}), NodeSpec("stroke_solver", {"warm_up": False})]
+             NodeSpec("kinematics", {"rate": rate, "rate_estimate": rate_estimate}), NodeSpec("stroke_solver", {"warm_up": False})]
     params = default_params_file()
     if mode == "processes":
         launcher = Launcher(specs, params, out=open(os.devnull, "w"))
@@ -98,7 +100,7 @@ def bag_counts(bag_dir: Path) -> dict[str, int]:
     return counts
 
 
-def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
+def run_case(mode: str, rate: float, duration: float, executor: str, rate_estimate: str = "central") -> dict:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -111,7 +113,8 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
     trial, _ = synth.generate(synth.SynthConfig(rate=rate, duration=max(2.0, min(duration, 10.0)), n_gaps=0, seed=3))
     n_frames = int(round(duration * rate))
     bag_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_")) / "bag"
-    procs = start_nodes(mode, rate, bag_dir, executor)
+    procs = start_nodes(mode, rate, bag_dir, executor, rate_estimate)
+    lag = 1 if rate_estimate == "central" else 0
     node = Node("bench_pipeline", namespace=session.NAMESPACE)
     ex = runtime.make_executor("events")
     ex.add_node(node)
@@ -137,8 +140,8 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
         if fn in sent_ns:
             e2e.append((now - sent_ns[fn]) * 1e-6)
             e2e_frames.append(fn)
-        if fn + 1 in sent_ns:
-            proc_lat.append((now - sent_ns[fn + 1]) * 1e-6)
+        if fn + lag in sent_ns:
+            proc_lat.append((now - sent_ns[fn + lag]) * 1e-6)
 
     def on_filtered(raw):
         now = time.time_ns()
@@ -181,16 +184,17 @@ def run_case(mode: str, rate: float, duration: float, executor: str) -> dict:
         ex.spin_once(timeout_sec=0.05)
     window = time.monotonic() - t_start
     cpu1 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-    session.spin_until(ex, lambda: counts["energies"] >= n_frames - 2, 15.0)
+    session.spin_until(ex, lambda: counts["energies"] >= n_frames - 1 - lag, 15.0)
     session.spin_until(ex, lambda: False, 1.0)
     stop_nodes(procs)
     recorded = bag_counts(bag_dir)
+    shutil.rmtree(bag_dir.parent, ignore_errors=True)
     ex.remove_node(node)
     node.destroy_node()
     ex.shutdown()
-    expected = {"markers/raw": n_frames, "markers/filtered": n_frames, "sagittal": n_frames, "angles": n_frames - 2,
-                "energies": n_frames - 2}
-    return {"mode": mode, "executor": executor, "rate": rate, "load": (load_start, os.getloadavg()[0]), "frames": n_frames, "window_s": window,
+    expected = {"markers/raw": n_frames, "markers/filtered": n_frames, "sagittal": n_frames, "angles": n_frames - 1 - lag,
+                "energies": n_frames - 1 - lag}
+    return {"mode": mode, "executor": executor, "rate": rate, "rate_estimate": rate_estimate, "load": (load_start, os.getloadavg()[0]), "frames": n_frames, "window_s": window,
             "lost_bench": {t: expected[t] - counts[t] for t in expected if t != "markers/raw"},
             "lost_recorder": {t: expected[t] - recorded.get(session.topic(t), 0) for t in expected},
             "events": counts["events"], "cycles": counts["cycles"],
@@ -207,7 +211,9 @@ def report(r: dict) -> None:
     print("  lost at the bench subscriber: " + ", ".join(f"{t} {n}" for t, n in r["lost_bench"].items()))
     print("  lost in the recorder's bag:   " + ", ".join(f"{t} {n}" for t, n in r["lost_recorder"].items()))
     print(f"  events {r['events']}, cycles {r['cycles']}")
-    print(f"  latency to energies, e2e (incl. 1 frame = {1e3 / r['rate']:.1f} ms of central difference): "
+    wait = (f"incl. 1 frame = {1e3 / r['rate']:.1f} ms of central difference" if r["rate_estimate"] == "central"
+            else "backward difference: no wait")
+    print(f"  latency to energies, e2e ({wait}): "
           f"p50 {r['e2e'][0]:.2f} ms, p99 {r['e2e'][1]:.2f} ms")
     print(f"  latency to energies from the frame that produced them: p50 {r['processing'][0]:.2f} ms, "
           f"p99 {r['processing'][1]:.2f} ms")
@@ -236,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="separate processes and/or one process")
     ap.add_argument("--executor", choices=["single", "events"], default="events",
                     help="executor of the one-process mode (default events)")
+    ap.add_argument("--rate-estimate", choices=["central", "backward"], default="central",
+                    help="kinematics' rate_estimate (default central: the thesis; backward: no one-frame wait)")
     ap.add_argument("--save", metavar="DIR", help="also write each case's per-frame latency to DIR/<rate>_<mode>.csv")
     args = ap.parse_args(argv)
     from wheelchair_ros.nodes import runtime
@@ -244,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for rate in args.rates:
             for mode in args.modes:
-                result = run_case(mode, rate, args.duration, args.executor)
+                result = run_case(mode, rate, args.duration, args.executor, args.rate_estimate)
                 report(result)
                 if args.save:
                     save_series(Path(args.save), result)

@@ -68,6 +68,7 @@
     marker_set: ""
     push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, THESIS_NOTES fact 2)
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
+    rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn
     qos:

@@ -69,6 +69,25 @@ def test_streaming_central_difference_equals_offline_inside():
     assert np.allclose(np.array(out[2:]), central_difference(x, 0.1)[1:-1], atol=1e-15)
 
 
+def test_streaming_backward_difference_is_first_order_with_no_wait():
+    """(x[t] - x[t-1]) / dt at frame t itself; against the exact derivative of a sinusoid its
+    error is within (dt/2) max|x''| + (dt^2/6) max|x'''|, and reaches most of the first term."""
+    from wheelchair_ros.analysis.derivatives import StreamingBackwardDifference
+
+    dt, w = 1 / 120, 2 * np.pi * 1.5
+    t = np.arange(240) * dt
+    x = np.sin(w * t)
+    sd = StreamingBackwardDifference(dt)
+    out = [sd.step(v) for v in x]
+    assert out[0] is None and sd.lag == 0 and StreamingCentralDifference.lag == 1
+    got = np.array(out[1:])
+    assert np.allclose(got, np.diff(x) / dt, atol=1e-12)
+    err = np.abs(got - w * np.cos(w * t[1:]))
+    first, second = 0.5 * dt * w ** 2, dt ** 2 / 6 * w ** 3
+    assert err.max() <= first + second
+    assert err.max() >= 0.9 * (first - second)
+
+
 def test_reference_pose_orientation_vs_the_thesis_frame_to_frame_increment():
     """Eq. 4.10 as printed fits frame t to t+1; Euler angles of that increment are about
     omega dt, so differencing them (Eq. 4.12) loses the rotation. Fitting every frame to a

@@ -59,7 +59,7 @@ def golden(bag: Path) -> dict:
             cycles.append([fields[c] for c in CYCLE_FIELDS])
         if out.rates is not None and (k - 1) % EVERY == 0:
             stamp = frames[k - 1].stamp_ns
-            angles.append([stamp, [out.previous[key] for key in _KEYS], [out.rates[key] for key in _KEYS]])
+            angles.append([stamp, [out.rated[key] for key in _KEYS], [out.rates[key] for key in _KEYS]])
             totals.append([stamp, float(sum(e.potential + e.kinetic + e.rotational for e in out.energies.values()))])
     return {"bag": str(bag.relative_to(ROOT)), "generator": "tools/make_golden.py", "tolerances": TOLERANCES,
             "events": events, "cycle_fields": list(CYCLE_FIELDS), "cycles": cycles, "angles": angles,

@@ -242,13 +242,13 @@ class CycleCollector:
     contact and release, and the clinical parameters when the next contact closes a cycle.
 
     Each row holds shoulder, wrist and hub (planar points), upper-arm horizon angle, elbow angle
-    and the wheel rate; rates arrive one frame late (central differences), so they are shifted
-    back by one frame before :func:`cycle_parameters` reads them. A cycle longer than
-    ``max_frames`` is dropped.
+    and the wheel rate; rates arrive ``rate_lag`` frames late (1 for central differences, 0 for
+    backward ones), so they are shifted back by that before :func:`cycle_parameters` reads them.
+    A cycle longer than ``max_frames`` is dropped.
     """
 
-    def __init__(self, rate: float, max_frames: int):
-        self.rate, self.max_frames = rate, max_frames
+    def __init__(self, rate: float, max_frames: int, rate_lag: int = 1):
+        self.rate, self.max_frames, self.rate_lag = rate, max_frames, rate_lag
         self._rows: list[tuple] = []
         self._contact: int | None = None
         self._release: int | None = None
@@ -276,8 +276,9 @@ class CycleCollector:
         sh, wr, hub = (np.array(c) for c in cols[:3])
         th_up, elbow = np.array(cols[3]), np.array(cols[4])
         omega = np.array(cols[5])
-        omega[:-1] = omega[1:]
-        omega[-1] = np.nan
+        if self.rate_lag:
+            omega[:-self.rate_lag] = omega[self.rate_lag:]
+            omega[-self.rate_lag:] = np.nan
         has_wheel = np.isfinite(omega).any()
         cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
                               hub, th_up, elbow, omega if has_wheel else None)

@@ -6,9 +6,10 @@ what was wrong) and counts the rest; the counts go out on ``diagnostics``.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Callable, Iterable
+
+import numpy as np
 
 # kinds of bad input
 NAN_POSITION = "nan_position"            # a marker flagged valid has a non-finite coordinate
@@ -86,9 +87,11 @@ class MarkerFrameGuard:
             unknown = sorted(set(names) - self.marker_names)
             if unknown:
                 return UNKNOWN_MARKER, f"frame {frame_number}: {', '.join(unknown)} not in the marker set"
-        for name, p, ok in zip(names, positions, valid):
-            if ok and not all(math.isfinite(c) for c in p):
-                return NAN_POSITION, f"frame {frame_number}: marker {name} flagged valid at {tuple(p)}"
+        pos = np.asarray(positions, dtype=np.float64).reshape(len(names), 3)
+        bad = np.asarray(valid, dtype=bool) & ~np.isfinite(pos).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            return NAN_POSITION, f"frame {frame_number}: marker {names[i]} flagged valid at {tuple(pos[i].tolist())}"
         if self.last_stamp_ns is not None and stamp_ns < self.last_stamp_ns:
             return TIME_BACKWARDS, (f"frame {frame_number} stamped {(self.last_stamp_ns - stamp_ns) / 1e6:.3f} ms "
                                     f"before frame {self.last_frame}")

@@ -15,6 +15,9 @@ Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
 
 Central differences need the next frame, so ``angles`` and ``energies`` of frame k are published
 when frame k+1 arrives (one frame late; the message's stamp and frame_number are frame k's).
+With ``rate_estimate: backward`` they are published at frame k itself, from a first-order backward
+difference (a live display's choice; the rates then differ from the thesis's by about
+(dt/2)|theta''|, and no longer equal the offline analysis).
 :class:`KinematicsStream` is the computation without ROS; it calls the analysis library
 (:func:`~wheelchair_ros.analysis.frame.frame_geometry`, :func:`~wheelchair_ros.analysis.energies.table51`,
 :class:`~wheelchair_ros.analysis.cycles.OnlineCycleDetector`,
@@ -36,7 +39,7 @@ import numpy as np
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
                                             CycleCollector)
-from wheelchair_ros.analysis.derivatives import StreamingCentralDifference
+from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES
 from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
 from wheelchair_ros.analysis.trial import Trial
@@ -51,6 +54,10 @@ SEGMENTS = ("upper_arm", "forearm", "wheel")
 CONTINUOUS = ("theta_up", "theta_fore", "wheel_angle")
 STICK_STYLE = (("arm", (0.9, 0.6, 0.1), 0.02), ("wheel", (0.3, 0.3, 0.3), 0.01), ("pushrim", (0.2, 0.5, 0.9), 0.01),
                ("wrist_path", (0.8, 0.2, 0.2), 0.005))   # marker namespace, colour, line width [m]   # unwrapped frame to frame before differencing
+
+
+class ParameterError(ValueError):
+    """A node parameter outside its choices."""
 
 
 @dataclass
@@ -73,8 +80,9 @@ class Plane:
 class KinematicsFrame:
     """What one :meth:`KinematicsStream.step` returns (``step`` counts frames from 0).
 
-    ``angles``/``points`` are the current frame's; ``previous`` holds the angles of the previous
-    frame, ``rates`` and ``energies`` belong to that previous frame (None for the first two).
+    ``angles``/``points`` are the current frame's. ``rates`` and ``energies`` belong to the frame
+    ``step - lag`` (``lag`` 1 with central differences: the previous frame; 0 with backward ones:
+    this frame), whose angles are ``rated``; all three are None until the difference has its frames.
     ``rows`` are the current frame's lab points in :data:`~wheelchair_ros.analysis.frame.ROW_ORDER`.
     """
 
@@ -83,7 +91,7 @@ class KinematicsFrame:
     points: dict[str, tuple[float, float]]      # planar shoulder, elbow, wrist, hub, l5
     rows: list[list[float]]
     wrist_hub_distance: float
-    previous: dict[str, float] | None
+    rated: dict[str, float] | None
     rates: dict[str, float] | None
     energies: dict[str, en.SegmentEnergy] | None
     events: list[tuple[str, float, int]]
@@ -102,11 +110,17 @@ class KinematicsStream:
     points rebuilt from the sagittal frame (origin + x e_x + y e_y + d n: exact up to rounding),
     so the numbers are those of :class:`~wheelchair_ros.analysis.pipeline.StreamingAnalyzer`
     (wheel angle about the sagittal normal, as there by default).
+
+    ``rate_estimate``: ``central`` (Eq. 4.2/5.7, the thesis and the offline analysis; rates and
+    energies one frame late) or ``backward`` (causal, no wait, first order: see
+    :class:`~wheelchair_ros.analysis.derivatives.StreamingBackwardDifference`).
     """
 
     def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, push_distance: float,
                  tolerance: float = DEFAULT_TOLERANCE, params: en.BodyParameters = en.BodyParameters(),
-                 buffer_frames: int | None = None) -> None:
+                 buffer_frames: int | None = None, rate_estimate: str = "central") -> None:
+        if rate_estimate not in STREAMING_DIFFERENCES:
+            raise ValueError(f"rate_estimate {rate_estimate!r}: choose one of {', '.join(STREAMING_DIFFERENCES)}")
         probe = Trial(labels=tuple(labels), rate=rate, positions=np.zeros((1, len(labels), 3)),
                       valid=np.ones((1, len(labels)), bool))
         roles = resolve(markers, probe)
@@ -118,11 +132,12 @@ class KinematicsStream:
         self.rate, self.dt = rate, 1.0 / rate
         self.params = params
         self.detector = OnlineCycleDetector(push_distance, tolerance)
-        self.diff = StreamingCentralDifference(self.dt)
+        self.diff = STREAMING_DIFFERENCES[rate_estimate](self.dt)
+        self.lag = self.diff.lag
         self.frame = -1
         self._prev: dict[str, float] | None = None
         self._prev_heights = (math.nan, math.nan)      # shoulder and hub height of the previous frame
-        self._cycles = CycleCollector(rate, buffer_frames or int(4 * rate))
+        self._cycles = CycleCollector(rate, buffer_frames or int(4 * rate), self.lag)
 
     def step(self, xy: np.ndarray, plane: Plane, out_of_plane: np.ndarray) -> KinematicsFrame:
         """One frame: ``xy`` (n, 2) in-plane coordinates of the markers (NaN = unavailable)."""
@@ -136,22 +151,24 @@ class KinematicsStream:
                 if math.isfinite(prev[k]):
                     ang[k] = prev[k] + (ang[k] - prev[k] + math.pi) % (2 * math.pi) - math.pi
         d = self.diff.step(np.array([ang[k] for k in _KEYS]))
-        rates = energies = None
+        heights = (height, rows[9][2])             # shoulder and hub height of this frame
+        rated = rates = energies = None
         if d is not None:
+            rated, (h_shoulder, h_hub) = (prev, self._prev_heights) if self.lag else (ang, heights)
             rates = dict(zip(_KEYS, d.tolist()))
-            v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], rates["theta_up"],
-                                                rates["theta_fore"], self.params, self._prev_heights[0])
+            v_up, t_up, v_fo, t_fo = en.table51(rated["theta_up"], rated["theta_fore"], rates["theta_up"],
+                                                rates["theta_fore"], self.params, h_shoulder)
             energies = {"upper_arm": en.SegmentEnergy(v_up, t_up, 0.0), "forearm": en.SegmentEnergy(v_fo, t_fo, 0.0)}
             if self.has_wheel:
-                w = en.wheel_energy(self._prev_heights[1], rates["wheel_angle"], self.params)
+                w = en.wheel_energy(h_hub, rates["wheel_angle"], self.params)
                 energies["wheel"] = en.SegmentEnergy(float(w.potential), float(w.kinetic), float(w.rotational))
         wr, hub = pts["wrist"], pts["hub"]
         events = self.detector.step(self.frame * self.dt, wr, hub)
         cycle = self._cycles.add((pts["shoulder"], wr, hub, ang["theta_up"], ang["elbow_angle"],
                                   rates["wheel_angle"] if rates and self.has_wheel else math.nan), events)
-        self._prev, self._prev_heights = ang, (height, rows[9][2])
+        self._prev, self._prev_heights = ang, heights
         return KinematicsFrame(step=self.frame, angles=ang, points=pts, rows=rows,
-                               wrist_hub_distance=math.hypot(wr[0] - hub[0], wr[1] - hub[1]), previous=prev,
+                               wrist_hub_distance=math.hypot(wr[0] - hub[0], wr[1] - hub[1]), rated=rated,
                                rates=rates, energies=energies, events=events, cycle=cycle)
 
 
@@ -222,6 +239,10 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
             self.push_distance = float(self.declare_parameter("push_distance", 0.186).value)
             self.tolerance = float(self.declare_parameter("tolerance", DEFAULT_TOLERANCE).value)
+            self.rate_estimate = str(self.declare_parameter("rate_estimate", "central").value)
+            if self.rate_estimate not in STREAMING_DIFFERENCES:
+                raise ParameterError(f"parameter rate_estimate {self.rate_estimate!r}: choose one of "
+                                 f"{', '.join(STREAMING_DIFFERENCES)}")
             stick_rate = float(self.declare_parameter("stick_figure_rate", 30.0).value)
             self.stick_every = max(1, int(round(self.rate / stick_rate))) if stick_rate > 0 else 0
             self.path = deque(maxlen=int(self.declare_parameter("wrist_path_frames", 120).value))
@@ -260,7 +281,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return None
             if self.stream is None:
                 try:
-                    self.stream = KinematicsStream(msg.names, self.rate, self.markers, self.push_distance, self.tolerance)
+                    self.stream = KinematicsStream(msg.names, self.rate, self.markers, self.push_distance, self.tolerance,
+                                                   rate_estimate=self.rate_estimate)
                 except ValueError as exc:
                     self.guard.report(g.UNUSABLE_LABELS, str(exc))
                     return None
@@ -297,7 +319,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             out = self.stream.step(xy, plane, oop)
             self.recent.append((raw_header, number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
-                header0, number0, angles, _ = self.recent[0]
+                header0, number0, angles, _ = self.recent[-1 - self.stream.lag]
                 self.pub_angles.publish(self.writer.joint_state(header0, ANGLE_NAMES, [angles[k] for k in _KEYS],
                                                                 [out.rates[k] for k in _KEYS]))
                 self.publish_energies(header0, number0, out.energies)
@@ -370,7 +392,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate of the single-threaded one
+    try:
+        return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate of the single-threaded one
+    except ParameterError as exc:      # say which parameter, exit like a CLI error
+        print(f"kinematics: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -33,7 +33,8 @@ import sys
 import threading
 import time
 
-from wheelchair_ros.nodes.convert import arrays_to_marker_frame, ns_to_stamp, stamp_to_ns
+from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
+from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
 from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
 from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
                                           bag_marker_frames, trial_frames)
@@ -78,6 +79,7 @@ def make_node(stop, parameter_overrides=None):
                 raise SourceError(f"rate must be > 0 (a playback speed factor), got {self.rate}")
             self.qos = declare_qos(self, "markers_raw", "sensor_data" if self.spec.live else "reliable")
             self.pub = self.create_publisher(MarkerFrame, TOPIC, self.qos)
+            self.writer = MarkerWriter()
             self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
             self.stop = stop
             self.guard = MarkerFrameGuard(names)
@@ -104,7 +106,18 @@ def make_node(stop, parameter_overrides=None):
             self.published += 1
 
         def emit_arrays(self, frame) -> None:
-            self.emit(arrays_to_marker_frame(frame))
+            """Check, count and publish one frame given as arrays, serialized directly (no Point
+            objects: a live 1 kHz stream costs a few microseconds per frame)."""
+            problem = self.guard.check(frame.names, frame.positions, frame.valid, frame.stamp_ns,
+                                       int(frame.frame_number))
+            if problem:
+                self.bad.report(*problem)
+                return
+            self.gaps.update(int(frame.frame_number))
+            self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
+                                                      int(frame.frame_number), tuple(frame.names),
+                                                      frame.positions, frame.valid))
+            self.published += 1
 
         def report(self, final: bool = False) -> None:
             now = time.monotonic()
@@ -270,12 +283,16 @@ def make_node(stop, parameter_overrides=None):
         def _relay(self, msg) -> None:
             names, pos = self.relay.names_and_positions(msg)
             occluded = (pos == 0.0).all(axis=1)
-            problem = self.guard.check(names, pos, ~occluded, self.relay.stamp(msg), int(msg.frame_number))
+            stamp = self.relay.stamp(msg)
+            problem = self.guard.check(names, pos, ~occluded, stamp, int(msg.frame_number))
             if problem:
                 self.bad.report(*problem)
                 return
-            self.gaps.update(int(msg.frame_number))
-            self.pub.publish(arrays_to_marker_frame(self.relay.convert(names, pos, self.guard.last_stamp_ns, msg)))
+            frame = self.relay.convert(names, pos, stamp, msg)
+            self.gaps.update(int(frame.frame_number))
+            self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
+                                                      int(frame.frame_number), tuple(frame.names),
+                                                      frame.positions, frame.valid))
             self.published += 1
 
         def destroy_node(self):

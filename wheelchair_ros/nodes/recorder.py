@@ -13,7 +13,9 @@ The process runs rclpy's EventsExecutor: a pipeline at 1 kHz sends the recorder 
 messages/s, above what the single-threaded executor delivers. rclpy 9.1.2's EventsExecutor fails
 ("SystemError: null argument to internal routine") on a callback that takes the MessageInfo, so
 each message's log and publish time is its receipt time here (``time.time_ns()`` in the callback,
-microseconds after DDS received it), not the publisher's source timestamp.
+microseconds after DDS received it), not the publisher's source timestamp. The process runs
+with the CPU policy ``batch`` (``--cpu-policy``, :mod:`wheelchair_ros.nodes.runtime`): it keeps its
+CPU share but never preempts the live chain; its deep queues absorb the wait.
 
 Parameters: output (bag directory; never overwritten: an existing one gets ``_1``, ``_2``, ...),
 topics, exclude, include_hidden (also record hidden topics such as an action's ``_action/status``;

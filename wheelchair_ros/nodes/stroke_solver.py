@@ -18,7 +18,9 @@ Solves run on worker threads (one for service calls, one for a search), so the e
 serving callbacks (a cancel, another service call, the ``cycles`` subscription) during long work;
 the in-process MultiThreadedExecutor is avoided (ROS2_PIP.md section 3). The first solve compiles
 the numba kernels; the node does one warm-up solve at start, on a daemon thread so that Ctrl-C
-during a long first compile ends the process at once.
+during a long first compile ends the process at once. The process runs with the CPU policy
+``batch`` (``--cpu-policy``, :mod:`wheelchair_ros.nodes.runtime`), so a search on the same cores
+as a live capture does not delay it.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,

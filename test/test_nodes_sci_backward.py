@@ -1,0 +1,101 @@
+"""kinematics with ``rate_estimate: backward``: rates and energies of frame k published at frame k
+(no one-frame wait), equal to a backward difference of the analysis library's angles, and within
+the stated first-order bound of the thesis's central difference."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from nodes_sci_fixtures import BAG, bag_trial, node_args, stream_reference
+from ros_helpers import spawn, stop
+
+FRAMES = 720      # 6 s of the sample: several cycles
+
+
+def _rates(ref, key: str, dt: float) -> np.ndarray:
+    theta = np.array([r.angles[key] for r in ref])
+    return np.diff(theta) / dt                      # frame k's backward difference, k >= 1
+
+
+@pytest.mark.timeout(180)
+def test_backward_rates_are_published_at_their_own_frame(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.analysis import energies as en
+    from wheelchair_ros.nodes import session
+
+    procs = {"filter_projection": spawn(node_args("filter_projection")),
+             "kinematics": spawn(node_args("kinematics", "rate_estimate:=backward"))}
+    node = Node("backward_test", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        cap = session.Capture()
+        cap.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("angles", "energies", "events", "cycles")}, qos)
+        pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
+        session.wait_for_subscribers(node, ex, {session.topic("markers/raw"): ("filter_projection",),
+                                                session.topic("sagittal"): ("kinematics",)}, 60.0)
+        session.spin_until(ex, lambda: node.count_publishers(session.topic("energies")) >= 1, 10.0)
+        session.spin_until(ex, lambda: False, session.MATCH_GRACE)
+        frames = session.bag_frames(BAG)[:FRAMES]
+        session.replay(ex, pub, frames, 4.0)
+        assert session.spin_until(ex, lambda: cap.count("energies") >= FRAMES - 1, 30.0), cap.count("energies")
+    finally:
+        outs = {name: stop(p, signal.SIGINT, 20.0) for name, p in procs.items()}
+        ex.shutdown()
+        node.destroy_node()
+    assert all(rc == 0 for rc, _ in outs.values()), outs
+
+    trial, raw = bag_trial()
+    ref = stream_reference(trial)[:FRAMES]
+    dt = 1.0 / trial.rate
+    numbers = [f.frame_number for f in raw[:FRAMES]]
+    energies = cap.messages["energies"]
+    assert [int(m.frame_number) for m in energies] == numbers[1:]        # frame k's energies, sent at frame k
+
+    w_up, w_fo, w_wh = (_rates(ref, k, dt) for k in ("theta_up", "theta_fore", "wheel_angle"))
+    vel = np.array([m.velocity for m in cap.messages["angles"]])
+    np.testing.assert_allclose(vel[:, [0, 1, 2]], np.column_stack([w_up, w_fo, w_wh]), rtol=0, atol=1e-9)
+
+    p = en.BodyParameters()
+    th_up, th_fo = (np.array([r.angles[k] for r in ref[1:]]) for k in ("theta_up", "theta_fore"))
+    _, t_up, _, t_fo = en.table51(th_up, th_fo, w_up, w_fo, p)
+    t_wh = 0.25 * p.wheel_mass * p.wheel_radius ** 2 * w_wh ** 2
+    got = np.array([[m.kinetic_translational[0], m.kinetic_translational[1], m.kinetic_rotational[2]] for m in energies])
+    np.testing.assert_allclose(got, np.column_stack([t_up, t_fo, t_wh]), rtol=1e-9, atol=1e-9)
+
+    # vs the thesis's central rate of the same frame: exactly -(dt/2) times the second difference,
+    # i.e. (dt/2) theta'' to first order: on this 120 Hz sample up to 0.89 rad/s, 11 % of the peak rate
+    theta = np.array([r.angles["theta_up"] for r in ref])
+    central = (theta[2:] - theta[:-2]) / (2 * dt)
+    np.testing.assert_allclose(w_up[:-1] - central, -0.5 * np.diff(theta, 2) / dt, rtol=0, atol=1e-9)
+    assert np.max(np.abs(w_up[:-1] - central)) < 0.15 * np.max(np.abs(central))
+
+    ref_events = [(kind, f) for r in ref for kind, _, f in r.events]
+    got_events = [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
+                  for e in cap.messages["events"]]
+    assert got_events == ref_events                                   # events do not depend on rates
+    ref_cycles = [r.cycle for r in ref if r.cycle is not None]
+    cycles = cap.messages["cycles"]
+    assert len(cycles) == len(ref_cycles) > 0
+    for msg, cp in zip(cycles, ref_cycles):
+        assert msg.parameters.hub_distance == pytest.approx(cp.hub_distance, abs=1e-9)
+        assert msg.parameters.cycle_time == pytest.approx(cp.cycle_time, abs=1e-9)
+        assert msg.parameters.wheel_speed == pytest.approx(cp.wheel_speed_at_release, rel=0.02)
+
+
+def test_an_unknown_rate_estimate_is_refused_by_name():
+    from wheelchair_ros import rosenv
+
+    proc = subprocess.run([sys.executable, *node_args("kinematics", "rate_estimate:=forward")],
+                          env=rosenv.ros_environment(), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "parameter rate_estimate 'forward': choose one of central, backward" in proc.stderr
