@@ -179,14 +179,18 @@ class StreamingGapFiller:
         self.segments = [list(s) for s in (segments or [])]
         self.reference = [None] * len(self.segments)   # per segment: the last frame in which it was whole
 
+    def pass_through(self, x: np.ndarray) -> np.ndarray:
+        """The state update of a frame in which every marker is measured (and finite); returns it."""
+        self.gap_length[:] = 0
+        self.last = np.array(x, dtype=np.float64)    # replaced, never modified in place: safe to share
+        self.reference = [self.last] * len(self.segments)
+        return self.last
+
     def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(frame, dtype=np.float64)
         valid = np.isfinite(x).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(x).all(axis=1)
-        if valid.all():                       # nothing to bridge: update the state and pass through
-            self.gap_length[:] = 0
-            self.last = x.copy()              # replaced, never modified in place: safe to share
-            self.reference = [self.last] * len(self.segments)
-            return self.last, valid, np.zeros(len(x), dtype=int)
+        if valid.all():                       # nothing to bridge
+            return self.pass_through(x), valid, np.zeros(len(x), dtype=int)
         out = np.where(valid[:, None], x, np.nan)
         status = np.where(valid, MEASURED, MISSING)
         self.gap_length = np.where(valid, 0, self.gap_length + 1)

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wheelchair_ros.analysis.fastframe import compile_now, filter_project_common
 from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
 from wheelchair_ros.analysis.markerset import MarkerSet, config_path, load_marker_set, resolve
@@ -71,10 +72,14 @@ class Projected:
 
 
 class FilterProjection:
-    """The per-frame chain with its state (gap handler and filter); no ROS in here."""
+    """The per-frame chain with its state (gap handler and filter); no ROS in here.
+
+    ``fast=False`` keeps every frame on the numpy classes (the reference the compiled path of
+    common frames is tested against).
+    """
 
     def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
-                 max_gap: int, gap_mode: str) -> None:
+                 max_gap: int, gap_mode: str, fast: bool = True) -> None:
         probe = Trial(labels=tuple(labels), rate=rate, positions=np.zeros((1, len(labels), 3)),
                       valid=np.ones((1, len(labels)), bool))
         roles = resolve(markers, probe)
@@ -86,10 +91,21 @@ class FilterProjection:
         self.filter = StreamingButterworth(len(labels), rate, cutoff)
         ref = np.asarray(markers.horizon_reference, float)
         self._reference, self._reference_unit = ref.tolist(), (ref / np.linalg.norm(ref)).tolist()
+        self._ref_array, self._idx_array = ref.copy(), np.array(self._plane_idx)
+        sos = self.filter.design.sos
+        self._b, self._a = np.ascontiguousarray(sos[:, :3]), np.ascontiguousarray(sos[:, 4:])
+        self.fast = fast
+        if fast:
+            compile_now()
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
         """One frame: gaps, filter, then the plane of the filtered frame (5.2) and every marker's
-        coordinates in it (Eq. 5.1): one product with the basis (e_x, e_y, normal)."""
+        coordinates in it (Eq. 5.1): one product with the basis (e_x, e_y, normal). A frame with
+        every marker measured takes the compiled path (:mod:`~wheelchair_ros.analysis.fastframe`)."""
+        if self.fast and valid.all() and self.filter.started.all():
+            out = self._common(np.asarray(positions, dtype=np.float64))
+            if out is not None:
+                return out
         x, ok, status = self.gaps.step(positions, valid)
         y = self.filter.step(x, ok)
         ok = ok & np.isfinite(y).all(axis=1)
@@ -101,6 +117,19 @@ class FilterProjection:
         xy = local[:, :2]
         ok = ok & np.isfinite(xy).all(axis=1)
         return Projected(y, ok, status, np.array(origin), np.array(normal), np.array(e_x), np.array(e_y), xy,
+                         local[:, 2])
+
+    def _common(self, x: np.ndarray) -> Projected | None:
+        n = len(x)
+        y, local, plane, ok = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=bool)
+        if not filter_project_common(x, self._b, self._a, self.filter.state, self._idx_array, self._ref_array,
+                                     y, local, plane, ok):
+            return None
+        self.gaps.pass_through(x)
+        along = sum(a * b for a, b in zip(plane[2].tolist(), self._reference_unit))
+        if abs(along) < MIN_REFERENCE_ALIGNMENT:
+            check_reference_alignment(along, self._reference)
+        return Projected(y, ok, np.zeros(n, dtype=int), plane[0], plane[1], plane[2], plane[3], local[:, :2],
                          local[:, 2])
 
 
@@ -196,6 +225,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.last_stamp: int | None = None
             if labels:
                 self.setup(tuple(labels))
+            compile_now()        # the compiled path is ready before the first frame arrives
             self.create_subscription(MarkerFrame, "markers/raw", self.on_frame, qos_in, raw=True)
             self.create_timer(10.0, self.guard.log_summary)
 
