@@ -15,6 +15,26 @@ from ros_helpers import ROOT, spawn, spin_until
 TOPIC = "/wheelchair/markers/raw"
 
 
+def recorded_so_far(bag_dir, topic: str) -> int:
+    """Messages of ``topic`` in the flushed part of a bag directory that is still being written."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    count = 0
+    for path in bag_dir.glob("*.mcap"):
+        channels = set()
+        with open(path, "rb") as fh:
+            try:
+                for record in StreamReader(fh, emit_chunks=False, record_size_limit=None).records:
+                    if isinstance(record, Channel) and record.topic == topic:
+                        channels.add(record.id)
+                    elif isinstance(record, Message) and record.channel_id in channels:
+                        count += 1
+            except Exception:      # the unflushed end of a file being written
+                pass
+    return count
+
+
 @pytest.fixture
 def node_and_executor(ros_context):
     from rclpy.executors import SingleThreadedExecutor
@@ -57,8 +77,14 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
         assert out.wait_for("started recorder", 10.0, count=2), out.text
         assert out.wait_for("recording /wheelchair/markers/raw", 30.0, count=2), out.text
         t_again = time.monotonic()
-        # a late-joining reader is matched by the running source about 1 s later: give it 4 s of frames
-        assert spin_until(ex, lambda: sum(t > t_again for t in frames) > 480, 30.0), out.text
+        # a late-joining reader is matched by the running source about 1 s later (at times several):
+        # stream on until the new recording holds more than 60 frames, read from its flushed chunks
+        def restarted_records() -> int:
+            dirs = sorted((tmp_path / "out").iterdir())
+            return recorded_so_far(dirs[-1], TOPIC) if len(dirs) == 2 else 0
+
+        assert spin_until(ex, lambda: restarted_records() > 60, 30.0), out.text
+        assert sum(t > t_again for t in frames) > 60
     finally:
         rc = out.stop(timeout=30.0)
     text = out.text
