@@ -72,7 +72,6 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
         assert spin_until(ex, lambda: len(frames) > 60, 30.0), out.text
         pid = int(re.search(r"started recorder \(pid (\d+)\)", out.text).group(1))
         os.killpg(pid, signal.SIGKILL)
-        t_kill = time.monotonic()
         assert out.wait_for("recorder died (signal SIGKILL); restarting (1 of 3)", 10.0), out.text
         assert out.wait_for("started recorder", 10.0, count=2), out.text
         assert out.wait_for("recording /wheelchair/markers/raw", 30.0, count=2), out.text

@@ -59,7 +59,7 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
     oc = HEADER
     og, ob = oc + s * s, oc + s * s + s
     oa = ob + s * s + k
-    lines = [f"@njit(**_JIT)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
+    lines = ["@njit(**_JIT)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
     emit = lines.append
     for i in range(s):
         emit(f"    c{i} = math.cos(theta[{i}])")

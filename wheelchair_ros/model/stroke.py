@@ -529,7 +529,6 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
     t1, t2 = bc.release1_time, bc.release2_time
     w1, w2 = bc.wheel_speed - a * t1, bc.wheel_speed - a * (t1 + t2)
     th_w1 = bc.release[2] + bc.wheel_speed * t1 - 0.5 * a * t1 ** 2
-    th_w2 = bc.release[2] + bc.wheel_speed * (t1 + t2) - 0.5 * a * (t1 + t2) ** 2
 
     # Release 2 and the pushrim impact do not depend on Release 1
     r2 = solve_release2(S, bc, g_phase("release2"))
