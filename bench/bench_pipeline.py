@@ -107,6 +107,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str, rate_estima
     from wheelchair_msgs.msg import MarkerFrame, SegmentEnergies
     from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes, stamp_and_frame_number
     from wheelchair_ros.analysis import synth
+    from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES
     from wheelchair_ros.nodes import runtime, session
 
     load_start = os.getloadavg()[0]
@@ -114,7 +115,7 @@ def run_case(mode: str, rate: float, duration: float, executor: str, rate_estima
     n_frames = int(round(duration * rate))
     bag_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_")) / "bag"
     procs = start_nodes(mode, rate, bag_dir, executor, rate_estimate)
-    lag = 1 if rate_estimate == "central" else 0
+    lag = STREAMING_DIFFERENCES[rate_estimate].lag    # frames between a rate's frame and the one producing it
     node = Node("bench_pipeline", namespace=session.NAMESPACE)
     ex = runtime.make_executor("events")
     ex.add_node(node)

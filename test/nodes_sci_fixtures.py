@@ -94,6 +94,29 @@ def start_pipeline(ctx, bag_dir: Path) -> PipelineRun:
     return PipelineRun(capture, node, executor, procs, bag_dir, frames)
 
 
+def replay_through_chain(node, executor, outputs: tuple[str, ...], n_frames: int, done_topic: str,
+                         done_count: int, speed: float = 4.0):
+    """Capture ``outputs``, wait for filter_projection's and kinematics' inputs and a ``done_topic``
+    publisher, replay the sample bag's first ``n_frames`` on markers/raw and spin until
+    ``done_topic`` has ``done_count`` messages (30 s at most). Returns the capture."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes import session
+
+    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    cap = session.Capture()
+    cap.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in outputs}, qos)
+    pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
+    session.wait_for_subscribers(node, executor, {session.topic("markers/raw"): ("filter_projection",),
+                                                  session.topic("sagittal"): ("kinematics",)}, 60.0)
+    session.spin_until(executor, lambda: node.count_publishers(session.topic(done_topic)) >= 1, 10.0)
+    session.spin_until(executor, lambda: False, session.MATCH_GRACE)
+    session.replay(executor, pub, session.bag_frames(BAG)[:n_frames], speed)
+    session.spin_until(executor, lambda: cap.count(done_topic) >= done_count, 30.0)
+    return cap
+
+
 def stop_pipeline(run: PipelineRun) -> None:
     for name in ("filter_projection", "kinematics", "stroke_solver", "recorder"):
         proc = run.procs[name]

@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-from nodes_sci_fixtures import BAG, bag_trial, node_args, stream_reference
+from nodes_sci_fixtures import bag_trial, node_args, replay_through_chain, stream_reference
 from ros_helpers import spawn, stop
 
 FRAMES = 720      # 6 s of the sample: several cycles
@@ -25,11 +25,8 @@ def _rates(ref, key: str, dt: float) -> np.ndarray:
 def test_backward_rates_are_published_at_their_own_frame(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from wheelchair_msgs.msg import MarkerFrame
     from wheelchair_ros.analysis import energies as en
-    from wheelchair_ros.nodes import session
 
     procs = {"filter_projection": spawn(node_args("filter_projection")),
              "kinematics": spawn(node_args("kinematics", "rate_estimate:=backward"))}
@@ -37,17 +34,8 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     try:
-        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        cap = session.Capture()
-        cap.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("angles", "energies", "events", "cycles")}, qos)
-        pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
-        session.wait_for_subscribers(node, ex, {session.topic("markers/raw"): ("filter_projection",),
-                                                session.topic("sagittal"): ("kinematics",)}, 60.0)
-        session.spin_until(ex, lambda: node.count_publishers(session.topic("energies")) >= 1, 10.0)
-        session.spin_until(ex, lambda: False, session.MATCH_GRACE)
-        frames = session.bag_frames(BAG)[:FRAMES]
-        session.replay(ex, pub, frames, 4.0)
-        assert session.spin_until(ex, lambda: cap.count("energies") >= FRAMES - 1, 30.0), cap.count("energies")
+        cap = replay_through_chain(node, ex, ("angles", "energies", "events", "cycles"), FRAMES, "energies", FRAMES - 1)
+        assert cap.count("energies") >= FRAMES - 1, cap.count("energies")
     finally:
         outs = {name: stop(p, signal.SIGINT, 20.0) for name, p in procs.items()}
         ex.shutdown()

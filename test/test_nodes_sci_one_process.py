@@ -7,7 +7,7 @@ import signal
 
 import numpy as np
 import pytest
-from nodes_sci_fixtures import BAG, PARAMS, bag_trial, stream_reference
+from nodes_sci_fixtures import PARAMS, bag_trial, replay_through_chain, stream_reference
 from ros_helpers import spawn, stop
 
 CODE = ("import sys; from wheelchair_ros.launch import NodeSpec, run_one_process; "
@@ -20,9 +20,7 @@ FRAMES = 360
 def test_one_process_pipeline_matches_the_library(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from wheelchair_msgs.msg import MarkerFrame
     from wheelchair_msgs.srv import SolveStroke
     from wheelchair_ros.nodes import session
 
@@ -31,17 +29,8 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     try:
-        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        cap = session.Capture()
-        cap.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("angles", "events")}, qos)
-        pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
-        session.wait_for_subscribers(node, ex, {session.topic("markers/raw"): ("filter_projection",),
-                                                session.topic("sagittal"): ("kinematics",)}, 60.0)
-        session.spin_until(ex, lambda: node.count_publishers(session.topic("angles")) >= 1, 10.0)
-        session.spin_until(ex, lambda: False, session.MATCH_GRACE)
-        frames = session.bag_frames(BAG)[:FRAMES]
-        session.replay(ex, pub, frames, 4.0)
-        assert session.spin_until(ex, lambda: cap.count("angles") >= FRAMES - 2, 30.0), cap.count("angles")
+        cap = replay_through_chain(node, ex, ("angles", "events"), FRAMES, "angles", FRAMES - 2)
+        assert cap.count("angles") >= FRAMES - 2, cap.count("angles")
         client = node.create_client(SolveStroke, session.topic("solve_stroke"))
         assert session.spin_until(ex, client.service_is_ready, 30.0)
         fut = client.call_async(SolveStroke.Request())          # all zeros: refused, with the reason

@@ -56,24 +56,31 @@ def apply(discovery_range: str = DEFAULT_DISCOVERY_RANGE, **kwargs) -> None:
     os.environ.update(ros_environment(discovery_range=discovery_range, **kwargs))
 
 
+def split_option(argv: list[str], option: str, choices, default: str,
+                 normalise=lambda value: value) -> tuple[str, list[str]]:
+    """Take ``OPTION VALUE`` (or ``OPTION=VALUE``) out of ``argv``: the value (``default`` when
+    absent; ValueError unless one of ``choices``) and the remaining arguments."""
+    rest, value = [], default
+    it = iter(argv)
+    for arg in it:
+        if arg == option:
+            value = next(it, None)
+            if value is None:
+                raise ValueError(f"{option} needs a value: one of {', '.join(choices)}")
+        elif arg.startswith(option + "="):
+            value = arg.split("=", 1)[1]
+        else:
+            rest.append(arg)
+    value = normalise(value)
+    if value not in choices:
+        raise ValueError(f"{option} {value!r}: choose one of {', '.join(choices)}")
+    return value, rest
+
+
 def split_discovery_option(argv: list[str]) -> tuple[str, list[str]]:
     """Take ``--dds-discovery RANGE`` (or ``--dds-discovery=RANGE``) out of ``argv``.
 
     Returns the range (the default when absent) and the remaining arguments, so node entry points
     can strip it before handing the rest to rclpy.
     """
-    rest, value = [], DEFAULT_DISCOVERY_RANGE
-    it = iter(argv)
-    for arg in it:
-        if arg == DISCOVERY_OPTION:
-            value = next(it, None)
-            if value is None:
-                raise ValueError(f"{DISCOVERY_OPTION} needs a value: one of {', '.join(DISCOVERY_RANGES)}")
-        elif arg.startswith(DISCOVERY_OPTION + "="):
-            value = arg.split("=", 1)[1]
-        else:
-            rest.append(arg)
-    value = value.lower()
-    if value not in DISCOVERY_RANGES:
-        raise ValueError(f"{DISCOVERY_OPTION} {value!r}: choose one of {', '.join(DISCOVERY_RANGES)}")
-    return value, rest
+    return split_option(argv, DISCOVERY_OPTION, DISCOVERY_RANGES, DEFAULT_DISCOVERY_RANGE, str.lower)

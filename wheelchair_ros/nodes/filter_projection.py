@@ -110,14 +110,18 @@ class FilterProjection:
         y = self.filter.step(x, ok)
         ok = ok & np.isfinite(y).all(axis=1)
         origin, normal, e_x, e_y = frame_plane(*y[self._plane_idx].tolist(), self._reference)
-        along = sum(a * b for a, b in zip(e_x, self._reference_unit))
-        if abs(along) < MIN_REFERENCE_ALIGNMENT:
-            check_reference_alignment(along, self._reference)
+        self._check_alignment(e_x)
         local = (y - origin) @ np.array([e_x, e_y, normal]).T
         xy = local[:, :2]
         ok = ok & np.isfinite(xy).all(axis=1)
         return Projected(y, ok, status, np.array(origin), np.array(normal), np.array(e_x), np.array(e_y), xy,
                          local[:, 2])
+
+    def _check_alignment(self, e_x: list[float]) -> None:
+        """AnalysisError when the horizon reference is nearly perpendicular to this frame's e_x."""
+        along = sum(a * b for a, b in zip(e_x, self._reference_unit))
+        if abs(along) < MIN_REFERENCE_ALIGNMENT:
+            check_reference_alignment(along, self._reference)
 
     def _common(self, x: np.ndarray) -> Projected | None:
         n = len(x)
@@ -126,9 +130,7 @@ class FilterProjection:
                                      y, local, plane, ok):
             return None
         self.gaps.pass_through(x)
-        along = sum(a * b for a, b in zip(plane[2].tolist(), self._reference_unit))
-        if abs(along) < MIN_REFERENCE_ALIGNMENT:
-            check_reference_alignment(along, self._reference)
+        self._check_alignment(plane[2].tolist())
         return Projected(y, ok, np.zeros(n, dtype=int), plane[0], plane[1], plane[2], plane[3], local[:, :2],
                          local[:, 2])
 

@@ -113,6 +113,9 @@ def make_node(stop, parameter_overrides=None):
             if problem:
                 self.bad.report(*problem)
                 return
+            self._publish_arrays(frame)
+
+        def _publish_arrays(self, frame) -> None:
             self.gaps.update(int(frame.frame_number))
             self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
                                                       int(frame.frame_number), tuple(frame.names),
@@ -288,12 +291,7 @@ def make_node(stop, parameter_overrides=None):
             if problem:
                 self.bad.report(*problem)
                 return
-            frame = self.relay.convert(names, pos, stamp, msg)
-            self.gaps.update(int(frame.frame_number))
-            self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
-                                                      int(frame.frame_number), tuple(frame.names),
-                                                      frame.positions, frame.valid))
-            self.published += 1
+            self._publish_arrays(self.relay.convert(names, pos, stamp, msg))
 
         def destroy_node(self):
             if self._qtm is not None:

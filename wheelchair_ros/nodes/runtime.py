@@ -48,17 +48,10 @@ class StopEvent(threading.Event):
 
 def split_cpu_policy_option(argv: list[str], default: str = "normal") -> tuple[str, list[str]]:
     """Take ``--cpu-policy POLICY`` (or ``--cpu-policy=POLICY``) out of ``argv``."""
-    policy, rest, it = default, [], iter(argv)
-    for arg in it:
-        if arg == CPU_POLICY_OPTION:
-            policy = next(it, "")
-        elif arg.startswith(CPU_POLICY_OPTION + "="):
-            policy = arg.split("=", 1)[1]
-        else:
-            rest.append(arg)
-    if policy not in CPU_POLICIES:
-        raise SystemExit(f"{CPU_POLICY_OPTION} {policy!r}: choose one of {', '.join(CPU_POLICIES)}")
-    return policy, rest
+    try:
+        return rosenv.split_option(argv, CPU_POLICY_OPTION, CPU_POLICIES, default)
+    except ValueError as exc:          # a CLI error: the message, not a traceback
+        raise SystemExit(str(exc)) from None
 
 
 def apply_cpu_policy(policy: str) -> str:
