@@ -7,6 +7,8 @@ plane tilted 4 deg (roll) and 3 deg (yaw); wheels cambered 10 deg.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -95,10 +97,48 @@ def test_segment_energies_within_two_percent_of_cycle_peak(case):
         assert _per_cycle_rms_fraction(seg[name].rotational, true[f"{name}_rotational"], c) < 0.05, name
 
 
+def test_truth_events_come_from_the_generated_motion():
+    """The truth's contact and release instants are where the generated wrist path crosses the
+    rim band (pushrim radius + rim_band), found from the motion itself, not by the detector; the
+    frames are the first frame at or after contact and the last at or before release."""
+    cfg = synth.SynthConfig(duration=3.0, n_gaps=0, noise=0.0, skin_artefact=0.0)
+    trial, truth = synth.generate(cfg)
+    assert len(truth.contacts) == len(truth.releases) == 6
+    d = np.linalg.norm(truth.wrist - truth.hub, axis=1)
+    band = cfg.pushrim_radius + cfg.rim_band
+    for tc, tr, c, r in zip(truth.contact_times, truth.release_times, truth.contacts, truth.releases):
+        assert c - 1 < tc * cfg.rate <= c and r <= tr * cfg.rate < r + 1
+        assert np.all(d[c:r + 1] <= band) and d[c - 1] > band and d[r + 1] > band
+    # the generator's cycle: one push per cycle_time, all of the same length
+    assert np.allclose(np.diff(truth.contact_times), cfg.cycle_time, atol=1e-9)
+    assert np.ptp(truth.release_times - truth.contact_times) < 1e-9
+
+
+def test_detector_on_the_exact_distance_finds_the_generated_events():
+    """Noise-free wrist-hub distance, true pushrim radius: the detector's contacts are the truth's
+    frames.  Its release is the last frame before the distance leaves band + hysteresis, which the
+    wrist does 0.49 frames after leaving the band: so releases are the truth's or one frame later
+    (measured 13 and 8 of 21), and exactly the truth of a generator whose band includes the
+    hysteresis."""
+    cfg = synth.SynthConfig(noise=0.0, skin_artefact=0.0, n_gaps=0)
+    _, truth = synth.generate(cfg)
+    d = np.linalg.norm(truth.wrist - truth.hub, axis=1)
+    found = cycles.detect_pushes(d, push_distance=cfg.pushrim_radius, tolerance=cfg.rim_band)
+    assert len(found.contacts) == len(truth.contacts) == 21
+    assert np.array_equal(found.contacts, truth.contacts)
+    assert set((found.releases - truth.releases).tolist()) == {0, 1}
+    _, wide = synth.generate(replace(cfg, rim_band=cfg.rim_band + cycles.DEFAULT_HYSTERESIS))
+    assert np.array_equal(found.releases, wide.releases)
+
+
 @pytest.mark.timeout(120)
 def test_every_push_detected_within_one_frame(case):
+    """From the noisy markers (filtered, projected, push distance estimated from the data) against the
+    generator's truth: measured contacts -1..0 frames, releases 0..+1 frames (seed 3)."""
     _, truth, res = case
     assert len(res.pushes.contacts) == len(truth.contacts) >= 19
+    print(f"\ncontacts off by {sorted(set((res.pushes.contacts - truth.contacts).tolist()))} frames, "
+          f"releases by {sorted(set((res.pushes.releases - truth.releases).tolist()))}")
     assert np.max(np.abs(res.pushes.contacts - truth.contacts)) <= 1
     assert np.max(np.abs(res.pushes.releases - truth.releases)) <= 1
     assert len(res.cycles) == len(truth.contacts) - 1

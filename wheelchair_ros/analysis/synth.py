@@ -14,6 +14,16 @@ as a real set would (Table 3.1, both sides, epicondyles and styloids across the 
 rim markers per wheel with camber), and the recording gets Gaussian noise, a smooth skin-motion
 artefact on the body markers and occlusion gaps. Truth holds the joint centres the markers were
 made from, angles, rates, wheel speed, energies (Table 5.1) and the push events.
+
+The push events come from the generated motion itself, not from the push detector: the designed
+wrist touches the rim at mid-push (phase 0) and lifts off as ``recovery_lift * sin^2(pi s)``; after
+the harmonic truncation it passes 1.4-1.9 mm off the rim there. So, as in thesis 3.1.1,
+"on the pushrim" means within ``rim_band`` of the pushrim radius, and the truth holds the instants
+where the continuous wrist path (the closed-form series, or the ``angles`` callables) enters and
+leaves that band (``contact_times``, ``release_times``; root-found between fine samples) and the
+frames they fall on: the first frame at or after contact, the last at or before release. A push
+under way at the first frame or still open at the last is left out (its contact or release is not
+in the trial), as the detector does.
 """
 
 from __future__ import annotations
@@ -24,8 +34,9 @@ from typing import Callable
 
 import numpy as np
 import yaml
+from scipy.optimize import brentq
 
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, detect_pushes
+from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE
 from wheelchair_ros.analysis.energies import BodyParameters
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.trial import Trial
@@ -65,13 +76,14 @@ class SynthConfig:
     n_gaps: int = 6                               # short occlusions (fillable)
     gap_length: tuple[int, int] = (2, 10)
     long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
+    rim_band: float = DEFAULT_TOLERANCE           # m: the wrist this close to the pushrim is on it (3.1.1)
     seed: int = 1
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "cycle_time", "pushrim_radius", "upper_arm_length", "forearm_length"):
             if not getattr(self, name) > 0:
                 raise AnalysisError(f"synthetic trial: {name} must be positive, got {getattr(self, name)!r}")
-        for name in ("noise", "skin_artefact", "n_gaps", "long_gap"):
+        for name in ("noise", "skin_artefact", "n_gaps", "long_gap", "rim_band"):
             if getattr(self, name) < 0:
                 raise AnalysisError(f"synthetic trial: {name} must not be negative, got {getattr(self, name)!r}")
         if self.harmonics < 1 or not 1 <= self.gap_length[0] <= self.gap_length[1]:
@@ -107,8 +119,10 @@ class SynthTruth:
     forearm_twist: np.ndarray     # rotation of the styloid line about the forearm axis (rad)
     forearm_twist_rate: np.ndarray
     joint_centres_3d: dict[str, np.ndarray]
-    contacts: np.ndarray
-    releases: np.ndarray
+    contacts: np.ndarray          # frame indices: first frame on the pushrim
+    releases: np.ndarray          # frame indices: last frame on the pushrim
+    contact_times: np.ndarray     # s: the wrist enters the rim band (between frames in general)
+    release_times: np.ndarray     # s: ... and leaves it
     plane_origin: np.ndarray
     plane_normal: np.ndarray
     plane_e_x: np.ndarray
@@ -161,6 +175,36 @@ def _basis(cfg: SynthConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rot @ np.array([-1.0, 0, 0]), rot @ np.array([0, 0, 1.0]), rot @ np.array([0, 1.0, 0])
 
 
+def _rim_visits(cfg: SynthConfig, up: Callable[[np.ndarray], np.ndarray], fore: Callable[[np.ndarray], np.ndarray],
+                *, per_frame: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Instants (s) where the wrist of the motion ``(up(t), fore(t))`` enters and leaves the rim band.
+
+    The wrist-hub distance minus (pushrim radius + ``rim_band``) is sampled ``per_frame`` times a
+    frame over the trial and each sign change is root-found (scipy ``brentq``). Visits under way
+    at the first frame or still open at the last are dropped.
+    """
+    lu, lf = cfg.upper_arm_length, cfg.forearm_length
+    hub = cfg.hub_distance * np.array([np.cos(cfg.hub_angle), np.sin(cfg.hub_angle)])
+
+    def gap(tt: np.ndarray) -> np.ndarray:
+        a, b = up(tt), fore(tt)
+        wrist = np.stack([lu * np.cos(a) + lf * np.cos(b), lu * np.sin(a) + lf * np.sin(b)], axis=-1)
+        return np.linalg.norm(wrist - hub, axis=-1) - (cfg.pushrim_radius + cfg.rim_band)
+
+    t_end = (int(round(cfg.duration * cfg.rate)) - 1) / cfg.rate
+    tt = np.linspace(0.0, t_end, int(round(t_end * cfg.rate)) * per_frame + 1)
+    inside = gap(tt) <= 0.0
+    flips = np.flatnonzero(inside[1:] != inside[:-1])
+    root = lambda k: brentq(lambda x: float(gap(np.array([x]))[0]), tt[k], tt[k + 1], xtol=1e-12)
+    enter = [root(k) for k in flips if inside[k + 1]]
+    leave = [root(k) for k in flips if inside[k]]
+    if inside[0]:
+        leave = leave[1:]
+    if inside[-1]:
+        enter = enter[:-1]
+    return np.array(enter, float), np.array(leave, float)
+
+
 def generate(cfg: SynthConfig = SynthConfig(),
              angles: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None
              ) -> tuple[Trial, SynthTruth]:
@@ -176,6 +220,9 @@ def generate(cfg: SynthConfig = SynthConfig(),
         th_up, w_up = _series(*cu, s, cfg.cycle_time)
         th_fo, w_fo = _series(*cf, s, cfg.cycle_time)
         highest = cfg.harmonics / cfg.cycle_time
+        cycle_phase = lambda tt: ((tt - cfg.first_contact) / cfg.cycle_time) % 1.0
+        angles = (lambda tt: _series(*cu, cycle_phase(tt), cfg.cycle_time)[0],
+                  lambda tt: _series(*cf, cycle_phase(tt), cfg.cycle_time)[0])
     else:
         th_up, th_fo = angles[0](t), angles[1](t)
         w_up, w_fo = np.gradient(th_up, t), np.gradient(th_fo, t)
@@ -237,13 +284,15 @@ def generate(cfg: SynthConfig = SynthConfig(),
         gaps.append(("LMET1", start, start + cfg.long_gap))
     trial = Trial(labels=LABELS, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
                   source="synthetic", meta={"generator": "wheelchair_ros.analysis.synth"})
-    d = np.linalg.norm(wr_p - hub_p, axis=1)
-    events = detect_pushes(d, push_distance=cfg.pushrim_radius, tolerance=DEFAULT_TOLERANCE)
+    contact_times, release_times = _rim_visits(cfg, *angles)
+    contacts, releases = np.ceil(contact_times * cfg.rate - 1e-9), np.floor(release_times * cfg.rate + 1e-9)
+    seen = contacts <= releases                   # a visit between two frames is not on any frame
     truth = SynthTruth(times=t, highest_frequency=highest, shoulder=sh_p, elbow=el_p, wrist=wr_p, hub=hub_p,
                        l5=l5_p, theta_up=th_up, theta_fore=th_fo, omega_up=w_up, omega_fore=w_fo,
                        wheel_angle=wheel_angle, wheel_omega=wheel_omega, forearm_twist=pron,
                        forearm_twist_rate=pron_rate, joint_centres_3d=truth3d,
-                       contacts=events.contacts, releases=events.releases, plane_origin=origin,
+                       contacts=contacts[seen].astype(int), releases=releases[seen].astype(int),
+                       contact_times=contact_times[seen], release_times=release_times[seen], plane_origin=origin,
                        plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps)
     return trial, truth
 
@@ -301,6 +350,7 @@ def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synt
            for k, v in asdict(truth.config).items()}
     summary = {"highest_frequency_hz": float(truth.highest_frequency),
                "contact_frames": truth.contacts.tolist(), "release_frames": truth.releases.tolist(),
+               "contact_times_s": truth.contact_times.tolist(), "release_times_s": truth.release_times.tolist(),
                "gaps": [list(g) for g in truth.gaps], "config": cfg,
                "frame_numbering": "0-based frame index (C3D/CSV frame number = index + first_frame)"}
     paths["truth_yaml"].write_text(yaml.safe_dump(summary, sort_keys=False))
