@@ -37,16 +37,19 @@ def grid():
 
 @pytest.mark.timeout(600)
 def test_table_9_2_costs(grid):
-    ours = np.array([[grid.cell(t, a).muscle_energy_J for t in TIMES] for a in ANGLES])
+    """Every cell solved and near the thesis.  Achieved (2026-12-17): worst 19.1 % (0.04 s, -27 deg);
+    the five 0.04 s cells from -20 to -35 deg are 11.7-19.1 % off, the other 58 within 5.4 %; with
+    Release 1 >= 0.07 s the worst is 5.3 % (0.07 s, -20 deg)."""
     failed = grid.failed()
-    for c in failed:  # reported with the reason, never dropped
-        assert c.message and not np.isfinite(c.muscle_energy_J)
+    assert not failed, [(c.release1_time_s, c.upper_arm_end_deg, c.message) for c in failed]
+    ours = np.array([[grid.cell(t, a).muscle_energy_J for t in TIMES] for a in ANGLES])
     rel = np.abs(ours - TABLE_9_2) / TABLE_9_2
-    within = int(np.sum(rel[np.isfinite(rel)] <= 0.20))
-    print(f"\nTable 9.2: {within}/63 cells within 20 % ({int(np.sum(rel <= 0.10))} within 10 %), "
-          f"{len(failed)} failed; worst {np.nanmax(rel):.1%}")
+    print(f"\nTable 9.2: {int(np.sum(rel <= 0.20))}/63 cells within 20 % ({int(np.sum(rel <= 0.10))} within "
+          f"10 %); worst {rel.max():.1%}, worst with Release 1 >= 0.07 s {rel[:, 1:].max():.1%}")
     print(grid.table())
-    assert within >= 0.8 * 63
+    assert rel.max() <= 0.20                # achieved 19.1 %: margin 1.05x
+    assert np.sum(rel <= 0.10) >= 58        # achieved 58 of 63: no slack, any cell leaving 10 % fails
+    assert rel[:, 1:].max() <= 0.08         # Release 1 >= 0.07 s: achieved 5.3 %, margin 1.5x
 
 
 def test_table_9_2_trends(grid):
