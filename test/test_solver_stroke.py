@@ -22,6 +22,11 @@ CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 THESIS_9_2 = {"release (push -> release 1)": 18.824, "elbow lock (release 1)": -0.374,
               "release 1 -> release 2": 2.297, "pushrim contact": -1.897,
               "braking at contact (-> push)": -18.725}
+# relative tolerance per entry, about 1.5x what the default member achieves (2026-12-17)
+ENTRY_TOLERANCE = {"release (push -> release 1)": 0.020,     # achieved 1.37 % (19.082 J)
+                   "release 1 -> release 2": 0.033,          # achieved 2.22 % (2.2459 J)
+                   "pushrim contact": 0.036,                 # achieved 2.42 % (-1.9429 J)
+                   "braking at contact (-> push)": 0.029}    # achieved 1.94 % (-18.362 J)
 TABLE_9_1_PRE = np.array([-509.160, 686.557, 1211.613])
 TABLE_9_1_POST = np.array([-788.842, 1016.789, 940.960])
 
@@ -43,14 +48,16 @@ def test_section_9_2_totals(pc1):
     led = pc1.ledger
     assert led.distance == pytest.approx(3.218, abs=1e-3)
     assert pc1.pushrim_impact["pre_deg_s"][2] == pytest.approx(1211.6, abs=0.05)
-    assert led.muscle_energy == pytest.approx(39.846, rel=0.03)
-    assert led.cost_per_metre == pytest.approx(12.382, rel=0.03)
-    assert led.power_per_metre == pytest.approx(25.636, rel=0.03)
+    # achieved (2026-12-17) 0.39 %, 0.38 %, 0.38 % (39.690 J, 12.335 J/m, 25.538 W/m); tolerance 0.6 %: margin 1.5x
+    assert led.muscle_energy == pytest.approx(39.846, rel=0.006)
+    assert led.cost_per_metre == pytest.approx(12.382, rel=0.006)
+    assert led.power_per_metre == pytest.approx(25.636, rel=0.006)
 
 
 def test_section_9_2_entries(pc1):
-    """Every entry within 15 % except the elbow lock: the min-cost rule picks the family member
-    with (almost) no lock loss, where the thesis's 0.374 J is another member (fact 12)."""
+    """Every entry within its ENTRY_TOLERANCE except the elbow lock: the min-cost rule picks the
+    Release 1 family member with (almost) no lock loss, where the thesis's 0.374 J is another member
+    (section 9.2; see test_release1_family_contains_the_thesis_lock_loss)."""
     led = pc1.ledger
     print("\nsection 9.2, thesis vs ours (J):")
     for name, thesis in THESIS_9_2.items():
@@ -63,10 +70,9 @@ def test_section_9_2_entries(pc1):
         ours = led.entry(name).delta
         assert np.sign(ours) == np.sign(thesis) or abs(ours) < 1e-6
         if name != "elbow lock (release 1)":
-            assert ours == pytest.approx(thesis, rel=0.15), name
+            assert ours == pytest.approx(thesis, rel=ENTRY_TOLERANCE[name]), name
     assert -led.entry("elbow lock (release 1)").delta < 0.01
-    # impact loss = lock + pushrim; the pushrim part matches, the lock part is the rule's choice
-    assert -led.entry("pushrim contact").delta == pytest.approx(1.897, rel=0.03)
+    # impact loss = lock + pushrim; the pushrim part matches (above), the lock part is the rule's choice
     assert led.impact_loss == pytest.approx(-led.entry("pushrim contact").delta - led.entry("elbow lock (release 1)").delta)
     assert "min_cost" in pc1.phases["release1"].rule
 
