@@ -98,15 +98,25 @@ def test_pushrim_contact_energy_and_impulse():
     push = build_system(config("athlete_piston"), "attached")
     assert res.energy_before == pytest.approx(kinetic_energy(recovery, CONTACT, np.radians(PRE)))
     assert res.energy_after == pytest.approx(kinetic_energy(push, CONTACT, res.omega_plus))
-    assert 1.8 < res.energy_loss < 2.3               # thesis 1.897 J, faithful model about 2.1 J
+    # independent: the same impact from the sympy Lagrangians' mass matrices and hub Jacobian (Eq. 8.17
+    # as a KKT system, recovery system before, push system after); achieved agreement 1e-13
+    rec, ref = sympy_model("athlete_piston", "free"), sympy_model("athlete_piston", "attached")
+    m_after, jac_ref = ref.mass(CONTACT), ref.hub_jacobian(CONTACT)
+    kkt = np.block([[m_after, jac_ref.T], [jac_ref, np.zeros((2, 2))]])
+    v_plus = np.linalg.solve(kkt, np.concatenate([rec.mass(CONTACT) @ np.radians(PRE), np.zeros(2)]))[:3]
+    loss = rec.kinetic(CONTACT, np.radians(PRE)) - ref.kinetic(CONTACT, v_plus)
+    assert res.energy_loss == pytest.approx(loss, rel=1e-9)
+    # regression baseline: 2.0827 J from this call (athlete_piston.yaml, Table 9.1 pre-impact velocities),
+    # 2026-12-17; the thesis's pushrim loss is 1.897 J (section 9.2), 9.8 % less
+    assert res.energy_loss == pytest.approx(2.0827, abs=5e-4)
     # the hub does not move after contact, so its velocity is zero
-    ref = sympy_model("athlete_piston", "attached")
     assert ref.hub_jacobian(CONTACT) @ res.omega_plus == pytest.approx([0, 0], abs=1e-12)
     # impulse = dG/dTheta Lambda, and the hub impulse is minus Lambda
     jac = FixedHub(push).jacobian(CONTACT)
     assert res.generalized_impulse == pytest.approx(jac @ res.multipliers, abs=1e-10)
     assert res.impulses[0]["hub_x"] == pytest.approx(-res.multipliers[0])
-    # braking to the thesis's Push start velocities: about -18.4 J (thesis -18.725 J, fact 7)
+    # braking to the thesis's Push start velocities (section 9.2: -18.725 J); regression baseline:
+    # -18.408 J from this configuration, 2026-12-17
     start = kinetic_energy(push, CONTACT, np.radians([-228.405, 294.406, 272.450]))
     assert start - res.energy_after == pytest.approx(-18.4, abs=0.15)
 
