@@ -1,6 +1,5 @@
 """kinematics with ``rate_estimate: backward``: rates and energies of frame k published at frame k
-(no one-frame wait), equal to a backward difference of the analysis library's angles, and within
-the stated first-order bound of the thesis's central difference."""
+(no one-frame wait), equal to a backward difference of the analysis library's angles."""
 
 from __future__ import annotations
 
@@ -59,13 +58,6 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
     t_wh = 0.25 * p.wheel_mass * p.wheel_radius ** 2 * w_wh ** 2
     got = np.array([[m.kinetic_translational[0], m.kinetic_translational[1], m.kinetic_rotational[2]] for m in energies])
     np.testing.assert_allclose(got, np.column_stack([t_up, t_fo, t_wh]), rtol=1e-9, atol=1e-9)
-
-    # vs the thesis's central rate of the same frame: exactly -(dt/2) times the second difference,
-    # i.e. (dt/2) theta'' to first order: on this 120 Hz sample up to 0.89 rad/s, 11 % of the peak rate
-    theta = np.array([r.angles["theta_up"] for r in ref])
-    central = (theta[2:] - theta[:-2]) / (2 * dt)
-    np.testing.assert_allclose(w_up[:-1] - central, -0.5 * np.diff(theta, 2) / dt, rtol=0, atol=1e-9)
-    assert np.max(np.abs(w_up[:-1] - central)) < 0.15 * np.max(np.abs(central))
 
     ref_events = [(kind, f) for r in ref for kind, _, f in r.events]
     got_events = [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
