@@ -75,6 +75,8 @@ def test_table_4_5_within_3_percent(params, table):
 
 
 def test_fact_8_values():
+    """Regression baselines: the App. A frustum formulas on Table 4.2's segments, evaluated 2026-12-17
+    (upper arm 0.014101, 0.0024548 kg m^2, 45.855 %; forearm 0.0093428, 0.00097787 kg m^2, 45.549 %)."""
     up = frustum_inertia(*UPPER_ARM)
     fore = frustum_inertia(*FOREARM)
     assert (up.transverse_inertia, up.axial_inertia, 100 * up.com_fraction) == pytest.approx(

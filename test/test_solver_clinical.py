@@ -32,6 +32,8 @@ def test_ik_closes_the_push_chain_on_the_flexed_branch():
 
 def test_release_elbow_past_limit_and_the_exact_radius():
     bc = boundary_configurations(StrokeParameters(), ARM, DECEL)
+    # regression baselines from this IK, 2026-12-17: release elbow 162.393 deg at R_p = 0.186 m; 0.1807 m
+    # is the radius that puts it at 160 deg (159.999 deg)
     assert math.degrees(elbow_angle(*bc.release[:2])) == pytest.approx(162.4, abs=0.05)  # fact 4
     geo = ArmGeometry(0.275, 0.253, 0.1807)
     bc = boundary_configurations(StrokeParameters(), geo, DECEL)

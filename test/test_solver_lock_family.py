@@ -51,6 +51,7 @@ def test_chosen_member_is_the_cheapest(family):
 def test_thesis_lock_loss_needs_a_late_lock(family):
     """Section 9.2's 0.374 J is the member locking about 0.12 s after release (not 0.033 s)."""
     t = family.lock_time_for_loss(0.374)
+    # regression baseline: 0.12250 s from lock_family(piston_cycle_1.yaml, samples=12), 2026-12-17
     assert t == pytest.approx(0.1225, abs=2e-3)
     assert family.lock_time_for_loss(5.0) is None
 
@@ -80,6 +81,7 @@ def test_cli_lock_family_table_json_and_plot(tmp_path, capsys):
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "6", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["converged"] and len(data["lock_family"]["members"]) == 6
+    # regression baseline: 0.1225 s, as in test_thesis_lock_loss_needs_a_late_lock (6 samples here, so looser)
     assert data["lock_family"]["thesis_lock_time_s"] == pytest.approx(0.1225, abs=5e-3)
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "1"]) == 2
     assert "--family-samples" in capsys.readouterr().err

@@ -79,6 +79,7 @@ def test_gap_is_in_speed_not_in_direction(r2):
     assert np.all(np.abs(_rel_dev(v)) > 0.015)            # the gap itself
     assert angle_deg < 0.1
     assert np.all(np.abs(_rel_dev(scaled)) < 2.5e-3)
+    # regression baseline: 0.9601 from solve_release2 on piston_cycle_1.yaml, 2026-12-17
     assert ke_table / ke_ours == pytest.approx(0.960, abs=0.003)
 
 
@@ -90,6 +91,7 @@ def test_table_9_1_contradicts_energy_conservation_in_release2(r2):
     # our Release 2 conserves the arm's energy: KE gained = potential energy lost
     gained = kinetic_energy(S.arm, q_end, sol.y_end[2:]) - kinetic_energy(S.arm, q_start, sol.v0)
     assert gained == pytest.approx(drop, rel=1e-8)
+    # regression baseline: 1.6078 J from athlete_piston.yaml at the IK configurations, 2026-12-17
     assert drop == pytest.approx(1.608, abs=1e-3)
     # the thesis's jump alone (Release 1 ending at rest) already needs more than Table 9.1 holds
     needed = THESIS_R1_R2_JUMP + drop
@@ -98,6 +100,7 @@ def test_table_9_1_contradicts_energy_conservation_in_release2(r2):
     q_fact2 = np.radians([-43.575, -85.825])
     drop2 = potential_energy(S.arm, q_start) - potential_energy(S.arm, q_fact2)
     assert THESIS_R1_R2_JUMP + drop2 - kinetic_energy(S.arm, q_fact2, TABLE_9_1_PRE_ARM) > 0.2
+    # regression baseline: 2.2478 J from solve_release2 on piston_cycle_1.yaml, 2026-12-17
     assert kinetic_energy(S.arm, q_start, sol.v0) == pytest.approx(2.248, abs=2e-3)
 
 

@@ -87,6 +87,8 @@ def test_release1_family_contains_the_thesis_lock_loss(params):
         assert "fixed" in r.phases["release1"].rule
         losses.append(-r.ledger.entry("elbow lock (release 1)").delta)
         # the family's invariants (fact 12): release jump minus lock loss and R1->R2 stay put
+        # regression baseline: 2.2459 J is the default member's jump (solve_stroke on
+        # config/piston_cycle_1.yaml, 2026-12-17; thesis 2.297 J); these members give 2.2460-2.2474 J
         assert r.ledger.entry("release 1 -> release 2").delta == pytest.approx(2.2459, abs=2e-3)
     assert all(x >= 0 for x in losses) and losses == sorted(losses)
     assert losses[0] < 0.374 < losses[-1]
@@ -101,6 +103,7 @@ def test_cycle_energy_balance(pc1):
     w0 = pc1.boundaries.wheel_speed
     w1 = w0 - w.free_deceleration * 0.450
     recovery = 0.5 * I * (w0 ** 2 - w1 ** 2)
+    # regression baseline: 1.0052 J, this closed form with athlete_piston.yaml's wheel (Eq. 3.1), 2026-12-17
     assert recovery == pytest.approx(1.005, abs=2e-3)
     assert 0 < led.dissipated - recovery < 0.02  # a few mJ more during Push
 
@@ -146,8 +149,9 @@ def test_lock_impact_loses_energy_and_push_starts_in_tangent_space(pc1):
     assert abs(S.elbow.residual(ev.q)[0]) < 1e-9
     v0 = pc1.phases["push"].v0
     assert np.max(np.abs(S.hub.jacobian(pc1.boundaries.contact).T @ v0)) < 1e-9
-    # fact 16: the exact Push BVP needs a start wheel speed of about 300.6 deg/s
-    assert math.degrees(v0[2]) == pytest.approx(300.6, rel=0.01)
+    # the exact Push BVP needs a faster start than the thesis's 272.450 deg/s (section 9.2);
+    # regression baseline: 301.18 deg/s from solve_stroke on config/piston_cycle_1.yaml, 2026-12-17
+    assert math.degrees(v0[2]) == pytest.approx(301.18, rel=0.01)
 
 
 def test_pushrim_projection_of_table_9_1_at_the_ik_contact(pc1):
@@ -195,6 +199,7 @@ def test_fact_11_multiple_shooting_finds_the_small_solution(pc1):
     single = shoot_free(S.arm_c, q0, qf, 0.275)
     multi = shoot_free(S.arm_c, q0, qf, 0.275, segments=8)
     assert not single.converged and single.message
+    # regression baseline: (9.37056, -10.48453) rad/s from this multiple shooting, 2026-12-17
     assert multi.converged and np.allclose(multi.v0, [9.3706, -10.4845], atol=1e-4)
 
 
@@ -208,6 +213,7 @@ def test_release1_time_017_variant(params):
 def test_strict_policy_refuses_a_start_past_the_limit(params):
     with pytest.raises(StrokeParameterError) as err:
         solve_stroke(params.with_values(limit_policy="strict"))
+    # regression baseline: the release elbow of the Piston Cycle 1 inverse kinematics, 162.393 deg (2026-12-17)
     assert err.value.parameter == "limit_policy" and "162.39" in str(err.value)
 
 
