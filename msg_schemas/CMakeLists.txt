@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StrokeSolution.msg"
   "msg/CycleSummary.msg"
   "msg/SearchAxis.msg"
+  "msg/StreamProgress.msg"
   "srv/SolveStroke.srv"
   "srv/SolveLastCycle.srv"
   "action/SearchMotionSpace.action"

@@ -87,7 +87,9 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     finally:
         rc = out.stop(timeout=30.0)
     text = out.text
-    assert rc == 0, text
+    assert rc == 3, text                            # completed, with the recorder's gap named
+    assert "completed with data missing (exit code 3)" in text, text
+    assert "data missing: /wheelchair/markers/raw -> recorder" in text, text
     assert "started marker_source" in text and text.count("started marker_source") == 1   # never restarted
     assert text.index("marker_source stopped") < text.index("recorder stopped")          # source first
     assert "restarted during the run: recorder (1x)" in text                            # said at the end
@@ -96,12 +98,14 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     assert recover(killed)[0].status == "recovered"
 
 
-@pytest.mark.timeout(120)
-@pytest.mark.parametrize("mode", ["processes", "one-process", "one-process-events"])
-def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
-    """The source waits until the recorder and the downstream nodes are subscribed, so the bag holds
-    every frame of every topic (a recorder that matched late lost the first outputs) and the
-    pipeline ends with its bag source."""
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize("mode,rate", [("processes", "3"), ("one-process", "3"), ("one-process-events", "3"),
+                                       ("processes", "1"), ("one-process", "1")])
+def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode, rate):
+    """The source waits until the recorder and the downstream nodes are subscribed and then never
+    leads the slowest of them by more than the flow window, so the bag holds every frame of every
+    topic at the rate a user replays (1x) and faster, and the pipeline ends when the recorder has
+    written everything (exit code 0)."""
     import json
 
     from wheelchair_ros.bags.reading import bag_info
@@ -109,15 +113,16 @@ def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode):
     golden = json.loads((ROOT / "test" / "golden" / "sample_trial.json").read_text())
     extra = {"processes": [], "one-process": ["--one-process"],
              "one-process-events": ["--one-process", "--executor", "events"]}[mode]
-    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "3", "--record",
+    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", rate, "--record",
                    str(tmp_path / "out"), *extra)
     out = OutputWatcher(proc)
     try:
-        rc = proc.wait(100)
+        rc = proc.wait(130)
     finally:
         out.stop()
     assert rc == 0, out.text
     assert "pipeline ready after" in out.text, out.text
+    assert "complete: every stage took in every frame (recorder, filter_projection, kinematics)" in out.text
     (bag,) = (tmp_path / "out").iterdir()
     counts = {t: i.message_count for t, i in bag_info(bag).topics.items()}
     n = 1200

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import TextIO
 
 from wheelchair_ros import rosenv
+from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
 
 NODES = {
     "recorder": "wheelchair_ros.nodes.recorder",
@@ -39,6 +40,9 @@ NODES = {
     "player": "wheelchair_ros.nodes.player",
 }
 PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source")
+# stopped upstream first, so each stage takes in what the one before sent; the recorder closes last
+SHUTDOWN_ORDER = ("marker_source", "player", "filter_projection", "kinematics", "stroke_solver", "recorder")
+EXIT_COMPLETE, EXIT_FAILED, EXIT_GAPS = 0, 1, 3   # 3: the run completed, but data is missing (named)
 RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
 # topics each node publishes and subscribes (relative to the namespace); the source waits for them
 PUBLISHES = {"marker_source": ("markers/raw", "/diagnostics"),
@@ -62,6 +66,7 @@ class NodeSpec:
     restart: bool = True
     max_restarts: int = 3
     ends_launch: bool = False
+    stop_timeout: float = 10.0     # [s] after SIGINT before SIGKILL
 
     def __post_init__(self) -> None:
         if not self.module:
@@ -115,11 +120,15 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
         if name == "marker_source":
             params.update({"source": source, **(source_params or {})})
             if not spec.live:
+                if any(n in FLOW_NODES for n in names):
+                    params.setdefault("flow_consumers", [n for n in names if n in FLOW_NODES])
                 params.setdefault("wait_for_subscribers", sum(n in RAW_MARKER_SUBSCRIBERS for n in names))
                 if graph_requirements(names):
                     params.setdefault("wait_for_graph", graph_requirements(names))
                 params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
-        specs.append(NodeSpec(name, params, ends_launch=name == "marker_source" and not spec.live))
+        is_source = name == "marker_source"
+        specs.append(NodeSpec(name, params, ends_launch=is_source and not spec.live,
+                              stop_timeout=10.0 + (END_TIMEOUT if is_source else 0.0)))
     return specs
 
 
@@ -173,6 +182,7 @@ class Launcher:
         self.children: list[_Child] = []
         self.failed: list[str] = []
         self.restarted: dict[str, int] = {}
+        self.data_missing = False
         self.interrupted = ""
         self.stop = threading.Event()
         self._lock = threading.Lock()
@@ -212,8 +222,10 @@ class Launcher:
         how = f"signal {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
         if child.reader is not None:
             child.reader.join(timeout=1.0)
-        if rc == 0 and child.spec.ends_launch:
-            self.say("launch", f"{child.spec.name} finished; shutting the pipeline down")
+        if rc in (EXIT_COMPLETE, EXIT_GAPS) and child.spec.ends_launch:
+            self.data_missing = rc == EXIT_GAPS
+            self.say("launch", f"{child.spec.name} finished" + (" with data missing" if self.data_missing else "")
+                     + "; shutting the pipeline down")
             self.stop.set()
             return
         if rc == 0:
@@ -245,9 +257,15 @@ class Launcher:
                         break
             self.stop.wait(0.1)
 
-    def shutdown(self, timeout: float = 10.0) -> None:
-        """SIGINT every child in reverse start order and wait; SIGKILL what is left after ``timeout``."""
-        for child in reversed(self.children):
+    def shutdown(self) -> None:
+        """SIGINT every child in :data:`SHUTDOWN_ORDER` (the source first, the recorder last) and wait
+        for each; SIGKILL one still running after its ``stop_timeout``. A source on SIGINT ends its
+        stream and waits until the others have taken in what it sent (exit 3 if they have not)."""
+        def rank(child: _Child) -> float:
+            name = child.spec.name
+            return SHUTDOWN_ORDER.index(name) if name in SHUTDOWN_ORDER else SHUTDOWN_ORDER.index("recorder") - 0.5
+        for child in sorted(self.children, key=rank):
+            timeout = child.spec.stop_timeout
             if child.proc.poll() is None:
                 try:
                     os.killpg(child.proc.pid, signal.SIGINT)
@@ -263,12 +281,16 @@ class Launcher:
             rc = child.proc.returncode
             if child.reader is not None:
                 child.reader.join(timeout=2.0)
-            if rc not in (0, None) and not (rc < 0 and -rc == signal.SIGINT):
+            if rc == EXIT_GAPS and child.spec.ends_launch:
+                self.data_missing = True
+            elif rc not in (0, None) and not (rc < 0 and -rc == signal.SIGINT):
                 self.failed.append(child.spec.name)
             self.say("launch", f"{child.spec.name} stopped (exit code {rc})")
 
     def run(self) -> int:
-        """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down; 0 if no node failed."""
+        """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down. Returns 0 when every
+        stage took in every frame, 3 when the run completed with data missing (a restarted node, a
+        gap the source named, the hang guard), 1 when a node failed for good."""
         def interrupt(signum, frame) -> None:
             self.interrupted = signal.Signals(signum).name
             self.stop.set()
@@ -288,7 +310,14 @@ class Launcher:
                 f"{n} ({k}x)" for n, k in self.restarted.items()) + "; their outputs have a gap while they were down")
         if self.failed:
             self.say("launch", f"failed: {', '.join(dict.fromkeys(self.failed))}")
-        return 1 if self.failed else 0
+            return EXIT_FAILED
+        if self.restarted or self.data_missing:
+            self.say("launch", f"completed with data missing (exit code {EXIT_GAPS}): "
+                               + "; ".join(filter(None, ["the gaps are named above" if self.data_missing else "",
+                                                          "restarted nodes lack what arrived while they were down"
+                                                          if self.restarted else ""])))
+            return EXIT_GAPS
+        return EXIT_COMPLETE
 
 
 def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = None,

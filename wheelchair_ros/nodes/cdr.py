@@ -461,3 +461,22 @@ class PointListsWriter:
         for view, pts in zip(views, lists):
             view[...] = pts
         return bytes(buf)
+
+
+def capture_stamp_reader(message_class):
+    """A function: serialized message of ``message_class`` -> the capture stamp it carries [ns].
+
+    A message whose first field is a ``std_msgs/Header`` has it there; a ``MarkerArray`` in its
+    first marker's header. Anything else (or bytes too short) gives 0: counted, but without a stamp.
+    """
+    fields = list(message_class.get_fields_and_field_types().values())
+    first = fields[0] if fields else ""
+    offset = 4 if first == "std_msgs/Header" else 8 if first == "sequence<visualization_msgs/Marker>" else None
+
+    def stamp(data: bytes) -> int:
+        if offset is None or len(data) < offset + 8 or (offset == 8 and not _U32.unpack_from(data, 4)[0]):
+            return 0
+        sec, nsec = _STAMP.unpack_from(data, offset)
+        return sec * 1_000_000_000 + nsec
+
+    return stamp

@@ -203,7 +203,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from rclpy.node import Node
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
-    from wheelchair_ros.nodes.cdr import MarkerWriter
+    from wheelchair_ros.nodes.cdr import MarkerWriter, capture_stamp_reader
+    from wheelchair_ros.nodes.flow import ProgressReporter
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import declare_qos
 
@@ -228,6 +229,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if labels:
                 self.setup(tuple(labels))
             compile_now()        # the compiled path is ready before the first frame arrives
+            self.topics = [self.resolve_topic_name(t) for t in ("markers/raw", "markers/filtered", "sagittal")]
+            self.stamp_of = capture_stamp_reader(MarkerFrame)
+            self.flow = ProgressReporter(self, NODE_NAME, inputs=["markers/raw"])
             self.create_subscription(MarkerFrame, "markers/raw", self.on_frame, qos_in, raw=True)
             self.create_timer(10.0, self.guard.log_summary)
 
@@ -238,6 +242,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                    f"gaps: {self.gap_mode} up to {self.max_gap} frames")
 
         def on_frame(self, raw: bytes) -> None:
+            self.flow.took(self.topics[0], self.stamp_of(raw))
+            self.process(raw)
+            self.flow.frame_done()
+
+        def process(self, raw: bytes) -> None:
             frame = read_frame(raw, self.reader, self.guard, self.last_stamp)
             if frame is None:
                 return
@@ -259,6 +268,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.pub_sagittal.publish(self.writer.sagittal_frame(msg.header, msg.frame_number, out.origin, out.normal,
                                                                  out.e_x, out.e_y, labels, out.xy, out.out_of_plane,
                                                                  out.valid))
+            self.flow.gave(self.topics[1], msg.stamp_ns)
+            self.flow.gave(self.topics[2], msg.stamp_ns)
 
         def destroy_node(self):
             self.guard.log_summary(False)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -220,7 +221,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
     from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
     from wheelchair_ros.nodes import guard as g
-    from wheelchair_ros.nodes.cdr import CdrError, MarkerWriter, PointListsWriter, SagittalFrameReader, header_fields
+    from wheelchair_ros.nodes.cdr import (CdrError, MarkerWriter, PointListsWriter, SagittalFrameReader,
+                                          capture_stamp_reader, header_fields)
+    from wheelchair_ros.nodes.flow import ProgressReporter
     from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
     from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.qos import declare_qos
@@ -261,8 +264,17 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.recent: deque = deque(maxlen=2)       # (CDR header, frame_number, angles, distance) of the last frames
             self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
             self.cycle_index = -1
+            self.test_delay = float(self.declare_parameter("test_delay_per_frame", 0.0).value)  # [s] tests only
+            self.stamp_of = capture_stamp_reader(SagittalFrame)
+            self.sagittal_topic = self.resolve_topic_name("sagittal")
+            self.flow = ProgressReporter(self, NODE_NAME, inputs=["sagittal"])
             self.create_subscription(SagittalFrame, "sagittal", self.on_frame, qos_in, raw=True)
             self.create_timer(10.0, self.guard.log_summary)
+
+        def publish(self, pub, msg, stamp_ns: int) -> None:
+            """Publish and count (flow control: :mod:`wheelchair_ros.nodes.flow`)."""
+            pub.publish(msg)
+            self.flow.gave(pub.topic_name, stamp_ns)
 
         def read(self, raw: bytes):
             try:
@@ -309,6 +321,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             return msg.stamp_ns, msg.frame_number, msg.header, xy, oop, Plane(msg.origin, msg.normal, msg.e_x, msg.e_y)
 
         def on_frame(self, raw: bytes) -> None:
+            self.flow.took(self.sagittal_topic, self.stamp_of(raw))
+            if self.test_delay:
+                time.sleep(self.test_delay)     # a slow consumer, for the flow-control tests
+            self.process(raw)
+            self.flow.frame_done()
+
+        def process(self, raw: bytes) -> None:
             got = self.read(raw)
             if got is None:
                 return
@@ -320,9 +339,10 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.recent.append((raw_header, number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
                 header0, number0, angles, _ = self.recent[-1 - self.stream.lag]
-                self.pub_angles.publish(self.writer.joint_state(header0, ANGLE_NAMES, [angles[k] for k in _KEYS],
-                                                                [out.rates[k] for k in _KEYS]))
-                self.publish_energies(header0, number0, out.energies)
+                stamp0 = header_fields(header0)[0]
+                self.publish(self.pub_angles, self.writer.joint_state(header0, ANGLE_NAMES, [angles[k] for k in _KEYS],
+                                                                      [out.rates[k] for k in _KEYS]), stamp0)
+                self.publish_energies(header0, number0, out.energies, stamp0)
             for kind, _, f in out.events:
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
@@ -333,13 +353,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if self.stick_every and out.step % self.stick_every == 0:
                 self.publish_stick(raw_header, out.lab(), plane)
 
-        def publish_energies(self, raw_header: bytes, number: int, energies) -> None:
+        def publish_energies(self, raw_header: bytes, number: int, energies, stamp_ns: int) -> None:
             names = SEGMENTS if len(energies) == len(SEGMENTS) else tuple(s for s in SEGMENTS if s in energies)
             terms = [(float(e.potential), float(e.kinetic), float(e.rotational)) for e in map(energies.get, names)]
             ok = [math.isfinite(v + t + r) for v, t, r in terms]
-            self.pub_energies.publish(self.writer.segment_energies(
+            self.publish(self.pub_energies, self.writer.segment_energies(
                 raw_header, number, names, [t[0] for t in terms], [t[1] for t in terms], [t[2] for t in terms], ok,
-                float(sum(sum(t) for t, v in zip(terms, ok) if v))))
+                float(sum(sum(t) for t, v in zip(terms, ok) if v))), stamp_ns)
 
         def publish_event(self, kind: str, back: int) -> None:
             raw_header, number, angles, distance = self.recent[-1 - back]
@@ -359,20 +379,20 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 index = self.cycle_index
                 if "contact" in self.marks:
                     duration = (stamp - self.marks["contact"][0]) * 1e-9
-            self.pub_events.publish(StrokeEvent(
+            self.publish(self.pub_events, StrokeEvent(
                 header=header, kind=kinds[kind], cycle_index=max(index, 0), frame_number=number,
                 wheel_angle=angles["wheel_contact_angle"], pushrim_contact_angle=angles["pushrim_contact_angle"],
-                wrist_hub_distance=distance, duration=duration))
+                wrist_hub_distance=distance, duration=duration), stamp)
 
         def publish_cycle(self, header, cp: CycleParameters) -> None:
             first = stamp_to_ns(header.stamp) - round((cp.next_contact_frame - cp.contact_frame) * 1e9 / self.rate)
             rel = first + round((cp.release_frame - cp.contact_frame) * 1e9 / self.rate)
             notes = list(cp.notes) + [f"mean wheel speed over the cycle {cp.wheel_speed:.6g} rad/s; "
                                       f"wheel_speed is the speed at release (Release 1 start)"]
-            self.pub_cycles.publish(CycleSummary(
+            self.publish(self.pub_cycles, CycleSummary(
                 header=header, cycle_index=max(self.cycle_index - 1, 0), contact_stamp=ns_to_stamp(first),
                 release_stamp=ns_to_stamp(rel), next_contact_stamp=header.stamp,
-                parameters=StrokeParameters(**stroke_parameters_fields(cp)), notes=notes))
+                parameters=StrokeParameters(**stroke_parameters_fields(cp)), notes=notes), stamp_to_ns(header.stamp))
 
         def publish_stick(self, raw_header: bytes, lab: dict[str, np.ndarray], plane: Plane) -> None:
             hub = lab["hub"]
@@ -380,7 +400,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                      circle(hub, self.stream.params.wheel_radius, plane), circle(hub, self.push_distance, plane),
                      np.array(self.path, float).reshape(-1, 3)]
             stamp, frame_id = header_fields(raw_header)
-            self.pub_stick.publish(self.stick_writer.serialize(frame_id, stamp, lists))
+            self.publish(self.pub_stick, self.stick_writer.serialize(frame_id, stamp, lists), stamp)
 
         def destroy_node(self):
             self.guard.log_summary(False)

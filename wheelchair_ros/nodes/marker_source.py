@@ -33,6 +33,7 @@ import sys
 import threading
 import time
 
+from wheelchair_ros.nodes import flow
 from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
 from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
@@ -74,6 +75,10 @@ def make_node(stop, parameter_overrides=None):
             if bad:
                 raise SourceError(f"wait_for_graph entries are 'TOPIC NODE'; got {bad}")
             self.match_grace = float(p("match_grace", 1.0).value)
+            consumers = [c for c in declare_string_list(self, "flow_consumers") if c]
+            window = int(p("flow_window", flow.WINDOW).value)
+            stall = float(p("flow_stall_timeout", flow.STALL_TIMEOUT).value)
+            end_timeout = float(p("flow_end_timeout", flow.END_TIMEOUT).value)
             period = float(p("diagnostics_period", 1.0).value)
             if self.rate <= 0:
                 raise SourceError(f"rate must be > 0 (a playback speed factor), got {self.rate}")
@@ -82,10 +87,16 @@ def make_node(stop, parameter_overrides=None):
             self.writer = MarkerWriter()
             self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
             self.stop = stop
+            self.interrupted = getattr(stop, "interrupted", threading.Event())
+            self.gate = flow.FlowGate(self, consumers if not self.spec.live else [], TOPIC, window=window,
+                                      stall_timeout=stall, end_timeout=end_timeout)
+            if self.gate.active:
+                stop.takes_interrupt = True     # Ctrl-C ends the stream; the pipeline still takes in what was sent
             self.guard = MarkerFrameGuard(names)
             self.bad = BadInputLog(self.get_logger().warning, "frame")
             self.gaps = FrameGapCounter()
             self.published = 0
+            self.missing: list[str] = []
             self._reported = (0, 0, 0)
             self._last_diag = (time.monotonic(), 0)
             self.stamp_rule = "capture time"
@@ -95,25 +106,29 @@ def make_node(stop, parameter_overrides=None):
             getattr(self, f"_start_{self.spec.kind}")()
 
         # ---------------------------------------------------------------- publishing
-        def emit(self, msg) -> None:
-            """Check, count and publish one MarkerFrame."""
+        def emit(self, msg) -> bool:
+            """Check, count and publish one MarkerFrame; False if it was bad input (skipped)."""
             problem = self.guard.check_msg(msg)
             if problem:
                 self.bad.report(*problem)
-                return
+                return False
             self.gaps.update(int(msg.frame_number))
             self.pub.publish(msg)
             self.published += 1
+            self.gate.sent(stamp_to_ns(msg.header.stamp))
+            return True
 
-        def emit_arrays(self, frame) -> None:
+        def emit_arrays(self, frame) -> bool:
             """Check, count and publish one frame given as arrays, serialized directly (no Point
             objects: a live 1 kHz stream costs a few microseconds per frame)."""
             problem = self.guard.check(frame.names, frame.positions, frame.valid, frame.stamp_ns,
                                        int(frame.frame_number))
             if problem:
                 self.bad.report(*problem)
-                return
+                return False
             self._publish_arrays(frame)
+            self.gate.sent(frame.stamp_ns)
+            return True
 
         def _publish_arrays(self, frame) -> None:
             self.gaps.update(int(frame.frame_number))
@@ -133,9 +148,12 @@ def make_node(stop, parameter_overrides=None):
                       "last_frame_number": self.gaps.last if self.gaps.last is not None else "",
                       "publish_rate_hz": f"{rate:.1f}", "stamp": self.stamp_rule,
                       "bad_input_total": self.bad.total,
-                      **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())}}
+                      **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())},
+                      **{f"missing.{i}": line for i, line in enumerate(self.missing)}}
             message = (f"{self.published} frames, {self.gaps.dropped} dropped in {self.gaps.gaps} gaps, "
-                       f"bad input: {self.bad.summary()}" + ("; source ended" if final else ""))
+                       f"bad input: {self.bad.summary()}" + ("; source ended" if final else "")
+                       + (f"; data missing in {len(self.missing)} place(s)" if self.missing else ""))
+            worse = worse or bool(self.missing)
             self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
                                                    message, values, "warn" if worse else "ok",
                                                    hardware_id=values["source"]))
@@ -144,7 +162,7 @@ def make_node(stop, parameter_overrides=None):
         # ---------------------------------------------------------------- paced sources (bag, file)
         def not_ready(self) -> list[str]:
             """What the stream still waits for (empty: ready)."""
-            missing = []
+            missing = [f"progress from {n}" for n in self.gate.unheard()]
             own = {self.pub.topic_name: self.pub, self.diag_pub.topic_name: self.diag_pub}
             needed = {self.pub.topic_name: self.wait_for}
             for topic, node in self.wait_graph:
@@ -161,7 +179,7 @@ def make_node(stop, parameter_overrides=None):
             return missing
 
         def _wait_for_subscribers(self) -> None:
-            if not self.wait_for and not self.wait_graph:
+            if not self.wait_for and not self.wait_graph and not self.gate.active:
                 return
             t0 = time.monotonic()
             deadline = t0 + self.wait_timeout
@@ -178,7 +196,10 @@ def make_node(stop, parameter_overrides=None):
                                    f"({len(self.wait_graph)} subscriptions in place); streaming")
 
         def _pace(self, passes) -> None:
-            """Publish frames at their capture spacing divided by ``rate``; ``passes`` yields iterators."""
+            """Publish frames at their capture spacing divided by ``rate``, never more than the flow
+            window ahead of the slowest consumer; ``passes`` yields iterators. At the end (or on
+            Ctrl-C) wait until the pipeline has taken in what was sent, and exit 0 when nothing is
+            missing, 3 when something is (each gap named on /diagnostics and in the log)."""
             try:
                 self._wait_for_subscribers()
                 t_wall0, t_cap0 = time.monotonic(), None
@@ -187,19 +208,44 @@ def make_node(stop, parameter_overrides=None):
                         t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
                         t_cap0 = t_cap if t_cap0 is None else t_cap0
                         delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
-                        if self.stop.is_set() or (delay > 0 and self.stop.wait(delay)):
+                        if self.interrupted.is_set() or (delay > 0 and self.interrupted.wait(delay)):
                             self.get_logger().info(f"stopped after {self.published} frames (interrupted)")
+                            return self._end("interrupted")
+                        if self.gate.active and not self.gate.ledger.may_send(time.monotonic()):
+                            held = time.monotonic()
+                            if not self.gate.wait_to_send(self.interrupted, self.stop):
+                                self.get_logger().info(f"stopped after {self.published} frames (interrupted)")
+                                return self._end("interrupted")
+                            t_wall0 += time.monotonic() - held     # the replay takes longer; no burst after
+                        if self.stop.is_set():
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
-                if self.qos.reliability.name == "RELIABLE":
-                    self.pub.wait_for_all_acked(Duration(seconds=5.0))
-                self.report(final=True)
-                self.get_logger().info(f"source ended after {self.published} frames "
-                                       f"({self.gaps.dropped} dropped, bad input: {self.bad.summary()})")
-                self.stop.finish(0)
+                self._end("source ended")
             except Exception as exc:  # end the process with the reason instead of a silent thread death
                 self.get_logger().error(f"source failed: {type(exc).__name__}: {exc}")
                 self.stop.finish(1, str(exc))
+
+        def _end(self, how: str) -> None:
+            """The end of a paced stream: wait for the pipeline, report what is missing, finish."""
+            if self.qos.reliability.name == "RELIABLE":
+                self.pub.wait_for_all_acked(Duration(seconds=5.0))
+            code, gaps = 0, []
+            if self.gate.active:
+                complete, pending = self.gate.wait_for_end(self.stop)
+                gaps = [g.line() for g in self.gate.gaps()]
+                if not complete:
+                    gaps.append(f"hang guard: nothing reported progress for {self.gate.end_timeout:g} s; "
+                                f"not confirmed: {', '.join(pending)}")
+                code = 3 if gaps else 0
+            self.missing = gaps
+            self.report(final=True)
+            self.get_logger().info(f"{how} after {self.published} frames ({self.gaps.dropped} dropped, "
+                                   f"bad input: {self.bad.summary()})")
+            if self.gate.active and not gaps:
+                self.get_logger().info(f"complete: every stage took in every frame ({', '.join(self.gate.ledger.consumers)})")
+            for line in gaps:
+                self.get_logger().warning(f"data missing: {line}")
+            self.stop.finish(code, "data missing" if gaps else "")
 
         def _start_thread(self, passes) -> bool:
             self._thread = threading.Thread(target=self._pace, args=(passes,), name="marker_source", daemon=True)

@@ -58,6 +58,8 @@ def make_node(stop, parameter_overrides=None):
 
     from wheelchair_ros.bags.definitions import DefinitionNotFound
     from wheelchair_ros.bags.recording import Recording
+    from wheelchair_ros.nodes.cdr import capture_stamp_reader
+    from wheelchair_ros.nodes.flow import ProgressReporter
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import qos_list_to_yaml, subscription_qos_for
 
@@ -78,6 +80,8 @@ def make_node(stop, parameter_overrides=None):
                 flush_interval=float(p("flush_interval", 0.5).value))
             self.subs = {}
             self.skipped: set[str] = set()
+            self.frames_topic = self.resolve_topic_name("markers/raw")   # a report every REPORT_EVERY of these
+            self.flow = ProgressReporter(self, NODE_NAME)
             self.get_logger().info(f"recording {', '.join(self.patterns)} to {self.recording.directory}")
             self.discover()
             self.create_timer(float(p("discovery_period", 0.5).value), self.discover)
@@ -101,9 +105,16 @@ def make_node(stop, parameter_overrides=None):
                     self.skipped.add(topic)
                     continue
                 qos = subscription_qos_for(offered, self.depth)
+                self.flow.progress.expect(topic)
                 self.subs[topic] = self.create_subscription(
-                    cls, topic, lambda data, t=topic: self.recording.write(t, data, time.time_ns()), qos, raw=True)
+                    cls, topic, lambda data, t=topic, s=capture_stamp_reader(cls): self.write(t, s, data), qos, raw=True)
                 self.get_logger().info(f"recording {topic} ({type_name}, {qos.reliability.name.lower()})")
+
+        def write(self, topic: str, stamp_of, data: bytes) -> None:
+            self.recording.write(topic, data, time.time_ns())
+            self.flow.took(topic, stamp_of(data))
+            if topic == self.frames_topic:
+                self.flow.frame_done()
 
         def destroy_node(self):
             for sub in self.subs.values():

@@ -32,6 +32,10 @@ class StopEvent(threading.Event):
 
     A node that is done (a bag source at its end) calls ``finish()``; one that cannot go on (a
     lost capture-system connection) calls ``finish(1, reason)`` so a launcher can restart it.
+
+    SIGINT/SIGTERM call :meth:`interrupt`. It stops the process, unless a node has taken the
+    interrupt (``takes_interrupt``: a replaying source, which ends its stream, waits until the
+    pipeline has taken in what it sent, then finishes); a second signal stops at once.
     """
 
     def __init__(self) -> None:
@@ -39,11 +43,19 @@ class StopEvent(threading.Event):
         self.exit_code = 0
         self.reason = ""
         self.cpu_policy = "normal"
+        self.takes_interrupt = False
+        self.interrupted = threading.Event()
 
     def finish(self, code: int = 0, reason: str = "") -> None:
         if not self.is_set():
             self.exit_code, self.reason = code, reason
         self.set()
+
+    def interrupt(self) -> None:
+        if self.takes_interrupt and not self.interrupted.is_set():
+            self.interrupted.set()
+        else:
+            self.set()
 
 
 def split_cpu_policy_option(argv: list[str], default: str = "normal") -> tuple[str, list[str]]:
@@ -90,7 +102,7 @@ def init(argv: Sequence[str], cpu_policy: str = "normal") -> tuple[list[str], St
     stop.cpu_policy = applied
 
     def handler(signum, frame):
-        stop.set()
+        stop.interrupt()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)

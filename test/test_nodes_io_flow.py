@@ -1,0 +1,201 @@
+"""Flow control of a replay (``_flow/progress``): the window rule, the end of the stream and the gaps
+(the ledger alone), then the launched pipeline with a consumer slowed on purpose and with a
+consumer killed mid-replay."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+
+import pytest
+import yaml
+from nodes_io_fixtures import OutputWatcher
+from ros_helpers import ROOT, spawn
+
+from wheelchair_ros.nodes.flow import FlowLedger, Report, Tally
+
+RAW, SAG, ANG = "/w/markers/raw", "/w/sagittal", "/w/angles"
+MS = 1_000_000
+
+
+def stamps(n: int) -> list[int]:
+    return [(k + 1) * 10 * MS for k in range(n)]      # 100 Hz capture stamps
+
+
+def report(node, session, at, received=None, published=None) -> Report:
+    def tallies(d):
+        return {t: Tally(c, first, last) for t, (c, first, last) in (d or {}).items()}
+    return Report(node, session, tallies(received), tallies(published), at=at)
+
+
+def ledger_with(sent: int, window: int = 4) -> FlowLedger:
+    led = FlowLedger(["filter", "kin"], RAW, window=window, stall_timeout=3.0)
+    for s in stamps(sent):
+        led.sent(s)
+    return led
+
+
+def test_window_holds_the_source_until_the_slowest_consumer_has_frame_i_minus_window():
+    st = stamps(10)
+    led = ledger_with(8)
+    led.update(report("filter", "f1", 0.0, {RAW: (5, st[0], st[4])}, {SAG: (5, st[0], st[4])}))
+    led.update(report("kin", "k1", 0.0, {SAG: (3, st[0], st[2])}))
+    # next frame is index 8: both must have frame 4 (stamp st[4]); kin has only frame 2 of what filter published
+    assert led.holding(1.0) == ["kin /w/sagittal"]
+    led.update(report("kin", "k1", 1.0, {SAG: (5, st[0], st[4])}))
+    assert led.may_send(1.0)
+
+
+def test_a_sparse_topic_needs_only_what_was_published():
+    st = stamps(10)
+    led = ledger_with(8)
+    led.update(report("filter", "f1", 0.0, {RAW: (8, st[0], st[7])}))
+    led.update(report("kin", "k1", 0.0, {SAG: (0, 0, 0)}, {"/w/events": (1, st[1], st[1])}))
+    rec = FlowLedger(["filter", "kin", "recorder"], RAW, window=4)
+    for s in st[:8]:
+        rec.sent(s)
+    for r in (report("filter", "f1", 0.0, {RAW: (8, st[0], st[7])}, {SAG: (8, st[0], st[7])}),
+              report("kin", "k1", 0.0, {SAG: (8, st[0], st[7])}, {"/w/events": (1, st[1], st[1])}),
+              report("recorder", "r1", 0.0, {RAW: (8, st[0], st[7]), "/w/events": (1, st[1], st[1]),
+                                             "/diagnostics": (2, 0, 0)})):
+        rec.update(r)
+    assert rec.may_send(0.5)          # events: one published, one written; /diagnostics has no producer
+
+
+def test_a_silent_consumer_is_not_waited_for_and_a_restarted_one_rejoins():
+    st = stamps(40)
+    led = ledger_with(30)
+    led.update(report("filter", "f1", 0.0, {RAW: (30, st[0], st[29])}, {SAG: (30, st[0], st[29])}))
+    led.update(report("kin", "k1", 0.0, {SAG: (10, st[0], st[9])}))
+    assert not led.may_send(1.0)
+    led.update(report("filter", "f1", 3.5, {RAW: (30, st[0], st[29])}, {SAG: (30, st[0], st[29])}))
+    assert led.may_send(3.5)                         # kin silent for 3.5 s > stall_timeout: killed
+    led.update(report("kin", "k2", 4.0, {SAG: (0, 0, 0)}))
+    assert led.may_send(4.0)                         # the new session has nothing to catch up on
+    for s in st[30:40]:
+        led.sent(s)
+    led.update(report("filter", "f1", 4.1, {RAW: (40, st[0], st[39])}, {SAG: (40, st[0], st[39])}))
+    led.update(report("kin", "k2", 4.1, {SAG: (5, st[30], st[34])}, {ANG: (4, st[30], st[33])}))
+    assert led.holding(4.1) == ["kin /w/sagittal"]   # rejoined the window: needs frame 36 (index 35)
+
+
+def test_end_is_complete_when_everyone_has_the_last_message_and_gaps_are_counted_over_sessions():
+    st = stamps(40)
+    led = ledger_with(40)
+    led.update(report("filter", "f1", 0.0, {RAW: (40, st[0], st[39])}, {SAG: (40, st[0], st[39])}))
+    led.update(report("kin", "k1", 0.0, {SAG: (10, st[0], st[9])}, {ANG: (9, st[0], st[8])}))
+    led.update(report("kin", "k2", 5.0, {SAG: (20, st[19], st[38])}, {ANG: (19, st[19], st[37])}))
+    assert led.pending() == ["kin /w/sagittal"]      # the last frame is still on its way
+    led.update(report("kin", "k2", 5.1, {SAG: (21, st[19], st[39])}, {ANG: (20, st[19], st[38])}))
+    assert led.complete()
+    (gap,) = led.gaps()
+    assert (gap.topic, gap.node, gap.missing, gap.of) == (SAG, "kin", 9, 40)
+    assert gap.frames == "11-19" and gap.affects == (ANG,)
+    assert "restarted" in gap.line() and ANG in gap.line()
+
+
+def test_a_consumer_restarted_after_the_end_is_complete_with_its_gap_and_one_never_heard_of_is_pending():
+    st = stamps(20)
+    led = ledger_with(20)
+    led.update(report("filter", "f1", 0.0, {RAW: (20, st[0], st[19])}, {SAG: (20, st[0], st[19])}))
+    assert led.pending() == ["kin (never reported)"]
+    led.update(report("kin", "k1", 0.0, {SAG: (12, st[0], st[11])}))
+    led.update(report("kin", "k2", 6.0, {SAG: (0, 0, 0)}))
+    assert led.complete()
+    (gap,) = led.gaps()
+    assert (gap.missing, gap.frames) == (8, "13-20")
+
+
+# ------------------------------------------------------------------------- the launched pipeline
+
+def first_frames_bag(path, n: int) -> None:
+    """The first ``n`` frames of the sample trial, as a bag (real markers: every output is produced)."""
+    from wheelchair_ros.bags.reading import iter_messages
+    from wheelchair_ros.bags.writer import BagWriter
+
+    topic = "/wheelchair/markers/raw"
+    with BagWriter(path) as w:
+        w.add_topic(topic, "wheelchair_msgs/msg/MarkerFrame")
+        for k, m in enumerate(iter_messages(ROOT / "bags" / "sample_trial.mcap", {topic})):
+            if k == n:
+                break
+            w.write(topic, m.data, m.log_time_ns)
+
+
+def params_with(tmp_path, node: str, **values):
+    """config/pipeline.yaml with ``values`` set for ``node``."""
+    cfg = yaml.safe_load((ROOT / "config" / "pipeline.yaml").read_text())
+    cfg[f"/**/{node}"]["ros__parameters"].update(values)
+    out = tmp_path / "pipeline.yaml"
+    out.write_text(yaml.safe_dump(cfg))
+    return out
+
+
+def launch(*args):
+    return spawn(["-m", "wheelchair_ros.cli", "launch", "pipeline", *args])
+
+
+def counts_of(bag_dir) -> dict[str, int]:
+    from wheelchair_ros.bags.reading import bag_info
+
+    (bag,) = bag_dir.iterdir()
+    return {t.rsplit("/wheelchair/", 1)[-1]: i.message_count for t, i in bag_info(bag).topics.items()}
+
+
+def seconds_between(text: str, first: str, second: str) -> float:
+    """Seconds between two ROS log lines (their [wall time] fields)."""
+    def at(marker):
+        return float(re.search(r"\[(\d+\.\d+)\] \[[^]]+\]: " + re.escape(marker), text).group(1))
+    return at(second) - at(first)
+
+
+@pytest.mark.timeout(150)
+def test_a_consumer_ten_times_slower_than_the_replay_still_gets_every_frame(tmp_path):
+    """kinematics sleeps 10x a frame interval of a 3x replay: the source waits, nothing is lost."""
+    first_frames_bag(tmp_path / "in.mcap", 200)
+    delay = 10 / (120.0 * 3)
+    params = params_with(tmp_path, "kinematics", test_delay_per_frame=delay)
+    proc = launch("--source", f"bag:{tmp_path}/in.mcap", "--rate", "3", "--record", str(tmp_path / "out"),
+                  "--params-file", str(params))
+    out = OutputWatcher(proc)
+    try:
+        rc = proc.wait(130)
+    finally:
+        out.stop()
+    assert rc == 0, out.text
+    assert "complete: every stage took in every frame" in out.text, out.text
+    counts = counts_of(tmp_path / "out")
+    assert {t: counts.get(t) for t in ("markers/raw", "markers/filtered", "sagittal", "angles", "energies")} == \
+        {"markers/raw": 200, "markers/filtered": 200, "sagittal": 200, "angles": 198, "energies": 198}, out.text
+    # unthrottled, 200 frames at 3x take 0.56 s; the slow consumer needs 200 x 27.8 ms = 5.6 s, and
+    # the source may lead it by at most the window (64 frames): at least (200 - 64) x 27.8 ms
+    took = seconds_between(out.text, "pipeline ready after", "source ended after")
+    assert took >= (200 - 64) * delay, (took, out.text)
+
+
+@pytest.mark.timeout(180)
+def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
+    """kinematics is SIGKILLed mid-replay: the launcher restarts it, the source does not stall for it,
+    launch exits 3, and the summary names the gap in angles and energies. markers/raw is whole."""
+    proc = launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
+    out = OutputWatcher(proc)
+    try:
+        assert out.wait_for("pipeline ready after", 90.0), out.text
+        assert out.wait_for("[kinematics]", 30.0), out.text
+        import time
+        time.sleep(2.0)
+        pid = int(re.search(r"started kinematics \(pid (\d+)\)", out.text).group(1))
+        os.killpg(pid, signal.SIGKILL)
+        assert out.wait_for("kinematics died (signal SIGKILL); restarting (1 of 3)", 10.0), out.text
+        rc = proc.wait(120)
+    finally:
+        out.stop()
+    text = out.text
+    assert rc == 3, text
+    assert "completed with data missing (exit code 3)" in text, text
+    (gap,) = [line for line in text.splitlines() if "data missing: /wheelchair/sagittal -> kinematics" in line]
+    assert "/wheelchair/angles" in gap and "/wheelchair/energies" in gap and "restarted" in gap, gap
+    counts = counts_of(tmp_path / "out")
+    assert counts["markers/raw"] == counts["markers/filtered"] == counts["sagittal"] == 1200, counts
+    assert counts["angles"] < 1198 and counts["energies"] < 1198, counts
