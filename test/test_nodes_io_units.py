@@ -124,6 +124,51 @@ def test_recording_splits_and_recover_rewrites_a_truncated_file(tmp_path):
         assert r.message_count == len(times)
 
 
+def test_offline_bag_writer_and_recover_close_chunks_by_size_not_by_clock(tmp_path, monkeypatch):
+    """A slow machine (here the clock jumps 1 s at every reading) makes the live writer close a chunk
+    per message, but changes no byte that the offline writer (``flush_interval=None``) or recover writes."""
+    import itertools
+    import time
+
+    from mcap.reader import make_reader
+    from rclpy.serialization import serialize_message
+
+    from wheelchair_ros.bags.recover import recover_file
+    from wheelchair_ros.bags.writer import BagWriter
+
+    topic, chunk_size = "/wheelchair/markers/raw", 20_000
+    frames = [serialize_message(marker_frame(k, k, T0_NS + k)) for k in range(200)]
+
+    def write(path, flush_interval):
+        with BagWriter(path, flush_interval=flush_interval, chunk_size=chunk_size) as w:
+            w.add_topic(topic, "wheelchair_msgs/msg/MarkerFrame")
+            for k, data in enumerate(frames):
+                w.write(topic, data, T0_NS + k)
+        return path.read_bytes()
+
+    def chunk_sizes(path):
+        with open(path, "rb") as f:
+            return [c.uncompressed_size for c in make_reader(f).get_summary().chunk_indexes]
+
+    def recovered(data, name):
+        (tmp_path / f"{name}.cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+        recover_file(tmp_path / f"{name}.cut.mcap", tmp_path / f"{name}.recovered.mcap")
+        return (tmp_path / f"{name}.recovered.mcap").read_bytes()
+
+    idle = write(tmp_path / "idle.mcap", None)
+    idle_recovered = recovered(idle, "idle")
+    sizes = chunk_sizes(tmp_path / "idle.mcap")
+    assert len(sizes) > 1 and min(sizes[:-1]) > chunk_size           # closed by size, the last one at close()
+
+    readings = itertools.count()
+    start = time.monotonic()
+    monkeypatch.setattr(time, "monotonic", lambda: start + next(readings))
+    assert write(tmp_path / "slow.mcap", None) == idle
+    assert recovered(idle, "slow") == idle_recovered
+    write(tmp_path / "live.mcap", 0.5)
+    assert len(chunk_sizes(tmp_path / "live.mcap")) == len(frames)   # the slow clock does reach the live writer
+
+
 def test_bag_command_info_and_recover(tmp_path, capsys):
     from wheelchair_ros import cli
 

@@ -3,6 +3,8 @@
 A SIGKILLed writer leaves a file without summary and footer, possibly ending mid-record. The
 mcap ``StreamReader`` yields every complete record (it unpacks complete chunks) up to the damage;
 those schemas, channels and messages are written again with a new writer, which adds the index.
+The rewrite is offline: chunks close by size only, never by clock, so a damaged file always recovers
+to the same bytes.
 For a rosbag2 directory every damaged file is recovered in place (the original kept as
 ``<name>.truncated``) and ``metadata.yaml`` is rewritten from the files.
 """
@@ -55,7 +57,7 @@ def recover_file(source: str | Path, output: str | Path | None = None) -> Recove
     result = RecoveryResult(source, output, "recovered", "")
     damage = ""
     with open(source, "rb") as fh, open(output, "wb") as out:
-        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer = Writer(out, chunk_size=1 << 20, compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="wheelchair_ros recover")
         new_schema: dict[int, int] = {}
         new_channel: dict[int, int] = {}

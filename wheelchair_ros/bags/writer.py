@@ -2,8 +2,13 @@
 
 The file uses the ``ros2`` profile, ``ros2msg`` schemas with the complete message definition and
 ``cdr`` message encoding, so the mcap tools, mcap-ros2-support, rosbags, Foxglove and ``ros2 bag``
-read it. Chunks are zstd-compressed; ``flush_interval`` closes the open chunk and flushes the file
-at least that often, which bounds what a killed process loses (ROS2_PIP.md, section 5).
+read it. Chunks are zstd-compressed and close by one of two rules:
+
+* live (``flush_interval`` in seconds, the recorder): the open chunk is closed and the file flushed at
+  least that often, which bounds what a killed process loses (ROS2_PIP.md, section 5);
+* offline (``flush_interval=None``: sample bags, recovered files, test fixtures): chunks close only when
+  they reach ``chunk_size`` and at ``close()``, never by clock, so the same messages give the same
+  bytes however long the writing takes (nothing else in the file depends on the clock either).
 """
 
 from __future__ import annotations
@@ -17,9 +22,13 @@ from wheelchair_ros.bags.definitions import complete_definition, normalise
 
 
 class BagWriter:
-    """An MCAP file being written; use as a context manager or call ``close()``."""
+    """An MCAP file being written; use as a context manager or call ``close()``.
 
-    def __init__(self, path: str | Path, *, flush_interval: float = 0.5, chunk_size: int = 1 << 20):
+    ``flush_interval``: seconds between clock flushes (live), or ``None`` for offline writing, where
+    chunks close by ``chunk_size`` (bytes, uncompressed) only.
+    """
+
+    def __init__(self, path: str | Path, *, flush_interval: float | None = 0.5, chunk_size: int = 1 << 20):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
@@ -68,8 +77,9 @@ class BagWriter:
         self.flush_if_due()
 
     def flush_if_due(self) -> None:
-        """Flush when ``flush_interval`` has passed since the last flush (call it from a timer too)."""
-        if time.monotonic() - self._last_flush >= self.flush_interval:
+        """Live: flush when ``flush_interval`` has passed since the last flush (call it from a timer too).
+        Offline (``flush_interval=None``): never."""
+        if self.flush_interval is not None and time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
 
     def flush(self) -> None:
