@@ -33,7 +33,7 @@ def make_bag(path: Path, rate: float, seconds: float, n_markers: int = 15) -> in
     n = int(rate * seconds)
     names = tuple(f"M{i:02d}" for i in range(n_markers))
     t0 = time.time_ns()
-    with BagWriter(path) as w:
+    with BagWriter(path, flush_interval=None) as w:
         w.add_topic(TOPIC, "wheelchair_msgs/msg/MarkerFrame")
         for k in range(n):
             t = t0 + round(k * 1e9 / rate)

@@ -44,7 +44,7 @@ def write_marker_bag(path: Path, n: int = 120, rate: float = 120.0, topic: str =
 
     written = []
     extra = dict(extra or [])
-    with BagWriter(path) as w:
+    with BagWriter(path, flush_interval=None) as w:
         w.add_topic(topic, "wheelchair_msgs/msg/MarkerFrame")
         for k in range(n):
             number = 1000 + k

@@ -25,7 +25,7 @@ def bag(tmp_path):
 
     path = tmp_path / "two.mcap"
     qos = qos_list_to_yaml([QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)])
-    with BagWriter(path) as w:
+    with BagWriter(path, flush_interval=None) as w:
         w.add_topic(MARKERS_TOPIC, "wheelchair_msgs/msg/MarkerFrame", qos)
         w.add_topic(OTHER_TOPIC, "std_msgs/msg/String", qos)
         for k in range(N):
