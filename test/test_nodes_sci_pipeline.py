@@ -215,12 +215,65 @@ def test_nodes_stop_cleanly(run):
         assert "Traceback" not in out, f"{name}:\n{out}"
 
 
-def test_sample_bag_is_small_and_reproducible(tmp_path):
-    import subprocess
-    import sys
+def mcap_records(path):
+    """What a reader decodes from an MCAP file (header, schemas, channels, messages in file order) and
+    its chunks (uncompressed, compressed size)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        messages = [(channel.topic, m.sequence, m.log_time, m.publish_time, m.data)
+                    for _, channel, m in reader.iter_messages(log_time_order=False)]
+    return {
+        "header": (header.profile, header.library),
+        "schemas": [(s.id, s.name, s.encoding, s.data) for s in summary.schemas.values()],
+        "channels": [(c.id, c.topic, c.schema_id, c.message_encoding, c.metadata) for c in summary.channels.values()],
+        "messages": messages,
+    }, [(c.uncompressed_size, c.compressed_size) for c in summary.chunk_indexes]
+
+
+def position_difference(a: bytes, b: bytes) -> float:
+    """The largest difference of the marker positions of two serialized MarkerFrames (m)."""
+    from rclpy.serialization import deserialize_message
+
+    from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes.convert import marker_frame_to_arrays
+
+    pa, pb = (marker_frame_to_arrays(deserialize_message(d, MarkerFrame)).positions for d in (a, b))
+    return float(np.nanmax(np.abs(pa - pb))) if pa.shape == pb.shape else np.inf
+
+
+def test_sample_bag_is_small_and_reproducible(tmp_path, monkeypatch):
+    """tools/make_sample_bag.py regenerates the committed bag: the same records, then the same bytes.
+
+    Regenerated on a slow machine by construction (the clock jumps 1 s at every reading): the bag is
+    written offline, so where its chunks close does not depend on how long the writing takes.
+    """
+    import importlib.util
+    import itertools
+    import time
 
     assert BAG.stat().st_size < 5e6
+    spec = importlib.util.spec_from_file_location("make_sample_bag", BAG.parents[1] / "tools" / "make_sample_bag.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    readings = itertools.count()
+    start = time.monotonic()
+    monkeypatch.setattr(time, "monotonic", lambda: start + next(readings))
     out = tmp_path / "again.mcap"
-    subprocess.run([sys.executable, "tools/make_sample_bag.py", "--out", str(out)], cwd=BAG.parents[1], check=True,
-                   capture_output=True)
-    assert out.read_bytes() == BAG.read_bytes()
+    tool.write_bag(out)
+    monkeypatch.undo()
+
+    (want, want_chunks), (got, got_chunks) = mcap_records(BAG), mcap_records(out)
+    for part in ("header", "schemas", "channels"):
+        assert got[part] == want[part], f"the regenerated bag's {part} differ: {got[part]} != {want[part]}"
+    fields = ("topic", "sequence", "log time", "publish time", "data")
+    for k, (g, w) in enumerate(zip(got["messages"], want["messages"])):
+        differ = [name for name, a, b in zip(fields, g, w) if a != b]
+        assert not differ, f"message {k} of the regenerated bag differs in {', '.join(differ)}" + (
+            f" (marker positions up to {position_difference(g[-1], w[-1]):.1e} m apart)" if "data" in differ else "")
+    assert len(got["messages"]) == len(want["messages"])
+    assert out.read_bytes() == BAG.read_bytes(), (
+        f"same records, different bytes: chunks (uncompressed, compressed) {got_chunks} != {want_chunks}")
