@@ -19,6 +19,10 @@
     wait_for_graph: [""]     # bag/file: "TOPIC NODE" subscriptions to wait for (the launcher fills it in)
     match_grace: 1.0         # [s] after wait_for_graph holds, for publishers in other processes to match
     wait_timeout: 10.0       # [s] then stream anyway, naming what is missing (the launcher sets 120)
+    flow_consumers: [""]     # bag/file: nodes that report on _flow/progress and are waited for (the launcher fills it in)
+    flow_window: 64          # [frames] the most the source leads its slowest consumer
+    flow_stall_timeout: 3.0  # [s] a consumer silent this long (killed) is not waited for until it reports again
+    flow_end_timeout: 10.0   # [s] hang guard of the end: no progress reported for this long -> gaps named, exit 3
     diagnostics_period: 1.0  # [s]
     qos:
       markers_raw: {profile: reliable, depth: 10000} # live sources in the lab may prefer sensor_data
@@ -34,7 +38,7 @@
     split_duration: 0.0      # [s] start a new file after this long (0: never)
     flush_interval: 0.5      # [s] a kill -9 loses at most about this much
     discovery_period: 0.5    # [s] how often new topics are looked for
-    queue_depth: 10000       # per topic: 10 s at 1 kHz before a slow disk/CPU loses messages
+    queue_depth: 10000       # per topic: 10 s at 1 kHz before a slow disk/CPU loses messages (live sources)
 
 /**/player:
   ros__parameters:
@@ -69,6 +73,7 @@
     push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, THESIS_NOTES fact 2)
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
     rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
+    test_delay_per_frame: 0.0  # [s] tests only: sleep per frame (a slow consumer for the flow-control tests)
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn
     qos:
@@ -77,7 +82,7 @@
       energies: {profile: reliable, depth: 10000}
       events: {profile: reliable, depth: 10000}
       cycles: {profile: reliable, depth: 10000}
-      stick_figure: {profile: reliable, depth: 10}
+      stick_figure: {profile: reliable, depth: 100}   # above the flow window's 64 frames / 4
 
 /**/stroke_solver:
   ros__parameters:

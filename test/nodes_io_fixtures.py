@@ -85,6 +85,13 @@ class OutputWatcher:
                 self._cv.wait(left)
             return True
 
+    def wait(self, timeout: float) -> int:
+        """The exit code; a process still running after ``timeout`` fails the test with its output."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"still running after {timeout:g} s:\n{self.text}") from None
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
         """Signal the process group (if still running), wait, read the rest; return the exit code."""
         if self.proc.poll() is None:

@@ -36,6 +36,22 @@ def ledger_with(sent: int, window: int = 4) -> FlowLedger:
     return led
 
 
+def test_a_sparse_message_lost_while_a_restarted_producer_matched_holds_the_window_only_until_stall():
+    """The recorder missed kinematics' event at frame 5 (its new publisher not matched yet): the
+    source is held while that could still arrive, then goes on; the end names the gap."""
+    st = stamps(12)
+    led = FlowLedger(["kin", "recorder"], RAW, window=4, stall_timeout=3.0)
+    for s in st[:10]:
+        led.sent(s)
+    led.update(report("kin", "k1", 0.0, {RAW: (10, st[0], st[9])}, {"/w/events": (2, st[1], st[5])}))
+    led.update(report("recorder", "r1", 0.0, {RAW: (10, st[0], st[9]), "/w/events": (1, st[1], st[1])}))
+    assert led.holding(1.0) == ["recorder /w/events"]
+    assert led.may_send(3.0)                          # nothing more of it for 3 s: a loss, not a lag
+    assert led.complete(3.0)
+    (gap,) = led.gaps()
+    assert (gap.topic, gap.node, gap.missing) == ("/w/events", "recorder", 1)
+
+
 def test_window_holds_the_source_until_the_slowest_consumer_has_frame_i_minus_window():
     st = stamps(10)
     led = ledger_with(8)
@@ -86,9 +102,9 @@ def test_end_is_complete_when_everyone_has_the_last_message_and_gaps_are_counted
     led.update(report("filter", "f1", 0.0, {RAW: (40, st[0], st[39])}, {SAG: (40, st[0], st[39])}))
     led.update(report("kin", "k1", 0.0, {SAG: (10, st[0], st[9])}, {ANG: (9, st[0], st[8])}))
     led.update(report("kin", "k2", 5.0, {SAG: (20, st[19], st[38])}, {ANG: (19, st[19], st[37])}))
-    assert led.pending() == ["kin /w/sagittal"]      # the last frame is still on its way
-    led.update(report("kin", "k2", 5.1, {SAG: (21, st[19], st[39])}, {ANG: (20, st[19], st[38])}))
-    assert led.complete()
+    assert led.pending(5.5) == ["kin /w/sagittal"]   # the last frame is still on its way
+    led.update(report("kin", "k2", 5.6, {SAG: (21, st[19], st[39])}, {ANG: (20, st[19], st[38])}))
+    assert led.complete(5.6)
     (gap,) = led.gaps()
     assert (gap.topic, gap.node, gap.missing, gap.of) == (SAG, "kin", 9, 40)
     assert gap.frames == "11-19" and gap.affects == (ANG,)
@@ -99,10 +115,10 @@ def test_a_consumer_restarted_after_the_end_is_complete_with_its_gap_and_one_nev
     st = stamps(20)
     led = ledger_with(20)
     led.update(report("filter", "f1", 0.0, {RAW: (20, st[0], st[19])}, {SAG: (20, st[0], st[19])}))
-    assert led.pending() == ["kin (never reported)"]
+    assert led.pending(0.0) == ["kin (never reported)"]
     led.update(report("kin", "k1", 0.0, {SAG: (12, st[0], st[11])}))
     led.update(report("kin", "k2", 6.0, {SAG: (0, 0, 0)}))
-    assert led.complete()
+    assert led.complete(6.0)
     (gap,) = led.gaps()
     assert (gap.missing, gap.frames) == (8, "13-20")
 
@@ -115,7 +131,7 @@ def first_frames_bag(path, n: int) -> None:
     from wheelchair_ros.bags.writer import BagWriter
 
     topic = "/wheelchair/markers/raw"
-    with BagWriter(path) as w:
+    with BagWriter(path, flush_interval=None) as w:       # offline: chunks by size, never by clock
         w.add_topic(topic, "wheelchair_msgs/msg/MarkerFrame")
         for k, m in enumerate(iter_messages(ROOT / "bags" / "sample_trial.mcap", {topic})):
             if k == n:
@@ -160,7 +176,7 @@ def test_a_consumer_ten_times_slower_than_the_replay_still_gets_every_frame(tmp_
                   "--params-file", str(params))
     out = OutputWatcher(proc)
     try:
-        rc = proc.wait(130)
+        rc = out.wait(130)
     finally:
         out.stop()
     assert rc == 0, out.text
@@ -188,7 +204,7 @@ def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
         pid = int(re.search(r"started kinematics \(pid (\d+)\)", out.text).group(1))
         os.killpg(pid, signal.SIGKILL)
         assert out.wait_for("kinematics died (signal SIGKILL); restarting (1 of 3)", 10.0), out.text
-        rc = proc.wait(120)
+        rc = out.wait(120)
     finally:
         out.stop()
     text = out.text

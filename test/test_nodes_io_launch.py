@@ -117,7 +117,7 @@ def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode, rate):
                    str(tmp_path / "out"), *extra)
     out = OutputWatcher(proc)
     try:
-        rc = proc.wait(130)
+        rc = out.wait(130)
     finally:
         out.stop()
     assert rc == 0, out.text

@@ -168,6 +168,17 @@ class _Child:
     reader: threading.Thread | None = None
 
 
+def _end_with_parent() -> None:
+    """In a child, before exec (Linux): SIGTERM when the launcher dies, so a killed launcher leaves
+    no node behind (each child has its own session, out of reach of the launcher's process group)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)    # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 class Launcher:
     """Runs ``specs`` as supervised child processes; :meth:`run` returns the launch's exit code."""
 
@@ -200,7 +211,7 @@ class Launcher:
         env = rosenv.ros_environment(discovery_range=self.discovery_range)
         env["PYTHONUNBUFFERED"] = "1"
         proc = subprocess.Popen(self.command(spec), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, start_new_session=True)
+                                text=True, start_new_session=True, preexec_fn=_end_with_parent)
         self.say("launch", f"started {spec.name} (pid {proc.pid})")
         return proc
 

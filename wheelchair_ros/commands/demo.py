@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     import io
     import threading
 
-    from wheelchair_ros.launch import Launcher, NodeSpec, default_params_file, graph_requirements
+    from wheelchair_ros.launch import EXIT_GAPS, Launcher, NodeSpec, default_params_file, graph_requirements
+    from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
     from wheelchair_ros.nodes import runtime, session
 
     if not args.bag.exists():
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
     capture.subscribe(node, {k: session.OUTPUT_TOPICS[k] for k in ("energies", "events", "cycles")}, qos)
     t_start = time.monotonic()
     source = None
+    data_missing = False
     supervisor = threading.Thread(target=nodes.supervise, daemon=True)
     try:
         print("[demo] starting recorder, filter_projection, kinematics, stroke_solver", file=sys.stderr)
@@ -104,13 +106,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"[demo] pipeline ready after {time.monotonic() - t_start:.1f} s; replaying {args.bag}", file=sys.stderr)
         graph = graph_requirements(["recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source"])
         source = Launcher([NodeSpec("marker_source", {"source": f"bag:{args.bag}", "rate": args.rate,
-                                                      "wait_for_subscribers": 2, "wait_for_graph": graph},
-                                    ends_launch=True)],
+                                                      "wait_for_subscribers": 2, "wait_for_graph": graph,
+                                                      "flow_consumers": list(FLOW_NODES)},
+                                    ends_launch=True, stop_timeout=10.0 + END_TIMEOUT)],
                           params, args.dds_discovery, out=logs)
         source.start()
         proc = source.children[0].proc
         while proc.poll() is None and not stop.is_set():
             ex.spin_once(timeout_sec=0.1)
+        data_missing = proc.returncode == EXIT_GAPS
         last = -1
         while capture.count("energies") != last and not stop.is_set():     # let the tail of the stream arrive
             last = capture.count("energies")
@@ -139,11 +143,12 @@ def run(args: argparse.Namespace) -> int:
         ex.shutdown()
         if rclpy.ok():
             rclpy.shutdown()
-    return _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed)
+    return _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed, data_missing)
 
 
-def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]) -> int:
+def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str], data_missing: bool) -> int:
     from wheelchair_ros.bags.reading import iter_messages
+    from wheelchair_ros.launch import EXIT_GAPS
 
     cycles = capture.messages["cycles"]
     print(f"\n== wheelchair_ros demo: sample trial through the node pipeline ({elapsed:.1f} s)\n")
@@ -170,4 +175,8 @@ def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]
         print(f"  {t:<40}{counts[t]:7d} messages")
     if failed:
         print(f"\nnodes that failed: {', '.join(failed)}")
-    return 0 if solution is not None and solution.success and not failed else 1
+    if data_missing:
+        print("\ndata missing: a stage did not take in every frame (the source's log names the gaps)")
+    if solution is None or not solution.success or failed:
+        return 1
+    return EXIT_GAPS if data_missing else 0

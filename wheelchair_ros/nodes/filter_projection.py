@@ -9,7 +9,7 @@ order 2, per-marker state) and the plane of :func:`~wheelchair_ros.analysis.sagi
 (one frame: :func:`~wheelchair_ros.analysis.frame.frame_plane`) with the in-plane coordinates of
 :func:`~wheelchair_ros.analysis.sagittal.planar` on the filtered frame.
 
-Parameters (``config/nodes.yaml``): ``rate`` (Hz), ``cutoff`` (Hz), ``gap_mode``, ``max_gap``
+Parameters (``config/pipeline.yaml``): ``rate`` (Hz), ``cutoff`` (Hz), ``gap_mode``, ``max_gap``
 (frames), ``marker_set`` (a file in config/ or a path; "" = markers_thesis.yaml), ``labels``
 (the marker labels in order; empty = those of the first frame), and ``qos.<stream>.profile`` /
 ``.depth`` for ``markers_raw``, ``markers_filtered`` and ``sagittal``.

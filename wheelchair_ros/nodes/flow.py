@@ -135,6 +135,7 @@ class FlowLedger:
         self.sessions: dict[str, dict[str, Report]] = {}   # node -> session -> its last report
         self.latest: dict[str, Report] = {}
         self.changed_at = time.monotonic()
+        self.moved_at: dict[tuple[str, str], float] = {}   # (node, topic) -> when its tally last changed
 
     # ------------------------------------------------------------------ input
     def sent(self, stamp_ns: int) -> None:
@@ -147,8 +148,17 @@ class FlowLedger:
         old = book.get(report.session)
         book[report.session] = report
         self.latest[report.node] = report
+        for topic, t in report.received.items():
+            before = old.received.get(topic) if old is not None else None
+            if before is None or (before.count, before.last_ns) != (t.count, t.last_ns):
+                self.moved_at[(report.node, topic)] = report.at
         if old is None or old.key != report.key:
             self.changed_at = report.at
+
+    def stuck(self, node: str, topic: str, now: float) -> bool:
+        """``node`` has taken in nothing more of ``topic`` for ``stall_timeout`` s (killed, starved,
+        or a message of a sparse topic lost while it matched a restarted producer): not waited for."""
+        return now - self.moved_at.get((node, topic), now) >= self.stall_timeout
 
     # ------------------------------------------------------------------ queries
     def _all(self):
@@ -188,7 +198,7 @@ class FlowLedger:
                 last = self._published_last(topic)      # 0: nothing of it published (or not yet reported)
                 if restarted and not t.count:
                     continue                            # a new session takes what comes; it has nothing to catch up
-                if last and t.last_ns < min(bound, last):
+                if last and t.last_ns < min(bound, last) and not self.stuck(node, topic, now):
                     held.append(f"{node} {topic}")
         return held
 
@@ -196,11 +206,12 @@ class FlowLedger:
         """The window rule for the next frame (see the module docstring)."""
         return not self.holding(now)
 
-    def _caught_up(self, node: str, seen: frozenset = frozenset()) -> list[str]:
+    def _caught_up(self, node: str, now: float, seen: frozenset = frozenset()) -> list[str]:
         """After the end: the topics ``node`` has not yet taken in completely.
 
         A topic is complete for a node when nothing of it was published, or its producers are
-        complete themselves and the node has its last message (or, joining after the stream, none).
+        complete themselves and the node has its last message (or, joining after the stream, none;
+        or it has taken in nothing more of it for ``stall_timeout``: what it lacks is a gap).
         """
         r = self.latest.get(node)
         if r is None:
@@ -213,17 +224,17 @@ class FlowLedger:
             if not t.count and len(self.sessions[node]) > 1:
                 continue        # restarted after the stream's end: it will receive nothing more
             producers = {p.node for p in self._all() if topic in p.published} - seen - {node}
-            upstream_done = all(not self._caught_up(p, seen | {node}) for p in producers)
-            if not upstream_done or t.last_ns < last:
+            upstream_done = all(not self._caught_up(p, now, seen | {node}) for p in producers)
+            if not upstream_done or (t.last_ns < last and not self.stuck(node, topic, now)):
                 out.append(topic)
         return out
 
-    def pending(self) -> list[str]:
+    def pending(self, now: float) -> list[str]:
         """After the end: ``"node topic"`` of everything a consumer has not yet taken in."""
-        return [f"{node} {topic}" for node in self.consumers for topic in self._caught_up(node)]
+        return [f"{node} {topic}" for node in self.consumers for topic in self._caught_up(node, now)]
 
-    def complete(self) -> bool:
-        return not self.pending()
+    def complete(self, now: float) -> bool:
+        return not self.pending(now)
 
     def frames_between(self, after_ns: int, before_ns: int) -> str:
         """The source's frame range (1-based) strictly between two capture stamps."""
@@ -406,10 +417,10 @@ class FlowGate:
         last_announce = time.monotonic()
         with self._cond:
             self.ledger.changed_at = max(self.ledger.changed_at, last_announce)
-            while not self.ledger.complete():
+            while not self.ledger.complete(time.monotonic()):
                 now = time.monotonic()
                 if stop.is_set() or now - self.ledger.changed_at >= self.end_timeout:
-                    return False, self.ledger.pending()
+                    return False, self.ledger.pending(now)
                 if now - last_announce >= HEARTBEAT:
                     self.announce(end=True)
                     last_announce = now
