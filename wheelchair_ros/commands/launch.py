@@ -6,9 +6,15 @@
 
 Each node runs as its own process (logs prefixed with its name; a node that dies is restarted up to
 three times and reported while the others keep running), or all in one process with
---one-process. Ctrl-C stops everything cleanly (the recorder closes its bag); a bag or file source
-without --loop ends the pipeline when it reaches its end. DDS discovery stays on this machine
-unless `wheelchair-ros --dds-discovery subnet launch ...` is given.
+--one-process. A bag or file replay never leads its slowest consumer (recorder, filter_projection,
+kinematics) by more than a window of frames, so nothing is lost however busy the machine; without
+--loop it ends when every stage has taken in the last frame. Ctrl-C ends the stream the same way
+(a second Ctrl-C stops at once). DDS discovery stays on this machine unless
+`wheelchair-ros --dds-discovery subnet launch ...` is given.
+
+Exit code: 0 every stage processed every frame the source sent; 3 the run completed but data is
+missing (a node was restarted, a consumer missed frames, or the end's hang guard fired; every gap
+is named: topic, frames, why); 1 the source or a node failed for good; 2 a usage error.
 """
 
 from __future__ import annotations
@@ -32,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="executor of --one-process (default: single)")
     parser.add_argument("--nodes", help="comma-separated node names to run (default: every installed node)")
     parser.add_argument("--params-file", help="ROS parameters for the nodes (default: config/pipeline.yaml)")
-    parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1)")
+    parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1); the "
+                                                   "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
 
 

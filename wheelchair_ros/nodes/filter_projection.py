@@ -21,7 +21,7 @@ do not parse skip the frame.
 
 Messages are read and written as CDR directly (:mod:`wheelchair_ros.nodes.cdr`, a raw
 subscription): at 1 kHz building Point objects would cost more than the filtering. The process
-runs rclpy's EventsExecutor (about three times the message rate of the single-threaded one).
+runs rclpy's EventsExecutor (many times the single-threaded one's message rate: bench/bench_executors.py).
 """
 
 from __future__ import annotations
@@ -281,7 +281,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate of the single-threaded one
+    return run_nodes([make_node], argv, executor_kind="events")   # message rate: bench/bench_executors.py
 
 
 if __name__ == "__main__":

@@ -413,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
     try:
-        return run_nodes([make_node], argv, executor_kind="events")   # ~3x the message rate of the single-threaded one
+        return run_nodes([make_node], argv, executor_kind="events")   # message rate: bench/bench_executors.py
     except ParameterError as exc:      # say which parameter, exit like a CLI error
         print(f"kinematics: {exc}", file=sys.stderr)
         return 2

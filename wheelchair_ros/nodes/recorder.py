@@ -129,7 +129,7 @@ def make_node(stop, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    return run_nodes([make_node], argv, executor_kind="events",   # ~3x the message rate (1 kHz pipelines)
+    return run_nodes([make_node], argv, executor_kind="events",   # message rate: bench/bench_executors.py
                      cpu_policy="batch")   # buffered: must not preempt the live chain
 
 

@@ -110,7 +110,8 @@ def init(argv: Sequence[str], cpu_policy: str = "normal") -> tuple[list[str], St
 
 
 def make_executor(kind: str = "single"):
-    """A single-threaded executor, or rclpy's EventsExecutor (about 3.7x the message rate)."""
+    """A single-threaded executor, or rclpy's EventsExecutor (a many times higher message rate:
+    ``bench/bench_executors.py`` measured 14.6x on 2 cores, where the single-threaded one fell behind)."""
     from rclpy.executors import SingleThreadedExecutor
 
     if kind == "single":
