@@ -1,24 +1,38 @@
 # wheelchair_ros: the two commands of the quick start are `make demo` and `make test`;
 # each runs `make setup` first (idempotent: a few seconds when nothing changed).
+#
+# PYTHON is the interpreter of the venv VENV. One venv per Python can coexist, e.g.
+#   make test                                    # Python 3 (here 3.11) in .venv
+#   make test PYTHON=python3.12 VENV=.venv-3.12  # the same as `make test-py312`
+# tools/find_python turns PYTHON into the interpreter's path (a pyenv version that is installed
+# but not selected included).
 
 PYTHON ?= python3
-VENV := .venv
+VENV ?= .venv
 VPY := $(VENV)/bin/python
+PY = $(or $(shell tools/find_python $(PYTHON)),$(PYTHON))
+PYTHON312 ?= python3.12
+VENV312 ?= .venv-3.12
 
-.PHONY: setup test demo bench lock clean help
+.PHONY: setup test test-py312 demo bench lock clean help
 
 help:
 	@echo "make demo   - run the main job (see README)"
 	@echo "make test   - run the whole test suite"
+	@echo "make test-py312 - the same with Python 3.12 in $(VENV312)"
 	@echo "make bench  - run the benchmarks in bench/"
 	@echo "make lock   - re-resolve requirements/requirements.in into requirements/constraints.txt"
-	@echo "make clean  - remove .venv and build/"
+	@echo "make clean  - remove $(VENV), $(VENV312) and build/"
 
 setup:
-	@$(PYTHON) tools/setup_env.py
+	@$(PY) tools/setup_env.py --venv $(VENV)
 
 test: setup
 	$(VPY) -m pytest -q
+
+test-py312:
+	@tools/find_python $(PYTHON312) >/dev/null || { echo "no CPython 3.12 runs here ($(PYTHON312)); install it or name it: make test-py312 PYTHON312=/path/to/python3.12"; exit 1; }
+	@$(MAKE) --no-print-directory test PYTHON=$(PYTHON312) VENV=$(VENV312)
 
 demo: setup
 	$(VENV)/bin/wheelchair-ros demo
@@ -27,7 +41,7 @@ bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
 
 lock:
-	$(PYTHON) tools/lock.py
+	$(PY) tools/lock.py
 
 clean:
-	rm -rf $(VENV) build
+	rm -rf $(VENV) $(VENV312) build

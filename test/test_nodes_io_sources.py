@@ -224,6 +224,13 @@ MOCAP4R2_XML = """<?xml version="1.0"?>
 """
 
 
+def _build_root() -> Path:
+    """build/ for .venv, build/<venv name>/ for another venv (e.g. .venv-3.12), as tools/setup_env.py
+    lays them out, so that the test suites of two Pythons never rebuild or share each other's build."""
+    prefix = Path(sys.prefix)
+    return ROOT / "build" if prefix == ROOT / ".venv" else ROOT / "build" / prefix.name.lstrip(".")
+
+
 def _build_mocap4r2(base: Path) -> Path:
     """Build the interface package with CMake into ``base/install`` (kept between runs by a stamp)."""
     key = hashlib.sha256((MOCAP4R2_CMAKE + MOCAP4R2_XML + repr(sorted(MOCAP4R2_MSGS.items()))
@@ -255,7 +262,7 @@ def _build_mocap4r2(base: Path) -> Path:
 @pytest.fixture(scope="module")
 def mocap4r2_env():
     """The environment in which ``mocap4r2_msgs`` (built here from its published layout) imports."""
-    install = _build_mocap4r2(ROOT / "build" / "test_mocap4r2_msgs")
+    install = _build_mocap4r2(_build_root() / "test_mocap4r2_msgs")
     site = next(install.glob("lib/python3*/site-packages"))
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)

@@ -3,17 +3,20 @@
 Steps, each skipped when its inputs did not change (a stamp file holds the hash of the inputs):
 
 1. check the prerequisites (Linux x86_64, CPython 3.11/3.12 with headers, cmake, C and C++ compilers);
-2. create `.venv`;
+2. create the venv (`.venv`, or the directory given with `--venv`, e.g. `.venv-3.12`);
 3. install requirements/requirements.in under requirements/constraints.txt (the lock);
 4. rewrite the message wheels' CMake exports that name the wheel builder's Python paths;
 5. build and install msg_schemas/ (wheelchair_msgs) into the venv with CMake;
 6. install wheelchair_ros itself in editable mode.
 
-Run with the Python the venv should use: `python3 tools/setup_env.py` (the Makefile does).
+Run with the Python the venv should use: `python3 tools/setup_env.py [--venv DIR]` (the Makefile
+does, with `VENV=DIR`). One venv per Python can coexist: each has its own stamps, and a venv other
+than `.venv` builds under `build/<its name>/` (`.venv` under `build/`), so they never share a build.
 """
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import os
 import platform
@@ -26,13 +29,38 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-VENV = ROOT / ".venv"
-STAMPS = VENV / ".wheelchair-stamps"
 REQUIREMENTS = ROOT / "requirements" / "requirements.in"
 CONSTRAINTS = ROOT / "requirements" / "constraints.txt"
 MSGS = ROOT / "msg_schemas"
-BUILD = ROOT / "build" / "wheelchair_msgs"
 SUPPORTED_PYTHONS = ((3, 11), (3, 12))
+PIP = "pip==26.3"  # the pip of every venv, and the resolver of `make lock`
+
+# The venv and the directories that belong to it (use_venv() sets them for another venv).
+VENV = ROOT / ".venv"
+STAMPS = VENV / ".wheelchair-stamps"
+BUILD_ROOT = ROOT / "build"
+BUILD = BUILD_ROOT / "wheelchair_msgs"
+LOGS = BUILD_ROOT / "logs"
+
+
+def use_venv(path: str | Path) -> None:
+    """Point every step at the venv `path` (relative to the repository): .venv builds in build/,
+    any other venv in build/<its name without the leading dot>/."""
+    global VENV, STAMPS, BUILD_ROOT, BUILD, LOGS
+    VENV = (ROOT / path).resolve()
+    STAMPS = VENV / ".wheelchair-stamps"
+    BUILD_ROOT = ROOT / "build" if VENV == ROOT / ".venv" else ROOT / "build" / VENV.name.lstrip(".")
+    BUILD = BUILD_ROOT / "wheelchair_msgs"
+    LOGS = BUILD_ROOT / "logs"
+
+
+def shown(path: Path) -> str:
+    """A path as the messages show it: relative to the repository where it lies inside."""
+    return str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
+
+
+def venv_name() -> str:
+    return shown(VENV)
 
 
 class SetupError(RuntimeError):
@@ -96,7 +124,7 @@ def run(cmd: list[str], log_file: Path | None = None, **kw) -> None:
         with open(log_file, "w") as fh:
             res = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, **kw)
     if res.returncode != 0:
-        where = f" (log: {log_file.relative_to(ROOT)})" if log_file else ""
+        where = f" (log: {shown(log_file)})" if log_file else ""
         raise SetupError(f"command failed with exit code {res.returncode}{where}: {' '.join(cmd)}")
 
 
@@ -118,9 +146,9 @@ def ensure_venv() -> None:
     if cfg.exists() and re.search(rf"^version(_info)?\s*=\s*{re.escape(version)}\.", cfg.read_text(), re.M):
         return
     if VENV.exists():
-        log(f".venv was made by another Python; recreating it with Python {version}")
+        log(f"{venv_name()} was made by another Python; recreating it with Python {version}")
         shutil.rmtree(VENV)
-    log(f"creating .venv with {sys.executable} (Python {version})")
+    log(f"creating {venv_name()} with {sys.executable} (Python {version})")
     run([sys.executable, "-m", "venv", str(VENV)])
 
 
@@ -131,9 +159,9 @@ def install_requirements() -> bool:
     log("installing the pinned requirements (ROS 2 Kilted wheels, numpy, scipy, mcap, ...)")
     pip = [str(venv_python()), "-m", "pip"]
     env = clean_env()
-    run(pip + ["install", "-q", "pip==26.3"], env=env)
+    run(pip + ["install", "-q", PIP], env=env)
     run(pip + ["install", "-q", "-r", str(REQUIREMENTS), "-c", str(CONSTRAINTS)],
-        log_file=ROOT / "build" / "logs" / "pip.log", env=env)
+        log_file=LOGS / "pip.log", env=env)
     write_stamp("pip", key)
     return True
 
@@ -172,18 +200,17 @@ def build_messages(force: bool) -> None:
     key = digest(MSGS, CONSTRAINTS, sys.version, str(VENV))
     if not force and stamp_ok("msgs", key):
         return
-    log("building msg_schemas/ (wheelchair_msgs) into .venv with CMake")
+    log(f"building msg_schemas/ (wheelchair_msgs) into {venv_name()} with CMake")
     t0 = time.monotonic()
     if BUILD.exists():
         shutil.rmtree(BUILD)
     env = clean_env()
-    logs = ROOT / "build" / "logs"
     run(["cmake", "-S", str(MSGS), "-B", str(BUILD), "-Wno-dev",
          f"-DCMAKE_INSTALL_PREFIX={VENV}", f"-DCMAKE_PREFIX_PATH={VENV}",
          f"-DPython3_EXECUTABLE={venv_python()}", "-DCMAKE_BUILD_TYPE=Release", "-DBUILD_TESTING=OFF"],
-        log_file=logs / "msgs-configure.log", env=env)
-    run(["cmake", "--build", str(BUILD), f"-j{os.cpu_count() or 2}"], log_file=logs / "msgs-build.log", env=env)
-    run(["cmake", "--install", str(BUILD)], log_file=logs / "msgs-install.log", env=env)
+        log_file=LOGS / "msgs-configure.log", env=env)
+    run(["cmake", "--build", str(BUILD), f"-j{os.cpu_count() or 2}"], log_file=LOGS / "msgs-build.log", env=env)
+    run(["cmake", "--install", str(BUILD)], log_file=LOGS / "msgs-install.log", env=env)
     check = subprocess.run(
         [str(venv_python()), "-c", "from wheelchair_msgs.msg import MarkerFrame; "
                                   "from wheelchair_msgs.srv import SolveStroke; "
@@ -201,11 +228,14 @@ def install_project(force: bool) -> None:
         return
     log("installing wheelchair_ros in editable mode")
     run([str(venv_python()), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "-e", str(ROOT)],
-        log_file=ROOT / "build" / "logs" / "project.log", env=clean_env())
+        log_file=LOGS / "project.log", env=clean_env())
     write_stamp("project", key)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--venv", default=".venv", help="the venv to make or update (default: .venv)")
+    use_venv(parser.parse_args(argv).venv)
     t0 = time.monotonic()
     try:
         check_prerequisites()
