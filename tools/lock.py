@@ -1,7 +1,17 @@
-"""Regenerate requirements/constraints.txt: resolve requirements.in in a throwaway venv.
+"""Regenerate requirements/constraints.txt: one lock for every supported Python (3.11 and 3.12).
+
+requirements.in is resolved from scratch (`pip install --dry-run --ignore-installed --report`, so
+nothing that a new venv brings along, such as the setuptools that 3.11's venv seeds, leaks into
+the lock) with the oldest supported Python first, in a throwaway venv with the same pip as
+`make setup`. Each newer Python then resolves requirements.in under those pins. Where that
+succeeds, the pins hold for it as they are (a package that only it needs is added with a
+`python_version` marker); where it fails, that Python is resolved on its own and every pin that
+differs carries a `python_version` marker. Either way `pip install -r requirements.in -c
+constraints.txt` installs exactly the locked set on each supported Python.
 
 `pip freeze` is no lock here (the ROS wheels and the CMake install leave egg-info names such as
-`rclpy==9.1.2` in site-packages), so the lock lists only what pip itself installed (`pip inspect`).
+`rclpy==9.1.2` in site-packages), so the lock lists only what pip's resolver installs.
+Every supported Python must be on this machine (tools/find_python finds them, pyenv included).
 Run through `make lock`.
 """
 
@@ -13,29 +23,87 @@ import sys
 import tempfile
 from pathlib import Path
 
+from setup_env import PIP, SUPPORTED_PYTHONS, clean_env
+
 ROOT = Path(__file__).resolve().parents[1]
 REQUIREMENTS = ROOT / "requirements" / "requirements.in"
 CONSTRAINTS = ROOT / "requirements" / "constraints.txt"
 
 
+class ResolveError(RuntimeError):
+    pass
+
+
+def find_interpreter(version: str) -> str | None:
+    out = subprocess.run([str(ROOT / "tools" / "find_python"), version], capture_output=True, text=True)
+    return out.stdout.strip() or None
+
+
+def resolve(python: str, workdir: Path, constraints: Path | None = None) -> dict[str, str]:
+    """name -> version of everything pip would install for requirements.in into an empty venv."""
+    venv = workdir / "venv"
+    env = clean_env()
+    subprocess.run([python, "-m", "venv", "--clear", str(venv)], check=True, env=env)
+    pip = [str(venv / "bin" / "python"), "-m", "pip"]
+    subprocess.run(pip + ["install", "-q", PIP], check=True, env=env)
+    report = workdir / "report.json"
+    cmd = pip + ["install", "-q", "--dry-run", "--ignore-installed", "--report", str(report),
+                 "-r", str(REQUIREMENTS)]
+    if constraints is not None:
+        cmd += ["-c", str(constraints)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise ResolveError(res.stderr.strip().splitlines()[-1] if res.stderr.strip() else f"pip exit {res.returncode}")
+    return {d["metadata"]["name"].lower(): d["metadata"]["version"]
+            for d in json.loads(report.read_text())["install"] if d["metadata"]["name"].lower() != "pip"}
+
+
+def merge(resolved: dict[str, dict[str, str]]) -> list[str]:
+    """One line per pin; a pin that is not the same on every Python gets a marker per Python."""
+    lines = []
+    for name in sorted(set().union(*resolved.values()), key=lambda n: n + "=="):  # the order of the lines
+        versions = {py: pins.get(name) for py, pins in resolved.items()}
+        if len(set(versions.values())) == 1:
+            lines.append(f"{name}=={versions[next(iter(versions))]}")
+        else:
+            lines += [f'{name}=={v} ; python_version == "{py}"' for py, v in versions.items() if v is not None]
+    return lines
+
+
 def main() -> int:
+    versions = [f"{major}.{minor}" for major, minor in sorted(SUPPORTED_PYTHONS)]
+    pythons = {v: find_interpreter(v) for v in versions}
+    missing = [v for v, exe in pythons.items() if exe is None]
+    if missing:
+        print(f"[lock] ERROR: the lock is made for Python {' and '.join(versions)}, but no "
+              f"{' or '.join('python' + v for v in missing)} runs here; install it "
+              "(pyenv: `pyenv install " + missing[0] + "`) and run `make lock` again", file=sys.stderr)
+        return 1
+    resolved: dict[str, dict[str, str]] = {}
+    notes = []
     with tempfile.TemporaryDirectory() as tmp:
-        venv = Path(tmp) / "venv"
-        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-        pip = [str(venv / "bin" / "python"), "-m", "pip"]
-        subprocess.run(pip + ["install", "-q", "-U", "pip"], check=True)
-        subprocess.run(pip + ["install", "-q", "-r", str(REQUIREMENTS)], check=True)
-        report = json.loads(subprocess.run(pip + ["inspect"], check=True, capture_output=True,
-                                           text=True).stdout)
-    pins = sorted(
-        (d["metadata"]["name"].lower(), d["metadata"]["version"])
-        for d in report["installed"]
-        if d.get("installer") == "pip" and d["metadata"]["name"].lower() != "pip"
-    )
-    header = (f"# Generated by `make lock` (tools/lock.py) from requirements.in with Python "
-              f"{sys.version_info.major}.{sys.version_info.minor}; do not edit by hand.\n")
-    CONSTRAINTS.write_text(header + "".join(f"{n}=={v}\n" for n, v in pins))
-    print(f"wrote {CONSTRAINTS.relative_to(ROOT)}: {len(pins)} pins")
+        base, *others = versions
+        print(f"[lock] resolving requirements.in with Python {base} ({pythons[base]})", flush=True)
+        resolved[base] = resolve(pythons[base], Path(tmp))
+        base_pins = Path(tmp) / "base-constraints.txt"
+        base_pins.write_text("".join(f"{n}=={v}\n" for n, v in resolved[base].items()))
+        for v in others:
+            print(f"[lock] resolving requirements.in with Python {v} under the Python {base} pins", flush=True)
+            try:
+                resolved[v] = resolve(pythons[v], Path(tmp), base_pins)
+            except ResolveError as exc:
+                print(f"[lock] the Python {base} pins do not hold for {v} ({exc}); resolving {v} on its own",
+                      flush=True)
+                resolved[v] = resolve(pythons[v], Path(tmp))
+                notes.append(v)
+    lines = merge(resolved)
+    marked = sum(";" in line for line in lines)
+    header = (f"# Generated by `make lock` (tools/lock.py) from requirements.in with Python {' and '.join(versions)}:\n"
+              f"# one lock for both; a pin that is not the same on every Python carries a python_version marker.\n"
+              f"# Do not edit by hand.\n")
+    CONSTRAINTS.write_text(header + "".join(line + "\n" for line in lines))
+    print(f"[lock] wrote {CONSTRAINTS.relative_to(ROOT)}: {len(lines)} pins, {marked} with a marker"
+          + (f" (Python {', '.join(notes)} resolved on its own)" if notes else ""))
     return 0
 
 
