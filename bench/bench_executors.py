@@ -27,11 +27,9 @@ publisher's is marked "publisher-bound" (then the subscriber could take more).
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import os
 import queue
-import random
 import select
 import signal
 import statistics
@@ -187,21 +185,13 @@ def run_publisher(args) -> int:
 # ---------------------------------------------------------------- the bench
 
 def private_domain_id() -> tuple[int, object]:
-    """An inherited ROS_DOMAIN_ID, else one of 1-101 held by the lock file the tests use (test/conftest.py),
-    so no concurrent test run or bench shares it. Returns the id and the lock (kept for the run)."""
+    """An inherited ROS_DOMAIN_ID, else a private one held by the lock file the tests use
+    (``rosenv.reserve_private_domain_id``). Returns the id and the lock (kept for the run)."""
     if os.environ.get("ROS_DOMAIN_ID"):
         return int(os.environ["ROS_DOMAIN_ID"]), None
-    ids = list(range(1, 102))
-    random.shuffle(ids)
-    for domain in ids:
-        fh = open(os.path.join(tempfile.gettempdir(), f"wheelchair_ros_domain_{domain}.lock"), "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return domain, fh
-    raise RuntimeError("all ROS domain ids 1-101 are held by other runs on this machine")
+    from wheelchair_ros import rosenv
+
+    return rosenv.reserve_private_domain_id()
 
 
 class Child:

@@ -8,9 +8,7 @@ Fast DDS shared-memory files left by killed processes are removed.
 
 from __future__ import annotations
 
-import fcntl
 import os
-import random
 import tempfile
 from pathlib import Path
 
@@ -19,23 +17,13 @@ import pytest
 from wheelchair_ros import rosenv
 
 ROOT = Path(__file__).resolve().parents[1]
-_domain_lock = None
+_domain_lock = None     # held for the whole run
 
 
 def _reserve_domain_id() -> int:
     global _domain_lock
-    ids = list(range(1, 102))
-    random.shuffle(ids)
-    for domain in ids:
-        fh = open(os.path.join(tempfile.gettempdir(), f"wheelchair_ros_domain_{domain}.lock"), "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        _domain_lock = fh
-        return domain
-    raise RuntimeError("all ROS domain ids 1-101 are held by other test runs on this machine")
+    domain, _domain_lock = rosenv.reserve_private_domain_id()
+    return domain
 
 
 def pytest_configure(config):

@@ -130,3 +130,21 @@ def read_bag_messages(path: Path, topic: str, msg_type):
     from wheelchair_ros.bags.reading import iter_messages
 
     return [deserialize_message(m.data, msg_type) for m in iter_messages(path, {topic})]
+
+
+def launch_pipeline(*args: str) -> OutputWatcher:
+    """``wheelchair-ros launch pipeline ARGS`` as its own process, its output collected."""
+    from ros_helpers import spawn
+
+    return OutputWatcher(spawn(["-m", "wheelchair_ros.cli", "launch", "pipeline", *args]))
+
+
+def run_pipeline(*args: str, timeout: float) -> tuple[int, str]:
+    """Launch the pipeline and wait for its end: (exit code, output). Still running after
+    ``timeout`` fails the test with the output."""
+    out = launch_pipeline(*args)
+    try:
+        rc = out.wait(timeout)
+    finally:
+        out.stop()
+    return rc, out.text

@@ -7,11 +7,12 @@ from __future__ import annotations
 import os
 import re
 import signal
+import time
 
 import pytest
 import yaml
-from nodes_io_fixtures import OutputWatcher
-from ros_helpers import ROOT, spawn
+from nodes_io_fixtures import launch_pipeline, run_pipeline
+from ros_helpers import ROOT
 
 from wheelchair_ros.nodes.flow import FlowLedger, Report, Tally
 
@@ -148,10 +149,6 @@ def params_with(tmp_path, node: str, **values):
     return out
 
 
-def launch(*args):
-    return spawn(["-m", "wheelchair_ros.cli", "launch", "pipeline", *args])
-
-
 def counts_of(bag_dir) -> dict[str, int]:
     from wheelchair_ros.bags.reading import bag_info
 
@@ -172,34 +169,27 @@ def test_a_consumer_ten_times_slower_than_the_replay_still_gets_every_frame(tmp_
     first_frames_bag(tmp_path / "in.mcap", 200)
     delay = 10 / (120.0 * 3)
     params = params_with(tmp_path, "kinematics", test_delay_per_frame=delay)
-    proc = launch("--source", f"bag:{tmp_path}/in.mcap", "--rate", "3", "--record", str(tmp_path / "out"),
-                  "--params-file", str(params))
-    out = OutputWatcher(proc)
-    try:
-        rc = out.wait(130)
-    finally:
-        out.stop()
-    assert rc == 0, out.text
-    assert "complete: every stage took in every frame" in out.text, out.text
+    rc, text = run_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--rate", "3", "--record", str(tmp_path / "out"),
+                            "--params-file", str(params), timeout=130)
+    assert rc == 0, text
+    assert "complete: every stage took in every frame" in text, text
     counts = counts_of(tmp_path / "out")
     assert {t: counts.get(t) for t in ("markers/raw", "markers/filtered", "sagittal", "angles", "energies")} == \
-        {"markers/raw": 200, "markers/filtered": 200, "sagittal": 200, "angles": 198, "energies": 198}, out.text
+        {"markers/raw": 200, "markers/filtered": 200, "sagittal": 200, "angles": 198, "energies": 198}, text
     # unthrottled, 200 frames at 3x take 0.56 s; the slow consumer needs 200 x 27.8 ms = 5.6 s, and
     # the source may lead it by at most the window (64 frames): at least (200 - 64) x 27.8 ms
-    took = seconds_between(out.text, "pipeline ready after", "source ended after")
-    assert took >= (200 - 64) * delay, (took, out.text)
+    took = seconds_between(text, "pipeline ready after", "source ended after")
+    assert took >= (200 - 64) * delay, (took, text)
 
 
 @pytest.mark.timeout(180)
 def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
     """kinematics is SIGKILLed mid-replay: the launcher restarts it, the source does not stall for it,
     launch exits 3, and the summary names the gap in angles and energies. markers/raw is whole."""
-    proc = launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
-    out = OutputWatcher(proc)
+    out = launch_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
     try:
         assert out.wait_for("pipeline ready after", 90.0), out.text
         assert out.wait_for("[kinematics]", 30.0), out.text
-        import time
         time.sleep(2.0)
         pid = int(re.search(r"started kinematics \(pid (\d+)\)", out.text).group(1))
         os.killpg(pid, signal.SIGKILL)

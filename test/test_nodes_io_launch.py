@@ -9,8 +9,8 @@ import signal
 import time
 
 import pytest
-from nodes_io_fixtures import OutputWatcher, write_marker_bag
-from ros_helpers import ROOT, spawn, spin_until
+from nodes_io_fixtures import launch_pipeline, run_pipeline, write_marker_bag
+from ros_helpers import ROOT, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
 
@@ -48,10 +48,6 @@ def node_and_executor(ros_context):
     ex.shutdown()
 
 
-def _launch(*args):
-    return spawn(["-m", "wheelchair_ros.cli", "launch", "pipeline", *args])
-
-
 @pytest.mark.timeout(90)
 def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_executor):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -65,8 +61,7 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     frames: list[float] = []
     node.create_subscription(MarkerFrame, TOPIC, lambda m: frames.append(time.monotonic()),
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    proc = _launch("--source", f"bag:{tmp_path}/in.mcap", "--loop", "--record", str(tmp_path / "out"))
-    out = OutputWatcher(proc)
+    out = launch_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--loop", "--record", str(tmp_path / "out"))
     try:
         assert out.wait_for("[recorder] ", 30.0) and out.wait_for("recording /wheelchair/markers/raw", 30.0), out.text
         assert spin_until(ex, lambda: len(frames) > 60, 30.0), out.text
@@ -113,22 +108,17 @@ def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode, rate):
     golden = json.loads((ROOT / "test" / "golden" / "sample_trial.json").read_text())
     extra = {"processes": [], "one-process": ["--one-process"],
              "one-process-events": ["--one-process", "--executor", "events"]}[mode]
-    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", rate, "--record",
-                   str(tmp_path / "out"), *extra)
-    out = OutputWatcher(proc)
-    try:
-        rc = out.wait(130)
-    finally:
-        out.stop()
-    assert rc == 0, out.text
-    assert "pipeline ready after" in out.text, out.text
-    assert "complete: every stage took in every frame (recorder, filter_projection, kinematics)" in out.text
+    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", rate, "--record",
+                            str(tmp_path / "out"), *extra, timeout=130)
+    assert rc == 0, text
+    assert "pipeline ready after" in text, text
+    assert "complete: every stage took in every frame (recorder, filter_projection, kinematics)" in text
     (bag,) = (tmp_path / "out").iterdir()
     counts = {t: i.message_count for t, i in bag_info(bag).topics.items()}
     n = 1200
     want = {"markers/raw": n, "markers/filtered": n, "sagittal": n, "angles": n - 2, "energies": n - 2,
             "events": len(golden["events"]), "cycles": len(golden["cycles"]), "stick_figure": n // 4}
-    assert {t: counts.get(f"/wheelchair/{t}") for t in want} == want, out.text
+    assert {t: counts.get(f"/wheelchair/{t}") for t in want} == want, text
     assert counts["/diagnostics"] >= 1
 
 
@@ -138,8 +128,7 @@ def test_ctrl_c_midway_leaves_a_consistent_bag(tmp_path):
     output of every frame that was streamed (the recorder closes last)."""
     from wheelchair_ros.bags.reading import bag_info
 
-    proc = _launch("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
-    out = OutputWatcher(proc)
+    out = launch_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", str(tmp_path / "out"))
     try:
         assert out.wait_for("pipeline ready after", 60.0), out.text
         time.sleep(1.5)

@@ -16,6 +16,30 @@ from importlib import resources
 DISCOVERY_RANGES = ("localhost", "subnet", "system_default", "off")
 DEFAULT_DISCOVERY_RANGE = "localhost"
 DISCOVERY_OPTION = "--dds-discovery"
+PRIVATE_DOMAIN_IDS = range(1, 102)     # Fast DDS refuses higher ids ("Calculated port number is too high")
+
+
+def reserve_private_domain_id():
+    """(domain id, lock file) of a private ROS domain in 1-101 that no other run on this machine holds.
+
+    Each id is held by an exclusive lock on ``<tmp>/wheelchair_ros_domain_<id>.lock`` for as long as
+    the returned file stays open, so parallel test runs and benchmarks never see each other.
+    """
+    import fcntl
+    import random
+    import tempfile
+
+    ids = list(PRIVATE_DOMAIN_IDS)
+    random.shuffle(ids)
+    for domain in ids:
+        fh = open(os.path.join(tempfile.gettempdir(), f"wheelchair_ros_domain_{domain}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    raise RuntimeError("all ROS domain ids 1-101 are held by other runs on this machine")
 
 
 def fastdds_profile() -> str:

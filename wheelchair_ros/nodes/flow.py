@@ -29,7 +29,6 @@ thin rclpy sides.
 
 from __future__ import annotations
 
-import bisect
 import os
 import threading
 import time
@@ -79,10 +78,6 @@ class Progress:
     def gave(self, topic: str, stamp_ns: int) -> None:
         self.published.setdefault(topic, Tally()).add(stamp_ns)
 
-    @property
-    def frames(self) -> int:
-        return sum(t.count for t in self.received.values())
-
 
 @dataclass(frozen=True)
 class Report:
@@ -92,7 +87,6 @@ class Report:
     session: str
     received: dict[str, Tally]
     published: dict[str, Tally]
-    end: bool = False
     at: float = 0.0
 
     @property
@@ -184,14 +178,15 @@ class FlowLedger:
         return [n for n in self.consumers if n not in self.latest]
 
     def holding(self, now: float) -> list[str]:
-        """``"node topic"`` of every live consumer that keeps the next frame from being sent."""
+        """``"node topic"`` of every consumer that keeps the next frame from being sent (one that
+        has taken in nothing more of a topic for ``stall_timeout``, killed included, does not)."""
         i = len(self.stamps)
         if i < self.window:
             return []
         bound = self.stamps[i - self.window]
         held = []
         for node in self.consumers:
-            if not self.alive(node, now):
+            if node not in self.latest:
                 continue
             restarted = len(self.sessions[node]) > 1
             for topic, t in self.latest[node].received.items():
@@ -236,11 +231,18 @@ class FlowLedger:
     def complete(self, now: float) -> bool:
         return not self.pending(now)
 
-    def frames_between(self, after_ns: int, before_ns: int) -> str:
-        """The source's frame range (1-based) strictly between two capture stamps."""
-        a = bisect.bisect_right(self.stamps, after_ns)
-        b = bisect.bisect_left(self.stamps, before_ns)
-        return f"{a + 1}-{b}" if b > a else ""
+    def uncovered(self, spans: list[tuple[int, int]], until_ns: int) -> str:
+        """The source's frames (1-based ranges) up to ``until_ns`` whose stamps lie in none of
+        ``spans`` (first, last): the frames a consumer's sessions never received."""
+        missing = [k + 1 for k, s in enumerate(self.stamps)
+                   if s <= until_ns and not any(first <= s <= last for first, last in spans)]
+        runs = []
+        for k in missing:
+            if runs and k == runs[-1][1] + 1:
+                runs[-1][1] = k
+            else:
+                runs.append([k, k])
+        return ", ".join(f"{a}-{b}" for a, b in runs)
 
     def gaps(self) -> list[Gap]:
         """Every topic a consumer took in fewer messages of than were published, over all sessions."""
@@ -260,22 +262,10 @@ class FlowLedger:
                     continue
                 spans = [(r.received[topic].first_ns, r.received[topic].last_ns) for r in runs
                          if topic in r.received and r.received[topic].count]
-                ranges = []
-                edge = 0
-                for first, last in spans:
-                    if edge and first > edge:
-                        ranges.append(self.frames_between(edge, first))
-                    elif not edge and self.stamps and first > self.stamps[0]:
-                        ranges.append(self.frames_between(self.stamps[0] - 1, first))
-                    edge = max(edge, last)
-                if not spans:
-                    ranges.append("all")
-                elif edge < self._published_last(topic):
-                    ranges.append(self.frames_between(edge, self._published_last(topic) + 1))
+                frames = self.uncovered(spans, self._published_last(topic)) if spans else "all"
                 why = (f"{node} was restarted ({len(runs)} sessions) and never received them" if len(runs) > 1
                        else f"{node} did not take them in")
-                out.append(Gap(topic, node, want - got, want, why, ", ".join(r for r in ranges if r),
-                               affects if node != "recorder" else ()))
+                out.append(Gap(topic, node, want - got, want, why, frames, affects if node != "recorder" else ()))
         return out
 
 
@@ -284,7 +274,7 @@ def report_from_msg(msg, now: float) -> Report:
     rec = {t: Tally(int(c), int(f), int(la)) for t, c, f, la in
            zip(msg.received, msg.received_count, msg.received_first_ns, msg.received_last_ns)}
     pub = {t: Tally(int(c), 0, int(la)) for t, c, la in zip(msg.published, msg.published_count, msg.published_last_ns)}
-    return Report(msg.node, msg.session, rec, pub, bool(msg.end), now)
+    return Report(msg.node, msg.session, rec, pub, now)
 
 
 def progress_msg(progress: Progress):
@@ -387,16 +377,18 @@ class FlowGate:
         with self._cond:
             return self.ledger.unheard()
 
-    def wait_to_send(self, *stops: threading.Event) -> bool:
-        """Block until the window admits the next frame; False if one of ``stops`` was set meanwhile."""
+    def wait_to_send(self, *stops: threading.Event) -> float | None:
+        """Block until the window admits the next frame: the seconds waited (0 when it was free),
+        or None if one of ``stops`` was set meanwhile."""
+        start = time.monotonic()
         with self._cond:
             while not any(e.is_set() for e in stops):
                 now = time.monotonic()
                 self._say_stalled(now)
                 if self.ledger.may_send(now):
-                    return True
+                    return now - start if now - start > 0.001 else 0.0
                 self._cond.wait(0.05)
-        return False
+        return None
 
     def _say_stalled(self, now: float) -> None:
         for node in self.ledger.consumers:

@@ -211,12 +211,12 @@ def make_node(stop, parameter_overrides=None):
                         if self.interrupted.is_set() or (delay > 0 and self.interrupted.wait(delay)):
                             self.get_logger().info(f"stopped after {self.published} frames (interrupted)")
                             return self._end("interrupted")
-                        if self.gate.active and not self.gate.ledger.may_send(time.monotonic()):
-                            held = time.monotonic()
-                            if not self.gate.wait_to_send(self.interrupted, self.stop):
+                        if self.gate.active:
+                            waited = self.gate.wait_to_send(self.interrupted, self.stop)
+                            if waited is None:
                                 self.get_logger().info(f"stopped after {self.published} frames (interrupted)")
                                 return self._end("interrupted")
-                            t_wall0 += time.monotonic() - held     # the replay takes longer; no burst after
+                            t_wall0 += waited          # the replay takes longer; no burst after
                         if self.stop.is_set():
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
