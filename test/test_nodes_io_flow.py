@@ -124,6 +124,15 @@ def test_a_consumer_restarted_after_the_end_is_complete_with_its_gap_and_one_nev
     assert (gap.missing, gap.frames) == (8, "13-20")
 
 
+def test_a_stage_that_refused_every_frame_is_named_although_the_stream_is_complete():
+    st = stamps(5)
+    led = ledger_with(5)
+    led.update(report("filter", "f1", 0.0, {RAW: (5, st[0], st[4])}))          # took all, published nothing
+    led.update(report("kin", "k1", 0.0, {SAG: (0, 0, 0)}))
+    assert led.complete(0.0) and not led.gaps()
+    assert led.idle_stages() == [f"filter took in 5 of {RAW} and published nothing (its bad-input warnings say why)"]
+
+
 # ------------------------------------------------------------------------- the launched pipeline
 
 def first_frames_bag(path, n: int) -> None:
@@ -205,3 +214,19 @@ def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
     counts = counts_of(tmp_path / "out")
     assert counts["markers/raw"] == counts["markers/filtered"] == counts["sagittal"] == 1200, counts
     assert counts["angles"] < 1198 and counts["energies"] < 1198, counts
+
+
+@pytest.mark.timeout(120)
+def test_a_real_recording_replays_completely_and_a_stage_without_results_is_named(tmp_path):
+    """The Kinetics Toolkit propulsion trial (real C3D, 69.99 Hz, Y up, cluster markers) streamed
+    from the file: every frame reaches the recorder, and a stage that produced nothing from it
+    (its marker set does not fit the recording) is named rather than passed over in silence."""
+    trial = ROOT / "test" / "data" / "ktk" / "kinematics_racing_propulsion.c3d"
+    rc, text = run_pipeline("--source", f"file:{trial}", "--rate", "3", "--record", str(tmp_path / "out"),
+                            timeout=100)
+    assert rc == 0, text
+    assert "complete: every stage took in every frame" in text, text
+    counts = counts_of(tmp_path / "out")
+    assert counts["markers/raw"] == 700, counts
+    assert ("no result: filter_projection took in 700 of /wheelchair/markers/raw" in text) == \
+        (counts.get("sagittal", 0) == 0), text

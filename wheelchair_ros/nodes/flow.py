@@ -231,6 +231,19 @@ class FlowLedger:
     def complete(self, now: float) -> bool:
         return not self.pending(now)
 
+    def idle_stages(self) -> list[str]:
+        """One line per consumer that took in messages but published nothing (every frame refused as
+        bad input, say): the stream is complete, yet that stage produced no result."""
+        out = []
+        for node in self.consumers:
+            runs = list(self.sessions.get(node, {}).values())
+            took = {t: sum(r.received[t].count for r in runs if t in r.received) for r in runs for t in r.received}
+            gave = sum(x.count for r in runs for x in r.published.values())
+            if node != "recorder" and any(took.values()) and not gave:
+                out.append(f"{node} took in {', '.join(f'{n} of {t}' for t, n in took.items() if n)} and published "
+                           f"nothing (its bad-input warnings say why)")
+        return out
+
     def uncovered(self, spans: list[tuple[int, int]], until_ns: int) -> str:
         """The source's frames (1-based ranges) up to ``until_ns`` whose stamps lie in none of
         ``spans`` (first, last): the frames a consumer's sessions never received."""
@@ -422,3 +435,7 @@ class FlowGate:
     def gaps(self) -> list[Gap]:
         with self._cond:
             return self.ledger.gaps()
+
+    def idle_stages(self) -> list[str]:
+        with self._cond:
+            return self.ledger.idle_stages() if self.active else []

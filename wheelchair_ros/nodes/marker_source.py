@@ -96,7 +96,8 @@ def make_node(stop, parameter_overrides=None):
             self.bad = BadInputLog(self.get_logger().warning, "frame")
             self.gaps = FrameGapCounter()
             self.published = 0
-            self.missing: list[str] = []
+            self.missing: list[str] = []    # gaps named at the end of a replay
+            self.idle: list[str] = []       # stages that took in frames and published nothing
             self._reported = (0, 0, 0)
             self._last_diag = (time.monotonic(), 0)
             self.stamp_rule = "capture time"
@@ -149,11 +150,12 @@ def make_node(stop, parameter_overrides=None):
                       "publish_rate_hz": f"{rate:.1f}", "stamp": self.stamp_rule,
                       "bad_input_total": self.bad.total,
                       **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())},
-                      **{f"missing.{i}": line for i, line in enumerate(self.missing)}}
+                      **{f"missing.{i}": line for i, line in enumerate(self.missing)},
+                      **{f"no_result.{i}": line for i, line in enumerate(self.idle)}}
             message = (f"{self.published} frames, {self.gaps.dropped} dropped in {self.gaps.gaps} gaps, "
                        f"bad input: {self.bad.summary()}" + ("; source ended" if final else "")
                        + (f"; data missing in {len(self.missing)} place(s)" if self.missing else ""))
-            worse = worse or bool(self.missing)
+            worse = worse or bool(self.missing) or bool(self.idle)
             self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
                                                    message, values, "warn" if worse else "ok",
                                                    hardware_id=values["source"]))
@@ -238,11 +240,14 @@ def make_node(stop, parameter_overrides=None):
                                 f"not confirmed: {', '.join(pending)}")
                 code = 3 if gaps else 0
             self.missing = gaps
+            self.idle = self.gate.idle_stages()
             self.report(final=True)
             self.get_logger().info(f"{how} after {self.published} frames ({self.gaps.dropped} dropped, "
                                    f"bad input: {self.bad.summary()})")
             if self.gate.active and not gaps:
                 self.get_logger().info(f"complete: every stage took in every frame ({', '.join(self.gate.ledger.consumers)})")
+            for line in self.idle:
+                self.get_logger().warning(f"no result: {line}")
             for line in gaps:
                 self.get_logger().warning(f"data missing: {line}")
             self.stop.finish(code, "data missing" if gaps else "")
