@@ -17,16 +17,39 @@ import numpy as np
 from wheelchair_ros.analysis.sagittal import _cross, _dot, _unit
 
 
-def unwrap(angles: np.ndarray) -> np.ndarray:
+ANGLE_KEYS = ("theta_up", "theta_fore", "wheel_angle", "shoulder_angle", "elbow_angle",
+              "pushrim_contact_angle", "wheel_contact_angle")
+"""The chain's seven planar angles, in the order every array of them uses (:func:`planar_angles`)."""
+CONTINUOUS = ("theta_up", "theta_fore", "wheel_angle")   # unwrapped along time before differencing
+
+
+def unwrap(angles: np.ndarray, *, across_gaps: bool = True) -> np.ndarray:
     """``np.unwrap`` along axis 0 over the finite samples only (a NaN gap would otherwise turn
-    every later sample into NaN); NaNs stay where they are."""
+    every later sample into NaN); NaNs stay where they are. ``across_gaps=False`` starts afresh
+    after each missing sample, as a stream must (it cannot tell how far the angle turned)."""
     a = np.asarray(angles, dtype=np.float64)
     out = a.copy()
     cols = out.reshape(len(a), -1)
     for j in range(cols.shape[1]):
         ok = np.isfinite(cols[:, j])
-        cols[ok, j] = np.unwrap(cols[ok, j])
+        if across_gaps:
+            cols[ok, j] = np.unwrap(cols[ok, j])
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            cols[start:stop, j] = np.unwrap(cols[start:stop, j])
     return out
+
+
+def planar_angles(shoulder: np.ndarray, elbow: np.ndarray, wrist: np.ndarray, hub: np.ndarray, l5: np.ndarray,
+                  rim: np.ndarray) -> np.ndarray:
+    """(..., 7) planar angles in :data:`ANGLE_KEYS` order from planar joint centres (5.4):
+    horizon angles of upper arm and forearm (5.4.1), the rim marker's angle about the hub (the
+    wheel's rotation; NaN without a rim marker), shoulder and elbow angles (Eq. 5.3), the
+    pushrim contact angle alpha_wh (Eq. 5.4) and the wheel contact angle (clinical 6-7)."""
+    return np.stack([horizon_angle(shoulder, elbow), horizon_angle(elbow, wrist), horizon_angle(hub, rim),
+                     shoulder_angle(shoulder, elbow, l5), elbow_angle(shoulder, elbow, wrist),
+                     pushrim_contact_angle(elbow, wrist, hub), wheel_contact_angle(wrist, hub)], axis=-1)
 
 
 def joint_centres(tub: np.ndarray, lep: np.ndarray, mep: np.ndarray, rad: np.ndarray,

@@ -59,6 +59,18 @@ class PushDetection:
     releases: np.ndarray      # frame indices (last frame on the pushrim)
     push_distance: float
     threshold: float
+    open_contact: int | None = None   # contact of a push still under way at the end of the trial
+
+    def events(self) -> list[tuple[str, int]]:
+        """``(kind, frame)`` in the order :class:`OnlineCycleDetector` emits them: a ``cycle`` just
+        before every contact after the first, a release after its contact, a last open contact."""
+        out: list[tuple[str, int]] = []
+        contacts = list(self.contacts) + ([] if self.open_contact is None else [self.open_contact])
+        for i, c in enumerate(contacts):
+            out += ([("cycle", int(c))] if i else []) + [("contact", int(c))]
+            if i < len(self.releases):
+                out.append(("release", int(self.releases[i])))
+        return out
 
 
 def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: float = DEFAULT_TOLERANCE,
@@ -74,13 +86,15 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
     inside = np.where(np.isfinite(d), d <= leave, False)
     core = np.where(np.isfinite(d), d <= enter, False)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
-    contacts, releases = [], []
+    contacts, releases, open_contact = [], [], None
     for a, b in zip(edges[::2], edges[1::2]):
         hit = np.flatnonzero(core[a:b])
         if hit.size and 0 < a and b < len(d):
             contacts.append(a + hit[0])
             releases.append(b - 1)
-    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter)
+        elif hit.size and 0 < a:
+            open_contact = int(a + hit[0])
+    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact)
 
 
 class OnlineCycleDetector:
@@ -105,8 +119,12 @@ class OnlineCycleDetector:
         self.contacts = 0
 
     def step(self, t: float, wrist: np.ndarray, hub: np.ndarray) -> list[tuple[str, float, int]]:
+        """Events of the frame at time ``t`` from the wrist and hub points."""
+        return self.update(t, math.dist(np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist()))
+
+    def update(self, t: float, d: float) -> list[tuple[str, float, int]]:
+        """Events of the frame at time ``t`` from the wrist-hub distance ``d``."""
         self.frame += 1
-        d = math.dist(np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist())
         events: list[tuple[str, float, int]] = []
         if np.isfinite(d) and d <= self.leave:
             if not self.in_band:

@@ -58,4 +58,14 @@ class StreamingBackwardDifference:
         return out
 
 
+def backward_difference(x: np.ndarray, dt: float) -> np.ndarray:
+    """(x[t] - x[t-1]) / dt along axis 0, NaN at the first frame: the offline twin of
+    :class:`StreamingBackwardDifference`."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.full_like(x, np.nan)
+    out[1:] = (x[1:] - x[:-1]) / dt
+    return out
+
+
 STREAMING_DIFFERENCES = {"central": StreamingCentralDifference, "backward": StreamingBackwardDifference}
+OFFLINE_TWINS = {"central": central_difference, "backward": backward_difference}

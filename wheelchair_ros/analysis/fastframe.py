@@ -1,10 +1,18 @@
-"""One common frame of the streaming chain as a compiled kernel (numba): the 1 kHz fast path.
+"""The streaming chain's per-frame arithmetic as compiled kernels (numba): the 1 kHz fast path.
+
+Two kernels, one per stage run, each the same arithmetic as the numpy form it stands behind
+(the tests compare them to 1e-12):
+
+* :func:`filter_project_common` -- filter, plane and projection of a common frame
+  (:class:`~wheelchair_ros.analysis.projection.ProjectionStream`);
+* :func:`kinematics_frame` -- angles, rates and energies of any frame
+  (:class:`~wheelchair_ros.analysis.kinematics.KinematicsStream`).
 
 A *common* frame has every marker measured and every filter channel started: the gap filler
 passes it through unchanged and the Butterworth is a plain DF2T update. For such a frame
 :func:`filter_project_common` does, in one call and with the same arithmetic as the numpy
 classes, the update of :class:`~wheelchair_ros.analysis.filters.StreamingButterworth`'s state,
-the sagittal plane of the filtered frame (:func:`~wheelchair_ros.analysis.frame.frame_plane`,
+the sagittal plane of the filtered frame (:func:`~wheelchair_ros.analysis.sagittal.sagittal_plane`,
 thesis 5.2) and every marker's in-plane coordinates and distance from the plane (Eq. 5.1). Any
 other frame (a gap, a restart) goes through the numpy classes; the tests run both over trials with
 gaps and compare them.
@@ -76,6 +84,84 @@ def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok)
     return True
 
 
+@njit(cache=True)
+def _horizon(p0, p1, d0, d1):
+    return math.atan2(d1 - p1, d0 - p0)
+
+
+@njit(cache=True)
+def _between(a0, a1, b0, b1):
+    return math.atan2(abs(a0 * b1 - a1 * b0), a0 * b0 + a1 * b1)
+
+
+@njit(cache=True)
+def kinematics_frame(xy, oop, plane, rows, state, past_heights, k, lag, dt, c, ang, pts, rates, energies) -> bool:
+    """Angles, rates and energies of frame ``k`` (0-based); True when rates exist (from frame 2
+    with central differences, ``lag`` 1; from frame 1 with backward ones, ``lag`` 0).
+
+    ``xy`` (n, 2) in-plane coordinates and ``oop`` (n,) distances from the plane of every marker,
+    ``plane`` (4, 3) origin, normal, e_x, e_y; ``rows`` (8,) the rows of TUB, LEP, MEP, RAD, ULN,
+    HUB, L5, RIM (-1: absent, read as NaN). State, updated in place: ``state`` (3, 7) continuous
+    angles of frames k-2, k-1, k; ``past_heights`` (3, 2) the lab z of TUB and HUB in the same
+    frames. ``c``: the constants of :func:`~wheelchair_ros.analysis.kinematics.energy_constants`.
+    Outputs: ``ang`` (7,) this frame's angles, ``pts`` (5, 2) planar shoulder, elbow, wrist, hub,
+    L5; ``rates`` (7,) and ``energies`` (3, 3) of frame k - lag.
+    """
+    xy8 = np.empty((8, 2))
+    for j in range(8):
+        r = rows[j]
+        xy8[j, 0] = xy[r, 0] if r >= 0 else math.nan
+        xy8[j, 1] = xy[r, 1] if r >= 0 else math.nan
+    for j in range(2):
+        past_heights[0, j], past_heights[1, j] = past_heights[1, j], past_heights[2, j]
+        r = rows[5 * j]
+        past_heights[2, j] = (plane[0, 2] + xy[r, 0] * plane[2, 2] + xy[r, 1] * plane[3, 2]
+                              + oop[r] * plane[1, 2])
+    sh0, sh1 = xy8[0, 0], xy8[0, 1]
+    el0, el1 = 0.5 * (xy8[1, 0] + xy8[2, 0]), 0.5 * (xy8[1, 1] + xy8[2, 1])
+    wr0, wr1 = 0.5 * (xy8[3, 0] + xy8[4, 0]), 0.5 * (xy8[3, 1] + xy8[4, 1])
+    hb0, hb1 = xy8[5, 0], xy8[5, 1]
+    l50, l51 = xy8[6, 0], xy8[6, 1]
+    pts[0, 0], pts[0, 1], pts[1, 0], pts[1, 1] = sh0, sh1, el0, el1
+    pts[2, 0], pts[2, 1], pts[3, 0], pts[3, 1] = wr0, wr1, hb0, hb1
+    pts[4, 0], pts[4, 1] = l50, l51
+    ang[0] = _horizon(sh0, sh1, el0, el1)
+    ang[1] = _horizon(el0, el1, wr0, wr1)
+    ang[2] = _horizon(hb0, hb1, xy8[7, 0], xy8[7, 1])
+    ang[3] = _between(l50 - sh0, l51 - sh1, el0 - sh0, el1 - sh1)
+    ang[4] = _between(sh0 - el0, sh1 - el1, wr0 - el0, wr1 - el1)
+    ang[5] = _between(el0 - wr0, el1 - wr1, hb0 - wr0, hb1 - wr1)
+    ang[6] = _horizon(wr0, wr1, hb0, hb1)
+    for j in range(3):                       # continuous from frame to frame (CONTINUOUS)
+        prev = state[2, j]
+        if math.isfinite(prev):
+            ang[j] = prev + (ang[j] - prev + math.pi) % (2 * math.pi) - math.pi
+    for j in range(7):
+        state[0, j], state[1, j], state[2, j] = state[1, j], state[2, j], ang[j]
+    if k < 2 * lag + (1 - lag):
+        return False
+    r = 2 - lag
+    for j in range(7):
+        if lag:
+            rates[j] = (state[2, j] - state[0, j]) / (2.0 * dt)
+        else:
+            rates[j] = (state[2, j] - state[1, j]) / dt
+    m_up, z_up, l_up, m_fo, z_fo, g, c_wheel_v, c_wheel_t = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    th_up, th_fo, w_up, w_fo = state[r, 0], state[r, 1], rates[0], rates[1]
+    h, h_hub = past_heights[r, 0], past_heights[r, 1]
+    energies[0, 0] = m_up * g * (h + z_up * math.sin(th_up))
+    energies[0, 1] = 0.5 * m_up * z_up ** 2 * w_up ** 2
+    energies[0, 2] = 0.0
+    energies[1, 0] = m_fo * g * (h + l_up * math.sin(th_up) + z_fo * math.sin(th_fo))
+    energies[1, 1] = 0.5 * m_fo * (z_fo ** 2 * w_fo ** 2 + l_up ** 2 * w_up ** 2
+                                   + 2 * l_up * z_fo * math.cos(th_up - th_fo) * w_up * w_fo)
+    energies[1, 2] = 0.0
+    energies[2, 0] = c_wheel_v * h_hub
+    energies[2, 1] = 0.0
+    energies[2, 2] = c_wheel_t * rates[2] ** 2
+    return True
+
+
 def compile_now() -> None:
     """Compile (or load from numba's cache) before a stream starts, not at its first frame."""
     n = 4
@@ -85,3 +171,6 @@ def compile_now() -> None:
         filter_project_common(x, np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 2, n, 3)), np.arange(4),
                               np.array([-1.0, 0.0, 0.0]), np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)),
                               np.empty(n, dtype=np.bool_))
+    kinematics_frame(np.zeros((n, 2)), np.zeros(n), np.zeros((4, 3)), np.zeros(8, dtype=np.int64), np.zeros((3, 7)),
+                     np.zeros((3, 2)), 0, 1, 0.01,
+                     np.zeros(8), np.empty(7), np.empty((5, 2)), np.empty(7), np.empty((3, 3)))

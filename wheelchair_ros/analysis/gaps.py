@@ -216,3 +216,27 @@ class StreamingGapFiller:
                 self.reference[s] = current
         self.last = np.where(valid[:, None], x, self.last)
         return out, status != MISSING, status
+
+
+def fill_gaps_causal(positions: np.ndarray, valid: np.ndarray, *, mode: str, max_gap: int,
+                     segments: list[list[int]] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Offline twin of :class:`StreamingGapFiller` over a whole trial: (positions, valid, status).
+
+    ``"flag"`` and ``"hold"`` are vectorised (hold: the last valid sample, for at most ``max_gap``
+    frames after it); ``"bridge"`` needs each frame's rigid fit, so it runs the streaming filler.
+    """
+    if mode == "bridge":
+        filler = StreamingGapFiller(positions.shape[1], max_gap, mode, segments)
+        out = [filler.step(positions[f], valid[f]) for f in range(len(positions))]
+        return np.stack([o[0] for o in out]), np.stack([o[1] for o in out]), np.stack([o[2] for o in out])
+    if mode not in ("flag", "hold"):
+        raise ValueError(f"mode must be 'flag', 'hold' or 'bridge', got {mode!r}")
+    ok = np.asarray(valid, bool) & np.isfinite(positions).all(axis=-1)
+    frames = np.arange(len(positions))[:, None]
+    last = np.maximum.accumulate(np.where(ok, frames, -1), axis=0)
+    held = ~ok & (last >= 0) & (frames - last <= max_gap) & (mode == "hold")
+    out = np.where(ok[..., None], positions, np.nan)
+    rows, cols = np.nonzero(held)
+    out[rows, cols] = positions[last[rows, cols], cols]
+    status = np.where(ok, MEASURED, np.where(held, HELD, MISSING))
+    return out, ok | held, status

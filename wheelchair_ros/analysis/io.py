@@ -27,6 +27,7 @@ import numpy as np
 
 from wheelchair_ros.analysis.errors import C3DReadError, FrameRateMismatchError, TrialFormatError
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.analysis.normalise import to_z_up
 
 UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 RATE_TOLERANCE = 1e-3  # relative; declared rate vs time-column spacing
@@ -39,20 +40,6 @@ def to_metres(positions: np.ndarray, units: str, path: str = "") -> np.ndarray:
     if key not in UNIT_SCALE:
         raise TrialFormatError(path, f"unknown length unit {units!r}; known: {', '.join(UNIT_SCALE)}")
     return positions * UNIT_SCALE[key]
-
-
-def to_z_up(positions: np.ndarray, up_axis: str = "z") -> np.ndarray:
-    """Rotate lab coordinates so the given up axis becomes +z (a proper rotation, no mirror).
-
-    ``"y"``: (x, y, z) -> (x, -z, y); ``"x"``: (x, y, z) -> (y, z, x); ``"z"``: unchanged.
-    """
-    if up_axis == "z":
-        return positions
-    if up_axis == "y":
-        return np.stack([positions[..., 0], -positions[..., 2], positions[..., 1]], axis=-1)
-    if up_axis == "x":
-        return np.stack([positions[..., 1], positions[..., 2], positions[..., 0]], axis=-1)
-    raise ValueError(f"up_axis must be 'x', 'y' or 'z', got {up_axis!r}")
 
 
 def missing_mask(positions: np.ndarray) -> np.ndarray:

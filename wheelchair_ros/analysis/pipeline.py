@@ -1,10 +1,9 @@
-"""The offline chain on a whole trial and the same chain frame by frame.
+"""The zero-lag offline chain on a whole trial.
 
 :func:`analyze` runs gap fill -> cutoff selection -> zero-lag filter -> sagittal projection ->
 2D and 3D angles -> energies -> push/cycle detection -> clinical parameters and returns an
-:class:`AnalysisResult`. :class:`StreamingAnalyzer` runs gap handling -> causal filter ->
-projection -> angles -> rates (one frame late) -> energies -> online events, one frame per
-``step``; see the package docstring for how the two differ.
+:class:`AnalysisResult`. The live chain and its causal twin are in :mod:`streaming`, which names
+where the two differ by design.
 """
 
 from __future__ import annotations
@@ -16,14 +15,12 @@ import numpy as np
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
 from wheelchair_ros.analysis import energies as en
-from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleParameters, OnlineCycleDetector,
-                                            PushDetection, CycleCollector, cycle_parameters,
-                                            detect_pushes)
-from wheelchair_ros.analysis.derivatives import StreamingCentralDifference, central_difference
-from wheelchair_ros.analysis.filters import (ResidualCutoff, SpectrumCutoff, StreamingButterworth,
-                                             filter_zero_lag, residual_cutoff, spectrum_cutoff)
-from wheelchair_ros.analysis.frame import ROW_ORDER, frame_geometry
-from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, StreamingGapFiller, fill_gaps
+from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
+    detect_pushes
+from wheelchair_ros.analysis.derivatives import central_difference
+from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filter_zero_lag, residual_cutoff, \
+    spectrum_cutoff
+from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
 from wheelchair_ros.analysis.trial import Trial
@@ -102,20 +99,18 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     plane = sagittal_plane(p("LTUB"), p("RTUB"), p("C7"), p("L5"), markers.horizon_reference)
     sh3, el3, wr3 = a2.joint_centres(p("TUB"), p("LEP"), p("MEP"), p("RAD"), p("ULN"))
     hub3 = p("HUB")
+    has_rim = roles.has(markers.role("RIM"))
     pts = {"shoulder": planar(sh3, plane), "elbow": planar(el3, plane), "wrist": planar(wr3, plane),
            "hub": planar(hub3, plane), "l5": planar(p("L5"), plane)}
-    ang = {"theta_up": a2.unwrap(a2.horizon_angle(pts["shoulder"], pts["elbow"])),
-           "theta_fore": a2.unwrap(a2.horizon_angle(pts["elbow"], pts["wrist"])),
-           "wheel_contact_angle": a2.wheel_contact_angle(pts["wrist"], pts["hub"]),
-           "shoulder_angle": a2.shoulder_angle(pts["shoulder"], pts["elbow"], pts["l5"]),
-           "elbow_angle": a2.elbow_angle(pts["shoulder"], pts["elbow"], pts["wrist"]),
-           "pushrim_contact_angle": a2.pushrim_contact_angle(pts["elbow"], pts["wrist"], pts["hub"]),
-           "pushrim_contact_angle_3d": a2.pushrim_contact_angle(el3, wr3, hub3)}
+    rim2 = planar(p("RIM"), plane) if has_rim else np.full_like(pts["hub"], np.nan)
+    planar_all = a2.planar_angles(pts["shoulder"], pts["elbow"], pts["wrist"], pts["hub"], pts["l5"], rim2)
+    ang = {k: planar_all[:, j] for j, k in enumerate(a2.ANGLE_KEYS) if k != "wheel_angle"}
+    ang["theta_up"], ang["theta_fore"] = a2.unwrap(ang["theta_up"]), a2.unwrap(ang["theta_fore"])
+    ang["pushrim_contact_angle_3d"] = a2.pushrim_contact_angle(el3, wr3, hub3)
     ang["omega_up"] = central_difference(ang["theta_up"], dt)
     ang["omega_fore"] = central_difference(ang["theta_fore"], dt)
     wheel_omega = None
-    has_rim = roles.has(markers.role("RIM"))
-    if has_rim:
+    if has_rim:     # offline-only: about the wheel's fitted axle, so a cambered rim is read in its own plane
         rim3 = p("RIM")
         axis = a2.wheel_axis(hub3, rim3)
         ang["wheel_angle"] = a2.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
@@ -160,92 +155,3 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
                           cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
                           joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, messages=messages)
-
-
-@dataclass
-class StreamFrame:
-    """What one :meth:`StreamingAnalyzer.step` returns.
-
-    ``filtered`` and ``points2d`` are for the current frame; ``angles`` hold the current frame's
-    angles; ``rates`` and ``energies`` belong to the *previous* frame (central differences need
-    one frame of look-ahead) and are None until three frames have been seen.
-    """
-
-    frame: int
-    filtered: np.ndarray
-    status: np.ndarray
-    points2d: dict[str, np.ndarray]
-    angles: dict[str, float]
-    rates: dict[str, float] | None
-    energies: dict[str, float] | None
-    events: list[tuple[str, float, int]]
-    cycle: CycleParameters | None
-
-
-class StreamingAnalyzer:
-    """The chain frame by frame with explicit state (gap handler, filter, differences, detector).
-
-    ``wheel_axis`` is the wheel's axle direction in the lab (e.g. ``angles.wheel_axis`` from an
-    offline run); without it the sagittal normal is used, which ignores camber (a cambered rim
-    marker then traces an ellipse and the wheel speed ripples by about 1 - cos(camber)).
-    """
-
-    def __init__(self, labels: tuple[str, ...], rate: float, markers: MarkerSet, cutoff: float,
-                 push_distance: float, max_gap: int = DEFAULT_MAX_GAP, gap_mode: str = "hold",
-                 params: en.BodyParameters = en.BodyParameters(), tolerance: float = DEFAULT_TOLERANCE,
-                 buffer_frames: int | None = None, wheel_axis: np.ndarray | None = None) -> None:
-        probe = Trial(labels=labels, rate=rate, positions=np.zeros((1, len(labels), 3)),
-                      valid=np.ones((1, len(labels)), bool))
-        self.roles = resolve(markers, probe)
-        self.markers = markers
-        self.rate, self.dt = rate, 1.0 / rate
-        segs = [[self.roles.index[r] for r in members if self.roles.has(r)] for members in markers.segments.values()]
-        self.gaps = StreamingGapFiller(len(labels), max_gap, gap_mode, [s for s in segs if len(s) >= 4])
-        self.filter = StreamingButterworth(len(labels), rate, cutoff)
-        self.diff = StreamingCentralDifference(self.dt)
-        self.detector = OnlineCycleDetector(push_distance, tolerance)
-        self.params = params
-        self.frame = -1
-        self._prev_angles: dict[str, float] | None = None
-        self._prev_height = 0.0
-        self._cycles = CycleCollector(rate, buffer_frames or int(4 * rate))
-        roles = [markers.role(r) for r in ROW_ORDER]
-        if not self.roles.has(roles[-1]):
-            roles.pop()
-        self._rows = np.array([self.roles.index[r] for r in roles])
-        self.wheel_axis = None if wheel_axis is None else (np.asarray(wheel_axis, float)
-                                                           / np.linalg.norm(wheel_axis)).tolist()
-
-    def _angles(self, x: np.ndarray) -> tuple[dict, dict, float]:
-        pts, ang, height = frame_geometry(x[self._rows].tolist(), self.markers.horizon_reference, self.wheel_axis)
-        return {k: np.array(v) for k, v in pts.items()}, ang, height
-
-    def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> StreamFrame:
-        self.frame += 1
-        x, ok, status = self.gaps.step(frame, valid)
-        y = self.filter.step(x, ok)
-        pts, ang, height = self._angles(y)
-        prev = self._prev_angles
-        if prev is not None:       # keep angles continuous for differencing
-            for k in ("theta_up", "theta_fore", "wheel_angle"):
-                if k in ang and np.isfinite(prev[k]):
-                    ang[k] = prev[k] + (ang[k] - prev[k] + np.pi) % (2 * np.pi) - np.pi
-        d = self.diff.step(np.array([ang["theta_up"], ang["theta_fore"], ang.get("wheel_angle", 0.0),
-                                     ang["shoulder_angle"], ang["elbow_angle"]]))
-        rates = energies = None
-        if d is not None:
-            w_up, w_fo, w_wh, w_sh, w_eb = (float(v) for v in d)
-            rates = {"omega_up": w_up, "omega_fore": w_fo, "shoulder_angle_rate": w_sh, "elbow_angle_rate": w_eb}
-            v_up, t_up, v_fo, t_fo = en.table51(prev["theta_up"], prev["theta_fore"], w_up, w_fo, self.params,
-                                                self._prev_height)
-            energies = {"upper_arm_potential": v_up, "upper_arm_kinetic": t_up,
-                        "forearm_potential": v_fo, "forearm_kinetic": t_fo}
-            if "wheel_angle" in ang:
-                rates["wheel_omega"] = w_wh
-                energies["wheel_kinetic"] = 0.25 * self.params.wheel_mass * self.params.wheel_radius ** 2 * w_wh ** 2
-        events = self.detector.step(self.frame * self.dt, pts["wrist"], pts["hub"])
-        cycle = self._cycles.add((pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"], ang["elbow_angle"],
-                                  rates.get("wheel_omega", np.nan) if rates else np.nan), events)
-        self._prev_angles, self._prev_height = ang, height
-        return StreamFrame(self.frame, y, status, pts, ang, rates, energies, events, cycle)
-

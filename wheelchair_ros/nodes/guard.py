@@ -18,6 +18,10 @@ DUPLICATE_NAME = "duplicate_marker_name"  # a label twice in one message: messag
 FRAME_GAP = "frame_gap"                   # frame numbers jump: rates span the gap (processed, reported)
 MALFORMED = "malformed_message"           # bytes that do not parse as the topic's type: skipped
 UNUSABLE_LABELS = "unusable_labels"      # the labels cannot serve the marker set's required roles
+DUPLICATE_STAMP = "duplicate_stamp"      # TEMP shim until the guard is merged
+STAGE_ERROR = "stage_error"
+
+from wheelchair_ros.nodes.inputs import diagnostic_array  # noqa: E402  TEMP shim
 
 
 class InputGuard:
@@ -28,6 +32,22 @@ class InputGuard:
         self.topic = topic
         self.counts: Counter[str] = Counter()
         self._reported: Counter[str] = Counter()
+
+    last_stamp_ns = None
+    last_frame = None
+
+    def stamp_ok(self, stamp_ns: int, frame_number: int) -> bool:   # TEMP shim
+        if self.last_stamp_ns is not None and stamp_ns <= self.last_stamp_ns:
+            self.report(DUPLICATE_STAMP if stamp_ns == self.last_stamp_ns else TIME_BACKWARDS,
+                        f"frame {frame_number}: stamp {stamp_ns} ns after {self.last_stamp_ns} ns")
+            return False
+        if self.last_frame is not None and frame_number > self.last_frame + 1:
+            self.report(FRAME_GAP, f"frame {frame_number} after {self.last_frame}", frame_number - self.last_frame - 1)
+        self.last_stamp_ns, self.last_frame = stamp_ns, frame_number
+        return True
+
+    def diagnostic_values(self) -> dict:   # TEMP shim
+        return {f"bad_input.{k}": str(v) for k, v in sorted(self.counts.items())}
 
     def report(self, kind: str, detail: str, n: int = 1) -> None:
         """Record ``n`` faults of ``kind``; the first one of a kind is logged with ``detail``."""

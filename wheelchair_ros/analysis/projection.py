@@ -1,0 +1,134 @@
+"""Streaming stages gaps -> causal filter -> sagittal plane and projection, one frame per step.
+
+:class:`ProjectionStream` holds the state of the short-gap handler
+(:class:`~wheelchair_ros.analysis.gaps.StreamingGapFiller`) and the causal Butterworth
+(:class:`~wheelchair_ros.analysis.filters.StreamingButterworth`), then takes the sagittal plane of
+the filtered frame (thesis 5.2, :func:`~wheelchair_ros.analysis.sagittal.sagittal_plane`) and every
+marker's in-plane coordinates and distance from the plane (Eq. 5.1). A *common* frame (every
+marker measured, every filter channel started) runs as one compiled kernel
+(:func:`~wheelchair_ros.analysis.fastframe.filter_project_common`, the same arithmetic; tested
+equal to the numpy form to 1e-12). Its offline twin is :func:`project_causal`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from wheelchair_ros.analysis import fastframe
+from wheelchair_ros.analysis.filters import StreamingButterworth
+from wheelchair_ros.analysis.gaps import StreamingGapFiller
+from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
+from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, check_reference_alignment,
+                                              sagittal_plane)
+
+PLANE_ROLES = ("LTUB", "RTUB", "C7", "L5")
+
+
+class Plane:
+    """The sagittal plane of one frame (lab frame): ``rows`` (4, 3) are the origin (TubMid), the unit
+    normal and the in-plane basis e_x, e_y."""
+
+    __slots__ = ("rows",)
+
+    def __init__(self, rows: np.ndarray) -> None:
+        self.rows = rows
+
+    origin = property(lambda self: self.rows[0])
+    normal = property(lambda self: self.rows[1])
+    e_x = property(lambda self: self.rows[2])
+    e_y = property(lambda self: self.rows[3])
+
+    def to_lab(self, xy: np.ndarray, out_of_plane: np.ndarray | float = 0.0) -> np.ndarray:
+        """Lab points from in-plane coordinates and distances from the plane (inverse of Eq. 5.1)."""
+        xy = np.asarray(xy, float)
+        return (self.origin + xy[..., :1] * self.e_x + xy[..., 1:2] * self.e_y
+                + np.asarray(out_of_plane, float)[..., None] * self.normal)
+
+    def height(self, xy: np.ndarray, out_of_plane: np.ndarray) -> np.ndarray:
+        """Lab z of points given in the plane (for potential energies)."""
+        return (self.origin[2] + xy[..., 0] * self.e_x[2] + xy[..., 1] * self.e_y[2]
+                + out_of_plane * self.normal[2])
+
+    def circle(self, centre: np.ndarray, radius: float, n: int = 36) -> np.ndarray:
+        """(n+1, 3) closed circle of ``radius`` about a lab point, in the plane (wheel, pushrim)."""
+        a = np.linspace(0.0, 2 * np.pi, n + 1)
+        return centre + radius * (np.cos(a)[:, None] * self.e_x + np.sin(a)[:, None] * self.e_y)
+
+
+class Projected(NamedTuple):
+    """One processed frame: filtered lab positions and every marker in the sagittal plane."""
+
+    filtered: np.ndarray        # (n, 3) m, NaN where unavailable
+    valid: np.ndarray           # (n,) bool: finite in-plane coordinates
+    status: np.ndarray          # (n,) StreamingGapFiller status (MEASURED/HELD/BRIDGED/MISSING)
+    plane: Plane
+    xy: np.ndarray              # (n, 2) in-plane coordinates about TubMid
+    out_of_plane: np.ndarray    # (n,) signed distance from the plane
+
+
+def gap_segments(markers: MarkerSet, roles: RoleMap) -> list[list[int]]:
+    """Marker indices of each rigid segment with at least four markers (for bridging gaps)."""
+    segs = [[roles.index[r] for r in members if roles.has(r)] for members in markers.segments.values()]
+    return [s for s in segs if len(s) >= 4]
+
+
+class ProjectionStream:
+    """Gap handling, causal filter, plane and projection with explicit state; no ROS.
+
+    ``fast=False`` keeps every frame on the numpy classes (the reference the compiled path is
+    tested against).
+    """
+
+    def __init__(self, markers: MarkerSet, roles: RoleMap, n_markers: int, *, rate: float, cutoff: float,
+                 max_gap: int, gap_mode: str, fast: bool = True) -> None:
+        self.markers = markers
+        self.gaps = StreamingGapFiller(n_markers, max_gap, gap_mode, gap_segments(markers, roles))
+        self.filter = StreamingButterworth(n_markers, rate, cutoff)
+        self._plane_idx = np.array([roles.index[r] for r in PLANE_ROLES])
+        self._reference = np.asarray(markers.horizon_reference, float)
+        self._reference_unit = self._reference / np.linalg.norm(self._reference)
+        sos = self.filter.design.sos
+        self._b, self._a = np.ascontiguousarray(sos[:, :3]), np.ascontiguousarray(sos[:, 4:])
+        self.fast = fast
+        self._started = False      # every filter channel started: a measured frame can take the fast path
+        if fast:
+            fastframe.compile_now()
+
+    def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
+        """One frame (z-up lab positions in chain order): gaps, filter, plane (5.2), Eq. 5.1."""
+        if self.fast and self._started and valid.all():
+            out = self._common(np.asarray(positions, dtype=np.float64))
+            if out is not None:
+                return out
+        x, ok, status = self.gaps.step(positions, valid)
+        y = self.filter.step(x, ok)
+        self._started = bool(self.filter.started.all())
+        p = sagittal_plane(*y[self._plane_idx], self._reference)
+        local = (y - p.origin) @ np.array([p.e_x, p.e_y, p.normal]).T
+        xy = local[:, :2]
+        ok = ok & np.isfinite(xy).all(axis=1)
+        return Projected(y, ok, status, Plane(np.stack([p.origin, p.normal, p.e_x, p.e_y])), xy, local[:, 2])
+
+    def _common(self, x: np.ndarray) -> Projected | None:
+        n = len(x)
+        y, local, plane, ok = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=bool)
+        if not fastframe.filter_project_common(x, self._b, self._a, self.filter.state, self._plane_idx,
+                                               self._reference, y, local, plane, ok):
+            return None
+        self.gaps.pass_through(x)
+        along = float(plane[2] @ self._reference_unit)
+        if abs(along) < MIN_REFERENCE_ALIGNMENT:
+            check_reference_alignment(along, self._reference)
+        return Projected(y, ok, np.zeros(n, dtype=int), Plane(plane), local[:, :2], local[:, 2])
+
+
+def project(filtered: np.ndarray, plane_idx: np.ndarray, horizon_reference: np.ndarray
+            ) -> tuple[SagittalPlane, np.ndarray, np.ndarray]:
+    """Offline form of the plane stage: the plane per frame and every marker's in-plane
+    coordinates (n, m, 2) and distance from it (n, m) (5.2, Eq. 5.1)."""
+    p = sagittal_plane(*(filtered[:, i] for i in plane_idx), horizon_reference)
+    v = filtered - p.origin[:, None, :]
+    local = np.stack([np.einsum("fmk,fk->fm", v, e) for e in (p.e_x, p.e_y, p.normal)], axis=-1)
+    return p, local[..., :2], local[..., 2]

@@ -1,0 +1,189 @@
+"""The live chain: its options, its composition frame by frame, and its causal offline twin.
+
+The chain's stages, in order: input normalisation (:mod:`normalise`), gaps (:mod:`gaps`), filter
+(:mod:`filters`), plane and projection (:mod:`projection`), angles and rates, energies, events and
+cycles (:mod:`kinematics`), clinical parameters (:mod:`clinical`). The ROS nodes run the same
+streaming stages, split in two (filter_projection: normalisation to projection; kinematics: the
+rest), and :class:`StreamingAnalyzer` runs them in one process.
+
+Where the live chain differs from the zero-lag offline analysis (:func:`pipeline.analyze`), the
+difference is by design, and :func:`analyze_causal` reproduces the live one over whole arrays:
+
+* gaps: the stream holds or bridges (it cannot see the end of a gap); offline fills by spline;
+* filter: causal order 2, lagging sqrt(2)/(2 pi f_c); offline zero-lag (forward and backward);
+* the cutoff and the push distance: offline may estimate them from the whole trial; live they come
+  from configuration (the same pipeline parameters file the nodes read: :meth:`StreamOptions.from_params_file`);
+* unwrapping restarts after a missing sample; offline it continues across the gap;
+* the wheel angle turns about the sagittal normal; offline about the wheel's fitted axle (camber).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import yaml
+
+from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
+    detect_pushes
+from wheelchair_ros.analysis.derivatives import OFFLINE_TWINS, STREAMING_DIFFERENCES
+from wheelchair_ros.analysis.errors import AnalysisError
+from wheelchair_ros.analysis.filters import filter_causal
+from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, fill_gaps_causal
+from wheelchair_ros.analysis.kinematics import (KINEMATIC_ROLES, KinematicsFrame, KinematicsStream, PlanarKinematics,
+                                                frame_energies, joint_points)
+from wheelchair_ros.analysis import angles as a2
+from wheelchair_ros.analysis.markerset import MarkerSet, resolve
+from wheelchair_ros.analysis.normalise import FrameNormaliser, check_rate
+from wheelchair_ros.analysis.projection import PLANE_ROLES, Projected, ProjectionStream, gap_segments, project
+from wheelchair_ros.analysis.sagittal import SagittalPlane
+from wheelchair_ros.analysis.trial import Trial
+
+GAP_MODES = ("flag", "hold", "bridge")
+WHEEL_SPEED_DEFINITIONS, DEFAULT_WHEEL_SPEED = ("eq31", "at_release"), "eq31"   # XXX clinical
+
+
+@dataclass(frozen=True, kw_only=True)
+class StreamOptions:
+    """Settings of the live chain (the nodes' parameters in ``config/pipeline.yaml``).
+
+    ``rate`` (Hz) is only a check: 0 takes the source's; another value must agree with it within
+    0.1 %. ``push_distance`` (m) is the wrist-hub distance on the pushrim (the stream cannot
+    estimate it); ``wheel_speed`` the definition of clinical parameter 1 (:mod:`clinical`).
+    """
+
+    rate: float = 0.0
+    cutoff: float = 10.0
+    gap_mode: str = "hold"
+    max_gap: int = DEFAULT_MAX_GAP
+    push_distance: float = 0.186
+    tolerance: float = DEFAULT_TOLERANCE
+    rate_estimate: str = "central"
+    wheel_speed: str = DEFAULT_WHEEL_SPEED
+    params: en.BodyParameters = field(default_factory=en.BodyParameters)
+
+    def __post_init__(self) -> None:
+        for name, value, choices in (("gap_mode", self.gap_mode, GAP_MODES),
+                                     ("rate_estimate", self.rate_estimate, tuple(STREAMING_DIFFERENCES)),
+                                     ("wheel_speed", self.wheel_speed, WHEEL_SPEED_DEFINITIONS)):
+            if value not in choices:
+                raise AnalysisError(f"{name} {value!r}: choose one of {', '.join(choices)}")
+        for name in ("cutoff", "push_distance"):
+            if not getattr(self, name) > 0:
+                raise AnalysisError(f"{name} must be positive, got {getattr(self, name)!r}")
+
+    @classmethod
+    def from_params_file(cls, path: str | Path, **overrides) -> StreamOptions:
+        """The options the nodes take from a ROS parameters file (``/**/filter_projection`` and
+        ``/**/kinematics`` sections); ``overrides`` win."""
+        try:
+            doc = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise AnalysisError(f"cannot read parameters file {path}: {exc}") from exc
+
+        def section(node: str) -> dict:
+            for key in (f"/**/{node}", node, f"/wheelchair/{node}"):
+                if isinstance(doc.get(key), dict):
+                    return doc[key].get("ros__parameters", {}) or {}
+            return {}
+
+        fp, km = section("filter_projection"), section("kinematics")
+        values = {"rate": float(fp.get("rate", km.get("rate", 0.0))), "cutoff": float(fp.get("cutoff", 10.0)),
+                  "gap_mode": str(fp.get("gap_mode", "hold")), "max_gap": int(fp.get("max_gap", DEFAULT_MAX_GAP)),
+                  "push_distance": float(km.get("push_distance", 0.186)),
+                  "tolerance": float(km.get("tolerance", DEFAULT_TOLERANCE)),
+                  "rate_estimate": str(km.get("rate_estimate", "central")),
+                  "wheel_speed": str(km.get("wheel_speed", DEFAULT_WHEEL_SPEED))}
+        values.update(overrides)
+        return cls(**values)
+
+
+class StreamFrame(NamedTuple):
+    """One :meth:`StreamingAnalyzer.step`: the projection of this frame and the kinematics stage's
+    output (rates and energies one frame late with central differences)."""
+
+    frame: int
+    projected: Projected
+    kinematics: KinematicsFrame
+
+
+class StreamingAnalyzer:
+    """The live chain in one process: normalisation, projection and kinematics stages, per frame."""
+
+    def __init__(self, labels: tuple[str, ...], markers: MarkerSet, *, rate: float,
+                 options: StreamOptions = StreamOptions(), fast: bool = True) -> None:
+        self.rate = check_rate(options.rate, rate, "the trial's")
+        self.normaliser = FrameNormaliser(tuple(labels), markers)
+        roles = self.normaliser.roles
+        self.projection = ProjectionStream(markers, roles, len(labels), rate=self.rate, cutoff=options.cutoff,
+                                           max_gap=options.max_gap, gap_mode=options.gap_mode, fast=fast)
+        self.kinematics = KinematicsStream(markers, roles, rate=self.rate, push_distance=options.push_distance,
+                                           tolerance=options.tolerance, params=options.params,
+                                           rate_estimate=options.rate_estimate, fast=fast)
+        self.frame = -1
+
+    def step(self, positions: np.ndarray, valid: np.ndarray) -> StreamFrame:
+        """One frame of positions (as recorded, in ``labels`` order) and their validity."""
+        self.frame += 1
+        pos, ok, _ = self.normaliser.step(self.normaliser.labels, positions, valid)
+        p = self.projection.step(pos, ok)
+        xy = p.xy if p.valid.all() else np.where(p.valid[:, None], p.xy, np.nan)
+        return StreamFrame(self.frame, p, self.kinematics.step(xy, p.out_of_plane, p.plane))
+
+
+@dataclass(frozen=True)
+class CausalResult:
+    """The causal twin's output over a trial: what each live topic carries, frame by frame."""
+
+    trial: Trial
+    options: StreamOptions
+    filtered: np.ndarray          # (n, m, 3) markers/filtered
+    valid: np.ndarray             # (n, m) finite in-plane coordinates
+    plane: SagittalPlane          # per frame
+    xy: np.ndarray                # (n, m, 2) sagittal
+    out_of_plane: np.ndarray      # (n, m)
+    kinematics: PlanarKinematics  # angles, rates (n, 7), energies (n, 3, 3)
+    pushes: PushDetection
+    events: list[tuple[str, int]]
+    cycles: list[CycleParameters]
+    messages: list[str]
+
+
+def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions()) -> CausalResult:
+    """The live chain's twin over whole arrays (see module docstring): what the nodes publish for
+    this trial with these options. ``trial`` is z-up (as :func:`io.read_trial` gives it)."""
+    rate = check_rate(options.rate, trial.rate, "the trial's")
+    roles = resolve(markers, trial)
+    x, ok, _ = fill_gaps_causal(trial.positions, trial.valid, mode=options.gap_mode, max_gap=options.max_gap,
+                                segments=gap_segments(markers, roles))
+    y = filter_causal(x, rate, options.cutoff, valid=ok)
+    plane, xy, oop = project(y, np.array([roles.index[r] for r in PLANE_ROLES]),
+                             np.asarray(markers.horizon_reference, float))
+    valid = ok & np.isfinite(xy).all(axis=-1)
+    xy = np.where(valid[..., None], xy, np.nan)
+    names = [markers.role(r) for r in KINEMATIC_ROLES]
+    rows = [roles.index[r] if roles.has(r) else None for r in names]
+    xy8 = np.stack([xy[:, i] if i is not None else np.full((trial.n_frames, 2), np.nan) for i in rows], axis=1)
+    tub, hub = rows[0], rows[5]
+    heights = [y[:, i, 2] for i in (tub, hub)]
+    sh, el, wr, hb, l5, rim = joint_points(xy8)
+    ang = a2.planar_angles(sh, el, wr, hb, l5, rim)
+    for k in a2.CONTINUOUS:
+        j = a2.ANGLE_KEYS.index(k)
+        ang[:, j] = a2.unwrap(ang[:, j], across_gaps=False)
+    rates = OFFLINE_TWINS[options.rate_estimate](ang, 1.0 / rate)
+    if options.rate_estimate == "central":       # the stream has no centred rate at either end
+        rates[[0, -1]] = np.nan
+    kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates,
+                           frame_energies(ang, rates, heights[0], heights[1], options.params))
+    d = np.hypot(*(wr - hb).T)
+    pushes = detect_pushes(d, options.push_distance, options.tolerance)
+    wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
+    cycles = [cycle_parameters(c, r, n, rate, sh, wr, hb, ang[:, 0], ang[:, 4], wheel)
+              for c, r, n in zip(pushes.contacts, pushes.releases,
+                                 list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact]))]
+    messages = [] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"]
+    return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, pushes.events(), cycles, messages)
