@@ -16,7 +16,7 @@ Offline (whole trial)
 :func:`filters.spectrum_cutoff` with evidence), zero-lag filter (:func:`filters.filter_zero_lag`),
 sagittal plane and planar coordinates (:mod:`sagittal`), 2D angles (:mod:`angles`), 3D frames and
 Grood-Suntay angles (:mod:`angles3d`), energies (:mod:`energies`), pushes, cycles and the ten
-clinical parameters (:mod:`cycles`). Synthetic trials with truth: :func:`synth.generate`.
+clinical parameters (:mod:`cycles`, :mod:`clinical`). Synthetic trials with truth: :func:`synth.generate`.
 
 Streaming (frame by frame; explicit state objects)
 --------------------------------------------------
@@ -43,9 +43,12 @@ vectorised functions to 1e-12; ~5x cheaper than numpy on 18 markers). Stateful s
   :func:`cycles.detect_pushes`, so offline and online events are the same frames on the same data.
 * ``cycles.cycle_parameters(contact, release, next_contact, rate, shoulder, wrist, hub, theta_up,
   elbow_angle, wheel_omega) -> CycleParameters`` (``.as_dict()`` gives ``_deg`` fields): call it
-  on a buffer holding one cycle when the next contact arrives. ``cycles.stroke_parameters(cp)``
-  renames them for the stroke solver (``StrokeParameters`` keys); ``cycles.inverse_trajectory``
+  on a buffer holding one cycle when the next contact arrives. ``cycles.inverse_trajectory``
   gives the cycle as the inverse solution (9.3) reads it.
+* ``clinical.clinical_parameters(cp, wheel_speed="eq31"|"at_release") -> ClinicalParameters``: the
+  ten clinical parameters (9.1) in SI under the names of ``wheelchair_msgs/StrokeParameters``, the
+  one converter used offline and live; ``.to_stroke_parameters(**solver_options)`` gives the stroke
+  solver's degree form, ``.as_dict()`` adds ``_deg``/``_deg_s`` copies.
 * ``pipeline.StreamingAnalyzer(labels, rate, markers, cutoff, push_distance, gap_mode="hold",
   wheel_axis=None)`` ``.step(frame, valid) -> StreamFrame`` chains all of the above (filtered
   markers, planar points, angles; rates and Table 5.1 energies of the previous frame; events; a

@@ -208,21 +208,6 @@ def cycle_parameters(contact: int, release: int, next_contact: int, rate: float,
         release1_time=float("nan") if r1_end is None else (r1_end - release) / rate, notes=notes)
 
 
-def stroke_parameters(cp: CycleParameters, wheel_speed: str = "eq31") -> dict[str, float]:
-    """The cycle's ten parameters under the stroke solver's names (``config/piston_cycle_1.yaml``).
-
-    ``wheel_speed``: ``"eq31"`` (the thesis's Release 1 start speed from the cycle mean) or
-    ``"measured"`` (the speed measured at release).
-    """
-    speed = cp.wheel_speed_release_eq31 if wheel_speed == "eq31" else cp.wheel_speed_at_release
-    deg = math.degrees
-    return {"wheel_speed_deg_s": deg(speed), "hub_distance_m": cp.hub_distance, "hub_angle_deg": deg(cp.hub_angle),
-            "cycle_time_s": cp.cycle_time, "recovery_time_s": cp.recovery_time,
-            "contact_angle_deg": deg(cp.wheel_contact_angle), "release_angle_deg": deg(cp.wheel_release_angle),
-            "elbow_limit_deg": deg(cp.elbow_limit), "upper_arm_end_deg": deg(cp.release1_upper_arm_angle),
-            "release1_time_s": cp.release1_time}
-
-
 def inverse_trajectory(cp: CycleParameters, rate: float, theta_up: np.ndarray, theta_fore: np.ndarray,
                        wheel_contact: np.ndarray, wheel_angle: np.ndarray) -> dict[str, np.ndarray | float]:
     """One cycle as the inverse solution (9.3) reads it: time from contact, the horizon angles and

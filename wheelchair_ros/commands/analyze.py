@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from wheelchair_ros.analysis.clinical import (DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS, WHEEL_SPEED_MEANING,
+                                              ClinicalParameters)
+
 NAME = "analyze"
 HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical parameters"
 DESCRIPTION = """Reads a trial, fills short gaps, chooses the filter cutoff, filters, projects into the
@@ -13,7 +16,13 @@ sagittal plane and writes to --out: angles.csv (rad, rad/s and _deg, _deg_s copi
 cycles.csv/.yaml (the ten clinical parameters of thesis 9.1 per cycle), report.yaml (gaps and fills,
 filter cutoffs, push detection, messages), the stroke solver's inputs (stroke_parameters.yaml,
 inverse/cycle_NNN.csv) and plots (angles.png, energies.png, cutoff.png). Prints the median clinical
-parameters; progress and notes go to stderr."""
+parameters; progress and notes go to stderr.
+
+Parameter 1, the wheel speed at the start of Release 1, has two definitions (--wheel-speed):
+  eq31        the cycle's mean speed plus the roller deceleration (Eq. 3.1) over half a cycle, as
+              the thesis does (9.1: 1226.7 deg/s over 0.483 s -> 1244.1 deg/s); the default, also
+              of the kinematics node's cycles topic
+  at_release  the speed measured at pushrim release"""
 
 
 def _cutoff(text: str) -> str | float:
@@ -61,6 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
                              "upper_arm and forearm (mass, length, com, frustum radii) and a wheel "
                              "(default: %(default)s, thesis Tables 4.2-4.3)")
+    parser.add_argument("--wheel-speed", choices=WHEEL_SPEED_DEFINITIONS, default=DEFAULT_WHEEL_SPEED,
+                        help="definition of the wheel speed at Release 1 start (see above; default %(default)s)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -68,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
     from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.errors import AnalysisError
-    from wheelchair_ros.analysis.report.tables import median_stroke_parameters, write_tables
+    from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
 
     try:
         ms = markerset.load_marker_set(args.markers)
@@ -86,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
     try:
         system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
-        paths = write_tables(result, out, system=system)
+        paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed)
         if not args.no_plots:
             from wheelchair_ros.analysis.report.plots import write_plots
             paths.update(write_plots(result, out))
@@ -98,21 +109,23 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
     if result.cycles:
-        print(_summary(median_stroke_parameters(result)))
+        print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
     return 0
 
 
-def _summary(p: dict[str, float]) -> str:
-    """The ten clinical parameters (thesis 9.1) in one readable block."""
-    rows = (("1  wheel speed at Release 1 start (Eq. 3.1)", p["wheel_speed_deg_s"], "deg/s"),
-            ("2  hub-shoulder distance D", p["hub_distance_m"], "m"),
+def _summary(c: ClinicalParameters) -> str:
+    """The ten clinical parameters (thesis 9.1) in one readable block, headed by the wheel-speed definition."""
+    p = c.as_dict()
+    rows = (("1  wheel speed at Release 1 start", p["wheel_speed_deg_s"], "deg/s"),
+            ("2  hub-shoulder distance D", p["hub_distance"], "m"),
             ("3  hub-shoulder angle", p["hub_angle_deg"], "deg"),
-            ("4  cycle time", p["cycle_time_s"], "s"),
-            ("5  recovery time", p["recovery_time_s"], "s"),
-            ("6  wheel contact angle", p["contact_angle_deg"], "deg"),
-            ("7  wheel release angle", p["release_angle_deg"], "deg"),
+            ("4  cycle time", p["cycle_time"], "s"),
+            ("5  recovery time", p["recovery_time"], "s"),
+            ("6  wheel contact angle", p["wheel_contact_angle_deg"], "deg"),
+            ("7  wheel release angle", p["wheel_release_angle_deg"], "deg"),
             ("8  elbow limit in Release 1", p["elbow_limit_deg"], "deg"),
-            ("9  upper-arm angle at Release 1 end", p["upper_arm_end_deg"], "deg"),
-            ("10 Release 1 time", p["release1_time_s"], "s"))
-    return "clinical parameters (median over cycles):\n" + "\n".join(
-        f"  {name:44s} {value:9.3f} {unit}" for name, value, unit in rows)
+            ("9  upper-arm angle at Release 1 end", p["upper_arm_end_angle_deg"], "deg"),
+            ("10 Release 1 time", p["release1_time"], "s"))
+    head = (f"clinical parameters (median over cycles; wheel speed {c.wheel_speed_definition}: "
+            f"{WHEEL_SPEED_MEANING[c.wheel_speed_definition]}):")
+    return head + "\n" + "\n".join(f"  {name:44s} {value:9.3f} {unit}" for name, value, unit in rows)

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from wheelchair_ros.analysis.cycles import inverse_trajectory, stroke_parameters
+from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, FIELDS, ClinicalParameters, clinical_parameters
+from wheelchair_ros.analysis.cycles import inverse_trajectory
 from wheelchair_ros.analysis.pipeline import AnalysisResult
 
 
@@ -24,9 +25,12 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
         w.writerows(["" if not isfinite(v) else f"{v:.6g}" for v in row] for row in data.tolist())
 
 
-def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml") -> dict[str, Path]:
-    """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml,
-    report.yaml, and the solver inputs (``system`` names the model configuration they are for)."""
+def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml", *,
+                 wheel_speed: str = DEFAULT_WHEEL_SPEED) -> dict[str, Path]:
+    """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml
+    (the clinical parameters of each cycle), report.yaml, and the solver inputs (``system`` names
+    the model configuration they are for). ``wheel_speed`` names the wheel-speed definition
+    (:data:`wheelchair_ros.analysis.clinical.WHEEL_SPEED_DEFINITIONS`)."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial.times
     frame = result.trial.first_frame + np.arange(result.trial.n_frames)
@@ -49,10 +53,10 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
              "cycles_yaml": out / "cycles.yaml", "report": out / "report.yaml"}
     _write_columns(paths["angles"], ang)
     _write_columns(paths["energies"], en)
-    rows = [c.as_dict() for c in result.cycles]
-    for r in rows:   # capture frame numbers, like report.yaml
-        for k in ("contact_frame", "release_frame", "next_contact_frame"):
-            r[k] += result.trial.first_frame
+    first = result.trial.first_frame      # capture frame numbers, like report.yaml
+    rows = [{"contact_frame": c.contact_frame + first, "release_frame": c.release_frame + first,
+             "next_contact_frame": c.next_contact_frame + first,
+             **clinical_parameters(c, wheel_speed=wheel_speed).as_dict()} for c in result.cycles]
     with open(paths["cycles_csv"], "w", newline="") as fh:
         if rows:
             keys = [k for k in rows[0] if k != "notes"]
@@ -60,7 +64,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
             w.writeheader()
             w.writerows(rows)
     paths["cycles_yaml"].write_text(yaml.safe_dump({"cycles": rows}, sort_keys=False))
-    paths.update(_write_solver_inputs(result, out, system))
+    paths.update(_write_solver_inputs(result, out, system, wheel_speed))
     ev = result.cutoff_evidence
     report = {
         "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
@@ -82,29 +86,30 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
     return paths
 
 
-def median_stroke_parameters(result: AnalysisResult) -> dict[str, float]:
-    """The ten clinical parameters (stroke solver's names and units), median over the cycles."""
-    per = [stroke_parameters(c) for c in result.cycles]
+def median_clinical_parameters(result: AnalysisResult, *, wheel_speed: str = DEFAULT_WHEEL_SPEED
+                               ) -> ClinicalParameters | None:
+    """The ten clinical parameters, median over the cycles (None without cycles)."""
+    per = [clinical_parameters(c, wheel_speed=wheel_speed) for c in result.cycles]
     if not per:
-        return {}
-    keys = list(per[0])
+        return None
     with warnings.catch_warnings():          # a parameter unavailable in every cycle stays NaN
         warnings.simplefilter("ignore", RuntimeWarning)
-        median = np.nanmedian(np.array([[p[k] for k in keys] for p in per]), axis=0)
-    return {k: float(v) for k, v in zip(keys, median)}
+        median = np.nanmedian(np.array([[getattr(p, k) for k in FIELDS] for p in per]), axis=0)
+    return ClinicalParameters.from_si(dict(zip(FIELDS, median)), wheel_speed_definition=wheel_speed,
+                                      notes=(f"median over {len(per)} cycles",))
 
 
-def _write_solver_inputs(result: AnalysisResult, out: Path, system: str) -> dict[str, Path]:
+def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_speed: str) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
     inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
     if not result.cycles:
         return {}
-    median = median_stroke_parameters(result)
+    median = median_clinical_parameters(result, wheel_speed=wheel_speed).to_stroke_parameters()
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
-           "note": "median over the trial's cycles; wheel speed by Eq. 3.1 from the cycle mean; "
-                   "pushrim radius = the planar wrist-hub push distance",
+           "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
+                   f"(wheelchair_ros.analysis.clinical); pushrim radius = the planar wrist-hub push distance",
            "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
-           "parameters": median}
+           "parameters": {name: getattr(median, name) for name in median.CLINICAL}}
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
     paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
     if "wheel_angle" not in result.angles:
