@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -192,6 +193,21 @@ def test_analyze_prints_the_ten_clinical_parameters(trial_dir, tmp_path, capsys)
     assert float(rows["2"][-2]) == pytest.approx(stroke["hub_distance_m"], abs=5e-4)
     assert float(rows["2"][-2]) == pytest.approx(0.490, abs=0.003) and rows["2"][-1] == "m"
     assert float(rows["1"][-2]) == pytest.approx(1244.1, rel=0.01) and rows["1"][-1] == "deg/s"
+    assert "wheel speed eq31" in out[1]                         # the summary names the definition
+
+
+@pytest.mark.timeout(120)
+def test_analyze_wheel_speed_definition_is_named_and_used_everywhere(trial_dir, tmp_path, capsys):
+    assert cli.main(["analyze", str(trial_dir / "synthetic.csv"), "--out", str(tmp_path), "--no-plots",
+                     "--wheel-speed", "at_release"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("clinical parameters") and "wheel speed at_release" in out[1]
+    cycles = yaml.safe_load((tmp_path / "cycles.yaml").read_text())["cycles"]
+    stroke = yaml.safe_load((tmp_path / "stroke_parameters.yaml").read_text())
+    assert {c["wheel_speed_definition"] for c in cycles} == {"at_release"} == {stroke["wheel_speed_definition"]}
+    median = float(np.median([c["wheel_speed_deg_s"] for c in cycles]))
+    assert stroke["parameters"]["wheel_speed_deg_s"] == pytest.approx(median)
+    assert float(out[2].split()[-2]) == pytest.approx(median, abs=5e-4)
 
 
 @pytest.mark.timeout(120)

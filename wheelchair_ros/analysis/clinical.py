@@ -105,7 +105,7 @@ def clinical_parameters(cycle: CycleParameters, *, wheel_speed: str = DEFAULT_WH
     else:
         speed = cycle.wheel_speed_at_release
     note = (f"wheel_speed ({wheel_speed}): {WHEEL_SPEED_MEANING[wheel_speed]}; the mean over the cycle is "
-            f"{cycle.wheel_speed:.6g} rad/s")
+            f"{cycle.wheel_speed:.6g} rad/s ({math.degrees(cycle.wheel_speed):.1f} deg/s)")
     values = {"wheel_speed": speed, "hub_distance": cycle.hub_distance, "hub_angle": cycle.hub_angle,
               "cycle_time": cycle.cycle_time, "recovery_time": cycle.recovery_time,
               "wheel_contact_angle": cycle.wheel_contact_angle, "wheel_release_angle": cycle.wheel_release_angle,

@@ -108,6 +108,7 @@ def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_s
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
                    f"(wheelchair_ros.analysis.clinical); pushrim radius = the planar wrist-hub push distance",
+           "wheel_speed_definition": wheel_speed,
            "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
            "parameters": {name: getattr(median, name) for name in median.CLINICAL}}
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
