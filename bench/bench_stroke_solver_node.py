@@ -39,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from wheelchair_ros import rosenv
     from wheelchair_ros.nodes import runtime, session
+    from wheelchair_ros.nodes.convert import clinical_from_msg
     from wheelchair_ros.nodes.stroke_solver import solve, to_request
 
     runtime.init([sys.argv[0]])
@@ -58,10 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_node(node)
     try:
         p = thesis_parameters()
-        req = to_request({k: getattr(p, k) for k in ("wheel_speed", "hub_distance", "hub_angle", "cycle_time",
-                                                     "recovery_time", "wheel_contact_angle", "wheel_release_angle",
-                                                     "elbow_limit", "upper_arm_end_angle", "release1_time")},
-                         "", 0.0, "", "", "", "athlete_piston.yaml")
+        req = to_request(clinical_from_msg(p), "", 0.0, "", "", "", "athlete_piston.yaml")
         solve(req)
         local = []
         for _ in range(args.calls):

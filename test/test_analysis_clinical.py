@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -78,3 +79,13 @@ def test_an_unknown_definition_is_refused_with_the_choices_named():
         ClinicalParameters.from_si(dict.fromkeys(FIELDS, 1.0), wheel_speed_definition="mean")
     assert WHEEL_SPEED_DEFINITIONS == ("eq31", "at_release")
 
+
+def test_message_round_trip():
+    from wheelchair_msgs.msg import StrokeParameters
+
+    from wheelchair_ros.nodes.convert import clinical_from_msg, stroke_parameters_msg
+
+    c = clinical_parameters(piston_cycle_1())
+    msg = stroke_parameters_msg(c, StrokeParameters)
+    assert isinstance(msg, StrokeParameters) and msg.wheel_speed == c.wheel_speed
+    assert clinical_from_msg(msg) == replace(c, notes=())       # the message carries the ten values only

@@ -124,3 +124,19 @@ def joint_state_arrays(msg) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, in
     if len(pos) != len(names) or len(vel) != len(names):
         raise ValueError(f"JointState with {len(names)} names, {len(pos)} positions, {len(vel)} velocities")
     return names, pos, vel, stamp_to_ns(msg.header.stamp)
+
+
+def stroke_parameters_msg(clinical, msg_cls):
+    """:class:`~wheelchair_ros.analysis.clinical.ClinicalParameters` -> ``wheelchair_msgs/StrokeParameters``
+    (``msg_cls``): the ten SI values, field for field; the model options keep their defaults."""
+    from wheelchair_ros.analysis.clinical import FIELDS
+
+    return msg_cls(**{name: float(getattr(clinical, name)) for name in FIELDS})
+
+
+def clinical_from_msg(msg):
+    """``wheelchair_msgs/StrokeParameters`` -> :class:`~wheelchair_ros.analysis.clinical.ClinicalParameters`
+    (the ten SI values; the message does not name the wheel-speed definition, the default is assumed)."""
+    from wheelchair_ros.analysis.clinical import FIELDS, ClinicalParameters
+
+    return ClinicalParameters.from_si({name: getattr(msg, name) for name in FIELDS})

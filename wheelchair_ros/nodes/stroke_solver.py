@@ -13,6 +13,8 @@
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
 * ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
+  Every request goes message -> :class:`~wheelchair_ros.analysis.clinical.ClinicalParameters` ->
+  the solver's degree form, the path ``analyze`` takes for stroke_parameters.yaml.
 
 Solves run on worker threads (one for service calls, one for a search), so the executor keeps
 serving callbacks (a cancel, another service call, the ``cycles`` subscription) during long work;
@@ -36,23 +38,16 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from wheelchair_ros.analysis.clinical import FIELDS as CLINICAL_FIELDS, ClinicalParameters
+
 DEFAULT_NAMESPACE = "/wheelchair"
 NODE_NAME = "stroke_solver"
 PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
-CLINICAL_FIELDS = ("wheel_speed", "hub_distance", "hub_angle", "cycle_time", "recovery_time", "wheel_contact_angle",
-                   "wheel_release_angle", "elbow_limit", "upper_arm_end_angle", "release1_time")
-_ANGLES = {"wheel_speed", "hub_angle", "wheel_contact_angle", "wheel_release_angle", "elbow_limit",
-           "upper_arm_end_angle"}     # SI radians (or rad/s) on the wire, degrees in the model's parameters
-_MODEL_NAMES = {"wheel_speed": "wheel_speed_deg_s", "hub_distance": "hub_distance_m", "hub_angle": "hub_angle_deg",
-                "cycle_time": "cycle_time_s", "recovery_time": "recovery_time_s",
-                "wheel_contact_angle": "contact_angle_deg", "wheel_release_angle": "release_angle_deg",
-                "elbow_limit": "elbow_limit_deg", "upper_arm_end_angle": "upper_arm_end_deg",
-                "release1_time": "release1_time_s"}
 OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
 _SYSTEM_AXES = {"hub_distance", "hub_angle", "elbow_limit"}   # axes that change the solver's systems
 
@@ -95,17 +90,15 @@ def config_from_request(config_name: str, config_yaml: str, default: str):
     return name
 
 
-def to_request(fields: dict, lock_rule: str, lock_time: float, limit_policy: str, config_name: str,
+def to_request(clinical: ClinicalParameters, lock_rule: str, lock_time: float, limit_policy: str, config_name: str,
                config_yaml: str, default_config: str) -> Request:
-    """``wheelchair_msgs/StrokeParameters`` fields (SI) -> the model's parameters (clinical units)."""
-    from wheelchair_ros.model.clinical import LIMIT_POLICIES, StrokeParameters
+    """The ten clinical parameters (SI) and a request's model options -> the model's parameters (clinical units)."""
+    from wheelchair_ros.model.clinical import LIMIT_POLICIES
 
-    values = {}
     for name in CLINICAL_FIELDS:
-        v = float(fields[name])
+        v = getattr(clinical, name)
         if not math.isfinite(v):
             raise RequestError(f"{name} = {v}: must be finite")
-        values[_MODEL_NAMES[name]] = math.degrees(v) if name in _ANGLES else v
     rule = lock_rule or "min_cost"
     if rule not in ("min_cost", "lock_time"):
         raise RequestError(f"lock_rule = {lock_rule!r}: choose min_cost or lock_time")
@@ -113,8 +106,9 @@ def to_request(fields: dict, lock_rule: str, lock_time: float, limit_policy: str
     if policy not in LIMIT_POLICIES:
         raise RequestError(f"limit_policy = {limit_policy!r}: choose one of {', '.join(LIMIT_POLICIES)}")
     config = config_from_request(config_name, config_yaml, default_config)
-    params = StrokeParameters(**values, lock_time_s=float(lock_time) if rule == "lock_time" else None,
-                              limit_policy=policy, system=config if isinstance(config, str) else default_config)
+    params = clinical.to_stroke_parameters(lock_time_s=float(lock_time) if rule == "lock_time" else None,
+                                           limit_policy=policy,
+                                           system=config if isinstance(config, str) else default_config)
     return Request(params, config)
 
 
@@ -175,7 +169,8 @@ TABLE_AXES = ("release1_time", "upper_arm_end_angle", "elbow_limit")   # the axe
 _CELL_OBJECTIVE = {"cost_per_metre": "cost_J_per_m", "muscle_energy": "muscle_energy_J", "impact_loss": "impact_loss_J"}
 
 
-def run_search(base_fields: dict, axes: list[Axis], objective: str, make_request: Callable[[dict], Request],
+def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
+               make_request: Callable[[ClinicalParameters], Request],
                progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
     """Solve every grid point (row-major over ``axes``, each axis in the order given).
@@ -201,9 +196,9 @@ def run_search(base_fields: dict, axes: list[Axis], objective: str, make_request
         return res.cancelled or res.timed_out
 
     if {a.name for a in axes} <= set(TABLE_AXES):
-        _table_search(base_fields, axes, objective, make_request, progress, stop_now, res)
+        _table_search(base, axes, objective, make_request, progress, stop_now, res)
     else:
-        _point_search(base_fields, axes, objective, make_request, progress, stop_now, res)
+        _point_search(base, axes, objective, make_request, progress, stop_now, res)
     return res
 
 
@@ -221,11 +216,11 @@ def _report(res: SearchResult, progress) -> None:
              res.points[b].tolist() if b >= 0 else [])
 
 
-def _table_search(base_fields, axes, objective, make_request, progress, stop_now, res) -> None:
+def _table_search(clinical, axes, objective, make_request, progress, stop_now, res) -> None:
     from wheelchair_ros.model.search import grid_search
 
     values = {a.name: a.values for a in axes}
-    req = make_request(base_fields)
+    req = make_request(clinical)
     base = req.parameters
     per_axis = {"release1_time": values.get("release1_time", np.array([base.release1_time_s])),
                 "upper_arm_end_angle": np.degrees(values["upper_arm_end_angle"]) if "upper_arm_end_angle" in values
@@ -257,7 +252,7 @@ def _table_search(base_fields, axes, objective, make_request, progress, stop_now
             res.reasons[i] = cell.message
 
 
-def _point_search(base_fields, axes, objective, make_request, progress, stop_now, res) -> None:
+def _point_search(base, axes, objective, make_request, progress, stop_now, res) -> None:
     from wheelchair_ros.model.stroke import build_systems
 
     reuse = not (_SYSTEM_AXES & {a.name for a in axes})
@@ -265,9 +260,8 @@ def _point_search(base_fields, axes, objective, make_request, progress, stop_now
     for i, p in enumerate(res.points):
         if stop_now():
             break
-        fields = dict(base_fields, **{a.name: float(v) for a, v in zip(axes, p)})
         try:
-            req = make_request(fields)
+            req = make_request(replace(base, **{a.name: float(v) for a, v in zip(axes, p)}))
             if reuse and systems is None:
                 systems = build_systems(req.parameters, req.config)
             r = solve(req, guess=guess, systems=systems if reuse else None)
@@ -294,6 +288,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_msgs.action import SearchMotionSpace
     from wheelchair_msgs.msg import CycleSummary, LedgerEntry, StrokePhase, StrokeSolution
     from wheelchair_msgs.srv import SolveLastCycle, SolveStroke
+    from wheelchair_ros.nodes.convert import clinical_from_msg
     from wheelchair_ros.nodes.qos import declare_qos
 
     def solution_msg(result, samples: int) -> StrokeSolution:
@@ -328,9 +323,6 @@ def make_node(stop: threading.Event, parameter_overrides=None):
         msg.pushrim_pre_impact_velocities = np.radians(imp.get("pre_deg_s", [])).tolist()
         msg.pushrim_post_impact_velocities = np.radians(imp.get("post_deg_s", [])).tolist()
         return msg
-
-    def fields_of(p) -> dict:
-        return {name: getattr(p, name) for name in CLINICAL_FIELDS}
 
     class StrokeSolverNode(Node):
         def __init__(self) -> None:
@@ -391,7 +383,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             return fut
 
         def request_of(self, p, config_name: str | None = None) -> Request:
-            return to_request(fields_of(p), p.lock_rule, p.lock_time, p.limit_policy,
+            """A ``wheelchair_msgs/StrokeParameters`` -> ClinicalParameters -> the solver's request."""
+            return to_request(clinical_from_msg(p), p.lock_rule, p.lock_time, p.limit_policy,
                               p.config_name if config_name is None else config_name, p.config_yaml, self.default_config)
 
         def solve_to(self, p, response, config_name: str | None = None):
@@ -450,8 +443,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
             def work() -> SearchResult:
                 try:
-                    return run_search(fields_of(base), axes, objective,
-                                      lambda f: to_request(f, base.lock_rule, base.lock_time, base.limit_policy,
+                    return run_search(clinical_from_msg(base), axes, objective,
+                                      lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
                                                            base.config_name, base.config_yaml, self.default_config),
                                       feedback, lambda: handle.is_cancel_requested or stop.is_set(), self.max_seconds)
                 finally:
