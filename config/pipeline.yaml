@@ -55,7 +55,8 @@
 
 /**/filter_projection:
   ros__parameters:
-    rate: 120.0              # capture rate [Hz] of markers/raw (the filter is designed for it)
+    # rate: the sampling rate is the source's (announced on markers/capture_rate, or timed from the
+    # first stamps). Set `rate: HZ` only as a check: a rate 0.1 % off the source's stops the node.
     cutoff: 10.0             # [Hz] causal 2nd-order Butterworth (the stream cannot choose it from the future)
     gap_mode: hold           # short gaps on the stream: flag | hold | bridge (rigid segment fit)
     max_gap: 12              # [frames] longest gap held/bridged; longer ones stay invalid
@@ -68,11 +69,12 @@
 
 /**/kinematics:
   ros__parameters:
-    rate: 120.0              # capture rate [Hz] (central differences use 1/rate)
+    # rate: the source's, as for filter_projection (central differences use 1/rate)
     marker_set: ""
     push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, THESIS_NOTES fact 2)
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
     rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
+    wheel_speed: eq31        # clinical parameter 1 on `cycles`: eq31 (cycle mean + Eq. 3.1 roller deceleration) or at_release
     test_delay_per_frame: 0.0  # [s] tests only: sleep per frame (a slow consumer for the flow-control tests)
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn

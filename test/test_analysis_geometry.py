@@ -171,8 +171,10 @@ def test_segment_frames_point_the_documented_way():
     assert np.rad2deg(a3.grood_suntay(up, fore).flexion) == pytest.approx(90.0, abs=1e-9)
 
 
-def test_single_frame_kernel_equals_the_vectorised_functions():
-    from wheelchair_ros.analysis.frame import frame_geometry
+def test_planar_angles_equal_the_3d_forms():
+    """planar_angles works on in-plane points only: its wheel angle (rim about hub in the plane)
+    equals the 3D rotation angle about the sagittal normal, and every angle equals the function it
+    stands for, on tilted planes with out-of-plane noise."""
     for seed in range(20):
         rng = np.random.default_rng(seed)
         rot = Rotation.from_euler("xyz", rng.uniform(-12, 12, 3), degrees=True).as_matrix()
@@ -180,26 +182,21 @@ def test_single_frame_kernel_equals_the_vectorised_functions():
         arm = rot @ np.array([[0.02, 0.19, 1.0], [0.2, 0.225, 0.8], [0.2, 0.155, 0.8], [0.3, 0.23, 0.6],
                               [0.3, 0.18, 0.58], [0.36, 0.26, 0.33], [0.5, 0.25, 0.4]]).T
         arm = arm.T + rng.normal(scale=0.01, size=(7, 3))
-        rows = [t["LTUB"], t["RTUB"], t["C7"], t["L5"], *arm]
-        axis = rot @ np.array([0.0, np.cos(0.17), np.sin(0.17)])
-        pts, ang, height = frame_geometry([list(r) for r in rows], wheel_axis=list(axis))
         plane = sagittal_plane(t["LTUB"], t["RTUB"], t["C7"], t["L5"])
         sh, el, wr = a2.joint_centres(arm[0], arm[1], arm[2], arm[3], arm[4])
         p = {k: planar(v, plane) for k, v in (("shoulder", sh), ("elbow", el), ("wrist", wr), ("hub", arm[5]),
-                                              ("l5", t["L5"]))}
-        for k in p:
-            assert np.allclose(pts[k], p[k], atol=1e-12)
+                                              ("l5", t["L5"]), ("rim", arm[6]))}
+        ang = dict(zip(a2.ANGLE_KEYS, a2.planar_angles(p["shoulder"], p["elbow"], p["wrist"], p["hub"], p["l5"],
+                                                       p["rim"])))
         ref = {"theta_up": a2.horizon_angle(p["shoulder"], p["elbow"]),
                "theta_fore": a2.horizon_angle(p["elbow"], p["wrist"]),
                "wheel_contact_angle": a2.wheel_contact_angle(p["wrist"], p["hub"]),
                "shoulder_angle": a2.shoulder_angle(p["shoulder"], p["elbow"], p["l5"]),
                "elbow_angle": a2.elbow_angle(p["shoulder"], p["elbow"], p["wrist"]),
                "pushrim_contact_angle": a2.pushrim_contact_angle(p["elbow"], p["wrist"], p["hub"]),
-               "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], axis, plane.e_x, plane.e_y)}
+               "wheel_angle": a2.wheel_rotation_angle(arm[5], arm[6], plane.normal, plane.e_x, plane.e_y)}
         for k, v in ref.items():
             assert ang[k] == pytest.approx(float(v), abs=1e-12), k
-        assert height == arm[0][2]
-
 
 def test_horizon_reference_nearly_perpendicular_to_the_plane_is_an_error_not_a_mirror():
     cfg = synth.SynthConfig(duration=0.5, n_gaps=0, noise=0.0005, tilt=(0.0, np.deg2rad(90.0)))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from wheelchair_ros.analysis import angles as a2
-from wheelchair_ros.analysis import cycles, filters, markerset, pipeline, synth
+from wheelchair_ros.analysis import cycles, filters, markerset, pipeline, streaming, synth
 
 NOISE = 0.001
 SKIN = 0.001
@@ -180,9 +180,11 @@ def test_streaming_analyzer_matches_causal_offline_chain():
     trial, truth = synth.generate(cfg)
     ms = markerset.load_marker_set()
     cutoff = 10.0
-    sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, ms, cutoff, push_distance=cfg.pushrim_radius)
-    frames = [sa.step(trial.positions[f], trial.valid[f]) for f in range(trial.n_frames)]
-    stream = np.stack([f.filtered for f in frames])
+    sa = streaming.StreamingAnalyzer(trial.labels, ms, rate=trial.rate,
+                                     options=streaming.StreamOptions(cutoff=cutoff, push_distance=cfg.pushrim_radius))
+    out = [sa.step(trial.positions[f], trial.valid[f]) for f in range(trial.n_frames)]
+    stream = np.stack([f.projected.filtered for f in out])
+    frames = [f.kinematics for f in out]
     offline = filters.filter_causal(trial.positions, trial.rate, cutoff)
     assert np.max(np.abs(stream - offline)) < 1e-9
     # the causal chain lags the zero-lag one by about the filter's group delay
@@ -198,7 +200,7 @@ def test_streaming_analyzer_matches_causal_offline_chain():
     plane = sagittal_plane(p("LTUB"), p("RTUB"), p("C7"), p("L5"))
     elbow = planar(0.5 * (p("LLEP") + p("LMEP")), plane)
     th_off = a2.horizon_angle(planar(p("LTUB"), plane), elbow)
-    th = np.array([fr.angles["theta_up"] for fr in frames])
+    th = np.array([fr.angles[0] for fr in frames])
     assert np.max(np.abs(np.unwrap(th) - np.unwrap(th_off))) < 1e-9
     assert frames[5].energies is not None and frames[1].energies is None
 
@@ -279,16 +281,17 @@ def test_stream_recovers_after_a_gap_longer_than_it_bridges():
     trial, truth = synth.generate(synth.SynthConfig(duration=3.0, n_gaps=0, seed=6))
     valid = trial.valid.copy()
     valid[100:140, trial.labels.index("LLEP")] = False
-    sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, markerset.load_marker_set(), 10.0,
-                                    push_distance=0.186, max_gap=12, gap_mode="hold")
-    frames = [sa.step(trial.positions[f], valid[f]) for f in range(trial.n_frames)]
-    th = np.array([fr.angles["theta_up"] for fr in frames])
+    sa = streaming.StreamingAnalyzer(trial.labels, markerset.load_marker_set(), rate=trial.rate,
+                                     options=streaming.StreamOptions(cutoff=10.0, push_distance=0.186, max_gap=12,
+                                                                     gap_mode="hold"))
+    frames = [sa.step(trial.positions[f], valid[f]).kinematics for f in range(trial.n_frames)]
+    th = np.array([fr.angles[0] for fr in frames])
     assert np.isfinite(th[105:112]).all()              # held for up to 12 frames
     assert np.isnan(th[115:140]).all()                 # then reported missing, not invented
     assert np.isfinite(th[140:]).all()
     lag_free = np.abs(np.angle(np.exp(1j * (th[200:] - truth.theta_up[200:]))))
     assert np.rad2deg(np.max(lag_free)) < 15.0         # back on track (causal lag only)
-    assert np.isfinite(frames[-1].rates["omega_up"])
+    assert np.isfinite(frames[-1].rates[0])
 
 
 def test_push_under_way_at_the_start_is_not_a_contact():

@@ -19,10 +19,9 @@ import json
 
 import numpy as np
 import pytest
-from nodes_sci_fixtures import (BAG, GOLDEN, bag_trial, start_pipeline, stop_pipeline, stream_reference,
+from nodes_sci_fixtures import (BAG, ROOT, GOLDEN, bag_trial, start_pipeline, stop_pipeline, stream_reference,
                                 wait_closed)
 
-from wheelchair_ros.nodes.kinematics import ANGLE_NAMES
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -78,53 +77,38 @@ def test_every_frame_arrives(run):
 
 
 def test_stream_equals_streaming_analyzer(run, reference):
+    from wheelchair_ros.analysis.clinical import FIELDS, clinical_parameters
+
     by_stamp = angles_by_frame(run)
     st = stamps(run)
-    idx = {name: i for i, name in enumerate(ANGLE_NAMES)}
-    worst = {}
+    worst = 0.0
     for k in range(1, len(st) - 1):
         pos, vel = by_stamp[st[k]]
-        ref = reference[k]
-        rates = reference[k + 1].rates                       # the analyzer reports frame k's rates at k+1
-        pairs = [(pos[idx["upper_arm_horizon"]], ref.angles["theta_up"]),
-                 (pos[idx["forearm_horizon"]], ref.angles["theta_fore"]),
-                 (pos[idx["elbow"]], ref.angles["elbow_angle"]),
-                 (pos[idx["pushrim_contact"]], ref.angles["pushrim_contact_angle"]),
-                 (pos[idx["wheel_contact"]], ref.angles["wheel_contact_angle"]),
-                 (pos[idx["wheel_rotation"]], ref.angles["wheel_angle"]),
-                 (vel[idx["upper_arm_horizon"]], rates["omega_up"]), (vel[idx["forearm_horizon"]], rates["omega_fore"]),
-                 (vel[idx["wheel_rotation"]], rates["wheel_omega"])]
-        for j, (a, b) in enumerate(pairs):
-            worst[j] = max(worst.get(j, 0.0), abs(a - b))
-    assert max(worst.values()) < 1e-9, worst
+        ref = reference[k].kinematics.angles
+        rates = reference[k + 1].kinematics.rates             # the analyzer reports frame k's rates at k+1
+        worst = max(worst, float(np.nanmax(np.abs(np.concatenate([pos - ref, vel - rates])))))
+        assert np.array_equal(np.isnan(pos), np.isnan(ref))
+    assert worst < 1e-9, worst
 
-    energies = run.capture.messages["energies"]
     e_worst = 0.0
-    for m in energies:
+    for m in run.capture.messages["energies"]:
         k = st.index(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
-        ref = reference[k + 1].energies
-        seg = dict(zip(m.segment_names, zip(m.potential, m.kinetic_translational, m.kinetic_rotational)))
-        e_worst = max(e_worst, abs(seg["upper_arm"][0] - ref["upper_arm_potential"]),
-                      abs(seg["forearm"][0] - ref["forearm_potential"]),
-                      abs(seg["upper_arm"][1] - ref["upper_arm_kinetic"]),
-                      abs(seg["forearm"][1] - ref["forearm_kinetic"]), abs(seg["wheel"][2] - ref["wheel_kinetic"]))
+        ref = reference[k + 1].kinematics.energies
+        got = np.array([m.potential, m.kinetic_translational, m.kinetic_rotational]).T
+        assert list(m.segment_names) == ["upper_arm", "forearm", "wheel"]
+        e_worst = max(e_worst, float(np.max(np.abs(got - ref))))
     assert e_worst < 1e-9 * 100, e_worst       # J; wheel kinetic energy is ~20 J, so this is < 1e-9 relative
 
-    ref_events = [(kind, f) for r in reference for kind, _, f in r.events]
+    ref_events = [(kind, f) for r in reference for kind, _, f in r.kinematics.events]
     got = [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1) for e in run.capture.messages["events"]]
     assert got == ref_events
 
-    ref_cycles = [r.cycle for r in reference if r.cycle is not None]
+    ref_cycles = [clinical_parameters(r.kinematics.cycle) for r in reference if r.kinematics.cycle is not None]
     cycles = run.capture.messages["cycles"]
     assert len(cycles) == len(ref_cycles) > 0
     for msg, cp in zip(cycles, ref_cycles):
-        p = msg.parameters
-        np.testing.assert_allclose(
-            [p.wheel_speed, p.hub_distance, p.hub_angle, p.cycle_time, p.recovery_time, p.wheel_contact_angle,
-             p.wheel_release_angle, p.elbow_limit, p.upper_arm_end_angle, p.release1_time],
-            [cp.wheel_speed_at_release, cp.hub_distance, cp.hub_angle, cp.cycle_time, cp.recovery_time,
-             cp.wheel_contact_angle, cp.wheel_release_angle, cp.elbow_limit, cp.release1_upper_arm_angle,
-             cp.release1_time], rtol=0, atol=1e-9)
+        np.testing.assert_allclose([getattr(msg.parameters, f) for f in FIELDS], [getattr(cp, f) for f in FIELDS],
+                                   rtol=0, atol=1e-9)
 
 
 def test_stream_vs_zero_lag_offline(run, trial):
@@ -171,6 +155,29 @@ def test_matches_golden(run):
         assert abs(totals[stamp] - total) <= tol["energy_J"]
     cycles = [[getattr(m.parameters, k) for k in golden["cycle_fields"]] for m in run.capture.messages["cycles"]]
     np.testing.assert_allclose(cycles, golden["cycles"], rtol=0, atol=tol["cycle_parameter"])
+
+
+def test_last_cycle_has_equal_clinical_parameters_offline_on_cycles_and_from_solve_last_cycle(run, trial):
+    """One converter: the causal offline twin, the kinematics node's cycles topic and the stroke
+    solver's solve_last_cycle give the same ten parameters for the sample bag's last cycle."""
+    from wheelchair_msgs.srv import SolveLastCycle
+    from wheelchair_ros.analysis.clinical import FIELDS, clinical_parameters
+    from wheelchair_ros.analysis.markerset import load_marker_set
+    from wheelchair_ros.analysis.streaming import StreamOptions, analyze_causal
+    from wheelchair_ros.nodes.session import spin_until
+
+    options = StreamOptions.from_params_file(ROOT / "config" / "pipeline.yaml")
+    offline = clinical_parameters(analyze_causal(trial, load_marker_set(), options).cycles[-1],
+                                  wheel_speed=options.wheel_speed)
+    topic = run.capture.messages["cycles"][-1].parameters
+    client = run.node.create_client(SolveLastCycle, "/wheelchair/solve_last_cycle")
+    assert spin_until(run.executor, client.service_is_ready, 30.0), "solve_last_cycle not available"
+    future = client.call_async(SolveLastCycle.Request())
+    assert spin_until(run.executor, future.done, 120.0), "no reply from solve_last_cycle"
+    solved = future.result().cycle.parameters
+    want = [getattr(offline, f) for f in FIELDS]
+    np.testing.assert_allclose([getattr(topic, f) for f in FIELDS], want, rtol=0, atol=1e-9)
+    np.testing.assert_allclose([getattr(solved, f) for f in FIELDS], want, rtol=0, atol=1e-9)
 
 
 def test_recorded_bag_reads_back_in_mcap_and_rosbags(run):

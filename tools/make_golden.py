@@ -1,8 +1,8 @@
 """Write test/golden/sample_trial.json: what the node suite must output for bags/sample_trial.mcap.
 
-Runs the nodes' own computations (:class:`~wheelchair_ros.nodes.filter_projection.FilterProjection`
-and :class:`~wheelchair_ros.nodes.kinematics.KinematicsStream`) in this process on the bag's frames,
-with the shipped parameters of config/pipeline.yaml, and stores every event, every cycle's ten
+Runs the nodes' own stages (:class:`~wheelchair_ros.analysis.streaming.StreamingAnalyzer`: the
+normalisation, projection and kinematics stages the two nodes run) in this process on the bag's
+frames, with the shipped parameters of config/pipeline.yaml and the bag's rate (120 Hz), and stores every event, every cycle's ten
 clinical parameters, and the angles, rates and total energy of every 25th frame, with the
 tolerances the regression test applies. Re-run it only when a change of the output is intended:
 
@@ -15,7 +15,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,34 +35,33 @@ def golden(bag: Path) -> dict:
     from rclpy.serialization import deserialize_message
 
     from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.analysis.clinical import clinical_parameters
+    from wheelchair_ros.analysis.kinematics import SEGMENTS
+    from wheelchair_ros.analysis.streaming import StreamingAnalyzer, StreamOptions
     from wheelchair_ros.nodes.convert import marker_frame_to_arrays
-    from wheelchair_ros.nodes.filter_projection import FilterProjection, marker_set_from_parameter
-    from wheelchair_ros.nodes.kinematics import _KEYS, KinematicsStream, Plane, stroke_parameters_fields
+    from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.session import bag_frames
 
-    fp_p, km_p = node_parameters("filter_projection"), node_parameters("kinematics")
+    options = StreamOptions.from_params_file(ROOT / "config" / "pipeline.yaml")
     frames = [marker_frame_to_arrays(deserialize_message(d, MarkerFrame)) for _, d in bag_frames(bag)]
-    labels = frames[0].names
-    fp = FilterProjection(labels, fp_p["rate"], marker_set_from_parameter(fp_p["marker_set"]), fp_p["cutoff"],
-                          fp_p["max_gap"], fp_p["gap_mode"])
-    ks = KinematicsStream(labels, km_p["rate"], marker_set_from_parameter(km_p["marker_set"]), km_p["push_distance"],
-                          km_p["tolerance"])
+    sa = StreamingAnalyzer(frames[0].names, marker_set_from_parameter(node_parameters("kinematics")["marker_set"]),
+                           rate=120.0, options=options)
     kinds = {"contact": 0, "release": 1, "cycle": 2}
     events, angles, totals, cycles = [], [], [], []
     for k, f in enumerate(frames):
-        p = fp.step(f.positions, f.valid)
-        out = ks.step(np.where(p.valid[:, None], p.xy, np.nan), Plane(p.origin, p.normal, p.e_x, p.e_y), p.out_of_plane)
+        out = sa.step(f.positions, f.valid).kinematics
         events += [[kinds[kind], frames[i].frame_number] for kind, _, i in out.events]
         if out.cycle is not None:
-            fields = stroke_parameters_fields(out.cycle)
-            cycles.append([fields[c] for c in CYCLE_FIELDS])
+            cp = clinical_parameters(out.cycle, wheel_speed=options.wheel_speed)
+            cycles.append([getattr(cp, c) for c in CYCLE_FIELDS])
         if out.rates is not None and (k - 1) % EVERY == 0:
             stamp = frames[k - 1].stamp_ns
-            angles.append([stamp, [out.rated[key] for key in _KEYS], [out.rates[key] for key in _KEYS]])
-            totals.append([stamp, float(sum(e.potential + e.kinetic + e.rotational for e in out.energies.values()))])
-    return {"bag": str(bag.relative_to(ROOT)), "generator": "tools/make_golden.py", "tolerances": TOLERANCES,
-            "events": events, "cycle_fields": list(CYCLE_FIELDS), "cycles": cycles, "angles": angles,
-            "energy_totals": totals}
+            angles.append([stamp, out.rated.tolist(), out.rates.tolist()])
+            totals.append([stamp, float(out.energies[:len(SEGMENTS)].sum())])
+    return {"bag": str(bag.relative_to(ROOT)), "generator": "tools/make_golden.py",
+            "what": "regression baseline: pinned from a run of the stages, not an independent truth",
+            "tolerances": TOLERANCES, "events": events, "cycle_fields": list(CYCLE_FIELDS), "cycles": cycles,
+            "angles": angles, "energy_totals": totals}
 
 
 def main() -> int:

@@ -85,15 +85,28 @@ def default_params_file() -> Path | None:
     return f if f.exists() else None
 
 
+MARKER_SET_NODES = ("filter_projection", "kinematics")   # the nodes that read a marker set
+
+
 def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] | None = None,
-                   source_params: dict | None = None) -> list[NodeSpec]:
+                   source_params: dict | None = None, markers: str | None = None) -> list[NodeSpec]:
     """The pipeline for ``source`` (``bag:FILE``, ``file:TRIAL``, ``qtm:HOST``, ``mocap4r2:TOPIC``).
 
     ``nodes``: names to run (default: every node of :data:`PIPELINE_ORDER` whose module exists,
     the recorder only with ``record``). ``record``: a directory; the bag goes into
-    ``record/<source name>_<UTC time>``.
+    ``record/<source name>_<UTC time>``. ``markers``: a marker-set file for every node that reads
+    one (as ``analyze --markers``); it is loaded here, so a bad file fails before anything starts.
     """
+    from wheelchair_ros.analysis.errors import AnalysisError
+    from wheelchair_ros.analysis.markerset import load_marker_set
     from wheelchair_ros.nodes.sources import SourceError, SourceSpec
+
+    if markers:
+        try:
+            load_marker_set(markers)
+        except AnalysisError as exc:
+            raise LaunchError(str(exc)) from exc
+        markers = str(Path(markers).resolve())
 
     try:
         spec = SourceSpec.parse(source)
@@ -117,6 +130,8 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
         if name == "recorder":
             stem = Path(spec.target).stem if spec.kind in ("bag", "file") else spec.kind
             params["output"] = str(Path(record) / f"{stem}_{time.strftime('%Y%m%d_%H%M%S', time.gmtime())}")
+        if markers and name in MARKER_SET_NODES:
+            params["marker_set"] = markers
         if name == "marker_source":
             params.update({"source": source, **(source_params or {})})
             if not spec.live:

@@ -27,6 +27,7 @@ import numpy as np
 import yaml
 
 from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
 from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
     detect_pushes
 from wheelchair_ros.analysis.derivatives import OFFLINE_TWINS, STREAMING_DIFFERENCES
@@ -43,7 +44,6 @@ from wheelchair_ros.analysis.sagittal import SagittalPlane
 from wheelchair_ros.analysis.trial import Trial
 
 GAP_MODES = ("flag", "hold", "bridge")
-WHEEL_SPEED_DEFINITIONS, DEFAULT_WHEEL_SPEED = ("eq31", "at_release"), "eq31"   # XXX clinical
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -70,9 +70,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
                              "upper_arm and forearm (mass, length, com, frustum radii) and a wheel "
                              "(default: %(default)s, thesis Tables 4.2-4.3)")
-    parser.add_argument("--wheel-speed", choices=WHEEL_SPEED_DEFINITIONS, default=DEFAULT_WHEEL_SPEED,
-                        help="definition of the wheel speed at Release 1 start (see above; default %(default)s)")
+    parser.add_argument("--wheel-speed", choices=WHEEL_SPEED_DEFINITIONS, default=None,
+                        help=f"definition of the wheel speed at Release 1 start (see above; default "
+                             f"{DEFAULT_WHEEL_SPEED}, or with --causal the params file's)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--causal", action="store_true",
+                        help="run the live chain's causal twin instead (hold/bridge gaps, causal filter, the "
+                             "nodes' settings from --params-file) and write what each topic would carry, one CSV "
+                             "per topic: compare a replay with it")
+    parser.add_argument("--params-file", metavar="FILE",
+                        help="with --causal: the pipeline parameters the nodes read (default config/pipeline.yaml)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,6 +88,12 @@ def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
 
+    if args.causal:
+        return _run_causal(args)
+    args.wheel_speed = args.wheel_speed or DEFAULT_WHEEL_SPEED
+    if args.params_file:
+        print("wheelchair-ros analyze: error: --params-file goes with --causal", file=sys.stderr)
+        return 2
     try:
         ms = markerset.load_marker_set(args.markers)
         params = BodyParameters.from_config(args.athlete)
@@ -110,6 +123,51 @@ def run(args: argparse.Namespace) -> int:
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
     if result.cycles:
         print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
+    return 0
+
+
+def _run_causal(args: argparse.Namespace) -> int:
+    """The causal twin (``--causal``): the nodes' settings, per-topic files."""
+    from wheelchair_ros.analysis import io, markerset, streaming
+    from wheelchair_ros.analysis.clinical import clinical_parameters
+    from wheelchair_ros.analysis.energies import BodyParameters
+    from wheelchair_ros.analysis.errors import AnalysisError
+    from wheelchair_ros.analysis.report.causal import write_causal
+    from wheelchair_ros.launch import default_params_file
+
+    try:
+        ms = markerset.load_marker_set(args.markers)
+        params_file = args.params_file or default_params_file()
+        overrides = {"params": BodyParameters.from_config(args.athlete)}
+        if args.wheel_speed:
+            overrides["wheel_speed"] = args.wheel_speed
+        if args.push_distance is not None:
+            overrides["push_distance"] = args.push_distance
+        options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
+                   else streaming.StreamOptions(**overrides))
+        print(f"reading {args.trial}", file=sys.stderr)
+        trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+        print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
+              f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
+        result = streaming.analyze_causal(trial, ms, options)
+        paths = write_causal(result, Path(args.out))
+    except (AnalysisError, ValueError) as exc:
+        print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"wheelchair-ros analyze: error: {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    for m in result.messages:
+        print(f"note: {m}", file=sys.stderr)
+    print(f"{len(result.events)} events, {len(result.cycles)} cycles; wrote {len(paths)} files to {args.out}")
+    if result.cycles:
+        import numpy as np
+
+        from wheelchair_ros.analysis.clinical import FIELDS, ClinicalParameters
+        each = [clinical_parameters(c, wheel_speed=options.wheel_speed) for c in result.cycles]
+        median = ClinicalParameters.from_si({f: float(np.nanmedian([getattr(c, f) for c in each])) for f in FIELDS},
+                                            wheel_speed_definition=options.wheel_speed)
+        print(_summary(median))
     return 0
 
 

@@ -38,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="executor of --one-process (default: single)")
     parser.add_argument("--nodes", help="comma-separated node names to run (default: every installed node)")
     parser.add_argument("--params-file", help="ROS parameters for the nodes (default: config/pipeline.yaml)")
+    parser.add_argument("--markers", metavar="FILE", help="marker-set YAML of every node that reads one (labels, "
+                                                          "side, up axis; as analyze --markers)")
     parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         source_params["loop"] = True
     try:
         specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
-                               source_params)
+                               source_params, args.markers)
     except LaunchError as exc:
         print(f"launch: {exc}", file=sys.stderr)
         return 2

@@ -45,7 +45,7 @@ class ChainInput:
         self.frames = 0
         self.diag_pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         node.create_subscription(Float64, RATE_TOPIC, self.on_rate, qos_profile("latched", 1))
-        node.create_timer(1.0, self.publish_diagnostics)
+        node.create_timer(1.0, lambda: self.publish_diagnostics())
 
     def on_rate(self, msg) -> None:
         self._settle(lambda: self.rate.announce(float(msg.data)))

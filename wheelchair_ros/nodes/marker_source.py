@@ -29,6 +29,7 @@ subscription before a publisher in another process has matched it (ROS2_PIP.md).
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -38,7 +39,7 @@ from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
 from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
 from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
-                                          bag_marker_frames, trial_frames)
+                                          bag_capture_rate, bag_marker_frames, trial_frames)
 
 NODE_NAME = "marker_source"
 DEFAULT_NAMESPACE = "/wheelchair"
@@ -52,9 +53,12 @@ def make_node(stop, parameter_overrides=None):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
 
+    from std_msgs.msg import Float64
+
     from wheelchair_msgs.msg import MarkerFrame
+    from wheelchair_ros.nodes.chain_node import RATE_TOPIC
     from wheelchair_ros.nodes.params import declare_string_list
-    from wheelchair_ros.nodes.qos import declare_qos
+    from wheelchair_ros.nodes.qos import declare_qos, qos_profile
 
     class MarkerSource(Node):
         def __init__(self):
@@ -86,6 +90,8 @@ def make_node(stop, parameter_overrides=None):
             self.pub = self.create_publisher(MarkerFrame, TOPIC, self.qos)
             self.writer = MarkerWriter()
             self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+            self.rate_pub = self.create_publisher(Float64, RATE_TOPIC, qos_profile("latched", 1))
+            self.announced = 0.0     # the capture rate announced on RATE_TOPIC [Hz]
             self.stop = stop
             self.interrupted = getattr(stop, "interrupted", threading.Event())
             self.gate = flow.FlowGate(self, consumers if not self.spec.live else [], TOPIC, window=window,
@@ -107,6 +113,12 @@ def make_node(stop, parameter_overrides=None):
             getattr(self, f"_start_{self.spec.kind}")()
 
         # ---------------------------------------------------------------- publishing
+        def announce_rate(self, hz: float) -> None:
+            """The capture rate, once, latched: the chain's nodes take their sampling rate from it."""
+            if not self.announced and math.isfinite(hz) and hz > 0:
+                self.announced = hz
+                self.rate_pub.publish(Float64(data=float(hz)))
+
         def emit(self, msg) -> bool:
             """Check, count and publish one MarkerFrame; False if it was bad input (skipped)."""
             problem = self.guard.check_msg(msg)
@@ -127,6 +139,8 @@ def make_node(stop, parameter_overrides=None):
             if problem:
                 self.bad.report(*problem)
                 return False
+            if self._qtm is not None:
+                self.announce_rate(self._qtm.rate)     # QTM's General/Frequency, known before its first frame
             self._publish_arrays(frame)
             self.gate.sent(frame.stamp_ns)
             return True
@@ -260,6 +274,7 @@ def make_node(stop, parameter_overrides=None):
         def _start_bag(self) -> bool:
             path = self.spec.target
             topic, first = bag_marker_frames(path, self.bag_topic)
+            self.announce_rate(bag_capture_rate(path, topic))
             self.get_logger().info(f"streaming {topic} of {path} at {self.rate:g}x" + (" in a loop" if self.loop else ""))
             origin: list[tuple[int, int]] = []
 
@@ -292,6 +307,7 @@ def make_node(stop, parameter_overrides=None):
         def _start_file(self) -> bool:
             start = time.time_ns()
             rate, first = trial_frames(self.spec.target, start, self.frame_id or "lab")
+            self.announce_rate(rate)
             self.stamp_rule = f"capture time (file at {rate:g} Hz from {start} ns)"
             self.get_logger().info(f"streaming {self.spec.target} ({rate:g} Hz) at {self.rate:g}x"
                                    + (" in a loop" if self.loop else ""))
@@ -328,6 +344,7 @@ def make_node(stop, parameter_overrides=None):
                 raise SourceError("source mocap4r2: the mocap4r2_msgs package is not importable "
                                   "(install MOCAP4ROS2 or build its interfaces)") from exc
             self.relay = Mocap4r2Relay(self.capture_rate, self.frame_id)
+            self.announce_rate(self.capture_rate)      # 0: not known; the nodes time the stream by its stamps
             self.stamp_rule = self.relay.stamp_rule
             qos = declare_qos(self, "mocap4r2", "sensor_data")
             self.create_subscription(Markers, self.spec.target, self._relay, qos)

@@ -79,6 +79,22 @@ def bag_marker_frames(path: str, topic: str = "") -> tuple[str, Iterator]:
     return topic, messages()
 
 
+def bag_capture_rate(path: str, topic: str) -> float:
+    """The capture rate a recording announced (``.../capture_rate`` beside its MarkerFrame topic,
+    std_msgs/Float64), or 0.0 when it has none (the nodes then time the stream by its stamps)."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64
+
+    from wheelchair_ros.bags.reading import channel_qos, iter_messages
+
+    announced = topic.rsplit("/", 1)[0] + "/capture_rate"
+    if channel_qos(path).get(announced, ("",))[0] != "std_msgs/msg/Float64":
+        return 0.0
+    for m in iter_messages(path, {announced}):
+        return float(deserialize_message(m.data, Float64).data)
+    return 0.0
+
+
 # ------------------------------------------------------------------------------------ trial file
 
 def trial_frames(path: str, start_ns: int, frame_id: str = "lab", loop_index: int = 0) -> tuple[float, Iterator]:
