@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from wheelchair_ros.analysis import filters, markerset, pipeline, synth
+from wheelchair_ros.analysis import filters, markerset, pipeline, streaming, synth
 from wheelchair_ros.analysis.energies import BodyParameters
 
 
@@ -112,7 +112,8 @@ def main() -> None:
     k = min(args.stream_frames, n)
 
     def stream() -> None:
-        sa = pipeline.StreamingAnalyzer(trial.labels, trial.rate, ms, 10.0, push_distance=0.186)
+        sa = streaming.StreamingAnalyzer(trial.labels, ms, rate=trial.rate,
+                                         options=streaming.StreamOptions(cutoff=10.0, push_distance=0.186))
         for f in range(k):
             sa.step(trial.positions[f], trial.valid[f])
 

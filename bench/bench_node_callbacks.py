@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.serialization import deserialize_message, serialize_message
 
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame, SegmentEnergies
     from wheelchair_ros.analysis import synth
     from wheelchair_ros.nodes import filter_projection, kinematics
@@ -77,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         def filter_node(fast: bool):
             retire()
             node = filter_projection.make_node(stop, params)
+            node.input.on_rate(Float64(data=args.rate))     # the source's announcement (markers/capture_rate)
             node.on_frame(raws[0])            # the first frame sets the chain up
             node.chain.fast = fast
             nodes.append(node)
@@ -95,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         def kinematics_node():
             retire()
             node = kinematics.make_node(stop, params)
+            node.input.on_rate(Float64(data=args.rate))
             nodes.append(node)
             return node.on_frame
 
