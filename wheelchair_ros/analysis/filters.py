@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import signal
 
 from wheelchair_ros.analysis.errors import FilterDesignError, ShapeError
@@ -106,21 +107,74 @@ def _require_frames(n: int, design: FilterDesign) -> None:
         raise FilterDesignError("trial too short for zero-lag filtering", frames=n, needed=_padding(design) + 1)
 
 
-def _apply(x: np.ndarray, valid: np.ndarray, design: FilterDesign) -> np.ndarray:
-    """Filter (n, k) channels along axis 0; channels with gaps are filtered per valid run."""
-    out = np.full_like(x, np.nan)
-    whole = valid.all(axis=0)
-    run = (lambda seg: signal.sosfiltfilt(design.sos, seg, axis=0)) if design.passes == 2 else \
-        (lambda seg: signal.sosfilt(design.sos, seg, axis=0,
-                                    zi=signal.sosfilt_zi(design.sos)[:, :, None] * seg[0][None, None, :])[0])
-    if whole.any():
-        out[:, whole] = run(x[:, whole])
+@njit(cache=True)
+def _zero_lag_block(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, cols: np.ndarray, start: int, stop: int,
+                    pad: int, out: np.ndarray) -> None:
+    """``scipy.signal.sosfiltfilt`` of x[start:stop, cols] into out[start:stop, cols], with the
+    same arithmetic: odd extension by ``pad`` samples, then a forward and a backward pass, each
+    started at ``zi`` times its first sample. The channels are stepped together, sample by sample."""
+    n, nc, n_sec = stop - start, cols.shape[0], sos.shape[0]
+    ext = np.empty((n + 2 * pad, nc))
+    z = np.empty((n_sec, 2, nc))
+    for c in range(nc):
+        k = cols[c]
+        x0, x1 = x[start, k], x[stop - 1, k]
+        for j in range(pad):
+            ext[j, c] = 2.0 * x0 - x[start + pad - j, k]
+            ext[pad + n + j, c] = 2.0 * x1 - x[stop - 2 - j, k]
+    for j in range(n):
+        for c in range(nc):
+            ext[pad + j, c] = x[start + j, cols[c]]
+    m = ext.shape[0]
+    for direction in range(2):
+        j0 = 0 if direction == 0 else m - 1
+        for s in range(n_sec):
+            for c in range(nc):
+                z[s, 0, c] = zi[s, 0] * ext[j0, c]
+                z[s, 1, c] = zi[s, 1] * ext[j0, c]
+        for i in range(m):
+            j = i if direction == 0 else m - 1 - i
+            for s in range(n_sec):
+                b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+                for c in range(nc):
+                    cur = ext[j, c]
+                    new = b0 * cur + z[s, 0, c]
+                    z[s, 0, c] = b1 * cur - a1 * new + z[s, 1, c]
+                    z[s, 1, c] = b2 * cur - a2 * new
+                    ext[j, c] = new
+    for j in range(n):
+        for c in range(nc):
+            out[start + j, cols[c]] = ext[pad + j, c]
+
+
+def _zero_lag(x: np.ndarray, runs: dict[tuple[int, int], list[int]], design: FilterDesign, out: np.ndarray) -> None:
+    """Forward-backward filter, for every (start, stop) of ``runs``, those rows of its channels of
+    (n, k) ``x`` into ``out``."""
+    zi = signal.sosfilt_zi(design.sos)
+    for (a, b), cols in runs.items():
+        _zero_lag_block(design.sos, zi, x, np.array(cols, dtype=np.int64), a, b, _padding(design), out)
+
+
+def _apply(x: np.ndarray, valid: np.ndarray, cols: np.ndarray, design: FilterDesign, out: np.ndarray) -> None:
+    """Filter channels ``cols`` of (n, k) ``x`` along axis 0 into ``out`` (NaN elsewhere is left);
+    channels with gaps are filtered per valid run."""
+    whole = valid[:, cols].all(axis=0)
     pad = _padding(design)
-    for k in np.flatnonzero(~whole):
+    if design.passes == 2:
+        runs = {(0, len(x)): cols[whole].tolist()} if whole.any() else {}
+        for k in cols[~whole]:
+            for a, b in true_runs(valid[:, k]):
+                if b - a > pad:
+                    runs.setdefault((int(a), int(b)), []).append(int(k))
+        _zero_lag(x, runs, design, out)
+        return
+    zi = signal.sosfilt_zi(design.sos)[:, :, None]
+    run = lambda seg: signal.sosfilt(design.sos, seg, axis=0, zi=zi * seg[0][None, None, :])[0]
+    if whole.any():
+        out[:, cols[whole]] = run(x[:, cols[whole]])
+    for k in cols[~whole]:
         for a, b in true_runs(valid[:, k]):
-            if b - a > pad or design.passes == 1:
-                out[a:b, k] = run(x[a:b, k][:, None])[:, 0]
-    return out
+            out[a:b, k] = run(x[a:b, k][:, None])[:, 0]
 
 
 def _check(positions: np.ndarray, valid: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +205,7 @@ def filter_markers(positions: np.ndarray, valid: np.ndarray | None, fs: float,
         design = design_lowpass(fs, float(c), order, passes)
         if passes > 1:
             _require_frames(n, design)
-        out[:, cols] = _apply(x[:, cols], vmask[:, cols], design)
+        _apply(x, vmask, cols, design, out)
     return out.reshape(n, m, 3)
 
 
@@ -294,7 +348,8 @@ def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None
     for i, c in enumerate(fc):
         design = design_lowpass(fs, float(c), DEFAULT_ORDER, 2)
         _require_frames(n, design)
-        y = signal.sosfiltfilt(design.sos, x, axis=0)
+        y = np.empty_like(x)
+        _zero_lag(x, {(0, n): list(range(m * 3))}, design, y)
         res[i] = np.sqrt(np.mean((x - y) ** 2, axis=0))
     sel = (fc >= lo) & (fc <= hi)
     if sel.sum() < 2:
