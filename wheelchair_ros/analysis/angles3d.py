@@ -47,15 +47,37 @@ from wheelchair_ros.analysis.rigid import closest_rotation
 GIMBAL_TOLERANCE = np.deg2rad(10.0)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+def _xyz(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return v[..., 0], v[..., 1], v[..., 2]
+
+
+def _dot(a: tuple, b: tuple) -> np.ndarray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: tuple, b: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
 
 
 def _frame(k: np.ndarray, j_hint: np.ndarray) -> np.ndarray:
-    k = _unit(k)
-    j = _unit(j_hint - np.sum(j_hint * k, axis=-1, keepdims=True) * k)
-    i = np.cross(j, k)
-    return np.stack([i, j, k], axis=-1)
+    """Columns (i, j, k): k the unit ``k``, j the unit part of ``j_hint`` normal to it, i = j x k.
+
+    Component-wise over the frames (the same arithmetic as the vector form, without its
+    per-call overheads)."""
+    k = _xyz(k)
+    kn = np.sqrt(_dot(k, k))
+    k = (k[0] / kn, k[1] / kn, k[2] / kn)
+    h = _xyz(j_hint)
+    d = _dot(h, k)
+    j = (h[0] - d * k[0], h[1] - d * k[1], h[2] - d * k[2])
+    jn = np.sqrt(_dot(j, j))
+    j = (j[0] / jn, j[1] / jn, j[2] / jn)
+    i = _cross(j, k)
+    out = np.empty(np.broadcast_shapes(k[0].shape, j[0].shape) + (3, 3))
+    for col, axis in enumerate((i, j, k)):
+        for row in range(3):
+            out[..., row, col] = axis[row]
+    return out
 
 
 def trunk_frame(c7: np.ndarray, l5: np.ndarray, left_normal: np.ndarray) -> np.ndarray:
@@ -89,17 +111,18 @@ class JointAngles:
 
 def grood_suntay(prox: np.ndarray, dist: np.ndarray, side: str = "L") -> JointAngles:
     """Joint angles between proximal and distal segment frames (4.3.1; see module docstring)."""
-    i_p, j_p, k_p = prox[..., :, 0], prox[..., :, 1], prox[..., :, 2]
-    i_d, j_d, k_d = dist[..., :, 0], dist[..., :, 1], dist[..., :, 2]
-    cos_b = np.clip(np.sum(j_p * k_d, axis=-1), -1.0, 1.0)
-    l_raw = np.cross(j_p, k_d)
+    i_p, j_p, k_p = _xyz(prox[..., :, 0]), _xyz(prox[..., :, 1]), _xyz(prox[..., :, 2])
+    i_d, j_d, k_d = _xyz(dist[..., :, 0]), _xyz(dist[..., :, 1]), _xyz(dist[..., :, 2])
+    cos_b = np.clip(_dot(j_p, k_d), -1.0, 1.0)
+    l_raw = _cross(j_p, k_d)
     gimbal = np.abs(cos_b) > np.cos(GIMBAL_TOLERANCE)
-    norm = np.linalg.norm(l_raw, axis=-1, keepdims=True)
-    l = l_raw / np.where(norm > 0, norm, np.nan)
-    flexion = np.arctan2(np.sum(l * k_p, axis=-1), np.sum(l * i_p, axis=-1))
+    norm = np.sqrt(_dot(l_raw, l_raw))
+    norm = np.where(norm > 0, norm, np.nan)
+    l = (l_raw[0] / norm, l_raw[1] / norm, l_raw[2] / norm)
+    flexion = np.arctan2(_dot(l, k_p), _dot(l, i_p))
     sign = 1.0 if side == "L" else -1.0
     abduction = -sign * np.arcsin(cos_b)
-    rotation = sign * np.arctan2(np.sum(l * j_d, axis=-1), np.sum(l * i_d, axis=-1))
+    rotation = sign * np.arctan2(_dot(l, j_d), _dot(l, i_d))
     return JointAngles(flexion=flexion, abduction=abduction, rotation=rotation, gimbal=gimbal)
 
 
@@ -137,13 +160,26 @@ def reference_pose(markers: np.ndarray, axes: np.ndarray, valid: np.ndarray | No
     """
     ok = np.ones(markers.shape[0], bool) if valid is None else valid.all(axis=1)
     ok &= np.isfinite(markers).all(axis=(1, 2)) & np.isfinite(axes).all(axis=(1, 2))
-    centred = markers[ok] - markers[ok].mean(axis=1, keepdims=True)
-    local = np.einsum("nji,nmj->nmi", axes[ok], centred)
+    sel, rot = markers[ok], axes[ok]
+    centred = sel - _centroid(sel)
+    local = np.empty_like(centred)          # R^T (x - centroid), component-wise
+    for i in range(3):
+        local[..., i] = (rot[:, None, 0, i] * centred[..., 0] + rot[:, None, 1, i] * centred[..., 1]
+                         + rot[:, None, 2, i] * centred[..., 2])
     return local.mean(axis=0)
 
 
 def orientation_from_reference(markers: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Absolute segment orientation per frame: the closest rotation (Eq. 4.10, App. B) taking the
     reference pose (m, 3) onto the frame's centred markers (n, m, 3)."""
-    centred = markers - markers.mean(axis=-2, keepdims=True)
+    centred = markers - _centroid(markers)
     return closest_rotation(np.broadcast_to(reference, centred.shape), centred)
+
+
+def _centroid(markers: np.ndarray) -> np.ndarray:
+    """``markers.mean(axis=-2, keepdims=True)`` with the same arithmetic (the markers summed in
+    order, divided by their number), without numpy's slow reduction over a short middle axis."""
+    total = markers[..., 0, :]
+    for i in range(1, markers.shape[-2]):
+        total = total + markers[..., i, :]
+    return (total / markers.shape[-2])[..., None, :]
