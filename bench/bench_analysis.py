@@ -7,6 +7,7 @@ Prints, for a 10-minute 120 Hz synthetic 18-marker trial:
   * a naive per-frame pure-Python loop doing the streaming chain's work (biquads, plane,
     projection, angles, rates, Table 5.1 energies, push band), measured in this run on a slice,
     with the ratios (the offline chain does more: gap fill, 3D frames and energies, cycles).
+Every figure is the median of ``--repeat`` timings (default 3).
 Run: PYTHONPATH=. python bench/bench_analysis.py [--minutes 10]
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import time
 
 import numpy as np
@@ -97,7 +99,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0, help="trial length in minutes (default 10)")
     ap.add_argument("--stream-frames", type=int, default=6000, help="frames timed for streaming (default 6000)")
     ap.add_argument("--naive-frames", type=int, default=3000, help="frames timed for the naive loop (default 3000)")
-    ap.add_argument("--repeat", type=int, default=3, help="repeats of each timing, best taken (default 3)")
+    ap.add_argument("--repeat", type=int, default=3, help="repeats of each timing, median taken (default 3)")
     args = ap.parse_args()
 
     trial, _ = synth.generate(synth.SynthConfig(duration=60.0 * args.minutes, n_gaps=int(20 * args.minutes)))
@@ -105,9 +107,10 @@ def main() -> None:
     n = trial.n_frames
     print(f"trial: {n} frames x {trial.n_markers} markers at {trial.rate:g} Hz ({args.minutes:g} min)")
 
-    best = min(_timed(lambda: pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=10.0)))
-               for _ in range(args.repeat))
-    offline_fps = n / best
+    offline = lambda: pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=10.0))
+    offline()      # untimed: loads the compiled kernels (numba cache) once per process
+    t_offline = _median(offline, args.repeat)
+    offline_fps = n / t_offline
     t_cut = _timed(lambda: filters.residual_cutoff(trial.positions, trial.rate, valid=trial.valid))
     k = min(args.stream_frames, n)
 
@@ -116,17 +119,18 @@ def main() -> None:
         for f in range(k):
             sa.step(trial.positions[f], trial.valid[f])
 
-    stream_us = min(_timed(stream) for _ in range(args.repeat)) / k * 1e6
+    stream_us = _median(stream, args.repeat) / k * 1e6
     kn = min(args.naive_frames, n)
     pos = np.nan_to_num(trial.positions[:kn])
-    t_naive = min(_timed(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0, 0.186)) for _ in range(args.repeat))
+    t_naive = _median(lambda: naive_chain(pos, trial.labels, trial.rate, 10.0, 0.186), args.repeat)
     naive_fps = kn / t_naive
     naive_us = t_naive / kn * 1e6
 
-    print(f"offline chain (fixed 10 Hz cutoff): {best:.3f} s = {offline_fps:,.0f} frames/s (target >= 50,000)")
+    print(f"timings: median of {args.repeat} repeats each (offline after one untimed warm-up run)")
+    print(f"offline chain (fixed 10 Hz cutoff): {t_offline:.3f} s = {offline_fps:,.0f} frames/s (target >= 50,000)")
     print(f"automatic cutoff (Winter residual, 54 channels x {len(np.arange(1.0, 0.4 * trial.rate + 1e-9))} "
           f"trial cutoffs): {t_cut:.2f} s")
-    print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames, best of {args.repeat}")
+    print(f"streaming chain: {stream_us:.1f} us/frame (target <= 200) over {k} frames")
     print(f"naive per-frame Python loop (filter, plane, 6 angles, rates, Table 5.1, push band; no gaps, no 3D): "
           f"{naive_fps:,.0f} frames/s = {naive_us:.1f} us/frame")
     print(f"ratios: offline / naive = {offline_fps / naive_fps:.1f}x faster; "
@@ -137,6 +141,11 @@ def _timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
+
+
+def _median(fn, repeat: int) -> float:
+    """Median wall time (s) of ``repeat`` calls of ``fn``."""
+    return statistics.median(_timed(fn) for _ in range(repeat))
 
 
 if __name__ == "__main__":
