@@ -79,8 +79,7 @@ def find_gaps(trial: Trial) -> list[Gap]:
 
 def _rigid_fill(pos: np.ndarray, valid: np.ndarray, k: int, others: list[int], gap: Gap,
                 window: int) -> np.ndarray | None:
-    inside = valid[gap.start:gap.stop][:, others]
-    ok = [o for j, o in enumerate(others) if inside[:, j].all()]
+    ok = [o for o, whole in zip(others, valid[gap.start:gap.stop, others].all(axis=0)) if whole]
     if len(ok) < 3:
         return None
     lo, hi = max(0, gap.start - window), min(len(pos), gap.stop + window)
@@ -97,7 +96,7 @@ def _rigid_fill(pos: np.ndarray, valid: np.ndarray, k: int, others: list[int], g
     for ref in (before, after):
         if ref is None:
             continue
-        rot, t = rigid_fit(np.broadcast_to(pos[ref, ok], cur.shape), cur)
+        rot, t = rigid_fit(pos[ref, ok], cur)        # one reference cluster against every gap frame
         preds.append(np.einsum("fij,j->fi", rot, pos[ref, k]) + t)
         weights.append(np.abs(frames - ref).astype(float))
     if len(preds) == 1:

@@ -41,7 +41,8 @@ class Trial:
             raise AnalysisError(f"duplicate marker labels: {', '.join(dup)}")
         if not (np.isfinite(self.rate) and self.rate > 0):
             raise AnalysisError(f"frame rate must be positive and finite, got {self.rate!r}")
-        valid = valid & np.isfinite(pos).all(axis=2)
+        finite = np.isfinite(pos)
+        valid = valid & finite[..., 0] & finite[..., 1] & finite[..., 2]   # all(axis=2), faster
         pos = pos.copy()
         pos[~valid] = np.nan
         object.__setattr__(self, "labels", tuple(str(x) for x in self.labels))
