@@ -60,7 +60,8 @@ def _cross(a: tuple, b: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _frame(k: np.ndarray, j_hint: np.ndarray) -> np.ndarray:
-    """Columns (i, j, k): k the unit ``k``, j the unit part of ``j_hint`` normal to it, i = j x k.
+    """Segment axes as columns (i, j, k) (Table 4.4): k the unit ``k``, j the unit part of
+    ``j_hint`` normal to it, i = j x k.
 
     Component-wise over the frames (the same arithmetic as the vector form, without its
     per-call overheads)."""

@@ -110,9 +110,10 @@ def _require_frames(n: int, design: FilterDesign) -> None:
 @njit(cache=True)
 def _zero_lag_block(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, cols: np.ndarray, start: int, stop: int,
                     pad: int, out: np.ndarray) -> None:
-    """``scipy.signal.sosfiltfilt`` of x[start:stop, cols] into out[start:stop, cols], with the
-    same arithmetic: odd extension by ``pad`` samples, then a forward and a backward pass, each
-    started at ``zi`` times its first sample. The channels are stepped together, sample by sample."""
+    """The zero-lag filter (thesis 3.2.1): ``scipy.signal.sosfiltfilt`` of x[start:stop, cols] into
+    out[start:stop, cols], with the same arithmetic: odd extension by ``pad`` samples, then a
+    forward and a backward pass, each started at ``zi`` times its first sample. The channels are
+    stepped together, sample by sample."""
     n, nc, n_sec = stop - start, cols.shape[0], sos.shape[0]
     ext = np.empty((n + 2 * pad, nc))
     z = np.empty((n_sec, 2, nc))
