@@ -77,21 +77,27 @@ def start_pipeline(ctx, bag_dir: Path) -> PipelineRun:
              "filter_projection": spawn(node_args("filter_projection")),
              "kinematics": spawn(node_args("kinematics")),
              "stroke_solver": spawn(node_args("stroke_solver"))}
-    node = Node("nodes_sci_test", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    qos = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-    capture = session.Capture()
-    capture.subscribe(node, session.OUTPUT_TOPICS, qos)
-    pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
-    extra = {session.topic(t): ("nodes_sci_test",) for t in session.OUTPUT_TOPICS}
-    session.wait_for_subscribers(node, executor, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
-    session.wait_for_subscribers(node, executor, {session.topic("markers/raw"): ("filter_projection", "recorder")}, 30.0)
-    session.spin_until(executor, lambda: False, session.MATCH_GRACE)
-    frames = session.bag_frames(BAG)
-    session.replay(executor, pub, frames, REPLAY_SPEED)
-    n = len(frames)
-    session.spin_until(executor, lambda: capture.count("energies") >= n - 2 and capture.count("sagittal") >= n, 30.0)
+    try:     # a node that never comes up must not outlive the test (it would pollute later ones)
+        node = Node("nodes_sci_test", context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        qos = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        capture = session.Capture()
+        capture.subscribe(node, session.OUTPUT_TOPICS, qos)
+        pub = node.create_publisher(MarkerFrame, session.topic("markers/raw"), qos)
+        extra = {session.topic(t): ("nodes_sci_test",) for t in session.OUTPUT_TOPICS}
+        session.wait_for_subscribers(node, executor, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
+        session.wait_for_subscribers(node, executor, {session.topic("markers/raw"): ("filter_projection", "recorder")}, 30.0)
+        session.spin_until(executor, lambda: False, session.MATCH_GRACE)
+        frames = session.bag_frames(BAG)
+        session.replay(executor, pub, frames, REPLAY_SPEED)
+        n = len(frames)
+        session.spin_until(executor, lambda: capture.count("energies") >= n - 2 and capture.count("sagittal") >= n, 30.0)
+    except BaseException:
+        for proc in procs.values():
+            proc.kill()
+            proc.wait()
+        raise
     return PipelineRun(capture, node, executor, procs, bag_dir, frames)
 
 

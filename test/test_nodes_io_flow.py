@@ -216,17 +216,24 @@ def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
     assert counts["angles"] < 1198 and counts["energies"] < 1198, counts
 
 
-@pytest.mark.timeout(120)
-def test_a_real_recording_replays_completely_and_a_stage_without_results_is_named(tmp_path):
-    """The Kinetics Toolkit propulsion trial (real C3D, 69.99 Hz, Y up, cluster markers) streamed
-    from the file: every frame reaches the recorder, and a stage that produced nothing from it
-    (its marker set does not fit the recording) is named rather than passed over in silence."""
+@pytest.mark.timeout(180)
+def test_a_real_recording_replays_completely_and_equals_the_causal_twin(tmp_path):
+    """The Kinetics Toolkit propulsion trial (real C3D, 69.99 Hz, Y up, real occlusions) streamed
+    from the file with a stand-in marker set (cluster markers in the thesis roles: the session has no
+    taped landmarks): every frame reaches the recorder, every stage took in every frame, and every
+    topic equals ``analyze --causal`` on the same file (the rate announced by the source, the up
+    axis and the labels of the marker set applied alike)."""
+    from chain_compare import causal_files, compare_with_causal
+
     trial = ROOT / "test" / "data" / "ktk" / "kinematics_racing_propulsion.c3d"
-    rc, text = run_pipeline("--source", f"file:{trial}", "--rate", "3", "--record", str(tmp_path / "out"),
-                            timeout=100)
+    markers = ROOT / "test" / "data" / "ktk" / "markers_ktk_standin.yaml"
+    causal_files(trial, markers, tmp_path / "causal")
+    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "3",
+                            "--record", str(tmp_path / "out"), timeout=120)
     assert rc == 0, text
     assert "complete: every stage took in every frame" in text, text
+    assert "sampling rate 69.9926 Hz, announced by the source" in text, text
     counts = counts_of(tmp_path / "out")
-    assert counts["markers/raw"] == 700, counts
-    assert ("no result: filter_projection took in 700 of /wheelchair/markers/raw" in text) == \
-        (counts.get("sagittal", 0) == 0), text
+    assert counts["markers/raw"] == counts["sagittal"] == 700, counts
+    (bag,) = (tmp_path / "out").iterdir()
+    compare_with_causal(bag, tmp_path / "causal", min_events=10, min_cycles=3)

@@ -128,8 +128,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     e2 = en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm, shoulder_height=sh3[:, 2] - options.floor)
     e3p = {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=options.floor),
            "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=options.floor)}
-    up_mk = np.stack([p("TUB"), p("LEP"), p("MEP")], axis=1)
-    fo_mk = np.stack([p("LEP"), p("MEP"), p("RAD"), p("ULN")], axis=1)
+    cluster = lambda *names: pos[:, [roles.index[markers.role(r)] for r in names]]   # noqa: E731
+    up_mk, fo_mk = cluster("TUB", "LEP", "MEP"), cluster("LEP", "MEP", "RAD", "ULN")
     up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
     fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
     e3f = {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, options.floor),

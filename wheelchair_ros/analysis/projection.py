@@ -124,6 +124,12 @@ class ProjectionStream:
         return Projected(y, ok, np.zeros(n, dtype=int), Plane(plane), local[:, :2], local[:, 2])
 
 
+def height(plane: SagittalPlane, xy: np.ndarray, out_of_plane: np.ndarray) -> np.ndarray:
+    """Offline form of :meth:`Plane.height`: lab z of points (n, 2) given in the per-frame plane."""
+    return (plane.origin[:, 2] + xy[:, 0] * plane.e_x[:, 2] + xy[:, 1] * plane.e_y[:, 2]
+            + out_of_plane * plane.normal[:, 2])
+
+
 def project(filtered: np.ndarray, plane_idx: np.ndarray, horizon_reference: np.ndarray
             ) -> tuple[SagittalPlane, np.ndarray, np.ndarray]:
     """Offline form of the plane stage: the plane per frame and every marker's in-plane

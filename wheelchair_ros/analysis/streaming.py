@@ -39,7 +39,8 @@ from wheelchair_ros.analysis.kinematics import (KINEMATIC_ROLES, KinematicsFrame
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
 from wheelchair_ros.analysis.normalise import FrameNormaliser, check_rate
-from wheelchair_ros.analysis.projection import PLANE_ROLES, Projected, ProjectionStream, gap_segments, project
+from wheelchair_ros.analysis.projection import (PLANE_ROLES, Projected, ProjectionStream, gap_segments, height,
+                                                project)
 from wheelchair_ros.analysis.sagittal import SagittalPlane
 from wheelchair_ros.analysis.trial import Trial
 
@@ -168,7 +169,7 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     rows = [roles.index[r] if roles.has(r) else None for r in names]
     xy8 = np.stack([xy[:, i] if i is not None else np.full((trial.n_frames, 2), np.nan) for i in rows], axis=1)
     tub, hub = rows[0], rows[5]
-    heights = [y[:, i, 2] for i in (tub, hub)]
+    heights = [height(plane, xy[:, i], oop[:, i]) for i in (tub, hub)]   # what the sagittal topic carries
     sh, el, wr, hb, l5, rim = joint_points(xy8)
     ang = a2.planar_angles(sh, el, wr, hb, l5, rim)
     for k in a2.CONTINUOUS:

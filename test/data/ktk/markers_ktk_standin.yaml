@@ -1,0 +1,20 @@
+# A STAND-IN marker set for the Kinetics Toolkit propulsion trial, for software tests only.
+# That session has technical clusters and probed landmarks, not the thesis's taped landmarks (no
+# C7, no acromion, no styloids, no hub marker), so cluster markers stand in for the roles here. The
+# angles it gives are not anatomical; it exists to stream a real recording (69.99 Hz, Y up, real
+# occlusions) through the live chain and compare it with `analyze --causal`.
+name: ktk_stand_in
+side: L
+up_axis: y
+horizon_reference: [-1.0, 0.0, 0.0]
+roles:
+  C7:   {labels: [Head1]}
+  L5:   {labels: [Sternum]}
+  LTUB: {labels: [ScapulaL1]}
+  RTUB: {labels: [ScapulaR1]}
+  LLEP: {labels: [LateralEpicondyleL]}
+  LMEP: {labels: [ArmL1]}
+  LRAD: {labels: [ForearmL1]}
+  LULN: {labels: [ForearmL2]}
+  LHUB: {labels: [WheelchairRearL]}
+  LRIM: {labels: [GloveL1], optional: true}
