@@ -190,10 +190,10 @@ def test_bad_input_is_logged_once_per_kind_and_skipped(tmp_path, node, executor)
     rc = out.stop()
     assert rc == 0, out.text
     _assert_same_frames(live, sent)
-    for kind in ("nan_position", "length_mismatch", "unknown_marker", "time_backwards"):
-        assert out.text.count(f"bad input ({kind})") == 1, out.text
+    for kind in ("nan_position", "wrong_array_length", "unknown_marker_name", "time_backwards"):
+        assert out.text.count(f"({kind}):") == 1, out.text
     final = [s for d in diags for s in d.status if "source ended" in s.message][-1]
     values = {kv.key: kv.value for kv in final.values}
-    assert (values["bad_input.nan_position"], values["bad_input.length_mismatch"],
-            values["bad_input.unknown_marker"], values["bad_input.time_backwards"]) == ("2", "2", "3", "1")
+    assert (values["bad_input.nan_position"], values["bad_input.wrong_array_length"],
+            values["bad_input.unknown_marker_name"], values["bad_input.time_backwards"]) == ("2", "2", "3", "1")
     assert values["bad_input_total"] == "8"

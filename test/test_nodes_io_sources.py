@@ -303,8 +303,8 @@ def test_mocap4r2_relay(node_and_executor, mocap4r2_env):
     f31 = frames[[n for n, _ in good].index(31)]
     assert f31.valid.tolist() == [True, True, False, True] and np.isnan(f31.positions[2]).all()
     assert f31.frame_id == "mocap"
-    for kind in ("nan_position", "unknown_marker", "time_backwards"):
-        assert relay_out.text.count(f"bad input ({kind})") == 1, relay_out.text
+    for kind in ("nan_position", "unknown_marker_name", "time_backwards"):
+        assert relay_out.text.count(f"({kind}):") == 1, relay_out.text
     final = got["diag"][-1]
     assert final["frames_dropped"] == "3" and final["bad_input_total"] == "3"
     assert "frame number at 100 Hz" in final["stamp"]

@@ -66,32 +66,6 @@ def test_qos_profiles_and_rosbag2_yaml_round_trip():
     assert subscription_qos_for(profiles[:1]).reliability == ReliabilityPolicy.RELIABLE
 
 
-def test_guard_kinds_and_gap_counter():
-    from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard
-
-    guard = MarkerFrameGuard(MARKERS)
-    ok = marker_frame(0, 10, T0_NS)
-    assert guard.check_msg(ok) is None
-    bad = marker_frame(1, 11, T0_NS + 1)
-    bad.names = bad.names[:3]
-    assert guard.check_msg(bad)[0] == "length_mismatch"
-    dup = marker_frame(1, 11, T0_NS + 1)
-    dup.names = ["SHO", "SHO", "WRI", "HUB"]
-    assert guard.check_msg(dup)[0] == "duplicate_marker"
-    assert guard.check_msg(marker_frame(1, 9, T0_NS + 2))[0] == "frame_not_increasing"
-    assert guard.check_msg(marker_frame(1, 12, T0_NS - 1))[0] == "time_backwards"
-    assert guard.check_msg(marker_frame(1, 12, T0_NS + 2)) is None
-    warnings: list[str] = []
-    log = BadInputLog(warnings.append)
-    for _ in range(3):
-        log.report("nan_position", "x")
-    log.report("unknown_marker", "y")
-    assert len(warnings) == 2 and log.counts == {"nan_position": 3, "unknown_marker": 1} and log.total == 4
-    gaps = FrameGapCounter()
-    assert [gaps.update(n) for n in (1, 2, 5, 6, 10)] == [0, 0, 2, 0, 3]
-    assert (gaps.dropped, gaps.gaps) == (5, 2)
-
-
 def test_recording_splits_and_recover_rewrites_a_truncated_file(tmp_path):
     from rclpy.serialization import serialize_message
 

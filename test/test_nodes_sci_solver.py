@@ -271,7 +271,7 @@ def test_bad_input_is_counted_logged_once_and_skipped(ros):
         outs = {name: stop(p, signal.SIGINT, 20.0) for name, p in procs.items()}
     fp_rc, fp_out = outs["filter_projection"]
     assert fp_rc == 0, fp_out
-    for kind, n in (("nan_position", 2), ("wrong_array_length", 2), ("unknown_marker_name", 1), ("time_not_increasing", 2)):
+    for kind, n in (("nan_position", 2), ("wrong_array_length", 2), ("unknown_marker_name", 1), ("time_backwards", 2)):
         assert fp_out.count(f"({kind})") == 1, (kind, fp_out)
         assert f"{kind}: {n}" in fp_out, (kind, fp_out)
     km_rc, km_out = outs["kinematics"]

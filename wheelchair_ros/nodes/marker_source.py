@@ -36,7 +36,7 @@ import time
 from wheelchair_ros.nodes import flow
 from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
-from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
+from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
 from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
                                           bag_marker_frames, trial_frames)
 
@@ -92,9 +92,7 @@ def make_node(stop, parameter_overrides=None):
                                       stall_timeout=stall, end_timeout=end_timeout)
             if self.gate.active:
                 stop.takes_interrupt = True     # Ctrl-C ends the stream; the pipeline still takes in what was sent
-            self.guard = MarkerFrameGuard(names)
-            self.bad = BadInputLog(self.get_logger().warning, "frame")
-            self.gaps = FrameGapCounter()
+            self.guard = InputGuard(self.get_logger(), f"{self.spec.kind}:{self.spec.target}", names)
             self.published = 0
             self.missing: list[str] = []    # gaps named at the end of a replay
             self.idle: list[str] = []       # stages that took in frames and published nothing
@@ -109,11 +107,8 @@ def make_node(stop, parameter_overrides=None):
         # ---------------------------------------------------------------- publishing
         def emit(self, msg) -> bool:
             """Check, count and publish one MarkerFrame; False if it was bad input (skipped)."""
-            problem = self.guard.check_msg(msg)
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.marker_msg_ok(msg):
                 return False
-            self.gaps.update(int(msg.frame_number))
             self.pub.publish(msg)
             self.published += 1
             self.gate.sent(stamp_to_ns(msg.header.stamp))
@@ -122,17 +117,14 @@ def make_node(stop, parameter_overrides=None):
         def emit_arrays(self, frame) -> bool:
             """Check, count and publish one frame given as arrays, serialized directly (no Point
             objects: a live 1 kHz stream costs a few microseconds per frame)."""
-            problem = self.guard.check(frame.names, frame.positions, frame.valid, frame.stamp_ns,
-                                       int(frame.frame_number))
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.frame_ok(frame.names, frame.positions, frame.valid, frame.stamp_ns,
+                                       int(frame.frame_number)):
                 return False
             self._publish_arrays(frame)
             self.gate.sent(frame.stamp_ns)
             return True
 
         def _publish_arrays(self, frame) -> None:
-            self.gaps.update(int(frame.frame_number))
             self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
                                                       int(frame.frame_number), tuple(frame.names),
                                                       frame.positions, frame.valid))
@@ -140,20 +132,18 @@ def make_node(stop, parameter_overrides=None):
 
         def report(self, final: bool = False) -> None:
             now = time.monotonic()
-            state = (self.gaps.dropped, self.bad.total, self.published)
+            state = (self.guard.dropped, self.guard.total, self.published)
             t0, n0 = self._last_diag
             rate = (self.published - n0) / (now - t0) if now > t0 else 0.0
             worse = state[0] > self._reported[0] or state[1] > self._reported[1]
             values = {"source": f"{self.spec.kind}:{self.spec.target}", "frames_published": self.published,
-                      "frames_dropped": self.gaps.dropped, "gap_events": self.gaps.gaps,
-                      "last_frame_number": self.gaps.last if self.gaps.last is not None else "",
+                      "last_frame_number": self.guard.last_frame if self.guard.last_frame is not None else "",
                       "publish_rate_hz": f"{rate:.1f}", "stamp": self.stamp_rule,
-                      "bad_input_total": self.bad.total,
-                      **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())},
+                      **self.guard.diagnostic_values(),
                       **{f"missing.{i}": line for i, line in enumerate(self.missing)},
                       **{f"no_result.{i}": line for i, line in enumerate(self.idle)}}
-            message = (f"{self.published} frames, {self.gaps.dropped} dropped in {self.gaps.gaps} gaps, "
-                       f"bad input: {self.bad.summary()}" + ("; source ended" if final else "")
+            message = (f"{self.published} frames, {self.guard.dropped} dropped in {self.guard.gaps} gaps, "
+                       f"bad input: {self.guard.counts_text()}" + ("; source ended" if final else "")
                        + (f"; data missing in {len(self.missing)} place(s)" if self.missing else ""))
             worse = worse or bool(self.missing) or bool(self.idle)
             self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
@@ -242,8 +232,8 @@ def make_node(stop, parameter_overrides=None):
             self.missing = gaps
             self.idle = self.gate.idle_stages()
             self.report(final=True)
-            self.get_logger().info(f"{how} after {self.published} frames ({self.gaps.dropped} dropped, "
-                                   f"bad input: {self.bad.summary()})")
+            self.get_logger().info(f"{how} after {self.published} frames ({self.guard.dropped} dropped, "
+                                   f"bad input: {self.guard.counts_text()})")
             if self.gate.active and not gaps:
                 self.get_logger().info(f"complete: every stage took in every frame ({', '.join(self.gate.ledger.consumers)})")
             for line in self.idle:
@@ -338,9 +328,7 @@ def make_node(stop, parameter_overrides=None):
             names, pos = self.relay.names_and_positions(msg)
             occluded = (pos == 0.0).all(axis=1)
             stamp = self.relay.stamp(msg)
-            problem = self.guard.check(names, pos, ~occluded, stamp, int(msg.frame_number))
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.frame_ok(names, pos, ~occluded, stamp, int(msg.frame_number)):
                 return
             self._publish_arrays(self.relay.convert(names, pos, stamp, msg))
 
