@@ -145,3 +145,51 @@ def test_ctrl_c_midway_leaves_a_consistent_bag(tmp_path):
     assert 0 < n < 1200, counts
     assert counts["markers/filtered"] == counts["sagittal"] == n, counts
     assert counts["angles"] == counts["energies"] == n - 2, counts
+
+
+@pytest.mark.timeout(90)
+def test_unreadable_source_fails_the_launch_once_within_seconds():
+    """A trial that cannot be read is a deterministic input error: the source exits with code 2, is
+    not restarted, its one error line is shown once, the pipeline is shut down and the launch ends
+    with exit code 1, naming the node and why."""
+    t0 = time.monotonic()
+    rc, text = run_pipeline("--source", "file:/nonexistent.c3d", timeout=60)
+    elapsed = time.monotonic() - t0
+    print(f"launch with an unreadable source ended after {elapsed:.1f} s (exit code {rc})")
+    assert rc == 1, text
+    assert elapsed < 30, text                          # seconds; generous for a busy CI machine
+    lines = [ln for ln in text.splitlines() if "/nonexistent.c3d" in ln]
+    assert lines == ["[marker_source] marker_source: cannot read trial /nonexistent.c3d: no such file"], text
+    assert text.count("no such file") == 1 and text.count("started marker_source") == 1, text
+    assert "marker_source stopped with a configuration or input error (exit code 2" in text, text
+    assert "not restarted: retrying cannot help; shutting the pipeline down" in text, text
+    assert text.splitlines()[-1] == ("[launch] failed (exit code 1): marker_source configuration or input "
+                                     "error (exit code 2), not restarted"), text
+    assert "Traceback" not in text, text
+
+
+@pytest.mark.timeout(90)
+def test_source_that_fails_for_good_ends_the_launch_within_seconds():
+    """A live source whose capture system cannot be reached dies with exit code 1 (restartable); when
+    its restarts are used up the pipeline cannot go on: it is shut down and the launch ends with exit
+    code 1 and the source's last error, instead of the other nodes waiting forever."""
+    import socket
+
+    with socket.socket() as s:            # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.monotonic()
+    rc, text = run_pipeline("--source", f"qtm:127.0.0.1:{port}", "--nodes", "filter_projection,marker_source",
+                            "--max-restarts", "1", timeout=60)
+    elapsed = time.monotonic() - t0
+    print(f"launch with an unreachable QTM ended after {elapsed:.1f} s (exit code {rc})")
+    assert rc == 1, text
+    assert elapsed < 30, text
+    assert text.count("started marker_source") == 2, text
+    assert "marker_source died (exit code 1); restarting (1 of 1)" in text, text
+    assert ("marker_source died (exit code 1) and is not restarted (1 restart used); the pipeline cannot go on "
+            "without it: shutting the pipeline down") in text, text
+    assert "filter_projection stopped" in text, text
+    assert text.splitlines()[-1] == (
+        "[launch] failed (exit code 1): marker_source died (exit code 1) and was not restarted (1 restart used); "
+        f"its last error: source ended: could not connect to QTM at 127.0.0.1:{port} (RT protocol 1.25)"), text

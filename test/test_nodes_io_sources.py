@@ -81,6 +81,41 @@ def test_file_source_streams_at_capture_rate_and_loops(tmp_path, node_and_execut
     np.testing.assert_allclose(frames[n + 3].positions, pos[3], atol=1e-6)
 
 
+@pytest.mark.timeout(60)
+def test_unreadable_source_exits_2_with_one_line(tmp_path, node_and_executor):
+    """A source that cannot be read is a configuration/input error (exit code 2, not restartable):
+    a bag that is not MCAP at the start, with one line and no traceback; a looped trial that has
+    become unreadable when its next pass starts, from the source thread."""
+    from wheelchair_ros.analysis.io import write_csv
+    from wheelchair_ros.analysis.trial import Trial
+
+    (tmp_path / "junk.mcap").write_bytes(b"not a bag at all")
+    proc = subprocess.run([sys.executable, *node_cmd("marker_source", f"source:=bag:{tmp_path}/junk.mcap")],
+                          capture_output=True, text=True, timeout=40)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().startswith(f"marker_source: {tmp_path}/junk.mcap: not a readable MCAP file"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stdout + proc.stderr
+
+    node, ex = node_and_executor
+    n, rate = 60, 50.0                                          # 1.2 s a pass
+    pos = np.tile(np.arange(len(MARKERS) * 3, dtype=float).reshape(1, len(MARKERS), 3), (n, 1, 1))
+    write_csv(Trial(labels=MARKERS, rate=rate, positions=pos, valid=np.ones((n, len(MARKERS)), bool)),
+              tmp_path / "t.csv")
+    got = _collect(node)
+    proc = spawn(node_cmd("marker_source", f"source:=file:{tmp_path}/t.csv", "loop:=true", "wait_for_subscribers:=1"))
+    out = OutputWatcher(proc)
+    try:
+        assert spin_until(ex, lambda: len(got["frames"]) >= 1, 30.0), out.text
+        (tmp_path / "t.csv").unlink()                           # gone before the second pass
+        assert spin_until(ex, lambda: proc.poll() is not None, 20.0), out.text
+    finally:
+        rc = out.stop()
+    assert rc == 2, out.text
+    assert out.text.count("source failed after") == 1 and f"cannot read trial {tmp_path}/t.csv" in out.text, out.text
+    assert "reading it again cannot help (exit code 2, not restarted)" in out.text, out.text
+    assert len(got["frames"]) == n, out.text                    # the first pass went out whole
+
+
 # ------------------------------------------------------------------------------------ Qualisys QTM
 
 QTM_LABELS = ("SHO", "ELB", "WRI")

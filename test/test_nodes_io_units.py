@@ -169,7 +169,7 @@ def test_pipeline_specs_and_ros_args(tmp_path):
     graph = set(source.params["wait_for_graph"])     # inputs of the nodes, every published topic at the recorder
     assert {"sagittal kinematics", "cycles stroke_solver", "angles recorder", "/diagnostics recorder"} <= graph
     assert not any(e.endswith(" recorder") for e in pipeline_specs(f"bag:{tmp_path}/x.mcap")[-1].params["wait_for_graph"])
-    assert not pipeline_specs("qtm:10.0.0.5")[-1].ends_launch          # a live source never "ends" the launch
+    assert pipeline_specs("qtm:10.0.0.5")[-1].ends_launch           # a live source that ends for good ends the launch
     with pytest.raises(LaunchError, match="KIND:TARGET"):
         pipeline_specs("camera:0")
     with pytest.raises(LaunchError, match="unknown node"):

@@ -6,11 +6,15 @@ pipeline from the nodes whose modules exist, so nodes added later join by name.
 
 Separate processes (:class:`Launcher`): every child gets :func:`wheelchair_ros.rosenv.ros_environment`
 (localhost discovery unless the launcher was given another range), runs in its own process group,
-and its output is shown line by line with a ``[name]`` prefix. A child that dies (non-zero exit or
-a signal) is restarted up to ``max_restarts`` times while the others keep running, and reported;
-a child with ``ends_launch`` that exits cleanly (a bag source at its end) shuts the pipeline down.
-Shutdown (Ctrl-C, SIGTERM, or that end) stops children in reverse start order with SIGINT, so the
-source stops first and the recorder, started first, closes its bag last.
+and its output is shown line by line with a ``[name]`` prefix. A child that dies (exit code 1 or a
+signal) is restarted up to ``max_restarts`` times while the others keep running, and reported. A
+child that exits with :data:`EXIT_CONFIG` (2: a configuration or input error, e.g. a file that
+cannot be read; its one error line is shown once) is never restarted, since retrying cannot help,
+and the launch ends with :data:`EXIT_FAILED`. The child with ``ends_launch`` (the source) ends the
+launch when it ends for good: exiting cleanly (a bag at its end: 0, or 3 with data missing), or
+failing with no restart left (:data:`EXIT_FAILED`, the reason in one line). Shutdown (Ctrl-C,
+SIGTERM, or that end) stops children in :data:`SHUTDOWN_ORDER` with SIGINT (SIGTERM after a
+failure), so the source stops first and the recorder, started first, closes its bag last.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from typing import TextIO
 
 from wheelchair_ros import rosenv
 from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
+from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
 NODES = {
     "recorder": "wheelchair_ros.nodes.recorder",
@@ -43,6 +48,7 @@ PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver"
 # stopped upstream first, so each stage takes in what the one before sent; the recorder closes last
 SHUTDOWN_ORDER = ("marker_source", "player", "filter_projection", "kinematics", "stroke_solver", "recorder")
 EXIT_COMPLETE, EXIT_FAILED, EXIT_GAPS = 0, 1, 3   # 3: the run completed, but data is missing (named)
+# EXIT_CONFIG (2, from runtime): a child's configuration or input error; never restarted, the launch fails
 RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
 # topics each node publishes and subscribes (relative to the namespace); the source waits for them
 PUBLISHES = {"marker_source": ("markers/raw", "/diagnostics"),
@@ -65,7 +71,7 @@ class NodeSpec:
     module: str = ""
     restart: bool = True
     max_restarts: int = 3
-    ends_launch: bool = False
+    ends_launch: bool = False      # its end for good (clean, or failed with no restart left) ends the launch
     stop_timeout: float = 10.0     # [s] after SIGINT before SIGKILL
 
     def __post_init__(self) -> None:
@@ -127,7 +133,7 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
                     params.setdefault("wait_for_graph", graph_requirements(names))
                 params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         is_source = name == "marker_source"
-        specs.append(NodeSpec(name, params, ends_launch=is_source and not spec.live,
+        specs.append(NodeSpec(name, params, ends_launch=is_source,
                               stop_timeout=10.0 + (END_TIMEOUT if is_source else 0.0)))
     return specs
 
@@ -166,6 +172,7 @@ class _Child:
     proc: subprocess.Popen
     restarts: int = 0
     reader: threading.Thread | None = None
+    last_error: str = ""           # the message of its last ERROR/FATAL log line
 
 
 def _end_with_parent() -> None:
@@ -192,6 +199,8 @@ class Launcher:
         self.restart_delay = restart_delay
         self.children: list[_Child] = []
         self.failed: list[str] = []
+        self.why: dict[str, str] = {}      # failed node -> why, for the last line
+        self.aborted = False               # shut down because a node failed for good
         self.restarted: dict[str, int] = {}
         self.data_missing = False
         self.interrupted = ""
@@ -217,7 +226,10 @@ class Launcher:
 
     def _pipe(self, child: _Child) -> None:
         for line in child.proc.stdout:
-            self.say(child.spec.name, line.rstrip("\n"))
+            line = line.rstrip("\n")
+            if line.startswith(("[ERROR]", "[FATAL]")):
+                child.last_error = line.split("]: ", 1)[-1]
+            self.say(child.spec.name, line)
 
     def _watch(self, child: _Child) -> None:
         child.reader = threading.Thread(target=self._pipe, args=(child,), daemon=True)
@@ -243,6 +255,14 @@ class Launcher:
             self.say("launch", f"{child.spec.name} exited ({how})")
             self.children.remove(child)
             return
+        name = child.spec.name
+        if rc == EXIT_CONFIG:
+            self.say("launch", f"{name} stopped with a configuration or input error (exit code {EXIT_CONFIG}, its "
+                               f"error line is above); not restarted: retrying cannot help; shutting the pipeline down")
+            self._fail(child, f"configuration or input error (exit code {EXIT_CONFIG}), not restarted")
+            self.aborted = True
+            self.stop.set()
+            return
         if child.spec.restart and child.restarts < child.spec.max_restarts:
             child.restarts += 1
             self.restarted[child.spec.name] = child.restarts
@@ -252,9 +272,20 @@ class Launcher:
             child.proc = self._spawn(child.spec)
             self._watch(child)
             return
-        self.say("launch", f"{child.spec.name} died ({how}) and is not restarted "
-                           f"({child.restarts} restarts used); the other nodes keep running")
+        used = f"{child.restarts} restart{'s' if child.restarts != 1 else ''} used"
+        self._fail(child, f"died ({how}) and was not restarted ({used})"
+                          + (f"; its last error: {child.last_error}" if child.last_error else ""))
+        if child.spec.ends_launch:
+            self.say("launch", f"{name} died ({how}) and is not restarted ({used}); the pipeline cannot go on "
+                               f"without it: shutting the pipeline down")
+            self.aborted = True
+            self.stop.set()
+            return
+        self.say("launch", f"{name} died ({how}) and is not restarted ({used}); the other nodes keep running")
+
+    def _fail(self, child: _Child, why: str) -> None:
         self.failed.append(child.spec.name)
+        self.why.setdefault(child.spec.name, why)
         self.children.remove(child)
 
     def supervise(self) -> None:
@@ -271,17 +302,32 @@ class Launcher:
     def shutdown(self) -> None:
         """SIGINT every child in :data:`SHUTDOWN_ORDER` (the source first, the recorder last) and wait
         for each; SIGKILL one still running after its ``stop_timeout``. A source on SIGINT ends its
-        stream and waits until the others have taken in what it sent (exit 3 if they have not)."""
+        stream and waits until the others have taken in what it sent (exit 3 if they have not).
+
+        After a failure that ended the launch there is no stream to finish: every child gets SIGTERM
+        at once (in the same order), which a running node takes like SIGINT and which ends one still
+        importing at once and without a traceback, so a pipeline that is starting up ends within
+        seconds."""
         def rank(child: _Child) -> float:
             name = child.spec.name
             return SHUTDOWN_ORDER.index(name) if name in SHUTDOWN_ORDER else SHUTDOWN_ORDER.index("recorder") - 0.5
-        for child in sorted(self.children, key=rank):
-            timeout = child.spec.stop_timeout
+
+        def signal_child(child: _Child, sig: int) -> None:
             if child.proc.poll() is None:
                 try:
-                    os.killpg(child.proc.pid, signal.SIGINT)
+                    os.killpg(child.proc.pid, sig)
                 except ProcessLookupError:
                     pass
+
+        ordered = sorted(self.children, key=rank)
+        if self.aborted:
+            for child in ordered:
+                signal_child(child, signal.SIGTERM)
+        for child in ordered:
+            timeout = child.spec.stop_timeout
+            if child.proc.poll() is None:
+                if not self.aborted:
+                    signal_child(child, signal.SIGINT)
                 try:
                     child.proc.wait(timeout)
                 except subprocess.TimeoutExpired:
@@ -294,14 +340,16 @@ class Launcher:
                 child.reader.join(timeout=2.0)
             if rc == EXIT_GAPS and child.spec.ends_launch:
                 self.data_missing = True
-            elif rc not in (0, None) and not (rc < 0 and -rc == signal.SIGINT):
-                self.failed.append(child.spec.name)
+            elif rc not in (0, None) and not (rc < 0 and -rc == signal.SIGINT) and not self.aborted:
+                self.failed.append(child.spec.name)      # (after a failure, one stopped mid-start is not one)
             self.say("launch", f"{child.spec.name} stopped (exit code {rc})")
 
     def run(self) -> int:
-        """Start, supervise until Ctrl-C/SIGTERM or a finished source, shut down. Returns 0 when every
-        stage took in every frame, 3 when the run completed with data missing (a restarted node, a
-        gap the source named, the hang guard), 1 when a node failed for good."""
+        """Start, supervise until Ctrl-C/SIGTERM, a finished source or a failure that ends the launch,
+        shut down. Returns 0 when every stage took in every frame, 3 when the run completed with data
+        missing (a restarted node, a gap the source named, the hang guard), 1 when a node failed for
+        good (restarts used up, or a configuration or input error: exit code 2 of a node); the last
+        line names each failed node and why."""
         def interrupt(signum, frame) -> None:
             self.interrupted = signal.Signals(signum).name
             self.stop.set()
@@ -320,7 +368,8 @@ class Launcher:
             self.say("launch", "restarted during the run: " + ", ".join(
                 f"{n} ({k}x)" for n, k in self.restarted.items()) + "; their outputs have a gap while they were down")
         if self.failed:
-            self.say("launch", f"failed: {', '.join(dict.fromkeys(self.failed))}")
+            self.say("launch", "failed (exit code 1): " + "; ".join(
+                f"{n} {self.why[n]}" if n in self.why else n for n in dict.fromkeys(self.failed)))
             return EXIT_FAILED
         if self.restarted or self.data_missing:
             self.say("launch", f"completed with data missing (exit code {EXIT_GAPS}): "
@@ -345,8 +394,29 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
     argv = [sys.argv[0], "--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
     _, stop = runtime.init(argv)
     nodes = []
-    for spec in specs:
-        module = importlib.import_module(spec.module)
-        overrides = [Parameter(k, value=v) for k, v in spec.params.items()]
-        nodes.append(module.make_node(stop, overrides))
-    return runtime.spin_until(nodes, stop, executor)
+    name = ""
+    try:
+        for spec in specs:
+            name = spec.name
+            module = importlib.import_module(spec.module)
+            overrides = [Parameter(k, value=v) for k, v in spec.params.items()]
+            nodes.append(module.make_node(stop, overrides))
+        name = ""
+        code = runtime.spin_until(nodes, stop, executor)
+    except runtime.ConfigError as exc:
+        import rclpy
+
+        for node in nodes:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        if rclpy.ok():
+            rclpy.shutdown()
+        print(f"[{name or 'launch'}] {exc}", file=sys.stderr, flush=True)
+        code = EXIT_CONFIG
+    if code == EXIT_CONFIG:
+        print(f"[launch] failed (exit code 1): {name + ' ' if name else ''}configuration or input error "
+              f"(exit code {EXIT_CONFIG})", flush=True)
+        return EXIT_FAILED
+    return code

@@ -5,8 +5,11 @@
     wheelchair-ros --dds-discovery subnet launch pipeline --source qtm:192.168.1.20 --record out/
 
 Each node runs as its own process (logs prefixed with its name; a node that dies is restarted up to
-three times and reported while the others keep running), or all in one process with
---one-process. A bag or file replay never leads its slowest consumer (recorder, filter_projection,
+three times, --max-restarts, and reported while the others keep running), or all in one process
+with --one-process. A node that stops with a configuration or input error (exit code 2: a source
+file or bag that cannot be read, a bad parameter) is not restarted, since retrying cannot help,
+and its one error line is shown once. When the source ends for good (that error, or its restarts
+used up: a capture system that cannot be reached) the whole pipeline is shut down within seconds. A bag or file replay never leads its slowest consumer (recorder, filter_projection,
 kinematics) by more than a window of frames, so nothing is lost however busy the machine; without
 --loop it ends when every stage has taken in the last frame. Ctrl-C ends the stream the same way
 (a second Ctrl-C stops at once). DDS discovery stays on this machine unless
@@ -14,7 +17,9 @@ kinematics) by more than a window of frames, so nothing is lost however busy the
 
 Exit code: 0 every stage processed every frame the source sent; 3 the run completed but data is
 missing (a node was restarted, a consumer missed frames, or the end's hang guard fired; every gap
-is named: topic, frames, why); 1 the source or a node failed for good; 2 a usage error.
+is named: topic, frames, why); 1 the source or a node failed for good (its restarts used up, or a
+configuration or input error of a node; the last line names each failed node and why); 2 a usage
+error of this command (an unknown node, a source that is not KIND:TARGET).
 """
 
 from __future__ import annotations
@@ -41,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
+    parser.add_argument("--max-restarts", type=int, default=3, metavar="N",
+                        help="restarts of a node that dies (exit code 1 or a signal) before it is given up "
+                             "(default: 3); a source given up ends the launch with exit code 1. A node's "
+                             "configuration or input error (its exit code 2) is never restarted")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,6 +66,11 @@ def run(args: argparse.Namespace) -> int:
     except LaunchError as exc:
         print(f"launch: {exc}", file=sys.stderr)
         return 2
+    if args.max_restarts < 0:
+        print("launch: --max-restarts must be >= 0", file=sys.stderr)
+        return 2
+    for spec in specs:
+        spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)

@@ -8,8 +8,11 @@ Semantics: header stamp = capture time, the capture system's frame number, occlu
 invalid (NaN, never zeros). Dropped frames (frame-number gaps) and bad input (NaN positions,
 unknown markers, wrong lengths, time going backwards: logged once per kind, skipped) are counted
 on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once per ``diagnostics_period`` and at the end).
-A bag or file source without ``loop`` ends the process (exit code 0) after its last frame; a live
-source that loses its capture system ends it with exit code 1, so the launcher can restart it.
+A bag or file source without ``loop`` ends the process (exit code 0, 3 with data missing) after
+its last frame; a live source that cannot reach or loses its capture system ends it with exit code
+1, so the launcher can restart it. A source that cannot be read (a bad source spec, a file or bag
+that does not exist or does not parse, at the start or later in the replay) ends it with exit code
+2 (``runtime.EXIT_CONFIG``) and one error line: reading it again cannot help, so it is not restarted.
 
 Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
@@ -37,6 +40,7 @@ from wheelchair_ros.nodes import flow
 from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
 from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
+from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
                                           bag_marker_frames, trial_frames)
 
@@ -196,7 +200,7 @@ def make_node(stop, parameter_overrides=None):
                 self._wait_for_subscribers()
                 t_wall0, t_cap0 = time.monotonic(), None
                 for frames in passes:
-                    for item in frames:
+                    for item in self._read(frames):
                         t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
                         t_cap0 = t_cap if t_cap0 is None else t_cap0
                         delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
@@ -213,9 +217,28 @@ def make_node(stop, parameter_overrides=None):
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
                 self._end("source ended")
+            except SourceError as exc:  # the same bytes would fail again: not restartable
+                self.get_logger().error(f"source failed after {self.published} frames: {exc}; reading it "
+                                        f"again cannot help (exit code {EXIT_CONFIG}, not restarted)")
+                self.stop.finish(EXIT_CONFIG, str(exc))
             except Exception as exc:  # end the process with the reason instead of a silent thread death
                 self.get_logger().error(f"source failed: {type(exc).__name__}: {exc}")
                 self.stop.finish(1, str(exc))
+
+        def _read(self, frames):
+            """``frames``, an error of the reader (a bag or trial that does not parse) as :class:`SourceError`."""
+            it = iter(frames)
+            while True:
+                try:
+                    item = next(it)
+                except StopIteration:
+                    return
+                except SourceError:
+                    raise
+                except Exception as exc:
+                    raise SourceError(f"cannot read {self.spec.kind} {self.spec.target}: "
+                                      f"{type(exc).__name__}: {exc}") from exc
+                yield item
 
         def _end(self, how: str) -> None:
             """The end of a paced stream: wait for the pipeline, report what is missing, finish."""
@@ -343,13 +366,11 @@ def make_node(stop, parameter_overrides=None):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The process: exit code 0 done, 3 data missing, 1 a live source lost (restartable), 2 a source
+    that cannot be read (a :class:`SourceError`: one line ``marker_source: reason``, not restartable)."""
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    try:
-        return run_nodes([make_node], argv)
-    except SourceError as exc:
-        print(f"marker_source: {exc}", file=sys.stderr)
-        return 2
+    return run_nodes([make_node], argv)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,14 @@ as an RCLError, so the runtime installs its own handlers that only set an event,
 ``spin_once`` steps and tears down in a fixed order (ROS2_PIP.md, section 6). SIGINT and SIGTERM
 both end the process with exit code 0.
 
+Exit codes of a node process: 0 done (or stopped), 3 a replay that completed with data missing,
+1 a failure that a restart may cure (a lost capture system), :data:`EXIT_CONFIG` (2) a
+configuration or input error that no restart can cure: an unreadable file or bag, a bad source
+spec, a parameter that contradicts the data. A node signals it by raising :class:`ConfigError`
+(while it is built or in a callback: the process prints one line ``NODE: reason``, no traceback)
+or, from a thread, by logging the reason once and calling ``stop.finish(EXIT_CONFIG, reason)``. A
+launcher never restarts it.
+
 CPU policy (``--cpu-policy normal|batch|idle``, Linux): nodes whose work is throughput, not latency
 (the recorder, the stroke solver) run ``batch`` by default. They keep their full share of the CPU
 but, as SCHED_BATCH, do not preempt the live chain (source -> filter_projection -> kinematics)
@@ -22,9 +30,15 @@ from collections.abc import Callable, Sequence
 
 from wheelchair_ros import rosenv
 
+EXIT_CONFIG = 2     # a configuration or input error: retrying cannot help, a launcher never restarts it
 EXECUTORS = ("single", "events")
 CPU_POLICY_OPTION = "--cpu-policy"
 CPU_POLICIES = {"normal": "SCHED_OTHER", "batch": "SCHED_BATCH", "idle": "SCHED_IDLE"}
+
+
+class ConfigError(RuntimeError):
+    """A node that cannot run with its configuration or its input (retrying cannot help): the
+    process ends with :data:`EXIT_CONFIG` and this message as its one error line."""
 
 
 class StopEvent(threading.Event):
@@ -182,10 +196,41 @@ def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
     the process by setting it. ``cpu_policy`` is the default of ``--cpu-policy``.
     """
     _, stop = init(sys.argv if argv is None else argv, cpu_policy)
-    nodes = [factory(stop) for factory in factories]
-    code = spin_until(nodes, stop, executor_kind)
+    nodes: list = []
+    try:
+        for factory in factories:
+            nodes.append(factory(stop))
+        code = spin_until(nodes, stop, executor_kind)
+    except ConfigError as exc:       # while a node was built, or raised by one of its callbacks
+        code = _config_error(factories, nodes, exc)
     _exit_without_busy_workers(code)
     return code
+
+
+def _name(factories) -> str:
+    """The node names of ``factories`` (their module's ``NODE_NAME``, else the module's last part)."""
+    names = []
+    for f in factories:
+        glob = getattr(f, "__globals__", {})
+        spec = glob.get("__spec__")
+        module = spec.name if spec is not None else getattr(f, "__module__", "") or "node"
+        names.append(glob.get("NODE_NAME") or module.rsplit(".", 1)[-1])
+    return ", ".join(names)
+
+
+def _config_error(factories, nodes, exc: ConfigError) -> int:
+    """One line naming the error (no traceback), the nodes built so far destroyed, rclpy shut down."""
+    import rclpy
+
+    print(f"{_name(factories)}: {exc}", file=sys.stderr, flush=True)
+    for node in nodes:
+        try:
+            node.destroy_node()
+        except Exception:        # already destroyed by spin_until's teardown
+            pass
+    if rclpy.ok():
+        rclpy.shutdown()
+    return EXIT_CONFIG
 
 
 def _exit_without_busy_workers(code: int) -> None:

@@ -18,14 +18,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from wheelchair_ros.nodes.convert import MarkerArrays, NS_PER_S, stamp_to_ns
+from wheelchair_ros.nodes.runtime import ConfigError
 
 SOURCE_KINDS = ("bag", "file", "qtm", "mocap4r2")
 QTM_PORT = 22223                  # QTM's little-endian RT port
 QTM_PROTOCOL_VERSION = "1.25"     # the RT protocol version qtm-rt 3.1 speaks by default (QTM 2023.x and later)
 
 
-class SourceError(RuntimeError):
-    """A marker source that cannot start (bad spec, unreadable file, no capture system)."""
+class SourceError(ConfigError):
+    """A marker source that cannot start or read its input (bad spec, unreadable file or bag): a
+    configuration or input error, so the process ends with exit code 2 and is not restarted. (A
+    capture system that cannot be reached or is lost is not one: exit code 1, restartable.)"""
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,8 @@ def trial_frames(path: str, start_ns: int, frame_id: str = "lab", loop_index: in
     try:
         trial = read_trial(path)
     except Exception as exc:  # the analysis readers raise their own error types with the reason
-        raise SourceError(f"cannot read trial {path}: {exc}") from exc
+        detail = str(exc).removeprefix(f"{path}: ")
+        raise SourceError(f"cannot read trial {path}: {detail}") from exc
     n = trial.n_frames
 
     def frames():
