@@ -8,8 +8,11 @@ Semantics: header stamp = capture time, the capture system's frame number, occlu
 invalid (NaN, never zeros). Dropped frames (frame-number gaps) and bad input (NaN positions,
 unknown markers, wrong lengths, time going backwards: logged once per kind, skipped) are counted
 on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once per ``diagnostics_period`` and at the end).
-A bag or file source without ``loop`` ends the process (exit code 0) after its last frame; a live
-source that loses its capture system ends it with exit code 1, so the launcher can restart it.
+A bag or file source without ``loop`` ends the process (exit code 0, 3 with data missing) after
+its last frame; a live source that cannot reach or loses its capture system ends it with exit code
+1, so the launcher can restart it. A source that cannot be read (a bad source spec, a file or bag
+that does not exist or does not parse, at the start or later in the replay) ends it with exit code
+2 (``runtime.EXIT_CONFIG``) and one error line: reading it again cannot help, so it is not restarted.
 
 Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
@@ -37,7 +40,8 @@ import time
 from wheelchair_ros.nodes import flow
 from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
-from wheelchair_ros.nodes.inputs import BadInputLog, FrameGapCounter, MarkerFrameGuard, diagnostic_array
+from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
+from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
                                           bag_capture_rate, bag_marker_frames, trial_frames)
 
@@ -98,9 +102,7 @@ def make_node(stop, parameter_overrides=None):
                                       stall_timeout=stall, end_timeout=end_timeout)
             if self.gate.active:
                 stop.takes_interrupt = True     # Ctrl-C ends the stream; the pipeline still takes in what was sent
-            self.guard = MarkerFrameGuard(names)
-            self.bad = BadInputLog(self.get_logger().warning, "frame")
-            self.gaps = FrameGapCounter()
+            self.guard = InputGuard(self.get_logger(), f"{self.spec.kind}:{self.spec.target}", names)
             self.published = 0
             self.missing: list[str] = []    # gaps named at the end of a replay
             self.idle: list[str] = []       # stages that took in frames and published nothing
@@ -121,11 +123,8 @@ def make_node(stop, parameter_overrides=None):
 
         def emit(self, msg) -> bool:
             """Check, count and publish one MarkerFrame; False if it was bad input (skipped)."""
-            problem = self.guard.check_msg(msg)
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.marker_msg_ok(msg):
                 return False
-            self.gaps.update(int(msg.frame_number))
             self.pub.publish(msg)
             self.published += 1
             self.gate.sent(stamp_to_ns(msg.header.stamp))
@@ -134,10 +133,8 @@ def make_node(stop, parameter_overrides=None):
         def emit_arrays(self, frame) -> bool:
             """Check, count and publish one frame given as arrays, serialized directly (no Point
             objects: a live 1 kHz stream costs a few microseconds per frame)."""
-            problem = self.guard.check(frame.names, frame.positions, frame.valid, frame.stamp_ns,
-                                       int(frame.frame_number))
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.frame_ok(frame.names, frame.positions, frame.valid, frame.stamp_ns,
+                                       int(frame.frame_number)):
                 return False
             if self._qtm is not None:
                 self.announce_rate(self._qtm.rate)     # QTM's General/Frequency, known before its first frame
@@ -146,7 +143,6 @@ def make_node(stop, parameter_overrides=None):
             return True
 
         def _publish_arrays(self, frame) -> None:
-            self.gaps.update(int(frame.frame_number))
             self.pub.publish(self.writer.marker_frame(header_bytes(frame.stamp_ns, frame.frame_id),
                                                       int(frame.frame_number), tuple(frame.names),
                                                       frame.positions, frame.valid))
@@ -154,20 +150,18 @@ def make_node(stop, parameter_overrides=None):
 
         def report(self, final: bool = False) -> None:
             now = time.monotonic()
-            state = (self.gaps.dropped, self.bad.total, self.published)
+            state = (self.guard.dropped, self.guard.total, self.published)
             t0, n0 = self._last_diag
             rate = (self.published - n0) / (now - t0) if now > t0 else 0.0
             worse = state[0] > self._reported[0] or state[1] > self._reported[1]
             values = {"source": f"{self.spec.kind}:{self.spec.target}", "frames_published": self.published,
-                      "frames_dropped": self.gaps.dropped, "gap_events": self.gaps.gaps,
-                      "last_frame_number": self.gaps.last if self.gaps.last is not None else "",
+                      "last_frame_number": self.guard.last_frame if self.guard.last_frame is not None else "",
                       "publish_rate_hz": f"{rate:.1f}", "stamp": self.stamp_rule,
-                      "bad_input_total": self.bad.total,
-                      **{f"bad_input.{k}": v for k, v in sorted(self.bad.counts.items())},
+                      **self.guard.diagnostic_values(),
                       **{f"missing.{i}": line for i, line in enumerate(self.missing)},
                       **{f"no_result.{i}": line for i, line in enumerate(self.idle)}}
-            message = (f"{self.published} frames, {self.gaps.dropped} dropped in {self.gaps.gaps} gaps, "
-                       f"bad input: {self.bad.summary()}" + ("; source ended" if final else "")
+            message = (f"{self.published} frames, {self.guard.dropped} dropped in {self.guard.gaps} gaps, "
+                       f"bad input: {self.guard.counts_text()}" + ("; source ended" if final else "")
                        + (f"; data missing in {len(self.missing)} place(s)" if self.missing else ""))
             worse = worse or bool(self.missing) or bool(self.idle)
             self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
@@ -220,7 +214,7 @@ def make_node(stop, parameter_overrides=None):
                 self._wait_for_subscribers()
                 t_wall0, t_cap0 = time.monotonic(), None
                 for frames in passes:
-                    for item in frames:
+                    for item in self._read(frames):
                         t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
                         t_cap0 = t_cap if t_cap0 is None else t_cap0
                         delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
@@ -237,9 +231,28 @@ def make_node(stop, parameter_overrides=None):
                             return
                         (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
                 self._end("source ended")
+            except SourceError as exc:  # the same bytes would fail again: not restartable
+                self.get_logger().error(f"source failed after {self.published} frames: {exc}; reading it "
+                                        f"again cannot help (exit code {EXIT_CONFIG}, not restarted)")
+                self.stop.finish(EXIT_CONFIG, str(exc))
             except Exception as exc:  # end the process with the reason instead of a silent thread death
                 self.get_logger().error(f"source failed: {type(exc).__name__}: {exc}")
                 self.stop.finish(1, str(exc))
+
+        def _read(self, frames):
+            """``frames``, an error of the reader (a bag or trial that does not parse) as :class:`SourceError`."""
+            it = iter(frames)
+            while True:
+                try:
+                    item = next(it)
+                except StopIteration:
+                    return
+                except SourceError:
+                    raise
+                except Exception as exc:
+                    raise SourceError(f"cannot read {self.spec.kind} {self.spec.target}: "
+                                      f"{type(exc).__name__}: {exc}") from exc
+                yield item
 
         def _end(self, how: str) -> None:
             """The end of a paced stream: wait for the pipeline, report what is missing, finish."""
@@ -256,8 +269,8 @@ def make_node(stop, parameter_overrides=None):
             self.missing = gaps
             self.idle = self.gate.idle_stages()
             self.report(final=True)
-            self.get_logger().info(f"{how} after {self.published} frames ({self.gaps.dropped} dropped, "
-                                   f"bad input: {self.bad.summary()})")
+            self.get_logger().info(f"{how} after {self.published} frames ({self.guard.dropped} dropped, "
+                                   f"bad input: {self.guard.counts_text()})")
             if self.gate.active and not gaps:
                 self.get_logger().info(f"complete: every stage took in every frame ({', '.join(self.gate.ledger.consumers)})")
             for line in self.idle:
@@ -355,9 +368,7 @@ def make_node(stop, parameter_overrides=None):
             names, pos = self.relay.names_and_positions(msg)
             occluded = (pos == 0.0).all(axis=1)
             stamp = self.relay.stamp(msg)
-            problem = self.guard.check(names, pos, ~occluded, stamp, int(msg.frame_number))
-            if problem:
-                self.bad.report(*problem)
+            if not self.guard.frame_ok(names, pos, ~occluded, stamp, int(msg.frame_number)):
                 return
             self._publish_arrays(self.relay.convert(names, pos, stamp, msg))
 
@@ -372,13 +383,11 @@ def make_node(stop, parameter_overrides=None):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The process: exit code 0 done, 3 data missing, 1 a live source lost (restartable), 2 a source
+    that cannot be read (a :class:`SourceError`: one line ``marker_source: reason``, not restartable)."""
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    try:
-        return run_nodes([make_node], argv)
-    except SourceError as exc:
-        print(f"marker_source: {exc}", file=sys.stderr)
-        return 2
+    return run_nodes([make_node], argv)
 
 
 if __name__ == "__main__":
