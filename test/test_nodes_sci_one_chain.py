@@ -102,7 +102,7 @@ def test_a_stage_error_on_one_frame_is_counted_and_the_node_keeps_running(tmp_pa
     rc, text = run_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--rate", "3", "--record", str(tmp_path / "rec"),
                             "--nodes", "marker_source,filter_projection,recorder", timeout=120)
     assert rc == 0, text
-    assert len(re.findall(r"stage_error\): AnalysisError: horizon_reference", text)) == 1, text   # logged once
+    assert len(re.findall(r"\(stage_error\): .*AnalysisError: horizon_reference", text)) == 1, text   # logged once
     (bag,) = (tmp_path / "rec").iterdir()
     sagittal = read_bag_messages(bag, "/wheelchair/sagittal", SagittalFrame)
     refused = n - len(sagittal)

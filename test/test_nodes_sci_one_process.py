@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from nodes_sci_fixtures import PARAMS, bag_trial, replay_through_chain, stream_reference
 from ros_helpers import spawn, stop
+from wheelchair_ros.analysis.angles import ANGLE_KEYS
 
 CODE = ("import sys; from wheelchair_ros.launch import NodeSpec, run_one_process; "
         "sys.exit(run_one_process([NodeSpec('filter_projection'), NodeSpec('kinematics'), NodeSpec('stroke_solver')], "
@@ -44,8 +45,8 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     trial, _ = bag_trial()
     ref = stream_reference(trial)[:FRAMES]
     got = np.array([m.position[0] for m in cap.messages["angles"]])
-    want = np.array([r.angles["theta_up"] for r in ref[1:FRAMES - 1]])
+    want = np.array([r.kinematics.angles[ANGLE_KEYS.index("theta_up")] for r in ref[1:FRAMES - 1]])
     assert np.max(np.abs(got - want)) < 1e-9
-    ref_events = [(kind, f) for r in ref for kind, _, f in r.events]
+    ref_events = [(kind, f) for r in ref for kind, _, f in r.kinematics.events]
     assert [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
             for e in cap.messages["events"]] == ref_events

@@ -18,42 +18,42 @@ sagittal plane and planar coordinates (:mod:`sagittal`), 2D angles (:mod:`angles
 Grood-Suntay angles (:mod:`angles3d`), energies (:mod:`energies`), pushes, cycles and the ten
 clinical parameters (:mod:`cycles`, :mod:`clinical`). Synthetic trials with truth: :func:`synth.generate`.
 
-Streaming (frame by frame; explicit state objects)
---------------------------------------------------
-Every geometric function (``sagittal_plane``, ``planar``, ``project``, ``horizon_angle``,
-``elbow_angle``, ``shoulder_angle``, ``pushrim_contact_angle``, ``wheel_contact_angle``,
-``wheel_rotation_angle``, ``trunk_frame``/``upper_arm_frame``/``forearm_frame``,
-``grood_suntay``) broadcasts over leading axes, so a single frame's (3,) points go through the
-same code as a trial's (n, 3). For speed the stream uses :func:`frame.frame_geometry`, the same
-plane/projection/planar-angle formulas in plain Python floats for one frame (tested equal to the
-vectorised functions to 1e-12; ~5x cheaper than numpy on 18 markers). Stateful steps:
+The live chain: one set of stages, streaming and offline (:mod:`streaming`)
+-------------------------------------------------------------------------
+The live chain's stages, each with a streaming form (per frame, explicit state) and an offline
+form (whole arrays, vectorised), are the ones the ROS nodes run; the nodes only translate
+messages. In order:
 
-* ``gaps.StreamingGapFiller(n_markers, max_gap=12, mode="hold"|"flag"|"bridge", segments=[[idx..]])``
-  ``.step(frame (n,3), valid (n,)) -> (positions, valid, status)``; status per marker is
-  ``MEASURED``/``HELD``/``BRIDGED``/``MISSING``. A gap is bridged for at most ``max_gap`` frames.
-* ``filters.StreamingButterworth(n_markers, fs, cutoff)``
-  ``.step(frame (n,3), valid (n,) | None) -> filtered (n,3)``: the causal order-2 Butterworth with
-  per-marker state (steady-state start at a marker's first valid sample; NaN and restart after an
-  invalid one). Equals :func:`filters.filter_causal` on the whole trial to ~1e-12 (tested to 1e-9).
-* ``derivatives.StreamingCentralDifference(dt).step(x) -> dx/dt`` of the *previous* frame
-  (central differences need t+1: one frame of latency), None for the first two frames.
-* ``cycles.OnlineCycleDetector(push_distance, tolerance=0.006, hysteresis=0.002)``
-  ``.step(t, wrist, hub) -> [("contact", t, frame) | ("release", t, frame) | ("cycle", t, frame)]``;
-  wrist and hub planar (2,) (recommended) or lab (3,). Same state machine as
-  :func:`cycles.detect_pushes`, so offline and online events are the same frames on the same data.
-* ``cycles.cycle_parameters(contact, release, next_contact, rate, shoulder, wrist, hub, theta_up,
-  elbow_angle, wheel_omega) -> CycleParameters`` (``.as_dict()`` gives ``_deg`` fields): call it
-  on a buffer holding one cycle when the next contact arrives. ``cycles.inverse_trajectory``
-  gives the cycle as the inverse solution (9.3) reads it.
-* ``clinical.clinical_parameters(cp, wheel_speed="eq31"|"at_release") -> ClinicalParameters``: the
-  ten clinical parameters (9.1) in SI under the names of ``wheelchair_msgs/StrokeParameters``, the
-  one converter used offline and live; ``.to_stroke_parameters(**solver_options)`` gives the stroke
-  solver's degree form, ``.as_dict()`` adds ``_deg``/``_deg_s`` copies.
-* ``pipeline.StreamingAnalyzer(labels, rate, markers, cutoff, push_distance, gap_mode="hold",
-  wheel_axis=None)`` ``.step(frame, valid) -> StreamFrame`` chains all of the above (filtered
-  markers, planar points, angles; rates and Table 5.1 energies of the previous frame; events; a
-  finished ``CycleParameters`` when a cycle closes). ``wheel_axis`` (lab axle direction, e.g.
-  ``angles.wheel_axis(hub, rim)`` from an offline run) removes the camber ripple of the wheel speed.
+* input normalisation (:mod:`normalise`): ``FrameNormaliser(labels, markers).step(names, pos,
+  valid)`` maps a frame's labels onto the chain's order (label alternatives of the marker set) and
+  applies its ``up_axis`` (:func:`normalise.to_z_up`, the function the readers use offline);
+  ``StreamRate`` settles the sampling rate from the source (announced, or timed from the first
+  stamps); a configured rate is only checked (:func:`normalise.check_rate`, 0.1 %);
+* gaps (:mod:`gaps`): ``StreamingGapFiller`` (flag | hold | bridge, at most ``max_gap`` frames);
+  twin :func:`gaps.fill_gaps_causal`;
+* filter (:mod:`filters`): ``StreamingButterworth`` (causal order 2, per-marker restarts); twin
+  :func:`filters.filter_causal`;
+* plane and projection (:mod:`projection`): ``ProjectionStream`` runs the three stages above per
+  frame, the plane of :func:`sagittal.sagittal_plane` and Eq. 5.1; twin :func:`projection.project`;
+* angles and rates, energies, events and cycles (:mod:`kinematics`): ``KinematicsStream`` on each
+  frame's in-plane coordinates: :func:`angles.planar_angles` (seven angles,
+  :data:`angles.ANGLE_KEYS`), central (or backward) differences, Table 5.1 and wheel energies,
+  ``cycles.OnlineCycleDetector`` and ``cycles.CycleCollector``; twin
+  :func:`kinematics.planar_kinematics`, :func:`cycles.detect_pushes` (``PushDetection.events()``);
+* clinical parameters (:mod:`clinical`): ``clinical_parameters(cp, wheel_speed=...)`` -- the one
+  converter from a cycle, used by ``analyze``, the ``cycles`` topic and ``solve_last_cycle``.
+
+``streaming.StreamingAnalyzer(labels, markers, rate=..., options=StreamOptions(...))`` composes
+the streaming forms; ``streaming.analyze_causal(trial, markers, options)`` the offline twins
+(``wheelchair-ros analyze --causal``). ``StreamOptions.from_params_file`` reads the nodes' own
+parameters file, so the two run with the same settings. Frames whose markers are all measured
+take compiled kernels (:mod:`fastframe`), equal to the numpy forms to 1e-12.
+
+Also stateful, and used by the stages: ``derivatives.StreamingCentralDifference(dt).step(x)``
+(the derivative of the *previous* frame; None for the first two) and
+``StreamingBackwardDifference`` (no wait, first order); ``cycles.cycle_parameters(...)`` on a
+buffer holding one cycle; ``cycles.inverse_trajectory`` (the cycle as the inverse solution, 9.3,
+reads it).
 
 Frames are 0-based indices everywhere in the API; files written by the CLI use capture frame
 numbers (index + ``first_frame``).
@@ -66,9 +66,10 @@ CSV and the truth (NPZ + YAML); a trial over ``io.C3D_MAX_FRAMES`` (65535) frame
 Athlete parameters: ``energies.BodyParameters()`` holds Tables 4.2-4.3;
 ``energies.BodyParameters.from_config("athlete_piston")`` reads them from a model configuration.
 
-Offline vs streaming
---------------------
-The offline chain filters forward and backward (zero phase, effective order 4, cutoff corrected
+Offline (zero-lag) vs live
+--------------------------
+:mod:`streaming` names each difference by design (gaps, filter, offline-only estimates, unwrapping,
+the wheel's axle). The offline chain filters forward and backward (zero phase, effective order 4, cutoff corrected
 so the -3 dB point is the requested cutoff); the stream can only filter forward (order 2, -3 dB at
 the cutoff) and therefore lags by about sqrt(2)/(2 pi f_c) (~22 ms = 2.7 frames at 10 Hz;
 :func:`filters.causal_group_delay`). Streaming output equals the *causal* offline filter exactly,

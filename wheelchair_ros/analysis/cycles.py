@@ -40,6 +40,7 @@ DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as o
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
 ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, CompuTrainer wheel (3.1.2, Eq. 3.1)
+STREAM_CYCLE_LIMIT = 4.0      # s: the longest cycle a stream buffers (a longer one is dropped)
 
 
 def estimate_push_distance(d: np.ndarray) -> float:

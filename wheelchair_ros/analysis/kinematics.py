@@ -29,7 +29,7 @@ import numpy as np
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis import fastframe
-from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, CycleCollector, CycleParameters,
+from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT, CycleCollector, CycleParameters,
                                             OnlineCycleDetector)
 from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES, central_difference
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
@@ -134,7 +134,7 @@ class KinematicsStream:
         self.params = params
         self.lag = STREAMING_DIFFERENCES[rate_estimate].lag
         self.detector = OnlineCycleDetector(push_distance, tolerance)
-        self.cycles = CycleCollector(rate, buffer_frames or int(4 * rate), self.lag)
+        self.cycles = CycleCollector(rate, buffer_frames or int(STREAM_CYCLE_LIMIT * rate), self.lag)
         self.frame = -1
         self.fast = fast
         self._constants = energy_constants(params)

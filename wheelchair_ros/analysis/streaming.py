@@ -14,7 +14,9 @@ difference is by design, and :func:`analyze_causal` reproduces the live one over
 * the cutoff and the push distance: offline may estimate them from the whole trial; live they come
   from configuration (the same pipeline parameters file the nodes read: :meth:`StreamOptions.from_params_file`);
 * unwrapping restarts after a missing sample; offline it continues across the gap;
-* the wheel angle turns about the sagittal normal; offline about the wheel's fitted axle (camber).
+* the wheel angle turns about the sagittal normal; offline about the wheel's fitted axle (camber);
+* a cycle longer than ``cycles.STREAM_CYCLE_LIMIT`` (4 s) is dropped live (the stream buffers one
+  cycle); offline keeps it.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ import yaml
 
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
-    detect_pushes
+from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT, CycleParameters, PushDetection,
+                                            cycle_parameters, detect_pushes)
 from wheelchair_ros.analysis.derivatives import OFFLINE_TWINS, STREAMING_DIFFERENCES
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.filters import filter_causal
@@ -183,8 +185,13 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     d = np.hypot(*(wr - hb).T)
     pushes = detect_pushes(d, options.push_distance, options.tolerance)
     wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
+    nexts = list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact])
+    longest = int(STREAM_CYCLE_LIMIT * rate)
+    spans = list(zip(pushes.contacts, pushes.releases, nexts))
     cycles = [cycle_parameters(c, r, n, rate, sh, wr, hb, ang[:, 0], ang[:, 4], wheel)
-              for c, r, n in zip(pushes.contacts, pushes.releases,
-                                 list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact]))]
+              for c, r, n in spans if n - c <= longest]
     messages = [] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"]
+    if len(cycles) < len(spans):
+        messages.append(f"{len(spans) - len(cycles)} cycle(s) longer than {STREAM_CYCLE_LIMIT:g} s dropped, "
+                        f"as the stream drops them (it buffers one cycle)")
     return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, pushes.events(), cycles, messages)

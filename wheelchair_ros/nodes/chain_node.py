@@ -17,10 +17,10 @@ import time
 
 from wheelchair_ros.analysis.normalise import RateMismatchError, StreamRate
 from wheelchair_ros.nodes import guard as g
+from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
 RATE_TOPIC = "markers/capture_rate"
 DIAGNOSTICS_TOPIC = "/diagnostics"
-EXIT_CONFIG = 2          # a configuration the data contradicts: restarting cannot help
 
 
 class ChainInput:
@@ -80,7 +80,7 @@ class ChainInput:
             self._process(item)
             self.frames += 1
         except Exception as exc:   # a stage that cannot take this frame: the next may be fine
-            self.guard.report(g.STAGE_ERROR, f"{type(exc).__name__}: {exc}")
+            self.guard.stage_failed(self.node.get_name(), exc, getattr(item, "frame_number", None))
 
     def fail(self, reason: str) -> None:
         """A configuration the data contradicts: say so once, on the log and /diagnostics, and end."""
