@@ -61,8 +61,7 @@ def test_sagittal_frame_both_ways(frame_id, names):
     assert deserialize_message(out, SagittalFrame) == s
     r = SagittalFrameReader().read(serialize_message(s))
     assert r.names == tuple(names) and r.frame_number == 5
-    for got, want in ((r.x, xy[:, 0]), (r.y, xy[:, 1]), (r.out_of_plane, oop), (r.origin, pl[0]), (r.normal, pl[1]),
-                      (r.e_x, pl[2]), (r.e_y, pl[3]), (r.valid, valid)):
+    for got, want in ((r.x, xy[:, 0]), (r.y, xy[:, 1]), (r.out_of_plane, oop), (r.plane, pl), (r.valid, valid)):
         assert np.array_equal(got, want)
 
 

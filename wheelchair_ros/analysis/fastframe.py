@@ -26,6 +26,9 @@ import numpy as np
 from numba import njit
 
 
+NOT_COMMON = -2.0      # filter_project_common's answer for a frame that is not common (below any cosine)
+
+
 @njit(cache=True)
 def _unit(v0: float, v1: float, v2: float):
     n = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -35,13 +38,13 @@ def _unit(v0: float, v1: float, v2: float):
 
 
 @njit(cache=True)
-def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok) -> bool:
-    """Filter, plane and projection of one common frame; False (and nothing changed) if ``x``
-    holds a non-finite value.
+def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok) -> float:
+    """Filter, plane and projection of one common frame. Returns the cosine between e_x and the
+    (unit) ``reference``, or :data:`NOT_COMMON` (and nothing changed) if ``x`` holds a non-finite value.
 
     ``x`` (n, 3) raw positions; ``b`` (s, 3), ``a`` (s, 2) the second-order sections (a0 = 1);
     ``z`` (s, 2, n, 3) the filter state, updated in place; ``plane_idx`` rows of LTUB, RTUB, C7, L5;
-    ``reference`` the horizon reference (3,). Outputs: ``y`` (n, 3) filtered positions, ``local``
+    ``reference`` the unit horizon reference (3,). Outputs: ``y`` (n, 3) filtered positions, ``local``
     (n, 3) coordinates along e_x, e_y and the normal about TubMid, ``plane`` (4, 3) origin,
     normal, e_x, e_y, ``ok`` (n,) finite in-plane coordinates.
     """
@@ -49,7 +52,7 @@ def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok)
     for i in range(n):
         for j in range(3):
             if not math.isfinite(x[i, j]):
-                return False
+                return NOT_COMMON
     for i in range(n):
         for j in range(3):
             v = x[i, j]
@@ -81,7 +84,7 @@ def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok)
         local[i, 1] = v0 * y0 + v1 * y1 + v2 * y2
         local[i, 2] = v0 * n0 + v1 * n1 + v2 * n2
         ok[i] = math.isfinite(local[i, 0]) and math.isfinite(local[i, 1])
-    return True
+    return x0 * reference[0] + x1 * reference[1] + x2 * reference[2]
 
 
 @njit(cache=True)

@@ -62,6 +62,16 @@ def frame_energies(rated: np.ndarray, rates: np.ndarray, h_shoulder, h_hub, para
                      np.stack([wheel.potential, wheel.kinetic, wheel.rotational], -1)], -2)
 
 
+def wrist_path(points) -> np.ndarray:
+    """(k, 3) lab points of ``(planar point (2,), plane rows (4, 3))`` pairs, each in its own
+    frame's plane (the inverse of Eq. 5.1 within the plane): a drawn wrist path."""
+    if not points:
+        return np.empty((0, 3))
+    xy = np.array([p for p, _ in points])
+    planes = np.array([rows for _, rows in points])
+    return planes[:, 0] + xy[:, :1] * planes[:, 2] + xy[:, 1:] * planes[:, 3]
+
+
 def joint_points(xy8: np.ndarray) -> tuple[np.ndarray, ...]:
     """Planar shoulder, elbow, wrist, hub, L5 and rim (3.1.1 joint centres) from the
     :data:`KINEMATIC_ROLES` rows (..., 8, 2)."""

@@ -114,11 +114,11 @@ class ProjectionStream:
     def _common(self, x: np.ndarray) -> Projected | None:
         n = len(x)
         y, local, plane, ok = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=bool)
-        if not fastframe.filter_project_common(x, self._b, self._a, self.filter.state, self._plane_idx,
-                                               self._reference, y, local, plane, ok):
+        along = fastframe.filter_project_common(x, self._b, self._a, self.filter.state, self._plane_idx,
+                                                self._reference_unit, y, local, plane, ok)
+        if along == fastframe.NOT_COMMON:
             return None
         self.gaps.pass_through(x)
-        along = float(plane[2] @ self._reference_unit)
         if abs(along) < MIN_REFERENCE_ALIGNMENT:
             check_reference_alignment(along, self._reference)
         return Projected(y, ok, np.zeros(n, dtype=int), Plane(plane), local[:, :2], local[:, 2])

@@ -376,10 +376,7 @@ class RawSagittalFrame:
     header: bytes
     stamp_ns: int
     frame_number: int
-    origin: np.ndarray
-    normal: np.ndarray
-    e_x: np.ndarray
-    e_y: np.ndarray
+    plane: np.ndarray        # (4, 3): origin, normal, x axis, y axis
     names: tuple[str, ...]
     x: np.ndarray
     y: np.ndarray
@@ -396,14 +393,13 @@ class SagittalFrameReader(_StreamReader):
         names = _decode_strings(bytes(r.buf[start:end]))
         x, y, oop = r.f64_seq("x"), r.f64_seq("y"), r.f64_seq("out_of_plane")
         valid = r.bool_seq("valid")
-        return names, RawSagittalFrame(header, stamp, number, plane[0:3], plane[3:6], plane[6:9], plane[9:12], names,
-                                       x, y, oop, valid)
+        return names, RawSagittalFrame(header, stamp, number, plane.reshape(4, 3), names, x, y, oop, valid)
 
     def _from_layout(self, data: bytes, lay: _Layout, stamp: int, header: bytes) -> RawSagittalFrame:
         plane = lay.read(data, "plane")
-        return RawSagittalFrame(header, stamp, int(lay.read(data, "frame_number")[0]), plane[0:3], plane[3:6],
-                                plane[6:9], plane[9:12], self._names, lay.read(data, "x"), lay.read(data, "y"),
-                                lay.read(data, "out_of_plane"), lay.read(data, "valid").astype(bool))
+        return RawSagittalFrame(header, stamp, int(lay.read(data, "frame_number")[0]), plane.reshape(4, 3), self._names,
+                                lay.read(data, "x"), lay.read(data, "y"), lay.read(data, "out_of_plane"),
+                                lay.read(data, "valid").astype(bool))
 
 
 _SENTINEL = 1.0e300     # point coordinates no real message carries: they mark where the points go

@@ -74,12 +74,13 @@ def read_frame(raw: bytes, reader: MarkerFrameReader, guard: g.InputGuard):
         return None
     if not guard.stamp_ok(msg.stamp_ns, msg.frame_number):
         return None
-    finite = np.isfinite(msg.positions).all(axis=1)
-    bad = msg.valid & ~finite
-    if bad.any():
-        guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite positions flagged valid for "
-                                     f"{[msg.names[i] for i in np.flatnonzero(bad)]}", int(bad.sum()))
-    return msg, msg.valid & finite
+    usable = msg.valid & np.isfinite(msg.positions.sum(axis=1))
+    if not usable.all():
+        bad = msg.valid & ~usable
+        if bad.any():
+            guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite positions flagged valid for "
+                                         f"{[msg.names[i] for i in np.flatnonzero(bad)]}", int(bad.sum()))
+    return msg, usable
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):

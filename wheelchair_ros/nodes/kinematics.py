@@ -27,6 +27,7 @@ difference (a live display's choice; the rates then differ from the thesis's by 
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -37,7 +38,7 @@ import numpy as np
 from wheelchair_ros.analysis.angles import ANGLE_KEYS
 from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE
 from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES
-from wheelchair_ros.analysis.kinematics import SEGMENTS
+from wheelchair_ros.analysis.kinematics import SEGMENTS, wrist_path
 
 DEFAULT_NAMESPACE = "/wheelchair"   # topics are relative: remap with --ros-args -r __ns:=/other
 NODE_NAME = "kinematics"
@@ -190,13 +191,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             valid, xy, oop, unknown = self.labels.map.take(msg.names, msg.valid, xy, msg.out_of_plane)
             if unknown:
                 self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {list(unknown)} ignored", len(unknown))
-            usable = valid & np.isfinite(xy).all(axis=1) & np.isfinite(oop)
-            if (valid & ~usable).any():
-                self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
-                                  int((valid & ~usable).sum()))
+            usable = valid & np.isfinite(xy.sum(axis=1) + oop)
             if not usable.all():
+                if (valid & ~usable).any():
+                    self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged "
+                                                      f"valid", int((valid & ~usable).sum()))
                 xy[~usable] = np.nan
-            plane = Plane(np.array([msg.origin, msg.normal, msg.e_x, msg.e_y], float))
+            plane = Plane(msg.plane)
             out = self.stream.step(xy, oop, plane)
             self.stamps.append(msg.stamp_ns)
             self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
@@ -209,18 +210,16 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.publish_event(kind, 0 if f == out.step else 1)
             if out.cycle is not None:
                 self.publish_cycle(header_of(msg.header), out.cycle, out.step)
-            lab = plane.to_lab(out.points[:4])           # shoulder, elbow, wrist, hub in the plane
-            if np.isfinite(lab[2]).all():
-                self.path.append(lab[2])
+            self.path.append((out.points[2], msg.plane))          # planar wrist, drawn in its own frame's plane
             if self.stick_every and out.step % self.stick_every == 0:
-                self.publish_stick(msg.header, lab, plane)
+                self.publish_stick(msg.header, plane.to_lab(out.points[:4]), plane)
 
         def publish_energies(self, raw_header: bytes, number: int, energies: np.ndarray, stamp_ns: int) -> None:
-            rows = energies if self.stream.has_wheel else energies[:2]
-            ok = np.isfinite(rows).all(axis=1)
+            rows = energies.tolist()[:3 if self.stream.has_wheel else 2]
+            ok = [all(map(math.isfinite, r)) for r in rows]
             self.publish(self.pub_energies, self.writer.segment_energies(
-                raw_header, number, SEGMENTS[:len(rows)], rows[:, 0], rows[:, 1], rows[:, 2], ok.tolist(),
-                float(rows[ok].sum())), stamp_ns)
+                raw_header, number, SEGMENTS[:len(rows)], [r[0] for r in rows], [r[1] for r in rows],
+                [r[2] for r in rows], ok, sum(sum(r) for r, v in zip(rows, ok) if v)), stamp_ns)
 
         def publish_event(self, kind: str, back: int) -> None:
             raw_header, number, angles, distance = self.recent[-1 - back]
@@ -252,8 +251,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
         def publish_stick(self, raw_header: bytes, lab: np.ndarray, plane) -> None:
             hub = lab[3]
+            path = wrist_path(self.path)
             lists = [lab[:3], plane.circle(hub, self.stream.params.wheel_radius), plane.circle(hub, self.push_distance),
-                     np.array(self.path, float).reshape(-1, 3)]
+                     path[np.isfinite(path).all(axis=1)]]
             stamp, frame_id = header_fields(raw_header)
             self.publish(self.pub_stick, self.stick_writer.serialize(frame_id, stamp, lists), stamp)
 
