@@ -24,7 +24,13 @@ def test_compiled_common_frames_equal_the_numpy_projection(trial, gap_mode):
                                    gap_mode=gap_mode, fast=f) for f in (True, False))
     taken = []
     common = fast._common
-    fast._common = lambda x: taken.append(1) or common(x)
+
+    def counted(x, v):
+        out = common(x, v)
+        taken.extend([1] if out is not None else [])
+        return out
+
+    fast._common = counted
     worst = 0.0
     for k in range(trial.n_frames):
         a = fast.step(trial.positions[k], trial.valid[k])
@@ -53,8 +59,7 @@ def test_compiled_kinematics_equals_the_numpy_form(trial, rate_estimate):
     worst, nan_frames, cycles = 0.0, 0, 0
     for k in range(trial.n_frames):
         p = proj.step(trial.positions[k], trial.valid[k])
-        xy = np.where(p.valid[:, None], p.xy, np.nan)
-        a, b = fast.step(xy, p.out_of_plane, p.plane), slow.step(xy, p.out_of_plane, p.plane)
+        a, b = (k.step(p.xy, p.valid, p.out_of_plane, p.plane) for k in (fast, slow))
         nan_frames += bool(np.isnan(a.angles).any())
         assert a.events == b.events and (a.rates is None) == (b.rates is None)
         pairs = [(a.angles, b.angles), (a.points, b.points)]

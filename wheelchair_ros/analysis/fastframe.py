@@ -38,9 +38,10 @@ def _unit(v0: float, v1: float, v2: float):
 
 
 @njit(cache=True)
-def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok) -> float:
+def filter_project_common(x, valid, b, a, z, plane_idx, reference, y, local, plane, ok) -> float:
     """Filter, plane and projection of one common frame. Returns the cosine between e_x and the
-    (unit) ``reference``, or :data:`NOT_COMMON` (and nothing changed) if ``x`` holds a non-finite value.
+    (unit) ``reference``, or :data:`NOT_COMMON` (and nothing changed) if a marker is not ``valid``
+    or ``x`` holds a non-finite value.
 
     ``x`` (n, 3) raw positions; ``b`` (s, 3), ``a`` (s, 2) the second-order sections (a0 = 1);
     ``z`` (s, 2, n, 3) the filter state, updated in place; ``plane_idx`` rows of LTUB, RTUB, C7, L5;
@@ -50,6 +51,8 @@ def filter_project_common(x, b, a, z, plane_idx, reference, y, local, plane, ok)
     """
     n = x.shape[0]
     for i in range(n):
+        if not valid[i]:
+            return NOT_COMMON
         for j in range(3):
             if not math.isfinite(x[i, j]):
                 return NOT_COMMON
@@ -98,13 +101,13 @@ def _between(a0, a1, b0, b1):
 
 
 @njit(cache=True)
-def kinematics_frame(xy, oop, plane, rows, state, past_heights, k, lag, dt, c, ang, pts, rates, energies) -> bool:
+def kinematics_frame(xy, valid, oop, plane, rows, state, past_heights, k, lag, dt, c, ang, pts, rates, energies) -> bool:
     """Angles, rates and energies of frame ``k`` (0-based); True when rates exist (from frame 2
     with central differences, ``lag`` 1; from frame 1 with backward ones, ``lag`` 0).
 
-    ``xy`` (n, 2) in-plane coordinates and ``oop`` (n,) distances from the plane of every marker,
-    ``plane`` (4, 3) origin, normal, e_x, e_y; ``rows`` (8,) the rows of TUB, LEP, MEP, RAD, ULN,
-    HUB, L5, RIM (-1: absent, read as NaN). State, updated in place: ``state`` (3, 7) continuous
+    ``xy`` (n, 2) in-plane coordinates, ``valid`` (n,) and ``oop`` (n,) distances from the plane of
+    every marker, ``plane`` (4, 3) origin, normal, e_x, e_y; ``rows`` (8,) the rows of TUB, LEP,
+    MEP, RAD, ULN, HUB, L5, RIM (-1: absent; absent or invalid rows read as NaN). State, updated in place: ``state`` (3, 7) continuous
     angles of frames k-2, k-1, k; ``past_heights`` (3, 2) the lab z of TUB and HUB in the same
     frames. ``c``: the constants of :func:`~wheelchair_ros.analysis.kinematics.energy_constants`.
     Outputs: ``ang`` (7,) this frame's angles, ``pts`` (5, 2) planar shoulder, elbow, wrist, hub,
@@ -113,12 +116,13 @@ def kinematics_frame(xy, oop, plane, rows, state, past_heights, k, lag, dt, c, a
     xy8 = np.empty((8, 2))
     for j in range(8):
         r = rows[j]
-        xy8[j, 0] = xy[r, 0] if r >= 0 else math.nan
-        xy8[j, 1] = xy[r, 1] if r >= 0 else math.nan
+        use = r >= 0 and valid[r]
+        xy8[j, 0] = xy[r, 0] if use else math.nan
+        xy8[j, 1] = xy[r, 1] if use else math.nan
     for j in range(2):
         past_heights[0, j], past_heights[1, j] = past_heights[1, j], past_heights[2, j]
         r = rows[5 * j]
-        past_heights[2, j] = (plane[0, 2] + xy[r, 0] * plane[2, 2] + xy[r, 1] * plane[3, 2]
+        past_heights[2, j] = (plane[0, 2] + xy8[5 * j, 0] * plane[2, 2] + xy8[5 * j, 1] * plane[3, 2]
                               + oop[r] * plane[1, 2])
     sh0, sh1 = xy8[0, 0], xy8[0, 1]
     el0, el1 = 0.5 * (xy8[1, 0] + xy8[2, 0]), 0.5 * (xy8[1, 1] + xy8[2, 1])
@@ -166,14 +170,20 @@ def kinematics_frame(xy, oop, plane, rows, state, past_heights, k, lag, dt, c, a
 
 
 def compile_now() -> None:
-    """Compile (or load from numba's cache) before a stream starts, not at its first frame."""
+    """Compile (or load from numba's cache) before a stream starts, not at its first frame, for the
+    array layouts the stages pass: views of a frame's projection (StreamingAnalyzer) and read-only
+    arrays straight from a message buffer (the nodes)."""
     n = 4
     readonly = np.zeros((n, 3))
-    readonly.flags.writeable = False          # frames read straight from a message buffer are read-only
+    readonly.flags.writeable = False
     for x in (np.zeros((n, 3)), readonly):
-        filter_project_common(x, np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 2, n, 3)), np.arange(4),
-                              np.array([-1.0, 0.0, 0.0]), np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)),
-                              np.empty(n, dtype=np.bool_))
-    kinematics_frame(np.zeros((n, 2)), np.zeros(n), np.zeros((4, 3)), np.zeros(8, dtype=np.int64), np.zeros((3, 7)),
-                     np.zeros((3, 2)), 0, 1, 0.01,
-                     np.zeros(8), np.empty(7), np.empty((5, 2)), np.empty(7), np.empty((3, 3)))
+        filter_project_common(x, np.ones(n, dtype=np.bool_), np.zeros((1, 3)), np.zeros((1, 2)),
+                              np.zeros((1, 2, n, 3)), np.arange(4), np.array([-1.0, 0.0, 0.0]), np.empty((n, 3)),
+                              np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=np.bool_))
+    local = np.zeros((n, 3))
+    message = np.frombuffer(np.zeros(n + 12).tobytes())          # read-only, as a CDR reader gives them
+    for xy, oop, plane in ((local[:, :2], local[:, 2], np.zeros((4, 3))),
+                           (np.zeros((n, 2)), message[:n], message[n:].reshape(4, 3))):
+        kinematics_frame(xy, np.ones(n, dtype=np.bool_), oop, plane, np.zeros(8, dtype=np.int64), np.zeros((3, 7)),
+                         np.zeros((3, 2)), 0, 1, 0.01, np.zeros(8), np.empty(7), np.empty((5, 2)), np.empty(7),
+                         np.empty((3, 3)))

@@ -175,12 +175,14 @@ class StreamingGapFiller:
         self.max_gap = max_gap
         self.last = np.full((n_markers, 3), np.nan)
         self.gap_length = np.zeros(n_markers, dtype=int)
+        self._in_gap = False        # some gap_length is not zero
         self.segments = [list(s) for s in (segments or [])]
         self.reference = [None] * len(self.segments)   # per segment: the last frame in which it was whole
 
     def pass_through(self, x: np.ndarray) -> np.ndarray:
         """The state update of a frame in which every marker is measured (and finite); returns it."""
-        self.gap_length[:] = 0
+        if self._in_gap:
+            self.gap_length, self._in_gap = np.zeros_like(self.gap_length), False
         self.last = np.array(x, dtype=np.float64)    # replaced, never modified in place: safe to share
         self.reference = [self.last] * len(self.segments)
         return self.last
@@ -192,7 +194,7 @@ class StreamingGapFiller:
             return self.pass_through(x), valid, np.zeros(len(x), dtype=int)
         out = np.where(valid[:, None], x, np.nan)
         status = np.where(valid, MEASURED, MISSING)
-        self.gap_length = np.where(valid, 0, self.gap_length + 1)
+        self.gap_length, self._in_gap = np.where(valid, 0, self.gap_length + 1), True
         usable = ~valid & (self.gap_length <= self.max_gap) & np.isfinite(self.last).all(axis=1)
         if self.mode != "flag" and usable.any():
             if self.mode == "bridge":

@@ -154,29 +154,32 @@ class KinematicsStream:
         if fast:
             fastframe.compile_now()
 
-    def step(self, xy: np.ndarray, out_of_plane: np.ndarray, plane: Plane) -> KinematicsFrame:
-        """One frame: ``xy`` (n, 2) in-plane coordinates of every marker (NaN = unavailable)."""
+    def step(self, xy: np.ndarray, valid: np.ndarray, out_of_plane: np.ndarray, plane: Plane) -> KinematicsFrame:
+        """One frame: ``xy`` (n, 2) in-plane coordinates of every marker, ``valid`` (n,) whether
+        each is available, ``out_of_plane`` (n,) its distance from ``plane``."""
         self.frame += 1
         if self.fast:
             ang, pts, rates, energies = np.empty(7), np.empty((5, 2)), np.empty(7), np.empty((3, 3))
-            ready = fastframe.kinematics_frame(xy, out_of_plane, plane.rows, self.rows, self._state, self._heights,
-                                               self.frame, self.lag, self.dt, self._constants, ang, pts, rates,
-                                               energies)
+            ready = fastframe.kinematics_frame(xy, valid, out_of_plane, plane.rows, self.rows, self._state,
+                                               self._heights, self.frame, self.lag, self.dt, self._constants, ang,
+                                               pts, rates, energies)
             rated = self._state[2 - self.lag].copy() if ready else None
             if not ready:
                 rates = energies = None
         else:
-            ang, pts, rated, rates, energies = self._numpy(xy, out_of_plane, plane)
-        d = math.hypot(pts[2, 0] - pts[3, 0], pts[2, 1] - pts[3, 1])
+            ang, pts, rated, rates, energies = self._numpy(xy, valid, out_of_plane, plane)
+        sh, _, wr, hub, _ = pts.tolist()
+        d = math.hypot(wr[0] - hub[0], wr[1] - hub[1])
         events = self.detector.update(self.frame * self.dt, d)
-        omega = rates[2] if rates is not None and self.has_wheel else math.nan
-        cycle = self.cycles.add((pts[0], pts[2], pts[3], ang[0], ang[4], omega), events)
+        omega = float(rates[2]) if rates is not None and self.has_wheel else math.nan
+        a = ang.tolist()
+        cycle = self.cycles.add((sh, wr, hub, a[0], a[4], omega), events)
         return KinematicsFrame(self.frame, ang, pts, d, rated, rates, energies, events, cycle)
 
-    def _numpy(self, xy: np.ndarray, out_of_plane: np.ndarray, plane: Plane):
-        xy8 = np.where((self.rows >= 0)[:, None], xy[self.rows], np.nan)
+    def _numpy(self, xy: np.ndarray, valid: np.ndarray, out_of_plane: np.ndarray, plane: Plane):
+        xy8 = np.where(((self.rows >= 0) & valid[self.rows])[:, None], xy[self.rows], np.nan)
         tub_hub = self.rows[[0, 5]]
-        heights = plane.height(xy[tub_hub], out_of_plane[tub_hub])
+        heights = plane.height(xy8[[0, 5]], out_of_plane[tub_hub])
         sh, el, wr, hub, l5, rim = joint_points(xy8)
         ang = a2.planar_angles(sh, el, wr, hub, l5, rim)
         prev = self._state[2]

@@ -93,13 +93,15 @@ class ProjectionStream:
         self._b, self._a = np.ascontiguousarray(sos[:, :3]), np.ascontiguousarray(sos[:, 4:])
         self.fast = fast
         self._started = False      # every filter channel started: a measured frame can take the fast path
+        self._measured = np.zeros(n_markers, dtype=int)       # the status of a common frame (read-only, shared)
+        self._measured.flags.writeable = False
         if fast:
             fastframe.compile_now()
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
         """One frame (z-up lab positions in chain order): gaps, filter, plane (5.2), Eq. 5.1."""
-        if self.fast and self._started and valid.all():
-            out = self._common(np.asarray(positions, dtype=np.float64))
+        if self.fast and self._started:
+            out = self._common(np.asarray(positions, dtype=np.float64), valid)
             if out is not None:
                 return out
         x, ok, status = self.gaps.step(positions, valid)
@@ -111,17 +113,17 @@ class ProjectionStream:
         ok = ok & np.isfinite(xy).all(axis=1)
         return Projected(y, ok, status, Plane(np.stack([p.origin, p.normal, p.e_x, p.e_y])), xy, local[:, 2])
 
-    def _common(self, x: np.ndarray) -> Projected | None:
+    def _common(self, x: np.ndarray, valid: np.ndarray) -> Projected | None:
         n = len(x)
         y, local, plane, ok = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=bool)
-        along = fastframe.filter_project_common(x, self._b, self._a, self.filter.state, self._plane_idx,
+        along = fastframe.filter_project_common(x, valid, self._b, self._a, self.filter.state, self._plane_idx,
                                                 self._reference_unit, y, local, plane, ok)
         if along == fastframe.NOT_COMMON:
             return None
         self.gaps.pass_through(x)
         if abs(along) < MIN_REFERENCE_ALIGNMENT:
             check_reference_alignment(along, self._reference)
-        return Projected(y, ok, np.zeros(n, dtype=int), Plane(plane), local[:, :2], local[:, 2])
+        return Projected(y, ok, self._measured, Plane(plane), local[:, :2], local[:, 2])
 
 
 def height(plane: SagittalPlane, xy: np.ndarray, out_of_plane: np.ndarray) -> np.ndarray:

@@ -133,8 +133,7 @@ class StreamingAnalyzer:
         self.frame += 1
         pos, ok, _ = self.normaliser.step(self.normaliser.labels, positions, valid)
         p = self.projection.step(pos, ok)
-        xy = p.xy if p.valid.all() else np.where(p.valid[:, None], p.xy, np.nan)
-        return StreamFrame(self.frame, p, self.kinematics.step(xy, p.out_of_plane, p.plane))
+        return StreamFrame(self.frame, p, self.kinematics.step(p.xy, p.valid, p.out_of_plane, p.plane))
 
 
 @dataclass(frozen=True)

@@ -192,13 +192,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if unknown:
                 self.guard.report(g.UNKNOWN_NAME, f"frame {msg.frame_number}: {list(unknown)} ignored", len(unknown))
             usable = valid & np.isfinite(xy.sum(axis=1) + oop)
-            if not usable.all():
-                if (valid & ~usable).any():
-                    self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged "
-                                                      f"valid", int((valid & ~usable).sum()))
-                xy[~usable] = np.nan
+            if not usable.all() and (valid & ~usable).any():
+                self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
+                                  int((valid & ~usable).sum()))
             plane = Plane(msg.plane)
-            out = self.stream.step(xy, oop, plane)
+            out = self.stream.step(xy, usable, oop, plane)
             self.stamps.append(msg.stamp_ns)
             self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
