@@ -42,6 +42,26 @@ def test_the_rate_is_the_sources_and_a_configured_one_only_checks_it():
     assert dropped.rate == pytest.approx(70.0, rel=1e-8)        # stamps rounded to the nanosecond
 
 
+def test_jittering_stamps_are_timed_with_their_uncertainty():
+    """Stamps taken on receipt (a live driver without capture times) jitter by tens of microseconds:
+    the rate they give is uncertain by more than 0.1 %, so a configured rate that agrees within that
+    uncertainty is the better value, and one outside it is still refused."""
+    rng = np.random.default_rng(3)
+    stamps = [round(k * 1e6 + rng.uniform(-40e3, 40e3)) for k in range(RATE_FRAMES)]     # 1 kHz, +-40 us
+    alone = StreamRate()
+    for k, st in enumerate(stamps):
+        alone.frame(st, k)
+    assert alone.rate == pytest.approx(1000.0, rel=0.01) and "the stamps jitter" in alone.origin
+    told = StreamRate(configured=1000.0)
+    for k, st in enumerate(stamps):
+        told.frame(st, k)
+    assert told.rate == 1000.0 and told.origin.startswith("configured")
+    wrong = StreamRate(configured=1200.0)
+    with pytest.raises(RateMismatchError, match="1200 Hz"):
+        for k, st in enumerate(stamps):
+            wrong.frame(st, k)
+
+
 def test_frame_normaliser_maps_labels_and_turns_y_up_into_z_up():
     ms = markerset.load_marker_set(ROOT / "config" / "markers_yup.yaml")
     trial, _ = synth.generate(synth.SynthConfig(duration=0.1, n_gaps=0))

@@ -48,19 +48,28 @@ def to_z_up(positions: np.ndarray, up_axis: str = "z") -> np.ndarray:
     raise ValueError(f"up_axis must be 'x', 'y' or 'z', got {up_axis!r}")
 
 
-def rate_from_stamps(stamps_ns: list[int], frame_numbers: list[int]) -> float:
-    """Sampling rate (Hz) from a stream's first frames: frames spanned over time spanned."""
+def rate_from_stamps(stamps_ns: list[int], frame_numbers: list[int]) -> tuple[float, float]:
+    """Sampling rate (Hz) from a stream's first frames, frames spanned over time spanned, and its
+    relative uncertainty: stamps that jitter (taken on receipt, not at capture) move the span by up
+    to twice the largest departure of one interval from the median interval."""
     frames, span = frame_numbers[-1] - frame_numbers[0], stamps_ns[-1] - stamps_ns[0]
     if frames <= 0 or span <= 0:
         raise AnalysisError(f"cannot time the stream: {len(stamps_ns)} frames span {frames} frame numbers "
                             f"and {span} ns")
-    return frames * 1e9 / span
+    per_frame = np.diff(stamps_ns) / np.diff(frame_numbers)
+    jitter = float(np.max(np.abs(per_frame - np.median(per_frame))))
+    return frames * 1e9 / span, 2.0 * jitter / span
 
 
-def check_rate(configured: float, source: float, origin: str) -> float:
-    """The rate to use: the source's; a configured one (> 0) must agree with it (RateMismatchError)."""
-    if configured > 0 and abs(configured / source - 1) > RATE_TOLERANCE:
-        raise RateMismatchError(configured, source, origin)
+def check_rate(configured: float, source: float, origin: str, uncertainty: float = 0.0) -> float:
+    """The rate to use: the source's; a configured one (> 0) must agree with it within
+    :data:`RATE_TOLERANCE`, or within ``uncertainty`` (relative) when the source's is only timed from
+    jittering stamps, and is then the better value (RateMismatchError otherwise)."""
+    if configured > 0:
+        if abs(configured / source - 1) > max(RATE_TOLERANCE, uncertainty):
+            raise RateMismatchError(configured, source, origin)
+        if uncertainty > RATE_TOLERANCE:
+            return configured
     return source
 
 
@@ -81,7 +90,8 @@ class StreamRate:
 
     def announce(self, hz: float) -> float | None:
         if self.rate is None and hz > 0:
-            self._settle(hz, "announced by the source")
+            self.rate, self.origin = check_rate(self.configured, hz, "announced by the source"), \
+                "announced by the source"
         return self.rate
 
     def frame(self, stamp_ns: int, number: int) -> float | None:
@@ -89,12 +99,13 @@ class StreamRate:
             self._stamps.append(stamp_ns)
             self._numbers.append(number)
             if len(self._stamps) >= RATE_FRAMES:
-                self._settle(rate_from_stamps(self._stamps, self._numbers),
-                             f"timed from the stamps of its first {len(self._stamps)} frames")
+                hz, uncertainty = rate_from_stamps(self._stamps, self._numbers)
+                timed = f"timed from the stamps of its first {len(self._stamps)} frames"
+                if uncertainty > RATE_TOLERANCE:
+                    timed += f" ({hz:.6g} Hz, to {uncertainty * 100:.2g} %: the stamps jitter)"
+                self.rate = check_rate(self.configured, hz, timed, uncertainty)
+                self.origin = timed if self.rate == hz else f"configured, which the source's stamps agree with ({timed})"
         return self.rate
-
-    def _settle(self, hz: float, origin: str) -> None:
-        self.rate, self.origin = check_rate(self.configured, hz, origin), origin
 
 
 class LabelMap:
