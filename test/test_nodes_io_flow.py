@@ -228,8 +228,9 @@ def test_a_real_recording_replays_completely_and_equals_the_causal_twin(tmp_path
     trial = ROOT / "test" / "data" / "ktk" / "kinematics_racing_propulsion.c3d"
     markers = ROOT / "test" / "data" / "ktk" / "markers_ktk_standin.yaml"
     causal_files(trial, markers, tmp_path / "causal")
-    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "3",
-                            "--record", str(tmp_path / "out"), timeout=120)
+    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "5",
+                            "--record", str(tmp_path / "out"),
+                            "--nodes", "marker_source,filter_projection,kinematics,recorder", timeout=120)
     assert rc == 0, text
     assert "complete: every stage took in every frame" in text, text
     assert "sampling rate 69.9926 Hz, announced by the source" in text, text

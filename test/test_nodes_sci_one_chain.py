@@ -50,8 +50,9 @@ def replay(tmp_path_factory):
     trial, markers = y_up_trial(tmp)
     causal = tmp / "causal"
     causal_files(trial, markers, causal)
-    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "3",
-                            "--record", str(tmp / "rec"), timeout=150)
+    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "5", "--record",
+                            str(tmp / "rec"), "--nodes", "marker_source,filter_projection,kinematics,recorder",
+                            timeout=150)
     assert rc == 0, text
     (bag,) = (tmp / "rec").iterdir()
     return bag, causal, text
@@ -70,7 +71,7 @@ def test_a_configured_rate_that_contradicts_the_source_fails_at_once_naming_both
     params = tmp_path / "pipeline.yaml"
     params.write_text(yaml.safe_dump(cfg))
     rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--params-file", str(params),
-                            timeout=90)
+                            "--nodes", "marker_source,filter_projection", timeout=90)
     assert rc == 1, text
     lines = [x for x in text.splitlines() if "configured rate 120 Hz differs from the source's 70 Hz" in x]
     assert lines, text
@@ -99,7 +100,7 @@ def test_a_stage_error_on_one_frame_is_counted_and_the_node_keeps_running(tmp_pa
             if k == bad:
                 msg.positions[list(msg.names).index("C7")].y += 1e4
             w.write(topic, serialize_message(msg), m.log_time_ns)
-    rc, text = run_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--rate", "3", "--record", str(tmp_path / "rec"),
+    rc, text = run_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--rate", "5", "--record", str(tmp_path / "rec"),
                             "--nodes", "marker_source,filter_projection,recorder", timeout=120)
     assert rc == 0, text
     assert len(re.findall(r"\(stage_error\): .*AnalysisError: horizon_reference", text)) == 1, text   # logged once

@@ -38,16 +38,16 @@ def _unit(v0: float, v1: float, v2: float):
 
 
 @njit(cache=True)
-def filter_project_common(x, valid, b, a, z, plane_idx, reference, y, local, plane, ok) -> float:
+def filter_project_common(x, valid, b, a, z, plane_idx, reference, y, xy, oop, plane, ok) -> float:
     """Filter, plane and projection of one common frame. Returns the cosine between e_x and the
     (unit) ``reference``, or :data:`NOT_COMMON` (and nothing changed) if a marker is not ``valid``
     or ``x`` holds a non-finite value.
 
     ``x`` (n, 3) raw positions; ``b`` (s, 3), ``a`` (s, 2) the second-order sections (a0 = 1);
     ``z`` (s, 2, n, 3) the filter state, updated in place; ``plane_idx`` rows of LTUB, RTUB, C7, L5;
-    ``reference`` the unit horizon reference (3,). Outputs: ``y`` (n, 3) filtered positions, ``local``
-    (n, 3) coordinates along e_x, e_y and the normal about TubMid, ``plane`` (4, 3) origin,
-    normal, e_x, e_y, ``ok`` (n,) finite in-plane coordinates.
+    ``reference`` the unit horizon reference (3,). Outputs: ``y`` (n, 3) filtered positions, ``xy``
+    (n, 2) coordinates along e_x, e_y about TubMid and ``oop`` (n,) along the normal, ``plane``
+    (4, 3) origin, normal, e_x, e_y, ``ok`` (n,) finite in-plane coordinates.
     """
     n = x.shape[0]
     for i in range(n):
@@ -83,10 +83,10 @@ def filter_project_common(x, valid, b, a, z, plane_idx, reference, y, local, pla
     plane[3, 0], plane[3, 1], plane[3, 2] = y0, y1, y2
     for i in range(n):
         v0, v1, v2 = y[i, 0] - o0, y[i, 1] - o1, y[i, 2] - o2
-        local[i, 0] = v0 * x0 + v1 * x1 + v2 * x2
-        local[i, 1] = v0 * y0 + v1 * y1 + v2 * y2
-        local[i, 2] = v0 * n0 + v1 * n1 + v2 * n2
-        ok[i] = math.isfinite(local[i, 0]) and math.isfinite(local[i, 1])
+        xy[i, 0] = v0 * x0 + v1 * x1 + v2 * x2
+        xy[i, 1] = v0 * y0 + v1 * y1 + v2 * y2
+        oop[i] = v0 * n0 + v1 * n1 + v2 * n2
+        ok[i] = math.isfinite(xy[i, 0]) and math.isfinite(xy[i, 1])
     return x0 * reference[0] + x1 * reference[1] + x2 * reference[2]
 
 
@@ -169,21 +169,21 @@ def kinematics_frame(xy, valid, oop, plane, rows, state, past_heights, k, lag, d
     return True
 
 
-def compile_now() -> None:
-    """Compile (or load from numba's cache) before a stream starts, not at its first frame, for the
-    array layouts the stages pass: views of a frame's projection (StreamingAnalyzer) and read-only
-    arrays straight from a message buffer (the nodes)."""
+def compile_projection() -> None:
+    """Compile (or load from numba's cache) the projection kernel before a stream starts, for frames
+    held in writable arrays and read-only ones straight from a message buffer."""
     n = 4
     readonly = np.zeros((n, 3))
     readonly.flags.writeable = False
     for x in (np.zeros((n, 3)), readonly):
         filter_project_common(x, np.ones(n, dtype=np.bool_), np.zeros((1, 3)), np.zeros((1, 2)),
                               np.zeros((1, 2, n, 3)), np.arange(4), np.array([-1.0, 0.0, 0.0]), np.empty((n, 3)),
-                              np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=np.bool_))
-    local = np.zeros((n, 3))
-    message = np.frombuffer(np.zeros(n + 12).tobytes())          # read-only, as a CDR reader gives them
-    for xy, oop, plane in ((local[:, :2], local[:, 2], np.zeros((4, 3))),
-                           (np.zeros((n, 2)), message[:n], message[n:].reshape(4, 3))):
-        kinematics_frame(xy, np.ones(n, dtype=np.bool_), oop, plane, np.zeros(8, dtype=np.int64), np.zeros((3, 7)),
-                         np.zeros((3, 2)), 0, 1, 0.01, np.zeros(8), np.empty(7), np.empty((5, 2)), np.empty(7),
-                         np.empty((3, 3)))
+                              np.empty((n, 2)), np.empty(n), np.empty((4, 3)), np.empty(n, dtype=np.bool_))
+
+
+def compile_kinematics() -> None:
+    """Compile (or load from numba's cache) the kinematics kernel (C-contiguous, writable arrays)."""
+    n = 4
+    kinematics_frame(np.zeros((n, 2)), np.ones(n, dtype=np.bool_), np.zeros(n), np.zeros((4, 3)),
+                     np.zeros(8, dtype=np.int64), np.zeros((3, 7)), np.zeros((3, 2)), 0, 1, 0.01, np.zeros(8),
+                     np.empty(7), np.empty((5, 2)), np.empty(7), np.empty((3, 3)))

@@ -152,7 +152,7 @@ class KinematicsStream:
         self._heights = np.full((3, 2), np.nan)                   # shoulder and hub heights of the same
         self._diff = STREAMING_DIFFERENCES[rate_estimate](self.dt)
         if fast:
-            fastframe.compile_now()
+            fastframe.compile_kinematics()
 
     def step(self, xy: np.ndarray, valid: np.ndarray, out_of_plane: np.ndarray, plane: Plane) -> KinematicsFrame:
         """One frame: ``xy`` (n, 2) in-plane coordinates of every marker, ``valid`` (n,) whether

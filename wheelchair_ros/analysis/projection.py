@@ -96,7 +96,7 @@ class ProjectionStream:
         self._measured = np.zeros(n_markers, dtype=int)       # the status of a common frame (read-only, shared)
         self._measured.flags.writeable = False
         if fast:
-            fastframe.compile_now()
+            fastframe.compile_projection()
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
         """One frame (z-up lab positions in chain order): gaps, filter, plane (5.2), Eq. 5.1."""
@@ -108,22 +108,23 @@ class ProjectionStream:
         y = self.filter.step(x, ok)
         self._started = bool(self.filter.started.all())
         p = sagittal_plane(*y[self._plane_idx], self._reference)
-        local = (y - p.origin) @ np.array([p.e_x, p.e_y, p.normal]).T
-        xy = local[:, :2]
+        v = y - p.origin
+        xy, oop = v @ np.array([p.e_x, p.e_y]).T, v @ p.normal
         ok = ok & np.isfinite(xy).all(axis=1)
-        return Projected(y, ok, status, Plane(np.stack([p.origin, p.normal, p.e_x, p.e_y])), xy, local[:, 2])
+        return Projected(y, ok, status, Plane(np.stack([p.origin, p.normal, p.e_x, p.e_y])), xy, oop)
 
     def _common(self, x: np.ndarray, valid: np.ndarray) -> Projected | None:
         n = len(x)
-        y, local, plane, ok = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, 3)), np.empty(n, dtype=bool)
+        y, xy, oop = np.empty((n, 3)), np.empty((n, 2)), np.empty(n)
+        plane, ok = np.empty((4, 3)), np.empty(n, dtype=bool)
         along = fastframe.filter_project_common(x, valid, self._b, self._a, self.filter.state, self._plane_idx,
-                                                self._reference_unit, y, local, plane, ok)
+                                                self._reference_unit, y, xy, oop, plane, ok)
         if along == fastframe.NOT_COMMON:
             return None
         self.gaps.pass_through(x)
         if abs(along) < MIN_REFERENCE_ALIGNMENT:
             check_reference_alignment(along, self._reference)
-        return Projected(y, ok, self._measured, Plane(plane), local[:, :2], local[:, 2])
+        return Projected(y, ok, self._measured, Plane(plane), xy, oop)
 
 
 def height(plane: SagittalPlane, xy: np.ndarray, out_of_plane: np.ndarray) -> np.ndarray:

@@ -88,7 +88,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from rclpy.node import Node
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
-    from wheelchair_ros.analysis.fastframe import compile_now
+    from wheelchair_ros.analysis.fastframe import compile_projection
     from wheelchair_ros.analysis.normalise import FrameNormaliser
     from wheelchair_ros.analysis.projection import ProjectionStream
     from wheelchair_ros.nodes.cdr import MarkerWriter, capture_stamp_reader
@@ -115,7 +115,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.reader, self.writer = MarkerFrameReader(), MarkerWriter()
             self.normaliser: FrameNormaliser | None = None
             self.chain: ProjectionStream | None = None
-            compile_now()        # the compiled path is ready before the first frame arrives
+            compile_projection()     # the compiled path is ready before the first frame arrives
             self.topics = [self.resolve_topic_name(t) for t in ("markers/raw", "markers/filtered", "sagittal")]
             self.stamp_of = capture_stamp_reader(MarkerFrame)
             self.flow = ProgressReporter(self, NODE_NAME, inputs=["markers/raw"])

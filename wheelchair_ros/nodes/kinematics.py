@@ -83,7 +83,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
     from wheelchair_msgs.msg import CycleSummary, SagittalFrame, SegmentEnergies, StrokeEvent, StrokeParameters
     from wheelchair_ros.analysis.clinical import WHEEL_SPEED_DEFINITIONS, DEFAULT_WHEEL_SPEED, clinical_parameters
-    from wheelchair_ros.analysis.fastframe import compile_now
+    from wheelchair_ros.analysis.fastframe import compile_kinematics
     from wheelchair_ros.analysis.kinematics import KinematicsStream
     from wheelchair_ros.analysis.normalise import FrameNormaliser
     from wheelchair_ros.analysis.projection import Plane
@@ -133,7 +133,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
             self.cycle_index = -1
             self.test_delay = float(self.declare_parameter("test_delay_per_frame", 0.0).value)  # [s] tests only
-            compile_now()
+            compile_kinematics()     # ready before the first frame
             self.stamp_of = capture_stamp_reader(SagittalFrame)
             self.sagittal_topic = self.resolve_topic_name("sagittal")
             self.flow = ProgressReporter(self, NODE_NAME, inputs=["sagittal"])
@@ -195,8 +195,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             if not usable.all() and (valid & ~usable).any():
                 self.guard.report(g.NAN_POSITION, f"frame {msg.frame_number}: non-finite coordinates flagged valid",
                                   int((valid & ~usable).sum()))
-            plane = Plane(msg.plane)
-            out = self.stream.step(xy, usable, oop, plane)
+            plane = Plane(np.array(msg.plane))                    # writable copies: the kernel's one layout
+            out = self.stream.step(xy, usable, np.array(oop, dtype=float), plane)
             self.stamps.append(msg.stamp_ns)
             self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:
