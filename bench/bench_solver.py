@@ -4,8 +4,8 @@ thesis-style baseline measured in the same run.
 Baseline (thesis 7.2): finite-difference Newton on the initial velocities, one scipy solve_ivp
 (DOP853, rtol 1e-10) run of the model's reference equations per column of the Jacobian, with step
 halving; Release 1 is solved at the lock time the library's rule chose (the baseline does not
-search the family, which favours it), Release 2 is seeded by solve_bvp as the scipy prototype of
-THESIS_NOTES fact 16 had to be.  Both get the same straight-line first guesses for a cold stroke;
+search the family, which favours it), Release 2 is seeded by solve_bvp as the scipy prototype
+(docs/modelling-choices.md#ledger-choices) had to be.  Both get the same straight-line first guesses for a cold stroke;
 for the grid both walk the cells in the same serpentine order from the neighbouring solution.
 
 JIT compilation is excluded from the medians and reported separately: a child process with an

@@ -2,7 +2,7 @@
 # (upper arm, forearm; a high-level injury, thesis 6.2) and one wheel.
 # Units: SI; angles in degrees where the key ends in _deg.
 name: athlete_piston
-body_mass: 76.9            # kg (THESIS_NOTES fact 9: 2.077 kg is 2.7 %, 1.692 kg is 2.2 %)
+body_mass: 76.9            # kg (docs/modelling-choices.md#body-mass: 2.077 kg is 2.7 %, 1.692 kg is 2.2 %)
 gravity: 9.81              # m/s^2 (thesis 4.5.2)
 segments:
   - name: upper_arm        # Table 4.2
@@ -23,16 +23,16 @@ segments:
     distal_radius: 0.029
     joint_viscosity: 0.0   # at the elbow
 joint_ranges:
-  - proximal: upper_arm    # elbow: angle = 180 - (th_upper_arm - th_forearm) (THESIS_NOTES fact 3)
+  - proximal: upper_arm    # elbow: angle = 180 - (th_upper_arm - th_forearm) (docs/modelling-choices.md#joint-angle-form)
     distal: forearm
     min_deg: 25.0          # thesis Figure 6.5's example range
     max_deg: 180.0
 wheel:
   mass: 1.538              # Table 4.3
   radius: 0.328            # wheel radius: disk inertia and distance travelled (Table 4.3)
-  pushrim_radius: 0.186    # NOT Table 4.3's 0.328: solved from Table 9.1 (THESIS_NOTES fact 2)
+  pushrim_radius: 0.186    # NOT Table 4.3's 0.328: solved from Table 9.1 (docs/modelling-choices.md#pushrim-radius)
   attached_to: forearm     # the wrist holds the rim during push (thesis 6.5.2)
-  chair_mass: 3.167        # Table 4.3; sets m_rest (hub potential energy only, fact 9)
+  chair_mass: 3.167        # Table 4.3; sets m_rest (hub potential energy only, docs/modelling-choices.md#body-mass)
   free_deceleration_deg: 72.19  # deg/s^2, the coasting wheel (Eq. 3.1)
   hub:                     # fixed hub relative to the shoulder (thesis 9.1, items 2-3)
     distance: 0.490

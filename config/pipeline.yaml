@@ -71,7 +71,7 @@
   ros__parameters:
     # rate: the source's, as for filter_projection (central differences use 1/rate)
     marker_set: ""
-    push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, THESIS_NOTES fact 2)
+    push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, docs/modelling-choices.md#pushrim-radius)
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
     rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
     wheel_speed: eq31        # clinical parameter 1 on `cycles`: eq31 (cycle mean + Eq. 3.1 roller deceleration) or at_release

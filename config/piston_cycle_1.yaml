@@ -10,8 +10,8 @@ system: athlete_piston.yaml
 # Pushrim radius R_p (m).  NOT the 0.328 m of Table 4.3 (the wheel radius, used for the disk
 # inertia and the distance travelled): with 0.328 m the wrist cannot reach the rim.  0.186 m is
 # what the fixed-hub constraint and the Table 9.1 post-impact velocities imply
-# (THESIS_NOTES fact 2).  With it the release elbow is 162.4 deg, past the 160-deg Release 1 limit
-# (fact 4); 0.1807 m would put it exactly at 160 deg.
+# (docs/modelling-choices.md#pushrim-radius).  With it the release elbow is 162.4 deg, past the 160-deg Release 1 limit
+# (docs/modelling-choices.md#release-elbow-past-the-limit); 0.1807 m would put it exactly at 160 deg.
 pushrim_radius_m: 0.186
 
 parameters:
@@ -27,7 +27,7 @@ parameters:
   # the arm's energy, the arm loses 1.608 J of potential energy between (-31, -51) and the
   # contact, so after its +2.297 J Release 1 -> Release 2 jump it reaches contact with at least
   # 3.905 J, not 3.702 J.  The phase has one solution below 40 rad/s, and no single input
-  # (fact 2's contact angles, Release 1 = 0.17 s, g, Dempster COM, body-mass masses) closes the
+  # (the contact angles of docs/modelling-choices.md#pushrim-radius, Release 1 = 0.17 s, g, Dempster COM, body-mass masses) closes the
   # gap; a 0.270 s Release 2 would, at the price of a 2.15 J jump.  Nothing is tuned here
   # (test/test_solver_release2_gap.py).
   contact_angle_deg: 37.711    # 6) wheel (segment) horizon angle at pushrim contact
@@ -36,14 +36,14 @@ parameters:
   upper_arm_end_deg: -31.0     # 9) upper-arm horizon angle at the end of Release 1
   # 10) Release 1 time.  Section 9.1 reads 0.175 s off Figure 9.4; the section 9.2 solution was
   # probably computed with 0.17 s (Table 9.3 labels it "0.17, -31, 160" and Table 9.2's -31 row
-  # interpolates to 39.846 J there; THESIS_NOTES fact 14).  Try it with --set release1_time_s=0.17.
+  # interpolates to 39.846 J there; docs/modelling-choices.md#release-1-time).  Try it with --set release1_time_s=0.17.
   release1_time_s: 0.175
 
 solver:
   # Release 1 ends on the elbow-lock manifold, so its solutions form a one-parameter family
-  # indexed by the lock time (fact 12).  null: the member of least stroke muscle energy
+  # indexed by the lock time (docs/modelling-choices.md#lock-rule).  null: the member of least stroke muscle energy
   # (rule min_cost); a number (s after release) fixes the lock time.
   lock_time_s: null
   # A release elbow on or past the limit: arm_from_inside arms the limit when the elbow first
-  # comes back inside (fact 13); strict refuses such a start.
+  # comes back inside (docs/modelling-choices.md#limit-policy); strict refuses such a start.
   limit_policy: arm_from_inside

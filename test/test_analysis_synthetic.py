@@ -1,6 +1,6 @@
 """Acceptance on synthetic trials with known truth (issue 5, 'what must be shown').
 
-Noise 1 mm RMS per coordinate; skin artefact 1 mm amplitude per coordinate on every body marker
+Noise 1 mm RMS per coordinate; skin artefact of 1 mm amplitude per coordinate on every body marker
 (a smooth sinusoid at the cycle frequency, random phase per marker and axis); 6 short occlusions;
 plane tilted 4 deg (roll) and 3 deg (yaw); wheels cambered 10 deg.
 """
@@ -50,7 +50,7 @@ def test_joint_angles_within_one_degree(case):
     assert rms_deg(res.angles["shoulder_angle"], shoulder) < 1.0
     # 3D Grood-Suntay elbow flexion: 0 = straight, so 2D elbow = 180 deg - flexion
     assert rms_deg(np.pi - res.joint3d["elbow"].flexion, elbow) < 1.0
-    # fact 3: elbow = 180 - (theta_up - theta_fore) in the planar model
+    # docs/modelling-choices.md#joint-angle-form: elbow = 180 - (theta_up - theta_fore) in the planar model
     assert rms_deg(elbow, np.pi - (truth.theta_up - truth.theta_fore), 0) < 1e-9
     # pushrim contact angle alpha_wh (Eq. 5.4)
     alpha = a2.pushrim_contact_angle(truth.elbow, truth.wrist, truth.hub)

@@ -15,7 +15,7 @@ from wheelchair_ros.model import (FixedHub, JointLimit, JointRange, build_system
 def test_elbow_angle_convention():
     arm = build_system(config("athlete_piston"), "none")
     lock = JointLimit(arm, "upper_arm", "forearm", math.radians(160), "max")
-    assert math.degrees(lock.angle(np.radians([-31.0, -51.0]))) == pytest.approx(160.0)  # fact 3
+    assert math.degrees(lock.angle(np.radians([-31.0, -51.0]))) == pytest.approx(160.0)  # docs/modelling-choices.md#joint-angle-form
     assert math.degrees(lock.angle(np.radians([-43.575, -85.825]))) == pytest.approx(137.75)
 
 

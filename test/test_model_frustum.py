@@ -1,5 +1,5 @@
 """Frustum inertia (thesis Appendix A) against numerical integration, the thesis's own
-mu/sigma closed forms, and Table 4.5 (THESIS_NOTES fact 8)."""
+mu/sigma closed forms, and Table 4.5 (docs/modelling-choices.md#frustum-inertia)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ from model_fixtures import config, sympy_model
 from wheelchair_ros.model import (FixedHub, JointLimit, build_system, impact, kinetic_energy,
                                   mass_matrix, project_velocity, pushrim_contact, tangent_basis)
 
-CONTACT = np.radians([-43.575, -85.825, 37.711])          # THESIS_NOTES fact 2
+CONTACT = np.radians([-43.575, -85.825, 37.711])          # docs/modelling-choices.md#pushrim-radius
 PRE = np.array([-509.160, 686.557, 1211.613])              # Table 9.1, deg/s
 POST = np.array([-788.842, 1016.789, 940.960])
 
@@ -80,7 +80,7 @@ def test_elbow_lock_impact():
 
 
 def test_table_9_1_pushrim_projection():
-    """THESIS_NOTES fact 2: with the hub at the chain's end, Table 9.1 within 0.1 %."""
+    """docs/modelling-choices.md#pushrim-radius: with the hub at the chain's end, Table 9.1 within 0.1 %."""
     push = build_system(config("athlete_piston"), "attached")
     recovery = build_system(config("athlete_piston"), "free")
     hub = FixedHub.at_configuration(push, CONTACT)
@@ -92,7 +92,7 @@ def test_table_9_1_pushrim_projection():
 
 
 def test_pushrim_contact_energy_and_impulse():
-    """Fact 7: pre-impact kinetic energy from the recovery system, post from the push system."""
+    """docs/modelling-choices.md#impact-systems: pre-impact kinetic energy from the recovery system, post from the push system."""
     res = pushrim_contact(config("athlete_piston"), CONTACT, np.radians(PRE))
     recovery = build_system(config("athlete_piston"), "free")
     push = build_system(config("athlete_piston"), "attached")
@@ -122,7 +122,7 @@ def test_pushrim_contact_energy_and_impulse():
 
 
 def test_push_start_velocities_lie_in_tangent_space():
-    """Fact 2: the thesis's Push start velocities are tangent at the contact configuration."""
+    """docs/modelling-choices.md#pushrim-radius: the thesis's Push start velocities are tangent at the contact configuration."""
     push = build_system(config("athlete_piston"), "attached")
     a = tangent_basis(FixedHub.at_configuration(push, CONTACT).jacobian(CONTACT))[:, 0]
     scaled = np.degrees(a * (math.radians(272.450) / a[2]))

@@ -24,8 +24,8 @@ def test_ik_closes_the_push_chain_on_the_flexed_branch():
     bc = boundary_configurations(p, ARM, DECEL)
     for q in (bc.contact, bc.release):
         assert np.linalg.norm(_chain_end(q) - hub) < 1e-12
-        assert q[1] < q[0]  # flexed elbow (THESIS_NOTES fact 3)
-    # fact 2's rounded contact angles (-43.575, -85.825) leave the hub 0.65 mm off; IK is close
+        assert q[1] < q[0]  # flexed elbow (docs/modelling-choices.md#joint-angle-form)
+    # the rounded contact angles (-43.575, -85.825) of docs/modelling-choices.md#pushrim-radius leave the hub 0.65 mm off; IK is close
     assert np.allclose(np.degrees(bc.contact[:2]), [-43.575, -85.825], atol=0.25)
     assert math.degrees(bc.contact[2]) == pytest.approx(37.711)
 
@@ -34,10 +34,10 @@ def test_release_elbow_past_limit_and_the_exact_radius():
     bc = boundary_configurations(StrokeParameters(), ARM, DECEL)
     # regression baselines from this IK, 2026-12-17: release elbow 162.393 deg at R_p = 0.186 m; 0.1807 m
     # is the radius that puts it at 160 deg (159.999 deg)
-    assert math.degrees(elbow_angle(*bc.release[:2])) == pytest.approx(162.4, abs=0.05)  # fact 4
+    assert math.degrees(elbow_angle(*bc.release[:2])) == pytest.approx(162.4, abs=0.05)  # docs/modelling-choices.md#release-elbow-past-the-limit
     geo = ArmGeometry(0.275, 0.253, 0.1807)
     bc = boundary_configurations(StrokeParameters(), geo, DECEL)
-    assert math.degrees(elbow_angle(*bc.release[:2])) == pytest.approx(160.0, abs=0.01)  # fact 13
+    assert math.degrees(elbow_angle(*bc.release[:2])) == pytest.approx(160.0, abs=0.01)  # docs/modelling-choices.md#release-elbow-past-the-limit
 
 
 def test_release1_end_on_the_lock_manifold_and_durations():

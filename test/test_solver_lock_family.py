@@ -1,4 +1,4 @@
-"""The Release 1 family made visible (THESIS_NOTES fact 12): lock_family and `solve --lock-family`."""
+"""The Release 1 family made visible (docs/modelling-choices.md#lock-rule): lock_family and `solve --lock-family`."""
 
 import json
 import pathlib
@@ -32,7 +32,7 @@ def test_family_along_the_lock_time(family):
     muscle = np.array([m.muscle_energy for m in ok])
     assert np.all(np.diff(t) > 0) and np.all(loss >= 0.0)
     assert np.all(np.diff(loss) > 0) and np.all(np.diff(muscle) > 0)
-    # fact 12's invariant: release jump minus lock loss, R1 -> R2 and braking stay put, so the
+    # the family's invariant (docs/modelling-choices.md#lock-rule): release jump minus lock loss, R1 -> R2 and braking stay put, so the
     # muscle total minus the lock loss is the same for every member
     assert np.ptp(muscle - loss) < 1e-4
     assert loss[0] < 0.05 and loss[-1] > 0.5

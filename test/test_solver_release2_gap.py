@@ -14,7 +14,7 @@ Findings (Piston Cycle 1, R_p = 0.186 m, Table 4.2 point masses, g = 9.81 m/s^2)
   below 40 rad/s (found from every converging first guess of a grid, by multiple shooting and by
   relaxation), and that solution has the shape the thesis describes (upper arm highest, about
   -9 deg, 0.117 s into the phase);
-* none of the candidate inputs closes the gap on its own: fact 2's contact angles, the 0.17 s
+* none of the candidate inputs closes the gap on its own: the contact angles of docs/modelling-choices.md#pushrim-radius, the 0.17 s
   Release 1 variant (Release 2 = 0.28 s), standard gravity, Dempster's centre-of-mass fractions
   all leave >= 1.5 % on an arm entry.
 """
@@ -96,7 +96,7 @@ def test_table_9_1_contradicts_energy_conservation_in_release2(r2):
     # the thesis's jump alone (Release 1 ending at rest) already needs more than Table 9.1 holds
     needed = THESIS_R1_R2_JUMP + drop
     assert needed - ke_table > 0.2
-    # the same holds at fact 2's contact angles (the configuration Table 9.1's post-impact row implies)
+    # the same holds at the contact angles of docs/modelling-choices.md#pushrim-radius (the configuration Table 9.1's post-impact row implies)
     q_fact2 = np.radians([-43.575, -85.825])
     drop2 = potential_energy(S.arm, q_start) - potential_energy(S.arm, q_fact2)
     assert THESIS_R1_R2_JUMP + drop2 - kinetic_energy(S.arm, q_fact2, TABLE_9_1_PRE_ARM) > 0.2
@@ -135,7 +135,7 @@ def test_no_single_candidate_input_closes_the_gap(params):
     cfg = load_config(params.system)
     up, fore = cfg.segments
     candidates = {
-        "contact angles of fact 2": dict(contact=[-43.575, -85.825, 37.711]),
+        "contact angles of docs/modelling-choices.md#pushrim-radius": dict(contact=[-43.575, -85.825, 37.711]),
         "Release 1 = 0.17 s (Release 2 = 0.28 s)": dict(duration=0.280),
         "g = 9.80665": dict(cfg=replace(cfg, gravity=9.80665)),
         "Dempster COM 43.6 / 43.0 %": dict(cfg=replace(cfg, segments=(replace(up, com=0.436 * up.length),

@@ -1,6 +1,6 @@
 """The three-phase stroke of thesis 9.2 (Piston Cycle 1): ledger, balance, conservation, agreement.
 
-Thesis numbers and what explains each difference (THESIS_NOTES facts 12-16) are listed in
+Thesis numbers and what explains each difference (docs/modelling-choices.md#ledger-choices) are listed in
 THESIS_9_2 below; the closing note of the solver piece repeats the comparison.
 """
 
@@ -86,7 +86,7 @@ def test_release1_family_contains_the_thesis_lock_loss(params):
         assert r.lock_time == pytest.approx(t_lock)
         assert "fixed" in r.phases["release1"].rule
         losses.append(-r.ledger.entry("elbow lock (release 1)").delta)
-        # the family's invariants (fact 12): release jump minus lock loss and R1->R2 stay put
+        # the family's invariants (docs/modelling-choices.md#lock-rule): release jump minus lock loss and R1->R2 stay put
         # regression baseline: 2.2459 J is the default member's jump (solve_stroke on
         # config/piston_cycle_1.yaml, 2026-12-17; thesis 2.297 J); these members give 2.2460-2.2474 J
         assert r.ledger.entry("release 1 -> release 2").delta == pytest.approx(2.2459, abs=2e-3)
@@ -95,7 +95,7 @@ def test_release1_family_contains_the_thesis_lock_loss(params):
 
 
 def test_cycle_energy_balance(pc1):
-    """Fact 15: the jumps sum to the energy the wheel's resistance dissipated."""
+    """docs/modelling-choices.md#cycle-balance: the jumps sum to the energy the wheel's resistance dissipated."""
     led = pc1.ledger
     assert abs(led.balance_residual) < 1e-6
     w = pc1.systems.config.wheel
@@ -137,7 +137,7 @@ def test_every_bvp_hits_its_end_and_matches_the_reference_dynamics(pc1):
                         method="DOP853", rtol=1e-12, atol=1e-12)
         assert np.max(np.abs(ref.y[:system.n, -1] - ph.qf)[[0, 1] if name == "release2" else [2]]) < 1e-7
     push_end = pc1.phases["push"].y_end[:3]
-    assert np.max(np.abs(push_end - pc1.boundaries.release)) < 1e-8  # the other two land too (fact 17)
+    assert np.max(np.abs(push_end - pc1.boundaries.release)) < 1e-8  # the other two land too (docs/modelling-choices.md#push-shooting)
 
 
 def test_lock_impact_loses_energy_and_push_starts_in_tangent_space(pc1):
@@ -192,7 +192,7 @@ def test_shooting_and_relaxation_agree(pc1, params):
 
 
 def test_fact_11_multiple_shooting_finds_the_small_solution(pc1):
-    """Fact 11: single shooting from the straight line fails; multiple shooting finds the only
+    """docs/modelling-choices.md#first-guesses: single shooting from the straight line fails; multiple shooting finds the only
     solution with |v0| <= 20 rad/s, (9.3706, -10.4845) rad/s."""
     S = pc1.systems
     q0, qf = np.array([-0.5, -1.2]), np.array([-0.2, -0.9])
@@ -204,7 +204,7 @@ def test_fact_11_multiple_shooting_finds_the_small_solution(pc1):
 
 
 def test_release1_time_017_variant(params):
-    """Fact 14: the section 9.2 solution was probably run with 0.17 s; its total is 39.846 J."""
+    """docs/modelling-choices.md#release-1-time: the section 9.2 solution was probably run with 0.17 s; its total is 39.846 J."""
     r = solve_stroke(params.with_values(release1_time_s=0.17))
     assert r.converged
     assert r.ledger.muscle_energy == pytest.approx(39.846, rel=0.01)

@@ -3,7 +3,7 @@
 The arm moves in the athlete's sagittal plane (a chain shoulder -> elbow -> wrist, thesis 5.4)
 around a fixed wheel hub. The wrist path is designed in polar coordinates about the hub: it rides
 the pushrim (radius ``pushrim_radius``) at the push and leaves it during recovery; the two-link
-inverse kinematics (flexed elbow branch, THESIS_NOTES fact 3) gives the horizon angles, which are
+inverse kinematics (flexed elbow branch, docs/modelling-choices.md#joint-angle-form) gives the horizon angles, which are
 then truncated to ``harmonics`` Fourier harmonics of the cycle frequency. So the motion is exactly
 band-limited: its highest frequency is ``harmonics / cycle_time`` (``SynthTruth.highest_frequency``),
 and the angles' rates are known in closed form. A solved stroke can replace the designed path
@@ -56,7 +56,7 @@ class SynthConfig:
     first_contact: float = 0.15                   # s, mid-push of the first cycle
     hub_distance: float = 0.490                   # D (9.1)
     hub_angle: float = np.deg2rad(-41.971)
-    pushrim_radius: float = 0.186                 # THESIS_NOTES fact 2
+    pushrim_radius: float = 0.186                 # docs/modelling-choices.md#pushrim-radius
     upper_arm_length: float = 0.275
     forearm_length: float = 0.253
     mid_push_wheel_angle: float = np.deg2rad(42.5)  # wrist -> hub direction at mid-push

@@ -115,7 +115,7 @@ def format_family(family) -> str:
     t = family.lock_time_for_loss(THESIS_LOCK_LOSS_J)
     where = (f"the thesis's {THESIS_LOCK_LOSS_J} J lock loss (section 9.2) occurs at a lock {t:.4f} s after release"
              if t is not None else f"no admissible member has the thesis's {THESIS_LOCK_LOSS_J} J lock loss")
-    return "\n".join(["Release 1 family (lock time fixed, THESIS_NOTES fact 12)", family.table(), where])
+    return "\n".join(["Release 1 family (lock time fixed, docs/modelling-choices.md#lock-rule)", family.table(), where])
 
 
 def format_result(result) -> str:

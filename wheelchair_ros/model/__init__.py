@@ -27,7 +27,7 @@ State: ``theta`` (rad) and ``omega`` (rad/s), numpy arrays of shape (s,) in
 ``system.coordinates`` order; each angle is the segment's horizon angle, proximal to distal end,
 counterclockwise from x, y up. The wheel coordinate is the angle of the wheel segment from the
 pushrim contact point (wrist) to the hub, so hub = wrist + R_p (cos th_wheel, sin th_wheel) in
-both recovery and push (THESIS_NOTES fact 1). ODE state vector: ``y = [theta, omega]`` (2s,).
+both recovery and push (docs/modelling-choices.md#push-chain). ODE state vector: ``y = [theta, omega]`` (2s,).
 
 Dynamics (reference, readable matrix form, Table 6.1)::
 

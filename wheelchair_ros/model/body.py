@@ -17,7 +17,7 @@ Three wheel modes cover the systems the thesis uses:
   the hub with :class:`~wheelchair_ros.model.constraints.FixedHub`.
 
 Point masses: one per body segment at its centre of mass, the hub, and the disk pseudo-point
-(``ones_tilde`` = 0 there, so gravity ignores it: Eq. 6.14, 6.22, THESIS_NOTES fact 10).
+(``ones_tilde`` = 0 there, so gravity ignores it: Eq. 6.14, 6.22, docs/modelling-choices.md#gravity-row).
 A root whose origin is its distal end (the free wheel) has signed entries in its column
 (com - L for its point, -L for points beyond it), so every angle keeps the proximal-to-distal
 convention.

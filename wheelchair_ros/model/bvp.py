@@ -7,14 +7,14 @@ configuration and a duration; the unknowns are the initial velocities.  This mod
   batch of perturbed trajectories sharing one step sequence (:mod:`.integrate`), a backtracking
   line search and a step cap (damping), and *multiple shooting* (``segments`` > 1: node states in
   the middle of the phase become unknowns, which tames the far-from-linear end map of a long arm
-  phase, THESIS_NOTES fact 11); the converged multiple-shooting solution is polished by single
+  phase, docs/modelling-choices.md#first-guesses); the converged multiple-shooting solution is polished by single
   shooting so that one trajectory from the reported initial velocities hits the end configuration;
 * constrained phases in their free coordinates (:func:`shoot_constrained`): the initial velocity
   is ``basis @ y`` for a tangent-space basis of the constraints at the start, and the aim is the
-  subset ``aim`` of the end coordinates (Push: one speed, aimed at the wheel angle; fact 17);
+  subset ``aim`` of the end coordinates (Push: one speed, aimed at the wheel angle; docs/modelling-choices.md#push-shooting);
 * phases with a joint lock at a prescribed time (:func:`shoot_locked`): free motion until
   ``t_lock``, where the joint must be at its limit, the impact projection (8.18), then the locked
-  system to the end; the lock time is the member index of fact 12's one-parameter family;
+  system to the end; the lock time is the member index of the one-parameter family (docs/modelling-choices.md#lock-rule);
 * the same three problems by relaxation with :func:`scipy.integrate.solve_bvp` (``relax_*``), the
   fallback when shooting fails and an independent check of it;
 * forward simulation with events (:func:`simulate_with_limit`): a joint crossing its (armed) limit
@@ -340,7 +340,7 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
                       name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
                       max_step: float = 20.0) -> PhaseSolution:
     """Constrained phase: v0 = basis @ y (basis spans the constraint tangent space at q0) and the
-    end residual is q(T)[aim] - qf[aim] (one coordinate per degree of freedom, fact 17)."""
+    end residual is q(T)[aim] - qf[aim] (one coordinate per degree of freedom, docs/modelling-choices.md#push-shooting)."""
     n = system.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     basis = np.asarray(basis, float).reshape(n, -1)
@@ -490,7 +490,7 @@ def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: Lin
     until the lock multiplier (aux[0] of ``locked``) changes sign, release, and so on.
 
     ``policy`` 'arm_from_inside' arms a limit the start state is on or past the first time the
-    joint is inside; 'strict' raises ValueError for such a start (THESIS_NOTES fact 13)."""
+    joint is inside; 'strict' raises ValueError for such a start (docs/modelling-choices.md#limit-policy)."""
     n = free.n
     if policy == "strict" and limit.g(q0) >= 0.0:
         raise ValueError(f"{limit.name}: start state is on or past the limit (g = {limit.g(q0):.3g}) "

@@ -7,11 +7,11 @@ limit during Release 1, the upper-arm horizon angle at the end of Release 1 and 
 :class:`StrokeParameters` holds them in clinical units (degrees, suffix ``_deg``);
 :func:`boundary_configurations` turns them into the radians the BVPs need:
 
-* pushrim contact and release: two-link inverse kinematics of the push chain (THESIS_NOTES fact 1)
+* pushrim contact and release: two-link inverse kinematics of the push chain (docs/modelling-choices.md#push-chain)
   ``hub = shoulder + L_up u(th_up) + L_fore u(th_fore) + R_p u(th_wheel)``, i.e. the wrist lies at
-  ``D u(th_hub) - R_p u(th_wheel)``; the flexed branch (``th_fore < th_up``, fact 3) is taken;
+  ``D u(th_hub) - R_p u(th_wheel)``; the flexed branch (``th_fore < th_up``, docs/modelling-choices.md#joint-angle-form) is taken;
 * the end of Release 1 lies on the elbow-lock manifold: the elbow angle is
-  ``180 - (th_up - th_fore)`` degrees (fact 3), so a limit alpha gives
+  ``180 - (th_up - th_fore)`` degrees (docs/modelling-choices.md#joint-angle-form), so a limit alpha gives
   ``th_fore = th_up - (180 - alpha)``.
 
 Every inconsistency raises :class:`StrokeParameterError` naming the parameter and its value: a
@@ -30,7 +30,7 @@ import numpy as np
 
 LIMIT_POLICIES = ("arm_from_inside", "strict")
 """How a phase treats a start state on or past a joint limit: arm the limit the first time the joint
-comes back inside (THESIS_NOTES fact 13), or refuse."""
+comes back inside (docs/modelling-choices.md#limit-policy), or refuse."""
 
 
 class StrokeParameterError(ValueError):
@@ -50,7 +50,7 @@ class StrokeParameters:
     ``system`` names the athlete/chair configuration (a file in ``config/`` or a path);
     ``pushrim_radius_m`` overrides its pushrim radius (None keeps the file's value).
     ``lock_time_s`` fixes the Release 1 elbow-lock time (seconds after release); None selects the
-    minimum-cost member of the one-parameter family (THESIS_NOTES fact 12).  ``limit_policy`` is one
+    minimum-cost member of the one-parameter family (docs/modelling-choices.md#lock-rule).  ``limit_policy`` is one
     of :data:`LIMIT_POLICIES`.
     """
 
@@ -151,7 +151,7 @@ class BoundaryConfigurations:
 
 
 def elbow_angle(th_up: float, th_fore: float) -> float:
-    """Elbow angle (rad) from horizon angles: pi - (th_up - th_fore) (THESIS_NOTES fact 3)."""
+    """Elbow angle (rad) from horizon angles: pi - (th_up - th_fore) (docs/modelling-choices.md#joint-angle-form)."""
     return math.pi - (th_up - th_fore)
 
 
@@ -164,7 +164,7 @@ def push_chain_ik(geometry: ArmGeometry, hub_distance: float, hub_angle: float, 
                   *, name: str) -> np.ndarray:
     """(th_up, th_fore, th_wheel) putting the wrist on the pushrim at wheel angle ``th_wheel``.
 
-    Solves fact 1's chain for the flexed elbow branch (th_fore < th_up).  ``name`` (the clinical
+    Solves the push chain (docs/modelling-choices.md#push-chain) for the flexed elbow branch (th_fore < th_up).  ``name`` (the clinical
     parameter behind ``th_wheel``) is quoted when the wrist cannot reach the rim."""
     L1, L2 = geometry.upper_arm, geometry.forearm
     wx = hub_distance * math.cos(hub_angle) - geometry.pushrim_radius * math.cos(th_wheel)

@@ -77,7 +77,7 @@ class JointLimit(Constraint):
     """A joint held at one end of its range (6.5.1): alpha(Theta) - alpha_limit = 0.
 
     The joint angle between a segment ``proximal`` and its child ``distal`` is
-    alpha = pi - (theta_proximal - theta_distal) (THESIS_NOTES fact 3; the absolute values of
+    alpha = pi - (theta_proximal - theta_distal) (docs/modelling-choices.md#joint-angle-form; the absolute values of
     6.5.1 only hold for positive horizon angles). dG/dtheta is -1 at the proximal and +1 at the
     distal segment; the Hessian is zero. The multiplier is the lock torque in N m acting on the
     distal segment (its opposite acts on the proximal one). At a ``"max"`` limit the lock can

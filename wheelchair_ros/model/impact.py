@@ -6,7 +6,7 @@ computation follows 8.5: factor M = W^T W (Cholesky), take an orthonormal basis 
 nullspace of (dG/dTheta)^T, QR-factor W A = Q R and solve the triangular systems; no inverse is
 formed.
 
-The pre- and post-impact systems may differ (THESIS_NOTES fact 7): at pushrim contact the
+The pre- and post-impact systems may differ (docs/modelling-choices.md#impact-systems): at pushrim contact the
 pre-impact state belongs to the recovery system (arm + free wheel) and the post-impact state to the
 push system (wheel attached, hub fixed). The tangent-space momentum is conserved,
 A^T M_post v+ = A^T M_pre v-, which is Eq. 8.17 when both matrices are the same.

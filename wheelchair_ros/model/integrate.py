@@ -20,7 +20,7 @@ Two kinds of events stop a run (on the nominal row):
 * a *linear* event ``g_j(y) = A[j] . y - b[j]`` crossing from negative (inside the admissible
   range) to non-negative (a joint reaching its limit, 6.5.1).  A row of A is armed only while the
   state is inside (``g < 0``): a start state on or past a limit arms it the first time the joint
-  comes back inside (THESIS_NOTES fact 13).  The crossing is located to round-off by a Newton
+  comes back inside (docs/modelling-choices.md#limit-policy).  The crossing is located to round-off by a Newton
   iteration on the length of the last step.
 * a sign change of a watched ``aux`` entry (a joint-lock torque changing direction: the
   constraint releases, 6.5.1), located the same way by secant iteration.

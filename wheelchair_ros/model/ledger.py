@@ -4,13 +4,13 @@ Within a ballistic phase the arm's energy is conserved and the wheel loses energ
 rolling resistance; all other energy changes happen as velocity jumps at phase boundaries and at
 events inside phases.  Configurations are continuous across a jump, so its energy change is the
 change in kinetic energy (the pushrim impact compares the recovery system's kinetic energy before
-with the push system's after, THESIS_NOTES fact 7).
+with the push system's after, docs/modelling-choices.md#impact-systems).
 
 Each :class:`LedgerEntry` is classified as ``muscle`` (propulsive if dE > 0, braking if dE < 0) or
 ``impact`` (joint lock, pushrim contact).  :class:`Ledger` totals them as the thesis does (9.2):
 muscle energy = sum of |dE| over muscle jumps, impact loss = -sum of dE over impacts, cost per metre
 = muscle energy / distance, mean muscle power per metre = cost per metre / cycle time.  Because the
-cycle is periodic, the jumps must sum to what the wheel's resistance dissipated (fact 15):
+cycle is periodic, the jumps must sum to what the wheel's resistance dissipated (docs/modelling-choices.md#cycle-balance):
 :attr:`Ledger.balance_residual`.
 """
 
@@ -91,7 +91,7 @@ class Ledger:
 
     @property
     def balance_residual(self) -> float:
-        """Sum of all jumps minus the dissipated energy (J); zero for a periodic cycle (fact 15)."""
+        """Sum of all jumps minus the dissipated energy (J); zero for a periodic cycle (docs/modelling-choices.md#cycle-balance)."""
         return self.jump_sum - self.dissipated
 
     def entry(self, boundary: str) -> LedgerEntry:

@@ -12,7 +12,7 @@ Library entry point (used by the ROS action node)::
     grid.cells[i].muscle_energy_J, grid.failed(), grid.table()
 
 Axes are explicit value lists or ranges (:func:`axis`).  Cells are visited in a serpentine order so
-that each one starts from its neighbour's solution (continuation, THESIS_NOTES fact 11); systems
+that each one starts from its neighbour's solution (continuation, docs/modelling-choices.md#first-guesses); systems
 are built once per elbow limit.  A cell that does not solve is kept with its reason; ``cancel()``
 is polled before every cell and stops the search (``cancelled`` is then True and the remaining
 cells say so).

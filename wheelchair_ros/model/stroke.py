@@ -37,10 +37,10 @@ Modelling choices (each is named in ``result.notes``):
 * Release 1 is free motion until the elbow reaches its limit (armed from inside when the release
   elbow is already past it, policy ``arm_from_inside``; ``strict`` refuses), the lock impact
   (projection 8.18), then the locked arm.  Its end lies on the lock manifold, so the lock time
-  indexes a one-parameter family (THESIS_NOTES fact 12): ``params.lock_time_s`` fixes it, the
+  indexes a one-parameter family (docs/modelling-choices.md#lock-rule): ``params.lock_time_s`` fixes it, the
   default picks the member of least stroke muscle energy (rule ``min_cost``);
 * the free wheel decelerates at the configured constant rate in recovery; during Push the model
-  core's resistive torque acts on the coupled wheel; dE = dKE at every jump (fact 16).
+  core's resistive torque acts on the coupled wheel; dE = dKE at every jump (docs/modelling-choices.md#ledger-choices).
 """
 
 from __future__ import annotations
@@ -181,7 +181,7 @@ def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
 
 def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
                ) -> PhaseSolution:
-    """Push: contact -> release with the hub fixed, shot on its one tangent-space speed (fact 17)."""
+    """Push: contact -> release with the hub fixed, shot on its one tangent-space speed (docs/modelling-choices.md#push-shooting)."""
     q0, qf, T = bc.contact, bc.release, bc.push_time
     basis = tangent_basis(S.hub.jacobian(q0))
     if basis[2, 0] < 0:
@@ -307,7 +307,7 @@ def solve_release1(S: StrokeSystems, bc: BoundaryConfigurations, params: StrokeP
 
 def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float, params: StrokeParameters,
                      objective, guess: PhaseSolution | None = None, *, name: str = "release1") -> PhaseSolution:
-    """A free-arm phase that ends on the elbow limit, with the lock-time rule of fact 12.
+    """A free-arm phase that ends on the elbow limit, with the lock-time rule of docs/modelling-choices.md#lock-rule.
 
     With ``params.lock_time_s`` the member is fixed.  Otherwise (rule ``min_cost``)
     ``objective(solution)`` (the stroke's muscle energy) is minimised over the admissible lock
@@ -598,13 +598,13 @@ def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:
     dissipated = tau * turn_rec + S.push.rolling_torque * turn_push
     distance = (turn_rec + turn_push) * S.config.wheel.radius
     notes = ("dE = dKE at every jump (configurations are continuous)",
-             "pushrim contact: recovery-system kinetic energy before, push-system after (fact 7)",
+             "pushrim contact: recovery-system kinetic energy before, push-system after (docs/modelling-choices.md#impact-systems)",
              "dissipated = rolling torque x wheel turn, recovery and Push")
     return Ledger(tuple(entries), distance, tp + t1 + t2, dissipated, notes)
 
 
 # ----------------------------------------------------------------------------------------------
-# The Release 1 family made visible (THESIS_NOTES fact 12)
+# The Release 1 family made visible (docs/modelling-choices.md#lock-rule)
 
 
 @dataclass(frozen=True)
