@@ -6,7 +6,7 @@ topic carries). Per frame:
 
 * the seven planar angles of :func:`~wheelchair_ros.analysis.angles.planar_angles` (5.4, Eq.
   5.2-5.4), the horizon and wheel angles kept continuous from frame to frame;
-* their rates, by the central difference of Eq. 4.2/5.7 (one frame late) or, as a live display's
+* their rates, by the central difference of Eq. 5.5/5.7 (one frame late) or, as a live display's
   choice, a backward difference (no wait; :mod:`~wheelchair_ros.analysis.derivatives`);
 * Table 5.1 energies of upper arm and forearm and the wheel's (4.5.1, Eq. 5.6) at the rated frame;
 * contact / release / cycle events (:class:`~wheelchair_ros.analysis.cycles.OnlineCycleDetector`,
@@ -129,7 +129,7 @@ class KinematicsStream:
     """Angles, rates, energies, events and cycles frame by frame, with explicit state; no ROS.
 
     ``roles`` is the marker set resolved on the chain's labels. ``rate_estimate``: ``central``
-    (Eq. 4.2/5.7, the thesis's; rates one frame late) or ``backward``.
+    (Eq. 5.5/5.7, the thesis's; rates one frame late) or ``backward``.
     """
 
     def __init__(self, markers: MarkerSet, roles: RoleMap, *, rate: float, push_distance: float,

@@ -5,7 +5,7 @@ Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
 * ``angles`` (sensor_msgs/JointState): the horizon angles of upper arm and forearm (5.4.1),
   the wheel rotation angle, the shoulder and elbow angles (Eq. 5.3), the pushrim contact angle
   alpha_wh (Eq. 5.4) and the wheel contact angle (wrist -> hub direction, clinical parameters
-  6-7), with their rates (central differences, Eq. 4.2/5.7);
+  6-7), with their rates (central differences, Eq. 5.5/5.7);
 * ``energies`` (SegmentEnergies): Table 5.1 point-mass upper arm and forearm, and the wheel
   (4.5.1/5.5.1, Eq. 5.6);
 * ``events`` (StrokeEvent): contact, release and cycle from the wrist-hub distance (3.1.1);
