@@ -120,25 +120,12 @@ def load_rosenv(trees: list[Path]):
 
 
 def reserve_domain(trees: list[Path]) -> tuple[int, object]:
-    """A private ROS domain id (1-101) and the lock holding it: rosenv.reserve_private_domain_id
-    of the old tree (frozen), else of the new one, else the same lock-file scheme here."""
+    """A private ROS domain id and the lock holding it: rosenv.reserve_private_domain_id of the old
+    tree (frozen), else of the new one."""
     mod = load_rosenv(trees)
-    if mod is not None:
-        return mod.reserve_private_domain_id()
-    import fcntl
-    import random
-
-    ids = list(range(1, 102))
-    random.shuffle(ids)
-    for domain in ids:
-        fh = open(os.path.join(tempfile.gettempdir(), f"wheelchair_ros_domain_{domain}.lock"), "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return domain, fh
-    raise RuntimeError("all ROS domain ids 1-101 are held by other runs on this machine")
+    if mod is None:
+        raise SystemExit("ab.py: neither tree has wheelchair_ros/rosenv.py (reserve_private_domain_id)")
+    return mod.reserve_private_domain_id()
 
 
 def run_env(tree: Path, domain: int, log_dir: str) -> dict[str, str]:
