@@ -18,10 +18,10 @@ def test_analyzed_trial_feeds_the_solver_and_the_inverse_solution(tmp_path, caps
 
     assert main(["solve", "--params", str(out / "stroke_parameters.yaml"), "--json"]) == 0
     stroke = json.loads(capsys.readouterr().out)
-    assert stroke["converged"] and stroke["cost_J_per_m"] > 0
+    assert stroke["success"] and stroke["cost_J_per_m"] > 0
 
     cycle = sorted((out / "inverse").glob("cycle_*.csv"))[0]
     assert main(["inverse", str(cycle), "--phases", "20", "--params", "config/piston_cycle_1.yaml", "--json"]) == 0
     inverse = json.loads(capsys.readouterr().out)
-    assert inverse["converged"] and len(inverse["boundaries_s"]) == 21
+    assert inverse["success"] and len(inverse["boundaries_s"]) == 21
     assert inverse["muscle_energy_J"] > 0 and inverse["distance_m"] > 0

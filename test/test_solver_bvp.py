@@ -34,7 +34,7 @@ def test_integrator_matches_closed_form_and_solve_ivp():
     w = math.sqrt(G_OVER_L)
     fl = integrate(_oscillator, 0.0, 1.3, np.array([0.3, -0.2]), OSC.params)
     exact = 0.3 * math.cos(w * 1.3) - 0.2 / w * math.sin(w * 1.3)
-    assert fl.ok and abs(fl.y_end[0, 0] - exact) < 1e-9
+    assert fl.success and abs(fl.y_end[0, 0] - exact) < 1e-9
     fl = integrate(_pendulum, 0.0, 1.3, np.array([2.5, 0.0]), PEND.params)
     ref = solve_ivp(lambda t, y: [y[1], -G_OVER_L * math.sin(y[0])], (0, 1.3), [2.5, 0.0],
                     method="DOP853", rtol=1e-12, atol=1e-12)
@@ -48,7 +48,7 @@ def test_linear_event_arms_from_inside_and_is_located():
     # start past the "limit" theta = 0.2; it may only fire once the pendulum came back inside
     fl = integrate(_pendulum, 0.0, 3.0, np.array([0.5, 0.0]), PEND.params,
                    events=(np.array([[1.0, 0.0]]), np.array([0.2])))
-    assert fl.status == STATUS_LIMIT
+    assert fl.code == STATUS_LIMIT
     assert abs(fl.y_end[0, 0] - 0.2) < 1e-13 and fl.y_end[0, 1] > 0
     ref = solve_ivp(lambda t, y: [y[1], -G_OVER_L * math.sin(y[0])], (0, 3), [0.5, 0.0],
                     rtol=1e-12, atol=1e-12, dense_output=True)
@@ -64,7 +64,7 @@ def test_shooting_on_linear_pendulum_matches_closed_form():
     a, b, T = 0.2, -0.1, 0.4
     sol = shoot_free(OSC, np.array([a]), np.array([b]), T)
     exact = (b - a * math.cos(w * T)) * w / math.sin(w * T)
-    assert sol.converged and sol.residual < 1e-8
+    assert sol.success and sol.residual < 1e-8
     assert abs(sol.v0[0] - exact) < 1e-7
 
 
@@ -74,7 +74,7 @@ def test_shooting_multiple_shooting_and_relaxation_agree_on_large_swing():
     single = shoot_free(PEND, q0, qf, T)
     multi = shoot_free(PEND, q0, qf, T, segments=4)
     relaxed, raw = relax_free(PEND, q0, qf, T)
-    assert single.converged and multi.converged and relaxed.converged
+    assert single.success and multi.success and relaxed.success
     assert abs(single.v0[0] - multi.v0[0]) < 1e-8
     ts = np.linspace(0, T, 41)
     assert np.max(np.abs(single.sample(ts)[:, 0] - raw.sol(ts / T)[0])) < 1e-6
@@ -83,7 +83,7 @@ def test_shooting_multiple_shooting_and_relaxation_agree_on_large_swing():
 def test_newton_reports_failure_without_hanging():
     out = newton(lambda x: (np.array([x[0] ** 2 + 1.0]), np.array([[2 * x[0]]])), np.array([1.0]),
                  max_iter=15)
-    assert not out.converged and out.iterations <= 15 and out.message
+    assert not out.success and out.iterations <= 15 and out.message
 
 
 @nb.cfunc(RHS_SIGNATURE, cache=True)
@@ -100,5 +100,5 @@ def test_multiplier_sign_change_stops_the_run_at_the_zero():
     w = math.sqrt(G_OVER_L)
     fl = integrate(_oscillator_watched, 0.0, 2.0, np.array([0.3, 0.0]), OSC.params, n_aux=1,
                    watch_aux=np.array([True]))
-    assert fl.status == STATUS_RELEASE
+    assert fl.code == STATUS_RELEASE
     assert abs(fl.t_end - math.pi / (2 * w)) < 1e-9

@@ -26,10 +26,10 @@ def test_solve_prints_the_ledger(capsys):
 def test_solve_json_keys_and_override(capsys):
     assert main(["solve", "--params", PARAMS, "--set", "release1_time_s=0.17", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    for key in ("converged", "phases", "boundaries", "muscle_energy_J", "impact_loss_J", "distance_m",
+    for key in ("success", "status", "message", "phases", "boundaries", "muscle_energy_J", "impact_loss_J", "distance_m",
                 "cost_J_per_m", "power_W_per_m", "pushrim_impact"):
         assert key in data
-    assert data["converged"] and data["boundaries"]["durations_s"]["release1"] == pytest.approx(0.17)
+    assert data["success"] and data["boundaries"]["durations_s"]["release1"] == pytest.approx(0.17)
     assert set(data["phases"]) == {"push", "release1", "release2"}
 
 

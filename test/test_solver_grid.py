@@ -66,8 +66,8 @@ def test_cancel_stops_and_reports_the_rest():
     result = grid_search(params, {"start": 0.10, "stop": 0.16, "step": 0.03}, [-31.0],
                          cancel=lambda: len(calls) >= 1, progress=lambda d, n, c: calls.append(c))
     assert result.cancelled and len(result.cells) == 3
-    assert sum(c.converged for c in result.cells) == 1
-    assert all("cancelled" in c.message for c in result.cells if not c.converged)
+    assert sum(c.success for c in result.cells) == 1
+    assert all("cancelled" in c.message for c in result.cells if not c.success)
 
 
 def test_axis_specs():
@@ -84,5 +84,5 @@ def test_grid_dict_is_strict_json():
     params = load_stroke_parameters(CONFIG / "piston_cycle_1.yaml")
     result = grid_search(params, [0.13], [-31.0], [160.0, 60.0])
     cells = json.loads(json.dumps(result.as_dict(), allow_nan=False))["cells"]
-    assert [c["converged"] for c in cells] == [True, False]
+    assert [c["success"] for c in cells] == [True, False]
     assert cells[1]["muscle_energy_J"] is None and "no admissible lock time" in cells[1]["message"]

@@ -28,8 +28,8 @@ def loop():
 def test_three_boundaries_recover_the_ledger(loop):
     params, stroke, traj, three = loop
     inv = solve_inverse(traj, three, params)
-    assert inv.converged, inv.message
-    assert inv.kinds == ["push", "lock", "free"]
+    assert inv.success, inv.message
+    assert inv.kinds == ("push", "lock", "free")
     ours = sorted(inv.ledger.entries, key=lambda e: (e.time, e.kind))
     ref = sorted(stroke.ledger.entries, key=lambda e: (e.time, e.kind))
     assert [e.kind for e in ours] == [e.kind for e in ref]
@@ -48,7 +48,7 @@ def test_twenty_phases_of_a_ballistic_stroke(loop):
     b = phase_boundaries(traj, 20)
     assert len(b) == 21 and np.sum(b < traj.release_time) == 2
     inv = solve_inverse(traj, b, params)
-    assert inv.converged, inv.message
+    assert inv.success, inv.message
     assert inv.kinds.count("push") == 2 and "locked" in inv.kinds and "lock" in inv.kinds
     interior = [e for e in inv.ledger.entries if e.boundary.startswith("boundary")]
     assert len(interior) == 18

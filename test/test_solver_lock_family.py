@@ -37,13 +37,13 @@ def test_family_along_the_lock_time(family):
     assert np.ptp(muscle - loss) < 1e-4
     assert loss[0] < 0.05 and loss[-1] > 0.5
     # members before the family's edge are reported, with the reason, not dropped
-    early = [m for m in family.members if not m.converged]
+    early = [m for m in family.members if not m.success]
     assert early and all(m.lock_time < t[0] and "inadmissible" in m.message for m in early)
 
 
 def test_chosen_member_is_the_cheapest(family):
     chosen = family.chosen
-    assert chosen.converged and "min_cost" in chosen.phases["release1"].rule
+    assert chosen.success and "min_cost" in chosen.phases["release1"].rule
     assert chosen.ledger.muscle_energy <= min(m.muscle_energy for m in family.admissible) + 1e-9
     assert family.chosen_lock_loss < 0.01
 
@@ -59,7 +59,7 @@ def test_thesis_lock_loss_needs_a_late_lock(family):
 def test_member_matches_an_unseeded_solve(params, family):
     m = family.admissible[len(family.admissible) // 2]
     r = solve_stroke(params.with_values(lock_time_s=m.lock_time))
-    assert r.converged
+    assert r.success
     assert r.ledger.muscle_energy == pytest.approx(m.muscle_energy, abs=1e-6)
     assert -r.ledger.entry("elbow lock (release 1)").delta == pytest.approx(m.lock_loss, abs=1e-6)
 
@@ -80,7 +80,7 @@ def test_cli_lock_family_table_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10000
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "6", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["converged"] and len(data["lock_family"]["members"]) == 6
+    assert data["success"] and len(data["lock_family"]["members"]) == 6
     # regression baseline: 0.1225 s, as in test_thesis_lock_loss_needs_a_late_lock (6 samples here, so looser)
     assert data["lock_family"]["thesis_lock_time_s"] == pytest.approx(0.1225, abs=5e-3)
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "1"]) == 2

@@ -46,7 +46,7 @@ def _release2(params, cfg=None, contact=None, duration=None):
         bc = replace(bc, contact=bc.contact if contact is None else np.radians(contact),
                      release2_time=bc.release2_time if duration is None else duration)
     sol = solve_release2(S, bc)
-    assert sol.converged, sol.message
+    assert sol.success, sol.message
     return S, bc, sol
 
 
@@ -112,15 +112,15 @@ def test_release2_has_one_solution_below_40_rad_s(r2):
     for a in np.linspace(-40.0, 40.0, 7):
         for b in np.linspace(-40.0, 40.0, 7):
             s = shoot_free(S.arm_c, q0, qf, T, np.array([a, b]), max_iter=60)
-            if s.converged and np.max(np.abs(s.v0)) <= 40.0:
+            if s.success and np.max(np.abs(s.v0)) <= 40.0:
                 found.append(s.v0)
     for nodes in (10, 60):
         relaxed, _ = relax_free(S.arm_c, q0, qf, T, nodes=nodes)
-        assert relaxed.converged
+        assert relaxed.success
         found.append(relaxed.v0)
     for segments in (8, 16, 32):
         ms = shoot_free(S.arm_c, q0, qf, T, segments=segments)
-        assert ms.converged, segments
+        assert ms.success, segments
         found.append(ms.v0)
     assert len(found) >= 10
     assert np.max(np.abs(np.array(found) - sol.v0)) < 1e-5

@@ -39,7 +39,7 @@ def params():
 @pytest.fixture(scope="module")
 def pc1(params):
     result = solve_stroke(params)
-    assert result.converged, result.message
+    assert result.success, result.message
     return result
 
 
@@ -82,7 +82,7 @@ def test_release1_family_contains_the_thesis_lock_loss(params):
     losses = []
     for t_lock in (0.04, 0.10, 0.16):
         r = solve_stroke(params.with_values(lock_time_s=t_lock))
-        assert r.converged, r.message
+        assert r.success, r.message
         assert r.lock_time == pytest.approx(t_lock)
         assert "fixed" in r.phases["release1"].rule
         losses.append(-r.ledger.entry("elbow lock (release 1)").delta)
@@ -128,7 +128,7 @@ def test_every_bvp_hits_its_end_and_matches_the_reference_dynamics(pc1):
     with scipy (DOP853) over the model's reference equations lands on the same end."""
     S = pc1.systems
     for name, ph in pc1.phases.items():
-        assert ph.converged and ph.residual < 1e-8, name
+        assert ph.success and ph.residual < 1e-8, name
     cases = [("release2", S.arm, ()), ("push", S.push, (S.hub,))]
     for name, system, cons in cases:
         ph = pc1.phases[name]
@@ -173,18 +173,18 @@ def test_shooting_and_relaxation_agree(pc1, params):
     ts = np.linspace(0.0, 1.0, 41)
     r2 = pc1.phases["release2"]
     relaxed, raw = relax_free(S.arm_c, r2.q0, r2.qf, r2.duration, guess=r2, tol=1e-10)
-    assert relaxed.converged
+    assert relaxed.success
     assert np.max(np.abs(r2.sample(ts * r2.duration)[:, :2] - raw.sol(ts)[:2].T)) < 1e-6
     push = pc1.phases["push"]
     from wheelchair_ros.model import tangent_basis
     basis = tangent_basis(S.hub.jacobian(push.q0))
     relaxed, raw = relax_constrained(S.push_c, push.q0, push.qf, push.duration, basis, [2], tol=1e-10)
-    assert relaxed.converged
+    assert relaxed.success
     assert np.max(np.abs(push.sample(ts * push.duration)[:, :3] - raw.sol(ts)[:3].T)) < 1e-6
     fixed = solve_stroke(params.with_values(lock_time_s=0.1))
     r1 = fixed.phases["release1"]
     relaxed, raw = relax_locked(S.arm_c, S.locked_c, S.limit, r1.q0, r1.qf, r1.duration, 0.1, tol=1e-10)
-    assert relaxed.converged
+    assert relaxed.success
     d = 4
     free = r1.sample(ts * 0.1)[:, :2] - raw.sol(ts)[:2].T
     locked = r1.sample(0.1 + ts * (r1.duration - 0.1))[:, :2] - raw.sol(ts)[d:d + 2].T
@@ -198,15 +198,15 @@ def test_fact_11_multiple_shooting_finds_the_small_solution(pc1):
     q0, qf = np.array([-0.5, -1.2]), np.array([-0.2, -0.9])
     single = shoot_free(S.arm_c, q0, qf, 0.275)
     multi = shoot_free(S.arm_c, q0, qf, 0.275, segments=8)
-    assert not single.converged and single.message
+    assert not single.success and single.message
     # regression baseline: (9.37056, -10.48453) rad/s from this multiple shooting, 2026-12-17
-    assert multi.converged and np.allclose(multi.v0, [9.3706, -10.4845], atol=1e-4)
+    assert multi.success and np.allclose(multi.v0, [9.3706, -10.4845], atol=1e-4)
 
 
 def test_release1_time_017_variant(params):
     """Fact 14: the section 9.2 solution was probably run with 0.17 s; its total is 39.846 J."""
     r = solve_stroke(params.with_values(release1_time_s=0.17))
-    assert r.converged
+    assert r.success
     assert r.ledger.muscle_energy == pytest.approx(39.846, rel=0.01)
 
 
@@ -220,7 +220,7 @@ def test_strict_policy_refuses_a_start_past_the_limit(params):
 def test_zero_length_push_is_the_bare_projection(params):
     p = params.with_values(recovery_time_s=0.483, release_angle_deg=37.711)
     r = solve_stroke(p)
-    assert r.converged and r.phases["push"].method == "projection"
+    assert r.success and r.phases["push"].method == "projection"
     assert r.ledger.entry("braking at contact (-> push)").delta == pytest.approx(0.0, abs=1e-12)
     assert abs(r.ledger.balance_residual) < 1e-6
 

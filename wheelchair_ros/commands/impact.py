@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
                       "units": [f"{u} s" for u in c.reaction_units]}
                      for c, imp in zip(constraints, res.impulses)],
         "energy_before_J": res.energy_before, "energy_after_J": res.energy_after,
-        "energy_loss_J": res.energy_loss, "status": res.status, "message": res.message,
+        "energy_loss_J": res.energy_loss, "success": res.success, "status": int(res.status), "message": res.message,
     }
     if args.json:
         print(json.dumps(result, indent=2))

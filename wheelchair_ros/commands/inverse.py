@@ -72,11 +72,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         for k, (kind, ph) in enumerate(zip(result.kinds, result.phases)):
             print(f"phase {k + 1:2d} {kind:<7} {ph.duration:6.4f} s  {ph.method:<40} end error {ph.residual:.1e} rad"
-                  + (f"  {ph.message}" if not ph.converged else ""))
+                  + (f"  {ph.message}" if not ph.success else ""))
         if result.ledger is not None:
             print()
             print(result.ledger.table())
-    if not result.converged:
+    if not result.success:
         print(f"error: {result.message}", file=sys.stderr)
         return 1
     return 0

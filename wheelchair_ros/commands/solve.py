@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override one parameter (repeatable), e.g. release1_time_s=0.17, "
                              "lock_time_s=0.05, limit_policy=strict, pushrim_radius_m=0.1807")
     parser.add_argument("--json", action="store_true",
-                        help="print one JSON object (keys converged, phases, boundaries, muscle_energy_J, "
+                        help="print one JSON object (keys success, status, message, phases, boundaries, muscle_energy_J, "
                              "impact_loss_J, distance_m, cost_J_per_m, power_W_per_m, pushrim_impact, ...)")
     parser.add_argument("--plot", metavar="PNG",
                         help="also plot horizon angles, angular velocities and kinetic energy over the "
@@ -95,12 +95,12 @@ def run(args: argparse.Namespace) -> int:
         plot_family(family, args.plot)
         print(f"plot written to {args.plot}", file=sys.stderr)
     elif args.plot:
-        if not result.converged:
+        if not result.success:
             print("error: nothing to plot, the stroke did not converge", file=sys.stderr)
         else:
             plot_stroke(result, args.plot)
             print(f"plot written to {args.plot}", file=sys.stderr)
-    if not result.converged:
+    if not result.success:
         print(f"error: {result.message}", file=sys.stderr)
         return 1
     return 0
@@ -122,7 +122,7 @@ def format_result(result) -> str:
     """Phases, pushrim impact (Table 9.1 layout) and the ledger as text."""
     import numpy as np
 
-    lines = [f"converged: {result.converged} ({result.message})", ""]
+    lines = [f"converged: {result.success} ({result.message})", ""]
     for name, ph in result.phases.items():
         lines.append(f"{name:<9} {ph.duration:6.3f} s  {ph.method:<46} iterations {ph.iterations:4d}  "
                      f"end error {ph.residual:.1e} rad  v0 (deg/s) {np.round(np.degrees(ph.v0), 3).tolist()}")

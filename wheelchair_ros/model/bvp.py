@@ -21,14 +21,15 @@ configuration and a duration; the unknowns are the initial velocities.  This mod
   triggers the projection and the motion continues on the constraint; the constraint releases when
   its multiplier changes sign (6.5.1).
 
-Every solver returns a :class:`PhaseSolution` (converged, residual, iterations, method, message,
-initial velocities, the dense trajectory as arcs).  Systems are :class:`CompiledSystem` objects: a
+Every solver returns a :class:`PhaseSolution`, a frozen :class:`~wheelchair_ros.results.Result`
+(success, status, message, residual, iterations, method, initial velocities, the dense trajectory
+as arcs); refinements build new ones with :func:`dataclasses.replace`.  Systems are :class:`CompiledSystem` objects: a
 compiled right-hand side (:data:`.integrate.RHS_SIGNATURE`) with its parameter array.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numba as nb
@@ -36,6 +37,7 @@ import numpy as np
 from scipy.integrate import solve_bvp
 
 from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate
+from wheelchair_ros.results import Result, Status, failure
 
 
 @dataclass(frozen=True)
@@ -97,9 +99,9 @@ class PhaseEvent:
     v_after: np.ndarray
 
 
-@dataclass
-class PhaseSolution:
-    """Result of a phase BVP.
+@dataclass(frozen=True)
+class PhaseSolution(Result):
+    """Result of a phase BVP (frozen: see :mod:`wheelchair_ros.results`).
 
     ``residual`` is the largest end-configuration error (rad) of the single trajectory started
     from ``v0``; ``method`` names the solver that produced it; ``arcs`` hold the dense trajectory;
@@ -107,7 +109,8 @@ class PhaseSolution:
     (``on_family_edge``: the member sits where the family ends, see :mod:`.stroke`)."""
 
     name: str
-    converged: bool
+    success: bool
+    status: Status
     message: str
     method: str
     iterations: int
@@ -116,11 +119,20 @@ class PhaseSolution:
     qf: np.ndarray
     duration: float
     v0: np.ndarray
-    arcs: list[Arc] = field(default_factory=list)
-    events: list[PhaseEvent] = field(default_factory=list)
+    arcs: tuple[Arc, ...] = ()
+    events: tuple[PhaseEvent, ...] = ()
     rule: str = ""
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
     on_family_edge: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("arcs", "events", "notes"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+
+    def noted(self, note: str) -> PhaseSolution:
+        """A copy with ``note`` appended to ``notes``."""
+        return replace(self, notes=(*self.notes, note))
 
     @property
     def y_end(self) -> np.ndarray:
@@ -149,13 +161,15 @@ SEARCH_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
-class NewtonOutcome:
-    """Result of :func:`newton`: solution, residual (inf-norm), iterations, status, last Jacobian."""
+class NewtonOutcome(Result):
+    """Result of :func:`newton`: solution, residual (inf-norm), iterations, success/status/message,
+    last Jacobian."""
 
     x: np.ndarray
     residual: float
     iterations: int
-    converged: bool
+    success: bool
+    status: Status
     message: str
     jacobian: np.ndarray | None = None
 
@@ -169,14 +183,14 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     r, J = fun(x)
     norm = _norm(r)
     if not np.isfinite(norm):
-        return NewtonOutcome(x, norm, 0, False, "the first guess cannot be integrated", None)
+        return NewtonOutcome(x, norm, 0, False, Status.INTEGRATION_FAILED, "the first guess cannot be integrated", None)
     for it in range(1, max_iter + 1):
         if norm <= tol:
-            return NewtonOutcome(x, norm, it - 1, True, "converged", J)
+            return NewtonOutcome(x, norm, it - 1, True, Status.SUCCESS, "converged", J)
         dx = -_step_solve(J, r)
         big = np.max(np.abs(dx))
         if not np.isfinite(big):
-            return NewtonOutcome(x, norm, it, False, "singular Jacobian", J)
+            return NewtonOutcome(x, norm, it, False, Status.NOT_CONVERGED, "singular Jacobian", J)
         if big > max_step:
             dx *= max_step / big
         alpha = 1.0
@@ -188,11 +202,11 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
                 break
             alpha *= 0.5
         else:
-            return NewtonOutcome(x, norm, it, False, "line search failed to reduce the residual", J)
+            return NewtonOutcome(x, norm, it, False, Status.NOT_CONVERGED, "line search failed to reduce the residual", J)
         x, r, J, norm = x_try, r_try, J_try, n_try
         if alpha * big < 1e-15 * max(1.0, np.max(np.abs(x))):
             break
-    return NewtonOutcome(x, norm, max_iter, norm <= tol,
+    return NewtonOutcome(x, norm, max_iter, norm <= tol, failure(norm <= tol, Status.NOT_CONVERGED),
                          "converged" if norm <= tol else f"no convergence in {max_iter} iterations", J)
 
 
@@ -217,17 +231,16 @@ def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> Newt
     SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``."""
     out = newton(lambda x: problem(x, LOOSE_RTOL if polish else SEARCH_RTOL, True), x0,
                  tol=max(tol, 1e-8 if polish else 1e-7), max_iter=max_iter, max_step=max_step)
-    if not out.converged or not polish:
+    if not out.success or not polish:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
     for k in range(1, 6):
         r, _ = problem(x, TIGHT_RTOL, False)
         if _norm(r) <= tol:
-            return NewtonOutcome(x, _norm(r), out.iterations + k, True, "converged", out.jacobian)
+            return NewtonOutcome(x, _norm(r), out.iterations + k, True, Status.SUCCESS, "converged", out.jacobian)
         x = x - pinv @ r
     full = newton(lambda x: problem(x, TIGHT_RTOL, True), x, tol=tol, max_iter=max_iter, max_step=max_step)
-    return NewtonOutcome(full.x, full.residual, out.iterations + 5 + full.iterations, full.converged,
-                         full.message, full.jacobian)
+    return replace(full, iterations=out.iterations + 5 + full.iterations)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -252,7 +265,7 @@ def _end_map(system: CompiledSystem, t0: float, t1: float, y: np.ndarray, cols: 
     cols = list(cols) if jac else []
     h = _fd_steps(y, cols)
     fl = system.flow(t0, t1, _perturbed(y, cols, h), rtol=rtol, atol=rtol * 0.1)
-    if not fl.ok or abs(fl.t_end - t1) > 1e-12:
+    if not fl.success or abs(fl.t_end - t1) > 1e-12:
         return np.full(len(y), np.nan), np.full((len(y), len(cols)), np.nan), fl
     end = fl.y_end[0]
     D = (fl.y_end[1:] - end[None, :]).T / h[None, :] if jac else None
@@ -275,7 +288,7 @@ def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
                                                         max_iter, max_step)
         if v_start is None:
             fl = system.flow(0.0, duration, np.concatenate([q0, v_guess]), rtol=TIGHT_RTOL)
-            return PhaseSolution(name, False, f"multiple shooting: {ms_message}",
+            return PhaseSolution(name, False, Status.NOT_CONVERGED, f"multiple shooting: {ms_message}",
                                  f"multiple shooting ({segments} segments)", total, np.inf, q0, qf, duration,
                                  v_guess, [Arc(system.name, fl)])
         v_guess = v_start
@@ -291,10 +304,10 @@ def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
 
 def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name):
     fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
-    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
-    converged = bool(out.converged and fl.ok)
-    msg = out.message if fl.ok else f"integration failed: {fl.message}"
-    return PhaseSolution(name, converged, msg, method, iterations, res, q0, qf, duration, np.asarray(v0),
+    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.success else np.inf
+    status = out.status if fl.success else Status.INTEGRATION_FAILED
+    msg = out.message if fl.success else f"integration failed: {fl.message}"
+    return PhaseSolution(name, status is Status.SUCCESS, status, msg, method, iterations, res, q0, qf, duration, np.asarray(v0),
                          [Arc(system.name, fl)])
 
 
@@ -326,7 +339,7 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
         return r, J
 
     out = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=max_step)
-    if not out.converged:
+    if not out.success:
         return None, out.iterations, out.message
     return out.x[:n], out.iterations, out.message
 
@@ -356,8 +369,7 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     out = _solve(problem, np.asarray(y_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
     sol = _free_solution(system, q0, qf, duration, basis @ out.x, out, out.iterations,
                          "shooting in free coordinates", name)
-    sol.notes.append(f"aimed at coordinates {aim}; `residual` is the largest end error of all coordinates")
-    return sol
+    return sol.noted(f"aimed at coordinates {aim}; `residual` is the largest end error of all coordinates")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -414,7 +426,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
             h = _fd_steps(v, range(n))
             Y1[1:, n:] += np.diag(h)
         f1 = free.flow(0.0, t_lock, Y1, rtol=rtol, atol=rtol * 0.1)
-        if not f1.ok:
+        if not f1.success:
             return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
         qc, vc = f1.y_end[:, :n], f1.y_end[:, n:]
         rows = len(qc)
@@ -426,7 +438,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
             Y2[rows:, :n] = qc[0]
             Y2[rows:, n:] += (B * hs).T
         f2 = locked.flow(t_lock, duration, Y2, rtol=rtol, atol=rtol * 0.1)
-        if not f2.ok or abs(f2.t_end - duration) > 1e-12:
+        if not f2.success or abs(f2.t_end - duration) > 1e-12:
             return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
         g = qc @ limit.a - limit.b
         BtM0 = B.T @ limit.mass(qc[0])
@@ -447,17 +459,17 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
 
     last: dict = {}
     f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
-    s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.ok else np.zeros(m)
+    s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.success else np.zeros(m)
     out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
                  polish=polish)
     method = "two-arc shooting through the lock"
-    if polish or not out.converged or not np.array_equal(last.get("x"), out.x):
+    if polish or not out.success or not np.array_equal(last.get("x"), out.x):
         return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name, method)
     # search member: keep Newton's last runs, post-impact velocities from the solved tangent speeds
     f1, f2 = last["flows"]
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
-    return PhaseSolution(name, True, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,
+    return PhaseSolution(name, True, Status.SUCCESS, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,
                          duration, out.x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
                          [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ out.x[n:])])
 
@@ -470,9 +482,10 @@ def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, nam
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     vp = limit.project(qc, vc)
     f2 = locked.flow(t_lock, duration, np.concatenate([qc, vp]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
-    ok = f1.ok and f2.ok
+    ok = f1.success and f2.success
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc)))) if ok else np.inf
-    sol = PhaseSolution(name, bool(out.converged and ok), out.message if ok else "integration failed",
+    status = out.status if ok else Status.INTEGRATION_FAILED
+    sol = PhaseSolution(name, status is Status.SUCCESS, status, out.message if ok else "integration failed",
                         method, out.iterations, res, q0, qf, duration, np.asarray(v0),
                         [Arc(free.name, f1), Arc(locked.name, f2)],
                         [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), vp.copy())])
@@ -503,7 +516,7 @@ def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: Lin
         if not on_limit:
             fl = free.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1, events=(A, b))
             arcs.append(Arc(free.name, fl))
-            if fl.status == STATUS_LIMIT and fl.t_end < duration - 1e-12:
+            if fl.code == STATUS_LIMIT and fl.t_end < duration - 1e-12:
                 qc, vc = fl.y_end[0, :n], fl.y_end[0, n:]
                 vp = limit.project(qc, vc)
                 events.append(PhaseEvent("lock", fl.t_end, qc.copy(), vc.copy(), vp.copy()))
@@ -513,12 +526,12 @@ def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: Lin
             fl = locked.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1,
                              watch_aux=np.ones(locked.n_aux, dtype=bool))
             arcs.append(Arc(locked.name, fl))
-            if fl.status == STATUS_RELEASE and fl.t_end < duration - 1e-12:
+            if fl.code == STATUS_RELEASE and fl.t_end < duration - 1e-12:
                 yc = fl.y_end[0]
                 events.append(PhaseEvent("release", fl.t_end, yc[:n].copy(), yc[n:].copy(), yc[n:].copy()))
                 t, y, on_limit = fl.t_end, yc.copy(), False
                 continue
-        if not fl.ok:
+        if not fl.success:
             raise RuntimeError(f"integration failed at t = {fl.t_end:.6g} s: {fl.message}")
         break
     return arcs, events
@@ -539,11 +552,11 @@ def _mesh_guess(sol: PhaseSolution | None, q0, qf, duration, n, nodes):
 
 def _relaxed_solution(bvp_sol, system, q0, qf, duration, name, method, v0):
     fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
-    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.ok else np.inf
-    out = PhaseSolution(name, bool(bvp_sol.success), bvp_sol.message, method, int(bvp_sol.niter), res,
-                        q0, qf, duration, v0, [Arc(system.name, fl)])
-    out.notes.append("the trajectory is re-integrated from the relaxation's initial velocities")
-    return out
+    res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.success else np.inf
+    ok = bool(bvp_sol.success)
+    out = PhaseSolution(name, ok, failure(ok, Status.NOT_CONVERGED), bvp_sol.message, method, int(bvp_sol.niter),
+                        res, q0, qf, duration, v0, [Arc(system.name, fl)])
+    return out.noted("the trajectory is re-integrated from the relaxation's initial velocities")
 
 
 def relax_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
@@ -625,8 +638,8 @@ def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
         Y = np.vstack([Y1, Y1])
     s = solve_bvp(f, bc, tau, Y, tol=tol, max_nodes=max_nodes)
     v0 = s.sol(0.0)[n:d]
-    out = NewtonOutcome(v0, 0.0, int(s.niter), bool(s.success), s.message)
+    out = NewtonOutcome(v0, 0.0, int(s.niter), bool(s.success), failure(bool(s.success), Status.NOT_CONVERGED),
+                        s.message)
     sol = _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name,
                            "relaxation (solve_bvp)")
-    sol.notes.append("the trajectory is re-integrated from the relaxation's initial velocities")
-    return sol, s
+    return sol.noted("the trajectory is re-integrated from the relaxation's initial velocities"), s

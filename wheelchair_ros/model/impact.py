@@ -26,6 +26,7 @@ from wheelchair_ros.model.constraints import (Constraint, FixedHub, check_indepe
                                               check_satisfied)
 from wheelchair_ros.model.dynamics import mass_matrix
 from wheelchair_ros.model.errors import IncompatibleSystemsError, InvalidParameterError
+from wheelchair_ros.results import Result, Status
 
 
 def tangent_basis(jacobian: np.ndarray) -> np.ndarray:
@@ -53,7 +54,7 @@ def project_velocity(mass_after: np.ndarray, jacobian: np.ndarray, omega_minus: 
 
 
 @dataclass(frozen=True)
-class ImpactResult:
+class ImpactResult(Result):
     """Outcome of :func:`impact`.
 
     Attributes:
@@ -63,7 +64,8 @@ class ImpactResult:
         impulses: Lambda as physical impulses, one dict per constraint (N s or N m s), e.g.
             ``{"hub_x": ..., "hub_y": ...}``, the axle's impulse on the hub.
         energy_before, energy_after, energy_loss: kinetic energies and their difference, J.
-        status: 0 on success. message: a one-line summary.
+        success, status, message: the result shape of :mod:`wheelchair_ros.results` (an impact
+            that cannot be computed raises instead, so a returned result is a success).
     """
 
     omega_minus: np.ndarray
@@ -74,7 +76,8 @@ class ImpactResult:
     energy_before: float
     energy_after: float
     energy_loss: float
-    status: int
+    success: bool
+    status: Status
     message: str
 
 
@@ -112,7 +115,7 @@ def impact(system: System, constraints: Sequence[Constraint], theta: np.ndarray,
     e1 = 0.5 * float(omega_plus @ m_after @ omega_plus)
     names = ", ".join(c.name for c in constraints) or "no constraint"
     return ImpactResult(omega_minus, omega_plus, impulse, lam, tuple(impulses), e0, e1, e0 - e1,
-                        0, f"projected onto {names}: kinetic energy {e0:.6g} J -> {e1:.6g} J")
+                        True, Status.SUCCESS, f"projected onto {names}: kinetic energy {e0:.6g} J -> {e1:.6g} J")
 
 
 def pushrim_contact(config: BodyConfig | str, theta: np.ndarray, omega_minus: np.ndarray, *,

@@ -36,6 +36,8 @@ import numba as nb
 import numpy as np
 from numba import types
 
+from wheelchair_ros.results import Status
+
 RHS_SIGNATURE = types.void(types.float64, types.float64[::1], types.float64[::1], types.float64[::1],
                            types.float64[::1])
 """Signature of a compiled right-hand side: rhs(t, y, p, out, aux) -> None."""
@@ -282,11 +284,13 @@ def integrate_batch(rhs, t0, t1, Y0, p, rtol, atol, hmax, max_steps, A, b, armed
 class Flow:
     """Result of :func:`integrate`: the end states of every batch row and the nominal trajectory.
 
-    ``t``, ``y``, ``f`` are the accepted steps of row 0 (time, state, derivative); ``status`` is one
-    of the STATUS_* codes, ``event`` the index of the event row or watched aux entry that stopped
-    the run (-1 if none)."""
+    ``t``, ``y``, ``f`` are the accepted steps of row 0 (time, state, derivative); ``code`` is one
+    of the integrator's STATUS_* codes (>= 0: the run ended normally, at t1 or at an event),
+    ``event`` the index of the event row or watched aux entry that stopped the run (-1 if none).
+    ``success``, ``status`` (:class:`~wheelchair_ros.results.Status`) and ``message`` follow from
+    ``code``: the result shape of :mod:`wheelchair_ros.results`."""
 
-    status: int
+    code: int
     t_end: float
     y_end: np.ndarray
     t: np.ndarray
@@ -295,12 +299,16 @@ class Flow:
     event: int
 
     @property
-    def ok(self) -> bool:
-        return self.status >= 0
+    def success(self) -> bool:
+        return self.code >= 0
+
+    @property
+    def status(self) -> Status:
+        return Status.SUCCESS if self.code >= 0 else Status.INTEGRATION_FAILED
 
     @property
     def message(self) -> str:
-        return STATUS_TEXT[self.status]
+        return STATUS_TEXT[self.code]
 
     def sample(self, times: np.ndarray) -> np.ndarray:
         """Cubic Hermite interpolation of the nominal state at ``times`` (inside the run)."""

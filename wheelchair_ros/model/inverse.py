@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import pathlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -44,6 +44,7 @@ from wheelchair_ros.model.bvp import PhaseSolution, shoot_constrained
 from wheelchair_ros.model.clinical import ArmGeometry, StrokeParameterError, StrokeParameters, push_chain_ik
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 from wheelchair_ros.model.stroke import StrokeSystems, build_systems, solve_free_phase, solve_lock_phase
+from wheelchair_ros.results import Result, Status
 
 ON_LIMIT = 1e-9
 """A configuration within this many radians of the elbow limit counts as on it."""
@@ -124,24 +125,32 @@ def phase_boundaries(traj: SampledTrajectory, phases: int, push_phases: int | No
     return b
 
 
-@dataclass
-class InverseResult:
+@dataclass(frozen=True)
+class InverseResult(Result):
     """The N-phase solution: per phase its kind ('push', 'free', 'lock', 'locked') and solution,
-    the boundary times and the ledger (None when a phase failed)."""
+    the boundary times and the ledger (None when a phase failed: ``status`` PART_FAILED)."""
 
-    converged: bool
+    success: bool
+    status: Status
     message: str
     boundaries: np.ndarray
-    kinds: list[str]
-    phases: list[PhaseSolution]
+    kinds: tuple[str, ...]
+    phases: tuple[PhaseSolution, ...]
     ledger: Ledger | None
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("kinds", "phases", "notes"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
 
     def as_dict(self) -> dict[str, Any]:
-        out = {"converged": self.converged, "message": self.message, "boundaries_s": self.boundaries.tolist(),
-               "phases": [{"kind": k, "method": p.method, "converged": p.converged, "message": p.message,
+        out = {"success": self.success, "status": int(self.status), "message": self.message,
+               "boundaries_s": self.boundaries.tolist(),
+               "phases": [{"kind": k, "method": p.method, "success": p.success, "status": int(p.status),
+                           "message": p.message,
                            "residual_rad": p.residual, "iterations": p.iterations, "rule": p.rule}
-                          for k, p in zip(self.kinds, self.phases)], "notes": self.notes}
+                          for k, p in zip(self.kinds, self.phases)], "notes": list(self.notes)}
         if self.ledger is not None:
             led = self.ledger.as_dict()
             out.update({k: led[k] for k in ("muscle_energy_J", "impact_loss_J", "distance_m", "cost_J_per_m",
@@ -208,20 +217,20 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
         phases[k] = solve_lock_phase(S, Q[k, :2], Q[k + 1, :2], T, params,
                                      _lock_objective(S, traj, b, Q, kinds, phases, wheel, k),
                                      name=f"phase {k + 1} (lock)")
-    failed = [p.name for p in phases if not p.converged]
+    failed = [p.name for p in phases if not p.success]
     if failed:
-        return InverseResult(False, f"phase(s) did not converge: {', '.join(failed)}", b, kinds, phases, None)
+        return InverseResult(False, Status.PART_FAILED, f"phase(s) did not converge: {', '.join(failed)}", b, kinds, phases, None)
     ledger = _ledger(S, traj, b, Q, kinds, phases, wheel)
     notes = [f"{len(phases)} phases ({n_push} Push); elbow limit "
              + (f"{params.elbow_limit_deg:g} deg in force" if use_elbow_limit else "not used")]
-    return InverseResult(True, "converged", b, kinds, phases, ledger, notes)
+    return InverseResult(True, Status.SUCCESS, "converged", b, kinds, phases, ledger, notes)
 
 
 def _free(S, q0, qf, T, neighbour, k):
     """A free recovery phase, seeded by the previous free phase's end velocities when there is one."""
     seed = None
     if neighbour is not None:
-        seed = PhaseSolution("seed", True, "", "", 0, 0.0, q0, qf, T, neighbour.y_end[2:])
+        seed = PhaseSolution("seed", True, Status.SUCCESS, "", "", 0, 0.0, q0, qf, T, neighbour.y_end[2:])
     return solve_free_phase(S, q0, qf, T, seed, name=f"phase {k + 1} (free)")
 
 

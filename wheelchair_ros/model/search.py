@@ -15,18 +15,21 @@ Axes are explicit value lists or ranges (:func:`axis`).  Cells are visited in a 
 that each one starts from its neighbour's solution (continuation, THESIS_NOTES fact 11); systems
 are built once per elbow limit.  A cell that does not solve is kept with its reason; ``cancel()``
 is polled before every cell and stops the search (``cancelled`` is then True and the remaining
-cells say so).
+cells say so).  Cells and the grid are frozen results (:mod:`wheelchair_ros.results`): a cell's
+``status`` says why it failed (PART_FAILED, INVALID_INPUT, CANCELLED); the grid is a success when
+every cell solved.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from wheelchair_ros.model.clinical import StrokeParameterError, StrokeParameters
 from wheelchair_ros.model.stroke import StrokeResult, build_systems, solve_stroke
+from wheelchair_ros.results import Result, Status
 
 
 def axis(spec: Sequence[float] | Mapping[str, float] | np.ndarray) -> np.ndarray:
@@ -52,14 +55,15 @@ def axis(spec: Sequence[float] | Mapping[str, float] | np.ndarray) -> np.ndarray
     return values
 
 
-@dataclass
-class GridCell:
+@dataclass(frozen=True)
+class GridCell(Result):
     """One grid point and its outcome (energies in J, ``lock_time_s`` after release)."""
 
     release1_time_s: float
     upper_arm_end_deg: float
     elbow_limit_deg: float
-    converged: bool
+    success: bool
+    status: Status
     message: str
     muscle_energy_J: float = float("nan")
     impact_loss_J: float = float("nan")
@@ -69,21 +73,26 @@ class GridCell:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (missing numbers are None, not NaN)."""
-        out = {k: getattr(self, k) for k in ("release1_time_s", "upper_arm_end_deg", "elbow_limit_deg", "converged",
-                                               "message", "muscle_energy_J", "impact_loss_J", "cost_J_per_m",
+        out = {k: getattr(self, k) for k in ("release1_time_s", "upper_arm_end_deg", "elbow_limit_deg", "success",
+                                               "status", "message", "muscle_energy_J", "impact_loss_J", "cost_J_per_m",
                                                "lock_time_s")}
+        out["status"] = int(self.status)
         return {k: (None if isinstance(v, float) and v != v else v) for k, v in out.items()}
 
 
-@dataclass
-class GridResult:
-    """All cells of a search, in axis order (elbow limit, upper-arm angle, Release 1 time)."""
+@dataclass(frozen=True)
+class GridResult(Result):
+    """All cells of a search, in axis order (elbow limit, upper-arm angle, Release 1 time).
+    ``success`` when every cell solved; else ``status`` CANCELLED or PART_FAILED."""
 
     release1_time_s: np.ndarray
     upper_arm_end_deg: np.ndarray
     elbow_limit_deg: np.ndarray
-    cells: list[GridCell]
+    cells: tuple[GridCell, ...]
     cancelled: bool
+    success: bool
+    status: Status
+    message: str
 
     def cell(self, release1_time_s: float, upper_arm_end_deg: float, elbow_limit_deg: float | None = None) -> GridCell:
         for c in self.cells:
@@ -93,7 +102,7 @@ class GridResult:
         raise KeyError((release1_time_s, upper_arm_end_deg, elbow_limit_deg))
 
     def failed(self) -> list[GridCell]:
-        return [c for c in self.cells if not c.converged]
+        return [c for c in self.cells if not c.success]
 
     def table(self, elbow_limit_deg: float | None = None) -> str:
         """Muscle energy (impact loss) per cell, rows = upper-arm angle high to low, as Table 9.2."""
@@ -104,7 +113,7 @@ class GridResult:
             row = []
             for t in self.release1_time_s:
                 c = self.cell(t, ang, elbow)
-                row.append(f"{c.muscle_energy_J:7.3f} ({c.impact_loss_J:5.3f})" if c.converged else f"{'failed':>15}")
+                row.append(f"{c.muscle_energy_J:7.3f} ({c.impact_loss_J:5.3f})" if c.success else f"{'failed':>15}")
             lines.append(f"{ang:>12g} deg | " + " ".join(row))
         for c in self.failed():
             lines.append(f"failed: t1 = {c.release1_time_s:g} s, end angle {c.upper_arm_end_deg:g} deg, "
@@ -112,7 +121,8 @@ class GridResult:
         return "\n".join(lines)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"release1_time_s": self.release1_time_s.tolist(), "upper_arm_end_deg": self.upper_arm_end_deg.tolist(),
+        return {"success": self.success, "status": int(self.status), "message": self.message,
+                "release1_time_s": self.release1_time_s.tolist(), "upper_arm_end_deg": self.upper_arm_end_deg.tolist(),
                 "elbow_limit_deg": self.elbow_limit_deg.tolist(), "cancelled": self.cancelled,
                 "cells": [c.as_dict() for c in self.cells]}
 
@@ -143,10 +153,10 @@ def grid_search(params: StrokeParameters, release1_time_s, upper_arm_end_deg, el
             _, a, t = key
             guess = _neighbour(solved, key, times, angles) or previous
             cell = _solve_cell(params, systems, float(t), float(a), float(e), guess)
-            if cell.result is not None and cell.result.converged:
+            if cell.result is not None and cell.result.success:
                 solved[key] = previous = cell.result
             if not keep_results:
-                cell.result = None
+                cell = replace(cell, result=None)
             done[key] = cell
             if progress is not None:
                 progress(len(done), total, cell)
@@ -156,8 +166,12 @@ def grid_search(params: StrokeParameters, release1_time_s, upper_arm_end_deg, el
     for e in elbows:
         for a in angles:
             for t in times:
-                cells.append(done.get((e, a, t)) or GridCell(float(t), float(a), float(e), False, "cancelled before this cell"))
-    return GridResult(times, angles, elbows, cells, cancelled)
+                cells.append(done.get((e, a, t)) or GridCell(float(t), float(a), float(e), False, Status.CANCELLED,
+                                                             "cancelled before this cell"))
+    n_ok = sum(c.success for c in cells)
+    status = Status.CANCELLED if cancelled else Status.SUCCESS if n_ok == len(cells) else Status.PART_FAILED
+    message = f"{n_ok} of {len(cells)} cells solved" + (" (cancelled)" if cancelled else "")
+    return GridResult(times, angles, elbows, tuple(cells), cancelled, status is Status.SUCCESS, status, message)
 
 
 def _neighbour(solved, key, times, angles):
@@ -176,9 +190,9 @@ def _solve_cell(params, systems, t, a, e, guess) -> GridCell:
     try:
         r = solve_stroke(p, systems=systems, guess=guess)
     except StrokeParameterError as exc:
-        return GridCell(t, a, e, False, str(exc))
-    if not r.converged:
-        return GridCell(t, a, e, False, r.message, result=r)
+        return GridCell(t, a, e, False, Status.INVALID_INPUT, str(exc))
+    if not r.success:
+        return GridCell(t, a, e, False, r.status, r.message, result=r)
     led = r.ledger
-    return GridCell(t, a, e, True, "converged", led.muscle_energy, led.impact_loss, led.cost_per_metre,
+    return GridCell(t, a, e, True, Status.SUCCESS, "converged", led.muscle_energy, led.impact_loss, led.cost_per_metre,
                     r.lock_time if r.lock_time is not None else float("nan"), r)

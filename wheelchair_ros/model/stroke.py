@@ -5,7 +5,7 @@ Library entry point (used by the CLI and by the ROS service nodes)::
     from wheelchair_ros.model.stroke import solve_stroke, load_stroke_parameters
     params = load_stroke_parameters("piston_cycle_1.yaml")      # or StrokeParameters(...)
     result = solve_stroke(params)                               # -> StrokeResult
-    result.converged, result.message, result.ledger.table(), result.phases["release1"].v0
+    result.success, result.status, result.message, result.ledger.table(), result.phases["release1"].v0
     result.trajectory(500)                                      # dense cycle, Figures 9.5-9.9
 
 ``solve_stroke(params, system_config=None, *, guess=None, systems=None)``: ``system_config`` is
@@ -13,8 +13,8 @@ a :class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: `
 ``guess`` a neighbouring :class:`StrokeResult` whose velocities seed every phase (continuation,
 e.g. in the Table 9.2 grid); ``systems`` reuses :func:`build_systems` output (one per thread).
 Bad parameters raise :class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that
-does not converge gives ``converged = False`` and a message naming the phase and the parameters
-that set it (nothing raises, nothing hangs).  ``result.as_dict()`` is the JSON form.
+does not converge gives ``success = False`` (``status`` PART_FAILED, :mod:`wheelchair_ros.results`)
+and a message naming the phase and the parameters that set it (nothing raises, nothing hangs).  ``result.as_dict()`` is the JSON form.
 
 The default lock rule (``min_cost``) scans the family, locates its edge (where the elbow reaches
 the limit with zero speed: no lock loss) with Brent's method and refines an interior minimum with a
@@ -65,6 +65,7 @@ from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, 
                                            StrokeParameters, boundary_configurations)
 from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT, Flow
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
+from wheelchair_ros.results import Result, Status
 
 PHASES = ("push", "release1", "release2")
 PHASE_PARAMETERS = {
@@ -175,7 +176,7 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
 def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
     y = np.concatenate([q, v])[None, :]
     flow = Flow(0, 0.0, y, np.zeros(1), y.copy(), np.zeros_like(y), -1)
-    return PhaseSolution("push", True, "zero-length Push: the pushrim projection only", "projection", 0,
+    return PhaseSolution("push", True, Status.SUCCESS, "zero-length Push: the pushrim projection only", "projection", 0,
                          0.0, q, q, 0.0, v.copy(), [Arc(S.push_c.name, flow)])
 
 
@@ -188,11 +189,11 @@ def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolutio
         basis = -basis
     y0 = basis.T @ guess.v0 if guess is not None else np.array([(qf[2] - q0[2]) / T / basis[2, 0]])
     sol = shoot_constrained(S.push_c, q0, qf, T, basis, [2], y0, name="push")
-    if not sol.converged:
+    if not sol.success:
         relaxed, _ = relax_constrained(S.push_c, q0, qf, T, basis, [2], name="push")
         retry = shoot_constrained(S.push_c, q0, qf, T, basis, [2], basis.T @ relaxed.v0, name="push")
-        sol = retry if retry.converged else relaxed
-        sol.method += " (seeded by relaxation)"
+        sol = retry if retry.success else relaxed
+        sol = replace(sol, method=sol.method + " (seeded by relaxation)")
     return sol
 
 
@@ -208,20 +209,19 @@ def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     from the straight line (8, then 16 segments), else relaxation (solve_bvp) seeding shooting."""
     if guess is not None:
         sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name=name)
-        if sol.converged:
+        if sol.success:
             return sol
     for segments in (8, 16):
         sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name=name)
-        if sol.converged:
+        if sol.success:
             return sol
     relaxed, _ = relax_free(S.arm_c, q0, qf, T, name=name)
     retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name=name)
-    sol = retry if retry.converged else relaxed
-    sol.method += " (seeded by relaxation)"
-    return sol
+    sol = retry if retry.success else relaxed
+    return replace(sol, method=sol.method + " (seeded by relaxation)")
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Member:
     """One member of the Release 1 family: its solution, approach speed into the limit at the lock
     (rad/s, > 0 for a lock reached from inside), objective value (inf if inadmissible), reason."""
@@ -232,6 +232,12 @@ class _Member:
     reason: str
 
 
+def _refused(sol: PhaseSolution, message: str) -> PhaseSolution:
+    """A copy of ``sol`` that failed with ``message``: INADMISSIBLE if ``sol`` had converged,
+    else its own failure status."""
+    return replace(sol, success=False, status=Status.INADMISSIBLE if sol.success else sol.status, message=message)
+
+
 def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1",
                  judge=True) -> _Member:
     """Solve the lock phase with the lock at ``t_lock`` and judge the member's admissibility: the elbow
@@ -239,7 +245,7 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     the lock torque must keep the sign that holds it until the end (else it would release).
     Without ``judge`` only the approach speed is computed (value nan: not yet judged)."""
     sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
-    if not sol.converged:
+    if not sol.success:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
     approach = float(S.limit.a @ ev.v_before)
@@ -251,7 +257,7 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     rtol = TIGHT_RTOL if polish else SEARCH_RTOL
     early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
                          events=S.limit.events(2))
-    if early.status == STATUS_LIMIT:
+    if early.code == STATUS_LIMIT:
         return _Member(sol, approach, math.inf,
                        f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
     t_arc, y_arc = sol.arcs[1].flow.t, sol.arcs[1].flow.y
@@ -319,21 +325,18 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
         m = _lock_member(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
-        if not m.solution.converged:
+        if not m.solution.success:
             relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
             m = _lock_member(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
-        sol = m.solution
-        sol.rule = f"lock time fixed at {t_lock:.6g} s (lock_time_s)"
-        if m.reason:
-            sol.converged, sol.message = False, f"inadmissible lock time: {m.reason}"
-        sol.notes.extend(notes)
-        return sol
+        sol = replace(m.solution, rule=f"lock time fixed at {t_lock:.6g} s (lock_time_s)",
+                      notes=(*m.solution.notes, *notes))
+        return _refused(sol, f"inadmissible lock time: {m.reason}") if m.reason else sol
     family: dict[float, _Member] = {}
     probes: dict[float, _Member] = {}
 
     def seed_for(t_lock: float) -> np.ndarray:
         pool = {**probes, **family}
-        done = sorted((t for t in pool if pool[t].solution.converged), key=lambda t: abs(t - t_lock))
+        done = sorted((t for t in pool if pool[t].solution.success), key=lambda t: abs(t - t_lock))
         if len(done) >= 2:  # secant predictor along the family
             (ta, tb), (va, vb) = done[:2], (pool[done[0]].solution.v0, pool[done[1]].solution.v0)
             return va + (vb - va) * (t_lock - ta) / (tb - ta)
@@ -363,7 +366,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         times = sorted(family)
         for a, b in zip(times[:-1], times[1:]):
             ma, mb = family[a], family[b]
-            if edge is None and ma.solution.converged and mb.solution.converged and ma.approach <= 0.0 < mb.approach:
+            if edge is None and ma.solution.success and mb.solution.success and ma.approach <= 0.0 < mb.approach:
                 t_star = brentq(approach, a, b, xtol=1e-5 * T)
                 edge = t_star + 1e-5 * T
                 member(edge)
@@ -374,9 +377,8 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     if not admissible:
         reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
         sol = family[max(family)].solution
-        sol.converged, sol.message, sol.rule = False, f"no admissible lock time ({reasons})", "min_cost"
-        sol.notes.extend(notes)
-        return sol
+        sol = replace(sol, rule="min_cost", notes=(*sol.notes, *notes))
+        return _refused(sol, f"no admissible lock time ({reasons})")
     best = min(admissible, key=lambda t: family[t].value)
     if edge is not None and math.isfinite(family[edge].value) and family[edge].value <= family[best].value + 1e-9:
         best = edge
@@ -394,40 +396,43 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         best += nudge
         polished = _lock_member(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
         nudge *= 4.0
-    if polished.reason:
-        polished.solution.converged, polished.solution.message = False, polished.reason
-    sol = polished.solution
+    sol = _refused(polished.solution, polished.reason) if polished.reason else polished.solution
     where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
              "the end of the phase (lock on arrival)" if best >= hi_t else "an interior minimum")
-    sol.rule = (f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the admissible "
-                f"lock times, at {where}; {len(family) + len(probes)} members solved")
-    sol.on_family_edge = at_edge
-    sol.iterations = sum(m.solution.iterations for m in (*family.values(), *probes.values()))
-    sol.notes.extend(notes)
-    return sol
+    return replace(sol, rule=(f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the "
+                              f"admissible lock times, at {where}; {len(family) + len(probes)} members solved"),
+                   on_family_edge=at_edge,
+                   iterations=sum(m.solution.iterations for m in (*family.values(), *probes.values())),
+                   notes=(*sol.notes, *notes))
 
 
 # ----------------------------------------------------------------------------------------------
 # Assembly of the cycle
 
 
-@dataclass
-class StrokeResult:
-    """A solved (or failed) three-phase stroke.
+@dataclass(frozen=True)
+class StrokeResult(Result):
+    """A solved (or failed) three-phase stroke (frozen; ``success``/``status``/``message`` as in
+    :mod:`wheelchair_ros.results`: a failed phase gives ``Status.PART_FAILED``).
 
     ``phases`` maps 'push', 'release1', 'release2' to :class:`PhaseSolution` (phase time from the
     phase's start); ``ledger`` is None when a phase failed; ``pushrim_impact`` holds the Table 9.1
     velocities (deg/s) and the loss (J); ``notes`` name every modelling choice that was applied."""
 
-    converged: bool
+    success: bool
+    status: Status
     message: str
     parameters: StrokeParameters
     boundaries: BoundaryConfigurations
     phases: dict[str, PhaseSolution]
     ledger: Ledger | None
     pushrim_impact: dict[str, Any]
-    notes: list[str]
+    notes: tuple[str, ...]
     systems: StrokeSystems = field(repr=False)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "notes", tuple(self.notes))
 
     @property
     def lock_time(self) -> float | None:
@@ -479,7 +484,8 @@ class StrokeResult:
         deg = np.degrees
         phases = {}
         for name, ph in self.phases.items():
-            phases[name] = {"converged": ph.converged, "message": ph.message, "method": ph.method,
+            phases[name] = {"success": ph.success, "status": int(ph.status), "message": ph.message,
+                            "method": ph.method,
                             "iterations": ph.iterations, "residual_rad": ph.residual,
                             "duration_s": ph.duration, "initial_velocities_deg_s": deg(ph.v0).tolist(),
                             "final_velocities_deg_s": deg(ph.y_end[len(ph.q0):]).tolist(),
@@ -489,7 +495,7 @@ class StrokeResult:
                                         "velocities_after_deg_s": deg(e.v_after).tolist()} for e in ph.events],
                             "notes": list(ph.notes)}
         bc = self.boundaries
-        out = {"converged": self.converged, "message": self.message, "phases": phases,
+        out = {"success": self.success, "status": int(self.status), "message": self.message, "phases": phases,
                "boundaries": {"release_deg": deg(bc.release).tolist(), "contact_deg": deg(bc.contact).tolist(),
                               "release1_end_deg": deg(bc.release1_end).tolist(),
                               "durations_s": {"push": bc.push_time, "release1": bc.release1_time,
@@ -523,7 +529,7 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
                                                      S.arm.config.segments[1].length, w.pushrim_radius),
                                  w.free_deceleration)
     notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
-    g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.converged else None)
+    g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.success else None)
     phases: dict[str, PhaseSolution] = {}
     a = w.free_deceleration
     t1, t2 = bc.release1_time, bc.release2_time
@@ -554,14 +560,14 @@ def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | Non
     impact_info = {"pre_deg_s": np.degrees(pre).tolist(), "post_deg_s": np.degrees(hit.omega_plus).tolist(),
                    "energy_before_J": hit.energy_before, "energy_after_J": hit.energy_after,
                    "energy_loss_J": hit.energy_loss}
-    failed = [k for k, ph in phases.items() if not ph.converged]
+    failed = [k for k, ph in phases.items() if not ph.success]
     if failed:
         msg = "; ".join(f"{k} (set by {', '.join(PHASE_PARAMETERS[k])}): {phases[k].message}" for k in failed)
-        return StrokeResult(False, f"phase(s) did not converge: {msg}", params, bc, phases, None, impact_info,
+        return StrokeResult(False, Status.PART_FAILED, f"phase(s) did not converge: {msg}", params, bc, phases, None, impact_info,
                             notes, S)
     ledger = _ledger(S, bc, params, phases, hit, pre, (w1, w2, th_w1))
-    notes += [f"Release 1 lock rule: {r1.rule}"] + r1.notes
-    return StrokeResult(True, "converged", params, bc, phases, ledger, impact_info, notes, S)
+    notes += [f"Release 1 lock rule: {r1.rule}", *r1.notes]
+    return StrokeResult(True, Status.SUCCESS, "converged", params, bc, phases, ledger, impact_info, notes, S)
 
 
 def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:
@@ -608,13 +614,14 @@ def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:
 
 
 @dataclass(frozen=True)
-class LockFamilyMember:
+class LockFamilyMember(Result):
     """One stroke of the Release 1 family: the lock time fixed (s after release), its lock loss,
     muscle energy, impact loss (J) and cost (J/m); nan where the member is inadmissible or did not
-    converge (``message`` says why)."""
+    converge (``success`` False, ``status`` and ``message`` say why)."""
 
     lock_time: float
-    converged: bool
+    success: bool
+    status: Status
     lock_loss: float
     muscle_energy: float
     impact_loss: float
@@ -623,22 +630,27 @@ class LockFamilyMember:
 
     def as_dict(self) -> dict[str, Any]:
         nan_none = (lambda x: None if not math.isfinite(x) else x)
-        return {"lock_time_s": self.lock_time, "converged": self.converged, "lock_loss_J": nan_none(self.lock_loss),
+        return {"lock_time_s": self.lock_time, "success": self.success, "status": int(self.status),
+                "lock_loss_J": nan_none(self.lock_loss),
                 "muscle_energy_J": nan_none(self.muscle_energy), "impact_loss_J": nan_none(self.impact_loss),
                 "cost_J_per_m": nan_none(self.cost_per_metre), "message": self.message}
 
 
-@dataclass
-class LockFamily:
+@dataclass(frozen=True)
+class LockFamily(Result):
     """The Release 1 family of a stroke (one member per lock time) and the stroke the lock rule
-    chose (``chosen``: the min-cost member, or the fixed lock time of the parameters)."""
+    chose (``chosen``: the min-cost member, or the fixed lock time of the parameters).  ``success``
+    and ``status`` are the chosen stroke's; ``message`` counts the admissible members."""
 
     members: tuple[LockFamilyMember, ...]
     chosen: StrokeResult
+    success: bool
+    status: Status
+    message: str
 
     @property
     def admissible(self) -> tuple[LockFamilyMember, ...]:
-        return tuple(m for m in self.members if m.converged)
+        return tuple(m for m in self.members if m.success)
 
     @property
     def chosen_lock_loss(self) -> float | None:
@@ -656,7 +668,8 @@ class LockFamily:
 
     def as_dict(self) -> dict[str, Any]:
         c = self.chosen
-        return {"members": [m.as_dict() for m in self.members],
+        return {"success": self.success, "status": int(self.status), "message": self.message,
+                "members": [m.as_dict() for m in self.members],
                 "chosen": {"lock_time_s": c.lock_time, "rule": c.phases["release1"].rule,
                            "muscle_energy_J": c.ledger.muscle_energy if c.ledger else None,
                            "lock_loss_J": self.chosen_lock_loss}}
@@ -666,7 +679,7 @@ class LockFamily:
         lines = [f"{'lock time (s)':>13} {'lock loss (J)':>14} {'muscle (J)':>11} {'impact (J)':>11} "
                  f"{'cost (J/m)':>11}  note"]
         for m in self.members:
-            if m.converged:
+            if m.success:
                 lines.append(f"{m.lock_time:13.4f} {m.lock_loss:14.4f} {m.muscle_energy:11.4f} {m.impact_loss:11.4f} "
                              f"{m.cost_per_metre:11.4f}")
             else:
@@ -698,18 +711,20 @@ def lock_family(params: StrokeParameters, lock_times: Sequence[float] | None = N
              else np.asarray(sorted(float(t) for t in lock_times)))
     chosen = solve_stroke(params, systems=S)
     members = []
-    guess = chosen if chosen.converged else None
+    guess = chosen if chosen.success else None
     for i, t_lock in enumerate(times):
         r = solve_stroke(params.with_values(lock_time_s=float(t_lock)), systems=S, guess=guess)
-        if r.converged:
+        if r.success:
             led = r.ledger
-            members.append(LockFamilyMember(float(t_lock), True, _lock_loss(r), led.muscle_energy, led.impact_loss,
-                                            led.cost_per_metre, r.message))
+            members.append(LockFamilyMember(float(t_lock), True, Status.SUCCESS, _lock_loss(r), led.muscle_energy,
+                                            led.impact_loss, led.cost_per_metre, r.message))
             guess = r
         else:
-            nan = math.nan
-            members.append(LockFamilyMember(float(t_lock), False, nan, nan, nan, nan,
-                                            r.phases["release1"].message))
+            nan, r1 = math.nan, r.phases["release1"]
+            members.append(LockFamilyMember(float(t_lock), False, r.status if r1.success else r1.status,
+                                            nan, nan, nan, nan, r1.message))
         if progress is not None:
             progress(i + 1, len(times))
-    return LockFamily(tuple(members), chosen)
+    n_ok = sum(m.success for m in members)
+    return LockFamily(tuple(members), chosen, chosen.success, chosen.status,
+                      f"{n_ok} of {len(members)} members admissible; chosen stroke: {chosen.message}")

@@ -153,7 +153,7 @@ class SearchResult:
     points: np.ndarray
     objective: np.ndarray
     impact_loss: np.ndarray
-    converged: np.ndarray
+    solved: np.ndarray
     reasons: list[str]
     cancelled: bool = False
     timed_out: bool = False
@@ -206,7 +206,7 @@ def _record(res: SearchResult, i: int, objective: float, impact: float, reason: 
     if reason:
         res.reasons[i] = reason
     else:
-        res.converged[i] = True
+        res.solved[i] = True
         res.objective[i], res.impact_loss[i] = objective, impact
 
 
@@ -240,7 +240,7 @@ def _table_search(clinical, axes, objective, make_request, progress, stop_now, r
 
     def on_cell(done: int, total: int, cell) -> None:
         _record(res, cell_index(cell), getattr(cell, _CELL_OBJECTIVE[objective]), cell.impact_loss_J,
-                "" if cell.converged else cell.message or "did not converge")
+                "" if cell.success else cell.message or "did not converge")
         res.done = done
         _report(res, progress)
 
@@ -248,7 +248,7 @@ def _table_search(clinical, axes, objective, make_request, progress, stop_now, r
                        progress=on_cell, cancel=stop_now, system_config=req.config)
     for cell in grid.cells:
         i = cell_index(cell)
-        if not res.converged[i] and not res.reasons[i]:
+        if not res.solved[i] and not res.reasons[i]:
             res.reasons[i] = cell.message
 
 
@@ -268,7 +268,7 @@ def _point_search(base, axes, objective, make_request, progress, stop_now, res) 
         except ValueError as exc:
             _record(res, i, math.nan, math.nan, str(exc))
         else:
-            if r.converged and r.ledger is not None:
+            if r.success and r.ledger is not None:
                 _record(res, i, getattr(r.ledger, objective), r.ledger.impact_loss, "")
                 guess = r
             else:
@@ -292,15 +292,15 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_ros.nodes.qos import declare_qos
 
     def solution_msg(result, samples: int) -> StrokeSolution:
-        msg = StrokeSolution(converged=bool(result.converged), message=result.message)
+        msg = StrokeSolution(converged=bool(result.success), message=result.message)
         bc = result.boundaries
         starts = {"push": 0.0, "release1": bc.push_time, "release2": bc.push_time + bc.release1_time}
         for key, ph in result.phases.items():
             msg.phases.append(StrokePhase(name=PHASE_NAMES.get(key, key), start_time=float(starts.get(key, 0.0)),
-                                          duration=float(ph.duration), converged=bool(ph.converged), method=ph.method,
+                                          duration=float(ph.duration), converged=bool(ph.success), method=ph.method,
                                           residual=float(ph.residual), iterations=int(ph.iterations),
                                           message=ph.message))
-        if not result.converged or result.ledger is None:
+        if not result.success or result.ledger is None:
             return msg
         traj = result.trajectory(samples)
         msg.coordinate_names = ["upper_arm", "forearm", "wheel"]
@@ -394,8 +394,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 response.success, response.message = False, str(exc)
                 return response
             response.solution = solution_msg(result, self.samples)
-            response.success = bool(result.converged)
-            response.message = result.message if result.converged else f"no solution: {result.message}"
+            response.success = bool(result.success)
+            response.message = result.message if result.success else f"no solution: {result.message}"
             return response
 
         async def on_solve_stroke(self, request, response):
@@ -453,7 +453,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             res = await self.in_thread(self.search_pool, work)
             out = SearchMotionSpace.Result(axis_names=res.axis_names, points=res.points.ravel().tolist(),
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
-                                           converged=res.converged.tolist(), failure_reasons=res.reasons,
+                                           converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
             if res.cancelled:
                 handle.canceled()
@@ -464,7 +464,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                                    f"max_search_seconds = {self.max_seconds:g} was reached")
             else:
                 handle.succeed()
-                n_ok = int(res.converged.sum())
+                n_ok = int(res.solved.sum())
                 out.success, out.message = n_ok > 0, f"{n_ok} of {total} points solved"
             return out
 
