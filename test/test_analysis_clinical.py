@@ -33,7 +33,8 @@ def piston_cycle_1():
     theta_up[R1_END] = d(-31.0)
     omega = np.full(n, MEAN)
     omega[RELEASE], omega[RELEASE + 1] = AT_RELEASE, 2 * MEAN - AT_RELEASE   # the mean is unchanged
-    return cycle_parameters(CONTACT, RELEASE, NEXT, RATE, shoulder, wrist, hub, theta_up, elbow, omega)
+    return cycle_parameters(CONTACT, RELEASE, NEXT, rate=RATE, shoulder=shoulder, wrist=wrist, hub=hub,
+                            theta_up=theta_up, elbow=elbow, wheel_omega=omega)
 
 
 @pytest.mark.parametrize("definition, speed", [

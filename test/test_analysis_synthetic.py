@@ -142,6 +142,8 @@ def test_every_push_detected_within_one_frame(case):
     assert np.max(np.abs(res.pushes.contacts - truth.contacts)) <= 1
     assert np.max(np.abs(res.pushes.releases - truth.releases)) <= 1
     assert len(res.cycles) == len(truth.contacts) - 1
+    assert res.success and res.message.startswith(f"{len(res.cycles)} cycle(s)")
+    assert res.pushes.message.startswith(f"{len(res.pushes.contacts)} push(es) detected")
     cp = res.cycles[3]
     assert cp.cycle_time == pytest.approx(synth.SynthConfig().cycle_time, abs=1.5 / 120)
     assert cp.hub_distance == pytest.approx(0.490, abs=0.003)
@@ -234,8 +236,9 @@ def test_clinical_parameters_match_those_of_the_truth(case):
     trial, truth, res = case
     el = a2.elbow_angle(truth.shoulder, truth.elbow, truth.wrist)
     for cp in res.cycles[1:-1]:
-        ref = cycles.cycle_parameters(cp.contact_frame, cp.release_frame, cp.next_contact_frame, trial.rate,
-                                      truth.shoulder, truth.wrist, truth.hub, truth.theta_up, el, truth.wheel_omega)
+        ref = cycles.cycle_parameters(cp.contact_frame, cp.release_frame, cp.next_contact_frame, rate=trial.rate,
+                                      shoulder=truth.shoulder, wrist=truth.wrist, hub=truth.hub,
+                                      theta_up=truth.theta_up, elbow=el, wheel_omega=truth.wheel_omega)
         for name in ("hub_angle", "wheel_contact_angle", "wheel_release_angle"):
             assert np.rad2deg(abs(getattr(cp, name) - getattr(ref, name))) < 1.0, name
         # a maximum of the low-passed elbow angle: the filter flattens the peak a little
@@ -249,8 +252,9 @@ def test_release1_speed_from_the_mean_reproduces_section_91():
     n = 59                     # Piston Cycle 1: 59 frames = 0.483 s at 120 Hz
     t = np.arange(n + 1)
     pts = np.zeros((n + 1, 2))
-    cp = cycles.cycle_parameters(0, 4, n + 1 - 1, 120.0, pts, pts + [0, -0.2], pts + [0.3, -0.3], np.zeros(n + 1),
-                                 np.pi - 0.1 * np.sin(t / 10.0), np.full(n + 1, np.deg2rad(1226.7)))
+    cp = cycles.cycle_parameters(0, 4, n + 1 - 1, rate=120.0, shoulder=pts, wrist=pts + [0, -0.2],
+                                 hub=pts + [0.3, -0.3], theta_up=np.zeros(n + 1),
+                                 elbow=np.pi - 0.1 * np.sin(t / 10.0), wheel_omega=np.full(n + 1, np.deg2rad(1226.7)))
     assert np.rad2deg(cp.wheel_speed) == pytest.approx(1226.7)
     assert np.rad2deg(cp.wheel_speed_release_eq31) == pytest.approx(1244.1, abs=0.5)
 

@@ -5,6 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from wheelchair_ros.analysis.cycles import PushDetection, detect_pushes
+from wheelchair_ros.analysis.pipeline import AnalysisResult
 from wheelchair_ros.model.bvp import NewtonOutcome, PhaseSolution
 from wheelchair_ros.model.impact import ImpactResult
 from wheelchair_ros.model.inverse import InverseResult
@@ -13,7 +15,7 @@ from wheelchair_ros.model.stroke import LockFamily, LockFamilyMember, StrokeResu
 from wheelchair_ros.results import Result, Status, failure
 
 RESULTS = (PhaseSolution, NewtonOutcome, ImpactResult, StrokeResult, InverseResult, LockFamilyMember, LockFamily,
-           GridCell, GridResult)
+           GridCell, GridResult, PushDetection, AnalysisResult)
 
 
 @pytest.mark.parametrize("cls", RESULTS, ids=lambda c: c.__name__)
@@ -54,3 +56,10 @@ def test_converged_is_a_deprecated_alias():
     out = _outcome(success=False, status=Status.NOT_CONVERGED, message="no")
     with pytest.warns(DeprecationWarning, match="use .success"):
         assert out.converged is False
+
+
+def test_push_detection_counts_its_pushes():
+    d = np.full(40, 0.30)
+    d[5:12] = d[20:28] = 0.186
+    found = detect_pushes(d, 0.186)
+    assert found.success and found.status is Status.SUCCESS and found.message.startswith("2 push(es) detected")

@@ -30,11 +30,12 @@ Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from wheelchair_ros.analysis.angles import horizon_angle, unwrap
+from wheelchair_ros.results import Result, Status
 
 DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
@@ -55,12 +56,18 @@ def estimate_push_distance(d: np.ndarray) -> float:
 
 
 @dataclass(frozen=True)
-class PushDetection:
+class PushDetection(Result):
+    """Pushes found by :func:`detect_pushes` (the result shape of :mod:`wheelchair_ros.results`:
+    detection has no failure mode, ``message`` counts the pushes)."""
+
     contacts: np.ndarray      # frame indices
     releases: np.ndarray      # frame indices (last frame on the pushrim)
     push_distance: float
     threshold: float
     open_contact: int | None = None   # contact of a push still under way at the end of the trial
+    success: bool = True
+    status: Status = Status.SUCCESS
+    message: str = ""
 
     def events(self) -> list[tuple[str, int]]:
         """``(kind, frame)`` in the order :class:`OnlineCycleDetector` emits them: a ``cycle`` just
@@ -95,7 +102,9 @@ def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: 
             releases.append(b - 1)
         elif hit.size and 0 < a:
             open_contact = int(a + hit[0])
-    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact)
+    message = f"{len(contacts)} push(es) detected (push distance {dp:.4f} m)" + (
+        f", one still open at frame {open_contact}" if open_contact is not None else "")
+    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact, message=message)
 
 
 class OnlineCycleDetector:
@@ -145,9 +154,9 @@ class OnlineCycleDetector:
         return events
 
 
-@dataclass
+@dataclass(frozen=True)
 class CycleParameters:
-    """The ten clinical parameters of one cycle (SI; ``as_dict`` adds ``_deg`` forms)."""
+    """The ten clinical parameters of one cycle (SI; ``as_dict`` adds ``_deg`` forms); frozen."""
 
     contact_frame: int
     release_frame: int
@@ -164,7 +173,10 @@ class CycleParameters:
     elbow_limit: float
     release1_upper_arm_angle: float
     release1_time: float
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "notes", tuple(self.notes))
 
     def as_dict(self) -> dict:
         out = {}
@@ -182,11 +194,12 @@ class CycleParameters:
         return out
 
 
-def cycle_parameters(contact: int, release: int, next_contact: int, rate: float, shoulder: np.ndarray,
+def cycle_parameters(contact: int, release: int, next_contact: int, *, rate: float, shoulder: np.ndarray,
                      wrist: np.ndarray, hub: np.ndarray, theta_up: np.ndarray, elbow: np.ndarray,
-                     wheel_omega: np.ndarray | None) -> CycleParameters:
+                     wheel_omega: np.ndarray | None = None) -> CycleParameters:
     """The ten parameters for the cycle [contact, next_contact) from planar trajectories.
 
+    The three frame indices are positional, the rest keyword-only: ``rate`` (Hz);
     ``shoulder``, ``wrist``, ``hub`` are (n, 2) planar points of the whole trial (or of a buffer
     that holds the cycle), ``theta_up`` the upper-arm horizon angle, ``elbow`` the elbow angle
     (Eq. 5.3), ``wheel_omega`` the signed wheel speed (rad/s) or None when no rim marker exists.
@@ -284,7 +297,7 @@ class CycleCollector:
             omega[:-self.rate_lag] = omega[self.rate_lag:]
             omega[-self.rate_lag:] = np.nan
         has_wheel = np.isfinite(omega).any()
-        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, self.rate, sh, wr,
-                              hub, th_up, elbow, omega if has_wheel else None)
-        cp.contact_frame, cp.release_frame, cp.next_contact_frame = self._contact, self._release, next_contact
-        return cp
+        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, rate=self.rate,
+                              shoulder=sh, wrist=wr, hub=hub, theta_up=th_up, elbow=elbow,
+                              wheel_omega=omega if has_wheel else None)
+        return replace(cp, contact_frame=self._contact, release_frame=self._release, next_contact_frame=next_contact)

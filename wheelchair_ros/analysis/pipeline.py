@@ -8,7 +8,7 @@ where the two differ by design.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.results import Result, Status
 
 CUTOFF_LIMITS = (2.0, 20.0)  # Hz: automatic cutoffs are clipped to this band
 
@@ -41,9 +42,11 @@ class AnalysisOptions:
     floor: float = 0.0
 
 
-@dataclass
-class AnalysisResult:
-    """Everything the offline chain produced; ``messages`` says what was unavailable and why."""
+@dataclass(frozen=True)
+class AnalysisResult(Result):
+    """Everything the offline chain produced; ``messages`` says what was unavailable and why.
+    The chain has no failure mode (bad input raises): ``success`` is True and ``message`` counts
+    the cycles and names the first of ``messages``."""
 
     trial: Trial
     filled: Trial
@@ -58,8 +61,16 @@ class AnalysisResult:
     joint3d: dict[str, a3.JointAngles]
     energies: dict[str, en.Energies]                 # "2d", "3d_point", "3d_frustum"
     pushes: PushDetection
-    cycles: list[CycleParameters]
-    messages: list[str] = field(default_factory=list)
+    cycles: tuple[CycleParameters, ...]
+    success: bool
+    status: Status
+    message: str
+    messages: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "cycles", tuple(self.cycles))
+        object.__setattr__(self, "messages", tuple(self.messages))
 
 
 def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str]):
@@ -147,11 +158,21 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
 
     d = np.linalg.norm(pts["wrist"] - pts["hub"], axis=1)
     pushes = detect_pushes(d, options.push_distance, options.tolerance)
-    cycles = [cycle_parameters(c, r, n, trial.rate, pts["shoulder"], pts["wrist"], pts["hub"], ang["theta_up"],
-                               ang["elbow_angle"], wheel_omega)
+    cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
+                               theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega)
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]
     if not cycles:
         messages.append(f"{len(pushes.contacts)} push(es) detected: no complete cycle")
     return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
                           cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
-                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, messages=messages)
+                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, success=True,
+                          status=Status.SUCCESS, message=_summary(cycles, messages), messages=messages)
+
+
+def _summary(cycles, messages) -> str:
+    """One line: the number of cycles and the first message (if any)."""
+    head = f"{len(cycles)} cycle(s)"
+    if not messages:
+        return head
+    more = f" (+{len(messages) - 1} more)" if len(messages) > 1 else ""
+    return f"{head}; {messages[0]}{more}"

@@ -187,7 +187,8 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     nexts = list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact])
     longest = int(STREAM_CYCLE_LIMIT * rate)
     spans = list(zip(pushes.contacts, pushes.releases, nexts))
-    cycles = [cycle_parameters(c, r, n, rate, sh, wr, hb, ang[:, 0], ang[:, 4], wheel)
+    cycles = [cycle_parameters(c, r, n, rate=rate, shoulder=sh, wrist=wr, hub=hb, theta_up=ang[:, 0], elbow=ang[:, 4],
+                               wheel_omega=wheel)
               for c, r, n in spans if n - c <= longest]
     messages = [] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"]
     if len(cycles) < len(spans):
