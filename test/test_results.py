@@ -61,5 +61,5 @@ def test_converged_is_a_deprecated_alias():
 def test_push_detection_counts_its_pushes():
     d = np.full(40, 0.30)
     d[5:12] = d[20:28] = 0.186
-    found = detect_pushes(d, 0.186)
+    found = detect_pushes(d, push_distance=0.186)
     assert found.success and found.status is Status.SUCCESS and found.message.startswith("2 push(es) detected")

@@ -81,7 +81,7 @@ class PushDetection(Result):
         return out
 
 
-def detect_pushes(d: np.ndarray, push_distance: float | None = None, tolerance: float = DEFAULT_TOLERANCE,
+def detect_pushes(d: np.ndarray, *, push_distance: float | None = None, tolerance: float = DEFAULT_TOLERANCE,
                   hysteresis: float = DEFAULT_HYSTERESIS) -> PushDetection:
     """Contact and release frames from the wrist-hub distance (see module docstring).
 

@@ -157,7 +157,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
             e.unavailable["wheel"] = "no rim marker"
 
     d = np.linalg.norm(pts["wrist"] - pts["hub"], axis=1)
-    pushes = detect_pushes(d, options.push_distance, options.tolerance)
+    pushes = detect_pushes(d, push_distance=options.push_distance, tolerance=options.tolerance)
     cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
                                theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega)
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]

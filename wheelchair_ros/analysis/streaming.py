@@ -182,7 +182,7 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates,
                            frame_energies(ang, rates, heights[0], heights[1], options.params))
     d = np.hypot(*(wr - hb).T)
-    pushes = detect_pushes(d, options.push_distance, options.tolerance)
+    pushes = detect_pushes(d, push_distance=options.push_distance, tolerance=options.tolerance)
     wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
     nexts = list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact])
     longest = int(STREAM_CYCLE_LIMIT * rate)

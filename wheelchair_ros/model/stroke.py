@@ -8,7 +8,7 @@ Library entry point (used by the CLI and by the ROS service nodes)::
     result.success, result.status, result.message, result.ledger.table(), result.phases["release1"].v0
     result.trajectory(500)                                      # dense cycle, Figures 9.5-9.9
 
-``solve_stroke(params, system_config=None, *, guess=None, systems=None)``: ``system_config`` is
+``solve_stroke(params, *, system_config=None, guess=None, systems=None)``: ``system_config`` is
 a :class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: ``params.system``);
 ``guess`` a neighbouring :class:`StrokeResult` whose velocities seed every phase (continuation,
 e.g. in the Table 9.2 grid); ``systems`` reuses :func:`build_systems` output (one per thread).
@@ -516,7 +516,7 @@ def _ke_rec(S, q_arm, v_arm, th_w, w):
     return kinetic_energy(S.recovery, np.array([q_arm[0], q_arm[1], th_w]), np.array([v_arm[0], v_arm[1], w]))
 
 
-def solve_stroke(params: StrokeParameters, system_config: BodyConfig | str | None = None, *,
+def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | None = None,
                  guess: StrokeResult | None = None, systems: StrokeSystems | None = None) -> StrokeResult:
     """Solve the three-phase stroke for the ten clinical parameters (see module docstring).
 
@@ -695,8 +695,8 @@ def _lock_loss(result: StrokeResult) -> float:
     return float(-sum(e.delta for e in result.ledger.entries if e.boundary == "elbow lock (release 1)"))
 
 
-def lock_family(params: StrokeParameters, lock_times: Sequence[float] | None = None,
-                system_config: BodyConfig | str | None = None, *, samples: int = 24,
+def lock_family(params: StrokeParameters, lock_times: Sequence[float] | None = None, *,
+                system_config: BodyConfig | str | None = None, samples: int = 24,
                 systems: StrokeSystems | None = None, progress=None) -> LockFamily:
     """Solve the stroke with the Release 1 lock fixed at each of ``lock_times`` (s after release;
     default ``samples`` times spread over Release 1) and with the parameters' own rule.

@@ -116,7 +116,7 @@ def solve(request: Request, guess=None, systems=None):
     """Solve one stroke; bad parameters raise StrokeParameterError (a ValueError)."""
     from wheelchair_ros.model.stroke import solve_stroke
 
-    return solve_stroke(request.parameters, request.config, guess=guess, systems=systems)
+    return solve_stroke(request.parameters, system_config=request.config, guess=guess, systems=systems)
 
 
 @dataclass
