@@ -21,8 +21,10 @@ def test_rigid_body_fill_reproduces_a_rigid_motion():
     trial, exact = _rigid_trial()
     valid = trial.valid.copy()
     valid[50:60, 0] = False
-    filled, report = gaps.fill_gaps(trial.with_positions(trial.positions, valid), 12, {"seg": ("A", "B", "C", "D")})
-    assert report.fills == [gaps.Fill("A", 50, 60, "rigid-body")]
+    filled, report = gaps.fill_gaps(trial.with_positions(trial.positions, valid), max_gap=12,
+                                    segments={"seg": ("A", "B", "C", "D")})
+    assert report.fills == (gaps.Fill("A", 50, 60, "rigid-body"),)
+    assert report.success and report.message.startswith("1 gap(s) filled, 0 left open")
     assert np.max(np.abs(filled.positions - exact)) < 1e-9
     assert filled.valid.all()
 
@@ -35,7 +37,7 @@ def test_spline_fill_without_segment_and_long_gap_left_and_reported():
     valid[200:240, 0] = False
     trial = Trial(labels=("A",), rate=120.0, positions=x, valid=valid)
     filled, report = gaps.fill_gaps(trial, max_gap=12)
-    assert report.fills == [gaps.Fill("A", 100, 106, "cubic-spline")]
+    assert report.fills == (gaps.Fill("A", 100, 106, "cubic-spline"),)
     assert np.max(np.abs(filled.positions[100:106] - x[100:106])) < 1e-5   # 10 micrometres
     (gap, why), = report.unfilled
     assert (gap.start, gap.stop) == (200, 240) and "fill limit" in why
@@ -49,7 +51,7 @@ def test_edge_gap_and_marker_missing_everywhere_are_reported():
     valid[:3, 0] = False
     valid[:, 1] = False
     filled, report = gaps.fill_gaps(Trial(labels=("A", "B"), rate=100.0, positions=x, valid=valid))
-    assert report.missing_markers == ["B"]
+    assert report.missing_markers == ("B",)
     assert report.unfilled[0][0].marker == "A" and "edge" in report.unfilled[0][1]
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wheelchair_ros.analysis.cycles import PushDetection, detect_pushes
+from wheelchair_ros.analysis.gaps import GapReport
 from wheelchair_ros.analysis.pipeline import AnalysisResult
 from wheelchair_ros.model.bvp import NewtonOutcome, PhaseSolution
 from wheelchair_ros.model.impact import ImpactResult
@@ -15,7 +16,7 @@ from wheelchair_ros.model.stroke import LockFamily, LockFamilyMember, StrokeResu
 from wheelchair_ros.results import Result, Status, failure
 
 RESULTS = (PhaseSolution, NewtonOutcome, ImpactResult, StrokeResult, InverseResult, LockFamilyMember, LockFamily,
-           GridCell, GridResult, PushDetection, AnalysisResult)
+           GridCell, GridResult, PushDetection, AnalysisResult, GapReport)
 
 
 @pytest.mark.parametrize("cls", RESULTS, ids=lambda c: c.__name__)

@@ -22,7 +22,7 @@ were valid; falls back to hold). Each frame reports what it did per marker.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -30,6 +30,7 @@ from scipy.interpolate import CubicSpline
 from wheelchair_ros.analysis.filters import true_runs
 from wheelchair_ros.analysis.rigid import rigid_fit
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.results import Result, Status
 
 DEFAULT_MAX_GAP = 12      # frames (0.1 s at 120 Hz)
 DEFAULT_CONTEXT = 10      # valid samples each side used by the spline
@@ -55,13 +56,25 @@ class Fill:
     method: str   # "rigid-body" or "cubic-spline"
 
 
-@dataclass
-class GapReport:
-    """What was filled and what was left (with the reason)."""
+@dataclass(frozen=True)
+class GapReport(Result):
+    """What was filled and what was left (with the reason).  Filling has no failure mode (a gap
+    left open is reported, not an error): ``success`` is True and ``message`` counts the three."""
 
-    fills: list[Fill] = field(default_factory=list)
-    unfilled: list[tuple[Gap, str]] = field(default_factory=list)
-    missing_markers: list[str] = field(default_factory=list)
+    fills: tuple[Fill, ...] = ()
+    unfilled: tuple[tuple[Gap, str], ...] = ()
+    missing_markers: tuple[str, ...] = ()
+    success: bool = True
+    status: Status = Status.SUCCESS
+    message: str = ""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("fills", "unfilled", "missing_markers"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if not self.message:
+            object.__setattr__(self, "message", f"{len(self.fills)} gap(s) filled, {len(self.unfilled)} left open, "
+                                                f"{len(self.missing_markers)} marker(s) missing for the whole trial")
 
     def as_dict(self) -> dict:
         return {"fills": [vars(f) for f in self.fills],
@@ -116,7 +129,7 @@ def _spline_fill(pos: np.ndarray, valid: np.ndarray, k: int, gap: Gap, context: 
     return CubicSpline(t, pos[t, k], axis=0)(np.arange(gap.start, gap.stop))
 
 
-def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, tuple[str, ...]] | None = None,
+def fill_gaps(trial: Trial, *, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, tuple[str, ...]] | None = None,
               context: int = DEFAULT_CONTEXT) -> tuple[Trial, GapReport]:
     """Fill gaps of at most ``max_gap`` frames (see module docstring); return the trial and report.
 
@@ -124,7 +137,9 @@ def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, 
     """
     pos = trial.positions.copy()
     valid = trial.valid.copy()
-    report = GapReport()
+    fills: list[Fill] = []
+    unfilled: list[tuple[Gap, str]] = []
+    missing: list[str] = []
     seg_of: dict[int, list[int]] = {}
     for labels in (segments or {}).values():
         idx = [trial.labels.index(x) for x in labels if x in trial.labels]
@@ -133,13 +148,13 @@ def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, 
             seg_of[i] += [j for j in idx if j != i and j not in seg_of[i]]
     for k, label in enumerate(trial.labels):
         if not trial.valid[:, k].any():
-            report.missing_markers.append(label)
+            missing.append(label)
     for gap in find_gaps(trial):
         k = trial.labels.index(gap.marker)
-        if gap.marker in report.missing_markers:
+        if gap.marker in missing:
             continue
         if gap.length > max_gap:
-            report.unfilled.append((gap, f"longer than the fill limit of {max_gap} frames"))
+            unfilled.append((gap, f"longer than the fill limit of {max_gap} frames"))
             continue
         filled, method = None, ""
         if seg_of.get(k):
@@ -148,12 +163,12 @@ def fill_gaps(trial: Trial, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, 
         if filled is None:
             filled, method = _spline_fill(trial.positions, trial.valid, k, gap, context), "cubic-spline"
         if filled is None:
-            report.unfilled.append((gap, "at the trial edge or without valid samples on both sides"))
+            unfilled.append((gap, "at the trial edge or without valid samples on both sides"))
             continue
         pos[gap.start:gap.stop, k] = filled
         valid[gap.start:gap.stop, k] = True
-        report.fills.append(Fill(gap.marker, gap.start, gap.stop, method))
-    return trial.with_positions(pos, valid), report
+        fills.append(Fill(gap.marker, gap.start, gap.stop, method))
+    return trial.with_positions(pos, valid), GapReport(fills, unfilled, missing)
 
 
 MEASURED, HELD, BRIDGED, MISSING = 0, 1, 2, 3

@@ -99,7 +99,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     messages: list[str] = []
     roles = resolve(markers, trial)
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
-    filled, gaps = fill_gaps(trial, options.max_gap, segs)
+    filled, gaps = fill_gaps(trial, max_gap=options.max_gap, segments=segs)
     for g, why in gaps.unfilled:
         messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
