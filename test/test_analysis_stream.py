@@ -151,7 +151,7 @@ def test_streaming_analyzer_equals_the_causal_twin(rate_estimate):
         events += [(kind, fr) for kind, _, fr in k.events]
         cycles += [k.cycle] if k.cycle else []
     assert worst < 1e-9, worst
-    assert events == twin.events and len(cycles) == len(twin.cycles) > 5
+    assert events == list(twin.events) and len(cycles) == len(twin.cycles) > 5
     for a, b in zip(cycles, twin.cycles):
         da, db = a.as_dict(), b.as_dict()
         assert da.pop("notes") == db.pop("notes")

@@ -166,10 +166,10 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
                           cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
                           joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, success=True,
-                          status=Status.SUCCESS, message=_summary(cycles, messages), messages=messages)
+                          status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages)
 
 
-def _summary(cycles, messages) -> str:
+def cycles_summary(cycles, messages) -> str:
     """One line: the number of cycles and the first message (if any)."""
     head = f"{len(cycles)} cycle(s)"
     if not messages:

@@ -41,10 +41,12 @@ from wheelchair_ros.analysis.kinematics import (KINEMATIC_ROLES, KinematicsFrame
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
 from wheelchair_ros.analysis.normalise import FrameNormaliser, check_rate
+from wheelchair_ros.analysis.pipeline import cycles_summary
 from wheelchair_ros.analysis.projection import (PLANE_ROLES, Projected, ProjectionStream, gap_segments, height,
                                                 project)
 from wheelchair_ros.analysis.sagittal import SagittalPlane
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.results import Result, Status
 
 GAP_MODES = ("flag", "hold", "bridge")
 
@@ -137,8 +139,10 @@ class StreamingAnalyzer:
 
 
 @dataclass(frozen=True)
-class CausalResult:
-    """The causal twin's output over a trial: what each live topic carries, frame by frame."""
+class CausalResult(Result):
+    """The causal twin's output over a trial: what each live topic carries, frame by frame. Like
+    :class:`pipeline.AnalysisResult` it has no failure mode (bad input raises): ``success`` is True
+    and ``message`` counts the cycles and names the first of ``messages``."""
 
     trial: Trial
     options: StreamOptions
@@ -149,9 +153,12 @@ class CausalResult:
     out_of_plane: np.ndarray      # (n, m)
     kinematics: PlanarKinematics  # angles, rates (n, 7), energies (n, 3, 3)
     pushes: PushDetection
-    events: list[tuple[str, int]]
-    cycles: list[CycleParameters]
-    messages: list[str]
+    events: tuple[tuple[str, int], ...]
+    cycles: tuple[CycleParameters, ...]
+    success: bool
+    status: Status
+    message: str
+    messages: tuple[str, ...] = ()
 
 
 def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions()) -> CausalResult:
@@ -194,4 +201,6 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     if len(cycles) < len(spans):
         messages.append(f"{len(spans) - len(cycles)} cycle(s) longer than {STREAM_CYCLE_LIMIT:g} s dropped, "
                         f"as the stream drops them (it buffers one cycle)")
-    return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, pushes.events(), cycles, messages)
+    return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, tuple(pushes.events()), tuple(cycles),
+                        success=True, status=Status.SUCCESS, message=cycles_summary(cycles, messages),
+                        messages=tuple(messages))
