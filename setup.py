@@ -11,6 +11,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*")),
+        (f"share/{PACKAGE}/bags", glob("bags/*.mcap")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
 )

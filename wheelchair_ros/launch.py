@@ -86,8 +86,13 @@ def node_available(name: str) -> bool:
 
 
 def default_params_file() -> Path | None:
-    """``config/pipeline.yaml`` of the source tree, when there is one."""
-    f = Path(__file__).resolve().parents[1] / "config" / "pipeline.yaml"
+    """The installed ``config/pipeline.yaml`` (:func:`wheelchair_ros.share.config_dir`), when there is one."""
+    from wheelchair_ros.share import DataNotFoundError, config_dir
+
+    try:
+        f = config_dir() / "pipeline.yaml"
+    except DataNotFoundError:
+        return None
     return f if f.exists() else None
 
 
@@ -106,13 +111,14 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
     from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.markerset import load_marker_set
     from wheelchair_ros.nodes.sources import SourceError, SourceSpec
+    from wheelchair_ros.share import is_bare_name
 
     if markers:
         try:
             load_marker_set(markers)
         except AnalysisError as exc:
             raise LaunchError(str(exc)) from exc
-        markers = str(Path(markers).resolve())
+        markers = markers if is_bare_name(markers) else str(Path(markers).resolve())   # nodes run elsewhere
 
     try:
         spec = SourceSpec.parse(source)

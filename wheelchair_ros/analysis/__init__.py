@@ -78,9 +78,3 @@ stream also cannot estimate the push distance or the cutoff from the future: pas
 (e.g. from a previous offline analysis or the pushrim radius).
 """
 
-from pathlib import Path
-
-
-def config_path(name: str) -> Path:
-    """Path of a file in the repository's ``config/`` directory (e.g. ``"markers_thesis.yaml"``)."""
-    return Path(__file__).resolve().parents[2] / "config" / name

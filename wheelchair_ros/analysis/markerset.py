@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from wheelchair_ros.analysis import config_path
 from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
 from wheelchair_ros.analysis.trial import Trial
 
@@ -63,7 +62,12 @@ class MarkerSet:
 
 def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     """Load a marker-set YAML file (default: ``config/markers_thesis.yaml``)."""
-    path = Path(path) if path is not None else config_path("markers_thesis.yaml")
+    from wheelchair_ros.share import DataNotFoundError, config_file
+
+    try:
+        path = config_file("markers_thesis.yaml" if path is None else path)
+    except DataNotFoundError as exc:
+        raise MarkerSetError(str(path), str(exc)) from None
     try:
         doc = yaml.safe_load(path.read_text())
     except OSError as exc:

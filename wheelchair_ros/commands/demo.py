@@ -18,12 +18,11 @@ from pathlib import Path
 NAME = "demo"
 HELP = "replay the sample trial through the node pipeline, record it, solve the last stroke, summarise"
 DESCRIPTION = __doc__
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "sample_trial.mcap",
-                        help="MarkerFrame bag to replay (default: bags/sample_trial.mcap)")
+    parser.add_argument("--bag", type=Path, default=None,
+                        help="MarkerFrame bag to replay (default: the installed bags/sample_trial.mcap)")
     parser.add_argument("--out", type=Path, default=Path("out") / "demo",
                         help="directory for the recorded bag (a new sub-directory per run; default out/demo)")
     parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1: capture rate)")
@@ -70,6 +69,14 @@ def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
     from wheelchair_ros.nodes import runtime, session
 
+    if args.bag is None:
+        from wheelchair_ros.share import DataNotFoundError, bag_file
+
+        try:
+            args.bag = bag_file("sample_trial.mcap")
+        except DataNotFoundError as exc:
+            print(f"demo: {exc}", file=sys.stderr)
+            return 1
     if not args.bag.exists():
         print(f"demo: no bag {args.bag} (make it with tools/make_sample_bag.py)", file=sys.stderr)
         return 2

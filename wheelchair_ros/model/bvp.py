@@ -29,7 +29,7 @@ compiled right-hand side (:data:`.integrate.RHS_SIGNATURE`) with its parameter a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numba as nb

@@ -22,7 +22,6 @@ import yaml
 
 from wheelchair_ros.model.errors import ConfigError, InvalidParameterError, UnknownSegmentError
 
-CONFIG_DIR = pathlib.Path(__file__).resolve().parents[2] / "config"
 
 
 @dataclass(frozen=True)
@@ -91,22 +90,22 @@ class BodyConfig:
         raise UnknownSegmentError(name, self.segment_names)
 
 
-def config_path(name: str) -> pathlib.Path:
-    """Path of a configuration shipped in the repository's ``config/`` (``.yaml`` optional)."""
-    path = CONFIG_DIR / (name if name.endswith((".yaml", ".yml")) else f"{name}.yaml")
-    if not path.is_file():
-        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
-        raise ConfigError(f"no configuration {name!r} in {CONFIG_DIR}; available: {known}")
-    return path
+def config_path(name: str | pathlib.Path) -> pathlib.Path:
+    """A configuration: a bare name (``.yaml`` optional) from the installed ``config/``, a path as
+    typed (:func:`wheelchair_ros.share.config_file`; never a bare name from the working directory)."""
+    from wheelchair_ros.share import DataNotFoundError, config_file
+
+    try:
+        return config_file(name)
+    except DataNotFoundError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
     """Read and validate a system description from a YAML path, a config name or a mapping."""
     if isinstance(source, Mapping):
         return parse_config(source)
-    path = pathlib.Path(source)
-    if not path.is_file():
-        path = config_path(str(source))
+    path = config_path(source)
     try:
         with open(path, encoding="utf-8") as fh:
             data = yaml.safe_load(fh)

@@ -84,9 +84,7 @@ def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any
                            ) -> StrokeParameters:
     """Read a stroke parameter file (see ``config/piston_cycle_1.yaml``); ``overrides`` replace
     single values (the CLI's ``--set name=value``)."""
-    p = pathlib.Path(path)
-    if not p.exists():
-        p = config_path(str(path))
+    p = config_path(path)
     with open(p) as fh:
         data = yaml.safe_load(fh) or {}
     flat: dict[str, Any] = {}

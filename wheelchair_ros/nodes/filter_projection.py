@@ -32,11 +32,10 @@ from __future__ import annotations
 import functools
 import sys
 import threading
-from pathlib import Path
 
 import numpy as np
 
-from wheelchair_ros.analysis.markerset import MarkerSet, config_path, load_marker_set
+from wheelchair_ros.analysis.markerset import MarkerSet, load_marker_set
 from wheelchair_ros.nodes import guard as g
 from wheelchair_ros.nodes.cdr import CdrError, MarkerFrameReader
 
@@ -45,11 +44,8 @@ NODE_NAME = "filter_projection"
 
 
 def marker_set_from_parameter(value: str) -> MarkerSet:
-    """``""`` -> the default set; a bare file name -> ``config/<name>``; else a path."""
-    if not value:
-        return load_marker_set()
-    path = Path(value)
-    return load_marker_set(path if path.exists() or path.is_absolute() else config_path(value))
+    """``""`` -> the default set; a bare file name -> the installed ``config/<name>``; else a path."""
+    return load_marker_set(value or None)
 
 
 @functools.lru_cache(maxsize=64)

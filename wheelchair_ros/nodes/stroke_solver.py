@@ -83,10 +83,10 @@ def config_from_request(config_name: str, config_yaml: str, default: str):
         raise RequestError(f"config_name = {name!r}: give a file name in config/, not a path")
     if not name.endswith((".yaml", ".yml")):
         name += ".yaml"
-    from wheelchair_ros.model import config_path
+    from wheelchair_ros.share import config_dir
 
-    if not config_path(name).is_file():
-        raise RequestError(f"config_name = {name!r}: no such file in config/")
+    if not (config_dir() / name).is_file():
+        raise RequestError(f"config_name = {name!r}: no such file in {config_dir()}")
     return name
 
 
