@@ -13,6 +13,8 @@ from nodes_io_fixtures import launch_pipeline, run_pipeline, write_marker_bag
 from ros_helpers import ROOT, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
+UNDER_LOAD = os.environ.get("WHEELCHAIR_UNDER_LOAD") == "1"   # tools/under_load.py: make test-under-load adds the
+#                                                              1x replays (the 3x ones run in make test too)
 
 
 def recorded_so_far(bag_dir, topic: str) -> int:
@@ -94,8 +96,8 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("mode,rate", [("processes", "3"), ("one-process", "3"), ("one-process-events", "3"),
-                                       ("processes", "1"), ("one-process", "1")])
+@pytest.mark.parametrize("mode,rate", [("processes", "3"), ("one-process", "3"), ("one-process-events", "3")]
+                         + ([("processes", "1"), ("one-process", "1")] if UNDER_LOAD else []))
 def test_pipeline_records_every_output_of_the_sample_bag(tmp_path, mode, rate):
     """The source waits until the recorder and the downstream nodes are subscribed and then never
     leads the slowest of them by more than the flow window, so the bag holds every frame of every

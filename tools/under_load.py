@@ -19,6 +19,9 @@ import time
 HOG = "while True: pass"
 
 
+UNDER_LOAD_ENV = "WHEELCHAIR_UNDER_LOAD"   # set for the command: tests may add the variants only run here
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--hogs", type=int, default=os.cpu_count() or 2, help="CPU-bound processes (default: one per core)")
@@ -32,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     t0 = time.monotonic()
     try:
-        rc = subprocess.call(command)
+        rc = subprocess.call(command, env={**os.environ, UNDER_LOAD_ENV: "1"})
     finally:
         cpu = []
         for h in hogs:
