@@ -29,6 +29,11 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
 
     from wheelchair_ros.analysis import energies as en
 
+    from wheelchair_ros.nodes.session import spin_until
+
+    trial, raw = bag_trial()
+    ref = stream_reference(trial)[:FRAMES]
+    want_cycles = sum(r.kinematics.cycle is not None for r in ref)
     procs = {"filter_projection": spawn(node_args("filter_projection")),
              "kinematics": spawn(node_args("kinematics", "rate_estimate:=backward"))}
     node = Node("backward_test", context=ros_context)
@@ -37,14 +42,14 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
     try:
         cap = replay_through_chain(node, ex, ("angles", "energies", "events", "cycles"), FRAMES, "energies", FRAMES - 1)
         assert cap.count("energies") >= FRAMES - 1, cap.count("energies")
+        # a cycle closed by the last frames is published after that frame's energies: let it arrive
+        spin_until(ex, lambda: cap.count("cycles") >= want_cycles, 10.0)
     finally:
         outs = {name: stop(p, signal.SIGINT, 20.0) for name, p in procs.items()}
         ex.shutdown()
         node.destroy_node()
     assert all(rc == 0 for rc, _ in outs.values()), outs
 
-    trial, raw = bag_trial()
-    ref = stream_reference(trial)[:FRAMES]
     dt = 1.0 / trial.rate
     numbers = [f.frame_number for f in raw[:FRAMES]]
     energies = cap.messages["energies"]
