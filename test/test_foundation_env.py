@@ -68,6 +68,55 @@ def test_project_node_sends_no_discovery_beyond_loopback_even_if_the_shell_says_
     assert rc == 0, out
 
 
+def _rtps_ports(domain: int) -> range:
+    """The well-known RTPS ports of a domain (spec 9.6.1.1: PB 7400, DG 250): discovery and user traffic."""
+    return range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
+
+
+def _udp_sockets(pid: int, deadline_s: float = 30.0) -> list:
+    import psutil
+
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        socks = [c for c in psutil.Process(pid).net_connections(kind="udp4")
+                 if c.laddr.port in _rtps_ports(int(os.environ["ROS_DOMAIN_ID"]))]
+        if socks:
+            return socks
+        time.sleep(0.2)
+    raise AssertionError("the node opened no RTPS socket")
+
+
+@pytest.mark.timeout(60)
+def test_project_node_receives_dds_traffic_on_loopback_only():
+    """Every receiving socket of a node (the domain's RTPS ports) binds 127.0.0.1, not 0.0.0.0, even
+    from a shell that exported SUBNET: the shipped profile restricts UDPv4 to the loopback interface."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+    env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+    node = spawn(["-m", "wheelchair_ros.nodes.echo"], env=env)
+    try:
+        _udp_sockets(node.pid)              # wait for the participant
+        time.sleep(1.0)                     # by now every transport has bound its ports
+        socks = _udp_sockets(node.pid)
+        assert node.poll() is None
+    finally:
+        rc, out = stop(node)
+    assert rc == 0, out
+    assert sorted({c.laddr.ip for c in socks}) == ["127.0.0.1"], socks
+
+
+def test_subnet_option_selects_the_unrestricted_profile_and_keeps_a_users_own():
+    loopback, subnet = rosenv.fastdds_profile("localhost"), rosenv.fastdds_profile("subnet")
+    assert "<address>127.0.0.1</address>" in open(loopback).read()
+    assert "interfaceWhiteList" not in open(subnet).read() and "allowlist" not in open(subnet).read()
+    assert rosenv.ros_environment({}, discovery_range="subnet")["FASTDDS_DEFAULT_PROFILES_FILE"] == subnet
+    # a profile inherited from one of our own processes follows the range; a user's own is kept
+    assert rosenv.ros_environment({"FASTDDS_DEFAULT_PROFILES_FILE": loopback},
+                                  discovery_range="subnet")["FASTDDS_DEFAULT_PROFILES_FILE"] == subnet
+    assert rosenv.ros_environment({"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/lab.xml"},
+                                  discovery_range="subnet")["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/lab.xml"
+    assert rosenv.ros_environment({}, discovery_range="off")["FASTDDS_DEFAULT_PROFILES_FILE"] == loopback
+
+
 def test_science_core_imports_without_rclpy():
     code = ("import sys, pkgutil, importlib, wheelchair_ros.model as m, wheelchair_ros.analysis as a\n"
             "for pkg in (m, a):\n"

@@ -3,7 +3,10 @@
 DDS discovery stays on this machine unless a project setting (the ``--dds-discovery`` option of
 every command and node) says otherwise: the inherited ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is
 overridden, never trusted, because Fast DDS's default sends multicast out of the network interface.
-The shipped Fast DDS profile (``data/fastdds_profile.xml``) shortens initial discovery.
+The shipped Fast DDS profiles shorten initial discovery; for the ranges ``localhost`` and ``off``
+(``data/fastdds_profile.xml``) they also bind every receiving UDP socket to 127.0.0.1, for
+``subnet`` and ``system_default`` (``data/fastdds_profile_subnet.xml``) Fast DDS keeps every
+interface. A profile the user names in ``FASTDDS_DEFAULT_PROFILES_FILE`` is kept.
 """
 
 from __future__ import annotations
@@ -42,9 +45,17 @@ def reserve_private_domain_id():
     raise RuntimeError("all ROS domain ids 1-101 are held by other runs on this machine")
 
 
-def fastdds_profile() -> str:
-    """Path of the Fast DDS XML profile shipped with the package."""
-    return str(resources.files("wheelchair_ros") / "data" / "fastdds_profile.xml")
+PROFILE_FILES = {"localhost": "fastdds_profile.xml", "off": "fastdds_profile.xml",
+                 "subnet": "fastdds_profile_subnet.xml", "system_default": "fastdds_profile_subnet.xml"}
+
+
+def fastdds_profile(discovery_range: str = DEFAULT_DISCOVERY_RANGE) -> str:
+    """Path of the shipped Fast DDS XML profile for ``discovery_range`` (loopback-only unless subnet)."""
+    return str(resources.files("wheelchair_ros") / "data" / PROFILE_FILES[discovery_range])
+
+
+def _shipped_profiles() -> set[str]:
+    return {fastdds_profile(r) for r in PROFILE_FILES}
 
 
 def ros_environment(base: Mapping[str, str] | None = None, *,
@@ -62,7 +73,8 @@ def ros_environment(base: Mapping[str, str] | None = None, *,
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range.upper()
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", fastdds_profile())
+    if env.get("FASTDDS_DEFAULT_PROFILES_FILE", "") in {"", *_shipped_profiles()}:   # never the user's own
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = fastdds_profile(discovery_range)
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if sys.prefix not in prefixes:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([sys.prefix, *prefixes])
