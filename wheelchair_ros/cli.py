@@ -1,4 +1,12 @@
-"""The `wheelchair-ros` command line: one subcommand per module in wheelchair_ros.commands."""
+"""The `wheelchair-ros` command line: one subcommand per module in wheelchair_ros.commands.
+
+One error path for every command: bad input (an option, a file, a field in it) ends the command
+with ONE line on stderr, ``wheelchair-ros COMMAND: error: <file/field/option>: <what is wrong>``,
+and exit code 2 (:data:`EXIT_INPUT`, as argparse's usage errors). "Bad input" is the project's
+errors (:class:`wheelchair_ros.errors.WheelchairError` and the node-side ones of
+:func:`input_errors`) and the library errors a file can cause (YAML syntax, an unreadable or
+missing file). Anything else is a bug and keeps its traceback.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +16,16 @@ import pkgutil
 import sys
 
 from wheelchair_ros import commands, rosenv
+
+EXIT_INPUT = 2
+"""Exit code of a usage or input error (argparse's)."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with one-line usage errors: ``PROG: error: MESSAGE (see PROG --help)``."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
 def _command_modules() -> list:
@@ -22,7 +40,7 @@ def _command_modules() -> list:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="wheelchair-ros",
         description="The wheelchair racing model (Schenk, NJIT 2000) in the motion-capture lab.",
     )
@@ -35,8 +53,42 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _prog=p.prog)
     return parser
+
+
+def input_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input, not a bug: reported in one line by :func:`main`.
+
+    Imported only when an exception is on its way out (the ``except`` clause evaluates this), so
+    a command that succeeds pays nothing for them."""
+    import yaml
+
+    from wheelchair_ros.bags.reading import BagReadError
+    from wheelchair_ros.errors import WheelchairError
+    from wheelchair_ros.launch import LaunchError
+    from wheelchair_ros.nodes.runtime import ConfigError
+
+    return (WheelchairError, BagReadError, LaunchError, ConfigError, yaml.YAMLError, OSError)
+
+
+def one_line(text: str) -> str:
+    """``text`` with every run of whitespace (newlines included) made one space."""
+    return " ".join(str(text).split())
+
+
+def describe(exc: BaseException) -> str:
+    """One line for an input error: where (file and line, or option) and what is wrong."""
+    import yaml
+
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
+        mark = exc.problem_mark
+        what = "; ".join(one_line(p) for p in (exc.context, exc.problem) if p)
+        return f"{mark.name}:{mark.line + 1}:{mark.column + 1}: not valid YAML: {what}"
+    if isinstance(exc, OSError) and exc.filename is not None:
+        names = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        return f"{names}: {exc.strerror or one_line(exc)}"
+    return one_line(exc)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,9 +96,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
-        return 2
+        return EXIT_INPUT
     rosenv.apply(args.dds_discovery)
-    return int(args._run(args) or 0)
+    try:
+        return int(args._run(args) or 0)
+    except input_errors() as exc:
+        print(f"{args._prog}: error: {describe(exc)}", file=sys.stderr)
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":

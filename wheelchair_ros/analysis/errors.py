@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from wheelchair_ros.errors import WheelchairError
 
-class AnalysisError(ValueError):
+
+class AnalysisError(WheelchairError, ValueError):
     """Base class: the analysis was given input it cannot use."""
 
 

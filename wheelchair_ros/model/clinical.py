@@ -28,12 +28,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from wheelchair_ros.errors import WheelchairError
+
 LIMIT_POLICIES = ("arm_from_inside", "strict")
 """How a phase treats a start state on or past a joint limit: arm the limit the first time the joint
 comes back inside (docs/modelling-choices.md#limit-policy), or refuse."""
 
 
-class StrokeParameterError(ValueError):
+class StrokeParameterError(WheelchairError, ValueError):
     """A clinical parameter (or a combination) that cannot define a stroke."""
 
     def __init__(self, parameter: str, value: Any, problem: str) -> None:

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+from wheelchair_ros.errors import WheelchairError
 
-class ModelError(ValueError):
+
+class ModelError(WheelchairError, ValueError):
     """Base class: the model was given input it cannot use."""
 
 
