@@ -298,6 +298,8 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         if len(stems) != 1 or axes != ["x", "y", "z"]:
             raise TrialFormatError(path, f"columns {cols[i:i + 3]} are not one marker's _x,_y,_z")
         labels.append(stems.pop())
+    if len(reader) == 1:
+        raise TrialFormatError(path, "a header but no data rows")
     data = np.full((len(reader) - 1, len(header)), np.nan)
     for i, row in enumerate(reader[1:]):
         if len(row) != len(header):
@@ -367,8 +369,11 @@ def read_trial(path: str | os.PathLike, up_axis: str = "z", expected_rate: float
         raise TrialFormatError(str(path), "no such file")
     if suffix == ".c3d":
         return read_c3d(path, up_axis, expected_rate, isolate)
-    if suffix == ".trc":
-        return read_trc(path, up_axis, expected_rate)
-    if suffix == ".csv":
-        return read_csv(path, up_axis, expected_rate)
+    try:
+        if suffix == ".trc":
+            return read_trc(path, up_axis, expected_rate)
+        if suffix == ".csv":
+            return read_csv(path, up_axis, expected_rate)
+    except UnicodeDecodeError as exc:
+        raise TrialFormatError(str(path), f"not UTF-8 text: {exc.reason} at byte {exc.start}") from exc
     raise TrialFormatError(str(path), f"unknown trial format {suffix!r} (use .c3d, .trc or .csv)")

@@ -72,6 +72,8 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         doc = yaml.safe_load(path.read_text())
     except OSError as exc:
         raise MarkerSetError(str(path), f"cannot read: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise MarkerSetError(str(path), f"not UTF-8 text: {exc.reason} at byte {exc.start}") from exc
     except yaml.YAMLError as exc:
         raise MarkerSetError(str(path), f"not valid YAML: {' '.join(str(exc).split())}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("roles"), dict):
@@ -87,8 +89,8 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
                                             f"mapping with 'labels', got {spec!r}")
         labels = spec.get("labels")
         labels = [labels] if isinstance(labels, str) else labels
-        if not labels or not all(isinstance(x, str) for x in labels):
-            raise MarkerSetError(str(path), f"role {role!r} needs a non-empty list of labels")
+        if not isinstance(labels, list) or not labels or not all(isinstance(x, str) for x in labels):
+            raise MarkerSetError(str(path), f"role {role!r} needs a non-empty list of labels, got {labels!r}")
         optional = spec.get("optional", False)
         if not isinstance(optional, bool):
             raise MarkerSetError(str(path), f"role {role!r}: optional must be true or false, got {optional!r}")
@@ -104,8 +106,8 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         ref = tuple(float(v) for v in raw_ref)
     except (TypeError, ValueError):
         raise MarkerSetError(str(path), f"horizon_reference must be three numbers, got {raw_ref!r}") from None
-    if len(ref) != 3 or not np.any(ref):
-        raise MarkerSetError(str(path), f"horizon_reference must be a non-zero 3-vector, got {ref}")
+    if len(ref) != 3 or not np.all(np.isfinite(ref)) or not np.any(ref):
+        raise MarkerSetError(str(path), f"horizon_reference must be a finite, non-zero 3-vector, got {ref}")
     for needed in ("C7", "L5", "LTUB", "RTUB") + tuple(f"{side}{r}" for r in ("LEP", "MEP", "RAD", "ULN", "HUB")):
         if needed not in roles or roles[needed].optional:
             raise MarkerSetError(str(path), f"role {needed!r} is needed for side {side} and may not "

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from wheelchair_ros.analysis.clinical import (DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS, WHEEL_SPEED_MEANING,
                                               ClinicalParameters)
+from wheelchair_ros.commands._options import finite_positive, whole
 
 NAME = "analyze"
 HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical parameters"
@@ -29,30 +30,10 @@ def _cutoff(text: str) -> str | float:
     if text in ("residual", "spectrum"):
         return text
     try:
-        return _positive(text)
+        return finite_positive(text)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"{text!r} is neither a positive number (Hz) nor 'residual' or "
                                          "'spectrum'") from None
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return value
-
-
-def _frames(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,10 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/analysis", help="output directory (default out/analysis)")
     parser.add_argument("--cutoff", default="residual", type=_cutoff,
                         help="filter cutoff in Hz, or 'residual' (Winter) or 'spectrum' (default residual)")
-    parser.add_argument("--max-gap", type=_frames, default=12, help="longest gap filled, frames (default 12)")
-    parser.add_argument("--push-distance", type=_positive, default=None,
+    parser.add_argument("--max-gap", type=whole(0), default=12, help="longest gap filled, frames (default 12)")
+    parser.add_argument("--push-distance", type=finite_positive, default=None,
                         help="wrist-hub distance on the pushrim, m (default: estimated from the trial)")
-    parser.add_argument("--expected-rate", type=_positive, default=None,
+    parser.add_argument("--expected-rate", type=finite_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
     parser.add_argument("--athlete", default="athlete_piston",
                         help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
@@ -85,39 +66,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
     from wheelchair_ros.analysis.energies import BodyParameters
-    from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
+    from wheelchair_ros.errors import OptionError
 
     if args.causal:
         return _run_causal(args)
     args.wheel_speed = args.wheel_speed or DEFAULT_WHEEL_SPEED
     if args.params_file:
-        print("wheelchair-ros analyze: error: --params-file goes with --causal", file=sys.stderr)
-        return 2
-    try:
-        ms = markerset.load_marker_set(args.markers)
-        params = BodyParameters.from_config(args.athlete)
-        print(f"reading {args.trial}", file=sys.stderr)
-        trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-        print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
-        result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
-                                                                      push_distance=args.push_distance,
-                                                                      params=params))
-    except (AnalysisError, ValueError, OSError) as exc:
-        print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
-        return 1
+        raise OptionError("--params-file", args.params_file, "goes with --causal")
+    ms = markerset.load_marker_set(args.markers)
+    params = BodyParameters.from_config(args.athlete)
+    print(f"reading {args.trial}", file=sys.stderr)
+    trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+    print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
+    result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
+                                                                  push_distance=args.push_distance,
+                                                                  params=params))
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
-    try:
-        system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
-        paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed)
-        if not args.no_plots:
-            from wheelchair_ros.analysis.report.plots import write_plots
-            paths.update(write_plots(result, out))
-    except OSError as exc:
-        print(f"wheelchair-ros analyze: error: cannot write {exc.filename or out}: {exc.strerror or exc}",
-              file=sys.stderr)
-        return 1
+    system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
+    paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed)
+    if not args.no_plots:
+        from wheelchair_ros.analysis.report.plots import write_plots
+        paths.update(write_plots(result, out))
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
@@ -131,32 +102,24 @@ def _run_causal(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, streaming
     from wheelchair_ros.analysis.clinical import clinical_parameters
     from wheelchair_ros.analysis.energies import BodyParameters
-    from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.report.causal import write_causal
     from wheelchair_ros.launch import default_params_file
 
-    try:
-        ms = markerset.load_marker_set(args.markers)
-        params_file = args.params_file or default_params_file()
-        overrides = {"params": BodyParameters.from_config(args.athlete)}
-        if args.wheel_speed:
-            overrides["wheel_speed"] = args.wheel_speed
-        if args.push_distance is not None:
-            overrides["push_distance"] = args.push_distance
-        options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
-                   else streaming.StreamOptions(**overrides))
-        print(f"reading {args.trial}", file=sys.stderr)
-        trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-        print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
-              f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
-        result = streaming.analyze_causal(trial, ms, options)
-        paths = write_causal(result, Path(args.out))
-    except (AnalysisError, ValueError) as exc:
-        print(f"wheelchair-ros analyze: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        print(f"wheelchair-ros analyze: error: {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
+    ms = markerset.load_marker_set(args.markers)
+    params_file = args.params_file or default_params_file()
+    overrides = {"params": BodyParameters.from_config(args.athlete)}
+    if args.wheel_speed:
+        overrides["wheel_speed"] = args.wheel_speed
+    if args.push_distance is not None:
+        overrides["push_distance"] = args.push_distance
+    options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
+               else streaming.StreamOptions(**overrides))
+    print(f"reading {args.trial}", file=sys.stderr)
+    trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+    print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
+          f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
+    result = streaming.analyze_causal(trial, ms, options)
+    paths = write_causal(result, Path(args.out))
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.events)} events, {len(result.cycles)} cycles; wrote {len(paths)} files to {args.out}")

@@ -15,15 +15,17 @@ import time
 
 import numpy as np
 
+from wheelchair_ros.commands._options import finite_positive, whole
+
 NAME = "dds-check"
 HELP = "check DDS between two processes: discovery time and MarkerFrame round-trip latency"
 DESCRIPTION = __doc__
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--count", type=int, default=200, help="round trips to time (default: 200)")
-    parser.add_argument("--markers", type=int, default=18, help="markers per MarkerFrame (default: 18)")
-    parser.add_argument("--timeout", type=float, default=20.0,
+    parser.add_argument("--count", type=whole(1), default=200, help="round trips to time (default: 200)")
+    parser.add_argument("--markers", type=whole(1), default=18, help="markers per MarkerFrame (default: 18)")
+    parser.add_argument("--timeout", type=finite_positive, default=20.0,
                         help="give up when no echo arrives within this many seconds (default: 20)")
 
 

@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+from wheelchair_ros.commands._options import finite_positive
+
 NAME = "demo"
 HELP = "replay the sample trial through the node pipeline, record it, solve the last stroke, summarise"
 DESCRIPTION = __doc__
@@ -25,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MarkerFrame bag to replay (default: the installed bags/sample_trial.mcap)")
     parser.add_argument("--out", type=Path, default=Path("out") / "demo",
                         help="directory for the recorded bag (a new sub-directory per run; default out/demo)")
-    parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1: capture rate)")
+    parser.add_argument("--rate", type=finite_positive, default=1.0, help="replay speed factor (default 1: capture rate)")
     parser.add_argument("--quiet", action="store_true", help="do not show the nodes' own log lines")
 
 
@@ -69,17 +71,15 @@ def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
     from wheelchair_ros.nodes import runtime, session
 
-    if args.bag is None:
-        from wheelchair_ros.share import DataNotFoundError, bag_file
+    from wheelchair_ros.errors import OptionError
+    from wheelchair_ros.nodes.sources import bag_marker_frames
+    from wheelchair_ros.share import bag_file
 
-        try:
-            args.bag = bag_file("sample_trial.mcap")
-        except DataNotFoundError as exc:
-            print(f"demo: {exc}", file=sys.stderr)
-            return 1
-    if not args.bag.exists():
-        print(f"demo: no bag {args.bag} (make it with tools/make_sample_bag.py)", file=sys.stderr)
-        return 2
+    if args.bag is None:
+        args.bag = bag_file("sample_trial.mcap")
+    if not args.bag.is_file():
+        raise OptionError("--bag", str(args.bag), "no such file (make one with tools/make_sample_bag.py)")
+    bag_marker_frames(str(args.bag))        # a bag the source cannot replay fails here, saying why, not later
     bag_dir = args.out.resolve() / time.strftime("sample_trial_%Y%m%d_%H%M%S", time.gmtime())
     params = default_params_file()
     logs = io.StringIO() if args.quiet else sys.stdout
@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str], data_missing: bool) -> int:
-    from wheelchair_ros.bags.reading import iter_messages
+    from wheelchair_ros.bags.reading import BagReadError, iter_messages
     from wheelchair_ros.launch import EXIT_GAPS
 
     cycles = capture.messages["cycles"]
@@ -174,7 +174,7 @@ def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]
     try:
         for m in iter_messages(bag_dir):
             counts[m.topic] = counts.get(m.topic, 0) + 1
-    except Exception as exc:
+    except BagReadError as exc:
         print(f"\nrecorded bag {bag_dir}: could not be read back ({exc})")
         return 1
     print(f"\nrecorded bag: {bag_dir}")

@@ -5,11 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 
 import numpy as np
 
+from wheelchair_ros.commands._options import bounded
+
 NAME = "impact"
+MAX_ANGLE_DEG = 3600.0
+"""Largest |horizon angle| taken: ten turns (an angle is only meaningful modulo 360 deg)."""
+MAX_VELOCITY_DEG_S = 1.0e5
+"""Largest |angular velocity| taken: 280 turns/s, some 50 times a racer's fastest wheel or arm
+(about 2000 deg/s); beyond it the energies are no physical reading (1e308 gives inf J)."""
 HELP = "project pre-impact velocities onto a constraint (projection theorem, Eq. 8.18)"
 DESCRIPTION = """\
 Project the velocities just before an impact onto the tangent space of the constraints that
@@ -46,11 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lock", action="append", default=[], metavar="PROX:DIST",
                         help="also lock the joint between segment PROX and its child DIST at "
                              "its current angle (repeatable), e.g. upper_arm:forearm")
-    parser.add_argument("--angles-deg", type=float, nargs="+", required=True, metavar="DEG",
+    parser.add_argument("--angles-deg", type=bounded(MAX_ANGLE_DEG, "ten turns"), nargs="+", required=True,
+                        metavar="DEG",
                         help="horizon angle of every coordinate at impact, degrees")
-    parser.add_argument("--velocities-deg", type=float, nargs="+", required=True,
-                        metavar="DEG_PER_S",
-                        help="angular velocity of every coordinate just before impact, deg/s")
+    parser.add_argument("--velocities-deg", type=bounded(MAX_VELOCITY_DEG_S, "280 turns/s: no physical reading"),
+                        nargs="+", required=True, metavar="DEG_PER_S",
+                        help="angular velocity of every coordinate just before impact, deg/s "
+                             f"(|value| <= {MAX_VELOCITY_DEG_S:g})")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object instead of the table")
 
@@ -68,8 +76,10 @@ def _constraints(args, system, theta):
             try:
                 xy = [float(v) for v in args.hub.split(",")]
             except ValueError:
-                raise InvalidParameterError("--hub", args.hub, "must be configured, chain, "
-                                            "none or X,Y") from None
+                xy = []
+            if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+                raise InvalidParameterError("--hub", args.hub, "must be configured, chain, none or X,Y "
+                                            "(two finite numbers, m)")
             out.append(FixedHub(system, xy))
     for spec in args.lock:
         parts = spec.split(":")
@@ -81,8 +91,8 @@ def _constraints(args, system, theta):
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.model import (ConstraintViolationError, InvalidParameterError, ModelError,
-                                      build_system, impact, load_config)
+    from wheelchair_ros.errors import OptionError
+    from wheelchair_ros.model import ConstraintViolationError, InvalidParameterError, build_system, impact, load_config
 
     try:
         cfg = load_config(args.config)
@@ -95,18 +105,14 @@ def run(args: argparse.Namespace) -> int:
             if len(values) != system.n:
                 raise InvalidParameterError(option, values, f"needs {system.n} values, one per "
                                             f"coordinate ({', '.join(system.coordinates)})")
-            if not all(math.isfinite(v) for v in values):
-                raise InvalidParameterError(option, values, "must be finite numbers")
         theta = np.radians(np.asarray(args.angles_deg, dtype=float))
         omega = np.radians(np.asarray(args.velocities_deg, dtype=float))
         constraints = _constraints(args, system, theta)
         res = impact(system, constraints, theta, omega, before=before)
-    except ModelError as exc:
-        off_hub = (isinstance(exc, ConstraintViolationError) and exc.constraint == "fixed_hub"
-                   and args.hub == "configured")
-        hint = "; --hub chain puts the hub where the chain ends" if off_hub else ""
-        print(f"wheelchair-ros impact: error: {exc}{hint}", file=sys.stderr)
-        return 2
+    except ConstraintViolationError as exc:
+        if exc.constraint == "fixed_hub" and args.hub == "configured":
+            raise OptionError("--hub", args.hub, f"{exc}; --hub chain puts the hub where the chain ends") from exc
+        raise
     names = system.coordinates
     result = {
         "config": cfg.name, "system": args.system, "before": before_kind,

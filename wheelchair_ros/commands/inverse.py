@@ -6,6 +6,13 @@ import argparse
 import json
 import sys
 
+from wheelchair_ros.commands._options import finite, finite_nonnegative, whole
+
+
+def _times(text: str) -> list[float]:
+    """``T0,T1,...``: finite boundary times."""
+    return [finite(x) for x in text.split(",")]
+
 NAME = "inverse"
 HELP = "cost of a recorded stroke: solve N ballistic phases between its frames (thesis 9.3)"
 DESCRIPTION = """\
@@ -26,14 +33,14 @@ Example (the thesis's 20 phases: 2 in Push, 18 in recovery):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trajectory", metavar="TRAJECTORY", help="recorded cycle, CSV (see above)")
-    parser.add_argument("--phases", type=int, default=None,
+    parser.add_argument("--phases", type=whole(2), default=None,
                         help="number of phases, split equally within Push and within recovery")
-    parser.add_argument("--push-phases", type=int, default=None,
+    parser.add_argument("--push-phases", type=whole(1), default=None,
                         help="how many of them lie in Push (default 2 when --phases >= 4, else 1)")
-    parser.add_argument("--boundaries", default=None, metavar="T0,T1,...",
+    parser.add_argument("--boundaries", type=_times, default=None, metavar="T0,T1,...",
                         help="explicit phase boundary times in s (from 0 to the cycle end, including "
                              "the release time) instead of --phases")
-    parser.add_argument("--release-time", type=float, default=None,
+    parser.add_argument("--release-time", type=finite_nonnegative, default=None,
                         help="end of Push in s (overrides the file's '# release_time_s' line)")
     parser.add_argument("--params", default="piston_cycle_1.yaml", metavar="FILE",
                         help="stroke parameter file for the system, hub, pushrim radius, elbow limit "
@@ -48,25 +55,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.commands.solve import parse_overrides
-    from wheelchair_ros.model import ModelError
-    from wheelchair_ros.model.clinical import StrokeParameterError
+    from wheelchair_ros.errors import OptionError
     from wheelchair_ros.model.inverse import SampledTrajectory, phase_boundaries, solve_inverse
     from wheelchair_ros.model.stroke import load_stroke_parameters
 
-    try:
-        params = load_stroke_parameters(args.params, parse_overrides(args.set))
-        traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
-        if args.boundaries:
-            bounds = [float(x) for x in args.boundaries.split(",")]
-        elif args.phases:
-            bounds = phase_boundaries(traj, args.phases, args.push_phases)
-        else:
-            raise StrokeParameterError("--phases", None, "give --phases N or --boundaries")
-        print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
-        result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
-    except (StrokeParameterError, ModelError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    params = load_stroke_parameters(args.params, parse_overrides(args.set))
+    traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
+    if args.boundaries:
+        bounds = args.boundaries
+    elif args.phases:
+        bounds = phase_boundaries(traj, args.phases, args.push_phases)
+    else:
+        raise OptionError("--phases", None, "give --phases N or --boundaries")
+    print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
+    result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:
@@ -77,6 +79,6 @@ def run(args: argparse.Namespace) -> int:
             print()
             print(result.ledger.table())
     if not result.success:
-        print(f"error: {result.message}", file=sys.stderr)
+        print(f"wheelchair-ros inverse: error: {result.message}", file=sys.stderr)
         return 1
     return 0

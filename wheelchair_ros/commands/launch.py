@@ -25,7 +25,8 @@ error of this command (an unknown node, a source that is not KIND:TARGET).
 from __future__ import annotations
 
 import argparse
-import sys
+
+from wheelchair_ros.commands._options import finite_positive, whole
 
 NAME = "launch"
 HELP = "start the node pipeline (separate processes or one) from a bag, a trial file or QTM"
@@ -45,41 +46,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params-file", help="ROS parameters for the nodes (default: config/pipeline.yaml)")
     parser.add_argument("--markers", metavar="FILE", help="marker-set YAML of every node that reads one (labels, "
                                                           "side, up axis; as analyze --markers)")
-    parser.add_argument("--rate", type=float, help="playback speed factor of a bag/file source (default: 1); the "
+    parser.add_argument("--rate", type=finite_positive, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
-    parser.add_argument("--max-restarts", type=int, default=3, metavar="N",
+    parser.add_argument("--max-restarts", type=whole(0), default=3, metavar="N",
                         help="restarts of a node that dies (exit code 1 or a signal) before it is given up "
                              "(default: 3); a source given up ends the launch with exit code 1. A node's "
                              "configuration or input error (its exit code 2) is never restarted")
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.launch import LaunchError, Launcher, default_params_file, pipeline_specs, run_one_process
+    from wheelchair_ros.launch import Launcher, default_params_file, pipeline_specs, run_one_process
 
     source_params = {}
     if args.rate is not None:
         source_params["rate"] = args.rate
     if args.loop:
         source_params["loop"] = True
-    try:
-        specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
-                               source_params, args.markers)
-    except LaunchError as exc:
-        print(f"launch: {exc}", file=sys.stderr)
-        return 2
-    if args.max_restarts < 0:
-        print("launch: --max-restarts must be >= 0", file=sys.stderr)
-        return 2
+    specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
+                           source_params, args.markers)
     for spec in specs:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)
     if args.one_process:
-        try:
-            return run_one_process(specs, params_file, args.executor)
-        except LaunchError as exc:
-            print(f"launch: {exc}", file=sys.stderr)
-            return 2
+        return run_one_process(specs, params_file, args.executor)
     return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()

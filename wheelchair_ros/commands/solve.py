@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from wheelchair_ros.commands._options import whole, writable_file
+
 NAME = "solve"
 HELP = "solve the three-phase stroke (Release 1, Release 2, Push) and print its energy ledger"
 DESCRIPTION = """\
@@ -46,40 +48,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lock-family", action="store_true",
                         help="also solve the stroke across the Release 1 family (lock time fixed at "
                              "--family-samples times) and report lock loss and muscle energy per lock time")
-    parser.add_argument("--family-samples", type=int, default=24, metavar="N",
+    parser.add_argument("--family-samples", type=whole(2), default=24, metavar="N",
                         help="number of lock times spread over Release 1 for --lock-family (default 24)")
 
 
 def parse_overrides(items: list[str]) -> dict[str, str]:
-    """``["a=1", "b=x"]`` -> ``{"a": "1", "b": "x"}``; a malformed item raises ValueError."""
+    """``["a=1", "b=x"]`` -> ``{"a": "1", "b": "x"}``; a malformed item raises OptionError."""
+    from wheelchair_ros.errors import OptionError
+
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
-            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+            raise OptionError("--set", item, "expects NAME=VALUE")
         out[name.strip()] = value.strip()
     return out
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.model import ModelError
-    from wheelchair_ros.model.clinical import StrokeParameterError
     from wheelchair_ros.model.stroke import load_stroke_parameters, lock_family, solve_stroke
 
     family = None
-    try:
-        params = load_stroke_parameters(args.params, parse_overrides(args.set))
-        if args.family_samples < 2:
-            raise ValueError(f"--family-samples must be at least 2, got {args.family_samples}")
-        print("solving the three-phase stroke ...", file=sys.stderr)
-        if args.lock_family:
-            family = lock_family(params, samples=args.family_samples, progress=_progress)
-            result = family.chosen
-        else:
-            result = solve_stroke(params)
-    except (StrokeParameterError, ModelError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    if args.plot:
+        writable_file("--plot", args.plot)            # before the solve, not after it
+    params = load_stroke_parameters(args.params, parse_overrides(args.set))
+    print("solving the three-phase stroke ...", file=sys.stderr)
+    if args.lock_family:
+        family = lock_family(params, samples=args.family_samples, progress=_progress)
+        result = family.chosen
+    else:
+        result = solve_stroke(params)
     if args.json:
         data = result.as_dict()
         if family is not None:
@@ -96,12 +94,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"plot written to {args.plot}", file=sys.stderr)
     elif args.plot:
         if not result.success:
-            print("error: nothing to plot, the stroke did not converge", file=sys.stderr)
+            print("wheelchair-ros solve: nothing to plot, the stroke did not converge", file=sys.stderr)
         else:
             plot_stroke(result, args.plot)
             print(f"plot written to {args.plot}", file=sys.stderr)
     if not result.success:
-        print(f"error: {result.message}", file=sys.stderr)
+        print(f"wheelchair-ros solve: error: {result.message}", file=sys.stderr)
         return 1
     return 0
 

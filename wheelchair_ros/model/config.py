@@ -107,7 +107,7 @@ def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
         return parse_config(source)
     path = config_path(source)
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, "rb") as fh:        # bytes: yaml names the file in a decode error
             data = yaml.safe_load(fh)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc

@@ -63,6 +63,8 @@ class SampledTrajectory:
         t, th = np.asarray(self.t, float), np.asarray(self.theta, float)
         if t.ndim != 1 or th.shape != (len(t), 3):
             raise StrokeParameterError("trajectory", th.shape, f"needs angles of shape ({len(t)}, 3)")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(th)) and math.isfinite(self.release_time)):
+            raise StrokeParameterError("trajectory", "nan/inf", "times, angles and the release time must be finite")
         if len(t) < 2 or np.any(np.diff(t) <= 0):
             raise StrokeParameterError("trajectory", len(t), "sample times must increase strictly")
         if not t[0] <= self.release_time < t[-1]:
@@ -90,14 +92,27 @@ class SampledTrajectory:
     def from_csv(cls, path: str | pathlib.Path, release_time: float | None = None) -> "SampledTrajectory":
         """Read ``t_s, upper_arm_deg, forearm_deg, wheel_deg`` columns (header line; a comment line
         ``# release_time_s: X`` gives the release time unless passed here)."""
-        text = pathlib.Path(path).read_text().splitlines()
+        try:
+            text = pathlib.Path(path).read_text(encoding="utf-8").splitlines()
+        except UnicodeDecodeError as exc:
+            raise StrokeParameterError("trajectory", str(path), f"not UTF-8 text: {exc.reason} at byte {exc.start}"
+                                       ) from None
         for line in text:
             if line.startswith("#") and "release_time_s" in line and release_time is None:
-                release_time = float(line.split(":", 1)[1])
+                try:
+                    release_time = float(line.split(":", 1)[1])
+                except ValueError:
+                    raise StrokeParameterError("release_time", line, f"{path}: not a number") from None
         if release_time is None:
             raise StrokeParameterError("release_time", None, f"{path}: no '# release_time_s: X' line and none given")
         rows = [line for line in text if line.strip() and not line.startswith("#")]
-        data = np.loadtxt(rows[1:], delimiter=",", ndmin=2)
+        if len(rows) < 3:
+            raise StrokeParameterError("trajectory", str(path), f"{max(len(rows) - 1, 0)} data rows after the "
+                                       "header; a cycle needs at least 2")
+        try:
+            data = np.loadtxt(rows[1:], delimiter=",", ndmin=2)
+        except ValueError as exc:
+            raise StrokeParameterError("trajectory", str(path), f"not a table of numbers: {exc}") from None
         return cls(data[:, 0], np.radians(data[:, 1:4]), float(release_time))
 
     def to_csv(self, path: str | pathlib.Path) -> None:

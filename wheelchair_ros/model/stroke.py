@@ -55,8 +55,8 @@ import numpy as np
 import yaml
 from scipy.optimize import brentq, minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
-                                  kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
+from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
+                                  impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
 from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
                                       relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
@@ -85,10 +85,15 @@ def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any
     """Read a stroke parameter file (see ``config/piston_cycle_1.yaml``); ``overrides`` replace
     single values (the CLI's ``--set name=value``)."""
     p = config_path(path)
-    with open(p) as fh:
+    with open(p, "rb") as fh:            # bytes: yaml names the file in a decode or syntax error
         data = yaml.safe_load(fh) or {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{p}: the top level must be a mapping (system, pushrim_radius_m, parameters, "
+                          f"solver), got a {type(data).__name__}")
     flat: dict[str, Any] = {}
     for section in ("parameters", "solver"):
+        if not isinstance(data.get(section) or {}, Mapping):
+            raise ConfigError(f"{p}: {section!r} must be a mapping of names to values, got {data[section]!r}")
         flat.update(data.get(section) or {})
     for key in ("system", "pushrim_radius_m"):
         if key in data:

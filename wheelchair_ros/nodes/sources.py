@@ -43,6 +43,11 @@ class SourceSpec:
         if not sep or kind not in SOURCE_KINDS or not target:
             raise SourceError(f"source {text!r}: expected KIND:TARGET with KIND one of {', '.join(SOURCE_KINDS)} "
                               f"(bag:FILE, file:TRIAL, qtm:HOST[:PORT], mocap4r2:TOPIC)")
+        if kind == "qtm":
+            host, _, port = target.partition(":")
+            if not host or (port and not (port.isdigit() and 0 < int(port) < 65536)):
+                raise SourceError(f"source {text!r}: expected qtm:HOST[:PORT] with PORT a whole number "
+                                  f"1-65535, got host {host!r}, port {port!r}")
         return cls(kind, target)
 
     @property
