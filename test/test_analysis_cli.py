@@ -54,7 +54,7 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
 def test_analyze_reports_a_bad_file_without_a_traceback(tmp_path, capsys):
     bad = tmp_path / "bad.c3d"
     bad.write_bytes(b"\x02\x50" + b"\x00" * 100)
-    assert cli.main(["analyze", str(bad), "--out", str(tmp_path / "a"), "--no-plots"]) == 1
+    assert cli.main(["analyze", str(bad), "--out", str(tmp_path / "a"), "--no-plots"]) == 2
     assert "shorter than one 512-byte header block" in capsys.readouterr().err
 
 

@@ -1,5 +1,6 @@
-"""What a lab user gets from `synth` and `analyze` on bad input: one line naming the problem, a
-non-zero exit, no traceback; and the three file formats `synth` writes analyse alike."""
+"""What a lab user gets from `synth` and `analyze` on bad input that needs a real trial: one line
+naming the problem, a non-zero exit, no traceback; and the three file formats `synth` writes
+analyse alike. (Bad input that needs no trial is a row of test_cli_errors.py's table.)"""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import yaml
 
 from wheelchair_ros import cli
 from wheelchair_ros.analysis import io, markerset, synth
-from wheelchair_ros.analysis.errors import AnalysisError, FrameRateMismatchError, MarkerSetError, TrialFormatError
+from wheelchair_ros.analysis.errors import AnalysisError, FrameRateMismatchError, TrialFormatError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,7 +24,7 @@ def trial_dir(tmp_path_factory):
     return out
 
 
-def _fails(capsys, argv: list[str], fragment: str, code: int = 1) -> str:
+def _fails(capsys, argv: list[str], fragment: str, code: int = 2) -> str:
     """Run the CLI, expect exit ``code`` and a last stderr line with ``fragment``, no traceback."""
     try:
         rc = cli.main(argv)
@@ -54,73 +55,16 @@ def test_synth_writes_c3d_trc_and_csv_that_analyse_alike(trial_dir, tmp_path):
             assert ca["hub_distance"] == pytest.approx(cb["hub_distance"], abs=1e-4)
 
 
-def test_bad_trial_files(trial_dir, tmp_path, capsys):
-    out = ["--out", str(tmp_path / "o"), "--no-plots"]
-    text = tmp_path / "notes.c3d"
-    text.write_text("a text file, not a C3D\n" * 40)
-    _fails(capsys, ["analyze", str(text), *out], "not a C3D file")
-    _fails(capsys, ["analyze", str(tmp_path / "nothing.c3d"), *out], "no such file")
-    _fails(capsys, ["analyze", str(tmp_path), *out], "is a directory")
-    _fails(capsys, ["analyze", str(trial_dir / "synthetic_truth.yaml"), *out], "unknown trial format")
-    lines = (trial_dir / "synthetic.csv").read_text().splitlines()
-    header = [i for i, line in enumerate(lines) if not line.startswith("#")][0]
-    drop = lines[header].split(",").index("L5_z")
-    cut = lines[:header] + [",".join(f for j, f in enumerate(line.split(",")) if j != drop)
-                            for line in lines[header:]]
-    (tmp_path / "cut.csv").write_text("\n".join(cut) + "\n")
-    _fails(capsys, ["analyze", str(tmp_path / "cut.csv"), *out], "L5 has x/y")
-    (tmp_path / "rate.csv").write_text("# rate: fast\nframe,time,A_x,A_y,A_z\n1,0,1,2,3\n")
-    _fails(capsys, ["analyze", str(tmp_path / "rate.csv"), *out], "'# rate: fast' is not a number")
-    _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--expected-rate", "100", *out],
-           "100 Hz expected but 120 Hz in the trial")
-
-
-def test_bad_options_are_usage_errors(trial_dir, tmp_path, capsys):
-    trial = str(trial_dir / "synthetic.csv")
-    for option, value, fragment in (("--cutoff", "abc", "is neither a positive number"),
-                                    ("--cutoff", "-3", "is neither a positive number"),
-                                    ("--max-gap", "-1", "must not be negative"),
-                                    ("--push-distance", "0", "must be a positive number"),
-                                    ("--expected-rate", "x", "is not a number")):
-        _fails(capsys, ["analyze", trial, option, value], f"argument {option}: '{value}' {fragment}", code=2)
-
-
 def test_unwritable_output_directory(trial_dir, tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
     _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--out", str(blocker / "x"), "--no-plots"],
-           "cannot write")
-    _fails(capsys, ["synth", "--out", str(blocker / "x"), "--duration", "1"], "cannot write")
+           f"{blocker / 'x'}: Not a directory")
 
 
-def test_bad_synth_settings(tmp_path, capsys):
-    for args, fragment in ((["--duration", "-1"], "duration must be positive"),
-                           (["--duration", "0.2"], "too few to place occlusions"),
-                           (["--noise-mm", "-1"], "noise must not be negative"),
-                           (["--rate", "0"], "rate must be positive")):
-        _fails(capsys, ["synth", "--out", str(tmp_path / "s"), *args], fragment)
+def test_synth_config_names_the_bad_setting():
     with pytest.raises(AnalysisError, match="long_gap"):
         synth.SynthConfig(duration=1.0, long_gap=100)
-
-
-@pytest.mark.parametrize("edit, fragment", [
-    (lambda t: t.replace("LMEP:  {labels: [LMEP]}", "LMEP: 5"), "role 'LMEP': expected a label"),
-    (lambda t: t.replace("  LRAD:  {labels: [LRAD]}\n", ""), "role 'LRAD' is needed"),
-    (lambda t: t.replace("horizon_reference: [-1.0, 0.0, 0.0]", "horizon_reference: [a, b, c]"),
-     "horizon_reference must be three numbers"),
-    (lambda t: t.replace("horizon_reference: [-1.0, 0.0, 0.0]", "horizon_reference: 3"),
-     "horizon_reference must be three numbers"),
-    (lambda t: t.replace("optional: true}   #", "optional: maybe}   #"), "optional must be true or false"),
-    (lambda t: t + "roles: [\n", "not valid YAML"),
-])
-def test_bad_marker_set_gives_one_line(edit, fragment, tmp_path, trial_dir, capsys):
-    path = tmp_path / "m.yaml"
-    path.write_text(edit((ROOT / "config" / "markers_thesis.yaml").read_text()))
-    with pytest.raises(MarkerSetError, match="m.yaml"):
-        markerset.load_marker_set(path)
-    last = _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--markers", str(path), "--no-plots",
-                           "--out", str(tmp_path / "o")], fragment)
-    assert "\n" not in last
 
 
 def test_marker_set_missing_label_names_role_and_labels_found(trial_dir, tmp_path, capsys):

@@ -59,7 +59,6 @@ def test_help_explains_every_option(capsys):
     (["--angles-deg", "-43.575", "-80", "37.711"] + TABLE_9_1[4:], "--hub chain puts the hub where"),
     (TABLE_9_1 + ["--config", "no_such"], "no configuration"),
     (TABLE_9_1 + ["--lock", "upper_arm:hand"], "unknown segment 'hand'"),
-    (TABLE_9_1[:4] + ["--velocities-deg", "1", "nan", "3"], "must be finite numbers"),
     (TABLE_9_1 + ["--config", str(ROOT)], "no configuration"),
 ])
 def test_bad_input_exits_2_with_message(capsys, args, fragment):

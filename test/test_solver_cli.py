@@ -72,7 +72,9 @@ def test_inverse_command(tmp_path, capsys):
     assert data["muscle_energy_J"] == pytest.approx(stroke.ledger.muscle_energy, abs=1e-6)
     assert main(["inverse", str(tmp_path / "cycle.csv"), "--phases", "20", "--params", PARAMS]) == 0
     assert "muscle energy" in capsys.readouterr().out
-    assert main(["inverse", str(tmp_path / "cycle.csv"), "--params", PARAMS]) == 2
+    with pytest.raises(SystemExit) as exc:          # --phases or --boundaries is required
+        main(["inverse", str(tmp_path / "cycle.csv"), "--params", PARAMS])
+    assert exc.value.code == 2
 
 
 @pytest.mark.timeout(120)

@@ -85,6 +85,8 @@ def describe(exc: BaseException) -> str:
         mark = exc.problem_mark
         what = "; ".join(one_line(p) for p in (exc.context, exc.problem) if p)
         return f"{mark.name}:{mark.line + 1}:{mark.column + 1}: not valid YAML: {what}"
+    if isinstance(exc, yaml.reader.ReaderError):
+        return f"{exc.name}: not readable as YAML text: {exc.reason} at byte {exc.position}"
     if isinstance(exc, OSError) and exc.filename is not None:
         names = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
         return f"{names}: {exc.strerror or one_line(exc)}"

@@ -33,11 +33,12 @@ Example (the thesis's 20 phases: 2 in Push, 18 in recovery):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trajectory", metavar="TRAJECTORY", help="recorded cycle, CSV (see above)")
-    parser.add_argument("--phases", type=whole(2), default=None,
+    split = parser.add_mutually_exclusive_group(required=True)
+    split.add_argument("--phases", type=whole(2), default=None,
                         help="number of phases, split equally within Push and within recovery")
     parser.add_argument("--push-phases", type=whole(1), default=None,
                         help="how many of them lie in Push (default 2 when --phases >= 4, else 1)")
-    parser.add_argument("--boundaries", type=_times, default=None, metavar="T0,T1,...",
+    split.add_argument("--boundaries", type=_times, default=None, metavar="T0,T1,...",
                         help="explicit phase boundary times in s (from 0 to the cycle end, including "
                              "the release time) instead of --phases")
     parser.add_argument("--release-time", type=finite_nonnegative, default=None,
@@ -55,18 +56,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.commands.solve import parse_overrides
-    from wheelchair_ros.errors import OptionError
     from wheelchair_ros.model.inverse import SampledTrajectory, phase_boundaries, solve_inverse
     from wheelchair_ros.model.stroke import load_stroke_parameters
 
     params = load_stroke_parameters(args.params, parse_overrides(args.set))
     traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
-    if args.boundaries:
-        bounds = args.boundaries
-    elif args.phases:
-        bounds = phase_boundaries(traj, args.phases, args.push_phases)
-    else:
-        raise OptionError("--phases", None, "give --phases N or --boundaries")
+    bounds = args.boundaries or phase_boundaries(traj, args.phases, args.push_phases)
     print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
     result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
     if args.json:

@@ -25,6 +25,7 @@ error of this command (an unknown node, a source that is not KIND:TARGET).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from wheelchair_ros.commands._options import finite_positive, whole
 
@@ -68,8 +69,26 @@ def run(args: argparse.Namespace) -> int:
     for spec in specs:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()
+    if params_file:
+        check_params_file(params_file)
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)
     if args.one_process:
         return run_one_process(specs, params_file, args.executor)
     return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()
+
+
+def check_params_file(path: str) -> None:
+    """Refuse a ROS parameters file the nodes could not read before starting any (else each node
+    start fails on it): it must exist and hold a YAML mapping (node name -> ros__parameters)."""
+    import yaml
+
+    from wheelchair_ros.errors import OptionError
+
+    if not Path(path).is_file():
+        raise OptionError("--params-file", path, "is a directory" if Path(path).is_dir() else "no such file")
+    with open(path, "rb") as fh:             # bytes: yaml names the file in a syntax or decode error
+        doc = yaml.safe_load(fh)
+    if not isinstance(doc, dict):
+        raise OptionError("--params-file", path, f"must be a mapping of node names to ros__parameters, "
+                                                 f"got a {type(doc).__name__}")

@@ -113,6 +113,10 @@ class SampledTrajectory:
             data = np.loadtxt(rows[1:], delimiter=",", ndmin=2)
         except ValueError as exc:
             raise StrokeParameterError("trajectory", str(path), f"not a table of numbers: {exc}") from None
+        bad = np.flatnonzero(~np.isfinite(data).all(axis=1))
+        if bad.size:
+            raise StrokeParameterError("trajectory", str(path), f"data row {bad[0] + 1} is not finite: "
+                                       f"{rows[bad[0] + 1]!r}")
         return cls(data[:, 0], np.radians(data[:, 1:4]), float(release_time))
 
     def to_csv(self, path: str | pathlib.Path) -> None:
