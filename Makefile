@@ -14,7 +14,7 @@ PY = $(or $(shell tools/find_python $(PYTHON)),$(PYTHON))
 PYTHON312 ?= python3.12
 VENV312 ?= .venv-3.12
 
-.PHONY: setup test test-under-load test-py312 demo bench lock clean help
+.PHONY: setup test test-under-load test-py312 demo bench lock reliability clean help
 
 help:
 	@echo "make demo   - run the main job (see README)"
@@ -22,6 +22,7 @@ help:
 	@echo "make test-under-load - the integration tests while CPU hogs occupy both cores"
 	@echo "make test-py312 - the same with Python 3.12 in $(VENV312)"
 	@echo "make bench  - run the benchmarks in bench/"
+	@echo "make reliability - run the hostile-input tests and regenerate docs/reliability.md"
 	@echo "make lock   - re-resolve requirements/requirements.in into requirements/constraints.txt"
 	@echo "make clean  - remove $(VENV), $(VENV312) and build/"
 
@@ -49,6 +50,10 @@ bench: setup
 
 lock:
 	$(PY) tools/lock.py
+
+# the table of bad input the tests try (every test/*.py with a HOSTILE_CASES list), with each case's outcome
+reliability: setup
+	$(VPY) tools/reliability_table.py --run > docs/reliability.md
 
 clean:
 	rm -rf $(VENV) $(VENV312) build

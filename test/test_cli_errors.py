@@ -1,10 +1,11 @@
 """Every command against a table of bad input, in-process: one line on stderr naming the file,
 field or option and what is wrong, a non-zero exit code, no traceback (issue 17, items 11 and 14).
+The error is the last stderr line; only progress notes may precede it (no usage block, no warning).
 
 Each row of :data:`ROWS` is ``(id, argv, exit code, expected text)``; ``{d}`` in argv is the
 directory of the bad files of :data:`FILES`, ``{root}`` the checkout. Rows that wait for another
 branch carry ``needs`` (the integrator drops the mark after the merge). The rows are exported as
-``CASES`` for ``tools/reliability_table.py`` (docs/reliability.md).
+``HOSTILE_CASES`` for ``tools/reliability_table.py`` (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -278,7 +279,7 @@ def _command(argv: list[str]) -> str:
     return argv[0] if argv[0] in _commands() else ""
 
 
-CASES = [Case(kind=f"CLI {_command(row[1].split()) or 'wheelchair-ros'}",
+HOSTILE_CASES = [Case(kind=f"CLI {_command(row[1].split()) or 'wheelchair-ros'}",
               what=row[1].replace("{root}/", "").replace("{d}/", "").replace("{d}", "DIR"),
               expected=f"exit {row[2]}, one line: {row[3]}".replace("{d}/", "").replace("{d}", "DIR"),
               test_id=f"test_bad_input_is_one_line[{row[0]}]", needs=row[4] if len(row) > 4 else "")
@@ -332,7 +333,9 @@ def test_bad_input_is_one_line(argv, code, expected, bad_files, capsys):
     prefix = f"wheelchair-ros {command}: error: " if command else "wheelchair-ros: error: "
     assert lines[-1].startswith(prefix), err
     assert expected in lines[-1], err
-    assert not [line for line in lines[:-1] if "error" in line.lower() or "warning" in line.lower()], err
+    others = lines[:-1]           # progress notes a command printed before it failed (analyze: "reading T")
+    assert not [line for line in others if "error" in line.lower() or "warning" in line.lower()
+                or line.startswith(("usage:", " "))], err
     assert rc == code != 0, err
 
 

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()
     if params_file:
-        check_params_file(params_file)
+        _check_params_file(params_file)
     print(f"[launch] nodes: {', '.join(s.name for s in specs)}"
           + (f"; parameters from {params_file}" if params_file else ""), flush=True)
     if args.one_process:
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     return Launcher(specs, params_file, discovery_range=args.dds_discovery).run()
 
 
-def check_params_file(path: str) -> None:
+def _check_params_file(path: str) -> None:
     """Refuse a ROS parameters file the nodes could not read before starting any (else each node
     start fails on it): it must exist and hold a YAML mapping (node name -> ros__parameters)."""
     import yaml
