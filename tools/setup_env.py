@@ -224,7 +224,8 @@ def build_messages(force: bool) -> None:
 
 def install_project(force: bool) -> None:
     key = digest(ROOT / "setup.py", ROOT / "setup.cfg", sys.version)
-    if not force and stamp_ok("project", key):
+    installed = (VENV / "bin" / "wheelchair-ros").exists()   # the stamp alone misses a `pip uninstall`
+    if not force and installed and stamp_ok("project", key):
         return
     log("installing wheelchair_ros in editable mode")
     run([str(venv_python()), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "-e", str(ROOT)],
