@@ -6,9 +6,10 @@ No rclpy import: messages come out as CDR bytes with their topic, type and offer
 from __future__ import annotations
 
 import heapq
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import yaml
 from mcap.reader import make_reader
@@ -17,9 +18,11 @@ from wheelchair_ros.bags.recording import METADATA
 
 
 class BagReadError(RuntimeError):
-    """A bag that cannot be read (missing, not MCAP, truncated: try ``wheelchair-ros bag recover``)."""
+    """A bag that cannot be read or recovered (missing, not MCAP, truncated or damaged: try
+    ``wheelchair-ros bag recover``; metadata that is malformed or leads out of the bag)."""
 
     def __init__(self, path: str | Path, reason: str):
+        reason = " ".join(reason.split())  # one line, whatever a library's message held
         super().__init__(f"{path}: {reason}")
         self.path, self.reason = str(path), reason
 
@@ -62,37 +65,147 @@ class BagInfo:
                  "topics:"]
         width = max((len(t) for t in self.topics), default=0)
         for name, t in sorted(self.topics.items()):
-            qos = yaml.safe_load(t.offered_qos_profiles or "[]") or []
-            rel = "/".join(sorted({q.get("reliability", "?") for q in qos})) or "qos unknown"
-            lines.append(f"  {name:<{width}}  {t.message_count:>8}  {t.type_name}  [{rel}]")
+            lines.append(f"  {name:<{width}}  {t.message_count:>8}  {t.type_name}  [{_reliability(t.offered_qos_profiles)}]")
         return "\n".join(lines)
 
 
+def _reliability(offered_qos_profiles: str) -> str:
+    """'reliable', 'best_effort', ... from a channel's QoS YAML; 'qos unknown' when it says none."""
+    try:
+        qos = yaml.safe_load(offered_qos_profiles or "[]")
+    except (yaml.YAMLError, ValueError):
+        return "qos unreadable"
+    if not isinstance(qos, list):
+        return "qos unknown"
+    return "/".join(sorted({str(q.get("reliability", "?")) for q in qos if isinstance(q, dict)})) or "qos unknown"
+
+
+TOP_KEY = "rosbag2_bagfile_information"
+METADATA_LIMIT = 16 << 20  # bytes; rosbag2 writes a few kB per file of the bag
+
+
+def _kind(value) -> str:
+    """How a YAML value reads to the user: 'a list', 'a string', 'empty', ..."""
+    if value is None:
+        return "empty"
+    names = {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean", int: "a number",
+             float: "a number", bytes: "binary data"}
+    return next((n for t, n in names.items() if isinstance(value, t)), f"a {type(value).__name__}")
+
+
+def _load_metadata(meta: Path) -> object:
+    """The parsed YAML of ``metadata.yaml`` (UTF-8); BagReadError naming the file and the fault."""
+    if not os.path.isfile(meta):
+        raise BagReadError(meta, "not a regular file")
+    try:
+        with open(meta, "rb") as fh:
+            raw = fh.read(METADATA_LIMIT + 1)
+    except OSError as exc:
+        raise BagReadError(meta, f"cannot read: {exc.strerror}") from exc
+    if len(raw) > METADATA_LIMIT:
+        raise BagReadError(meta, f"larger than {METADATA_LIMIT >> 20} MiB: not a rosbag2 metadata file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise BagReadError(meta, f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset {exc.start}") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise BagReadError(meta, "not valid YAML: " + " ".join(str(exc).split())) from exc
+    except ValueError as exc:  # a scalar YAML resolves but Python refuses, e.g. the date 2024-13-45
+        raise BagReadError(meta, f"not valid YAML: {exc}") from exc
+    except RecursionError as exc:  # PyYAML composes nested collections recursively
+        raise BagReadError(meta, "not valid YAML: nested too deeply") from exc
+
+
+def _listed_names(meta: Path) -> list[str]:
+    """``relative_file_paths`` of ``metadata.yaml``: a non-empty list of strings, else BagReadError."""
+    doc = _load_metadata(meta)
+    if not isinstance(doc, dict):
+        raise BagReadError(meta, f"the top level is {_kind(doc)}, not a mapping with the key {TOP_KEY}")
+    if TOP_KEY not in doc:
+        raise BagReadError(meta, f"no top-level key {TOP_KEY}")
+    info = doc[TOP_KEY]
+    if not isinstance(info, dict):
+        raise BagReadError(meta, f"{TOP_KEY} is {_kind(info)}, not a mapping")
+    names = info.get("relative_file_paths")
+    if not isinstance(names, list):
+        raise BagReadError(meta, f"{TOP_KEY}.relative_file_paths is {_kind(names)}, not a list of file names")
+    if not names:
+        raise BagReadError(meta, f"{TOP_KEY}.relative_file_paths lists no file")
+    for i, name in enumerate(names):
+        if not isinstance(name, str):
+            raise BagReadError(meta, f"relative_file_paths[{i}] is {_kind(name)}, not a file name")
+    return names
+
+
+def confined(directory: Path, name: str) -> Path | None:
+    """``directory / name`` if that names a regular file inside ``directory``, else None.
+
+    Refused: absolute names, ``..`` components, NUL bytes, and names whose real path (symlinks
+    resolved) leaves the directory."""
+    pure = PurePosixPath(name)
+    if not name or "\0" in name or pure.is_absolute() or ".." in pure.parts:
+        return None
+    path = directory / name
+    base = os.path.realpath(directory)
+    if os.path.commonpath([base, os.path.realpath(path)]) != base:
+        return None
+    return path
+
+
+def _confine(directory: Path, meta: Path, names: list[str]) -> list[Path]:
+    files, seen = [], set()
+    for i, name in enumerate(names):
+        path = confined(directory, name)
+        if path is None:
+            raise BagReadError(meta, f"relative_file_paths[{i}] {name!r} is outside the bag directory "
+                                     f"(absolute, '..', or a symlink leading out): a bag's files must be inside it")
+        if path in seen:
+            raise BagReadError(meta, f"relative_file_paths[{i}] {name!r} is listed twice")
+        seen.add(path)
+        files.append(path)
+    missing = [str(f) for f in files if not os.path.exists(f)]
+    if missing:
+        raise BagReadError(directory, f"metadata.yaml lists missing files: {', '.join(missing)}")
+    odd = [str(f) for f in files if not os.path.isfile(f)]
+    if odd:
+        raise BagReadError(directory, f"metadata.yaml lists entries that are not regular files: {', '.join(odd)}")
+    return files
+
+
 def bag_files(path: str | Path) -> list[Path]:
-    """The MCAP files of a bag: the file itself, or a rosbag2 directory's files in order."""
+    """The MCAP files of a bag: the file itself, or a rosbag2 directory's files in order.
+
+    A directory's files are those ``metadata.yaml`` lists (else its ``*.mcap`` files), each inside
+    the directory: an entry that leads out of it is refused (BagReadError)."""
     p = Path(path)
-    if p.is_file():
+    if os.path.isfile(p):
         return [p]
-    if p.is_dir():
+    if os.path.isdir(p):
         meta = p / METADATA
-        if meta.exists():
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-            files = [p / f for f in info.get("relative_file_paths", [])]
-            missing = [str(f) for f in files if not f.exists()]
-            if missing:
-                raise BagReadError(p, f"metadata.yaml lists missing files: {', '.join(missing)}")
-            return files
-        files = sorted(p.glob("*.mcap"))
+        if os.path.lexists(meta):
+            return _confine(p, meta, _listed_names(meta))
+        files = sorted(f for f in p.glob("*.mcap") if confined(p, f.name) and os.path.isfile(f))
         if files:
             return files
         raise BagReadError(p, "directory holds no metadata.yaml and no .mcap file")
+    if os.path.lexists(p):
+        raise BagReadError(p, "not a regular file or a directory")
     raise BagReadError(p, "no such file or directory")
 
 
+def _open(path: Path):
+    try:
+        return open(path, "rb")
+    except OSError as exc:
+        raise BagReadError(path, f"cannot open: {exc.strerror}") from exc
+
+
 def _file_messages(path: Path) -> Iterator[BagMessage]:
-    with open(path, "rb") as fh:
+    with _open(path) as fh:
         try:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)
             for schema, channel, message in reader.iter_messages(log_time_order=True):
                 yield BagMessage(channel.topic, schema.name if schema else "", message.data,
                                  message.log_time, message.publish_time)
@@ -116,7 +229,7 @@ def channel_qos(path: str | Path) -> dict[str, tuple[str, str]]:
     """topic -> (type name, offered_qos_profiles YAML) from the channels of every file."""
     out: dict[str, tuple[str, str]] = {}
     for f in bag_files(path):
-        with open(f, "rb") as fh:
+        with _open(f) as fh:
             try:
                 summary = make_reader(fh).get_summary()
             except Exception as exc:
@@ -135,7 +248,7 @@ def bag_info(path: str | Path) -> BagInfo:
     info = BagInfo(files=files)
     starts, ends = [], []
     for f in files:
-        with open(f, "rb") as fh:
+        with _open(f) as fh:
             try:
                 summary = make_reader(fh).get_summary()
             except Exception as exc:

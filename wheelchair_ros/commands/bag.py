@@ -1,10 +1,13 @@
-"""`wheelchair-ros bag info|recover`: look into a bag, or repair what a killed recorder left.
+"""`wheelchair-ros bag info|recover`: look into a bag, or repair a damaged one.
 
     wheelchair-ros bag info out/trial              topics, types, counts, QoS and duration
     wheelchair-ros bag recover out/trial/trial_0.mcap [-o fixed.mcap]
     wheelchair-ros bag recover out/trial           every damaged file of a bag directory, in place
 
-A bag is one MCAP file or a rosbag2 directory (metadata.yaml + MCAP files).
+A bag is one MCAP file or a rosbag2 directory (metadata.yaml + MCAP files). `recover` rewrites a
+file a killed recorder left truncated, or one with damaged chunks (every readable message kept, the
+number lost said); it never writes over its input. One line per file; the exit status is 1 when a
+file was refused or could not be recovered.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import argparse
 import sys
 
 NAME = "bag"
-HELP = "bag info / bag recover: inspect a bag, or repair a truncated one from a killed recorder"
+HELP = "bag info / bag recover: inspect a bag, or repair a truncated or damaged one"
 DESCRIPTION = __doc__
 
 
@@ -21,9 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
     info = sub.add_parser("info", help="print topics, types, message counts, QoS and time range")
     info.add_argument("path", help="an MCAP file or a rosbag2 directory")
-    rec = sub.add_parser("recover", help="rewrite a truncated MCAP file (or a directory's damaged files)")
+    rec = sub.add_parser("recover", help="rewrite a truncated or damaged MCAP file (or a directory's damaged files)")
     rec.add_argument("path", help="an MCAP file or a rosbag2 directory")
-    rec.add_argument("-o", "--output", help="output file for a single MCAP file (default: <stem>.recovered.mcap)")
+    rec.add_argument("-o", "--output", help="output file for a single MCAP file (default: <stem>.recovered.mcap); "
+                                            "never the input itself")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,5 +44,5 @@ def run(args: argparse.Namespace) -> int:
         return 1
     for r in results:
         where = f" -> {r.output}" if r.output and r.output != r.source else ""
-        print(f"{r.source}: {r.status}{where}: {r.message}")
-    return 0
+        print(f"{r.source}: {r.status}{where}: {r.message}", file=sys.stdout if r.success else sys.stderr)
+    return 0 if all(r.success for r in results) else 1
