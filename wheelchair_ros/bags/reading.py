@@ -161,9 +161,10 @@ def _confine(directory: Path, meta: Path, names: list[str]) -> list[Path]:
         if path is None:
             raise BagReadError(meta, f"relative_file_paths[{i}] {name!r} is outside the bag directory "
                                      f"(absolute, '..', or a symlink leading out): a bag's files must be inside it")
-        if path in seen:
-            raise BagReadError(meta, f"relative_file_paths[{i}] {name!r} is listed twice")
-        seen.add(path)
+        real = os.path.realpath(path)
+        if real in seen:
+            raise BagReadError(meta, f"relative_file_paths[{i}] {name!r} names a file listed before it")
+        seen.add(real)
         files.append(path)
     missing = [str(f) for f in files if not os.path.exists(f)]
     if missing:

@@ -145,11 +145,11 @@ def _chunk_records(chunk: Chunk) -> list:
     return breakup_chunk(chunk, validate_crc=True)
 
 
-def _find_chunk(mm: mmap.mmap, start: int, chunk_offsets: list[int] | None) -> int | None:
+def _find_chunk(mm: mmap.mmap, start: int, chunks: dict[int, int] | None) -> int | None:
     """Offset of the next chunk record at or after ``start``: from the chunk indexes when the summary
     reads, else the first well-framed zstd or lz4 chunk header found."""
-    if chunk_offsets is not None:
-        return next((o for o in chunk_offsets if o >= start), None)
+    if chunks is not None:
+        return min((o for o in chunks if o >= start), default=None)
     found = []
     for name in (b"zstd", b"lz4"):
         marker = struct.pack("<I", len(name)) + name
@@ -167,9 +167,10 @@ def _find_chunk(mm: mmap.mmap, start: int, chunk_offsets: list[int] | None) -> i
     return min(found, default=None)
 
 
-def _scan(path: Path, scan: _Scan, chunk_offsets: list[int] | None) -> Iterator[tuple[Channel, Schema | None, Message]]:
+def _scan(path: Path, scan: _Scan, chunks: dict[int, int] | None) -> Iterator[tuple[Channel, Schema | None, Message]]:
     """Every readable message of ``path`` in file order, with its channel and schema; the damage
-    skipped goes into ``scan``."""
+    skipped goes into ``scan``. ``chunks``: offset -> record length of every chunk, from the chunk
+    indexes of a readable summary (they frame a chunk whose own record header is damaged)."""
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
@@ -179,9 +180,12 @@ def _scan(path: Path, scan: _Scan, chunk_offsets: list[int] | None) -> Iterator[
                 if pos + RECORD_HEAD > size:
                     raise EOFError(f"the file ends inside a record header at byte {pos}")
                 opcode, length = struct.unpack_from("<BQ", mm, pos)
+                if chunks and pos in chunks and (opcode, length) != (Opcode.CHUNK, chunks[pos] - RECORD_HEAD):
+                    scan.damage.append(f"chunk at byte {pos}: record header damaged, framed by the chunk index")
+                    opcode, length = Opcode.CHUNK, chunks[pos] - RECORD_HEAD
                 if pos + RECORD_HEAD + length > size:
-                    raise EOFError(f"the file ends inside a record at byte {pos} ({length} bytes declared, "
-                                   f"{size - pos - RECORD_HEAD} there)")
+                    raise EOFError(f"the record at byte {pos} declares {length} bytes, "
+                                   f"{size - pos - RECORD_HEAD} are left in the file")
                 stream = ReadDataStream(BytesIO(mm[pos + RECORD_HEAD:pos + RECORD_HEAD + length]))
                 records: list = []
                 if opcode == Opcode.CHUNK:
@@ -190,7 +194,7 @@ def _scan(path: Path, scan: _Scan, chunk_offsets: list[int] | None) -> Iterator[
                         records = _chunk_records(chunk)
                     except DAMAGE as exc:
                         scan.damage.append(f"chunk at byte {pos} skipped ({type(exc).__name__}: {exc})")
-                        after_bad_chunk = True
+                    after_bad_chunk = not records
                 elif opcode == Opcode.MESSAGE_INDEX:
                     if after_bad_chunk:
                         scan.lost_indexed += len(MessageIndex.read(stream).records)
@@ -207,7 +211,7 @@ def _scan(path: Path, scan: _Scan, chunk_offsets: list[int] | None) -> Iterator[
                     after_bad_chunk = False
                 pos += RECORD_HEAD + length
             except DAMAGE as exc:
-                nxt = _find_chunk(mm, pos + 1, chunk_offsets)
+                nxt = _find_chunk(mm, pos + 1, chunks)
                 if nxt is None:
                     scan.damage.append(f"{exc}" if isinstance(exc, EOFError)
                                        else f"unreadable record at byte {pos} ({type(exc).__name__}: {exc})")
@@ -289,9 +293,9 @@ def recover_file(source: str | Path, output: str | Path | None = None) -> Recove
     check_mcap(source)
     _check_output(source, output)
     summary = _summary(source)
-    offsets = sorted(c.chunk_start_offset for c in summary.chunk_indexes) if summary else None
+    chunks = {c.chunk_start_offset: c.chunk_length for c in summary.chunk_indexes} if summary else None
     probe = _Scan()
-    for _ in _scan(source, probe, offsets):
+    for _ in _scan(source, probe, chunks):
         pass
     counted = summary is not None and (summary.statistics is None
                                        or summary.statistics.message_count == probe.messages)
@@ -304,7 +308,7 @@ def recover_file(source: str | Path, output: str | Path | None = None) -> Recove
                                                f"nothing written", probe, lost)
     scan = _Scan()
     try:
-        _write_atomically(output, _scan(source, scan, offsets))
+        _write_atomically(output, _scan(source, scan, chunks))
     except OSError as exc:
         return _result(source, None, "failed", f"cannot write {output}: {_why(exc)}; nothing written, "
                                                f"{source} untouched", probe, lost)
