@@ -5,23 +5,24 @@ directory (watched with an audit hook). Bounded: a few hundred examples, a few s
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
-import pytest
 import yaml
-from hypothesis import HealthCheck, event, example, given, settings
+from hypothesis import HealthCheck, Phase, event, example, given, settings
 from hypothesis import strategies as st
 from nodes_io_fixtures import ROOT, T0_NS, marker_frame
 
 from wheelchair_ros.bags.reading import BagReadError, bag_files, bag_info, iter_messages
 from wheelchair_ros.bags.recover import recover
 
-FUZZ = settings(max_examples=60, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+# bounded: no shrinking (a failure is reported as found), no example database
+FUZZ = settings(max_examples=60, deadline=None, database=None, phases=(Phase.explicit, Phase.generate),
+                suppress_health_check=[HealthCheck.too_slow])
 WATCHED = {"open": 0, "os.rename": 0, "os.replace": 0, "os.remove": 0, "os.link": 1, "os.symlink": 1,
            "os.truncate": 0, "os.mkdir": 0, "os.rmdir": 0}  # audit event -> index of its path argument
 _touched: list[str] | None = None
@@ -41,19 +42,20 @@ sys.addaudithook(_audit)
 CODE = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, str(ROOT), sys.exec_prefix})
 
 
-@pytest.fixture(scope="module")
-def templates(tmp_path_factory) -> dict[str, bytes]:
+@functools.lru_cache(maxsize=1)
+def templates() -> dict[str, bytes]:
     """The bytes of an intact and of a truncated one-chunk MCAP file."""
     from rclpy.serialization import serialize_message
 
     from wheelchair_ros.bags.writer import BagWriter
 
-    path = tmp_path_factory.mktemp("templates") / "a.mcap"
-    with BagWriter(path, flush_interval=None) as w:
-        w.add_topic("/wheelchair/markers/raw", "wheelchair_msgs/msg/MarkerFrame")
-        for k in range(5):
-            w.write("/wheelchair/markers/raw", serialize_message(marker_frame(k, k, T0_NS + k)), T0_NS + k)
-    intact = path.read_bytes()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "a.mcap"
+        with BagWriter(path, flush_interval=None) as w:
+            w.add_topic("/wheelchair/markers/raw", "wheelchair_msgs/msg/MarkerFrame")
+            for k in range(5):
+                w.write("/wheelchair/markers/raw", serialize_message(marker_frame(k, k, T0_NS + k)), T0_NS + k)
+        intact = path.read_bytes()
     return {"intact": intact, "truncated": intact[: len(intact) * 2 // 3]}
 
 
@@ -73,18 +75,18 @@ metadata_doc = st.one_of(
 yamlish = st.text(alphabet=":-[]{}!&*#|>'\"\n\t %@`,?.\\/ab09\x00\x85\ufeff", max_size=120)
 
 
-def _world(templates: dict[str, bytes], tmp: Path) -> tuple[Path, dict[str, bytes]]:
+def _world(tmp: Path) -> tuple[Path, dict[str, bytes]]:
     """A bag directory (an intact and a truncated file, symlinks in and out, a subdirectory, a FIFO)
     and the files beside it that the metadata must never reach; returns (bag, outside path -> bytes)."""
-    bag = tmp / "bag"
+    bag, files = tmp / "bag", templates()
     (bag / "sub").mkdir(parents=True)
-    (bag / "a.mcap").write_bytes(templates["intact"])
-    (bag / "b.mcap").write_bytes(templates["truncated"])
-    (tmp / "outside.mcap").write_bytes(templates["truncated"])
+    (bag / "a.mcap").write_bytes(files["intact"])
+    (bag / "b.mcap").write_bytes(files["truncated"])
+    (tmp / "outside.mcap").write_bytes(files["truncated"])
     (bag / "link_in.mcap").symlink_to("a.mcap")
     (bag / "link_out.mcap").symlink_to(tmp / "outside.mcap")
     os.mkfifo(bag / "fifo")
-    return bag, {str(tmp / "outside.mcap"): templates["truncated"]}
+    return bag, {str(tmp / "outside.mcap"): files["truncated"]}
 
 
 def all_messages(bag: Path) -> list:
@@ -116,9 +118,9 @@ def _check(bag: Path, outside: dict[str, bytes]) -> None:
     assert sorted(os.listdir(bag.parent)) == ["bag", "outside.mcap"]
 
 
-def _run(templates, content: bytes) -> None:
+def _run(content: bytes) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        bag, outside = _world(templates, Path(tmp))
+        bag, outside = _world(Path(tmp))
         (bag / "metadata.yaml").write_bytes(content.replace(b"{outside}", next(iter(outside)).encode()))
         _check(bag, outside)
         shutil.rmtree(bag)
@@ -138,19 +140,23 @@ def _dump(doc) -> bytes:
 @example(names=["a.mcap", "../outside.mcap"])   # the issue's inputs
 @example(names=["{outside}"])
 @example(names=["link_out.mcap"])
-def test_fuzz_arbitrary_relative_file_paths(templates, names):
-    _run(templates, _dump(_listing(*names)))
+def test_fuzz_arbitrary_relative_file_paths(names):
+    _run(_dump(_listing(*names)))
 
 
 @FUZZ
 @given(doc=metadata_doc)
-def test_fuzz_well_formed_yaml_of_any_shape(templates, doc):
-    _run(templates, _dump(doc))
+def test_fuzz_well_formed_yaml_of_any_shape(doc):
+    _run(_dump(doc))
 
 
 @FUZZ
 @given(content=st.one_of(st.binary(max_size=200), yamlish.map(lambda s: s.encode("utf-8", "surrogatepass")),
                          yamlish.map(lambda s: b"rosbag2_bagfile_information:\n  relative_file_paths: "
                                      + s.encode("utf-8", "surrogatepass"))))
-def test_fuzz_arbitrary_metadata_bytes(templates, content):
-    _run(templates, content)
+@example(content=b"rosbag2_bagfile_information: [a.mcap\n")   # the issue's malformed variants
+@example(content=b"- rosbag2_bagfile_information\n")
+@example(content=b"relative_file_paths: [a.mcap]\n")
+@example(content=b"rosbag2_bagfile_information:\n  relative_file_paths: [\xa2]\n")
+def test_fuzz_arbitrary_metadata_bytes(content):
+    _run(content)
