@@ -46,6 +46,7 @@ from wheelchair_ros.bags.recording import METADATA, FileSummary, write_metadata
 
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEAD = 9  # opcode (1 byte) + record length (8 bytes)
+CHUNK_FIXED = 28  # a chunk's start and end time, uncompressed size (8 bytes each) and CRC (4 bytes)
 CHUNK_LIMIT = 4 << 30  # uncompressed bytes of one chunk, as the mcap reader's default record limit
 # what the mcap records and the decompressors raise on damaged bytes (lz4.frame raises RuntimeError)
 DAMAGE = (McapError, struct.error, ValueError, EOFError, zstandard.ZstdError, RuntimeError)
@@ -153,14 +154,15 @@ def _find_chunk(mm: mmap.mmap, start: int, chunks: dict[int, int] | None) -> int
     found = []
     for name in (b"zstd", b"lz4"):
         marker = struct.pack("<I", len(name)) + name
-        i = mm.find(marker, start + 37)  # the compression name sits 37 bytes into a chunk record
+        at = RECORD_HEAD + CHUNK_FIXED  # where the compression name sits in a chunk record
+        i = mm.find(marker, start + at)
         while i != -1:
-            q = i - 37
+            q = i - at
             opcode, length = struct.unpack_from("<BQ", mm, q)
             data_at = i + len(marker)
             if opcode == Opcode.CHUNK and data_at + 8 <= len(mm):
                 (data_length,) = struct.unpack_from("<Q", mm, data_at)
-                if length == 28 + len(marker) + 8 + data_length and q + RECORD_HEAD + length <= len(mm):
+                if length == CHUNK_FIXED + len(marker) + 8 + data_length and q + RECORD_HEAD + length <= len(mm):
                     found.append(q)
                     break
             i = mm.find(marker, i + 1)
