@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hostile_cases import Case
 from nodes_io_fixtures import ROOT, T0_NS, marker_frame, node_cmd
 from ros_helpers import spawn
 
@@ -104,6 +105,14 @@ def one_line(text: str) -> str:
     return lines[0]
 
 
+def refused(capsys, *argv: str) -> str:
+    """The CLI's one line for input it refuses before any work (exit 2, nothing on stdout)."""
+    rc, out, err = run_cli(capsys, *argv)
+    line = one_line(err)
+    assert rc == 2 and out == "" and line.startswith(f"wheelchair-ros {argv[0]}: error: "), (rc, out, err)
+    return line
+
+
 # item 1: paths from metadata.yaml stay inside the bag directory
 
 @pytest.fixture
@@ -126,8 +135,12 @@ def _hostile_bag(tmp_path: Path, outside: Path, kind: str) -> tuple[Path, str]:
     return bag, entry
 
 
+OUTSIDE_KINDS = {"absolute": "an absolute path", "dotdot": "'../precious.mcap'",
+                 "symlink": "a symlink in the bag to a file outside it"}
+
+
 @pytest.mark.parametrize("command", ["info", "recover"])
-@pytest.mark.parametrize("kind", ["absolute", "dotdot", "symlink"])
+@pytest.mark.parametrize("kind", list(OUTSIDE_KINDS))
 def test_metadata_paths_leading_out_of_the_bag_are_refused(tmp_path, capsys, outside, kind, command):
     """On main `bag recover` renamed the outside file to *.truncated and replaced it (exit 0), and
     `bag info` read it."""
@@ -135,9 +148,7 @@ def test_metadata_paths_leading_out_of_the_bag_are_refused(tmp_path, capsys, out
 
     before = outside.read_bytes()
     bag, entry = _hostile_bag(tmp_path, outside, kind)
-    rc, out, err = run_cli(capsys, "bag", command, str(bag))
-    line = one_line(err)
-    assert rc == 1 and out == ""
+    line = refused(capsys, "bag", command, str(bag))
     assert "metadata.yaml" in line and repr(entry) in line and "outside the bag directory" in line, line
     with pytest.raises(BagReadError, match="outside the bag directory"):
         list(iter_messages(bag))
@@ -159,48 +170,56 @@ def test_recover_refuses_to_write_over_its_input(tmp_path, capsys, alias):
         os.link(src, out)
     elif alias == "symlink":
         out.symlink_to(src)
-    rc, stdout, err = run_cli(capsys, "bag", "recover", str(src), "-o", str(out))
-    assert rc == 1 and stdout == ""
-    assert "same file" in one_line(err) and "never writes over its input" in err, err
+    line = refused(capsys, "bag", "recover", str(src), "-o", str(out))
+    assert "same file" in line and "never writes over its input" in line, line
     assert src.read_bytes() == before
     assert not [p for p in tmp_path.iterdir() if "recover" in p.name]
 
 
-@pytest.mark.parametrize("target, expected", [("missing/out.mcap", "does not exist"), (".", "is a directory")])
+OUTPUTS = {"missing-dir": ("missing/out.mcap", "does not exist"), "onto-dir": (".", "is a directory")}
+
+
+@pytest.mark.parametrize("target, expected", list(OUTPUTS.values()), ids=list(OUTPUTS))
 def test_recover_output_into_a_missing_directory_or_onto_a_directory(tmp_path, capsys, target, expected):
     src = tmp_path / "cut.mcap"
     write_bag(src)
     truncate(src)
-    rc, out, err = run_cli(capsys, "bag", "recover", str(src), "-o", str(tmp_path / target))
-    assert rc == 1 and expected in one_line(err) and str(tmp_path / target) in err, err
+    line = refused(capsys, "bag", "recover", str(src), "-o", str(tmp_path / target))
+    assert expected in line and str(tmp_path / target) in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcap"]
 
 
 # item 3: non-MCAP input is refused; damaged chunks are not "intact"
 
-@pytest.mark.parametrize("content, expected", [
-    (b"", "empty file"),
-    (b"time,x,y\n0,1,2\n" * 40, "not an MCAP file"),
-    (bytes(range(256)) * 8, "not an MCAP file"),
-    (b"\x89MCAP1\r\n" + bytes(100), "not an MCAP file"),
-    (b"\x89MCAP0\r\n", "without a header record"),
-])
+NOT_MCAP = {
+    "empty": (b"", "empty file"),
+    "text": (b"time,x,y\n0,1,2\n" * 40, "not an MCAP file"),
+    "garbage": (bytes(range(256)) * 8, "not an MCAP file"),
+    "wrong-magic": (b"\x89MCAP1\r\n" + bytes(100), "not an MCAP file"),
+    "magic-only": (b"\x89MCAP0\r\n", "without a header record"),
+}
+
+
+@pytest.mark.parametrize("content, expected", list(NOT_MCAP.values()), ids=list(NOT_MCAP))
 def test_recover_refuses_input_that_is_not_mcap(tmp_path, capsys, content, expected):
     """On main: "recovered" with exit 0 and an empty MCAP written."""
     src = tmp_path / "input.mcap"
     src.write_bytes(content)
-    rc, out, err = run_cli(capsys, "bag", "recover", str(src))
-    assert rc == 1 and out == "" and expected in one_line(err) and str(src) in err, err
+    line = refused(capsys, "bag", "recover", str(src))
+    assert expected in line and str(src) in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["input.mcap"]
     assert src.read_bytes() == content
 
 
-@pytest.mark.parametrize("how, told", [
-    ("data", "{lost} lost"),                   # the summary's statistics count the loss
-    ("data+cut", "{lost} lost"),               # the damaged chunk's message index counts it
-    ("header", "framed by the chunk index"),   # the chunk index frames the chunk: nothing lost
-    ("header+cut", "an unknown number lost"),  # the next chunk found by its header; nothing counts
-])
+DAMAGE = {
+    "data": "{lost} lost",                     # the summary's statistics count the loss
+    "data+cut": "{lost} lost",                 # the damaged chunk's message index counts it
+    "header": "framed by the chunk index",     # the chunk index frames the chunk: nothing lost
+    "header+cut": "an unknown number lost",    # the next chunk found by its header; nothing counts
+}
+
+
+@pytest.mark.parametrize("how, told", list(DAMAGE.items()), ids=list(DAMAGE))
 def test_recover_rewrites_a_bag_with_a_damaged_chunk(tmp_path, capsys, how, told):
     """8 flipped bytes inside a chunk ("data") or a broken chunk record length ("header"), with the
     summary kept or cut off: every readable message is recovered and what was lost is said. On main
@@ -283,9 +302,8 @@ def test_malformed_metadata_is_named(tmp_path, capsys, content, expected, comman
     bag, _ = write_bag_dir(tmp_path / "trial", n=20)
     (bag / "metadata.yaml").write_bytes(content)
     before = {p.name: p.read_bytes() for p in bag.iterdir()}
-    rc, out, err = run_cli(capsys, "bag", command, str(bag))
-    line = one_line(err)
-    assert rc == 1 and out == "" and f"{bag / 'metadata.yaml'}:" in line and expected in line, line
+    line = refused(capsys, "bag", command, str(bag))
+    assert f"{bag / 'metadata.yaml'}:" in line and expected in line, line
     assert {p.name: p.read_bytes() for p in bag.iterdir()} == before
 
 
@@ -378,3 +396,27 @@ def test_recover_on_a_full_disk_stops_cleanly(tmp_path, full_disk, mode):
         one_line(done.stderr)
     assert src.read_bytes() == before
     assert sorted(p.name for p in target.iterdir()) == listing, method
+
+
+# the registry of what this file tries, for docs/reliability.md (tools/reliability_table.py)
+HOSTILE_CASES = [
+    *[Case(f"bag {c}", f"metadata.yaml lists {what}", "exit 2, one line: outside the bag directory; the file untouched",
+           f"test_metadata_paths_leading_out_of_the_bag_are_refused[{k}-{c}]")
+      for k, what in OUTSIDE_KINDS.items() for c in ("info", "recover")],
+    *[Case("bag recover", f"-o onto its own input ({a})", "exit 2, one line: same file; the input untouched",
+           f"test_recover_refuses_to_write_over_its_input[{a}]") for a in ("same path", "hardlink", "symlink")],
+    *[Case("bag recover", f"-o {k.replace('-', ' ')}", f"exit 2, one line: {e}; nothing written",
+           f"test_recover_output_into_a_missing_directory_or_onto_a_directory[{k}]") for k, (_, e) in OUTPUTS.items()],
+    *[Case("bag recover", f"{k.replace('-', ' ')} input", f"exit 2, one line: {e}; nothing written",
+           f"test_recover_refuses_input_that_is_not_mcap[{k}]") for k, (_, e) in NOT_MCAP.items()],
+    *[Case("bag recover", f"a damaged chunk ({k})", f"exit 0, recovered, every readable message kept; {t.format(lost='N')}",
+           f"test_recover_rewrites_a_bag_with_a_damaged_chunk[{k}]") for k, t in DAMAGE.items()],
+    Case("bag recover", "a bag directory with a damaged chunk", "exit 0, recovered in place, the original kept",
+         "test_recover_rewrites_a_bag_directory_with_a_damaged_chunk_in_place"),
+    *[Case(f"bag {c}", f"metadata.yaml: {name}", f"exit 2, one line naming metadata.yaml: {e}",
+           f"test_malformed_metadata_is_named[{name}-{c}]") for name, _, e in BAD_METADATA for c in ("info", "recover")],
+    Case("player", "metadata.yaml a top-level list", "exit 2, one line naming metadata.yaml",
+         "test_player_names_a_malformed_metadata_file"),
+    *[Case("bag recover", f"a full disk ({m})", "exit 1, one line: disk full; no partial file, the input untouched",
+           f"test_recover_on_a_full_disk_stops_cleanly[{m}]") for m in ("-o", "in place")],
+]

@@ -15,9 +15,10 @@ import yaml
 from mcap.reader import make_reader
 
 from wheelchair_ros.bags.recording import METADATA
+from wheelchair_ros.errors import WheelchairError
 
 
-class BagReadError(RuntimeError):
+class BagReadError(WheelchairError, RuntimeError):
     """A bag that cannot be read or recovered (missing, not MCAP, truncated or damaged: try
     ``wheelchair-ros bag recover``; metadata that is malformed or leads out of the bag)."""
 

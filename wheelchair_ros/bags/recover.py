@@ -292,8 +292,8 @@ def recover_file(source: str | Path, output: str | Path | None = None) -> Recove
     output gives a "failed" result (nothing written, the input untouched)."""
     source = Path(source)
     output = Path(output) if output else source.with_name(f"{source.stem}.recovered.mcap")
-    check_mcap(source)
     _check_output(source, output)
+    check_mcap(source)
     summary = _summary(source)
     chunks = {c.chunk_start_offset: c.chunk_length for c in summary.chunk_indexes} if summary else None
     probe = _Scan()

@@ -6,8 +6,9 @@
 
 A bag is one MCAP file or a rosbag2 directory (metadata.yaml + MCAP files). `recover` rewrites a
 file a killed recorder left truncated, or one with damaged chunks (every readable message kept, the
-number lost said); it never writes over its input. One line per file; the exit status is 1 when a
-file was refused or could not be recovered.
+number lost said); it never writes over its input. One line per file. Exit status 2: the bag or
+an option was refused before any work (one line naming the file and the rule); 1: a file of the
+bag could not be recovered (its line says why: not MCAP, disk full, ...).
 """
 
 from __future__ import annotations
@@ -31,17 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.bags.reading import BagReadError, bag_info
+    from wheelchair_ros.bags.reading import bag_info
     from wheelchair_ros.bags.recover import recover
 
-    try:
-        if args.bag_command == "info":
-            print(bag_info(args.path).describe())
-            return 0
-        results = recover(args.path, args.output)
-    except BagReadError as exc:
-        print(f"bag {args.bag_command}: {exc}", file=sys.stderr)
-        return 1
+    if args.bag_command == "info":  # a BagReadError becomes the CLI's one line (wheelchair_ros.cli)
+        print(bag_info(args.path).describe())
+        return 0
+    results = recover(args.path, args.output)
     for r in results:
         where = f" -> {r.output}" if r.output and r.output != r.source else ""
         print(f"{r.source}: {r.status}{where}: {r.message}", file=sys.stdout if r.success else sys.stderr)
