@@ -151,7 +151,7 @@ def test_bag_command_info_and_recover(tmp_path, capsys):
     assert "/wheelchair/markers/raw" in capsys.readouterr().out
     data = (tmp_path / "a.mcap").read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[:-200])
-    assert cli.main(["bag", "info", str(tmp_path / "cut.mcap")]) == 1
+    assert cli.main(["bag", "info", str(tmp_path / "cut.mcap")]) == 2  # an unreadable bag is input error: one line, exit 2 (wheelchair_ros.cli)
     assert cli.main(["bag", "recover", str(tmp_path / "cut.mcap"), "-o", str(tmp_path / "fixed.mcap")]) == 0
     assert "recovered" in capsys.readouterr().out
     assert cli.main(["bag", "info", str(tmp_path / "fixed.mcap")]) == 0

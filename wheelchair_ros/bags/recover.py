@@ -250,13 +250,12 @@ def _write_messages(messages: Iterator[tuple[Channel, Schema | None, Message]], 
 
 def _write_atomically(target: Path, messages: Iterator) -> None:
     """Write ``messages`` to a temporary file beside ``target``, then rename it to ``target``
-    (on any failure the temporary file is removed and ``target`` is not touched)."""
+    (on any failure the temporary file is removed and ``target`` is not touched). No fsync: the
+    source is never changed (in place it is kept as ``.truncated``), so a crash cannot lose it."""
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".recovering")
     try:
         with os.fdopen(fd, "wb") as out:
             _write_messages(messages, out)
-            out.flush()
-            os.fsync(out.fileno())
         os.replace(tmp, target)
     except BaseException:
         os.unlink(tmp)
