@@ -114,16 +114,16 @@ ROWS: list[tuple] = [
     ("launch-markers-labels-7", "launch pipeline " + BAG + " --markers {d}/markers_labels7.yaml", 2,
      "role 'LMEP' needs a non-empty list of labels, got 7"),
     # ---- item 14: malformed metadata.yaml for bag info / bag recover; recover -o into a missing dir or a dir
-    ("bag-info-meta-syntax", "bag info {d}/meta_syntax", 2, "meta_syntax", "bags"),
-    ("bag-info-meta-no-key", "bag info {d}/meta_no_key", 2, "rosbag2_bagfile_information", "bags"),
-    ("bag-info-meta-list", "bag info {d}/meta_list", 2, "meta_list", "bags"),
-    ("bag-recover-meta-syntax", "bag recover {d}/meta_syntax", 2, "meta_syntax", "bags"),
-    ("bag-recover-meta-no-key", "bag recover {d}/meta_no_key", 2, "rosbag2_bagfile_information", "bags"),
-    ("bag-recover-meta-list", "bag recover {d}/meta_list", 2, "meta_list", "bags"),
-    ("bag-info-meta-outside", "bag info {d}/meta_relative", 2, "../victim.mcap", "bags"),
-    ("bag-recover-out-missing-dir", "bag recover {d}/garbage.mcap -o {d}/missing/x.mcap", 2, "missing", "bags"),
-    ("bag-recover-out-onto-dir", "bag recover {d}/garbage.mcap -o {d}", 2, "directory", "bags"),
-    ("bag-info-garbage", "bag info {d}/garbage.mcap", 2, "garbage.mcap: not a readable MCAP file", "bags"),
+    ("bag-info-meta-syntax", "bag info {d}/meta_syntax", 2, "meta_syntax"),
+    ("bag-info-meta-no-key", "bag info {d}/meta_no_key", 2, "rosbag2_bagfile_information"),
+    ("bag-info-meta-list", "bag info {d}/meta_list", 2, "meta_list"),
+    ("bag-recover-meta-syntax", "bag recover {d}/meta_syntax", 2, "meta_syntax"),
+    ("bag-recover-meta-no-key", "bag recover {d}/meta_no_key", 2, "rosbag2_bagfile_information"),
+    ("bag-recover-meta-list", "bag recover {d}/meta_list", 2, "meta_list"),
+    ("bag-info-meta-outside", "bag info {d}/meta_relative", 2, "../victim.mcap"),
+    ("bag-recover-out-missing-dir", "bag recover {d}/garbage.mcap -o {d}/missing/x.mcap", 2, "missing"),
+    ("bag-recover-out-onto-dir", "bag recover {d}/garbage.mcap -o {d}", 2, "directory"),
+    ("bag-info-garbage", "bag info {d}/garbage.mcap", 2, "garbage.mcap: not a readable MCAP file"),
     # ---- item 14: dds-check --count 0 and -5
     ("dds-check-count-0", "dds-check --count 0", 2, "argument --count: '0' must be at least 1"),
     ("dds-check-count-neg", "dds-check --count -5", 2, "argument --count: '-5' must be at least 1"),
@@ -262,10 +262,9 @@ assert len(IDS) == len(set(IDS)), "row ids must be unique"
 
 BRANCH_MARKS = {
     "solver": "needs the solver branch: wheelchair_ros.yamlsafe.load_yaml bounds YAML depth in every loader",
-    "bags": "needs the bags branch: bag metadata validated and confined, recover output checked",
     "recorder": "needs the recorder branch: launch --record refused before any node starts",
 }
-RUN_BEFORE_MERGE = {"solver", "bags"}
+RUN_BEFORE_MERGE = {"solver"}
 """Rows of these branches run (and xfail) before the merge; the others would start nodes today."""
 
 
