@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
 from wheelchair_ros.analysis.trial import Trial
@@ -63,17 +62,16 @@ class MarkerSet:
 def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     """Load a marker-set YAML file (default: ``config/markers_thesis.yaml``)."""
     from wheelchair_ros.share import DataNotFoundError, config_file
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
 
     try:
         path = config_file("markers_thesis.yaml" if path is None else path)
     except DataNotFoundError as exc:
         raise MarkerSetError(str(path), str(exc)) from None
     try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MarkerSetError(str(path), f"cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise MarkerSetError(str(path), f"not valid YAML: {' '.join(str(exc).split())}") from exc
+        doc = read_yaml(path)
+    except YamlError as exc:
+        raise MarkerSetError(str(path), exc.problem) from None
     if not isinstance(doc, dict) or not isinstance(doc.get("roles"), dict):
         raise MarkerSetError(str(path), "expected a mapping with a 'roles' mapping")
     roles = {}

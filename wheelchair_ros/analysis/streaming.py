@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-import yaml
 
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
@@ -84,22 +83,36 @@ class StreamOptions:
     def from_params_file(cls, path: str | Path, **overrides) -> StreamOptions:
         """The options the nodes take from a ROS parameters file (``/**/filter_projection`` and
         ``/**/kinematics`` sections); ``overrides`` win."""
+        from wheelchair_ros.yamlsafe import YamlError, read_yaml
+
         try:
-            doc = yaml.safe_load(Path(path).read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise AnalysisError(f"cannot read parameters file {path}: {exc}") from exc
+            doc = read_yaml(path) or {}
+        except YamlError as exc:
+            raise AnalysisError(f"parameters file {exc}") from None
+        if not isinstance(doc, dict):
+            raise AnalysisError(f"parameters file {path}: top level must be a mapping, got {type(doc).__name__}")
 
         def section(node: str) -> dict:
             for key in (f"/**/{node}", node, f"/wheelchair/{node}"):
                 if isinstance(doc.get(key), dict):
-                    return doc[key].get("ros__parameters", {}) or {}
+                    params = doc[key].get("ros__parameters") or {}
+                    if not isinstance(params, dict):
+                        raise AnalysisError(f"parameters file {path}: {key}.ros__parameters must be a mapping")
+                    return params
             return {}
 
+        def number(kind, params: dict, name: str, default):
+            value = params.get(name, default)
+            try:
+                return kind(value)
+            except (TypeError, ValueError, OverflowError):
+                raise AnalysisError(f"parameters file {path}: {name} = {value!r}: must be a number") from None
+
         fp, km = section("filter_projection"), section("kinematics")
-        values = {"rate": float(fp.get("rate", km.get("rate", 0.0))), "cutoff": float(fp.get("cutoff", 10.0)),
-                  "gap_mode": str(fp.get("gap_mode", "hold")), "max_gap": int(fp.get("max_gap", DEFAULT_MAX_GAP)),
-                  "push_distance": float(km.get("push_distance", 0.186)),
-                  "tolerance": float(km.get("tolerance", DEFAULT_TOLERANCE)),
+        values = {"rate": number(float, fp, "rate", km.get("rate", 0.0)), "cutoff": number(float, fp, "cutoff", 10.0),
+                  "gap_mode": str(fp.get("gap_mode", "hold")), "max_gap": number(int, fp, "max_gap", DEFAULT_MAX_GAP),
+                  "push_distance": number(float, km, "push_distance", 0.186),
+                  "tolerance": number(float, km, "tolerance", DEFAULT_TOLERANCE),
                   "rate_estimate": str(km.get("rate_estimate", "central")),
                   "wheel_speed": str(km.get("wheel_speed", DEFAULT_WHEEL_SPEED))}
         values.update(overrides)

@@ -23,7 +23,7 @@ would stop during the recovery.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -51,7 +51,9 @@ class StrokeParameters:
     ``pushrim_radius_m`` overrides its pushrim radius (None keeps the file's value).
     ``lock_time_s`` fixes the Release 1 elbow-lock time (seconds after release); None selects the
     minimum-cost member of the one-parameter family (docs/modelling-choices.md#lock-rule).  ``limit_policy`` is one
-    of :data:`LIMIT_POLICIES`.
+    of :data:`LIMIT_POLICIES`.  ``files`` names the parameter file(s) the values were read from
+    (the file, then its bases; empty when built in code), so that a result can name them; it takes
+    no part in comparisons.
     """
 
     wheel_speed_deg_s: float = 1244.1
@@ -68,6 +70,7 @@ class StrokeParameters:
     pushrim_radius_m: float | None = None
     lock_time_s: float | None = None
     limit_policy: str = "arm_from_inside"
+    files: tuple[str, ...] = field(default=(), compare=False)
 
     CLINICAL = ("wheel_speed_deg_s", "hub_distance_m", "hub_angle_deg", "cycle_time_s",
                 "recovery_time_s", "contact_angle_deg", "release_angle_deg", "elbow_limit_deg",
@@ -92,7 +95,7 @@ class StrokeParameters:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> "StrokeParameters":
         """Build from a mapping (e.g. the YAML file's ``parameters`` and ``solver`` sections merged)."""
-        known = {f.name: f for f in fields(cls)}
+        known = {f.name: f for f in fields(cls) if f.name != "files"}
         values: dict[str, Any] = {}
         for name, value in data.items():
             if name not in known:

@@ -9,6 +9,11 @@ root segment says which of its ends is the model origin (``origin_end``: proxima
 wheel is a uniform disk with its own wheel radius (inertia, distance travelled) and pushrim
 radius (the push chain), attached during push to the distal end of ``attached_to``. Angles in the
 file are degrees (keys ending in ``_deg``); everything the loader returns is SI, radians.
+
+Files are read through :mod:`wheelchair_ros.yamlsafe` (size, depth and alias bounds); every
+problem raises :class:`~wheelchair_ros.model.errors.ConfigError` naming the file. A
+:class:`BodyConfig` names what it was read from (``source``: the file's path, or what the caller
+says, e.g. ``config_yaml``).
 """
 
 from __future__ import annotations
@@ -18,10 +23,7 @@ import pathlib
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-import yaml
-
 from wheelchair_ros.model.errors import ConfigError, InvalidParameterError, UnknownSegmentError
-
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,8 @@ class BodyConfig:
     segments: tuple[SegmentSpec, ...]
     wheel: WheelSpec | None
     joint_ranges: tuple[JointRangeSpec, ...] = ()
+    source: str = ""
+    """Where the description came from: the file's path, or e.g. ``config_yaml`` (a request's text)."""
 
     @property
     def segment_names(self) -> tuple[str, ...]:
@@ -103,19 +107,18 @@ def config_path(name: str | pathlib.Path) -> pathlib.Path:
 
 def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
     """Read and validate a system description from a YAML path, a config name or a mapping."""
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
+
     if isinstance(source, Mapping):
         return parse_config(source)
     path = config_path(source)
     try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from exc
+        data = read_yaml(path)
+    except YamlError as exc:
+        raise ConfigError(str(exc)) from None
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
-    return parse_config(data, default_name=path.stem)
+    return parse_config(data, default_name=path.stem, source=str(path))
 
 
 def _number(where: str, data: Mapping[str, Any], key: str, *, sign: str = "positive",
@@ -205,8 +208,9 @@ def _tree_order(segments: list[SegmentSpec]) -> tuple[SegmentSpec, ...]:
     return tuple(ordered)
 
 
-def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyConfig:
-    """Validate a configuration mapping (the parsed YAML) into a :class:`BodyConfig`."""
+def parse_config(data: Mapping[str, Any], default_name: str = "system", source: str = "") -> BodyConfig:
+    """Validate a configuration mapping (the parsed YAML) into a :class:`BodyConfig`; ``source``
+    says where it came from (kept in :attr:`BodyConfig.source`)."""
     if not isinstance(data.get("segments"), list) or not data["segments"]:
         raise ConfigError("configuration needs a non-empty 'segments' list")
     body_mass = _number("config", data, "body_mass")
@@ -255,4 +259,4 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system") -> BodyC
         ranges.append(JointRangeSpec(r["proximal"], r["distal"], math.radians(lo),
                                      math.radians(hi)))
     return BodyConfig(name=str(data.get("name", default_name)), body_mass=body_mass,
-                      gravity=gravity, segments=segments, wheel=wheel, joint_ranges=tuple(ranges))
+                      gravity=gravity, segments=segments, wheel=wheel, joint_ranges=tuple(ranges), source=source)

@@ -52,10 +52,9 @@ from typing import Any, Mapping, Sequence
 
 import numba as nb
 import numpy as np
-import yaml
 from scipy.optimize import brentq, minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, FixedHub, JointLimit, arm_system, config_path, fast, impact,
+from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast, impact,
                                   kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
 from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
@@ -80,21 +79,73 @@ PHASE_PARAMETERS = {
 # Parameters and systems
 
 
+PARAMETER_FILE_KEYS = ("base", "system", "pushrim_radius_m", "parameters", "solver")
+"""The keys of a stroke parameter file that the solver reads."""
+DESCRIPTIVE_KEYS = ("source", "cycles", "note", "wheel_speed_definition")
+"""Keys ``analyze`` writes into its stroke_parameters.yaml to say where the values came from (not read)."""
+MAX_BASE_FILES = 8
+
+
 def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any] | None = None
                            ) -> StrokeParameters:
     """Read a stroke parameter file (see ``config/piston_cycle_1.yaml``); ``overrides`` replace
-    single values (the CLI's ``--set name=value``)."""
-    p = config_path(path)
-    with open(p) as fh:
-        data = yaml.safe_load(fh) or {}
+    single values (the CLI's ``--set name=value``).
+
+    The file is a mapping with the keys :data:`PARAMETER_FILE_KEYS` (and :data:`DESCRIPTIVE_KEYS`,
+    ignored): ``parameters`` (the ten clinical parameters of thesis 9.1), ``solver``
+    (``lock_time_s``, ``limit_policy``), ``system`` and ``pushrim_radius_m``. It must state all
+    ten parameters, or name a base file explicitly: ``base: piston_cycle_1.yaml`` (a bare name
+    from the installed ``config/``, a path as typed, like every name in a file) supplies what the
+    file does not state; the file's values replace the base's, key by key (a base may have a base
+    of its own, up to :data:`MAX_BASE_FILES`). An empty file, an unknown key (e.g. ``parameter:``)
+    or a missing parameter raises :class:`~wheelchair_ros.model.errors.ConfigError` naming the
+    file and the keys. The result's ``files`` are the file and its bases, in that order.
+    """
+    flat, files = _parameter_file(config_path(path), ())
+    missing = [name for name in StrokeParameters.CLINICAL if name not in flat]
+    if missing:
+        raise ConfigError(f"{files[0]}: missing {len(missing)} of the ten stroke parameters: {', '.join(missing)} "
+                          f"(state them under 'parameters:' or name a base file, e.g. base: piston_cycle_1.yaml)")
+    flat.update(overrides or {})
+    return replace(StrokeParameters.from_mapping(flat), files=files)
+
+
+def _parameter_file(path: pathlib.Path, seen: tuple[str, ...]) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """The values one parameter file states, over its base's; and the files read (this one first)."""
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
+
+    if str(path.resolve()) in seen:
+        raise ConfigError(f"{path}: names itself as a base (through {', '.join(seen)})")
+    if len(seen) >= MAX_BASE_FILES:
+        raise ConfigError(f"{path}: more than {MAX_BASE_FILES} base files in a chain (the limit MAX_BASE_FILES)")
+    try:
+        data = read_yaml(path)
+    except YamlError as exc:
+        raise ConfigError(str(exc)) from None
+    if data is None:
+        raise ConfigError(f"{path}: empty; a stroke parameter file states the ten parameters under 'parameters:' "
+                          f"(or names a base file, e.g. base: piston_cycle_1.yaml)")
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
+    unknown = [str(k) for k in data if k not in PARAMETER_FILE_KEYS + DESCRIPTIVE_KEYS]
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {', '.join(map(repr, unknown))}; known keys: "
+                          f"{', '.join(PARAMETER_FILE_KEYS)}")
     flat: dict[str, Any] = {}
+    files: tuple[str, ...] = ()
+    if data.get("base") is not None:
+        if not isinstance(data["base"], str):
+            raise ConfigError(f"{path}: base must be a file name, got {type(data['base']).__name__}")
+        flat, files = _parameter_file(config_path(data["base"]), (*seen, str(path.resolve())))
     for section in ("parameters", "solver"):
-        flat.update(data.get(section) or {})
+        values = data.get(section)
+        if values is not None and not isinstance(values, Mapping):
+            raise ConfigError(f"{path}: '{section}' must be a mapping of names to values, got {type(values).__name__}")
+        flat.update(values or {})
     for key in ("system", "pushrim_radius_m"):
         if key in data:
             flat[key] = data[key]
-    flat.update(overrides or {})
-    return StrokeParameters.from_mapping(flat)
+    return flat, (str(path.absolute()), *files)
 
 
 @nb.cfunc(RHS_SIGNATURE)
@@ -433,6 +484,14 @@ class StrokeResult(Result):
         object.__setattr__(self, "notes", tuple(self.notes))
 
     @property
+    def files(self) -> tuple[str, ...]:
+        """The files this stroke was built from: the parameter file and its bases (when the
+        parameters came from one), then the athlete/chair configuration (its path, or what the
+        caller named it, e.g. ``config_yaml``)."""
+        config = self.systems.config.source
+        return (*self.parameters.files, *((config,) if config else ()))
+
+    @property
     def lock_time(self) -> float | None:
         r1 = self.phases.get("release1")
         locks = [e for e in r1.events if e.kind == "lock"] if r1 else []
@@ -498,7 +557,7 @@ class StrokeResult(Result):
                               "release1_end_deg": deg(bc.release1_end).tolist(),
                               "durations_s": {"push": bc.push_time, "release1": bc.release1_time,
                                               "release2": bc.release2_time}},
-               "pushrim_impact": self.pushrim_impact, "notes": list(self.notes)}
+               "pushrim_impact": self.pushrim_impact, "notes": list(self.notes), "files": list(self.files)}
         if self.ledger is not None:
             led = self.ledger.as_dict()
             out.update({k: led[k] for k in ("muscle_energy_J", "impact_loss_J", "distance_m", "cost_J_per_m",
@@ -527,6 +586,9 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
                                                      S.arm.config.segments[1].length, w.pushrim_radius),
                                  w.free_deceleration)
     notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
+    files = [*(f"parameters {f}" for f in params.files), *([f"configuration {S.config.source}"] if S.config.source else [])]
+    if files:
+        notes.append(f"read from: {', '.join(files)}")
     g_phase = (lambda k: guess.phases.get(k) if guess is not None and guess.success else None)
     phases: dict[str, PhaseSolution] = {}
     a = w.free_deceleration

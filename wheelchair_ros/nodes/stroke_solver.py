@@ -24,6 +24,16 @@ during a long first compile ends the process at once. The process runs with the 
 ``batch`` (``--cpu-policy``, :mod:`wheelchair_ros.nodes.runtime`), so a search on the same cores
 as a live capture does not delay it.
 
+Every request is bounded before use (:func:`grid_size`, :data:`MAX_NAME_CHARS`,
+:data:`MAX_CONFIG_YAML_BYTES`, :mod:`wheelchair_ros.yamlsafe`): no single request can kill or
+starve the node. A refused request answers ``success=false`` with the field and the limit; an
+unexpected exception in one request answers ``success=false`` with its type and message, its
+traceback is logged (the first of each type) and every refusal or failure is counted on
+``/diagnostics``. A search whose client went away (no subscriber left on the action's feedback and
+status topics for :data:`ABANDON_SECONDS`) is stopped and aborted, so the next goal is accepted;
+DDS notices a killed client after that client's participant lease (Fast DDS: 20 s by default).
+A successful answer names the configuration file it used.
+
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
 ``warm_up`` and ``qos.cycles.profile``/``.depth``.
@@ -31,12 +41,12 @@ athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_
 
 from __future__ import annotations
 
-import itertools
 import math
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+import traceback
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -50,6 +60,12 @@ NODE_NAME = "stroke_solver"
 PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
 OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
 _SYSTEM_AXES = {"hub_distance", "hub_angle", "elbow_limit"}   # axes that change the solver's systems
+MAX_NAME_CHARS = 128
+"""Longest request string that names something (config_name, lock_rule, limit_policy, objective, an axis)."""
+MAX_CONFIG_YAML_BYTES = 64 * 1024
+"""Largest inline ``config_yaml`` (a configuration file is about 3 kB)."""
+ABANDON_SECONDS = 2.0
+"""A search is stopped when no client has subscribed to its feedback and status topics for this long."""
 
 
 class RequestError(ValueError):
@@ -64,28 +80,42 @@ class Request:
     config: object                     # BodyConfig or a config file name
 
 
-def config_from_request(config_name: str, config_yaml: str, default: str):
-    """A BodyConfig (inline YAML) or a config file name from config/ (no paths)."""
-    import yaml
+def bounded(field: str, value: str, limit: int = MAX_NAME_CHARS) -> str:
+    """``value`` if it has at most ``limit`` characters, else RequestError naming the field and the limit."""
+    if len(value) > limit:
+        raise RequestError(f"{field}: {len(value)} characters, longer than the limit of {limit}")
+    return value
 
-    from wheelchair_ros.model import load_config
+
+def config_from_request(config_name: str, config_yaml: str, default: str):
+    """A BodyConfig (inline YAML, through :func:`wheelchair_ros.yamlsafe.load_yaml`) or a config
+    file name from config/ (no paths)."""
+    from wheelchair_ros.model import ModelError
+    from wheelchair_ros.model.config import parse_config
+    from wheelchair_ros.share import config_dir
+    from wheelchair_ros.yamlsafe import YamlError, load_yaml
 
     if config_yaml.strip():
         try:
-            data = yaml.safe_load(config_yaml)
-        except yaml.YAMLError as exc:
-            raise RequestError(f"config_yaml: not valid YAML ({exc})") from None
-        if not isinstance(data, dict):
+            data = load_yaml(config_yaml, source="config_yaml", max_bytes=MAX_CONFIG_YAML_BYTES)
+        except YamlError as exc:
+            raise RequestError(str(exc)) from None
+        if not isinstance(data, Mapping):
             raise RequestError(f"config_yaml: expected a mapping, got {type(data).__name__}")
-        return load_config(data)
-    name = config_name or default
+        try:
+            return parse_config(data, default_name="config_yaml", source="config_yaml")
+        except ModelError as exc:
+            raise RequestError(f"config_yaml: {exc}") from None
+    name = bounded("config_name", config_name or default)
     if Path(name).name != name:
         raise RequestError(f"config_name = {name!r}: give a file name in config/, not a path")
     if not name.endswith((".yaml", ".yml")):
         name += ".yaml"
-    from wheelchair_ros.share import config_dir
-
-    if not (config_dir() / name).is_file():
+    try:
+        found = (config_dir() / name).is_file()
+    except (OSError, ValueError) as exc:           # e.g. a NUL byte, or a name the file system refuses
+        raise RequestError(f"config_name = {name!r}: not usable as a file name ({getattr(exc, 'strerror', None) or exc})") from None
+    if not found:
         raise RequestError(f"config_name = {name!r}: no such file in {config_dir()}")
     return name
 
@@ -99,10 +129,10 @@ def to_request(clinical: ClinicalParameters, lock_rule: str, lock_time: float, l
         v = getattr(clinical, name)
         if not math.isfinite(v):
             raise RequestError(f"{name} = {v}: must be finite")
-    rule = lock_rule or "min_cost"
+    rule = bounded("lock_rule", lock_rule) or "min_cost"
     if rule not in ("min_cost", "lock_time"):
         raise RequestError(f"lock_rule = {lock_rule!r}: choose min_cost or lock_time")
-    policy = limit_policy or LIMIT_POLICIES[0]
+    policy = bounded("limit_policy", limit_policy) or LIMIT_POLICIES[0]
     if policy not in LIMIT_POLICIES:
         raise RequestError(f"limit_policy = {limit_policy!r}: choose one of {', '.join(LIMIT_POLICIES)}")
     config = config_from_request(config_name, config_yaml, default_config)
@@ -125,22 +155,42 @@ class Axis:
     values: np.ndarray
 
 
-def grid_axes(axes: Sequence[tuple[str, Sequence[float], float, float, int]]) -> list[Axis]:
-    """Axes from (name, values, start, stop, count): explicit values win over the range."""
-    out = []
+AxisSpec = tuple[str, Sequence[float], float, float, int]
+"""(name, values, start, stop, count) of one requested axis (a SearchAxis message's fields)."""
+
+
+def grid_size(axes: Sequence[AxisSpec]) -> int:
+    """The number of grid points, exactly (a Python int), from each axis's ``len(values)`` or
+    ``count``: nothing is built, so a grid of 128**9 or a count of 2**32-1 costs nothing to size."""
+    return math.prod(len(values) if len(values) else max(int(count), 0) for _, values, _, _, count in axes)
+
+
+def grid_axes(axes: Sequence[AxisSpec], *, max_points: int) -> list[Axis]:
+    """Axes from (name, values, start, stop, count): explicit values win over the range.
+
+    Names, counts and the grid's size (:func:`grid_size`, at most ``max_points``) are checked
+    before any axis's values are built."""
     if not axes:
         raise RequestError("axes: at least one axis is needed")
+    names: list[str] = []
     for name, values, start, stop, count in axes:
+        bounded("axis name", name)
         if name not in CLINICAL_FIELDS:
             raise RequestError(f"axis name {name!r}: not a clinical parameter; choose from {', '.join(CLINICAL_FIELDS)}")
-        if any(a.name == name for a in out):
+        if name in names:
             raise RequestError(f"axis {name!r} given twice")
+        if not len(values) and count < 1:
+            raise RequestError(f"axis {name!r}: count = {count} (needs >= 1 or explicit values)")
+        names.append(name)
+    total = grid_size(axes)
+    if total > max_points:
+        raise RequestError(f"grid of {total} points exceeds the limit max_grid_points = {max_points}")
+    out = []
+    for name, values, start, stop, count in axes:
         if len(values):
             v = np.asarray(values, float)
         else:
-            if count < 1:
-                raise RequestError(f"axis {name!r}: count = {count} (needs >= 1 or explicit values)")
-            v = np.linspace(start, stop, count) if count > 1 else np.array([float(start)])
+            v = np.linspace(start, stop, int(count)) if count > 1 else np.array([float(start)])
         if not np.isfinite(v).all():
             raise RequestError(f"axis {name!r}: values must be finite, got {v.tolist()}")
         out.append(Axis(name, v))
@@ -173,7 +223,8 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
                make_request: Callable[[ClinicalParameters], Request],
                progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
-    """Solve every grid point (row-major over ``axes``, each axis in the order given).
+    """Solve every grid point (row-major over ``axes``, each axis in the order given); ``axes``
+    come from :func:`grid_axes`, which bounds the grid's size.
 
     Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit) go to
     :func:`wheelchair_ros.model.search.grid_search` (serpentine continuation from neighbouring
@@ -182,7 +233,8 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
     """
     if objective not in OBJECTIVES:
         raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
-    points = np.array(list(itertools.product(*(a.values for a in axes))), float).reshape(-1, len(axes))
+    grid = np.meshgrid(*(a.values for a in axes), indexing="ij")      # axes from grid_axes: bounded
+    points = np.stack([g.ravel() for g in grid], axis=1).astype(float)
     n = len(points)
     res = SearchResult([a.name for a in axes], points, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool),
                        [""] * n)
@@ -285,10 +337,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from rclpy.node import Node
     from rclpy.task import Future
 
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from wheelchair_msgs.action import SearchMotionSpace
     from wheelchair_msgs.msg import CycleSummary, LedgerEntry, StrokePhase, StrokeSolution
     from wheelchair_msgs.srv import SolveLastCycle, SolveStroke
     from wheelchair_ros.nodes.convert import clinical_from_msg
+    from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
     from wheelchair_ros.nodes.qos import declare_qos
 
     def solution_msg(result, samples: int) -> StrokeSolution:
@@ -337,13 +392,21 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.solver_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_solve")
             self.search_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_search")
             self.search_busy = threading.Lock()
+            self.abandoned = threading.Event()       # set by watch_clients: the running search has no client
+            self.no_client_since: float | None = None
             self.last_cycle: CycleSummary | None = None
+            self.guard = InputGuard(self.get_logger(), "requests")   # refusals and failures, logged once per kind
+            self.unexpected_logged: set[str] = set()
+            self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
             self.create_service(SolveStroke, "solve_stroke", self.on_solve_stroke)
             self.create_service(SolveLastCycle, "solve_last_cycle", self.on_solve_last_cycle)
             self.create_subscription(CycleSummary, "cycles", self.on_cycle, declare_qos(self, "cycles", "reliable"))
             self.action = ActionServer(self, SearchMotionSpace, "search_motion_space", execute_callback=self.execute,
                                        goal_callback=lambda goal: GoalResponse.ACCEPT,
                                        cancel_callback=lambda handle: CancelResponse.ACCEPT)
+            action = self.resolve_topic_name("search_motion_space")
+            self.client_topics = (f"{action}/_action/feedback", f"{action}/_action/status")
+            self.create_timer(0.25, self.watch_clients)
             if bool(p("warm_up", True).value):   # a daemon thread: Ctrl-C during a long first compile ends at once
                 threading.Thread(target=self.warm_up, name="stroke_warm_up", daemon=True).start()
 
@@ -387,15 +450,39 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             return to_request(clinical_from_msg(p), p.lock_rule, p.lock_time, p.limit_policy,
                               p.config_name if config_name is None else config_name, p.config_yaml, self.default_config)
 
+        def count(self, kind: str, detail: str) -> None:
+            """One refused or failed request: counted (the first of a kind logged) and on /diagnostics."""
+            self.guard.report(kind, detail)
+            self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: requests",
+                                                   "requests refused or failed", dict(sorted(self.guard.counts.items())),
+                                                   "warn"))
+
+        def unexpected(self, what: str, exc: Exception) -> str:
+            """An exception no request should raise: its traceback logged (the first of each type),
+            counted; the one-line answer for the client. The node goes on: one request is one boundary."""
+            kind = type(exc).__name__
+            if kind not in self.unexpected_logged:
+                self.unexpected_logged.add(kind)
+                self.get_logger().error(f"{what} raised {kind} (answered success=false; the node goes on):\n"
+                                        + "".join(traceback.format_exception(exc)))
+            self.count("unexpected_error", f"{what}: {kind}: {exc}")
+            return f"{what} failed: {kind}: {exc}"
+
         def solve_to(self, p, response, config_name: str | None = None):
             try:
                 result = solve(self.request_of(p, config_name))
-            except ValueError as exc:
+            except ValueError as exc:                  # RequestError, StrokeParameterError, ModelError
+                self.count("refused_request", f"solve_stroke: {exc}")
                 response.success, response.message = False, str(exc)
+                return response
+            except Exception as exc:                   # noqa: BLE001 - logged with its traceback and counted
+                response.success, response.message = False, self.unexpected("solve_stroke", exc)
                 return response
             response.solution = solution_msg(result, self.samples)
             response.success = bool(result.success)
-            response.message = result.message if result.success else f"no solution: {result.message}"
+            used = f"configuration {result.systems.config.source}"
+            response.message = (f"{result.message} ({used})" if result.success
+                                else f"no solution: {result.message} ({used})")
             return response
 
         async def on_solve_stroke(self, request, response):
@@ -414,29 +501,52 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                         request.config_name or "")
 
         def refuse(self, handle, message: str):
-            self.get_logger().warning(f"search refused: {message}")
+            self.count("refused_search", message)
             handle.abort()
             return SearchMotionSpace.Result(success=False, message=message, best_index=-1)
 
+        def watch_clients(self) -> None:
+            """Stop the running search once no client has subscribed to its feedback and status
+            topics for ABANDON_SECONDS (its client was killed or went away without cancelling)."""
+            if not self.search_busy.locked() or self.abandoned.is_set():
+                self.no_client_since = None
+                return
+            now = time.monotonic()
+            if any(self.count_subscribers(t) for t in self.client_topics):
+                self.no_client_since = None
+            elif self.no_client_since is None:
+                self.no_client_since = now
+            elif now - self.no_client_since >= ABANDON_SECONDS:
+                self.abandoned.set()
+
         async def execute(self, handle):
+            try:
+                return await self.search(handle)
+            except Exception as exc:                   # noqa: BLE001 - logged with its traceback and counted
+                if handle.is_active:
+                    handle.abort()
+                return SearchMotionSpace.Result(success=False, message=self.unexpected("search_motion_space", exc),
+                                                best_index=-1)
+
+        async def search(self, handle):
             goal = handle.request
             try:
-                axes = grid_axes([(a.name, list(a.values), a.start, a.stop, a.count) for a in goal.axes])
-                objective = goal.objective or OBJECTIVES[0]
+                axes = grid_axes([(a.name, a.values, a.start, a.stop, a.count) for a in goal.axes],
+                                 max_points=self.max_points)
+                objective = bounded("objective", goal.objective) or OBJECTIVES[0]
                 if objective not in OBJECTIVES:
                     raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
                 base = goal.base
                 self.request_of(base)                        # the base itself must be acceptable
             except ValueError as exc:
                 return self.refuse(handle, str(exc))
-            total = int(np.prod([len(a.values) for a in axes]))
-            if total > self.max_points:
-                return self.refuse(handle, f"grid of {total} points exceeds the limit max_grid_points = {self.max_points}")
+            total = math.prod(len(a.values) for a in axes)
             if math.isfinite(self.solve_seconds) and total * self.solve_seconds > self.max_seconds:
                 return self.refuse(handle, f"grid of {total} points needs about {total * self.solve_seconds:.0f} s, "
                                            f"above the limit max_search_seconds = {self.max_seconds:g}")
             if not self.search_busy.acquire(blocking=False):
                 return self.refuse(handle, "another search is running (one at a time)")
+            self.abandoned.clear()
 
             def feedback(done: int, n: int, best: float, point: list[float]) -> None:
                 handle.publish_feedback(SearchMotionSpace.Feedback(done=done, total=n, best_value=best, best_point=point))
@@ -446,7 +556,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                     return run_search(clinical_from_msg(base), axes, objective,
                                       lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
                                                            base.config_name, base.config_yaml, self.default_config),
-                                      feedback, lambda: handle.is_cancel_requested or stop.is_set(), self.max_seconds)
+                                      feedback,
+                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
+                                      self.max_seconds)
                 finally:
                     self.search_busy.release()
 
@@ -455,9 +567,17 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
                                            converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
-            if res.cancelled:
+            if res.cancelled and handle.is_cancel_requested:
                 handle.canceled()
                 out.success, out.message = False, f"cancelled after {res.done} of {total} points"
+            elif res.cancelled and self.abandoned.is_set():
+                handle.abort()
+                out.success, out.message = False, (f"abandoned: no client on {self.client_topics[0]} for "
+                                                   f"{ABANDON_SECONDS:g} s; stopped after {res.done} of {total} points")
+                self.count("abandoned_search", out.message)
+            elif res.cancelled:
+                handle.abort()
+                out.success, out.message = False, f"stopped after {res.done} of {total} points: the node is stopping"
             elif res.timed_out:
                 handle.abort()
                 out.success, out.message = False, (f"stopped after {res.done} of {total} points: the limit "
