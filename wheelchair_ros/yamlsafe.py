@@ -26,6 +26,9 @@ import os
 from typing import Any
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 MAX_BYTES = 256 * 1024
 MAX_DEPTH = 64
@@ -49,8 +52,24 @@ class _Refused(Exception):
     """A limit broken while composing (turned into YamlError with the source)."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """SafeLoader whose composer counts depth, aliases and the expanded size of every node."""
+if yaml.__with_libyaml__:
+    from yaml._yaml import CParser
+
+    class _SafeLoader(Composer, CParser, SafeConstructor, Resolver):
+        """The safe loader with libyaml scanning and parsing, and PyYAML's composer (which the
+        bounds below hook): C speed for the text, Python control over the nodes."""
+
+        def __init__(self, stream) -> None:
+            CParser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+else:                                      # a PyYAML built without libyaml
+    _SafeLoader = yaml.SafeLoader
+
+
+class _BoundedLoader(_SafeLoader):
+    """The safe loader whose composer counts depth, aliases and the expanded size of every node."""
 
     def __init__(self, stream, *, max_depth: int, max_aliases: int, max_nodes: int) -> None:
         super().__init__(stream)
@@ -98,10 +117,8 @@ def _syntax(exc: yaml.YAMLError) -> str:
         mark = exc.problem_mark
         context = f" ({exc.context})" if exc.context else ""
         return f"not valid YAML: {exc.problem}{context} at line {mark.line + 1}, column {mark.column + 1}"
-    if isinstance(exc, yaml.reader.ReaderError):       # exc.character is a code point or a byte
-        if exc.encoding == "unicode":
-            return f"character #x{exc.character:04x} at position {exc.position}: {exc.reason}"
-        return f"not {exc.encoding} text: byte 0x{exc.character:02x} at position {exc.position} ({exc.reason})"
+    if isinstance(exc, yaml.reader.ReaderError):       # exc.character: the byte or code point
+        return f"unreadable text at position {exc.position}: {exc.reason} (#x{exc.character:02x})"
     return f"not valid YAML: {' '.join(str(exc).split())}"
 
 

@@ -1,0 +1,408 @@
+"""Issue 17, items 4-8 and 10: hostile requests to the stroke solver and hostile parameter files.
+
+The request-handling functions are called directly (no ROS) with the issue's inputs; then the
+node, in its own process, takes a burst of 20 hostile requests (a killed client's goal among
+them) and must still be the same process and answer a good request as the library does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import resource
+import select
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from ros_helpers import spawn, stop
+
+from wheelchair_ros.analysis.clinical import ClinicalParameters
+from wheelchair_ros.cli import main
+from wheelchair_ros.model import ConfigError
+from wheelchair_ros.nodes.stroke_solver import (MAX_CONFIG_YAML_BYTES, MAX_NAME_CHARS, RequestError, grid_axes,
+                                                grid_size, to_request)
+from wheelchair_ros.yamlsafe import YamlError, load_yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PISTON = ROOT / "config" / "piston_cycle_1.yaml"
+ATHLETE = ROOT / "config" / "athlete_piston.yaml"
+DEFAULT = "athlete_piston.yaml"
+THESIS_SI = dict(wheel_speed=math.radians(1244.1), hub_distance=0.490, hub_angle=math.radians(-41.971),
+                 cycle_time=0.483, recovery_time=0.450, wheel_contact_angle=math.radians(37.711),
+                 wheel_release_angle=math.radians(47.265), elbow_limit=math.radians(160.0),
+                 upper_arm_end_angle=math.radians(-31.0), release1_time=0.175)
+
+
+def deep_yaml(levels: int = 500) -> str:
+    """The issue's 1 kB document nested 500 levels deep."""
+    return "[" * levels + "]" * levels
+
+
+def alias_bomb(levels: int = 9, fan: int = 9) -> str:
+    """A "billion laughs" athlete configuration (about 2 kB): 9**9 segments once its aliases are
+    expanded, in a place the configuration reader quotes (so it would be walked and printed)."""
+    lines = ["l0: &l0 [" + ", ".join(['"lol"'] * fan) + "]"]
+    for k in range(1, levels):
+        lines.append(f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * fan) + "]")
+    lines += ["body_mass: 70", f"segments: *l{levels - 1}"]
+    return "\n".join(lines) + "\n"
+
+
+def request(**options):
+    """to_request with the thesis parameters and the given request fields."""
+    clinical = ClinicalParameters.from_si({**THESIS_SI, **{k: v for k, v in options.items() if k in THESIS_SI}})
+    fields = {"lock_rule": "", "lock_time": 0.0, "limit_policy": "", "config_name": "", "config_yaml": ""}
+    fields.update({k: v for k, v in options.items() if k not in THESIS_SI})
+    return to_request(clinical, fields["lock_rule"], fields["lock_time"], fields["limit_policy"],
+                      fields["config_name"], fields["config_yaml"], DEFAULT)
+
+
+# ------------------------------------------------------------------ items 4-6: request strings and YAML
+
+
+@pytest.mark.parametrize("length", [251, 255, 300, 5000])
+def test_a_long_config_name_is_refused_with_the_limit(length):
+    """Item 4: 251+ characters made Path.is_file() raise ENAMETOOLONG, which killed the node."""
+    with pytest.raises(RequestError, match=f"config_name: {length} characters, longer than the limit of {MAX_NAME_CHARS}"):
+        request(config_name="a" * length)
+
+
+@pytest.mark.parametrize("field", ["lock_rule", "limit_policy"])
+def test_long_option_strings_are_refused_with_the_limit(field):
+    with pytest.raises(RequestError, match=f"{field}: 100000 characters, longer than the limit"):
+        request(**{field: "x" * 100_000})
+
+
+def test_a_config_name_with_a_nul_byte_is_a_request_error():
+    with pytest.raises(RequestError, match="config_name = 'athlete\\\\x00piston.yaml': no such file"):
+        request(config_name="athlete\x00piston")
+
+
+def test_deeply_nested_config_yaml_is_refused_not_a_recursion_error():
+    """Item 5: 500 levels (1 kB) raised RecursionError, which killed the node."""
+    with pytest.raises(RequestError, match="config_yaml: nested deeper than 64 levels"):
+        request(config_yaml=deep_yaml())
+
+
+def test_the_guard_refuses_an_alias_bomb():
+    """Item 6, the guard itself: refused while composing, naming the source and the limit."""
+    bomb = alias_bomb()
+    assert len(bomb) < 2100
+    with pytest.raises(YamlError, match="config_yaml: expands to more than 100000 nodes through its aliases") as info:
+        load_yaml(bomb, source="config_yaml")
+    assert info.value.source == "config_yaml"
+
+
+def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
+    """Item 6 through the node's request function: 120 s and 7.9 GB on main. Run under a 2 GiB
+    address-space cap and a timeout so that the old behaviour fails quickly instead of taking the host."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / 'test')!r}]
+        from test_solver_hostile import alias_bomb, request
+        from wheelchair_ros.nodes.stroke_solver import RequestError
+        try:
+            request(config_yaml=alias_bomb())
+        except RequestError as exc:
+            print("refused:", exc)
+    """)
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    try:
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                              preexec_fn=cap, env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the alias bomb was still being expanded after 60 s")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: config_yaml: expands to more than 100000 nodes" in done.stdout, done.stdout
+
+
+@pytest.mark.parametrize("text, named", [
+    ("x: " + "a" * (MAX_CONFIG_YAML_BYTES + 1), f"config_yaml: larger than {MAX_CONFIG_YAML_BYTES} bytes"),
+    ("!!python/object/apply:os.system ['true']", "config_yaml: not valid YAML: could not determine a constructor"),
+    ("segments:\n\t- a", "config_yaml: not valid YAML: .* at line 2, column 1"),
+    ("- 1\n- 2", "config_yaml: expected a mapping, got list"),
+    ("body_mass: 70\nsegments: 7", "config_yaml: configuration needs a non-empty 'segments' list"),
+])
+def test_bad_config_yaml_is_refused_with_the_reason(text, named):
+    with pytest.raises(RequestError, match=named):
+        request(config_yaml=text)
+
+
+def test_inline_config_yaml_is_named_as_the_source():
+    req = request(config_yaml=ATHLETE.read_text())
+    assert req.config.source == "config_yaml"
+
+
+# ------------------------------------------------------------------ item 7: grid sizes
+
+
+@pytest.mark.parametrize("axes, total", [
+    ([(name, [], 0.0, 1.0, 128) for name in list(THESIS_SI)[:9]], 128 ** 9),
+    ([("release1_time", [], 0.05, 0.2, 200_000_000)], 200_000_000),
+    ([("release1_time", [], 0.05, 0.2, 2 ** 32 - 1), ("elbow_limit", [2.7, 2.8], 0.0, 0.0, 0)], 2 * (2 ** 32 - 1)),
+])
+def test_huge_grids_are_sized_exactly_and_refused_before_values_are_built(axes, total):
+    """Item 7: nine axes of 128 wrapped int64 np.prod to a negative size; count 200000000 built
+    1.9 GB before the refusal, 2**32-1 tried 32 GiB. The size is a Python int from the counts."""
+    assert grid_size(axes) == total and isinstance(grid_size(axes), int)
+    with pytest.raises(RequestError, match=f"grid of {total} points exceeds the limit max_grid_points = 2000"):
+        grid_axes(axes, max_points=2000)
+
+
+def test_a_grid_within_the_limit_is_built_row_major():
+    axes = grid_axes([("release1_time", [0.1, 0.2], 0.0, 0.0, 0), ("upper_arm_end_angle", [], -0.6, -0.5, 3)],
+                     max_points=6)
+    assert [a.name for a in axes] == ["release1_time", "upper_arm_end_angle"]
+    assert [len(a.values) for a in axes] == [2, 3]
+
+
+# ------------------------------------------------------------------ item 10: stroke parameter files
+
+
+def _write(tmp_path, text: str) -> Path:
+    path = tmp_path / "params.yaml"
+    path.write_text(text)
+    return path
+
+
+def _piston_without(*names: str) -> str:
+    return "".join(line + "\n" for line in PISTON.read_text().splitlines()
+                   if not any(line.strip().startswith(f"{n}:") for n in names))
+
+
+@pytest.mark.parametrize("text, named", [
+    ("", "empty; a stroke parameter file states the ten parameters"),
+    ("# nothing but a comment\n", "empty; a stroke parameter file states the ten parameters"),
+    ("parameters:\n  release1_time_s: 0.17\n",
+     "missing 9 of the ten stroke parameters: wheel_speed_deg_s, hub_distance_m, hub_angle_deg, cycle_time_s, "
+     "recovery_time_s, contact_angle_deg, release_angle_deg, elbow_limit_deg, upper_arm_end_deg"),
+    (PISTON.read_text().replace("parameters:", "parameter:"), "unknown key\\(s\\) 'parameter'; known keys: base"),
+    (_piston_without("elbow_limit_deg"), "missing 1 of the ten stroke parameters: elbow_limit_deg"),
+    ("parameters: [1, 2]\n", "'parameters' must be a mapping"),
+    ("- 1\n", "top level must be a mapping, got list"),
+    (deep_yaml(), "nested deeper than 64 levels"),
+])
+def test_incomplete_parameter_files_are_refused(tmp_path, text, named):
+    """Item 10: an empty file, one lacking 9 of the 10 parameters and a misspelt section were
+    solved as Piston Cycle 1."""
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+
+    path = _write(tmp_path, text)
+    with pytest.raises(ConfigError, match=named) as info:
+        load_stroke_parameters(path)
+    assert str(path) in str(info.value)
+
+
+def test_a_file_naming_its_base_takes_the_rest_from_it(tmp_path):
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+
+    path = _write(tmp_path, "base: piston_cycle_1.yaml\nparameters:\n  release1_time_s: 0.17\n")
+    p = load_stroke_parameters(path)
+    base = load_stroke_parameters(PISTON)
+    assert p.release1_time_s == 0.17 and p.hub_angle_deg == base.hub_angle_deg == -41.971
+    assert p.pushrim_radius_m == base.pushrim_radius_m == 0.186
+    assert p.files == (str(path), str(PISTON))
+    loop = tmp_path / "loop.yaml"
+    loop.write_text(f"base: {loop}\n")
+    with pytest.raises(ConfigError, match="names itself as a base"):
+        load_stroke_parameters(loop)
+
+
+@pytest.mark.parametrize("command", [["solve"], ["inverse", str(ROOT / "test" / "data" / "missing.csv"), "--phases", "3"]])
+def test_the_cli_reads_parameter_files_through_the_same_loader(tmp_path, capsys, command):
+    path = _write(tmp_path, "parameter:\n  release1_time_s: 0.17\n")
+    assert main([*command, "--params", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: unknown key(s) 'parameter'" in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------ every result names its files
+
+
+@pytest.fixture(scope="module")
+def piston_solution():
+    """The in-process solution of Piston Cycle 1 (the reference for the node's answer)."""
+    from wheelchair_ros.nodes.stroke_solver import solve
+
+    return solve(request())
+
+
+def test_a_stroke_result_names_its_parameter_and_configuration_files(capsys):
+    assert main(["solve", "--params", str(PISTON), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["files"] == [str(PISTON), str(ATHLETE)]
+    assert f"read from: parameters {PISTON}, configuration {ATHLETE}" in data["notes"]
+
+
+def test_a_node_request_names_its_configuration(piston_solution):
+    assert piston_solution.success and piston_solution.files == (str(ATHLETE),)
+
+
+# ------------------------------------------------------------------ items 4-8 against the running node
+
+
+DOOMED_CLIENT = """
+import math, sys
+import rclpy
+from rclpy.action import ActionClient
+from wheelchair_msgs.action import SearchMotionSpace
+from wheelchair_msgs.msg import SearchAxis, StrokeParameters
+rclpy.init()
+node = rclpy.create_node("doomed_search_client")
+client = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+assert client.wait_for_server(timeout_sec=60.0)
+base = StrokeParameters(**{si!r})
+goal = SearchMotionSpace.Goal(base=base, axes=[SearchAxis(name="release1_time", start=0.05, stop=0.2, count=1000)])
+fut = client.send_goal_async(goal, feedback_callback=lambda fb: print("feedback", fb.feedback.done, flush=True))
+rclpy.spin_until_future_complete(node, fut, timeout_sec=60.0)
+print("accepted" if fut.result().accepted else "refused", flush=True)
+while True:
+    rclpy.spin_once(node, timeout_sec=0.1)
+"""
+
+SHORT_LEASE = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns="http://www.eprosima.com"><profiles>
+  <participant profile_name="short_lease" is_default_profile="true"><rtps><builtin><discovery_config>
+    <leaseDuration><sec>1</sec><nanosec>0</nanosec></leaseDuration>
+    <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+    <initialAnnouncements><count>30</count><period><sec>0</sec><nanosec>100000000</nanosec></period></initialAnnouncements>
+  </discovery_config></builtin></rtps></participant>
+</profiles></dds>
+"""
+
+
+def _wait_line(proc, word: str, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.2)
+        if ready:
+            line = proc.stdout.readline()
+            if word in line:
+                return True
+            if not line and proc.poll() is not None:
+                return False
+    return False
+
+
+@pytest.mark.timeout(240)
+def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, executor, tmp_path, piston_solution):
+    """Item 4-8 burst: 10 hostile service calls and 9 hostile goals at once, then a client that
+    is killed while its long search runs. The node is the same process, stops the abandoned
+    search, accepts the next goal, and answers a good request exactly as the library does."""
+    from action_msgs.msg import GoalStatus
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nodes_sci_fixtures import node_args
+    from rclpy.action import ActionClient
+
+    from wheelchair_msgs.action import SearchMotionSpace
+    from wheelchair_msgs.msg import SearchAxis, StrokeParameters
+    from wheelchair_msgs.srv import SolveStroke
+    from ros_helpers import spin_until
+
+    def params(**change):
+        p = StrokeParameters(**THESIS_SI)
+        for k, v in change.items():
+            setattr(p, k, v)
+        return p
+
+    solver = spawn(node_args("stroke_solver", "max_grid_points:=3000"))
+    doomed = None
+    try:
+        diagnostics = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
+        service = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
+        assert spin_until(executor, service.service_is_ready, 90.0), "solve_stroke not available"
+        hostile_calls = [
+            params(config_name="a" * 251), params(config_name="b" * 300), params(config_name="../../etc/passwd"),
+            params(config_yaml=deep_yaml()), params(config_yaml=alias_bomb()),
+            params(config_yaml="a: " + "x" * (MAX_CONFIG_YAML_BYTES + 10)),
+            params(config_yaml="!!python/object/apply:os.system ['true']"),
+            params(release1_time=float("nan")), params(hub_distance=float("inf")), params(lock_rule="r" * 10_000)]
+        futures = [service.call_async(SolveStroke.Request(parameters=p)) for p in hostile_calls]
+        assert spin_until(executor, lambda: all(f.done() for f in futures), 120.0), "hostile calls unanswered"
+        replies = [f.result() for f in futures]
+        assert not any(r.success for r in replies)
+        for reply, word in zip(replies, ["limit of 128", "limit of 128", "not a path", "nested deeper",
+                                         "expands to more than", "larger than", "could not determine a constructor",
+                                         "release1_time", "hub_distance", "limit of 128"]):
+            assert word in reply.message, reply.message
+
+        search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+        assert spin_until(executor, search.server_is_ready, 30.0)
+
+        def axis(name, values=(), start=0.0, stop=0.0, count=0):
+            return SearchAxis(name=name, values=list(values), start=start, stop=stop, count=count)
+
+        hostile_goals = [
+            [axis(n, start=0.0, stop=1.0, count=128) for n in list(THESIS_SI)[:9]],
+            [axis("release1_time", start=0.05, stop=0.2, count=200_000_000)],
+            [axis("release1_time", start=0.05, stop=0.2, count=2 ** 32 - 1)],
+            [axis("release1_time", values=[0.1, float("nan")])],
+            [axis("release1_time", start=float("-inf"), stop=0.2, count=3)],
+            [axis("r" * 10_000, values=[0.1])],
+            [axis("release1_time", values=[0.1]), axis("release1_time", values=[0.2])],
+            [],
+            [axis("release1_time", values=[0.1])]]
+        goals = [SearchMotionSpace.Goal(base=params(), axes=a) for a in hostile_goals]
+        goals[-1].base = params(config_yaml=alias_bomb())
+        sent = [search.send_goal_async(g) for g in goals]
+        assert spin_until(executor, lambda: all(f.done() for f in sent), 60.0)
+        results = [h.result().get_result_async() for h in sent]
+        assert spin_until(executor, lambda: all(f.done() for f in results), 60.0), "hostile goals unanswered"
+        for res, word in zip(results, [f"grid of {128 ** 9} points exceeds", "grid of 200000000 points",
+                                       f"grid of {2 ** 32 - 1} points", "must be finite", "must be finite",
+                                       "limit of 128", "given twice", "at least one axis", "expands to more than"]):
+            assert res.result().status == GoalStatus.STATUS_ABORTED and word in res.result().result.message, \
+                res.result().result.message
+        search.destroy()                       # the next client to go is the only one
+
+        profile = tmp_path / "short_lease.xml"
+        profile.write_text(SHORT_LEASE)
+        doomed = subprocess.Popen([sys.executable, "-c", DOOMED_CLIENT.format(si=THESIS_SI)], cwd=ROOT,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                                  env=dict(os.environ, FASTDDS_DEFAULT_PROFILES_FILE=str(profile)))
+        assert _wait_line(doomed, "feedback", 90.0), "the doomed client's search never ran"
+        os.killpg(doomed.pid, signal.SIGKILL)
+        doomed.wait()
+        killed = time.monotonic()
+
+        def abandoned() -> bool:
+            return any(kv.key == "abandoned_search" for d in diagnostics for s in d.status for kv in s.values)
+
+        assert spin_until(executor, abandoned, 30.0), "the killed client's search was not stopped"
+        print(f"\nkilled client's search stopped {time.monotonic() - killed:.2f} s after the kill")
+        search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+        assert spin_until(executor, search.server_is_ready, 30.0)
+        fut = search.send_goal_async(SearchMotionSpace.Goal(base=params(), axes=[axis("release1_time", values=[0.15, 0.175])]))
+        assert spin_until(executor, fut.done, 30.0) and fut.result().accepted
+        res = fut.result().get_result_async()
+        assert spin_until(executor, res.done, 60.0)
+        assert res.result().status == GoalStatus.STATUS_SUCCEEDED, res.result().result.message
+
+        t0 = time.monotonic()
+        good = service.call_async(SolveStroke.Request(parameters=params()))
+        assert spin_until(executor, good.done, 60.0)
+        print(f"\ngood request after the burst answered in {time.monotonic() - t0:.3f} s")
+        assert solver.poll() is None, "the stroke solver died"
+        reply = good.result()
+        assert reply.success and f"configuration {ATHLETE}" in reply.message, reply.message
+        ref = piston_solution.ledger
+        sol = reply.solution
+        assert (sol.muscle_energy, sol.impact_loss, sol.distance, sol.cost_per_metre) == pytest.approx(
+            (ref.muscle_energy, ref.impact_loss, ref.distance, ref.cost_per_metre), rel=1e-9)
+    finally:
+        if doomed is not None and doomed.poll() is None:
+            os.killpg(doomed.pid, signal.SIGKILL)
+        rc, out = stop(solver, signal.SIGINT, 20.0)
+    assert rc == 0, out[-3000:]
+    assert out.count("(refused_request)") == 1 and "Traceback" not in out, out[-3000:]
