@@ -32,8 +32,8 @@ CONFIG = ROOT / "config"
 FUZZ = settings(max_examples=120, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
-scalars = (st.none() | st.booleans() | st.integers(-10 ** 30, 10 ** 30) | st.floats()
-           | st.text(max_size=12))
+scalars = (st.none() | st.booleans() | st.integers(-10 ** 30, 10 ** 30) | st.sampled_from([10 ** 400, -(2 ** 1024)])
+           | st.floats() | st.text(max_size=12))
 values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
                       | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
 

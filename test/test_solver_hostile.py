@@ -25,14 +25,14 @@ from ros_helpers import spawn, stop
 from wheelchair_ros.analysis.clinical import ClinicalParameters
 from wheelchair_ros.cli import main
 from wheelchair_ros.model import ConfigError
-from wheelchair_ros.nodes.stroke_solver import (MAX_CONFIG_YAML_BYTES, MAX_NAME_CHARS, RequestError, grid_axes,
-                                                grid_size, to_request)
-from wheelchair_ros.yamlsafe import YamlError, load_yaml
+from wheelchair_ros.nodes.stroke_solver import RequestError, grid_axes, to_request
 
 ROOT = Path(__file__).resolve().parents[1]
 PISTON = ROOT / "config" / "piston_cycle_1.yaml"
 ATHLETE = ROOT / "config" / "athlete_piston.yaml"
 DEFAULT = "athlete_piston.yaml"
+MAX_NAME_CHARS = 128                   # the node's limits, as its messages state them
+MAX_CONFIG_YAML_BYTES = 64 * 1024
 THESIS_SI = dict(wheel_speed=math.radians(1244.1), hub_distance=0.490, hub_angle=math.radians(-41.971),
                  cycle_time=0.483, recovery_time=0.450, wheel_contact_angle=math.radians(37.711),
                  wheel_release_angle=math.radians(47.265), elbow_limit=math.radians(160.0),
@@ -92,6 +92,8 @@ def test_deeply_nested_config_yaml_is_refused_not_a_recursion_error():
 
 def test_the_guard_refuses_an_alias_bomb():
     """Item 6, the guard itself: refused while composing, naming the source and the limit."""
+    from wheelchair_ros.yamlsafe import YamlError, load_yaml
+
     bomb = alias_bomb()
     assert len(bomb) < 2100
     with pytest.raises(YamlError, match="config_yaml: expands to more than 100000 nodes through its aliases") as info:
@@ -100,7 +102,7 @@ def test_the_guard_refuses_an_alias_bomb():
 
 
 def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
-    """Item 6 through the node's request function: 120 s and 7.9 GB on main. Run under a 2 GiB
+    """Item 6 through the node's request function: 120 s and 7.9 GB on main. Run under a 512 MiB
     address-space cap and a timeout so that the old behaviour fails quickly instead of taking the host."""
     script = textwrap.dedent(f"""
         import sys
@@ -114,16 +116,16 @@ def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
     """)
 
     def cap():
-        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+        resource.setrlimit(resource.RLIMIT_AS, (512 << 20, 512 << 20))
 
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     try:
-        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30,
                               preexec_fn=cap, env=env)
     except subprocess.TimeoutExpired:
-        pytest.fail("the alias bomb was still being expanded after 60 s")
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert "refused: config_yaml: expands to more than 100000 nodes" in done.stdout, done.stdout
+        pytest.fail("the alias bomb was still being expanded after 30 s")
+    assert done.returncode == 0, done.stderr[-300:]
+    assert "refused: config_yaml: expands to more than 100000 nodes" in done.stdout, done.stdout[-300:]
 
 
 @pytest.mark.parametrize("text, named", [
@@ -154,6 +156,8 @@ def test_inline_config_yaml_is_named_as_the_source():
 def test_huge_grids_are_sized_exactly_and_refused_before_values_are_built(axes, total):
     """Item 7: nine axes of 128 wrapped int64 np.prod to a negative size; count 200000000 built
     1.9 GB before the refusal, 2**32-1 tried 32 GiB. The size is a Python int from the counts."""
+    from wheelchair_ros.nodes.stroke_solver import grid_size
+
     assert grid_size(axes) == total and isinstance(grid_size(axes), int)
     with pytest.raises(RequestError, match=f"grid of {total} points exceeds the limit max_grid_points = 2000"):
         grid_axes(axes, max_points=2000)
@@ -317,11 +321,18 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
 
     solver = spawn(node_args("stroke_solver", "max_grid_points:=3000"))
     doomed = None
+
+    def until(predicate, timeout: float, what: str) -> None:
+        """Spin until ``predicate``; fail at once (not after the timeout) if the solver died."""
+        spin_until(executor, lambda: predicate() or solver.poll() is not None, timeout)
+        assert solver.poll() is None, f"the stroke solver died while waiting for {what}"
+        assert predicate(), f"no {what} after {timeout} s"
+
     try:
         diagnostics = []
         node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
         service = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
-        assert spin_until(executor, service.service_is_ready, 90.0), "solve_stroke not available"
+        until(service.service_is_ready, 90.0, "solve_stroke service")
         hostile_calls = [
             params(config_name="a" * 251), params(config_name="b" * 300), params(config_name="../../etc/passwd"),
             params(config_yaml=deep_yaml()), params(config_yaml=alias_bomb()),
@@ -329,7 +340,7 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
             params(config_yaml="!!python/object/apply:os.system ['true']"),
             params(release1_time=float("nan")), params(hub_distance=float("inf")), params(lock_rule="r" * 10_000)]
         futures = [service.call_async(SolveStroke.Request(parameters=p)) for p in hostile_calls]
-        assert spin_until(executor, lambda: all(f.done() for f in futures), 120.0), "hostile calls unanswered"
+        until(lambda: all(f.done() for f in futures), 120.0, "answers to the hostile calls")
         replies = [f.result() for f in futures]
         assert not any(r.success for r in replies)
         for reply, word in zip(replies, ["limit of 128", "limit of 128", "not a path", "nested deeper",
@@ -338,7 +349,7 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
             assert word in reply.message, reply.message
 
         search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
-        assert spin_until(executor, search.server_is_ready, 30.0)
+        until(search.server_is_ready, 30.0, "search action server")
 
         def axis(name, values=(), start=0.0, stop=0.0, count=0):
             return SearchAxis(name=name, values=list(values), start=start, stop=stop, count=count)
@@ -356,9 +367,9 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         goals = [SearchMotionSpace.Goal(base=params(), axes=a) for a in hostile_goals]
         goals[-1].base = params(config_yaml=alias_bomb())
         sent = [search.send_goal_async(g) for g in goals]
-        assert spin_until(executor, lambda: all(f.done() for f in sent), 60.0)
+        until(lambda: all(f.done() for f in sent), 60.0, "goal responses")
         results = [h.result().get_result_async() for h in sent]
-        assert spin_until(executor, lambda: all(f.done() for f in results), 60.0), "hostile goals unanswered"
+        until(lambda: all(f.done() for f in results), 60.0, "results of the hostile goals")
         for res, word in zip(results, [f"grid of {128 ** 9} points exceeds", "grid of 200000000 points",
                                        f"grid of {2 ** 32 - 1} points", "must be finite", "must be finite",
                                        "limit of 128", "given twice", "at least one axis", "expands to more than"]):
@@ -379,19 +390,20 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         def abandoned() -> bool:
             return any(kv.key == "abandoned_search" for d in diagnostics for s in d.status for kv in s.values)
 
-        assert spin_until(executor, abandoned, 30.0), "the killed client's search was not stopped"
+        until(abandoned, 30.0, "stop of the killed client's search on /diagnostics")
         print(f"\nkilled client's search stopped {time.monotonic() - killed:.2f} s after the kill")
         search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
-        assert spin_until(executor, search.server_is_ready, 30.0)
+        until(search.server_is_ready, 30.0, "search action server")
         fut = search.send_goal_async(SearchMotionSpace.Goal(base=params(), axes=[axis("release1_time", values=[0.15, 0.175])]))
-        assert spin_until(executor, fut.done, 30.0) and fut.result().accepted
+        until(fut.done, 30.0, "goal response")
+        assert fut.result().accepted
         res = fut.result().get_result_async()
-        assert spin_until(executor, res.done, 60.0)
+        until(res.done, 60.0, "search result")
         assert res.result().status == GoalStatus.STATUS_SUCCEEDED, res.result().result.message
 
         t0 = time.monotonic()
         good = service.call_async(SolveStroke.Request(parameters=params()))
-        assert spin_until(executor, good.done, 60.0)
+        until(good.done, 60.0, "answer to the good request")
         print(f"\ngood request after the burst answered in {time.monotonic() - t0:.3f} s")
         assert solver.poll() is None, "the stroke solver died"
         reply = good.result()

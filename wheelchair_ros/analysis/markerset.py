@@ -85,7 +85,7 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
                                             f"mapping with 'labels', got {spec!r}")
         labels = spec.get("labels")
         labels = [labels] if isinstance(labels, str) else labels
-        if not labels or not all(isinstance(x, str) for x in labels):
+        if not isinstance(labels, list) or not labels or not all(isinstance(x, str) for x in labels):
             raise MarkerSetError(str(path), f"role {role!r} needs a non-empty list of labels")
         optional = spec.get("optional", False)
         if not isinstance(optional, bool):
@@ -100,7 +100,7 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     raw_ref = doc.get("horizon_reference", (-1.0, 0.0, 0.0))
     try:
         ref = tuple(float(v) for v in raw_ref)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise MarkerSetError(str(path), f"horizon_reference must be three numbers, got {raw_ref!r}") from None
     if len(ref) != 3 or not np.any(ref):
         raise MarkerSetError(str(path), f"horizon_reference must be a non-zero 3-vector, got {ref}")

@@ -117,6 +117,8 @@ class StrokeParameters:
 def _as_float(name: str, value: Any) -> float:
     try:
         v = float(value)
+    except OverflowError:                     # an integer beyond the float range
+        raise StrokeParameterError(name, value, "must be finite") from None
     except (TypeError, ValueError):
         raise StrokeParameterError(name, value, "must be a number") from None
     if not math.isfinite(v):

@@ -131,7 +131,10 @@ def _number(where: str, data: Mapping[str, Any], key: str, *, sign: str = "posit
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InvalidParameterError(f"{where}.{key}", value, "must be a number")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:          # an integer beyond the float range
+        value = math.inf
     if not math.isfinite(value):
         raise InvalidParameterError(f"{where}.{key}", value, "must be finite")
     if sign == "positive" and not value > 0.0:
@@ -244,6 +247,8 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system", source: 
             free_deceleration=math.radians(_number("wheel", w, "free_deceleration_deg",
                                                    sign="nonnegative", default=0.0)))
     ranges = []
+    if not isinstance(data.get("joint_ranges") or [], list):
+        raise ConfigError(f"joint_ranges: expected a list of ranges, got {type(data['joint_ranges']).__name__}")
     for r in data.get("joint_ranges") or ():
         r = _mapping("joint_ranges entry", r)
         for key in ("proximal", "distal"):
