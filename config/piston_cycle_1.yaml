@@ -5,6 +5,13 @@
 #
 # The athlete and chair (segment data, wheel, deceleration) come from `system`; the hub position
 # (D, theta_hub) and the pushrim radius given here replace the system file's values.
+#
+# A parameter file states all ten parameters under `parameters:` (keys: base, system,
+# pushrim_radius_m, parameters, solver; anything else is refused). A file for a variant can
+# instead name this one as its base and state only what differs, e.g.
+#   base: piston_cycle_1.yaml
+#   parameters:
+#     release1_time_s: 0.17
 system: athlete_piston.yaml
 
 # Pushrim radius R_p (m).  NOT the 0.328 m of Table 4.3 (the wheel radius, used for the disk
