@@ -112,7 +112,7 @@ def test_the_guard_answers_a_value_or_yaml_error(text):
     try:
         load_yaml(text, source="fuzz")
     except YamlError as exc:
-        assert str(exc).startswith("fuzz: ") and "\n" not in str(exc)
+        assert str(exc).startswith("fuzz:") and "\n" not in str(exc)
 
 
 @FUZZ

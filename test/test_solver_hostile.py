@@ -130,8 +130,8 @@ def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
 
 @pytest.mark.parametrize("text, named", [
     ("x: " + "a" * (MAX_CONFIG_YAML_BYTES + 1), f"config_yaml: larger than {MAX_CONFIG_YAML_BYTES} bytes"),
-    ("!!python/object/apply:os.system ['true']", "config_yaml: not valid YAML: could not determine a constructor"),
-    ("segments:\n\t- a", "config_yaml: not valid YAML: .* at line 2, column 1"),
+    ("!!python/object/apply:os.system ['true']", "config_yaml:1:1: not valid YAML: could not determine a constructor"),
+    ("segments:\n\t- a", "config_yaml:2:1: not valid YAML: while scanning"),
     ("- 1\n- 2", "config_yaml: expected a mapping, got list"),
     ("body_mass: 70\nsegments: 7", "config_yaml: configuration needs a non-empty 'segments' list"),
 ])
@@ -193,7 +193,7 @@ def _piston_without(*names: str) -> str:
     (PISTON.read_text().replace("parameters:", "parameter:"), "unknown key\\(s\\) 'parameter'; known keys: base"),
     (_piston_without("elbow_limit_deg"), "missing 1 of the ten stroke parameters: elbow_limit_deg"),
     ("parameters: [1, 2]\n", "'parameters' must be a mapping"),
-    ("- 1\n", "top level must be a mapping, got list"),
+    ("- 1\n", "the top level must be a mapping \\(base, system, pushrim_radius_m, parameters, solver\\), got a list"),
     (deep_yaml(), "nested deeper than 64 levels"),
 ])
 def test_incomplete_parameter_files_are_refused(tmp_path, text, named):

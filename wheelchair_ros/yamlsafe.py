@@ -15,9 +15,9 @@ before any Python object is built:
   being built and walked (120 s and 7.9 GB in issue 17).
 
 Every failure, including YAML syntax errors (with line and column), bytes that are not UTF-8 and
-files that cannot be read, raises one error, :class:`YamlError` (a ``ValueError``), whose message
-starts with the source (the file's path, or a name such as ``config_yaml``) and names the limit
-or the problem. No rclpy here.
+files that cannot be read, raises one error, :class:`YamlError` (a ``WheelchairError`` and a
+``ValueError``), whose message starts with the source (the file's path, or a name such as
+``config_yaml``) and names the limit or the problem. No rclpy here.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ from yaml.composer import Composer
 from yaml.constructor import SafeConstructor
 from yaml.resolver import Resolver
 
+from wheelchair_ros.errors import WheelchairError
+
 MAX_BYTES = 256 * 1024
 MAX_DEPTH = 64
 MAX_ALIASES = 100
@@ -38,14 +40,21 @@ MAX_NODES = 100_000
 __all__ = ["YamlError", "load_yaml", "read_yaml", "MAX_BYTES", "MAX_DEPTH", "MAX_ALIASES", "MAX_NODES"]
 
 
-class YamlError(ValueError):
-    """YAML refused: ``source`` (file path or request field) and ``problem`` (the limit broken,
-    the syntax error with its line, the decode error)."""
+class YamlError(WheelchairError, ValueError):
+    """YAML refused. ``source``: the file's path or the request field; ``problem``: the limit
+    broken, the syntax error or the decode error; ``line``/``column`` (1-based) where the text has
+    them. The message is ``SOURCE:LINE:COLUMN: PROBLEM`` (or ``SOURCE: PROBLEM``), as the CLI
+    prints a YAML error."""
 
-    def __init__(self, source: str, problem: str) -> None:
-        self.source = str(source)
-        self.problem = problem
-        super().__init__(f"{self.source}: {problem}")
+    def __init__(self, source: str, problem: str, line: int | None = None, column: int | None = None) -> None:
+        self.source, self.problem, self.line, self.column = str(source), problem, line, column
+        where = self.source if line is None else f"{self.source}:{line}:{column}"
+        super().__init__(f"{where}: {problem}")
+
+    @property
+    def located_problem(self) -> str:
+        """``problem`` with its line and column (for an error type that names the file itself)."""
+        return self.problem if self.line is None else f"line {self.line}, column {self.column}: {self.problem}"
 
 
 class _Refused(Exception):
@@ -111,15 +120,24 @@ class _BoundedLoader(_SafeLoader):
         return node
 
 
-def _syntax(exc: yaml.YAMLError) -> str:
-    """One line for a PyYAML error, with the line and column where it has them."""
+def _syntax(source: str, exc: yaml.YAMLError) -> YamlError:
+    """A PyYAML error as one line, with the line and column where it has them."""
     if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
         mark = exc.problem_mark
-        context = f" ({exc.context})" if exc.context else ""
-        return f"not valid YAML: {exc.problem}{context} at line {mark.line + 1}, column {mark.column + 1}"
-    if isinstance(exc, yaml.reader.ReaderError):       # exc.character: the byte or code point
-        return f"unreadable text at position {exc.position}: {exc.reason} (#x{exc.character:02x})"
-    return f"not valid YAML: {' '.join(str(exc).split())}"
+        what = "; ".join(" ".join(str(p).split()) for p in (exc.context, exc.problem) if p)
+        return YamlError(source, f"not valid YAML: {what}", mark.line + 1, mark.column + 1)
+    if isinstance(exc, yaml.reader.ReaderError):
+        return YamlError(source, f"not readable as YAML text: {exc.reason} at byte {exc.position}")
+    return YamlError(source, f"not valid YAML: {' '.join(str(exc).split())}")
+
+
+def _text(data: bytes, source: str) -> str:
+    """UTF-8 (or UTF-16 with its byte-order mark, as YAML allows) decoded, the error naming the byte."""
+    encoding = "utf-16" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else "utf-8"
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise YamlError(source, f"not readable as YAML text: {exc.reason} at byte {exc.start}") from None
 
 
 def load_yaml(data: str | bytes, *, source: str, max_bytes: int = MAX_BYTES, max_depth: int = MAX_DEPTH,
@@ -132,14 +150,15 @@ def load_yaml(data: str | bytes, *, source: str, max_bytes: int = MAX_BYTES, max
         size = len(data)
     if size > max_bytes:
         raise YamlError(source, f"larger than {max_bytes} bytes (the limit max_bytes)")
+    text = data if isinstance(data, str) else _text(data, source)
     loader = None
     try:
-        loader = _BoundedLoader(data, max_depth=max_depth, max_aliases=max_aliases, max_nodes=max_nodes)
+        loader = _BoundedLoader(text, max_depth=max_depth, max_aliases=max_aliases, max_nodes=max_nodes)
         return loader.get_single_data()
     except _Refused as exc:
         raise YamlError(source, str(exc)) from None
     except yaml.YAMLError as exc:
-        raise YamlError(source, _syntax(exc)) from None
+        raise _syntax(source, exc) from None
     except (ValueError, OverflowError) as exc:   # a scalar the safe constructor cannot convert (a date 2024-13-45)
         raise YamlError(source, f"not valid YAML: {exc}") from None
     except RecursionError:                       # only with a Python recursion limit far below max_depth

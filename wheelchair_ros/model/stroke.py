@@ -54,8 +54,8 @@ import numba as nb
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast, impact,
-                                  kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
+from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
+                                  impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
 from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
                                       relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
@@ -126,7 +126,8 @@ def _parameter_file(path: pathlib.Path, seen: tuple[str, ...]) -> tuple[dict[str
         raise ConfigError(f"{path}: empty; a stroke parameter file states the ten parameters under 'parameters:' "
                           f"(or names a base file, e.g. base: piston_cycle_1.yaml)")
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
+        raise ConfigError(f"{path}: the top level must be a mapping ({', '.join(PARAMETER_FILE_KEYS)}), "
+                          f"got a {type(data).__name__}")
     unknown = [str(k) for k in data if k not in PARAMETER_FILE_KEYS + DESCRIPTIVE_KEYS]
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {', '.join(map(repr, unknown))}; known keys: "
