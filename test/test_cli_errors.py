@@ -77,12 +77,12 @@ SOLVE = "solve --params {root}/config/piston_cycle_1.yaml"
 CYCLE = "inverse {d}/cycle_nan.csv --phases 4 --params"
 MSET = "analyze {d}/short.csv --no-plots --out {d}/o --markers {d}"
 
-# (id, argv, exit code, expected text in the one line[, needs]); needs: "solver", "bags", "recorder"
+# (id, argv, exit code, expected text in the one line[, needs]); needs: "bags", "recorder"
 ROWS: list[tuple] = [
     # ---- item 14: solve/inverse --params given invalid, tab-indented, deeply nested YAML, a list, a string, a tag
     ("solve-params-invalid", "solve --params {d}/invalid.yaml", 2, "invalid.yaml:2:1: not valid YAML"),
     ("solve-params-tabs", "solve --params {d}/tabs.yaml", 2, "tabs.yaml:2:1: not valid YAML: while scanning"),
-    ("solve-params-deep", "solve --params {d}/deep.yaml", 2, "deep.yaml", "solver"),
+    ("solve-params-deep", "solve --params {d}/deep.yaml", 2, "deep.yaml"),
     ("solve-params-list", "solve --params {d}/list.yaml", 2, "list.yaml: the top level must be a mapping"),
     ("solve-params-string", "solve --params {d}/string.yaml", 2, "string.yaml: the top level must be a mapping"),
     ("solve-params-pyobject", "solve --params {d}/pyobject.yaml", 2,
@@ -93,7 +93,7 @@ ROWS: list[tuple] = [
     ("solve-params-directory", "solve --params {d}", 2, "(a directory)"),
     ("inverse-params-invalid", CYCLE + " {d}/invalid.yaml", 2, "invalid.yaml:2:1: not valid YAML"),
     ("inverse-params-tabs", CYCLE + " {d}/tabs.yaml", 2, "tabs.yaml:2:1: not valid YAML"),
-    ("inverse-params-deep", CYCLE + " {d}/deep.yaml", 2, "deep.yaml", "solver"),
+    ("inverse-params-deep", CYCLE + " {d}/deep.yaml", 2, "deep.yaml"),
     ("inverse-params-list", CYCLE + " {d}/list.yaml", 2, "list.yaml: the top level must be a mapping"),
     ("inverse-params-string", CYCLE + " {d}/string.yaml", 2, "string.yaml: the top level must be a mapping"),
     ("inverse-params-pyobject", CYCLE + " {d}/pyobject.yaml", 2, "could not determine a constructor"),
@@ -151,10 +151,12 @@ ROWS: list[tuple] = [
     # ---- item 14: decode errors name the file
     ("analyze-csv-not-utf8", "analyze {d}/not_utf8.csv --no-plots --out {d}/o", 2,
      "not_utf8.csv: not UTF-8 text: invalid start byte at byte"),
-    ("analyze-markers-not-utf8", MSET + "/markers_not_utf8.yaml", 2, "markers_not_utf8.yaml: not UTF-8 text"),
+    ("analyze-markers-not-utf8", MSET + "/markers_not_utf8.yaml", 2,
+     "markers_not_utf8.yaml: not readable as YAML text: invalid start byte at byte"),
     ("analyze-athlete-not-utf8", "analyze {d}/short.csv --no-plots --out {d}/o --athlete {d}/not_utf8.yaml", 2,
-     "not_utf8.yaml: not valid YAML"),
-    ("impact-config-not-utf8", "impact " + IMPACT + " --config {d}/not_utf8.yaml", 2, "not_utf8.yaml: not valid YAML"),
+     "not_utf8.yaml: not readable as YAML text: invalid start byte at byte 33"),
+    ("impact-config-not-utf8", "impact " + IMPACT + " --config {d}/not_utf8.yaml", 2,
+     "not_utf8.yaml: not readable as YAML text: invalid start byte at byte 33"),
     ("inverse-trajectory-not-utf8", "inverse {d}/not_utf8.csv --phases 4", 2, "not_utf8.csv': not UTF-8 text"),
     # ---- item 11: non-finite and zero values
     ("launch-rate-nan", "launch pipeline " + BAG + " --rate nan", 2, "argument --rate: 'nan' is not a finite number"),
@@ -216,9 +218,9 @@ ROWS: list[tuple] = [
     ("analyze-params-file-without-causal", "analyze {d}/short.csv --params-file {d}/list.yaml", 2,
      "argument --params-file: '{d}/list.yaml': goes with --causal"),
     ("analyze-causal-params-list", "analyze {d}/short.csv --causal --params-file {d}/list.yaml --out {d}/o", 2,
-     "list.yaml", "solver"),
+     "list.yaml"),
     ("analyze-causal-params-deep", "analyze {d}/short.csv --causal --params-file {d}/deep.yaml --out {d}/o", 2,
-     "deep.yaml", "solver"),
+     "deep.yaml"),
     ("analyze-athlete-negative-mass", "analyze {d}/short.csv --no-plots --out {d}/o --athlete {d}/athlete_negative.yaml",
      2, "'segments.upper_arm.mass' = -2.077: must be positive"),
     ("synth-out-under-file", "synth --out {d}/a_file/x --duration 1", 2, "a_file/x"),
@@ -228,7 +230,7 @@ ROWS: list[tuple] = [
     ("analyze-markers-scalar-ref", MSET + "/markers_scalar_ref.yaml", 2, "horizon_reference must be three numbers"),
     ("analyze-markers-optional-maybe", MSET + "/markers_maybe.yaml", 2, "optional must be true or false"),
     ("analyze-markers-syntax", MSET + "/markers_syntax.yaml", 2, "not valid YAML"),
-    ("analyze-markers-deep", MSET + "/deep.yaml", 2, "deep.yaml", "solver"),
+    ("analyze-markers-deep", MSET + "/deep.yaml", 2, "deep.yaml"),
     ("solve-set-no-equals", SOLVE + " --set release1_time_s", 2, "argument --set: 'release1_time_s': expects NAME=VALUE"),
     ("solve-set-unknown", SOLVE + " --set colour=red", 2, "colour = 'red': unknown parameter"),
     ("solve-set-nan", SOLVE + " --set release1_time_s=nan", 2, "release1_time_s = 'nan': must be finite"),
@@ -247,7 +249,7 @@ ROWS: list[tuple] = [
      "'--angles-deg' = [-43.575, -85.825]: needs 3 values"),
     ("impact-config-missing", "impact " + IMPACT + " --config no_such", 2, "no configuration"),
     ("impact-config-list", "impact " + IMPACT + " --config {d}/list.yaml", 2, "top level must be a mapping, got list"),
-    ("impact-config-deep", "impact " + IMPACT + " --config {d}/deep.yaml", 2, "deep.yaml", "solver"),
+    ("impact-config-deep", "impact " + IMPACT + " --config {d}/deep.yaml", 2, "deep.yaml"),
     ("impact-lock-bad", "impact " + IMPACT + " --lock upper_arm", 2, "'--lock' = 'upper_arm': must be PROX:DIST"),
     ("launch-source-kind", "launch pipeline --source tape:x", 2, "source 'tape:x': expected KIND:TARGET"),
     ("launch-unknown-node", "launch pipeline --source bag:x.mcap --nodes bogus", 2, "unknown node(s) bogus"),
@@ -261,11 +263,10 @@ IDS = [row[0] for row in ROWS]
 assert len(IDS) == len(set(IDS)), "row ids must be unique"
 
 BRANCH_MARKS = {
-    "solver": "needs the solver branch: wheelchair_ros.yamlsafe.load_yaml bounds YAML depth in every loader",
     "bags": "needs the bags branch: bag metadata validated and confined, recover output checked",
     "recorder": "needs the recorder branch: launch --record refused before any node starts",
 }
-RUN_BEFORE_MERGE = {"solver", "bags"}
+RUN_BEFORE_MERGE = {"bags"}
 """Rows of these branches run (and xfail) before the merge; the others would start nodes today."""
 
 

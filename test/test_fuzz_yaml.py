@@ -19,6 +19,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hostile_cases import Case
 
 from wheelchair_ros.analysis.clinical import FIELDS, ClinicalParameters
 from wheelchair_ros.analysis.errors import AnalysisError
@@ -205,3 +206,15 @@ def test_search_axis_requests(axes, max_points):
     except RequestError:
         return
     assert math.prod(len(a.values) for a in built) == total <= max_points
+
+
+HOSTILE_CASES = [Case("fuzz (hypothesis)", what, "a value or the project's own error, never another exception", test)
+                 for what, test in [
+                     ("YAML guard: hostile shapes, arbitrary text and bytes", "test_the_guard_answers_a_value_or_yaml_error"),
+                     ("athlete/chair configuration file", "test_athlete_config_file"),
+                     ("request config_yaml", "test_request_config_yaml"),
+                     ("marker set file", "test_marker_set_file"),
+                     ("stroke parameter file", "test_stroke_parameter_file"),
+                     ("pipeline parameter file", "test_pipeline_parameter_file"),
+                     ("StrokeParameters request fields (to_request)", "test_stroke_parameters_requests"),
+                     ("SearchAxis request fields (grid_size, grid_axes)", "test_search_axis_requests")]]

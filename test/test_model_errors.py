@@ -151,7 +151,7 @@ def test_wrongly_shaped_sections(raw, path, value, fragment):
 def test_unreadable_yaml_is_a_config_error(tmp_path):
     path = tmp_path / "broken.yaml"
     path.write_text("segments: [\n")
-    with pytest.raises(ConfigError, match="broken.yaml: not valid YAML") as info:
+    with pytest.raises(ConfigError, match="broken.yaml:2:1: not valid YAML") as info:
         load_config(path)
     assert "\n" not in str(info.value)
 

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
+from hostile_cases import Case
 from ros_helpers import spawn, stop
 
 from wheelchair_ros.analysis.clinical import ClinicalParameters
@@ -128,13 +129,17 @@ def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
     assert "refused: config_yaml: expands to more than 100000 nodes" in done.stdout, done.stdout[-300:]
 
 
-@pytest.mark.parametrize("text, named", [
-    ("x: " + "a" * (MAX_CONFIG_YAML_BYTES + 1), f"config_yaml: larger than {MAX_CONFIG_YAML_BYTES} bytes"),
-    ("!!python/object/apply:os.system ['true']", "config_yaml:1:1: not valid YAML: could not determine a constructor"),
-    ("segments:\n\t- a", "config_yaml:2:1: not valid YAML: while scanning"),
-    ("- 1\n- 2", "config_yaml: expected a mapping, got list"),
-    ("body_mass: 70\nsegments: 7", "config_yaml: configuration needs a non-empty 'segments' list"),
-])
+BAD_CONFIG_YAML = [
+    ("too-large", "x: " + "a" * (MAX_CONFIG_YAML_BYTES + 1), f"config_yaml: larger than {MAX_CONFIG_YAML_BYTES} bytes"),
+    ("python-tag", "!!python/object/apply:os.system ['true']",
+     "config_yaml:1:1: not valid YAML: could not determine a constructor"),
+    ("tab-indented", "segments:\n\t- a", "config_yaml:2:1: not valid YAML: while scanning"),
+    ("top-level-list", "- 1\n- 2", "config_yaml: expected a mapping, got list"),
+    ("segments-7", "body_mass: 70\nsegments: 7", "config_yaml: configuration needs a non-empty 'segments' list"),
+]
+
+
+@pytest.mark.parametrize("text, named", [pytest.param(*row[1:], id=row[0]) for row in BAD_CONFIG_YAML])
 def test_bad_config_yaml_is_refused_with_the_reason(text, named):
     with pytest.raises(RequestError, match=named):
         request(config_yaml=text)
@@ -148,11 +153,15 @@ def test_inline_config_yaml_is_named_as_the_source():
 # ------------------------------------------------------------------ item 7: grid sizes
 
 
-@pytest.mark.parametrize("axes, total", [
-    ([(name, [], 0.0, 1.0, 128) for name in list(THESIS_SI)[:9]], 128 ** 9),
-    ([("release1_time", [], 0.05, 0.2, 200_000_000)], 200_000_000),
-    ([("release1_time", [], 0.05, 0.2, 2 ** 32 - 1), ("elbow_limit", [2.7, 2.8], 0.0, 0.0, 0)], 2 * (2 ** 32 - 1)),
-])
+HUGE_GRIDS = [
+    ("nine-axes-of-128", [(name, [], 0.0, 1.0, 128) for name in list(THESIS_SI)[:9]], 128 ** 9),
+    ("count-200000000", [("release1_time", [], 0.05, 0.2, 200_000_000)], 200_000_000),
+    ("count-2^32-1", [("release1_time", [], 0.05, 0.2, 2 ** 32 - 1), ("elbow_limit", [2.7, 2.8], 0.0, 0.0, 0)],
+     2 * (2 ** 32 - 1)),
+]
+
+
+@pytest.mark.parametrize("axes, total", [pytest.param(*row[1:], id=row[0]) for row in HUGE_GRIDS])
 def test_huge_grids_are_sized_exactly_and_refused_before_values_are_built(axes, total):
     """Item 7: nine axes of 128 wrapped int64 np.prod to a negative size; count 200000000 built
     1.9 GB before the refusal, 2**32-1 tried 32 GiB. The size is a Python int from the counts."""
@@ -184,18 +193,23 @@ def _piston_without(*names: str) -> str:
                    if not any(line.strip().startswith(f"{n}:") for n in names))
 
 
-@pytest.mark.parametrize("text, named", [
-    ("", "empty; a stroke parameter file states the ten parameters"),
-    ("# nothing but a comment\n", "empty; a stroke parameter file states the ten parameters"),
-    ("parameters:\n  release1_time_s: 0.17\n",
+BAD_PARAMETER_FILES = [
+    ("empty", "", "empty; a stroke parameter file states the ten parameters"),
+    ("only-a-comment", "# nothing but a comment\n", "empty; a stroke parameter file states the ten parameters"),
+    ("lacks-9-of-10", "parameters:\n  release1_time_s: 0.17\n",
      "missing 9 of the ten stroke parameters: wheel_speed_deg_s, hub_distance_m, hub_angle_deg, cycle_time_s, "
      "recovery_time_s, contact_angle_deg, release_angle_deg, elbow_limit_deg, upper_arm_end_deg"),
-    (PISTON.read_text().replace("parameters:", "parameter:"), "unknown key\\(s\\) 'parameter'; known keys: base"),
-    (_piston_without("elbow_limit_deg"), "missing 1 of the ten stroke parameters: elbow_limit_deg"),
-    ("parameters: [1, 2]\n", "'parameters' must be a mapping"),
-    ("- 1\n", "the top level must be a mapping \\(base, system, pushrim_radius_m, parameters, solver\\), got a list"),
-    (deep_yaml(), "nested deeper than 64 levels"),
-])
+    ("misspelt-section", PISTON.read_text().replace("parameters:", "parameter:"),
+     "unknown key\\(s\\) 'parameter'; known keys: base"),
+    ("lacks-1-of-10", _piston_without("elbow_limit_deg"), "missing 1 of the ten stroke parameters: elbow_limit_deg"),
+    ("section-a-list", "parameters: [1, 2]\n", "'parameters' must be a mapping"),
+    ("top-level-list", "- 1\n",
+     "the top level must be a mapping \\(base, system, pushrim_radius_m, parameters, solver\\), got a list"),
+    ("nested-500-deep", deep_yaml(), "nested deeper than 64 levels"),
+]
+
+
+@pytest.mark.parametrize("text, named", [pytest.param(*row[1:], id=row[0]) for row in BAD_PARAMETER_FILES])
 def test_incomplete_parameter_files_are_refused(tmp_path, text, named):
     """Item 10: an empty file, one lacking 9 of the 10 parameters and a misspelt section were
     solved as Piston Cycle 1."""
@@ -222,7 +236,9 @@ def test_a_file_naming_its_base_takes_the_rest_from_it(tmp_path):
         load_stroke_parameters(loop)
 
 
-@pytest.mark.parametrize("command", [["solve"], ["inverse", str(ROOT / "test" / "data" / "missing.csv"), "--phases", "3"]])
+@pytest.mark.parametrize("command", [pytest.param(["solve"], id="solve"),
+                                     pytest.param(["inverse", str(ROOT / "test" / "data" / "missing.csv"), "--phases", "3"],
+                                                  id="inverse")])
 def test_the_cli_reads_parameter_files_through_the_same_loader(tmp_path, capsys, command):
     path = _write(tmp_path, "parameter:\n  release1_time_s: 0.17\n")
     assert main([*command, "--params", str(path)]) == 2
@@ -254,6 +270,34 @@ def test_a_node_request_names_its_configuration(piston_solution):
 
 # ------------------------------------------------------------------ items 4-8 against the running node
 
+
+BURST_CALLS = [       # (what, StrokeParameters fields changed, a word of the answer)
+    ("config_name of 251 characters", {"config_name": "a" * 251}, "limit of 128"),
+    ("config_name of 300 characters", {"config_name": "b" * 300}, "limit of 128"),
+    ("config_name a path out of config/", {"config_name": "../../etc/passwd"}, "not a path"),
+    ("config_yaml nested 500 deep", {"config_yaml": deep_yaml()}, "nested deeper"),
+    ("config_yaml alias bomb (2 kB)", {"config_yaml": alias_bomb()}, "expands to more than"),
+    ("config_yaml above 64 kB", {"config_yaml": "a: " + "x" * (MAX_CONFIG_YAML_BYTES + 10)}, "larger than"),
+    ("config_yaml with a python tag", {"config_yaml": "!!python/object/apply:os.system ['true']"},
+     "could not determine a constructor"),
+    ("release1_time NaN", {"release1_time": float("nan")}, "release1_time"),
+    ("hub_distance infinite", {"hub_distance": float("inf")}, "hub_distance"),
+    ("lock_rule of 10000 characters", {"lock_rule": "r" * 10_000}, "limit of 128"),
+]
+BURST_GOALS = [       # (what, axes as (name, values, start, stop, count), base fields changed, a word of the message)
+    ("nine axes of 128 values", [(n, (), 0.0, 1.0, 128) for n in list(THESIS_SI)[:9]], {},
+     f"grid of {128 ** 9} points exceeds"),
+    ("an axis of count 200000000", [("release1_time", (), 0.05, 0.2, 200_000_000)], {}, "grid of 200000000 points"),
+    ("an axis of count 2^32-1", [("release1_time", (), 0.05, 0.2, 2 ** 32 - 1)], {}, f"grid of {2 ** 32 - 1} points"),
+    ("a NaN axis value", [("release1_time", (0.1, float("nan")))], {}, "must be finite"),
+    ("an axis range from -inf", [("release1_time", (), float("-inf"), 0.2, 3)], {}, "must be finite"),
+    ("an axis name of 10000 characters", [("r" * 10_000, (0.1,))], {}, "limit of 128"),
+    ("an axis given twice", [("release1_time", (0.1,)), ("release1_time", (0.2,))], {}, "given twice"),
+    ("no axes", [], {}, "at least one axis"),
+    ("a base with an alias-bomb config_yaml", [("release1_time", (0.1,))], {"config_yaml": alias_bomb()},
+     "expands to more than"),
+]
+BURST_TEST = "test_a_burst_of_hostile_requests_leaves_the_same_node_answering"
 
 DOOMED_CLIENT = """
 import math, sys
@@ -333,20 +377,10 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
         service = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
         until(service.service_is_ready, 90.0, "solve_stroke service")
-        hostile_calls = [
-            params(config_name="a" * 251), params(config_name="b" * 300), params(config_name="../../etc/passwd"),
-            params(config_yaml=deep_yaml()), params(config_yaml=alias_bomb()),
-            params(config_yaml="a: " + "x" * (MAX_CONFIG_YAML_BYTES + 10)),
-            params(config_yaml="!!python/object/apply:os.system ['true']"),
-            params(release1_time=float("nan")), params(hub_distance=float("inf")), params(lock_rule="r" * 10_000)]
-        futures = [service.call_async(SolveStroke.Request(parameters=p)) for p in hostile_calls]
+        futures = [service.call_async(SolveStroke.Request(parameters=params(**change))) for _, change, _ in BURST_CALLS]
         until(lambda: all(f.done() for f in futures), 120.0, "answers to the hostile calls")
-        replies = [f.result() for f in futures]
-        assert not any(r.success for r in replies)
-        for reply, word in zip(replies, ["limit of 128", "limit of 128", "not a path", "nested deeper",
-                                         "expands to more than", "larger than", "could not determine a constructor",
-                                         "release1_time", "hub_distance", "limit of 128"]):
-            assert word in reply.message, reply.message
+        for (what, _, word), f in zip(BURST_CALLS, futures):
+            assert not f.result().success and word in f.result().message, (what, f.result().message)
 
         search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
         until(search.server_is_ready, 30.0, "search action server")
@@ -354,27 +388,14 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         def axis(name, values=(), start=0.0, stop=0.0, count=0):
             return SearchAxis(name=name, values=list(values), start=start, stop=stop, count=count)
 
-        hostile_goals = [
-            [axis(n, start=0.0, stop=1.0, count=128) for n in list(THESIS_SI)[:9]],
-            [axis("release1_time", start=0.05, stop=0.2, count=200_000_000)],
-            [axis("release1_time", start=0.05, stop=0.2, count=2 ** 32 - 1)],
-            [axis("release1_time", values=[0.1, float("nan")])],
-            [axis("release1_time", start=float("-inf"), stop=0.2, count=3)],
-            [axis("r" * 10_000, values=[0.1])],
-            [axis("release1_time", values=[0.1]), axis("release1_time", values=[0.2])],
-            [],
-            [axis("release1_time", values=[0.1])]]
-        goals = [SearchMotionSpace.Goal(base=params(), axes=a) for a in hostile_goals]
-        goals[-1].base = params(config_yaml=alias_bomb())
+        goals = [SearchMotionSpace.Goal(base=params(**base), axes=[axis(*a) for a in axes]) for _, axes, base, _ in BURST_GOALS]
         sent = [search.send_goal_async(g) for g in goals]
         until(lambda: all(f.done() for f in sent), 60.0, "goal responses")
         results = [h.result().get_result_async() for h in sent]
         until(lambda: all(f.done() for f in results), 60.0, "results of the hostile goals")
-        for res, word in zip(results, [f"grid of {128 ** 9} points exceeds", "grid of 200000000 points",
-                                       f"grid of {2 ** 32 - 1} points", "must be finite", "must be finite",
-                                       "limit of 128", "given twice", "at least one axis", "expands to more than"]):
-            assert res.result().status == GoalStatus.STATUS_ABORTED and word in res.result().result.message, \
-                res.result().result.message
+        for (what, _, _, word), res in zip(BURST_GOALS, results):
+            r = res.result()
+            assert r.status == GoalStatus.STATUS_ABORTED and word in r.result.message, (what, r.result.message)
         search.destroy()                       # the next client to go is the only one
 
         profile = tmp_path / "short_lease.xml"
@@ -418,3 +439,35 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         rc, out = stop(solver, signal.SIGINT, 20.0)
     assert rc == 0, out[-3000:]
     assert out.count("(refused_request)") == 1 and "Traceback" not in out, out[-3000:]
+
+
+HOSTILE_CASES = (
+    [Case("stroke_solver request", f"config_name of {n} characters", "RequestError naming the limit of 128",
+          f"test_a_long_config_name_is_refused_with_the_limit[{n}]") for n in (251, 255, 300, 5000)]
+    + [Case("stroke_solver request", f"{f} of 100000 characters", "RequestError naming the limit",
+            f"test_long_option_strings_are_refused_with_the_limit[{f}]") for f in ("lock_rule", "limit_policy")]
+    + [Case("stroke_solver request", "config_name with a NUL byte", "RequestError: no such file",
+            "test_a_config_name_with_a_nul_byte_is_a_request_error"),
+       Case("stroke_solver request", "config_yaml nested 500 levels deep", "RequestError: nested deeper than 64 levels",
+            "test_deeply_nested_config_yaml_is_refused_not_a_recursion_error"),
+       Case("YAML guard", "2 kB alias bomb (billion laughs)", "YamlError: expands to more than 100000 nodes",
+            "test_the_guard_refuses_an_alias_bomb"),
+       Case("stroke_solver request", "config_yaml alias bomb under a 512 MiB cap", "RequestError in about a second",
+            "test_an_alias_bomb_request_is_refused_under_a_memory_cap")]
+    + [Case("stroke_solver request", f"config_yaml: {row[0]}", f"RequestError: {row[2]}",
+            f"test_bad_config_yaml_is_refused_with_the_reason[{row[0]}]") for row in BAD_CONFIG_YAML]
+    + [Case("stroke_solver search grid", row[0], f"refused before values are built: grid of {row[2]} points",
+            f"test_huge_grids_are_sized_exactly_and_refused_before_values_are_built[{row[0]}]") for row in HUGE_GRIDS]
+    + [Case("stroke parameter file", row[0], "ConfigError naming the file and the missing/unknown keys",
+            f"test_incomplete_parameter_files_are_refused[{row[0]}]") for row in BAD_PARAMETER_FILES]
+    + [Case("stroke parameter file", "a file naming itself as its base", "ConfigError: names itself as a base",
+            "test_a_file_naming_its_base_takes_the_rest_from_it")]
+    + [Case("CLI " + c, "--params with a misspelt section (parameter:)", "exit 2, one line naming the unknown key",
+            f"test_the_cli_reads_parameter_files_through_the_same_loader[{c}]") for c in ("solve", "inverse")]
+    + [Case("stroke_solver burst (node process)", f"solve_stroke: {what}", f"success=false naming {word!r}", BURST_TEST)
+       for what, _, word in BURST_CALLS]
+    + [Case("stroke_solver burst (node process)", f"search goal: {what}", f"ABORTED naming {word!r}", BURST_TEST)
+       for what, _, _, word in BURST_GOALS]
+    + [Case("stroke_solver burst (node process)", "search client SIGKILLed during a 1000-point search",
+            "search stopped (abandoned_search on /diagnostics), next goal accepted and succeeds; same PID; good "
+            "request equals the in-process solve", BURST_TEST)])
