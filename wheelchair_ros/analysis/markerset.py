@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
 from wheelchair_ros.analysis.trial import Trial
@@ -63,19 +62,16 @@ class MarkerSet:
 def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     """Load a marker-set YAML file (default: ``config/markers_thesis.yaml``)."""
     from wheelchair_ros.share import DataNotFoundError, config_file
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
 
     try:
         path = config_file("markers_thesis.yaml" if path is None else path)
     except DataNotFoundError as exc:
         raise MarkerSetError(str(path), str(exc)) from None
     try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MarkerSetError(str(path), f"cannot read: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise MarkerSetError(str(path), f"not UTF-8 text: {exc.reason} at byte {exc.start}") from exc
-    except yaml.YAMLError as exc:
-        raise MarkerSetError(str(path), f"not valid YAML: {' '.join(str(exc).split())}") from exc
+        doc = read_yaml(path)
+    except YamlError as exc:
+        raise MarkerSetError(str(path), exc.located_problem) from None
     if not isinstance(doc, dict) or not isinstance(doc.get("roles"), dict):
         raise MarkerSetError(str(path), "expected a mapping with a 'roles' mapping")
     roles = {}
@@ -104,7 +100,7 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
     raw_ref = doc.get("horizon_reference", (-1.0, 0.0, 0.0))
     try:
         ref = tuple(float(v) for v in raw_ref)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise MarkerSetError(str(path), f"horizon_reference must be three numbers, got {raw_ref!r}") from None
     if len(ref) != 3 or not np.all(np.isfinite(ref)) or not np.any(ref):
         raise MarkerSetError(str(path), f"horizon_reference must be a finite, non-zero 3-vector, got {ref}")
