@@ -83,5 +83,7 @@ def test_cli_lock_family_table_json_and_plot(tmp_path, capsys):
     assert data["success"] and len(data["lock_family"]["members"]) == 6
     # regression baseline: 0.1225 s, as in test_thesis_lock_loss_needs_a_late_lock (6 samples here, so looser)
     assert data["lock_family"]["thesis_lock_time_s"] == pytest.approx(0.1225, abs=5e-3)
-    assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "1"]) == 2
+    with pytest.raises(SystemExit) as stop:          # an argparse error: one line, exit 2
+        main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "1"])
+    assert stop.value.code == 2
     assert "--family-samples" in capsys.readouterr().err
