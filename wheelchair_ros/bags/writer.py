@@ -9,16 +9,85 @@ read it. Chunks are zstd-compressed and close by one of two rules:
 * offline (``flush_interval=None``: sample bags, recovered files, test fixtures): chunks close only when
   they reach ``chunk_size`` and at ``close()``, never by clock, so the same messages give the same
   bytes however long the writing takes (nothing else in the file depends on the clock either).
+
+A full disk never leaves a broken file (live writing): after every flush the file keeps
+``reserve`` bytes allocated past its end (``posix_fallocate``; the file reads as zeros there until
+written). When that reservation fails (ENOSPC, EDQUOT, or EFBIG under ``RLIMIT_FSIZE``) the file is
+finished at once into the space it still holds, with every message written so far, and
+:class:`DiskFull` is raised. Should a write fail mid-chunk after all, the file is cut back to its
+last complete flush (``wheelchair-ros bag recover`` then restores its index).
 """
 
 from __future__ import annotations
 
+import errno
+import os
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
 from wheelchair_ros.bags.definitions import complete_definition, normalise
+
+
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+RESERVE_BASE = 1 << 20      # [bytes] kept allocated past the end of a live file: chunks written between
+RESERVE_PER_CHUNK = 256     # two flushes, then the summary (its chunk index grows by ~200 bytes a chunk)
+
+
+class DiskFull(RuntimeError):
+    """The disk (or the file size limit) is full: the file was closed with the messages it holds.
+
+    ``finished``: the file is a complete MCAP; if False it ends at its last flush without its
+    index (``bag recover`` on a disk with space restores it)."""
+
+    def __init__(self, path: Path, error: OSError, messages: int, finished: bool):
+        self.path, self.error, self.messages, self.finished = path, error, messages, finished
+        tail = (f"the file is closed with the {messages} messages written before"
+                if finished else f"the file ends at its last flush ({messages} messages) without its index: "
+                                 f"run `wheelchair-ros bag recover` on it where there is space")
+        super().__init__(f"disk full: cannot write {path} ({error.strerror}); {tail}")
+
+
+class _FileStream:
+    """The file an MCAP writer writes into: unbuffered (``os.write`` until all is written), so
+    ``pos`` is exactly what reached the file."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.pos = 0
+        self.closed = False
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            view = view[n:]
+            self.pos += n
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        if not self.closed:
+            os.close(self.fd)
+            self.closed = True
+
+
+@dataclass(frozen=True)
+class _Flushed:
+    """What the file held at its last complete flush."""
+
+    pos: int = 0
+    message_count: int = 0
+    counts: dict = field(default_factory=dict)
+    first_time_ns: int | None = None
+    last_time_ns: int | None = None
 
 
 class BagWriter:
@@ -31,13 +100,24 @@ class BagWriter:
     def __init__(self, path: str | Path, *, flush_interval: float | None = 0.5, chunk_size: int = 1 << 20):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
+        self._file = _FileStream(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library="wheelchair_ros")
+        self.flush_interval = flush_interval
+        self._chunks = 0
+        self._flushed = _Flushed()
+        try:
+            self._writer.start(profile="ros2", library="wheelchair_ros")
+            self._reserve()
+        except OSError as exc:
+            self._file.close()
+            self.path.unlink()
+            if exc.errno in DISK_FULL_ERRNOS:
+                raise DiskFull(self.path, exc, 0, finished=False) from exc
+            raise
+        self._flushed = _Flushed(self._file.pos)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
-        self.flush_interval = flush_interval
         self._last_flush = time.monotonic()
         self.message_count = 0
         self.counts: dict[str, int] = {}
@@ -63,10 +143,13 @@ class BagWriter:
         self.qos[topic] = offered_qos_profiles
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
-        """Append one serialized message of a registered topic."""
-        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns, data=data,
-                                 publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-                                 sequence=self._sequence[topic])
+        """Append one serialized message of a registered topic (:class:`DiskFull` when the disk is)."""
+        try:
+            self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns, data=data,
+                                     publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                                     sequence=self._sequence[topic])
+        except OSError as exc:
+            self._failed(exc)
         self._sequence[topic] += 1
         self.counts[topic] += 1
         self.message_count += 1
@@ -83,12 +166,40 @@ class BagWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Close the open chunk and push it to the file."""
+        """Close the open chunk and push it to the file; live, keep the reserve allocated past it."""
         if self._file.closed:
             return
-        self._writer.flush()
-        self._file.flush()
+        try:
+            self._writer.flush()
+        except OSError as exc:
+            self._failed(exc)
+        if self._file.pos != self._flushed.pos:
+            self._chunks += 1
+        self._flushed = _Flushed(self._file.pos, self.message_count, dict(self.counts),
+                                 self.first_time_ns, self.last_time_ns)
         self._last_flush = time.monotonic()
+        try:
+            self._reserve()
+        except OSError as exc:
+            if exc.errno not in DISK_FULL_ERRNOS:
+                raise
+            self.close()             # into the reserve of the last flush: a complete file
+            raise DiskFull(self.path, exc, self.message_count, finished=True) from exc
+
+    def _reserve(self) -> None:
+        if self.flush_interval is not None:
+            os.posix_fallocate(self._file.fd, self._file.pos, RESERVE_BASE + RESERVE_PER_CHUNK * self._chunks)
+
+    def _failed(self, exc: OSError):
+        """A write failed: on a full disk cut the file back to its last flush and raise :class:`DiskFull`."""
+        if exc.errno not in DISK_FULL_ERRNOS:
+            raise exc
+        done = self._flushed
+        os.ftruncate(self._file.fd, done.pos)
+        self._file.close()
+        self.message_count, self.counts = done.message_count, dict(done.counts)
+        self.first_time_ns, self.last_time_ns = done.first_time_ns, done.last_time_ns
+        raise DiskFull(self.path, exc, done.message_count, finished=False) from exc
 
     @property
     def size(self) -> int:
@@ -100,9 +211,14 @@ class BagWriter:
         return list(self._channels)
 
     def close(self) -> None:
+        """Finish the file (summary and index); the reserve past its end is given back."""
         if self._file.closed:
             return
-        self._writer.finish()
+        try:
+            self._writer.finish()
+        except OSError as exc:
+            self._failed(exc)
+        os.ftruncate(self._file.fd, self._file.pos)
         self._file.close()
 
     def __enter__(self) -> BagWriter:
