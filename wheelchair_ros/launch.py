@@ -15,6 +15,15 @@ launch when it ends for good: exiting cleanly (a bag at its end: 0, or 3 with da
 failing with no restart left (:data:`EXIT_FAILED`, the reason in one line). Shutdown (Ctrl-C,
 SIGTERM, or that end) stops children in :data:`SHUTDOWN_ORDER` with SIGINT (SIGTERM after a
 failure), so the source stops first and the recorder, started first, closes its bag last.
+
+A node with ``standby`` (the recorder) also has a warm standby process (``--standby``, see
+:mod:`wheelchair_ros.nodes.recorder`): subscribed, not writing. When the recorder dies the standby
+continues the same bag within tens of milliseconds (the kernel frees the bag's lock) and becomes
+the recorder, and the launcher starts a new standby (each death counts as a restart). Without a
+standby alive, the restarted recorder continues the same bag too: a launch writes one bag directory.
+
+Before anything starts, :func:`check_params_file` and :func:`check_record_dir` refuse a params file
+that rcl cannot parse and a ``--record`` place where no directory can be made, in one line each.
 """
 
 from __future__ import annotations
@@ -48,6 +57,7 @@ PIPELINE_ORDER = ("recorder", "filter_projection", "kinematics", "stroke_solver"
 # stopped upstream first, so each stage takes in what the one before sent; the recorder closes last
 SHUTDOWN_ORDER = ("marker_source", "player", "filter_projection", "kinematics", "stroke_solver", "recorder")
 EXIT_COMPLETE, EXIT_FAILED, EXIT_GAPS = 0, 1, 3   # 3: the run completed, but data is missing (named)
+EXIT_USAGE = 2    # the launch cannot start (a params file rcl cannot parse): nothing was started
 # EXIT_CONFIG (2, from runtime): a child's configuration or input error; never restarted, the launch fails
 RAW_MARKER_SUBSCRIBERS = ("recorder", "filter_projection")
 # topics each node publishes and subscribes (relative to the namespace); the source waits for them
@@ -56,6 +66,7 @@ PUBLISHES = {"marker_source": ("markers/raw", "/diagnostics"),
              "kinematics": ("angles", "energies", "events", "cycles", "stick_figure")}
 SUBSCRIBES = {"filter_projection": ("markers/raw",), "kinematics": ("sagittal",), "stroke_solver": ("cycles",)}
 SOURCE_WAIT_TIMEOUT = 120.0   # [s] a loaded machine may take tens of seconds to start five Python nodes
+COLD_RESTART_STANDBY_DELAY = 3.0  # [s] after a restart without a standby, before a new standby is started
 
 
 class LaunchError(RuntimeError):
@@ -73,6 +84,7 @@ class NodeSpec:
     max_restarts: int = 3
     ends_launch: bool = False      # its end for good (clean, or failed with no restart left) ends the launch
     stop_timeout: float = 10.0     # [s] after SIGINT before SIGKILL
+    standby: bool = False          # keep a warm standby process (``--standby``) that continues its work
 
     def __post_init__(self) -> None:
         if not self.module:
@@ -135,13 +147,17 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
         raise LaunchError(f"node(s) {', '.join(missing)} are not installed in this version")
     if "recorder" in names and not record:
         raise LaunchError("the recorder needs --record DIR")
+    if "recorder" in names:
+        check_record_dir(record)
     names.sort(key=lambda n: PIPELINE_ORDER.index(n) if n in PIPELINE_ORDER else len(PIPELINE_ORDER))
     specs = []
     for name in names:
         params: dict = {}
         if name == "recorder":
+            from wheelchair_ros.bags.recording import fresh_name
+
             stem = Path(spec.target).stem if spec.kind in ("bag", "file") else spec.kind
-            params["output"] = str(Path(record) / f"{stem}_{time.strftime('%Y%m%d_%H%M%S', time.gmtime())}")
+            params["output"] = str(fresh_name(Path(record) / f"{stem}_{time.strftime('%Y%m%d_%H%M%S', time.gmtime())}"))
         if markers and name in MARKER_SET_NODES:
             params["marker_set"] = markers
         if name == "marker_source":
@@ -154,9 +170,40 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
                     params.setdefault("wait_for_graph", graph_requirements(names))
                 params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         is_source = name == "marker_source"
-        specs.append(NodeSpec(name, params, ends_launch=is_source,
+        specs.append(NodeSpec(name, params, ends_launch=is_source, standby=name == "recorder",
                               stop_timeout=10.0 + (END_TIMEOUT if is_source else 0.0)))
     return specs
+
+
+def check_record_dir(record: str | Path) -> None:
+    """Raise :class:`LaunchError` (one line) unless a bag directory can be made under ``record``:
+    its nearest existing ancestor must be a directory where a directory can be created (tried)."""
+    import tempfile
+
+    target = Path(record).absolute()
+    existing = next(p for p in (target, *target.parents) if p.exists())
+    if not existing.is_dir():
+        raise LaunchError(f"--record {record}: {existing} is not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".record_check_", dir=existing))
+    except OSError as exc:
+        raise LaunchError(f"--record {record}: cannot create a directory in {existing} "
+                          f"({exc.strerror or exc})") from None
+
+
+def check_params_file(path: str | Path | None) -> None:
+    """Raise :class:`LaunchError` (one line: the file and what is wrong) unless rcl parses ``path``
+    as a ROS parameter file, as each node would at its start."""
+    if not path:
+        return
+    f = Path(path)
+    if not f.is_file():
+        raise LaunchError(f"--params-file {path}: {'not a file' if f.exists() else 'no such file'}")
+    from wheelchair_ros.nodes.runtime import ros_arguments_problem
+
+    problem = ros_arguments_problem(["--ros-args", "--params-file", str(path)])
+    if problem:
+        raise LaunchError(problem)
 
 
 def graph_requirements(names: Sequence[str]) -> list[str]:
@@ -194,6 +241,9 @@ class _Child:
     restarts: int = 0
     reader: threading.Thread | None = None
     last_error: str = ""           # the message of its last ERROR/FATAL log line
+    standby: subprocess.Popen | None = None     # its warm standby process (``spec.standby``)
+    standby_reader: threading.Thread | None = None
+    standby_due: float = float("inf")           # [monotonic s] when to start a standby (none is running)
 
 
 def _end_with_parent() -> None:
@@ -233,34 +283,85 @@ class Launcher:
             self.out.write(f"[{name}] {line}\n")
             self.out.flush()
 
-    def command(self, spec: NodeSpec) -> list[str]:
+    def command(self, spec: NodeSpec, standby: bool = False) -> list[str]:
         return [sys.executable, "-m", spec.module, rosenv.DISCOVERY_OPTION, self.discovery_range,
-                *ros_args(spec.params, self.params_file)]
+                *(["--standby"] if standby else []), *ros_args(spec.params, self.params_file)]
 
-    def _spawn(self, spec: NodeSpec) -> subprocess.Popen:
+    def _spawn(self, spec: NodeSpec, standby: bool = False) -> subprocess.Popen:
         env = rosenv.ros_environment(discovery_range=self.discovery_range)
         env["PYTHONUNBUFFERED"] = "1"
-        proc = subprocess.Popen(self.command(spec), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, start_new_session=True, preexec_fn=_end_with_parent)
-        self.say("launch", f"started {spec.name} (pid {proc.pid})")
+        proc = subprocess.Popen(self.command(spec, standby), env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                                preexec_fn=_end_with_parent)
+        self.say("launch", f"started {spec.name}{' standby' if standby else ''} (pid {proc.pid})")
         return proc
 
-    def _pipe(self, child: _Child) -> None:
-        for line in child.proc.stdout:
+    def _pipe(self, child: _Child, proc: subprocess.Popen) -> None:
+        for line in proc.stdout:
             line = line.rstrip("\n")
             if line.startswith(("[ERROR]", "[FATAL]")):
                 child.last_error = line.split("]: ", 1)[-1]
             self.say(child.spec.name, line)
 
-    def _watch(self, child: _Child) -> None:
-        child.reader = threading.Thread(target=self._pipe, args=(child,), daemon=True)
-        child.reader.start()
+    def _watch(self, child: _Child, proc: subprocess.Popen | None = None) -> threading.Thread:
+        reader = threading.Thread(target=self._pipe, args=(child, proc or child.proc), daemon=True)
+        reader.start()
+        if proc is None:
+            child.reader = reader
+        return reader
 
     def start(self) -> None:
         for spec in self.specs:
             child = _Child(spec, self._spawn(spec))
+            if spec.standby and spec.max_restarts > 0:
+                child.standby_due = 0.0       # started by supervise, after every node
             self.children.append(child)
             self._watch(child)
+
+    def _tend_standby(self, child: _Child) -> None:
+        """Start a standby when one is due; notice one that ended."""
+        if child.standby is None:
+            if time.monotonic() >= child.standby_due and not self.stop.is_set():
+                child.standby = self._spawn(child.spec, standby=True)
+                child.standby_reader = self._watch(child, child.standby)
+                child.standby_due = float("inf")
+            return
+        rc = child.standby.poll()
+        if rc is None:
+            return
+        how = f"signal {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
+        child.standby = None
+        name = child.spec.name
+        if rc == EXIT_CONFIG:
+            self.say("launch", f"{name} standby stopped with a configuration or input error (exit code "
+                               f"{EXIT_CONFIG}, its error line is above); shutting the pipeline down")
+            self._fail(child, f"configuration or input error (exit code {EXIT_CONFIG}), not restarted")
+            self.aborted = True
+            self.stop.set()
+        elif rc == 0:
+            self.say("launch", f"{name} standby ended (exit code 0): the bag is closed")
+        elif child.restarts < child.spec.max_restarts:
+            child.restarts += 1
+            child.standby_due = time.monotonic() + self.restart_delay
+            self.say("launch", f"{name} standby died ({how}); starting a new one "
+                               f"({child.restarts} of {child.spec.max_restarts})")
+        else:
+            self.say("launch", f"{name} standby died ({how}) and is not replaced (restarts used up)")
+
+    def _promote(self, child: _Child, how: str) -> None:
+        """The node died with its standby alive: the standby has continued its work."""
+        name = child.spec.name
+        pid = child.standby.pid
+        child.proc, child.reader, child.standby = child.standby, child.standby_reader, None
+        self.restarted[name] = self.restarted.get(name, 0) + 1
+        if child.restarts < child.spec.max_restarts:
+            child.restarts += 1
+            child.standby_due = time.monotonic() + self.restart_delay
+            more = f"a new standby follows ({child.restarts} of {child.spec.max_restarts})"
+        else:
+            more = "no restart left for a new standby"
+        self.say("launch", f"{name} died ({how}); its warm standby (pid {pid}) continues its work; {more}; "
+                           f"the other nodes keep running")
 
     def _exited(self, child: _Child, rc: int) -> None:
         how = f"signal {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
@@ -275,6 +376,8 @@ class Launcher:
         if rc == 0:
             self.say("launch", f"{child.spec.name} exited ({how})")
             self.children.remove(child)
+            if child.standby is not None and child.standby.poll() is None:
+                os.killpg(child.standby.pid, signal.SIGTERM)     # nothing left to stand by for
             return
         name = child.spec.name
         if rc == EXIT_CONFIG:
@@ -284,14 +387,19 @@ class Launcher:
             self.aborted = True
             self.stop.set()
             return
+        if child.spec.standby and child.standby is not None and child.standby.poll() is None:
+            self._promote(child, how)
+            return
         if child.spec.restart and child.restarts < child.spec.max_restarts:
             child.restarts += 1
-            self.restarted[child.spec.name] = child.restarts
-            self.say("launch", f"{child.spec.name} died ({how}); restarting "
+            self.restarted[name] = self.restarted.get(name, 0) + 1
+            self.say("launch", f"{name} died ({how}); restarting "
                                f"({child.restarts} of {child.spec.max_restarts}); the other nodes keep running")
             time.sleep(self.restart_delay)
-            child.proc = self._spawn(child.spec)
+            child.proc = self._spawn(child.spec, standby=child.spec.standby)   # a standby continues the work
             self._watch(child)
+            if child.spec.standby:
+                child.standby_due = time.monotonic() + COLD_RESTART_STANDBY_DELAY
             return
         used = f"{child.restarts} restart{'s' if child.restarts != 1 else ''} used"
         self._fail(child, f"died ({how}) and was not restarted ({used})"
@@ -308,11 +416,24 @@ class Launcher:
         self.failed.append(child.spec.name)
         self.why.setdefault(child.spec.name, why)
         self.children.remove(child)
+        for proc in (child.standby, child.proc):        # one of them may still run
+            if proc is not None and proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGTERM)
+                    proc.wait(child.spec.stop_timeout)
+                except ProcessLookupError:
+                    pass
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
 
     def supervise(self) -> None:
         """Watch the children until :attr:`stop` is set or none is left."""
         while not self.stop.is_set() and self.children:
             for child in list(self.children):
+                self._tend_standby(child)
+                if child not in self.children:
+                    continue
                 rc = child.proc.poll()
                 if rc is not None:
                     self._exited(child, rc)
@@ -340,11 +461,31 @@ class Launcher:
                 except ProcessLookupError:
                     pass
 
+        def stop_standby(child: _Child, sig: int) -> None:
+            """A standby stops first, so it never takes over from the node stopping after it."""
+            standby = child.standby
+            if standby is None:
+                return
+            if standby.poll() is None:
+                try:
+                    os.killpg(standby.pid, sig)
+                    standby.wait(child.spec.stop_timeout)
+                except ProcessLookupError:
+                    pass
+                except subprocess.TimeoutExpired:
+                    os.killpg(standby.pid, signal.SIGKILL)
+                    standby.wait()
+            if child.standby_reader is not None:
+                child.standby_reader.join(timeout=2.0)
+            child.standby = None
+
         ordered = sorted(self.children, key=rank)
         if self.aborted:
             for child in ordered:
+                stop_standby(child, signal.SIGTERM)
                 signal_child(child, signal.SIGTERM)
         for child in ordered:
+            stop_standby(child, signal.SIGINT)
             timeout = child.spec.stop_timeout
             if child.proc.poll() is None:
                 if not self.aborted:
@@ -370,11 +511,17 @@ class Launcher:
         shut down. Returns 0 when every stage took in every frame, 3 when the run completed with data
         missing (a restarted node, a gap the source named, the hang guard), 1 when a node failed for
         good (restarts used up, or a configuration or input error: exit code 2 of a node); the last
-        line names each failed node and why."""
+        line names each failed node and why. A params file rcl cannot parse: one line, nothing started,
+        :data:`EXIT_USAGE`."""
         def interrupt(signum, frame) -> None:
             self.interrupted = signal.Signals(signum).name
             self.stop.set()
 
+        try:
+            check_params_file(self.params_file)
+        except LaunchError as exc:
+            print(f"launch: {exc}", file=sys.stderr, flush=True)
+            return EXIT_USAGE
         previous = {s: signal.signal(s, interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.start()
@@ -412,6 +559,7 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
 
     from wheelchair_ros.nodes import runtime
 
+    check_params_file(params_file)
     argv = [sys.argv[0], "--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
     _, stop = runtime.init(argv)
     nodes = []
@@ -427,11 +575,7 @@ def run_one_process(specs: Sequence[NodeSpec], params_file: str | Path | None = 
     except runtime.ConfigError as exc:
         import rclpy
 
-        for node in nodes:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
+        runtime.destroy_quietly(nodes, exc)
         if rclpy.ok():
             rclpy.shutdown()
         print(f"[{name or 'launch'}] {exc}", file=sys.stderr, flush=True)

@@ -49,10 +49,6 @@ STICK_STYLE = (("arm", (0.9, 0.6, 0.1), 0.02), ("wheel", (0.3, 0.3, 0.3), 0.01),
                ("wrist_path", (0.8, 0.2, 0.2), 0.005))   # marker namespace, colour, line width [m]
 
 
-class ParameterError(ValueError):
-    """A node parameter outside its choices."""
-
-
 def stick_figure_message(frame_id: str, stamp_ns: int, lists: list[np.ndarray]):
     """visualization_msgs/MarkerArray: arm, wheel, pushrim and wrist path (``lists``: (k, 3) lab
     points each, in :data:`STICK_STYLE` order) as LINE_STRIP markers."""
@@ -95,6 +91,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_ros.nodes.filter_projection import marker_set_from_parameter
     from wheelchair_ros.nodes.flow import ProgressReporter
     from wheelchair_ros.nodes.qos import declare_qos
+    from wheelchair_ros.nodes.runtime import ConfigError
 
     def header_of(raw: bytes) -> Header:
         stamp, frame_id = header_fields(raw)
@@ -114,7 +111,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             for name, value, choices in (("rate_estimate", self.rate_estimate, STREAMING_DIFFERENCES),
                                          ("wheel_speed", self.wheel_speed, WHEEL_SPEED_DEFINITIONS)):
                 if value not in choices:
-                    raise ParameterError(f"parameter {name} {value!r}: choose one of {', '.join(choices)}")
+                    raise ConfigError(f"parameter {name} {value!r}: choose one of {', '.join(choices)}")
             self.stick_rate = float(self.declare_parameter("stick_figure_rate", 30.0).value)
             self.path = deque(maxlen=int(self.declare_parameter("wrist_path_frames", 120).value))
             qos_in = declare_qos(self, "sagittal", "reliable")
@@ -266,11 +263,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ros.nodes.runtime import run_nodes
 
-    try:
-        return run_nodes([make_node], argv, executor_kind="events")   # message rate: bench/bench_executors.py
-    except ParameterError as exc:      # say which parameter, exit like a CLI error
-        print(f"kinematics: {exc}", file=sys.stderr)
-        return 2
+    return run_nodes([make_node], argv, executor_kind="events")   # message rate: bench/bench_executors.py
 
 
 if __name__ == "__main__":

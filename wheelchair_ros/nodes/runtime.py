@@ -11,7 +11,8 @@ configuration or input error that no restart can cure: an unreadable file or bag
 spec, a parameter that contradicts the data. A node signals it by raising :class:`ConfigError`
 (while it is built or in a callback: the process prints one line ``NODE: reason``, no traceback)
 or, from a thread, by logging the reason once and calling ``stop.finish(EXIT_CONFIG, reason)``. A
-launcher never restarts it.
+launcher never restarts it. ROS arguments rcl cannot parse (a missing or malformed
+``--params-file``) are such an error too: one line naming the file and what is wrong.
 
 CPU policy (``--cpu-policy normal|batch|idle``, Linux): nodes whose work is throughput, not latency
 (the recorder, the stroke solver) run ``batch`` by default. They keep their full share of the CPU
@@ -22,7 +23,9 @@ when they wake; on 2 cores at 1 kHz that took the pipeline's p99 latency from 30
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -97,6 +100,43 @@ def apply_cpu_policy(policy: str) -> str:
     return policy
 
 
+def ros_arguments_problem(args: Sequence[str]) -> str:
+    """What rcl finds wrong in ``args`` (``--ros-args ...``), '' when it parses them: rcl's own
+    parser on a throwaway context, its log line kept quiet."""
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    context = rclpy.Context()
+    try:
+        with _quiet_rcl():
+            rclpy.init(args=["check", *args], context=context)
+    except _rclpy.RCLError as exc:
+        return rcl_error_text(exc)
+    rclpy.shutdown(context=context)
+    return ""
+
+
+@contextlib.contextmanager
+def _quiet_rcl():
+    """rcl's own log line for arguments it cannot parse is kept quiet: the error says it once."""
+    import rclpy.logging
+
+    level = rclpy.logging.get_logger_level("rcl")
+    rclpy.logging.set_logger_level("rcl", rclpy.logging.LoggingSeverity.FATAL)
+    try:
+        yield
+    finally:
+        rclpy.logging.set_logger_level("rcl", level)
+
+
+def rcl_error_text(exc: Exception) -> str:
+    """rcl's argument error in one line: ``--params-file F: why`` without rcl's source locations."""
+    text = " ".join(str(exc).split())
+    text = re.sub(r",? at /\S+:\d+", "", text).removeprefix("failed to initialize rcl: ")
+    m = re.match(r"Couldn't parse params file: '(--params-file [^']*)'\. Error: (.*)", text)
+    return f"{m.group(1)}: cannot be read as ROS parameters ({m.group(2).rstrip('. ')})" if m else text
+
+
 def init(argv: Sequence[str], cpu_policy: str = "normal") -> tuple[list[str], StopEvent]:
     """Apply the CPU policy, the project's ROS environment, ``rclpy.init`` and signal handling.
 
@@ -111,7 +151,13 @@ def init(argv: Sequence[str], cpu_policy: str = "normal") -> tuple[list[str], St
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    try:
+        with _quiet_rcl():
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:      # ROS arguments rcl cannot parse: no retry helps
+        raise ConfigError(rcl_error_text(exc)) from None
     stop = StopEvent()
     stop.cpu_policy = applied
 
@@ -195,9 +241,9 @@ def run_nodes(factories: Sequence[Callable[[threading.Event], object]],
     Each factory gets the stop event, so a node that is done (a finished bag source) can end
     the process by setting it. ``cpu_policy`` is the default of ``--cpu-policy``.
     """
-    _, stop = init(sys.argv if argv is None else argv, cpu_policy)
     nodes: list = []
     try:
+        _, stop = init(sys.argv if argv is None else argv, cpu_policy)
         for factory in factories:
             nodes.append(factory(stop))
         code = spin_until(nodes, stop, executor_kind)
@@ -223,14 +269,30 @@ def _config_error(factories, nodes, exc: ConfigError) -> int:
     import rclpy
 
     print(f"{_name(factories)}: {exc}", file=sys.stderr, flush=True)
-    for node in nodes:
-        try:
-            node.destroy_node()
-        except Exception:        # already destroyed by spin_until's teardown
-            pass
+    destroy_quietly(nodes, exc)
     if rclpy.ok():
         rclpy.shutdown()
     return EXIT_CONFIG
+
+
+def destroy_quietly(nodes: Sequence, exc: BaseException) -> None:
+    """Destroy ``nodes`` and the node whose ``__init__`` raised ``exc`` (before rclpy's shutdown,
+    which would call its ``destroy_node`` on parts it never built) after a :class:`ConfigError`.
+    Some may be destroyed already (by spin_until's teardown); a node's own teardown that fails on
+    a half-built node is replaced by rclpy's, so its handles go all the same."""
+    import traceback
+
+    from rclpy.node import Node
+
+    half_built = [f.f_locals.get("self") for f, _ in traceback.walk_tb(exc.__traceback__)]
+    for node in [*nodes, *(n for n in half_built if isinstance(n, Node) and n not in nodes)]:
+        try:
+            node.destroy_node()
+        except Exception:        # already destroyed, or half built
+            try:
+                Node.destroy_node(node)
+            except Exception:    # already destroyed
+                pass
 
 
 def _exit_without_busy_workers(code: int) -> None:
