@@ -85,6 +85,7 @@ class NodeSpec:
     ends_launch: bool = False      # its end for good (clean, or failed with no restart left) ends the launch
     stop_timeout: float = 10.0     # [s] after SIGINT before SIGKILL
     standby: bool = False          # keep a warm standby process (``--standby``) that continues its work
+    continues: bool = False        # a restart continues its predecessor's work (started with ``--standby``)
 
     def __post_init__(self) -> None:
         if not self.module:
@@ -170,7 +171,8 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
                     params.setdefault("wait_for_graph", graph_requirements(names))
                 params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         is_source = name == "marker_source"
-        specs.append(NodeSpec(name, params, ends_launch=is_source, standby=name == "recorder",
+        recorder = name == "recorder"
+        specs.append(NodeSpec(name, params, ends_launch=is_source, standby=recorder, continues=recorder,
                               stop_timeout=10.0 + (END_TIMEOUT if is_source else 0.0)))
     return specs
 
@@ -396,7 +398,7 @@ class Launcher:
             self.say("launch", f"{name} died ({how}); restarting "
                                f"({child.restarts} of {child.spec.max_restarts}); the other nodes keep running")
             time.sleep(self.restart_delay)
-            child.proc = self._spawn(child.spec, standby=child.spec.standby)   # a standby continues the work
+            child.proc = self._spawn(child.spec, standby=child.spec.standby or child.spec.continues)
             self._watch(child)
             if child.spec.standby:
                 child.standby_due = time.monotonic() + COLD_RESTART_STANDBY_DELAY

@@ -312,8 +312,9 @@ class Recording:
         self._writer.flush_if_due()
         self.maybe_split()
 
-    def close(self) -> Path:
-        """Finish the open file and write the final metadata.yaml; returns the directory."""
+    def close(self, *, final: bool = True) -> Path:
+        """Finish the open file and write the final metadata.yaml; returns the directory.
+        ``final=False``: the state stays ``recording``, so a standby continues the bag."""
         if self._writer is not None:
             self._guarded(self._writer.close)
             if self._writer.message_count or not self._done:
@@ -321,6 +322,6 @@ class Recording:
             else:
                 self._writer.path.unlink()  # an empty file opened by the last split
             self._writer = None
-            self._guarded(write_metadata, self.directory, self._done, state=CLOSED)
+            self._guarded(write_metadata, self.directory, self._done, state=CLOSED if final else RECORDING)
             self._lock.release()
         return self.directory

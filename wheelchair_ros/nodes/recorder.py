@@ -124,7 +124,7 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
                                    + (f" as {recording.files[-1].name}, after {', '.join(recording.continued_from)}"
                                       if recording.continued_from else ""))
             self.discover()
-            self.create_timer(self.discovery_period, self.discover)
+            self.create_timer(self.discovery_period, lambda: self.discover())
             self.create_timer(0.1, self.tick)
 
         def discover(self, allowed: set[str] | None = None) -> None:
@@ -196,8 +196,8 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
             for sub in self.subs.values():
                 self.destroy_subscription(sub)
             if self.recording is not None and self.recording.fault is None:
-                try:
-                    directory = self.recording.close()
+                try:    # a teardown after a crash leaves the bag open for the standby to continue
+                    directory = self.recording.close(final=stop.is_set())
                 except DiskFull as fault:
                     self.get_logger().error(str(fault))
                 else:
