@@ -17,13 +17,14 @@ UNDER_LOAD = os.environ.get("WHEELCHAIR_UNDER_LOAD") == "1"   # tools/under_load
 #                                                              1x replays (the 3x ones run in make test too)
 
 
-def recorded_so_far(bag_dir, topic: str) -> int:
-    """Messages of ``topic`` in the flushed part of a bag directory that is still being written."""
+def recorded_so_far(bag_dir, topic: str, files: str = "") -> int:
+    """Messages of ``topic`` in the flushed part of a bag directory that is still being written
+    (only files whose name holds ``files``)."""
     from mcap.records import Channel, Message
     from mcap.stream_reader import StreamReader
 
     count = 0
-    for path in bag_dir.glob("*.mcap"):
+    for path in (p for p in bag_dir.glob("*.mcap") if files in p.name):
         channels = set()
         with open(path, "rb") as fh:
             try:
@@ -52,6 +53,10 @@ def node_and_executor(ros_context):
 
 @pytest.mark.timeout(90)
 def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_executor):
+    """SIGKILL the recorder mid-stream: its warm standby continues the SAME bag with the next file
+    (``_1.mcap`` after ``_0.mcap``), metadata.yaml lists both, no second bag directory, no file lost;
+    the launcher starts a new standby and names the restart at the end (exit code 3)."""
+    import yaml
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from wheelchair_msgs.msg import MarkerFrame
@@ -65,34 +70,34 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     out = launch_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--loop", "--record", str(tmp_path / "out"))
     try:
-        assert out.wait_for("[recorder] ", 30.0) and out.wait_for("recording /wheelchair/markers/raw", 30.0), out.text
+        assert out.wait_for("recording /wheelchair/markers/raw", 30.0), out.text
+        assert out.wait_for("standing by for /wheelchair/markers/raw", 30.0), out.text
         assert spin_until(ex, lambda: len(frames) > 60, 30.0), out.text
         pid = int(re.search(r"started recorder \(pid (\d+)\)", out.text).group(1))
         os.killpg(pid, signal.SIGKILL)
-        assert out.wait_for("recorder died (signal SIGKILL); restarting (1 of 3)", 10.0), out.text
-        assert out.wait_for("started recorder", 10.0, count=2), out.text
-        assert out.wait_for("recording /wheelchair/markers/raw", 30.0, count=2), out.text
-        t_again = time.monotonic()
-        # a late-joining reader is matched by the running source about 1 s later (at times several):
-        # stream on until the new recording holds more than 60 frames, read from its flushed chunks
-        def restarted_records() -> int:
-            dirs = sorted((tmp_path / "out").iterdir())
-            return recorded_so_far(dirs[-1], TOPIC) if len(dirs) == 2 else 0
-
-        assert spin_until(ex, lambda: restarted_records() > 60, 30.0), out.text
-        assert sum(t > t_again for t in frames) > 60
+        assert out.wait_for("recorder died (signal SIGKILL); its warm standby", 10.0), out.text
+        assert out.wait_for("took over", 10.0), out.text
+        (bag,) = (tmp_path / "out").iterdir()                                   # the same bag directory
+        continued = bag / f"{bag.name}_1.mcap"
+        assert continued.exists(), sorted(p.name for p in bag.iterdir())
+        assert spin_until(ex, lambda: recorded_so_far(bag, TOPIC) > 60 + recorded_so_far(bag, TOPIC, "_0"), 30.0), \
+            out.text
+        assert out.wait_for("started recorder standby", 10.0, count=2), out.text   # a new standby
     finally:
         rc = out.stop(timeout=30.0)
     text = out.text
-    assert rc == 3, text                            # completed, with the recorder's gap named
+    assert rc == 3, text                            # completed, with the recorder's restart named
     assert "completed with data missing (exit code 3)" in text, text
-    assert "data missing: /wheelchair/markers/raw -> recorder" in text, text
     assert "started marker_source" in text and text.count("started marker_source") == 1   # never restarted
     assert text.index("marker_source stopped") < text.index("recorder stopped")          # source first
     assert "restarted during the run: recorder (1x)" in text                            # said at the end
-    killed, restarted = sorted((tmp_path / "out").iterdir())
-    assert bag_info(restarted).topics[TOPIC].message_count > 60                         # closed cleanly
-    assert recover(killed)[0].status == "recovered"
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [bag.name]                 # still one directory
+    files = sorted(p.name for p in bag.glob("*.mcap"))
+    assert files == [f"{bag.name}_0.mcap", f"{bag.name}_1.mcap"], files                  # no file lost
+    listed = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert listed["relative_file_paths"] == files, listed
+    assert [r.status for r in recover(bag)] == ["recovered", "intact"]                   # the killed one, then
+    assert bag_info(continued).topics[TOPIC].message_count > 60                           # closed cleanly
 
 
 @pytest.mark.timeout(150)

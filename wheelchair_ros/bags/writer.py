@@ -10,18 +10,21 @@ read it. Chunks are zstd-compressed and close by one of two rules:
   they reach ``chunk_size`` and at ``close()``, never by clock, so the same messages give the same
   bytes however long the writing takes (nothing else in the file depends on the clock either).
 
-A full disk never leaves a broken file (live writing): after every flush the file keeps
-``reserve`` bytes allocated past its end (``posix_fallocate``; the file reads as zeros there until
-written). When that reservation fails (ENOSPC, EDQUOT, or EFBIG under ``RLIMIT_FSIZE``) the file is
-finished at once into the space it still holds, with every message written so far, and
-:class:`DiskFull` is raised. Should a write fail mid-chunk after all, the file is cut back to its
+A full disk never leaves a broken file (live writing): after every flush the file keeps disk
+blocks reserved past its end (``fallocate`` with ``FALLOC_FL_KEEP_SIZE``: the file's size and
+bytes are unchanged, readers see nothing) and must stay under ``RLIMIT_FSIZE`` with them. When
+that reservation fails (ENOSPC, EDQUOT, or the size limit: EFBIG) the file is finished at once
+into the space it still holds, with every message written so far, and :class:`DiskFull` is raised.
+Closing gives the blocks still reserved back. Should a write fail mid-chunk after all, the file is cut back to its
 last complete flush (``wheelchair-ros bag recover`` then restores its index).
 """
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import os
+import resource
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +37,25 @@ from wheelchair_ros.bags.definitions import complete_definition, normalise
 DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 RESERVE_BASE = 1 << 20      # [bytes] kept allocated past the end of a live file: chunks written between
 RESERVE_PER_CHUNK = 256     # two flushes, then the summary (its chunk index grows by ~200 bytes a chunk)
+FALLOC_FL_KEEP_SIZE = 1     # linux/falloc.h
+_libc = ctypes.CDLL(None, use_errno=True)
+
+
+def reserve_blocks(fd: int, offset: int, length: int) -> None:
+    """Reserve disk blocks for ``[offset, offset + length)`` without changing the file (Linux
+    ``fallocate`` KEEP_SIZE; nothing where the file system cannot). OSError ENOSPC/EDQUOT when the
+    disk is full, EFBIG when the range passes ``RLIMIT_FSIZE`` (which KEEP_SIZE does not check)."""
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY and offset + length > limit:
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG))
+    fallocate = getattr(_libc, "fallocate", None)
+    if fallocate is None:
+        return
+    if fallocate(ctypes.c_int(fd), ctypes.c_int(FALLOC_FL_KEEP_SIZE), ctypes.c_longlong(offset),
+                 ctypes.c_longlong(length)) != 0:
+        err = ctypes.get_errno()
+        if err not in (errno.EOPNOTSUPP, errno.ENOSYS):
+            raise OSError(err, os.strerror(err))
 
 
 class DiskFull(RuntimeError):
@@ -188,7 +210,7 @@ class BagWriter:
 
     def _reserve(self) -> None:
         if self.flush_interval is not None:
-            os.posix_fallocate(self._file.fd, self._file.pos, RESERVE_BASE + RESERVE_PER_CHUNK * self._chunks)
+            reserve_blocks(self._file.fd, self._file.pos, RESERVE_BASE + RESERVE_PER_CHUNK * self._chunks)
 
     def _failed(self, exc: OSError):
         """A write failed: on a full disk cut the file back to its last flush and raise :class:`DiskFull`."""
