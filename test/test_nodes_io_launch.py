@@ -71,6 +71,7 @@ def test_killed_node_is_restarted_and_others_keep_running(tmp_path, node_and_exe
     out = launch_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--loop", "--record", str(tmp_path / "out"))
     try:
         assert out.wait_for("recording /wheelchair/markers/raw", 30.0), out.text
+        assert "started recorder standby" in out.text, out.text      # started right after the other nodes
         assert out.wait_for("standing by for /wheelchair/markers/raw", 30.0), out.text
         assert spin_until(ex, lambda: len(frames) > 60, 30.0), out.text
         pid = int(re.search(r"started recorder \(pid (\d+)\)", out.text).group(1))

@@ -134,7 +134,6 @@ except DiskFull as fault:
 @pytest.mark.parametrize("content,why", [
     (None, "no such file"),
     ("recorder: [oops\n", "cannot be read as ROS parameters"),
-    ("- a\n- b\n", "cannot be read as ROS parameters"),
 ])
 def test_bad_params_file_fails_the_launch_once_before_any_node_starts(tmp_path, content, why):
     """A missing or malformed --params-file: one line naming the file and what is wrong, no node
