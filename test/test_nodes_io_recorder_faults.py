@@ -132,19 +132,21 @@ except DiskFull as fault:
 
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("content,why", [
-    (None, "no such file"),
-    ("recorder: [oops\n", "cannot be read as ROS parameters"),
+    ("recorder: 5\n", "Cannot have a value before ros__parameters at line 1"),
+    ("/**:\n  ros__parameters:\n    names: [1, x]\n",
+     "Sequence should be of same type. Value type 'string' do not belong at line_num 3"),
 ])
-def test_bad_params_file_fails_the_launch_once_before_any_node_starts(tmp_path, content, why):
-    """A missing or malformed --params-file: one line naming the file and what is wrong, no node
-    started (no RCLError traceback per node start, no restarts), exit code 2."""
+def test_params_file_rcl_cannot_parse_fails_the_launch_once_before_any_node_starts(tmp_path, content, why):
+    """A params file that is a YAML mapping but not one rcl reads (each node start would fail
+    with an RCLError traceback, and be restarted): the launcher says so in one line naming the
+    file and rcl's reason, starts nothing, exit code 2."""
     f = tmp_path / "params.yaml"
-    if content is not None:
-        f.write_text(content)
-    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--params-file", str(f), timeout=40)
+    f.write_text(content)
+    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--nodes", "marker_source",
+                            "--params-file", str(f), timeout=40)
     assert rc == 2, text
-    lines = [ln for ln in text.splitlines() if str(f) in ln and not ln.startswith("[launch] nodes:")]
-    assert lines == [f"launch: --params-file {f}: {why}" + ("" if content is None else lines[0].split(why, 1)[1])], text
+    lines = [ln for ln in text.splitlines() if not ln.startswith("[launch] nodes:")]
+    assert lines == [f"launch: --params-file {f}: cannot be read as ROS parameters ({why})"], text
     assert "started" not in text and "Traceback" not in text and "RCLError" not in text, text
 
 
@@ -161,22 +163,45 @@ def test_record_into_an_unwritable_place_fails_before_any_node_starts(tmp_path):
     assert rc == 2 and text.strip() == f"launch: --record {blocker}/out: {blocker} is not a directory", text
 
 
+HALF_BUILT = """
+import sys
+from rclpy.node import Node
+from wheelchair_ros.nodes.runtime import ConfigError, run_nodes
+
+NODE_NAME = "half_built"
+
+
+def make_node(stop):
+    class HalfBuilt(Node):
+        def __init__(self):
+            super().__init__(NODE_NAME)
+            raise ConfigError("parameter x 'bogus': choose one of a, b")    # before self.guard exists
+
+        def destroy_node(self):
+            self.guard.log_summary()
+            return super().destroy_node()
+
+    return HalfBuilt()
+
+
+sys.exit(run_nodes([make_node], sys.argv))
+"""
+
+
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("module,args,line", [
-    ("recorder", ("--params-file", "MISSING"), "recorder: --params-file MISSING: cannot be read as ROS parameters "
-                                                "(Error opening YAML file)"),
-    ("kinematics", ("-p", "rate_estimate:=bogus"), "kinematics: parameter rate_estimate 'bogus': choose one of "
-                                                    "central, backward"),
+@pytest.mark.parametrize("args,line", [
+    (("-m", "wheelchair_ros.nodes.recorder", "--ros-args", "--params-file", "MISSING"),
+     "recorder: --params-file MISSING: cannot be read as ROS parameters (Error opening YAML file)"),
+    (("-c", HALF_BUILT), "half_built: parameter x 'bogus': choose one of a, b"),
 ])
-def test_node_configuration_error_is_one_line_and_exit_config(tmp_path, module, args, line):
-    """A node started alone with a bad params file, or a parameter its __init__ refuses before it is
-    fully built: one line, no traceback (no AttributeError from tearing down the half-built node),
-    EXIT_CONFIG."""
+def test_node_configuration_error_is_one_line_and_exit_config(tmp_path, args, line):
+    """A node started alone with a missing params file (rcl refuses its arguments), or one whose
+    __init__ raises ConfigError before it is fully built (rclpy's shutdown would call its
+    destroy_node on parts it never built): one line, no traceback, EXIT_CONFIG."""
     from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
-    args = tuple(str(tmp_path / "missing.yaml") if a == "MISSING" else a for a in args)
-    line = line.replace("MISSING", str(tmp_path / "missing.yaml"))
-    done = subprocess.run([sys.executable, "-m", f"wheelchair_ros.nodes.{module}", "--ros-args", *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=50)
+    missing = str(tmp_path / "missing.yaml")
+    args = tuple(missing if a == "MISSING" else a for a in args)
+    done = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=50)
     assert done.returncode == EXIT_CONFIG, done.stdout + done.stderr
-    assert done.stderr.strip().splitlines() == [line], done.stderr
+    assert done.stderr.strip().splitlines() == [line.replace("MISSING", missing)], done.stderr
