@@ -154,13 +154,14 @@ def test_params_file_rcl_cannot_parse_fails_the_launch_once_before_any_node_star
 def test_record_into_an_unwritable_place_fails_before_any_node_starts(tmp_path):
     """``launch --record /proc/x``: one line naming the place and why, nothing started, exit 2."""
     rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", "/proc/x", timeout=40)
-    assert rc == 2, text
-    assert text.strip().splitlines() == ["launch: --record /proc/x: cannot create a directory in /proc "
-                                         "(No such file or directory)"], text
+    (line,) = text.strip().splitlines()         # the CLI's prefix ("launch: ", ...) is the CLI's
+    assert rc == 2 and line.endswith("--record /proc/x: cannot create a directory in /proc "
+                                     "(No such file or directory)"), text
     blocker = tmp_path / "file"
     blocker.write_text("")
     rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", f"{blocker}/out", timeout=40)
-    assert rc == 2 and text.strip() == f"launch: --record {blocker}/out: {blocker} is not a directory", text
+    (line,) = text.strip().splitlines()
+    assert rc == 2 and line.endswith(f"--record {blocker}/out: {blocker} is not a directory"), text
 
 
 HALF_BUILT = """
