@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import time
@@ -47,8 +48,9 @@ def test_full_disk_closes_the_bag_and_stops_for_good(tmp_path, node, executor):
     from rclpy.serialization import deserialize_message
 
     from wheelchair_msgs.msg import MarkerFrame
+    import yaml
+
     from wheelchair_ros.bags.reading import bag_info
-    from wheelchair_ros.bags.recording import recording_state
     from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
     mnt = tmp_path / "small_disk"
@@ -75,18 +77,22 @@ def test_full_disk_closes_the_bag_and_stops_for_good(tmp_path, node, executor):
         rc = watch.wait(30.0)
     finally:
         watch.stop()
-        bag = out_dir / "bag"
-        frames, summary = [], None
-        for f in sorted(bag.glob("*.mcap")):
-            with open(f, "rb") as fh:
-                reader = make_reader(fh)
-                summary = reader.get_summary()
-                frames += [deserialize_message(m.data, MarkerFrame).frame_number
-                           for _, ch, m in reader.iter_messages() if ch.topic == TOPIC]
-        info, state, files = bag_info(bag), recording_state(bag), sorted(p.name for p in bag.iterdir())
         if tmpfs:
+            shutil.copytree(mnt, tmp_path / "copy")   # what the small disk holds, read after the umount
             subprocess.run(["umount", str(mnt)], check=True)
     text = watch.text
+    bag = (tmp_path / "copy" / "bag") if tmpfs else out_dir / "bag"
+    frames, summary = [], None
+    for f in sorted(bag.glob("*.mcap")):
+        with open(f, "rb") as fh:
+            reader = make_reader(fh)
+            summary = reader.get_summary()
+            frames += [deserialize_message(m.data, MarkerFrame).frame_number
+                       for _, ch, m in reader.iter_messages() if ch.topic == TOPIC]
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    state = (meta.get("custom_data") or {}).get("wheelchair_ros.recording")
+    info, files = bag_info(bag), sorted(p.name for p in bag.iterdir())
+    bag = out_dir / "bag"                            # the path the recorder names
     assert rc == EXIT_CONFIG, text
     assert "Traceback" not in text and "[FATAL]" not in text, text
     errors = [ln for ln in text.splitlines() if "disk full" in ln]
@@ -109,7 +115,6 @@ def test_writer_closes_a_complete_file_at_the_file_size_limit(tmp_path):
 import os, resource, signal, time
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 from wheelchair_ros.bags.recording import Recording
-from wheelchair_ros.bags.writer import DiskFull
 r = Recording({str(tmp_path / 'bag')!r}, flush_interval=0.01)
 r.add_topic("/x", "std_msgs/msg/String")
 resource.setrlimit(resource.RLIMIT_FSIZE, ({FSIZE_LIMIT}, {FSIZE_LIMIT}))
@@ -118,11 +123,12 @@ try:
     while n < 100000:
         r.write("/x", os.urandom(3000), time.time_ns()); n += 1
         if n % 20 == 0: time.sleep(0.011); r.tick()
-except DiskFull as fault:
-    print("FAULT", n, fault)
+except Exception as fault:    # DiskFull (a plain OSError before)
+    print("FAULT", n, type(fault).__name__, fault)
 """
     done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and "FAULT" in done.stdout, done.stdout + done.stderr
+    assert done.stdout.split()[2] == "DiskFull", done.stdout
     from wheelchair_ros.bags.reading import bag_info, iter_messages
 
     n = int(done.stdout.split()[1])
