@@ -159,7 +159,7 @@ def test_params_file_rcl_cannot_parse_fails_the_launch_once_before_any_node_star
 @pytest.mark.timeout(60)
 def test_record_into_an_unwritable_place_fails_before_any_node_starts(tmp_path):
     """``launch --record /proc/x``: one line naming the place and why, nothing started, exit 2."""
-    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", "/proc/x", timeout=40)
+    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--record", "/proc/x", timeout=20)
     (line,) = text.strip().splitlines()         # the CLI's prefix ("launch: ", ...) is the CLI's
     assert rc == 2 and line.endswith("--record /proc/x: cannot create a directory in /proc "
                                      "(No such file or directory)"), text
