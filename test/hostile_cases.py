@@ -16,10 +16,9 @@ from dataclasses import dataclass
 class Case:
     """One hostile input: ``kind`` groups it in the table (e.g. ``"CLI solve"``, ``"bag recover"``,
     ``"stroke_solver request"``), ``what`` says what was tried, ``expected`` the outcome the test
-    asserts, ``test_id`` names that test. ``needs`` names a branch a case waits for (empty: none)."""
+    asserts, ``test_id`` names that test."""
 
     kind: str
     what: str
     expected: str
     test_id: str
-    needs: str = ""

@@ -3,8 +3,7 @@ field or option and what is wrong, a non-zero exit code, no traceback (issue 17,
 The error is the last stderr line; only progress notes may precede it (no usage block, no warning).
 
 Each row of :data:`ROWS` is ``(id, argv, exit code, expected text)``; ``{d}`` in argv is the
-directory of the bad files of :data:`FILES`, ``{root}`` the checkout. Rows that wait for another
-branch carry ``needs`` (the integrator drops the mark after the merge). The rows are exported as
+directory of the bad files of :data:`FILES`, ``{root}`` the checkout. The rows are exported as
 ``HOSTILE_CASES`` for ``tools/reliability_table.py`` (docs/reliability.md).
 """
 
@@ -77,7 +76,7 @@ SOLVE = "solve --params {root}/config/piston_cycle_1.yaml"
 CYCLE = "inverse {d}/cycle_nan.csv --phases 4 --params"
 MSET = "analyze {d}/short.csv --no-plots --out {d}/o --markers {d}"
 
-# (id, argv, exit code, expected text in the one line[, needs]); needs: "bags", "recorder"
+# (id, argv, exit code, expected text in the one line)
 ROWS: list[tuple] = [
     # ---- item 14: solve/inverse --params given invalid, tab-indented, deeply nested YAML, a list, a string, a tag
     ("solve-params-invalid", "solve --params {d}/invalid.yaml", 2, "invalid.yaml:2:1: not valid YAML"),
@@ -130,8 +129,7 @@ ROWS: list[tuple] = [
     ("dds-check-markers-0", "dds-check --markers 0", 2, "argument --markers: '0' must be at least 1"),
     ("dds-check-timeout-nan", "dds-check --timeout nan", 2, "argument --timeout: 'nan' is not a finite number"),
     # ---- item 14: launch --record into an unwritable place (recorder branch: refused before the nodes start)
-    ("launch-record-proc", "launch pipeline " + BAG + ",recorder --record /proc/wheelchair", 2, "/proc/wheelchair",
-     "recorder"),
+    ("launch-record-proc", "launch pipeline " + BAG + ",recorder --record /proc/wheelchair", 2, "/proc/wheelchair"),
     # ---- item 14: synth --duration 1e9 (894 GiB); qtm:host:notaport; a bad or missing --params-file
     ("synth-duration-1e9", "synth --out {d}/s --duration 1e9", 2,
      "argument --duration: '1e+09': 1.2e+11 frames at 120 Hz; at most 360000"),
@@ -262,13 +260,6 @@ ROWS: list[tuple] = [
 IDS = [row[0] for row in ROWS]
 assert len(IDS) == len(set(IDS)), "row ids must be unique"
 
-BRANCH_MARKS = {
-    "recorder": "needs the recorder branch: launch --record refused before any node starts",
-}
-RUN_BEFORE_MERGE: set[str] = set()
-"""Rows of these branches run (and xfail) before the merge; the others would start nodes today."""
-
-
 
 def _commands() -> list[str]:
     return [m.NAME for m in cli._command_modules()]
@@ -282,16 +273,13 @@ def _command(argv: list[str]) -> str:
 HOSTILE_CASES = [Case(kind=f"CLI {_command(row[1].split()) or 'wheelchair-ros'}",
               what=row[1].replace("{root}/", "").replace("{d}/", "").replace("{d}", "DIR"),
               expected=f"exit {row[2]}, one line: {row[3]}".replace("{d}/", "").replace("{d}", "DIR"),
-              test_id=f"test_bad_input_is_one_line[{row[0]}]", needs=row[4] if len(row) > 4 else "")
+              test_id=f"test_bad_input_is_one_line[{row[0]}]")
          for row in ROWS]
 
 
 def _params():
     for row in ROWS:
-        needs = row[4] if len(row) > 4 else ""
-        marks = [pytest.mark.xfail(strict=False, run=needs in RUN_BEFORE_MERGE, reason=BRANCH_MARKS[needs])
-                 ] if needs else []
-        yield pytest.param(*row[1:4], id=row[0], marks=marks)
+        yield pytest.param(*row[1:4], id=row[0])
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import tempfile
 import time
 
 import pytest
+from hostile_cases import Case
 from ros_helpers import ROOT, spawn, stop
 
 from wheelchair_ros import rosenv
@@ -247,3 +248,11 @@ def test_cpu_policy_is_set_before_rclpy_so_every_thread_has_it():
     rc = subprocess.run([sys.executable, "-m", "wheelchair_ros.nodes.recorder", "--cpu-policy", "fast"],
                         capture_output=True, text=True, timeout=60)
     assert rc.returncode != 0 and "--cpu-policy 'fast': choose one of normal, batch, idle" in rc.stderr
+
+
+HOSTILE_CASES = [
+    Case("DDS exposure", "a node started from a shell that exported SUBNET",
+         "no multicast group joined beyond loopback", "test_project_node_sends_no_discovery_beyond_loopback_even_if_the_shell_says_subnet"),
+    Case("DDS exposure", "a node's receiving sockets (the domain's RTPS ports)", "all bound to 127.0.0.1, none to 0.0.0.0",
+         "test_project_node_receives_dds_traffic_on_loopback_only"),
+]

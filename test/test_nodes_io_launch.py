@@ -9,6 +9,7 @@ import signal
 import time
 
 import pytest
+from hostile_cases import Case
 from nodes_io_fixtures import launch_pipeline, run_pipeline, write_marker_bag
 from ros_helpers import ROOT, spin_until
 
@@ -201,3 +202,16 @@ def test_source_that_fails_for_good_ends_the_launch_within_seconds():
     assert text.splitlines()[-1] == (
         "[launch] failed (exit code 1): marker_source died (exit code 1) and was not restarted (1 restart used); "
         f"its last error: source ended: could not connect to QTM at 127.0.0.1:{port} (RT protocol 1.25)"), text
+
+
+HOSTILE_CASES = [
+    Case("node kill", "SIGKILL of the recorder (and of another node) mid-replay",
+         "the warm standby continues the same bag (next file, all listed); the others keep running; exit 3",
+         "test_killed_node_is_restarted_and_others_keep_running"),
+    Case("node kill", "SIGINT to the launcher mid-stream", "exit 0; the bag holds every output of every frame streamed",
+         "test_ctrl_c_midway_leaves_a_consistent_bag"),
+    Case("launch input", "file:/nonexistent.c3d", "one line, not restarted, launch ends within seconds, exit 1",
+         "test_unreadable_source_fails_the_launch_once_within_seconds"),
+    Case("launch input", "qtm source nobody listens on", "restarts used up, pipeline shut down, exit 1",
+         "test_source_that_fails_for_good_ends_the_launch_within_seconds"),
+]

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from hostile_cases import Case
 from nodes_io_fixtures import OutputWatcher, node_cmd, run_pipeline
 from ros_helpers import ROOT, spawn, spin_until
 
@@ -136,12 +137,15 @@ except Exception as fault:    # DiskFull (a plain OSError before)
     assert bag_info(tmp_path / "bag").message_count == sum(1 for _ in iter_messages(tmp_path / "bag")) == n
 
 
+PARAMS_CASES = {     # pytest id: (params file, rcl's reason)
+    "value-before-ros__parameters": ("recorder: 5\n", "Cannot have a value before ros__parameters at line 1"),
+    "mixed-sequence": ("/**:\n  ros__parameters:\n    names: [1, x]\n",
+                       "Sequence should be of same type. Value type 'string' do not belong at line_num 3"),
+}
+
+
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("content,why", [
-    ("recorder: 5\n", "Cannot have a value before ros__parameters at line 1"),
-    ("/**:\n  ros__parameters:\n    names: [1, x]\n",
-     "Sequence should be of same type. Value type 'string' do not belong at line_num 3"),
-])
+@pytest.mark.parametrize("content,why", PARAMS_CASES.values(), ids=PARAMS_CASES.keys())
 def test_params_file_rcl_cannot_parse_fails_the_launch_once_before_any_node_starts(tmp_path, content, why):
     """A params file that is a YAML mapping but not one rcl reads (each node start would fail
     with an RCLError traceback, and be restarted): the launcher says so in one line naming the
@@ -212,3 +216,17 @@ def test_node_configuration_error_is_one_line_and_exit_config(tmp_path, args, li
     done = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=50)
     assert done.returncode == EXIT_CONFIG, done.stdout + done.stderr
     assert done.stderr.strip().splitlines() == [line.replace("MISSING", missing)], done.stderr
+
+
+HOSTILE_CASES = [
+    Case("recorder fault", "the disk fills while recording (tmpfs ENOSPC as root, else RLIMIT_FSIZE)",
+         "bag closed readable with every message before the fault; 'disk full' on /diagnostics; exit 2, no restart",
+         "test_full_disk_closes_the_bag_and_stops_for_good"),
+    Case("recorder fault", "the writer reaches RLIMIT_FSIZE", "DiskFull; a complete MCAP file",
+         "test_writer_closes_a_complete_file_at_the_file_size_limit"),
+    *[Case("launch input", f"--params-file holding {content!r}", f"exit 2, one line: {why}",
+           f"test_params_file_rcl_cannot_parse_fails_the_launch_once_before_any_node_starts[{key}]")
+      for key, (content, why) in PARAMS_CASES.items()],
+    Case("launch input", "--record /proc/x and --record FILE/out", "exit 2, one line naming the place; nothing started",
+         "test_record_into_an_unwritable_place_fails_before_any_node_starts"),
+]
