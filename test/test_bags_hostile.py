@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shutil
 import signal
 import struct
 import subprocess
@@ -375,7 +376,8 @@ def test_recover_on_a_full_disk_stops_cleanly(tmp_path, full_disk, mode):
         write_bag(src)
         args, target = [str(src), "-o", str(disk / "fixed.mcap")], disk
     else:
-        bag, _ = write_bag_dir(disk / "trial")
+        made, _ = write_bag_dir(tmp_path / "trial")   # written where there is room (a live writer
+        bag = Path(shutil.copytree(made, disk / "trial"))  # reserves 1 MiB ahead), then put on the small disk
         src = next(bag.glob("*.mcap"))
         args, target = [str(bag)], bag
     truncate(src)

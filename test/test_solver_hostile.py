@@ -298,6 +298,9 @@ BURST_GOALS = [       # (what, axes as (name, values, start, stop, count), base 
      "expands to more than"),
 ]
 BURST_TEST = "test_a_burst_of_hostile_requests_leaves_the_same_node_answering"
+BURST_NS = "/burst"
+"""The burst's solver runs in a namespace of its own: action clients other tests leave in this test
+session's domain would otherwise count as live clients of its search."""
 
 DOOMED_CLIENT = """
 import math, sys
@@ -307,7 +310,7 @@ from wheelchair_msgs.action import SearchMotionSpace
 from wheelchair_msgs.msg import SearchAxis, StrokeParameters
 rclpy.init()
 node = rclpy.create_node("doomed_search_client")
-client = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+client = ActionClient(node, SearchMotionSpace, "{ns}/search_motion_space")
 assert client.wait_for_server(timeout_sec=60.0)
 base = StrokeParameters(**{si!r})
 goal = SearchMotionSpace.Goal(base=base, axes=[SearchAxis(name="release1_time", start=0.05, stop=0.2, count=1000)])
@@ -363,7 +366,7 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
             setattr(p, k, v)
         return p
 
-    solver = spawn(node_args("stroke_solver", "max_grid_points:=3000"))
+    solver = spawn([*node_args("stroke_solver", "max_grid_points:=3000"), "-r", f"__ns:={BURST_NS}"])
     doomed = None
 
     def until(predicate, timeout: float, what: str) -> None:
@@ -375,14 +378,14 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
     try:
         diagnostics = []
         node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
-        service = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
+        service = node.create_client(SolveStroke, f"{BURST_NS}/solve_stroke")
         until(service.service_is_ready, 90.0, "solve_stroke service")
         futures = [service.call_async(SolveStroke.Request(parameters=params(**change))) for _, change, _ in BURST_CALLS]
         until(lambda: all(f.done() for f in futures), 120.0, "answers to the hostile calls")
         for (what, _, word), f in zip(BURST_CALLS, futures):
             assert not f.result().success and word in f.result().message, (what, f.result().message)
 
-        search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+        search = ActionClient(node, SearchMotionSpace, f"{BURST_NS}/search_motion_space")
         until(search.server_is_ready, 30.0, "search action server")
 
         def axis(name, values=(), start=0.0, stop=0.0, count=0):
@@ -400,7 +403,7 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
 
         profile = tmp_path / "short_lease.xml"
         profile.write_text(SHORT_LEASE)
-        doomed = subprocess.Popen([sys.executable, "-c", DOOMED_CLIENT.format(si=THESIS_SI)], cwd=ROOT,
+        doomed = subprocess.Popen([sys.executable, "-c", DOOMED_CLIENT.format(si=THESIS_SI, ns=BURST_NS)], cwd=ROOT,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
                                   env=dict(os.environ, FASTDDS_DEFAULT_PROFILES_FILE=str(profile)))
         assert _wait_line(doomed, "feedback", 90.0), "the doomed client's search never ran"
@@ -411,9 +414,13 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         def abandoned() -> bool:
             return any(kv.key == "abandoned_search" for d in diagnostics for s in d.status for kv in s.values)
 
-        until(abandoned, 30.0, "stop of the killed client's search on /diagnostics")
+        spin_until(executor, lambda: abandoned() or solver.poll() is not None, 30.0)
+        assert solver.poll() is None, "the stroke solver died while its abandoned search ran"
+        feedback = f"{BURST_NS}/search_motion_space/_action/feedback"
+        left = [f"{i.node_namespace}/{i.node_name}" for i in node.get_subscriptions_info_by_topic(feedback)]
+        assert abandoned(), f"no stop of the killed client's search after 30 s; subscribers of {feedback}: {left}"
         print(f"\nkilled client's search stopped {time.monotonic() - killed:.2f} s after the kill")
-        search = ActionClient(node, SearchMotionSpace, "/wheelchair/search_motion_space")
+        search = ActionClient(node, SearchMotionSpace, f"{BURST_NS}/search_motion_space")
         until(search.server_is_ready, 30.0, "search action server")
         fut = search.send_goal_async(SearchMotionSpace.Goal(base=params(), axes=[axis("release1_time", values=[0.15, 0.175])]))
         until(fut.done, 30.0, "goal response")
