@@ -47,8 +47,9 @@ def test_the_package_installed_into_a_fresh_prefix_finds_its_config_and_sample_b
             ROOT / name, src / name, **({"ignore": shutil.ignore_patterns("__pycache__")}
                                         if (ROOT / name).is_dir() else {}))
     prefix = tmp_path / "prefix"
+    # --ignore-installed: without it pip uninstalls the venv's own (editable) wheelchair_ros first
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--prefix", str(prefix), str(src)], check=True, capture_output=True, timeout=150)
+                    "--ignore-installed", "--prefix", str(prefix), str(src)], check=True, capture_output=True, timeout=150)
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     env = {"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
     where = subprocess.run([sys.executable, "-c", "import wheelchair_ros, wheelchair_ros.share as s; "
