@@ -206,7 +206,7 @@ def test_source_that_fails_for_good_ends_the_launch_within_seconds():
 
 HOSTILE_CASES = [
     Case("node kill", "SIGKILL of the recorder (and of another node) mid-replay",
-         "the warm standby continues the same bag (next file, all listed); the others keep running; exit 3",
+         "the same bag continued by the warm standby in its next file; the others keep running; exit 3",
          "test_killed_node_is_restarted_and_others_keep_running"),
     Case("node kill", "SIGINT to the launcher mid-stream", "exit 0; the bag holds every output of every frame streamed",
          "test_ctrl_c_midway_leaves_a_consistent_bag"),
