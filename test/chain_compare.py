@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -18,6 +19,9 @@ def causal_files(trial, markers, out) -> None:
     done = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "analyze", str(trial), "--causal",
                            "--markers", str(markers), "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+    files = yaml.safe_load((Path(out) / "cycles.yaml").read_text())["files"]     # the run names its files
+    assert files["trial"] == str(trial) and files["marker_set"] == str(markers), files
+    assert Path(files["params_file"]).name == "pipeline.yaml" and Path(files["athlete"]).is_file(), files
 
 
 def table(path):

@@ -33,6 +33,9 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
                  "angles.png", "energies.png", "cutoff.png"):
         assert (out / name).stat().st_size > 0, name
     report = yaml.safe_load((out / "report.yaml").read_text())
+    assert report["files"] == {"trial": str(tmp_path / "s" / "synthetic.c3d"),         # the files it used
+                               "marker_set": str(ROOT / "config" / "markers_thesis.yaml"),
+                               "athlete": str(ROOT / "config" / "athlete_piston.yaml")}
     contacts = np.array(report["push_detection"]["contacts"]) - 1          # capture frames -> indices
     assert np.max(np.abs(contacts - np.array(truth["contact_frames"]))) <= 1
     cyc = yaml.safe_load((out / "cycles.yaml").read_text())["cycles"]

@@ -53,6 +53,7 @@ class MarkerSet:
     up_axis: str = "z"
     horizon_reference: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     segments: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(SEGMENT_ROLES))
+    source: str = ""                 # the file it was read from ("" when built in code)
 
     def role(self, generic: str) -> str:
         """Side-specific role name for the analysed side (``'LEP'`` -> ``'LLEP'``)."""
@@ -109,7 +110,7 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
             raise MarkerSetError(str(path), f"role {needed!r} is needed for side {side} and may not "
                                             f"be optional or absent")
     return MarkerSet(name=str(doc.get("name", path.stem)), roles=roles, side=side, up_axis=up,
-                     horizon_reference=ref)
+                     horizon_reference=ref, source=str(path))
 
 
 @dataclass(frozen=True)

@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
     system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
-    paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed)
+    paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed,
+                         files=used_files(trial, ms, args.athlete))
     if not args.no_plots:
         from wheelchair_ros.analysis.report.plots import write_plots
         paths.update(write_plots(result, out))
@@ -95,6 +96,16 @@ def run(args: argparse.Namespace) -> int:
     if result.cycles:
         print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
     return 0
+
+
+def used_files(trial, markers, athlete: str, params_file: str | None = None) -> dict[str, str]:
+    """What -> path of every file a result was made from (report.yaml, files.yaml)."""
+    from wheelchair_ros.model.config import config_path
+
+    files = {"trial": str(trial.source), "marker_set": markers.source, "athlete": str(config_path(athlete))}
+    if params_file:
+        files["params_file"] = str(params_file)
+    return files
 
 
 def _run_causal(args: argparse.Namespace) -> int:
@@ -119,7 +130,7 @@ def _run_causal(args: argparse.Namespace) -> int:
     print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
           f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
     result = streaming.analyze_causal(trial, ms, options)
-    paths = write_causal(result, Path(args.out))
+    paths = write_causal(result, Path(args.out), files=used_files(trial, ms, args.athlete, params_file))
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.events)} events, {len(result.cycles)} cycles; wrote {len(paths)} files to {args.out}")

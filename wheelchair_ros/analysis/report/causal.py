@@ -9,7 +9,9 @@ written with 17 significant digits, so a comparison with the topics is not limit
 * ``angles.csv`` -- ``angles``: the seven angles (rad) and their rates (rad/s), on frames with rates;
 * ``energies.csv`` -- ``energies``: potential, kinetic and rotational energy (J) per segment;
 * ``events.csv`` -- ``events``: kind and frame, in the order the stream emits them;
-* ``cycles.yaml`` -- ``cycles``: each closed cycle's frames and its ten clinical parameters.
+* ``cycles.yaml`` -- ``cycles``: each closed cycle's frames and its ten clinical parameters, and
+  ``files``: what -> path of every file the run was made from (trial, marker set, athlete, the
+  nodes' parameter file).
 """
 
 from __future__ import annotations
@@ -30,8 +32,9 @@ def _write(path: Path, header: list[str], rows: np.ndarray) -> Path:
     return path
 
 
-def write_causal(result: CausalResult, out: Path) -> dict[str, Path]:
-    """Write the per-topic files of a causal run into ``out``; returns name -> path."""
+def write_causal(result: CausalResult, out: Path, *, files: dict[str, str] | None = None) -> dict[str, Path]:
+    """Write the per-topic files of a causal run into ``out``; returns name -> path. ``files``
+    (what -> path) goes into cycles.yaml (default: the trial's own file only)."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial
     frame = (np.arange(t.n_frames) + t.first_frame)[:, None].astype(float)
@@ -62,6 +65,7 @@ def write_causal(result: CausalResult, out: Path) -> dict[str, Path]:
         cycles.append({"contact_frame": cp.contact_frame + t.first_frame,
                        "release_frame": cp.release_frame + t.first_frame,
                        "next_contact_frame": cp.next_contact_frame + t.first_frame, **c.as_dict()})
-    (out / "cycles.yaml").write_text(yaml.safe_dump({"cycles": cycles}, sort_keys=False))
+    used = dict(files or {"trial": str(t.source)})
+    (out / "cycles.yaml").write_text(yaml.safe_dump({"files": used, "cycles": cycles}, sort_keys=False))
     paths["cycles"] = out / "cycles.yaml"
     return paths

@@ -26,11 +26,12 @@ def _write_columns(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 
 def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_piston.yaml", *,
-                 wheel_speed: str = DEFAULT_WHEEL_SPEED) -> dict[str, Path]:
+                 wheel_speed: str = DEFAULT_WHEEL_SPEED, files: dict[str, str] | None = None) -> dict[str, Path]:
     """angles.csv (rad and rad/s, with _deg and _deg_s copies), energies.csv (J), cycles.csv/.yaml
     (the clinical parameters of each cycle), report.yaml, and the solver inputs (``system`` names
     the model configuration they are for). ``wheel_speed`` names the wheel-speed definition
-    (:data:`wheelchair_ros.analysis.clinical.WHEEL_SPEED_DEFINITIONS`)."""
+    (:data:`wheelchair_ros.analysis.clinical.WHEEL_SPEED_DEFINITIONS`); ``files`` (what -> path:
+    trial, marker set, athlete) goes into report.yaml, so the result names the files it used."""
     out.mkdir(parents=True, exist_ok=True)
     t = result.trial.times
     frame = result.trial.first_frame + np.arange(result.trial.n_frames)
@@ -67,7 +68,8 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
     paths.update(_write_solver_inputs(result, out, system, wheel_speed))
     ev = result.cutoff_evidence
     report = {
-        "source": result.trial.source, "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
+        "source": result.trial.source, "files": dict(files or {"trial": str(result.trial.source)}),
+        "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
         "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
         "unavailable_roles": list(result.roles.unavailable),
         "gaps": result.gaps.as_dict(),
