@@ -335,11 +335,7 @@ class Launcher:
         child.standby = None
         name = child.spec.name
         if rc == EXIT_CONFIG:
-            self.say("launch", f"{name} standby stopped with a configuration or input error (exit code "
-                               f"{EXIT_CONFIG}, its error line is above); shutting the pipeline down")
-            self._fail(child, f"configuration or input error (exit code {EXIT_CONFIG}), not restarted")
-            self.aborted = True
-            self.stop.set()
+            self._config_error(child, f"{name} standby", "")
         elif rc == 0:
             self.say("launch", f"{name} standby ended (exit code 0): the bag is closed")
         elif child.restarts < child.spec.max_restarts:
@@ -349,6 +345,14 @@ class Launcher:
                                f"({child.restarts} of {child.spec.max_restarts})")
         else:
             self.say("launch", f"{name} standby died ({how}) and is not replaced (restarts used up)")
+
+    def _config_error(self, child: _Child, who: str, why_not_restarted: str) -> None:
+        """``who`` (a node or its standby) stopped with EXIT_CONFIG: the launch fails and ends."""
+        self.say("launch", f"{who} stopped with a configuration or input error (exit code {EXIT_CONFIG}, its "
+                           f"error line is above); {why_not_restarted}shutting the pipeline down")
+        self._fail(child, f"configuration or input error (exit code {EXIT_CONFIG}), not restarted")
+        self.aborted = True
+        self.stop.set()
 
     def _promote(self, child: _Child, how: str) -> None:
         """The node died with its standby alive: the standby has continued its work."""
@@ -383,11 +387,7 @@ class Launcher:
             return
         name = child.spec.name
         if rc == EXIT_CONFIG:
-            self.say("launch", f"{name} stopped with a configuration or input error (exit code {EXIT_CONFIG}, its "
-                               f"error line is above); not restarted: retrying cannot help; shutting the pipeline down")
-            self._fail(child, f"configuration or input error (exit code {EXIT_CONFIG}), not restarted")
-            self.aborted = True
-            self.stop.set()
+            self._config_error(child, name, "not restarted: retrying cannot help; ")
             return
         if child.spec.standby and child.standby is not None and child.standby.poll() is None:
             self._promote(child, how)
