@@ -36,6 +36,7 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
     assert report["files"] == {"trial": str(tmp_path / "s" / "synthetic.c3d"),         # the files it used
                                "marker_set": str(ROOT / "config" / "markers_thesis.yaml"),
                                "athlete": str(ROOT / "config" / "athlete_piston.yaml")}
+    assert report["accommodations"] == []                                 # a clean file: nothing to say
     contacts = np.array(report["push_detection"]["contacts"]) - 1          # capture frames -> indices
     assert np.max(np.abs(contacts - np.array(truth["contact_frames"]))) <= 1
     cyc = yaml.safe_load((out / "cycles.yaml").read_text())["cycles"]
@@ -74,3 +75,18 @@ def test_y_up_lab_right_side_marker_set(tmp_path):
     res = pipeline.analyze(back, ms, pipeline.AnalysisOptions(cutoff=10.0))
     err = np.rad2deg(np.sqrt(np.mean((res.angles["theta_up"] - truth.theta_up)[5:-5] ** 2)))
     assert err < 0.5
+
+
+@pytest.mark.timeout(120)
+def test_analyze_names_what_it_did_to_accept_a_lab_export(tmp_path, capsys):
+    """A Motion Analysis-style TRC (names without data columns, a Time column rounded to 1 ms):
+    analyze runs, says each accommodation in one line, and lists them in report.yaml."""
+    from test_analysis_io import _motion_analysis_trc
+
+    trial, _ = synth.generate(synth.SynthConfig(duration=3.0, rate=150.0, seed=4))
+    _motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=("V1", "V2"), decimals=3)
+    assert cli.main(["analyze", str(tmp_path / "ma.trc"), "--out", str(tmp_path / "a"), "--no-plots"]) == 0
+    notes = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith(f"note: {tmp_path / 'ma.trc'}: ")]
+    report = yaml.safe_load((tmp_path / "a" / "report.yaml").read_text())
+    assert len(notes) == 2 and [n.split(": ", 2)[2] for n in notes] == report["accommodations"], notes
+    assert "dropped: V1, V2" in notes[0] and "printed to 1 ms" in notes[1]

@@ -49,27 +49,55 @@ def missing_mask(positions: np.ndarray) -> np.ndarray:
     return finite & ~zero
 
 
-def _check_rate_against_times(path: str, rate: float, times: np.ndarray) -> None:
-    steps = np.diff(times[np.isfinite(times)])
+def time_resolution(texts: list[str]) -> float:
+    """The printed resolution of a time column (s): 1e-3 for ``0.007``; 0.0 when it cannot be told."""
+    decimals = [len(t.strip().partition(".")[2]) for t in texts if t.strip() and "e" not in t.lower()]
+    return 10.0 ** -max(decimals) if decimals else 0.0
+
+
+def _check_rate_against_times(path: str, rate: float, times: np.ndarray, resolution: float = 0.0) -> str:
+    """Check the time column against the declared ``rate``; returns a note ('' when none).
+
+    A column printed with a coarse ``resolution`` (e.g. rounded to the millisecond) cannot give
+    the rate from its steps (150 Hz rounded to 1 ms steps 7, 7, 6, 7 ... ms: 142.9 Hz from the
+    median step). It is accepted when every time lies within one resolution step of
+    ``t_0 + k / rate`` (both ends rounded by at most half a step), provided that step is at most a
+    quarter of a frame period; the rate is then the declared one and the note says so, with the
+    largest disagreement; a step off by more than a quarter period plus the rounding is a dropped
+    or repeated frame. Anything else must pass the strict checks (median step within
+    ``RATE_TOLERANCE``, no step off by more than a quarter period)."""
+    ok = np.isfinite(times)
+    t, k = times[ok], np.flatnonzero(ok)
+    steps = np.diff(t)
     if steps.size == 0:
-        return
+        return ""
     if np.any(steps <= 0):
         raise TrialFormatError(path, "time column is not strictly increasing")
     found = 1.0 / np.median(steps)
+    strict = abs(found - rate) <= RATE_TOLERANCE * rate and np.max(np.abs(steps - 1.0 / rate)) <= 0.25 / rate
+    if not strict and 0.0 < resolution <= 0.25 / rate:
+        worst = float(np.max(np.abs(t - t[0] - (k - k[0]) / rate)))
+        if worst <= resolution * (1.0 + 1e-6):
+            return (f"time column printed to {resolution * 1e3:g} ms: the rate is the declared {rate:g} Hz "
+                    f"(its steps give {found:.6g} Hz; every time within {worst * 1e3:.3g} ms of the declared "
+                    f"rate's, inside the rounding)")
+        if np.max(np.abs(steps - 1.0 / rate)) > 0.25 / rate + resolution:
+            raise TrialFormatError(path, "time column is not uniformly spaced (dropped or repeated frames)")
     if abs(found - rate) > RATE_TOLERANCE * rate:
         raise FrameRateMismatchError(path, rate, found)
     if np.max(np.abs(steps - 1.0 / rate)) > 0.25 / rate:
         raise TrialFormatError(path, "time column is not uniformly spaced (dropped or repeated frames)")
+    return ""
 
 
 def _finish(path: str, labels: list[str], rate: float, raw: np.ndarray, units: str,
-            first_frame: int, up_axis: str, expected_rate: float | None) -> Trial:
+            first_frame: int, up_axis: str, expected_rate: float | None, notes: tuple[str, ...] = ()) -> Trial:
     if expected_rate is not None and abs(rate - expected_rate) > RATE_TOLERANCE * expected_rate:
         raise FrameRateMismatchError(path, expected_rate, rate, wording=("expected", "in the trial"))
     valid = missing_mask(raw)
     pos = to_z_up(to_metres(raw, units, path), up_axis)
     return Trial(labels=tuple(labels), rate=rate, positions=pos, valid=valid,
-                 first_frame=int(first_frame), units="m", source=str(path))
+                 first_frame=int(first_frame), units="m", source=str(path), notes=tuple(n for n in notes if n))
 
 
 # --------------------------------------------------------------------------- C3D
@@ -217,17 +245,21 @@ def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         first = int(head.get("OrigDataStartFrame", 1) or 1)
     except (KeyError, ValueError) as exc:
         raise TrialFormatError(path, f"bad TRC header value: {exc}") from exc
-    labels = [x.strip() for x in lines[3].split("\t")[2:] if x.strip()]
+    labels, without_columns = trc_labels(lines[3], n_markers)
     if len(labels) != n_markers:
         raise TrialFormatError(path, f"header says NumMarkers={n_markers} but {len(labels)} "
                                      f"marker labels are listed")
+    notes = [f"{len(without_columns)} label(s) have no data columns and were dropped: "
+             f"{', '.join(without_columns)}"] if without_columns else []
     rows = [r for r in lines[5:] if r.strip()]
     if len(rows) != n_frames:
         raise TrialFormatError(path, f"header says NumFrames={n_frames} but {len(rows)} data rows follow")
     width = 2 + 3 * n_markers
     data = np.full((n_frames, width), np.nan)
+    time_texts = []
     for i, row in enumerate(rows):
         fields = row.split("\t")
+        time_texts.append(fields[1] if len(fields) > 1 else "")
         if len(fields) > width and any(f.strip() for f in fields[width:]):
             raise TrialFormatError(path, f"data row {i + 1} has {len(fields)} columns, header implies {width}")
         for j, f in enumerate(fields[:width]):
@@ -237,9 +269,24 @@ def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                     data[i, j] = float(f)
                 except ValueError:
                     raise TrialFormatError(path, f"data row {i + 1} column {j + 1}: {f!r} is not a number") from None
-    _check_rate_against_times(path, rate, data[:, 1])
+    notes.append(_check_rate_against_times(path, rate, data[:, 1], time_resolution(time_texts)))
     raw = data[:, 2:].reshape(n_frames, n_markers, 3)
-    return _finish(path, labels, rate, raw, units, first, up_axis, expected_rate)
+    return _finish(path, labels, rate, raw, units, first, up_axis, expected_rate, tuple(notes))
+
+
+def trc_labels(row: str, n_markers: int) -> tuple[list[str], list[str]]:
+    """(labels of the ``n_markers`` data triplets, names without data columns) from a TRC label row.
+
+    A label stands over the X column of its triplet (label k at column 2 + 3k, Y and Z columns
+    left empty): aligned by position, a name past the last triplet has no data (Motion Analysis
+    lists virtual markers that way). A row whose names do not sit at those positions is read in
+    order, as before."""
+    fields = row.split("\t")
+    named = [(c, f.strip()) for c, f in enumerate(fields) if c >= 2 and f.strip()]
+    if not all((c - 2) % 3 == 0 for c, _ in named):
+        return [name for _, name in named], []
+    labels = [name for c, name in named if (c - 2) // 3 < n_markers]
+    return labels, [name for c, name in named if (c - 2) // 3 >= n_markers]
 
 
 def write_trc(trial: Trial, path: str | os.PathLike) -> None:
@@ -312,9 +359,10 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                 except ValueError:
                     raise TrialFormatError(path, f"data row {i + 1} column {header[j]!r}: {f!r} "
                                                  f"is not a number") from None
+    notes = []
     if "rate" in meta:
         rate = _positive_rate(path, meta["rate"])
-        _check_rate_against_times(path, rate, data[:, 1])
+        notes.append(_check_rate_against_times(path, rate, data[:, 1], time_resolution([r[1] for r in reader[1:]])))
     else:
         steps = np.diff(data[:, 1])
         if steps.size == 0 or not np.all(np.isfinite(steps)):
@@ -323,7 +371,7 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         _check_rate_against_times(path, rate, data[:, 1])
     first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
     raw = data[:, 2:].reshape(len(data), len(labels), 3)
-    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate)
+    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate, tuple(notes))
 
 
 def _incomplete_markers(cols: list[str]) -> str:

@@ -16,6 +16,8 @@ class Trial:
     ``positions`` is (n_frames, n_markers, 3) float64 in metres in a right-handed, z-up lab frame;
     ``valid`` is (n_frames, n_markers) bool. Invalid samples hold NaN in ``positions`` so they
     can never be used by accident. ``first_frame`` is the capture system's number of frame 0.
+    ``notes``: one line for each thing a reader did to accept the file as exported (labels
+    without data dropped, a rounded time column), reported by ``analyze`` and in report.yaml.
     """
 
     labels: tuple[str, ...]
@@ -26,6 +28,7 @@ class Trial:
     units: str = "m"
     source: str = ""
     meta: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()       # what a reader did to accept the file (one line each)
 
     def __post_init__(self) -> None:
         pos = np.asarray(self.positions, dtype=np.float64)

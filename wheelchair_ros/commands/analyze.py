@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     params = BodyParameters.from_config(args.athlete)
     print(f"reading {args.trial}", file=sys.stderr)
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+    for note in trial.notes:
+        print(f"note: {args.trial}: {note}", file=sys.stderr)
     print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
     result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
                                                                   push_distance=args.push_distance,
@@ -127,6 +129,8 @@ def _run_causal(args: argparse.Namespace) -> int:
                else streaming.StreamOptions(**overrides))
     print(f"reading {args.trial}", file=sys.stderr)
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+    for note in trial.notes:
+        print(f"note: {args.trial}: {note}", file=sys.stderr)
     print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
           f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
     result = streaming.analyze_causal(trial, ms, options)

@@ -70,6 +70,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
     report = {
         "source": result.trial.source, "files": dict(files or {"trial": str(result.trial.source)}),
         "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
+        "accommodations": list(result.trial.notes),
         "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
         "unavailable_roles": list(result.roles.unavailable),
         "gaps": result.gaps.as_dict(),
