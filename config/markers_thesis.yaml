@@ -4,6 +4,7 @@ name: thesis_table_3_1
 side: L                 # body side analysed (Table 4.2 is the left side)
 up_axis: z              # lab's vertical axis as recorded (y for Y-up labs); converted to z-up
 horizon_reference: [-1.0, 0.0, 0.0]   # lab direction that horizon angle 0 points along (Eq. 5.2: -x)
+ignore_label_prefix: false  # true: "BodyL:C7" (OptiTrack asset, Vicon subject prefix) serves a role that lists C7
 roles:
   C7:    {labels: [C7]}
   L5:    {labels: [L5, T8]}              # T8 may serve when L5 is not taped

@@ -218,3 +218,34 @@ def test_a_rounded_time_column_still_shows_a_dropped_frame(tmp_path):
     _motion_analysis_trc(trial, tmp_path / "coarse.trc", virtual=(), decimals=2)
     with pytest.raises(TrialFormatError, match="not strictly increasing"):     # 0.00, 0.01, 0.01, ...
         io.read_trial(tmp_path / "coarse.trc")
+
+
+def _prefixed(trial: Trial, prefix: str) -> Trial:
+    from dataclasses import replace
+
+    return replace(trial, labels=tuple(f"{prefix}{x}" for x in trial.labels))
+
+
+def test_asset_prefixed_labels_are_matched_only_when_the_marker_set_says_so(small, tmp_path):
+    """OptiTrack-style ``BodyL:C7`` labels (issue 13): refused with the option named, matched
+    with ``ignore_label_prefix: true`` to the same markers as the bare labels; an exact label
+    wins over a prefixed one, and two assets sharing a bare name must be named in full."""
+    ms = markerset.load_marker_set()
+    asset = _prefixed(small, "BodyL:")
+    with pytest.raises(MarkerSetError, match="'BodyL:C7', a label with an asset or subject prefix; "
+                                             "set ignore_label_prefix: true"):
+        markerset.resolve(ms, asset)
+    text = (ROOT / "config" / "markers_thesis.yaml").read_text().replace("ignore_label_prefix: false",
+                                                                        "ignore_label_prefix: true")
+    (tmp_path / "ms.yaml").write_text(text)
+    prefixed_ms = markerset.load_marker_set(tmp_path / "ms.yaml")
+    plain, got = markerset.resolve(ms, small), markerset.resolve(prefixed_ms, asset)
+    assert got.index == plain.index and got.label["C7"] == "BodyL:C7"
+    twice = Trial(labels=("BodyL:C7", "BodyR:C7"), rate=100.0, positions=np.zeros((2, 2, 3)) + 1.0,
+                  valid=np.ones((2, 2), bool))
+    with pytest.raises(MarkerSetError, match="BodyL:C7, BodyR:C7 all match 'C7': name the one to use in full"):
+        markerset.label_lookup(prefixed_ms, twice.labels)
+    assert markerset.label_lookup(prefixed_ms, ("C7", "BodyL:C7"))["C7"] == "C7"
+    (tmp_path / "bad.yaml").write_text(text.replace("ignore_label_prefix: true", "ignore_label_prefix: 1"))
+    with pytest.raises(MarkerSetError, match="ignore_label_prefix must be true or false"):
+        markerset.load_marker_set(tmp_path / "bad.yaml")

@@ -162,3 +162,23 @@ def test_a_trial_rate_that_contradicts_the_options_is_refused():
     trial, _ = synth.generate(synth.SynthConfig(rate=70.0, duration=0.5, n_gaps=0))
     with pytest.raises(RateMismatchError, match="120 Hz differs from the source's 70 Hz"):
         analyze_causal(trial, markerset.load_marker_set(), StreamOptions(rate=120.0))
+
+
+def test_prefixed_labels_give_the_same_stream_live_and_offline(tmp_path):
+    """Asset-prefixed labels with ``ignore_label_prefix``: the streaming chain and its causal twin
+    serve the roles from the prefixed labels and give what the bare labels give."""
+    from dataclasses import replace
+
+    trial, _ = synth.generate(synth.SynthConfig(rate=70.0, duration=4.0, seed=8))
+    asset = replace(trial, labels=tuple(f"Rig:{x}" for x in trial.labels))
+    (tmp_path / "ms.yaml").write_text((ROOT / "config" / "markers_thesis.yaml").read_text()
+                                      .replace("ignore_label_prefix: false", "ignore_label_prefix: true"))
+    ms = markerset.load_marker_set(tmp_path / "ms.yaml")
+    plain = analyze_causal(trial, markerset.load_marker_set(), StreamOptions())
+    twin = analyze_causal(asset, ms, StreamOptions())
+    assert twin.events == plain.events and len(twin.cycles) == len(plain.cycles) > 2
+    sa = StreamingAnalyzer(asset.labels, ms, rate=asset.rate, options=StreamOptions())
+    events = []
+    for f in range(asset.n_frames):
+        events += [(kind, fr) for kind, _, fr in sa.step(asset.positions[f], asset.valid[f]).kinematics.events]
+    assert events == list(plain.events)

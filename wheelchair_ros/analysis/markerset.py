@@ -54,6 +54,7 @@ class MarkerSet:
     horizon_reference: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     segments: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(SEGMENT_ROLES))
     source: str = ""                 # the file it was read from ("" when built in code)
+    ignore_label_prefix: bool = False  # match "BodyL:C7" as "C7" (OptiTrack asset, Vicon subject prefixes)
 
     def role(self, generic: str) -> str:
         """Side-specific role name for the analysed side (``'LEP'`` -> ``'LLEP'``)."""
@@ -109,8 +110,42 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         if needed not in roles or roles[needed].optional:
             raise MarkerSetError(str(path), f"role {needed!r} is needed for side {side} and may not "
                                             f"be optional or absent")
+    ignore_prefix = doc.get("ignore_label_prefix", False)
+    if not isinstance(ignore_prefix, bool):
+        raise MarkerSetError(str(path), f"ignore_label_prefix must be true or false, got {ignore_prefix!r}")
     return MarkerSet(name=str(doc.get("name", path.stem)), roles=roles, side=side, up_axis=up,
-                     horizon_reference=ref, source=str(path))
+                     horizon_reference=ref, source=str(path), ignore_label_prefix=ignore_prefix)
+
+
+PREFIX_SEPARATOR = ":"
+"""Between an asset or subject name and the marker's own label (``BodyL:C7``, ``Subject1:LELB``)."""
+
+
+def bare_label(label: str) -> str:
+    """``label`` without its asset or subject prefix (``BodyL:C7`` -> ``C7``)."""
+    return label.rsplit(PREFIX_SEPARATOR, 1)[-1]
+
+
+def label_lookup(markers: MarkerSet, labels: tuple[str, ...]) -> dict[str, str]:
+    """Marker-set label -> the trial's label that serves it. A label matches itself; with
+    ``ignore_label_prefix`` also without its prefix, unless the bare name is itself a label or
+    several prefixed labels share it (then the marker set must name one in full)."""
+    lookup = {x: x for x in labels}
+    if not markers.ignore_label_prefix:
+        return lookup
+    by_bare: dict[str, list[str]] = {}
+    for x in labels:
+        if PREFIX_SEPARATOR in x:
+            by_bare.setdefault(bare_label(x), []).append(x)
+    for bare, full in by_bare.items():
+        if bare in lookup:
+            continue
+        if len(full) > 1:
+            raise MarkerSetError(markers.source or markers.name,
+                                 f"with ignore_label_prefix, {', '.join(full)} all match {bare!r}: name the one "
+                                 f"to use in full (e.g. {full[0]!r})")
+        lookup[bare] = full[0]
+    return lookup
 
 
 @dataclass(frozen=True)
@@ -128,14 +163,16 @@ class RoleMap:
 def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
     """Match roles to the trial's labels.
 
-    The first candidate label that is present and has at least one valid sample serves the role.
+    The first candidate label that is present and has at least one valid sample serves the role
+    (with ``ignore_label_prefix``, ``BodyL:C7`` serves a candidate ``C7``: :func:`label_lookup`).
     A required role with no such label raises :class:`MissingRoleError` (no label at all) or
     :class:`EmptyMarkerError` (label present, never valid). Optional roles that cannot be served
     are listed in ``unavailable``.
     """
     index, label, unavailable = {}, {}, []
+    lookup = label_lookup(markers, trial.labels)
     for role, spec in markers.roles.items():
-        present = [x for x in spec.labels if x in trial.labels]
+        present = [lookup[x] for x in spec.labels if x in lookup]
         usable = [x for x in present if trial.valid[:, trial.index(x)].any()]
         if usable:
             index[role], label[role] = trial.index(usable[0]), usable[0]
@@ -144,5 +181,10 @@ def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
         elif present:
             raise EmptyMarkerError(role, present[0])
         else:
+            prefixed = [x for x in trial.labels if bare_label(x) in spec.labels and x not in spec.labels]
+            if prefixed and not markers.ignore_label_prefix:
+                raise MarkerSetError(markers.source or markers.name,
+                                     f"role {role!r}: the trial has {prefixed[0]!r}, a label with an asset or "
+                                     f"subject prefix; set ignore_label_prefix: true in the marker set")
             raise MissingRoleError(role, spec.labels, trial.labels)
     return RoleMap(index=index, label=label, unavailable=tuple(unavailable))
