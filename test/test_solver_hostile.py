@@ -102,6 +102,23 @@ def test_the_guard_refuses_an_alias_bomb():
     assert info.value.source == "config_yaml"
 
 
+def test_a_key_given_twice_is_refused_not_silently_replaced(tmp_path):
+    """PyYAML keeps the last of two equal keys without a word: a parameter file stating
+    release1_time_s twice would be solved with the second. The guard refuses it with both lines;
+    YAML merge keys (``<<``) stay allowed."""
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+    from wheelchair_ros.yamlsafe import YamlError, load_yaml
+
+    with pytest.raises(YamlError, match=r"^x.yaml:3:3: key 'b' given twice \(first at line 2\); keep one$"):
+        load_yaml("a:\n  b: 1\n  b: 2\n", source="x.yaml")
+    assert load_yaml("d: &d {x: 1}\ne:\n  <<: *d\n  y: 2\n", source="m")["e"] == {"x": 1, "y": 2}
+    text = PISTON.read_text()
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(text.replace("\n  release1_time_s:", "\n  release1_time_s: 0.17\n  release1_time_s:", 1))
+    with pytest.raises(ValueError, match="key 'release1_time_s' given twice"):
+        load_stroke_parameters(twice)
+
+
 def test_an_alias_bomb_request_is_refused_under_a_memory_cap():
     """Item 6 through the node's request function: 120 s and 7.9 GB on main. Run under a 512 MiB
     address-space cap and a timeout so that the old behaviour fails quickly instead of taking the host."""
@@ -459,6 +476,8 @@ HOSTILE_CASES = (
             "test_deeply_nested_config_yaml_is_refused_not_a_recursion_error"),
        Case("YAML guard", "2 kB alias bomb (billion laughs)", "YamlError: expands to more than 100000 nodes",
             "test_the_guard_refuses_an_alias_bomb"),
+       Case("YAML guard", "a key given twice (a parameter file stating release1_time_s twice)",
+            "YamlError: key given twice, with both lines", "test_a_key_given_twice_is_refused_not_silently_replaced"),
        Case("stroke_solver request", "config_yaml alias bomb under a 512 MiB cap", "RequestError in about a second",
             "test_an_alias_bomb_request_is_refused_under_a_memory_cap")]
     + [Case("stroke_solver request", f"config_yaml: {row[0]}", f"RequestError: {row[2]}",

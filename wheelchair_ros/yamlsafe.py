@@ -9,6 +9,7 @@ before any Python object is built:
   that size);
 * nodes nested deeper than ``max_depth`` levels (the composer recurses per level; a 1 kB document
   nested 500 deep would otherwise raise RecursionError);
+* a key given twice in one mapping (PyYAML would keep the last value silently);
 * more than ``max_aliases`` aliases, an alias to a node that contains it, or a document that
   expands (every alias counted as the nodes it stands for) to more than ``max_nodes`` nodes or
   deeper than ``max_depth`` levels: a 2 kB "billion laughs" is refused in milliseconds instead of
@@ -58,7 +59,12 @@ class YamlError(WheelchairError, ValueError):
 
 
 class _Refused(Exception):
-    """A limit broken while composing (turned into YamlError with the source)."""
+    """A limit broken while composing (turned into YamlError with the source, and the line and
+    column of ``mark`` where there is one)."""
+
+    def __init__(self, problem: str, mark=None) -> None:
+        super().__init__(problem)
+        self.mark = mark
 
 
 if yaml.__with_libyaml__:
@@ -108,6 +114,7 @@ class _BoundedLoader(_SafeLoader):
         elif isinstance(node, yaml.SequenceNode):
             children = node.value
         else:
+            _refuse_duplicate_keys(node)
             children = [n for pair in node.value for n in pair]
         parts = [self.weight[id(c)] for c in children]
         size = 1 + sum(s for s, _ in parts)
@@ -118,6 +125,20 @@ class _BoundedLoader(_SafeLoader):
             raise _Refused(f"nested deeper than {self.max_depth} levels through its aliases (the limit max_depth)")
         self.weight[id(node)] = (size, height)
         return node
+
+
+def _refuse_duplicate_keys(node: yaml.MappingNode) -> None:
+    """A key given twice in one mapping: PyYAML would keep the last value without a word (a
+    parameter file stating ``release1_time_s`` twice would be solved with the second)."""
+    first: dict[tuple[str, str], int] = {}
+    for key, _ in node.value:
+        if not isinstance(key, yaml.ScalarNode) or key.tag == "tag:yaml.org,2002:merge":
+            continue
+        line = key.start_mark.line + 1
+        if (key.tag, key.value) in first:
+            raise _Refused(f"key {key.value!r} given twice (first at line {first[key.tag, key.value]}); "
+                           f"keep one", key.start_mark)
+        first[key.tag, key.value] = line
 
 
 def _syntax(source: str, exc: yaml.YAMLError) -> YamlError:
@@ -156,7 +177,8 @@ def load_yaml(data: str | bytes, *, source: str, max_bytes: int = MAX_BYTES, max
         loader = _BoundedLoader(text, max_depth=max_depth, max_aliases=max_aliases, max_nodes=max_nodes)
         return loader.get_single_data()
     except _Refused as exc:
-        raise YamlError(source, str(exc)) from None
+        mark = exc.mark
+        raise YamlError(source, str(exc), *((mark.line + 1, mark.column + 1) if mark else ())) from None
     except yaml.YAMLError as exc:
         raise _syntax(source, exc) from None
     except (ValueError, OverflowError) as exc:   # a scalar the safe constructor cannot convert (a date 2024-13-45)
