@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -221,8 +222,6 @@ def test_a_rounded_time_column_still_shows_a_dropped_frame(tmp_path):
 
 
 def _prefixed(trial: Trial, prefix: str) -> Trial:
-    from dataclasses import replace
-
     return replace(trial, labels=tuple(f"{prefix}{x}" for x in trial.labels))
 
 
@@ -241,11 +240,13 @@ def test_asset_prefixed_labels_are_matched_only_when_the_marker_set_says_so(smal
     prefixed_ms = markerset.load_marker_set(tmp_path / "ms.yaml")
     plain, got = markerset.resolve(ms, small), markerset.resolve(prefixed_ms, asset)
     assert got.index == plain.index and got.label["C7"] == "BodyL:C7"
-    twice = Trial(labels=("BodyL:C7", "BodyR:C7"), rate=100.0, positions=np.zeros((2, 2, 3)) + 1.0,
-                  valid=np.ones((2, 2), bool))
-    with pytest.raises(MarkerSetError, match="BodyL:C7, BodyR:C7 all match 'C7': name the one to use in full"):
-        markerset.label_lookup(prefixed_ms, twice.labels)
-    assert markerset.label_lookup(prefixed_ms, ("C7", "BodyL:C7"))["C7"] == "C7"
+    twice = replace(asset, labels=tuple("BodyR:C7" if x == "BodyL:L5" else x for x in asset.labels))
+    with pytest.raises(MarkerSetError, match="role 'C7': with ignore_label_prefix, BodyL:C7, BodyR:C7 all match "
+                                             "'C7': name the one to use in full"):
+        markerset.resolve(prefixed_ms, twice)
+    shared = replace(asset, labels=asset.labels[:-2] + ("BodyL:Marker1", "Chair:Marker1"))   # no role's name
+    assert markerset.resolve(prefixed_ms, shared).label["C7"] == "BodyL:C7"
+    assert markerset.label_lookup(prefixed_ms, ("C7", "BodyL:C7"))[0]["C7"] == "C7"   # the exact label wins
     (tmp_path / "bad.yaml").write_text(text.replace("ignore_label_prefix: true", "ignore_label_prefix: 1"))
     with pytest.raises(MarkerSetError, match="ignore_label_prefix must be true or false"):
         markerset.load_marker_set(tmp_path / "bad.yaml")

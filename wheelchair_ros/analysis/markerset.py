@@ -126,13 +126,16 @@ def bare_label(label: str) -> str:
     return label.rsplit(PREFIX_SEPARATOR, 1)[-1]
 
 
-def label_lookup(markers: MarkerSet, labels: tuple[str, ...]) -> dict[str, str]:
-    """Marker-set label -> the trial's label that serves it. A label matches itself; with
-    ``ignore_label_prefix`` also without its prefix, unless the bare name is itself a label or
-    several prefixed labels share it (then the marker set must name one in full)."""
+def label_lookup(markers: MarkerSet, labels: tuple[str, ...]) -> tuple[dict[str, str], dict[str, list[str]]]:
+    """(marker-set label -> the trial's label that serves it, bare name -> the prefixed labels
+    that share it). A label matches itself; with ``ignore_label_prefix`` also without its
+    prefix, unless the bare name is itself a label or several prefixed labels share it (two
+    assets with a ``Marker1`` each): such a name serves no role until the marker set names one in
+    full."""
     lookup = {x: x for x in labels}
+    shared: dict[str, list[str]] = {}
     if not markers.ignore_label_prefix:
-        return lookup
+        return lookup, shared
     by_bare: dict[str, list[str]] = {}
     for x in labels:
         if PREFIX_SEPARATOR in x:
@@ -141,11 +144,10 @@ def label_lookup(markers: MarkerSet, labels: tuple[str, ...]) -> dict[str, str]:
         if bare in lookup:
             continue
         if len(full) > 1:
-            raise MarkerSetError(markers.source or markers.name,
-                                 f"with ignore_label_prefix, {', '.join(full)} all match {bare!r}: name the one "
-                                 f"to use in full (e.g. {full[0]!r})")
-        lookup[bare] = full[0]
-    return lookup
+            shared[bare] = full
+        else:
+            lookup[bare] = full[0]
+    return lookup, shared
 
 
 @dataclass(frozen=True)
@@ -170,8 +172,14 @@ def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
     are listed in ``unavailable``.
     """
     index, label, unavailable = {}, {}, []
-    lookup = label_lookup(markers, trial.labels)
+    lookup, shared = label_lookup(markers, trial.labels)
     for role, spec in markers.roles.items():
+        clash = [x for x in spec.labels if x in shared]
+        if clash:
+            full = shared[clash[0]]
+            raise MarkerSetError(markers.source or markers.name,
+                                 f"role {role!r}: with ignore_label_prefix, {', '.join(full)} all match "
+                                 f"{clash[0]!r}: name the one to use in full (e.g. {full[0]!r})")
         present = [lookup[x] for x in spec.labels if x in lookup]
         usable = [x for x in present if trial.valid[:, trial.index(x)].any()]
         if usable:
