@@ -248,6 +248,20 @@ class _Child:
     standby_due: float = float("inf")           # [monotonic s] when to start a standby (none is running)
 
 
+def _end_process(proc: subprocess.Popen, sig: int, timeout: float) -> None:
+    """Send ``sig`` to a running child's process group and wait; SIGKILL after ``timeout`` s."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, sig)
+        proc.wait(timeout)
+    except ProcessLookupError:
+        pass
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
 def _end_with_parent() -> None:
     """In a child, before exec (Linux): SIGTERM when the launcher dies, so a killed launcher leaves
     no node behind (each child has its own session, out of reach of the launcher's process group)."""
@@ -419,15 +433,8 @@ class Launcher:
         self.why.setdefault(child.spec.name, why)
         self.children.remove(child)
         for proc in (child.standby, child.proc):        # one of them may still run
-            if proc is not None and proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGTERM)
-                    proc.wait(child.spec.stop_timeout)
-                except ProcessLookupError:
-                    pass
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
+            if proc is not None:
+                _end_process(proc, signal.SIGTERM, child.spec.stop_timeout)
 
     def supervise(self) -> None:
         """Watch the children until :attr:`stop` is set or none is left."""
@@ -468,15 +475,7 @@ class Launcher:
             standby = child.standby
             if standby is None:
                 return
-            if standby.poll() is None:
-                try:
-                    os.killpg(standby.pid, sig)
-                    standby.wait(child.spec.stop_timeout)
-                except ProcessLookupError:
-                    pass
-                except subprocess.TimeoutExpired:
-                    os.killpg(standby.pid, signal.SIGKILL)
-                    standby.wait()
+            _end_process(standby, sig, child.spec.stop_timeout)
             if child.standby_reader is not None:
                 child.standby_reader.join(timeout=2.0)
             child.standby = None
