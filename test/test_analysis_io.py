@@ -116,24 +116,27 @@ def test_frame_rate_mismatches(small, tmp_path):
 
 
 def test_missing_role_names_role_and_labels(small):
+    """A role the plane needs is required (the error names the other plane definitions); any other
+    missing role is only unavailable, with its reason."""
     ms = markerset.load_marker_set()
-    without = small.select([x for x in small.labels if x != "LLEP"])
     with pytest.raises(MissingRoleError) as err:
-        markerset.resolve(ms, without)
-    assert err.value.role == "LLEP" and "LELB" in err.value.candidates and "C7" in err.value.found
-    assert "LLEP" in str(err.value) and "RLEP" in str(err.value)
+        markerset.resolve(ms, small.select([x for x in small.labels if x != "C7"]))
+    assert err.value.role == "C7" and "C7" in err.value.candidates and "L5" in err.value.found
+    assert "choose another 'plane' definition" in str(err.value) and "chair" in str(err.value)
+    roles = markerset.resolve(ms, small.select([x for x in small.labels if x != "LLEP"]))
+    assert not roles.has("LLEP") and "LELB" in roles.reasons["LLEP"] and roles.has("LMEP")
 
 
 def test_marker_missing_for_the_whole_trial(small):
     ms = markerset.load_marker_set()
     valid = small.valid.copy()
-    valid[:, small.index("LRAD")] = False
-    with pytest.raises(EmptyMarkerError, match="LRAD"):
+    valid[:, small.index("L5")] = False
+    with pytest.raises(EmptyMarkerError, match="L5"):
         markerset.resolve(ms, small.with_positions(small.positions, valid))
     valid = small.valid.copy()
-    valid[:, small.index("LRIM")] = False
+    valid[:, small.index("LRAD")] = False
     roles = markerset.resolve(ms, small.with_positions(small.positions, valid))
-    assert "LRIM" in roles.unavailable
+    assert "LRAD" in roles.unavailable and roles.reasons["LRAD"] == "label LRAD has no valid sample"
 
 
 def test_alternative_landmark_serves_a_role(small):

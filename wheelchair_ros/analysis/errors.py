@@ -43,22 +43,22 @@ class FrameRateMismatchError(AnalysisError):
 class MissingRoleError(AnalysisError):
     """A required marker role has none of its candidate labels in the trial."""
 
-    def __init__(self, role: str, candidates: Sequence[str], found: Sequence[str]) -> None:
+    def __init__(self, role: str, candidates: Sequence[str], found: Sequence[str], hint: str = "") -> None:
         self.role = role
         self.candidates = tuple(candidates)
         self.found = tuple(found)
         super().__init__(f"required marker role {role!r} (labels tried: {', '.join(self.candidates)}) "
-                         f"is not in the trial; labels found: {', '.join(self.found) or '(none)'}")
+                         f"is not in the trial{hint}; labels found: {', '.join(self.found) or '(none)'}")
 
 
 class EmptyMarkerError(AnalysisError):
     """A required marker is present but has no valid sample in the whole trial."""
 
-    def __init__(self, role: str, label: str) -> None:
+    def __init__(self, role: str, label: str, hint: str = "") -> None:
         self.role = role
         self.label = label
         super().__init__(f"required marker role {role!r} (label {label!r}) has no valid sample "
-                         f"in the whole trial")
+                         f"in the whole trial{hint}")
 
 
 class MarkerSetError(AnalysisError):

@@ -24,11 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from wheelchair_ros.analysis import definitions as df
+from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.errors import EmptyMarkerError, MarkerSetError, MissingRoleError
 from wheelchair_ros.analysis.trial import Trial
 
 SIDE_ROLES = ("TUB", "LEP", "MEP", "RAD", "ULN", "MET1", "HUB", "RIM")
-ROLES = ("C7", "L5") + tuple(f"{s}{r}" for s in "LR" for r in SIDE_ROLES)
+ROLES = ("C7", "L5") + CHAIR_ROLES + tuple(f"{s}{r}" for s in "LR" for r in SIDE_ROLES)
 SEGMENT_ROLES = {  # markers moving with one segment, for rigid-body gap filling (Table 3.1)
     "trunk": ("C7", "L5", "LTUB", "RTUB"),
     "L_upper_arm": ("LTUB", "LLEP", "LMEP"), "R_upper_arm": ("RTUB", "RLEP", "RMEP"),
@@ -55,6 +57,10 @@ class MarkerSet:
     segments: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(SEGMENT_ROLES))
     source: str = ""                 # the file it was read from ("" when built in code)
     ignore_label_prefix: bool = False  # match "BodyL:C7" as "C7" (OptiTrack asset, Vicon subject prefixes)
+    plane: df.PlaneDefinition = df.PlaneDefinition()     # which markers give the sagittal plane
+    hub: df.HubDefinition = df.HubDefinition()           # ... the wheel hub
+    wheel: df.WheelDefinition = df.WheelDefinition()     # ... the wheel angle
+    virtual: dict[str, tuple[str, ...]] = field(default_factory=dict)   # label -> the labels it is the mean of
 
     def role(self, generic: str) -> str:
         """Side-specific role name for the analysed side (``'LEP'`` -> ``'LLEP'``)."""
@@ -106,15 +112,27 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         raise MarkerSetError(str(path), f"horizon_reference must be three numbers, got {raw_ref!r}") from None
     if len(ref) != 3 or not np.all(np.isfinite(ref)) or not np.any(ref):
         raise MarkerSetError(str(path), f"horizon_reference must be a finite, non-zero 3-vector, got {ref}")
-    for needed in ("C7", "L5", "LTUB", "RTUB") + tuple(f"{side}{r}" for r in ("LEP", "MEP", "RAD", "ULN", "HUB")):
-        if needed not in roles or roles[needed].optional:
-            raise MarkerSetError(str(path), f"role {needed!r} is needed for side {side} and may not "
-                                            f"be optional or absent")
     ignore_prefix = doc.get("ignore_label_prefix", False)
     if not isinstance(ignore_prefix, bool):
         raise MarkerSetError(str(path), f"ignore_label_prefix must be true or false, got {ignore_prefix!r}")
+    try:
+        plane, hub = df.parse_plane(doc.get("plane")), df.parse_hub(doc.get("hub"))
+        wheel, virtual = df.parse_wheel(doc.get("wheel")), df.parse_virtual(doc.get("virtual"))
+    except ValueError as exc:
+        raise MarkerSetError(str(path), str(exc)) from None
+    for needed in plane.roles() + (CHAIR_ROLES if hub.kind == "chair" else ()):
+        if needed not in roles:
+            raise MarkerSetError(str(path), f"role {needed!r} is needed by the {plane.kind} plane"
+                                            f"{' and the chair-fixed hub' if hub.kind == 'chair' else ''}: "
+                                            f"list its label, or choose another 'plane' definition "
+                                            f"({', '.join(df.PLANE_KINDS)})")
+    bad = [x for x in virtual if "." in x]
+    if bad:
+        raise MarkerSetError(str(path), f"virtual marker {bad[0]!r}: a dot is reserved for the definitions' "
+                                        f"own markers (e.g. LHUB.chair)")
     return MarkerSet(name=str(doc.get("name", path.stem)), roles=roles, side=side, up_axis=up,
-                     horizon_reference=ref, source=str(path), ignore_label_prefix=ignore_prefix)
+                     horizon_reference=ref, source=str(path), ignore_label_prefix=ignore_prefix, plane=plane,
+                     hub=hub, wheel=wheel, virtual=virtual)
 
 
 PREFIX_SEPARATOR = ":"
@@ -152,14 +170,26 @@ def label_lookup(markers: MarkerSet, labels: tuple[str, ...]) -> tuple[dict[str,
 
 @dataclass(frozen=True)
 class RoleMap:
-    """Result of matching a marker set to a trial: role -> marker index (absent roles omitted)."""
+    """Result of matching a marker set to a trial: role -> marker index (absent roles omitted);
+    ``reasons`` says why each unavailable role could not be served."""
 
     index: dict[str, int]
     label: dict[str, str]
     unavailable: tuple[str, ...]
+    reasons: dict[str, str] = field(default_factory=dict)
 
     def has(self, role: str) -> bool:
         return role in self.index
+
+
+def definition_labels(markers: MarkerSet) -> dict[str, str]:
+    """Role -> the virtual label a definition serves it with (``LHUB.chair``, ``LRIM.cluster``)."""
+    out = {}
+    if markers.hub.kind != "marker":
+        out[markers.role("HUB")] = f"{markers.role('HUB')}.{markers.hub.kind}"
+    if markers.wheel.kind == "cluster":
+        out[markers.role("RIM")] = f"{markers.role('RIM')}.cluster"
+    return out
 
 
 def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
@@ -167,13 +197,26 @@ def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
 
     The first candidate label that is present and has at least one valid sample serves the role
     (with ``ignore_label_prefix``, ``BodyL:C7`` serves a candidate ``C7``: :func:`label_lookup`).
-    A required role with no such label raises :class:`MissingRoleError` (no label at all) or
-    :class:`EmptyMarkerError` (label present, never valid). Optional roles that cannot be served
-    are listed in ``unavailable``.
+    A hub or wheel served by a definition (:mod:`definitions`) is served by its virtual marker,
+    which the trial must already hold (:func:`wheelchair_ros.analysis.virtual.with_virtual`).
+    A role the plane needs raises :class:`MissingRoleError` (no label at all) or
+    :class:`EmptyMarkerError` (label present, never valid), naming the other plane definitions.
+    Any other role that cannot be served is listed in ``unavailable``, with its reason: it disables
+    only what needs it.
     """
-    index, label, unavailable = {}, {}, []
+    index, label, reasons = {}, {}, {}
     lookup, shared = label_lookup(markers, trial.labels)
-    for role, spec in markers.roles.items():
+    defined = definition_labels(markers)
+    wanted = dict(markers.roles)
+    for role, virtual in defined.items():
+        wanted[role] = RoleSpec((virtual,), wanted.get(role, RoleSpec((virtual,))).optional)
+    if markers.wheel.kind == "none":
+        wanted.pop(markers.role("RIM"), None)
+        reasons[markers.role("RIM")] = "the marker set's wheel definition is none"
+    hint = (f" (the {markers.plane.kind} plane needs it: choose another 'plane' definition in the marker set, "
+            f"{', '.join(k for k in ('trunk', 'chair', 'lab') if k != markers.plane.kind)})")
+    for role, spec in wanted.items():
+        needed = role in markers.plane.roles()
         clash = [x for x in spec.labels if x in shared]
         if clash:
             full = shared[clash[0]]
@@ -184,15 +227,17 @@ def resolve(markers: MarkerSet, trial: Trial) -> RoleMap:
         usable = [x for x in present if trial.valid[:, trial.index(x)].any()]
         if usable:
             index[role], label[role] = trial.index(usable[0]), usable[0]
-        elif spec.optional:
-            unavailable.append(role)
-        elif present:
-            raise EmptyMarkerError(role, present[0])
-        else:
-            prefixed = [x for x in trial.labels if bare_label(x) in spec.labels and x not in spec.labels]
-            if prefixed and not markers.ignore_label_prefix:
-                raise MarkerSetError(markers.source or markers.name,
-                                     f"role {role!r}: the trial has {prefixed[0]!r}, a label with an asset or "
-                                     f"subject prefix; set ignore_label_prefix: true in the marker set")
-            raise MissingRoleError(role, spec.labels, trial.labels)
-    return RoleMap(index=index, label=label, unavailable=tuple(unavailable))
+            continue
+        prefixed = [x for x in trial.labels if bare_label(x) in spec.labels and x not in spec.labels]
+        if prefixed and not markers.ignore_label_prefix:
+            raise MarkerSetError(markers.source or markers.name,
+                                 f"role {role!r}: the trial has {prefixed[0]!r}, a label with an asset or "
+                                 f"subject prefix; set ignore_label_prefix: true in the marker set")
+        if needed and present:
+            raise EmptyMarkerError(role, present[0], hint)
+        if needed:
+            raise MissingRoleError(role, spec.labels, trial.labels, hint)
+        reasons[role] = (f"label {present[0]} has no valid sample" if present
+                         else f"none of its labels ({', '.join(spec.labels)}) is in the trial")
+    unavailable = tuple(r for r in reasons if r not in index)
+    return RoleMap(index=index, label=label, unavailable=unavailable, reasons=reasons)

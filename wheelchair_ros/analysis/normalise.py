@@ -140,6 +140,14 @@ class LabelMap:
         return (ok, *out, unknown)
 
 
+def check_live_definitions(markers: MarkerSet) -> None:
+    """Refuse a definition a stream cannot serve: a hub fitted to the current stream (offline only)."""
+    if markers.hub.kind == "fit":
+        raise AnalysisError(f"marker set {markers.source or markers.name}: hub: fit is offline only (a stream cannot "
+                            f"look ahead at its pushes); run `wheelchair-ros analyze` on a recording and copy the "
+                            f"fitted hub it reports as hub: {{from: chair, position: [x, y, z]}}")
+
+
 class FrameNormaliser:
     """Streaming form of the stage: one frame's labels onto the chain's order, then z-up.
 
@@ -150,15 +158,21 @@ class FrameNormaliser:
     """
 
     def __init__(self, labels: tuple[str, ...], markers: MarkerSet) -> None:
-        self.labels = tuple(labels)
+        from wheelchair_ros.analysis.virtual import VirtualMarkers
+
+        check_live_definitions(markers)
         self.markers = markers
-        self.map = LabelMap(self.labels)
-        probe = Trial(labels=self.labels, rate=1.0, positions=np.zeros((1, len(labels), 3)),
-                      valid=np.ones((1, len(labels)), bool))
+        self.map = LabelMap(tuple(labels))
+        self.virtual = VirtualMarkers(markers, tuple(labels))
+        self.labels = self.virtual.labels          # the source's labels, then the virtual markers
+        probe = Trial(labels=self.labels, rate=1.0, positions=np.zeros((1, len(self.labels), 3)),
+                      valid=np.ones((1, len(self.labels)), bool))
         self.roles: RoleMap = resolve(markers, probe)
 
     def step(self, names: tuple[str, ...], positions: np.ndarray, valid: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-        """(positions (n, 3) z-up in chain order, valid (n,), unknown names) of one frame."""
+        """(positions (n, 3) z-up in chain order, valid (n,), unknown names) of one frame; the
+        virtual markers (:mod:`virtual`) are appended."""
         valid, positions, unknown = self.map.take(names, valid, positions)
-        return to_z_up(positions, self.markers.up_axis), valid, unknown
+        positions, valid = self.virtual.compute(to_z_up(positions, self.markers.up_axis), valid)
+        return positions, valid, unknown

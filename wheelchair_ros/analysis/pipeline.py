@@ -21,12 +21,19 @@ from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filter_zero_lag, residual_cutoff, \
     spectrum_cutoff
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
-from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
-from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
+from wheelchair_ros.analysis.availability import (ARM_ENERGIES, ELBOW_3D, PUSHES, SHOULDER_3D, WHEEL, Availability,
+                                                  availability)
+from wheelchair_ros.analysis.definitions import CHAIR_ROLES, to_chair
+from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
+from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, definition_labels, resolve
+from wheelchair_ros.analysis.projection import plane_of, plane_rows
+from wheelchair_ros.analysis.sagittal import SagittalPlane, planar
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.analysis.virtual import with_virtual
 from wheelchair_ros.results import Result, Status
 
 CUTOFF_LIMITS = (2.0, 20.0)  # Hz: automatic cutoffs are clipped to this band
+ENERGY_MODELS = ("2d", "3d_point", "3d_frustum")
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,10 @@ class AnalysisResult(Result):
     energies: dict[str, en.Energies]                 # "2d", "3d_point", "3d_frustum"
     pushes: PushDetection
     cycles: tuple[CycleParameters, ...]
+    availability: Availability                       # what was computed, with which definition, and what not
+    definitions: dict[str, str]                      # plane, hub, wheel -> the definition that served it
+    hub_fit: HubFit | None                           # the fitted hub (hub: fit), else None
+    fitted_hub: dict | None                          # ... as report.yaml gives it (frame, position, grip radius)
     success: bool
     status: Status
     message: str
@@ -94,23 +105,91 @@ def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str])
     return np.clip(cut, *CUTOFF_LIMITS), ev
 
 
-def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions()) -> AnalysisResult:
-    """Run the whole offline chain on a trial (see module docstring)."""
-    messages: list[str] = []
-    roles = resolve(markers, trial)
+@dataclass(frozen=True)
+class _Prepared:
+    """The chain up to the plane: virtual markers, roles, gaps, cutoff, filter, plane."""
+
+    trial: Trial
+    roles: RoleMap
+    filled: Trial
+    gaps: GapReport
+    cutoff: np.ndarray
+    evidence: ResidualCutoff | SpectrumCutoff | None
+    filtered: np.ndarray
+    plane: SagittalPlane
+
+
+def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str], *, hub=None) -> _Prepared:
+    extended, plan = with_virtual(trial, markers, hub=hub)
+    roles = resolve(markers, extended)
+    for label, why in plan.missing.items():
+        role = next((r for r, v in definition_labels(markers).items() if v == label), None)
+        if role is not None:
+            roles.reasons[role] = f"({label}) {why}"
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
-    filled, gaps = fill_gaps(trial, max_gap=options.max_gap, segments=segs)
+    filled, gaps = fill_gaps(extended, max_gap=options.max_gap, segments=segs)
     for g, why in gaps.unfilled:
         messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
     pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
+    plane = plane_of(markers, pos[:, plane_rows(markers, roles)])
+    return _Prepared(extended, roles, filled, gaps, cutoff, evidence, pos, plane)
+
+
+def _detector(options: AnalysisOptions):
+    """The push detector on planar wrist and hub paths, with the chain's options."""
+    return lambda wrist, hub: detect_pushes(np.linalg.norm(wrist - hub, axis=-1), push_distance=options.push_distance,
+                                            tolerance=options.tolerance)
+
+
+def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str]):
+    """The hub fitted to the wrist's circle during the pushes (:mod:`hubfit`), as a virtual-marker
+    definition: fixed in the chair frame when the chair markers are there, else fixed in the lab."""
+    first = _prepare(trial, markers, options, [])
+    pos, roles = first.filtered, first.roles
+    wrist_roles = [markers.role(r) for r in ("RAD", "ULN")]
+    if not all(roles.has(r) for r in wrist_roles):
+        messages.append(f"hub not fitted: the wrist is not served ({roles.reasons.get(wrist_roles[0], '')})")
+        return None, None
+    wrist = 0.5 * (pos[:, roles.index[wrist_roles[0]]] + pos[:, roles.index[wrist_roles[1]]])
+    chair = [roles.index.get(r) for r in CHAIR_ROLES]
+    if None not in chair:
+        frame = tuple(pos[:, i] for i in chair)
+        local = to_chair(wrist, *frame)                       # x forward, y left, z up: the hub is fixed here
+        fit = fit_hub(local[:, [0, 2]], detect=_detector(options))
+        if fit.success:
+            lateral = float(np.nanmedian(local[:, 1]))
+            return ("chair", (float(fit.centre[0]), lateral, float(fit.centre[1]))), fit
+    else:
+        e_x, e_y = (np.nanmean(v, axis=0) for v in (first.plane.e_x, first.plane.e_y))
+        flat = np.stack([wrist @ e_x, wrist @ e_y], axis=-1)  # a fixed lab plane: the chair must stand still
+        fit = fit_hub(flat, detect=_detector(options))
+        if fit.success:
+            depth = float(np.nanmedian(wrist @ np.cross(e_x, e_y)))
+            centre = fit.centre[0] * e_x + fit.centre[1] * e_y + depth * np.cross(e_x, e_y)
+            messages.append("hub fitted in the lab: no chair markers, so the chair is taken to stand still (a roller)")
+            return ("fixed", tuple(float(v) for v in centre)), fit
+    messages.append(f"hub fit failed: {fit.message}")
+    return None, fit
+
+
+def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions()) -> AnalysisResult:
+    """Run the whole offline chain on a trial (see module docstring). Roles the trial does not
+    serve disable only what needs them (:mod:`availability`); the plane's roles are required."""
+    messages: list[str] = []
+    hub, fit = _fitted_hub(trial, markers, options, messages) if markers.hub.kind == "fit" else (None, None)
+    prep = _prepare(trial, markers, options, messages, hub=hub)
+    roles, pos, plane = prep.roles, prep.filtered, prep.plane
+    can = availability(markers, roles)
+    for output, why in can.not_computed.items():
+        messages.append(f"{output} unavailable: {why}")
     dt = 1.0 / trial.rate
-    p = lambda role: pos[:, roles.index[markers.role(role)]]
+    nan3 = np.full((trial.n_frames, 3), np.nan)
+    p = lambda role: pos[:, roles.index[markers.role(role)]] if roles.has(markers.role(role)) else nan3  # noqa: E731
     side = markers.side
-    plane = sagittal_plane(p("LTUB"), p("RTUB"), p("C7"), p("L5"), markers.horizon_reference)
     sh3, el3, wr3 = a2.joint_centres(p("TUB"), p("LEP"), p("MEP"), p("RAD"), p("ULN"))
     hub3 = p("HUB")
-    has_rim = roles.has(markers.role("RIM"))
+    has_rim = can.can(WHEEL)
     pts = {"shoulder": planar(sh3, plane), "elbow": planar(el3, plane), "wrist": planar(wr3, plane),
            "hub": planar(hub3, plane), "l5": planar(p("L5"), plane)}
     rim2 = planar(p("RIM"), plane) if has_rim else np.full_like(pts["hub"], np.nan)
@@ -127,25 +206,33 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
         ang["wheel_angle"] = a2.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
         wheel_omega = central_difference(ang["wheel_angle"], dt)
         ang["wheel_omega"] = wheel_omega
-    else:
-        messages.append(f"no rim marker for side {side}: wheel speed and wheel energy unavailable")
 
-    trunk = a3.trunk_frame(p("C7"), p("L5"), plane.normal)
-    upper = a3.upper_arm_frame(p("TUB"), p("LEP"), p("MEP"), side)
-    fore = a3.forearm_frame(p("LEP"), p("MEP"), p("RAD"), p("ULN"), side)
-    joint3d = {"shoulder": a3.grood_suntay(trunk, upper, side), "elbow": a3.grood_suntay(upper, fore, side)}
+    joint3d = {}
+    if can.can(ELBOW_3D):
+        upper = a3.upper_arm_frame(p("TUB"), p("LEP"), p("MEP"), side)
+        fore = a3.forearm_frame(p("LEP"), p("MEP"), p("RAD"), p("ULN"), side)
+        if can.can(SHOULDER_3D):
+            joint3d["shoulder"] = a3.grood_suntay(a3.trunk_frame(p("C7"), p("L5"), plane.normal), upper, side)
+        joint3d["elbow"] = a3.grood_suntay(upper, fore, side)
 
     prm = options.params
-    e2 = en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm, shoulder_height=sh3[:, 2] - options.floor)
-    e3p = {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=options.floor),
-           "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=options.floor)}
-    cluster = lambda *names: pos[:, [roles.index[markers.role(r)] for r in names]]   # noqa: E731
-    up_mk, fo_mk = cluster("TUB", "LEP", "MEP"), cluster("LEP", "MEP", "RAD", "ULN")
-    up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
-    fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
-    e3f = {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, options.floor),
-           "forearm": en.frustum_energy_3d(el3, wr3, fo_rot, prm.forearm, dt, prm.g, options.floor)}
-    energies = {"2d": en.Energies(e2), "3d_point": en.Energies(e3p), "3d_frustum": en.Energies(e3f)}
+    energies = {key: en.Energies({}) for key in ENERGY_MODELS}
+    if can.can(ARM_ENERGIES):
+        energies["2d"].segments.update(en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm,
+                                                          shoulder_height=sh3[:, 2] - options.floor))
+        energies["3d_point"].segments.update(
+            {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=options.floor),
+             "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=options.floor)})
+        cluster = lambda *names: pos[:, [roles.index[markers.role(r)] for r in names]]   # noqa: E731
+        up_mk, fo_mk = cluster("TUB", "LEP", "MEP"), cluster("LEP", "MEP", "RAD", "ULN")
+        up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
+        fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
+        energies["3d_frustum"].segments.update(
+            {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, options.floor),
+             "forearm": en.frustum_energy_3d(el3, wr3, fo_rot, prm.forearm, dt, prm.g, options.floor)})
+    else:
+        for e in energies.values():
+            e.unavailable.update({"upper_arm": can.not_computed[ARM_ENERGIES], "forearm": can.not_computed[ARM_ENERGIES]})
     if has_rim:
         height = hub3[:, 2] - options.floor
         energies["2d"].segments["wheel"] = en.wheel_energy(height, wheel_omega, prm)
@@ -154,19 +241,33 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
             energies[key].segments["wheel"] = en.wheel_energy(height, w3, prm)
     else:
         for e in energies.values():
-            e.unavailable["wheel"] = "no rim marker"
+            e.unavailable["wheel"] = can.not_computed[WHEEL]
 
-    d = np.linalg.norm(pts["wrist"] - pts["hub"], axis=1)
-    pushes = detect_pushes(d, push_distance=options.push_distance, tolerance=options.tolerance)
+    if can.can(PUSHES):
+        pushes = _detector(options)(pts["wrist"], pts["hub"])
+    else:
+        pushes = PushDetection(np.array([], int), np.array([], int), float("nan"), float("nan"),
+                               message=f"no pushes: {can.not_computed[PUSHES]}")
     cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
                                theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega)
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]
-    if not cycles:
+    fitted = None
+    if hub is not None:
+        fitted = {"frame": hub[0], "position_m": [round(v, 5) for v in hub[1]],
+                  "grip_radius_m": round(float(fit.radius), 5), "fit": fit.message}
+        where = "in the chair frame (x forward, y left, z up)" if hub[0] == "chair" else "in the lab (z up)"
+        messages.insert(0, f"hub fitted at {fitted['position_m']} m {where}, grip radius {fitted['grip_radius_m']} m "
+                           f"({fit.message})" + (f"; for a live session: hub: {{from: chair, position: "
+                                                 f"{fitted['position_m']}}}" if hub[0] == "chair" else ""))
+    definitions = {"plane": markers.plane.describe(), "hub": markers.hub.describe(side),
+                   "wheel": markers.wheel.describe(side)}
+    if can.can(PUSHES) and not cycles:
         messages.append(f"{len(pushes.contacts)} push(es) detected: no complete cycle")
-    return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
-                          cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
-                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, success=True,
-                          status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages)
+    return AnalysisResult(trial=prep.trial, filled=prep.filled, roles=roles, gaps=prep.gaps, cutoff=prep.cutoff,
+                          cutoff_evidence=prep.evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
+                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles,
+                          availability=can, definitions=definitions, hub_fit=fit, fitted_hub=fitted, success=True, status=Status.SUCCESS,
+                          message=cycles_summary(cycles, messages), messages=messages)
 
 
 def cycles_summary(cycles, messages) -> str:

@@ -20,10 +20,29 @@ from wheelchair_ros.analysis import fastframe
 from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
-from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, check_reference_alignment,
-                                              sagittal_plane)
+from wheelchair_ros.analysis.normalise import to_z_up
+from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, chair_plane,
+                                              check_reference_alignment, lab_plane, sagittal_plane)
 
-PLANE_ROLES = ("LTUB", "RTUB", "C7", "L5")
+
+
+def plane_rows(markers: MarkerSet, roles: RoleMap) -> np.ndarray:
+    """Chain columns of the markers the plane definition reads (:mod:`definitions`), in its order."""
+    return np.array([roles.index[r] for r in markers.plane.roles()], int)
+
+
+def plane_of(markers: MarkerSet, points: np.ndarray) -> SagittalPlane:
+    """The sagittal plane of the marker set's definition from its markers' positions (..., k, 3)
+    (:func:`plane_rows` order; z-up lab), per frame: thesis 5.2 (trunk), the chair's plane of
+    symmetry moved to the analysed side, or a fixed lab plane."""
+    ref = np.asarray(markers.horizon_reference, float)
+    d = markers.plane
+    if d.kind == "trunk":
+        return sagittal_plane(*(points[..., i, :] for i in range(4)), ref)
+    if d.kind == "chair":
+        side = 1.0 if markers.side == "L" else -1.0
+        return chair_plane(points[..., 0, :], points[..., 1, :], points[..., 2, :], ref, side * d.offset)
+    return lab_plane(to_z_up(np.asarray(d.normal, float), markers.up_axis), ref, d.offset, shape=points.shape[:-2])
 
 
 class Plane:
@@ -86,12 +105,12 @@ class ProjectionStream:
         self.markers = markers
         self.gaps = StreamingGapFiller(n_markers, max_gap, gap_mode, gap_segments(markers, roles))
         self.filter = StreamingButterworth(n_markers, rate, cutoff)
-        self._plane_idx = np.array([roles.index[r] for r in PLANE_ROLES])
+        self._plane_idx = plane_rows(markers, roles)
         self._reference = np.asarray(markers.horizon_reference, float)
         self._reference_unit = self._reference / np.linalg.norm(self._reference)
         sos = self.filter.design.sos
         self._b, self._a = np.ascontiguousarray(sos[:, :3]), np.ascontiguousarray(sos[:, 4:])
-        self.fast = fast
+        self.fast = fast and markers.plane.kind == "trunk"   # the compiled kernel knows the trunk plane only
         self._started = False      # every filter channel started: a measured frame can take the fast path
         self._measured = np.zeros(n_markers, dtype=int)       # the status of a common frame (read-only, shared)
         self._measured.flags.writeable = False
@@ -107,7 +126,7 @@ class ProjectionStream:
         x, ok, status = self.gaps.step(positions, valid)
         y = self.filter.step(x, ok)
         self._started = bool(self.filter.started.all())
-        p = sagittal_plane(*y[self._plane_idx], self._reference)
+        p = plane_of(self.markers, y[self._plane_idx])
         v = y - p.origin
         xy, oop = v @ np.array([p.e_x, p.e_y]).T, v @ p.normal
         ok = ok & np.isfinite(xy).all(axis=1)
@@ -133,11 +152,10 @@ def height(plane: SagittalPlane, xy: np.ndarray, out_of_plane: np.ndarray) -> np
             + out_of_plane * plane.normal[:, 2])
 
 
-def project(filtered: np.ndarray, plane_idx: np.ndarray, horizon_reference: np.ndarray
-            ) -> tuple[SagittalPlane, np.ndarray, np.ndarray]:
+def project(filtered: np.ndarray, markers: MarkerSet, roles: RoleMap) -> tuple[SagittalPlane, np.ndarray, np.ndarray]:
     """Offline form of the plane stage: the plane per frame and every marker's in-plane
     coordinates (n, m, 2) and distance from it (n, m) (5.2, Eq. 5.1)."""
-    p = sagittal_plane(*(filtered[:, i] for i in plane_idx), horizon_reference)
+    p = plane_of(markers, filtered[:, plane_rows(markers, roles)])
     v = filtered - p.origin[:, None, :]
     local = np.stack([np.einsum("fmk,fk->fm", v, e) for e in (p.e_x, p.e_y, p.normal)], axis=-1)
     return p, local[..., :2], local[..., 2]

@@ -64,14 +64,41 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
     tubmid = 0.5 * (np.asarray(ltub, float) + np.asarray(rtub, float))
     n = _cross(c7 - tubmid, l5 - tubmid)
     left = np.sign(_dot(n, ltub - rtub))[..., None]
-    n = _unit(n * np.where(left == 0, 1.0, left))
+    return plane_from_normal(tubmid, _unit(n * np.where(left == 0, 1.0, left)), horizon_reference, up)
+
+
+def chair_plane(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray, horizon_reference: np.ndarray,
+                offset: float = 0.0, up: np.ndarray = LAB_UP) -> SagittalPlane:
+    """The chair's plane of symmetry (normal along the rear markers' line, to the left, made
+    perpendicular to the direction of the front marker), through the rear markers' midpoint moved
+    ``offset`` m along the normal (positive: to the left), per frame."""
+    rear_l, rear_r, front = (np.asarray(x, float) for x in (rear_l, rear_r, front))
+    mid = 0.5 * (rear_l + rear_r)
+    n = _unit(rear_l - rear_r)
+    fwd = _unit(front - mid)
+    n = _unit(n - _dot(n, fwd)[..., None] * fwd)
+    return plane_from_normal(mid + offset * n, n, horizon_reference, up)
+
+
+def lab_plane(normal: np.ndarray, horizon_reference: np.ndarray, offset: float = 0.0, *, shape: tuple = (),
+              up: np.ndarray = LAB_UP) -> SagittalPlane:
+    """A fixed plane with unit normal ``normal`` (z-up lab, to the athlete's left), ``offset`` m from
+    the lab origin along it; broadcast to ``shape`` frames."""
+    n = np.broadcast_to(_unit(np.asarray(normal, float)), tuple(shape) + (3,)).copy()
+    return plane_from_normal(offset * n, n, horizon_reference, up)
+
+
+def plane_from_normal(origin: np.ndarray, n: np.ndarray, horizon_reference: np.ndarray, up: np.ndarray = LAB_UP
+                      ) -> SagittalPlane:
+    """The plane's in-plane basis: e_y the lab vertical with its normal component removed, e_x
+    perpendicular to it on the side of ``horizon_reference`` (checked against it, 5.2)."""
     up = np.asarray(up, float)
     e_y = _unit(up - _dot(up, n)[..., None] * n)
     e_x = _cross(e_y, n)
     ref = np.asarray(horizon_reference, float)
     along = _dot(e_x, ref / np.linalg.norm(ref))
     check_reference_alignment(along, ref)
-    return SagittalPlane(origin=tubmid, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
+    return SagittalPlane(origin=origin, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
 
 
 def check_reference_alignment(along: np.ndarray | float, horizon_reference: np.ndarray) -> None:

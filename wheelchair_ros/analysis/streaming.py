@@ -39,12 +39,12 @@ from wheelchair_ros.analysis.kinematics import (KINEMATIC_ROLES, KinematicsFrame
                                                 frame_energies, joint_points)
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis.markerset import MarkerSet, resolve
-from wheelchair_ros.analysis.normalise import FrameNormaliser, check_rate
+from wheelchair_ros.analysis.normalise import FrameNormaliser, check_live_definitions, check_rate
 from wheelchair_ros.analysis.pipeline import cycles_summary
-from wheelchair_ros.analysis.projection import (PLANE_ROLES, Projected, ProjectionStream, gap_segments, height,
-                                                project)
+from wheelchair_ros.analysis.projection import Projected, ProjectionStream, gap_segments, height, project
 from wheelchair_ros.analysis.sagittal import SagittalPlane
 from wheelchair_ros.analysis.trial import Trial
+from wheelchair_ros.analysis.virtual import with_virtual
 from wheelchair_ros.results import Result, Status
 
 GAP_MODES = ("flag", "hold", "bridge")
@@ -136,7 +136,8 @@ class StreamingAnalyzer:
         self.rate = check_rate(options.rate, rate, "the trial's")
         self.normaliser = FrameNormaliser(tuple(labels), markers)
         roles = self.normaliser.roles
-        self.projection = ProjectionStream(markers, roles, len(labels), rate=self.rate, cutoff=options.cutoff,
+        self.projection = ProjectionStream(markers, roles, len(self.normaliser.labels), rate=self.rate,
+                                           cutoff=options.cutoff,
                                            max_gap=options.max_gap, gap_mode=options.gap_mode, fast=fast)
         self.kinematics = KinematicsStream(markers, roles, rate=self.rate, push_distance=options.push_distance,
                                            tolerance=options.tolerance, params=options.params,
@@ -146,7 +147,7 @@ class StreamingAnalyzer:
     def step(self, positions: np.ndarray, valid: np.ndarray) -> StreamFrame:
         """One frame of positions (as recorded, in ``labels`` order) and their validity."""
         self.frame += 1
-        pos, ok, _ = self.normaliser.step(self.normaliser.labels, positions, valid)
+        pos, ok, _ = self.normaliser.step(self.normaliser.map.labels, positions, valid)
         p = self.projection.step(pos, ok)
         return StreamFrame(self.frame, p, self.kinematics.step(p.xy, p.valid, p.out_of_plane, p.plane))
 
@@ -178,19 +179,21 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     """The live chain's twin over whole arrays (see module docstring): what the nodes publish for
     this trial with these options. ``trial`` is z-up (as :func:`io.read_trial` gives it)."""
     rate = check_rate(options.rate, trial.rate, "the trial's")
+    check_live_definitions(markers)
+    trial, _ = with_virtual(trial, markers)
     roles = resolve(markers, trial)
     x, ok, _ = fill_gaps_causal(trial.positions, trial.valid, mode=options.gap_mode, max_gap=options.max_gap,
                                 segments=gap_segments(markers, roles))
     y = filter_causal(x, rate, options.cutoff, valid=ok)
-    plane, xy, oop = project(y, np.array([roles.index[r] for r in PLANE_ROLES]),
-                             np.asarray(markers.horizon_reference, float))
+    plane, xy, oop = project(y, markers, roles)
     valid = ok & np.isfinite(xy).all(axis=-1)
     xy = np.where(valid[..., None], xy, np.nan)
     names = [markers.role(r) for r in KINEMATIC_ROLES]
     rows = [roles.index[r] if roles.has(r) else None for r in names]
     xy8 = np.stack([xy[:, i] if i is not None else np.full((trial.n_frames, 2), np.nan) for i in rows], axis=1)
     tub, hub = rows[0], rows[5]
-    heights = [height(plane, xy[:, i], oop[:, i]) for i in (tub, hub)]   # what the sagittal topic carries
+    heights = [height(plane, xy[:, i], oop[:, i]) if i is not None else np.full(trial.n_frames, np.nan)
+               for i in (tub, hub)]                                       # what the sagittal topic carries
     sh, el, wr, hb, l5, rim = joint_points(xy8)
     ang = a2.planar_angles(sh, el, wr, hb, l5, rim)
     for k in a2.CONTINUOUS:

@@ -78,6 +78,9 @@ class SynthConfig:
     long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
     rim_band: float = DEFAULT_TOLERANCE           # m: the wrist this close to the pushrim is on it (3.1.1)
     seed: int = 1
+    # issue 13: role definitions (extra markers; off, the trial is unchanged)
+    chair_markers: bool = False                   # WheelchairRearL/RearR/Front, fixed to the chair
+    wheel_cluster: bool = False                   # LWheel1-3: a rigid cluster on the left wheel
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "cycle_time", "pushrim_radius", "upper_arm_length", "forearm_length"):
@@ -262,12 +265,15 @@ def generate(cfg: SynthConfig = SynthConfig(),
         markers[f"{side}HUB"] = hub
         markers[f"{side}RIM"] = hub + cfg.rim_marker_radius * (np.cos(wheel_angle)[:, None] * ex
                                                                + np.sin(wheel_angle)[:, None] * wheel_up)
-    pos = np.stack([markers[x] for x in LABELS], axis=1)
+    labels = LABELS + _extra_markers(cfg, markers, to3, hub_p, wheel_angle, ex, ey, left)
+    pos = np.stack([markers[x] for x in labels], axis=1)
     body = np.array([not x.endswith(("HUB", "RIM")) for x in LABELS])
     f0 = 1.0 / cfg.cycle_time
     phase = rng.uniform(0, 2 * np.pi, size=(len(LABELS), 3))
     art = cfg.skin_artefact * np.sin(2 * np.pi * f0 * t[:, None, None] + phase[None])
-    pos = pos + art * body[None, :, None] + rng.normal(0.0, cfg.noise, size=pos.shape)
+    m = len(LABELS)
+    pos[:, :m] += art * body[None, :, None] + rng.normal(0.0, cfg.noise, size=(n, m, 3))
+    pos[:, m:] += np.random.default_rng(cfg.seed + 1000).normal(0.0, cfg.noise, size=pos[:, m:].shape)
     valid = np.ones(pos.shape[:2], bool)
     gaps = []
     body_idx = np.flatnonzero(body)
@@ -282,7 +288,7 @@ def generate(cfg: SynthConfig = SynthConfig(),
         start = n // 2
         valid[start:start + cfg.long_gap, k] = False
         gaps.append(("LMET1", start, start + cfg.long_gap))
-    trial = Trial(labels=LABELS, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
+    trial = Trial(labels=labels, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
                   source="synthetic", meta={"generator": "wheelchair_ros.analysis.synth"})
     contact_times, release_times = _rim_visits(cfg, *angles)
     contacts, releases = np.ceil(contact_times * cfg.rate - 1e-9), np.floor(release_times * cfg.rate + 1e-9)
@@ -295,6 +301,31 @@ def generate(cfg: SynthConfig = SynthConfig(),
                        contact_times=contact_times[seen], release_times=release_times[seen], plane_origin=origin,
                        plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps)
     return trial, truth
+
+
+CHAIR_LABELS = ("WheelchairRearL", "WheelchairRearR", "WheelchairFront")
+WHEEL_CLUSTER_LABELS = ("LWheel1", "LWheel2", "LWheel3")
+WHEEL_CLUSTER_RADIUS = 0.12     # m from the axle, 120 deg apart
+
+
+def _extra_markers(cfg: SynthConfig, markers: dict, to3, hub_p, wheel_angle, ex, ey, left) -> tuple[str, ...]:
+    """Chair markers (in the athlete's plane of symmetry: rear ones 0.10 m behind the hubs and
+    0.22 m to each side, the front one 0.80 m ahead of the hubs and 0.15 m lower) and a wheel
+    cluster (three markers turning with the left wheel), added to ``markers``; their labels."""
+    added: tuple[str, ...] = ()
+    if cfg.chair_markers:
+        rear, front = hub_p + np.array([0.10, 0.0]), hub_p + np.array([-0.80, -0.15])
+        markers["WheelchairRearL"], markers["WheelchairRearR"] = to3(rear, 0.22), to3(rear, -0.22)
+        markers["WheelchairFront"] = to3(front, 0.0)
+        added += CHAIR_LABELS
+    if cfg.wheel_cluster:
+        wheel_up = np.cos(cfg.camber) * ey - np.sin(cfg.camber) * left       # the left wheel's plane, as LRIM
+        for k, label in enumerate(WHEEL_CLUSTER_LABELS):
+            a = wheel_angle + 2 * np.pi * k / 3
+            markers[label] = markers["LHUB"] + WHEEL_CLUSTER_RADIUS * (np.cos(a)[:, None] * ex
+                                                                     + np.sin(a)[:, None] * wheel_up)
+        added += WHEEL_CLUSTER_LABELS
+    return added
 
 
 def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters(),

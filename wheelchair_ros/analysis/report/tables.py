@@ -49,7 +49,8 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
             en[f"{model}_{seg}_potential"] = s.potential
             en[f"{model}_{seg}_kinetic"] = s.kinetic
             en[f"{model}_{seg}_rotational"] = s.rotational
-        en[f"{model}_total"] = e.total
+        if e.segments:
+            en[f"{model}_total"] = e.total
     paths = {"angles": out / "angles.csv", "energies": out / "energies.csv", "cycles_csv": out / "cycles.csv",
              "cycles_yaml": out / "cycles.yaml", "report": out / "report.yaml"}
     _write_columns(paths["angles"], ang)
@@ -72,7 +73,9 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
         "rate_hz": result.trial.rate, "frames": result.trial.n_frames,
         "accommodations": list(result.trial.notes),
         "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
-        "unavailable_roles": list(result.roles.unavailable),
+        "unavailable_roles": {r: result.roles.reasons.get(r, "") for r in result.roles.unavailable},
+        "definitions": result.definitions, **result.availability.as_dict(),
+        "hub_fit": result.fitted_hub,
         "gaps": result.gaps.as_dict(),
         "filter": {"kind": "Butterworth low-pass, designed order 2, forward-backward (zero lag, effective order 4),"
                            " cutoff corrected on the pre-warped frequency",

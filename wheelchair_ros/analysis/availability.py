@@ -1,0 +1,64 @@
+"""What the chain can compute from the roles a trial serves, and why the rest is unavailable.
+
+A missing role disables only what needs it. :data:`NEEDS` lists, for each output of the chain,
+the roles it reads (generic names: ``TUB`` is the analysed side's); :func:`availability` returns
+the outputs computed, each with the definitions that served it, and the outputs not computed,
+each with its first missing role and why that role is missing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
+
+ARM = ("TUB", "LEP", "MEP", "RAD", "ULN")
+PLANAR_ARM = "planar arm angles (5.4: horizon angles, elbow angle)"
+SHOULDER_ANGLE = "shoulder angle (5.4, against the trunk line to L5)"
+ELBOW_3D = "3D elbow angles (Grood-Suntay, upper arm -> forearm)"
+SHOULDER_3D = "3D shoulder angles (Grood-Suntay, trunk -> upper arm)"
+ARM_ENERGIES = "arm segment energies (Table 5.1, 3D point and frustum)"
+PUSHES = "pushes and cycles (3.1.1)"
+HUB_VECTOR = "hub distance and angle (parameters 2-3)"
+WHEEL = "wheel angle, speed and energy (parameter 1, 4.5.1)"
+NEEDS: dict[str, tuple[str, ...]] = {
+    PLANAR_ARM: ARM, SHOULDER_ANGLE: ARM[:3] + ("L5",), ELBOW_3D: ARM, SHOULDER_3D: ("C7", "L5") + ARM[:3],
+    ARM_ENERGIES: ARM, PUSHES: ("RAD", "ULN", "HUB"), HUB_VECTOR: ("TUB", "RAD", "ULN", "HUB"), WHEEL: ("HUB", "RIM"),
+}
+
+
+@dataclass(frozen=True)
+class Availability:
+    """``computed``: output -> how its roles were served; ``not_computed``: output -> why not."""
+
+    computed: dict[str, str]
+    not_computed: dict[str, str]
+
+    def can(self, output: str) -> bool:
+        return output in self.computed
+
+    def as_dict(self) -> dict:
+        return {"computed": dict(self.computed), "not_computed": dict(self.not_computed)}
+
+
+def served_by(markers: MarkerSet, roles: RoleMap, role: str) -> str:
+    """How one (side-specific) role is served: its label, or its definition."""
+    if role == markers.role("HUB") and markers.hub.kind != "marker":
+        return f"hub {markers.hub.describe(markers.side)}"
+    if role == markers.role("RIM") and markers.wheel.kind == "cluster":
+        return f"wheel {markers.wheel.describe(markers.side)}"
+    return f"{role} = {roles.label[role]}"
+
+
+def availability(markers: MarkerSet, roles: RoleMap) -> Availability:
+    """Which outputs the served roles allow (module docstring)."""
+    computed, missing = {}, {}
+    for output, generic in NEEDS.items():
+        need = [markers.role(r) for r in generic]
+        absent = [r for r in need if not roles.has(r)]
+        if absent:
+            why = roles.reasons.get(absent[0], "not served")
+            missing[output] = f"needs {', '.join(absent)} ({absent[0]}: {why})"
+        else:
+            computed[output] = "; ".join(served_by(markers, roles, r) for r in need)
+    return Availability(computed, missing)

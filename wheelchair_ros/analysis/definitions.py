@@ -1,0 +1,211 @@
+"""Role definitions: which markers serve the sagittal plane, the hub and the wheel angle.
+
+The thesis takes all three from taped markers (5.2: the plane through the tubercles, C7 and L5;
+3.1.1: a hub marker; a rim marker for the wheel angle). Lab sessions often lack some of them, so a
+marker set may say, per role, which definition serves it:
+
+==========  ==================================================================================
+plane       ``trunk`` (5.2, the default); ``chair``: the chair's plane of symmetry from its two
+            rear markers and its front marker, moved ``offset`` metres to the analysed side; or
+            ``lab``: a fixed plane with a given ``normal`` (lab axes as recorded, pointing to the
+            athlete's left).
+hub         ``marker`` (the default); ``chair``: a point fixed in the chair frame (``position``,
+            given or copied from a previous analysis's report); ``fit``: offline only, the centre
+            of the circle the wrist follows during the pushes (:mod:`hubfit`).
+wheel       ``rim`` (the default); ``cluster``: a rigid cluster on the wheel, whose first two
+            markers give its rotation about the axle; ``none``.
+==========  ==================================================================================
+
+A definition that is not a marker becomes a *virtual marker*: a column computed from the frame's
+measured markers before gap filling and filtering, so the offline chain, its causal twin and the
+live nodes treat it exactly like a taped one. Virtual markers are also a marker set's own
+``virtual`` section (a label defined as the mean of others, e.g. a hand cluster's centre standing
+in for the wrist). Their labels carry a dot and the definition's name (``LHUB.chair``).
+
+The chair frame (:func:`chair_frame`): origin midway between the rear markers, x forward (toward
+the front marker), y to the left, z up, right-handed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wheelchair_ros.analysis.errors import AnalysisError
+
+PLANE_KINDS = ("trunk", "chair", "lab")
+HUB_KINDS = ("marker", "chair", "fit")
+WHEEL_KINDS = ("rim", "cluster", "none")
+CHAIR_ROLES = ("CHAIR_REAR_L", "CHAIR_REAR_R", "CHAIR_FRONT")
+TRUNK_PLANE_ROLES = ("LTUB", "RTUB", "C7", "L5")
+
+
+@dataclass(frozen=True)
+class PlaneDefinition:
+    """How the sagittal plane is found (module docstring); ``normal`` only for ``lab``."""
+
+    kind: str = "trunk"
+    offset: float = 0.0                                  # m toward the analysed side (chair, lab)
+    normal: tuple[float, float, float] | None = None     # lab axes as recorded (lab)
+
+    def roles(self) -> tuple[str, ...]:
+        return {"trunk": TRUNK_PLANE_ROLES, "chair": CHAIR_ROLES, "lab": ()}[self.kind]
+
+    def describe(self) -> str:
+        if self.kind == "trunk":
+            return "trunk: through the tubercles' midpoint, C7 and L5 (thesis 5.2)"
+        if self.kind == "chair":
+            return f"chair: the chair's plane of symmetry moved {self.offset:g} m to the analysed side"
+        return f"lab: fixed, normal {list(self.normal)} (lab axes as recorded), {self.offset:g} m from the origin"
+
+
+@dataclass(frozen=True)
+class HubDefinition:
+    kind: str = "marker"
+    position: tuple[float, float, float] | None = None   # m in the chair frame (chair)
+
+    def describe(self, side: str) -> str:
+        if self.kind == "marker":
+            return f"marker: the {side}HUB role"
+        if self.kind == "chair":
+            return f"chair: fixed at {[round(v, 4) for v in self.position]} m in the chair frame"
+        return "fit: the centre of the wrist's circle during the pushes (offline)"
+
+
+@dataclass(frozen=True)
+class WheelDefinition:
+    kind: str = "rim"
+    labels: tuple[str, ...] = ()                         # cluster markers (cluster)
+
+    def describe(self, side: str) -> str:
+        if self.kind == "rim":
+            return f"rim: the {side}RIM role's angle about the hub"
+        if self.kind == "cluster":
+            return f"cluster: the turn of the line {self.labels[0]} -> {self.labels[1]} about the axle"
+        return "none: no wheel measurement"
+
+
+def _vector(value, what: str) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{what} must be three numbers, got {value!r}") from None
+    if len(v) != 3 or not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} must be three finite numbers, got {value!r}")
+    return v
+
+
+def _spec(value, default: str, kinds: tuple[str, ...], what: str) -> dict:
+    value = {"from": default} if value is None else value
+    value = {"from": value} if isinstance(value, str) else value
+    if not isinstance(value, dict) or value.get("from", default) not in kinds:
+        raise ValueError(f"{what} must be one of {', '.join(kinds)} or a mapping with 'from: <one of them>', "
+                         f"got {value!r}")
+    return value
+
+
+def parse_plane(value) -> PlaneDefinition:
+    """A marker set's ``plane`` entry (``trunk``, ``{from: chair, offset: 0.25}``, ``{from: lab, normal: [...]}``)."""
+    spec = _spec(value, "trunk", PLANE_KINDS, "plane")
+    kind = spec.get("from", "trunk")
+    unknown = set(spec) - {"from", "offset", "normal"}
+    if unknown:
+        raise ValueError(f"plane: unknown key(s) {', '.join(sorted(unknown))} (known: from, offset, normal)")
+    offset = spec.get("offset", 0.0)
+    if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
+        raise ValueError(f"plane: offset must be a number of metres, got {offset!r}")
+    normal = None
+    if kind == "lab":
+        normal = _vector(spec.get("normal"), "plane: a lab plane's normal")
+        if not np.any(normal):
+            raise ValueError("plane: a lab plane's normal must not be zero")
+    elif "normal" in spec:
+        raise ValueError(f"plane: normal is only for 'from: lab', not {kind!r}")
+    return PlaneDefinition(kind, float(offset), normal)
+
+
+def parse_hub(value) -> HubDefinition:
+    """A marker set's ``hub`` entry (``marker``, ``{from: chair, position: [x, y, z]}``, ``fit``)."""
+    spec = _spec(value, "marker", HUB_KINDS, "hub")
+    kind = spec.get("from", "marker")
+    unknown = set(spec) - {"from", "position"}
+    if unknown:
+        raise ValueError(f"hub: unknown key(s) {', '.join(sorted(unknown))} (known: from, position)")
+    if kind == "chair":
+        return HubDefinition(kind, _vector(spec.get("position"), "hub: a chair-fixed hub's position"))
+    if "position" in spec:
+        raise ValueError(f"hub: position is only for 'from: chair', not {kind!r}")
+    return HubDefinition(kind)
+
+
+def parse_wheel(value) -> WheelDefinition:
+    """A marker set's ``wheel`` entry (``rim``, ``{from: cluster, labels: [a, b, ...]}``, ``none``)."""
+    spec = _spec(value, "rim", WHEEL_KINDS, "wheel")
+    kind = spec.get("from", "rim")
+    unknown = set(spec) - {"from", "labels"}
+    if unknown:
+        raise ValueError(f"wheel: unknown key(s) {', '.join(sorted(unknown))} (known: from, labels)")
+    if kind == "cluster":
+        labels = spec.get("labels")
+        if not isinstance(labels, list) or len(labels) < 2 or not all(isinstance(x, str) for x in labels):
+            raise ValueError(f"wheel: a cluster needs a list of at least two marker labels, got {labels!r}")
+        return WheelDefinition(kind, tuple(labels))
+    if "labels" in spec:
+        raise ValueError(f"wheel: labels are only for 'from: cluster', not {kind!r}")
+    return WheelDefinition(kind)
+
+
+def parse_virtual(value) -> dict[str, tuple[str, ...]]:
+    """A marker set's ``virtual`` section: ``{NewLabel: [label, label, ...]}``, each the mean of its labels."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"virtual must map new labels to lists of labels, got {value!r}")
+    out = {}
+    for name, members in value.items():
+        if not isinstance(members, list) or not members or not all(isinstance(x, str) for x in members):
+            raise ValueError(f"virtual marker {name!r}: expected a non-empty list of labels, got {members!r}")
+        out[str(name)] = tuple(members)
+    return out
+
+
+# --- geometry -------------------------------------------------------------------------------------
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, np.nan)
+
+
+def chair_frame(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(origin (..., 3), axes (..., 3, 3) with rows x forward, y left, z up) of the chair frame from
+    its rear-left, rear-right and front markers (z-up lab). y is the rear markers' line; x the
+    direction to the front marker with its y component removed; z = x cross y."""
+    origin = 0.5 * (rear_l + rear_r)
+    y = _unit(rear_l - rear_r)
+    fwd = front - origin
+    x = _unit(fwd - (fwd * y).sum(-1, keepdims=True) * y)
+    z = np.cross(x, y)
+    return origin, np.stack([x, y, z], axis=-2)
+
+
+def chair_point(position, rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """Lab coordinates (..., 3) of a point fixed in the chair frame at ``position`` (m)."""
+    origin, axes = chair_frame(rear_l, rear_r, front)
+    return origin + np.einsum("k,...kj->...j", np.asarray(position, float), axes)
+
+
+def to_chair(points: np.ndarray, rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """Chair-frame coordinates (..., 3) of lab points (..., 3)."""
+    origin, axes = chair_frame(rear_l, rear_r, front)
+    return np.einsum("...kj,...j->...k", axes, points - origin)
+
+
+def check_chair_handedness(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray, labels: tuple[str, str, str]
+                           ) -> None:
+    """Refuse a chair frame whose z axis points down: the rear markers are named the wrong way round."""
+    _, axes = chair_frame(rear_l, rear_r, front)
+    up = axes[..., 2, 2]
+    if np.isfinite(up).any() and np.nanmedian(up) < 0:
+        raise AnalysisError(f"chair markers: with {labels[0]} as rear-left and {labels[1]} as rear-right the chair's "
+                            f"up axis points down: the two rear labels look swapped (or the up_axis is wrong)")
