@@ -5,6 +5,15 @@ side: L                 # body side analysed (Table 4.2 is the left side)
 up_axis: z              # lab's vertical axis as recorded (y for Y-up labs); converted to z-up
 horizon_reference: [-1.0, 0.0, 0.0]   # lab direction that horizon angle 0 points along (Eq. 5.2: -x)
 ignore_label_prefix: false  # true: "BodyL:C7" (OptiTrack asset, Vicon subject prefix) serves a role that lists C7
+# Which markers serve the plane, the hub and the wheel angle (wheelchair_ros.analysis.definitions):
+plane: trunk            # trunk (thesis 5.2) | {from: chair, offset: M} | {from: lab, normal: [x, y, z], offset: M}
+hub: marker             # marker (the HUB role) | {from: chair, position: [x, y, z]} | fit (offline only)
+wheel: rim              # rim (the RIM role) | {from: cluster, labels: [A, B, ...]} | none
+# virtual: {GloveR: [GloveR1, GloveR2, GloveR3]}   # new labels, each the mean of others, usable in roles
+# Chair roles (for plane: chair or hub: chair; chair frame: origin between the rear markers,
+# x forward, y left, z up):  CHAIR_REAR_L, CHAIR_REAR_R, CHAIR_FRONT
+# A role the trial does not serve disables only what needs it (report.yaml: not_computed); the
+# plane's roles are required.
 roles:
   C7:    {labels: [C7]}
   L5:    {labels: [L5, T8]}              # T8 may serve when L5 is not taped

@@ -57,7 +57,7 @@ def availability(markers: MarkerSet, roles: RoleMap) -> Availability:
         need = [markers.role(r) for r in generic]
         absent = [r for r in need if not roles.has(r)]
         if absent:
-            why = roles.reasons.get(absent[0], "not served")
+            why = roles.reasons.get(absent[0], "not in the marker set")
             missing[output] = f"needs {', '.join(absent)} ({absent[0]}: {why})"
         else:
             computed[output] = "; ".join(served_by(markers, roles, r) for r in need)

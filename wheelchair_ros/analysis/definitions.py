@@ -192,6 +192,7 @@ def chair_frame(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> tu
 def chair_point(position, rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> np.ndarray:
     """Lab coordinates (..., 3) of a point fixed in the chair frame at ``position`` (m)."""
     origin, axes = chair_frame(rear_l, rear_r, front)
+    check_chair_handedness(axes)
     return origin + np.einsum("k,...kj->...j", np.asarray(position, float), axes)
 
 
@@ -201,11 +202,11 @@ def to_chair(points: np.ndarray, rear_l: np.ndarray, rear_r: np.ndarray, front: 
     return np.einsum("...kj,...j->...k", axes, points - origin)
 
 
-def check_chair_handedness(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray, labels: tuple[str, str, str]
-                           ) -> None:
-    """Refuse a chair frame whose z axis points down: the rear markers are named the wrong way round."""
-    _, axes = chair_frame(rear_l, rear_r, front)
+def check_chair_handedness(axes: np.ndarray) -> None:
+    """Refuse a chair frame (:func:`chair_frame` axes) whose z axis points down in most frames:
+    the rear-left and rear-right markers are named the wrong way round for this lab's axes."""
     up = axes[..., 2, 2]
     if np.isfinite(up).any() and np.nanmedian(up) < 0:
-        raise AnalysisError(f"chair markers: with {labels[0]} as rear-left and {labels[1]} as rear-right the chair's "
-                            f"up axis points down: the two rear labels look swapped (or the up_axis is wrong)")
+        raise AnalysisError("chair markers: the marker serving CHAIR_REAR_L is to the right of the one serving "
+                            "CHAIR_REAR_R (the chair frame's up axis points down): swap their labels in the marker "
+                            "set (or check up_axis)")

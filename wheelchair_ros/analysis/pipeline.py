@@ -128,8 +128,15 @@ def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, message
             roles.reasons[role] = f"({label}) {why}"
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
     filled, gaps = fill_gaps(extended, max_gap=options.max_gap, segments=segs)
+    serving = set(roles.label.values())
+    idle = [g for g, _ in gaps.unfilled if g.marker not in serving]
     for g, why in gaps.unfilled:
-        messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
+        if g.marker in serving:
+            messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
+    if idle:
+        names = sorted({g.marker for g in idle})
+        messages.append(f"{len(idle)} gap(s) not filled in {len(names)} marker(s) that serve no role "
+                        f"({', '.join(names)}): listed in report.yaml")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
     pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
     plane = plane_of(markers, pos[:, plane_rows(markers, roles)])

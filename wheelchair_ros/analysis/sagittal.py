@@ -72,12 +72,12 @@ def chair_plane(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray, horiz
     """The chair's plane of symmetry (normal along the rear markers' line, to the left, made
     perpendicular to the direction of the front marker), through the rear markers' midpoint moved
     ``offset`` m along the normal (positive: to the left), per frame."""
-    rear_l, rear_r, front = (np.asarray(x, float) for x in (rear_l, rear_r, front))
-    mid = 0.5 * (rear_l + rear_r)
-    n = _unit(rear_l - rear_r)
-    fwd = _unit(front - mid)
-    n = _unit(n - _dot(n, fwd)[..., None] * fwd)
-    return plane_from_normal(mid + offset * n, n, horizon_reference, up)
+    from wheelchair_ros.analysis.definitions import chair_frame, check_chair_handedness
+
+    origin, axes = chair_frame(*(np.asarray(x, float) for x in (rear_l, rear_r, front)))
+    check_chair_handedness(axes)
+    n = axes[..., 1, :]
+    return plane_from_normal(origin + offset * n, n, horizon_reference, up)
 
 
 def lab_plane(normal: np.ndarray, horizon_reference: np.ndarray, offset: float = 0.0, *, shape: tuple = (),
