@@ -70,10 +70,24 @@ def test_synth_config_names_the_bad_setting():
 def test_marker_set_missing_label_names_role_and_labels_found(trial_dir, tmp_path, capsys):
     path = tmp_path / "m.yaml"
     path.write_text((ROOT / "config" / "markers_thesis.yaml").read_text()
-                    .replace("LRAD:  {labels: [LRAD]}", "LRAD:  {labels: [XRAD]}"))
+                    .replace("C7:    {labels: [C7]}", "C7:    {labels: [XC7]}"))
     last = _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--markers", str(path), "--no-plots",
-                           "--out", str(tmp_path / "o")], "role 'LRAD' (labels tried: XRAD)")
-    assert "labels found: C7, L5" in last
+                           "--out", str(tmp_path / "o")], "role 'C7' (labels tried: XC7)")
+    assert "labels found: C7, L5" in last and "choose another 'plane' definition" in last
+
+
+def test_a_role_outside_the_plane_missing_disables_only_what_needs_it(trial_dir, tmp_path, capsys):
+    path = tmp_path / "m.yaml"
+    path.write_text((ROOT / "config" / "markers_thesis.yaml").read_text()
+                    .replace("LRAD:  {labels: [LRAD]}", "LRAD:  {labels: [XRAD]}"))
+    assert cli.main(["analyze", str(trial_dir / "synthetic.csv"), "--markers", str(path), "--no-plots",
+                     "--out", str(tmp_path / "o")]) == 0
+    notes = [x for x in capsys.readouterr().err.splitlines() if x.startswith("note:")]
+    (line,) = [x for x in notes if "LRAD" in x]          # one line for the missing role, naming all it disables
+    assert "XRAD" in line and "pushes and cycles" in line and "3D elbow angles" in line
+    report = yaml.safe_load((tmp_path / "o" / "report.yaml").read_text())
+    assert "pushes and cycles (3.1.1)" in report["not_computed"]
+    assert report["definitions"]["plane"].startswith("trunk")
 
 
 def test_error_types_carry_the_values(tmp_path):
@@ -120,7 +134,7 @@ def test_energy_plot_has_arm_kinetic_potential_and_wheel_panels(tmp_path, monkey
     plots.write_plots(res, tmp_path)
     panels = saved["energies.png"]
     assert [p[0].split("\n")[0] for p in panels] == ["arm kinetic (J)", "arm potential (J)", "wheel kinetic (J)"]
-    assert "no rim marker" in panels[2][1][0]                      # says why the wheel panel is empty
+    assert "LRIM" in panels[2][1][0]                               # says why the wheel panel is empty
     assert all("(deg)" in p[0] for p in saved["angles.png"])
     for name in ("angles.png", "energies.png"):
         assert "(first 1 s of 2 s)" in saved[name][0][2]

@@ -214,7 +214,7 @@ def test_trial_without_rim_markers_still_gives_angles_and_cycles():
     res = pipeline.analyze(trial.select(keep), markerset.load_marker_set(), pipeline.AnalysisOptions(cutoff=10.0))
     assert "wheel" not in res.energies["2d"].segments
     assert res.energies["2d"].unavailable["wheel"] == "needs LRIM (LRIM: none of its labels (LRIM, LWHL) is in the trial)"
-    assert any("rim" in m for m in res.messages)
+    assert any("LRIM not served" in m and "wheel angle" in m for m in res.messages)
     assert len(res.cycles) >= 4 and np.isnan(res.cycles[0].wheel_speed)
     assert rms_deg(res.angles["theta_up"], truth.theta_up) < 0.5
 

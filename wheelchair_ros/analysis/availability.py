@@ -33,9 +33,17 @@ class Availability:
 
     computed: dict[str, str]
     not_computed: dict[str, str]
+    blocked_by: dict[str, str]        # output -> its first missing role
 
     def can(self, output: str) -> bool:
         return output in self.computed
+
+    def by_missing_role(self) -> dict[str, list[str]]:
+        """First missing role -> the outputs it disables (one line per cause, for messages)."""
+        out: dict[str, list[str]] = {}
+        for output, role in self.blocked_by.items():
+            out.setdefault(role, []).append(output)
+        return out
 
     def as_dict(self) -> dict:
         return {"computed": dict(self.computed), "not_computed": dict(self.not_computed)}
@@ -52,13 +60,14 @@ def served_by(markers: MarkerSet, roles: RoleMap, role: str) -> str:
 
 def availability(markers: MarkerSet, roles: RoleMap) -> Availability:
     """Which outputs the served roles allow (module docstring)."""
-    computed, missing = {}, {}
+    computed, missing, blocked = {}, {}, {}
     for output, generic in NEEDS.items():
         need = [markers.role(r) for r in generic]
         absent = [r for r in need if not roles.has(r)]
         if absent:
             why = roles.reasons.get(absent[0], "not in the marker set")
             missing[output] = f"needs {', '.join(absent)} ({absent[0]}: {why})"
+            blocked[output] = absent[0]
         else:
             computed[output] = "; ".join(served_by(markers, roles, r) for r in need)
-    return Availability(computed, missing)
+    return Availability(computed, missing, blocked)

@@ -188,8 +188,9 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     prep = _prepare(trial, markers, options, messages, hub=hub)
     roles, pos, plane = prep.roles, prep.filtered, prep.plane
     can = availability(markers, roles)
-    for output, why in can.not_computed.items():
-        messages.append(f"{output} unavailable: {why}")
+    for role, outputs in can.by_missing_role().items():
+        messages.append(f"{role} not served ({roles.reasons.get(role, 'not in the marker set')}): unavailable: "
+                        f"{'; '.join(outputs)}")
     dt = 1.0 / trial.rate
     nan3 = np.full((trial.n_frames, 3), np.nan)
     p = lambda role: pos[:, roles.index[markers.role(role)]] if roles.has(markers.role(role)) else nan3  # noqa: E731
