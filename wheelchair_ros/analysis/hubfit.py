@@ -108,10 +108,10 @@ def fit_circle(points: np.ndarray) -> CircleFit:
     mean = p.mean(axis=0)
     q = p - mean                                   # centred: better conditioned
     a = np.column_stack([q, np.ones(len(q))])
-    (d, e, f), *_ = np.linalg.lstsq(a, -(q ** 2).sum(axis=1), rcond=None)
+    (d, e, f), _, rank, _ = np.linalg.lstsq(a, -(q ** 2).sum(axis=1), rcond=None)
     c0 = -0.5 * np.array([d, e])
     r0 = float(np.sqrt(max(c0 @ c0 - f, 0.0)))
-    if not (np.isfinite(r0) and r0 > 0):
+    if rank < 3 or not (np.isfinite(r0) and r0 > 0):
         raise AnalysisError("circle fit: the points are collinear or coincident (no circle through them)")
 
     def residual(x: np.ndarray) -> np.ndarray:
