@@ -26,8 +26,8 @@ samples, so fit and detection are iterated (issue 13, item 3):
 
 Why not the centre of the path's lowest arc: a circle through the lowest quarter of the path mixes
 the push with the start of the recovery where the hand leaves the rim low down (measured: 9 cm off
-on a rim-riding synthetic path, 1-2 cm on the Kinetics Toolkit trial); the curvature mode is
-within 1 mm and 2 cm there.
+on a rim-riding synthetic path, 0.5-3 cm on the Kinetics Toolkit trial); the curvature mode is
+within 0.5 mm and 2 cm there.
 
 The iteration has a limited basin: with a centre a few cm off, the detector's narrow band (6 mm by
 default) selects the part of the path closest to that centre, which can be the approach or the
@@ -47,8 +47,8 @@ The circle fit (:func:`fit_circle`) is the algebraic least-squares circle (Kasa:
 ``(|p_i - c| - R)^2`` -- by :func:`scipy.optimize.least_squares` (Levenberg-Marquardt); the
 geometric step removes the Kasa fit's bias toward small radii on short arcs. All push samples
 weigh alike, so samples inside the detector's band but off the rim (the approach and the lift-off)
-pull the circle outward by about half the band (measured: +2.5 mm radius, 3 mm centre on the
-rim-riding synthetic path with a 6 mm band).
+pull the circle outward (measured: +1.7 mm radius, 2.7 mm centre on the rim-riding synthetic path
+with the 6 mm band).
 """
 
 from __future__ import annotations
@@ -75,6 +75,8 @@ MIN_ARC_SAMPLES = 8
 
 
 class Pushes(Protocol):
+    """What a detector returns: contact and release frame indices (cycles.PushDetection has them)."""
+
     contacts: np.ndarray
     releases: np.ndarray
 
