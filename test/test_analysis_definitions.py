@@ -147,14 +147,17 @@ def test_chair_markers_named_for_the_other_side_are_refused(full, tmp_path):
     swapped = dict(CHAIR_ROLES, CHAIR_REAR_L={"labels": ["WheelchairRearR"]},
                    CHAIR_REAR_R={"labels": ["WheelchairRearL"]})
     ms = marker_set(tmp_path, roles=swapped, plane={"from": "chair"})
-    with pytest.raises(AnalysisError, match="CHAIR_REAR_L is to the right .* swap their labels"):
+    with pytest.raises(AnalysisError, match=r"'WheelchairRearL \(CHAIR_REAR_R\)' and 'WheelchairRearR \(CHAIR_REAR_L\)' "
+                                            r"look swapped.*swap the two rear labels"):
         pipeline.analyze(trial, ms, OPTIONS)
 
 
 @pytest.mark.parametrize("keys, match", [
     ({"plane": "torso"}, "plane must be one of trunk, chair, lab"),
     ({"plane": {"from": "lab"}}, "a lab plane's normal must be three numbers"),
-    ({"plane": {"from": "chair"}}, "role 'CHAIR_REAR_L' is needed by the chair plane"),
+    ({"plane": {"from": "chair"}}, "role 'CHAIR_REAR_R' is needed by the chair plane"),
+    ({"hub": "fit"}, "role 'CHAIR_REAR_R' is needed by hub: fit"),
+    ({"plane": {"from": "chair", "offset": -0.2}}, "distance toward the analysed side"),
     ({"hub": {"from": "chair", "position": [0, 1]}}, "chair-fixed hub's position must be three"),
     ({"wheel": {"from": "cluster", "labels": ["A"]}}, "at least two marker labels"),
     ({"virtual": {"Glove.C": ["A", "B"]}}, "a dot is reserved"),

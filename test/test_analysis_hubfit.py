@@ -108,32 +108,7 @@ def test_circle_fit_closed_form_exact_and_noisy():
 
 # ------------------------------------------------------------------- synthetic trial with a rim-riding push
 
-PUSH, PHI0, SWEEP, LIFT = 0.35, np.deg2rad(170.0), np.deg2rad(120.0), 0.10
-RIM_CFG = synth.SynthConfig(hub_distance=0.30, hub_angle=np.deg2rad(-60.0))
-
-
-def _rim_wrist(t):
-    """A racing-like wrist path about the hub (planar, shoulder at the origin): on the pushrim for
-    35 % of the cycle while its angle about the hub grows by 120 deg (170 -> 290 deg: front to
-    bottom-back, counterclockwise = forward rolling), then round the rest of the circle up to 10 cm
-    off the rim. Smooth (C1) at both joins."""
-    cfg = RIM_CFG
-    s = ((np.asarray(t, float) - cfg.first_contact) / cfg.cycle_time) % 1.0
-    push = s < PUSH
-    q = np.where(push, s / PUSH, (s - PUSH) / (1 - PUSH))
-    turn = np.where(push, SWEEP * (1 - np.cos(np.pi * q)) / 2, SWEEP + (2 * np.pi - SWEEP) * (1 - np.cos(np.pi * q)) / 2)
-    r = cfg.pushrim_radius + np.where(push, 0.0, LIFT * np.sin(np.pi * q) ** 2)
-    hub = cfg.hub_distance * np.array([np.cos(cfg.hub_angle), np.sin(cfg.hub_angle)])
-    return hub[0] + r * np.cos(PHI0 + turn), hub[1] + r * np.sin(PHI0 + turn)
-
-
-def _rim_angles(t):
-    """Two-link inverse kinematics of :func:`_rim_wrist` (flexed elbow, as synth.designed_angles)."""
-    wx, wy = _rim_wrist(t)
-    lu, lf = RIM_CFG.upper_arm_length, RIM_CFG.forearm_length
-    c = np.hypot(wx, wy)
-    up = np.arctan2(wy, wx) + np.arccos((lu ** 2 + c ** 2 - lf ** 2) / (2 * lu * c))
-    return up, np.arctan2(wy - lu * np.sin(up), wx - lu * np.cos(up))
+RIM_CFG = synth.RIM_RIDING
 
 
 def _chair_sagittal(trial, truth, rng_seed=5):
@@ -151,7 +126,7 @@ def _chair_sagittal(trial, truth, rng_seed=5):
 
 @pytest.fixture(scope="module")
 def rim_trial():
-    trial, truth = synth.generate(RIM_CFG, angles=(lambda t: _rim_angles(t)[0], lambda t: _rim_angles(t)[1]))
+    trial, truth = synth.generate(RIM_CFG, angles=synth.rim_riding_angles(RIM_CFG))
     wrist, hub = _chair_sagittal(trial, truth)
     return wrist, hub, truth
 

@@ -22,8 +22,8 @@ live nodes treat it exactly like a taped one. Virtual markers are also a marker 
 ``virtual`` section (a label defined as the mean of others, e.g. a hand cluster's centre standing
 in for the wrist). Their labels carry a dot and the definition's name (``LHUB.chair``).
 
-The chair frame (:func:`chair_frame`): origin midway between the rear markers, x forward (toward
-the front marker), y to the left, z up, right-handed.
+The chair frame is :func:`wheelchair_ros.analysis.chairframe.chair_frame`'s: origin midway between
+the rear markers, x forward (toward the front marker), y to the left, z up, right-handed.
 """
 
 from __future__ import annotations
@@ -32,12 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wheelchair_ros.analysis.errors import AnalysisError
 
 PLANE_KINDS = ("trunk", "chair", "lab")
 HUB_KINDS = ("marker", "chair", "fit")
 WHEEL_KINDS = ("rim", "cluster", "none")
-CHAIR_ROLES = ("CHAIR_REAR_L", "CHAIR_REAR_R", "CHAIR_FRONT")
+CHAIR_ROLES = ("CHAIR_REAR_R", "CHAIR_REAR_L", "CHAIR_FRONT")   # chairframe.chair_frame's order
 TRUNK_PLANE_ROLES = ("LTUB", "RTUB", "C7", "L5")
 
 
@@ -115,6 +114,8 @@ def parse_plane(value) -> PlaneDefinition:
     offset = spec.get("offset", 0.0)
     if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
         raise ValueError(f"plane: offset must be a number of metres, got {offset!r}")
+    if kind == "chair" and offset < 0:
+        raise ValueError(f"plane: a chair plane's offset is a distance toward the analysed side (>= 0), got {offset!r}")
     normal = None
     if kind == "lab":
         normal = _vector(spec.get("normal"), "plane: a lab plane's normal")
@@ -168,45 +169,3 @@ def parse_virtual(value) -> dict[str, tuple[str, ...]]:
             raise ValueError(f"virtual marker {name!r}: expected a non-empty list of labels, got {members!r}")
         out[str(name)] = tuple(members)
     return out
-
-
-# --- geometry -------------------------------------------------------------------------------------
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 0, n, np.nan)
-
-
-def chair_frame(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(origin (..., 3), axes (..., 3, 3) with rows x forward, y left, z up) of the chair frame from
-    its rear-left, rear-right and front markers (z-up lab). y is the rear markers' line; x the
-    direction to the front marker with its y component removed; z = x cross y."""
-    origin = 0.5 * (rear_l + rear_r)
-    y = _unit(rear_l - rear_r)
-    fwd = front - origin
-    x = _unit(fwd - (fwd * y).sum(-1, keepdims=True) * y)
-    z = np.cross(x, y)
-    return origin, np.stack([x, y, z], axis=-2)
-
-
-def chair_point(position, rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> np.ndarray:
-    """Lab coordinates (..., 3) of a point fixed in the chair frame at ``position`` (m)."""
-    origin, axes = chair_frame(rear_l, rear_r, front)
-    check_chair_handedness(axes)
-    return origin + np.einsum("k,...kj->...j", np.asarray(position, float), axes)
-
-
-def to_chair(points: np.ndarray, rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray) -> np.ndarray:
-    """Chair-frame coordinates (..., 3) of lab points (..., 3)."""
-    origin, axes = chair_frame(rear_l, rear_r, front)
-    return np.einsum("...kj,...j->...k", axes, points - origin)
-
-
-def check_chair_handedness(axes: np.ndarray) -> None:
-    """Refuse a chair frame (:func:`chair_frame` axes) whose z axis points down in most frames:
-    the rear-left and rear-right markers are named the wrong way round for this lab's axes."""
-    up = axes[..., 2, 2]
-    if np.isfinite(up).any() and np.nanmedian(up) < 0:
-        raise AnalysisError("chair markers: the marker serving CHAIR_REAR_L is to the right of the one serving "
-                            "CHAIR_REAR_R (the chair frame's up axis points down): swap their labels in the marker "
-                            "set (or check up_axis)")

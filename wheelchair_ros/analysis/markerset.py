@@ -120,12 +120,14 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         wheel, virtual = df.parse_wheel(doc.get("wheel")), df.parse_virtual(doc.get("virtual"))
     except ValueError as exc:
         raise MarkerSetError(str(path), str(exc)) from None
-    for needed in plane.roles() + (CHAIR_ROLES if hub.kind == "chair" else ()):
+    for needed in plane.roles():
         if needed not in roles:
-            raise MarkerSetError(str(path), f"role {needed!r} is needed by the {plane.kind} plane"
-                                            f"{' and the chair-fixed hub' if hub.kind == 'chair' else ''}: "
-                                            f"list its label, or choose another 'plane' definition "
-                                            f"({', '.join(df.PLANE_KINDS)})")
+            raise MarkerSetError(str(path), f"role {needed!r} is needed by the {plane.kind} plane: list its label, "
+                                            f"or choose another 'plane' definition ({', '.join(df.PLANE_KINDS)})")
+    for needed in CHAIR_ROLES if hub.kind in ("chair", "fit") else ():
+        if needed not in roles:
+            raise MarkerSetError(str(path), f"role {needed!r} is needed by hub: {hub.kind} (the hub is fixed in the "
+                                            f"chair frame): list its label, or choose hub: marker")
     bad = [x for x in virtual if "." in x]
     if bad:
         raise MarkerSetError(str(path), f"virtual marker {bad[0]!r}: a dot is reserved for the definitions' "

@@ -23,10 +23,11 @@ from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filt
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.availability import (ARM_ENERGIES, ELBOW_3D, PUSHES, SHOULDER_3D, WHEEL, Availability,
                                                   availability)
-from wheelchair_ros.analysis.definitions import CHAIR_ROLES, to_chair
+from wheelchair_ros.analysis.chairframe import chair_frame
+from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, definition_labels, resolve
-from wheelchair_ros.analysis.projection import plane_of, plane_rows
+from wheelchair_ros.analysis.projection import plane_labels, plane_of, plane_rows
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar
 from wheelchair_ros.analysis.trial import Trial
 from wheelchair_ros.analysis.virtual import with_virtual
@@ -139,7 +140,7 @@ def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, message
                         f"({', '.join(names)}): listed in report.yaml")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
     pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
-    plane = plane_of(markers, pos[:, plane_rows(markers, roles)])
+    plane = plane_of(markers, pos[:, plane_rows(markers, roles)], plane_labels(markers, roles))
     return _Prepared(extended, roles, filled, gaps, cutoff, evidence, pos, plane)
 
 
@@ -150,34 +151,25 @@ def _detector(options: AnalysisOptions):
 
 
 def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str]):
-    """The hub fitted to the wrist's circle during the pushes (:mod:`hubfit`), as a virtual-marker
-    definition: fixed in the chair frame when the chair markers are there, else fixed in the lab."""
+    """The hub fitted to the wrist's circle during the pushes (:mod:`hubfit`) in the chair frame, the
+    frame it is fixed in, as a virtual-marker definition ``("chair", (x, y, z))``, and the fit."""
     first = _prepare(trial, markers, options, [])
     pos, roles = first.filtered, first.roles
-    wrist_roles = [markers.role(r) for r in ("RAD", "ULN")]
-    if not all(roles.has(r) for r in wrist_roles):
-        messages.append(f"hub not fitted: the wrist is not served ({roles.reasons.get(wrist_roles[0], '')})")
+    need = [markers.role(r) for r in ("RAD", "ULN")] + list(CHAIR_ROLES)
+    absent = [r for r in need if not roles.has(r)]
+    if absent:
+        messages.append(f"hub not fitted: {absent[0]} not served ({roles.reasons.get(absent[0], 'not in the marker set')})")
         return None, None
-    wrist = 0.5 * (pos[:, roles.index[wrist_roles[0]]] + pos[:, roles.index[wrist_roles[1]]])
-    chair = [roles.index.get(r) for r in CHAIR_ROLES]
-    if None not in chair:
-        frame = tuple(pos[:, i] for i in chair)
-        local = to_chair(wrist, *frame)                       # x forward, y left, z up: the hub is fixed here
-        fit = fit_hub(local[:, [0, 2]], detect=_detector(options))
-        if fit.success:
-            lateral = float(np.nanmedian(local[:, 1]))
-            return ("chair", (float(fit.centre[0]), lateral, float(fit.centre[1]))), fit
-    else:
-        e_x, e_y = (np.nanmean(v, axis=0) for v in (first.plane.e_x, first.plane.e_y))
-        flat = np.stack([wrist @ e_x, wrist @ e_y], axis=-1)  # a fixed lab plane: the chair must stand still
-        fit = fit_hub(flat, detect=_detector(options))
-        if fit.success:
-            depth = float(np.nanmedian(wrist @ np.cross(e_x, e_y)))
-            centre = fit.centre[0] * e_x + fit.centre[1] * e_y + depth * np.cross(e_x, e_y)
-            messages.append("hub fitted in the lab: no chair markers, so the chair is taken to stand still (a roller)")
-            return ("fixed", tuple(float(v) for v in centre)), fit
-    messages.append(f"hub fit failed: {fit.message}")
-    return None, fit
+    wrist = 0.5 * (pos[:, roles.index[need[0]]] + pos[:, roles.index[need[1]]])
+    frame = chair_frame(*(pos[:, roles.index[r]] for r in CHAIR_ROLES), labels=plane_labels(markers, roles, CHAIR_ROLES))
+    local = frame.to_chair(wrist)
+    fit = fit_hub(local[:, [0, 2]], detect=_detector(options))
+    if not fit.success:
+        messages.append(f"hub fit failed: {fit.message}")
+        return None, fit
+    on_rim = np.concatenate([np.arange(c, r + 1) for c, r in zip(fit.contacts, fit.releases)])
+    lateral = float(np.nanmedian(local[on_rim, 1]))          # the hub's lateral place: the hand's on the rim
+    return ("chair", tuple(float(v) for v in fit.hub_chair(lateral))), fit
 
 
 def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions()) -> AnalysisResult:
@@ -261,12 +253,12 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]
     fitted = None
     if hub is not None:
-        fitted = {"frame": hub[0], "position_m": [round(v, 5) for v in hub[1]],
-                  "grip_radius_m": round(float(fit.radius), 5), "fit": fit.message}
-        where = "in the chair frame (x forward, y left, z up)" if hub[0] == "chair" else "in the lab (z up)"
-        messages.insert(0, f"hub fitted at {fitted['position_m']} m {where}, grip radius {fitted['grip_radius_m']} m "
-                           f"({fit.message})" + (f"; for a live session: hub: {{from: chair, position: "
-                                                 f"{fitted['position_m']}}}" if hub[0] == "chair" else ""))
+        fitted = {"position_m": [round(v, 5) for v in hub[1]], **fit.as_dict()}
+        messages.insert(0, f"hub fitted at {fitted['position_m']} m in the chair frame (x forward, y left, z up), "
+                           f"grip radius {fit.grip_radius:.4f} m, {len(fit.contacts)} pushes, {fit.rounds} round(s)"
+                           f"{'' if fit.fixed_point else ' (not at a fixed point)'}; for a live session: "
+                           f"hub: {{from: chair, position: {fitted['position_m']}}}")
+        messages[1:1] = [f"hub fit {w}" for w in fit.warnings]
     definitions = {"plane": markers.plane.describe(), "hub": markers.hub.describe(side),
                    "wheel": markers.wheel.describe(side)}
     if can.can(PUSHES) and not cycles:

@@ -21,8 +21,10 @@ from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
 from wheelchair_ros.analysis.normalise import to_z_up
-from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, chair_plane,
-                                              check_reference_alignment, lab_plane, sagittal_plane)
+from wheelchair_ros.analysis.chairframe import chair_frame, symmetry_plane
+from wheelchair_ros.analysis.definitions import CHAIR_ROLES
+from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, check_reference_alignment,
+                                              lab_plane, sagittal_plane)
 
 
 
@@ -31,18 +33,24 @@ def plane_rows(markers: MarkerSet, roles: RoleMap) -> np.ndarray:
     return np.array([roles.index[r] for r in markers.plane.roles()], int)
 
 
-def plane_of(markers: MarkerSet, points: np.ndarray) -> SagittalPlane:
+def plane_of(markers: MarkerSet, points: np.ndarray, labels: tuple[str, ...] = CHAIR_ROLES) -> SagittalPlane:
     """The sagittal plane of the marker set's definition from its markers' positions (..., k, 3)
-    (:func:`plane_rows` order; z-up lab), per frame: thesis 5.2 (trunk), the chair's plane of
-    symmetry moved to the analysed side, or a fixed lab plane."""
+    (:func:`plane_rows` order; z-up lab; ``labels`` name them in messages), per frame: thesis 5.2
+    (trunk), the chair's plane of symmetry moved to the analysed side (:mod:`chairframe`), or a
+    fixed lab plane."""
     ref = np.asarray(markers.horizon_reference, float)
     d = markers.plane
     if d.kind == "trunk":
         return sagittal_plane(*(points[..., i, :] for i in range(4)), ref)
     if d.kind == "chair":
-        side = 1.0 if markers.side == "L" else -1.0
-        return chair_plane(points[..., 0, :], points[..., 1, :], points[..., 2, :], ref, side * d.offset)
+        frame = chair_frame(points[..., 0, :], points[..., 1, :], points[..., 2, :], labels=tuple(labels))
+        return symmetry_plane(frame, side=markers.side, offset=d.offset, horizon_reference=ref)
     return lab_plane(to_z_up(np.asarray(d.normal, float), markers.up_axis), ref, d.offset, shape=points.shape[:-2])
+
+
+def plane_labels(markers: MarkerSet, roles: RoleMap, which: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """``label (ROLE)`` of the markers serving the plane definition's roles (or ``which``), for messages."""
+    return tuple(f"{roles.label[r]} ({r})" for r in (markers.plane.roles() if which is None else which))
 
 
 class Plane:
@@ -106,6 +114,7 @@ class ProjectionStream:
         self.gaps = StreamingGapFiller(n_markers, max_gap, gap_mode, gap_segments(markers, roles))
         self.filter = StreamingButterworth(n_markers, rate, cutoff)
         self._plane_idx = plane_rows(markers, roles)
+        self._plane_labels = plane_labels(markers, roles)
         self._reference = np.asarray(markers.horizon_reference, float)
         self._reference_unit = self._reference / np.linalg.norm(self._reference)
         sos = self.filter.design.sos
@@ -126,7 +135,7 @@ class ProjectionStream:
         x, ok, status = self.gaps.step(positions, valid)
         y = self.filter.step(x, ok)
         self._started = bool(self.filter.started.all())
-        p = plane_of(self.markers, y[self._plane_idx])
+        p = plane_of(self.markers, y[self._plane_idx], self._plane_labels)
         v = y - p.origin
         xy, oop = v @ np.array([p.e_x, p.e_y]).T, v @ p.normal
         ok = ok & np.isfinite(xy).all(axis=1)
@@ -155,7 +164,7 @@ def height(plane: SagittalPlane, xy: np.ndarray, out_of_plane: np.ndarray) -> np
 def project(filtered: np.ndarray, markers: MarkerSet, roles: RoleMap) -> tuple[SagittalPlane, np.ndarray, np.ndarray]:
     """Offline form of the plane stage: the plane per frame and every marker's in-plane
     coordinates (n, m, 2) and distance from it (n, m) (5.2, Eq. 5.1)."""
-    p = plane_of(markers, filtered[:, plane_rows(markers, roles)])
+    p = plane_of(markers, filtered[:, plane_rows(markers, roles)], plane_labels(markers, roles))
     v = filtered - p.origin[:, None, :]
     local = np.stack([np.einsum("fmk,fk->fm", v, e) for e in (p.e_x, p.e_y, p.normal)], axis=-1)
     return p, local[..., :2], local[..., 2]

@@ -67,19 +67,6 @@ def sagittal_plane(ltub: np.ndarray, rtub: np.ndarray, c7: np.ndarray, l5: np.nd
     return plane_from_normal(tubmid, _unit(n * np.where(left == 0, 1.0, left)), horizon_reference, up)
 
 
-def chair_plane(rear_l: np.ndarray, rear_r: np.ndarray, front: np.ndarray, horizon_reference: np.ndarray,
-                offset: float = 0.0, up: np.ndarray = LAB_UP) -> SagittalPlane:
-    """The chair's plane of symmetry (normal along the rear markers' line, to the left, made
-    perpendicular to the direction of the front marker), through the rear markers' midpoint moved
-    ``offset`` m along the normal (positive: to the left), per frame."""
-    from wheelchair_ros.analysis.definitions import chair_frame, check_chair_handedness
-
-    origin, axes = chair_frame(*(np.asarray(x, float) for x in (rear_l, rear_r, front)))
-    check_chair_handedness(axes)
-    n = axes[..., 1, :]
-    return plane_from_normal(origin + offset * n, n, horizon_reference, up)
-
-
 def lab_plane(normal: np.ndarray, horizon_reference: np.ndarray, offset: float = 0.0, *, shape: tuple = (),
               up: np.ndarray = LAB_UP) -> SagittalPlane:
     """A fixed plane with unit normal ``normal`` (z-up lab, to the athlete's left), ``offset`` m from

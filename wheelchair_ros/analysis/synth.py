@@ -328,6 +328,41 @@ def _extra_markers(cfg: SynthConfig, markers: dict, to3, hub_p, wheel_angle, ex,
     return added
 
 
+RIM_RIDING = SynthConfig(hub_distance=0.30, hub_angle=np.deg2rad(-60.0))
+"""A layout for :func:`rim_riding_angles`: the hub 0.30 m from the shoulder at -60 deg."""
+
+
+def rim_riding_wrist(cfg: SynthConfig, t: np.ndarray, *, push_fraction: float = 0.35,
+                     first_angle: float = np.deg2rad(170.0), sweep: float = np.deg2rad(120.0),
+                     lift: float = 0.10) -> tuple[np.ndarray, np.ndarray]:
+    """A racing-like planar wrist path (shoulder at the origin) that rides the pushrim: on the rim
+    for ``push_fraction`` of the cycle while its angle about the hub grows by ``sweep`` from
+    ``first_angle`` (front to bottom-back: counterclockwise, forward rolling), then round the rest
+    of the circle up to ``lift`` off the rim; C1 at both joins. The designed path of :func:`generate`
+    touches the rim only at mid-push (about 10 deg of arc in the band), too little to fit a hub to."""
+    s = ((np.asarray(t, float) - cfg.first_contact) / cfg.cycle_time) % 1.0
+    push = s < push_fraction
+    q = np.where(push, s / push_fraction, (s - push_fraction) / (1 - push_fraction))
+    turn = np.where(push, sweep * (1 - np.cos(np.pi * q)) / 2, sweep + (2 * np.pi - sweep) * (1 - np.cos(np.pi * q)) / 2)
+    r = cfg.pushrim_radius + np.where(push, 0.0, lift * np.sin(np.pi * q) ** 2)
+    hub = cfg.hub_distance * np.array([np.cos(cfg.hub_angle), np.sin(cfg.hub_angle)])
+    return hub[0] + r * np.cos(first_angle + turn), hub[1] + r * np.sin(first_angle + turn)
+
+
+def rim_riding_angles(cfg: SynthConfig = RIM_RIDING, **path) -> tuple[Callable, Callable]:
+    """``angles`` for :func:`generate`: the two-link inverse kinematics (flexed elbow, as
+    :func:`designed_angles`) of :func:`rim_riding_wrist`."""
+    lu, lf = cfg.upper_arm_length, cfg.forearm_length
+
+    def both(t):
+        wx, wy = rim_riding_wrist(cfg, t, **path)
+        c = np.hypot(wx, wy)
+        up = np.arctan2(wy, wx) + np.arccos((lu ** 2 + c ** 2 - lf ** 2) / (2 * lu * c))
+        return up, np.arctan2(wy - lu * np.sin(up), wx - lu * np.cos(up))
+
+    return (lambda t: both(t)[0]), (lambda t: both(t)[1])
+
+
 def true_arm_energies(truth: SynthTruth, params: BodyParameters = BodyParameters(),
                       side: str = "L") -> dict[str, np.ndarray]:
     """Energies of the truth from its angles and closed-form rates (no differencing).

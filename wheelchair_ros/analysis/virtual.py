@@ -6,7 +6,7 @@ offline chain, its causal twin and the live normalisation stage share it. Kinds,
 they are computed (a later one may use an earlier one):
 
 * ``mean``: a marker set's ``virtual`` label, the mean of its labels (a hand cluster's centre);
-* ``chair``: the hub fixed in the chair frame (:func:`definitions.chair_point`);
+* ``chair``: the hub fixed in the chair frame (:func:`chairframe.chair_frame`);
 * ``fixed``: a hub fixed in the lab (a fitted hub on a stationary roller without chair markers);
 * ``turn``: the wheel cluster's rim point, hub + (b - a) for its first two markers a, b: the
   line a -> b turns with the wheel, so the point's angle about the hub is the wheel's rotation
@@ -21,7 +21,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from wheelchair_ros.analysis.definitions import CHAIR_ROLES, chair_point
+from wheelchair_ros.analysis.chairframe import chair_frame
+from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.markerset import MarkerSet, definition_labels, label_lookup
 from wheelchair_ros.analysis.trial import Trial
 
@@ -51,6 +52,7 @@ class VirtualMarkers:
         self.columns: list[VirtualColumn] = []
         self.missing: dict[str, str] = {}
         self.n_source = len(labels)
+        self.chair_labels: tuple[str, ...] = CHAIR_ROLES
 
         def add(label: str, kind: str, members: list[str | None], position=None) -> None:
             if label in names:          # computed upstream (the stream carries the chain's columns)
@@ -77,6 +79,9 @@ class VirtualMarkers:
             add(name, "mean", [x if x in names else lookup.get(x) for x in members])
         defined = definition_labels(markers)
         hub_role = markers.role("HUB")
+        if markers.hub.kind in ("chair", "fit"):
+            found = [role_label(r) for r in CHAIR_ROLES]
+            self.chair_labels = tuple(f"{x} ({r})" for x, r in zip(found, CHAIR_ROLES))
         if markers.hub.kind == "chair":
             add(defined[hub_role], "chair", [role_label(r) for r in CHAIR_ROLES], markers.hub.position)
         elif markers.hub.kind == "fit":
@@ -110,7 +115,8 @@ class VirtualMarkers:
             if c.kind == "mean":
                 x = p[..., m, :].mean(axis=-2)
             elif c.kind == "chair":
-                x = chair_point(c.position, p[..., m[0], :], p[..., m[1], :], p[..., m[2], :])
+                frame = chair_frame(p[..., m[0], :], p[..., m[1], :], p[..., m[2], :], labels=self.chair_labels)
+                x = frame.to_lab(np.asarray(c.position, float))
             elif c.kind == "fixed":
                 x = np.broadcast_to(np.asarray(c.position, float), lead + (3,))
             else:                                   # turn
