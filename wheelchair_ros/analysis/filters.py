@@ -27,6 +27,16 @@ Cutoff. Two automatic criteria, both returning their evidence:
   between raw and filtered data as a function of cutoff, a straight line fitted to its
   noise-dominated high-frequency tail, and the cutoff at which the residual falls to that
   line's intercept (the noise level).
+
+Both use what is there (:func:`analysis_runs`): each marker's valid runs (contiguous valid
+samples, after gap filling) of at least :func:`min_run_frames` frames, each weighted by its
+length: the residual's mean square is summed over the runs' frames, the spectrum is the
+length-weighted mean of the runs' spectra. A gap-free marker is one run, the whole trial, so
+its cutoff is what it always was. "Too little" is a marker without such a run: it gets a NaN
+cutoff (the caller says what it uses instead), and so does a marker without any valid sample.
+The run length ``M`` = max(ceil(f_s / CUTOFF_RESOLUTION), padding + 1) frames: 1 s, so a run's
+spectrum resolves 1 Hz (the step of the residual's trial cutoffs) and the zero-lag filter's
+odd-extension padding (9 frames at order 2) stays a small part of the run.
 """
 
 from __future__ import annotations
@@ -41,6 +51,7 @@ from wheelchair_ros.analysis.errors import FilterDesignError, ShapeError
 
 DEFAULT_ORDER = 2
 CUMULATIVE_POWER_FRACTION = 0.99
+CUTOFF_RESOLUTION = 1.0   # Hz: the residual's trial-cutoff step, and what a run must resolve (fs / length)
 
 
 @dataclass(frozen=True)
@@ -100,6 +111,28 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def _padding(design: FilterDesign) -> int:
     """Samples ``sosfiltfilt`` pads each end with: a run must be longer to be filtered."""
     return 3 * (2 * len(design.sos) + 1)
+
+
+def min_run_frames(fs: float, order: int = DEFAULT_ORDER) -> int:
+    """Shortest valid run the cutoff analyses use (see the module docstring): 1/CUTOFF_RESOLUTION
+    seconds, and more than the zero-lag filter's padding."""
+    padding = 3 * (2 * ((order + 1) // 2) + 1)
+    return max(int(np.ceil(fs / CUTOFF_RESOLUTION - 1e-9)), padding + 1)
+
+
+def analysis_runs(valid: np.ndarray, min_run: int) -> tuple[tuple[tuple[int, int], ...], ...]:
+    """Per marker of an (n_frames, n_markers) mask, its valid runs of at least ``min_run`` frames."""
+    return tuple(tuple((int(a), int(b)) for a, b in true_runs(valid[:, k]) if b - a >= min_run)
+                 for k in range(valid.shape[1]))
+
+
+def _run_columns(runs: tuple[tuple[tuple[int, int], ...], ...]) -> dict[tuple[int, int], list[int]]:
+    """(start, stop) -> the flat (marker * 3 + axis) columns with that run, for :func:`_zero_lag`."""
+    out: dict[tuple[int, int], list[int]] = {}
+    for k, marker_runs in enumerate(runs):
+        for run in marker_runs:
+            out.setdefault(run, []).extend((3 * k, 3 * k + 1, 3 * k + 2))
+    return out
 
 
 def _require_frames(n: int, design: FilterDesign) -> None:
@@ -192,16 +225,22 @@ def filter_markers(positions: np.ndarray, valid: np.ndarray | None, fs: float,
     """Low-pass (n_frames, n_markers, 3) positions; ``cutoff`` is a scalar or (n_markers, 3).
 
     Invalid samples stay NaN; a marker with gaps is filtered run by run (runs too short for the
-    forward-backward padding are left NaN rather than filtered badly).
+    forward-backward padding are left NaN rather than filtered badly). A marker with no valid
+    sample may have a NaN cutoff (none was chosen for it): it is skipped; a NaN cutoff for a
+    marker with data is an error.
     """
     positions, valid = _check(positions, valid)
     n, m, _ = positions.shape
     cut = np.broadcast_to(np.asarray(cutoff, dtype=float), (m, 3))
+    unset = np.isnan(cut).any(axis=1)
+    if (unset & valid.any(axis=0)).any():
+        raise FilterDesignError("a NaN cutoff for a marker with valid samples",
+                                marker_index=int(np.argmax(unset & valid.any(axis=0))))
     x = positions.reshape(n, m * 3)
     vmask = np.repeat(valid, 3, axis=1)
     out = np.full_like(x, np.nan)
     flat_cut = cut.reshape(-1)
-    for c in np.unique(flat_cut):
+    for c in np.unique(flat_cut[np.isfinite(flat_cut)]):
         cols = np.flatnonzero(flat_cut == c)
         design = design_lowpass(fs, float(c), order, passes)
         if passes > 1:
@@ -293,29 +332,47 @@ class StreamingButterworth:
 class SpectrumCutoff:
     """Spectrum-based cutoff per marker and axis with its evidence."""
 
-    frequencies: np.ndarray     # (n_freq,)
-    power: np.ndarray           # (n_freq, n_markers, 3) periodogram of the detrended data
+    frequencies: np.ndarray     # (n_freq,) the whole trial's periodogram frequencies
+    power: np.ndarray           # (n_freq, n_markers, 3) length-weighted mean periodogram of the runs
     cumulative: np.ndarray      # (n_freq, n_markers, 3) cumulative power fraction
-    cutoff: np.ndarray          # (n_markers, 3) Hz
+    cutoff: np.ndarray          # (n_markers, 3) Hz; NaN for a marker without a run of min_run frames
     fraction: float
+    runs: tuple[tuple[tuple[int, int], ...], ...] = ()   # per marker: the [start, stop) runs used
+    min_run: int = 0
 
 
 def spectrum_cutoff(positions: np.ndarray, fs: float, fraction: float = CUMULATIVE_POWER_FRACTION,
                     valid: np.ndarray | None = None) -> SpectrumCutoff:
     """FFT spectrum per axis (thesis 3.2.1) and the frequency holding ``fraction`` of the power.
 
-    Markers must be gap-free (fill first); a marker with any invalid sample gets a NaN cutoff.
+    Per marker, over its valid runs of at least :func:`min_run_frames` frames (module docstring):
+    each run's periodogram (linear detrend, Hann window; a density, so runs of different lengths
+    compare) is interpolated onto the whole trial's frequencies and averaged with the runs'
+    lengths as weights. A marker without such a run gets a NaN cutoff.
     """
     positions, valid = _check(positions, valid)
-    ok = valid.all(axis=0)
-    x = np.where(ok[None, :, None], positions, 0.0)
-    f, p = signal.periodogram(x, fs=fs, detrend="linear", axis=0, window="hann")
+    n, m, _ = positions.shape
+    min_run = min_run_frames(fs)
+    runs = analysis_runs(valid, min_run)
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    p = np.zeros((len(f), m, 3))
+    whole = [k for k in range(m) if runs[k] == ((0, n),)]
+    if whole:                        # gap-free markers: one periodogram of the whole trial, as always
+        p[:, whole] = signal.periodogram(positions[:, whole], fs=fs, detrend="linear", axis=0, window="hann")[1]
+    for k in range(m):
+        if k in whole or not runs[k]:
+            continue
+        total = sum(b - a for a, b in runs[k])
+        for a, b in runs[k]:
+            fr, pr = signal.periodogram(positions[a:b, k], fs=fs, detrend="linear", axis=0, window="hann")
+            p[:, k] += (b - a) / total * np.stack([np.interp(f, fr, pr[:, j]) for j in range(3)], axis=1)
     total = p.sum(axis=0)
     cum = np.cumsum(p, axis=0) / np.where(total > 0, total, 1.0)
     idx = np.argmax(cum >= fraction, axis=0)
     cut = f[idx].astype(float)
-    cut[~ok] = np.nan
-    return SpectrumCutoff(frequencies=f, power=p, cumulative=cum, cutoff=cut, fraction=fraction)
+    cut[[not r for r in runs]] = np.nan
+    return SpectrumCutoff(frequencies=f, power=p, cumulative=cum, cutoff=cut, fraction=fraction, runs=runs,
+                          min_run=min_run)
 
 
 @dataclass(frozen=True)
@@ -323,11 +380,13 @@ class ResidualCutoff:
     """Winter's residual analysis per marker and axis with its evidence."""
 
     cutoffs: np.ndarray      # (n_fc,) trial cutoffs, Hz
-    residual: np.ndarray     # (n_fc, n_markers, 3) RMS residual raw - filtered, m
+    residual: np.ndarray     # (n_fc, n_markers, 3) RMS residual raw - filtered over the runs used, m
     intercept: np.ndarray    # (n_markers, 3) noise-line intercept at 0 Hz, m
     slope: np.ndarray        # (n_markers, 3) noise-line slope, m/Hz
-    cutoff: np.ndarray       # (n_markers, 3) chosen cutoff, Hz
+    cutoff: np.ndarray       # (n_markers, 3) chosen cutoff, Hz; NaN for a marker without a run of min_run frames
     tail: tuple[float, float]
+    runs: tuple[tuple[tuple[int, int], ...], ...] = ()   # per marker: the [start, stop) runs used
+    min_run: int = 0
 
 
 def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None = None,
@@ -337,21 +396,34 @@ def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None
     ``cutoffs`` defaults to 1 Hz steps up to 0.4 f_s; ``tail`` (the frequency band assumed
     noise-only, where the line is fitted) defaults to (0.25 f_s, 0.4 f_s). The chosen cutoff is
     the first trial cutoff at which the residual has fallen to the intercept, refined by linear
-    interpolation between trial cutoffs. Markers with invalid samples get NaN.
+    interpolation between trial cutoffs. Per marker the residual is taken over its valid runs of at
+    least :func:`min_run_frames` frames, each filtered on its own: RMS over all their frames, so
+    each run weighs by its length. A marker without such a run gets NaN.
     """
     positions, valid = _check(positions, valid)
-    ok = valid.all(axis=0)
     n, m, _ = positions.shape
     fc = np.arange(1.0, 0.4 * fs + 1e-9, 1.0) if cutoffs is None else np.asarray(cutoffs, float)
     lo, hi = tail if tail is not None else (0.25 * fs, 0.4 * fs)
-    x = np.where(ok[None, :, None], positions, 0.0).reshape(n, m * 3)
-    res = np.empty((len(fc), m * 3))
+    min_run = min_run_frames(fs)
+    runs = analysis_runs(valid, min_run)
+    blocks = _run_columns(runs)
+    used = np.repeat([bool(r) for r in runs], 3)
+    frames = np.repeat([sum(b - a for a, b in r) for r in runs], 3)
+    whole = np.repeat([r == ((0, n),) for r in runs], 3)
+    parts = {run: [c for c in cols if not whole[c]] for run, cols in blocks.items()}
+    x = positions.reshape(n, m * 3)
+    res = np.zeros((len(fc), m * 3))         # a column without runs stays 0 in the line fit, then NaN
+    y = np.zeros_like(x)
     for i, c in enumerate(fc):
         design = design_lowpass(fs, float(c), DEFAULT_ORDER, 2)
         _require_frames(n, design)
-        y = np.empty_like(x)
-        _zero_lag(x, {(0, n): list(range(m * 3))}, design, y)
-        res[i] = np.sqrt(np.mean((x - y) ** 2, axis=0))
+        _zero_lag(x, blocks, design, y)
+        with np.errstate(invalid="ignore"):  # invalid samples are NaN; their columns are summed per run below
+            res[i, whole] = np.sqrt(np.mean((x - y) ** 2, axis=0))[whole]   # gap-free: the whole trial, as always
+        for (a, b), cols in parts.items():
+            res[i, cols] += np.sum((x[a:b, cols] - y[a:b, cols]) ** 2, axis=0)
+        partial = used & ~whole
+        res[i, partial] = np.sqrt(res[i, partial] / frames[partial])
     sel = (fc >= lo) & (fc <= hi)
     if sel.sum() < 2:
         raise FilterDesignError("residual tail band holds fewer than two trial cutoffs", low=lo, high=hi)
@@ -364,8 +436,9 @@ def residual_cutoff(positions: np.ndarray, fs: float, cutoffs: np.ndarray | None
     t = (r0 - intercept[j]) / np.where(r0 - r1 != 0, r0 - r1, 1.0)
     chosen[j] = fc[first[j] - 1] + t * (fc[first[j]] - fc[first[j] - 1])
     chosen[~below.any(axis=0)] = np.nan
+    chosen[~used] = np.nan
+    res[:, ~used] = np.nan
     shape = (m, 3)
-    chosen = chosen.reshape(shape)
-    chosen[~ok] = np.nan
     return ResidualCutoff(cutoffs=fc, residual=res.reshape(len(fc), m, 3), intercept=intercept.reshape(shape),
-                          slope=slope.reshape(shape), cutoff=chosen, tail=(lo, hi))
+                          slope=slope.reshape(shape), cutoff=chosen.reshape(shape), tail=(lo, hi), runs=runs,
+                          min_run=min_run)

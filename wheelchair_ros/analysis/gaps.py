@@ -76,10 +76,14 @@ class GapReport(Result):
             object.__setattr__(self, "message", f"{len(self.fills)} gap(s) filled, {len(self.unfilled)} left open, "
                                                 f"{len(self.missing_markers)} marker(s) missing for the whole trial")
 
-    def as_dict(self) -> dict:
-        return {"fills": [vars(f) for f in self.fills],
-                "unfilled": [dict(vars(g), reason=r) for g, r in self.unfilled],
-                "missing_for_whole_trial": list(self.missing_markers)}
+    def as_dict(self, *, first_frame: int = 0) -> dict:
+        """The report with frames numbered ``first_frame`` + index (``stop`` one past the last): give
+        the trial's first frame for the capture frame numbers every output shows (0: indices)."""
+        frames = lambda g: dict(vars(g), start=first_frame + g.start, stop=first_frame + g.stop)  # noqa: E731
+        return {"fills": [frames(f) for f in self.fills],
+                "unfilled": [dict(frames(g), reason=r) for g, r in self.unfilled],
+                "missing_for_whole_trial": list(self.missing_markers),
+                "frame_numbering": f"first_frame ({first_frame}) + index; stop is one past the last frame"}
 
 
 def find_gaps(trial: Trial) -> list[Gap]:

@@ -2,8 +2,20 @@
 
 Every reader returns a :class:`~wheelchair_ros.analysis.trial.Trial` in metres in a z-up lab
 frame, with the frame rate and first frame kept. Missing samples may arrive as NaN, as all-zero
-coordinates (the VICON/C3D convention), as empty fields or as a negative C3D residual: all of
-them become ``valid == False``.
+coordinates (the VICON/C3D convention), as empty fields (a TRC row may also stop early, its
+trailing empty fields left out) or as a negative C3D residual: all of them become
+``valid == False``.
+
+Units come from the file: C3D ``POINT:UNITS``, the TRC header's ``Units`` field, the CSV
+``# units:`` line (m, cm or mm; anything else is an error naming the field). The up axis comes
+from the marker set, because no format states it. The rate is the declared one: a C3D stores it
+as a 32-bit float, read as the shortest decimal that is that float (69.992615 Hz, not
+69.99261474609375), so it prints and compares as the lab wrote it.
+
+Every accommodation is one line in ``Trial.notes`` (reported by ``analyze`` and the live file
+source, listed in report.yaml): a missing unit read as the format's default, TRC samples with only
+some coordinates, rows without a time, labels without data columns, a rounded time column, and
+the markers with no valid sample at all (listed once).
 
 C3D isolation: the C library can crash the interpreter on a corrupt file, so the header is
 validated in Python first (magic byte, block pointers, and that the declared frames fit in the
@@ -34,12 +46,35 @@ RATE_TOLERANCE = 1e-3  # relative; declared rate vs time-column spacing
 C3D_MAX_FRAMES = 65535  # the C3D header and POINT:FRAMES hold a 16-bit frame count
 
 
-def to_metres(positions: np.ndarray, units: str, path: str = "") -> np.ndarray:
-    """Scale positions given in ``units`` (m, cm or mm) to metres."""
+def to_metres(positions: np.ndarray, units: str, path: str = "", field: str = "units") -> np.ndarray:
+    """Scale positions given in ``units`` (m, cm or mm, any case) to metres; ``field`` names where
+    the unit was read (``POINT:UNITS``, ``Units``) in the error for an unknown one."""
     key = units.strip().lower()
     if key not in UNIT_SCALE:
-        raise TrialFormatError(path, f"unknown length unit {units!r}; known: {', '.join(UNIT_SCALE)}")
+        raise TrialFormatError(path, f"{field} is {units!r}, not a length unit this reader knows "
+                                     f"({', '.join(UNIT_SCALE)}); correct the file's {field}")
     return positions * UNIT_SCALE[key]
+
+
+def declared_rate(value: float) -> float:
+    """A rate stored as a 32-bit float (C3D POINT:RATE) as the shortest decimal that is that float:
+    69.99261474609375 -> 69.992615, 69.9000015258789 -> 69.9 (exact for integers)."""
+    return float(str(np.float32(value)))
+
+
+def rate_text(rate: float) -> str:
+    """A rate as text that reads back as the same float: ``120`` for 120.0, else the shortest repr."""
+    short = f"{rate:g}"
+    return short if float(short) == rate else repr(float(rate))
+
+
+def _absent_markers_note(labels: list[str], valid: np.ndarray) -> str:
+    """One note listing the markers without a single valid sample ('' when none)."""
+    absent = [x for x, any_valid in zip(labels, valid.any(axis=0)) if not any_valid]
+    if not absent:
+        return ""
+    many = f"{len(absent)} markers have" if len(absent) > 1 else "1 marker has"
+    return f"{many} no valid sample: {', '.join(absent)}"
 
 
 def missing_mask(positions: np.ndarray) -> np.ndarray:
@@ -91,11 +126,13 @@ def _check_rate_against_times(path: str, rate: float, times: np.ndarray, resolut
 
 
 def _finish(path: str, labels: list[str], rate: float, raw: np.ndarray, units: str,
-            first_frame: int, up_axis: str, expected_rate: float | None, notes: tuple[str, ...] = ()) -> Trial:
+            first_frame: int, up_axis: str, expected_rate: float | None, notes: tuple[str, ...] = (),
+            units_field: str = "units") -> Trial:
     if expected_rate is not None and abs(rate - expected_rate) > RATE_TOLERANCE * expected_rate:
         raise FrameRateMismatchError(path, expected_rate, rate, wording=("expected", "in the trial"))
     valid = missing_mask(raw)
-    pos = to_z_up(to_metres(raw, units, path), up_axis)
+    pos = to_z_up(to_metres(raw, units, path, units_field), up_axis)
+    notes = (*notes, _absent_markers_note(labels, valid))
     return Trial(labels=tuple(labels), rate=rate, positions=pos, valid=valid,
                  first_frame=int(first_frame), units="m", source=str(path), notes=tuple(n for n in notes if n))
 
@@ -145,14 +182,24 @@ def validate_c3d_header(path: str | os.PathLike) -> dict:
             "frames_in_file": (size - (data_block - 1) * 512) // frame_bytes if frame_bytes else n_frames}
 
 
+def _c3d_meta(c) -> dict:
+    """Labels, rate (POINT:RATE, else the header's), units (POINT:UNITS, None when absent or empty)
+    and first frame of an ``ezc3d.c3d``; run in the child process too (so plain types only)."""
+    p = c["parameters"]["POINT"]
+    rate = list(p["RATE"]["value"]) if "RATE" in p else []
+    units = [str(u).strip() for u in p["UNITS"]["value"]] if "UNITS" in p else []
+    return {"labels": [str(x) for x in p["LABELS"]["value"]],
+            "rate": float(rate[0]) if rate and rate[0] > 0 else float(c["header"]["points"]["frame_rate"]),
+            "units": units[0] if units and units[0] else None,
+            "first_frame": int(c["header"]["points"]["first_frame"])}
+
+
 _CHILD = r"""
 import sys, json, numpy as np, ezc3d
+from wheelchair_ros.analysis.io import _c3d_meta
 c = ezc3d.c3d(sys.argv[1])
-p = c['parameters']['POINT']
 np.savez(sys.argv[2], points=c['data']['points'], residuals=c['data']['meta_points']['residuals'])
-json.dump({'labels': list(p['LABELS']['value']), 'rate': float(c['header']['points']['frame_rate']),
-           'units': (list(p['UNITS']['value']) or ['mm'])[0] if 'UNITS' in p else 'mm',
-           'first_frame': int(c['header']['points']['first_frame'])}, open(sys.argv[3], 'w'))
+json.dump(_c3d_meta(c), open(sys.argv[3], 'w'))
 """
 
 
@@ -163,15 +210,11 @@ def _c3d_contents(path: str, isolate: bool) -> tuple[np.ndarray, np.ndarray, dic
             c = ezc3d.c3d(path)
         except Exception as exc:  # ezc3d raises plain RuntimeError/IOError on bad content
             raise C3DReadError(path, f"ezc3d could not read the file: {exc}") from exc
-        p = c["parameters"]["POINT"]
-        meta = {"labels": list(p["LABELS"]["value"]), "rate": float(c["header"]["points"]["frame_rate"]),
-                "units": (list(p["UNITS"]["value"]) or ["mm"])[0] if "UNITS" in p else "mm",
-                "first_frame": int(c["header"]["points"]["first_frame"])}
-        return c["data"]["points"], c["data"]["meta_points"]["residuals"], meta
+        return c["data"]["points"], c["data"]["meta_points"]["residuals"], _c3d_meta(c)
     with tempfile.TemporaryDirectory() as tmp:
         arrays, meta_file = os.path.join(tmp, "a.npz"), os.path.join(tmp, "m.json")
-        proc = subprocess.run([sys.executable, "-c", _CHILD, path, arrays, meta_file],
-                              capture_output=True, text=True, timeout=120)
+        proc = subprocess.run([sys.executable, "-c", _CHILD, path, arrays, meta_file], capture_output=True,
+                              text=True, timeout=120, env=_child_env())
         if proc.returncode != 0:
             how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit {proc.returncode}"
             last = (proc.stderr.strip().splitlines() or ["no message"])[-1]
@@ -183,9 +226,20 @@ def _c3d_contents(path: str, isolate: bool) -> tuple[np.ndarray, np.ndarray, dic
     return points, residuals, meta
 
 
+def _child_env() -> dict:
+    """The environment of the child reader: this package importable as in the parent."""
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
 def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None,
              isolate: bool = False) -> Trial:
-    """Read marker points from a C3D file (ezc3d) after validating its header."""
+    """Read marker points from a C3D file (ezc3d) after validating its header.
+
+    Rate: POINT:RATE (the header's when absent) through :func:`declared_rate`. Units: POINT:UNITS;
+    absent or empty, millimetres (the C3D default) with a note."""
     path = str(path)
     header = validate_c3d_header(path)
     points, residuals, meta = _c3d_contents(path, isolate)
@@ -197,8 +251,10 @@ def read_c3d(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
     raw[res < 0] = np.nan
     if len(meta["labels"]) != raw.shape[1]:
         raise C3DReadError(path, f"{len(meta['labels'])} labels for {raw.shape[1]} points")
-    return _finish(path, [str(x).strip() for x in meta["labels"]], meta["rate"], raw, meta["units"],
-                   meta["first_frame"] + 1, up_axis, expected_rate)
+    notes = [] if meta["units"] else ["no POINT:UNITS: positions read as mm (the C3D default)"]
+    return _finish(path, [str(x).strip() for x in meta["labels"]], declared_rate(meta["rate"]), raw,
+                   meta["units"] or "mm", meta["first_frame"] + 1, up_axis, expected_rate, tuple(notes),
+                   units_field="POINT:UNITS")
 
 
 def write_c3d(trial: Trial, path: str | os.PathLike) -> None:
@@ -226,7 +282,12 @@ def write_c3d(trial: Trial, path: str | os.PathLike) -> None:
 # --------------------------------------------------------------------------- TRC
 
 def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None) -> Trial:
-    """Read an OpenSim/Motion-Analysis TRC file (tab separated, 5 header lines)."""
+    """Read an OpenSim/Motion-Analysis TRC file (tab separated, 5 header lines).
+
+    A marker missing in a row is written as three empty fields, and a row may stop before its
+    last fields (trailing tabs left out): both read as invalid samples, without a note. Notes
+    are given for what is unusual: samples with only some of their three coordinates (invalid),
+    rows without a time (left out of the time check), a header without ``Units`` (mm assumed)."""
     path = str(path)
     with open(path, newline="") as fh:
         lines = fh.read().splitlines()
@@ -241,7 +302,7 @@ def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         rate = float(head["DataRate"])
         n_markers = int(head["NumMarkers"])
         n_frames = int(head["NumFrames"])
-        units = head.get("Units", "mm")
+        units = head.get("Units", "")
         first = int(head.get("OrigDataStartFrame", 1) or 1)
     except (KeyError, ValueError) as exc:
         raise TrialFormatError(path, f"bad TRC header value: {exc}") from exc
@@ -251,6 +312,8 @@ def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                                      f"marker labels are listed")
     notes = [f"{len(without_columns)} label(s) have no data columns and were dropped: "
              f"{', '.join(without_columns)}"] if without_columns else []
+    if not units:
+        notes.append("no Units field in the header: positions read as mm (the TRC default)")
     rows = [r for r in lines[5:] if r.strip()]
     if len(rows) != n_frames:
         raise TrialFormatError(path, f"header says NumFrames={n_frames} but {len(rows)} data rows follow")
@@ -271,7 +334,25 @@ def read_trc(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
                     raise TrialFormatError(path, f"data row {i + 1} column {j + 1}: {f!r} is not a number") from None
     notes.append(_check_rate_against_times(path, rate, data[:, 1], time_resolution(time_texts)))
     raw = data[:, 2:].reshape(n_frames, n_markers, 3)
-    return _finish(path, labels, rate, raw, units, first, up_axis, expected_rate, tuple(notes))
+    notes += _trc_field_notes(raw, data[:, 1], labels, first)
+    return _finish(path, labels, rate, raw, units or "mm", first, up_axis, expected_rate, tuple(notes),
+                   units_field="Units")
+
+
+def _trc_field_notes(raw: np.ndarray, times: np.ndarray, labels: list[str], first: int) -> list[str]:
+    """Notes on unusual empty fields of a TRC body (capture frame numbers from ``first``)."""
+    notes = []
+    given = np.isfinite(raw)
+    partial = given.any(axis=2) & ~given.all(axis=2)
+    if partial.any():
+        f, m = np.argwhere(partial)[0]
+        notes.append(f"{int(partial.sum())} sample(s) have only some of their X/Y/Z fields (first: {labels[m]} "
+                     f"in frame {first + int(f)}): read as invalid")
+    no_time = ~np.isfinite(times)
+    if no_time.any():
+        notes.append(f"{int(no_time.sum())} row(s) have no time (first: frame {first + int(np.argmax(no_time))}): "
+                     f"the rate check uses the others")
+    return notes
 
 
 def trc_labels(row: str, n_markers: int) -> tuple[list[str], list[str]]:
@@ -296,8 +377,9 @@ def write_trc(trial: Trial, path: str | os.PathLike) -> None:
         fh.write(f"PathFileType\t4\t(X/Y/Z)\t{Path(path).name}\n")
         fh.write("DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
                  "OrigDataStartFrame\tOrigNumFrames\n")
-        fh.write(f"{trial.rate:g}\t{trial.rate:g}\t{trial.n_frames}\t{trial.n_markers}\tmm\t"
-                 f"{trial.rate:g}\t{trial.first_frame}\t{trial.n_frames}\n")
+        rate = rate_text(trial.rate)
+        fh.write(f"{rate}\t{rate}\t{trial.n_frames}\t{trial.n_markers}\tmm\t{rate}\t{trial.first_frame}\t"
+                 f"{trial.n_frames}\n")
         fh.write("Frame#\tTime\t" + "\t".join(f"{x}\t\t" for x in trial.labels) + "\n")
         fh.write("\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(trial.n_markers)) + "\n")
         for f in range(trial.n_frames):
@@ -371,7 +453,8 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         _check_rate_against_times(path, rate, data[:, 1])
     first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
     raw = data[:, 2:].reshape(len(data), len(labels), 3)
-    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate, tuple(notes))
+    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate, tuple(notes),
+                   units_field="'# units:' line")
 
 
 def _incomplete_markers(cols: list[str]) -> str:
@@ -397,7 +480,7 @@ def _positive_rate(path: str, text: str) -> float:
 def write_csv(trial: Trial, path: str | os.PathLike) -> None:
     """Write a trial in the project's CSV layout (metres; invalid samples as empty fields)."""
     with open(path, "w", newline="") as fh:
-        fh.write(f"# rate: {trial.rate:g}\n# units: m\n# first_frame: {trial.first_frame}\n")
+        fh.write(f"# rate: {rate_text(trial.rate)}\n# units: m\n# first_frame: {trial.first_frame}\n")
         w = csv.writer(fh)
         w.writerow(["frame", "time"] + [f"{x}_{a}" for x in trial.labels for a in "xyz"])
         for f in range(trial.n_frames):

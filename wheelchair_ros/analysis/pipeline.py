@@ -18,8 +18,9 @@ from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
     detect_pushes
 from wheelchair_ros.analysis.derivatives import central_difference
-from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filter_zero_lag, residual_cutoff, \
-    spectrum_cutoff
+from wheelchair_ros.analysis.errors import AnalysisError
+from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, SpectrumCutoff, filter_zero_lag, \
+    residual_cutoff, spectrum_cutoff, true_runs
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
@@ -74,8 +75,14 @@ class AnalysisResult(Result):
 
 
 def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str]):
+    """The (n_markers, 3) cutoffs and their evidence. Automatic cutoffs come from each marker's
+    valid runs (:mod:`filters`); a marker without a long enough run gets the median of the others
+    (said in a message), a marker without any valid sample gets NaN (no cutoff is invented for
+    it; the filter skips it). No marker with a long enough run: an error naming ``--cutoff``."""
     if not isinstance(options.cutoff, str):
-        return np.full((filled.n_markers, 3), float(options.cutoff)), None
+        cut = np.full((filled.n_markers, 3), float(options.cutoff))
+        cut[~filled.valid.any(axis=0)] = np.nan
+        return cut, None
     if options.cutoff == "residual":
         ev = residual_cutoff(filled.positions, filled.rate, valid=filled.valid)
     elif options.cutoff == "spectrum":
@@ -83,14 +90,26 @@ def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str])
     else:
         raise ValueError(f"cutoff must be a number, 'residual' or 'spectrum', got {options.cutoff!r}")
     cut = ev.cutoff.copy()
-    bad = ~np.isfinite(cut)
-    if bad.all():
-        raise ValueError("no marker is gap-free after filling: cannot choose a cutoff automatically")
-    if bad.any():
-        fallback = float(np.nanmedian(cut))
-        messages.append(f"{options.cutoff} cutoff unavailable for {int(bad.sum())} marker axes (unfilled "
-                        f"gaps); the median {fallback:.2f} Hz is used for them")
-        cut[bad] = fallback
+    present = filled.valid.any(axis=0)
+    short = present & np.array([not r for r in ev.runs])
+    unfound = present & ~short & ~np.isfinite(cut).all(axis=1)
+    seconds = ev.min_run / filled.rate
+    run_rule = f"a valid run of at least {ev.min_run} frames ({seconds:.3g} s at {filled.rate:g} Hz)"
+    if short.any() and not (present & ~short).any():
+        longest = max((b - a for k in range(filled.n_markers) for a, b in true_runs(filled.valid[:, k])), default=0)
+        raise AnalysisError(f"too little data for the automatic {options.cutoff} cutoff: no marker has {run_rule} "
+                            f"after gap filling (a run must resolve {CUTOFF_RESOLUTION:g} Hz); the longest is "
+                            f"{longest} frames. Give the cutoff with --cutoff HZ")
+    if not np.isfinite(cut[present]).any():
+        raise AnalysisError(f"the automatic {options.cutoff} cutoff found no cutoff for any marker; give the cutoff "
+                            f"with --cutoff HZ")
+    fallback = float(np.nanmedian(cut[present])) if (short | unfound).any() else 0.0
+    for which, why in ((short, f"without {run_rule}"), (unfound, "whose residual never fell to its noise line")):
+        if which.any():
+            names = [lab for lab, b in zip(filled.labels, which) if b]
+            messages.append(f"{options.cutoff} cutoff unavailable for {len(names)} marker(s) {why} "
+                            f"({', '.join(names)}); the median {fallback:.2f} Hz of the others is used for them")
+    cut[(short | unfound)[:, None] & ~np.isfinite(cut)] = fallback
     return np.clip(cut, *CUTOFF_LIMITS), ev
 
 
@@ -101,7 +120,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
     filled, gaps = fill_gaps(trial, max_gap=options.max_gap, segments=segs)
     for g, why in gaps.unfilled:
-        messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
+        messages.append(f"gap in {g.marker} frames {trial.first_frame + g.start}-{trial.first_frame + g.stop - 1} "
+                        f"not filled: {why}")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
     pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
     dt = 1.0 / trial.rate

@@ -41,6 +41,7 @@ from wheelchair_ros.analysis.energies import BodyParameters
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.trial import Trial
 
+WHEEL_RADIUS = BodyParameters().wheel_radius    # m (Table 4.3): the overground speed is wheel_speed * this
 LABELS = ("C7", "L5", "LTUB", "LLEP", "LMEP", "LRAD", "LULN", "LMET1",
           "RTUB", "RLEP", "RMEP", "RRAD", "RULN", "RMET1", "LHUB", "LRIM", "RHUB", "RRIM")
 
@@ -78,6 +79,11 @@ class SynthConfig:
     long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
     rim_band: float = DEFAULT_TOLERANCE           # m: the wrist this close to the pushrim is on it (3.1.1)
     seed: int = 1
+    # issue 13: overground
+    overground: bool = False     # athlete and chair roll forward (-e_x: lab +x, yawed by tilt) at the wheel's
+                                 # speed, wheel_speed * WHEEL_RADIUS (no slip; 7.02 m/s at the default 1226.7 deg/s)
+    volume_length: float = 0.0   # m along the travel: markers are seen only inside this capture volume, centred
+                                 # where the shoulder is at mid-trial (0: seen everywhere)
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "cycle_time", "pushrim_radius", "upper_arm_length", "forearm_length"):
@@ -94,6 +100,9 @@ class SynthConfig:
             raise AnalysisError(f"synthetic trial: {n} frames ({self.duration:g} s at {self.rate:g} Hz) are too "
                                 f"few to place occlusions of up to {self.gap_length[1]} frames; need at least "
                                 f"{41 + self.gap_length[1]} (or no gaps)")
+        if self.volume_length < 0 or (self.volume_length and not self.overground):
+            raise AnalysisError(f"synthetic trial: volume_length must be positive and needs overground=True, got "
+                                f"{self.volume_length!r} with overground={self.overground!r}")
         if self.long_gap > n - n // 2:
             raise AnalysisError(f"synthetic trial: long_gap of {self.long_gap} frames does not fit in the second "
                                 f"half of {n} frames")
@@ -205,6 +214,26 @@ def _rim_visits(cfg: SynthConfig, up: Callable[[np.ndarray], np.ndarray], fore: 
     return np.array(enter, float), np.array(leave, float)
 
 
+def _travel(cfg: SynthConfig, pos: np.ndarray, valid: np.ndarray, t: np.ndarray, forward: np.ndarray,
+            truth3d: dict[str, np.ndarray], gaps: list) -> tuple[np.ndarray, np.ndarray]:
+    """Issue 13's overground trial: every marker (and the 3D truth, in place) moves ``forward`` by
+    ``wheel_speed * WHEEL_RADIUS * t``; with ``volume_length`` a marker is invalid wherever its
+    coordinate along ``forward`` lies more than half the length from the shoulder's at mid-trial,
+    so each marker enters and leaves at its own frames (added to ``gaps``)."""
+    shift = cfg.wheel_speed * WHEEL_RADIUS * t[:, None] * forward
+    for key in truth3d:
+        truth3d[key] = truth3d[key] + shift
+    pos = pos + shift[:, None, :]
+    if cfg.volume_length:
+        centre = cfg.wheel_speed * WHEEL_RADIUS * t[len(t) // 2]
+        outside = np.abs((pos - np.array([0.0, 0.0, cfg.shoulder_height])) @ forward - centre) > cfg.volume_length / 2
+        for k in range(len(LABELS)):
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], (outside[:, k] & valid[:, k]).astype(np.int8), [0]])))
+            gaps += [(LABELS[k], int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+        valid = valid & ~outside
+    return pos, valid
+
+
 def generate(cfg: SynthConfig = SynthConfig(),
              angles: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None
              ) -> tuple[Trial, SynthTruth]:
@@ -282,6 +311,8 @@ def generate(cfg: SynthConfig = SynthConfig(),
         start = n // 2
         valid[start:start + cfg.long_gap, k] = False
         gaps.append(("LMET1", start, start + cfg.long_gap))
+    if cfg.overground:
+        pos, valid = _travel(cfg, pos, valid, t, -ex, truth3d, gaps)
     trial = Trial(labels=LABELS, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
                   source="synthetic", meta={"generator": "wheelchair_ros.analysis.synth"})
     contact_times, release_times = _rim_visits(cfg, *angles)

@@ -42,8 +42,8 @@ from wheelchair_ros.nodes.cdr import MarkerWriter, header_bytes
 from wheelchair_ros.nodes.convert import ns_to_stamp, stamp_to_ns
 from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
 from wheelchair_ros.nodes.runtime import EXIT_CONFIG
-from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec,
-                                          bag_capture_rate, bag_marker_frames, trial_frames)
+from wheelchair_ros.nodes.sources import (QTM_PORT, Mocap4r2Relay, QtmStream, SourceError, SourceSpec, TrialFile,
+                                          bag_capture_rate, bag_marker_frames)
 
 NODE_NAME = "marker_source"
 DEFAULT_NAMESPACE = "/wheelchair"
@@ -112,7 +112,11 @@ def make_node(stop, parameter_overrides=None):
             self.create_timer(period, self.report)
             self._thread = None
             self._qtm = None
-            getattr(self, f"_start_{self.spec.kind}")()
+            try:
+                getattr(self, f"_start_{self.spec.kind}")()
+            except SourceError as exc:    # one line and exit code 2 (runtime); counted on /diagnostics first
+                self.report_start_error(exc)
+                raise
 
         # ---------------------------------------------------------------- publishing
         def announce_rate(self, hz: float) -> None:
@@ -168,6 +172,18 @@ def make_node(stop, parameter_overrides=None):
                                                    message, values, "warn" if worse else "ok",
                                                    hardware_id=values["source"]))
             self._reported, self._last_diag = state, (now, self.published)
+
+        def report_start_error(self, exc: SourceError) -> None:
+            """A source that cannot start, counted on /diagnostics (level error) once a subscriber
+            has matched (within ``match_grace`` seconds at most), before the process ends."""
+            deadline = time.monotonic() + self.match_grace
+            while self.diag_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            values = {"source": f"{self.spec.kind}:{self.spec.target}", "source_errors": "1", "error": str(exc)}
+            self.diag_pub.publish(diagnostic_array(time.time_ns(), f"{self.get_fully_qualified_name()}: markers",
+                                                   f"source failed to start: {exc}", values, "error",
+                                                   hardware_id=values["source"]))
+            self.diag_pub.wait_for_all_acked(Duration(seconds=self.match_grace))
 
         # ---------------------------------------------------------------- paced sources (bag, file)
         def not_ready(self) -> list[str]:
@@ -319,18 +335,21 @@ def make_node(stop, parameter_overrides=None):
 
         def _start_file(self) -> bool:
             start = time.time_ns()
-            rate, first = trial_frames(self.spec.target, start, self.frame_id or "lab")
+            source = TrialFile(self.spec.target, self.frame_id or "lab")
+            for note in source.notes:
+                self.get_logger().info(f"note: {self.spec.target}: {note}")
+            rate = source.rate
             self.announce_rate(rate)
             self.stamp_rule = f"capture time (file at {rate:g} Hz from {start} ns)"
             self.get_logger().info(f"streaming {self.spec.target} ({rate:g} Hz) at {self.rate:g}x"
                                    + (" in a loop" if self.loop else ""))
 
             def passes():
-                yield first
                 k = 0
+                yield source.frames(start)
                 while self.loop:
                     k += 1
-                    yield trial_frames(self.spec.target, start, self.frame_id or "lab", loop_index=k)[1]
+                    yield source.frames(start, loop_index=k)
 
             return self._start_thread(passes())
 

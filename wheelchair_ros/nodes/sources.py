@@ -105,29 +105,43 @@ def bag_capture_rate(path: str, topic: str) -> float:
 
 # ------------------------------------------------------------------------------------ trial file
 
-def trial_frames(path: str, start_ns: int, frame_id: str = "lab", loop_index: int = 0) -> tuple[float, Iterator]:
-    """(capture rate [Hz], iterator of :class:`MarkerArrays`) for one pass through a trial file.
+class TrialFile:
+    """A trial file (C3D/TRC/CSV) read once and replayed as one continuous stream.
 
-    Frame ``i`` of pass ``loop_index`` is stamped ``start_ns + (loop_index*n + i)/rate`` and numbered
-    ``first_frame + loop_index*n + i``: a looped file is one continuous stream.
+    A C3D is read in a child process (``read_trial(..., isolate=True)``, as ``analyze`` does), so
+    a file that crashes the C library ends in a :class:`SourceError`, not in the node. The trial is
+    kept: a looped replay reads nothing again. ``notes`` are the reader's accommodations (one line
+    each), for the node to log once.
     """
-    from wheelchair_ros.analysis.io import read_trial
 
-    try:
-        trial = read_trial(path)
-    except Exception as exc:  # the analysis readers raise their own error types with the reason
-        detail = str(exc).removeprefix(f"{path}: ")
-        raise SourceError(f"cannot read trial {path}: {detail}") from exc
-    n = trial.n_frames
+    def __init__(self, path: str, frame_id: str = "lab"):
+        from wheelchair_ros.analysis.io import read_trial
 
-    def frames():
+        try:
+            self.trial = read_trial(path, isolate=True)
+        except Exception as exc:  # the analysis readers raise their own error types with the reason
+            detail = str(exc).removeprefix(f"{path}: ")
+            raise SourceError(f"cannot read trial {path}: {detail}") from exc
+        self.path, self.frame_id = path, frame_id
+
+    @property
+    def rate(self) -> float:
+        """The capture rate [Hz] as the file declares it (a C3D's 32-bit rate as its shortest decimal)."""
+        return self.trial.rate
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        return self.trial.notes
+
+    def frames(self, start_ns: int, loop_index: int = 0) -> Iterator[MarkerArrays]:
+        """One pass: frame ``i`` of pass ``loop_index`` is stamped ``start_ns + (loop_index*n + i)/rate``
+        and numbered ``first_frame + loop_index*n + i``, so a looped file is one continuous stream."""
+        trial, n = self.trial, self.trial.n_frames
         for i in range(n):
             k = loop_index * n + i
             yield MarkerArrays(names=trial.labels, positions=trial.positions[i], valid=trial.valid[i],
                                stamp_ns=start_ns + round(k * NS_PER_S / trial.rate),
-                               frame_number=trial.first_frame + k, frame_id=frame_id)
-
-    return trial.rate, frames()
+                               frame_number=trial.first_frame + k, frame_id=self.frame_id)
 
 
 # ------------------------------------------------------------------------------------ Qualisys QTM

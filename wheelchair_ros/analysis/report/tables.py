@@ -73,7 +73,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
         "accommodations": list(result.trial.notes),
         "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
         "unavailable_roles": list(result.roles.unavailable),
-        "gaps": result.gaps.as_dict(),
+        "gaps": result.gaps.as_dict(first_frame=result.trial.first_frame),
         "filter": {"kind": "Butterworth low-pass, designed order 2, forward-backward (zero lag, effective order 4),"
                            " cutoff corrected on the pre-warped frequency",
                    "cutoff_method": type(ev).__name__ if ev is not None else "fixed",
