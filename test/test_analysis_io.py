@@ -250,3 +250,101 @@ def test_asset_prefixed_labels_are_matched_only_when_the_marker_set_says_so(smal
     (tmp_path / "bad.yaml").write_text(text.replace("ignore_label_prefix: true", "ignore_label_prefix: 1"))
     with pytest.raises(MarkerSetError, match="ignore_label_prefix must be true or false"):
         markerset.load_marker_set(tmp_path / "bad.yaml")
+
+
+# ------------------------------------------------------------------------------------ issue 13: readers
+
+KTK = ROOT / "test" / "data" / "ktk" / "kinematics_racing_propulsion.c3d"
+
+
+def test_non_integer_rates_read_exactly_from_every_format(small, tmp_path):
+    """The ktk rates (69.992615, 69.9 and 69.5 Hz): a C3D stores a 32-bit float, read as its
+    shortest decimal (69.9, not 69.9000015258789), and TRC/CSV write what reads back as the same
+    float; the real propulsion file gives 69.992615 Hz and lists its six empty Probe markers once."""
+    for rate in (69.992615, 69.9, 69.5):
+        trial = replace(small, rate=rate)
+        io.write_c3d(trial, tmp_path / "r.c3d")
+        io.write_trc(trial, tmp_path / "r.trc")
+        io.write_csv(trial, tmp_path / "r.csv")
+        got = [io.read_trial(tmp_path / "r.c3d"), io.read_trial(tmp_path / "r.c3d", isolate=True),
+               io.read_trial(tmp_path / "r.trc"), io.read_trial(tmp_path / "r.csv")]
+        assert [t.rate for t in got] == [rate] * 4
+        assert all(t.notes == () for t in got), [t.notes for t in got]
+    real = io.read_trial(KTK, up_axis="y", isolate=True)
+    assert real.rate == 69.992615 and real.first_frame == 1 and real.n_frames == 700
+    assert real.notes == ("6 markers have no valid sample: Probe1, Probe2, Probe3, Probe4, Probe5, Probe6",)
+
+
+def _c3d_with_units(path: Path, units: list[str], mm: np.ndarray) -> None:
+    import ezc3d
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("A",)
+    c["parameters"]["POINT"]["UNITS"]["value"] = units
+    pts = np.ones((4, 1, len(mm)))
+    pts[:3, 0] = mm.T
+    c["data"]["points"] = pts
+    c.write(str(path))
+
+
+def test_units_come_from_c3d_point_units_and_the_trc_units_field(small, tmp_path):
+    """m, cm and mm give the same metres; an unknown unit is an error naming the field; a file
+    without a unit is read in the format's default (mm) with a note."""
+    metres = np.array([[0.1, 0.2, 1.3], [0.15, 0.25, 1.35], [0.2, 0.3, 1.4]])
+    for unit, scale in (("m", 1.0), ("cm", 100.0), ("mm", 1000.0), ("MM", 1000.0)):
+        _c3d_with_units(tmp_path / "u.c3d", [unit], metres * scale)
+        got = io.read_trial(tmp_path / "u.c3d")
+        np.testing.assert_allclose(got.positions[:, 0], metres, rtol=1e-6)   # float32 in the file
+        assert got.notes == ()
+    _c3d_with_units(tmp_path / "u.c3d", ["in"], metres)
+    with pytest.raises(TrialFormatError, match=r"POINT:UNITS is 'in', not a length unit this reader knows "
+                                               r"\(m, cm, mm\); correct the file's POINT:UNITS"):
+        io.read_trial(tmp_path / "u.c3d", isolate=True)
+    _c3d_with_units(tmp_path / "u.c3d", [], metres * 1000.0)
+    got = io.read_trial(tmp_path / "u.c3d")
+    np.testing.assert_allclose(got.positions[:, 0], metres, rtol=1e-6)
+    assert got.notes == ("no POINT:UNITS: positions read as mm (the C3D default)",)
+
+    io.write_trc(small, tmp_path / "t.trc")
+    lines = (tmp_path / "t.trc").read_text().splitlines()
+    keys, vals = lines[1].split("\t"), lines[2].split("\t")
+    col = keys.index("Units")
+    for unit, scale in (("m", 1.0), ("cm", 100.0)):
+        rows = [ln.split("\t") for ln in lines[5:]]
+        body = ["\t".join(r[:2] + [f"{float(x) / 1000.0 * scale:.7f}" if x else "" for x in r[2:]]) for r in rows]
+        (tmp_path / "u.trc").write_text("\n".join(lines[:2] + ["\t".join(vals[:col] + [unit] + vals[col + 1:])]
+                                                  + lines[3:5] + body) + "\n")
+        _same(small, io.read_trial(tmp_path / "u.trc"), 1e-6)
+    (tmp_path / "u.trc").write_text("\n".join(lines[:2] + ["\t".join(vals[:col] + ["ft"] + vals[col + 1:])]
+                                              + lines[3:]) + "\n")
+    with pytest.raises(TrialFormatError, match="Units is 'ft', not a length unit this reader knows"):
+        io.read_trial(tmp_path / "u.trc")
+    no_units = [k for k in keys if k != "Units"], [v for i, v in enumerate(vals) if i != col]
+    (tmp_path / "u.trc").write_text("\n".join(lines[:1] + ["\t".join(x) for x in no_units] + lines[3:]) + "\n")
+    got = io.read_trial(tmp_path / "u.trc")
+    _same(small, got, 1e-6)
+    assert got.notes == ("no Units field in the header: positions read as mm (the TRC default)",)
+
+
+def test_trc_empty_fields_are_invalid_samples(small, tmp_path):
+    """A missing marker is three empty fields, and exporters drop a row's trailing tabs: both read
+    as invalid samples, silently (it is the format). A sample with only some of its coordinates
+    is invalid too, and that is unusual enough for a note naming the first one (capture frames)."""
+    valid = small.valid.copy()
+    valid[5:9, -1] = False                                       # the last marker (RRIM) missing
+    trial = replace(small.with_positions(small.positions, valid), first_frame=41)
+    io.write_trc(trial, tmp_path / "t.trc")
+    lines = (tmp_path / "t.trc").read_text().splitlines()
+    stripped = lines[:5] + [ln.rstrip("\t") for ln in lines[5:]]
+    assert any(len(a) != len(b) for a, b in zip(lines, stripped))      # some rows ended in empty fields
+    (tmp_path / "s.trc").write_text("\n".join(stripped) + "\n")
+    got = io.read_trial(tmp_path / "s.trc")
+    _same(trial, got, 1e-6)
+    assert got.notes == ()
+    rows = [ln.split("\t") for ln in lines[5:]]
+    k = 2 + 3 * trial.index("LRAD") + 1                          # LRAD's Y field in frames 10 and 11
+    rows[10][k] = rows[11][k] = ""
+    (tmp_path / "p.trc").write_text("\n".join(lines[:5] + ["\t".join(r) for r in rows]) + "\n")
+    got = io.read_trial(tmp_path / "p.trc")
+    assert not got.valid[10:12, trial.index("LRAD")].any()
+    assert got.notes == ("2 sample(s) have only some of their X/Y/Z fields (first: LRAD in frame 51): read as invalid",)

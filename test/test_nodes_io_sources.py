@@ -84,10 +84,10 @@ def test_file_source_streams_at_capture_rate_and_loops(tmp_path, node_and_execut
 @pytest.mark.timeout(60)
 def test_unreadable_source_exits_2_with_one_line(tmp_path, node_and_executor):
     """A source that cannot be read is a configuration/input error (exit code 2, not restartable):
-    a bag that is not MCAP at the start, with one line and no traceback; a looped trial that has
-    become unreadable when its next pass starts, from the source thread."""
-    from wheelchair_ros.analysis.io import write_csv
-    from wheelchair_ros.analysis.trial import Trial
+    a bag that is not MCAP, with one line and no traceback; a C3D that makes the C reader fail,
+    read in a child process (a crash there cannot take the node down), its one error line naming
+    the child, and the error counted on /diagnostics before the process ends."""
+    from wheelchair_ros.analysis import io, synth
 
     (tmp_path / "junk.mcap").write_bytes(b"not a bag at all")
     proc = subprocess.run([sys.executable, *node_cmd("marker_source", f"source:=bag:{tmp_path}/junk.mcap")],
@@ -96,24 +96,65 @@ def test_unreadable_source_exits_2_with_one_line(tmp_path, node_and_executor):
     assert proc.stderr.strip().startswith(f"marker_source: {tmp_path}/junk.mcap: not a readable MCAP file"), proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stdout + proc.stderr
 
+    io.write_c3d(synth.generate(synth.SynthConfig(duration=0.5, seed=4))[0], tmp_path / "good.c3d")
+    garbled = bytearray((tmp_path / "good.c3d").read_bytes())
+    garbled[516:1024] = np.random.default_rng(0).integers(0, 256, 508, dtype=np.uint8).tobytes()
+    (tmp_path / "corrupt.c3d").write_bytes(bytes(garbled))          # the header passes, the parameters do not
     node, ex = node_and_executor
-    n, rate = 60, 50.0                                          # 1.2 s a pass
-    pos = np.tile(np.arange(len(MARKERS) * 3, dtype=float).reshape(1, len(MARKERS), 3), (n, 1, 1))
-    write_csv(Trial(labels=MARKERS, rate=rate, positions=pos, valid=np.ones((n, len(MARKERS)), bool)),
-              tmp_path / "t.csv")
     got = _collect(node)
-    proc = spawn(node_cmd("marker_source", f"source:=file:{tmp_path}/t.csv", "loop:=true", "wait_for_subscribers:=1"))
+    proc = spawn(node_cmd("marker_source", f"source:=file:{tmp_path}/corrupt.c3d", "match_grace:=10.0"),
+                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert spin_until(ex, lambda: proc.poll() is not None and got["diag"], 40.0)
+    err = proc.stderr.read()
+    assert proc.returncode == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"marker_source: cannot read trial {tmp_path}/corrupt.c3d: "
+                                                   "the C3D reader failed in its child process"), err
+    assert "Traceback" not in err + proc.stdout.read()
+    (status,) = got["diag"]
+    assert status["source_errors"] == "1" and status["source"] == f"file:{tmp_path}/corrupt.c3d"
+
+
+@pytest.mark.timeout(60)
+def test_file_source_reads_a_c3d_once_keeps_its_rate_and_logs_its_notes(tmp_path, node_and_executor):
+    """A looped C3D is read once (in a child process) and kept: deleted after the first frame, it
+    still streams its second pass. Its 69.992615 Hz rate (the ktk rate, stored as a 32-bit float)
+    is announced exactly on markers/capture_rate (what the nodes and a bag take) and spaces the
+    stamps; the reader's note (a marker without any sample) is logged once."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from wheelchair_ros.analysis.io import write_c3d
+    from wheelchair_ros.analysis.trial import Trial
+
+    node, ex = node_and_executor
+    n, rate = 20, 69.992615
+    pos = np.stack([np.stack([np.full(n, 0.1 * i), np.linspace(0, 1, n), np.full(n, 1.0)], axis=1)
+                    for i in range(len(MARKERS))], axis=1)
+    valid = np.ones((n, len(MARKERS)), bool)
+    valid[:, 3] = False                                          # HUB never seen
+    write_c3d(Trial(labels=MARKERS, rate=rate, positions=pos, valid=valid, first_frame=7), tmp_path / "t.c3d")
+    got = _collect(node)
+    rates = []
+    node.create_subscription(Float64, "/wheelchair/markers/capture_rate", lambda m: rates.append(m.data),
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    proc = spawn(node_cmd("marker_source", f"source:=file:{tmp_path}/t.c3d", "rate:=4.0", "loop:=true",
+                          "wait_for_subscribers:=1"))
     out = OutputWatcher(proc)
     try:
         assert spin_until(ex, lambda: len(got["frames"]) >= 1, 30.0), out.text
-        (tmp_path / "t.csv").unlink()                           # gone before the second pass
-        assert spin_until(ex, lambda: proc.poll() is not None, 20.0), out.text
+        (tmp_path / "t.c3d").unlink()                            # read once: the loop does not need it
+        assert spin_until(ex, lambda: len(got["frames"]) >= 2 * n + 5 and rates, 30.0), out.text
     finally:
         rc = out.stop()
-    assert rc == 2, out.text
-    assert out.text.count("source failed after") == 1 and f"cannot read trial {tmp_path}/t.csv" in out.text, out.text
-    assert "reading it again cannot help (exit code 2, not restarted)" in out.text, out.text
-    assert len(got["frames"]) == n, out.text                    # the first pass went out whole
+    assert rc == 0, out.text
+    assert rates == [rate]
+    frames = got["frames"]
+    assert [f.frame_number for f in frames[:2 * n + 5]] == list(range(7, 7 + 2 * n + 5))
+    steps = np.diff([f.stamp_ns for f in frames])
+    assert np.all(np.abs(steps - 1e9 / rate) <= 1)
+    assert out.text.count(f"note: {tmp_path}/t.c3d: 1 marker has no valid sample: HUB") == 1, out.text
 
 
 # ------------------------------------------------------------------------------------ Qualisys QTM
