@@ -12,7 +12,10 @@ A bag or file source without ``loop`` ends the process (exit code 0, 3 with data
 its last frame; a live source that cannot reach or loses its capture system ends it with exit code
 1, so the launcher can restart it. A source that cannot be read (a bad source spec, a file or bag
 that does not exist or does not parse, at the start or later in the replay) ends it with exit code
-2 (``runtime.EXIT_CONFIG``) and one error line: reading it again cannot help, so it is not restarted.
+2 (``runtime.EXIT_CONFIG``) and one error line (at the start, counted on /diagnostics first):
+reading it again cannot help, so it is not restarted. A trial file is read once (a C3D in a child
+process, so a corrupt one cannot crash the node) and kept for every loop pass; its reader's notes
+are logged once.
 
 Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
