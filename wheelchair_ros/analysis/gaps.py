@@ -18,6 +18,11 @@ Streaming (:class:`StreamingGapFiller`): the same limit on a live stream, where 
 known. Modes: ``"flag"`` (pass the gap on as invalid), ``"hold"`` (repeat the last valid sample)
 and ``"bridge"`` (rigid-body from the segment's other markers as seen in the last frame where all
 were valid; falls back to hold). Each frame reports what it did per marker.
+
+Nothing is filled across a label swap (:mod:`~wheelchair_ros.analysis.jumps`): ``no_fill`` marks
+the frames of a swap. Offline, a gap holding any of them stays open, with the frames before the
+swap in the same gap; live and in the causal twin, those frames are not held or bridged (MISSING):
+the stream cannot take back the frames before the swap that it has already held.
 """
 
 from __future__ import annotations
@@ -130,10 +135,11 @@ def _spline_fill(pos: np.ndarray, valid: np.ndarray, k: int, gap: Gap, context: 
 
 
 def fill_gaps(trial: Trial, *, max_gap: int = DEFAULT_MAX_GAP, segments: dict[str, tuple[str, ...]] | None = None,
-              context: int = DEFAULT_CONTEXT) -> tuple[Trial, GapReport]:
+              context: int = DEFAULT_CONTEXT, no_fill: np.ndarray | None = None) -> tuple[Trial, GapReport]:
     """Fill gaps of at most ``max_gap`` frames (see module docstring); return the trial and report.
 
     ``segments`` maps a segment name to the *labels* of its markers (used for rigid-body fills).
+    ``no_fill`` (n_frames, n_markers): frames never filled; a gap holding one stays open (a swap).
     """
     pos = trial.positions.copy()
     valid = trial.valid.copy()
@@ -152,6 +158,9 @@ def fill_gaps(trial: Trial, *, max_gap: int = DEFAULT_MAX_GAP, segments: dict[st
     for gap in find_gaps(trial):
         k = trial.labels.index(gap.marker)
         if gap.marker in missing:
+            continue
+        if no_fill is not None and no_fill[gap.start:gap.stop, k].any():
+            unfilled.append((gap, "holds a label swap: not filled across it"))
             continue
         if gap.length > max_gap:
             unfilled.append((gap, f"longer than the fill limit of {max_gap} frames"))
@@ -202,7 +211,9 @@ class StreamingGapFiller:
         self.reference = [self.last] * len(self.segments)
         return self.last
 
-    def step(self, frame: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, frame: np.ndarray, valid: np.ndarray | None = None, no_fill: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One frame; ``no_fill`` (n_markers,) marks markers not to be held or bridged (a swap)."""
         x = np.asarray(frame, dtype=np.float64)
         valid = np.isfinite(x).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(x).all(axis=1)
         if valid.all():                       # nothing to bridge
@@ -211,6 +222,8 @@ class StreamingGapFiller:
         status = np.where(valid, MEASURED, MISSING)
         self.gap_length, self._in_gap = np.where(valid, 0, self.gap_length + 1), True
         usable = ~valid & (self.gap_length <= self.max_gap) & np.isfinite(self.last).all(axis=1)
+        if no_fill is not None:
+            usable &= ~np.asarray(no_fill, bool)
         if self.mode != "flag" and usable.any():
             if self.mode == "bridge":
                 for s, members in enumerate(self.segments):
@@ -235,15 +248,18 @@ class StreamingGapFiller:
 
 
 def fill_gaps_causal(positions: np.ndarray, valid: np.ndarray, *, mode: str, max_gap: int,
-                     segments: list[list[int]] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     segments: list[list[int]] | None = None, no_fill: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offline twin of :class:`StreamingGapFiller` over a whole trial: (positions, valid, status).
 
     ``"flag"`` and ``"hold"`` are vectorised (hold: the last valid sample, for at most ``max_gap``
     frames after it); ``"bridge"`` needs each frame's rigid fit, so it runs the streaming filler.
+    ``no_fill`` (n_frames, n_markers): frames not held or bridged (a swap).
     """
     if mode == "bridge":
         filler = StreamingGapFiller(positions.shape[1], max_gap, mode, segments)
-        out = [filler.step(positions[f], valid[f]) for f in range(len(positions))]
+        out = [filler.step(positions[f], valid[f], None if no_fill is None else no_fill[f])
+               for f in range(len(positions))]
         return np.stack([o[0] for o in out]), np.stack([o[1] for o in out]), np.stack([o[2] for o in out])
     if mode not in ("flag", "hold"):
         raise ValueError(f"mode must be 'flag', 'hold' or 'bridge', got {mode!r}")
@@ -251,6 +267,8 @@ def fill_gaps_causal(positions: np.ndarray, valid: np.ndarray, *, mode: str, max
     frames = np.arange(len(positions))[:, None]
     last = np.maximum.accumulate(np.where(ok, frames, -1), axis=0)
     held = ~ok & (last >= 0) & (frames - last <= max_gap) & (mode == "hold")
+    if no_fill is not None:
+        held &= ~np.asarray(no_fill, bool)
     out = np.where(ok[..., None], positions, np.nan)
     rows, cols = np.nonzero(held)
     out[rows, cols] = positions[last[rows, cols], cols]

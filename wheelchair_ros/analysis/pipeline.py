@@ -21,6 +21,7 @@ from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filter_zero_lag, residual_cutoff, \
     spectrum_cutoff
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
+from wheelchair_ros.analysis.jumps import JumpOptions, JumpReport, find_jumps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, resolve
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar, sagittal_plane
 from wheelchair_ros.analysis.trial import Trial
@@ -40,6 +41,7 @@ class AnalysisOptions:
     tolerance: float = DEFAULT_TOLERANCE
     params: en.BodyParameters = en.BodyParameters()
     floor: float = 0.0
+    jumps: JumpOptions = JumpOptions()
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,7 @@ class AnalysisResult(Result):
     status: Status
     message: str
     messages: tuple[str, ...] = ()
+    jumps: JumpReport | None = None                  # marker jumps and label swaps cut out
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -99,7 +102,9 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     messages: list[str] = []
     roles = resolve(markers, trial)
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
-    filled, gaps = fill_gaps(trial, max_gap=options.max_gap, segments=segs)
+    jumps = find_jumps(trial, options=options.jumps)
+    messages += jumps.messages
+    filled, gaps = fill_gaps(jumps.cut_out(trial), max_gap=options.max_gap, segments=segs, no_fill=jumps.no_fill)
     for g, why in gaps.unfilled:
         messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
     cutoff, evidence = _choose_cutoff(filled, options, messages)
@@ -166,7 +171,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     return AnalysisResult(trial=trial, filled=filled, roles=roles, gaps=gaps, cutoff=cutoff,
                           cutoff_evidence=evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
                           joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, success=True,
-                          status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages)
+                          status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages,
+                          jumps=jumps)
 
 
 def cycles_summary(cycles, messages) -> str:

@@ -19,6 +19,7 @@ import numpy as np
 from wheelchair_ros.analysis import fastframe
 from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
+from wheelchair_ros.analysis.jumps import JumpOptions, JumpStream
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
 from wheelchair_ros.analysis.sagittal import (MIN_REFERENCE_ALIGNMENT, SagittalPlane, check_reference_alignment,
                                               sagittal_plane)
@@ -82,8 +83,12 @@ class ProjectionStream:
     """
 
     def __init__(self, markers: MarkerSet, roles: RoleMap, n_markers: int, *, rate: float, cutoff: float,
-                 max_gap: int, gap_mode: str, fast: bool = True) -> None:
+                 max_gap: int, gap_mode: str, fast: bool = True, jumps: JumpOptions = JumpOptions(),
+                 labels: tuple[str, ...] | None = None) -> None:
         self.markers = markers
+        names = {roles.index[r]: roles.label[r] for r in roles.index}
+        self.jumps = JumpStream(labels or tuple(names.get(k, f"marker {k}") for k in range(n_markers)), rate,
+                                options=jumps, record=False)   # every frame, before the gaps and the fast path
         self.gaps = StreamingGapFiller(n_markers, max_gap, gap_mode, gap_segments(markers, roles))
         self.filter = StreamingButterworth(n_markers, rate, cutoff)
         self._plane_idx = np.array([roles.index[r] for r in PLANE_ROLES])
@@ -100,11 +105,12 @@ class ProjectionStream:
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
         """One frame (z-up lab positions in chain order): gaps, filter, plane (5.2), Eq. 5.1."""
+        valid, no_fill = self.jumps.step(positions, valid)
         if self.fast and self._started:
             out = self._common(np.asarray(positions, dtype=np.float64), valid)
             if out is not None:
                 return out
-        x, ok, status = self.gaps.step(positions, valid)
+        x, ok, status = self.gaps.step(positions, valid, no_fill)
         y = self.filter.step(x, ok)
         self._started = bool(self.filter.started.all())
         p = sagittal_plane(*y[self._plane_idx], self._reference)

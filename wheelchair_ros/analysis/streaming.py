@@ -35,6 +35,7 @@ from wheelchair_ros.analysis.derivatives import OFFLINE_TWINS, STREAMING_DIFFERE
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.filters import filter_causal
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, fill_gaps_causal
+from wheelchair_ros.analysis.jumps import JumpOptions, JumpReport, find_jumps
 from wheelchair_ros.analysis.kinematics import (KINEMATIC_ROLES, KinematicsFrame, KinematicsStream, PlanarKinematics,
                                                 frame_energies, joint_points)
 from wheelchair_ros.analysis import angles as a2
@@ -68,6 +69,7 @@ class StreamOptions:
     rate_estimate: str = "central"
     wheel_speed: str = DEFAULT_WHEEL_SPEED
     params: en.BodyParameters = field(default_factory=en.BodyParameters)
+    jumps: JumpOptions = JumpOptions()
 
     def __post_init__(self) -> None:
         for name, value, choices in (("gap_mode", self.gap_mode, GAP_MODES),
@@ -137,7 +139,8 @@ class StreamingAnalyzer:
         self.normaliser = FrameNormaliser(tuple(labels), markers)
         roles = self.normaliser.roles
         self.projection = ProjectionStream(markers, roles, len(labels), rate=self.rate, cutoff=options.cutoff,
-                                           max_gap=options.max_gap, gap_mode=options.gap_mode, fast=fast)
+                                           max_gap=options.max_gap, gap_mode=options.gap_mode, fast=fast,
+                                           jumps=options.jumps, labels=tuple(labels))
         self.kinematics = KinematicsStream(markers, roles, rate=self.rate, push_distance=options.push_distance,
                                            tolerance=options.tolerance, params=options.params,
                                            rate_estimate=options.rate_estimate, fast=fast)
@@ -172,6 +175,7 @@ class CausalResult(Result):
     status: Status
     message: str
     messages: tuple[str, ...] = ()
+    jumps: JumpReport | None = None   # marker jumps and label swaps cut out
 
 
 def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions()) -> CausalResult:
@@ -179,8 +183,9 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     this trial with these options. ``trial`` is z-up (as :func:`io.read_trial` gives it)."""
     rate = check_rate(options.rate, trial.rate, "the trial's")
     roles = resolve(markers, trial)
-    x, ok, _ = fill_gaps_causal(trial.positions, trial.valid, mode=options.gap_mode, max_gap=options.max_gap,
-                                segments=gap_segments(markers, roles))
+    jumps = find_jumps(trial, options=options.jumps)
+    x, ok, _ = fill_gaps_causal(trial.positions, trial.valid & ~jumps.cut, mode=options.gap_mode,
+                                max_gap=options.max_gap, segments=gap_segments(markers, roles), no_fill=jumps.no_fill)
     y = filter_causal(x, rate, options.cutoff, valid=ok)
     plane, xy, oop = project(y, np.array([roles.index[r] for r in PLANE_ROLES]),
                              np.asarray(markers.horizon_reference, float))
@@ -210,10 +215,10 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     cycles = [cycle_parameters(c, r, n, rate=rate, shoulder=sh, wrist=wr, hub=hb, theta_up=ang[:, 0], elbow=ang[:, 4],
                                wheel_omega=wheel)
               for c, r, n in spans if n - c <= longest]
-    messages = [] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"]
+    messages = list(jumps.messages) + ([] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"])
     if len(cycles) < len(spans):
         messages.append(f"{len(spans) - len(cycles)} cycle(s) longer than {STREAM_CYCLE_LIMIT:g} s dropped, "
                         f"as the stream drops them (it buffers one cycle)")
     return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, tuple(pushes.events()), tuple(cycles),
                         success=True, status=Status.SUCCESS, message=cycles_summary(cycles, messages),
-                        messages=tuple(messages))
+                        messages=tuple(messages), jumps=jumps)

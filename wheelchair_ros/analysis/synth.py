@@ -355,3 +355,57 @@ def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synt
                "frame_numbering": "0-based frame index (C3D/CSV frame number = index + first_frame)"}
     paths["truth_yaml"].write_text(yaml.safe_dump(summary, sort_keys=False))
     return paths
+
+
+# issue 13: label swap
+
+@dataclass(frozen=True)
+class LabelSwap:
+    """Where :func:`label_swap` corrupted the trial (0-based frames; ``stop`` one past the last)."""
+
+    swap_start: int          # LHUB carries RHUB's track (and RHUB LHUB's) from here ...
+    swap_stop: int           # ... to here
+    gap_stop: int            # then LHUB is missing up to here, and comes back
+    spike_marker: str
+    spike_frame: int
+    spike: np.ndarray        # m, lab vector added to that one sample
+    chair_yaw: float         # rad
+
+
+def label_swap(cfg: SynthConfig = SynthConfig(), *, chair_yaw: float = np.deg2rad(12.0), swap_start: int = 460,
+               swap_frames: int = 10, gap_after: int = 4, spike_marker: str = "LRAD", spike_frame: int = 700,
+               spike: float = 0.630) -> tuple[Trial, Trial, SynthTruth, LabelSwap]:
+    """A hub label swap and a marker spike (issue 13): ``(clean, corrupted, truth, where)``.
+
+    ``clean`` is :func:`generate` with the right wheel's markers (RHUB, RRIM) turned by
+    ``chair_yaw`` about the vertical through LHUB: the chair sits yawed against the trunk's plane,
+    so the other hub lies ``2 hub_lateral sin(chair_yaw)`` (100 mm) off LHUB along the plane, not
+    only across it (mirror-image hubs would make a swap invisible in the plane). The left side's
+    chain does not use the right wheel, so ``clean`` gives :func:`generate`'s cycles. ``corrupted``
+    exchanges the LHUB and RHUB samples for ``swap_frames`` frames from ``swap_start`` (LHUB carries
+    RHUB's track), leaves LHUB missing for ``gap_after`` frames after that, and adds ``spike`` (m,
+    straight up) to ``spike_marker`` in the one frame ``spike_frame``.
+    """
+    trial, truth = generate(cfg)
+    labels = trial.labels
+    left, right = labels.index("LHUB"), labels.index("RHUB")
+    c, s = np.cos(chair_yaw), np.sin(chair_yaw)
+    yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pos = trial.positions.copy()
+    for k in (right, labels.index("RRIM")):
+        pos[:, k] = (pos[:, k] - pos[:, left]) @ yaw.T + pos[:, left]
+    clean = trial.with_positions(pos, trial.valid)
+    stop, gap_stop = swap_start + swap_frames, swap_start + swap_frames + gap_after
+    bad, valid = pos.copy(), clean.valid.copy()
+    if not (0 < swap_start and gap_stop < len(pos) and 0 < spike_frame < len(pos) - 1):
+        raise AnalysisError(f"label swap: frames {swap_start}-{gap_stop} and spike frame {spike_frame} must lie "
+                            f"inside the trial's {len(pos)} frames")
+    bad[swap_start:stop, [left, right]] = pos[swap_start:stop, [right, left]]
+    valid[stop:gap_stop, left] = False
+    k = labels.index(spike_marker)
+    if not valid[spike_frame - 1:spike_frame + 2, k].all():
+        raise AnalysisError(f"label swap: {spike_marker} must be measured around the spike frame {spike_frame}")
+    lift = np.array([0.0, 0.0, spike])
+    bad[spike_frame, k] += lift
+    where = LabelSwap(swap_start, stop, gap_stop, spike_marker, spike_frame, lift, chair_yaw)
+    return clean, clean.with_positions(bad, valid), truth, where

@@ -74,6 +74,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
         "first_frame": result.trial.first_frame, "roles": dict(result.roles.label),
         "unavailable_roles": list(result.roles.unavailable),
         "gaps": result.gaps.as_dict(),
+        "jumps_and_swaps": result.jumps.as_dict() if result.jumps is not None else {},
         "filter": {"kind": "Butterworth low-pass, designed order 2, forward-backward (zero lag, effective order 4),"
                            " cutoff corrected on the pre-warped frequency",
                    "cutoff_method": type(ev).__name__ if ev is not None else "fixed",
