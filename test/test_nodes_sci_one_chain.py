@@ -79,10 +79,11 @@ def test_a_configured_rate_that_contradicts_the_source_fails_at_once_naming_both
 
 
 def test_a_stage_error_on_one_frame_is_counted_and_the_node_keeps_running(tmp_path):
-    """One frame whose C7 jumps 10 km sideways turns the filtered sagittal plane through ~90 deg for
-    a few frames, so the plane stage refuses them (the horizon reference no longer tells forward
-    from backward). filter_projection logs it once, counts it on /diagnostics and goes on: every
-    later frame still reaches ``sagittal``."""
+    """C7 drifting 2 m sideways and back (10 cm a frame, 12 m/s: under the jump rule's bound, so not
+    cut as a jump, :mod:`~wheelchair_ros.analysis.jumps`) turns the filtered sagittal plane through
+    ~90 deg for a few frames, so the plane stage refuses them (the horizon reference no longer tells
+    forward from backward). filter_projection logs it once, counts it on /diagnostics and goes on:
+    every later frame still reaches ``sagittal``."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message, serialize_message
 
@@ -97,8 +98,8 @@ def test_a_stage_error_on_one_frame_is_counted_and_the_node_keeps_running(tmp_pa
             if k == n:
                 break
             msg = deserialize_message(m.data, MarkerFrame)
-            if k == bad:
-                msg.positions[list(msg.names).index("C7")].y += 1e4
+            if abs(k - bad - 20) <= 20:
+                msg.positions[list(msg.names).index("C7")].y += 2.0 * (1 - abs(k - bad - 20) / 20)
             w.write(topic, serialize_message(msg), m.log_time_ns)
     rc, text = run_pipeline("--source", f"bag:{tmp_path}/in.mcap", "--rate", "5", "--record", str(tmp_path / "rec"),
                             "--nodes", "marker_source,filter_projection,recorder", timeout=120)

@@ -15,14 +15,17 @@ Piston Cycle 1's release (1244 deg/s, thesis 9.1; 4.0 m/s at the 0.186 m pushrim
 synthetic rim marker's 0.25 m). An overground trial at racing speed, where the chair's own speed
 adds to the hand's, needs a higher value. ``jump_floor`` = 10 mm is four times the RMS distance
 between two samples of a still marker with 1 mm noise per coordinate (sqrt(6) mm), and keeps the
-rule from firing on noise at high frame rates. A band-limited marker (the filter band, thesis
-5.1) cannot step farther between frames without a speed far above any in propulsion.
+rule from firing on noise at high frame rates. The filter band says the same (Bernstein's
+inequality, |x'| <= 2 pi B max|x|): a motion inside the 8-14 Hz cutoffs of thesis 3.2.1 with a
+hand's +-0.25 m excursion about its mean moves at most 2 pi * 10 Hz * 0.25 m = 16 m/s; a sample
+beyond the bound is not part of such a motion.
 
 **Coming back.** After a jump the marker is *cut*: its samples are taken out (treated as missing)
 until one comes back, that is until a sample lies within ``bound`` of the last accepted one (the
 bound growing with the frames since then) *and* closer to it than to the last cut sample (it left
 the track it jumped onto). A cut that has not come back after ``new_track_frames`` frames ends:
-the current sample starts a new track, and the report says so.
+the current sample starts a new track, and the report says so. The last accepted sample is not
+extrapolated, so a marker that keeps moving fast while cut may come back only as a new track.
 
 **Swaps.** A cut sample of marker *i* that lies within ``swap_distance`` of another marker *j* --
 *j*'s sample of the same frame if accepted, else *j*'s last accepted sample (*j* missing or cut
@@ -34,8 +37,10 @@ comes back, so the gap filler leaves them, and the gap they run into, open
 and reported like occlusions. The reference of *j* is not extrapolated: a swap between markers
 moving faster than ``swap_distance * rate`` (6 m/s at 120 Hz) is reported as a jump.
 
-The rule is causal: :class:`JumpStream` decides frame by frame, and :func:`find_jumps` (offline)
-runs it over a trial, so the live chain and both offline chains cut the same samples. A frame
+Offline the report goes into ``report.yaml`` (``jumps_and_swaps``, capture frame numbers) and
+one message per jump or swap. The rule is causal: :class:`JumpStream` decides frame by frame,
+and :func:`find_jumps` (offline) runs it over a trial, so the live chain and both offline chains
+cut the same samples. A frame
 with no marker cut and no step beyond the bound (nearly every frame) is checked by one compiled
 kernel (:func:`accept_common`, the same arithmetic as the numpy form it stands before).
 """
