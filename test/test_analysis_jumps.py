@@ -62,6 +62,31 @@ def test_a_cut_sample_on_another_markers_track_is_a_swap():
     assert np.flatnonzero(rep.no_fill[:, 0]).tolist() == list(range(10, 15)) and not rep.no_fill[:, 1:].any()
 
 
+def test_the_compiled_common_frame_check_is_the_numpy_rule():
+    """accept_common against the rule written in numpy, on steps spread across the bound."""
+    rng = np.random.default_rng(3)
+    per_frame, floor = 0.125, 0.01
+    for _ in range(300):
+        last = rng.normal(size=(6, 3))
+        last_frame = rng.integers(-1, 5, size=6)
+        frame = 5
+        bound = per_frame * (frame - last_frame) + floor
+        step = rng.normal(size=(6, 3))
+        x = last + step / np.linalg.norm(step, axis=1)[:, None] * (bound * rng.uniform(0.9, 1.02, 6))[:, None]
+        x[rng.random(6) < 0.1, 1] = np.nan
+        valid = rng.random(6) > 0.1
+        ok_np = valid & np.isfinite(x).all(axis=1)
+        common = not (ok_np & (last_frame >= 0) & (np.linalg.norm(x - last, axis=1) > bound)).any()
+        new_last, new_frame, ok = last.copy(), last_frame.copy(), np.empty(6, bool)
+        assert jumps.accept_common(x, valid, new_last, new_frame, frame, per_frame, floor, ok) == common
+        if common:
+            assert np.array_equal(ok, ok_np)
+            assert np.array_equal(new_last, np.where(ok_np[:, None], x, last))
+            assert np.array_equal(new_frame, np.where(ok_np, frame, last_frame))
+        else:
+            assert np.array_equal(new_last, last) and np.array_equal(new_frame, last_frame)
+
+
 def test_options_are_checked():
     with pytest.raises(AnalysisError, match="max_marker_speed must be positive"):
         jumps.JumpOptions(max_marker_speed=0.0)

@@ -152,7 +152,8 @@ def accept_common(x, valid, last, last_frame, frame, per_frame, floor, ok) -> bo
     """The common frame of :meth:`JumpStream.step`: if no measured sample of ``x`` (m, 3) lies
     farther than ``per_frame * (frame - last_frame) + floor`` from ``last``, accept them all
     (``last`` and ``last_frame`` updated in place, ``ok`` (m,) set to the measured ones) and return
-    True; otherwise return False and change nothing but ``ok``."""
+    True; otherwise return False and leave ``last`` and ``last_frame`` as they were (``ok`` is then
+    partly written: :meth:`JumpStream.step` recomputes it)."""
     m = x.shape[0]
     for i in range(m):
         ok[i] = valid[i] and math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
