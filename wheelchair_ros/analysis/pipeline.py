@@ -18,14 +18,16 @@ from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
     detect_pushes
 from wheelchair_ros.analysis.derivatives import central_difference
-from wheelchair_ros.analysis.filters import ResidualCutoff, SpectrumCutoff, filter_zero_lag, residual_cutoff, \
-    spectrum_cutoff
+from wheelchair_ros.analysis.errors import AnalysisError
+from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, SpectrumCutoff, filter_zero_lag, \
+    residual_cutoff, spectrum_cutoff, true_runs
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.availability import (ARM_ENERGIES, ELBOW_3D, PUSHES, SHOULDER_3D, WHEEL, Availability,
                                                   availability)
 from wheelchair_ros.analysis.chairframe import chair_frame
 from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
+from wheelchair_ros.analysis.jumps import JumpOptions, JumpReport, find_jumps
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, definition_labels, resolve
 from wheelchair_ros.analysis.projection import plane_labels, plane_of, plane_rows
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar
@@ -48,6 +50,7 @@ class AnalysisOptions:
     tolerance: float = DEFAULT_TOLERANCE
     params: en.BodyParameters = en.BodyParameters()
     floor: float = 0.0
+    jumps: JumpOptions = JumpOptions()
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,7 @@ class AnalysisResult(Result):
     status: Status
     message: str
     messages: tuple[str, ...] = ()
+    jumps: JumpReport | None = None                  # marker jumps and label swaps cut out
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -86,8 +90,14 @@ class AnalysisResult(Result):
 
 
 def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str]):
+    """The (n_markers, 3) cutoffs and their evidence. Automatic cutoffs come from each marker's
+    valid runs (:mod:`filters`); a marker without a long enough run gets the median of the others
+    (said in a message), a marker without any valid sample gets NaN (no cutoff is invented for
+    it; the filter skips it). No marker with a long enough run: an error naming ``--cutoff``."""
     if not isinstance(options.cutoff, str):
-        return np.full((filled.n_markers, 3), float(options.cutoff)), None
+        cut = np.full((filled.n_markers, 3), float(options.cutoff))
+        cut[~filled.valid.any(axis=0)] = np.nan
+        return cut, None
     if options.cutoff == "residual":
         ev = residual_cutoff(filled.positions, filled.rate, valid=filled.valid)
     elif options.cutoff == "spectrum":
@@ -95,14 +105,26 @@ def _choose_cutoff(filled: Trial, options: AnalysisOptions, messages: list[str])
     else:
         raise ValueError(f"cutoff must be a number, 'residual' or 'spectrum', got {options.cutoff!r}")
     cut = ev.cutoff.copy()
-    bad = ~np.isfinite(cut)
-    if bad.all():
-        raise ValueError("no marker is gap-free after filling: cannot choose a cutoff automatically")
-    if bad.any():
-        fallback = float(np.nanmedian(cut))
-        messages.append(f"{options.cutoff} cutoff unavailable for {int(bad.sum())} marker axes (unfilled "
-                        f"gaps); the median {fallback:.2f} Hz is used for them")
-        cut[bad] = fallback
+    present = filled.valid.any(axis=0)
+    short = present & np.array([not r for r in ev.runs])
+    unfound = present & ~short & ~np.isfinite(cut).all(axis=1)
+    seconds = ev.min_run / filled.rate
+    run_rule = f"a valid run of at least {ev.min_run} frames ({seconds:.3g} s at {filled.rate:g} Hz)"
+    if short.any() and not (present & ~short).any():
+        longest = max((b - a for k in range(filled.n_markers) for a, b in true_runs(filled.valid[:, k])), default=0)
+        raise AnalysisError(f"too little data for the automatic {options.cutoff} cutoff: no marker has {run_rule} "
+                            f"after gap filling (a run must resolve {CUTOFF_RESOLUTION:g} Hz); the longest is "
+                            f"{longest} frames. Give the cutoff with --cutoff HZ")
+    if not np.isfinite(cut[present]).any():
+        raise AnalysisError(f"the automatic {options.cutoff} cutoff found no cutoff for any marker; give the cutoff "
+                            f"with --cutoff HZ")
+    fallback = float(np.nanmedian(cut[present])) if (short | unfound).any() else 0.0
+    for which, why in ((short, f"without {run_rule}"), (unfound, "whose residual never fell to its noise line")):
+        if which.any():
+            names = [lab for lab, b in zip(filled.labels, which) if b]
+            messages.append(f"{options.cutoff} cutoff unavailable for {len(names)} marker(s) {why} "
+                            f"({', '.join(names)}); the median {fallback:.2f} Hz of the others is used for them")
+    cut[(short | unfound)[:, None] & ~np.isfinite(cut)] = fallback
     return np.clip(cut, *CUTOFF_LIMITS), ev
 
 
@@ -118,6 +140,7 @@ class _Prepared:
     evidence: ResidualCutoff | SpectrumCutoff | None
     filtered: np.ndarray
     plane: SagittalPlane
+    jumps: JumpReport
 
 
 def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str], *, hub=None) -> _Prepared:
@@ -128,12 +151,14 @@ def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, message
         if role is not None:
             roles.reasons[role] = f"({label}) {why}"
     segs = {name: tuple(roles.label[r] for r in members if roles.has(r)) for name, members in markers.segments.items()}
-    filled, gaps = fill_gaps(extended, max_gap=options.max_gap, segments=segs)
-    serving = set(roles.label.values())
+    jumps = find_jumps(extended, options=options.jumps)
+    messages += jumps.messages
+    filled, gaps = fill_gaps(jumps.cut_out(extended), max_gap=options.max_gap, segments=segs, no_fill=jumps.no_fill)
+    serving, first = set(roles.label.values()), trial.first_frame
     idle = [g for g, _ in gaps.unfilled if g.marker not in serving]
     for g, why in gaps.unfilled:
         if g.marker in serving:
-            messages.append(f"gap in {g.marker} frames {g.start}-{g.stop - 1} not filled: {why}")
+            messages.append(f"gap in {g.marker} frames {first + g.start}-{first + g.stop - 1} not filled: {why}")
     if idle:
         names = sorted({g.marker for g in idle})
         messages.append(f"{len(idle)} gap(s) not filled in {len(names)} marker(s) that serve no role "
@@ -141,7 +166,7 @@ def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, message
     cutoff, evidence = _choose_cutoff(filled, options, messages)
     pos = filter_zero_lag(filled.positions, filled.rate, cutoff, valid=filled.valid)
     plane = plane_of(markers, pos[:, plane_rows(markers, roles)], plane_labels(markers, roles))
-    return _Prepared(extended, roles, filled, gaps, cutoff, evidence, pos, plane)
+    return _Prepared(extended, roles, filled, gaps, cutoff, evidence, pos, plane, jumps)
 
 
 def _detector(options: AnalysisOptions):
@@ -265,9 +290,10 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
         messages.append(f"{len(pushes.contacts)} push(es) detected: no complete cycle")
     return AnalysisResult(trial=prep.trial, filled=prep.filled, roles=roles, gaps=prep.gaps, cutoff=prep.cutoff,
                           cutoff_evidence=prep.evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
-                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles,
-                          availability=can, definitions=definitions, hub_fit=fit, fitted_hub=fitted, success=True, status=Status.SUCCESS,
-                          message=cycles_summary(cycles, messages), messages=messages)
+                          joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, availability=can,
+                          definitions=definitions, hub_fit=fit, fitted_hub=fitted, success=True,
+                          status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages,
+                          jumps=prep.jumps)
 
 
 def cycles_summary(cycles, messages) -> str:

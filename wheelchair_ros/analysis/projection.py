@@ -19,6 +19,7 @@ import numpy as np
 from wheelchair_ros.analysis import fastframe
 from wheelchair_ros.analysis.filters import StreamingButterworth
 from wheelchair_ros.analysis.gaps import StreamingGapFiller
+from wheelchair_ros.analysis.jumps import JumpOptions, JumpStream
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
 from wheelchair_ros.analysis.normalise import to_z_up
 from wheelchair_ros.analysis.chairframe import chair_frame, symmetry_plane
@@ -109,8 +110,12 @@ class ProjectionStream:
     """
 
     def __init__(self, markers: MarkerSet, roles: RoleMap, n_markers: int, *, rate: float, cutoff: float,
-                 max_gap: int, gap_mode: str, fast: bool = True) -> None:
+                 max_gap: int, gap_mode: str, fast: bool = True, jumps: JumpOptions = JumpOptions(),
+                 labels: tuple[str, ...] | None = None) -> None:
         self.markers = markers
+        names = {roles.index[r]: roles.label[r] for r in roles.index}
+        self.jumps = JumpStream(labels or tuple(names.get(k, f"marker {k}") for k in range(n_markers)), rate,
+                                options=jumps, record=False)   # every frame, before the gaps and the fast path
         self.gaps = StreamingGapFiller(n_markers, max_gap, gap_mode, gap_segments(markers, roles))
         self.filter = StreamingButterworth(n_markers, rate, cutoff)
         self._plane_idx = plane_rows(markers, roles)
@@ -128,11 +133,12 @@ class ProjectionStream:
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> Projected:
         """One frame (z-up lab positions in chain order): gaps, filter, plane (5.2), Eq. 5.1."""
+        valid, no_fill = self.jumps.step(positions, valid)
         if self.fast and self._started:
             out = self._common(np.asarray(positions, dtype=np.float64), valid)
             if out is not None:
                 return out
-        x, ok, status = self.gaps.step(positions, valid)
+        x, ok, status = self.gaps.step(positions, valid, no_fill)
         y = self.filter.step(x, ok)
         self._started = bool(self.filter.started.all())
         p = plane_of(self.markers, y[self._plane_idx], self._plane_labels)

@@ -41,6 +41,7 @@ from wheelchair_ros.analysis.energies import BodyParameters
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.trial import Trial
 
+WHEEL_RADIUS = BodyParameters().wheel_radius    # m (Table 4.3): the overground speed is wheel_speed * this
 LABELS = ("C7", "L5", "LTUB", "LLEP", "LMEP", "LRAD", "LULN", "LMET1",
           "RTUB", "RLEP", "RMEP", "RRAD", "RULN", "RMET1", "LHUB", "LRIM", "RHUB", "RRIM")
 
@@ -78,6 +79,11 @@ class SynthConfig:
     long_gap: int = 0                             # frames of one long occlusion on LMET1 (0 = none)
     rim_band: float = DEFAULT_TOLERANCE           # m: the wrist this close to the pushrim is on it (3.1.1)
     seed: int = 1
+    # issue 13: overground
+    overground: bool = False     # athlete and chair roll forward (-e_x: lab +x, yawed by tilt) at the wheel's
+                                 # speed, wheel_speed * WHEEL_RADIUS (no slip; 7.02 m/s at the default 1226.7 deg/s)
+    volume_length: float = 0.0   # m along the travel: markers are seen only inside this capture volume, centred
+                                 # where the shoulder is at mid-trial (0: seen everywhere)
     # issue 13: role definitions (extra markers; off, the trial is unchanged)
     chair_markers: bool = False                   # WheelchairRearL/RearR/Front, fixed to the chair
     wheel_cluster: bool = False                   # LWheel1-3: a rigid cluster on the left wheel
@@ -97,6 +103,9 @@ class SynthConfig:
             raise AnalysisError(f"synthetic trial: {n} frames ({self.duration:g} s at {self.rate:g} Hz) are too "
                                 f"few to place occlusions of up to {self.gap_length[1]} frames; need at least "
                                 f"{41 + self.gap_length[1]} (or no gaps)")
+        if self.volume_length < 0 or (self.volume_length and not self.overground):
+            raise AnalysisError(f"synthetic trial: volume_length must be positive and needs overground=True, got "
+                                f"{self.volume_length!r} with overground={self.overground!r}")
         if self.long_gap > n - n // 2:
             raise AnalysisError(f"synthetic trial: long_gap of {self.long_gap} frames does not fit in the second "
                                 f"half of {n} frames")
@@ -208,6 +217,26 @@ def _rim_visits(cfg: SynthConfig, up: Callable[[np.ndarray], np.ndarray], fore: 
     return np.array(enter, float), np.array(leave, float)
 
 
+def _travel(cfg: SynthConfig, pos: np.ndarray, valid: np.ndarray, t: np.ndarray, forward: np.ndarray,
+            truth3d: dict[str, np.ndarray], gaps: list) -> tuple[np.ndarray, np.ndarray]:
+    """Issue 13's overground trial: every marker (and the 3D truth, in place) moves ``forward`` by
+    ``wheel_speed * WHEEL_RADIUS * t``; with ``volume_length`` a marker is invalid wherever its
+    coordinate along ``forward`` lies more than half the length from the shoulder's at mid-trial,
+    so each marker enters and leaves at its own frames (added to ``gaps``)."""
+    shift = cfg.wheel_speed * WHEEL_RADIUS * t[:, None] * forward
+    for key in truth3d:
+        truth3d[key] = truth3d[key] + shift
+    pos = pos + shift[:, None, :]
+    if cfg.volume_length:
+        centre = cfg.wheel_speed * WHEEL_RADIUS * t[len(t) // 2]
+        outside = np.abs((pos - np.array([0.0, 0.0, cfg.shoulder_height])) @ forward - centre) > cfg.volume_length / 2
+        for k in range(len(LABELS)):
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], (outside[:, k] & valid[:, k]).astype(np.int8), [0]])))
+            gaps += [(LABELS[k], int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+        valid = valid & ~outside
+    return pos, valid
+
+
 def generate(cfg: SynthConfig = SynthConfig(),
              angles: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None
              ) -> tuple[Trial, SynthTruth]:
@@ -288,6 +317,8 @@ def generate(cfg: SynthConfig = SynthConfig(),
         start = n // 2
         valid[start:start + cfg.long_gap, k] = False
         gaps.append(("LMET1", start, start + cfg.long_gap))
+    if cfg.overground:
+        pos, valid = _travel(cfg, pos, valid, t, -ex, truth3d, gaps)
     trial = Trial(labels=labels, rate=cfg.rate, positions=pos, valid=valid, first_frame=1,
                   source="synthetic", meta={"generator": "wheelchair_ros.analysis.synth"})
     contact_times, release_times = _rim_visits(cfg, *angles)
@@ -421,3 +452,57 @@ def save(trial: Trial, truth: SynthTruth, out_dir: str | Path, stem: str = "synt
                "frame_numbering": "0-based frame index (C3D/CSV frame number = index + first_frame)"}
     paths["truth_yaml"].write_text(yaml.safe_dump(summary, sort_keys=False))
     return paths
+
+
+# issue 13: label swap
+
+@dataclass(frozen=True)
+class LabelSwap:
+    """Where :func:`label_swap` corrupted the trial (0-based frames; ``stop`` one past the last)."""
+
+    swap_start: int          # LHUB carries RHUB's track (and RHUB LHUB's) from here ...
+    swap_stop: int           # ... to here
+    gap_stop: int            # then LHUB is missing up to here, and comes back
+    spike_marker: str
+    spike_frame: int
+    spike: np.ndarray        # m, lab vector added to that one sample
+    chair_yaw: float         # rad
+
+
+def label_swap(cfg: SynthConfig = SynthConfig(), *, chair_yaw: float = np.deg2rad(12.0), swap_start: int = 460,
+               swap_frames: int = 10, gap_after: int = 4, spike_marker: str = "LRAD", spike_frame: int = 700,
+               spike: float = 0.630) -> tuple[Trial, Trial, SynthTruth, LabelSwap]:
+    """A hub label swap and a marker spike (issue 13): ``(clean, corrupted, truth, where)``.
+
+    ``clean`` is :func:`generate` with the right wheel's markers (RHUB, RRIM) turned by
+    ``chair_yaw`` about the vertical through LHUB: the chair sits yawed against the trunk's plane,
+    so the other hub lies ``2 hub_lateral sin(chair_yaw)`` (100 mm) off LHUB along the plane, not
+    only across it (mirror-image hubs would make a swap invisible in the plane). The left side's
+    chain does not use the right wheel, so ``clean`` gives :func:`generate`'s cycles. ``corrupted``
+    exchanges the LHUB and RHUB samples for ``swap_frames`` frames from ``swap_start`` (LHUB carries
+    RHUB's track), leaves LHUB missing for ``gap_after`` frames after that, and adds ``spike`` (m,
+    straight up) to ``spike_marker`` in the one frame ``spike_frame``.
+    """
+    trial, truth = generate(cfg)
+    labels = trial.labels
+    left, right = labels.index("LHUB"), labels.index("RHUB")
+    c, s = np.cos(chair_yaw), np.sin(chair_yaw)
+    yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pos = trial.positions.copy()
+    for k in (right, labels.index("RRIM")):
+        pos[:, k] = (pos[:, k] - pos[:, left]) @ yaw.T + pos[:, left]
+    clean = trial.with_positions(pos, trial.valid)
+    stop, gap_stop = swap_start + swap_frames, swap_start + swap_frames + gap_after
+    bad, valid = pos.copy(), clean.valid.copy()
+    if not (0 < swap_start and gap_stop < len(pos) and 0 < spike_frame < len(pos) - 1):
+        raise AnalysisError(f"label swap: frames {swap_start}-{gap_stop} and spike frame {spike_frame} must lie "
+                            f"inside the trial's {len(pos)} frames")
+    bad[swap_start:stop, [left, right]] = pos[swap_start:stop, [right, left]]
+    valid[stop:gap_stop, left] = False
+    k = labels.index(spike_marker)
+    if not valid[spike_frame - 1:spike_frame + 2, k].all():
+        raise AnalysisError(f"label swap: {spike_marker} must be measured around the spike frame {spike_frame}")
+    lift = np.array([0.0, 0.0, spike])
+    bad[spike_frame, k] += lift
+    where = LabelSwap(swap_start, stop, gap_stop, spike_marker, spike_frame, lift, chair_yaw)
+    return clean, clean.with_positions(bad, valid), truth, where

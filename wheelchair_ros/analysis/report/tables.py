@@ -76,7 +76,8 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
         "unavailable_roles": {r: result.roles.reasons.get(r, "") for r in result.roles.unavailable},
         "definitions": result.definitions, **result.availability.as_dict(),
         "hub_fit": result.fitted_hub,
-        "gaps": result.gaps.as_dict(),
+        "gaps": result.gaps.as_dict(first_frame=result.trial.first_frame),
+        "jumps_and_swaps": result.jumps.as_dict() if result.jumps is not None else {},
         "filter": {"kind": "Butterworth low-pass, designed order 2, forward-backward (zero lag, effective order 4),"
                            " cutoff corrected on the pre-warped frequency",
                    "cutoff_method": type(ev).__name__ if ev is not None else "fixed",
