@@ -10,27 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from quirk_cases import CHAIR_ROLES, hub_in_chair
 
 from wheelchair_ros.analysis import markerset, pipeline, streaming, synth
 from wheelchair_ros.analysis.errors import AnalysisError, MarkerSetError, MissingRoleError
 from wheelchair_ros.share import config_file
 
-CHAIR_ROLES = {"CHAIR_REAR_L": {"labels": ["WheelchairRearL"]}, "CHAIR_REAR_R": {"labels": ["WheelchairRearR"]},
-               "CHAIR_FRONT": {"labels": ["WheelchairFront"]}}
 OPTIONS = pipeline.AnalysisOptions(cutoff=10.0)
 
 
-def _hub_in_chair() -> np.ndarray:
-    """The left hub in the chair frame, from the generator's layout in the athlete's plane (x back,
-    y up): the rear chair markers 0.10 m behind the hubs at their height and 0.22 m to each side,
-    the front one 0.80 m ahead and 0.15 m lower; the left hub 0.24 m to the left of the mid-plane."""
-    forward = np.array([-0.90, -0.15]) / np.hypot(0.90, 0.15)       # rear midpoint -> front marker
-    up = np.array([-forward[1], forward[0]]) * -1                     # its normal, pointing up
-    hub = np.array([-0.10, 0.0])                                      # rear midpoint -> hub
-    return np.array([hub @ forward, 0.24, hub @ up])
-
-
-HUB_IN_CHAIR = _hub_in_chair()
+HUB_IN_CHAIR = hub_in_chair()
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from quirk_cases import motion_analysis_trc
 
 from wheelchair_ros.analysis import io, markerset, synth
 from wheelchair_ros.analysis.errors import (C3DReadError, EmptyMarkerError, FrameRateMismatchError,
@@ -175,26 +176,13 @@ def test_c3d_frame_count_limit_is_an_error_not_a_silent_cut(tmp_path):
     assert io.read_trial(tmp_path / "long.csv").n_frames == n
 
 
-def _motion_analysis_trc(trial: Trial, path: Path, *, virtual: tuple[str, ...], decimals: int) -> None:
-    """``trial`` as a Motion Analysis export: names of virtual markers past the last data triplet
-    (no columns), and a Time column printed to ``decimals`` places."""
-    io.write_trc(trial, path)
-    lines = path.read_text().splitlines()
-    lines[3] += "".join(f"\t{name}\t\t" for name in virtual)
-    for i in range(5, len(lines)):
-        cells = lines[i].split("\t")
-        cells[1] = f"{float(cells[1]):.{decimals}f}"
-        lines[i] = "\t".join(cells)
-    path.write_text("\n".join(lines) + "\n")
-
-
 def test_trc_export_with_virtual_marker_names_and_a_millisecond_time_column(tmp_path):
     """Issue 13's Motion Analysis TRC: 6 names without data columns (label k sits over column
     2 + 3k, so names past the last triplet have none) and a Time column rounded to 1 ms at 150 Hz
     (its median step gives 142.857 Hz). Both are accepted, each with a one-line note."""
     trial, _ = synth.generate(synth.SynthConfig(duration=0.5, rate=150.0, seed=4))
     virtual = tuple(f"V{i}" for i in range(6))
-    _motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=virtual, decimals=3)
+    motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=virtual, decimals=3)
     got = io.read_trial(tmp_path / "ma.trc")
     _same(trial, got, 1e-6)
     assert len(got.notes) == 2, got.notes
@@ -211,7 +199,7 @@ def test_a_rounded_time_column_still_shows_a_dropped_frame(tmp_path):
     """The rounding allowance covers rounding only: a dropped frame (a step of two periods) is
     still refused, and so is a column too coarse to resolve frames (10 ms at 150 Hz)."""
     trial, _ = synth.generate(synth.SynthConfig(duration=0.5, rate=150.0, seed=4))
-    _motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=(), decimals=3)
+    motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=(), decimals=3)
     lines = (tmp_path / "ma.trc").read_text().splitlines()
     dropped = lines[:5] + lines[5:30] + lines[31:]
     vals = dropped[2].split("\t")
@@ -219,7 +207,7 @@ def test_a_rounded_time_column_still_shows_a_dropped_frame(tmp_path):
     (tmp_path / "dropped.trc").write_text("\n".join(dropped[:2] + ["\t".join(vals)] + dropped[3:]) + "\n")
     with pytest.raises(TrialFormatError, match="not uniformly spaced"):
         io.read_trial(tmp_path / "dropped.trc")
-    _motion_analysis_trc(trial, tmp_path / "coarse.trc", virtual=(), decimals=2)
+    motion_analysis_trc(trial, tmp_path / "coarse.trc", virtual=(), decimals=2)
     with pytest.raises(TrialFormatError, match="not strictly increasing"):     # 0.00, 0.01, 0.01, ...
         io.read_trial(tmp_path / "coarse.trc")
 
