@@ -81,10 +81,10 @@ def test_y_up_lab_right_side_marker_set(tmp_path):
 def test_analyze_names_what_it_did_to_accept_a_lab_export(tmp_path, capsys):
     """A Motion Analysis-style TRC (names without data columns, a Time column rounded to 1 ms):
     analyze runs, says each accommodation in one line, and lists them in report.yaml."""
-    from test_analysis_io import _motion_analysis_trc
+    from quirk_cases import motion_analysis_trc
 
     trial, _ = synth.generate(synth.SynthConfig(duration=3.0, rate=150.0, seed=4))
-    _motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=("V1", "V2"), decimals=3)
+    motion_analysis_trc(trial, tmp_path / "ma.trc", virtual=("V1", "V2"), decimals=3)
     assert cli.main(["analyze", str(tmp_path / "ma.trc"), "--out", str(tmp_path / "a"), "--no-plots"]) == 0
     notes = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith(f"note: {tmp_path / 'ma.trc'}: ")]
     report = yaml.safe_load((tmp_path / "a" / "report.yaml").read_text())

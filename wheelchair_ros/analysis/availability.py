@@ -71,3 +71,15 @@ def availability(markers: MarkerSet, roles: RoleMap) -> Availability:
         else:
             computed[output] = "; ".join(served_by(markers, roles, r) for r in need)
     return Availability(computed, missing, blocked)
+
+
+def availability_messages(can: Availability, roles: RoleMap) -> list[str]:
+    """One line per missing role, naming everything it disables."""
+    return [f"{role} not served ({roles.reasons.get(role, 'not in the marker set')}): unavailable: {'; '.join(outputs)}"
+            for role, outputs in can.by_missing_role().items()]
+
+
+def definitions_used(markers: MarkerSet) -> dict[str, str]:
+    """Plane, hub, wheel -> the definition the marker set gives it (for reports)."""
+    return {"plane": markers.plane.describe(), "hub": markers.hub.describe(markers.side),
+            "wheel": markers.wheel.describe(markers.side)}

@@ -23,7 +23,7 @@ from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, S
     residual_cutoff, spectrum_cutoff, true_runs
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.availability import (ARM_ENERGIES, ELBOW_3D, PUSHES, SHOULDER_3D, WHEEL, Availability,
-                                                  availability)
+                                                  availability, availability_messages, definitions_used)
 from wheelchair_ros.analysis.chairframe import chair_frame
 from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
@@ -205,9 +205,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     prep = _prepare(trial, markers, options, messages, hub=hub)
     roles, pos, plane = prep.roles, prep.filtered, prep.plane
     can = availability(markers, roles)
-    for role, outputs in can.by_missing_role().items():
-        messages.append(f"{role} not served ({roles.reasons.get(role, 'not in the marker set')}): unavailable: "
-                        f"{'; '.join(outputs)}")
+    messages += availability_messages(can, roles)
     dt = 1.0 / trial.rate
     nan3 = np.full((trial.n_frames, 3), np.nan)
     p = lambda role: pos[:, roles.index[markers.role(role)]] if roles.has(markers.role(role)) else nan3  # noqa: E731
@@ -284,8 +282,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
                            f"{'' if fit.fixed_point else ' (not at a fixed point)'}; for a live session: "
                            f"hub: {{from: chair, position: {fitted['position_m']}}}")
         messages[1:1] = [f"hub fit {w}" for w in fit.warnings]
-    definitions = {"plane": markers.plane.describe(), "hub": markers.hub.describe(side),
-                   "wheel": markers.wheel.describe(side)}
+    definitions = definitions_used(markers)
     if can.can(PUSHES) and not cycles:
         messages.append(f"{len(pushes.contacts)} push(es) detected: no complete cycle")
     return AnalysisResult(trial=prep.trial, filled=prep.filled, roles=roles, gaps=prep.gaps, cutoff=prep.cutoff,

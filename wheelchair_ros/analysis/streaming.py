@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wheelchair_ros.analysis import energies as en
+from wheelchair_ros.analysis.availability import Availability, availability, availability_messages, definitions_used
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
 from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT, CycleParameters, PushDetection,
                                             cycle_parameters, detect_pushes)
@@ -176,6 +177,8 @@ class CausalResult(Result):
     message: str
     messages: tuple[str, ...] = ()
     jumps: JumpReport | None = None   # marker jumps and label swaps cut out
+    availability: Availability | None = None     # what was computed, with which definition, and what not
+    definitions: dict[str, str] = field(default_factory=dict)   # plane, hub, wheel -> their definition
 
 
 def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions()) -> CausalResult:
@@ -217,10 +220,12 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     cycles = [cycle_parameters(c, r, n, rate=rate, shoulder=sh, wrist=wr, hub=hb, theta_up=ang[:, 0], elbow=ang[:, 4],
                                wheel_omega=wheel)
               for c, r, n in spans if n - c <= longest]
-    messages = list(jumps.messages) + ([] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"])
+    can = availability(markers, roles)
+    messages = availability_messages(can, roles) + list(jumps.messages) + (
+        [] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"])
     if len(cycles) < len(spans):
         messages.append(f"{len(spans) - len(cycles)} cycle(s) longer than {STREAM_CYCLE_LIMIT:g} s dropped, "
                         f"as the stream drops them (it buffers one cycle)")
     return CausalResult(trial, options, y, valid, plane, xy, oop, kin, pushes, tuple(pushes.events()), tuple(cycles),
                         success=True, status=Status.SUCCESS, message=cycles_summary(cycles, messages),
-                        messages=tuple(messages), jumps=jumps)
+                        messages=tuple(messages), jumps=jumps, availability=can, definitions=definitions_used(markers))

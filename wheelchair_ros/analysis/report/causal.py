@@ -66,6 +66,9 @@ def write_causal(result: CausalResult, out: Path, *, files: dict[str, str] | Non
                        "release_frame": cp.release_frame + t.first_frame,
                        "next_contact_frame": cp.next_contact_frame + t.first_frame, **c.as_dict()})
     used = dict(files or {"trial": str(t.source)})
-    (out / "cycles.yaml").write_text(yaml.safe_dump({"files": used, "cycles": cycles}, sort_keys=False))
+    doc = {"files": used, "definitions": dict(result.definitions),
+           **(result.availability.as_dict() if result.availability is not None else {}),
+           "messages": list(result.messages), "cycles": cycles}
+    (out / "cycles.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
     paths["cycles"] = out / "cycles.yaml"
     return paths
