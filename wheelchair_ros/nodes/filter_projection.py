@@ -85,6 +85,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
     from wheelchair_ros.analysis.fastframe import compile_projection
+    from wheelchair_ros.analysis.availability import availability, availability_messages, definitions_used
     from wheelchair_ros.analysis.normalise import FrameNormaliser
     from wheelchair_ros.analysis.projection import ProjectionStream
     from wheelchair_ros.nodes.cdr import MarkerWriter, capture_stamp_reader
@@ -131,10 +132,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return False
             self.chain = ProjectionStream(self.markers, self.normaliser.roles, len(self.normaliser.labels),
                                           rate=self.rate, cutoff=self.cutoff, max_gap=self.max_gap,
-                                          gap_mode=self.gap_mode)
+                                          gap_mode=self.gap_mode, labels=self.normaliser.labels)
             self.get_logger().info(f"processing {len(self.normaliser.labels)} markers at {self.rate:.6g} Hz, "
                                    f"up axis {self.markers.up_axis}, cutoff {self.cutoff} Hz, "
-                                   f"gaps: {self.gap_mode} up to {self.max_gap} frames")
+                                   f"gaps: {self.gap_mode} up to {self.max_gap} frames; "
+                                   + "; ".join(f"{k}: {v}" for k, v in definitions_used(self.markers).items()))
+            for line in availability_messages(availability(self.markers, self.normaliser.roles), self.normaliser.roles):
+                self.get_logger().warning(line)
             return True
 
         def on_frame(self, raw: bytes) -> None:
