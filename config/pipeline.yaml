@@ -73,6 +73,7 @@
     marker_set: ""
     push_distance: 0.186     # [m] wrist-hub distance on the pushrim (pushrim radius, docs/modelling-choices.md#pushrim-radius)
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
+    min_push_frames: 3       # frames a push spans at least, moving in the rolling sense (>= 2; events come min_push_frames-1 frames late)
     rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
     wheel_speed: eq31        # clinical parameter 1 on `cycles`: eq31 (cycle mean + Eq. 3.1 roller deceleration) or at_release
     test_delay_per_frame: 0.0  # [s] tests only: sleep per frame (a slow consumer for the flow-control tests)

@@ -111,8 +111,8 @@ def test_unwrapping_without_crossing_gaps_is_the_streams_rule():
 def test_push_events_offline_are_the_online_detectors():
     d = np.array([0.186, 0.186, 0.22, 0.25, 0.19, 0.187, 0.186, 0.22, 0.24, np.nan, 0.188, 0.186, 0.23, 0.25,
                   0.191, 0.186, 0.186])                     # partial push at the start, one open at the end
-    pushes = detect_pushes(d, push_distance=0.186)
-    det = OnlineCycleDetector(0.186)
+    pushes = detect_pushes(d, push_distance=0.186, min_push_frames=2)     # the push at 10-11 spans 2 frames
+    det = OnlineCycleDetector(0.186, min_push_frames=2)
     online = [(kind, f) for t, x in enumerate(d) for kind, _, f in det.update(t, x)]
     assert pushes.events() == online
     assert pushes.open_contact == 14 and [k for k, _ in online].count("contact") == 3

@@ -300,8 +300,9 @@ def test_stream_recovers_after_a_gap_longer_than_it_bridges():
 
 def test_push_under_way_at_the_start_is_not_a_contact():
     d = np.array([0.186, 0.186, 0.19, 0.22, 0.25, 0.22, 0.19, 0.186, 0.186, 0.20, 0.24, 0.20, 0.187, 0.186])
-    off = cycles.detect_pushes(d, push_distance=0.186)
+    off = cycles.detect_pushes(d, push_distance=0.186, min_push_frames=2)    # the open push at 12-13: 2 frames
     assert off.contacts.tolist() == [6] and off.releases.tolist() == [8]
-    det = cycles.OnlineCycleDetector(0.186)
-    events = [e for f, v in enumerate(d) for e in det.step(f, np.array([v, 0.0]), np.zeros(2))]
+    det = cycles.OnlineCycleDetector(0.186, min_push_frames=2)
+    turn = lambda f: np.array([np.cos(0.05 * f), np.sin(0.05 * f)])        # the hand turns in the rolling sense
+    events = [e for f, v in enumerate(d) for e in det.step(f, v * turn(f), np.zeros(2))]
     assert [(k, f) for k, _, f in events] == [("contact", 6), ("release", 8), ("cycle", 12), ("contact", 12)]

@@ -4,9 +4,29 @@ Push detection (3.1.1): the wrist centre rides on the pushrim during push, so it
 the hub is constant there and larger elsewhere. With ``d`` the wrist-hub distance in the sagittal
 plane (lateral offsets between the hub marker and the pushrim drop out), ``d_push`` the push
 distance (the pushrim radius if known, else the median of the per-dip minima of ``d``) and a
-tolerance band: *contact* is the first frame with d <= d_push + ``tolerance``; *release* is the
-last frame before d exceeds d_push + ``tolerance`` + ``hysteresis``. A cycle runs from one contact
-to the next. The offline detector and :class:`OnlineCycleDetector` implement the same state
+tolerance band, a *band visit* runs while d <= d_push + ``tolerance`` + ``hysteresis`` (a
+non-finite d ends it); its first frame with d <= d_push + ``tolerance`` (the *core*) is the
+candidate contact ``c``. A candidate is a push (issue 13: a pass near the rim is not one) when
+
+* it lasts: the visit still holds at frame ``c + m - 1``, ``m = min_push_frames`` (>= 2), so a
+  push spans at least m frames from contact to release; else "too short";
+* the hand moves about the hub in the wheel's rolling sense: ``phi``, the hand's angle about the
+  hub (atan2 of wrist - hub in the planar frame, :func:`hand_angle`), has turned by
+  ``rolling_sense * delta > 0`` from frame ``c`` to frame ``c + m - 1``, with ``delta`` the
+  difference wrapped to [-pi, pi) (the hand turns far less than half a turn in m frames); else
+  "moves against the rolling sense". Only the sign is tested, never the speed: in racing the
+  glove strikes the rim and slides, so no wheel speed is taken from the hand. ``rolling_sense``
+  +1 is a forward-rolling wheel in the planar frame (e_x backwards, e_y up: counterclockwise).
+
+Both tests are decided at frame ``c + m - 1``, from frames ``c`` .. ``c + m - 1`` only, so a
+stream decides them as the frames arrive: :class:`OnlineCycleDetector` emits the contact then
+(``m - 1`` frames late) with frame ``c`` and its time. *Contact* is ``c``; *release* is the
+last frame of the visit (before d exceeds d_push + ``tolerance`` + ``hysteresis``). A cycle runs
+from one contact to the next. Candidates that fail are kept (``PushDetection.rejected``) with the
+reason. A visit under way at the first frame is no candidate (its contact is unknown); one still
+open at the end is the open contact if it passed both tests, and is not listed otherwise (its
+last frame is unknown). Without the hand's angle (``phi`` None: a distance alone) the sense is
+not tested. The offline detector and :class:`OnlineCycleDetector` implement the same state
 machine and give the same frames.
 
 Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are the algorithms):
@@ -30,11 +50,13 @@ Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are t
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from wheelchair_ros.analysis.angles import horizon_angle, unwrap
+from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.results import Result, Status
 
 DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
@@ -42,6 +64,7 @@ DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
 ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, CompuTrainer wheel (3.1.2, Eq. 3.1)
 STREAM_CYCLE_LIMIT = 4.0      # s: the longest cycle a stream buffers (a longer one is dropped)
+DEFAULT_MIN_PUSH_FRAMES = 3   # frames a push spans at least (issue 13; pushes at 70-120 Hz: 4-8)
 
 
 def estimate_push_distance(d: np.ndarray) -> float:
@@ -55,10 +78,50 @@ def estimate_push_distance(d: np.ndarray) -> float:
     return float(np.median(minima))
 
 
+def hand_angle(wrist: np.ndarray, hub: np.ndarray) -> np.ndarray:
+    """``phi``: the hand's angle about the hub, atan2 of wrist - hub (planar points, radians,
+    counterclockwise from e_x; the push test uses only its wrapped frame-to-frame differences)."""
+    return horizon_angle(np.asarray(hub, float), np.asarray(wrist, float))
+
+
+def _turn(phi0: float, phi1: float) -> float:
+    """phi1 - phi0 wrapped to [-pi, pi) (rad): the turn about the hub between two frames."""
+    return (phi1 - phi0 + math.pi) % (2 * math.pi) - math.pi
+
+
+def _verdict(phi0: float | None, phi1: float | None, m: int, rolling_sense: int) -> str:
+    """"" when the hand turned in the rolling sense from the contact to its m-th frame, else why not."""
+    if phi0 is None:
+        return ""
+    turn = _turn(phi0, phi1)
+    if rolling_sense * turn > 0:
+        return ""
+    how = "moves against the rolling sense" if turn else "does not turn about the hub"
+    return f"{how} ({math.degrees(turn):+.1f} deg over {m} frames)"
+
+
+def _too_short(n: int, m: int) -> str:
+    return f"too short: {n} frame{'' if n == 1 else 's'} (min {m})"
+
+
+@dataclass(frozen=True)
+class RejectedPush:
+    """A push candidate (a band visit that reached the core) that failed a test: its first core
+    frame, the last frame of the visit (0-based indices) and why; frozen."""
+
+    first: int
+    last: int
+    reason: str
+
+    def shown(self, first_frame: int) -> str:
+        """``frames A-B: reason`` in capture frame numbers (``first_frame + index``)."""
+        return f"frames {self.first + first_frame}-{self.last + first_frame}: {self.reason}"
+
+
 @dataclass(frozen=True)
 class PushDetection(Result):
     """Pushes found by :func:`detect_pushes` (the result shape of :mod:`wheelchair_ros.results`:
-    detection has no failure mode, ``message`` counts the pushes)."""
+    detection has no failure mode, ``message`` counts the pushes and the rejected candidates)."""
 
     contacts: np.ndarray      # frame indices
     releases: np.ndarray      # frame indices (last frame on the pushrim)
@@ -68,6 +131,12 @@ class PushDetection(Result):
     success: bool = True
     status: Status = Status.SUCCESS
     message: str = ""
+    rejected: tuple[RejectedPush, ...] = ()   # candidates that failed a test, in frame order
+    min_push_frames: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "rejected", tuple(self.rejected))
 
     def events(self) -> list[tuple[str, int]]:
         """``(kind, frame)`` in the order :class:`OnlineCycleDetector` emits them: a ``cycle`` just
@@ -80,76 +149,138 @@ class PushDetection(Result):
                 out.append(("release", int(self.releases[i])))
         return out
 
+    def rejected_message(self, first_frame: int) -> str | None:
+        """One line listing the rejected candidates in capture frame numbers (None without any)."""
+        if not self.rejected:
+            return None
+        return (f"{len(self.rejected)} push candidate(s) rejected (min_push_frames {self.min_push_frames}): "
+                + "; ".join(r.shown(first_frame) for r in self.rejected))
 
-def detect_pushes(d: np.ndarray, *, push_distance: float | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                  hysteresis: float = DEFAULT_HYSTERESIS) -> PushDetection:
-    """Contact and release frames from the wrist-hub distance (see module docstring).
+
+def check_min_push_frames(m) -> int:
+    """``m`` as an int, or :class:`AnalysisError` unless it is a whole number >= 2."""
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 2:
+        raise AnalysisError(f"min_push_frames must be a whole number >= 2 (a push spans at least two frames), "
+                            f"got {m!r}")
+    return int(m)
+
+
+def detect_pushes(d: np.ndarray, *, phi: np.ndarray | None = None, push_distance: float | None = None,
+                  tolerance: float = DEFAULT_TOLERANCE, hysteresis: float = DEFAULT_HYSTERESIS,
+                  min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES, rolling_sense: int = 1) -> PushDetection:
+    """Contact and release frames from the wrist-hub distance ``d`` and the hand's angle about
+    the hub ``phi`` (:func:`hand_angle`; None: the sense is not tested), and the rejected
+    candidates (see module docstring). ``rolling_sense``: +1 (forward rolling in the planar
+    frame) or -1.
 
     A push already under way in the first frame or still open at the end of the trial is dropped
     (its contact or release is unknown).
     """
+    m = check_min_push_frames(min_push_frames)
+    if rolling_sense not in (1, -1):
+        raise AnalysisError(f"rolling_sense must be +1 or -1 (the wheel's rolling sense in the planar frame), "
+                            f"got {rolling_sense!r}")
     d = np.asarray(d, float)
+    angle = None if phi is None else np.asarray(phi, float).tolist()
     dp = estimate_push_distance(d) if push_distance is None else float(push_distance)
     enter, leave = dp + tolerance, dp + tolerance + hysteresis
     inside = np.where(np.isfinite(d), d <= leave, False)
     core = np.where(np.isfinite(d), d <= enter, False)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
-    contacts, releases, open_contact = [], [], None
+    contacts, releases, rejected, open_contact = [], [], [], None
     for a, b in zip(edges[::2], edges[1::2]):
         hit = np.flatnonzero(core[a:b])
-        if hit.size and 0 < a and b < len(d):
-            contacts.append(a + hit[0])
-            releases.append(b - 1)
-        elif hit.size and 0 < a:
-            open_contact = int(a + hit[0])
+        if not hit.size or a == 0:
+            continue
+        c = int(a + hit[0])
+        if b - c < m:
+            if b < len(d):
+                rejected.append(RejectedPush(c, int(b - 1), _too_short(int(b - c), m)))
+            continue
+        why = "" if angle is None else _verdict(angle[c], angle[c + m - 1], m, rolling_sense)
+        if why and b < len(d):
+            rejected.append(RejectedPush(c, int(b - 1), why))
+        elif not why and b < len(d):
+            contacts.append(c)
+            releases.append(int(b - 1))
+        elif not why:
+            open_contact = c
+    short = sum(r.reason.startswith("too short") for r in rejected)
     message = f"{len(contacts)} push(es) detected (push distance {dp:.4f} m)" + (
-        f", one still open at frame {open_contact}" if open_contact is not None else "")
-    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact, message=message)
+        f", one still open at frame {open_contact}" if open_contact is not None else "") + (
+        f"; {len(rejected)} candidate(s) rejected ({short} too short, {len(rejected) - short} not in the "
+        f"rolling sense)" if rejected else "")
+    return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact, message=message,
+                         rejected=tuple(rejected), min_push_frames=m)
 
 
 class OnlineCycleDetector:
     """The push state machine frame by frame: ``step(t, wrist, hub)`` returns a list of events.
 
-    Events are ``("contact", t, frame)``, ``("release", t_last_on_rim, frame)`` and
-    ``("cycle", t, frame)`` (a new cycle starts at every contact after the first). ``wrist`` and
-    ``hub`` are planar (2,) or lab (3,) points; ``push_distance`` must be given (the pushrim
-    radius), since a stream cannot look ahead to estimate it. Same rule as :func:`detect_pushes`:
-    a non-finite distance ends a push like a distance outside the band.
+    Events are ``("contact", t_contact, frame)`` (emitted when the candidate is confirmed,
+    ``min_push_frames - 1`` frames after its contact frame, with that frame's number and time),
+    ``("release", t_last_on_rim, frame)`` and ``("cycle", t_contact, frame)`` (a new cycle starts at
+    every contact after the first; emitted just before its contact). ``wrist`` and ``hub`` are
+    planar (2,) points; ``push_distance`` must be given (the pushrim radius), since a stream cannot
+    look ahead to estimate it. Same rule as :func:`detect_pushes`: a non-finite distance ends a
+    push like a distance outside the band. ``rejected`` lists the failed candidates as their
+    visits end.
     """
 
     def __init__(self, push_distance: float, tolerance: float = DEFAULT_TOLERANCE,
-                 hysteresis: float = DEFAULT_HYSTERESIS) -> None:
+                 hysteresis: float = DEFAULT_HYSTERESIS, *, min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES,
+                 rolling_sense: int = 1) -> None:
+        if rolling_sense not in (1, -1):
+            raise AnalysisError(f"rolling_sense must be +1 or -1 (the wheel's rolling sense in the planar frame), "
+                                f"got {rolling_sense!r}")
         self.enter = push_distance + tolerance
         self.leave = push_distance + tolerance + hysteresis
+        self.min_frames = check_min_push_frames(min_push_frames)
+        self.rolling_sense = rolling_sense
         self.in_band = False      # d <= leave since the band was entered
-        self.on_rim = False       # contact fired in the current band visit
         self.partial = False      # the current band visit began in the stream's first frame
+        self.first: int | None = None   # the visit's first core frame (the candidate contact)
+        self.first_t = float("nan")
+        self.first_phi: float | None = None
+        self.verdict: str | None = None   # None: undecided; "": a push; else why it was rejected
         self.frame = -1
         self.last_t = float("nan")
         self.contacts = 0
+        self.rejected: list[RejectedPush] = []
 
     def step(self, t: float, wrist: np.ndarray, hub: np.ndarray) -> list[tuple[str, float, int]]:
-        """Events of the frame at time ``t`` from the wrist and hub points."""
-        return self.update(t, math.dist(np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist()))
+        """Events of the frame at time ``t`` from the planar wrist and hub points."""
+        w, h = np.asarray(wrist, float).tolist(), np.asarray(hub, float).tolist()
+        return self.update(t, math.dist(w, h), math.atan2(w[1] - h[1], w[0] - h[0]))
 
-    def update(self, t: float, d: float) -> list[tuple[str, float, int]]:
-        """Events of the frame at time ``t`` from the wrist-hub distance ``d``."""
+    def update(self, t: float, d: float, phi: float | None = None) -> list[tuple[str, float, int]]:
+        """Events of the frame at time ``t`` from the wrist-hub distance ``d`` and the hand's angle
+        about the hub ``phi`` (rad; None: the sense is not tested)."""
         self.frame += 1
         events: list[tuple[str, float, int]] = []
-        if np.isfinite(d) and d <= self.leave:
+        if math.isfinite(d) and d <= self.leave:
             if not self.in_band:
-                self.in_band, self.on_rim = True, False
+                self.in_band, self.first, self.verdict = True, None, None
                 self.partial = self.frame == 0      # under way before the stream began: not a push
-            if not self.on_rim and d <= self.enter and not self.partial:
-                self.on_rim = True
-                if self.contacts:
-                    events.append(("cycle", t, self.frame))
-                events.append(("contact", t, self.frame))
-                self.contacts += 1
+            if self.first is None and d <= self.enter and not self.partial:
+                self.first, self.first_t, self.first_phi = self.frame, t, phi
+            if self.verdict is None and self.first is not None and self.frame - self.first + 1 == self.min_frames:
+                self.verdict = _verdict(self.first_phi, phi, self.min_frames, self.rolling_sense)
+                if not self.verdict:
+                    if self.contacts:
+                        events.append(("cycle", self.first_t, self.first))
+                    events.append(("contact", self.first_t, self.first))
+                    self.contacts += 1
         else:
-            if self.in_band and self.on_rim:
-                events.append(("release", self.last_t, self.frame - 1))
-            self.in_band = self.on_rim = self.partial = False
+            if self.in_band and self.first is not None:
+                last = self.frame - 1
+                if self.verdict == "":
+                    events.append(("release", self.last_t, last))
+                else:
+                    why = self.verdict or _too_short(self.frame - self.first, self.min_frames)
+                    self.rejected.append(RejectedPush(self.first, last, why))
+            self.in_band = self.partial = False
+            self.first = self.verdict = None
         self.last_t = t
         return events
 
@@ -255,41 +386,43 @@ def inverse_trajectory(cp: CycleParameters, rate: float, theta_up: np.ndarray, t
 
 
 class CycleCollector:
-    """Explicit state of the streaming cycle bookkeeping: rows from the last contact, the open
-    contact and release, and the clinical parameters when the next contact closes a cycle.
+    """Explicit state of the streaming cycle bookkeeping: frame-indexed rows, the open contact and
+    release, and the clinical parameters when the next contact closes a cycle.
 
-    Each row holds shoulder, wrist and hub (planar points), upper-arm horizon angle, elbow angle
-    and the wheel rate; rates arrive ``rate_lag`` frames late (1 for central differences, 0 for
-    backward ones), so they are shifted back by that before :func:`cycle_parameters` reads them.
-    A cycle longer than ``max_frames`` is dropped.
+    ``add`` takes one row per frame (frames counted from 0). Each row holds shoulder, wrist and
+    hub (planar points), upper-arm horizon angle, elbow angle and the wheel rate; rates arrive
+    ``rate_lag`` frames late (1 for central differences, 0 for backward ones), so they are shifted
+    back by that before :func:`cycle_parameters` reads them. Contacts arrive up to ``delay``
+    frames after their frame (``min_push_frames - 1``: :class:`OnlineCycleDetector` confirms a push
+    then), so the rows are kept from the contact frame on. A cycle longer than ``max_frames`` is
+    dropped.
     """
 
-    def __init__(self, rate: float, max_frames: int, rate_lag: int = 1):
+    def __init__(self, rate: float, max_frames: int, rate_lag: int = 1, delay: int = 0):
         self.rate, self.max_frames, self.rate_lag = rate, max_frames, rate_lag
-        self._rows: list[tuple] = []
+        self._rows: deque[tuple] = deque(maxlen=max_frames + delay + 1)
+        self.frame = -1                      # frame index of the last row
         self._contact: int | None = None
         self._release: int | None = None
 
     def add(self, row: tuple, events: list) -> CycleParameters | None:
         """Append this frame's row; handle its ``(kind, t, frame)`` events; return a closed cycle."""
+        self.frame += 1
         self._rows.append(row)
         cycle = None
         for kind, _, f in events:
             if kind == "release":
                 self._release = f
             elif kind == "contact":
-                if self._contact is not None and self._release is not None:
+                if self._contact is not None and self._release is not None and f - self._contact <= self.max_frames:
                     cycle = self._close(f)
                 self._contact, self._release = f, None
-                self._rows = self._rows[-1:]
-        if len(self._rows) > self.max_frames:
-            self._rows = self._rows[-self.max_frames:]
-            self._contact = None
         return cycle
 
     def _close(self, next_contact: int) -> CycleParameters:
-        base = next_contact - (len(self._rows) - 1)
-        cols = list(zip(*self._rows))
+        base = self.frame - (len(self._rows) - 1)          # frame index of the first row
+        rows = list(self._rows)[self._contact - base:next_contact - base + 1]
+        cols = list(zip(*rows))
         sh, wr, hub = (np.array(c) for c in cols[:3])
         th_up, elbow = np.array(cols[3]), np.array(cols[4])
         omega = np.array(cols[5])
@@ -297,7 +430,7 @@ class CycleCollector:
             omega[:-self.rate_lag] = omega[self.rate_lag:]
             omega[-self.rate_lag:] = np.nan
         has_wheel = np.isfinite(omega).any()
-        cp = cycle_parameters(self._contact - base, self._release - base, next_contact - base, rate=self.rate,
-                              shoulder=sh, wrist=wr, hub=hub, theta_up=th_up, elbow=elbow,
+        c, r, n = 0, self._release - self._contact, next_contact - self._contact
+        cp = cycle_parameters(c, r, n, rate=self.rate, shoulder=sh, wrist=wr, hub=hub, theta_up=th_up, elbow=elbow,
                               wheel_omega=omega if has_wheel else None)
         return replace(cp, contact_frame=self._contact, release_frame=self._release, next_contact_frame=next_contact)

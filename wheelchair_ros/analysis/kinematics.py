@@ -29,8 +29,8 @@ import numpy as np
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis import fastframe
-from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT, CycleCollector, CycleParameters,
-                                            OnlineCycleDetector)
+from wheelchair_ros.analysis.cycles import (DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT,
+                                            CycleCollector, CycleParameters, OnlineCycleDetector)
 from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES, central_difference
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
 from wheelchair_ros.analysis.projection import Plane
@@ -134,7 +134,8 @@ class KinematicsStream:
 
     def __init__(self, markers: MarkerSet, roles: RoleMap, *, rate: float, push_distance: float,
                  tolerance: float = DEFAULT_TOLERANCE, params: en.BodyParameters = en.BodyParameters(),
-                 rate_estimate: str = "central", buffer_frames: int | None = None, fast: bool = True) -> None:
+                 rate_estimate: str = "central", buffer_frames: int | None = None, fast: bool = True,
+                 min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES) -> None:
         if rate_estimate not in STREAMING_DIFFERENCES:
             raise ValueError(f"rate_estimate {rate_estimate!r}: choose one of {', '.join(STREAMING_DIFFERENCES)}")
         names = [markers.role(r) for r in KINEMATIC_ROLES]
@@ -143,8 +144,9 @@ class KinematicsStream:
         self.rate, self.dt = rate, 1.0 / rate
         self.params = params
         self.lag = STREAMING_DIFFERENCES[rate_estimate].lag
-        self.detector = OnlineCycleDetector(push_distance, tolerance)
-        self.cycles = CycleCollector(rate, buffer_frames or int(STREAM_CYCLE_LIMIT * rate), self.lag)
+        self.detector = OnlineCycleDetector(push_distance, tolerance, min_push_frames=min_push_frames)
+        self.cycles = CycleCollector(rate, buffer_frames or int(STREAM_CYCLE_LIMIT * rate), self.lag,
+                                     delay=min_push_frames - 1)
         self.frame = -1
         self.fast = fast
         self._constants = energy_constants(params)
@@ -170,7 +172,7 @@ class KinematicsStream:
             ang, pts, rated, rates, energies = self._numpy(xy, valid, out_of_plane, plane)
         sh, _, wr, hub, _ = pts.tolist()
         d = math.hypot(wr[0] - hub[0], wr[1] - hub[1])
-        events = self.detector.update(self.frame * self.dt, d)
+        events = self.detector.update(self.frame * self.dt, d, math.atan2(wr[1] - hub[1], wr[0] - hub[0]))
         omega = float(rates[2]) if rates is not None and self.has_wheel else math.nan
         a = ang.tolist()
         cycle = self.cycles.add((sh, wr, hub, a[0], a[4], omega), events)

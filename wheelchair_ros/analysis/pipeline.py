@@ -15,8 +15,8 @@ import numpy as np
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
 from wheelchair_ros.analysis import energies as en
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
-    detect_pushes
+from wheelchair_ros.analysis.cycles import DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, CycleParameters, \
+    PushDetection, cycle_parameters, detect_pushes, hand_angle
 from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, SpectrumCutoff, filter_zero_lag, \
@@ -40,6 +40,7 @@ class AnalysisOptions:
     max_gap: int = DEFAULT_MAX_GAP
     push_distance: float | None = None
     tolerance: float = DEFAULT_TOLERANCE
+    min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES
     params: en.BodyParameters = en.BodyParameters()
     floor: float = 0.0
     jumps: JumpOptions = JumpOptions()
@@ -182,7 +183,9 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
             e.unavailable["wheel"] = "no rim marker"
 
     d = np.linalg.norm(pts["wrist"] - pts["hub"], axis=1)
-    pushes = detect_pushes(d, push_distance=options.push_distance, tolerance=options.tolerance)
+    pushes = detect_pushes(d, phi=hand_angle(pts["wrist"], pts["hub"]), push_distance=options.push_distance,
+                           tolerance=options.tolerance, min_push_frames=options.min_push_frames)
+    messages += [m for m in [pushes.rejected_message(trial.first_frame)] if m]
     cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
                                theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega)
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]

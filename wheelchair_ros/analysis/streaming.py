@@ -29,8 +29,9 @@ import numpy as np
 
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
-from wheelchair_ros.analysis.cycles import (DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT, CycleParameters, PushDetection,
-                                            cycle_parameters, detect_pushes)
+from wheelchair_ros.analysis.cycles import (DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, STREAM_CYCLE_LIMIT,
+                                            CycleParameters, PushDetection, check_min_push_frames, cycle_parameters,
+                                            detect_pushes, hand_angle)
 from wheelchair_ros.analysis.derivatives import OFFLINE_TWINS, STREAMING_DIFFERENCES
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.filters import filter_causal
@@ -57,7 +58,8 @@ class StreamOptions:
 
     ``rate`` (Hz) is only a check: 0 takes the source's; another value must agree with it within
     0.1 %. ``push_distance`` (m) is the wrist-hub distance on the pushrim (the stream cannot
-    estimate it); ``wheel_speed`` the definition of clinical parameter 1 (:mod:`clinical`).
+    estimate it); ``min_push_frames`` the frames a push spans at least (:mod:`cycles`);
+    ``wheel_speed`` the definition of clinical parameter 1 (:mod:`clinical`).
     """
 
     rate: float = 0.0
@@ -66,6 +68,7 @@ class StreamOptions:
     max_gap: int = DEFAULT_MAX_GAP
     push_distance: float = 0.186
     tolerance: float = DEFAULT_TOLERANCE
+    min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES
     rate_estimate: str = "central"
     wheel_speed: str = DEFAULT_WHEEL_SPEED
     params: en.BodyParameters = field(default_factory=en.BodyParameters)
@@ -80,6 +83,7 @@ class StreamOptions:
         for name in ("cutoff", "push_distance"):
             if not getattr(self, name) > 0:
                 raise AnalysisError(f"{name} must be positive, got {getattr(self, name)!r}")
+        check_min_push_frames(self.min_push_frames)
 
     @classmethod
     def from_params_file(cls, path: str | Path, **overrides) -> StreamOptions:
@@ -115,6 +119,7 @@ class StreamOptions:
                   "gap_mode": str(fp.get("gap_mode", "hold")), "max_gap": number(int, fp, "max_gap", DEFAULT_MAX_GAP),
                   "push_distance": number(float, km, "push_distance", 0.186),
                   "tolerance": number(float, km, "tolerance", DEFAULT_TOLERANCE),
+                  "min_push_frames": number(int, km, "min_push_frames", DEFAULT_MIN_PUSH_FRAMES),
                   "rate_estimate": str(km.get("rate_estimate", "central")),
                   "wheel_speed": str(km.get("wheel_speed", DEFAULT_WHEEL_SPEED))}
         values.update(overrides)
@@ -143,7 +148,8 @@ class StreamingAnalyzer:
                                            jumps=options.jumps, labels=tuple(labels))
         self.kinematics = KinematicsStream(markers, roles, rate=self.rate, push_distance=options.push_distance,
                                            tolerance=options.tolerance, params=options.params,
-                                           rate_estimate=options.rate_estimate, fast=fast)
+                                           rate_estimate=options.rate_estimate, fast=fast,
+                                           min_push_frames=options.min_push_frames)
         self.frame = -1
 
     def step(self, positions: np.ndarray, valid: np.ndarray) -> StreamFrame:
@@ -207,7 +213,8 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates,
                            frame_energies(ang, rates, heights[0], heights[1], options.params))
     d = np.hypot(*(wr - hb).T)
-    pushes = detect_pushes(d, push_distance=options.push_distance, tolerance=options.tolerance)
+    pushes = detect_pushes(d, phi=hand_angle(wr, hb), push_distance=options.push_distance,
+                           tolerance=options.tolerance, min_push_frames=options.min_push_frames)
     wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
     nexts = list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact])
     longest = int(STREAM_CYCLE_LIMIT * rate)
@@ -216,6 +223,7 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
                                wheel_omega=wheel)
               for c, r, n in spans if n - c <= longest]
     messages = list(jumps.messages) + ([] if cycles else [f"{len(pushes.contacts)} push(es) detected: no complete cycle"])
+    messages += [m for m in [pushes.rejected_message(trial.first_frame)] if m]
     if len(cycles) < len(spans):
         messages.append(f"{len(spans) - len(cycles)} cycle(s) longer than {STREAM_CYCLE_LIMIT:g} s dropped, "
                         f"as the stream drops them (it buffers one cycle)")

@@ -15,8 +15,9 @@ HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical
 DESCRIPTION = """Reads a trial, fills short gaps, chooses the filter cutoff, filters, projects into the
 sagittal plane and writes to --out: angles.csv (rad, rad/s and _deg, _deg_s copies), energies.csv (J),
 cycles.csv/.yaml (the ten clinical parameters of thesis 9.1 per cycle), report.yaml (gaps and fills,
-filter cutoffs, push detection, messages), the stroke solver's inputs (stroke_parameters.yaml,
-inverse/cycle_NNN.csv) and plots (angles.png, energies.png, cutoff.png). Prints the median clinical
+filter cutoffs, push detection with the rejected push candidates, messages), the stroke solver's
+inputs (stroke_parameters.yaml, inverse/cycle_NNN.csv) and plots (angles.png, energies.png,
+cutoff.png, pushes.png). Prints the median clinical
 parameters; progress and notes go to stderr.
 
 Parameter 1, the wheel speed at the start of Release 1, has two definitions (--wheel-speed):
@@ -45,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-gap", type=whole(0), default=12, help="longest gap filled, frames (default 12)")
     parser.add_argument("--push-distance", type=finite_positive, default=None,
                         help="wrist-hub distance on the pushrim, m (default: estimated from the trial)")
+    parser.add_argument("--min-push-frames", type=whole(2), default=None,
+                        help="frames a push spans at least, the hand turning about the hub in the wheel's rolling "
+                             "sense (>= 2; default 3, or with --causal the params file's)")
     parser.add_argument("--expected-rate", type=finite_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
     parser.add_argument("--athlete", default="athlete_piston",
@@ -80,10 +84,11 @@ def run(args: argparse.Namespace) -> int:
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
     for note in trial.notes:
         print(f"note: {args.trial}: {note}", file=sys.stderr)
+    pushes = {} if args.min_push_frames is None else {"min_push_frames": args.min_push_frames}
     print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
     result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
                                                                   push_distance=args.push_distance,
-                                                                  params=params))
+                                                                  params=params, **pushes))
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
     system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
@@ -125,6 +130,8 @@ def _run_causal(args: argparse.Namespace) -> int:
         overrides["wheel_speed"] = args.wheel_speed
     if args.push_distance is not None:
         overrides["push_distance"] = args.push_distance
+    if args.min_push_frames is not None:
+        overrides["min_push_frames"] = args.min_push_frames
     options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
                else streaming.StreamOptions(**overrides))
     print(f"reading {args.trial}", file=sys.stderr)

@@ -8,7 +8,9 @@ Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
   6-7), with their rates (central differences, Eq. 5.5/5.7);
 * ``energies`` (SegmentEnergies): Table 5.1 point-mass upper arm and forearm, and the wheel
   (4.5.1/5.5.1, Eq. 5.6);
-* ``events`` (StrokeEvent): contact, release and cycle from the wrist-hub distance (3.1.1);
+* ``events`` (StrokeEvent): contact, release and cycle from the wrist-hub distance (3.1.1) and the
+  hand's turn about the hub (:mod:`~wheelchair_ros.analysis.cycles`); a contact is published when
+  confirmed, ``min_push_frames - 1`` frames late, with its own frame's stamp and number;
 * ``cycles`` (CycleSummary): the ten clinical parameters of each closed cycle (9.1), by the one
   converter :func:`~wheelchair_ros.analysis.clinical.clinical_parameters` (``wheel_speed``
   parameter: its definition of parameter 1);
@@ -36,7 +38,7 @@ from collections import deque
 import numpy as np
 
 from wheelchair_ros.analysis.angles import ANGLE_KEYS
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE
+from wheelchair_ros.analysis.cycles import DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, check_min_push_frames
 from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES
 from wheelchair_ros.analysis.kinematics import SEGMENTS, wrist_path
 
@@ -106,6 +108,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
             self.push_distance = float(self.declare_parameter("push_distance", 0.186).value)
             self.tolerance = float(self.declare_parameter("tolerance", DEFAULT_TOLERANCE).value)
+            self.min_push_frames = self.declare_parameter("min_push_frames", DEFAULT_MIN_PUSH_FRAMES).value
+            try:
+                check_min_push_frames(self.min_push_frames)
+            except ValueError as exc:
+                raise ConfigError(f"parameter {exc}") from None
             self.rate_estimate = str(self.declare_parameter("rate_estimate", "central").value)
             self.wheel_speed = str(self.declare_parameter("wheel_speed", DEFAULT_WHEEL_SPEED).value)
             for name, value, choices in (("rate_estimate", self.rate_estimate, STREAMING_DIFFERENCES),
@@ -126,7 +133,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.stick_writer = PointListsWriter(stick_figure_message)
             self.stream: KinematicsStream | None = None
             self.labels: FrameNormaliser | None = None
-            self.recent: deque = deque(maxlen=2)       # (CDR header, frame_number, angles, distance) of the last frames
+            # (CDR header, frame_number, angles, distance) of the last frames: a contact comes min_push_frames-1 late
+            self.recent: deque = deque(maxlen=max(2, self.min_push_frames))
             self.marks: dict[str, tuple] = {}          # "contact"/"release" -> (stamp, frame_number)
             self.cycle_index = -1
             self.test_delay = float(self.declare_parameter("test_delay_per_frame", 0.0).value)  # [s] tests only
@@ -140,7 +148,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
         def setup(self, rate: float) -> None:
             self.rate = rate
             self.stick_every = max(1, int(round(rate / self.stick_rate))) if self.stick_rate > 0 else 0
-            self.stamps: deque = deque(maxlen=int(4 * rate) + 2)   # capture stamps of the frames a cycle spans
+            self.stamps: deque = deque(maxlen=int(4 * rate) + 1 + self.min_push_frames)   # the frames a cycle spans
 
         def publish(self, pub, msg, stamp_ns: int) -> None:
             """Publish and count (flow control: :mod:`wheelchair_ros.nodes.flow`)."""
@@ -177,7 +185,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return False
             self.stream = KinematicsStream(self.markers, self.labels.roles, rate=self.rate,
                                            push_distance=self.push_distance, tolerance=self.tolerance,
-                                           rate_estimate=self.rate_estimate)
+                                           rate_estimate=self.rate_estimate, min_push_frames=self.min_push_frames)
             return True
 
         def process(self, msg) -> None:
@@ -202,7 +210,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.publish(self.pub_angles, self.writer.joint_state(header0, ANGLE_NAMES, out.rated, out.rates), stamp0)
                 self.publish_energies(header0, number0, out.energies, stamp0)
             for kind, _, f in out.events:
-                self.publish_event(kind, 0 if f == out.step else 1)
+                self.publish_event(kind, out.step - f)
             if out.cycle is not None:
                 self.publish_cycle(header_of(msg.header), out.cycle, out.step)
             self.path.append((out.points[2], msg.plane))          # planar wrist, drawn in its own frame's plane
@@ -240,7 +248,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             clinical = clinical_parameters(cp, wheel_speed=self.wheel_speed)
             self.publish(self.pub_cycles, CycleSummary(
                 header=header, cycle_index=max(self.cycle_index - 1, 0), contact_stamp=ns_to_stamp(stamp_at(cp.contact_frame)),
-                release_stamp=ns_to_stamp(stamp_at(cp.release_frame)), next_contact_stamp=header.stamp,
+                release_stamp=ns_to_stamp(stamp_at(cp.release_frame)),
+                next_contact_stamp=ns_to_stamp(stamp_at(cp.next_contact_frame)),
                 parameters=stroke_parameters_msg(clinical, StrokeParameters), notes=list(clinical.notes)),
                 stamp_to_ns(header.stamp))
 

@@ -17,7 +17,7 @@ LABELS = {"theta_up": "upper arm", "theta_fore": "forearm", "wheel_contact_angle
 
 
 def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
-    """angles.png, energies.png and cutoff.png in ``out``.
+    """angles.png, energies.png, cutoff.png and pushes.png (:func:`plot_pushes`) in ``out``.
 
     The time series show the first :data:`PLOT_SECONDS` of a longer trial (said in the title).
     """
@@ -31,7 +31,8 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     contacts = [c for c in result.pushes.contacts if c < shown]
     span = "" if shown == result.trial.n_frames else \
         f" (first {t[-1]:.0f} s of {result.trial.n_frames / result.trial.rate:.0f} s)"
-    paths = {"angles": out / "angles.png", "energies": out / "energies.png", "cutoff": out / "cutoff.png"}
+    paths = {"angles": out / "angles.png", "energies": out / "energies.png", "cutoff": out / "cutoff.png",
+             "pushes": plot_pushes(result, out / "pushes.png")}
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for k in ("theta_up", "theta_fore", "wheel_contact_angle"):
         ax[0].plot(t, np.rad2deg(result.angles[k][:shown]), label=LABELS[k])
@@ -99,3 +100,43 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     fig.savefig(paths["cutoff"], dpi=100)
     plt.close(fig)
     return paths
+
+
+def plot_pushes(result: AnalysisResult, path: Path) -> Path:
+    """pushes.png: the wrist-hub distance against time with the contact band (push distance, its
+    tolerance, the release hysteresis), the pushes (contact to release, shaded) and the rejected
+    candidates (red, with their reasons; issue 13), over the first :data:`PLOT_SECONDS`."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from wheelchair_ros.analysis.cycles import DEFAULT_HYSTERESIS
+
+    p, first = result.pushes, result.trial.first_frame
+    shown = min(result.trial.n_frames, int(PLOT_SECONDS * result.trial.rate))
+    t = result.trial.times[:shown]
+    d = np.linalg.norm(result.points2d["wrist"] - result.points2d["hub"], axis=1)[:shown]
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, 1000 * d, lw=0.8, color="k", label="wrist-hub distance")
+    for y, style, label in ((p.push_distance, "-", "push distance"), (p.threshold, "--", "contact band"),
+                            (p.threshold + DEFAULT_HYSTERESIS, ":", "release (band + hysteresis)")):
+        ax.axhline(1000 * y, color="tab:blue", ls=style, lw=0.8, label=label)
+    for k, (c, r) in enumerate(zip(p.contacts, p.releases)):
+        if c < shown:
+            ax.axvspan(t[c], t[min(r, shown - 1)], color="tab:green", alpha=0.3, lw=0,
+                       label=None if k else "push (contact to release)")
+    for k, rej in enumerate(x for x in p.rejected if x.first < shown):
+        ax.axvspan(t[rej.first], t[min(rej.last, shown - 1)] + 0.5 / result.trial.rate, color="tab:red", alpha=0.4,
+                   lw=0, label=None if k else "rejected candidate")
+        ax.annotate(f"{rej.first + first}: {rej.reason}", (t[rej.first], 1000 * d[rej.first]), fontsize=6,
+                    color="tab:red", rotation=90, va="bottom", xytext=(0, 12), textcoords="offset points")
+    ax.set_ylim(1000 * (p.push_distance - 0.03), 1000 * (p.threshold + 0.12))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("wrist-hub distance (mm)")
+    ax.set_title(f"push detection: {len(p.contacts)} pushes, {len(p.rejected)} rejected candidates "
+                 f"(min {p.min_push_frames} frames, moving in the rolling sense; labels: capture frame)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

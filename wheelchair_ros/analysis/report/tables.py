@@ -83,6 +83,10 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
         "push_detection": {"push_distance_m": result.pushes.push_distance, "threshold_m": result.pushes.threshold,
                            "contacts": (result.pushes.contacts + result.trial.first_frame).tolist(),
                            "releases": (result.pushes.releases + result.trial.first_frame).tolist(),
+                           "min_push_frames": result.pushes.min_push_frames,
+                           "rejected": [{"first_frame": r.first + result.trial.first_frame,
+                                         "last_frame": r.last + result.trial.first_frame, "reason": r.reason}
+                                        for r in result.pushes.rejected],
                            "frame_numbering": "capture frame numbers (first_frame based)"},
         "messages": result.messages,
     }
