@@ -30,7 +30,7 @@ def test_synth_then_analyze_writes_every_output(tmp_path):
     assert cli.main(["analyze", str(tmp_path / "s" / "synthetic.c3d"), "--out", str(tmp_path / "a")]) == 0
     out = tmp_path / "a"
     for name in ("angles.csv", "energies.csv", "cycles.csv", "cycles.yaml", "report.yaml",
-                 "angles.png", "energies.png", "cutoff.png"):
+                 "angles.png", "energies.png", "cutoff.png", "pushes.png"):
         assert (out / name).stat().st_size > 0, name
     report = yaml.safe_load((out / "report.yaml").read_text())
     assert report["files"] == {"trial": str(tmp_path / "s" / "synthetic.c3d"),         # the files it used

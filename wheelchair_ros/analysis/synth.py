@@ -44,6 +44,7 @@ from wheelchair_ros.analysis.trial import Trial
 WHEEL_RADIUS = BodyParameters().wheel_radius    # m (Table 4.3): the overground speed is wheel_speed * this
 LABELS = ("C7", "L5", "LTUB", "LLEP", "LMEP", "LRAD", "LULN", "LMET1",
           "RTUB", "RLEP", "RMEP", "RRAD", "RULN", "RMET1", "LHUB", "LRIM", "RHUB", "RRIM")
+PASS_TAPER = 0.15   # cycle phases over which a recovery pass (issue 13) blends in and out (raised cosine)
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,11 @@ class SynthConfig:
                                  # speed, wheel_speed * WHEEL_RADIUS (no slip; 7.02 m/s at the default 1226.7 deg/s)
     volume_length: float = 0.0   # m along the travel: markers are seen only inside this capture volume, centred
                                  # where the shoulder is at mid-trial (0: seen everywhere)
+    # issue 13: recovery pass -- the recovering wrist dips into the rim band once a cycle (_recovery_pass)
+    recovery_pass_depth: float = 0.0              # m inside the rim band at the dip's bottom (0 = no dip)
+    recovery_pass_phase: float = 0.3              # cycle phase of the dip's middle (0 = mid-push; the hand
+                                                  # turns against the rolling sense at 0.1-0.5, with it after)
+    recovery_pass_length: float = 0.05            # cycle phases at the bottom (flat); PASS_TAPER either side
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "cycle_time", "pushrim_radius", "upper_arm_length", "forearm_length"):
@@ -103,6 +109,15 @@ class SynthConfig:
         if self.volume_length < 0 or (self.volume_length and not self.overground):
             raise AnalysisError(f"synthetic trial: volume_length must be positive and needs overground=True, got "
                                 f"{self.volume_length!r} with overground={self.overground!r}")
+        reach = self.recovery_pass_length / 2 + PASS_TAPER
+        if self.recovery_pass_depth and not (0.0 < self.recovery_pass_depth <= self.rim_band
+                                             and self.recovery_pass_length >= 0
+                                             and 0.1 - 1e-9 <= self.recovery_pass_phase - reach
+                                             and self.recovery_pass_phase + reach <= 0.9 + 1e-9):
+            raise AnalysisError(f"synthetic trial: a recovery pass needs 0 < recovery_pass_depth <= rim_band "
+                                f"({self.rim_band!r}) and, with its tapers ({PASS_TAPER} each side), to lie within "
+                                f"cycle phases 0.1-0.9, clear of the push: got depth {self.recovery_pass_depth!r}, "
+                                f"phase {self.recovery_pass_phase!r}, length {self.recovery_pass_length!r}")
         if self.long_gap > n - n // 2:
             raise AnalysisError(f"synthetic trial: long_gap of {self.long_gap} frames does not fit in the second "
                                 f"half of {n} frames")
@@ -138,6 +153,7 @@ class SynthTruth:
     plane_e_y: np.ndarray
     config: SynthConfig
     gaps: list[tuple[str, int, int]] = field(default_factory=list)
+    recovery_passes: np.ndarray = field(default_factory=lambda: np.empty((0, 2), int))  # (first, last) frames
 
 
 def _fourier(values: np.ndarray, harmonics: int) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +198,36 @@ def _basis(cfg: SynthConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     rot = rz @ rx
     return rot @ np.array([-1.0, 0, 0]), rot @ np.array([0, 0, 1.0]), rot @ np.array([0, 1.0, 0])
+
+
+def _recovery_pass(cfg: SynthConfig, up: Callable[[np.ndarray], np.ndarray], fore: Callable[[np.ndarray], np.ndarray]
+                   ) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
+    """The motion ``(up, fore)`` with a recovery pass (issue 13): once a cycle, around phase
+    ``recovery_pass_phase``, the wrist's distance to the hub is blended down to pushrim radius +
+    rim_band - ``recovery_pass_depth`` (flat over ``recovery_pass_length`` cycle phases, raised-cosine
+    tapers of :data:`PASS_TAPER`), keeping its angle about the hub; the arm follows by the same
+    two-link inverse kinematics as the designed path. A pass at phase 0.1-0.5 moves against the
+    rolling sense (the recovering hand goes back), one at 0.6-0.9 with it."""
+    lu, lf = cfg.upper_arm_length, cfg.forearm_length
+    hub = cfg.hub_distance * np.array([np.cos(cfg.hub_angle), np.sin(cfg.hub_angle)])
+    target = cfg.pushrim_radius + cfg.rim_band - cfg.recovery_pass_depth
+    half = cfg.recovery_pass_length / 2
+
+    def blended(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tt = np.asarray(tt, float)
+        a, b = up(tt), fore(tt)
+        w = np.stack([lu * np.cos(a) + lf * np.cos(b), lu * np.sin(a) + lf * np.sin(b)], axis=-1) - hub
+        off = np.abs(((tt - cfg.first_contact) / cfg.cycle_time - cfg.recovery_pass_phase + 0.5) % 1.0 - 0.5)
+        x = np.clip((off - half) / PASS_TAPER, 0.0, 1.0)
+        weight = 0.5 * (1 + np.cos(np.pi * x))          # 1 at the bottom, 0 outside the taper
+        r = np.hypot(w[..., 0], w[..., 1])
+        wrist = hub + (w * ((r + weight * (target - r)) / r)[..., None])
+        c = np.hypot(wrist[..., 0], wrist[..., 1])
+        th_up = np.arctan2(wrist[..., 1], wrist[..., 0]) + np.arccos((lu ** 2 + c ** 2 - lf ** 2) / (2 * lu * c))
+        th_fore = np.arctan2(wrist[..., 1] - lu * np.sin(th_up), wrist[..., 0] - lu * np.cos(th_up))
+        return a + np.angle(np.exp(1j * (th_up - a))), b + np.angle(np.exp(1j * (th_fore - b)))
+
+    return (lambda tt: blended(tt)[0]), (lambda tt: blended(tt)[1])
 
 
 def _rim_visits(cfg: SynthConfig, up: Callable[[np.ndarray], np.ndarray], fore: Callable[[np.ndarray], np.ndarray],
@@ -242,7 +288,8 @@ def generate(cfg: SynthConfig = SynthConfig(),
     n = int(round(cfg.duration * cfg.rate))
     t = np.arange(n) / cfg.rate
     s = ((t - cfg.first_contact) / cfg.cycle_time) % 1.0
-    if angles is None:
+    designed = angles is None
+    if designed:
         grid = np.arange(1024) / 1024
         up_d, fo_d = designed_angles(cfg, grid)
         cu, cf = _fourier(up_d, cfg.harmonics), _fourier(fo_d, cfg.harmonics)
@@ -252,7 +299,9 @@ def generate(cfg: SynthConfig = SynthConfig(),
         cycle_phase = lambda tt: ((tt - cfg.first_contact) / cfg.cycle_time) % 1.0
         angles = (lambda tt: _series(*cu, cycle_phase(tt), cfg.cycle_time)[0],
                   lambda tt: _series(*cf, cycle_phase(tt), cfg.cycle_time)[0])
-    else:
+    if cfg.recovery_pass_depth:          # issue 13: not band-limited any more; rates by differences
+        angles = _recovery_pass(cfg, *angles)
+    if cfg.recovery_pass_depth or not designed:
         th_up, th_fo = angles[0](t), angles[1](t)
         w_up, w_fo = np.gradient(th_up, t), np.gradient(th_fo, t)
         highest = float("nan")
@@ -318,13 +367,19 @@ def generate(cfg: SynthConfig = SynthConfig(),
     contact_times, release_times = _rim_visits(cfg, *angles)
     contacts, releases = np.ceil(contact_times * cfg.rate - 1e-9), np.floor(release_times * cfg.rate + 1e-9)
     seen = contacts <= releases                   # a visit between two frames is not on any frame
+    passes = np.zeros(len(contacts), bool)
+    if cfg.recovery_pass_depth:                   # visits of the recovery pass are no pushes
+        mid = ((contact_times + release_times) / 2 - cfg.first_contact) / cfg.cycle_time
+        passes = np.abs((mid - cfg.recovery_pass_phase + 0.5) % 1.0 - 0.5) < cfg.recovery_pass_length / 2 + PASS_TAPER
+    push = seen & ~passes
     truth = SynthTruth(times=t, highest_frequency=highest, shoulder=sh_p, elbow=el_p, wrist=wr_p, hub=hub_p,
                        l5=l5_p, theta_up=th_up, theta_fore=th_fo, omega_up=w_up, omega_fore=w_fo,
                        wheel_angle=wheel_angle, wheel_omega=wheel_omega, forearm_twist=pron,
                        forearm_twist_rate=pron_rate, joint_centres_3d=truth3d,
-                       contacts=contacts[seen].astype(int), releases=releases[seen].astype(int),
-                       contact_times=contact_times[seen], release_times=release_times[seen], plane_origin=origin,
-                       plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps)
+                       contacts=contacts[push].astype(int), releases=releases[push].astype(int),
+                       contact_times=contact_times[push], release_times=release_times[push], plane_origin=origin,
+                       plane_normal=left, plane_e_x=ex, plane_e_y=ey, config=cfg, gaps=gaps,
+                       recovery_passes=np.stack([contacts, releases], -1)[seen & passes].astype(int).reshape(-1, 2))
     return trial, truth
 
 
