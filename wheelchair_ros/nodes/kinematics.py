@@ -211,8 +211,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 self.publish_energies(header0, number0, out.energies, stamp0)
             for kind, _, f in out.events:
                 self.publish_event(kind, out.step - f)
-            if out.cycle is not None:
-                self.publish_cycle(header_of(msg.header), out.cycle, out.step)
+            if out.cycle is not None:         # stamped with the closing contact's frame (confirmed m-1 later)
+                closing = self.recent[-1 - (out.step - out.cycle.next_contact_frame)][0]
+                self.publish_cycle(header_of(closing), out.cycle, out.step)
             self.path.append((out.points[2], msg.plane))          # planar wrist, drawn in its own frame's plane
             if self.stick_every and out.step % self.stick_every == 0:
                 self.publish_stick(msg.header, plane.to_lab(out.points[:4]), plane)
@@ -248,8 +249,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             clinical = clinical_parameters(cp, wheel_speed=self.wheel_speed)
             self.publish(self.pub_cycles, CycleSummary(
                 header=header, cycle_index=max(self.cycle_index - 1, 0), contact_stamp=ns_to_stamp(stamp_at(cp.contact_frame)),
-                release_stamp=ns_to_stamp(stamp_at(cp.release_frame)),
-                next_contact_stamp=ns_to_stamp(stamp_at(cp.next_contact_frame)),
+                release_stamp=ns_to_stamp(stamp_at(cp.release_frame)), next_contact_stamp=header.stamp,
                 parameters=stroke_parameters_msg(clinical, StrokeParameters), notes=list(clinical.notes)),
                 stamp_to_ns(header.stamp))
 
