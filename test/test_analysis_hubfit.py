@@ -201,9 +201,10 @@ def test_a_provisional_centre_outside_the_basin_is_never_a_silent_hub(rim_trial)
     behind = fit_hub(wrist, provisional=hub + [-0.08, 0.0])
     assert behind.success and np.hypot(*(behind.centre - hub)) > 0.05
     assert any("from the curvature mode" in w for w in behind.warnings) and behind.message.startswith("warning:")
-    # 2 cm above: the detector picks the approach to the rim, the rounds diverge -- refused
+    # 2 cm above: the detector picks the approach to the rim, the rounds diverge -- refused (round 2's
+    # touches of the approach last under min_push_frames, so it has no push left to fit)
     above = fit_hub(wrist, provisional=hub + [0.0, 0.02])
-    assert not above.success and above.status is Status.INADMISSIBLE and np.isnan(above.centre).all()
+    assert not above.success and above.status is Status.NOT_CONVERGED and np.isnan(above.centre).all()
     assert "give the hub" in above.message
     # a detector that finds nothing (a push distance no sample reaches)
     none = fit_hub(wrist, detect=lambda w, h: detect_pushes(np.linalg.norm(w - h, axis=1), push_distance=0.05))
