@@ -15,8 +15,8 @@ import numpy as np
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
 from wheelchair_ros.analysis import energies as en
-from wheelchair_ros.analysis.cycles import DEFAULT_TOLERANCE, CycleParameters, PushDetection, cycle_parameters, \
-    detect_pushes
+from wheelchair_ros.analysis.cycles import DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, CycleParameters, \
+    PushDetection, cycle_parameters, detect_pushes, hand_angle
 from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, SpectrumCutoff, filter_zero_lag, \
@@ -48,6 +48,7 @@ class AnalysisOptions:
     max_gap: int = DEFAULT_MAX_GAP
     push_distance: float | None = None
     tolerance: float = DEFAULT_TOLERANCE
+    min_push_frames: int = DEFAULT_MIN_PUSH_FRAMES
     params: en.BodyParameters = en.BodyParameters()
     floor: float = 0.0
     jumps: JumpOptions = JumpOptions()
@@ -169,10 +170,14 @@ def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, message
     return _Prepared(extended, roles, filled, gaps, cutoff, evidence, pos, plane, jumps)
 
 
-def _detector(options: AnalysisOptions):
-    """The push detector on planar wrist and hub paths, with the chain's options."""
-    return lambda wrist, hub: detect_pushes(np.linalg.norm(wrist - hub, axis=-1), push_distance=options.push_distance,
-                                            tolerance=options.tolerance)
+def _detector(options: AnalysisOptions, *, rolling_sense: int = 1):
+    """The push detector (3.1.1 with the sense and duration rules) on planar wrist and hub paths,
+    with the chain's options. ``rolling_sense``: +1 in the sagittal frame (x along
+    horizon_reference, backwards: a forward-rolling wheel turns counterclockwise); -1 in the chair
+    frame's (x forward, z up), where the same wheel turns clockwise."""
+    return lambda wrist, hub: detect_pushes(np.linalg.norm(wrist - hub, axis=-1), phi=hand_angle(wrist, hub),
+                                            push_distance=options.push_distance, tolerance=options.tolerance,
+                                            min_push_frames=options.min_push_frames, rolling_sense=rolling_sense)
 
 
 def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str]):
@@ -188,7 +193,7 @@ def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, mess
     wrist = 0.5 * (pos[:, roles.index[need[0]]] + pos[:, roles.index[need[1]]])
     frame = chair_frame(*(pos[:, roles.index[r]] for r in CHAIR_ROLES), labels=plane_labels(markers, roles, CHAIR_ROLES))
     local = frame.to_chair(wrist)
-    fit = fit_hub(local[:, [0, 2]], detect=_detector(options))
+    fit = fit_hub(local[:, [0, 2]], detect=_detector(options, rolling_sense=-1))
     if not fit.success:
         messages.append(f"hub fit failed: {fit.message}")
         return None, fit
@@ -268,6 +273,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
 
     if can.can(PUSHES):
         pushes = _detector(options)(pts["wrist"], pts["hub"])
+        messages += [m for m in [pushes.rejected_message(trial.first_frame)] if m]
     else:
         pushes = PushDetection(np.array([], int), np.array([], int), float("nan"), float("nan"),
                                message=f"no pushes: {can.not_computed[PUSHES]}")
