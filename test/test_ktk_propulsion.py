@@ -122,3 +122,39 @@ def test_ktk_fitted_hub_and_pushes_equal_the_hand_cycles(ktk):
     print(f"hub fit (6 mm band): {narrow.message}; pushes {len(short.contacts)}, "
           f"{(short.releases - short.contacts + 1).tolist()} frames long")
     assert narrow.success and np.hypot(*(narrow.centre - fit.centre)) < 0.03
+
+
+def test_ktk_through_analyze_with_the_chair_plane_a_fitted_hub_and_no_wheel(tmp_path, capsys):
+    """The whole offline chain as a user runs it (`wheelchair-ros analyze` with the session's marker
+    set, test/data/ktk/markers_ktk_chair.yaml): the note gives the fitted hub and grip radius, the
+    pushes equal the hand cycles counted above without the detector, and no new rule fires
+    except the accommodations this session needs (README's table in the issue note)."""
+    import yaml
+
+    from wheelchair_ros import cli
+
+    markers = TRIAL.parent / "markers_ktk_chair.yaml"
+    rc = cli.main(["analyze", str(TRIAL), "--markers", str(markers), "--push-tolerance", str(GLOVE_TOLERANCE),
+                   "--no-plots", "--out", str(tmp_path)])
+    err = capsys.readouterr()
+    assert rc == 0, err.err
+    notes = [x for x in err.err.splitlines() if x.startswith("note:")]
+    print("\n" + "\n".join(notes) + "\n" + err.out)
+    (hub,) = [x for x in notes if x.startswith("note: hub fitted at")]
+    assert "grip radius" in hub and "18 pushes" in hub and "for a live session: hub: {from: chair" in hub
+    report = yaml.safe_load((tmp_path / "report.yaml").read_text())
+    trial, _ = fill_gaps(read_trial(TRIAL, up_axis="y"))
+    frame = chair_frame(trial.marker("WheelchairRearL"), trial.marker("WheelchairRearR"),
+                        trial.marker("WheelchairFront"))
+    cycles, _ = hand_cycles(frame.sagittal(_hand(trial, "R"))[:, 0])
+    pushes = report["push_detection"]
+    assert len(pushes["contacts"]) == cycles == 18 and not pushes["rejected"]
+    assert "18 pushes, 17 cycles" in err.out
+    fit = report["hub_fit"]
+    assert fit["fixed_point"] and not fit["warnings"] and 0.12 <= fit["grip_radius_m"] <= 0.23   # as above
+    assert fit["position_m"][1] < 0                      # the right wheel: to the chair's right
+    assert report["definitions"]["plane"].startswith("chair") and report["definitions"]["wheel"].startswith("none")
+    assert "wheel angle, speed and energy (parameter 1, 4.5.1)" in report["not_computed"]
+    assert report["computed"] == {"pushes and cycles (3.1.1)": next(iter(report["computed"].values()))}
+    assert not report["jumps_and_swaps"]["jumps"] and not report["jumps_and_swaps"]["swaps"]
+    assert report["accommodations"] == ["6 markers have no valid sample: Probe1, Probe2, Probe3, Probe4, Probe5, Probe6"]

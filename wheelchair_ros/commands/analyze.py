@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -49,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-push-frames", type=whole(2), default=None,
                         help="frames a push spans at least, the hand turning about the hub in the wheel's rolling "
                              "sense (>= 2; default 3, or with --causal the params file's)")
+    parser.add_argument("--push-tolerance", type=finite_positive, default=None, metavar="M",
+                        help="how far above the push distance the tracked point still counts as on the pushrim, m "
+                             "(default 0.006 for the wrist centre; a hand cluster's centre, which rolls on the rim, "
+                             "needs about 0.025)")
     parser.add_argument("--expected-rate", type=finite_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
     parser.add_argument("--athlete", default="athlete_piston",
@@ -84,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
     for note in trial.notes:
         print(f"note: {args.trial}: {note}", file=sys.stderr)
-    pushes = {} if args.min_push_frames is None else {"min_push_frames": args.min_push_frames}
+    pushes = {k: v for k, v in (("min_push_frames", args.min_push_frames), ("tolerance", args.push_tolerance))
+              if v is not None}
     print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
     result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
                                                                   push_distance=args.push_distance,
@@ -132,6 +138,8 @@ def _run_causal(args: argparse.Namespace) -> int:
         overrides["push_distance"] = args.push_distance
     if args.min_push_frames is not None:
         overrides["min_push_frames"] = args.min_push_frames
+    if args.push_tolerance is not None:
+        overrides["tolerance"] = args.push_tolerance
     options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
                else streaming.StreamOptions(**overrides))
     print(f"reading {args.trial}", file=sys.stderr)
@@ -171,4 +179,5 @@ def _summary(c: ClinicalParameters) -> str:
             ("10 Release 1 time", p["release1_time"], "s"))
     head = (f"clinical parameters (median over cycles; wheel speed {c.wheel_speed_definition}: "
             f"{WHEEL_SPEED_MEANING[c.wheel_speed_definition]}):")
-    return head + "\n" + "\n".join(f"  {name:44s} {value:9.3f} {unit}" for name, value, unit in rows)
+    shown = lambda v, unit: f"{v:9.3f} {unit}" if math.isfinite(v) else "unavailable (see the notes)"  # noqa: E731
+    return head + "\n" + "\n".join(f"  {name:44s} {shown(value, unit)}" for name, value, unit in rows)
