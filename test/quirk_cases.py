@@ -88,6 +88,11 @@ def build(name: str, out: Path) -> tuple[Path, Path]:
         _, corrupted, _, _ = synth.label_swap(synth.SynthConfig(duration=8.0))
         io.write_c3d(corrupted, trial_path)
         marker_set(ms)
+    elif name == "recovery_pass":                    # the recovering hand dips to the rim moving backwards
+        trial, _ = synth.generate(synth.SynthConfig(duration=DURATION, recovery_pass_depth=0.006,
+                                                    recovery_pass_phase=0.3, recovery_pass_length=0.1))
+        io.write_c3d(trial, trial_path)
+        marker_set(ms)
     elif name == "overground":
         trial, _ = synth.generate(synth.SynthConfig(duration=DURATION, overground=True, volume_length=16.0))
         io.write_c3d(trial, trial_path)
@@ -98,4 +103,4 @@ def build(name: str, out: Path) -> tuple[Path, Path]:
 
 
 CASES = ("chair_plane_no_trunk", "chair_hub_no_hub_marker", "wheel_cluster", "asset_prefix", "lab_export_trc",
-         "hub_swap", "overground")
+         "hub_swap", "recovery_pass", "overground")
