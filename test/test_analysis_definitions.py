@@ -7,6 +7,8 @@ the thesis's way (trunk plane, hub and rim markers)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import yaml
@@ -186,3 +188,26 @@ def test_a_fitted_hub_is_offline_only(full, tmp_path):
         streaming.analyze_causal(without(trial, "HUB"), ms)
     with pytest.raises(AnalysisError, match="hub: fit is offline only"):
         streaming.StreamingAnalyzer(trial.labels, ms, rate=trial.rate)
+
+
+def test_a_fitted_hub_serves_a_trial_without_hub_markers(tmp_path):
+    """Offline ``hub: fit`` on a trial whose wrist rides the pushrim (synth.rim_riding_angles): the
+    hub comes back where the generator put it in the chair frame, the grip radius is the pushrim's,
+    and the pushes with the fitted hub are the truth's."""
+    cfg = replace(synth.RIM_RIDING, duration=4.0, chair_markers=True)
+    trial, truth = synth.generate(cfg, angles=synth.rim_riding_angles(cfg))
+    ms = marker_set(tmp_path, roles=CHAIR_ROLES, hub="fit")
+    res = pipeline.analyze(without(trial, "HUB"), ms)          # the residual cutoff (10 Hz rounds the joins more)
+    fit = res.fitted_hub
+    assert res.hub_fit.success and fit["fixed_point"] and not fit["warnings"], res.hub_fit.message
+    # the chair layout about the hub is the same as in the default trial (quirk_cases.hub_in_chair):
+    # measured 4.1 mm off in x, 3.1 mm in z (the band's approach and lift-off samples pull the
+    # circle, hubfit's docstring; on the unfiltered path 2.7 mm); 6 mm allowed. Laterally the hub is
+    # put at the wrist's place on the rim, 0.19 m from the mid-plane (the hub itself is at 0.24):
+    # nothing in the plane depends on it
+    x, y, z = fit["position_m"]
+    assert abs(x - HUB_IN_CHAIR[0]) < 0.006 and abs(z - HUB_IN_CHAIR[2]) < 0.006 and abs(y - 0.19) < 0.005
+    assert abs(fit["grip_radius_m"] - cfg.pushrim_radius) < 0.005          # measured +3.3 mm
+    assert np.all(np.abs(res.pushes.contacts - truth.contacts) <= 1) and len(res.pushes.contacts) == len(truth.contacts)
+    (note,) = [m for m in res.messages if m.startswith("hub fitted at")]
+    assert "grip radius" in note and "for a live session: hub: {from: chair, position:" in note
