@@ -207,7 +207,7 @@ def detect_pushes(d: np.ndarray, *, phi: np.ndarray | None = None, push_distance
             open_contact = c
     short = sum(r.reason.startswith("too short") for r in rejected)
     message = f"{len(contacts)} push(es) detected (push distance {dp:.4f} m)" + (
-        f", one still open at frame {open_contact}" if open_contact is not None else "") + (
+        f", one still open from frame index {open_contact} (0-based)" if open_contact is not None else "") + (
         f"; {len(rejected)} candidate(s) rejected ({short} too short, {len(rejected) - short} not in the "
         f"rolling sense)" if rejected else "")
     return PushDetection(np.array(contacts, int), np.array(releases, int), dp, enter, open_contact, message=message,
