@@ -14,14 +14,17 @@ from nodes_io_fixtures import read_bag_messages
 TOL = 1e-9
 
 
-def causal_files(trial, markers, out) -> None:
-    """``wheelchair-ros analyze TRIAL --causal --markers MARKERS --out OUT`` (the real CLI)."""
+def causal_files(trial, markers, out, params=None) -> None:
+    """``wheelchair-ros analyze TRIAL --causal --markers MARKERS [--params-file PARAMS] --out OUT`` (the real CLI)."""
+    extra = ["--params-file", str(params)] if params else []
     done = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "analyze", str(trial), "--causal",
-                           "--markers", str(markers), "--out", str(out)], capture_output=True, text=True, timeout=120)
+                           "--markers", str(markers), "--out", str(out), *extra], capture_output=True, text=True,
+                          timeout=120)
     assert done.returncode == 0, done.stderr
     files = yaml.safe_load((Path(out) / "cycles.yaml").read_text())["files"]     # the run names its files
     assert files["trial"] == str(trial) and files["marker_set"] == str(markers), files
-    assert Path(files["params_file"]).name == "pipeline.yaml" and Path(files["athlete"]).is_file(), files
+    assert Path(files["params_file"]).name == (Path(params).name if params else "pipeline.yaml"), files
+    assert Path(files["athlete"]).is_file(), files
 
 
 def table(path):
@@ -86,8 +89,9 @@ def compare_with_causal(bag, causal, *, min_events: int = 10, min_cycles: int = 
     head, want = table(causal / "energies.csv")
     msgs = read_bag_messages(bag, "/wheelchair/energies", SegmentEnergies)
     assert [int(m.frame_number) for m in msgs] == want[:, 0].astype(int).tolist()
-    got = np.array([[v for i in range(3) for v in (m.potential[i], m.kinetic_translational[i],
-                                                     m.kinetic_rotational[i])] for m in msgs])
+    nan = float("nan")         # without a wheel measurement the node publishes the two arm segments only
+    got = np.array([[v for i in range(3) for v in ((m.potential[i], m.kinetic_translational[i], m.kinetic_rotational[i])
+                                                   if i < len(m.potential) else (nan, nan, nan))] for m in msgs])
     worst["energies"] = assert_close(got, want[:, 1:], "energies")
 
     kinds = {0: "contact", 1: "release", 2: "cycle"}

@@ -49,7 +49,7 @@ FILES: dict[str, str | bytes] = {
     # marker sets and athletes
     "markers_labels7.yaml": MARKERS.replace("LMEP:  {labels: [LMEP]}", "LMEP:  {labels: 7}"),
     "markers_role5.yaml": MARKERS.replace("LMEP:  {labels: [LMEP]}", "LMEP: 5"),
-    "markers_no_lrad.yaml": MARKERS.replace("  LRAD:  {labels: [LRAD]}\n", ""),
+    "markers_no_l5.yaml": MARKERS.replace("  L5:    {labels: [L5, T8]}              # T8 may serve when L5 is not taped\n", ""),
     "markers_nan_ref.yaml": MARKERS.replace("horizon_reference: [-1.0, 0.0, 0.0]", "horizon_reference: [.nan, 0.0, 0.0]"),
     "markers_inf_ref.yaml": MARKERS.replace("horizon_reference: [-1.0, 0.0, 0.0]", "horizon_reference: [-.inf, 0, 0]"),
     "markers_word_ref.yaml": MARKERS.replace("horizon_reference: [-1.0, 0.0, 0.0]", "horizon_reference: [a, b, c]"),
@@ -223,7 +223,7 @@ ROWS: list[tuple] = [
      2, "'segments.upper_arm.mass' = -2.077: must be positive"),
     ("synth-out-under-file", "synth --out {d}/a_file/x --duration 1", 2, "a_file/x"),
     ("analyze-markers-role-5", MSET + "/markers_role5.yaml", 2, "role 'LMEP': expected a label"),
-    ("analyze-markers-no-lrad", MSET + "/markers_no_lrad.yaml", 2, "role 'LRAD' is needed"),
+    ("analyze-markers-no-l5", MSET + "/markers_no_l5.yaml", 2, "role 'L5' is needed by the trunk plane"),
     ("analyze-markers-word-ref", MSET + "/markers_word_ref.yaml", 2, "horizon_reference must be three numbers"),
     ("analyze-markers-scalar-ref", MSET + "/markers_scalar_ref.yaml", 2, "horizon_reference must be three numbers"),
     ("analyze-markers-optional-maybe", MSET + "/markers_maybe.yaml", 2, "optional must be true or false"),

@@ -218,18 +218,20 @@ def test_killed_kinematics_is_restarted_and_its_gap_is_named(tmp_path):
 
 @pytest.mark.timeout(180)
 def test_a_real_recording_replays_completely_and_equals_the_causal_twin(tmp_path):
-    """The Kinetics Toolkit propulsion trial (real C3D, 69.99 Hz, Y up, real occlusions) streamed
-    from the file with a stand-in marker set (cluster markers in the thesis roles: the session has no
-    taped landmarks): every frame reaches the recorder, every stage took in every frame, and every
-    topic equals ``analyze --causal`` on the same file (the rate announced by the source, the up
-    axis and the labels of the marker set applied alike)."""
+    """The Kinetics Toolkit propulsion trial (real C3D, 69.99 Hz, Y up, real occlusions, no trunk,
+    hub or rim marker) streamed from the file with its live marker set (the chair's plane, the hub
+    fixed in the chair frame where the offline analysis fitted it, the glove's centre for the wrist)
+    and its parameters (the glove's push distance and band): every frame reaches the recorder, every
+    stage took in every frame, and every topic equals ``analyze --causal`` on the same file; the live
+    pushes are the 18 of the offline analysis (test_ktk_propulsion.py)."""
     from chain_compare import causal_files, compare_with_causal
 
-    trial = ROOT / "test" / "data" / "ktk" / "kinematics_racing_propulsion.c3d"
-    markers = ROOT / "test" / "data" / "ktk" / "markers_ktk_standin.yaml"
-    causal_files(trial, markers, tmp_path / "causal")
-    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--rate", "5",
-                            "--record", str(tmp_path / "out"),
+    ktk = ROOT / "test" / "data" / "ktk"
+    trial, markers, params = (ktk / "kinematics_racing_propulsion.c3d", ktk / "markers_ktk_live.yaml",
+                              ktk / "pipeline_ktk.yaml")
+    causal_files(trial, markers, tmp_path / "causal", params)
+    rc, text = run_pipeline("--source", f"file:{trial}", "--markers", str(markers), "--params-file", str(params),
+                            "--rate", "5", "--record", str(tmp_path / "out"),
                             "--nodes", "marker_source,filter_projection,kinematics,recorder", timeout=120)
     assert rc == 0, text
     assert "complete: every stage took in every frame" in text, text
@@ -237,4 +239,4 @@ def test_a_real_recording_replays_completely_and_equals_the_causal_twin(tmp_path
     counts = counts_of(tmp_path / "out")
     assert counts["markers/raw"] == counts["sagittal"] == 700, counts
     (bag,) = (tmp_path / "out").iterdir()
-    compare_with_causal(bag, tmp_path / "causal", min_events=10, min_cycles=3)
+    compare_with_causal(bag, tmp_path / "causal", min_events=3 * 17, min_cycles=16)

@@ -215,8 +215,10 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     rates = OFFLINE_TWINS[options.rate_estimate](ang, 1.0 / rate)
     if options.rate_estimate == "central":       # the stream has no centred rate at either end
         rates[[0, -1]] = np.nan
-    kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates,
-                           frame_energies(ang, rates, heights[0], heights[1], options.params))
+    energies = frame_energies(ang, rates, heights[0], heights[1], options.params)
+    if rows[7] is None:           # no wheel measurement: no wheel energy (the node publishes the arm's only)
+        energies[:, 2] = np.nan
+    kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates, energies)
     d = np.hypot(*(wr - hb).T)
     pushes = detect_pushes(d, phi=hand_angle(wr, hb), push_distance=options.push_distance,
                            tolerance=options.tolerance, min_push_frames=options.min_push_frames)
