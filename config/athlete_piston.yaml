@@ -33,7 +33,9 @@ wheel:
   pushrim_radius: 0.186    # NOT Table 4.3's 0.328: solved from Table 9.1 (docs/modelling-choices.md#pushrim-radius)
   attached_to: forearm     # the wrist holds the rim during push (thesis 6.5.2)
   chair_mass: 3.167        # Table 4.3; sets m_rest (hub potential energy only, docs/modelling-choices.md#body-mass)
-  free_deceleration_deg: 72.19  # deg/s^2, the coasting wheel (Eq. 3.1)
+  free_wheel_deceleration_deg_s2: 72.19  # the coasting wheel's constant deceleration (Eq. 3.1): the thesis's
+                           # CompuTrainer roller (3.1.2). Another roller or overground has its own value; the
+                           # model's recovery wheel and the analysis's parameter 1 (eq31) both read this key
   hub:                     # fixed hub relative to the shoulder (thesis 9.1, items 2-3)
     distance: 0.490
     angle_deg: -41.971

@@ -41,7 +41,7 @@ wheel:
   pushrim_radius: 0.186
   attached_to: forearm
   chair_mass: 3.167
-  free_deceleration_deg: 72.19
+  free_wheel_deceleration_deg_s2: 72.19  # Eq. 3.1: the thesis's CompuTrainer roller, as athlete_piston
   hub:                     # ASSUMED: with the trunk at 45 deg the shoulder-hub geometry of thesis
     distance: 0.718326     # 9.1 (0.490 m at -41.971 deg) is recovered
     angle_deg: 2.0634

@@ -3,7 +3,11 @@
 name: thesis_table_3_1
 side: L                 # body side analysed (Table 4.2 is the left side)
 up_axis: z              # lab's vertical axis as recorded (y for Y-up labs); converted to z-up
-horizon_reference: [-1.0, 0.0, 0.0]   # lab direction that horizon angle 0 points along (Eq. 5.2: -x)
+horizon_reference: [-1.0, 0.0, 0.0]
+# lab direction horizon angle 0 points along: BACKWARDS, opposite to where the athlete faces
+# (Eq. 5.2: lab -x, athlete facing +x). Then a forward-rolling wheel turns counterclockwise in the planar
+# frame (positive wheel speed); the other way round every angle is mirrored and `analyze` refuses the trial
+# (docs/modelling-choices.md#planar-frame).
 ignore_label_prefix: false  # true: "BodyL:C7" (OptiTrack asset, Vicon subject prefix) serves a role that lists C7
 # Which markers serve the plane, the hub and the wheel angle (wheelchair_ros.analysis.definitions):
 plane: trunk            # trunk (thesis 5.2) | {from: chair, offset: M} | {from: lab, normal: [x, y, z], offset: M}

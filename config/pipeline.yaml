@@ -75,7 +75,9 @@
     tolerance: 0.006         # [m] band above push_distance that counts as on the pushrim
     min_push_frames: 3       # frames a push spans at least, moving in the rolling sense (>= 2; events come min_push_frames-1 frames late)
     rate_estimate: central   # central (thesis Eq. 4.2/5.7, = offline; rates one frame late) or backward (no wait, first order)
-    wheel_speed: eq31        # clinical parameter 1 on `cycles`: eq31 (cycle mean + Eq. 3.1 roller deceleration) or at_release
+    wheel_speed: eq31        # clinical parameter 1 on `cycles`: eq31 (cycle mean + Eq. 3.1 deceleration) or at_release
+    athlete: athlete_piston.yaml  # athlete/chair file: energies, and eq31's free_wheel_deceleration_deg_s2 (here the
+                             # thesis's roller, 72.19); "" = Tables 4.2-4.3 without a deceleration (eq31 unavailable)
     test_delay_per_frame: 0.0  # [s] tests only: sleep per frame (a slow consumer for the flow-control tests)
     stick_figure_rate: 30.0  # [Hz] MarkerArray rate (0: off)
     wrist_path_frames: 120   # frames of wrist path drawn

@@ -46,11 +46,13 @@ def bag_trial():
 
 def stream_reference(trial, cutoff: float = 10.0, push_distance: float = 0.186):
     """The analysis library's own streaming chain (StreamingAnalyzer) over the same raw frames."""
+    from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.markerset import load_marker_set
     from wheelchair_ros.analysis.streaming import StreamingAnalyzer, StreamOptions
 
+    athlete = BodyParameters.from_config("athlete_piston")       # the kinematics node's `athlete` (pipeline.yaml)
     sa = StreamingAnalyzer(trial.labels, load_marker_set(), rate=trial.rate,
-                           options=StreamOptions(cutoff=cutoff, push_distance=push_distance))
+                           options=StreamOptions(cutoff=cutoff, push_distance=push_distance, params=athlete))
     return [sa.step(trial.positions[k], trial.valid[k]) for k in range(trial.n_frames)]
 
 

@@ -10,13 +10,15 @@ import pytest
 
 from wheelchair_ros.analysis.clinical import (DEFAULT_WHEEL_SPEED, FIELDS, WHEEL_SPEED_DEFINITIONS, ClinicalParameters,
                                               clinical_parameters)
-from wheelchair_ros.analysis.cycles import cycle_parameters
+from wheelchair_ros.analysis.cycles import ROLLER_DECELERATION, cycle_parameters
+from wheelchair_ros.analysis.deceleration import FreeWheelDeceleration
 
 d = math.radians
 RATE = 1000.0                                  # Hz: frame counts read as milliseconds
 CONTACT, RELEASE, R1_END, NEXT = 0, 33, 208, 483
 D, HUB, CONTACT_ANGLE, RELEASE_ANGLE = 0.490, d(-41.971), d(37.711), d(47.265)
 MEAN, AT_RELEASE = d(1226.7), d(1230.0)
+ROLLER = FreeWheelDeceleration(ROLLER_DECELERATION, "thesis 3.1.2", "athlete")   # the CompuTrainer's 72.19 deg/s^2
 
 
 def piston_cycle_1():
@@ -34,7 +36,7 @@ def piston_cycle_1():
     omega = np.full(n, MEAN)
     omega[RELEASE], omega[RELEASE + 1] = AT_RELEASE, 2 * MEAN - AT_RELEASE   # the mean is unchanged
     return cycle_parameters(CONTACT, RELEASE, NEXT, rate=RATE, shoulder=shoulder, wrist=wrist, hub=hub,
-                            theta_up=theta_up, elbow=elbow, wheel_omega=omega)
+                            theta_up=theta_up, elbow=elbow, wheel_omega=omega, free_wheel_deceleration=ROLLER)
 
 
 @pytest.mark.parametrize("definition, speed", [

@@ -14,6 +14,7 @@ import pytest
 
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import cycles, filters, markerset, pipeline, streaming, synth
+from wheelchair_ros.analysis.energies import BodyParameters
 
 NOISE = 0.001
 SKIN = 0.001
@@ -254,7 +255,8 @@ def test_release1_speed_from_the_mean_reproduces_section_91():
     pts = np.zeros((n + 1, 2))
     cp = cycles.cycle_parameters(0, 4, n + 1 - 1, rate=120.0, shoulder=pts, wrist=pts + [0, -0.2],
                                  hub=pts + [0.3, -0.3], theta_up=np.zeros(n + 1),
-                                 elbow=np.pi - 0.1 * np.sin(t / 10.0), wheel_omega=np.full(n + 1, np.deg2rad(1226.7)))
+                                 elbow=np.pi - 0.1 * np.sin(t / 10.0), wheel_omega=np.full(n + 1, np.deg2rad(1226.7)),
+                                 free_wheel_deceleration=BodyParameters.from_config("athlete_piston").free_wheel_deceleration)
     assert np.rad2deg(cp.wheel_speed) == pytest.approx(1226.7)
     assert np.rad2deg(cp.wheel_speed_release_eq31) == pytest.approx(1244.1, abs=0.5)
 

@@ -9,8 +9,11 @@ for the same cycle; :meth:`ClinicalParameters.to_stroke_parameters` gives the so
 Parameter 1 is the wheel speed at the start of Release 1 (9.1). Two definitions, chosen by name:
 
 * ``"eq31"`` (the default, as the thesis does it): the cycle's mean wheel speed advanced by the
-  roller's constant deceleration (3.1.2, Eq. 3.1: 72.19 deg/s^2) over half a cycle,
-  mean + 72.19 deg/s^2 * cycle_time / 2. Piston Cycle 1: 1226.7 deg/s over 0.483 s -> 1244.1 deg/s.
+  free wheel's constant deceleration (3.1.2, Eq. 3.1) over half a cycle, mean + a * cycle_time / 2.
+  On the thesis's roller (a = 72.19 deg/s^2) Piston Cycle 1 gives 1226.7 deg/s over 0.483 s ->
+  1244.1 deg/s. ``a`` is never assumed: it comes from an option, the trial or the athlete/chair file
+  (:mod:`~wheelchair_ros.analysis.deceleration`); without one this form is NaN and the notes say
+  where to give it.
 * ``"at_release"``: the wheel speed measured at the release frame (one noisy sample).
 """
 
@@ -23,7 +26,7 @@ from wheelchair_ros.analysis.cycles import CycleParameters
 
 WHEEL_SPEED_DEFINITIONS = ("eq31", "at_release")
 DEFAULT_WHEEL_SPEED = "eq31"
-WHEEL_SPEED_MEANING = {"eq31": "the cycle's mean speed plus the roller deceleration (Eq. 3.1) over half a cycle",
+WHEEL_SPEED_MEANING = {"eq31": "the cycle's mean speed plus the free-wheel deceleration (Eq. 3.1) over half a cycle",
                        "at_release": "the speed measured at pushrim release"}
 
 

@@ -32,9 +32,11 @@ machine and give the same frames.
 Clinical parameters per cycle (9.1; the thesis read 8-10 off a plot, these are the algorithms):
 
 1. ``wheel_speed`` -- mean wheel angular speed over the cycle (rad/s); the thesis turns it into
-   the Release 1 start speed with the roller's constant deceleration (Eq. 3.1) over half a cycle,
-   ``wheel_speed_release_eq31`` = mean + ROLLER_DECELERATION * cycle_time / 2 (1226.7 deg/s over
-   0.483 s -> 1244.1 deg/s); ``wheel_speed_at_release`` is the measured speed at release;
+   the Release 1 start speed with the free wheel's constant deceleration (Eq. 3.1) over half a
+   cycle, ``wheel_speed_release_eq31`` = mean + deceleration * cycle_time / 2 (on the thesis's
+   roller, ROLLER_DECELERATION: 1226.7 deg/s over 0.483 s -> 1244.1 deg/s). The deceleration is
+   never assumed: without one stated (:mod:`deceleration`) that form is NaN with a note.
+   ``wheel_speed_at_release`` is the measured speed at release;
 2. ``hub_distance`` D and 3. ``hub_angle`` -- shoulder -> hub vector at release (length, horizon
    angle);
 4. ``cycle_time`` contact to next contact; 5. ``recovery_time`` release to next contact;
@@ -55,6 +57,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from wheelchair_ros.analysis import deceleration as dec
 from wheelchair_ros.analysis.angles import horizon_angle, unwrap
 from wheelchair_ros.analysis.errors import AnalysisError
 from wheelchair_ros.results import Result, Status
@@ -62,7 +65,8 @@ from wheelchair_ros.results import Result, Status
 DEFAULT_TOLERANCE = 0.006     # m above the push distance that still counts as on the pushrim
 DEFAULT_HYSTERESIS = 0.002    # m extra before a push ends (no chatter on noise)
 ELBOW_DROP = np.deg2rad(5.0)
-ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, CompuTrainer wheel (3.1.2, Eq. 3.1)
+ROLLER_DECELERATION = np.deg2rad(72.19)   # rad/s^2, the thesis's CompuTrainer roller (3.1.2, Eq. 3.1): a reference
+                                          # value for tests, never a default (config/athlete_piston.yaml states it)
 STREAM_CYCLE_LIMIT = 4.0      # s: the longest cycle a stream buffers (a longer one is dropped)
 DEFAULT_MIN_PUSH_FRAMES = 3   # frames a push spans at least (issue 13; pushes at 70-120 Hz: 4-8)
 
@@ -327,22 +331,31 @@ class CycleParameters:
 
 def cycle_parameters(contact: int, release: int, next_contact: int, *, rate: float, shoulder: np.ndarray,
                      wrist: np.ndarray, hub: np.ndarray, theta_up: np.ndarray, elbow: np.ndarray,
-                     wheel_omega: np.ndarray | None = None) -> CycleParameters:
+                     wheel_omega: np.ndarray | None = None,
+                     free_wheel_deceleration: dec.FreeWheelDeceleration | None = None) -> CycleParameters:
     """The ten parameters for the cycle [contact, next_contact) from planar trajectories.
 
     The three frame indices are positional, the rest keyword-only: ``rate`` (Hz);
     ``shoulder``, ``wrist``, ``hub`` are (n, 2) planar points of the whole trial (or of a buffer
     that holds the cycle), ``theta_up`` the upper-arm horizon angle, ``elbow`` the elbow angle
-    (Eq. 5.3), ``wheel_omega`` the signed wheel speed (rad/s) or None when no rim marker exists.
+    (Eq. 5.3), ``wheel_omega`` the signed wheel speed (rad/s) or None when no rim marker exists,
+    ``free_wheel_deceleration`` the Eq. 3.1 deceleration with its source (None: not stated, the
+    Eq. 3.1 form is NaN with a note saying where to state it).
     """
     notes = []
     sh_hub = hub[release] - shoulder[release]
     if wheel_omega is None:
-        speed = speed_rel = float("nan")
+        speed = speed_rel = eq31 = float("nan")
         notes.append("wheel speed unavailable (no rim marker)")
     else:
         speed = float(np.nanmean(np.abs(wheel_omega[contact:next_contact])))
         speed_rel = float(abs(wheel_omega[release]))
+        if free_wheel_deceleration is None:
+            eq31 = float("nan")
+            notes.append(dec.UNAVAILABLE)
+        else:
+            eq31 = speed + free_wheel_deceleration.value * (next_contact - contact) / rate / 2
+            notes.append(free_wheel_deceleration.note)
     half = release + max(1, (next_contact - release) // 2)
     seg = elbow[release:half]
     if not np.isfinite(seg).any():
@@ -360,8 +373,7 @@ def cycle_parameters(contact: int, release: int, next_contact: int, *, rate: flo
             notes.append("elbow never left its Release 1 plateau; Release 1 taken as the whole recovery")
     return CycleParameters(
         contact_frame=int(contact), release_frame=int(release), next_contact_frame=int(next_contact),
-        wheel_speed=speed, wheel_speed_release_eq31=speed + ROLLER_DECELERATION * (next_contact - contact) / rate / 2,
-        wheel_speed_at_release=speed_rel,
+        wheel_speed=speed, wheel_speed_release_eq31=eq31, wheel_speed_at_release=speed_rel,
         hub_distance=float(np.hypot(*sh_hub)), hub_angle=float(np.arctan2(sh_hub[1], sh_hub[0])),
         cycle_time=(next_contact - contact) / rate, recovery_time=(next_contact - release) / rate,
         wheel_contact_angle=float(horizon_angle(wrist[contact], hub[contact])),
@@ -395,11 +407,13 @@ class CycleCollector:
     back by that before :func:`cycle_parameters` reads them. Contacts arrive up to ``delay``
     frames after their frame (``min_push_frames - 1``: :class:`OnlineCycleDetector` confirms a push
     then), so the rows are kept from the contact frame on. A cycle longer than ``max_frames`` is
-    dropped.
+    dropped. ``free_wheel_deceleration``: as for :func:`cycle_parameters`.
     """
 
-    def __init__(self, rate: float, max_frames: int, rate_lag: int = 1, delay: int = 0):
+    def __init__(self, rate: float, max_frames: int, rate_lag: int = 1, delay: int = 0,
+                 free_wheel_deceleration: dec.FreeWheelDeceleration | None = None):
         self.rate, self.max_frames, self.rate_lag = rate, max_frames, rate_lag
+        self.free_wheel_deceleration = free_wheel_deceleration
         self._rows: deque[tuple] = deque(maxlen=max_frames + delay + 1)
         self.frame = -1                      # frame index of the last row
         self._contact: int | None = None
@@ -432,5 +446,6 @@ class CycleCollector:
         has_wheel = np.isfinite(omega).any()
         c, r, n = 0, self._release - self._contact, next_contact - self._contact
         cp = cycle_parameters(c, r, n, rate=self.rate, shoulder=sh, wrist=wr, hub=hub, theta_up=th_up, elbow=elbow,
-                              wheel_omega=omega if has_wheel else None)
+                              wheel_omega=omega if has_wheel else None,
+                              free_wheel_deceleration=self.free_wheel_deceleration)
         return replace(cp, contact_frame=self._contact, release_frame=self._release, next_contact_frame=next_contact)

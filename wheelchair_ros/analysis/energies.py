@@ -14,9 +14,10 @@ import numpy as np
 
 from wheelchair_ros.analysis import angles3d
 from wheelchair_ros.analysis.angles import unwrap
+from wheelchair_ros.analysis.deceleration import FreeWheelDeceleration
 from wheelchair_ros.analysis.derivatives import central_difference
 from wheelchair_ros.analysis.errors import AnalysisError
-from wheelchair_ros.model.config import BodyConfig, load_config
+from wheelchair_ros.model.config import FREE_DECELERATION_KEY, BodyConfig, load_config
 from wheelchair_ros.model.frustum import frustum_inertia
 
 G = 9.81
@@ -39,7 +40,8 @@ class SegmentParameters:
 
 @dataclass(frozen=True)
 class BodyParameters:
-    """Athlete and chair parameters: Tables 4.2 and 4.3 (left side) and 76.9 kg body mass."""
+    """Athlete and chair parameters: Tables 4.2 and 4.3 (left side) and 76.9 kg body mass; the
+    free-wheel deceleration (Eq. 3.1) only when an athlete/chair file states it (:mod:`deceleration`)."""
 
     upper_arm: SegmentParameters = SegmentParameters(2.077, 0.275, 0.120, 0.054, 0.042)
     forearm: SegmentParameters = SegmentParameters(1.692, 0.253, 0.109, 0.038, 0.029)
@@ -48,6 +50,7 @@ class BodyParameters:
     body_mass: float = 76.9
     chair_mass: float = 3.167
     g: float = G
+    free_wheel_deceleration: FreeWheelDeceleration | None = None   # Eq. 3.1: only when stated (deceleration.py)
 
     @classmethod
     def from_config(cls, config: BodyConfig | str) -> BodyParameters:
@@ -71,8 +74,10 @@ class BodyParameters:
         w = cfg.wheel
         rest = 2.0 * (w.hub_mass - w.mass)
         chair = rest - cfg.body_mass + 2.0 * (sum(seg.mass for seg in cfg.segments) + w.mass)
+        decel = (FreeWheelDeceleration(w.free_deceleration, f"{cfg.source or cfg.name} (wheel.{FREE_DECELERATION_KEY})",
+                                       "athlete") if w.free_deceleration_stated else None)
         return cls(upper_arm=arm[0], forearm=arm[1], wheel_mass=w.mass, wheel_radius=w.radius,
-                   body_mass=cfg.body_mass, chair_mass=chair, g=cfg.gravity)
+                   body_mass=cfg.body_mass, chair_mass=chair, g=cfg.gravity, free_wheel_deceleration=decel)
 
     @property
     def rest_mass(self) -> float:

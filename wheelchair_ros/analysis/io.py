@@ -33,10 +33,12 @@ import struct
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from wheelchair_ros.analysis.deceleration import KEY as DECELERATION_KEY
 from wheelchair_ros.analysis.errors import C3DReadError, FrameRateMismatchError, TrialFormatError
 from wheelchair_ros.analysis.trial import Trial
 from wheelchair_ros.analysis.normalise import to_z_up
@@ -394,7 +396,8 @@ def write_trc(trial: Trial, path: str | os.PathLike) -> None:
 def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float | None = None) -> Trial:
     """Read the project's CSV layout.
 
-    Optional leading comment lines ``# rate: 120``, ``# units: mm``, ``# first_frame: 1``; then a
+    Optional leading comment lines ``# rate: 120``, ``# units: mm``, ``# first_frame: 1``,
+    ``# free_wheel_deceleration_deg_s2: 72.19`` (kept in ``Trial.meta``: :mod:`deceleration`); then a
     header ``frame,time,<label>_x,<label>_y,<label>_z,...``; empty fields are missing samples. The
     rate comes from the comment or, failing that, from the time column; when both exist they must
     agree.
@@ -453,8 +456,9 @@ def read_csv(path: str | os.PathLike, up_axis: str = "z", expected_rate: float |
         _check_rate_against_times(path, rate, data[:, 1])
     first = int(meta.get("first_frame", data[0, 0] if np.isfinite(data[0, 0]) else 1))
     raw = data[:, 2:].reshape(len(data), len(labels), 3)
-    return _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate, tuple(notes),
-                   units_field="'# units:' line")
+    trial = _finish(path, labels, rate, raw, meta.get("units", "m"), first, up_axis, expected_rate, tuple(notes),
+                    units_field="'# units:' line")
+    return replace(trial, meta={DECELERATION_KEY: meta[DECELERATION_KEY]}) if DECELERATION_KEY in meta else trial
 
 
 def _incomplete_markers(cols: list[str]) -> str:
@@ -481,6 +485,8 @@ def write_csv(trial: Trial, path: str | os.PathLike) -> None:
     """Write a trial in the project's CSV layout (metres; invalid samples as empty fields)."""
     with open(path, "w", newline="") as fh:
         fh.write(f"# rate: {rate_text(trial.rate)}\n# units: m\n# first_frame: {trial.first_frame}\n")
+        if DECELERATION_KEY in trial.meta:
+            fh.write(f"# {DECELERATION_KEY}: {trial.meta[DECELERATION_KEY]}\n")
         w = csv.writer(fh)
         w.writerow(["frame", "time"] + [f"{x}_{a}" for x in trial.labels for a in "xyz"])
         for f in range(trial.n_frames):

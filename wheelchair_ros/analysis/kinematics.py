@@ -11,6 +11,8 @@ topic carries). Per frame:
 * Table 5.1 energies of upper arm and forearm and the wheel's (4.5.1, Eq. 5.6) at the rated frame;
 * contact / release / cycle events (:class:`~wheelchair_ros.analysis.cycles.OnlineCycleDetector`,
   3.1.1) and the parameters of each closed cycle (:class:`~wheelchair_ros.analysis.cycles.CycleCollector`).
+* the sign convention (:class:`~wheelchair_ros.analysis.signs.StreamCheck`): a wheel that does not
+  roll forward in the planar frame gives the frame's ``problem``, once.
 
 Angles, rates and energies of a frame run as one compiled kernel
 (:func:`~wheelchair_ros.analysis.fastframe.kinematics_frame`); ``fast=False`` runs the numpy form
@@ -34,6 +36,7 @@ from wheelchair_ros.analysis.cycles import (DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOL
 from wheelchair_ros.analysis.derivatives import STREAMING_DIFFERENCES, central_difference
 from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
 from wheelchair_ros.analysis.projection import Plane
+from wheelchair_ros.analysis.signs import StreamCheck
 
 KINEMATIC_ROLES = ("TUB", "LEP", "MEP", "RAD", "ULN", "HUB", "L5", "RIM")   # rows the stage reads
 SEGMENTS = ("upper_arm", "forearm", "wheel")
@@ -123,6 +126,7 @@ class KinematicsFrame(NamedTuple):
     energies: np.ndarray | None
     events: list[tuple[str, float, int]]
     cycle: CycleParameters | None
+    problem: str | None = None       # the sign convention broken (signs.StreamCheck), given once
 
 
 class KinematicsStream:
@@ -146,7 +150,8 @@ class KinematicsStream:
         self.lag = STREAMING_DIFFERENCES[rate_estimate].lag
         self.detector = OnlineCycleDetector(push_distance, tolerance, min_push_frames=min_push_frames)
         self.cycles = CycleCollector(rate, buffer_frames or int(STREAM_CYCLE_LIMIT * rate), self.lag,
-                                     delay=min_push_frames - 1)
+                                     delay=min_push_frames - 1, free_wheel_deceleration=params.free_wheel_deceleration)
+        self.signs = StreamCheck(markers, rate)
         self.frame = -1
         self.fast = fast
         self._constants = energy_constants(params)
@@ -176,7 +181,11 @@ class KinematicsStream:
         omega = float(rates[2]) if rates is not None and self.has_wheel else math.nan
         a = ang.tolist()
         cycle = self.cycles.add((sh, wr, hub, a[0], a[4], omega), events)
-        return KinematicsFrame(self.frame, ang, pts, d, rated, rates, energies, events, cycle)
+        due = self.signs.add(omega)
+        if self.signs.first_hub is None:
+            self.signs.hub(plane.to_lab(pts[3]))
+        problem = self.signs.decide(plane.to_lab(pts[3]), plane.e_x) if due else None
+        return KinematicsFrame(self.frame, ang, pts, d, rated, rates, energies, events, cycle, problem)
 
     def _numpy(self, xy: np.ndarray, valid: np.ndarray, out_of_plane: np.ndarray, plane: Plane):
         xy8 = np.where(((self.rows >= 0) & valid[self.rows])[:, None], xy[self.rows], np.nan)

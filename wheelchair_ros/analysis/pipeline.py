@@ -8,12 +8,14 @@ where the two differ by design.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from wheelchair_ros.analysis import angles as a2
 from wheelchair_ros.analysis import angles3d as a3
+from wheelchair_ros.analysis import deceleration, signs
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.cycles import DEFAULT_MIN_PUSH_FRAMES, DEFAULT_TOLERANCE, CycleParameters, \
     PushDetection, cycle_parameters, detect_pushes, hand_angle
@@ -234,6 +236,11 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
         ang["wheel_angle"] = a2.unwrap(a2.wheel_rotation_angle(hub3, rim3, axis, plane.e_x, plane.e_y))
         wheel_omega = central_difference(ang["wheel_angle"], dt)
         ang["wheel_omega"] = wheel_omega
+    chair = [pos[:, roles.index[r]] for r in CHAIR_ROLES if roles.has(r)]
+    forward = chair_frame(*chair, labels=plane_labels(markers, roles, CHAIR_ROLES)).e_x if len(chair) == 3 else None
+    signs.check_rolling_sense(markers, wheel=signs.wheel_sense(wheel_omega),
+                              forward_cos=math.nan if forward is None else signs.forward_along_e_x(forward, plane.e_x),
+                              travel=signs.travel_along_e_x(hub3, plane.e_x))
 
     joint3d = {}
     if can.can(ELBOW_3D):
@@ -277,8 +284,10 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     else:
         pushes = PushDetection(np.array([], int), np.array([], int), float("nan"), float("nan"),
                                message=f"no pushes: {can.not_computed[PUSHES]}")
+    decel = deceleration.resolve(trial, options.params.free_wheel_deceleration)
     cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
-                               theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega)
+                               theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega,
+                               free_wheel_deceleration=decel)
               for c, r, n in zip(pushes.contacts[:-1], pushes.releases[:-1], pushes.contacts[1:])]
     fitted = None
     if hub is not None:

@@ -4,7 +4,8 @@ The plane passes through TubMid (the mean of the two tubercle markers), C7 and L
 (C7 - TubMid) x (L5 - TubMid), oriented here toward the athlete's left (toward LTUB - RTUB).
 Planar coordinates use an in-plane basis: ``e_y`` is the lab vertical with its normal component
 removed, ``e_x`` is perpendicular to it in the plane on the side of ``horizon_reference`` (the lab
-direction horizon angle 0 points along; Eq. 5.2 measures from the lab's -x axis). With an
+direction horizon angle 0 points along, backwards: Eq. 5.2 measures from the lab's -x axis with the
+athlete facing +x; the sign convention and its check: :mod:`signs`). With an
 untilted plane (normal along the lab y axis) angles in this basis equal Eq. 5.2 exactly; with a
 tilted plane they stay true in-plane angles where Eq. 5.2 would mix in the tilt.
 
@@ -100,7 +101,7 @@ def check_reference_alignment(along: np.ndarray | float, horizon_reference: np.n
         raise AnalysisError(f"horizon_reference {ref} is {np.degrees(np.arccos(worst)):.1f} deg from "
                             f"the sagittal plane's horizontal, so it cannot tell forward from backward (at most "
                             f"{np.degrees(np.arccos(MIN_REFERENCE_ALIGNMENT)):.0f} deg): set horizon_reference in the "
-                            f"marker set to the lab direction the athlete faces or its opposite")
+                            f"marker set to the lab direction opposite to the one the athlete faces (Eq. 5.2)")
 
 
 def project(points: np.ndarray, plane: SagittalPlane) -> np.ndarray:

@@ -17,6 +17,9 @@ difference is by design, and :func:`analyze_causal` reproduces the live one over
 * the wheel angle turns about the sagittal normal; offline about the wheel's fitted axle (camber);
 * a cycle longer than ``cycles.STREAM_CYCLE_LIMIT`` (4 s) is dropped live (the stream buffers one
   cycle); offline keeps it.
+* the sign convention (:mod:`signs`) is judged every ``signs.DECISION_TIME`` of stream live and in
+  the twin, on the whole trial offline; a trial that breaks it stops the twin and the offline chain
+  with the error, while the kinematics node reports it once and keeps running.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from wheelchair_ros.analysis import deceleration, signs
 from wheelchair_ros.analysis import energies as en
 from wheelchair_ros.analysis.availability import Availability, availability, availability_messages, definitions_used
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS
@@ -60,7 +64,9 @@ class StreamOptions:
     ``rate`` (Hz) is only a check: 0 takes the source's; another value must agree with it within
     0.1 %. ``push_distance`` (m) is the wrist-hub distance on the pushrim (the stream cannot
     estimate it); ``min_push_frames`` the frames a push spans at least (:mod:`cycles`);
-    ``wheel_speed`` the definition of clinical parameter 1 (:mod:`clinical`).
+    ``wheel_speed`` the definition of clinical parameter 1 (:mod:`clinical`); ``params`` the athlete
+    and chair (the kinematics node's ``athlete`` file), with the free-wheel deceleration of
+    parameter 1's Eq. 3.1 form when that file states it.
     """
 
     rate: float = 0.0
@@ -90,6 +96,7 @@ class StreamOptions:
     def from_params_file(cls, path: str | Path, **overrides) -> StreamOptions:
         """The options the nodes take from a ROS parameters file (``/**/filter_projection`` and
         ``/**/kinematics`` sections); ``overrides`` win."""
+        from wheelchair_ros.errors import WheelchairError
         from wheelchair_ros.yamlsafe import YamlError, read_yaml
 
         try:
@@ -123,6 +130,11 @@ class StreamOptions:
                   "min_push_frames": number(int, km, "min_push_frames", DEFAULT_MIN_PUSH_FRAMES),
                   "rate_estimate": str(km.get("rate_estimate", "central")),
                   "wheel_speed": str(km.get("wheel_speed", DEFAULT_WHEEL_SPEED))}
+        if km.get("athlete"):          # the athlete/chair file: energies and the Eq. 3.1 deceleration
+            try:
+                values["params"] = en.BodyParameters.from_config(str(km["athlete"]))
+            except WheelchairError as exc:
+                raise AnalysisError(f"parameters file {path}: athlete = {km['athlete']!r}: {exc}") from None
         values.update(overrides)
         return cls(**values)
 
@@ -221,11 +233,20 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     pushes = detect_pushes(d, phi=hand_angle(wr, hb), push_distance=options.push_distance,
                            tolerance=options.tolerance, min_push_frames=options.min_push_frames)
     wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
+    lag = STREAMING_DIFFERENCES[options.rate_estimate].lag
+    seen = np.full(trial.n_frames, np.nan)       # the wheel speed the stream has at each frame
+    if wheel is not None:
+        seen[lag:] = wheel[:trial.n_frames - lag]
+    problem = signs.stream_problem(markers, rate, seen, plane.origin + hb[:, :1] * plane.e_x + hb[:, 1:] * plane.e_y,
+                                   plane.e_x)
+    if problem:
+        raise signs.RollingSenseError(problem)
     nexts = list(pushes.contacts[1:]) + ([] if pushes.open_contact is None else [pushes.open_contact])
     longest = int(STREAM_CYCLE_LIMIT * rate)
     spans = list(zip(pushes.contacts, pushes.releases, nexts))
+    decel = deceleration.resolve(trial, options.params.free_wheel_deceleration)
     cycles = [cycle_parameters(c, r, n, rate=rate, shoulder=sh, wrist=wr, hub=hb, theta_up=ang[:, 0], elbow=ang[:, 4],
-                               wheel_omega=wheel)
+                               wheel_omega=wheel, free_wheel_deceleration=decel)
               for c, r, n in spans if n - c <= longest]
     can = availability(markers, roles)
     messages = availability_messages(can, roles) + list(jumps.messages) + (

@@ -22,9 +22,12 @@ cutoff.png, pushes.png). Prints the median clinical
 parameters; progress and notes go to stderr.
 
 Parameter 1, the wheel speed at the start of Release 1, has two definitions (--wheel-speed):
-  eq31        the cycle's mean speed plus the roller deceleration (Eq. 3.1) over half a cycle, as
-              the thesis does (9.1: 1226.7 deg/s over 0.483 s -> 1244.1 deg/s); the default, also
-              of the kinematics node's cycles topic
+  eq31        the cycle's mean speed plus the free wheel's constant deceleration (Eq. 3.1) over half
+              a cycle, as the thesis does (9.1: 1226.7 deg/s over 0.483 s -> 1244.1 deg/s on its
+              roller, 72.19 deg/s^2); the default, also of the kinematics node's cycles topic. The
+              deceleration comes from --set free_wheel_deceleration_deg_s2=X, else the trial (a CSV's
+              '# free_wheel_deceleration_deg_s2: X' line), else the --athlete file's
+              wheel.free_wheel_deceleration_deg_s2; without one eq31 is unavailable
   at_release  the speed measured at pushrim release"""
 
 
@@ -63,6 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wheel-speed", choices=WHEEL_SPEED_DEFINITIONS, default=None,
                         help=f"definition of the wheel speed at Release 1 start (see above; default "
                              f"{DEFAULT_WHEEL_SPEED}, or with --causal the params file's)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a value of the --athlete file: free_wheel_deceleration_deg_s2=X (deg/s^2, "
+                             "Eq. 3.1; see above)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--causal", action="store_true",
                         help="run the live chain's causal twin instead (hold/bridge gaps, causal filter, the "
@@ -74,7 +80,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
-    from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
     from wheelchair_ros.errors import OptionError
 
@@ -84,11 +89,12 @@ def run(args: argparse.Namespace) -> int:
     if args.params_file:
         raise OptionError("--params-file", args.params_file, "goes with --causal")
     ms = markerset.load_marker_set(args.markers)
-    params = BodyParameters.from_config(args.athlete)
+    params = athlete_parameters(args)
     print(f"reading {args.trial}", file=sys.stderr)
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
     for note in trial.notes:
         print(f"note: {args.trial}: {note}", file=sys.stderr)
+    _deceleration_note(trial, params, args.wheel_speed)
     pushes = {k: v for k, v in (("min_push_frames", args.min_push_frames), ("tolerance", args.push_tolerance))
               if v is not None}
     print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
@@ -111,6 +117,36 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def athlete_parameters(args: argparse.Namespace):
+    """The --athlete file's :class:`BodyParameters`, with ``--set free_wheel_deceleration_deg_s2=X``
+    (the only value --set overrides) in force."""
+    from dataclasses import replace
+
+    from wheelchair_ros.analysis.deceleration import KEY, FreeWheelDeceleration
+    from wheelchair_ros.analysis.energies import BodyParameters
+    from wheelchair_ros.commands.solve import parse_overrides
+    from wheelchair_ros.errors import OptionError
+
+    overrides = parse_overrides(args.set)
+    unknown = sorted(set(overrides) - {KEY})
+    if unknown:
+        raise OptionError("--set", unknown[0], f"not a value analyze takes; known: {KEY}")
+    params = BodyParameters.from_config(args.athlete)
+    if KEY in overrides:
+        value = FreeWheelDeceleration.from_text(overrides[KEY], source=f"--set {KEY}", origin="option")
+        params = replace(params, free_wheel_deceleration=value)
+    return params
+
+
+def _deceleration_note(trial, params, wheel_speed: str | None) -> None:
+    """One stderr note: where parameter 1's Eq. 3.1 deceleration comes from, or that it is unavailable."""
+    from wheelchair_ros.analysis import deceleration
+
+    if (wheel_speed or DEFAULT_WHEEL_SPEED) == "eq31":
+        found = deceleration.resolve(trial, params.free_wheel_deceleration)
+        print(f"note: parameter 1: {found.note if found else deceleration.UNAVAILABLE}", file=sys.stderr)
+
+
 def used_files(trial, markers, athlete: str, params_file: str | None = None) -> dict[str, str]:
     """What -> path of every file a result was made from (report.yaml, files.yaml)."""
     from wheelchair_ros.model.config import config_path
@@ -125,13 +161,12 @@ def _run_causal(args: argparse.Namespace) -> int:
     """The causal twin (``--causal``): the nodes' settings, per-topic files."""
     from wheelchair_ros.analysis import io, markerset, streaming
     from wheelchair_ros.analysis.clinical import clinical_parameters
-    from wheelchair_ros.analysis.energies import BodyParameters
     from wheelchair_ros.analysis.report.causal import write_causal
     from wheelchair_ros.launch import default_params_file
 
     ms = markerset.load_marker_set(args.markers)
     params_file = args.params_file or default_params_file()
-    overrides = {"params": BodyParameters.from_config(args.athlete)}
+    overrides = {"params": athlete_parameters(args)}
     if args.wheel_speed:
         overrides["wheel_speed"] = args.wheel_speed
     if args.push_distance is not None:
@@ -146,6 +181,7 @@ def _run_causal(args: argparse.Namespace) -> int:
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
     for note in trial.notes:
         print(f"note: {args.trial}: {note}", file=sys.stderr)
+    _deceleration_note(trial, options.params, options.wheel_speed)
     print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
           f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
     result = streaming.analyze_causal(trial, ms, options)

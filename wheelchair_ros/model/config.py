@@ -8,7 +8,8 @@ distance from the proximal end (``com``, m) or as a fraction of the length (``co
 root segment says which of its ends is the model origin (``origin_end``: proximal or distal). The
 wheel is a uniform disk with its own wheel radius (inertia, distance travelled) and pushrim
 radius (the push chain), attached during push to the distal end of ``attached_to``. Angles in the
-file are degrees (keys ending in ``_deg``); everything the loader returns is SI, radians.
+file are degrees (keys ending in ``_deg``; the wheel's ``free_wheel_deceleration_deg_s2`` is in
+deg/s^2); everything the loader returns is SI, radians.
 
 Files are read through :mod:`wheelchair_ros.yamlsafe` (size, depth and alias bounds); every
 problem raises :class:`~wheelchair_ros.model.errors.ConfigError` naming the file. A
@@ -24,6 +25,10 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from wheelchair_ros.model.errors import ConfigError, InvalidParameterError, UnknownSegmentError
+
+FREE_DECELERATION_KEY = "free_wheel_deceleration_deg_s2"
+"""The wheel's key for the coasting wheel's constant deceleration (deg/s^2, Eq. 3.1), read by the model
+and the analysis alike."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +62,10 @@ class WheelSpec:
 
     ``hub_mass`` is m_wh + m_rest / 2; ``hub_distance`` / ``hub_angle`` place the fixed hub relative
     to the model origin (D and theta_hub of 6.5.2); ``free_deceleration`` (rad/s^2) is the
-    coasting wheel's constant deceleration (Eq. 3.1).
+    coasting wheel's constant deceleration (Eq. 3.1), the file's ``free_wheel_deceleration_deg_s2``;
+    a file that does not state it gives 0 here (no rolling resistance in the model) and
+    ``free_deceleration_stated`` False, so the analysis reports parameter 1's Eq. 3.1 form
+    unavailable instead of assuming a value (:mod:`wheelchair_ros.analysis.deceleration`).
     """
 
     mass: float
@@ -68,6 +76,7 @@ class WheelSpec:
     hub_distance: float
     hub_angle: float
     free_deceleration: float
+    free_deceleration_stated: bool = True
 
 
 @dataclass(frozen=True)
@@ -226,6 +235,8 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system", source: 
         attached = str(w.get("attached_to", segments[-1].name))
         if attached not in names:
             raise UnknownSegmentError(attached, names)
+        if "free_deceleration_deg" in w:
+            raise ConfigError(f"wheel.free_deceleration_deg: renamed {FREE_DECELERATION_KEY} (deg/s^2, Eq. 3.1)")
         mass = _number("wheel", w, "mass")
         hub = _mapping("wheel.hub", w.get("hub") or {})
         seg_total = sum(s.mass for s in segments) + mass
@@ -244,8 +255,9 @@ def parse_config(data: Mapping[str, Any], default_name: str = "system", source: 
             pushrim_radius=_number("wheel", w, "pushrim_radius"), hub_mass=mass + 0.5 * rest,
             attached_to=attached, hub_distance=_number("wheel.hub", hub, "distance"),
             hub_angle=math.radians(_number("wheel.hub", hub, "angle_deg", sign="any")),
-            free_deceleration=math.radians(_number("wheel", w, "free_deceleration_deg",
-                                                   sign="nonnegative", default=0.0)))
+            free_deceleration=math.radians(_number("wheel", w, FREE_DECELERATION_KEY,
+                                                   sign="nonnegative", default=0.0)),
+            free_deceleration_stated=FREE_DECELERATION_KEY in w)
     ranges = []
     if not isinstance(data.get("joint_ranges") or [], list):
         raise ConfigError(f"joint_ranges: expected a list of ranges, got {type(data['joint_ranges']).__name__}")

@@ -117,12 +117,34 @@ class SampledTrajectory:
         if bad.size:
             raise StrokeParameterError("trajectory", str(path), f"data row {bad[0] + 1} is not finite: "
                                        f"{rows[bad[0] + 1]!r}")
-        return cls(data[:, 0], np.radians(data[:, 1:4]), float(release_time))
+        traj = cls(data[:, 0], np.radians(data[:, 1:4]), float(release_time))
+        check_wheel_turns_forward(traj, str(path))
+        return traj
 
     def to_csv(self, path: str | pathlib.Path) -> None:
         header = f"# release_time_s: {self.release_time!r}\nt_s,upper_arm_deg,forearm_deg,wheel_deg"
         np.savetxt(path, np.column_stack([self.t, np.degrees(self.theta)]), delimiter=",", header=header,
                    comments="", fmt="%.17g")
+
+
+def check_wheel_turns_forward(traj: SampledTrajectory, source: str = "trajectory") -> None:
+    """Refuse a cycle whose wheel angle does not increase from contact to the next contact
+    (:class:`StrokeParameterError` naming the wheel column and the likely cause).
+
+    In the planar frame a forward-rolling wheel turns counterclockwise (docs/modelling-choices.md#planar-frame):
+    the distance, the cost per metre and the rolling-resistance dissipation all scale with that
+    turn, so a cycle turning the other way would give them negative. The usual cause is a cycle
+    analysed with the marker set's ``horizon_reference`` along the athlete's facing direction,
+    which mirrors every angle (theta -> 180 deg - theta). ``source`` names the trajectory (its file)."""
+    turn = math.degrees(traj.theta[-1, 2] - traj.theta[0, 2])
+    if not turn > 0:
+        raise StrokeParameterError(
+            f"{source} wheel_deg", f"{math.degrees(traj.theta[0, 2]):.2f} -> {math.degrees(traj.theta[-1, 2]):.2f}",
+            f"the wheel turns {turn:.1f} deg over the cycle, so its distance would be {turn:.1f} deg x the wheel "
+            f"radius, negative; a forward-rolling wheel turns counterclockwise (its angle increases) when the "
+            f"marker set's horizon_reference points backwards, opposite to the athlete's facing direction (Eq. 5.2): "
+            f"the cycle was most likely analysed with horizon_reference along the facing direction; analyse the "
+            f"trial again with it reversed")
 
 
 def phase_boundaries(traj: SampledTrajectory, phases: int, push_phases: int | None = None) -> np.ndarray:
@@ -197,6 +219,7 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
         raise StrokeParameterError("boundaries", b.tolist(), "must increase from the first to the last sample time")
     if not np.any(np.abs(b - traj.release_time) < 1e-12):
         raise StrokeParameterError("boundaries", b.tolist(), f"must include the release time {traj.release_time} s")
+    check_wheel_turns_forward(traj)
     S = systems if systems is not None else build_systems(params)
     Q = traj.at(b)
     n_push = int(np.sum(b < traj.release_time - 1e-12))

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wheelchair_ros.model.errors import ModelError
+
 
 @dataclass(frozen=True)
 class LedgerEntry:
@@ -65,6 +67,11 @@ class Ledger:
     cycle_time: float
     dissipated: float
     notes: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.distance > 0:      # cost per metre and mean power would be negative or infinite
+            raise ModelError(f"ledger: distance {self.distance!r} m: a cycle must move the chair forward (a positive "
+                             f"wheel turn; docs/modelling-choices.md#planar-frame), so no cost per metre is given")
 
     @property
     def muscle_energy(self) -> float:

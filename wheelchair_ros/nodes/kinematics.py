@@ -13,13 +13,17 @@ Subscribes ``sagittal`` (SagittalFrame from filter_projection) and publishes
   confirmed, ``min_push_frames - 1`` frames late, with its own frame's stamp and number;
 * ``cycles`` (CycleSummary): the ten clinical parameters of each closed cycle (9.1), by the one
   converter :func:`~wheelchair_ros.analysis.clinical.clinical_parameters` (``wheel_speed``
-  parameter: its definition of parameter 1);
+  parameter: its definition of parameter 1; the ``athlete`` parameter's file gives the energies'
+  masses and the free-wheel deceleration of its Eq. 3.1 form);
 * ``stick_figure`` (visualization_msgs/MarkerArray): arm, wheel, pushrim and wrist path in the
   sagittal plane, in the lab frame, for RViz / Foxglove.
 
 The node holds no science: it runs the analysis library's
 :class:`~wheelchair_ros.analysis.kinematics.KinematicsStream` on each frame's in-plane coordinates,
-as :class:`~wheelchair_ros.analysis.streaming.StreamingAnalyzer` and ``analyze --causal`` do.
+as :class:`~wheelchair_ros.analysis.streaming.StreamingAnalyzer` and ``analyze --causal`` do. A
+trial whose wheel does not roll forward in the planar frame (``horizon_reference`` along the
+athlete's facing direction, :mod:`~wheelchair_ros.analysis.signs`) is reported once, as a
+``config_error`` (logged once, counted on ``/diagnostics``); the node keeps running.
 Central differences need the next frame, so ``angles`` and ``energies`` of frame k are published
 when frame k+1 arrives (one frame late; the message's stamp and frame_number are frame k's).
 With ``rate_estimate: backward`` they are published at frame k itself, from a first-order backward
@@ -72,6 +76,21 @@ def stick_figure_message(frame_id: str, stamp_ns: int, lists: list[np.ndarray]):
     return MarkerArray(markers=markers)
 
 
+def athlete_parameters(name: str):
+    """The ``athlete`` parameter's :class:`~wheelchair_ros.analysis.energies.BodyParameters` (Tables
+    4.2-4.3 with no free-wheel deceleration for ""); a file that cannot serve raises ConfigError."""
+    from wheelchair_ros.analysis.energies import BodyParameters
+    from wheelchair_ros.errors import WheelchairError
+    from wheelchair_ros.nodes.runtime import ConfigError
+
+    if not name:
+        return BodyParameters()
+    try:
+        return BodyParameters.from_config(name)
+    except WheelchairError as exc:
+        raise ConfigError(f"parameter athlete {name!r}: {exc}") from None
+
+
 def make_node(stop: threading.Event, parameter_overrides=None):
     """Build the node (a factory for :func:`wheelchair_ros.nodes.runtime.run_nodes` and the launcher)."""
     from rclpy.node import Node
@@ -115,6 +134,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 raise ConfigError(f"parameter {exc}") from None
             self.rate_estimate = str(self.declare_parameter("rate_estimate", "central").value)
             self.wheel_speed = str(self.declare_parameter("wheel_speed", DEFAULT_WHEEL_SPEED).value)
+            self.params = athlete_parameters(str(self.declare_parameter("athlete", "").value))
             for name, value, choices in (("rate_estimate", self.rate_estimate, STREAMING_DIFFERENCES),
                                          ("wheel_speed", self.wheel_speed, WHEEL_SPEED_DEFINITIONS)):
                 if value not in choices:
@@ -185,7 +205,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return False
             self.stream = KinematicsStream(self.markers, self.labels.roles, rate=self.rate,
                                            push_distance=self.push_distance, tolerance=self.tolerance,
-                                           rate_estimate=self.rate_estimate, min_push_frames=self.min_push_frames)
+                                           params=self.params, rate_estimate=self.rate_estimate,
+                                           min_push_frames=self.min_push_frames)
             return True
 
         def process(self, msg) -> None:
@@ -202,6 +223,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                   int((valid & ~usable).sum()))
             plane = Plane(np.array(msg.plane))                    # writable copies: the kernel's one layout
             out = self.stream.step(xy, usable, np.array(oop, dtype=float), plane)
+            if out.problem:                                       # the sign convention (signs.py), said once
+                self.guard.report(g.CONFIG_ERROR, out.problem)
             self.stamps.append(msg.stamp_ns)
             self.recent.append((msg.header, msg.frame_number, out.angles, out.wrist_hub_distance))
             if out.rates is not None:

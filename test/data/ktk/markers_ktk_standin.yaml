@@ -6,7 +6,11 @@
 name: ktk_stand_in
 side: L
 up_axis: y
-horizon_reference: [-1.0, 0.0, 0.0]
+horizon_reference: [-1.0, 0.0, 0.0]  # the session's X is forward (WheelchairFront at +X)
+# lab direction horizon angle 0 points along: BACKWARDS, opposite to where the athlete faces
+# (Eq. 5.2: lab -x, athlete facing +x). Then a forward-rolling wheel turns counterclockwise in the planar
+# frame (positive wheel speed); the other way round every angle is mirrored and `analyze` refuses the trial
+# (docs/modelling-choices.md#planar-frame).
 roles:
   C7:   {labels: [Head1]}
   L5:   {labels: [Sternum]}
