@@ -40,13 +40,6 @@ def facing(ms: markerset.MarkerSet) -> markerset.MarkerSet:
     return replace(ms, horizon_reference=tuple(0.0 - x for x in ms.horizon_reference), source="markers_facing.yaml")
 
 
-def overground(trial, speed: float):
-    """The trial with athlete and chair rolling along lab +x (the facing direction) at ``speed`` m/s."""
-    shift = np.zeros(trial.positions.shape)
-    shift[..., 0] = speed * trial.times[:, None]
-    return trial.with_positions(trial.positions + shift)
-
-
 def test_the_generator_keeps_the_convention(clean):
     """Truth: with horizon_reference [-1, 0, 0] (backwards: the generator's athlete faces lab +x, its
     e_x is lab -x) the wheel speed is positive in every frame and the wheel segment's horizon angle
@@ -54,7 +47,7 @@ def test_the_generator_keeps_the_convention(clean):
     47.265 deg)."""
     trial, truth, res = clean
     ms = markerset.load_marker_set()
-    assert np.dot(truth.plane_e_x, ms.horizon_reference) > 0.99 and truth.plane_e_x[0] < 0
+    assert np.dot(truth.plane_e_x, ms.horizon_reference) > 0.99 and truth.plane_e_x[0] < 0   # the plane yaws 3 deg
     assert truth.wheel_omega.min() > 0
     for c, r in zip(truth.contacts, truth.releases):
         grow = a2.horizon_angle(truth.wrist[r], truth.hub[r]) - a2.horizon_angle(truth.wrist[c], truth.hub[c])
@@ -107,14 +100,18 @@ def test_the_stream_reports_it_once_at_the_first_closed_cycle(clean):
             assert problems[0] is first and "horizon_reference [1.0, 0.0, 0.0]" in first.problem
 
 
-def test_overground_travel_decides_without_a_wheel(clean):
-    """Overground, no rim marker: the hub travels forward (lab +x, the facing direction). Along -e_x
-    with the convention (silent); along e_x with the reference reversed (refused, offline and causal)."""
-    trial = overground(clean[0], 3.0).select([x for x in clean[0].labels if x != "LRIM"])
+def test_overground_travel_decides_without_a_wheel():
+    """Overground (the generator's knob: athlete and chair roll forward, lab +x, at the wheel's 7.02
+    m/s), no rim marker: the hub travels along -e_x with the convention (silent) and along e_x with
+    the reference reversed (refused, offline and causal)."""
+    full, truth = synth.generate(synth.SynthConfig(duration=2.5, seed=3, overground=True))
+    trial = full.select([x for x in full.labels if x != "LRIM"])
     ms = markerset.load_marker_set()
     res = pipeline.analyze(trial, ms, OPTIONS)
     assert np.isnan(res.cycles[0].wheel_speed) and res.cycles[0].rolling_sense == 0
-    assert signs.travel_along_e_x(res.filtered[:, res.roles.index["LHUB"]], res.plane.e_x) < -5.0   # 7.5 m
+    travel = signs.travel_along_e_x(res.filtered[:, res.roles.index["LHUB"]], res.plane.e_x)
+    # truth: 17.50 m in 2.49 s; measured within 7e-5 (noise, plane tilt), checked to 1e-3
+    assert travel == pytest.approx(-truth.config.wheel_speed * synth.WHEEL_RADIUS * trial.times[-1], rel=1e-3)
     streaming.analyze_causal(trial, ms)
     for run in (lambda m: pipeline.analyze(trial, m, OPTIONS), lambda m: streaming.analyze_causal(trial, m)):
         with pytest.raises(signs.RollingSenseError, match=r"the hub travelled \+\d+\.\d\d m along e_x: e_x, so "
@@ -220,3 +217,27 @@ def test_the_option_beats_the_trial_and_the_trial_beats_the_athlete_file(clean, 
     assert f"0.00 deg/s^2 from --set {deceleration.KEY}" in capsys.readouterr().err
     assert main(["analyze", str(path), "--out", str(out), "--set", "deceleration=1"]) == 2
     assert "known: free_wheel_deceleration_deg_s2" in capsys.readouterr().err
+
+
+def test_the_chair_forward_axis_of_the_ktk_trial_agrees_with_the_convention():
+    """Real data (test/data/ktk, chair on a roller, lab X forward): the chair frame's forward axis
+    against the chair plane's e_x with the stand-in marker set's horizon_reference [-1, 0, 0]: the
+    athlete faces -e_x (silent); reversed, the forward axis alone names the setting. The chair sits
+    still (no travel vote)."""
+    from pathlib import Path
+
+    from wheelchair_ros.analysis.chairframe import chair_frame, symmetry_plane
+
+    data = Path(__file__).parent / "data" / "ktk"
+    ms = markerset.load_marker_set(data / "markers_ktk_standin.yaml")
+    trial = io.read_trial(data / "kinematics_racing_propulsion.c3d", up_axis=ms.up_axis)
+    frame = chair_frame(trial.marker("WheelchairRearL"), trial.marker("WheelchairRearR"),
+                        trial.marker("WheelchairFront"))          # the file's rear labels are swapped
+    for markers, sense in ((ms, 1), (facing(ms), -1)):
+        plane = symmetry_plane(frame, horizon_reference=markers.horizon_reference)
+        cos = signs.forward_along_e_x(frame.e_x, plane.e_x)
+        travel = signs.travel_along_e_x(trial.marker("WheelchairFront"), plane.e_x)
+        assert abs(cos) > 0.9 and abs(travel) < 0.015    # measured: cos -0.975 (12.8 deg: the chair axis pitched, e_x level), travel 3 mm
+        result = signs.rolling_sense(markers, forward_cos=cos, travel=travel)
+        assert result.sense == sense and result.frame == sense
+    assert "the chair's forward axis points along e_x" in result.message and "set it to [-1.0, 0.0, 0.0]" in result.message
