@@ -52,8 +52,7 @@ def test_the_generator_keeps_the_convention(clean):
     for c, r in zip(truth.contacts, truth.releases):
         grow = a2.horizon_angle(truth.wrist[r], truth.hub[r]) - a2.horizon_angle(truth.wrist[c], truth.hub[c])
         assert 0 < grow < np.pi
-    assert signs.wheel_sense(res.angles["wheel_omega"]) == 1
-    assert [c.rolling_sense for c in res.cycles] == [1] * len(res.cycles) and len(res.cycles) >= 3
+    assert signs.wheel_sense(res.angles["wheel_omega"]) == 1 and len(res.cycles) >= 3
 
 
 def test_a_reversed_reference_mirrors_the_planar_frame(clean):
@@ -85,19 +84,19 @@ def test_analyze_refuses_a_reversed_reference_naming_the_setting(clean):
     assert len(streaming.analyze_causal(trial, ms).cycles) == len(res.cycles)
 
 
-def test_the_stream_reports_it_once_at_the_first_closed_cycle(clean):
-    """Live form (the kinematics stage): the problem comes once, with the first closed cycle, and the
-    stream goes on giving frames; the clean trial gives none."""
+def test_the_stream_reports_it_once_after_its_first_second(clean):
+    """Live form (the kinematics stage): the problem comes once, at the end of the first
+    signs.DECISION_TIME of stream (120 frames at 120 Hz), and the stream goes on giving frames; the
+    clean trial gives none and its cycles. Reversed, the push detector (the hand's turn tested in the
+    rolling sense +1) finds no push at all: a check tied to cycles would never judge."""
     trial = clean[0]
     ms = markerset.load_marker_set()
-    for markers, expect in ((ms, 0), (facing(ms), 1)):
+    for markers, expect in ((ms, []), (facing(ms), [119])):
         sa = streaming.StreamingAnalyzer(trial.labels, markers, rate=trial.rate)
         out = [sa.step(trial.positions[f], trial.valid[f]).kinematics for f in range(trial.n_frames)]
-        problems = [k for k in out if k.problem]
-        assert len(problems) == expect and sum(k.cycle is not None for k in out) >= 3
-        if expect:
-            first = next(k for k in out if k.cycle is not None)
-            assert problems[0] is first and "horizon_reference [1.0, 0.0, 0.0]" in first.problem
+        assert [k.step for k in out if k.problem] == expect and len(out) == trial.n_frames
+        cycles = sum(k.cycle is not None for k in out)
+        assert (cycles >= 3) if not expect else (cycles == 0 and "horizon_reference [1.0, 0.0, 0.0]" in out[119].problem)
 
 
 def test_overground_travel_decides_without_a_wheel():
@@ -108,7 +107,7 @@ def test_overground_travel_decides_without_a_wheel():
     trial = full.select([x for x in full.labels if x != "LRIM"])
     ms = markerset.load_marker_set()
     res = pipeline.analyze(trial, ms, OPTIONS)
-    assert np.isnan(res.cycles[0].wheel_speed) and res.cycles[0].rolling_sense == 0
+    assert np.isnan(res.cycles[0].wheel_speed)
     travel = signs.travel_along_e_x(res.filtered[:, res.roles.index["LHUB"]], res.plane.e_x)
     # truth: 17.50 m in 2.49 s; measured within 7e-5 (noise, plane tilt), checked to 1e-3
     assert travel == pytest.approx(-truth.config.wheel_speed * synth.WHEEL_RADIUS * trial.times[-1], rel=1e-3)
