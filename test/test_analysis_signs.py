@@ -97,6 +97,9 @@ def test_the_stream_reports_it_once_after_its_first_second(clean):
         assert [k.step for k in out if k.problem] == expect and len(out) == trial.n_frames
         cycles = sum(k.cycle is not None for k in out)
         assert (cycles >= 3) if not expect else (cycles == 0 and "horizon_reference [1.0, 0.0, 0.0]" in out[119].problem)
+    with pytest.raises(signs.RollingSenseError) as err:       # the causal twin: the same judgement
+        streaming.analyze_causal(trial, facing(ms))
+    assert str(err.value) == out[119].problem
 
 
 def test_overground_travel_decides_without_a_wheel():
