@@ -222,24 +222,17 @@ def test_the_option_beats_the_trial_and_the_trial_beats_the_athlete_file(clean, 
 
 
 def test_the_chair_forward_axis_of_the_ktk_trial_agrees_with_the_convention():
-    """Real data (test/data/ktk, chair on a roller, lab X forward): the chair frame's forward axis
-    against the chair plane's e_x with the stand-in marker set's horizon_reference [-1, 0, 0]: the
-    athlete faces -e_x (silent); reversed, the forward axis alone names the setting. The chair sits
-    still (no travel vote)."""
+    """Real data (test/data/ktk: a chair on a roller, lab X forward, no wheel measurement) through
+    analyze with its chair-plane marker set: the chair frame's forward axis points along -e_x with
+    horizon_reference [-1, 0, 0] (silent, the 18 pushes found); reversed, the forward axis alone
+    refuses it (measured cos -0.98 / +0.98: the chair axis pitched 12.8 deg, e_x level)."""
     from pathlib import Path
 
-    from wheelchair_ros.analysis.chairframe import chair_frame, symmetry_plane
-
     data = Path(__file__).parent / "data" / "ktk"
-    ms = markerset.load_marker_set(data / "markers_ktk_standin.yaml")
+    ms = markerset.load_marker_set(data / "markers_ktk_chair.yaml")
     trial = io.read_trial(data / "kinematics_racing_propulsion.c3d", up_axis=ms.up_axis)
-    frame = chair_frame(trial.marker("WheelchairRearL"), trial.marker("WheelchairRearR"),
-                        trial.marker("WheelchairFront"))          # the file's rear labels are swapped
-    for markers, sense in ((ms, 1), (facing(ms), -1)):
-        plane = symmetry_plane(frame, horizon_reference=markers.horizon_reference)
-        cos = signs.forward_along_e_x(frame.e_x, plane.e_x)
-        travel = signs.travel_along_e_x(trial.marker("WheelchairFront"), plane.e_x)
-        assert abs(cos) > 0.9 and abs(travel) < 0.015    # measured: cos -0.975 (12.8 deg: the chair axis pitched, e_x level), travel 3 mm
-        result = signs.rolling_sense(markers, forward_cos=cos, travel=travel)
-        assert result.sense == sense and result.frame == sense
-    assert "the chair's forward axis points along e_x" in result.message and "set it to [-1.0, 0.0, 0.0]" in result.message
+    options = pipeline.AnalysisOptions(cutoff=6.0, tolerance=0.025)     # the glove's band (test_ktk_propulsion)
+    assert len(pipeline.analyze(trial, ms, options).pushes.contacts) == 18
+    with pytest.raises(signs.RollingSenseError, match=r"the chair's forward axis points along e_x \(cos \+0\.98\): "
+                                                      r"e_x, so horizon_reference, points the way the athlete faces"):
+        pipeline.analyze(trial, facing(ms), options)
