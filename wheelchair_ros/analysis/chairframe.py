@@ -30,8 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wheelchair_ros.analysis.errors import AnalysisError
-from wheelchair_ros.analysis.sagittal import (LAB_UP, SagittalPlane, _cross, _dot, _unit,
-                                              check_reference_alignment)
+from wheelchair_ros.analysis.sagittal import LAB_UP, SagittalPlane, _cross, _dot, _unit, plane_from_normal
 
 MIN_REAR_SPAN = 0.05      # m: rear markers closer than this cannot give the lateral axis
 MIN_FRONT_REACH = 0.10    # m: the front marker this close to the rear line cannot give forward
@@ -130,11 +129,4 @@ def symmetry_plane(frame: ChairFrame, *, side: str = "L", offset: float = 0.0,
         raise AnalysisError(f"chair plane: offset must be a distance >= 0 in metres towards the analysed side, "
                             f"got {offset!r}")
     n = frame.e_y
-    origin = frame.origin + (offset if side == "L" else -offset) * n
-    up = np.asarray(up, float)
-    e_y = _unit(up - _dot(up, n)[..., None] * n)
-    e_x = _cross(e_y, n)
-    ref = np.asarray(horizon_reference, float)
-    along = _dot(e_x, ref / np.linalg.norm(ref))
-    check_reference_alignment(along, ref)
-    return SagittalPlane(origin=origin, normal=n, e_x=e_x * np.sign(along)[..., None], e_y=e_y)
+    return plane_from_normal(frame.origin + (offset if side == "L" else -offset) * n, n, horizon_reference, up)

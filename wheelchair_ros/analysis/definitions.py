@@ -95,22 +95,27 @@ def _vector(value, what: str) -> tuple[float, float, float]:
     return v
 
 
-def _spec(value, default: str, kinds: tuple[str, ...], what: str) -> dict:
+def _spec(value, default: str, kinds: tuple[str, ...], what: str, keys: dict[str, str]) -> tuple[str, dict]:
+    """(kind, mapping) of a definition entry: a kind name or ``{from: kind, ...}``; ``keys`` maps
+    each further key to the kind it belongs to (``"*"``: any kind)."""
     value = {"from": default} if value is None else value
     value = {"from": value} if isinstance(value, str) else value
     if not isinstance(value, dict) or value.get("from", default) not in kinds:
         raise ValueError(f"{what} must be one of {', '.join(kinds)} or a mapping with 'from: <one of them>', "
                          f"got {value!r}")
-    return value
+    kind = value.get("from", default)
+    unknown = set(value) - {"from"} - set(keys)
+    if unknown:
+        raise ValueError(f"{what}: unknown key(s) {', '.join(sorted(unknown))} (known: from, {', '.join(keys)})")
+    for key, owner in keys.items():
+        if key in value and owner not in ("*", kind):
+            raise ValueError(f"{what}: {key} is only for 'from: {owner}', not {kind!r}")
+    return kind, value
 
 
 def parse_plane(value) -> PlaneDefinition:
     """A marker set's ``plane`` entry (``trunk``, ``{from: chair, offset: 0.25}``, ``{from: lab, normal: [...]}``)."""
-    spec = _spec(value, "trunk", PLANE_KINDS, "plane")
-    kind = spec.get("from", "trunk")
-    unknown = set(spec) - {"from", "offset", "normal"}
-    if unknown:
-        raise ValueError(f"plane: unknown key(s) {', '.join(sorted(unknown))} (known: from, offset, normal)")
+    kind, spec = _spec(value, "trunk", PLANE_KINDS, "plane", {"offset": "*", "normal": "lab"})
     offset = spec.get("offset", 0.0)
     if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
         raise ValueError(f"plane: offset must be a number of metres, got {offset!r}")
@@ -121,39 +126,25 @@ def parse_plane(value) -> PlaneDefinition:
         normal = _vector(spec.get("normal"), "plane: a lab plane's normal")
         if not np.any(normal):
             raise ValueError("plane: a lab plane's normal must not be zero")
-    elif "normal" in spec:
-        raise ValueError(f"plane: normal is only for 'from: lab', not {kind!r}")
     return PlaneDefinition(kind, float(offset), normal)
 
 
 def parse_hub(value) -> HubDefinition:
     """A marker set's ``hub`` entry (``marker``, ``{from: chair, position: [x, y, z]}``, ``fit``)."""
-    spec = _spec(value, "marker", HUB_KINDS, "hub")
-    kind = spec.get("from", "marker")
-    unknown = set(spec) - {"from", "position"}
-    if unknown:
-        raise ValueError(f"hub: unknown key(s) {', '.join(sorted(unknown))} (known: from, position)")
+    kind, spec = _spec(value, "marker", HUB_KINDS, "hub", {"position": "chair"})
     if kind == "chair":
         return HubDefinition(kind, _vector(spec.get("position"), "hub: a chair-fixed hub's position"))
-    if "position" in spec:
-        raise ValueError(f"hub: position is only for 'from: chair', not {kind!r}")
     return HubDefinition(kind)
 
 
 def parse_wheel(value) -> WheelDefinition:
     """A marker set's ``wheel`` entry (``rim``, ``{from: cluster, labels: [a, b, ...]}``, ``none``)."""
-    spec = _spec(value, "rim", WHEEL_KINDS, "wheel")
-    kind = spec.get("from", "rim")
-    unknown = set(spec) - {"from", "labels"}
-    if unknown:
-        raise ValueError(f"wheel: unknown key(s) {', '.join(sorted(unknown))} (known: from, labels)")
+    kind, spec = _spec(value, "rim", WHEEL_KINDS, "wheel", {"labels": "cluster"})
     if kind == "cluster":
         labels = spec.get("labels")
         if not isinstance(labels, list) or len(labels) < 2 or not all(isinstance(x, str) for x in labels):
             raise ValueError(f"wheel: a cluster needs a list of at least two marker labels, got {labels!r}")
         return WheelDefinition(kind, tuple(labels))
-    if "labels" in spec:
-        raise ValueError(f"wheel: labels are only for 'from: cluster', not {kind!r}")
     return WheelDefinition(kind)
 
 
