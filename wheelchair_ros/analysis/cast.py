@@ -398,18 +398,24 @@ class CalibrationRun:
     probing: dict[str, ProbingResult]
 
 
+def check_probing(spec: ClusterSpec, landmarks: tuple[str, ...]) -> None:
+    """Raise :class:`CalibrationError` unless ``landmarks`` (those with a probing trial) are exactly
+    the clusters file's."""
+    unknown = [k for k in landmarks if k not in spec.landmarks]
+    if unknown:
+        raise CalibrationError(spec.source, f"a probing trial for {', '.join(unknown)}, not among the landmarks "
+                                            f"({', '.join(spec.landmarks)})")
+    lacking = [k for k in spec.landmarks if k not in landmarks]
+    if lacking:
+        raise CalibrationError(spec.source, f"landmark(s) {', '.join(lacking)} have no probing trial: give "
+                                            f"--probing {lacking[0]}=FILE")
+
+
 def calibrate(static: Trial, probing: Mapping[str, Trial], probe: Probe, spec: ClusterSpec, *,
               provenance: Mapping | None = None) -> CalibrationRun:
     """The calibration (module docstring, steps 1-2) from a static trial and one probing trial per
     landmark of ``spec`` (``probing``: landmark name -> trial)."""
-    unknown = sorted(set(probing) - set(spec.landmarks))
-    if unknown:
-        raise CalibrationError(spec.source, f"probing trial(s) for {', '.join(unknown)}, not among the landmarks "
-                                            f"({', '.join(spec.landmarks)})")
-    lacking = [k for k in spec.landmarks if k not in probing]
-    if lacking:
-        raise CalibrationError(spec.source, f"landmark(s) {', '.join(lacking)} have no probing trial: give "
-                                            f"--probing {lacking[0]}=FILE")
+    check_probing(spec, tuple(probing))
     clusters = tuple(reference_pose(static, name, markers) for name, markers in spec.clusters.items())
     by_name = {c.name: c for c in clusters}
     residual = {key: {c.name: track_cluster(c, t.labels, t.positions, t.valid, t.source).residual

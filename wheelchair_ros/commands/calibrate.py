@@ -82,10 +82,7 @@ def run(args: argparse.Namespace) -> int:
         probing_files[name] = path
     spec = cast.read_clusters(args.clusters)
     probe = cast.read_probe(args.probe)
-    unknown = [k for k in probing_files if k not in spec.landmarks]
-    if unknown:
-        raise OptionError("--probing", f"{unknown[0]}={probing_files[unknown[0]]}",
-                          f"landmark {unknown[0]} is not in {args.clusters} (landmarks: {', '.join(spec.landmarks)})")
+    cast.check_probing(spec, tuple(probing_files))       # before reading the trials
     static = io.read_trial(args.static, isolate=True)
     print(f"static {args.static}: {static.n_frames} frames at {static.rate:g} Hz", file=sys.stderr)
     probing = {}
