@@ -327,3 +327,39 @@ def test_ktk_calibration_and_tracking_are_plausible(ktk):
     assert 0.040 <= np.median(dist["styloids"]) <= 0.080
     for name in ("medial epicondyle -> ulnar styloid", "lateral epicondyle -> radial styloid"):
         assert 0.20 <= np.percentile(dist[name], 5) and np.percentile(dist[name], 95) <= 0.32, name
+
+
+def test_the_landmarks_follow_the_calibration_order_whatever_the_clusters(calibrated, session):
+    """Landmarks listed out of cluster order come back in the calibration's order, each the same."""
+    run, tr = calibrated
+    cal = run.calibration
+    shuffled = replace(cal, landmarks=tuple(cal.landmarks[k] for k in (2, 0, 3, 1)))
+    again = cast.track(shuffled, session.propulsion)
+    assert again.labels == tuple(tr.labels[k] for k in (2, 0, 3, 1))
+    for j, label in enumerate(again.labels):
+        np.testing.assert_array_equal(again.positions[:, j], tr.positions[:, tr.labels.index(label)])
+
+
+def test_virtual_markers_append_the_calibrated_landmarks_as_role_labels(calibrated, session):
+    """VirtualMarkers(calibration=...): the landmark columns follow the source's, a marker set's
+    mean virtual may use them (the elbow centre from the taped and the probed epicondyle), a role
+    names them; one frame gives the trial's row."""
+    from wheelchair_ros.analysis.markerset import MarkerSet, RoleSpec, resolve
+    from wheelchair_ros.analysis.virtual import VirtualMarkers, with_virtual
+
+    run, tr = calibrated
+    ms = MarkerSet("cast", {"LTUB": RoleSpec(("acromion_L",)), "LMEP": RoleSpec(("medial_epicondyle_L",))},
+                   virtual={"LElbow": ("LLEP", "medial_epicondyle_L")})
+    trial, plan = with_virtual(session.propulsion, ms, calibration=run.calibration)
+    n = session.propulsion.n_markers
+    assert plan.added == (*tr.labels, "LElbow") and trial.labels[n:] == plan.added
+    np.testing.assert_array_equal(trial.positions[:, n:n + 4][tr.valid], tr.positions[tr.valid])
+    elbow = (session.propulsion.marker("LLEP") + tr.positions[:, 1]) / 2
+    np.testing.assert_allclose(trial.marker("LElbow"), elbow, atol=1e-15)
+    assert resolve(ms, trial).index["LTUB"] == n
+    p1, v1 = VirtualMarkers(ms, session.propulsion.labels, calibration=run.calibration).compute(
+        session.propulsion.positions[70], session.propulsion.valid[70])
+    np.testing.assert_allclose(p1, trial.positions[70], atol=1e-12, equal_nan=True)
+    np.testing.assert_array_equal(v1, trial.valid[70])
+    upstream, _ = with_virtual(trial, ms, calibration=run.calibration)     # the columns came upstream
+    assert upstream.labels == trial.labels

@@ -5,6 +5,9 @@ columns for one frame ((m, 3) positions) or a whole trial ((n, m, 3)) with the s
 offline chain, its causal twin and the live normalisation stage share it. Kinds, in the order
 they are computed (a later one may use an earlier one):
 
+* ``landmark``: a probed landmark of a CAST calibration (``calibration=``, :mod:`cast`), tracked
+  with its cluster (e.g. ``acromion_R``; a role's label in the marker set, and usable by the kinds
+  below);
 * ``mean``: a marker set's ``virtual`` label, the mean of its labels (a hand cluster's centre);
 * ``chair``: the hub fixed in the chair frame (:func:`chairframe.chair_frame`);
 * ``fixed``: a hub fixed in the lab (a fitted hub on a stationary roller without chair markers);
@@ -21,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from wheelchair_ros.analysis.cast import CalibratedLandmarks, Calibration, CalibrationError
 from wheelchair_ros.analysis.chairframe import chair_frame
 from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.markerset import MarkerSet, definition_labels, label_lookup
@@ -30,7 +34,7 @@ from wheelchair_ros.analysis.trial import Trial
 @dataclass(frozen=True)
 class VirtualColumn:
     label: str
-    kind: str                       # mean, chair, fixed, turn
+    kind: str                       # landmark, mean, chair, fixed, turn
     members: tuple[int, ...]        # columns it is made from (in the extended order)
     position: tuple[float, float, float] | None = None
 
@@ -46,13 +50,25 @@ class VirtualMarkers:
     """
 
     def __init__(self, markers: MarkerSet, labels: tuple[str, ...], *,
-                 hub: tuple[str, tuple[float, float, float]] | None = None) -> None:
+                 hub: tuple[str, tuple[float, float, float]] | None = None,
+                 calibration: Calibration | None = None) -> None:
         lookup, _ = label_lookup(markers, tuple(labels))
         names = list(labels)
         self.columns: list[VirtualColumn] = []
         self.missing: dict[str, str] = {}
         self.n_source = len(labels)
         self.chair_labels: tuple[str, ...] = CHAIR_ROLES
+        self.landmarks: CalibratedLandmarks | None = None
+        upstream = [lm.label for lm in calibration.landmarks if lm.label in names] if calibration else []
+        if calibration is not None and len(upstream) < len(calibration.landmarks):
+            if upstream:
+                raise CalibrationError("trial", f"landmark label(s) {', '.join(upstream)} of the calibration "
+                                                f"{calibration.source} are already among the trial's labels")
+            self.landmarks = CalibratedLandmarks(calibration, tuple(labels))
+            for lm in calibration.landmarks:
+                cluster = calibration.cluster(lm.cluster)
+                self.columns.append(VirtualColumn(lm.label, "landmark", tuple(names.index(m) for m in cluster.markers)))
+            names += self.landmarks.labels
 
         def add(label: str, kind: str, members: list[str | None], position=None) -> None:
             if label in names:          # computed upstream (the stream carries the chain's columns)
@@ -109,7 +125,13 @@ class VirtualMarkers:
         k = len(self.columns)
         p = np.concatenate([positions, np.full(lead + (k, 3), np.nan)], axis=-2)
         v = np.concatenate([valid, np.zeros(lead + (k,), bool)], axis=-1)
+        if self.landmarks is not None:             # the landmark columns come first (one fit per cluster)
+            n = len(self.landmarks.labels)
+            p[..., self.n_source:self.n_source + n, :], v[..., self.n_source:self.n_source + n] = \
+                self.landmarks.compute(positions, valid)[:2]
         for j, c in enumerate(self.columns):
+            if c.kind == "landmark":
+                continue
             m = list(c.members)
             ok = v[..., m].all(axis=-1) if m else np.ones(lead, bool)
             if c.kind == "mean":
@@ -126,9 +148,11 @@ class VirtualMarkers:
         return p, v
 
 
-def with_virtual(trial: Trial, markers: MarkerSet, *, hub=None) -> tuple[Trial, VirtualMarkers]:
-    """The trial with the marker set's virtual columns appended, and their plan."""
-    plan = VirtualMarkers(markers, trial.labels, hub=hub)
+def with_virtual(trial: Trial, markers: MarkerSet, *, hub=None,
+                 calibration: Calibration | None = None) -> tuple[Trial, VirtualMarkers]:
+    """The trial with the marker set's virtual columns (and a calibration's landmarks) appended,
+    and their plan."""
+    plan = VirtualMarkers(markers, trial.labels, hub=hub, calibration=calibration)
     if not plan.columns:
         return trial, plan
     pos, ok = plan.compute(trial.positions, trial.valid)
