@@ -363,3 +363,48 @@ def test_virtual_markers_append_the_calibrated_landmarks_as_role_labels(calibrat
     np.testing.assert_array_equal(v1, trial.valid[70])
     upstream, _ = with_virtual(trial, ms, calibration=run.calibration)     # the columns came upstream
     assert upstream.labels == trial.labels
+
+
+def _fields(d, path=()):
+    """Every key path of a nested YAML document (dicts and lists)."""
+    items = d.items() if isinstance(d, dict) else enumerate(d) if isinstance(d, list) else ()
+    for k, v in items:
+        yield path + (k,)
+        yield from _fields(v, path + (k,))
+
+
+def test_every_bad_field_of_a_calibration_file_is_an_input_error(calibrated, tmp_path):
+    """Each field of a written calibration (each list by its first item) replaced by a value of the
+    wrong kind: the reader
+    refuses it as bad input (a WheelchairError naming the file) or reads a file whose every number
+    is finite; never another exception."""
+    import copy
+
+    import yaml
+
+    from wheelchair_ros.errors import WheelchairError
+
+    run, _ = calibrated
+    good = cast.calibration_dict(run.calibration)
+    path = tmp_path / "c.yaml"
+    refused = tried = 0
+    for where in [w for w in _fields(good) if w[-1] in (0, "markers") or not isinstance(w[-1], int)]:
+        for bad in (None, "x", [1, 2], float("nan")):        # (a list's first item stands for the others)
+            doc = copy.deepcopy(good)
+            node = doc
+            for k in where[:-1]:
+                node = node[k]
+            node[where[-1]] = bad
+            tried += 1
+            path.write_text(yaml.dump(doc, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper)))
+            try:
+                cal = cast.read_calibration(path)
+            except WheelchairError as exc:
+                assert str(path) in str(exc)
+                refused += 1
+                continue
+            assert all(np.isfinite(c.reference).all() for c in cal.clusters)
+            assert all(np.isfinite(lm.position).all() for lm in cal.landmarks)
+            assert cal.residual_threshold > 0
+    assert refused > 100
+    print(f"{refused} of {tried} refused")

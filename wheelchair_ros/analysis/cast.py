@@ -183,6 +183,20 @@ def _positive(data: dict, key: str, default: float, source: str) -> float:
     return float(value)
 
 
+def _number(data: dict, key: str, default: float, source: str, what: str) -> float:
+    value = data.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CalibrationError(source, f"{what}.{key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _count(data: dict, key: str, source: str, what: str) -> int:
+    value = data.get(key, 0)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise CalibrationError(source, f"{what}.{key} must be a whole number >= 0, got {value!r}")
+    return value
+
+
 def _known(data: dict, keys: tuple[str, ...], source: str, what: str) -> None:
     extra = sorted(set(map(str, data)) - set(keys))
     if extra:
@@ -235,7 +249,7 @@ def read_clusters(path: str | Path) -> ClusterSpec:
             owner[m] = name
     landmarks = {}
     for k, v in _mapping(data.get("landmarks"), source, "landmarks (name: the cluster carrying it)").items():
-        if v not in clusters:
+        if not isinstance(v, str) or v not in clusters:
             raise CalibrationError(source, f"landmarks.{k}: cluster {v!r} is not among the clusters "
                                            f"({', '.join(clusters)})")
         landmarks[_name(k, source, "a landmark name")] = v
@@ -595,7 +609,7 @@ def read_calibration(path: str | Path) -> Calibration:
                                            f"({', '.join(markers)}), got {', '.join(map(str, ref))}")
         clusters.append(Cluster(str(name), markers,
                                 np.array([_vector(ref[m], source, f"clusters.{name}.reference.{m}") for m in markers]),
-                                int(c.get("static_frames", 0))))
+                                _count(c, "static_frames", source, f"clusters.{name}")))
     names = [c.name for c in clusters]
     landmarks = []
     for label, lm in _mapping(data.get("landmarks"), source, "landmarks").items():
@@ -605,7 +619,8 @@ def read_calibration(path: str | Path) -> Calibration:
                                            f"clusters ({', '.join(names)})")
         landmarks.append(Landmark(str(lm.get("landmark", label)), str(label), lm["cluster"],
                                   _vector(lm.get("position"), source, f"landmarks.{label}.position"),
-                                  float(lm.get("tip_spread", float("nan"))), int(lm.get("probing_frames", 0))))
+                                  _number(lm, "tip_spread", float("nan"), source, f"landmarks.{label}"),
+                                  _count(lm, "probing_frames", source, f"landmarks.{label}")))
     labels = [m for c in clusters for m in c.markers]
     if data.get("labels") != labels:
         raise CalibrationError(source, f"labels: {data.get('labels')!r} are not the clusters' markers "
