@@ -162,6 +162,11 @@ def test_a_cluster_tracks_with_three_markers_and_loses_the_frames_with_two(calib
         err = np.linalg.norm(tr.positions[100:160, j] - session.truth[tr.labels[j]][100:160], axis=-1)
         assert np.sqrt(np.mean(err ** 2)) < 3.0 * sigma, tr.labels[j]   # 1.7-2.8 x measured (the acromion's)
     assert np.isnan(tr.residual[300:310, arm]).all() and np.isfinite(tr.residual[100:160, arm]).all()
+    assert tr.report(trial.first_frame) == (   # capture frame numbers
+        "cluster ArmL lost its landmarks (acromion_L, medial_epicondyle_L) in 10 of 480 frames: fewer than 3 "
+        "markers visible in 10, fit residual over 10 mm in 0; frames 301-310",
+        "cluster ForearmL lost its landmarks (radial_styloid_L, ulnar_styloid_L) in 30 of 480 frames: fewer than 3 "
+        "markers visible in 30, fit residual over 10 mm in 0; frames 201-230")
 
 
 def test_a_frame_over_the_residual_threshold_loses_its_landmarks(calibrated, session):
@@ -175,6 +180,8 @@ def test_a_frame_over_the_residual_threshold_loses_its_landmarks(calibrated, ses
     tr = plan.track(pos, trial.valid)
     k = tr.clusters.index("ForearmL")
     np.testing.assert_array_equal(tr.lost("ForearmL"), np.arange(50, 55))
+    assert tr.report(1)[0].endswith("fewer than 3 markers visible in 0, fit residual over 10 mm in 5; "
+                                          "frames 51-55")
     assert tr.over_threshold[50:55, k].all() and (tr.residual[50:55, k] > run.calibration.residual_threshold).all()
     positions, valid, residual = plan.compute(pos, trial.valid)
     np.testing.assert_array_equal(valid, tr.valid)

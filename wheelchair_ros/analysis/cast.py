@@ -477,7 +477,7 @@ class Tracking:
     ``positions`` (..., k, 3) and ``valid`` (..., k) of the landmarks (``labels``); ``residual``
     (..., n_clusters) the fit residuals (NaN where fewer than 3 markers); ``used`` per cluster
     (..., m) the markers fitted; ``too_few`` and ``over_threshold`` (..., n_clusters) why a cluster
-    lost its landmarks in a frame."""
+    lost its landmarks in a frame, by the calibration's ``residual_threshold``."""
 
     labels: tuple[str, ...]
     clusters: tuple[str, ...]
@@ -487,11 +487,32 @@ class Tracking:
     used: dict[str, np.ndarray]
     too_few: np.ndarray
     over_threshold: np.ndarray
+    residual_threshold: float = DEFAULT_RESIDUAL_THRESHOLD
+    _owners: tuple[tuple[str, str], ...] = ()      # (landmark label, its cluster)
 
     def lost(self, cluster: str) -> np.ndarray:
         """0-based frame indices where ``cluster`` lost its landmarks (a trial: leading axis = frames)."""
         k = self.clusters.index(cluster)
         return np.flatnonzero(self.too_few[..., k] | self.over_threshold[..., k])
+
+    def report(self, first_frame: int) -> tuple[str, ...]:
+        """One line per cluster that lost its landmarks in some frames of a trial: how many, why, and
+        where (capture frame numbers, ``first_frame`` + index; runs as FIRST-LAST)."""
+        lines = []
+        for k, name in enumerate(self.clusters):
+            lost = self.lost(name)
+            if not len(lost):
+                continue
+            cuts = np.flatnonzero(np.diff(lost) > 1)
+            runs = [(lost[a], lost[b]) for a, b in zip(np.r_[0, cuts + 1], np.r_[cuts, len(lost) - 1])]
+            where = ", ".join(f"{a + first_frame}" if a == b else f"{a + first_frame}-{b + first_frame}"
+                              for a, b in runs)
+            lines.append(f"cluster {name} lost its landmarks ({', '.join(lm for lm, c in self._owners if c == name)}) "
+                         f"in {len(lost)} of {self.too_few.shape[0]} frames: fewer than {MIN_MARKERS} markers "
+                         f"visible in {int(self.too_few[:, k].sum())}, fit residual over "
+                         f"{self.residual_threshold * 1000:g} mm in {int(self.over_threshold[:, k].sum())}; "
+                         f"frames {where}")
+        return tuple(lines)
 
 
 class CalibratedLandmarks:
@@ -534,7 +555,8 @@ class CalibratedLandmarks:
         pos = np.concatenate(points, axis=-2)[..., self._order, :]
         ok = np.concatenate(oks, axis=-1)[..., self._order]
         return Tracking(self.labels, self.clusters, pos, ok, np.stack(residuals, axis=-1), used,
-                        np.stack(too_few, axis=-1), np.stack(over, axis=-1))
+                        np.stack(too_few, axis=-1), np.stack(over, axis=-1), threshold,
+                        tuple((lm.label, lm.cluster) for lm in self.calibration.landmarks))
 
     def compute(self, positions: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Landmark positions (..., k, 3) (NaN where lost), their validity (..., k) and the clusters'
