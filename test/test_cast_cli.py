@@ -47,6 +47,7 @@ def test_calibrate_the_ktk_session(tmp_path, capsys):
     assert cal.labels == ("ArmR1", "ArmR2", "ArmR3", "LateralEpicondyleR", "ForearmR1", "ForearmR2", "ForearmR3")
     assert [lm.cluster for lm in cal.landmarks] == ["ArmR", "ArmR", "ForearmR", "ForearmR", "ForearmR"]
     assert cal.provenance["probing"]["olecranon"].endswith("kinematics_racing_probing_olecrane_R.c3d")
+    assert cal.provenance["software"].startswith("wheelchair_ros ")
     # the command reads the trials as stored (z up); the analysis reads them y up (the marker set's):
     # the calibration lives in the clusters' frames, so both give the same file to round-off
     static = io.read_trial(KTK / "kinematics_racing_static.c3d", up_axis="y")

@@ -453,7 +453,8 @@ def calibrate(static: Trial, probing: Mapping[str, Trial], probe: Probe, spec: C
 def _indices(calibration: Calibration, labels: tuple[str, ...], source: str) -> list[list[int]]:
     absent = [m for m in calibration.labels if m not in labels]
     if absent:
-        raise CalibrationError(source, f"the calibration {calibration.source or ''} was made for labels "
+        named = f" {calibration.source}" if calibration.source else ""
+        raise CalibrationError(source, f"the calibration{named} was made for labels "
                                        f"{', '.join(calibration.labels)}; the trial lacks {', '.join(absent)} "
                                        f"(labels: {', '.join(labels)}): calibrate with this marker set")
     return [[labels.index(m) for m in c.markers] for c in calibration.clusters]

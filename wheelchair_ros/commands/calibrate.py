@@ -68,6 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros import __version__
     from wheelchair_ros.analysis import cast, io
     from wheelchair_ros.errors import OptionError
 
@@ -89,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     for name, path in probing_files.items():
         probing[name] = io.read_trial(path, isolate=True)
         print(f"probing {name} {path}: {probing[name].n_frames} frames", file=sys.stderr)
-    result = cast.calibrate(static, probing, probe, spec)
+    result = cast.calibrate(static, probing, probe, spec, provenance={"software": f"wheelchair_ros {__version__}"})
     cal = result.calibration
     for c in cal.clusters:
         res = result.residual["static"][c.name]
