@@ -80,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.analysis import io, markerset, pipeline
-    from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
+    from wheelchair_ros.analysis.report.tables import median_clinical_parameters, solver_input_notes, write_tables
     from wheelchair_ros.errors import OptionError
 
     if args.causal:
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_plots:
         from wheelchair_ros.analysis.report.plots import write_plots
         paths.update(write_plots(result, out))
-    for m in result.messages:
+    for m in [*result.messages, *solver_input_notes(result)]:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
     if result.cycles:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from wheelchair_ros.commands._options import finite, finite_nonnegative, whole
 
@@ -55,10 +56,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.commands.solve import json_failures
+
+    return json_failures(_run, args) if args.json else _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from wheelchair_ros.commands.solve import parse_overrides
     from wheelchair_ros.model.inverse import SampledTrajectory, phase_boundaries, solve_inverse
     from wheelchair_ros.model.stroke import load_stroke_parameters
 
+    _no_wheel_angle(Path(args.trajectory))
     params = load_stroke_parameters(args.params, parse_overrides(args.set))
     traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
     bounds = args.boundaries or phase_boundaries(traj, args.phases, args.push_phases)
@@ -77,3 +85,33 @@ def run(args: argparse.Namespace) -> int:
         print(f"wheelchair-ros inverse: error: {result.message}", file=sys.stderr)
         return 1
     return 0
+
+
+def _no_wheel_angle(trajectory: Path) -> None:
+    """A trajectory that does not exist in (or as) an analysis whose report.yaml says it has no wheel
+    angle: ``analyze`` wrote no inverse/ trajectories there, and the error says why (rather than
+    "No such file")."""
+    from wheelchair_ros.analysis.availability import WHEEL
+    from wheelchair_ros.model.clinical import StrokeParameterError
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
+
+    if trajectory.is_file():
+        return
+    for folder in (trajectory, trajectory.parent, trajectory.parent.parent):
+        report = folder / "report.yaml"
+        if not report.is_file():
+            continue
+        try:
+            data = read_yaml(report)
+        except YamlError:
+            return
+        why = ((data or {}).get("not_computed") or {}).get(WHEEL) if isinstance(data, dict) else None
+        if why:
+            from wheelchair_ros.analysis.report.tables import INVERSE_NEEDS_WHEEL
+
+            raise StrokeParameterError("trajectory", str(trajectory),
+                                       f"{'a folder, not a trajectory CSV' if trajectory.is_dir() else 'no such file'}"
+                                       f": the analysis in {folder} has no wheel angle ({report}: {why}), "
+                                       f"so analyze wrote no inverse/ trajectories; {INVERSE_NEEDS_WHEEL}, which "
+                                       f"this session lacks")
+        return

@@ -38,9 +38,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override one parameter (repeatable), e.g. release1_time_s=0.17, "
                              "lock_time_s=0.05, limit_policy=strict, pushrim_radius_m=0.1807")
+    parser.add_argument("--athlete", metavar="FILE",
+                        help="athlete and chair configuration (a config/ name or a YAML path, e.g. the athlete.yaml "
+                             "analyze measured for the subject); overrides the parameter file's system")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object (keys success, status, message, phases, boundaries, muscle_energy_J, "
-                             "impact_loss_J, distance_m, cost_J_per_m, power_W_per_m, pushrim_impact, ...)")
+                             "impact_loss_J, distance_m, cost_J_per_m, power_W_per_m, pushrim_impact, ...); on a "
+                             "failure before the solve, {success: false, status, message} (and missing: the "
+                             "parameters to give)")
     parser.add_argument("--plot", metavar="PNG",
                         help="also plot horizon angles, angular velocities and kinetic energy over the "
                              "cycle with the phase boundaries (Figures 9.5-9.9) into this PNG file; with "
@@ -66,12 +71,49 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.model.stroke import load_stroke_parameters, lock_family, solve_stroke
+    if not args.json:
+        return _run(args)
+    return json_failures(_run, args)
+
+
+def json_failures(command, args: argparse.Namespace) -> int:
+    """``command(args)``, with every input error (the CLI's :func:`~wheelchair_ros.cli.input_errors`)
+    printed as ONE JSON object on stdout, ``{success: false, status, message}`` plus ``missing`` (the
+    parameters to give) when parameters are missing, and the CLI's one line on stderr; exit 2.
+    So ``--json`` always prints one object: a solved stroke, a failed one, or this."""
+    from wheelchair_ros.cli import EXIT_INPUT, describe, input_errors
+    from wheelchair_ros.results import Status
+
+    try:
+        return command(args)
+    except input_errors() as exc:
+        message = describe(exc)
+        data = {"success": False, "status": int(Status.INVALID_INPUT), "message": message}
+        if hasattr(exc, "missing"):
+            data["missing"] = list(exc.missing)
+            data["not_measured"] = dict(getattr(exc, "reasons", {}))
+        print(json.dumps(data, indent=2))
+        print(f"{args._prog}: error: {message}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+def parameters(args: argparse.Namespace):
+    """The stroke parameters of ``--params`` with ``--set`` and ``--athlete`` applied."""
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+
+    overrides = parse_overrides(args.set)
+    if getattr(args, "athlete", None):
+        overrides["system"] = args.athlete
+    return load_stroke_parameters(args.params, overrides)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from wheelchair_ros.model.stroke import lock_family, solve_stroke
 
     family = None
     if args.plot:
         writable_file("--plot", args.plot)            # before the solve, not after it
-    params = load_stroke_parameters(args.params, parse_overrides(args.set))
+    params = parameters(args)
     print("solving the three-phase stroke ...", file=sys.stderr)
     if args.lock_family:
         family = lock_family(params, samples=args.family_samples, progress=_progress)

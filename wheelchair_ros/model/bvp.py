@@ -149,6 +149,41 @@ class PhaseSolution(Result):
         return out
 
 
+NUMERICAL_FAILURES = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+"""What SciPy and NumPy raise when a solver meets a state it cannot use (a NaN function value in a
+root finder, a singular matrix); :func:`guarded` turns them into a failed phase. The project's own
+bad-input errors (:class:`~wheelchair_ros.errors.WheelchairError`, also ValueErrors) pass through."""
+
+
+def unsolved_phase(name: str, q0: np.ndarray, qf: np.ndarray, duration: float, message: str,
+                   status: Status = Status.NOT_CONVERGED) -> PhaseSolution:
+    """A failed phase without a trajectory of its own (``method`` 'none'): it rests at ``q0`` with the
+    straight-line velocities (qf - q0) / T, so a caller can still book and print it."""
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    v = (qf - q0) / duration
+    y = np.concatenate([q0, v])[None, :]
+    flow = Flow(0, 0.0, y, np.zeros(1), y.copy(), np.zeros_like(y), -1)
+    return PhaseSolution(name, False, status, message, "none (stopped by a numerical failure)", 0, np.inf, q0, qf,
+                         duration, v, [Arc("none", flow)])
+
+
+def guarded(solve: Callable[[], PhaseSolution], name: str, q0: np.ndarray, qf: np.ndarray, duration: float,
+            what: str) -> PhaseSolution:
+    """``solve()``, or, when SciPy or NumPy raise inside it (:data:`NUMERICAL_FAILURES`), an
+    :func:`unsolved_phase` whose message says ``what`` phase stopped and on what."""
+    from wheelchair_ros.errors import WheelchairError
+
+    try:
+        return solve()
+    except WheelchairError:
+        raise
+    except NUMERICAL_FAILURES as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        return unsolved_phase(name, q0, qf, duration,
+                              f"{what} stopped on a numerical failure inside the solver, so no trajectory "
+                              f"between its boundary configurations was found ({type(exc).__name__}: {detail})")
+
+
 # ----------------------------------------------------------------------------------------------
 # Damped Gauss-Newton
 

@@ -23,6 +23,8 @@ would stop during the recovery.
 from __future__ import annotations
 
 import math
+import pathlib
+import re
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
@@ -43,6 +45,18 @@ class StrokeParameterError(WheelchairError, ValueError):
         self.value = value
         self.problem = problem
         super().__init__(f"{parameter} = {value!r}: {problem}")
+
+
+class UnreachableRimError(StrokeParameterError):
+    """The wrist cannot be put on the pushrim at a wheel angle: the arm is too short for the
+    shoulder-to-rim-point distance, or that distance is shorter than the folded arm allows.
+    Carries the numbers of the push chain (docs/modelling-choices.md#push-chain) so that a caller
+    can say where the arm lengths came from (:func:`wheelchair_ros.model.stroke.solve_stroke`)."""
+
+    def __init__(self, parameter: str, value: Any, problem: str, *, geometry: "ArmGeometry",
+                 hub_distance: float, hub_angle: float, distance: float) -> None:
+        self.geometry, self.hub_distance, self.hub_angle, self.distance = geometry, hub_distance, hub_angle, distance
+        super().__init__(parameter, value, problem)
 
 
 @dataclass(frozen=True)
@@ -128,6 +142,25 @@ def _as_float(name: str, value: Any) -> float:
     return v
 
 
+UNMEASURED = re.compile(r"^\s*#\s*(\w+): not measured \((.*)\); give it with --set \1=VALUE\s*$")
+"""The comment ``analyze`` writes into stroke_parameters.yaml for a parameter it could not measure
+(:func:`unmeasured_comment`, read back by :func:`unmeasured_reasons`): name and reason."""
+
+
+def unmeasured_comment(name: str, reason: str) -> str:
+    """The comment line (without indentation) that says ``name`` was not measured, and why."""
+    return f"# {name}: not measured ({reason}); give it with --set {name}=VALUE"
+
+
+def unmeasured_reasons(path: str | pathlib.Path) -> dict[str, str]:
+    """Parameter -> why it was not measured, from the file's :func:`unmeasured_comment` lines."""
+    try:
+        lines = pathlib.Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return {}
+    return {m.group(1): m.group(2) for m in map(UNMEASURED.match, lines) if m}
+
+
 @dataclass(frozen=True)
 class ArmGeometry:
     """What inverse kinematics needs from the system: segment lengths and the pushrim radius (m)."""
@@ -179,17 +212,19 @@ def push_chain_ik(geometry: ArmGeometry, hub_distance: float, hub_angle: float, 
     r = math.hypot(wx, wy)
     reach, inner = L1 + L2, abs(L1 - L2)
     deg = math.degrees(th_wheel)
+    arm = (f"upper arm {L1:g} m + forearm {L2:g} m; hub at {hub_distance:g} m (hub_distance_m), "
+           f"{math.degrees(hub_angle):g} deg (hub_angle_deg); pushrim radius {geometry.pushrim_radius:g} m (pushrim_radius_m)")
+    numbers = dict(geometry=geometry, hub_distance=hub_distance, hub_angle=hub_angle, distance=r)
     if r > reach:
-        raise StrokeParameterError(
+        raise UnreachableRimError(
             name, round(deg, 6),
             f"the wrist cannot reach the pushrim: shoulder-to-rim-point distance {r:.4f} m exceeds the "
-            f"arm's reach {reach:.4f} m by {1000 * (r - reach):.1f} mm (check hub_distance_m, "
-            f"hub_angle_deg and the pushrim radius {geometry.pushrim_radius} m)")
+            f"arm's reach {reach:.4f} m by {1000 * (r - reach):.1f} mm ({arm})", **numbers)
     if r < inner:
-        raise StrokeParameterError(
+        raise UnreachableRimError(
             name, round(deg, 6),
             f"the pushrim point is {r:.4f} m from the shoulder, {1000 * (inner - r):.1f} mm closer than the "
-            f"folded arm allows ({inner:.4f} m)")
+            f"folded arm allows ({inner:.4f} m; {arm})", **numbers)
     phi = math.atan2(wy, wx)
     beta = math.acos(max(-1.0, min(1.0, (L1 * L1 + r * r - L2 * L2) / (2 * L1 * r))))
     for th_up in (phi + beta, phi - beta):
@@ -217,6 +252,14 @@ def validate_timing(p: StrokeParameters) -> None:
             "recovery_time_s", p.recovery_time_s,
             f"equals cycle_time_s, so Push has zero length (instantaneous projection only), which "
             f"requires contact_angle_deg ({p.contact_angle_deg}) = release_angle_deg ({p.release_angle_deg})")
+    if p.recovery_time_s < p.cycle_time_s and p.release_angle_deg < p.contact_angle_deg:
+        unwrapped = p.release_angle_deg + 360.0 * math.ceil((p.contact_angle_deg - p.release_angle_deg) / 360.0)
+        raise StrokeParameterError(
+            "release_angle_deg", p.release_angle_deg,
+            f"below contact_angle_deg = {p.contact_angle_deg}, so the wheel would turn backwards during Push: the "
+            f"model's forward push turns the wheel (and the hand about the hub) from the contact angle up to the "
+            f"release angle; if the recorded angles wrapped at +-180 deg, the release angle is {unwrapped:.6g} deg "
+            f"(--set release_angle_deg={unwrapped:.6g})")
     if p.release1_time_s >= p.recovery_time_s:
         raise StrokeParameterError("release1_time_s", p.release1_time_s,
                                    f"must be shorter than recovery_time_s = {p.recovery_time_s} "

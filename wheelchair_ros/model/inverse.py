@@ -40,10 +40,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_ros.model import impact, kinetic_energy, tangent_basis
-from wheelchair_ros.model.bvp import PhaseSolution, shoot_constrained
-from wheelchair_ros.model.clinical import ArmGeometry, StrokeParameterError, StrokeParameters, push_chain_ik
+from wheelchair_ros.model.bvp import PhaseSolution, guarded, shoot_constrained
+from wheelchair_ros.model.clinical import (ArmGeometry, StrokeParameterError, StrokeParameters, UnreachableRimError,
+                                           push_chain_ik)
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
-from wheelchair_ros.model.stroke import StrokeSystems, build_systems, solve_free_phase, solve_lock_phase
+from wheelchair_ros.model.stroke import (StrokeSystems, build_systems, explain_unreachable, solve_free_phase,
+                                         solve_lock_phase)
 from wheelchair_ros.results import Result, Status
 
 ON_LIMIT = 1e-9
@@ -200,11 +202,18 @@ class InverseResult(Result):
         return out
 
 
-def _push_config(S: StrokeSystems, params: StrokeParameters, q: np.ndarray) -> np.ndarray:
+def _push_config(S: StrokeSystems, params: StrokeParameters, q: np.ndarray, t: float) -> np.ndarray:
+    """The recorded Push configuration at time ``t`` projected onto the fixed-hub constraint; a
+    wheel angle at which the model's wrist cannot be on the pushrim means the model cannot
+    represent the recorded Push (the message says why and where the arm lengths came from)."""
     w = S.config.wheel
     geo = ArmGeometry(S.arm.config.segments[0].length, S.arm.config.segments[1].length, w.pushrim_radius)
-    return push_chain_ik(geo, params.hub_distance_m, math.radians(params.hub_angle_deg), float(q[2]),
-                         name="trajectory wheel angle")
+    try:
+        return push_chain_ik(geo, params.hub_distance_m, math.radians(params.hub_angle_deg), float(q[2]),
+                             name="trajectory wheel angle")
+    except UnreachableRimError as exc:
+        raise explain_unreachable(exc, S.config, f"the recorded Push at t = {t:.4g} s cannot be represented by the "
+                                                 f"model's arm on the pushrim (fixed hub)") from None
 
 
 def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: StrokeParameters, *,
@@ -224,7 +233,7 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
     Q = traj.at(b)
     n_push = int(np.sum(b < traj.release_time - 1e-12))
     for k in range(n_push + 1):
-        Q[k] = _push_config(S, params, Q[k])
+        Q[k] = _push_config(S, params, Q[k], float(b[k]))
     a = S.config.wheel.free_deceleration
     kinds: list[str] = []
     phases: list[PhaseSolution | None] = []
@@ -236,7 +245,9 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
             basis = tangent_basis(S.hub.jacobian(Q[k]))
             basis = basis if basis[2, 0] > 0 else -basis
             guess = basis.T @ phases[-1].y_end[3:] if phases else None
-            phases.append(shoot_constrained(S.push_c, Q[k], Q[k + 1], T, basis, [2], guess, name=f"phase {k + 1} (push)"))
+            phases.append(guarded(lambda: shoot_constrained(S.push_c, Q[k], Q[k + 1], T, basis, [2], guess,
+                                                            name=f"phase {k + 1} (push)"),
+                                  f"phase {k + 1} (push)", Q[k], Q[k + 1], T, _what(k, "push", b)))
             kinds.append("push")
             wheel.append((math.nan, math.nan))
             continue
@@ -245,27 +256,38 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
         q0, qf = Q[k, :2], Q[k + 1, :2]
         g0, gf = S.limit.g(q0), S.limit.g(qf)
         if use_elbow_limit and abs(gf) < ON_LIMIT and abs(g0) < ON_LIMIT:
-            phases.append(shoot_constrained(S.locked_c, q0, qf, T, S.limit.basis, [0], name=f"phase {k + 1} (locked)"))
+            phases.append(guarded(lambda: shoot_constrained(S.locked_c, q0, qf, T, S.limit.basis, [0],
+                                                            name=f"phase {k + 1} (locked)"),
+                                  f"phase {k + 1} (locked)", q0, qf, T, _what(k, "locked", b)))
             kinds.append("locked")
         elif use_elbow_limit and abs(gf) < ON_LIMIT:
             phases.append(None)
             kinds.append("lock")
             lock_phases.append(k)
         else:
-            phases.append(_free(S, q0, qf, T, phases[-1] if phases and kinds[-1] == "free" else None, k))
+            seed = phases[-1] if phases and kinds[-1] == "free" else None
+            phases.append(guarded(lambda: _free(S, q0, qf, T, seed, k), f"phase {k + 1} (free)", q0, qf, T,
+                                  _what(k, "free", b)))
             kinds.append("free")
     for k in lock_phases:
         T = b[k + 1] - b[k]
-        phases[k] = solve_lock_phase(S, Q[k, :2], Q[k + 1, :2], T, params,
-                                     _lock_objective(S, traj, b, Q, kinds, phases, wheel, k),
-                                     name=f"phase {k + 1} (lock)")
-    failed = [p.name for p in phases if not p.success]
+        objective = _lock_objective(S, traj, b, Q, kinds, phases, wheel, k)
+        phases[k] = guarded(lambda: solve_lock_phase(S, Q[k, :2], Q[k + 1, :2], T, params, objective,
+                                                     name=f"phase {k + 1} (lock)"),
+                            f"phase {k + 1} (lock)", Q[k, :2], Q[k + 1, :2], T, _what(k, "lock", b))
+    failed = [p for p in phases if not p.success]
     if failed:
-        return InverseResult(False, Status.PART_FAILED, f"phase(s) did not converge: {', '.join(failed)}", b, kinds, phases, None)
+        return InverseResult(False, Status.PART_FAILED, "phase(s) did not converge: "
+                             + "; ".join(f"{p.name}: {p.message}" for p in failed), b, kinds, phases, None)
     ledger = _ledger(S, traj, b, Q, kinds, phases, wheel)
     notes = [f"{len(phases)} phases ({n_push} Push); elbow limit "
              + (f"{params.elbow_limit_deg:g} deg in force" if use_elbow_limit else "not used")]
     return InverseResult(True, Status.SUCCESS, "converged", b, kinds, phases, ledger, notes)
+
+
+def _what(k: int, kind: str, b: np.ndarray) -> str:
+    """How a phase is named when it fails: its number, kind and the recorded interval it spans."""
+    return f"phase {k + 1} ({kind}, recorded {b[k]:.4g}-{b[k + 1]:.4g} s)"
 
 
 def _free(S, q0, qf, T, neighbour, k):

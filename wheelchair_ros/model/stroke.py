@@ -57,11 +57,12 @@ from scipy.optimize import brentq, minimize_scalar
 from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
                                   impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution, guarded,
                                       relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
                                       shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
-                                           StrokeParameters, boundary_configurations)
+                                           StrokeParameters, UnreachableRimError, boundary_configurations,
+                                           unmeasured_reasons)
 from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT, Flow
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 from wheelchair_ros.results import Result, Status
@@ -73,6 +74,9 @@ PHASE_PARAMETERS = {
     "release2": ("upper_arm_end_deg", "elbow_limit_deg", "contact_angle_deg", "recovery_time_s", "release1_time_s"),
 }
 """The clinical parameters that define each phase's BVP (named when a phase fails)."""
+PHASE_TITLES = {"push": "Push", "release1": "Release 1", "release2": "Release 2"}
+THESIS_ATHLETE = "athlete_piston.yaml"
+"""The thesis's athlete (Tables 4.1-4.3): the default ``system``, not any subject's arm."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -102,12 +106,26 @@ def load_stroke_parameters(path: str | pathlib.Path, overrides: Mapping[str, Any
     file and the keys. The result's ``files`` are the file and its bases, in that order.
     """
     flat, files = _parameter_file(config_path(path), ())
+    flat.update(overrides or {})
     missing = [name for name in StrokeParameters.CLINICAL if name not in flat]
     if missing:
-        raise ConfigError(f"{files[0]}: missing {len(missing)} of the ten stroke parameters: {', '.join(missing)} "
-                          f"(state them under 'parameters:' or name a base file, e.g. base: piston_cycle_1.yaml)")
-    flat.update(overrides or {})
+        raise MissingParametersError(files[0], missing, unmeasured_reasons(files[0]))
     return replace(StrokeParameters.from_mapping(flat), files=files)
+
+
+class MissingParametersError(ConfigError):
+    """A stroke parameter file (with its bases and the ``--set`` overrides) lacks some of the ten
+    parameters: ``missing`` names them, ``reasons`` says why for those the file marks as not
+    measured (:data:`.clinical.UNMEASURED`). The message lists every one and how to give it."""
+
+    def __init__(self, path: str, missing: Sequence[str], reasons: Mapping[str, str]) -> None:
+        self.path, self.missing = str(path), tuple(missing)
+        self.reasons = {k: reasons[k] for k in self.missing if k in reasons}
+        how = " ".join(f"--set {name}=VALUE" for name in self.missing)
+        why = "; ".join(f"{k}: {v}" for k, v in self.reasons.items())
+        super().__init__(f"{path}: missing {len(self.missing)} of the ten stroke parameters: {', '.join(self.missing)} "
+                         f"(give each on the command line: {how}; or state them under 'parameters:', or name a base "
+                         f"file, e.g. base: piston_cycle_1.yaml)" + (f"; not measured: {why}" if why else ""))
 
 
 def _parameter_file(path: pathlib.Path, seen: tuple[str, ...]) -> tuple[dict[str, Any], tuple[str, ...]]:
@@ -417,7 +435,12 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         for a, b in zip(times[:-1], times[1:]):
             ma, mb = family[a], family[b]
             if edge is None and ma.solution.success and mb.solution.success and ma.approach <= 0.0 < mb.approach:
-                t_star = brentq(approach, a, b, xtol=1e-5 * T)
+                try:
+                    t_star = brentq(approach, a, b, xtol=1e-5 * T)
+                except ValueError:        # SciPy refuses the NaN approach of a member that did not converge
+                    for t in np.linspace(lo_t, hi_t, 16):
+                        member(t)         # the admissible members a fixed lock time could choose
+                    return _edge_lost(family, probes, a, b, notes)
                 edge = t_star + 1e-5 * T
                 member(edge)
                 break
@@ -428,7 +451,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
         sol = family[max(family)].solution
         sol = replace(sol, rule="min_cost", notes=(*sol.notes, *notes))
-        return _refused(sol, f"no admissible lock time ({reasons})")
+        return _refused(sol, f"no admissible lock time ({reasons})" + "".join(f"; {n}" for n in notes))
     best = min(admissible, key=lambda t: family[t].value)
     if edge is not None and math.isfinite(family[edge].value) and family[edge].value <= family[best].value + 1e-9:
         best = edge
@@ -454,6 +477,46 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                    on_family_edge=at_edge,
                    iterations=sum(m.solution.iterations for m in (*family.values(), *probes.values())),
                    notes=(*sol.notes, *notes))
+
+
+def _edge_lost(family: dict[float, _Member], probes: dict[float, _Member], a: float, b: float,
+               notes: list[str]) -> PhaseSolution:
+    """The family's edge lies between lock times ``a`` and ``b`` (approach speed <= 0 at a, > 0 at b),
+    but a member between them did not converge, so the root finder cannot locate it: the phase
+    fails, naming the member that stopped it and the best admissible member found (a lock time the
+    user can fix), or saying that none is admissible."""
+    pool = {**probes, **family}
+    lost = [t for t in sorted(pool) if a < t < b and not math.isfinite(pool[t].approach)]
+    where = (f"the member with the lock at {lost[0]:.5f} s does not converge ({pool[lost[0]].reason})" if lost
+             else "a member between them does not converge")
+    admissible = [t for t in family if math.isfinite(family[t].value)]
+    if admissible:
+        best = min(admissible, key=lambda t: family[t].value)
+        remedy = (f"the best admissible member found locks at {best:.5f} s: fix it with --set lock_time_s={best:.5f}, "
+                  f"or change the parameters that set the phase")
+    else:
+        reasons = "; ".join(sorted({m.reason for m in family.values() if m.reason}))[:400]
+        remedy = (f"and no member on a scan of {len(family)} lock times is admissible ({reasons}), so the model's "
+                  f"Release 1 (free arm, then locked at the elbow limit) does not represent this stroke")
+    sol = family[b].solution
+    return replace(sol, success=False, status=Status.NOT_CONVERGED, rule="min_cost", notes=(*sol.notes, *notes),
+                   message=f"the lock rule min_cost cannot locate the Release 1 family's edge (the lock time at which "
+                           f"the elbow reaches its limit at zero speed): it lies between lock times {a:.5f} s and "
+                           f"{b:.5f} s, but {where}; {remedy}")
+
+
+def explain_unreachable(exc: UnreachableRimError, config: BodyConfig, what: str = "") -> UnreachableRimError:
+    """``exc`` with where the arm lengths came from (the configuration file) and, when that is the
+    thesis's athlete, the remedy: the athlete file measured for this subject. ``what`` (e.g. "the
+    recorded Push cannot be represented") leads the message."""
+    source = config.source or config.name
+    hint = f"; the arm lengths are from {source}"
+    if pathlib.Path(source).name == THESIS_ATHLETE:
+        hint += (" (the thesis's athlete, not this subject's arm): use the athlete file measured for this subject "
+                 "(analyze writes athlete.yaml; pass it with --athlete, or as system: in the parameter file)")
+    lead = f"{what}: " if what else ""
+    return UnreachableRimError(exc.parameter, exc.value, lead + exc.problem + hint, geometry=exc.geometry,
+                               hub_distance=exc.hub_distance, hub_angle=exc.hub_angle, distance=exc.distance)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -583,9 +646,12 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     params = params.coerced()
     S = systems if systems is not None else build_systems(params, system_config)
     w = S.config.wheel
-    bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
-                                                     S.arm.config.segments[1].length, w.pushrim_radius),
-                                 w.free_deceleration)
+    try:
+        bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
+                                                         S.arm.config.segments[1].length, w.pushrim_radius),
+                                     w.free_deceleration)
+    except UnreachableRimError as exc:
+        raise explain_unreachable(exc, S.config) from None
     notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
     files = [*(f"parameters {f}" for f in params.files), *([f"configuration {S.config.source}"] if S.config.source else [])]
     if files:
@@ -598,12 +664,14 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     th_w1 = bc.release[2] + bc.wheel_speed * t1 - 0.5 * a * t1 ** 2
 
     # Release 2 and the pushrim impact do not depend on Release 1
-    r2 = solve_release2(S, bc, g_phase("release2"))
+    r2 = _guarded_phase(lambda: solve_release2(S, bc, g_phase("release2")), "release2", bc.release1_end,
+                        bc.contact[:2], bc.release2_time)
     phases["release2"] = r2
     pre = np.array([*r2.y_end[2:], w2])
     hit = impact(S.push, [S.hub], bc.contact, pre, before=S.recovery)
     if bc.push_time > 0.0:
-        push = solve_push(S, bc, g_phase("push"))
+        push = _guarded_phase(lambda: solve_push(S, bc, g_phase("push")), "push", bc.contact, bc.release,
+                              bc.push_time)
     else:
         push = _zero_push(S, bc.contact, hit.omega_plus)
     phases["push"] = push
@@ -615,7 +683,8 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
         ke1 = _ke_rec(S, bc.release1_end, r1.y_end[2:], th_w1, w1)
         return abs(ke0 - ke_push_end) + abs(ke_r2_start - ke1)
 
-    r1 = solve_release1(S, bc, params, muscle_cost, g_phase("release1"))
+    r1 = _guarded_phase(lambda: solve_release1(S, bc, params, muscle_cost, g_phase("release1")), "release1",
+                        bc.release[:2], bc.release1_end, bc.release1_time)
     phases["release1"] = r1
     phases = {k: phases[k] for k in PHASES}
     impact_info = {"pre_deg_s": np.degrees(pre).tolist(), "post_deg_s": np.degrees(hit.omega_plus).tolist(),
@@ -629,6 +698,11 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     ledger = _ledger(S, bc, params, phases, hit, pre, (w1, w2, th_w1))
     notes += [f"Release 1 lock rule: {r1.rule}", *r1.notes]
     return StrokeResult(True, Status.SUCCESS, "converged", params, bc, phases, ledger, impact_info, notes, S)
+
+
+def _guarded_phase(solve, key: str, q0, qf, T) -> PhaseSolution:
+    """One phase of the stroke with SciPy's failures made its message (:func:`.bvp.guarded`)."""
+    return guarded(solve, key, q0, qf, T, f"{PHASE_TITLES[key]} (its BVP set by {', '.join(PHASE_PARAMETERS[key])})")
 
 
 def _ledger(S, bc, params, phases, hit, pre, wheel) -> Ledger:

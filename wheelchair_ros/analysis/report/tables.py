@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from wheelchair_ros.analysis.availability import HUB_VECTOR, PLANAR_ARM, WHEEL
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, FIELDS, ClinicalParameters, clinical_parameters
 from wheelchair_ros.analysis.cycles import inverse_trajectory
 from wheelchair_ros.analysis.pipeline import AnalysisResult
@@ -91,7 +92,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
                                          "last_frame": r.last + result.trial.first_frame, "reason": r.reason}
                                         for r in result.pushes.rejected],
                            "frame_numbering": "capture frame numbers (first_frame based)"},
-        "messages": result.messages,
+        "messages": [*result.messages, *solver_input_notes(result)],
     }
     paths["report"].write_text(yaml.safe_dump(report, sort_keys=False))
     return paths
@@ -110,20 +111,65 @@ def median_clinical_parameters(result: AnalysisResult, *, wheel_speed: str = DEF
                                       notes=(f"median over {len(per)} cycles",))
 
 
+INVERSE_NEEDS_WHEEL = ("the inverse solution (wheelchair-ros inverse) needs the wheel angle through the recovery, "
+                       "from a rim marker or a wheel cluster (the marker set's wheel: definition)")
+"""Why a trial without a wheel measurement gets no inverse/ trajectories (analyze's note, inverse's error)."""
+
+UNMEASURED_BECAUSE = {
+    "wheel_speed_deg_s": (WHEEL, "no wheel angle in this trial"),
+    "hub_distance_m": (HUB_VECTOR, "no shoulder-hub vector in this trial"),
+    "hub_angle_deg": (HUB_VECTOR, "no shoulder-hub vector in this trial"),
+    "elbow_limit_deg": (PLANAR_ARM, "no planar arm angles in this trial"),
+    "upper_arm_end_deg": (PLANAR_ARM, "no planar arm angles in this trial"),
+    "release1_time_s": (PLANAR_ARM, "no planar arm angles in this trial"),
+}
+"""Stroke parameter -> the chain output it is measured from (:mod:`..availability`) and what its
+absence means; the other parameters need only the pushes and cycles."""
+
+
+def unmeasured_reason(result: AnalysisResult, name: str) -> str:
+    """Why the stroke parameter ``name`` has no value in any cycle of ``result``."""
+    output, short = UNMEASURED_BECAUSE.get(name, (None, ""))
+    if output is not None and not result.availability.can(output):
+        return f"{short}: {result.availability.not_computed[output]}"
+    return f"no value in any of the {len(result.cycles)} cycles (see cycles.csv)"
+
+
+def solver_input_notes(result: AnalysisResult) -> list[str]:
+    """What the solver inputs lack, for analyze's notes and report.yaml: no inverse/ trajectories
+    without a wheel angle."""
+    if not result.cycles or "wheel_angle" in result.angles:
+        return []
+    why = result.availability.not_computed.get(WHEEL, "no wheel angle")
+    return [f"no inverse/ trajectories written: {INVERSE_NEEDS_WHEEL}, which this trial lacks ({why})"]
+
+
 def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_speed: str) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
-    inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
+    inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``).
+
+    A parameter that no cycle measures is left out of ``parameters:``, with a comment naming it, why
+    and how to give it (:func:`wheelchair_ros.model.clinical.unmeasured_comment`), never written as
+    NaN: ``solve`` on the file then lists what to supply."""
+    from wheelchair_ros.model.clinical import unmeasured_comment
+
     if not result.cycles:
         return {}
     median = median_clinical_parameters(result, wheel_speed=wheel_speed).to_stroke_parameters()
+    measured = {name: getattr(median, name) for name in median.CLINICAL if math.isfinite(getattr(median, name))}
+    unmeasured = [name for name in median.CLINICAL if name not in measured]
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
                    f"(wheelchair_ros.analysis.clinical); pushrim radius = the planar wrist-hub push distance",
            "wheel_speed_definition": wheel_speed,
-           "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
-           "parameters": {name: getattr(median, name) for name in median.CLINICAL}}
+           "system": system, "pushrim_radius_m": float(result.pushes.push_distance)}
+    comments = [unmeasured_comment(name, unmeasured_reason(result, name)) for name in unmeasured]
+    if "wheel_angle" not in result.angles:
+        comments.append(f"# no inverse/ trajectories: {INVERSE_NEEDS_WHEEL}, which this trial lacks")
+    text = (yaml.safe_dump(doc, sort_keys=False) + yaml.safe_dump({"parameters": measured}, sort_keys=False)
+            + "".join(f"  {c}\n" for c in comments))     # the comments inside 'parameters:', written last
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
-    paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
+    paths["stroke_parameters"].write_text(text)
     if "wheel_angle" not in result.angles:
         return paths
     inv = out / "inverse"
