@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
@@ -258,10 +259,13 @@ def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolutio
     y0 = basis.T @ guess.v0 if guess is not None else np.array([(qf[2] - q0[2]) / T / basis[2, 0]])
     sol = shoot_constrained(S.push_c, q0, qf, T, basis, [2], y0, name="push")
     if not sol.success:
+        shooting = sol.message
         relaxed, _ = relax_constrained(S.push_c, q0, qf, T, basis, [2], name="push")
         retry = shoot_constrained(S.push_c, q0, qf, T, basis, [2], basis.T @ relaxed.v0, name="push")
         sol = retry if retry.success else relaxed
         sol = replace(sol, method=sol.method + " (seeded by relaxation)")
+        if not sol.success:
+            sol = _no_trajectory(sol, T, shooting, relaxed.message)
     return sol
 
 
@@ -283,10 +287,20 @@ def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name=name)
         if sol.success:
             return sol
+    shooting = sol.message
     relaxed, _ = relax_free(S.arm_c, q0, qf, T, name=name)
     retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name=name)
     sol = retry if retry.success else relaxed
-    return replace(sol, method=sol.method + " (seeded by relaxation)")
+    sol = replace(sol, method=sol.method + " (seeded by relaxation)")
+    return sol if sol.success else _no_trajectory(sol, T, shooting, relaxed.message)
+
+
+def _no_trajectory(sol: PhaseSolution, T: float, shooting: str, relaxation: str) -> PhaseSolution:
+    """``sol`` (failed) with a message that says what was tried: shooting, then relaxation, whose
+    own words (SciPy's solve_bvp) are quoted as the last cause."""
+    return replace(sol, message=f"no ballistic trajectory joins the phase's boundary configurations in {T:.4g} s: "
+                                f"shooting did not converge ({shooting}) and the relaxation fallback "
+                                f"(solve_bvp) stopped ({relaxation.rstrip('.')})")
 
 
 @dataclass(frozen=True)
@@ -440,7 +454,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                 except ValueError:        # SciPy refuses the NaN approach of a member that did not converge
                     for t in np.linspace(lo_t, hi_t, 16):
                         member(t)         # the admissible members a fixed lock time could choose
-                    return _edge_lost(family, probes, a, b, notes)
+                    return _edge_lost(family, probes, a, b, notes, PHASE_TITLES.get(name, name))
                 edge = t_star + 1e-5 * T
                 member(edge)
                 break
@@ -448,10 +462,11 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             break  # otherwise look again on a finer scan before giving up
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
-        reasons = "; ".join(sorted({m.reason for m in family.values()}))[:600]
         sol = family[max(family)].solution
         sol = replace(sol, rule="min_cost", notes=(*sol.notes, *notes))
-        return _refused(sol, f"no admissible lock time ({reasons})" + "".join(f"; {n}" for n in notes))
+        return _refused(sol, f"no admissible lock time: the model's {PHASE_TITLES.get(name, name)} (free arm, then locked at the "
+                             f"{params.elbow_limit_deg:g} deg elbow limit, elbow_limit_deg) does not represent this "
+                             f"phase: {_reasons(family)}" + "".join(f"; {n}" for n in notes))
     best = min(admissible, key=lambda t: family[t].value)
     if edge is not None and math.isfinite(family[edge].value) and family[edge].value <= family[best].value + 1e-9:
         best = edge
@@ -479,8 +494,22 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                    notes=(*sol.notes, *notes))
 
 
+_TIMES = re.compile(r"(?: at)? -?\d+\.\d+ s(?: < -?\d+\.\d+ s)?|^at -?\d+\.\d+ s ")
+
+
+def _reasons(family: dict[float, _Member]) -> str:
+    """Why the members of a family were refused, one entry per kind of reason with the lock times
+    it covers (a scan gives the same reason at many lock times)."""
+    kinds: dict[str, list[float]] = {}
+    for t in sorted(family):
+        if family[t].reason:
+            kinds.setdefault(_TIMES.sub("", family[t].reason).strip(), []).append(t)
+    return "; ".join(f"{len(ts)} of {len(family)} lock times ({ts[0]:.5f}" + (f"-{ts[-1]:.5f}" if len(ts) > 1 else "")
+                     + f" s): {kind}" for kind, ts in kinds.items())[:800]
+
+
 def _edge_lost(family: dict[float, _Member], probes: dict[float, _Member], a: float, b: float,
-               notes: list[str]) -> PhaseSolution:
+               notes: list[str], title: str) -> PhaseSolution:
     """The family's edge lies between lock times ``a`` and ``b`` (approach speed <= 0 at a, > 0 at b),
     but a member between them did not converge, so the root finder cannot locate it: the phase
     fails, naming the member that stopped it and the best admissible member found (a lock time the
@@ -495,12 +524,11 @@ def _edge_lost(family: dict[float, _Member], probes: dict[float, _Member], a: fl
         remedy = (f"the best admissible member found locks at {best:.5f} s: fix it with --set lock_time_s={best:.5f}, "
                   f"or change the parameters that set the phase")
     else:
-        reasons = "; ".join(sorted({m.reason for m in family.values() if m.reason}))[:400]
-        remedy = (f"and no member on a scan of {len(family)} lock times is admissible ({reasons}), so the model's "
-                  f"Release 1 (free arm, then locked at the elbow limit) does not represent this stroke")
+        remedy = (f"and no member on a scan of {len(family)} lock times is admissible ({_reasons(family)}), so the model's "
+                  f"{title} (free arm, then locked at the elbow limit) does not represent this stroke")
     sol = family[b].solution
     return replace(sol, success=False, status=Status.NOT_CONVERGED, rule="min_cost", notes=(*sol.notes, *notes),
-                   message=f"the lock rule min_cost cannot locate the Release 1 family's edge (the lock time at which "
+                   message=f"the lock rule min_cost cannot locate the {title} family's edge (the lock time at which "
                            f"the elbow reaches its limit at zero speed): it lies between lock times {a:.5f} s and "
                            f"{b:.5f} s, but {where}; {remedy}")
 
