@@ -26,6 +26,13 @@ by the lock time (the default rule takes the member of least muscle energy).  --
 the stroke across that family and prints (with --plot: plots) lock loss and muscle energy against
 lock time, and the lock time at which the thesis's 0.374 J lock loss (section 9.2) occurs:
   wheelchair-ros solve --params config/piston_cycle_1.yaml --lock-family --plot family.png
+
+A stroke_parameters.yaml written by `analyze` leaves out what the trial could not measure (a
+comment in the file says which and why, e.g. the wheel speed without a rim marker); solve then
+lists every parameter to give, each as --set NAME=VALUE.  --athlete FILE solves with the subject's
+athlete file (the arm lengths of the push chain) instead of the file's system.  With --json every
+outcome is one JSON object on stdout: the solved or failed stroke, or {success: false, status,
+message} for refused input (plus missing: the parameters to give).
 """
 
 THESIS_LOCK_LOSS_J = 0.374
