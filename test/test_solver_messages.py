@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -107,6 +108,21 @@ def test_an_unmeasured_parameter_is_a_comment_with_its_reason_never_nan(ktk_anal
     assert "# no inverse/ trajectories: the inverse solution (wheelchair-ros inverse) needs the wheel angle" in text
 
 
+def test_a_push_past_180_deg_gets_its_forward_release_angle(ktk_analysis):
+    """The ktk pushes run from about 7 deg over the top of the rim to about 194 deg: cycles.csv gives
+    the release angle in (-180, 180], the solver's input the contact angle plus the forward turn."""
+    out, _ = ktk_analysis
+    rows = list(csv.DictReader((out / "cycles.csv").open()))
+    contact = np.array([float(r["wheel_contact_angle_deg"]) for r in rows])
+    release = np.array([float(r["wheel_release_angle_deg"]) for r in rows])
+    assert np.all(release < contact)                            # every push wrapped at 180 deg
+    stroke = yaml.safe_load((out / "stroke_parameters.yaml").read_text())["parameters"]
+    assert stroke["release_angle_deg"] == pytest.approx(float(np.median(release + 360.0)), abs=1e-9)
+    assert stroke["contact_angle_deg"] == pytest.approx(float(np.median(contact)), abs=1e-9)
+    assert "# release_angle_deg: the contact angle plus the hand's forward turn about the hub" in (
+        out / "stroke_parameters.yaml").read_text()
+
+
 def test_solve_lists_every_parameter_to_give_and_how(ktk_analysis, capsys):
     out, _ = ktk_analysis
     params = str(out / "stroke_parameters.yaml")
@@ -122,11 +138,12 @@ def test_solve_lists_every_parameter_to_give_and_how(ktk_analysis, capsys):
     assert data["missing"] == list(UNMEASURED_IN_KTK)
     assert list(data["not_measured"]) == list(UNMEASURED_IN_KTK)
     assert all(data["not_measured"][k].startswith(v) for k, v in UNMEASURED_IN_KTK.items())
-    # what --set gives is no longer missing: the next problem is the stroke itself (a push past 180 deg)
+    # what --set gives is no longer missing: the next problem is the thesis's arm on this rim
     data, _ = failed_json(capsys, ["solve", "--params", params, "--json", *_sets(
         {"wheel_speed_deg_s": 1244.1, "hub_distance_m": 0.49, "hub_angle_deg": -41.971, "elbow_limit_deg": 160,
          "upper_arm_end_deg": -31, "release1_time_s": 0.175})], 2)
-    assert "missing" not in data and data["message"].startswith("release_angle_deg = ")
+    assert "missing" not in data and data["message"].startswith("release_angle_deg = 194.089171: the wrist cannot "
+                                                                "reach the pushrim")
 
 
 def test_analyze_and_inverse_say_the_session_has_no_wheel_angle(ktk_analysis, capsys):

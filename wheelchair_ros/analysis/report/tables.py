@@ -127,12 +127,34 @@ UNMEASURED_BECAUSE = {
 absence means; the other parameters need only the pushes and cycles."""
 
 
+CYCLE_NOTE_ABOUT = {"wheel_speed_deg_s": "wheel speed", "elbow_limit_deg": "parameters 8-10",
+                    "upper_arm_end_deg": "parameters 8-10", "release1_time_s": "parameters 8-10"}
+"""Stroke parameter -> the words of the cycle note (:func:`..cycles.cycle_parameters`) that says
+why a measured output still gives it no value (e.g. no free-wheel deceleration for Eq. 3.1)."""
+
+
 def unmeasured_reason(result: AnalysisResult, name: str) -> str:
     """Why the stroke parameter ``name`` has no value in any cycle of ``result``."""
     output, short = UNMEASURED_BECAUSE.get(name, (None, ""))
     if output is not None and not result.availability.can(output):
         return f"{short}: {result.availability.not_computed[output]}"
-    return f"no value in any of the {len(result.cycles)} cycles (see cycles.csv)"
+    about = CYCLE_NOTE_ABOUT.get(name)
+    said = [n for c in result.cycles for n in c.notes if about and about in n and "unavailable" in n]
+    return said[0] if said else f"no value in any of the {len(result.cycles)} cycles (see cycles.csv)"
+
+
+def forward_release_angle(result: AnalysisResult, wheel_speed: str) -> float:
+    """The release angle (deg) as the solver's Push needs it: the contact angle plus the hand's
+    forward turn about the hub (0-360 deg), each cycle's, median over the cycles. The recorded angles lie in
+    (-180, 180] deg, so a push that passes 180 deg (the ktk session's, about 187 deg) has a release
+    angle below its contact angle; the push detector only accepts forward turns, so the turn is
+    taken modulo 360 deg. For a push that does not pass 180 deg this is the recorded release angle."""
+    per = [clinical_parameters(c, wheel_speed=wheel_speed) for c in result.cycles]
+    contact = np.array([p.wheel_contact_angle for p in per])
+    turn = np.mod(np.array([p.wheel_release_angle for p in per]) - contact, 2 * np.pi)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return math.degrees(float(np.nanmedian(contact + turn)))
 
 
 def solver_input_notes(result: AnalysisResult) -> list[str]:
@@ -157,6 +179,10 @@ def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_s
         return {}
     median = median_clinical_parameters(result, wheel_speed=wheel_speed).to_stroke_parameters()
     measured = {name: getattr(median, name) for name in median.CLINICAL if math.isfinite(getattr(median, name))}
+    wrapped = "release_angle_deg" in measured and measured["release_angle_deg"] < measured.get("contact_angle_deg",
+                                                                                              -math.inf)
+    if wrapped:      # a push past 180 deg: the solver turns the wheel forward from contact to release
+        measured["release_angle_deg"] = forward_release_angle(result, wheel_speed)
     unmeasured = [name for name in median.CLINICAL if name not in measured]
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
@@ -164,6 +190,9 @@ def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_s
            "wheel_speed_definition": wheel_speed,
            "system": system, "pushrim_radius_m": float(result.pushes.push_distance)}
     comments = [unmeasured_comment(name, unmeasured_reason(result, name)) for name in unmeasured]
+    if wrapped:
+        comments.append(f"# release_angle_deg: the contact angle plus the hand's forward turn about the hub; "
+                        f"cycles.csv gives it in (-180, 180] deg ({median.release_angle_deg:.6g})")
     if "wheel_angle" not in result.angles:
         comments.append(f"# no inverse/ trajectories: {INVERSE_NEEDS_WHEEL}, which this trial lacks")
     text = (yaml.safe_dump(doc, sort_keys=False) + yaml.safe_dump({"parameters": measured}, sort_keys=False)
