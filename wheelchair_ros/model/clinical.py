@@ -16,8 +16,9 @@ limit during Release 1, the upper-arm horizon angle at the end of Release 1 and 
 
 Every inconsistency raises :class:`StrokeParameterError` naming the parameter and its value: a
 wrist that cannot reach the pushrim (and by how much), a recovery time not shorter than the cycle,
-negative durations, a zero-length Push with different contact and release angles, a wheel that
-would stop during the recovery.
+negative durations, a zero-length Push with different contact and release angles, a Push whose
+release angle lies below its contact angle (the wheel would turn backwards; the message gives the
+angle unwrapped past 180 deg), a wheel that would stop during the recovery.
 """
 
 from __future__ import annotations

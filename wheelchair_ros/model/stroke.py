@@ -14,7 +14,12 @@ a :class:`~wheelchair_ros.model.BodyConfig`, a path or a config name (default: `
 e.g. in the Table 9.2 grid); ``systems`` reuses :func:`build_systems` output (one per thread).
 Bad parameters raise :class:`~wheelchair_ros.model.clinical.StrokeParameterError`; a phase that
 does not converge gives ``success = False`` (``status`` PART_FAILED, :mod:`wheelchair_ros.results`)
-and a message naming the phase and the parameters that set it (nothing raises, nothing hangs).  ``result.as_dict()`` is the JSON form.
+and a message naming the phase and the parameters that set it (nothing raises, nothing hangs); a
+SciPy or NumPy failure inside a phase (e.g. a root finder meeting a NaN) is that phase's failure,
+with a message saying what stopped it (:func:`.bvp.guarded`).  A wrist that cannot reach the rim
+raises :class:`~wheelchair_ros.model.clinical.UnreachableRimError` naming the arm lengths, the hub,
+the pushrim radius and where the lengths came from (:func:`explain_unreachable`); a parameter file
+that lacks parameters raises :class:`MissingParametersError` listing each with ``--set NAME=VALUE``.  ``result.as_dict()`` is the JSON form.
 
 The default lock rule (``min_cost``) scans the family, locates its edge (where the elbow reaches
 the limit with zero speed: no lock loss) with Brent's method and refines an interior minimum with a
