@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from wheelchair_ros.analysis.availability import HUB_VECTOR, PLANAR_ARM, WHEEL
 from wheelchair_ros.analysis.clinical import DEFAULT_WHEEL_SPEED, FIELDS, ClinicalParameters, clinical_parameters
 from wheelchair_ros.analysis.cycles import inverse_trajectory
 from wheelchair_ros.analysis.pipeline import AnalysisResult
@@ -91,7 +92,7 @@ def write_tables(result: AnalysisResult, out: Path, system: str = "athlete_pisto
                                          "last_frame": r.last + result.trial.first_frame, "reason": r.reason}
                                         for r in result.pushes.rejected],
                            "frame_numbering": "capture frame numbers (first_frame based)"},
-        "messages": result.messages,
+        "messages": [*result.messages, *solver_input_notes(result)],
     }
     paths["report"].write_text(yaml.safe_dump(report, sort_keys=False))
     return paths
@@ -110,20 +111,94 @@ def median_clinical_parameters(result: AnalysisResult, *, wheel_speed: str = DEF
                                       notes=(f"median over {len(per)} cycles",))
 
 
+INVERSE_NEEDS_WHEEL = ("the inverse solution (wheelchair-ros inverse) needs the wheel angle through the recovery, "
+                       "from a rim marker or a wheel cluster (the marker set's wheel: definition)")
+"""Why a trial without a wheel measurement gets no inverse/ trajectories (analyze's note, inverse's error)."""
+
+UNMEASURED_BECAUSE = {
+    "wheel_speed_deg_s": (WHEEL, "no wheel angle in this trial"),
+    "hub_distance_m": (HUB_VECTOR, "no shoulder-hub vector in this trial"),
+    "hub_angle_deg": (HUB_VECTOR, "no shoulder-hub vector in this trial"),
+    "elbow_limit_deg": (PLANAR_ARM, "no planar arm angles in this trial"),
+    "upper_arm_end_deg": (PLANAR_ARM, "no planar arm angles in this trial"),
+    "release1_time_s": (PLANAR_ARM, "no planar arm angles in this trial"),
+}
+"""Stroke parameter -> the chain output it is measured from (:mod:`..availability`) and what its
+absence means; the other parameters need only the pushes and cycles."""
+
+
+CYCLE_NOTE_ABOUT = {"wheel_speed_deg_s": "wheel speed", "elbow_limit_deg": "parameters 8-10",
+                    "upper_arm_end_deg": "parameters 8-10", "release1_time_s": "parameters 8-10"}
+"""Stroke parameter -> the words of the cycle note (:func:`..cycles.cycle_parameters`) that says
+why a measured output still gives it no value (e.g. no free-wheel deceleration for Eq. 3.1)."""
+
+
+def unmeasured_reason(result: AnalysisResult, name: str) -> str:
+    """Why the stroke parameter ``name`` has no value in any cycle of ``result``."""
+    output, short = UNMEASURED_BECAUSE.get(name, (None, ""))
+    if output is not None and not result.availability.can(output):
+        return f"{short}: {result.availability.not_computed[output]}"
+    about = CYCLE_NOTE_ABOUT.get(name)
+    said = [n for c in result.cycles for n in c.notes if about and about in n and "unavailable" in n]
+    return said[0] if said else f"no value in any of the {len(result.cycles)} cycles (see cycles.csv)"
+
+
+def forward_release_angle(result: AnalysisResult, wheel_speed: str) -> float:
+    """The release angle (deg) as the solver's Push needs it: the contact angle plus the hand's
+    forward turn about the hub (0-360 deg), each cycle's, median over the cycles. The recorded angles lie in
+    (-180, 180] deg, so a push that passes 180 deg (the ktk session's, about 187 deg) has a release
+    angle below its contact angle; the push detector only accepts forward turns, so the turn is
+    taken modulo 360 deg. For a push that does not pass 180 deg this is the recorded release angle."""
+    per = [clinical_parameters(c, wheel_speed=wheel_speed) for c in result.cycles]
+    contact = np.array([p.wheel_contact_angle for p in per])
+    turn = np.mod(np.array([p.wheel_release_angle for p in per]) - contact, 2 * np.pi)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return math.degrees(float(np.nanmedian(contact + turn)))
+
+
+def solver_input_notes(result: AnalysisResult) -> list[str]:
+    """What the solver inputs lack, for analyze's notes and report.yaml: no inverse/ trajectories
+    without a wheel angle."""
+    if not result.cycles or "wheel_angle" in result.angles:
+        return []
+    why = result.availability.not_computed.get(WHEEL, "no wheel angle")
+    return [f"no inverse/ trajectories written: {INVERSE_NEEDS_WHEEL}, which this trial lacks ({why})"]
+
+
 def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_speed: str) -> dict[str, Path]:
     """stroke_parameters.yaml (median over cycles, in the stroke solver's layout) and one
-    inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``)."""
+    inverse-solution CSV per cycle (``t_s,upper_arm_deg,forearm_deg,wheel_deg``).
+
+    A parameter that no cycle measures is left out of ``parameters:``, with a comment naming it, why
+    and how to give it (:func:`wheelchair_ros.model.clinical.unmeasured_comment`), never written as
+    NaN: ``solve`` on the file then lists what to supply."""
+    from wheelchair_ros.model.clinical import unmeasured_comment
+
     if not result.cycles:
         return {}
     median = median_clinical_parameters(result, wheel_speed=wheel_speed).to_stroke_parameters()
+    measured = {name: getattr(median, name) for name in median.CLINICAL if math.isfinite(getattr(median, name))}
+    wrapped = "release_angle_deg" in measured and measured["release_angle_deg"] < measured.get("contact_angle_deg",
+                                                                                              -math.inf)
+    if wrapped:      # a push past 180 deg: the solver turns the wheel forward from contact to release
+        measured["release_angle_deg"] = forward_release_angle(result, wheel_speed)
+    unmeasured = [name for name in median.CLINICAL if name not in measured]
     doc = {"source": result.trial.source, "cycles": len(result.cycles),
            "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
                    f"(wheelchair_ros.analysis.clinical); pushrim radius = the planar wrist-hub push distance",
            "wheel_speed_definition": wheel_speed,
-           "system": system, "pushrim_radius_m": float(result.pushes.push_distance),
-           "parameters": {name: getattr(median, name) for name in median.CLINICAL}}
+           "system": system, "pushrim_radius_m": float(result.pushes.push_distance)}
+    comments = [unmeasured_comment(name, unmeasured_reason(result, name)) for name in unmeasured]
+    if wrapped:
+        comments.append(f"# release_angle_deg: the contact angle plus the hand's forward turn about the hub; "
+                        f"cycles.csv gives it in (-180, 180] deg ({median.release_angle_deg:.6g})")
+    if "wheel_angle" not in result.angles:
+        comments.append(f"# no inverse/ trajectories: {INVERSE_NEEDS_WHEEL}, which this trial lacks")
+    text = (yaml.safe_dump(doc, sort_keys=False) + yaml.safe_dump({"parameters": measured}, sort_keys=False)
+            + "".join(f"  {c}\n" for c in comments))     # the comments inside 'parameters:', written last
     paths = {"stroke_parameters": out / "stroke_parameters.yaml"}
-    paths["stroke_parameters"].write_text(yaml.safe_dump(doc, sort_keys=False))
+    paths["stroke_parameters"].write_text(text)
     if "wheel_angle" not in result.angles:
         return paths
     inv = out / "inverse"
