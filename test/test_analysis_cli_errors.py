@@ -13,6 +13,7 @@ import yaml
 from wheelchair_ros import cli
 from wheelchair_ros.analysis import io, markerset, synth
 from wheelchair_ros.analysis.errors import AnalysisError, FrameRateMismatchError, TrialFormatError
+from wheelchair_ros.model.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,7 +84,8 @@ def test_a_role_outside_the_plane_missing_disables_only_what_needs_it(trial_dir,
     assert cli.main(["analyze", str(trial_dir / "synthetic.csv"), "--markers", str(path), "--no-plots",
                      "--out", str(tmp_path / "o")]) == 0
     notes = [x for x in capsys.readouterr().err.splitlines() if x.startswith("note:")]
-    (line,) = [x for x in notes if "LRAD" in x]          # one line for the missing role, naming all it disables
+    (line,) = [x for x in notes if "LRAD" in x and not x.startswith("note: athlete:")]   # one line for the missing
+    # role, naming all it disables (the athlete's notes say which of its values were not measured, and why)
     assert "XRAD" in line and "pushes and cycles" in line and "3D elbow angles" in line
     report = yaml.safe_load((tmp_path / "o" / "report.yaml").read_text())
     assert "pushes and cycles (3.1.1)" in report["not_computed"]
@@ -186,7 +188,7 @@ def test_analyze_takes_the_athlete_from_a_config(trial_dir, tmp_path, capsys):
     negative.write_text(text.replace("mass: 2.077", "mass: -2.077"))
     _fails(capsys, ["analyze", str(trial_dir / "synthetic.csv"), "--athlete", str(negative), "--no-plots",
                     "--out", str(tmp_path / "n")], "'segments.upper_arm.mass' = -2.077: must be positive")
-    stroke = yaml.safe_load((tmp_path / "heavy" / "stroke_parameters.yaml").read_text())
-    assert stroke["system"] == str(heavy)           # the solver gets the athlete the energies used
-    stroke = yaml.safe_load((tmp_path / "thesis" / "stroke_parameters.yaml").read_text())
-    assert stroke["system"] == "athlete_piston.yaml"
+    for name, forearm_mass in (("heavy", 3.384), ("thesis", 1.692)):    # the solver gets the athlete the energies used
+        stroke = yaml.safe_load((tmp_path / name / "stroke_parameters.yaml").read_text())
+        assert stroke["system"] == str((tmp_path / name / "athlete.yaml").resolve())
+        assert load_config(stroke["system"]).segment("forearm").mass == forearm_mass

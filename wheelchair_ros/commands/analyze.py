@@ -9,6 +9,7 @@ from pathlib import Path
 
 from wheelchair_ros.analysis.clinical import (DEFAULT_WHEEL_SPEED, WHEEL_SPEED_DEFINITIONS, WHEEL_SPEED_MEANING,
                                               ClinicalParameters)
+from wheelchair_ros.analysis.athlete import DEFAULT_ATHLETE, DEFAULT_TABLE, MASS_TABLES, SEXES
 from wheelchair_ros.commands._options import finite_positive, whole
 
 NAME = "analyze"
@@ -41,6 +42,14 @@ def _cutoff(text: str) -> str | float:
                                          "'spectrum'") from None
 
 
+def _body_mass(text: str) -> float:
+    try:
+        return finite_positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r}: the subject's body mass must be a positive number of kilograms "
+                                         f"(e.g. --body-mass 70)") from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trial", help="trial file (.c3d, .trc or .csv)")
     parser.add_argument("--markers", help="marker-set YAML (default config/markers_thesis.yaml)")
@@ -59,16 +68,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "needs about 0.025)")
     parser.add_argument("--expected-rate", type=finite_positive, default=None,
                         help="fail if the trial's frame rate differs from this (Hz)")
-    parser.add_argument("--athlete", default="athlete_piston",
-                        help="athlete and chair parameters for the energies: a config/ name or a YAML path with "
-                             "upper_arm and forearm (mass, length, com, frustum radii) and a wheel "
-                             "(default: %(default)s, thesis Tables 4.2-4.3)")
+    parser.add_argument("--athlete", default=None,
+                        help="athlete and chair parameters: a config/ name or a YAML path with upper_arm and forearm "
+                             "(mass, length, com, frustum radii) and a wheel; given, its segment lengths win over the "
+                             "measured ones (default: the measured lengths, the rest from athlete_piston, the thesis's "
+                             "athlete, Tables 4.2-4.3, reported as assumed). analyze writes the subject's athlete.yaml "
+                             "to --out and names it in stroke_parameters.yaml")
+    parser.add_argument("--body-mass", type=_body_mass, default=None, metavar="KG",
+                        help="the subject's body mass: segment masses and centres of mass through --mass-table "
+                             "(default: the athlete file's masses)")
+    parser.add_argument("--mass-table", choices=tuple(MASS_TABLES), default=DEFAULT_TABLE,
+                        help="segment fractions for --body-mass: thesis (Table 4.1, Dempster 1955; the hand kept "
+                             "apart) or de_leva_1996 (needs --sex) (default %(default)s)")
+    parser.add_argument("--sex", choices=SEXES, default=None, help="with --mass-table de_leva_1996")
+    parser.add_argument("--chair", metavar="FILE",
+                        help="chair values markers cannot give (wheel mass and radius, chair_mass, "
+                             "free_wheel_deceleration_deg_s2) from this YAML's wheel: section, the athlete file's "
+                             "layout (default: the athlete file's wheel)")
     parser.add_argument("--wheel-speed", choices=WHEEL_SPEED_DEFINITIONS, default=None,
                         help=f"definition of the wheel speed at Release 1 start (see above; default "
                              f"{DEFAULT_WHEEL_SPEED}, or with --causal the params file's)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="override a value of the --athlete file: free_wheel_deceleration_deg_s2=X (deg/s^2, "
-                             "Eq. 3.1; see above)")
+                        help="override a value of the athlete/chair file: free_wheel_deceleration_deg_s2=X (deg/s^2, "
+                             "Eq. 3.1; see above), wheel.mass=KG, wheel.radius=M, wheel.chair_mass=KG")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--causal", action="store_true",
                         help="run the live chain's causal twin instead (hold/bridge gaps, causal filter, the "
@@ -79,7 +101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wheelchair_ros.analysis import io, markerset, pipeline
+    from dataclasses import replace
+
+    from wheelchair_ros.analysis import athlete, io, markerset, pipeline
     from wheelchair_ros.analysis.report.tables import median_clinical_parameters, write_tables
     from wheelchair_ros.errors import OptionError
 
@@ -89,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
     if args.params_file:
         raise OptionError("--params-file", args.params_file, "goes with --causal")
     ms = markerset.load_marker_set(args.markers)
-    params = athlete_parameters(args)
+    spec = athlete_spec(args)
+    params = athlete.build(spec).params
     print(f"reading {args.trial}", file=sys.stderr)
     trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
     for note in trial.notes:
@@ -98,44 +123,81 @@ def run(args: argparse.Namespace) -> int:
     pushes = {k: v for k, v in (("min_push_frames", args.min_push_frames), ("tolerance", args.push_tolerance))
               if v is not None}
     print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
-    result = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap,
-                                                                  push_distance=args.push_distance,
-                                                                  params=params, **pushes))
+    options = pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap, push_distance=args.push_distance,
+                                       params=params, **pushes)
+    result = pipeline.analyze(trial, ms, options)
+    subject = athlete.subject_athlete(result, ms, spec, push_distance_given=args.push_distance is not None)
+    if (subject.params.upper_arm, subject.params.forearm) != (params.upper_arm, params.forearm):
+        print("energies with the subject's measured segments: analysing again", file=sys.stderr)
+        result = pipeline.analyze(trial, ms, replace(options, params=subject.params))
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
-    system = args.athlete if args.athlete.endswith((".yaml", ".yml")) else f"{args.athlete}.yaml"
+    system = str(subject.write(out).resolve())
     paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed,
-                         files=used_files(trial, ms, args.athlete))
+                         files=used_files(trial, ms, spec.athlete, chair=spec.chair))
+    athlete.append_report(paths["report"], subject)
+    paths["athlete"] = out / "athlete.yaml"
     if not args.no_plots:
         from wheelchair_ros.analysis.report.plots import write_plots
         paths.update(write_plots(result, out))
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
+    print(f"note: {subject.note()}", file=sys.stderr)
+    for m in subject.notes:
+        print(f"note: athlete: {m}", file=sys.stderr)
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
     if result.cycles:
         print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
     return 0
 
 
-def athlete_parameters(args: argparse.Namespace):
-    """The --athlete file's :class:`BodyParameters`, with ``--set free_wheel_deceleration_deg_s2=X``
-    (the only value --set overrides) in force."""
-    from dataclasses import replace
-
+def athlete_spec(args: argparse.Namespace):
+    """What the options say about the athlete (:class:`~wheelchair_ros.analysis.athlete.AthleteSpec`):
+    --athlete, --chair, --body-mass through --mass-table (and --sex), and --set's chair values."""
+    from wheelchair_ros.analysis.athlete import SET_KEYS, AthleteSpec, BodyMass
     from wheelchair_ros.analysis.deceleration import KEY, FreeWheelDeceleration
-    from wheelchair_ros.analysis.energies import BodyParameters
+    from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.commands.solve import parse_overrides
     from wheelchair_ros.errors import OptionError
 
     overrides = parse_overrides(args.set)
-    unknown = sorted(set(overrides) - {KEY})
+    unknown = sorted(set(overrides) - {KEY, *SET_KEYS})
     if unknown:
-        raise OptionError("--set", unknown[0], f"not a value analyze takes; known: {KEY}")
-    params = BodyParameters.from_config(args.athlete)
-    if KEY in overrides:
-        value = FreeWheelDeceleration.from_text(overrides[KEY], source=f"--set {KEY}", origin="option")
-        params = replace(params, free_wheel_deceleration=value)
-    return params
+        raise OptionError("--set", unknown[0], f"not a value analyze takes; known: {KEY}, {', '.join(SET_KEYS)}")
+    wheel = {}
+    for key, unit in SET_KEYS.items():
+        if key in overrides:
+            try:
+                wheel[key] = finite_positive(overrides[key])
+            except argparse.ArgumentTypeError:
+                raise OptionError("--set", f"{key}={overrides[key]}", f"must be a positive number ({unit})") from None
+    table = getattr(args, "mass_table", DEFAULT_TABLE)
+    sex = getattr(args, "sex", None)
+    body_mass = getattr(args, "body_mass", None)
+    if body_mass is None and (sex is not None or table != DEFAULT_TABLE):
+        raise OptionError("--mass-table" if table != DEFAULT_TABLE else "--sex", table if sex is None else sex,
+                          "goes with --body-mass KG (the table's fractions are of the body mass)")
+    if body_mass is not None:
+        if MASS_TABLES[table].needs_sex and sex is None:
+            raise OptionError("--mass-table", table, "needs the sex: add --sex female or --sex male")
+        if not MASS_TABLES[table].needs_sex and sex is not None:
+            raise OptionError("--sex", sex, f"--mass-table {table} does not distinguish the sexes; leave out --sex")
+        try:
+            body_mass = BodyMass(body_mass, table, sex)
+        except AnalysisError as exc:
+            raise OptionError("--body-mass", body_mass, str(exc)) from None
+    decel = (FreeWheelDeceleration.from_text(overrides[KEY], source=f"--set {KEY}", origin="option")
+             if KEY in overrides else None)
+    return AthleteSpec(athlete=args.athlete or DEFAULT_ATHLETE, given=args.athlete is not None,
+                       chair=getattr(args, "chair", None), body_mass=body_mass, wheel=wheel, deceleration=decel)
+
+
+def athlete_parameters(args: argparse.Namespace):
+    """The energies' :class:`BodyParameters` before the trial is measured: the athlete file with
+    --chair, --set and --body-mass in force (:func:`athlete_spec`)."""
+    from wheelchair_ros.analysis import athlete
+
+    return athlete.build(athlete_spec(args)).params
 
 
 def _deceleration_note(trial, params, wheel_speed: str | None) -> None:
@@ -147,11 +209,14 @@ def _deceleration_note(trial, params, wheel_speed: str | None) -> None:
         print(f"note: parameter 1: {found.note if found else deceleration.UNAVAILABLE}", file=sys.stderr)
 
 
-def used_files(trial, markers, athlete: str, params_file: str | None = None) -> dict[str, str]:
+def used_files(trial, markers, athlete: str, params_file: str | None = None, *, chair: str | None = None
+               ) -> dict[str, str]:
     """What -> path of every file a result was made from (report.yaml, files.yaml)."""
     from wheelchair_ros.model.config import config_path
 
     files = {"trial": str(trial.source), "marker_set": markers.source, "athlete": str(config_path(athlete))}
+    if chair:
+        files["chair"] = str(config_path(chair))
     if params_file:
         files["params_file"] = str(params_file)
     return files
@@ -185,7 +250,8 @@ def _run_causal(args: argparse.Namespace) -> int:
     print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
           f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
     result = streaming.analyze_causal(trial, ms, options)
-    paths = write_causal(result, Path(args.out), files=used_files(trial, ms, args.athlete, params_file))
+    paths = write_causal(result, Path(args.out), files=used_files(trial, ms, args.athlete or DEFAULT_ATHLETE, params_file,
+                                                                  chair=args.chair))
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.events)} events, {len(result.cycles)} cycles; wrote {len(paths)} files to {args.out}")
