@@ -254,10 +254,11 @@ class Sourced:
     value: Any
     origin: str
     source: str
+    file: str = ""          # the file it was read from (origins file and assumed)
 
     def as_dict(self) -> dict[str, Any]:
         v = round(self.value, 6) if isinstance(self.value, float) else self.value
-        return {"value": v, "origin": self.origin, "source": self.source}
+        return {"value": v, "origin": self.origin, "source": self.source, **({"file": self.file} if self.file else {})}
 
 
 @dataclass(frozen=True)
@@ -320,7 +321,7 @@ class SubjectAthlete:
             keys = groups.get(origin, [])
             if not keys:
                 continue
-            sources = sorted({self.values[k].source for k in keys}) if origin in ("file", "assumed") else []
+            sources = sorted({self.values[k].file for k in keys if self.values[k].file})
             tail = f" (from {'; '.join(sources)})" if sources else ""
             if origin == "assumed" and self.default_file:
                 tail = f" (from {self.athlete_file}, the default: the thesis's athlete, not the subject)"
@@ -423,7 +424,7 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
             notes.append(f"--body-mass {bm.kg:g} kg is outside {lo:g}-{hi:g} kg: is it in kilograms?")
         hand = bm.fractions["hand"].mass * bm.kg
     else:
-        values["body_mass"] = Sourced(float(data["body_mass"]), file_origin, file_src)
+        values["body_mass"] = Sourced(float(data["body_mass"]), file_origin, file_src, base_path)
     lengths = lengths or {}
     for seg_name in ARM:
         seg = _segment(data, seg_name)
@@ -442,7 +443,7 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
                 src = f"{file_src} (not measured: {measured.reason})"
             else:
                 src = file_src
-            values[f"{seg_name}.length"] = Sourced(length, file_origin, src)
+            values[f"{seg_name}.length"] = Sourced(length, file_origin, src, base_path)
         seg["length"] = float(length)
         for key in ("mass_fraction", "share", "com_fraction"):
             seg.pop(key, None)
@@ -455,22 +456,22 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
         else:
             seg["mass"] = orig.mass
             seg["com"] = orig.com / orig.length * length
-            values[f"{seg_name}.mass"] = Sourced(orig.mass, file_origin, file_src)
+            values[f"{seg_name}.mass"] = Sourced(orig.mass, file_origin, file_src, base_path)
             values[f"{seg_name}.com"] = Sourced(seg["com"], file_origin,
                                                 f"{100 * orig.com / orig.length:.1f} % of the length ({orig.com:g} m of "
-                                                f"{orig.length:g} m in {file_src})")
+                                                f"{orig.length:g} m in {file_src})", base_path)
         for key in ("proximal_radius", "distal_radius"):
             if key in seg:
-                values[f"{seg_name}.{key}"] = Sourced(float(seg[key]), file_origin, file_src)
+                values[f"{seg_name}.{key}"] = Sourced(float(seg[key]), file_origin, file_src, base_path)
     wheel = dict(data.get("wheel") or {})
-    wheel_src = {k: (file_origin, file_src) for k in wheel}
+    wheel_src = {k: (file_origin, file_src, base_path) for k in wheel}
     if spec.chair:
         chair, chair_path = _chair(spec.chair)
         wheel.update(chair)
-        wheel_src.update({k: ("file", chair_path) for k in chair})
+        wheel_src.update({k: ("file", chair_path, chair_path) for k in chair})
     for key, value in spec.wheel.items():
         wheel[key.removeprefix("wheel.")] = float(value)
-        wheel_src[key.removeprefix("wheel.")] = ("option", f"--set {key}")
+        wheel_src[key.removeprefix("wheel.")] = ("option", f"--set {key}", "")
     for key in ("mass", "radius", "chair_mass", "rest_mass"):
         if key in wheel:
             values[f"wheel.{key}"] = Sourced(float(wheel[key]), *wheel_src[key])
@@ -494,9 +495,9 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
                      f"coasts without one; give it with --set {DECELERATION_KEY}=X or a chair file (--chair)")
     else:
         wheel[DECELERATION_KEY] = round(math.degrees(decel.value), 9)
-        origin, src = ((decel.origin, decel.source) if decel.origin in ("option", "trial") else
-                       wheel_decel_src or wheel_src.get(DECELERATION_KEY, (file_origin, decel.source)))
-        values[f"wheel.{DECELERATION_KEY}"] = Sourced(wheel[DECELERATION_KEY], origin, src)
+        where = ((decel.origin, decel.source, "") if decel.origin in ("option", "trial") else
+                 wheel_decel_src or wheel_src.get(DECELERATION_KEY, (file_origin, decel.source, base_path)))
+        values[f"wheel.{DECELERATION_KEY}"] = Sourced(wheel[DECELERATION_KEY], *where)
     if hub is not None and isinstance(wheel.get("hub"), Mapping):
         root = file_cfg.segments[0].name
         if root == "upper_arm":
@@ -506,12 +507,12 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
             notes.append(f"hub position kept from {file_src}: its model origin is the {root}, not the shoulder the "
                          f"measured hub distance is taken from")
     if isinstance(wheel.get("hub"), Mapping) and "wheel.hub.distance" not in values:
-        origin, src = wheel_src.get("hub", (file_origin, file_src))
+        origin, src, path = wheel_src.get("hub", (file_origin, file_src, base_path))
         if lengths and hub is None:              # after an analysis: say why the trial did not give it
             src += " (not measured: no cycle gave the hub distance and angle, parameters 2-3)"
         for key in ("distance", "angle_deg"):
             if key in wheel["hub"]:
-                values[f"wheel.hub.{key}"] = Sourced(float(wheel["hub"][key]), origin, src)
+                values[f"wheel.hub.{key}"] = Sourced(float(wheel["hub"][key]), origin, src, path)
     data["wheel"] = wheel
     ignored = [f"{s} {lengths[s].median:.4f} m" for s in ARM if spec.given and s in lengths and lengths[s].measured]
     if ignored:
@@ -524,7 +525,7 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
                           default_file=not spec.given)
 
 
-def _pushrim(result, *, given: bool, fallback: float) -> Sourced:
+def _pushrim(result, *, given: bool, fallback: float, file: str) -> Sourced:
     """The pushrim radius (the wrist-hub distance on the rim): the fitted grip radius, the push distance
     (measured, or given with --push-distance), else the athlete file's, labelled assumed."""
     if result.fitted_hub is not None and math.isfinite(result.fitted_hub.get("grip_radius_m", math.nan)):
@@ -536,7 +537,7 @@ def _pushrim(result, *, given: bool, fallback: float) -> Sourced:
             return Sourced(d, "option", "--push-distance")
         return Sourced(d, "measured", "the push detection's wrist-hub push distance (median of the dips' minima)")
     return Sourced(float(fallback), "assumed", f"not measured ({result.pushes.message or 'no pushes'}); "
-                                               f"the athlete file's value")
+                                               f"the athlete file's value", file)
 
 
 def subject_athlete(result, markers, spec: AthleteSpec, *, push_distance_given: bool = False) -> SubjectAthlete:
@@ -556,7 +557,7 @@ def subject_athlete(result, markers, spec: AthleteSpec, *, push_distance_given: 
                Sourced(math.degrees(median.hub_angle), "measured", src))
     subject = build(spec, lengths=lengths, hub=hub, name=f"subject_{Path(str(result.trial.source)).stem}",
                     pushrim=_pushrim(result, given=push_distance_given,
-                                     fallback=base.config.wheel.pushrim_radius if base.config.wheel else math.nan),
+                                     fallback=base.config.wheel.pushrim_radius, file=base.athlete_file),
                     deceleration=deceleration.resolve(result.trial, base.params.free_wheel_deceleration))
     notes = list(subject.notes)
     for seg, m in lengths.items():
@@ -571,8 +572,8 @@ def subject_athlete(result, markers, spec: AthleteSpec, *, push_distance_given: 
         notes.append(f"wheel speed (parameter 1) not measured: {result.availability.not_computed[WHEEL]}; give it to "
                      f"solve with --set wheel_speed_deg_s=X")
     if spec.body_mass is None:
-        notes.append(f"segment masses from the athlete file {subject.athlete_file} ({subject.values['body_mass'].value:g} "
-                     f"kg body mass), not from the subject's: give --body-mass KG")
+        notes.append(f"segment masses from the athlete file {subject.athlete_file} (its {subject.values['body_mass'].value:g} "
+                     f"kg body mass); for the subject's, give --body-mass KG")
     return replace(subject, notes=tuple(notes))
 
 

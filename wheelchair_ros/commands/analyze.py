@@ -18,9 +18,17 @@ DESCRIPTION = """Reads a trial, fills short gaps, chooses the filter cutoff, fil
 sagittal plane and writes to --out: angles.csv (rad, rad/s and _deg, _deg_s copies), energies.csv (J),
 cycles.csv/.yaml (the ten clinical parameters of thesis 9.1 per cycle), report.yaml (gaps and fills,
 filter cutoffs, push detection with the rejected push candidates, messages), the stroke solver's
-inputs (stroke_parameters.yaml, inverse/cycle_NNN.csv) and plots (angles.png, energies.png,
-cutoff.png, pushes.png). Prints the median clinical
-parameters; progress and notes go to stderr.
+inputs (stroke_parameters.yaml, inverse/cycle_NNN.csv), the subject's athlete.yaml (named by
+stroke_parameters.yaml's system) and plots (angles.png, energies.png, cutoff.png, pushes.png). Prints the
+median clinical parameters; progress and notes go to stderr.
+
+The subject's athlete (wheelchair_ros.analysis.athlete): segment lengths are the trial's median
+distances between the joint centres (shoulder = TUB, elbow = mean of LEP and MEP, wrist = mean of RAD
+and ULN); masses and centres of mass come from --body-mass through --mass-table (default: thesis Table
+4.1), else from the athlete file; the pushrim radius is the fitted grip radius or the push distance;
+what markers cannot give (radii, wheel, chair, deceleration) comes from --athlete, --chair or --set.
+report.yaml's athlete section says of each value whether it was measured, given, or assumed (the
+default athlete file, athlete_piston: the thesis's athlete).
 
 Parameter 1, the wheel speed at the start of Release 1, has two definitions (--wheel-speed):
   eq31        the cycle's mean speed plus the free wheel's constant deceleration (Eq. 3.1) over half
