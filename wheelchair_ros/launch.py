@@ -113,13 +113,16 @@ MARKER_SET_NODES = ("filter_projection", "kinematics")   # the nodes that read a
 
 
 def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] | None = None,
-                   source_params: dict | None = None, markers: str | None = None) -> list[NodeSpec]:
+                   source_params: dict | None = None, markers: str | None = None,
+                   calibration: str | None = None) -> list[NodeSpec]:
     """The pipeline for ``source`` (``bag:FILE``, ``file:TRIAL``, ``qtm:HOST``, ``mocap4r2:TOPIC``).
 
     ``nodes``: names to run (default: every node of :data:`PIPELINE_ORDER` whose module exists,
     the recorder only with ``record``). ``record``: a directory; the bag goes into
     ``record/<source name>_<UTC time>``. ``markers``: a marker-set file for every node that reads
     one (as ``analyze --markers``); it is loaded here, so a bad file fails before anything starts.
+    ``calibration``: a CAST calibration file for filter_projection (as ``analyze --calibration``),
+    read here for the same reason.
     """
     from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.markerset import load_marker_set
@@ -132,6 +135,14 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
         except AnalysisError as exc:
             raise LaunchError(str(exc)) from exc
         markers = markers if is_bare_name(markers) else str(Path(markers).resolve())   # nodes run elsewhere
+    if calibration:
+        from wheelchair_ros.analysis.cast import read_calibration
+
+        try:
+            read_calibration(calibration)
+        except AnalysisError as exc:
+            raise LaunchError(str(exc)) from exc
+        calibration = str(Path(calibration).resolve())
 
     try:
         spec = SourceSpec.parse(source)
@@ -161,6 +172,8 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
             params["output"] = str(fresh_name(Path(record) / f"{stem}_{time.strftime('%Y%m%d_%H%M%S', time.gmtime())}"))
         if markers and name in MARKER_SET_NODES:
             params["marker_set"] = markers
+        if calibration and name == "filter_projection":
+            params["calibration"] = calibration
         if name == "marker_source":
             params.update({"source": source, **(source_params or {})})
             if not spec.live:

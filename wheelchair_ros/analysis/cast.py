@@ -653,3 +653,19 @@ def read_calibration(path: str | Path) -> Calibration:
                        _positive(data, "residual_threshold", DEFAULT_RESIDUAL_THRESHOLD, source),
                        _positive(data, "tip_tolerance", DEFAULT_TIP_TOLERANCE, source),
                        prov if isinstance(prov, dict) else {}, source)
+
+
+def landmark_notes(calibration: Calibration, trial) -> list[str]:
+    """One line per cluster of a calibration tracked over ``trial``: its landmarks, the fit residual
+    (median, 95th percentile) and the frames lost (with :meth:`Tracking.report`'s reasons)."""
+    tracking = track(calibration, trial)
+    lines = []
+    for k, name in enumerate(tracking.clusters):
+        r = tracking.residual[:, k]
+        ok = np.isfinite(r)
+        owned = [lm.label for lm in calibration.landmarks if lm.cluster == name]
+        stats = (f"fit residual median {np.median(r[ok]) * 1000:.2f} mm, 95th percentile "
+                 f"{np.percentile(r[ok], 95) * 1000:.2f} mm" if ok.any() else "never tracked")
+        lines.append(f"landmarks {', '.join(owned)} from cluster {name} ({calibration.source}): {stats}, "
+                     f"{len(tracking.lost(name))} of {trial.n_frames} frames lost")
+    return lines + list(tracking.report(trial.first_frame))

@@ -153,17 +153,17 @@ class FrameNormaliser:
 
     ``labels`` fix the chain's marker order (the first frame's, or configured); the marker set's
     roles are resolved on them (label alternatives, optional roles) as :func:`resolve` does
-    offline. :meth:`step` takes a frame with any label order (labels absent from it are invalid,
+    offline; ``calibration`` (a CAST calibration, :mod:`cast`) adds its landmark columns. :meth:`step` takes a frame with any label order (labels absent from it are invalid,
     unknown ones are returned for the caller to report).
     """
 
-    def __init__(self, labels: tuple[str, ...], markers: MarkerSet) -> None:
+    def __init__(self, labels: tuple[str, ...], markers: MarkerSet, *, calibration=None) -> None:
         from wheelchair_ros.analysis.virtual import VirtualMarkers
 
         check_live_definitions(markers)
         self.markers = markers
         self.map = LabelMap(tuple(labels))
-        self.virtual = VirtualMarkers(markers, tuple(labels))
+        self.virtual = VirtualMarkers(markers, tuple(labels), calibration=calibration)
         self.labels = self.virtual.labels          # the source's labels, then the virtual markers
         probe = Trial(labels=self.labels, rate=1.0, positions=np.zeros((1, len(self.labels), 3)),
                       valid=np.ones((1, len(self.labels)), bool))

@@ -26,6 +26,7 @@ from wheelchair_ros.analysis.filters import CUTOFF_RESOLUTION, ResidualCutoff, S
 from wheelchair_ros.analysis.gaps import DEFAULT_MAX_GAP, GapReport, fill_gaps
 from wheelchair_ros.analysis.availability import (ARM_ENERGIES, ELBOW_3D, PUSHES, SHOULDER_3D, WHEEL, Availability,
                                                   availability, availability_messages, definitions_used)
+from wheelchair_ros.analysis.cast import Calibration, landmark_notes
 from wheelchair_ros.analysis.chairframe import chair_frame
 from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
@@ -146,8 +147,9 @@ class _Prepared:
     jumps: JumpReport
 
 
-def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str], *, hub=None) -> _Prepared:
-    extended, plan = with_virtual(trial, markers, hub=hub)
+def _prepare(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str], *, hub=None,
+             calibration: Calibration | None = None) -> _Prepared:
+    extended, plan = with_virtual(trial, markers, hub=hub, calibration=calibration)
     roles = resolve(markers, extended)
     for label, why in plan.missing.items():
         role = next((r for r, v in definition_labels(markers).items() if v == label), None)
@@ -182,10 +184,11 @@ def _detector(options: AnalysisOptions, *, rolling_sense: int = 1):
                                             min_push_frames=options.min_push_frames, rolling_sense=rolling_sense)
 
 
-def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str]):
+def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, messages: list[str],
+                calibration: Calibration | None):
     """The hub fitted to the wrist's circle during the pushes (:mod:`hubfit`) in the chair frame, the
     frame it is fixed in, as a virtual-marker definition ``("chair", (x, y, z))``, and the fit."""
-    first = _prepare(trial, markers, options, [])
+    first = _prepare(trial, markers, options, [], calibration=calibration)
     pos, roles = first.filtered, first.roles
     need = [markers.role(r) for r in ("RAD", "ULN")] + list(CHAIR_ROLES)
     absent = [r for r in need if not roles.has(r)]
@@ -204,12 +207,17 @@ def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, mess
     return ("chair", tuple(float(v) for v in fit.hub_chair(lateral))), fit
 
 
-def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions()) -> AnalysisResult:
+def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions(), *,
+            calibration: Calibration | None = None) -> AnalysisResult:
     """Run the whole offline chain on a trial (see module docstring). Roles the trial does not
-    serve disable only what needs them (:mod:`availability`); the plane's roles are required."""
+    serve disable only what needs them (:mod:`availability`); the plane's roles are required.
+    ``calibration``: a CAST calibration (:mod:`cast`) whose landmarks become marker columns."""
     messages: list[str] = []
-    hub, fit = _fitted_hub(trial, markers, options, messages) if markers.hub.kind == "fit" else (None, None)
-    prep = _prepare(trial, markers, options, messages, hub=hub)
+    if calibration is not None:
+        messages += landmark_notes(calibration, trial)
+    hub, fit = (_fitted_hub(trial, markers, options, messages, calibration) if markers.hub.kind == "fit"
+                else (None, None))
+    prep = _prepare(trial, markers, options, messages, hub=hub, calibration=calibration)
     roles, pos, plane = prep.roles, prep.filtered, prep.plane
     can = availability(markers, roles)
     messages += availability_messages(can, roles)

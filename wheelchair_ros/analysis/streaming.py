@@ -152,9 +152,9 @@ class StreamingAnalyzer:
     """The live chain in one process: normalisation, projection and kinematics stages, per frame."""
 
     def __init__(self, labels: tuple[str, ...], markers: MarkerSet, *, rate: float,
-                 options: StreamOptions = StreamOptions(), fast: bool = True) -> None:
+                 options: StreamOptions = StreamOptions(), fast: bool = True, calibration=None) -> None:
         self.rate = check_rate(options.rate, rate, "the trial's")
-        self.normaliser = FrameNormaliser(tuple(labels), markers)
+        self.normaliser = FrameNormaliser(tuple(labels), markers, calibration=calibration)
         roles = self.normaliser.roles
         self.projection = ProjectionStream(markers, roles, len(self.normaliser.labels), rate=self.rate,
                                            cutoff=options.cutoff, max_gap=options.max_gap, gap_mode=options.gap_mode,
@@ -199,12 +199,14 @@ class CausalResult(Result):
     definitions: dict[str, str] = field(default_factory=dict)   # plane, hub, wheel -> their definition
 
 
-def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions()) -> CausalResult:
+def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = StreamOptions(), *,
+                   calibration=None) -> CausalResult:
     """The live chain's twin over whole arrays (see module docstring): what the nodes publish for
-    this trial with these options. ``trial`` is z-up (as :func:`io.read_trial` gives it)."""
+    this trial with these options (and ``calibration``'s landmarks, :mod:`cast`). ``trial`` is
+    z-up (as :func:`io.read_trial` gives it)."""
     rate = check_rate(options.rate, trial.rate, "the trial's")
     check_live_definitions(markers)
-    trial, _ = with_virtual(trial, markers)
+    trial, _ = with_virtual(trial, markers, calibration=calibration)
     roles = resolve(markers, trial)
     jumps = find_jumps(trial, options=options.jumps)
     x, ok, _ = fill_gaps_causal(trial.positions, trial.valid & ~jumps.cut, mode=options.gap_mode,

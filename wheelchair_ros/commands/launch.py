@@ -47,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params-file", help="ROS parameters for the nodes (default: config/pipeline.yaml)")
     parser.add_argument("--markers", metavar="FILE", help="marker-set YAML of every node that reads one (labels, "
                                                           "side, up axis; as analyze --markers)")
+    parser.add_argument("--calibration", metavar="FILE", help="a CAST calibration (`wheelchair-ros calibrate`) whose "
+                                                              "landmarks filter_projection tracks per frame (as analyze "
+                                                              "--calibration)")
     parser.add_argument("--rate", type=finite_positive, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.loop:
         source_params["loop"] = True
     specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
-                           source_params, args.markers)
+                           source_params, args.markers, args.calibration)
     for spec in specs:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()

@@ -13,7 +13,9 @@ The sampling rate is the source's (:mod:`wheelchair_ros.nodes.chain_node`): anno
 
 Parameters (``config/pipeline.yaml``): ``rate`` (Hz, 0 = the source's), ``cutoff`` (Hz),
 ``gap_mode``, ``max_gap`` (frames), ``marker_set`` (a file in config/ or a path; "" =
-markers_thesis.yaml), ``labels`` (the marker labels in order; empty = those of the first frame),
+markers_thesis.yaml), ``calibration`` (a CAST calibration file, :mod:`~wheelchair_ros.analysis.cast`:
+its landmarks tracked per frame become marker columns; "" = none), ``labels`` (the marker labels
+in order; empty = those of the first frame),
 and ``qos.<stream>.profile`` / ``.depth`` for ``markers_raw``, ``markers_filtered`` and ``sagittal``.
 
 Bad input (:mod:`wheelchair_ros.nodes.guard`, counted on ``/diagnostics``): a NaN sample flagged
@@ -86,6 +88,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_msgs.msg import MarkerFrame, SagittalFrame
     from wheelchair_ros.analysis.fastframe import compile_projection
     from wheelchair_ros.analysis.availability import availability, availability_messages, definitions_used
+    from wheelchair_ros.analysis.cast import read_calibration
     from wheelchair_ros.analysis.normalise import FrameNormaliser
     from wheelchair_ros.analysis.projection import ProjectionStream
     from wheelchair_ros.nodes.cdr import MarkerWriter, capture_stamp_reader
@@ -102,6 +105,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.gap_mode = str(self.declare_parameter("gap_mode", "hold").value)
             self.max_gap = int(self.declare_parameter("max_gap", 12).value)
             self.markers = marker_set_from_parameter(str(self.declare_parameter("marker_set", "").value))
+            path = str(self.declare_parameter("calibration", "").value)
+            self.calibration = read_calibration(path) if path else None      # CAST landmarks (analysis.cast)
             self.labels = tuple(declare_string_list(self, "labels"))
             qos_in = declare_qos(self, "markers_raw", "reliable")
             self.pub_filtered = self.create_publisher(MarkerFrame, "markers/filtered",
@@ -126,7 +131,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             """The stages for these labels (configured, or the first frame's); False if they cannot
             serve the marker set (reported; the next frame may)."""
             try:
-                self.normaliser = FrameNormaliser(self.labels or labels, self.markers)
+                self.normaliser = FrameNormaliser(self.labels or labels, self.markers, calibration=self.calibration)
             except ValueError as exc:
                 self.guard.report(g.UNUSABLE_LABELS, str(exc))
                 return False
