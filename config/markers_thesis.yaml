@@ -13,6 +13,7 @@ ignore_label_prefix: false  # true: "BodyL:C7" (OptiTrack asset, Vicon subject p
 plane: trunk            # trunk (thesis 5.2) | {from: chair, offset: M} | {from: lab, normal: [x, y, z], offset: M}
 hub: marker             # marker (the HUB role) | {from: chair, position: [x, y, z]} | fit (offline only)
 wheel: rim              # rim (the RIM role) | {from: cluster, labels: [A, B, ...]} | none
+rim_point: wrist        # what rides the pushrim (push detection, hub fit): wrist (3.1.1) | hand (the MET1 role)
 # virtual: {GloveR: [GloveR1, GloveR2, GloveR3]}   # new labels, each the mean of others, usable in roles
 # Chair roles (for plane: chair or hub: chair; chair frame: origin between the rear markers,
 # x forward, y left, z up):  CHAIR_REAR_L, CHAIR_REAR_R, CHAIR_FRONT

@@ -14,9 +14,11 @@ from nodes_io_fixtures import read_bag_messages
 TOL = 1e-9
 
 
-def causal_files(trial, markers, out, params=None) -> None:
-    """``wheelchair-ros analyze TRIAL --causal --markers MARKERS [--params-file PARAMS] --out OUT`` (the real CLI)."""
-    extra = ["--params-file", str(params)] if params else []
+def causal_files(trial, markers, out, params=None, calibration=None) -> None:
+    """``wheelchair-ros analyze TRIAL --causal --markers MARKERS [--params-file PARAMS]
+    [--calibration CAL] --out OUT`` (the real CLI)."""
+    extra = (["--params-file", str(params)] if params else []) + (["--calibration", str(calibration)] if calibration
+                                                                  else [])
     done = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "analyze", str(trial), "--causal",
                            "--markers", str(markers), "--out", str(out), *extra], capture_output=True, text=True,
                           timeout=120)

@@ -117,3 +117,43 @@ def test_calibrate_bad_input_is_one_line(synthetic, tmp_path, capsys):
         assert rc == 2 and "Traceback" not in err, err
         assert lines[-1].startswith("wheelchair-ros calibrate: error: ") and expected in lines[-1], err
     assert not out.exists()
+
+
+def test_the_ktk_session_calibrated_analysed_and_solved(tmp_path, capsys):
+    """Issue 14's ktk chain as a user runs it: calibrate, then analyze the propulsion trial with the
+    calibration, the chair plane and a fitted hub (markers_ktk_cast.yaml), then solve the subject's
+    stroke with the stated assumptions, then inverse. Run with ``-s`` for the notes."""
+    import yaml
+
+    cal = tmp_path / "calibration.yaml"
+    assert run_cli(_ktk_argv(cal) + ["--no-plot"], capsys)[0] == 0
+    out = tmp_path / "analysis"
+    rc, stdout, stderr = run_cli(["analyze", KTK / "kinematics_racing_propulsion.c3d", "--markers",
+                                  KTK / "markers_ktk_cast.yaml", "--calibration", cal, "--push-tolerance", "0.025",
+                                  "--body-mass", "70", "--no-plots", "--out", out], capsys)
+    assert rc == 0, stderr
+    notes = [x for x in stderr.splitlines() if x.startswith("note:")]
+    print("\n" + "\n".join(notes) + "\n" + stdout)
+    landmarks = [x for x in notes if x.startswith("note: landmarks ")]
+    assert len(landmarks) == 2 and all("fit residual median" in x and "0 of 700 frames lost" in x for x in landmarks)
+    assert any(x.startswith("note: hub fitted at") and "grip radius" in x and "18 pushes" in x for x in notes)
+    assert "18 pushes, 17 cycles (mean cycle time 0.5" in stdout      # the hand cycles: test_ktk_propulsion.py
+    assert "3D elbow (Grood-Suntay, upper arm -> forearm), 5-95 % of the trial: flexion" in stdout
+    athlete = yaml.safe_load((out / "report.yaml").read_text())["athlete"]
+    assert {"upper_arm.length", "forearm.length"} <= set(athlete["origins"]["measured"])
+    # the subject's arm from the probed landmarks: acromion -> elbow centre 0.256 m, elbow -> wrist
+    # centre 0.261 m (the cast helper's plausibility check; adult ranges 0.25-0.40, 0.20-0.32 m)
+    upper, fore = yaml.safe_load((out / "athlete.yaml").read_text())["segments"]
+    assert 0.25 < upper["length"] < 0.40 and 0.20 < fore["length"] < 0.32
+    # solve the subject's stroke: body mass 70 kg (given), the thesis's wheel and deceleration (the
+    # athlete file, labelled assumed above), wheel speed 1244.1 deg/s (Piston Cycle 1, --set): the
+    # racing release far round the rim is out of the straight arm's reach, said as such
+    rc, stdout, stderr = run_cli(["solve", "--params", out / "stroke_parameters.yaml", "--set",
+                                  "wheel_speed_deg_s=1244.1"], capsys)
+    print(stdout + stderr)
+    last = stderr.strip().splitlines()[-1]
+    assert rc == 2 and "the wrist cannot reach the pushrim" in last and "athlete.yaml" in last, stderr
+    assert "Traceback" not in stderr
+    # inverse: this session has no wheel angle through the recovery
+    rc, stdout, stderr = run_cli(["inverse", out, "--phases", "20", "--params", out / "stroke_parameters.yaml"], capsys)
+    assert rc == 2 and "needs the wheel angle through the recovery" in stderr, stderr

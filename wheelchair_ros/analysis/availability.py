@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap
+from wheelchair_ros.analysis.markerset import RIM_POINTS, MarkerSet, RoleMap
 
 ARM = ("TUB", "LEP", "MEP", "RAD", "ULN")
 PLANAR_ARM = "planar arm angles (5.4: horizon angles, elbow angle)"
@@ -62,6 +62,8 @@ def availability(markers: MarkerSet, roles: RoleMap) -> Availability:
     """Which outputs the served roles allow (module docstring)."""
     computed, missing, blocked = {}, {}, {}
     for output, generic in NEEDS.items():
+        if output == PUSHES:
+            generic = RIM_POINTS[markers.rim_point] + ("HUB",)
         need = [markers.role(r) for r in generic]
         absent = [r for r in need if not roles.has(r)]
         if absent:

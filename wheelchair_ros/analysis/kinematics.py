@@ -145,6 +145,8 @@ class KinematicsStream:
         names = [markers.role(r) for r in KINEMATIC_ROLES]
         self.has_wheel = roles.has(names[-1])
         self.rows = np.array([roles.index[r] if roles.has(r) else -1 for r in names])   # -1: no such marker
+        hand = markers.role("MET1")
+        self.rim_row = (roles.index[hand] if roles.has(hand) else -1) if markers.rim_point == "hand" else None
         self.rate, self.dt = rate, 1.0 / rate
         self.params = params
         self.lag = STREAMING_DIFFERENCES[rate_estimate].lag
@@ -176,8 +178,10 @@ class KinematicsStream:
         else:
             ang, pts, rated, rates, energies = self._numpy(xy, valid, out_of_plane, plane)
         sh, _, wr, hub, _ = pts.tolist()
-        d = math.hypot(wr[0] - hub[0], wr[1] - hub[1])
-        events = self.detector.update(self.frame * self.dt, d, math.atan2(wr[1] - hub[1], wr[0] - hub[0]))
+        on_rim = wr if self.rim_row is None else (
+            xy[self.rim_row].tolist() if self.rim_row >= 0 and valid[self.rim_row] else [math.nan, math.nan])
+        d = math.hypot(on_rim[0] - hub[0], on_rim[1] - hub[1])
+        events = self.detector.update(self.frame * self.dt, d, math.atan2(on_rim[1] - hub[1], on_rim[0] - hub[0]))
         omega = float(rates[2]) if rates is not None and self.has_wheel else math.nan
         a = ang.tolist()
         cycle = self.cycles.add((sh, wr, hub, a[0], a[4], omega), events)

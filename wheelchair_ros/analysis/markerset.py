@@ -31,6 +31,10 @@ from wheelchair_ros.analysis.trial import Trial
 
 SIDE_ROLES = ("TUB", "LEP", "MEP", "RAD", "ULN", "MET1", "HUB", "RIM")
 ROLES = ("C7", "L5") + CHAIR_ROLES + tuple(f"{s}{r}" for s in "LR" for r in SIDE_ROLES)
+RIM_POINTS = {"wrist": ("RAD", "ULN"), "hand": ("MET1",)}
+"""What rides the pushrim during a push, and its roles: the thesis's wrist centre (3.1.1), or the
+hand (a racing glove rolls on the rim while the wrist swings about it): push detection and the
+hub fit use it."""
 SEGMENT_ROLES = {  # markers moving with one segment, for rigid-body gap filling (Table 3.1)
     "trunk": ("C7", "L5", "LTUB", "RTUB"),
     "L_upper_arm": ("LTUB", "LLEP", "LMEP"), "R_upper_arm": ("RTUB", "RLEP", "RMEP"),
@@ -61,6 +65,7 @@ class MarkerSet:
     hub: df.HubDefinition = df.HubDefinition()           # ... the wheel hub
     wheel: df.WheelDefinition = df.WheelDefinition()     # ... the wheel angle
     virtual: dict[str, tuple[str, ...]] = field(default_factory=dict)   # label -> the labels it is the mean of
+    rim_point: str = "wrist"         # what rides the pushrim: the wrist centre (3.1.1) or the hand (the MET1 role)
 
     def role(self, generic: str) -> str:
         """Side-specific role name for the analysed side (``'LEP'`` -> ``'LLEP'``)."""
@@ -128,13 +133,16 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
         if needed not in roles:
             raise MarkerSetError(str(path), f"role {needed!r} is needed by hub: {hub.kind} (the hub is fixed in the "
                                             f"chair frame): list its label, or choose hub: marker")
+    rim_point = doc.get("rim_point", "wrist")
+    if rim_point not in RIM_POINTS:
+        raise MarkerSetError(str(path), f"rim_point must be one of {', '.join(RIM_POINTS)}, got {rim_point!r}")
     bad = [x for x in virtual if "." in x]
     if bad:
         raise MarkerSetError(str(path), f"virtual marker {bad[0]!r}: a dot is reserved for the definitions' "
                                         f"own markers (e.g. LHUB.chair)")
     return MarkerSet(name=str(doc.get("name", path.stem)), roles=roles, side=side, up_axis=up,
                      horizon_reference=ref, source=str(path), ignore_label_prefix=ignore_prefix, plane=plane,
-                     hub=hub, wheel=wheel, virtual=virtual)
+                     hub=hub, wheel=wheel, virtual=virtual, rim_point=rim_point)
 
 
 PREFIX_SEPARATOR = ":"

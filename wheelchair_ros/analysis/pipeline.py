@@ -31,7 +31,7 @@ from wheelchair_ros.analysis.chairframe import chair_frame
 from wheelchair_ros.analysis.definitions import CHAIR_ROLES
 from wheelchair_ros.analysis.hubfit import HubFit, fit_hub
 from wheelchair_ros.analysis.jumps import JumpOptions, JumpReport, find_jumps
-from wheelchair_ros.analysis.markerset import MarkerSet, RoleMap, definition_labels, resolve
+from wheelchair_ros.analysis.markerset import RIM_POINTS, MarkerSet, RoleMap, definition_labels, resolve
 from wheelchair_ros.analysis.projection import plane_labels, plane_of, plane_rows
 from wheelchair_ros.analysis.sagittal import SagittalPlane, planar
 from wheelchair_ros.analysis.trial import Trial
@@ -190,12 +190,12 @@ def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, mess
     frame it is fixed in, as a virtual-marker definition ``("chair", (x, y, z))``, and the fit."""
     first = _prepare(trial, markers, options, [], calibration=calibration)
     pos, roles = first.filtered, first.roles
-    need = [markers.role(r) for r in ("RAD", "ULN")] + list(CHAIR_ROLES)
-    absent = [r for r in need if not roles.has(r)]
+    rim = [markers.role(r) for r in RIM_POINTS[markers.rim_point]]
+    absent = [r for r in rim + list(CHAIR_ROLES) if not roles.has(r)]
     if absent:
         messages.append(f"hub not fitted: {absent[0]} not served ({roles.reasons.get(absent[0], 'not in the marker set')})")
         return None, None
-    wrist = 0.5 * (pos[:, roles.index[need[0]]] + pos[:, roles.index[need[1]]])
+    wrist = np.mean([pos[:, roles.index[r]] for r in rim], axis=0)          # what rides the rim (rim_point)
     frame = chair_frame(*(pos[:, roles.index[r]] for r in CHAIR_ROLES), labels=plane_labels(markers, roles, CHAIR_ROLES))
     local = frame.to_chair(wrist)
     fit = fit_hub(local[:, [0, 2]], detect=_detector(options, rolling_sense=-1))
@@ -287,7 +287,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
             e.unavailable["wheel"] = can.not_computed[WHEEL]
 
     if can.can(PUSHES):
-        pushes = _detector(options)(pts["wrist"], pts["hub"])
+        on_rim = pts["wrist"] if markers.rim_point == "wrist" else planar(p("MET1"), plane)
+        pushes = _detector(options)(on_rim, pts["hub"])
         messages += [m for m in [pushes.rejected_message(trial.first_frame)] if m]
     else:
         pushes = PushDetection(np.array([], int), np.array([], int), float("nan"), float("nan"),

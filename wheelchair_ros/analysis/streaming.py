@@ -233,8 +233,10 @@ def analyze_causal(trial: Trial, markers: MarkerSet, options: StreamOptions = St
     if rows[7] is None:           # no wheel measurement: no wheel energy (the node publishes the arm's only)
         energies[:, 2] = np.nan
     kin = PlanarKinematics({"shoulder": sh, "elbow": el, "wrist": wr, "hub": hb, "l5": l5}, ang, rates, energies)
-    d = np.hypot(*(wr - hb).T)
-    pushes = detect_pushes(d, phi=hand_angle(wr, hb), push_distance=options.push_distance,
+    hand = roles.index.get(markers.role("MET1"))
+    on_rim = wr if markers.rim_point == "wrist" else (xy[:, hand] if hand is not None else np.full_like(wr, np.nan))
+    d = np.hypot(*(on_rim - hb).T)
+    pushes = detect_pushes(d, phi=hand_angle(on_rim, hb), push_distance=options.push_distance,
                            tolerance=options.tolerance, min_push_frames=options.min_push_frames)
     wheel = rates[:, a2.ANGLE_KEYS.index("wheel_angle")] if rows[7] is not None else None
     lag = STREAMING_DIFFERENCES[options.rate_estimate].lag

@@ -157,10 +157,26 @@ def run(args: argparse.Namespace) -> int:
     print(f"note: {subject.note()}", file=sys.stderr)
     for m in subject.notes:
         print(f"note: athlete: {m}", file=sys.stderr)
-    print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles; wrote {len(paths)} files to {out}")
+    mean = (f" (mean cycle time {sum(c.cycle_time for c in result.cycles) / len(result.cycles):.3f} s)"
+            if result.cycles else "")
+    print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles{mean}; wrote {len(paths)} files to {out}")
+    if "elbow" in result.joint3d:
+        print(_joint_ranges(result.joint3d["elbow"]))
     if result.cycles:
         print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
     return 0
+
+
+def _joint_ranges(elbow) -> str:
+    """The 3D elbow's flexion and axial rotation (pronation-supination) ranges, 5-95 % of the trial."""
+    import numpy as np
+
+    def span(v) -> str:
+        v = np.degrees(v[np.isfinite(v)])
+        return f"{np.percentile(v, 5):.1f} to {np.percentile(v, 95):.1f} deg" if v.size else "unavailable"
+
+    return (f"3D elbow (Grood-Suntay, upper arm -> forearm), 5-95 % of the trial: flexion {span(elbow.flexion)}, "
+            f"pronation-supination (axial rotation) {span(elbow.rotation)}")
 
 
 def athlete_spec(args: argparse.Namespace):

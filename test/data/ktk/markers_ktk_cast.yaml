@@ -9,6 +9,9 @@ horizon_reference: [-1.0, 0.0, 0.0]   # backwards: the athlete faces +X
 plane: {from: chair, offset: 0.25}    # to the right pushrim; only out-of-plane distances depend on it
 hub: fit
 wheel: none
+rim_point: hand         # the glove rolls on the rim (the wrist swings about it): pushes and the hub fit follow it
+virtual:
+  GloveR: [GloveR1, GloveR2, GloveR3]
 roles:
   # In this session WheelchairRearR is on the athlete's LEFT (see markers_ktk_chair.yaml).
   CHAIR_REAR_L: {labels: [WheelchairRearR]}
@@ -19,3 +22,4 @@ roles:
   RMEP: {labels: [medial_epicondyle_R]}
   RRAD: {labels: [radial_styloid_R]}
   RULN: {labels: [ulnar_styloid_R]}
+  RMET1: {labels: [GloveR]}              # the hand: the glove cluster's centre
