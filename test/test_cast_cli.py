@@ -146,14 +146,17 @@ def test_the_ktk_session_calibrated_analysed_and_solved(tmp_path, capsys):
     upper, fore = yaml.safe_load((out / "athlete.yaml").read_text())["segments"]
     assert 0.25 < upper["length"] < 0.40 and 0.20 < fore["length"] < 0.32
     # solve the subject's stroke: body mass 70 kg (given), the thesis's wheel and deceleration (the
-    # athlete file, labelled assumed above), wheel speed 1244.1 deg/s (Piston Cycle 1, --set): the
-    # racing release far round the rim is out of the straight arm's reach, said as such
+    # athlete file, labelled assumed above), wheel speed 1244.1 deg/s (Piston Cycle 1, --set). The
+    # racing push sweeps the hand 212 deg round the rim in 0.11 s and Release 1 has no stiff-arm
+    # plateau: the three-phase model does not represent this stroke, and the message says which
+    # phases and why (measured: Release 2 converges; Push and Release 1 do not)
     rc, stdout, stderr = run_cli(["solve", "--params", out / "stroke_parameters.yaml", "--set",
                                   "wheel_speed_deg_s=1244.1"], capsys)
     print(stdout + stderr)
     last = stderr.strip().splitlines()[-1]
-    assert rc == 2 and "the wrist cannot reach the pushrim" in last and "athlete.yaml" in last, stderr
-    assert "Traceback" not in stderr
+    assert rc == 1 and "Traceback" not in stderr, stderr          # a model that does not fit: not bad input
+    assert "did not converge: push" in last and "release1" in last and "does not represent this phase" in last
+    assert "R_p = 0.1" in stdout + stderr and str(out / "athlete.yaml") in stdout + stderr   # the subject's athlete
     # inverse: this session has no wheel angle through the recovery
     rc, stdout, stderr = run_cli(["inverse", out, "--phases", "20", "--params", out / "stroke_parameters.yaml"], capsys)
     assert rc == 2 and "needs the wheel angle through the recovery" in stderr, stderr

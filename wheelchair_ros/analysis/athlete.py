@@ -526,16 +526,15 @@ def build(spec: AthleteSpec, *, lengths: Mapping[str, SegmentLength] | None = No
 
 
 def _pushrim(result, *, given: bool, fallback: float, file: str) -> Sourced:
-    """The pushrim radius (the wrist-hub distance on the rim): the fitted grip radius, the push distance
-    (measured, or given with --push-distance), else the athlete file's, labelled assumed."""
-    if result.fitted_hub is not None and math.isfinite(result.fitted_hub.get("grip_radius_m", math.nan)):
-        return Sourced(float(result.fitted_hub["grip_radius_m"]), "measured",
-                       "the fitted hub's grip radius (the wrist's circle about the hub during the pushes)")
-    d = float(result.pushes.push_distance)
+    """The pushrim radius (the wrist-hub distance on the rim, the model's R_p): the analysis's
+    (:attr:`pipeline.AnalysisResult.pushrim_radius`: measured, or given with --push-distance), else the
+    athlete file's, labelled assumed. With a fitted hub the fit's grip radius is the radius of what
+    rides the rim (the wrist, or the hand), reported with the fit."""
+    d = float(result.pushrim_radius)
     if math.isfinite(d):
         if given:
             return Sourced(d, "option", "--push-distance")
-        return Sourced(d, "measured", "the push detection's wrist-hub push distance (median of the dips' minima)")
+        return Sourced(d, "measured", result.pushrim_radius_source)
     return Sourced(float(fallback), "assumed", f"not measured ({result.pushes.message or 'no pushes'}); "
                                                f"the athlete file's value", file)
 

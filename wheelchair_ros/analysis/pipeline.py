@@ -81,6 +81,8 @@ class AnalysisResult(Result):
     definitions: dict[str, str]                      # plane, hub, wheel -> the definition that served it
     hub_fit: HubFit | None                           # the fitted hub (hub: fit), else None
     fitted_hub: dict | None                          # ... as report.yaml gives it (frame, position, grip radius)
+    pushrim_radius: float                            # the model's R_p: the wrist-hub distance on the rim
+    pushrim_radius_source: str                       # ... and how it was measured (_pushrim_radius)
     success: bool
     status: Status
     message: str
@@ -207,6 +209,18 @@ def _fitted_hub(trial: Trial, markers: MarkerSet, options: AnalysisOptions, mess
     return ("chair", tuple(float(v) for v in fit.hub_chair(lateral))), fit
 
 
+def _pushrim_radius(markers: MarkerSet, pushes: PushDetection, pts: dict) -> tuple[float, str]:
+    """The model's pushrim radius R_p, the wrist-hub distance on the rim (thesis push chain, the
+    wrist rides the pushrim): the push detection's push distance when the wrist is what rides it;
+    when the hand does (``rim_point: hand``), the median wrist-hub distance over the pushes' frames."""
+    if markers.rim_point == "wrist" or not len(pushes.contacts):
+        return float(pushes.push_distance), "the push detection's wrist-hub push distance (median of the dips' minima)"
+    frames = np.concatenate([np.arange(c, r + 1) for c, r in zip(pushes.contacts, pushes.releases)])
+    d = np.linalg.norm(pts["wrist"][frames] - pts["hub"][frames], axis=1)
+    return float(np.nanmedian(d)), (f"the median wrist-hub distance over the {len(pushes.contacts)} pushes' frames "
+                                    f"(the hand rides the rim: rim_point hand)")
+
+
 def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions(), *,
             calibration: Calibration | None = None) -> AnalysisResult:
     """Run the whole offline chain on a trial (see module docstring). Roles the trial does not
@@ -294,6 +308,7 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
         pushes = PushDetection(np.array([], int), np.array([], int), float("nan"), float("nan"),
                                message=f"no pushes: {can.not_computed[PUSHES]}")
     decel = deceleration.resolve(trial, options.params.free_wheel_deceleration)
+    pushrim_radius, pushrim_source = _pushrim_radius(markers, pushes, pts)
     cycles = [cycle_parameters(c, r, n, rate=trial.rate, shoulder=pts["shoulder"], wrist=pts["wrist"], hub=pts["hub"],
                                theta_up=ang["theta_up"], elbow=ang["elbow_angle"], wheel_omega=wheel_omega,
                                free_wheel_deceleration=decel)
@@ -312,7 +327,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
     return AnalysisResult(trial=prep.trial, filled=prep.filled, roles=roles, gaps=prep.gaps, cutoff=prep.cutoff,
                           cutoff_evidence=prep.evidence, filtered=pos, plane=plane, points2d=pts, angles=ang,
                           joint3d=joint3d, energies=energies, pushes=pushes, cycles=cycles, availability=can,
-                          definitions=definitions, hub_fit=fit, fitted_hub=fitted, success=True,
+                          definitions=definitions, hub_fit=fit, fitted_hub=fitted, pushrim_radius=pushrim_radius,
+                          pushrim_radius_source=pushrim_source, success=True,
                           status=Status.SUCCESS, message=cycles_summary(cycles, messages), messages=messages,
                           jumps=prep.jumps)
 

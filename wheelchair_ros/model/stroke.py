@@ -509,6 +509,10 @@ def _reasons(family: dict[float, _Member]) -> str:
     for t in sorted(family):
         if family[t].reason:
             kinds.setdefault(_TIMES.sub("", family[t].reason).strip(), []).append(t)
+    if not kinds:
+        converged = sum(m.solution.success for m in family.values())
+        return (f"none of the {len(family)} lock times scanned ({min(family):.5f}-{max(family):.5f} s) gives an "
+                f"admissible member ({converged} converged, none with a finite cost)")
     return "; ".join(f"{len(ts)} of {len(family)} lock times ({ts[0]:.5f}" + (f"-{ts[-1]:.5f}" if len(ts) > 1 else "")
                      + f" s): {kind}" for kind, ts in kinds.items())[:800]
 

@@ -188,7 +188,7 @@ def _write_solver_inputs(result: AnalysisResult, out: Path, system: str, wheel_s
            "note": f"median over the trial's cycles; wheel speed definition {wheel_speed!r} "
                    f"(wheelchair_ros.analysis.clinical); pushrim radius = the planar wrist-hub push distance",
            "wheel_speed_definition": wheel_speed,
-           "system": system, "pushrim_radius_m": float(result.pushes.push_distance)}
+           "system": system, "pushrim_radius_m": float(result.pushrim_radius)}
     comments = [unmeasured_comment(name, unmeasured_reason(result, name)) for name in unmeasured]
     if wrapped:
         comments.append(f"# release_angle_deg: the contact angle plus the hand's forward turn about the hub; "
