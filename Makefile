@@ -34,11 +34,13 @@ test: setup
 
 # the integration tests (launch, flow, pipeline, record, demo) with a CPU hog per core at normal
 # priority: replays must lose nothing on a busy machine. No reruns, no longer time caps.
-# Every lab-quirk replay (test_nodes_sci_quirk_replays.py) runs here; make test runs one of them.
+# Every lab-quirk replay (test_nodes_sci_quirk_replays.py) and the calibrated replay run here
+# (WHEELCHAIR_LONG_REPLAYS=1); make test runs one quirk replay.
 UNDER_LOAD_TESTS := test/test_nodes_io_launch.py test/test_nodes_io_flow.py test/test_nodes_sci_pipeline.py \
-	test/test_nodes_io_record.py test/test_nodes_sci_demo.py test/test_nodes_sci_quirk_replays.py
+	test/test_nodes_io_record.py test/test_nodes_sci_demo.py test/test_nodes_sci_quirk_replays.py \
+	test/test_nodes_sci_calibration_replay.py
 test-under-load: setup
-	WHEELCHAIR_ALL_QUIRKS=1 $(VPY) tools/under_load.py --hogs 2 -- $(VPY) -m pytest -q $(UNDER_LOAD_TESTS)
+	WHEELCHAIR_LONG_REPLAYS=1 $(VPY) tools/under_load.py --hogs 2 -- $(VPY) -m pytest -q $(UNDER_LOAD_TESTS)
 test-py312:
 	@tools/find_python $(PYTHON312) >/dev/null || { echo "no CPython 3.12 runs here ($(PYTHON312)); install it or name it: make test-py312 PYTHON312=/path/to/python3.12"; exit 1; }
 	@$(MAKE) --no-print-directory test PYTHON=$(PYTHON312) VENV=$(VENV312)

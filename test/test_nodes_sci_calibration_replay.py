@@ -4,9 +4,11 @@ offline ones, and a replay with ``launch pipeline --calibration`` publishes what
 
 The session is the synthetic cluster-and-probe one (:mod:`wheelchair_ros.analysis.synth_cast`),
 gap-free, calibrated with the real ``calibrate`` command; its landmarks serve the thesis's arm
-roles through the marker set."""
+roles through the marker set. The launched replay (about 15 s) runs in ``make test-under-load``."""
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import pytest
@@ -53,6 +55,8 @@ def test_the_live_normaliser_tracks_the_offline_landmarks(session):
 
 
 def test_a_calibrated_replay_equals_the_causal_twin(session, tmp_path):
+    if not os.environ.get("WHEELCHAIR_LONG_REPLAYS"):
+        pytest.skip("runs in make test-under-load (WHEELCHAIR_LONG_REPLAYS=1); the normaliser test above runs here")
     _, paths, cal, markers = session
     causal = tmp_path / "causal"
     causal_files(paths["propulsion"], markers, causal, calibration=cal)

@@ -4,7 +4,7 @@ publishes on every topic what ``analyze --causal`` computes from the same file: 
 the same cycles, the same angles (1e-9; :func:`chain_compare.compare_with_causal`).
 
 One case runs in ``make test`` (the chair plane without trunk markers: the definition the live
-chain most depends on); all of them run in ``make test-under-load`` (``WHEELCHAIR_ALL_QUIRKS=1``),
+chain most depends on); all of them run in ``make test-under-load`` (``WHEELCHAIR_LONG_REPLAYS=1``),
 about 25 s each on an idle 2-core machine.
 """
 
@@ -23,8 +23,8 @@ IN_MAKE_TEST = ("chair_plane_no_trunk",)
 
 @pytest.mark.parametrize("case", CASES)
 def test_the_live_chain_equals_the_causal_twin_on_the_quirk(case, tmp_path):
-    if case not in IN_MAKE_TEST and not os.environ.get("WHEELCHAIR_ALL_QUIRKS"):
-        pytest.skip("runs in make test-under-load (WHEELCHAIR_ALL_QUIRKS=1)")
+    if case not in IN_MAKE_TEST and not os.environ.get("WHEELCHAIR_LONG_REPLAYS"):
+        pytest.skip("runs in make test-under-load (WHEELCHAIR_LONG_REPLAYS=1)")
     trial, markers = build(case, tmp_path)
     causal = tmp_path / "causal"
     causal_files(trial, markers, causal)
