@@ -328,3 +328,19 @@ def test_inverse_json_when_a_phase_cannot_be_represented(tmp_path, capsys):
     assert "the elbow enters its range instead of reaching the limit from inside" in msg
     assert "release elbow 162.393 deg is past the 60 deg limit" in msg      # 162.4 deg: config/piston_cycle_1.yaml
     assert data["phases"][1]["success"] is False
+
+
+@pytest.mark.parametrize("argv", [["solve", "--json", "--family-samples", "1"], ["inverse", "x.csv", "--json"]])
+def test_json_is_one_object_even_for_a_usage_error(argv, capsys):
+    """argparse's own refusals (a bad option value, a missing option) print one JSON object too."""
+    import json
+
+    from wheelchair_ros import cli
+
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(argv)
+    out = capsys.readouterr()
+    assert exit_.value.code == 2
+    doc = json.loads(out.out)
+    assert doc["success"] is False and doc["status"] == "bad_input" and "error:" in doc["message"]
+    assert out.err.strip().splitlines()[-1] == doc["message"]      # the same one line on stderr

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import pkgutil
 import sys
 
@@ -24,8 +25,11 @@ EXIT_INPUT = 2
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with one-line usage errors: ``PROG: error: MESSAGE (see PROG --help)``."""
 
+    usage_error = ""                    # the last usage error, for --json (main)
+
     def error(self, message: str):
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+        ArgumentParser.usage_error = f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)"
+        self.exit(EXIT_INPUT, ArgumentParser.usage_error + "\n")
 
 
 def _command_modules() -> list:
@@ -95,7 +99,13 @@ def describe(exc: BaseException) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:           # a usage error: with --json, still one JSON object on stdout
+        if exc.code == EXIT_INPUT and "--json" in argv and ArgumentParser.usage_error:
+            print(json.dumps({"success": False, "status": "bad_input", "message": ArgumentParser.usage_error}))
+        raise
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_INPUT
