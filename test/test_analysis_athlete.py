@@ -166,7 +166,8 @@ def test_ktk_lengths_are_not_measured_and_say_why():
         assert (v.value, v.origin) == (length, "assumed")
         assert subject.values[f"{seg}.mass"].origin == "table"
     assert subject.values["wheel.pushrim_radius"].origin == "measured"
-    assert subject.config.wheel.pushrim_radius == pytest.approx(result.fitted_hub["grip_radius_m"])
+    # the wrist (here the glove stand-in) rides the rim: R_p is its push distance (pipeline._pushrim_radius)
+    assert subject.config.wheel.pushrim_radius == pytest.approx(result.pushes.push_distance)
     assert subject.values["wheel.hub.distance"].origin == "assumed"       # no shoulder: no parameter 2
     assert any("upper_arm length not measured" in n and "assumed" in n for n in subject.notes)
     assert any("wheel speed (parameter 1) not measured" in n for n in subject.notes)

@@ -326,7 +326,9 @@ class SubjectAthlete:
             if origin == "assumed" and self.default_file:
                 tail = f" (from {self.athlete_file}, the default: the thesis's athlete, not the subject)"
             parts.append(f"{origin}: {', '.join(keys)}{tail}")
-        return "athlete: " + "; ".join(parts)
+        lengths = [f"{name} {m.median:.4f} m (IQR {m.percentiles[1]:.4f}-{m.percentiles[2]:.4f}, {m.frames} frames)"
+                   for name, m in self.lengths.items() if m.measured]
+        return "athlete: " + "; ".join(parts) + (f"; lengths measured: {', '.join(lengths)}" if lengths else "")
 
     def write(self, out: str | Path) -> Path:
         """``out/athlete.yaml``, in the athlete file's layout, each value's origin in its header; its path."""
