@@ -160,10 +160,10 @@ def run(args: argparse.Namespace) -> int:
     mean = (f" (mean cycle time {sum(c.cycle_time for c in result.cycles) / len(result.cycles):.3f} s)"
             if result.cycles else "")
     print(f"{len(result.pushes.contacts)} pushes, {len(result.cycles)} cycles{mean}; wrote {len(paths)} files to {out}")
-    if "elbow" in result.joint3d:
-        print(_joint_ranges(result.joint3d["elbow"]))
     if result.cycles:
         print(_summary(median_clinical_parameters(result, wheel_speed=args.wheel_speed)))
+    if "elbow" in result.joint3d:
+        print(_joint_ranges(result.joint3d["elbow"]))
     return 0
 
 
