@@ -363,18 +363,10 @@ def _plain(value: Any, digits: int | None = None) -> Any:
 
 
 def _read_mapping(name: str, what: str) -> tuple[dict[str, Any], str]:
-    from wheelchair_ros.model.config import config_path
-    from wheelchair_ros.model.errors import ConfigError
-    from wheelchair_ros.yamlsafe import YamlError, read_yaml
+    from wheelchair_ros.model.config import read_mapping
 
-    path = config_path(name)
-    try:
-        data = read_yaml(path)
-    except YamlError as exc:
-        raise ConfigError(str(exc)) from None
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: the {what} file's top level must be a mapping, got {type(data).__name__}")
-    return dict(data), str(path)
+    data, path = read_mapping(name, what)
+    return data, str(path)
 
 
 def _chair(name: str) -> tuple[dict[str, Any], str]:

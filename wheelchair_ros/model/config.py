@@ -116,18 +116,24 @@ def config_path(name: str | pathlib.Path) -> pathlib.Path:
 
 def load_config(source: str | pathlib.Path | Mapping[str, Any]) -> BodyConfig:
     """Read and validate a system description from a YAML path, a config name or a mapping."""
-    from wheelchair_ros.yamlsafe import YamlError, read_yaml
-
     if isinstance(source, Mapping):
         return parse_config(source)
-    path = config_path(source)
+    data, path = read_mapping(source)
+    return parse_config(data, default_name=path.stem, source=str(path))
+
+
+def read_mapping(name, what: str = "configuration") -> tuple[dict[str, Any], pathlib.Path]:
+    """The YAML mapping of a config name or path (through :mod:`wheelchair_ros.yamlsafe`) and its path."""
+    from wheelchair_ros.yamlsafe import YamlError, read_yaml
+
+    path = config_path(name)
     try:
         data = read_yaml(path)
     except YamlError as exc:
         raise ConfigError(str(exc)) from None
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
-    return parse_config(data, default_name=path.stem, source=str(path))
+        raise ConfigError(f"{path}: the {what} file's top level must be a mapping, got {type(data).__name__}")
+    return dict(data), path
 
 
 def _number(where: str, data: Mapping[str, Any], key: str, *, sign: str = "positive",
