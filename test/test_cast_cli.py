@@ -157,6 +157,10 @@ def test_the_ktk_session_calibrated_analysed_and_solved(tmp_path, capsys):
     assert rc == 1 and "Traceback" not in stderr, stderr          # a model that does not fit: not bad input
     assert "did not converge: push" in last and "release1" in last and "does not represent this phase" in last
     assert "R_p = 0.1" in stdout + stderr and str(out / "athlete.yaml") in stdout + stderr   # the subject's athlete
+    assert "note: given with --set (not measured): wheel_speed_deg_s=1244.1" in stderr   # each assumption labelled
+    assert any(x.endswith("option: body_mass") for x in stderr.splitlines())
+    (assumed,) = [x for x in stderr.splitlines() if ": assumed: " in x]
+    assert "wheel.radius" in assumed and "wheel.free_wheel_deceleration_deg_s2" in assumed
     # inverse: this session has no wheel angle through the recovery
     rc, stdout, stderr = run_cli(["inverse", out, "--phases", "20", "--params", out / "stroke_parameters.yaml"], capsys)
     assert rc == 2 and "needs the wheel angle through the recovery" in stderr, stderr

@@ -341,7 +341,9 @@ class SubjectAthlete:
         if self.hand_kg is not None:
             head.append(f"# The hand ({self.hand_kg:.3f} kg) is kept apart: the model's forearm ends at the wrist.")
         head += [f"# NOTE: {n}" for n in self.notes]
-        path.write_text("\n".join(head) + "\n" + yaml.safe_dump(_plain(self.data, digits=9), sort_keys=False))
+        origins = {"origins": {origin: keys for origin, keys in self.by_origin().items()}}   # solve labels them
+        path.write_text("\n".join(head) + "\n" + yaml.safe_dump(_plain({**self.data, **origins}, digits=9),
+                                                                 sort_keys=False))
         return path
 
 

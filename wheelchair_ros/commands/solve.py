@@ -114,6 +114,25 @@ def parameters(args: argparse.Namespace):
     return load_stroke_parameters(args.params, overrides)
 
 
+def assumption_notes(params, overrides: dict[str, str]) -> list[str]:
+    """What the stroke rests on besides measurement: each ``--set`` value (given), and the origins
+    of the athlete file's values when ``analyze`` wrote it (its ``origins``: measured, option,
+    table, assumed ...), so assumed values are labelled as such."""
+    from wheelchair_ros.model.config import read_mapping
+    from wheelchair_ros.model.errors import ConfigError
+
+    lines = [f"given with --set (not measured): {k}={v}" for k, v in overrides.items() if k != "system"]
+    try:
+        doc, path = read_mapping(params.system)
+    except ConfigError:
+        return lines                    # the solve itself reports an unreadable athlete file
+    origins = doc.get("origins")
+    if isinstance(origins, dict):
+        lines += [f"athlete {path}: {origin}: {', '.join(map(str, keys))}" for origin, keys in origins.items()
+                  if isinstance(keys, list) and keys]
+    return lines
+
+
 def _run(args: argparse.Namespace) -> int:
     from wheelchair_ros.model.stroke import lock_family, solve_stroke
 
@@ -121,6 +140,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot:
         writable_file("--plot", args.plot)            # before the solve, not after it
     params = parameters(args)
+    for line in assumption_notes(params, parse_overrides(args.set)):
+        print(f"note: {line}", file=sys.stderr)
     print("solving the three-phase stroke ...", file=sys.stderr)
     if args.lock_family:
         family = lock_family(params, samples=args.family_samples, progress=_progress)
