@@ -211,3 +211,9 @@ def test_a_fitted_hub_serves_a_trial_without_hub_markers(tmp_path):
     assert np.all(np.abs(res.pushes.contacts - truth.contacts) <= 1) and len(res.pushes.contacts) == len(truth.contacts)
     (note,) = [m for m in res.messages if m.startswith("hub fitted at")]
     assert "grip radius" in note and "for a live session: hub: {from: chair, position:" in note
+
+
+def test_a_rim_point_that_is_not_a_name_is_refused(tmp_path):
+    """Found by test_fuzz_yaml: ``rim_point: []`` raised a TypeError instead of naming the key."""
+    with pytest.raises(MarkerSetError, match=r"rim_point must be one of wrist, hand, got \[\]"):
+        marker_set(tmp_path, rim_point=[])

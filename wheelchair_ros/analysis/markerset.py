@@ -134,7 +134,7 @@ def load_marker_set(path: str | Path | None = None) -> MarkerSet:
             raise MarkerSetError(str(path), f"role {needed!r} is needed by hub: {hub.kind} (the hub is fixed in the "
                                             f"chair frame): list its label, or choose hub: marker")
     rim_point = doc.get("rim_point", "wrist")
-    if rim_point not in RIM_POINTS:
+    if not isinstance(rim_point, str) or rim_point not in RIM_POINTS:
         raise MarkerSetError(str(path), f"rim_point must be one of {', '.join(RIM_POINTS)}, got {rim_point!r}")
     bad = [x for x in virtual if "." in x]
     if bad:
