@@ -10,7 +10,6 @@ they are computed (a later one may use an earlier one):
   below);
 * ``mean``: a marker set's ``virtual`` label, the mean of its labels (a hand cluster's centre);
 * ``chair``: the hub fixed in the chair frame (:func:`chairframe.chair_frame`);
-* ``fixed``: a hub fixed in the lab (a fitted hub on a stationary roller without chair markers);
 * ``turn``: the wheel cluster's rim point, hub + (b - a) for its first two markers a, b: the
   line a -> b turns with the wheel, so the point's angle about the hub is the wheel's rotation
   whatever the hub's error.
@@ -34,7 +33,7 @@ from wheelchair_ros.analysis.trial import Trial
 @dataclass(frozen=True)
 class VirtualColumn:
     label: str
-    kind: str                       # landmark, mean, chair, fixed, turn
+    kind: str                       # landmark, mean, chair, turn
     members: tuple[int, ...]        # columns it is made from (in the extended order)
     position: tuple[float, float, float] | None = None
 
@@ -42,8 +41,8 @@ class VirtualColumn:
 class VirtualMarkers:
     """The virtual columns of ``markers`` on ``labels`` (the source's, in its order).
 
-    ``hub``: the fitted hub, once known (offline): ``("chair", xyz)`` in the chair frame or
-    ``("fixed", xyz)`` in the z-up lab. ``labels`` is the source's labels then the virtual ones;
+    ``hub``: the fitted hub, once known (offline): ``("chair", xyz)`` in the chair frame.
+    ``labels`` is the source's labels then the virtual ones;
     ``missing`` maps a virtual label that cannot be computed on these labels to the reason. A
     virtual label already among ``labels`` is taken as it comes (computed upstream: the live
     kinematics stage reads the columns the projection stage added).
@@ -103,10 +102,8 @@ class VirtualMarkers:
         elif markers.hub.kind == "fit":
             if hub is None:
                 self.missing[defined[hub_role]] = "not fitted yet (a fitted hub is offline only)"
-            elif hub[0] == "chair":
-                add(defined[hub_role], "chair", [role_label(r) for r in CHAIR_ROLES], tuple(hub[1]))
             else:
-                add(defined[hub_role], "fixed", [], tuple(hub[1]))
+                add(defined[hub_role], "chair", [role_label(r) for r in CHAIR_ROLES], tuple(hub[1]))
         if markers.wheel.kind == "cluster":
             a, b = (x if x in names else lookup.get(x) for x in markers.wheel.labels[:2])
             hub_label = defined.get(hub_role) or role_label(hub_role)
@@ -133,14 +130,12 @@ class VirtualMarkers:
             if c.kind == "landmark":
                 continue
             m = list(c.members)
-            ok = v[..., m].all(axis=-1) if m else np.ones(lead, bool)
+            ok = v[..., m].all(axis=-1)
             if c.kind == "mean":
                 x = p[..., m, :].mean(axis=-2)
             elif c.kind == "chair":
                 frame = chair_frame(p[..., m[0], :], p[..., m[1], :], p[..., m[2], :], labels=self.chair_labels)
                 x = frame.to_lab(np.asarray(c.position, float))
-            elif c.kind == "fixed":
-                x = np.broadcast_to(np.asarray(c.position, float), lead + (3,))
             else:                                   # turn
                 x = p[..., m[0], :] + p[..., m[2], :] - p[..., m[1], :]
             p[..., self.n_source + j, :] = np.where(np.asarray(ok)[..., None], x, np.nan)
