@@ -32,11 +32,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
-import numba as nb
 import numpy as np
 from scipy.integrate import solve_bvp
 
-from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate
+from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate, rhs_many
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -57,18 +56,7 @@ class CompiledSystem:
     def derivatives(self, t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """dy/dt and aux at states Y (shape (m, 2n)) and times t, in one compiled loop."""
         t = np.broadcast_to(np.asarray(t, dtype=float), (Y.shape[0],)).copy()
-        return _rhs_many(self.rhs, t, np.ascontiguousarray(Y, dtype=float), self.params, self.n_aux)
-
-
-@nb.njit(cache=True)
-def _rhs_many(rhs, t, Y, p, n_aux):
-    out = np.empty_like(Y)
-    aux = np.zeros((Y.shape[0], n_aux))
-    for i in range(Y.shape[0]):
-        a = np.zeros(n_aux)
-        rhs(t[i], Y[i], p, out[i], a)
-        aux[i] = a
-    return out, aux
+        return rhs_many(self.rhs, t, np.ascontiguousarray(Y, dtype=float), self.params, self.n_aux)
 
 
 @dataclass(frozen=True)

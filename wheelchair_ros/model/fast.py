@@ -31,10 +31,14 @@ Kernels (all ``@njit(**_JIT)``; ``theta``, ``omega``, ``y`` are float64 1-D arra
     residual(p, theta, out)                        out[:k] = G(Theta)
     kinetic_energy(p, theta, omega) -> float       1/2 omega^T M omega
 
+    model_rhs() -> cfunc                           the integrator's right-hand side for a packed
+                                                   system (:mod:`.integrate`, RHS_SIGNATURE)
+
 Calling from your own ``@njit`` code: pass ``p`` (and preallocated ``out``/``work``) into it and
-call the kernels like any function. numba's on-disk cache only tracks the file a function is
-defined in: a ``cache=True`` caller elsewhere keeps its compiled copy of these kernels after this
-module changes, so clear that caller's ``__pycache__/*.nbi``/``*.nbc`` when upgrading.
+call the kernels like any function. The model's own compiled code is cached with one stamp for
+all its kernel files (:mod:`._jit`); a ``cache=True`` caller elsewhere is stamped by numba with
+its own file only, so it keeps its compiled copy of these kernels after this module changes:
+clear that caller's ``__pycache__/*.nbi``/``*.nbc`` when upgrading.
 
 Multipliers follow the reference: fixed-hub rows give Lambda = -(axle force on the hub) in N,
 a joint-limit row gives the lock torque on the distal segment in N m.
@@ -53,9 +57,9 @@ from wheelchair_ros.model._jit import JIT as _JIT
 from wheelchair_ros.model.body import System
 from wheelchair_ros.model.constraints import Constraint
 from wheelchair_ros.model.fastgen import STRUCTURES
+from wheelchair_ros.model.integrate import RHS_SIGNATURE
 
-# Defined here, not imported, because numba's cache only notices edits to this file; the
-# generator's copy (fastgen.HEADER) is tested equal.
+# The generator's copy (fastgen.HEADER) is tested equal.
 HEADER = 5
 
 
@@ -284,3 +288,25 @@ def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float
         for j in range(s):
             e += p[HEADER + i * s + j] * math.cos(theta[i] - theta[j]) * omega[i] * omega[j]
     return 0.5 * e
+
+
+def _model_rhs(t, y, p, out, aux):
+    """Adapter from :func:`derivative` to the integrator: p = [L, packed (L), scratch], aux = Lambda."""
+    n_packed = int(p[0])
+    derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
+    for r in range(aux.shape[0]):
+        aux[r] = p[1 + n_packed + r]
+
+
+_RHS: list = []
+
+
+def model_rhs():
+    """The integrator's right-hand side for every packed system (a numba ``cfunc`` of
+    :data:`.integrate.RHS_SIGNATURE`; its parameter array is ``[len(packed), packed, scratch]``),
+    built on first use and loaded from the kernel-set cache (:mod:`._jit`) when it is fresh."""
+    if not _RHS:
+        from numba import cfunc
+
+        _RHS.append(cfunc(RHS_SIGNATURE, cache=True)(_model_rhs))
+    return _RHS[0]

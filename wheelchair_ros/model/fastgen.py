@@ -145,9 +145,8 @@ def generate_module() -> str:
 
 
 def main() -> None:
-    """Write the generated module and touch fast.py so numba's cache of its callers is redone."""
+    """Write the generated module (its callers' cached code goes stale with it: see :mod:`._jit`)."""
     OUTPUT.write_text(generate_module(), encoding="utf-8")
-    OUTPUT.with_name("fast.py").touch()
     print(f"wrote {OUTPUT}")
 
 

@@ -36,6 +36,7 @@ import numba as nb
 import numpy as np
 from numba import types
 
+from wheelchair_ros.model._jit import CACHED
 from wheelchair_ros.results import Status
 
 RHS_SIGNATURE = types.void(types.float64, types.float64[::1], types.float64[::1], types.float64[::1],
@@ -70,7 +71,7 @@ STATUS_TEXT = {
 }
 
 
-@nb.njit(cache=True)
+@nb.njit(**CACHED)
 def _step(rhs, t, Y, F0, h, p, K, Ynew, Fnew, aux, err_row0):
     """One Dormand-Prince step of size h for every row; returns the scaled error norm of row 0
     (``err_row0`` holds rtol, atol on entry)."""
@@ -114,7 +115,7 @@ def _step(rhs, t, Y, F0, h, p, K, Ynew, Fnew, aux, err_row0):
     return err
 
 
-@nb.njit(cache=True)
+@nb.njit(**CACHED)
 def _event_values(A, b, y):
     g = np.empty(A.shape[0])
     for j in range(A.shape[0]):
@@ -125,7 +126,7 @@ def _event_values(A, b, y):
     return g
 
 
-@nb.njit(cache=True)
+@nb.njit(**CACHED)
 def integrate_batch(rhs, t0, t1, Y0, p, rtol, atol, hmax, max_steps, A, b, armed_in,
                     n_aux, watch_aux, T_out, Y_out, F_out):
     """Integrate every row of Y0 from t0 to t1 (see module docstring).
@@ -278,6 +279,18 @@ def integrate_batch(rhs, t0, t1, Y0, p, rtol, atol, hmax, max_steps, A, b, armed
         steps += 1
         h = min(hmax, h * min(5.0, 0.9 * max(err, 1e-10) ** -0.2))
     return status, n, t, Y, event
+
+
+@nb.njit(**CACHED)
+def rhs_many(rhs, t, Y, p, n_aux):
+    """dy/dt (rows of Y, at times t) and the aux by-products per row, in one compiled loop."""
+    out = np.empty_like(Y)
+    aux = np.zeros((Y.shape[0], n_aux))
+    for i in range(Y.shape[0]):
+        a = np.zeros(n_aux)
+        rhs(t[i], Y[i], p, out[i], a)
+        aux[i] = a
+    return out, aux
 
 
 @dataclass(frozen=True)

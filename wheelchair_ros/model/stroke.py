@@ -56,7 +56,6 @@ import re
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
-import numba as nb
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
@@ -69,7 +68,7 @@ from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSyst
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, UnreachableRimError, boundary_configurations,
                                            unmeasured_reasons)
-from wheelchair_ros.model.integrate import RHS_SIGNATURE, STATUS_LIMIT, Flow
+from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 from wheelchair_ros.results import Result, Status
 
@@ -173,24 +172,12 @@ def _parameter_file(path: pathlib.Path, seen: tuple[str, ...]) -> tuple[dict[str
     return flat, (str(path.absolute()), *files)
 
 
-@nb.cfunc(RHS_SIGNATURE)
-def _model_rhs(t, y, p, out, aux):
-    """Adapter from the model core's fast kernel to the integrator: p = [L, packed (L), scratch].
-
-    Not cached on purpose: numba's cache only tracks this file, so a cached copy would keep an
-    old version of the model's kernels after they change (about 1.5 s to compile per process)."""
-    n_packed = int(p[0])
-    fast.derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
-    for r in range(aux.shape[0]):
-        aux[r] = p[1 + n_packed + r]
-
-
 def compiled_system(name: str, system: Any, constraints: Sequence[Any] = ()) -> CompiledSystem:
     """A model system with active constraints as a :class:`CompiledSystem` (aux = multipliers)."""
     packed = fast.pack(system, constraints)
     scratch = np.zeros(fast.work_size(packed))
     params = np.concatenate([[float(len(packed))], packed, scratch])
-    return CompiledSystem(name, _model_rhs, params, system.n, n_aux=int(packed[1]))
+    return CompiledSystem(name, fast.model_rhs(), params, system.n, n_aux=int(packed[1]))
 
 
 @dataclass(frozen=True)
