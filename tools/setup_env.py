@@ -7,7 +7,11 @@ Steps, each skipped when its inputs did not change (a stamp file holds the hash 
 3. install requirements/requirements.in under requirements/constraints.txt (the lock);
 4. rewrite the message wheels' CMake exports that name the wheel builder's Python paths;
 5. build and install msg_schemas/ (wheelchair_msgs) into the venv with CMake;
-6. install wheelchair_ros itself in editable mode.
+6. install wheelchair_ros itself in editable mode;
+7. warm the compiled model's cache: one small solve in the venv, so the first `wheelchair-ros solve`
+   loads compiled code instead of compiling it (about 40 s). When the cache is fresh this is one
+   process that loads it (about a second); numba decides freshness (wheelchair_ros/model/_jit.py),
+   so no stamp is kept here.
 
 Run with the Python the venv should use: `python3 tools/setup_env.py [--venv DIR]` (the Makefile
 does, with `VENV=DIR`). One venv per Python can coexist: each has its own stamps, and a venv other
@@ -233,6 +237,27 @@ def install_project(force: bool) -> None:
     write_stamp("project", key)
 
 
+WARM_SCRIPT = r"""
+import time
+t = time.perf_counter()
+from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
+result = solve_stroke(load_stroke_parameters("piston_cycle_1.yaml"))
+if not result.success:
+    raise SystemExit(f"the warm-up stroke did not solve: {result.message}")
+print(f"{time.perf_counter() - t:.1f}")
+"""
+
+
+def warm_compiled_cache() -> float:
+    """Compile (or just load, when fresh) the model's numba kernels with one Piston Cycle 1 stroke
+    (thesis 9.2) in the venv; returns the seconds it took."""
+    out = subprocess.run([str(venv_python()), "-c", WARM_SCRIPT], env=clean_env(), cwd=ROOT,
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SetupError(f"warming the compiled model failed:\n{out.stderr[-2000:]}")
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--venv", default=".venv", help="the venv to make or update (default: .venv)")
@@ -245,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
         patched = patch_cmake_exports()
         build_messages(force=patched > 0)
         install_project(force=reinstalled)
+        seconds = warm_compiled_cache()
+        if seconds > 5.0:
+            log(f"compiled the model's kernels in {seconds:.0f} s (cached for the next runs)")
     except SetupError as exc:
         print(f"[setup] ERROR: {exc}", file=sys.stderr)
         return 1

@@ -32,10 +32,11 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, ArgumentParser.usage_error + "\n")
 
 
-def _command_modules() -> list:
+def _command_modules(only: str | None = None) -> list:
+    """The command modules (``only``: just that one, when it is a command's module name)."""
     mods = []
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        if info.name.startswith("_"):
+        if info.name.startswith("_") or (only is not None and info.name != only):
             continue
         mod = importlib.import_module(f"{commands.__name__}.{info.name}")
         if hasattr(mod, "NAME") and hasattr(mod, "run"):
@@ -43,7 +44,9 @@ def _command_modules() -> list:
     return mods
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with ``only`` (a command's module name) just that command, so a
+    command pays for importing its own module only (e.g. ``solve`` not analyze's science)."""
     parser = ArgumentParser(
         prog="wheelchair-ros",
         description="The wheelchair racing model (Schenk, NJIT 2000) in the motion-capture lab.",
@@ -53,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="DDS discovery range of every ROS process this command starts "
                              "(default: localhost; 'subnet' for a multi-machine lab)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in _command_modules():
+    for mod in _command_modules(only):
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
@@ -98,8 +101,10 @@ def describe(exc: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
+    named = argv[0] if argv and not argv[0].startswith("-") else None
+    own = named is not None and any(mod.NAME == named for mod in _command_modules(named))
+    parser = build_parser(named if own else None)     # anything else: every command, for argparse's messages
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:           # a usage error: with --json, still one JSON object on stdout

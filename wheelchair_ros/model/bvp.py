@@ -278,14 +278,15 @@ def _perturbed(y: np.ndarray, cols: Sequence[int], h: np.ndarray) -> np.ndarray:
 
 
 def _fd_steps(y: np.ndarray, cols: Sequence[int]) -> np.ndarray:
-    return 1e-7 * np.maximum(1.0, np.abs(y[list(cols)]))
+    picked = y[cols.start:cols.stop] if type(cols) is range and cols.step == 1 else y[list(cols)]
+    return 1e-7 * np.maximum(1.0, np.abs(picked))
 
 
 def _end_map(system: CompiledSystem, t0: float, t1: float, y: np.ndarray, cols: Sequence[int],
              rtol: float, jac: bool = True) -> tuple[np.ndarray, np.ndarray | None, Flow]:
     """End state of the run from y and (``jac``) its derivative with respect to y[cols], from
     the batch of perturbed runs that share the nominal run's steps."""
-    cols = list(cols) if jac else []
+    cols = cols if jac else range(0)
     h = _fd_steps(y, cols)
     fl = system.flow(t0, t1, _perturbed(y, cols, h), rtol=rtol, atol=rtol * 0.1)
     if not fl.success or abs(fl.t_end - t1) > 1e-12:
@@ -350,7 +351,7 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
         r = np.empty(m_rows)
         J = np.zeros((m_rows, len(z)))
         for k in range(K):
-            cols = list(range(n, d)) if k == 0 else list(range(d))
+            cols = range(n, d) if k == 0 else range(d)
             end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
             rows = d if k < K - 1 else n
             row = slice(k * d, k * d + rows)

@@ -1,0 +1,144 @@
+"""Benchmark of the motion-space search's building blocks (issue 15, "Performance"): each section
+prints its figures with a ratio against a baseline measured in the same run (medians of repeats;
+the machine is shared, so the ratio is the figure to compare).
+
+* ``solve_end_to_end``: ``wheelchair-ros solve --params config/piston_cycle_1.yaml`` as a fresh
+  process, warm (the compiled model loaded from its cache), against a bare interpreter that only
+  imports numpy, SciPy's optimisers and numba (the floor any solve pays); then the first solve
+  after ``make setup`` (an empty numba cache, setup's warm-up step, then the solve) and the
+  warm-up step itself when the cache is already fresh (what every later ``make setup`` pays).
+* ``one_stroke``: one cold Piston Cycle 1 stroke (straight-line first guesses, the min-cost
+  lock-time search included) against the thesis-style baseline of bench/bench_solver.py (its code
+  unchanged), interleaved so both see the same load.
+
+    PYTHONPATH=. python bench/bench_search.py [--sections one_stroke,...] [--repeats 5] [--no-cold]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "bench"), str(ROOT / "tools")]
+
+SOLVE = [sys.executable, "-m", "wheelchair_ros.cli", "solve", "--params", "config/piston_cycle_1.yaml"]
+FLOOR = [sys.executable, "-c", "import numpy, scipy.optimize, numba"]
+
+
+def _child(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
+    """Wall-clock and CPU seconds (user + system) of one child process run to its end."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, env=env or _env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   check=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **extra)
+    return env
+
+
+def _medians(samples: list[tuple[float, float]]) -> tuple[float, float, float]:
+    wall, cpu = np.array(samples).T
+    return float(np.median(wall)), float(np.median(cpu)), float(np.min(wall))
+
+
+def _load() -> str:
+    return f"load (1-min average) {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores"
+
+
+def solve_end_to_end(repeats: int = 5, cold: bool = True) -> dict[str, float]:
+    """`wheelchair-ros solve` as a fresh process, warm and after `make setup` (see module)."""
+    from setup_env import WARM_SCRIPT
+
+    print(f"== solve_end_to_end: {' '.join(SOLVE[1:])}  ({_load()})")
+    _child(SOLVE)                                  # make sure this tree's cache is fresh
+    solve, floor = [], []
+    for _ in range(repeats):                       # interleaved: both see the same load
+        solve.append(_child(SOLVE))
+        floor.append(_child(FLOOR))
+    (sw, sc, sb), (fw, fc, fb) = _medians(solve), _medians(floor)
+    print(f"  solve, warm        {sw:7.2f} s wall, {sc:6.2f} s CPU, best {sb:6.2f} s   (target <= 1 s wall)")
+    print(f"  floor (imports)    {fw:7.2f} s wall, {fc:6.2f} s CPU, best {fb:6.2f} s   "
+          f"(python -c 'import numpy, scipy.optimize, numba')")
+    print(f"  ratio solve/floor  {sw / fw:7.2f} x wall, {sc / fc:6.2f} x CPU")
+    out = {"solve_warm_wall_s": sw, "solve_warm_cpu_s": sc, "floor_wall_s": fw, "floor_cpu_s": fc}
+    warm = [sys.executable, "-c", WARM_SCRIPT]
+    fresh = [_child(warm) for _ in range(max(1, repeats // 2))]
+    ww, wc, _ = _medians(fresh)
+    print(f"  setup's warm-up step, cache fresh: {ww:6.2f} s wall, {wc:6.2f} s CPU (every later make setup)")
+    out.update(setup_warm_fresh_wall_s=ww)
+    if cold:
+        with tempfile.TemporaryDirectory() as cache:
+            env = _env(NUMBA_CACHE_DIR=cache)       # an empty cache: a fresh checkout's make setup
+            cw, cc = _child(warm, env)
+            first = _child(SOLVE, env)
+        print(f"  setup's warm-up step, empty cache: {cw:6.2f} s wall, {cc:6.2f} s CPU (compiles the model once)")
+        print(f"  first solve after make setup      {first[0]:6.2f} s wall, {first[1]:6.2f} s CPU   (target <= 2 s wall)")
+        out.update(setup_warm_cold_wall_s=cw, first_solve_wall_s=first[0], first_solve_cpu_s=first[1])
+    return out
+
+
+def one_stroke(repeats: int = 5, rounds: int = 5) -> dict[str, float]:
+    """One cold stroke, library vs the thesis-style baseline of bench_solver (see module)."""
+    from bench_solver import _interleaved, baseline_stroke
+
+    from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, solve_stroke
+
+    print(f"== one_stroke: Piston Cycle 1, straight-line first guesses  ({_load()})")
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    ref = solve_stroke(params, systems=S)
+    t_lock = ref.lock_time
+    baseline_stroke(params, S, t_lock)              # warm both (SciPy's first calls)
+    (ours, ours_cpu, ours_best), (base, base_cpu, base_best) = _interleaved(
+        [(lambda: solve_stroke(params, systems=S), repeats), (lambda: baseline_stroke(params, S, t_lock), 1)], rounds)
+    print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU, best {ours_best * 1e3:7.2f} ms   "
+          f"(muscle {ref.ledger.muscle_energy:.9f} J, impact {ref.ledger.impact_loss:.9f} J)")
+    print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU, best {base_best * 1e3:7.2f} ms")
+    print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU, {base_best / ours_best:6.1f} x best"
+          f"   (target >= 100 x)")
+    return {"stroke_wall_ms": ours * 1e3, "stroke_cpu_ms": ours_cpu * 1e3, "baseline_wall_ms": base * 1e3,
+            "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu}
+
+
+SECTIONS = ("solve_end_to_end", "one_stroke", "throughput")
+"""Every section this file may define, in the order main runs them (those defined)."""
+
+
+def main() -> None:
+    defined = [name for name in SECTIONS if callable(globals().get(name))]
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sections", default=",".join(defined),
+                    help=f"comma-separated sections to run (default: all defined: {', '.join(defined)})")
+    ap.add_argument("--repeats", type=int, default=5, help="repeats per figure (medians; default 5)")
+    ap.add_argument("--no-cold", action="store_true",
+                    help="solve_end_to_end: skip the first solve with an empty cache (it compiles, ~40 s of CPU)")
+    args = ap.parse_args()
+    chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
+    unknown = [s for s in chosen if s not in defined]
+    if unknown:
+        ap.error(f"--sections: unknown section(s) {', '.join(unknown)}; defined: {', '.join(defined)}")
+    for name in chosen:
+        if name == "solve_end_to_end":
+            solve_end_to_end(args.repeats, cold=not args.no_cold)
+        elif name == "one_stroke":
+            one_stroke(args.repeats, args.repeats)
+        else:
+            globals()[name]()
+
+
+if __name__ == "__main__":
+    main()
