@@ -21,7 +21,7 @@ hub, or a fixed hub followed by a joint limit) the kernels run straight-line cod
 :mod:`~wheelchair_ros.model.fastgen`; any other structure runs the generic loops. Both compute
 the same algorithm and are tested against the reference.
 
-Kernels (all ``@njit(**_JIT)``; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
+Kernels (all ``@njit(**_JIT)``, accelerations_work and the unrolled kernels inlined into their callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
 
     accelerations(p, theta, omega, out)            out[:s] = Theta-ddot, out[s:s+k] = Lambda
     accelerations_work(p, theta, omega, out, work) same, with a caller-owned scratch array of
@@ -53,7 +53,7 @@ import numpy as np
 from numba import njit
 
 from wheelchair_ros.model._fast_kernels import dispatch
-from wheelchair_ros.model._jit import JIT as _JIT
+from wheelchair_ros.model._jit import INLINED as _INLINED, JIT as _JIT
 from wheelchair_ros.model.body import System
 from wheelchair_ros.model.constraints import Constraint
 from wheelchair_ros.model.fastgen import STRUCTURES
@@ -91,7 +91,7 @@ def work_size(p: np.ndarray) -> int:
     return s * s + s * k + k * k + 5 * s + 2 * k  # scratch (s*s + s*k + k*k + 4s + k) + out
 
 
-@njit(**_JIT)
+@njit(**_INLINED)
 def accelerations_work(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
                        work: np.ndarray) -> None:
     """Theta-ddot and Lambda (Eq. 6.30) into ``out`` (length s + k); ``work`` is scratch."""
