@@ -21,7 +21,7 @@ hub, or a fixed hub followed by a joint limit) the kernels run straight-line cod
 :mod:`~wheelchair_ros.model.fastgen`; any other structure runs the generic loops. Both compute
 the same algorithm and are tested against the reference.
 
-Kernels (all ``@njit(**_JIT)``, accelerations_work and the unrolled kernels inlined into their callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
+Kernels (all ``@njit(**_JIT)``; derivative, accelerations_work and the unrolled kernels are inlined into their callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
 
     accelerations(p, theta, omega, out)            out[:s] = Theta-ddot, out[s:s+k] = Lambda
     accelerations_work(p, theta, omega, out, work) same, with a caller-owned scratch array of
@@ -35,7 +35,8 @@ Kernels (all ``@njit(**_JIT)``, accelerations_work and the unrolled kernels inli
                                                    system (:mod:`.integrate`, RHS_SIGNATURE)
 
 Calling from your own ``@njit`` code: pass ``p`` (and preallocated ``out``/``work``) into it and
-call the kernels like any function. The model's own compiled code is cached with one stamp for
+call the kernels like any function (the inlined ones compute with your function's numba options:
+use ``_jit.JIT``'s for the same rounding). The model's own compiled code is cached with one stamp for
 all its kernel files (:mod:`._jit`); a ``cache=True`` caller elsewhere is stamped by numba with
 its own file only, so it keeps its compiled copy of these kernels after this module changes:
 clear that caller's ``__pycache__/*.nbi``/``*.nbc`` when upgrading.
@@ -237,7 +238,7 @@ def accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.n
         generic_accelerations(p, theta, omega, out, np.empty(work_size(p)))
 
 
-@njit(**_JIT)
+@njit(**_INLINED)
 def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
     """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
     s = int(p[0])
@@ -308,5 +309,5 @@ def model_rhs():
     if not _RHS:
         from numba import cfunc
 
-        _RHS.append(cfunc(RHS_SIGNATURE, cache=True)(_model_rhs))
+        _RHS.append(cfunc(RHS_SIGNATURE, **_JIT)(_model_rhs))  # the kernels' options: they are inlined
     return _RHS[0]
