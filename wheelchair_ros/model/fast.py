@@ -21,7 +21,8 @@ hub, or a fixed hub followed by a joint limit) the kernels run straight-line cod
 :mod:`~wheelchair_ros.model.fastgen`; any other structure runs the generic loops. Both compute
 the same algorithm and are tested against the reference.
 
-Kernels (all ``@njit(**_JIT)``; derivative, accelerations_work and the unrolled kernels are inlined into their callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
+Kernels (all ``@njit(**_JIT)``; accelerations_work and the unrolled kernels are inlined into their
+callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
 
     accelerations(p, theta, omega, out)            out[:s] = Theta-ddot, out[s:s+k] = Lambda
     accelerations_work(p, theta, omega, out, work) same, with a caller-owned scratch array of
@@ -239,8 +240,8 @@ def accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.n
 
 
 @njit(**_INLINED)
-def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
-    """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
+def _derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
+    """:func:`derivative`, inlined into its caller (the integrator's cfunc)."""
     s = int(p[0])
     k = int(p[1])
     n = work.shape[0]
@@ -252,6 +253,12 @@ def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -
         dy[s + i] = out[i]
     for r in range(k):
         work[r] = out[s + r]
+
+
+@njit(**_JIT)
+def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
+    """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
+    _derivative(p, y, dy, work)
 
 
 @njit(**_JIT)
@@ -294,7 +301,7 @@ def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float
 def _model_rhs(t, y, p, out, aux):
     """Adapter from :func:`derivative` to the integrator: p = [L, packed (L), scratch], aux = Lambda."""
     n_packed = int(p[0])
-    derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
+    _derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
     for r in range(aux.shape[0]):
         aux[r] = p[1 + n_packed + r]
 
