@@ -10,6 +10,7 @@ push-chain reach test.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -205,3 +206,26 @@ def test_bad_athlete_options_name_the_option(tmp_path, capsys, argv, message):
         code = exc.code
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+
+def test_energies_for_the_subjects_segments_equal_a_full_second_analysis():
+    """`analyze` recomputes only the segment energies for the measured segments
+    (pipeline.with_body_parameters); a whole second analysis with those segments gives the same
+    energies to the last bit, and the cycles do not depend on the body's segments."""
+    trial, _ = synth.generate(synth.SynthConfig(duration=2.0))
+    ms = markerset.load_marker_set()
+    first = pipeline.analyze(trial, ms)
+    arm = BodyParameters().upper_arm
+    heavier = BodyParameters(upper_arm=replace(arm, mass=arm.mass * 1.3, length=arm.length + 0.02))
+    again = pipeline.analyze(trial, ms, pipeline.AnalysisOptions(params=heavier))
+    redone = pipeline.with_body_parameters(first, ms, pipeline.AnalysisOptions(params=heavier))
+    for model, energies in again.energies.items():
+        assert energies.segments.keys() == redone.energies[model].segments.keys() and energies.segments
+        for segment, e in energies.segments.items():
+            r = redone.energies[model].segments[segment]
+            for part in ("potential", "kinetic", "rotational"):
+                np.testing.assert_array_equal(getattr(e, part), getattr(r, part))
+    assert not np.allclose(again.energies["2d"].segments["upper_arm"].kinetic,
+                           first.energies["2d"].segments["upper_arm"].kinetic)
+    assert [c.cycle_time for c in redone.cycles] == [c.cycle_time for c in again.cycles] and redone.cycles

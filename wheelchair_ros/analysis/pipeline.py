@@ -9,7 +9,7 @@ where the two differ by design.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -221,6 +221,57 @@ def _pushrim_radius(markers: MarkerSet, pushes: PushDetection, pts: dict) -> tup
                                     f"(the hand rides the rim: rim_point hand)")
 
 
+def segment_energies(pos, roles, markers: MarkerSet, can, ang, *, dt: float, params: en.BodyParameters,
+                     floor: float) -> dict[str, en.Energies]:
+    """The segment energies of every energy model (``ENERGY_MODELS``: 2D Eqs. 4.1-4.4, 3D point
+    masses, 3D frusta) from the filtered marker positions ``pos`` and the planar angles ``ang`` of
+    :func:`analyze`, for the body segments of ``params``. Outputs that the trial cannot serve name
+    why (``can``: :func:`availability`)."""
+    nan3 = np.full((pos.shape[0], 3), np.nan)
+    p = lambda role: pos[:, roles.index[markers.role(role)]] if roles.has(markers.role(role)) else nan3  # noqa: E731
+    sh3, el3, wr3 = a2.joint_centres(p("TUB"), p("LEP"), p("MEP"), p("RAD"), p("ULN"))
+    hub3 = p("HUB")
+    wheel_omega = ang.get("wheel_omega")
+    prm = params
+    energies = {key: en.Energies({}) for key in ENERGY_MODELS}
+    if can.can(ARM_ENERGIES):
+        energies["2d"].segments.update(en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm,
+                                                          shoulder_height=sh3[:, 2] - floor))
+        energies["3d_point"].segments.update(
+            {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=floor),
+             "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=floor)})
+        upper = a3.upper_arm_frame(p("TUB"), p("LEP"), p("MEP"), markers.side)
+        fore = a3.forearm_frame(p("LEP"), p("MEP"), p("RAD"), p("ULN"), markers.side)
+        cluster = lambda *names: pos[:, [roles.index[markers.role(r)] for r in names]]   # noqa: E731
+        up_mk, fo_mk = cluster("TUB", "LEP", "MEP"), cluster("LEP", "MEP", "RAD", "ULN")
+        up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
+        fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
+        energies["3d_frustum"].segments.update(
+            {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, floor),
+             "forearm": en.frustum_energy_3d(el3, wr3, fo_rot, prm.forearm, dt, prm.g, floor)})
+    else:
+        for e in energies.values():
+            e.unavailable.update({"upper_arm": can.not_computed[ARM_ENERGIES], "forearm": can.not_computed[ARM_ENERGIES]})
+    if can.can(WHEEL):
+        height = hub3[:, 2] - floor
+        energies["2d"].segments["wheel"] = en.wheel_energy(height, wheel_omega, prm)
+        w3 = en.wheel_speed_3d(hub3, p("RIM"), dt)
+        for key in ("3d_point", "3d_frustum"):
+            energies[key].segments["wheel"] = en.wheel_energy(height, w3, prm)
+    else:
+        for e in energies.values():
+            e.unavailable["wheel"] = can.not_computed[WHEEL]
+    return energies
+
+
+def with_body_parameters(result: AnalysisResult, markers: MarkerSet, options: AnalysisOptions) -> AnalysisResult:
+    """``result`` with its segment energies recomputed for ``options.params`` (e.g. the subject's
+    measured segments): nothing else in the chain depends on the body's segments."""
+    energies = segment_energies(result.filtered, result.roles, markers, result.availability, result.angles,
+                                dt=1.0 / result.trial.rate, params=options.params, floor=options.floor)
+    return replace(result, energies=energies)
+
+
 def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = AnalysisOptions(), *,
             calibration: Calibration | None = None) -> AnalysisResult:
     """Run the whole offline chain on a trial (see module docstring). Roles the trial does not
@@ -272,33 +323,8 @@ def analyze(trial: Trial, markers: MarkerSet, options: AnalysisOptions = Analysi
             joint3d["shoulder"] = a3.grood_suntay(a3.trunk_frame(p("C7"), p("L5"), plane.normal), upper, side)
         joint3d["elbow"] = a3.grood_suntay(upper, fore, side)
 
-    prm = options.params
-    energies = {key: en.Energies({}) for key in ENERGY_MODELS}
-    if can.can(ARM_ENERGIES):
-        energies["2d"].segments.update(en.arm_energies_2d(ang["theta_up"], ang["theta_fore"], dt, prm,
-                                                          shoulder_height=sh3[:, 2] - options.floor))
-        energies["3d_point"].segments.update(
-            {"upper_arm": en.point_mass_energy_3d(sh3, el3, prm.upper_arm, dt, prm.g, floor=options.floor),
-             "forearm": en.point_mass_energy_3d(el3, wr3, prm.forearm, dt, prm.g, floor=options.floor)})
-        cluster = lambda *names: pos[:, [roles.index[markers.role(r)] for r in names]]   # noqa: E731
-        up_mk, fo_mk = cluster("TUB", "LEP", "MEP"), cluster("LEP", "MEP", "RAD", "ULN")
-        up_rot = a3.orientation_from_reference(up_mk, a3.reference_pose(up_mk, upper))
-        fo_rot = a3.orientation_from_reference(fo_mk, a3.reference_pose(fo_mk, fore))
-        energies["3d_frustum"].segments.update(
-            {"upper_arm": en.frustum_energy_3d(sh3, el3, up_rot, prm.upper_arm, dt, prm.g, options.floor),
-             "forearm": en.frustum_energy_3d(el3, wr3, fo_rot, prm.forearm, dt, prm.g, options.floor)})
-    else:
-        for e in energies.values():
-            e.unavailable.update({"upper_arm": can.not_computed[ARM_ENERGIES], "forearm": can.not_computed[ARM_ENERGIES]})
-    if has_rim:
-        height = hub3[:, 2] - options.floor
-        energies["2d"].segments["wheel"] = en.wheel_energy(height, wheel_omega, prm)
-        w3 = en.wheel_speed_3d(hub3, p("RIM"), dt)
-        for key in ("3d_point", "3d_frustum"):
-            energies[key].segments["wheel"] = en.wheel_energy(height, w3, prm)
-    else:
-        for e in energies.values():
-            e.unavailable["wheel"] = can.not_computed[WHEEL]
+    energies = segment_energies(pos, roles, markers, can, ang, dt=dt, params=options.params,
+                                floor=options.floor)
 
     if can.can(PUSHES):
         on_rim = pts["wrist"] if markers.rim_point == "wrist" else planar(p("MET1"), plane)

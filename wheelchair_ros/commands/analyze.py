@@ -140,8 +140,8 @@ def run(args: argparse.Namespace) -> int:
     result = pipeline.analyze(trial, ms, options, calibration=calibration)
     subject = athlete.subject_athlete(result, ms, spec, push_distance_given=args.push_distance is not None)
     if (subject.params.upper_arm, subject.params.forearm) != (params.upper_arm, params.forearm):
-        print("energies with the subject's measured segments: analysing again", file=sys.stderr)
-        result = pipeline.analyze(trial, ms, replace(options, params=subject.params), calibration=calibration)
+        print("energies with the subject's measured segments", file=sys.stderr)
+        result = pipeline.with_body_parameters(result, ms, replace(options, params=subject.params))
     out = Path(args.out)
     print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
     system = str(subject.write(out).resolve())
