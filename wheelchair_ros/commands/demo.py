@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from wheelchair_ros.commands import _foxglove
 from wheelchair_ros.commands._options import finite_positive
 
 NAME = "demo"
@@ -29,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="directory for the recorded bag (a new sub-directory per run; default out/demo)")
     parser.add_argument("--rate", type=finite_positive, default=1.0, help="replay speed factor (default 1: capture rate)")
     parser.add_argument("--quiet", action="store_true", help="do not show the nodes' own log lines")
+    _foxglove.add_arguments(parser)
 
 
 def _deg(x: float) -> float:
@@ -83,8 +85,9 @@ def run(args: argparse.Namespace) -> int:
     bag_dir = args.out.resolve() / time.strftime("sample_trial_%Y%m%d_%H%M%S", time.gmtime())
     params = default_params_file()
     logs = io.StringIO() if args.quiet else sys.stdout
+    bridge = [s for s in [_foxglove.bridge_spec(args)] if s]
     nodes = Launcher([NodeSpec("recorder", {"output": str(bag_dir)}), NodeSpec("filter_projection"),
-                      NodeSpec("kinematics"), NodeSpec("stroke_solver")], params, args.dds_discovery, out=logs)
+                      NodeSpec("kinematics"), NodeSpec("stroke_solver"), *bridge], params, args.dds_discovery, out=logs)
     _, stop = runtime.init([sys.argv[0], "--dds-discovery", args.dds_discovery])
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

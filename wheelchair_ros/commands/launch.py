@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from wheelchair_ros.commands import _foxglove
 from wheelchair_ros.commands._options import finite_positive, whole
 
 NAME = "launch"
@@ -57,6 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="restarts of a node that dies (exit code 1 or a signal) before it is given up "
                              "(default: 3); a source given up ends the launch with exit code 1. A node's "
                              "configuration or input error (its exit code 2) is never restarted")
+    _foxglove.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         source_params["loop"] = True
     specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
                            source_params, args.markers, args.calibration)
+    specs += filter(None, [_foxglove.bridge_spec(args)])
     for spec in specs:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()
