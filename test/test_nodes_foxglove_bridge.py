@@ -10,10 +10,12 @@ subscriber in this process records what DDS carried. The SDK's subprotocol is ``
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 import re
 import signal
+import socket
 import struct
 import subprocess
 import threading
@@ -56,6 +58,45 @@ def test_host_on_the_command_line_is_asking():
                                               "-p", "host:=x"])
     assert overrides == [("host", "0.0.0.0"), ("allow_remote", True), ("port", 9000)]
     assert rest == ["bridge", "--ros-args", "-p", "host:=x"]
+
+
+def _options(*argv: str):
+    from wheelchair_ros.commands import _foxglove
+
+    parser = argparse.ArgumentParser()
+    _foxglove.add_arguments(parser)
+    args = parser.parse_args(list(argv))
+    return args, _foxglove.bridge_spec
+
+
+def test_launch_and_demo_option_default_port_and_spec():
+    from wheelchair_ros.nodes.foxglove_bridge import MODULE
+
+    args, spec_of = _options("--foxglove")
+    assert args.foxglove == 8765 and args.foxglove_host is None
+    args, spec_of = _options("--foxglove", "0")
+    spec = spec_of(args)
+    assert (spec.name, spec.module, spec.params) == (NODE_NAME, MODULE, {"host": "127.0.0.1", "port": 0,
+                                                                         "allow_remote": False})
+    assert spec_of(_options()[0]) is None
+    remote = spec_of(_options("--foxglove", "0", "--foxglove-host", "0.0.0.0")[0])
+    assert remote.params == {"host": "0.0.0.0", "port": 0, "allow_remote": True}
+
+
+def test_launch_option_errors_name_the_option():
+    from wheelchair_ros.errors import OptionError
+
+    args, spec_of = _options("--foxglove-host", "0.0.0.0")
+    with pytest.raises(OptionError, match=r"--foxglove-host: '0.0.0.0': needs --foxglove \[PORT\]"):
+        spec_of(args)
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        args, spec_of = _options("--foxglove", str(busy.getsockname()[1]))
+        with pytest.raises(OptionError, match=r"--foxglove: \d+: cannot serve on 127.0.0.1:\d+: .*choose another port"):
+            spec_of(args)
+    with pytest.raises(SystemExit):
+        _options("--foxglove", "70000")
 
 
 # ---------------------------------------------------------------- processes
