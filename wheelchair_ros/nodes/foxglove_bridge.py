@@ -36,7 +36,7 @@ releases offer both names; a client that offers only ``foxglove.websocket.v1`` (
 Studio or Lichtblick) is refused at the handshake (HTTP 400).
 
 Parameters: host, port (default 8765; 0: any free port, logged), allow_remote, topics, exclude,
-discovery_period, queue_depth (per subscription), diagnostics_period. The process runs rclpy's
+discovery_period, queue_depth (per subscription, default 1000), diagnostics_period. The process runs rclpy's
 EventsExecutor (a client may subscribe to every 1 kHz topic at once) with the CPU policy
 ``batch``: it never preempts the live chain (:mod:`wheelchair_ros.nodes.runtime`). Diagnostics
 (clients, channels, subscribed topics, forwarded messages, topics skipped) go to ``/diagnostics``
@@ -136,7 +136,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             allow_remote = bool(p("allow_remote", False).value)
             self.patterns = declare_string_list(self, "topics") or [f"{ns}/*", "/diagnostics"]
             self.exclude = declare_string_list(self, "exclude")
-            self.depth = int(p("queue_depth", 100).value)
+            self.depth = int(p("queue_depth", 1000).value)   # 1 s at 1 kHz: a busy moment loses nothing
             discovery_period = float(p("discovery_period", 0.5).value)
             diagnostics_period = float(p("diagnostics_period", 1.0).value)
             problem = bind_problem(self.host, allow_remote)
