@@ -73,7 +73,10 @@ def _run(args: argparse.Namespace) -> int:
     print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
     result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2))
+        from wheelchair_ros.report.inputs import recorded_inputs
+
+        inputs = recorded_inputs(args, ("trajectory", "release_time", "params", "set", "no_elbow_limit"))
+        print(json.dumps({**result.as_dict(), "inputs": inputs}, indent=2))     # for `report` to solve it again
     else:
         for k, (kind, ph) in enumerate(zip(result.kinds, result.phases)):
             print(f"phase {k + 1:2d} {kind:<7} {ph.duration:6.4f} s  {ph.method:<40} end error {ph.residual:.1e} rad"

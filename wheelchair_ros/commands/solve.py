@@ -149,7 +149,10 @@ def _run(args: argparse.Namespace) -> int:
     else:
         result = solve_stroke(params)
     if args.json:
+        from wheelchair_ros.report.inputs import recorded_inputs
+
         data = result.as_dict()
+        data["inputs"] = recorded_inputs(args, ("params", "set", "athlete"))     # for `report` to solve it again
         if family is not None:
             data["lock_family"] = family.as_dict()
             data["lock_family"]["thesis_lock_loss_J"] = THESIS_LOCK_LOSS_J

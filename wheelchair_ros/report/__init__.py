@@ -1,0 +1,38 @@
+"""``wheelchair-ros report SOURCE --out DIR``: one self-contained HTML page of a result (issue 16).
+
+Each kind of SOURCE is one module with ``NAME``, ``DESCRIBES`` (what it accepts, for the refusal
+message), ``recognise(path) -> bool`` and ``build(path, out, **options) -> Page``; :data:`KINDS`
+lists them in the order they are tried. A new kind (a search output directory, a calibration)
+is a module added to :data:`KINDS`. The page is written only once complete (:func:`.html.write_page`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from wheelchair_ros.report import bag, inverse, stroke, trial
+from wheelchair_ros.report.errors import ReportSourceError
+from wheelchair_ros.report.html import write_page
+
+KINDS = (stroke, inverse, trial, bag)
+"""The report kinds, tried in this order (the first that recognises SOURCE builds its page)."""
+
+
+def kind_of(source: Path):
+    """The kind module that recognises ``source``; ReportSourceError listing every kind when none does."""
+    if not source.exists():
+        raise ReportSourceError(str(source), "no such file or directory")
+    for kind in KINDS:
+        if kind.recognise(source):
+            return kind
+    what = "; ".join(f"{k.NAME}: {k.DESCRIBES}" for k in KINDS)
+    raise ReportSourceError(str(source), f"none of the report kinds ({what}); give one of them")
+
+
+def write_report(source: str | Path, out: str | Path, **options) -> tuple[str, Path]:
+    """Build the page of ``source`` and write ``out/index.html``; returns (kind name, page path).
+    ``options`` go to the kind's build (``markers``: the marker set a bag's markers are analysed with)."""
+    source, out = Path(source), Path(out)
+    kind = kind_of(source)
+    page = kind.build(source, out, **options)
+    return kind.NAME, write_page(page, out)

@@ -1,0 +1,179 @@
+"""Report kind ``bag``: a recorded bag (one MCAP file or a rosbag2 directory).
+
+What the bag holds (topics, types, counts, offered QoS, the drop counters its ``/diagnostics``
+carried), the live chain's cycles with their ten parameters and, where the bag has
+``cycle_solutions``, each cycle's live cost; then the offline analysis re-run on its
+``markers/raw`` (written beside the page, in ``analysis/``), reported as the trial kind
+(:mod:`.trial`): the 2D against 3D angles, energies and evidence. The bag is read with the bag
+commands' code (:func:`wheelchair_ros.bags.reading.bag_info`, :func:`~wheelchair_ros.nodes.sources.bag_marker_frames`),
+so a truncated bag is refused with their message (and ``bag recover``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from wheelchair_ros.report import trial
+from wheelchair_ros.report.errors import ReportSourceError
+from wheelchair_ros.report.html import Page, Section, Table, para
+
+NAME = "bag"
+DESCRIBES = "a recorded bag (an .mcap file, or a rosbag2 directory with metadata.yaml or .mcap files)"
+DROP_WORDS = ("drop", "skip", "lost", "gap")
+"""A /diagnostics value whose key holds one of these words is a drop counter (frames_dropped, gap_events ...)."""
+
+
+def recognise(path: Path) -> bool:
+    if path.is_file():
+        return path.suffix == ".mcap"
+    return path.is_dir() and ((path / "metadata.yaml").exists() or any(path.glob("*.mcap")))
+
+
+def _qos(text: str) -> str:
+    try:
+        qos = yaml.safe_load(text or "[]")
+    except yaml.YAMLError:
+        return "unreadable"
+    if not isinstance(qos, list) or not qos:
+        return "not recorded"
+    q = qos[0] if isinstance(qos[0], dict) else {}
+    return ", ".join(f"{k} {q[k]}" for k in ("reliability", "durability", "history", "depth") if k in q) or "?"
+
+
+def _messages(path: Path, topic: str, type_name: str):
+    """Deserialized messages of one topic (None when its message type is not installed here)."""
+    from rclpy.serialization import deserialize_message
+
+    from wheelchair_ros.bags.reading import iter_messages
+    from wheelchair_ros.nodes.session import message_class
+
+    try:
+        cls = message_class(type_name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+    return [deserialize_message(m.data, cls) for m in iter_messages(path, {topic})]
+
+
+def diagnostics_table(path: Path, topics: dict) -> Table | str:
+    """Per status name on /diagnostics: its last level and message and the drop counters it carried."""
+    name = next((t for t, i in topics.items() if i.type_name == "diagnostic_msgs/msg/DiagnosticArray"), None)
+    if name is None:
+        return para("The bag holds no /diagnostics: no drop counts recorded.")
+    last: dict[str, tuple] = {}
+    for arr in _messages(path, name, "diagnostic_msgs/msg/DiagnosticArray") or []:
+        for st in arr.status:
+            last[st.name] = (int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                             st.message, {kv.key: kv.value for kv in st.values})
+    rows = []
+    for st, (level, message, values) in sorted(last.items()):
+        drops = "; ".join(f"{k} = {v}" for k, v in values.items() if any(w in k for w in DROP_WORDS)) or "none"
+        rows.append((st, {0: "ok", 1: "warn", 2: "error", 3: "stale"}.get(level, str(level)), message, drops))
+    return Table(("status", "last level", "last message", "drop counters (last values)"), tuple(rows),
+                 f"{name}: the last status each node published, with its drop counters.")
+
+
+def live_cycles(path: Path, topics: dict) -> tuple[Table | str, list[str]]:
+    """The live chain's cycles topic (ten parameters) with each cycle's live cost from cycle_solutions."""
+    notes = []
+    cyc = next((t for t, i in topics.items() if i.type_name == "wheelchair_msgs/msg/CycleSummary"), None)
+    if cyc is None:
+        return para("The bag holds no cycles topic (a raw capture): the cycles below are the offline re-run's."), notes
+    cycles = _messages(path, cyc, "wheelchair_msgs/msg/CycleSummary") or []
+    sol_topic = next((t for t in topics if t.endswith("/cycle_solutions")), None)
+    live = None
+    if sol_topic is not None:
+        sols = _messages(path, sol_topic, topics[sol_topic].type_name)
+        if sols is None:
+            notes.append(f"{sol_topic}: its type {topics[sol_topic].type_name} is not installed here: live costs "
+                         "not shown")
+        else:
+            live = {int(s.cycle_index): s for s in sols}
+    deg = math.degrees
+    head = ["cycle", "wheel speed (deg/s)", "D (m)", "hub angle (deg)", "cycle (s)", "recovery (s)", "contact (deg)",
+            "release (deg)", "elbow limit (deg)", "R1 upper arm (deg)", "R1 time (s)"]
+    if live is not None:
+        head += ["live muscle energy (J)", "live cost (J/m)", "live impact loss (J)", "live solve"]
+    rows = []
+    for c in cycles:
+        p = c.parameters
+        row = [int(c.cycle_index), deg(p.wheel_speed), p.hub_distance, deg(p.hub_angle), p.cycle_time,
+               p.recovery_time, deg(p.wheel_contact_angle), deg(p.wheel_release_angle), deg(p.elbow_limit),
+               deg(p.upper_arm_end_angle), p.release1_time]
+        if live is not None:
+            s = live.get(int(c.cycle_index))
+            row += ([s.muscle_energy, s.cost_per_metre, s.impact_loss, "converged" if s.converged else s.message]
+                    if s is not None else [math.nan, math.nan, math.nan, "none received"])
+        rows.append(tuple(row))
+    if sol_topic is None:
+        notes.append("the bag holds no cycle_solutions (stroke_solver's solve_each_cycle was off): no live costs")
+    return Table(tuple(head), tuple(rows), f"{cyc}: the live chain's cycles and their ten clinical parameters "
+                                           "(thesis 9.1)" + (", with each cycle's live cost" if live else "") + "."), notes
+
+
+def markers_trial(path: Path):
+    """The bag's MarkerFrame topic as a Trial (the capture rate it announced, else its stamps')."""
+    from wheelchair_ros.analysis.trial import Trial
+    from wheelchair_ros.nodes.convert import marker_frame_to_arrays
+    from wheelchair_ros.nodes.sources import SourceError, bag_capture_rate, bag_marker_frames
+
+    try:
+        topic, msgs = bag_marker_frames(str(path))
+        frames = [marker_frame_to_arrays(m) for m in msgs]
+    except SourceError as exc:
+        raise ReportSourceError(str(path), f"no markers to analyse again: {exc}") from None
+    raw = [f for f in frames if f.names == frames[0].names] if frames else []
+    if len(raw) < 2:
+        raise ReportSourceError(str(path), f"{topic}: {len(frames)} frames: too few to analyse")
+    rate = bag_capture_rate(str(path), topic)
+    if not rate > 0:
+        rate = 1e9 / float(np.median(np.diff([f.stamp_ns for f in raw])))
+    return topic, Trial(labels=raw[0].names, rate=rate, positions=np.stack([f.positions for f in raw]),
+                        valid=np.stack([f.valid for f in raw]), first_frame=raw[0].frame_number,
+                        source=f"{path} {topic}")
+
+
+def analyse_again(path: Path, out: Path, markers: str | None) -> tuple[str, Path]:
+    """``wheelchair-ros analyze`` on the bag's markers (written as a CSV trial into ``out/analysis``)."""
+    from wheelchair_ros import cli
+    from wheelchair_ros.analysis.io import write_csv
+
+    topic, tr = markers_trial(path)
+    folder = out / "analysis"
+    folder.mkdir(parents=True, exist_ok=True)
+    csv_path = folder / "markers_raw.csv"
+    write_csv(tr, csv_path)
+    argv = ["analyze", str(csv_path), "--out", str(folder), *(["--markers", markers] if markers else [])]
+    print(f"report: analysing {topic} again: wheelchair-ros {' '.join(argv)}", file=sys.stderr)
+    with contextlib.redirect_stdout(sys.stderr):
+        code = cli.main(argv)
+    if code != 0:
+        raise ReportSourceError(str(path), f"the analysis of {topic} failed (exit {code}; its message is above)")
+    return topic, folder
+
+
+def build(path: Path, out: Path, *, markers: str | None = None, **_) -> Page:
+    from wheelchair_ros.bags.reading import bag_info
+
+    info = bag_info(path)           # a truncated or damaged bag: BagReadError with `bag recover`
+    topics = Table(("topic", "type", "messages", "offered QoS"),
+                   tuple((t, i.type_name, i.message_count, _qos(i.offered_qos_profiles))
+                         for t, i in sorted(info.topics.items())),
+                   f"{info.message_count} messages over {info.duration_s:.3f} s in {len(info.files)} file(s).")
+    live, notes = live_cycles(path, info.topics)
+    topic, folder = analyse_again(path, out, markers)
+    a = trial.Analysis(folder)
+    secs, warnings, beside = trial.sections(a)
+    return Page(title=f"Recorded bag: {path.name}",
+                meta=(f"source: {path} (bag)", *(f"file: {f}" for f in info.files),
+                      f"offline analysis of {topic} again: {folder}"),
+                warnings=tuple(warnings) + tuple(notes) + tuple(a.report.get("messages") or ()),
+                sections=(Section("What the bag holds", (topics, diagnostics_table(path, info.topics))),
+                          Section("Live cycles", (live,)),
+                          *(Section(f"Offline re-run: {s.heading}", s.parts) for s in secs)),
+                beside=beside)
