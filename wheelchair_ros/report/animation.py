@@ -22,7 +22,7 @@ import numpy as np
 
 SLOW_MOTION = 0.25
 """Playback speed of the page and the GIF (a stroke lasts about half a second)."""
-GIF_FRAMES = 60
+GIF_FRAMES = 30
 """At most this many frames in the GIF (sub-sampled evenly)."""
 
 
@@ -142,8 +142,10 @@ def gif(motion: ArmMotion, title: str) -> bytes:
     ax.set_xlim(pts[:, 0].min() - 0.03, pts[:, 0].max() + 0.03)
     ax.set_ylim(pts[:, 1].min() - 0.03, pts[:, 1].max() + 0.03)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m, backwards)")
-    ax.set_ylabel("y (m, up)")
+    ax.set_axis_off()            # a scale bar instead of axes: tick labels would cost most of each frame
+    x0, y0 = pts[:, 0].min(), pts[:, 1].min() - 0.02
+    ax.plot([x0, x0 + 0.1], [y0, y0], color="k", lw=2)
+    ax.text(x0 + 0.05, y0 + 0.008, "0.1 m", ha="center", fontsize=7)
     ax.plot(m.wrist[:, 0], m.wrist[:, 1], color="#8ad", lw=1)
     wheel = ax.add_patch(Circle(m.hub[0], m.wheel_radius, fill=False, color="0.6", lw=1.5))
     rim = ax.add_patch(Circle(m.hub[0], m.pushrim_radius, fill=False, color="#3a7", lw=1.5))
