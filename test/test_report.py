@@ -1,0 +1,189 @@
+"""`wheelchair-ros report`: the page of each kind holds what issue 16 item 3 asks, checked against
+independent numbers (the JSON results, the bag's own counts, the pushrim's radius), and bad input is
+refused by name with no index.html written."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+import report_fixtures as fx
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def page(kind: str) -> str:
+    return (fx.report(kind) / "index.html").read_text(encoding="utf-8")
+
+
+def anim_data(kind: str) -> dict:
+    m = re.search(r'<script type="application/json" id="anim-data">(.*?)</script>', page(kind), re.S)
+    return json.loads(m.group(1).replace("<\\/", "</"))
+
+
+@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag"])
+def test_the_page_is_self_contained(kind):
+    """No network, no fetch: every image is inline, nothing is loaded from anywhere; the GIF is beside it."""
+    html = page(kind)
+    assert not re.search(r"https?://", html), kind
+    assert "fetch(" not in html and "XMLHttpRequest" not in html and "import(" not in html
+    srcs = re.findall(r'\bsrc="([^"]*)"', html)
+    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs), kind
+    assert "<link" not in html
+    gif = (fx.report(kind) / "stroke.gif").read_bytes()
+    assert gif[:6] == b"GIF89a" and 'href="stroke.gif"' in html
+    assert not (fx.report(kind) / ".index.html.partial").exists()
+
+
+@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag"])
+def test_every_figure_has_a_caption_naming_its_thesis_figure(kind):
+    caps = re.findall(r"<figcaption>(.*?)</figcaption>", page(kind))
+    assert caps
+    thesis = [c for c in caps if re.search(r"thesis (Figures?|Table) \d", c)]
+    evidence = [c for c in caps if "thesis 3.3" in c or "thesis 5.3" in c]      # the analysis's own plots
+    assert len(thesis) + len(evidence) == len(caps), caps
+
+
+def test_stroke_page_shows_figures_9_5_to_9_9_the_ledger_and_table_9_1():
+    data = json.loads(fx.stroke_json().read_text())
+    html = page("stroke")
+    caps = " ".join(re.findall(r"<figcaption>(.*?)</figcaption>", html))
+    for n in range(5, 10):
+        assert f"Figure 9.{n}" in caps
+    for boundary in (e["boundary"] for e in data["ledger"]):
+        assert f">{boundary}<" in html.replace("&gt;", ">")
+    imp = data["pushrim_impact"]
+    row = re.search(r"<td class=\"l\">pre-impact</td>(.*?)</tr>", html).group(1)
+    got = [float(x) for x in re.findall(r"<td>([-\d.e+]+)</td>", row)]
+    assert np.allclose(got, imp["pre_deg_s"], rtol=5e-4), (got, imp)     # the table prints 4 significant digits
+    assert f"{data['muscle_energy_J']:.3f} J muscle energy" in html
+
+
+def test_stroke_animation_keeps_the_wrist_on_the_pushrim_during_push():
+    """Independent of the drawing code: the model's Push keeps the wrist on the pushrim (the hub
+    constraint), so the arm composed from the horizon angles must put it at R_p from the hub."""
+    d = anim_data("stroke")
+    wr, hub, phase = np.array(d["wr"]), np.array(d["hub"]), np.array(d["phase"])
+    push = phase == d["names"].index("Push")
+    assert push.sum() >= 10
+    r = np.linalg.norm(wr[push] - hub[push], axis=1)
+    assert np.max(np.abs(r - d["Rp"])) < 3e-5        # the page rounds positions to 0.01 mm (1e-5 m per coordinate)
+    assert np.max(np.abs(np.linalg.norm(wr[~push] - hub[~push], axis=1) - d["Rp"])) > 0.01   # it leaves in recovery
+
+
+def test_inverse_samples_meet_the_ledger_at_every_boundary():
+    """The sampled N-phase solution's kinetic energy just before and after each inner boundary is
+    the ledger's energy before and after that jump (the ledger is computed by the model, apart)."""
+    from wheelchair_ros.model.stroke import build_systems
+    from wheelchair_ros.report.inverse import solve_again, sample_inverse
+
+    traj, params, result = solve_again(fx.inverse_json(), json.loads(fx.inverse_json().read_text()))
+    t, theta, ke = sample_inverse(result, traj, params, build_systems(params), per_phase=5)
+    muscle = [e for e in result.ledger.entries if e.kind == "muscle" and e.boundary.split()[0] in ("boundary", "release")]
+    assert len(muscle) == len(result.phases) - 1
+    for k, e in enumerate(muscle, start=1):
+        assert abs(ke[5 * k - 1] - e.energy_before) < 1e-9 and abs(ke[5 * k] - e.energy_after) < 1e-9, e.boundary
+
+
+def test_inverse_page_puts_the_performed_cost_next_to_the_model_stroke():
+    data = json.loads(fx.inverse_json().read_text())
+    html = page("inverse")
+    row = re.search(r'<td class="l">muscle energy \(J\)</td><td>([\d.]+)</td><td>([\d.]+)</td>', html)
+    assert row and abs(float(row.group(1)) - data["muscle_energy_J"]) < 5e-4 * data["muscle_energy_J"]
+    assert float(row.group(2)) > 0
+    assert "Figure 9.10" in html and "Figure 9.11" in html
+
+
+def test_trial_page_tables_match_the_analysis_files():
+    import csv
+
+    a = fx.analysis()
+    cycles = list(csv.DictReader(open(a / "cycles.csv")))
+    html = page("trial")
+    table = html.split("<h2>Clinical parameters per cycle</h2>")[1].split("</table>")[0]
+    rows = re.findall(r"<tr><td class=\"l\">(\d+)</td><td>(\d+)</td>", table)
+    assert [int(r[1]) for r in rows] == [int(c["contact_frame"]) for c in cycles] and len(rows) >= 3
+    for fig in ("Figure 5.5", "Figures 4.11 and 5.9", "Figures 4.12 and 5.10", "Figures 4.13 and 5.11",
+                "Figures 4.14 and 5.12", "Figure 4.15", "Figure 4.16"):
+        assert fig in html, fig
+    assert "Rejected push candidates" in html and "Gap filling" in html and "Accommodations" in html
+    import yaml
+    fills = yaml.safe_load((a / "report.yaml").read_text())["gaps"]["fills"]
+    assert f"Gap filling: {len(fills)} gaps filled" in html
+
+
+def test_bag_page_says_what_the_bag_holds():
+    from wheelchair_ros.bags.reading import bag_info
+
+    fx.bag_report()
+    info = bag_info(fx._made["bag"])
+    html = page("bag")
+    for topic, t in info.topics.items():
+        assert re.search(rf"<td class=\"l\">{re.escape(topic)}</td><td class=\"l\">[^<]+</td><td>{t.message_count}</td>",
+                         html), topic
+    assert f"frames_dropped = {fx.DROPPED}" in html
+    assert "reliability reliable" in html
+    live = html.split("<h2>Live cycles</h2>")[1].split("</table>")[0]
+    assert re.search(r"<td class=\"l\">0</td><td>1243</td><td>0.49</td>", live), live     # 21.7 rad/s = 1243 deg/s
+    assert "no cycle_solutions" in html
+    assert (fx.analysis() / "report.yaml").is_file()     # the offline re-run, beside the page
+
+
+def _refused(tmp_path, source, *words):
+    out = tmp_path / "out"
+    code, _, err = fx.cli("report", str(source), "--out", str(out))
+    assert code == 2, err
+    assert err.startswith("wheelchair-ros report: error: ") and err.count("\n") == 1, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not (out / "index.html").exists()
+    return err
+
+
+def test_a_source_of_no_kind_is_refused_listing_the_kinds(tmp_path):
+    src = tmp_path / "notes.txt"
+    src.write_text("hello")
+    _refused(tmp_path, src, str(src), "none of the report kinds", "solve --json", "inverse --json", "analyze",
+             "bag")
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"success": True}))
+    _refused(tmp_path, other, "none of the report kinds")
+    _refused(tmp_path, tmp_path / "missing", "no such file or directory")
+
+
+def test_a_truncated_bag_is_refused_naming_the_file_and_the_repair(tmp_path):
+    fx.bag_report()
+    data = fx._made["bag"].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    _refused(tmp_path, cut, str(cut), "bag recover")
+
+
+def test_an_analysis_without_a_table_is_refused_naming_it(tmp_path):
+    folder = tmp_path / "analysis"
+    shutil.copytree(fx.analysis(), folder)
+    (folder / "energies.csv").unlink()
+    _refused(tmp_path, folder, str(folder), "without energies.csv", "analyze")
+
+
+def test_a_stroke_json_that_its_inputs_no_longer_give_is_refused(tmp_path):
+    data = json.loads(fx.stroke_json().read_text())
+    data["muscle_energy_J"] += 0.01
+    src = tmp_path / "changed.json"
+    src.write_text(json.dumps(data))
+    _refused(tmp_path, src, str(src), "an input file changed")
+
+
+def test_a_failed_report_leaves_an_earlier_page_alone(tmp_path):
+    """A refused SOURCE writes nothing: the page of an earlier run stays as it was, whole."""
+    out = tmp_path / "out"
+    shutil.copytree(fx.report("stroke"), out)
+    before = (out / "index.html").read_bytes()
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    code, _, err = fx.cli("report", str(bad), "--out", str(out))
+    assert code == 2 and "not a JSON file" in err
+    assert (out / "index.html").read_bytes() == before and not (out / ".index.html.partial").exists()

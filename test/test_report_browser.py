@@ -1,0 +1,101 @@
+"""The report pages in a real browser: headless Chromium (Debian's chromium + chromium-driver)
+driven by selenium. For each kind: the page loads from file:// with no console error and no failed
+request, every image has a natural size, play changes the animation's canvas (its pixels, not a
+readout), and the scrubber moves the arm. Screenshots are kept in tmp_path; with
+WHEELCHAIR_REPORT_SCREENSHOTS=1 they are also written to docs/report_<kind>.png for the README."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+import report_fixtures as fx
+
+CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
+pytestmark = [pytest.mark.timeout(600),
+              pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()),
+                                 reason="no /usr/bin/chromium and /usr/bin/chromedriver: install Debian's chromium "
+                                        "and chromium-driver (apt-get install chromium chromium-driver; .ci/run does)")]
+KINDS = ("stroke", "inverse", "trial", "bag")
+DOCS = fx.ROOT / "docs"
+
+
+@pytest.fixture(scope="module")
+def driver(tmp_path_factory):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+              "--disable-component-update", "--disable-sync", "--no-first-run", "--window-size=1100,1300",
+              f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}"):
+        opts.add_argument(a)
+    opts.binary_location = str(CHROMIUM)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
+    d = webdriver.Chrome(service=Service(str(DRIVER)), options=opts)     # never Selenium Manager's download
+    d.set_page_load_timeout(120)
+    yield d
+    d.quit()
+
+
+def canvas(d) -> str:
+    return d.execute_script("return document.getElementById('anim-canvas').toDataURL('image/png');")
+
+
+def failed_requests(d) -> list[str]:
+    failed = []
+    for entry in d.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg.get("method") == "Network.loadingFailed":
+            failed.append(json.dumps(msg.get("params")))
+        if msg.get("method") == "Network.responseReceived" and msg["params"]["response"].get("status", 200) >= 400:
+            failed.append(json.dumps(msg["params"]["response"].get("url")))
+    return failed
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_report_in_the_browser(driver, kind, tmp_path):
+    index = fx.report(kind) / "index.html"
+    driver.get_log("browser")                         # drop what an earlier page left
+    driver.get_log("performance")
+    driver.get(index.resolve().as_uri())
+    assert driver.execute_script("return document.readyState") == "complete"
+    errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR", "WARNING")]
+    assert not errors, errors
+    assert not failed_requests(driver)
+    sizes = driver.execute_script("return [...document.images].map(i => [i.complete, i.naturalWidth, i.naturalHeight]);")
+    assert sizes and all(ok and w > 0 and h > 0 for ok, w, h in sizes), sizes
+    driver.save_screenshot(str(tmp_path / f"report_{kind}.png"))
+
+    at_start = canvas(driver)
+    driver.find_element("id", "anim-play").click()
+    time.sleep(0.6)                                   # the stroke plays at 0.25x: 0.6 s is 0.15 s of motion
+    first = canvas(driver)
+    time.sleep(0.6)
+    second = canvas(driver)
+    assert first != second, "the canvas did not change while playing"
+    driver.find_element("id", "anim-play").click()   # pause
+    assert driver.find_element("id", "anim-play").text == "Play"
+
+    n = int(driver.execute_script("return +document.getElementById('anim-scrub').max"))
+    driver.execute_script("""const s=document.getElementById('anim-scrub');s.value=0;
+        s.dispatchEvent(new Event('input'));""")
+    zero = canvas(driver)
+    assert zero == at_start                           # the scrubber at 0 draws the first frame again
+    driver.execute_script(f"""const s=document.getElementById('anim-scrub');s.value={n // 2};
+        s.dispatchEvent(new Event('input'));""")
+    middle = canvas(driver)
+    assert middle != zero, "moving the scrubber did not redraw the arm"
+    data = json.loads(driver.execute_script("return document.getElementById('anim-data').textContent"))
+    moved = max(abs(a - b) for a, b in zip(data["el"][0] + data["wr"][0], data["el"][n // 2] + data["wr"][n // 2]))
+    assert moved > 0.01, "the arm at mid-scrub is where it was at the start"     # > 1 cm: a visible move
+    shot = tmp_path / f"report_{kind}_mid.png"
+    driver.find_element("id", "anim").screenshot(str(shot))
+    assert shot.stat().st_size > 1000
+    if os.environ.get("WHEELCHAIR_REPORT_SCREENSHOTS") == "1":
+        driver.execute_script("window.scrollTo(0, 0)")
+        shutil.copy(tmp_path / f"report_{kind}.png", DOCS / f"report_{kind}.png")
