@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="directory for the recorded bag (a new sub-directory per run; default out/demo)")
     parser.add_argument("--rate", type=finite_positive, default=1.0, help="replay speed factor (default 1: capture rate)")
     parser.add_argument("--quiet", action="store_true", help="do not show the nodes' own log lines")
+    parser.add_argument("--no-report", action="store_true",
+                        help="do not write the HTML report of the recorded bag (default: BAG/report/index.html)")
 
 
 def _deg(x: float) -> float:
@@ -150,7 +152,8 @@ def run(args: argparse.Namespace) -> int:
         ex.shutdown()
         if rclpy.ok():
             rclpy.shutdown()
-    return _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed, data_missing)
+    code = _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed, data_missing)
+    return code if args.no_report or _report(bag_dir) else max(code, 1)
 
 
 def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str], data_missing: bool) -> int:
@@ -187,3 +190,19 @@ def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]
     if solution is None or not solution.success or failed:
         return 1
     return EXIT_GAPS if data_missing else 0
+
+
+def _report(bag_dir: Path) -> bool:
+    """The demo's last step: the HTML report of the recorded bag (``wheelchair-ros report``) and
+    the path to open; False (said why) when it could not be written."""
+    from wheelchair_ros.cli import describe, input_errors
+    from wheelchair_ros.report import write_report
+
+    print("\n[demo] writing the report of the recorded bag ...", file=sys.stderr)
+    try:
+        _, page = write_report(bag_dir, bag_dir / "report")
+    except input_errors() as exc:
+        print(f"\nreport: not written: {describe(exc)}")
+        return False
+    print(f"\nreport: open {page.resolve().as_uri()}")
+    return True

@@ -117,13 +117,19 @@ def live_cycles(path: Path, topics: dict) -> tuple[Table | str, list[str]]:
 
 
 def markers_trial(path: Path):
-    """The bag's MarkerFrame topic as a Trial (the capture rate it announced, else its stamps')."""
+    """The bag's raw MarkerFrame topic (``.../markers/raw``, else its only MarkerFrame topic) as a
+    Trial, at the capture rate the recording announced, else its stamps'."""
     from wheelchair_ros.analysis.trial import Trial
     from wheelchair_ros.nodes.convert import marker_frame_to_arrays
     from wheelchair_ros.nodes.sources import SourceError, bag_capture_rate, bag_marker_frames
 
+    from wheelchair_ros.bags.reading import channel_qos
+
+    frame_topics = [t for t, (type_name, _) in channel_qos(path).items()
+                    if type_name == "wheelchair_msgs/msg/MarkerFrame"]
+    raw = [t for t in frame_topics if t.endswith("/markers/raw")]   # a pipeline's recording also holds markers/filtered
     try:
-        topic, msgs = bag_marker_frames(str(path))
+        topic, msgs = bag_marker_frames(str(path), raw[0] if len(raw) == 1 else "")
         frames = [marker_frame_to_arrays(m) for m in msgs]
     except SourceError as exc:
         raise ReportSourceError(str(path), f"no markers to analyse again: {exc}") from None
