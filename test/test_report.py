@@ -11,8 +11,23 @@ import shutil
 import numpy as np
 import pytest
 import report_fixtures as fx
+from hostile_cases import Case
 
 pytestmark = pytest.mark.timeout(600)
+
+NOTHING = "exit 2, one line naming it, no index.html"
+HOSTILE_CASES = [
+    Case("CLI report", "a SOURCE that is no kind: a text file, a JSON object of no result, a missing path",
+         f"{NOTHING}: the kinds listed", "test_a_source_of_no_kind_is_refused_listing_the_kinds"),
+    Case("CLI report", "a bag truncated to half its bytes", f"{NOTHING}: the file and `bag recover`",
+         "test_a_truncated_bag_is_refused_naming_the_file_and_the_repair"),
+    Case("CLI report", "an analyze folder without energies.csv", f"{NOTHING}: the missing table and how to write it",
+         "test_an_analysis_without_a_table_is_refused_naming_it"),
+    Case("CLI report", "a solve --json whose inputs no longer give its muscle energy",
+         f"{NOTHING}: an input file changed", "test_a_stroke_json_that_its_inputs_no_longer_give_is_refused"),
+    Case("CLI report", "a broken JSON into a folder holding an earlier report", "exit 2; the earlier page untouched",
+         "test_a_failed_report_leaves_an_earlier_page_alone"),
+]
 
 
 def page(kind: str) -> str:

@@ -22,7 +22,7 @@ import numpy as np
 
 SLOW_MOTION = 0.25
 """Playback speed of the page and the GIF (a stroke lasts about half a second)."""
-GIF_FRAMES = 30
+GIF_FRAMES = 24
 """At most this many frames in the GIF (sub-sampled evenly)."""
 
 
@@ -167,7 +167,7 @@ def gif(motion: ArmMotion, title: str) -> bytes:
     anim = FuncAnimation(fig, frame, frames=idx, blit=False)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "stroke.gif"
-        anim.save(path, writer=PillowWriter(fps=fps), dpi=70)
+        anim.save(path, writer=PillowWriter(fps=fps), dpi=60)
         data = path.read_bytes()
     plt.close(fig)
     return data
