@@ -202,3 +202,18 @@ def test_a_failed_report_leaves_an_earlier_page_alone(tmp_path):
     code, _, err = fx.cli("report", str(bad), "--out", str(out))
     assert code == 2 and "not a JSON file" in err
     assert (out / "index.html").read_bytes() == before and not (out / ".index.html.partial").exists()
+
+
+def test_recorded_inputs_are_read_as_the_command_read_them(tmp_path):
+    """A bare config name stays a config name (never the working directory's file, as solve reads
+    it); a relative path is the recorded working directory's; an absolute path is itself."""
+    from wheelchair_ros.report.inputs import resolved
+
+    (tmp_path / "piston_cycle_1.yaml").write_text("not the config")
+    inputs = {"cwd": str(tmp_path), "params": "piston_cycle_1.yaml", "athlete": "sub/athlete.yaml",
+              "trajectory": "cycle.csv", "set": [], "other": "/abs/file.yaml"}
+    assert resolved(inputs, "params") == "piston_cycle_1.yaml"
+    assert resolved(inputs, "athlete") == str(tmp_path / "sub" / "athlete.yaml")
+    assert resolved(inputs, "trajectory") == str(tmp_path / "cycle.csv")
+    assert resolved(inputs, "other") == "/abs/file.yaml"
+    assert resolved(inputs, "missing") is None

@@ -38,15 +38,16 @@ def read_json(path: Path) -> dict:
 
 
 def resolved(inputs: dict, name: str) -> str | None:
-    """Option ``name`` of ``inputs`` as a path usable here: relative to the recorded working directory
-    when that exists (a bare config name like ``piston_cycle_1.yaml`` is left to the config lookup)."""
+    """Option ``name`` of ``inputs`` as the command read it, from here: a relative path joined to the
+    recorded working directory; a bare name (``piston_cycle_1.yaml``, no directory part) left to the
+    installed config/ lookup, which never reads the working directory (wheelchair_ros.share)."""
     value = inputs.get(name)
     if value is None:
         return None
-    p = Path(value)
-    if not p.is_absolute() and (Path(inputs.get("cwd") or ".") / p).exists():
-        return str(Path(inputs.get("cwd") or ".") / p)
-    return str(value)
+    text = str(value)
+    if Path(text).is_absolute() or ("/" not in text and name != "trajectory"):
+        return text
+    return str(Path(inputs.get("cwd") or ".") / text)
 
 
 def stroke_parameters(source: Path, data: dict, *, athlete_key: str = "athlete"):
