@@ -14,7 +14,7 @@ def pyplot():
     return plt
 
 
-def label_phases(ax, edges: Sequence[float], names: Sequence[str], *, top: bool = True) -> None:
+def label_phases(ax, edges: Sequence[float], names: Sequence[str]) -> None:
     """Dashed lines at the inner phase boundaries ``edges[1:-1]`` and each phase's name over its span
     (``edges`` from the first phase's start to the last one's end, ``len(names) + 1`` of them)."""
     import matplotlib.transforms as mtransforms
@@ -22,9 +22,8 @@ def label_phases(ax, edges: Sequence[float], names: Sequence[str], *, top: bool 
     trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
     for b in edges[1:-1]:
         ax.axvline(b, ls="--", color="0.45", lw=0.8)
-    if top:
-        for a, b, name in zip(edges[:-1], edges[1:], names):
-            ax.text(0.5 * (a + b), 0.98, name, transform=trans, ha="center", va="top", fontsize=7, color="0.3")
+    for a, b, name in zip(edges[:-1], edges[1:], names):
+        ax.text(0.5 * (a + b), 0.98, name, transform=trans, ha="center", va="top", fontsize=7, color="0.3")
 
 
 def shade_pushes(ax, spans: Sequence[tuple[float, float]], *, label: bool = True) -> None:
