@@ -46,6 +46,17 @@ def canvas(d) -> str:
     return d.execute_script("return document.getElementById('anim-canvas').toDataURL('image/png');")
 
 
+def changes(d, before: str, within: float = 20.0) -> bool:
+    """Whether the canvas differs from ``before`` within ``within`` s (a busy machine may render
+    few animation frames; the wait ends at the first change)."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        if canvas(d) != before:
+            return True
+    return False
+
+
 def failed_requests(d) -> list[str]:
     failed = []
     for entry in d.get_log("performance"):
@@ -75,9 +86,7 @@ def test_report_in_the_browser(driver, kind, tmp_path):
     driver.find_element("id", "anim-play").click()
     time.sleep(0.6)                                   # the stroke plays at 0.25x: 0.6 s is 0.15 s of motion
     first = canvas(driver)
-    time.sleep(0.6)
-    second = canvas(driver)
-    assert first != second, "the canvas did not change while playing"
+    assert changes(driver, first), "the canvas did not change while playing"
     driver.find_element("id", "anim-play").click()   # pause
     assert driver.find_element("id", "anim-play").text == "Play"
 
