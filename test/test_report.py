@@ -217,3 +217,16 @@ def test_recorded_inputs_are_read_as_the_command_read_them(tmp_path):
     assert resolved(inputs, "trajectory") == str(tmp_path / "cycle.csv")
     assert resolved(inputs, "other") == "/abs/file.yaml"
     assert resolved(inputs, "missing") is None
+
+
+def test_inverse_page_warns_at_every_boundary_where_the_arm_is_not_continuous():
+    """Each boundary where a phase ends at another arm configuration than the next starts at (read
+    from the solved phases here, by index) is named in the page's warnings, and no other."""
+    from wheelchair_ros.report.inverse import solve_again
+
+    traj, params, result = solve_again(fx.inverse_json(), json.loads(fx.inverse_json().read_text()))
+    broken = [k + 1 for k in range(len(result.phases) - 1)
+              if np.max(np.abs(result.phases[k].y_end[:2] - result.phases[k + 1].q0[:2])) > 1e-6]
+    warns = re.search(r'<div class="warn">(.*?)</div>', page("inverse"), re.S)
+    named = [int(n) for n in re.findall(r"<li>phase (\d+) \(\w+\) ends at", warns.group(1) if warns else "")]
+    assert named == broken

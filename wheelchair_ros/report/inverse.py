@@ -81,6 +81,27 @@ def sample_inverse(result, traj, params, systems, per_phase: int = PER_PHASE):
     return np.array(ts), np.array(th), np.array(ke)
 
 
+CONTINUOUS_RAD = 1e-6
+"""Configurations meeting at a phase boundary closer than this (rad) are one configuration."""
+
+
+def discontinuities(result) -> list[str]:
+    """The boundaries where a phase ends at another arm configuration than the next one starts at:
+    there the ledger's jump is not a velocity jump alone (thesis 7.3 books only velocity jumps), so
+    its energy is not the muscles' alone; the page warns about each."""
+    out = []
+    for k in range(len(result.phases) - 1):
+        end, start = result.phases[k].y_end, result.phases[k + 1]
+        gap = np.abs(np.angle(np.exp(1j * (end[:2] - start.q0[:2]))))
+        if np.max(gap) > CONTINUOUS_RAD:
+            out.append(f"phase {k + 1} ({result.kinds[k]}) ends at upper arm {np.degrees(end[0]):.2f} deg, forearm "
+                       f"{np.degrees(end[1]):.2f} deg, but phase {k + 2} ({result.kinds[k + 1]}) starts at "
+                       f"{np.degrees(start.q0[0]):.2f} deg, {np.degrees(start.q0[1]):.2f} deg (at "
+                       f"{result.boundaries[k + 1]:.4f} s): the arm is not continuous there, so that boundary's "
+                       f"energy change is not a velocity jump alone; treat the cost as uncertain")
+    return out
+
+
 def _compare(inv, model) -> Table:
     rows = []
     for label, key in (("muscle energy (J)", "muscle_energy"), ("impact loss (J)", "impact_loss"),
@@ -97,7 +118,7 @@ def build(path: Path, out: Path, **_) -> Page:
     data = read_json(path)
     traj, params, result = solve_again(path, data)
     systems = build_systems(params)
-    warnings = []
+    warnings = discontinuities(result)
     model = solve_stroke(params, systems=systems)
     if not model.success:
         warnings.append(f"the model stroke of {', '.join(params.files)} did not converge ({model.message}): "
