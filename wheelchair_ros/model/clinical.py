@@ -36,6 +36,10 @@ from wheelchair_ros.errors import WheelchairError
 LIMIT_POLICIES = ("arm_from_inside", "strict")
 """How a phase treats a start state on or past a joint limit: arm the limit the first time the joint
 comes back inside (docs/modelling-choices.md#limit-policy), or refuse."""
+LOCK_MARGIN_DEG = 0.5
+"""Inside excursion (deg) the elbow must make before a Release 1 lock counts as a return inside
+the limit: about one standard deviation of a single frame's elbow angle under 1 mm RMS marker
+noise per coordinate on the thesis's 0.275 / 0.253 m arm segments (0.53 deg; docs/modelling-choices.md#lock-rule)."""
 
 
 class StrokeParameterError(WheelchairError, ValueError):
@@ -67,8 +71,10 @@ class StrokeParameters:
     ``system`` names the athlete/chair configuration (a file in ``config/`` or a path);
     ``pushrim_radius_m`` overrides its pushrim radius (None keeps the file's value).
     ``lock_time_s`` fixes the Release 1 elbow-lock time (seconds after release); None selects the
-    minimum-cost member of the one-parameter family (docs/modelling-choices.md#lock-rule).  ``limit_policy`` is one
-    of :data:`LIMIT_POLICIES`.  ``files`` names the parameter file(s) the values were read from
+    minimum-cost member of the one-parameter family (docs/modelling-choices.md#lock-rule) that is
+    admissible: ``lock_margin_deg`` is the inside excursion the elbow must make before a lock
+    (:data:`LOCK_MARGIN_DEG`; None: the family's edge is allowed, the rule before issue 15).
+    ``limit_policy`` is one of :data:`LIMIT_POLICIES`.  ``files`` names the parameter file(s) the values were read from
     (the file, then its bases; empty when built in code), so that a result can name them; it takes
     no part in comparisons.
     """
@@ -86,6 +92,7 @@ class StrokeParameters:
     system: str = "athlete_piston.yaml"
     pushrim_radius_m: float | None = None
     lock_time_s: float | None = None
+    lock_margin_deg: float | None = LOCK_MARGIN_DEG
     limit_policy: str = "arm_from_inside"
     files: tuple[str, ...] = field(default=(), compare=False)
 
@@ -125,7 +132,7 @@ class StrokeParameters:
         out = {}
         for name in self.CLINICAL:
             out[name] = _as_float(name, getattr(self, name))
-        for name in ("pushrim_radius_m", "lock_time_s"):
+        for name in ("pushrim_radius_m", "lock_time_s", "lock_margin_deg"):
             v = getattr(self, name)
             out[name] = None if v in (None, "none", "None", "null") else _as_float(name, v)
         return replace(self, **out)
@@ -275,6 +282,9 @@ def validate_timing(p: StrokeParameters) -> None:
     if p.lock_time_s is not None and not 0.0 < p.lock_time_s < p.release1_time_s:
         raise StrokeParameterError("lock_time_s", p.lock_time_s,
                                    f"must lie strictly inside Release 1 (0, {p.release1_time_s}) s")
+    if p.lock_margin_deg is not None and not 0.0 <= p.lock_margin_deg < 90.0:
+        raise StrokeParameterError("lock_margin_deg", p.lock_margin_deg,
+                                   "must lie in [0, 90) degrees (or null: the family's edge is admissible)")
     if p.limit_policy not in LIMIT_POLICIES:
         raise StrokeParameterError("limit_policy", p.limit_policy, f"must be one of {LIMIT_POLICIES}")
 

@@ -417,7 +417,8 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             m = _lock_member(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
         sol = replace(m.solution, rule=f"lock time fixed at {t_lock:.6g} s (lock_time_s)",
                       notes=(*m.solution.notes, *notes))
-        return _refused(sol, f"inadmissible lock time: {m.reason}") if m.reason else sol
+        reason = m.reason or (_not_admissible(S, sol, params.lock_margin_deg) if sol.success else "")
+        return _refused(sol, f"inadmissible lock time: {reason}") if reason else sol
     family: dict[float, _Member] = {}
     probes: dict[float, _Member] = {}
 
@@ -465,6 +466,8 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                 break
         if any(math.isfinite(m.value) for m in family.values()):
             break  # otherwise look again on a finer scan before giving up
+    if params.lock_margin_deg is not None:
+        return _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name)
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
         sol = family[max(family)].solution
@@ -497,6 +500,155 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                    on_family_edge=at_edge,
                    iterations=sum(m.solution.iterations for m in (*family.values(), *probes.values())),
                    notes=(*sol.notes, *notes))
+
+
+REPRODUCE_TOL_RAD = 1e-8
+"""How closely forward simulation from a member's own start state (:func:`.bvp.simulate_with_limit`,
+policy arm_from_inside) must land on the phase's end configuration for the member to be admissible."""
+
+
+def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
+    """How far (rad) the elbow comes back inside its limit on the free arc before the lock: the
+    largest -g(q) over that arc (cubic Hermite between the integrator's steps, 16 points a step)."""
+    fl = sol.arcs[0].flow
+    if len(fl.t) < 2:
+        return max(0.0, -S.limit.g(fl.y[0, :2]))
+    frac = np.linspace(0.0, 1.0, 17)[:-1]
+    t = np.append((fl.t[:-1, None] + np.diff(fl.t)[:, None] * frac[None, :]).ravel(), fl.t[-1])
+    g = fl.sample(t)[:, :2] @ S.limit.a - S.limit.b
+    return max(0.0, float(-g.min()))
+
+
+def _not_admissible(S: StrokeSystems, sol: PhaseSolution, margin_deg: float | None) -> str:
+    """Why a converged lock member breaks the admissibility rule (docs/modelling-choices.md#lock-rule),
+    or "" when it keeps it: (1) when the phase starts less than ``margin_deg`` inside the limit (or
+    past it), the elbow must come back inside by at least ``margin_deg`` before the lock; (2)
+    forward simulation with event detection from the member's own start state must reproduce it:
+    one lock, no release, the end configuration within :data:`REPRODUCE_TOL_RAD`."""
+    if margin_deg is None:
+        return ""
+    margin = math.radians(margin_deg)
+    t_lock = sol.events[0].time
+    if S.limit.g(sol.q0) > -margin:
+        depth = _return_depth(S, sol)
+        if depth < margin:
+            return (f"the elbow comes back inside its limit by {math.degrees(depth):.3g} deg before the lock at "
+                    f"{t_lock:.5f} s, less than the {margin_deg:g} deg margin (lock_margin_deg)")
+    return _not_reproduced(S, sol)
+
+
+def _not_reproduced(S: StrokeSystems, sol: PhaseSolution) -> str:
+    """"" when :func:`.bvp.simulate_with_limit` from (q0, v0) of ``sol`` gives one lock and ends
+    within :data:`REPRODUCE_TOL_RAD` of the end configuration; else what it gives instead."""
+    from wheelchair_ros.model.bvp import simulate_with_limit
+
+    try:
+        arcs, events = simulate_with_limit(S.arm_c, S.locked_c, S.limit, sol.q0, sol.v0, sol.duration,
+                                           policy="arm_from_inside")
+    except RuntimeError as exc:
+        return f"forward simulation from the member's start state fails ({exc})"
+    miss = float(np.max(np.abs(arcs[-1].flow.y[-1, :2] - sol.qf)))
+    kinds = [e.kind for e in events]
+    if kinds == ["lock"] and miss <= REPRODUCE_TOL_RAD:
+        return ""
+    seen = ("no lock event" if not kinds else
+            ", ".join(f"{e.kind} at {e.time:.5f} s" for e in events))
+    return (f"forward simulation with event detection from its start state (policy arm_from_inside) finds "
+            f"{seen} and ends {miss:.3g} rad from the end configuration (> {REPRODUCE_TOL_RAD:g} rad)")
+
+
+def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name) -> PhaseSolution:
+    """The admissible rule (docs/modelling-choices.md#lock-rule): the member of least stroke muscle
+    energy among those that satisfy the two-arc conditions of :func:`_lock_member` and
+    :func:`_not_admissible`.  The margin's boundary (where the inside excursion equals the margin)
+    is located by Brent's method between scanned members; an interior minimum is refined by a
+    bounded Brent search; the cheapest candidates are polished and forward-simulated in turn.  The
+    family's edge, when there is one, is judged too and reported in ``notes``, never chosen."""
+    title = PHASE_TITLES.get(name, name)
+    margin = math.radians(params.lock_margin_deg)
+    start_inside = S.limit.g(q0) <= -margin
+
+    depths: dict[float, float] = {}
+
+    def depth(t: float) -> float:
+        t = float(t)
+        if t not in depths:
+            m = member(t)
+            depths[t] = _return_depth(S, m.solution) if m.solution.success else math.nan
+        return depths[t]
+
+    def candidate(t: float) -> bool:
+        # members between the root and the boundary lie within the root finder's tolerance of the margin
+        return math.isfinite(family[t].value) and (start_inside or (depth(t) >= margin and
+                                                                     (boundary is None or t >= boundary)))
+
+    boundary = None
+    if not start_inside:
+        times = sorted(t for t in family if family[t].solution.success and (edge is None or t >= edge))
+        for a, b in zip(times[:-1], times[1:]):
+            if depth(a) < margin <= depth(b) and math.isfinite(family[b].value):
+                try:
+                    t_star = brentq(lambda t: depth(t) - margin, a, b, xtol=1e-5 * T)
+                except ValueError:   # a member between them did not converge (NaN depth)
+                    break
+                boundary = min(b, t_star + 1e-4 * T)
+                member(boundary)
+                break
+    cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
+    if cands and cands[0] != boundary:
+        times = sorted(family)
+        i = times.index(cands[0])
+        if 0 < i < len(times) - 1 and all(candidate(t) for t in times[i - 1:i + 2]):
+            def cost(t: float) -> float:
+                member(t)
+                return family[float(t)].value if candidate(float(t)) else math.inf
+
+            minimize_scalar(cost, bounds=(times[i - 1], times[i + 1]), method="bounded",
+                            options={"xatol": 1e-5 * T, "maxiter": 30})
+            cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
+    refused = []
+    if edge is not None and family[edge].solution.success:
+        polished_edge = _lock_member(S, q0, qf, T, edge, family[edge].solution.v0, objective, name=name)
+        why = polished_edge.reason
+        if polished_edge.solution.success and not why:
+            margin_why = _not_admissible(S, polished_edge.solution, params.lock_margin_deg)
+            sim_why = _not_reproduced(S, polished_edge.solution)   # both findings, the margin's first
+            why = margin_why if margin_why == sim_why else "; ".join(w for w in (margin_why, sim_why) if w)
+        if why:
+            refused.append(f"the family's edge (lock at {edge:.5f} s, no lock loss) is inadmissible: {why}")
+    chosen = None
+    for t in cands[:4]:
+        polished = _lock_member(S, q0, qf, T, t, family[t].solution.v0, objective, name=name)
+        why = polished.reason or _not_admissible(S, polished.solution, params.lock_margin_deg)
+        if not why:
+            chosen, best = polished, t
+            break
+        refused.append(f"lock at {t:.5f} s refused: {why}")
+    solved = f"{len(family)} members solved"
+    if chosen is None:
+        sol = family[max(family)].solution
+        sol = replace(sol, rule=f"min_cost (admissible, margin {params.lock_margin_deg:g} deg)",
+                      notes=(*sol.notes, *notes, *refused))
+        detail = "; ".join(refused) if refused else _reasons(family)
+        return _refused(sol, f"no admissible lock time: no member of the {title} family (free arm, then locked at "
+                             f"the {params.elbow_limit_deg:g} deg elbow limit, elbow_limit_deg) comes back inside "
+                             f"the limit by the {params.lock_margin_deg:g} deg margin (lock_margin_deg) and is "
+                             f"reproduced by forward simulation ({solved}): {detail[:900]}"
+                             + "".join(f"; {n}" for n in notes))
+    if best == boundary:
+        where = "the margin's boundary (the elbow returns just the margin inside)"
+    elif best >= T * (1.0 - 1e-4):
+        where = "the end of the phase (lock on arrival)"
+    else:
+        where = "the least-cost admissible member found" if best == cands[0] else \
+            "the cheapest member that forward simulation reproduces"
+    sol = chosen.solution
+    return replace(sol, rule=(f"min_cost (admissible, margin {params.lock_margin_deg:g} deg): lock time {best:.6g} s "
+                              f"minimises the stroke's muscle energy over the admissible lock times, at {where}; "
+                              f"inside excursion {math.degrees(_return_depth(S, sol)):.4g} deg; reproduced by forward "
+                              f"simulation to {REPRODUCE_TOL_RAD:g} rad; {solved}"),
+                   on_family_edge=False, iterations=sum(m.solution.iterations for m in family.values()),
+                   notes=(*sol.notes, *notes, *refused))
 
 
 _TIMES = re.compile(r"(?: at)? -?\d+\.\d+ s(?: < -?\d+\.\d+ s)?|^at -?\d+\.\d+ s ")
