@@ -43,9 +43,17 @@ def test_family_along_the_lock_time(family):
 
 def test_chosen_member_is_the_cheapest(family):
     chosen = family.chosen
-    assert chosen.success and "min_cost" in chosen.phases["release1"].rule
+    assert chosen.success and "min_cost (admissible, margin 0.5 deg)" in chosen.phases["release1"].rule
     assert chosen.ledger.muscle_energy <= min(m.muscle_energy for m in family.admissible) + 1e-9
-    assert family.chosen_lock_loss < 0.01
+    # regression baseline: 0.0079 J, the member returning 0.5 deg inside the limit (2026-12-17; the edge rule: 2e-10 J)
+    assert 0.004 < family.chosen_lock_loss < 0.012
+
+
+def test_the_edge_is_a_refused_row(family):
+    """The edge rule's member (lock 0.01717 s) is a row of the table, refused with the margin's reason."""
+    edge = [m for m in family.members if abs(m.lock_time - 0.01717) < 1e-5]
+    assert len(edge) == 1 and not edge[0].success
+    assert "lock_margin_deg" in edge[0].message and edge[0].lock_time < family.chosen.lock_time
 
 
 def test_thesis_lock_loss_needs_a_late_lock(family):
@@ -80,7 +88,8 @@ def test_cli_lock_family_table_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10000
     assert main(["solve", "--params", PARAMS, "--lock-family", "--family-samples", "6", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["success"] and len(data["lock_family"]["members"]) == 6
+    # six samples and the family's edge, reported as an inadmissible row
+    assert data["success"] and len(data["lock_family"]["members"]) == 7
     # regression baseline: 0.1225 s, as in test_thesis_lock_loss_needs_a_late_lock (6 samples here, so looser)
     assert data["lock_family"]["thesis_lock_time_s"] == pytest.approx(0.1225, abs=5e-3)
     with pytest.raises(SystemExit) as stop:          # an argparse error: one line, exit 2

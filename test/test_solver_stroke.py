@@ -22,8 +22,9 @@ CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 THESIS_9_2 = {"release (push -> release 1)": 18.824, "elbow lock (release 1)": -0.374,
               "release 1 -> release 2": 2.297, "pushrim contact": -1.897,
               "braking at contact (-> push)": -18.725}
-# relative tolerance per entry, about 1.5x what the default member achieves (2026-12-17)
-ENTRY_TOLERANCE = {"release (push -> release 1)": 0.020,     # achieved 1.37 % (19.082 J)
+# relative tolerance per entry, about 1.5x what the default member achieves; re-baselined for the
+# admissible lock rule (lock_margin_deg 0.5, issue 15), which moves only the release entry (2026-12-17)
+ENTRY_TOLERANCE = {"release (push -> release 1)": 0.020,     # achieved 1.41 % (19.090 J; edge rule 1.37 %)
                    "release 1 -> release 2": 0.033,          # achieved 2.22 % (2.2459 J)
                    "pushrim contact": 0.036,                 # achieved 2.42 % (-1.9429 J)
                    "braking at contact (-> push)": 0.029}    # achieved 1.94 % (-18.362 J)
@@ -48,16 +49,18 @@ def test_section_9_2_totals(pc1):
     led = pc1.ledger
     assert led.distance == pytest.approx(3.218, abs=1e-3)
     assert pc1.pushrim_impact["pre_deg_s"][2] == pytest.approx(1211.6, abs=0.05)
-    # achieved (2026-12-17) 0.39 %, 0.38 %, 0.38 % (39.690 J, 12.335 J/m, 25.538 W/m); tolerance 0.6 %: margin 1.5x
+    # achieved (2026-12-17, admissible rule) 0.37 %, 0.36 %, 0.36 % (39.698 J, 12.337 J/m, 25.543 W/m); tolerance
+    # 0.6 %: margin 1.6x (the edge rule gave 0.39 %, 0.38 %, 0.38 %)
     assert led.muscle_energy == pytest.approx(39.846, rel=0.006)
     assert led.cost_per_metre == pytest.approx(12.382, rel=0.006)
     assert led.power_per_metre == pytest.approx(25.636, rel=0.006)
 
 
 def test_section_9_2_entries(pc1):
-    """Every entry within its ENTRY_TOLERANCE except the elbow lock: the min-cost rule picks the
-    Release 1 family member with (almost) no lock loss, where the thesis's 0.374 J is another member
-    (section 9.2; see test_release1_family_contains_the_thesis_lock_loss)."""
+    """Every entry within its ENTRY_TOLERANCE except the elbow lock: the admissible min-cost rule picks
+    the Release 1 family member that returns just the margin inside the limit, with a small lock loss,
+    where the thesis's 0.374 J is another member (section 9.2; see
+    test_release1_family_contains_the_thesis_lock_loss)."""
     led = pc1.ledger
     print("\nsection 9.2, thesis vs ours (J):")
     for name, thesis in THESIS_9_2.items():
@@ -71,7 +74,8 @@ def test_section_9_2_entries(pc1):
         assert np.sign(ours) == np.sign(thesis) or abs(ours) < 1e-6
         if name != "elbow lock (release 1)":
             assert ours == pytest.approx(thesis, rel=ENTRY_TOLERANCE[name]), name
-    assert -led.entry("elbow lock (release 1)").delta < 0.01
+    # regression baseline: 0.0079 J, the lock 0.5 deg inside the limit at 0.0269 s (2026-12-17)
+    assert 0.004 < -led.entry("elbow lock (release 1)").delta < 0.012
     # impact loss = lock + pushrim; the pushrim part matches (above), the lock part is the rule's choice
     assert led.impact_loss == pytest.approx(-led.entry("pushrim contact").delta - led.entry("elbow lock (release 1)").delta)
     assert "min_cost" in pc1.phases["release1"].rule
@@ -235,18 +239,19 @@ def test_trajectory_is_continuous_in_angles(pc1):
 def test_event_driven_simulation_reproduces_release1(pc1, params):
     """Forward simulation from the Release 1 initial velocities, with the limit armed from inside,
     the impact projection at the crossing and the lock held until its torque would change sign,
-    reproduces the BVP solution: same lock time, same end, no release.  (At the family's edge the
-    elbow dips inside its range for less than a step, which a step-end event check cannot see; the
-    default member is therefore judged by the two-arc conditions, see stroke._lock_member.)"""
+    reproduces the BVP solution: same lock time, same end, no release.  The default member is
+    included: the admissible rule (docs/modelling-choices.md#lock-rule) makes reproduction to
+    1e-8 rad part of its choice, so the family's edge, which dips inside for about 3 us and which
+    a step-end event check cannot see, is no longer exempted."""
     from wheelchair_ros.model.bvp import simulate_with_limit
 
     S = pc1.systems
-    for t_lock in (0.05, 0.1):
-        r = solve_stroke(params.with_values(lock_time_s=t_lock))
+    for r in (pc1, *(solve_stroke(params.with_values(lock_time_s=t)) for t in (0.05, 0.1))):
         r1 = r.phases["release1"]
         arcs, events = simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, r1.v0, r1.duration)
         assert [e.kind for e in events] == ["lock"]
-        assert events[0].time == pytest.approx(r1.events[0].time, abs=1e-6)
-        assert np.max(np.abs(arcs[-1].flow.y[-1, :2] - r1.qf)) < 1e-6
+        # the event is located to round-off (achieved 1e-15 s); the end to 1e-8 rad (achieved 3e-15 rad)
+        assert events[0].time == pytest.approx(r1.events[0].time, abs=1e-9)
+        assert np.max(np.abs(arcs[-1].flow.y[-1, :2] - r1.qf)) < 1e-8
     with pytest.raises(ValueError, match="strict"):
         simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, r1.v0, r1.duration, policy="strict")

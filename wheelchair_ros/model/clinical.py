@@ -39,7 +39,8 @@ comes back inside (docs/modelling-choices.md#limit-policy), or refuse."""
 LOCK_MARGIN_DEG = 0.5
 """Inside excursion (deg) the elbow must make before a Release 1 lock counts as a return inside
 the limit: about one standard deviation of a single frame's elbow angle under 1 mm RMS marker
-noise per coordinate on the thesis's 0.275 / 0.253 m arm segments (0.53 deg; docs/modelling-choices.md#lock-rule)."""
+noise per coordinate on the thesis's 0.275 / 0.253 m arm segments at a 160 deg elbow (0.527 deg;
+docs/modelling-choices.md#lock-rule)."""
 
 
 class StrokeParameterError(WheelchairError, ValueError):

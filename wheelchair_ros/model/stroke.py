@@ -1026,14 +1026,21 @@ def lock_family(params: StrokeParameters, lock_times: Sequence[float] | None = N
     default ``samples`` times spread over Release 1) and with the parameters' own rule.
 
     Members are solved in order of lock time, each seeded by the last converged one (continuation
-    along the family); lock times before the family's edge are reported as inadmissible with the
-    reason.  ``progress(i, n)`` is called after each member."""
+    along the family); lock times before the family's edge, and (admissible rule) members that do
+    not come back inside the limit by the margin, are reported as inadmissible with the reason.
+    Under the admissible rule the family's edge itself (the choice of ``lock_margin_deg: null``) is
+    added as a member when the default times are used, so the table shows why it is refused.
+    ``progress(i, n)`` is called after each member."""
     params = params.coerced()
     S = systems if systems is not None else build_systems(params, system_config)
     t1 = params.release1_time_s
     times = (np.linspace(0.02 * t1, 0.98 * t1, samples) if lock_times is None
              else np.asarray(sorted(float(t) for t in lock_times)))
     chosen = solve_stroke(params, systems=S)
+    if lock_times is None and params.lock_margin_deg is not None and params.lock_time_s is None:
+        edge = solve_stroke(params.with_values(lock_margin_deg=None), systems=S)
+        if edge.success and edge.phases["release1"].on_family_edge and edge.lock_time not in times:
+            times = np.sort(np.append(times, edge.lock_time))
     members = []
     guess = chosen if chosen.success else None
     for i, t_lock in enumerate(times):

@@ -26,8 +26,9 @@ single ballistic phase."  This module solves that cycle as a stroke of its own::
   so muscle energies compare directly with the three-phase strokes of the same parameters.
 
 The recovery's two-point problem may have several solutions (with and without an elbow lock); the
-first guesses are tried in a fixed order (the free arm's ballistic solution between the two
-configurations, then ``seeds``) and the result names the one that converged.
+first guesses are tried in a fixed order (``seeds``, e.g. a three-phase stroke's Release 1
+velocities; the free arm's ballistic solution between the two configurations; the straight line)
+and the result names the one that converged.
 """
 
 from __future__ import annotations
@@ -144,12 +145,18 @@ def solve_two_phase(params: StrokeParameters, *, system_config: BodyConfig | str
     q0, qf = bc.release[:2], bc.contact[:2]
     notes = [f"one ballistic recovery of {T:.4g} s (recovery_time_s) with the {params.elbow_limit_deg:g} deg elbow "
              f"limit armed from inside; release1_time_s and upper_arm_end_deg take no part"]
-    free = solve_free_phase(S, q0, qf, T, name="recovery")
-    guesses = ([("the free arm's ballistic solution", free.v0)] if free.success else []) + \
-        [(f"seed {i + 1}", np.asarray(s, float)) for i, s in enumerate(seeds)] + \
-        [("the straight line", (qf - q0) / T)]
+    def free_arm():
+        free = solve_free_phase(S, q0, qf, T, name="recovery")
+        return free.v0 if free.success else None
+
+    guesses = [*((f"seed {i + 1}", (lambda s=s: np.asarray(s, float))) for i, s in enumerate(seeds)),
+               ("the free arm's ballistic solution", free_arm), ("the straight line", lambda: (qf - q0) / T)]
     recovery, tried = None, []
-    for label, v_guess in guesses:
+    for label, make in guesses:
+        v_guess = make()
+        if v_guess is None:
+            tried.append(f"from {label}: no such solution")
+            continue
         v0, res, its, msg = _shoot_recovery(S, q0, qf, T, v_guess)
         if not res <= RECOVERY_TOL_RAD:
             tried.append(f"from {label}: {msg} (residual {res:.3g} rad)")
