@@ -444,6 +444,14 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                                           name=name, judge=False)
         return (family.get(t_lock) or probes[t_lock]).approach
 
+    def usable(m: _Member) -> bool:
+        """A member the rule could choose (the admissible rule: one that returns by the margin)."""
+        if not math.isfinite(m.value):
+            return False
+        if params.lock_margin_deg is None or S.limit.g(q0) <= -math.radians(params.lock_margin_deg):
+            return True
+        return _return_depth(S, m.solution) >= math.radians(params.lock_margin_deg)
+
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
     if guess is not None and guess.events and guess.on_family_edge:
@@ -464,7 +472,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                 edge = t_star + 1e-5 * T
                 member(edge)
                 break
-        if any(math.isfinite(m.value) for m in family.values()):
+        if any(usable(m) for m in family.values()):
             break  # otherwise look again on a finer scan before giving up
     if params.lock_margin_deg is not None:
         return _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name)
