@@ -48,9 +48,12 @@ parameters:
 
 solver:
   # Release 1 ends on the elbow-lock manifold, so its solutions form a one-parameter family
-  # indexed by the lock time (docs/modelling-choices.md#lock-rule).  null: the member of least stroke muscle energy
-  # (rule min_cost); a number (s after release) fixes the lock time.
+  # indexed by the lock time (docs/modelling-choices.md#lock-rule).  null: the admissible member of least stroke
+  # muscle energy (rule min_cost); a number (s after release) fixes the lock time.
   lock_time_s: null
+  # An admissible lock follows a return inside the elbow limit by this margin (deg; about one frame's elbow-angle
+  # noise) and is reproduced by forward simulation; null allows the family's edge (the rule before issue 15).
+  lock_margin_deg: 0.5
   # A release elbow on or past the limit: arm_from_inside arms the limit when the elbow first
   # comes back inside (docs/modelling-choices.md#limit-policy); strict refuses such a start.
   limit_policy: arm_from_inside

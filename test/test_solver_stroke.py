@@ -241,7 +241,7 @@ def test_event_driven_simulation_reproduces_release1(pc1, params):
     the impact projection at the crossing and the lock held until its torque would change sign,
     reproduces the BVP solution: same lock time, same end, no release.  The default member is
     included: the admissible rule (docs/modelling-choices.md#lock-rule) makes reproduction to
-    1e-8 rad part of its choice, so the family's edge, which dips inside for about 3 us and which
+    1e-8 rad part of its choice, so the family's edge, which dips inside for about 4 us and which
     a step-end event check cannot see, is no longer exempted."""
     from wheelchair_ros.model.bvp import simulate_with_limit
 

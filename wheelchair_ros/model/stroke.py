@@ -448,7 +448,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         """A member the rule could choose (the admissible rule: one that returns by the margin)."""
         if not math.isfinite(m.value):
             return False
-        if params.lock_margin_deg is None or S.limit.g(q0) <= -math.radians(params.lock_margin_deg):
+        if params.lock_margin_deg is None or S.limit.g(q0) < 0.0:
             return True
         return _return_depth(S, m.solution) >= math.radians(params.lock_margin_deg)
 
@@ -529,15 +529,15 @@ def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
 
 def _not_admissible(S: StrokeSystems, sol: PhaseSolution, margin_deg: float | None) -> str:
     """Why a converged lock member breaks the admissibility rule (docs/modelling-choices.md#lock-rule),
-    or "" when it keeps it: (1) when the phase starts less than ``margin_deg`` inside the limit (or
-    past it), the elbow must come back inside by at least ``margin_deg`` before the lock; (2)
+    or "" when it keeps it: (1) when the phase starts on or past the limit (the limit armed from
+    inside), the elbow must come back inside by at least ``margin_deg`` before the lock; (2)
     forward simulation with event detection from the member's own start state must reproduce it:
     one lock, no release, the end configuration within :data:`REPRODUCE_TOL_RAD`."""
     if margin_deg is None:
         return ""
     margin = math.radians(margin_deg)
     t_lock = sol.events[0].time
-    if S.limit.g(sol.q0) > -margin:
+    if S.limit.g(sol.q0) >= 0.0:
         depth = _return_depth(S, sol)
         if depth < margin:
             return (f"the elbow comes back inside its limit by {math.degrees(depth):.3g} deg before the lock at "
@@ -574,7 +574,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
     family's edge, when there is one, is judged too and reported in ``notes``, never chosen."""
     title = PHASE_TITLES.get(name, name)
     margin = math.radians(params.lock_margin_deg)
-    start_inside = S.limit.g(q0) <= -margin
+    start_inside = S.limit.g(q0) < 0.0
 
     depths: dict[float, float] = {}
 
@@ -637,12 +637,12 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
         sol = family[max(family)].solution
         sol = replace(sol, rule=f"min_cost (admissible, margin {params.lock_margin_deg:g} deg)",
                       notes=(*sol.notes, *notes, *refused))
-        detail = "; ".join(refused) if refused else _reasons(family)
-        return _refused(sol, f"no admissible lock time: no member of the {title} family (free arm, then locked at "
-                             f"the {params.elbow_limit_deg:g} deg elbow limit, elbow_limit_deg) comes back inside "
-                             f"the limit by the {params.lock_margin_deg:g} deg margin (lock_margin_deg) and is "
-                             f"reproduced by forward simulation ({solved}): {detail[:900]}"
-                             + "".join(f"; {n}" for n in notes))
+        found = "; ".join(refused) if refused else "none converged"
+        return _refused(sol, f"no admissible lock time: the model's {title} (free arm, then locked at the "
+                             f"{params.elbow_limit_deg:g} deg elbow limit, elbow_limit_deg) does not represent this "
+                             f"phase: {_reasons(family)}; no member returns inside the limit by the "
+                             f"{params.lock_margin_deg:g} deg margin (lock_margin_deg) and is reproduced by forward "
+                             f"simulation ({solved}; {found[:600]})" + "".join(f"; {n}" for n in notes))
     if best == boundary:
         where = "the margin's boundary (the elbow returns just the margin inside)"
     elif best >= T * (1.0 - 1e-4):

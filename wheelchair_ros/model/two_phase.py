@@ -18,8 +18,7 @@ single ballistic phase."  This module solves that cycle as a stroke of its own::
   Newton on the end configuration through that event-driven simulation, so the reported recovery
   *is* a forward simulation from its own start state; there is no boundary inside it;
 * admissibility is the Release 1 rule of docs/modelling-choices.md#lock-rule: when the release
-  elbow is less than ``lock_margin_deg`` inside its limit, a lock must follow a return inside by at
-  least that margin;
+  elbow is on or past its limit, a lock must follow a return inside by at least ``lock_margin_deg``;
 * the ledger has the three-phase stroke's entries without the Release 1 -> Release 2 jump: the
   release jump (muscle), each elbow lock (impact), the pushrim contact (impact) and the braking
   step (muscle); the same distance and rolling-resistance dissipation (docs/modelling-choices.md#ledger-choices),
@@ -204,7 +203,7 @@ def _inadmissible(S: StrokeSystems, rec: PhaseSolution, params: StrokeParameters
     if not locks or params.lock_margin_deg is None:
         return ""
     margin = math.radians(params.lock_margin_deg)
-    if S.limit.g(rec.q0) > -margin:
+    if S.limit.g(rec.q0) >= 0.0:
         depth = _return_depth(S, rec)
         if depth < margin:
             return (f"the elbow comes back inside its limit by {math.degrees(depth):.3g} deg before the lock at "
