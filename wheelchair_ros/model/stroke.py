@@ -472,8 +472,9 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                 edge = t_star + 1e-5 * T
                 member(edge)
                 break
-        if any(usable(m) for m in family.values()):
-            break  # otherwise look again on a finer scan before giving up
+        if any(usable(m) for m in family.values()) and not (params.lock_margin_deg is not None and S.limit.g(q0) < 0.0):
+            break  # otherwise look again on a finer scan before giving up; a phase starting inside the limit
+            # has no edge to guide the admissible rule, so it always takes the finer scan
     if params.lock_margin_deg is not None:
         return _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name)
     admissible = [t for t in family if math.isfinite(family[t].value)]
@@ -603,17 +604,38 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                 member(boundary)
                 break
     cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
+    tight: dict[float, _Member] = {}
+    interior = None
     if cands and cands[0] != boundary:
         times = sorted(family)
         i = times.index(cands[0])
-        if 0 < i < len(times) - 1 and all(candidate(t) for t in times[i - 1:i + 2]):
+        # bracket the cheapest scanned member by its neighbours; below the first scanned time the
+        # family goes on down to the scan's lower end (the last time is the end of the phase itself)
+        left = times[i - 1] if i > 0 else (0.01 * T if cands[0] > 0.01 * T else None)
+        right = times[i + 1] if i < len(times) - 1 else None
+        if left is not None and right is not None:
             def cost(t: float) -> float:
                 member(t)
                 return family[float(t)].value if candidate(float(t)) else math.inf
 
-            minimize_scalar(cost, bounds=(times[i - 1], times[i + 1]), method="bounded",
-                            options={"xatol": 1e-5 * T, "maxiter": 30})
+            minimize_scalar(cost, bounds=(left, right), method="bounded", options={"xatol": 1e-5 * T, "maxiter": 30})
             cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
+            c = cands[0]
+
+            def tight_cost(t: float) -> float:
+                t = float(t)
+                if t not in tight:
+                    tight[t] = _lock_member(S, q0, qf, T, t, family[c].solution.v0, objective, name=name)
+                m = tight[t]
+                ok = math.isfinite(m.value) and not _not_admissible(S, m.solution, params.lock_margin_deg)
+                return m.value if ok else math.inf
+
+            # then on polished members, to 1e-9 of the phase: a cost made of |jumps| (the inverse's
+            # sub-phases) has a kink at its minimum that the search tolerance blurs
+            found = minimize_scalar(tight_cost, bounds=(max(left, c - 1e-4 * T), min(right, c + 1e-4 * T)),
+                                    method="bounded", options={"xatol": 1e-9 * T, "maxiter": 40})
+            if math.isfinite(found.fun):
+                interior = min((t for t in tight if math.isfinite(tight_cost(t))), key=lambda t: tight[t].value)
     refused = []
     if edge is not None and family[edge].solution.success:
         polished_edge = _lock_member(S, q0, qf, T, edge, family[edge].solution.v0, objective, name=name)
@@ -625,7 +647,9 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
         if why:
             refused.append(f"the family's edge (lock at {edge:.5f} s, no lock loss) is inadmissible: {why}")
     chosen = None
-    for t in cands[:4]:
+    if interior is not None:
+        chosen, best = tight[interior], interior
+    for t in cands[:4] if chosen is None else ():
         polished = _lock_member(S, q0, qf, T, t, family[t].solution.v0, objective, name=name)
         why = polished.reason or _not_admissible(S, polished.solution, params.lock_margin_deg)
         if not why:
@@ -648,8 +672,9 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
     elif best >= T * (1.0 - 1e-4):
         where = "the end of the phase (lock on arrival)"
     else:
-        where = "the least-cost admissible member found" if best == cands[0] else \
-            "the cheapest member that forward simulation reproduces"
+        where = ("an interior minimum (refined on polished members)" if best == interior else
+                 "the least-cost admissible member found" if best == cands[0] else
+                 "the cheapest member that forward simulation reproduces")
     sol = chosen.solution
     return replace(sol, rule=(f"min_cost (admissible, margin {params.lock_margin_deg:g} deg): lock time {best:.6g} s "
                               f"minimises the stroke's muscle energy over the admissible lock times, at {where}; "
