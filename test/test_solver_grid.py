@@ -37,7 +37,8 @@ def grid():
 
 @pytest.mark.timeout(600)
 def test_table_9_2_costs(grid):
-    """Every cell solved and near the thesis.  Achieved (2026-12-17): worst 19.1 % (0.04 s, -27 deg);
+    """Every cell solved and near the thesis.  Achieved (2026-12-17, admissible lock rule, margin 0.5 deg;
+    the edge rule gives the same figures, its cells are at most 0.013 J cheaper): worst 19.1 % (0.04 s, -27 deg);
     the five 0.04 s cells from -20 to -35 deg are 11.7-19.1 % off, the other 58 within 5.4 %; with
     Release 1 >= 0.07 s the worst is 5.3 % (0.07 s, -20 deg)."""
     failed = grid.failed()
