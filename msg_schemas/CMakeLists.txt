@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StrokePhase.msg"
   "msg/StrokeSolution.msg"
   "msg/CycleSummary.msg"
+  "msg/CycleSolution.msg"
   "msg/SearchAxis.msg"
   "msg/StreamProgress.msg"
   "srv/SolveStroke.srv"

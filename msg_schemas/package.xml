@@ -4,7 +4,8 @@
   <name>wheelchair_msgs</name>
   <version>0.1.0</version>
   <description>Messages, services and actions of wheelchair_ros: marker frames, sagittal projections,
-    segment energies, stroke events, clinical stroke parameters and model stroke solutions.</description>
+    segment energies, stroke events, clinical stroke parameters, model stroke solutions and the live
+    cost of each recorded cycle.</description>
   <maintainer email="wheelchair-ros@example.org">wheelchair_ros developers</maintainer>
   <license>Apache-2.0</license>
 
