@@ -169,10 +169,12 @@ def _find_chunk(mm: mmap.mmap, start: int, chunks: dict[int, int] | None) -> int
     return min(found, default=None)
 
 
-def _scan(path: Path, scan: _Scan, chunks: dict[int, int] | None) -> Iterator[tuple[Channel, Schema | None, Message]]:
+def _scan(path: Path, scan: _Scan, chunks: dict[int, int] | None,
+          progress=None) -> Iterator[tuple[Channel, Schema | None, Message]]:
     """Every readable message of ``path`` in file order, with its channel and schema; the damage
     skipped goes into ``scan``. ``chunks``: offset -> record length of every chunk, from the chunk
-    indexes of a readable summary (they frame a chunk whose own record header is damaged)."""
+    indexes of a readable summary (they frame a chunk whose own record header is damaged).
+    ``progress(bytes read, file size)`` after each record."""
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
@@ -212,6 +214,8 @@ def _scan(path: Path, scan: _Scan, chunks: dict[int, int] | None) -> Iterator[tu
                 if opcode not in (Opcode.CHUNK, Opcode.MESSAGE_INDEX):
                     after_bad_chunk = False
                 pos += RECORD_HEAD + length
+                if progress is not None:
+                    progress(pos, size)
             except DAMAGE as exc:
                 nxt = _find_chunk(mm, pos + 1, chunks)
                 if nxt is None:
@@ -284,19 +288,23 @@ def _lost(scan: _Scan, summary) -> int | None:
     return None if scan.uncounted else scan.lost_indexed
 
 
-def recover_file(source: str | Path, output: str | Path | None = None) -> RecoveryResult:
+def recover_file(source: str | Path, output: str | Path | None = None, *, progress=None) -> RecoveryResult:
     """Rewrite the readable messages of ``source`` into ``output`` (default ``<stem>.recovered.mcap``),
     or report it intact (nothing written). BagReadError for input that is not MCAP and for an output
     that is a directory, in a missing directory or the input itself; a full disk or an unwritable
-    output gives a "failed" result (nothing written, the input untouched)."""
+    output gives a "failed" result (nothing written, the input untouched). ``progress(file, pass,
+    bytes read, file size)`` follows the check and the rewrite ("checking", "recovering")."""
     source = Path(source)
     output = Path(output) if output else source.with_name(f"{source.stem}.recovered.mcap")
     _check_output(source, output)
     check_mcap(source)
     summary = _summary(source)
     chunks = {c.chunk_start_offset: c.chunk_length for c in summary.chunk_indexes} if summary else None
+    def follow(what: str):
+        return None if progress is None else lambda done, total: progress(source, what, done, total)
+
     probe = _Scan()
-    for _ in _scan(source, probe, chunks):
+    for _ in _scan(source, probe, chunks, follow("checking")):
         pass
     counted = summary is not None and (summary.statistics is None
                                        or summary.statistics.message_count == probe.messages)
@@ -309,7 +317,7 @@ def recover_file(source: str | Path, output: str | Path | None = None) -> Recove
                                                f"nothing written", probe, lost)
     scan = _Scan()
     try:
-        _write_atomically(output, _scan(source, scan, chunks))
+        _write_atomically(output, _scan(source, scan, chunks, follow("recovering")))
     except OSError as exc:
         return _result(source, None, "failed", f"cannot write {output}: {_why(exc)}; nothing written, "
                                                f"{source} untouched", probe, lost)
@@ -334,10 +342,10 @@ def _kept_name(f: Path) -> Path:
     return candidate
 
 
-def _recover_in_place(f: Path) -> RecoveryResult:
+def _recover_in_place(f: Path, progress=None) -> RecoveryResult:
     """Recover ``f`` of a bag directory in place (the original kept beside it), or report it intact."""
     try:
-        r = recover_file(f, f.with_name(f".{f.name}.recovered"))
+        r = recover_file(f, f.with_name(f".{f.name}.recovered"), progress=progress)
     except BagReadError as exc:
         return RecoveryResult(f, None, "failed", exc.reason)
     if r.status != "recovered":
@@ -349,20 +357,20 @@ def _recover_in_place(f: Path) -> RecoveryResult:
                           r.lost, r.counts, r.types, r.qos, r.start_ns, r.end_ns)
 
 
-def recover(path: str | Path, output: str | Path | None = None) -> list[RecoveryResult]:
+def recover(path: str | Path, output: str | Path | None = None, *, progress=None) -> list[RecoveryResult]:
     """Recover an MCAP file (to ``output``) or every damaged file of a rosbag2 directory, in place.
 
     A directory's ``metadata.yaml`` is rewritten when every file is intact or recovered; else it is
-    left as it was (a "failed" result for it says so)."""
+    left as it was (a "failed" result for it says so). ``progress``: as :func:`recover_file`'s."""
     p = Path(path)
     if os.path.isfile(p):
-        return [recover_file(p, output)]
+        return [recover_file(p, output, progress=progress)]
     if not os.path.isdir(p):
         raise BagReadError(p, "no such file or directory")
     if output is not None:
         raise BagReadError(p, "-o is for a single MCAP file: the files of a bag directory are recovered in place")
     files = bag_files(p)
-    results = [_recover_in_place(f) for f in files]
+    results = [_recover_in_place(f, progress) for f in files]
     meta = p / METADATA
     if not all(r.success for r in results):
         return results + [RecoveryResult(meta, None, "failed", "left as it was: a file of the bag was not recovered")]

@@ -11,6 +11,7 @@ from wheelchair_ros.analysis.clinical import (DEFAULT_WHEEL_SPEED, WHEEL_SPEED_D
                                               ClinicalParameters)
 from wheelchair_ros.analysis.athlete import DEFAULT_ATHLETE, DEFAULT_TABLE, MASS_TABLES, SEXES
 from wheelchair_ros.commands._options import finite_positive, whole
+from wheelchair_ros.commands._progress import Stages
 
 NAME = "analyze"
 HELP = "analyse a marker trial (C3D/TRC/CSV): angles, energies, cycles, clinical parameters"
@@ -126,32 +127,37 @@ def run(args: argparse.Namespace) -> int:
     ms = markerset.load_marker_set(args.markers)
     spec = athlete_spec(args)
     params = athlete.build(spec).params
-    print(f"reading {args.trial}", file=sys.stderr)
-    trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-    for note in trial.notes:
-        print(f"note: {args.trial}: {note}", file=sys.stderr)
-    _deceleration_note(trial, params, args.wheel_speed)
-    pushes = {k: v for k, v in (("min_push_frames", args.min_push_frames), ("tolerance", args.push_tolerance))
-              if v is not None}
-    print(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz", file=sys.stderr)
-    options = pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap, push_distance=args.push_distance,
-                                       params=params, **pushes)
-    calibration = _calibration(args)
-    result = pipeline.analyze(trial, ms, options, calibration=calibration)
-    subject = athlete.subject_athlete(result, ms, spec, push_distance_given=args.push_distance is not None)
-    if (subject.params.upper_arm, subject.params.forearm) != (params.upper_arm, params.forearm):
-        print("energies with the subject's measured segments", file=sys.stderr)
-        result = pipeline.with_body_parameters(result, ms, replace(options, params=subject.params))
-    out = Path(args.out)
-    print(f"writing tables{'' if args.no_plots else ' and plots'} to {out}", file=sys.stderr)
-    system = str(subject.write(out).resolve())
-    paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed,
-                         files=used_files(trial, ms, spec.athlete, chair=spec.chair, calibration=calibration))
-    athlete.append_report(paths["report"], subject)
-    paths["athlete"] = out / "athlete.yaml"
-    if not args.no_plots:
-        from wheelchair_ros.analysis.report.plots import write_plots
-        paths.update(write_plots(result, out))
+    stages = Stages(3 + (not args.no_plots), "analyze")      # read, analyse, tables, plots
+    try:
+        stages.start(f"reading {args.trial}")
+        trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+        for note in trial.notes:
+            stages.say(f"note: {args.trial}: {note}")
+        _deceleration_note(trial, params, args.wheel_speed, stages.say)
+        pushes = {k: v for k, v in (("min_push_frames", args.min_push_frames), ("tolerance", args.push_tolerance))
+                  if v is not None}
+        stages.start(f"analysing {trial.n_frames} frames of {trial.n_markers} markers at {trial.rate:g} Hz")
+        options = pipeline.AnalysisOptions(cutoff=args.cutoff, max_gap=args.max_gap, push_distance=args.push_distance,
+                                           params=params, **pushes)
+        calibration = _calibration(args)
+        result = pipeline.analyze(trial, ms, options, calibration=calibration)
+        subject = athlete.subject_athlete(result, ms, spec, push_distance_given=args.push_distance is not None)
+        if (subject.params.upper_arm, subject.params.forearm) != (params.upper_arm, params.forearm):
+            stages.say("energies with the subject's measured segments")
+            result = pipeline.with_body_parameters(result, ms, replace(options, params=subject.params))
+        out = Path(args.out)
+        stages.start(f"writing tables{'' if args.no_plots else ' and plots'} to {out}")
+        system = str(subject.write(out).resolve())
+        paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed,
+                             files=used_files(trial, ms, spec.athlete, chair=spec.chair, calibration=calibration))
+        athlete.append_report(paths["report"], subject)
+        paths["athlete"] = out / "athlete.yaml"
+        if not args.no_plots:
+            from wheelchair_ros.analysis.report.plots import write_plots
+            stages.bar.update(1)                 # the tables are written; the plots are the last stage
+            paths.update(write_plots(result, out))
+    finally:
+        stages.close()
     for m in [*result.messages, *solver_input_notes(result)]:
         print(f"note: {m}", file=sys.stderr)
     print(f"note: {subject.note()}", file=sys.stderr)
@@ -228,13 +234,13 @@ def athlete_parameters(args: argparse.Namespace):
     return athlete.build(athlete_spec(args)).params
 
 
-def _deceleration_note(trial, params, wheel_speed: str | None) -> None:
-    """One stderr note: where parameter 1's Eq. 3.1 deceleration comes from, or that it is unavailable."""
+def _deceleration_note(trial, params, wheel_speed: str | None, say=lambda line: print(line, file=sys.stderr)) -> None:
+    """One stderr note (through ``say``): where parameter 1's Eq. 3.1 deceleration comes from, or that it is unavailable."""
     from wheelchair_ros.analysis import deceleration
 
     if (wheel_speed or DEFAULT_WHEEL_SPEED) == "eq31":
         found = deceleration.resolve(trial, params.free_wheel_deceleration)
-        print(f"note: parameter 1: {found.note if found else deceleration.UNAVAILABLE}", file=sys.stderr)
+        say(f"note: parameter 1: {found.note if found else deceleration.UNAVAILABLE}")
 
 
 def _calibration(args: argparse.Namespace):
@@ -279,17 +285,23 @@ def _run_causal(args: argparse.Namespace) -> int:
         overrides["tolerance"] = args.push_tolerance
     options = (streaming.StreamOptions.from_params_file(params_file, **overrides) if params_file
                else streaming.StreamOptions(**overrides))
-    print(f"reading {args.trial}", file=sys.stderr)
-    trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
-    for note in trial.notes:
-        print(f"note: {args.trial}: {note}", file=sys.stderr)
-    _deceleration_note(trial, options.params, options.wheel_speed)
-    print(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
-          f"(parameters: {params_file or 'defaults'})", file=sys.stderr)
-    calibration = _calibration(args)
-    result = streaming.analyze_causal(trial, ms, options, calibration=calibration)
-    paths = write_causal(result, Path(args.out), files=used_files(trial, ms, args.athlete or DEFAULT_ATHLETE, params_file,
-                                                                  chair=args.chair, calibration=calibration))
+    stages = Stages(3, "analyze --causal")        # read, the causal twin, the per-topic files
+    try:
+        stages.start(f"reading {args.trial}")
+        trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
+        for note in trial.notes:
+            stages.say(f"note: {args.trial}: {note}")
+        _deceleration_note(trial, options.params, options.wheel_speed, stages.say)
+        stages.start(f"causal twin of the live chain on {trial.n_frames} frames at {trial.rate:g} Hz "
+                     f"(parameters: {params_file or 'defaults'})")
+        calibration = _calibration(args)
+        result = streaming.analyze_causal(trial, ms, options, calibration=calibration)
+        stages.start(f"writing the per-topic files to {args.out}")
+        paths = write_causal(result, Path(args.out), files=used_files(trial, ms, args.athlete or DEFAULT_ATHLETE,
+                                                                      params_file, chair=args.chair,
+                                                                      calibration=calibration))
+    finally:
+        stages.close()
     for m in result.messages:
         print(f"note: {m}", file=sys.stderr)
     print(f"{len(result.events)} events, {len(result.cycles)} cycles; wrote {len(paths)} files to {args.out}")

@@ -31,6 +31,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                             "never the input itself")
 
 
+class _PassBars:
+    """``recover``'s progress as one bar per file and pass (checking, recovering), in bytes, on a terminal."""
+
+    def __init__(self) -> None:
+        self.key, self.bar = None, None
+
+    def __call__(self, path, what: str, done: int, total: int) -> None:
+        from wheelchair_ros.commands._progress import bar
+
+        if (path, what) != self.key:
+            self.close()
+            self.key, self.bar = (path, what), bar(total, f"{what} {path.name}", unit="B", unit_scale=True)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        self.key, self.bar = None, None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def run(args: argparse.Namespace) -> int:
     from wheelchair_ros.bags.reading import bag_info
     from wheelchair_ros.bags.recover import recover
@@ -38,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     if args.bag_command == "info":  # a BagReadError becomes the CLI's one line (wheelchair_ros.cli)
         print(bag_info(args.path).describe())
         return 0
-    results = recover(args.path, args.output)
+    with _PassBars() as bars:
+        results = recover(args.path, args.output, progress=bars)
     for r in results:
         where = f" -> {r.output}" if r.output and r.output != r.source else ""
         print(f"{r.source}: {r.status}{where}: {r.message}", file=sys.stdout if r.success else sys.stderr)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from wheelchair_ros.commands._options import finite, finite_nonnegative, whole
+from wheelchair_ros.commands._progress import bar
 
 
 def _times(text: str) -> list[float]:
@@ -71,7 +72,9 @@ def _run(args: argparse.Namespace) -> int:
     traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
     bounds = args.boundaries or phase_boundaries(traj, args.phases, args.push_phases)
     print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
-    result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
+    with bar(len(bounds) - 1, "inverse", unit="phase", quiet=args.json) as phases:
+        result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit,
+                               progress=lambda done, total: phases.update(done - phases.n))
     if args.json:
         from wheelchair_ros.report.inputs import recorded_inputs
 

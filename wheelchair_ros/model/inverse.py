@@ -217,11 +217,13 @@ def _push_config(S: StrokeSystems, params: StrokeParameters, q: np.ndarray, t: f
 
 
 def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: StrokeParameters, *,
-                  use_elbow_limit: bool = True, systems: StrokeSystems | None = None) -> InverseResult:
+                  use_elbow_limit: bool = True, systems: StrokeSystems | None = None,
+                  progress=None) -> InverseResult:
     """Solve every phase between the recorded configurations and book the jumps (module docstring).
 
     ``boundaries`` are phase boundary times from 0 to the cycle end, including the release time;
-    ``params`` supplies the system, hub, pushrim radius, elbow limit, lock rule and limit policy."""
+    ``params`` supplies the system, hub, pushrim radius, elbow limit, lock rule and limit policy.
+    ``progress(done, total)`` is called after each phase is solved."""
     params = params.coerced()
     b = np.asarray(boundaries, dtype=float)
     if b[0] != traj.t[0] or abs(b[-1] - traj.t[-1]) > 1e-12 or np.any(np.diff(b) <= 0):
@@ -239,6 +241,11 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
     phases: list[PhaseSolution | None] = []
     wheel: list[tuple[float, float]] = []
     lock_phases = []
+
+    def solved() -> None:
+        if progress is not None:
+            progress(sum(p is not None for p in phases), len(b) - 1)
+
     for k in range(len(b) - 1):
         T = b[k + 1] - b[k]
         if k < n_push:
@@ -250,6 +257,7 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
                                   f"phase {k + 1} (push)", Q[k], Q[k + 1], T, _what(k, "push", b)))
             kinds.append("push")
             wheel.append((math.nan, math.nan))
+            solved()
             continue
         w0 = (Q[k + 1, 2] - Q[k, 2] + 0.5 * a * T * T) / T
         wheel.append((w0, w0 - a * T))
@@ -269,12 +277,14 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
             phases.append(guarded(lambda: _free(S, q0, qf, T, seed, k), f"phase {k + 1} (free)", q0, qf, T,
                                   _what(k, "free", b)))
             kinds.append("free")
+        solved()
     for k in lock_phases:
         T = b[k + 1] - b[k]
         objective = _lock_objective(S, traj, b, Q, kinds, phases, wheel, k)
         phases[k] = guarded(lambda: solve_lock_phase(S, Q[k, :2], Q[k + 1, :2], T, params, objective,
                                                      name=f"phase {k + 1} (lock)"),
                             f"phase {k + 1} (lock)", Q[k, :2], Q[k + 1, :2], T, _what(k, "lock", b))
+        solved()
     failed = [p for p in phases if not p.success]
     if failed:
         return InverseResult(False, Status.PART_FAILED, "phase(s) did not converge: "
