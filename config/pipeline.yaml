@@ -96,5 +96,10 @@
     max_grid_points: 2000    # a larger search is refused (limit named in the result)
     max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
     warm_up: true            # solve once at start (numba compile) on the worker thread
+    solve_each_cycle: false  # solve every completed cycle in the background, publish cycle_solutions (the launcher's
+                             # and demo's --solve-each-cycle set it)
+    replay: false            # with solve_each_cycle: cycles of a bag/file replay: every one solved, none skipped, and the
+                             # source waits for the solutions (the launcher sets it); false: live, a queue of one
     qos:
       cycles: {profile: reliable, depth: 10000}
+      cycle_solutions: {profile: reliable, depth: 100}

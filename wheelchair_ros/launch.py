@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import TextIO
 
 from wheelchair_ros import rosenv
-from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
+from wheelchair_ros.nodes.flow import EACH_CYCLE_NODE, END_TIMEOUT, FLOW_NODES
 from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
 NODES = {
@@ -114,7 +114,7 @@ MARKER_SET_NODES = ("filter_projection", "kinematics")   # the nodes that read a
 
 def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] | None = None,
                    source_params: dict | None = None, markers: str | None = None,
-                   calibration: str | None = None) -> list[NodeSpec]:
+                   calibration: str | None = None, solve_each_cycle: bool = False) -> list[NodeSpec]:
     """The pipeline for ``source`` (``bag:FILE``, ``file:TRIAL``, ``qtm:HOST``, ``mocap4r2:TOPIC``).
 
     ``nodes``: names to run (default: every node of :data:`PIPELINE_ORDER` whose module exists,
@@ -122,7 +122,8 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
     ``record/<source name>_<UTC time>``. ``markers``: a marker-set file for every node that reads
     one (as ``analyze --markers``); it is loaded here, so a bad file fails before anything starts.
     ``calibration``: a CAST calibration file for filter_projection (as ``analyze --calibration``),
-    read here for the same reason.
+    read here for the same reason. ``solve_each_cycle``: the stroke solver publishes each cycle's
+    cost on ``cycle_solutions``; in a bag/file replay it solves every cycle and the source waits for it.
     """
     from wheelchair_ros.analysis.errors import AnalysisError
     from wheelchair_ros.analysis.markerset import load_marker_set
@@ -174,14 +175,17 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
             params["marker_set"] = markers
         if calibration and name == "filter_projection":
             params["calibration"] = calibration
+        if solve_each_cycle and name == EACH_CYCLE_NODE:
+            params.update(solve_each_cycle=True, replay=not spec.live)
         if name == "marker_source":
             params.update({"source": source, **(source_params or {})})
             if not spec.live:
-                if any(n in FLOW_NODES for n in names):
-                    params.setdefault("flow_consumers", [n for n in names if n in FLOW_NODES])
+                consumers = flow_consumers(names, solve_each_cycle)
+                if consumers:
+                    params.setdefault("flow_consumers", consumers)
                 params.setdefault("wait_for_subscribers", sum(n in RAW_MARKER_SUBSCRIBERS for n in names))
-                if graph_requirements(names):
-                    params.setdefault("wait_for_graph", graph_requirements(names))
+                if graph_requirements(names, solve_each_cycle):
+                    params.setdefault("wait_for_graph", graph_requirements(names, solve_each_cycle))
                 params.setdefault("wait_timeout", SOURCE_WAIT_TIMEOUT)
         is_source = name == "marker_source"
         recorder = name == "recorder"
@@ -221,7 +225,13 @@ def check_params_file(path: str | Path | None) -> None:
         raise LaunchError(problem)
 
 
-def graph_requirements(names: Sequence[str]) -> list[str]:
+def flow_consumers(names: Sequence[str], solve_each_cycle: bool = False) -> list[str]:
+    """The nodes of ``names`` a bag/file replay waits for: :data:`FLOW_NODES`, and the stroke solver
+    when it solves each cycle."""
+    return [n for n in names if n in FLOW_NODES or (solve_each_cycle and n == EACH_CYCLE_NODE)]
+
+
+def graph_requirements(names: Sequence[str], solve_each_cycle: bool = False) -> list[str]:
     """``"TOPIC NODE"`` for every subscription that must exist before a bag/file source streams.
 
     Each downstream node in ``names`` must have subscribed to its inputs, and the recorder (when
@@ -231,6 +241,8 @@ def graph_requirements(names: Sequence[str]) -> list[str]:
     req = [f"{t} {n}" for n in names for t in SUBSCRIBES.get(n, ())]
     if "recorder" in names:
         req += [f"{t} recorder" for n in names for t in PUBLISHES.get(n, ())]
+        if solve_each_cycle and EACH_CYCLE_NODE in names:
+            req.append("cycle_solutions recorder")
     return req
 
 

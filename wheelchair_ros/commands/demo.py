@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _foxglove.add_arguments(parser)
     parser.add_argument("--no-report", action="store_true",
                         help="do not write the HTML report of the recorded bag (default: BAG/report/index.html)")
+    parser.add_argument("--solve-each-cycle", action="store_true",
+                        help="the stroke solver also solves every cycle as it completes (cycle_solutions, recorded); "
+                             "the summary lists each cycle's model cost")
 
 
 def _deg(x: float) -> float:
@@ -67,12 +70,27 @@ def _ledger_table(sol) -> str:
     return "\n".join(lines)
 
 
+def _costs_table(bag_dir: Path) -> str:
+    from rclpy.serialization import deserialize_message
+
+    from wheelchair_msgs.msg import CycleSolution
+    from wheelchair_ros.bags.reading import iter_messages
+
+    lines = [f"{'cycle':>5}  {'muscle J':>9}  {'impact J':>9}  {'J/m':>8}  converged"]
+    for m in iter_messages(bag_dir, {"/wheelchair/cycle_solutions"}):
+        s = deserialize_message(m.data, CycleSolution)
+        lines.append(f"{s.cycle_index:5d}  {s.muscle_energy:9.4f}  {s.impact_loss:9.4f}  {s.cost_per_metre:8.4f}  "
+                     + ("yes" if s.converged else f"no: {s.message}"))
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     import io
     import threading
 
-    from wheelchair_ros.launch import EXIT_GAPS, Launcher, NodeSpec, default_params_file, graph_requirements
-    from wheelchair_ros.nodes.flow import END_TIMEOUT, FLOW_NODES
+    from wheelchair_ros.launch import (EXIT_GAPS, Launcher, NodeSpec, default_params_file, flow_consumers,
+                                       graph_requirements)
+    from wheelchair_ros.nodes.flow import END_TIMEOUT
     from wheelchair_ros.nodes import runtime, session
 
     from wheelchair_ros.errors import OptionError
@@ -89,7 +107,9 @@ def run(args: argparse.Namespace) -> int:
     logs = io.StringIO() if args.quiet else sys.stdout
     bridge = [s for s in [_foxglove.bridge_spec(args)] if s]
     nodes = Launcher([NodeSpec("recorder", {"output": str(bag_dir)}), NodeSpec("filter_projection"),
-                      NodeSpec("kinematics"), NodeSpec("stroke_solver"), *bridge], params, args.dds_discovery, out=logs)
+                      NodeSpec("kinematics"), NodeSpec("stroke_solver", {"solve_each_cycle": True, "replay": True}
+                                                       if args.solve_each_cycle else {}), *bridge],
+                     params, args.dds_discovery, out=logs)
     _, stop = runtime.init([sys.argv[0], "--dds-discovery", args.dds_discovery])
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -116,10 +136,11 @@ def run(args: argparse.Namespace) -> int:
         session.wait_for_subscribers(node, ex, session.pipeline_requirements(recorder=True, extra=extra), 60.0)
         session.spin_until(ex, lambda: False, session.MATCH_GRACE)
         print(f"[demo] pipeline ready after {time.monotonic() - t_start:.1f} s; replaying {args.bag}", file=sys.stderr)
-        graph = graph_requirements(["recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source"])
+        names = ["recorder", "filter_projection", "kinematics", "stroke_solver", "marker_source"]
+        graph = graph_requirements(names, args.solve_each_cycle)
         source = Launcher([NodeSpec("marker_source", {"source": f"bag:{args.bag}", "rate": args.rate,
                                                       "wait_for_subscribers": 2, "wait_for_graph": graph,
-                                                      "flow_consumers": list(FLOW_NODES)},
+                                                      "flow_consumers": flow_consumers(names, args.solve_each_cycle)},
                                     ends_launch=True, stop_timeout=10.0 + END_TIMEOUT)],
                           params, args.dds_discovery, out=logs)
         source.start()
@@ -183,6 +204,9 @@ def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]
     except BagReadError as exc:
         print(f"\nrecorded bag {bag_dir}: could not be read back ({exc})")
         return 1
+    if "/wheelchair/cycle_solutions" in counts:
+        print("\nmodel cost of each cycle, solved as it completed (cycle_solutions):")
+        print(_costs_table(bag_dir))
     print(f"\nrecorded bag: {bag_dir}")
     for t in sorted(counts):
         print(f"  {t:<40}{counts[t]:7d} messages")

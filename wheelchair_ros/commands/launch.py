@@ -54,6 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=finite_positive, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
+    parser.add_argument("--solve-each-cycle", action="store_true",
+                        help="the stroke solver solves every completed cycle in the background and publishes its "
+                             "cost on cycle_solutions (live it skips cycles when it falls behind, counted on "
+                             "/diagnostics; a bag/file replay solves every cycle and waits for the solutions)")
     parser.add_argument("--max-restarts", type=whole(0), default=3, metavar="N",
                         help="restarts of a node that dies (exit code 1 or a signal) before it is given up "
                              "(default: 3); a source given up ends the launch with exit code 1. A node's "
@@ -70,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     if args.loop:
         source_params["loop"] = True
     specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
-                           source_params, args.markers, args.calibration)
+                           source_params, args.markers, args.calibration, solve_each_cycle=args.solve_each_cycle)
     specs += filter(None, [_foxglove.bridge_spec(args)])
     for spec in specs:
         spec.max_restarts = args.max_restarts

@@ -6,7 +6,8 @@ moves the point of loss; ROS2_PIP.md section 3 measured RELIABLE + KEEP_ALL losi
 messages while ``publish()`` raised nothing). So every consumer reports how far it is and the
 source waits:
 
-* **Reports.** Each consumer (filter_projection, kinematics, the recorder) counts, per topic, the
+* **Reports.** Each consumer (filter_projection, kinematics, the recorder; the stroke solver when it
+  solves each cycle, :mod:`wheelchair_ros.nodes.cycle_costs`) counts, per topic, the
   messages it took in and published, with the capture stamps of the first and last
   (:class:`Progress`), and sends them every :data:`REPORT_EVERY` frames and at least every
   :data:`HEARTBEAT` seconds. Reports are cumulative per session; a restarted node starts a new one.
@@ -32,6 +33,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 TOPIC = "_flow/progress"
@@ -41,6 +43,7 @@ HEARTBEAT = 0.25         # [s] and at least this often in any case (its liveness
 STALL_TIMEOUT = 3.0      # [s] a consumer silent this long is not waited for until it reports again
 END_TIMEOUT = 10.0       # [s] hang guard of the end: no report changed for this long
 FLOW_NODES = ("recorder", "filter_projection", "kinematics")   # the consumers a replay waits for
+EACH_CYCLE_NODE = "stroke_solver"   # waited for too when it solves each cycle (solve_each_cycle)
 
 
 @dataclass
@@ -130,6 +133,7 @@ class FlowLedger:
         self.latest: dict[str, Report] = {}
         self.changed_at = time.monotonic()
         self.moved_at: dict[tuple[str, str], float] = {}   # (node, topic) -> when its tally last changed
+        self.offers: dict[str, deque] = {}      # topic -> (last stamp published, when first reported), oldest first
 
     # ------------------------------------------------------------------ input
     def sent(self, stamp_ns: int) -> None:
@@ -148,11 +152,32 @@ class FlowLedger:
                 self.moved_at[(report.node, topic)] = report.at
         if old is None or old.key != report.key:
             self.changed_at = report.at
+        for topic in report.published:
+            last = self._published_last(topic)
+            offers = self.offers.setdefault(topic, deque())
+            if not offers or last > offers[-1][0]:
+                offers.append((last, report.at))
+            taken = [r.received[topic].last_ns for r in self.latest.values() if topic in r.received]
+            while len(offers) > 1 and taken and offers[0][0] <= min(taken):
+                offers.popleft()           # every consumer has it: no one can be behind since then
 
     def stuck(self, node: str, topic: str, now: float) -> bool:
-        """``node`` has taken in nothing more of ``topic`` for ``stall_timeout`` s (killed, starved,
-        or a message of a sparse topic lost while it matched a restarted producer): not waited for."""
-        return now - self.moved_at.get((node, topic), now) >= self.stall_timeout
+        """``node`` has taken in nothing more of ``topic`` for ``stall_timeout`` s since it fell
+        behind (killed, starved, or a message of a sparse topic lost while it matched a restarted
+        producer): not waited for.
+
+        "Since it fell behind": since the first report of a message it lacks, if that is later than
+        its own last change. A consumer of a sparse topic (the stroke solver's ``cycles``, one a
+        second) is idle between messages, and idle is not stuck: each message gives it the full
+        ``stall_timeout`` (its solve) from the moment the message was reported."""
+        since = self.moved_at.get((node, topic), now)
+        r = self.latest.get(node)
+        t = r.received.get(topic) if r is not None else None
+        if t is not None:
+            behind = next((at for last, at in self.offers.get(topic, ()) if last > t.last_ns), None)
+            if behind is not None:
+                since = max(since, behind)
+        return now - since >= self.stall_timeout
 
     # ------------------------------------------------------------------ queries
     def _all(self):

@@ -12,6 +12,9 @@
   (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
+* ``cycle_solutions`` (CycleSolution), with ``solve_each_cycle``: every completed cycle solved in
+  the background, live (a queue of one, skips counted) or in a replay (``replay``: every cycle,
+  the source waits for the solutions); see :mod:`wheelchair_ros.nodes.cycle_costs`.
 * ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
   Every request goes message -> :class:`~wheelchair_ros.analysis.clinical.ClinicalParameters` ->
   the solver's degree form, the path ``analyze`` takes for stroke_parameters.yaml.
@@ -36,7 +39,7 @@ A successful answer names the configuration file it used.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
-``warm_up`` and ``qos.cycles.profile``/``.depth``.
+``warm_up``, ``solve_each_cycle``, ``replay`` and ``qos.cycles``/``qos.cycle_solutions`` (``.profile``/``.depth``).
 """
 
 from __future__ import annotations
@@ -343,6 +346,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_msgs.msg import CycleSummary, LedgerEntry, StrokePhase, StrokeSolution
     from wheelchair_msgs.srv import SolveLastCycle, SolveStroke
     from wheelchair_ros.nodes.convert import clinical_from_msg
+    from wheelchair_ros.nodes.cycle_costs import EachCycleSolver
     from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
     from wheelchair_ros.nodes.qos import declare_qos
 
@@ -407,8 +411,14 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             action = self.resolve_topic_name("search_motion_space")
             self.client_topics = (f"{action}/_action/feedback", f"{action}/_action/status")
             self.create_timer(0.25, self.watch_clients)
+            self.warmed = threading.Event()          # set when the warm-up solve is done (or skipped)
             if bool(p("warm_up", True).value):   # a daemon thread: Ctrl-C during a long first compile ends at once
                 threading.Thread(target=self.warm_up, name="stroke_warm_up", daemon=True).start()
+            else:
+                self.warmed.set()
+            self.each_cycle = (EachCycleSolver(self, replay=bool(p("replay", False).value), solve_cycle=self.solve_cycle,
+                                               unexpected=self.unexpected, ready=self.warmed, stop=stop)
+                               if bool(p("solve_each_cycle", False).value) else None)
 
         def warm_up(self) -> None:
             from wheelchair_ros.model.clinical import StrokeParameters
@@ -425,6 +435,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                        f"{1e3 * self.solve_seconds:.0f} ms")
             except Exception as exc:          # the node still answers; each request reports its own failure
                 self.get_logger().warning(f"warm-up solve failed: {exc}")
+            finally:
+                self.warmed.set()
 
         def in_thread(self, pool: ThreadPoolExecutor, fn, *args) -> Future:
             """Run ``fn`` on ``pool``; the returned rclpy Future completes on the executor's side.
@@ -490,6 +502,18 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
         def on_cycle(self, msg) -> None:
             self.last_cycle = msg
+            if self.each_cycle is not None:
+                self.each_cycle.take(msg)
+
+        def solve_cycle(self, cycle):
+            """solve_each_cycle: (result or None, message, configuration) of one CycleSummary."""
+            try:
+                result = solve(self.request_of(cycle.parameters))
+            except ValueError as exc:                  # RequestError, StrokeParameterError, ModelError
+                self.count("refused_cycle", f"cycle {cycle.cycle_index}: {exc}")
+                return None, f"cycle {cycle.cycle_index} not solved: {exc}", ""
+            used = result.systems.config.source
+            return result, result.message if result.success else f"no solution: {result.message}", used
 
         async def on_solve_last_cycle(self, request, response):
             cycle = self.last_cycle
@@ -589,6 +613,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             return out
 
         def destroy_node(self):
+            if self.each_cycle is not None:
+                self.each_cycle.close()
             self.action.destroy()
             self.solver_pool.shutdown(wait=False, cancel_futures=True)
             self.search_pool.shutdown(wait=False, cancel_futures=True)
