@@ -91,9 +91,9 @@ def test_bag_recover_shows_both_passes_on_a_terminal_only(tmp_path, monkeypatch)
 def test_analyze_shows_its_stages_on_a_terminal_only(tmp_path, monkeypatch):
     assert run(["synth", "--out", str(tmp_path / "s"), "--duration", "2"], monkeypatch, terminal=False)[0] == 0
     trial = str(tmp_path / "s" / "synthetic.c3d")
-    code, out, err = run(["analyze", trial, "--out", str(tmp_path / "a"), "--no-plots"], monkeypatch, terminal=True)
+    code, out, err = run(["analyze", trial, "--out", str(tmp_path / "a"), "--no-plots", "--cutoff", "6"], monkeypatch, terminal=True)
     assert code == 0 and "cycles" in out, err
     assert "analyze:" in err and "stage" in err and "reading" in err, err
-    code, out, err = run(["analyze", trial, "--out", str(tmp_path / "b"), "--no-plots"], monkeypatch, terminal=False)
+    code, out, err = run(["analyze", trial, "--out", str(tmp_path / "b"), "--no-plots", "--cutoff", "6"], monkeypatch, terminal=False)
     assert code == 0 and "cycles" in out, err
     assert no_bar(err) and "reading" in err, err                           # the stage lines stay, the bar does not

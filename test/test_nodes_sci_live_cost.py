@@ -78,7 +78,7 @@ def _read(bag, topic, cls):
 def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does(tmp_path):
     from wheelchair_msgs.msg import CycleSolution, CycleSummary
 
-    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "4", "--one-process",
+    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "8", "--one-process",
                             "--solve-each-cycle", "--record", str(tmp_path), timeout=150)
     assert rc == 0, text
     assert ("complete: every stage took in every frame (recorder, filter_projection, kinematics, stroke_solver)"

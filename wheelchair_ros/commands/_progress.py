@@ -27,7 +27,7 @@ class Stages:
     it without a bar); :meth:`say` prints a line in between; :meth:`close` ends the last stage."""
 
     def __init__(self, total: int, desc: str, *, quiet: bool = False) -> None:
-        self.bar = bar(total, desc, unit="stage", quiet=quiet)
+        self.bar = bar(total, desc, unit="stage", quiet=quiet, mininterval=0)   # few updates: draw each
         self.running = False
 
     def say(self, line: str) -> None:

@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
     traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
     bounds = args.boundaries or phase_boundaries(traj, args.phases, args.push_phases)
     print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
-    with bar(len(bounds) - 1, "inverse", unit="phase", quiet=args.json) as phases:
+    with bar(len(bounds) - 1, "inverse", unit="phase", quiet=args.json, mininterval=0) as phases:   # tens: draw each
         result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit,
                                progress=lambda done, total: phases.update(done - phases.n))
     if args.json:
