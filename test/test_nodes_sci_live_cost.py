@@ -3,7 +3,7 @@
 * Replay: the sample bag through the launched pipeline with ``--solve-each-cycle`` gives one
   ``cycle_solutions`` message per ``cycles`` message, and each equals ``solve_stroke`` of that
   cycle's parameters solved here, in the test process; the replay ends only once every solution
-  is recorded (the source waits for the stroke solver).
+  is out (the source waits for the stroke solver).
 * Live: cycles that arrive while the solver is busy are skipped, never queued up, and counted on
   /diagnostics: every cycle is either solved or counted as skipped.
 * The queue itself (no ROS) against a hand count, and the flow ledger's rule that an idle
@@ -16,7 +16,7 @@ import math
 import threading
 
 import pytest
-from nodes_io_fixtures import run_pipeline
+from nodes_io_fixtures import launch_pipeline
 from ros_helpers import ROOT, spin_until
 
 from wheelchair_ros.nodes.cycle_costs import CycleQueue
@@ -67,29 +67,44 @@ def _solve_here(parameters):
     return solve_stroke(clinical_from_msg(parameters).to_stroke_parameters(system=config), system_config=config)
 
 
-def _read(bag, topic, cls):
-    from rclpy.serialization import deserialize_message
+def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does(ros_context):
+    """The launched pipeline (one process, no recorder: the test takes both topics over DDS)."""
+    import time
 
-    from wheelchair_ros.bags.reading import iter_messages
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    return [deserialize_message(m.data, cls) for m in iter_messages(bag, {topic})]
-
-
-def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does(tmp_path):
     from wheelchair_msgs.msg import CycleSolution, CycleSummary
 
-    rc, text = run_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "8", "--one-process",
-                            "--solve-each-cycle", "--record", str(tmp_path), timeout=150)
+    node = Node("live_cost_replay_test", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    cycles, solutions = [], []
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(CycleSummary, CYCLES, cycles.append, qos)
+    node.create_subscription(CycleSolution, SOLUTIONS, solutions.append, qos)
+    out = launch_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "8", "--one-process",
+                          "--solve-each-cycle")
+    try:
+        deadline = time.monotonic() + 150.0
+        while out.proc.poll() is None and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        rc = out.wait(10.0)
+        spin_until(ex, lambda: len(solutions) >= len(cycles) >= 20, 5.0)   # what DDS still carries
+    finally:
+        out.stop()
+        ex.remove_node(node)
+        node.destroy_node()
+    text = out.text
     assert rc == 0, text
-    assert ("complete: every stage took in every frame (recorder, filter_projection, kinematics, stroke_solver)"
-            in text), text
-    (bag,) = tmp_path.iterdir()
-    cycles, solutions = _read(bag, CYCLES, CycleSummary), _read(bag, SOLUTIONS, CycleSolution)
-    assert len(cycles) == 20                                            # the golden count of the sample trial
+    # the source waited for the stroke solver: it ended only once every cycle's solution was out
+    assert "complete: every stage took in every frame (filter_projection, kinematics, stroke_solver)" in text, text
+    assert len(cycles) == 20, text                                      # the golden count of the sample trial
     assert [s.cycle_index for s in solutions] == [c.cycle_index for c in cycles]
     assert [s.header.stamp for s in solutions] == [c.header.stamp for c in cycles]
     assert sum(s.skipped_before for s in solutions) == 0               # a replay never skips
-    solved = 0
+    solved, worst = 0, 0.0
     for c, s in zip(cycles, solutions):
         assert s.parameters == c.parameters
         ref = _solve_here(c.parameters)
@@ -107,9 +122,11 @@ def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does(tmp_pa
         assert abs(s.braking_energy + sum(d for d in muscle if d < 0)) <= 1e-9
         assert abs(s.cost_per_metre - led.cost_per_metre) <= 1e-9 and abs(s.distance - led.distance) <= 1e-12
         assert s.configuration.endswith("athlete_piston.yaml"), s.configuration
+        worst = max(worst, abs(s.muscle_energy - led.muscle_energy), abs(s.impact_loss - led.impact_loss))
     assert solved >= 1, "no cycle of the sample trial was solved"
-    print(f"{solved} of {len(cycles)} cycles solved; e.g. cycle {solutions[0].cycle_index}: "
-          f"{solutions[0].muscle_energy:.4f} J, {solutions[0].cost_per_metre:.4f} J/m")
+    print(f"{solved} of {len(cycles)} cycles solved, largest difference to solve_stroke here {worst:.1e} J; "
+          f"e.g. cycle {solutions[0].cycle_index}: {solutions[0].muscle_energy:.4f} J, "
+          f"{solutions[0].cost_per_metre:.4f} J/m")
 
 
 def _thesis_parameters():
