@@ -10,7 +10,7 @@ with --one-process. A node that stops with a configuration or input error (exit 
 file or bag that cannot be read, a bad parameter) is not restarted, since retrying cannot help,
 and its one error line is shown once. When the source ends for good (that error, or its restarts
 used up: a capture system that cannot be reached) the whole pipeline is shut down within seconds. A bag or file replay never leads its slowest consumer (recorder, filter_projection,
-kinematics) by more than a window of frames, so nothing is lost however busy the machine; without
+kinematics; the stroke solver too with --solve-each-cycle) by more than a window of frames, so nothing is lost however busy the machine; without
 --loop it ends when every stage has taken in the last frame. Ctrl-C ends the stream the same way
 (a second Ctrl-C stops at once). DDS discovery stays on this machine unless
 `wheelchair-ros --dds-discovery subnet launch ...` is given.

@@ -130,7 +130,6 @@ class EachCycleSolver:
         if not self.ready.is_set():
             return
         self._flow_timer.cancel()
-        self.node.destroy_timer(self._flow_timer)
         self.flow = ProgressReporter(self.node, self.node.get_name(), inputs=[INPUT])
         self.flow.progress.published[self.out_topic] = Tally()   # both keys exist before the worker counts
 
