@@ -36,10 +36,8 @@ class Stages:
         else:
             self.bar.write(line, file=sys.stderr)
 
-    def start(self, line: str, more: int = 0) -> None:
-        """The next stage, with ``line``; ``more`` stages found necessary on the way join the total."""
-        if more:
-            self.bar.total += more
+    def start(self, line: str) -> None:
+        """The next stage, with ``line``."""
         if self.running:
             self.bar.update(1)
         self.running = True
