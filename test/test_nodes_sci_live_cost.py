@@ -191,3 +191,19 @@ def test_live_solver_skips_cycles_it_cannot_keep_up_with_and_counts_them():
         ex.shutdown()
         node.destroy_node()
         rclpy.shutdown()
+
+
+def test_launcher_makes_the_solver_a_replay_consumer_only_for_a_replay(tmp_path):
+    from wheelchair_ros.launch import pipeline_specs
+
+    replay = {s.name: s.params for s in pipeline_specs(f"bag:{ROOT}/bags/sample_trial.mcap", str(tmp_path),
+                                                       solve_each_cycle=True)}
+    assert replay["stroke_solver"] == {"solve_each_cycle": True, "replay": True}
+    assert replay["marker_source"]["flow_consumers"] == ["recorder", "filter_projection", "kinematics",
+                                                         "stroke_solver"]
+    assert "cycle_solutions recorder" in replay["marker_source"]["wait_for_graph"]
+    live = {s.name: s.params for s in pipeline_specs("qtm:127.0.0.1", solve_each_cycle=True)}
+    assert live["stroke_solver"] == {"solve_each_cycle": True, "replay": False}
+    assert "flow_consumers" not in live["marker_source"]                # a live source waits for no one
+    plain = {s.name: s.params for s in pipeline_specs(f"bag:{ROOT}/bags/sample_trial.mcap")}
+    assert plain["stroke_solver"] == {} and "stroke_solver" not in plain["marker_source"]["flow_consumers"]
