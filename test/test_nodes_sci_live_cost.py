@@ -153,8 +153,10 @@ def test_live_solver_skips_cycles_it_cannot_keep_up_with_and_counts_them():
     from wheelchair_msgs.msg import CycleSolution, CycleSummary
     from wheelchair_ros.nodes import stroke_solver
 
-    # the node builds in the default context; this test's own context carries the test's side
-    rclpy.init()
+    # make_node builds in the default context (as run_nodes does); shut down here only if started here
+    own = not rclpy.ok()
+    if own:
+        rclpy.init()
     stop = threading.Event()
     solver = stroke_solver.make_node(stop, [Parameter("solve_each_cycle", value=True),
                                             Parameter("warm_up", value=False)])
@@ -190,7 +192,8 @@ def test_live_solver_skips_cycles_it_cannot_keep_up_with_and_counts_them():
         solver.destroy_node()
         ex.shutdown()
         node.destroy_node()
-        rclpy.shutdown()
+        if own:
+            rclpy.shutdown()
 
 
 def test_launcher_makes_the_solver_a_replay_consumer_only_for_a_replay(tmp_path):
