@@ -16,7 +16,6 @@ import math
 import threading
 
 import pytest
-from nodes_io_fixtures import launch_pipeline
 from ros_helpers import ROOT, spin_until
 
 from wheelchair_ros.nodes.cycle_costs import CycleQueue
@@ -67,40 +66,57 @@ def _solve_here(parameters):
     return solve_stroke(clinical_from_msg(parameters).to_stroke_parameters(system=config), system_config=config)
 
 
-def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does(ros_context):
-    """The launched pipeline (one process, no recorder: the test takes both topics over DDS)."""
+def test_replay_of_the_sample_bag_solves_every_cycle_as_solve_stroke_does():
+    """The launcher's replay pipeline (its node specs, config/pipeline.yaml) built in this process
+    as ``launch pipeline --one-process --solve-each-cycle`` builds it, without the recorder: the
+    test takes both topics itself."""
+    import importlib
     import time
 
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from wheelchair_msgs.msg import CycleSolution, CycleSummary
+    from wheelchair_ros.launch import pipeline_specs
+    from wheelchair_ros.nodes.runtime import StopEvent
 
-    node = Node("live_cost_replay_test", context=ros_context)
-    ex = SingleThreadedExecutor(context=ros_context)
-    ex.add_node(node)
-    cycles, solutions = [], []
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(CycleSummary, CYCLES, cycles.append, qos)
-    node.create_subscription(CycleSolution, SOLUTIONS, solutions.append, qos)
-    out = launch_pipeline("--source", f"bag:{ROOT}/bags/sample_trial.mcap", "--rate", "8", "--one-process",
-                          "--solve-each-cycle")
+    specs = pipeline_specs(f"bag:{ROOT}/bags/sample_trial.mcap", source_params={"rate": 8.0}, solve_each_cycle=True)
+    assert [s.name for s in specs] == ["filter_projection", "kinematics", "stroke_solver", "marker_source"]
+    rclpy.init(args=["--ros-args", "--params-file", str(ROOT / "config" / "pipeline.yaml")])
+    stop = StopEvent()
+    ex = SingleThreadedExecutor()
+    nodes = []
     try:
+        node = Node("live_cost_replay_test", namespace="/wheelchair")
+        cycles, solutions = [], []
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(CycleSummary, CYCLES, cycles.append, qos)
+        node.create_subscription(CycleSolution, SOLUTIONS, solutions.append, qos)
+        ex.add_node(node)
+        for spec in specs:         # the capture subscribes first: the source streams once the graph is in place
+            nodes.append(importlib.import_module(spec.module).make_node(
+                stop, [Parameter(k, value=v) for k, v in spec.params.items()]))
+            ex.add_node(nodes[-1])
         deadline = time.monotonic() + 150.0
-        while out.proc.poll() is None and time.monotonic() < deadline:
+        while not stop.is_set() and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-        rc = out.wait(10.0)
+        assert stop.is_set(), "the replay did not end within 150 s"
         spin_until(ex, lambda: len(solutions) >= len(cycles) >= 20, 5.0)   # what DDS still carries
+        source = nodes[-1]
+        # the source waited for the stroke solver: it ended only once every cycle's solution was out
+        assert source.gate.ledger.consumers == ("filter_projection", "kinematics", "stroke_solver")
+        assert stop.exit_code == 0 and not source.missing and not source.idle, (stop.reason, source.missing)
     finally:
-        out.stop()
-        ex.remove_node(node)
-        node.destroy_node()
-    text = out.text
-    assert rc == 0, text
-    # the source waited for the stroke solver: it ended only once every cycle's solution was out
-    assert "complete: every stage took in every frame (filter_projection, kinematics, stroke_solver)" in text, text
-    assert len(cycles) == 20, text                                      # the golden count of the sample trial
+        stop.set()
+        for n in nodes:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.shutdown()
+    assert len(cycles) == 20                                            # the golden count of the sample trial
     assert [s.cycle_index for s in solutions] == [c.cycle_index for c in cycles]
     assert [s.header.stamp for s in solutions] == [c.header.stamp for c in cycles]
     assert sum(s.skipped_before for s in solutions) == 0               # a replay never skips
