@@ -1,0 +1,66 @@
+"""What a solved stroke looks like (thesis 9.4, Table 9.3 and its discussion): the maximal shoulder
+extension, the minimal elbow angle, the peak wrist height and the wrist path over the pushrim.
+
+The thesis calls "shoulder extension" the upper arm's horizon angle (9.4: "the maximum upper arm
+horizon angle (shoulder extension)"), so ``max_shoulder_extension`` is the largest th_up over the
+cycle, in the planar frame of the stroke solver (e_y up, e_x along the horizon reference, which
+points backwards; the shoulder at the origin).  The elbow angle is pi - (th_up - th_fore)
+(docs/modelling-choices.md#joint-angle-form); ``min_elbow_angle`` is its smallest value over the
+cycle.  The wrist lies at L_up u(th_up) + L_fore u(th_fore); the hub at D u(th_hub)
+(docs/modelling-choices.md#push-chain).
+
+Each phase is sampled per arc (cubic Hermite interpolation of the integrated flow,
+:meth:`wheelchair_ros.model.integrate.Flow.sample`) at :data:`SAMPLES_PER_ARC` points including the
+arc's ends, so the phase boundaries (where the extremes of Table 9.3 usually lie) are exact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wheelchair_ros.model.stroke import PHASES, StrokeResult
+
+SAMPLES_PER_ARC = 41
+"""Points per integrated arc (ends included): the extremes between two samples of a smooth arc
+differ from the sampled ones by O(h^2); with about 40 samples per arc that is below 1e-3 deg."""
+
+
+@dataclass(frozen=True)
+class StrokeCharacteristics:
+    """Table 9.3's shape figures of one stroke (radians, metres, planar frame, shoulder at origin)."""
+
+    max_shoulder_extension: float
+    min_elbow_angle: float
+    peak_wrist_height: float
+    wrist_path: np.ndarray = field(repr=False)        # (N, 2): the cycle from contact (Push, Release 1, Release 2)
+    wrist_path_hub: np.ndarray = field(repr=False)    # (2,): the hub
+    pushrim_radius: float = 0.0
+
+
+def arm_angles(result: StrokeResult) -> np.ndarray:
+    """(N, 2) horizon angles (th_up, th_fore) over the cycle: Push, Release 1, Release 2 in order."""
+    parts = []
+    for name in PHASES:
+        for arc in result.phases[name].arcs:
+            t = np.linspace(arc.t0, arc.t1, SAMPLES_PER_ARC) if arc.t1 > arc.t0 else np.array([arc.t0])
+            parts.append(arc.flow.sample(t)[:, :2])
+    return np.concatenate(parts)
+
+
+def stroke_characteristics(result: StrokeResult) -> StrokeCharacteristics:
+    """The characteristics of a solved stroke (raises ValueError for a failed one)."""
+    if not result.success:
+        raise ValueError(f"stroke_characteristics needs a solved stroke: {result.message}")
+    q = arm_angles(result)
+    segments = result.systems.arm.config.segments
+    l_up, l_fore = segments[0].length, segments[1].length
+    wrist = np.column_stack([l_up * np.cos(q[:, 0]) + l_fore * np.cos(q[:, 1]),
+                             l_up * np.sin(q[:, 0]) + l_fore * np.sin(q[:, 1])])
+    elbow = math.pi - (q[:, 0] - q[:, 1])
+    bc = result.boundaries
+    hub = np.array([bc.hub_distance * math.cos(bc.hub_angle), bc.hub_distance * math.sin(bc.hub_angle)])
+    return StrokeCharacteristics(float(q[:, 0].max()), float(elbow.min()), float(wrist[:, 1].max()), wrist, hub,
+                                 float(result.systems.config.wheel.pushrim_radius))

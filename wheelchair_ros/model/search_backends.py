@@ -1,0 +1,196 @@
+"""Where a search's chunks run (docs/search.md#backends): in this process, on a local process pool
+(the default), or on Dask distributed.
+
+* ``serial``: chunk after chunk here; ``cancel`` is polled before every point.
+* ``pool``: :class:`concurrent.futures.ProcessPoolExecutor` on a ``forkserver`` context (``spawn``
+  where there is none), ``workers`` processes (default the CPU count).  Cancel: a flag file the
+  workers look for before every point.  A broken pool (a worker killed) is reported in the
+  result's message; the finished chunks are in the cache, so a rerun resumes.
+* ``dask``: ``scheduler="tcp://HOST:PORT"`` connects to a running scheduler (checked first with a
+  plain TCP connection, so a closed port fails at once naming the address); otherwise a
+  LocalCluster of ``workers`` single-threaded worker processes bound to 127.0.0.1, without a
+  dashboard unless asked (then on a free 127.0.0.1 port).  Cancel: a ``distributed.Event``
+  every worker checks before every point.  A lost worker's chunks are recomputed by the scheduler
+  (the tasks are pure); each chunk's result is taken once, by chunk number.
+
+Every backend returns the same outcomes, because a chunk is computed from the space alone.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import tempfile
+import uuid
+from dataclasses import dataclass
+from typing import Any, Callable
+from urllib.parse import urlparse
+
+BACKENDS = ("serial", "pool", "dask")
+
+
+@dataclass(frozen=True)
+class Run:
+    """How a backend's run ended: ``cancelled`` on request; ``note`` says why points are missing
+    otherwise (e.g. a broken pool)."""
+
+    cancelled: bool
+    note: str = ""
+
+
+class FileFlag:
+    """A cancel flag any local process can see: set = the file exists."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def __call__(self) -> bool:
+        return os.path.exists(self.path)
+
+    def set(self) -> None:
+        with open(self.path, "w", encoding="utf-8") as f:
+            f.write("cancel\n")
+
+
+class DaskFlag:
+    """A cancel flag on the Dask scheduler (a ``distributed.Event``), checked from a worker's task."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __call__(self) -> bool:
+        from distributed import Event
+
+        return Event(self.name).is_set()
+
+
+def chunk_task(space, chunk, flag) -> Any:
+    """What a worker runs: one chunk (module-level, so that it pickles by reference)."""
+    from wheelchair_ros.model.search import solve_chunk
+
+    return solve_chunk(space, chunk, flag)
+
+
+def run_chunks(space, chunks, *, backend: str, workers: int | None, scheduler: str | None,
+               record: Callable, finished: Callable, cancel: Callable[[], bool] | None,
+               dashboard: bool = False) -> Run:
+    """Solve ``chunks``; ``record(outcome)`` for each point, then ``finished(chunk_result)``."""
+    if not chunks:
+        return Run(False)
+    if backend == "serial":
+        return _serial(space, chunks, record, finished, cancel)
+    if backend == "pool":
+        return _pool(space, chunks, workers, record, finished, cancel)
+    return _dask(space, chunks, workers, scheduler, record, finished, cancel, dashboard)
+
+
+def _serial(space, chunks, record, finished, cancel) -> Run:
+    from wheelchair_ros.model.search import solve_chunk
+
+    for chunk in chunks:
+        result = solve_chunk(space, chunk, cancel, lambda o, r: record(o))
+        finished(result)
+        if not result.complete:
+            return Run(True)
+    return Run(False)
+
+
+def _take(result, record, finished) -> None:
+    for o in result.outcomes:
+        record(o)
+    finished(result)
+
+
+def _pool(space, chunks, workers, record, finished, cancel) -> Run:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if ctx.get_start_method() == "forkserver":
+        ctx.set_forkserver_preload(["wheelchair_ros.model.search"])
+    n = min(int(workers or os.cpu_count() or 1), len(chunks))
+    with tempfile.TemporaryDirectory(prefix="wheelchair_search_") as tmp:
+        flag = FileFlag(os.path.join(tmp, "cancel"))
+        cancelled = False
+        with ProcessPoolExecutor(n, mp_context=ctx) as pool:
+            pending = {pool.submit(chunk_task, space, c, flag) for c in chunks}
+            try:
+                while pending:
+                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        result = f.result()
+                        _take(result, record, finished)
+                        cancelled |= not result.complete
+                    if not cancelled and cancel is not None and cancel():
+                        flag.set()
+                        cancelled = True
+            except BrokenProcessPool as exc:
+                for f in pending:
+                    f.cancel()
+                return Run(False, f"the process pool broke ({exc}); the finished chunks are kept (in the cache when "
+                                  f"one is used: run the search again with the same cache to resume)")
+        return Run(cancelled)
+
+
+def check_scheduler(address: str, timeout: float = 3.0) -> None:
+    """Refuse an address that is not tcp://HOST:PORT or where nothing listens (SearchError)."""
+    from wheelchair_ros.model.search import SearchError
+
+    url = urlparse(address)
+    if url.scheme != "tcp" or not url.hostname or url.port is None:
+        raise SearchError(f"scheduler = {address!r}: give tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)")
+    try:
+        socket.create_connection((url.hostname, url.port), timeout=timeout).close()
+    except OSError as exc:
+        raise SearchError(f"scheduler = {address!r}: no Dask scheduler reachable there "
+                          f"({exc.strerror or exc}); start one with `dask scheduler --host {url.hostname} "
+                          f"--port {url.port}` or leave out --scheduler") from None
+
+
+def local_cluster(workers: int | None, *, dashboard: bool = False):
+    """A LocalCluster of single-threaded worker processes, everything on 127.0.0.1."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1, processes=True,
+                        host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
+                        silence_logs=40)
+
+
+def _dask(space, chunks, workers, scheduler, record, finished, cancel, dashboard) -> Run:
+    from distributed import Client, Event, TimeoutError as DaskTimeout, wait
+
+    cluster = None
+    if scheduler is not None:
+        client = Client(scheduler, timeout="20s")
+    else:
+        cluster = local_cluster(workers, dashboard=dashboard)
+        client = Client(cluster)
+    try:
+        name = f"wheelchair-search-cancel-{uuid.uuid4().hex}"
+        event = Event(name, client=client)
+        flag = DaskFlag(name)
+        futures = [client.submit(chunk_task, space, c, flag, pure=False, key=f"chunk-{c.number}-{name}")
+                   for c in chunks]
+        pending, taken, cancelled = set(futures), set(), False
+        while pending:
+            try:
+                done = wait(list(pending), timeout=0.2, return_when="FIRST_COMPLETED").done
+            except DaskTimeout:
+                done = set()
+            for f in done:
+                pending.discard(f)
+                result = f.result()
+                if result.number not in taken:
+                    taken.add(result.number)
+                    _take(result, record, finished)
+                    cancelled |= not result.complete
+            if not cancelled and cancel is not None and cancel():
+                event.set()
+                cancelled = True
+        return Run(cancelled)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
