@@ -101,15 +101,30 @@ def _take(result, record, finished) -> None:
     finished(result)
 
 
-def _pool(space, chunks, workers, record, finished, cancel) -> Run:
+PRELOAD = ["wheelchair_ros.model.search", "wheelchair_ros.model.characteristics", "distributed"]
+"""What the fork server imports once, so that every worker process forked from it starts warm
+(the model's compiled kernels take seconds to import)."""
+
+
+def worker_context():
+    """The multiprocessing context for worker processes: a fork server started with :data:`PRELOAD`
+    (``spawn`` where there is no fork server)."""
     import multiprocessing
+    import multiprocessing.forkserver
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    multiprocessing.forkserver.ensure_running()     # started now, with our preload (Dask would set its own)
+    return ctx
+
+
+def _pool(space, chunks, workers, record, finished, cancel) -> Run:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    if ctx.get_start_method() == "forkserver":
-        ctx.set_forkserver_preload(["wheelchair_ros.model.search"])
+    ctx = worker_context()
     n = min(int(workers or os.cpu_count() or 1), len(chunks))
     with tempfile.TemporaryDirectory(prefix="wheelchair_search_") as tmp:
         flag = FileFlag(os.path.join(tmp, "cancel"))
@@ -151,11 +166,14 @@ def check_scheduler(address: str, timeout: float = 3.0) -> None:
 
 def local_cluster(workers: int | None, *, dashboard: bool = False):
     """A LocalCluster of single-threaded worker processes, everything on 127.0.0.1."""
+    import dask
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1, processes=True,
-                        host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
-                        silence_logs=40)
+    method = worker_context().get_start_method()
+    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+        return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
+                            silence_logs=40)
 
 
 def _dask(space, chunks, workers, scheduler, record, finished, cancel, dashboard) -> Run:
