@@ -6,9 +6,9 @@
   reason (the offending parameter and value).
 * ``search_motion_space`` (SearchMotionSpace action): the Cartesian grid of the requested axes
   (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
-  are unevenly spaced). Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit)
-  run through :func:`wheelchair_ros.model.search.grid_search`; other clinical parameters are
-  solved point by point, each warm-started from the previous solution. Feedback after every point
+  are unevenly spaced), solved by the search engine (:func:`wheelchair_ros.model.search.run_search`,
+  serial here: one chunk per value of the axes that rebuild the systems, serpentine continuation
+  inside it, docs/search.md). Feedback after every point
   (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
@@ -48,7 +48,7 @@ import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +59,6 @@ DEFAULT_NAMESPACE = "/wheelchair"
 NODE_NAME = "stroke_solver"
 PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
 OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
-_SYSTEM_AXES = {"hub_distance", "hub_angle", "elbow_limit"}   # axes that change the solver's systems
 MAX_NAME_CHARS = 128
 """Longest request string that names something (config_name, lock_rule, limit_policy, objective, an axis)."""
 MAX_CONFIG_YAML_BYTES = 64 * 1024
@@ -215,26 +214,22 @@ class SearchResult:
         return int(np.nanargmin(np.where(ok, self.objective, np.nan))) if ok.any() else -1
 
 
-TABLE_AXES = ("release1_time", "upper_arm_end_angle", "elbow_limit")   # the axes of Table 9.2 (model.search)
-_CELL_OBJECTIVE = {"cost_per_metre": "cost_J_per_m", "muscle_energy": "muscle_energy_J", "impact_loss": "impact_loss_J"}
-
-
 def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
                make_request: Callable[[ClinicalParameters], Request],
                progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
-    """Solve every grid point (row-major over ``axes``, each axis in the order given); ``axes``
-    come from :func:`grid_axes`, which bounds the grid's size.
+    """Solve every grid point (row-major over ``axes``, each axis in the order given) through the
+    search engine (:func:`wheelchair_ros.model.search.run_search`, serial inside the node: chunks
+    per value of the axes that rebuild the systems, serpentine continuation inside a chunk);
+    ``axes`` come from :func:`grid_axes`, which bounds the grid's size."""
+    from wheelchair_ros.model.search import Axis as SearchAxis, Objective, make_space, run_search as engine
 
-    Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit) go to
-    :func:`wheelchair_ros.model.search.grid_search` (serpentine continuation from neighbouring
-    cells); any other clinical parameter is searched point by point, each solve starting from
-    the previous solution.
-    """
     if objective not in OBJECTIVES:
         raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
-    grid = np.meshgrid(*(a.values for a in axes), indexing="ij")      # axes from grid_axes: bounded
-    points = np.stack([g.ravel() for g in grid], axis=1).astype(float)
+    req = make_request(base)
+    space = make_space(req.parameters, [SearchAxis(a.name, tuple(float(v) for v in a.values)) for a in axes],
+                       system_config=req.config, max_points=math.prod(len(a.values) for a in axes))
+    points = space.points()
     n = len(points)
     res = SearchResult([a.name for a in axes], points, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool),
                        [""] * n)
@@ -247,88 +242,20 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
             res.timed_out = True
         return res.cancelled or res.timed_out
 
-    if {a.name for a in axes} <= set(TABLE_AXES):
-        _table_search(base, axes, objective, make_request, progress, stop_now, res)
-    else:
-        _point_search(base, axes, objective, make_request, progress, stop_now, res)
-    return res
+    def report(p) -> None:
+        res.done = p.done
+        progress(p.done, n, p.best_objective, points[p.best_index].tolist() if p.best_index >= 0 else [])
 
-
-def _record(res: SearchResult, i: int, objective: float, impact: float, reason: str) -> None:
-    if reason:
-        res.reasons[i] = reason
-    else:
-        res.solved[i] = True
-        res.objective[i], res.impact_loss[i] = objective, impact
-
-
-def _report(res: SearchResult, progress) -> None:
-    b = res.best_index
-    progress(res.done, len(res.points), float(res.objective[b]) if b >= 0 else math.nan,
-             res.points[b].tolist() if b >= 0 else [])
-
-
-def _table_search(clinical, axes, objective, make_request, progress, stop_now, res) -> None:
-    from wheelchair_ros.model.search import grid_search
-
-    values = {a.name: a.values for a in axes}
-    req = make_request(clinical)
-    base = req.parameters
-    per_axis = {"release1_time": values.get("release1_time", np.array([base.release1_time_s])),
-                "upper_arm_end_angle": np.degrees(values["upper_arm_end_angle"]) if "upper_arm_end_angle" in values
-                else np.array([base.upper_arm_end_deg]),
-                "elbow_limit": np.degrees(values["elbow_limit"]) if "elbow_limit" in values
-                else np.array([base.elbow_limit_deg])}
-    index = {}
-    for i, p in enumerate(res.points):
-        named = dict(zip(res.axis_names, p))
-        key = (named.get("release1_time", base.release1_time_s),
-               math.degrees(named["upper_arm_end_angle"]) if "upper_arm_end_angle" in named else base.upper_arm_end_deg,
-               math.degrees(named["elbow_limit"]) if "elbow_limit" in named else base.elbow_limit_deg)
-        index[tuple(round(k, 9) for k in key)] = i
-
-    def cell_index(cell) -> int:
-        return index[tuple(round(k, 9) for k in (cell.release1_time_s, cell.upper_arm_end_deg, cell.elbow_limit_deg))]
-
-    def on_cell(done: int, total: int, cell) -> None:
-        _record(res, cell_index(cell), getattr(cell, _CELL_OBJECTIVE[objective]), cell.impact_loss_J,
-                "" if cell.success else cell.message or "did not converge")
-        res.done = done
-        _report(res, progress)
-
-    grid = grid_search(base, per_axis["release1_time"], per_axis["upper_arm_end_angle"], per_axis["elbow_limit"],
-                       progress=on_cell, cancel=stop_now, system_config=req.config)
-    for cell in grid.cells:
-        i = cell_index(cell)
-        if not res.solved[i] and not res.reasons[i]:
-            res.reasons[i] = cell.message
-
-
-def _point_search(base, axes, objective, make_request, progress, stop_now, res) -> None:
-    from wheelchair_ros.model.stroke import build_systems
-
-    reuse = not (_SYSTEM_AXES & {a.name for a in axes})
-    systems = guess = None
-    for i, p in enumerate(res.points):
-        if stop_now():
-            break
-        try:
-            req = make_request(replace(base, **{a.name: float(v) for a, v in zip(axes, p)}))
-            if reuse and systems is None:
-                systems = build_systems(req.parameters, req.config)
-            r = solve(req, guess=guess, systems=systems if reuse else None)
-        except ValueError as exc:
-            _record(res, i, math.nan, math.nan, str(exc))
+    out = engine(space, objective=Objective(objective), backend="serial", progress=report, cancel=stop_now)
+    for o in out.outcomes:
+        if o.kind == "solved":
+            res.solved[o.index] = True
+            res.objective[o.index], res.impact_loss[o.index] = o.objective, o.impact_loss_J
+        elif o.kind == "cancelled":
+            res.reasons[o.index] = "not reached (time limit)" if res.timed_out else "cancelled before this point"
         else:
-            if r.success and r.ledger is not None:
-                _record(res, i, getattr(r.ledger, objective), r.ledger.impact_loss, "")
-                guess = r
-            else:
-                _record(res, i, math.nan, math.nan, r.message or "did not converge")
-        res.done = i + 1
-        _report(res, progress)
-    for i in range(res.done, len(res.points)):
-        res.reasons[i] = "cancelled before this point" if res.cancelled else "not reached (time limit)"
+            res.reasons[o.index] = o.message or "did not converge"
+    return res
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
