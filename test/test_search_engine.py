@@ -136,11 +136,13 @@ def test_sobol_points_start_from_the_nearest_solved_point_of_their_chunk(params)
                        sample="sobol:16", seed=3, chunk_points=8, max_points=16)
     expected = qmc.scale(qmc.Sobol(2, scramble=True, seed=3).random_base2(4), lo, hi)
     assert np.array_equal(space.points(), expected)
+    assert np.array_equal(space.rows([9, 10, 12]), expected[[9, 10, 12]])   # a chunk's part, fast-forwarded
     assert [c.indices for c in space.chunks()] == [tuple(range(8)), tuple(range(8, 16))]
     result = run_search(space, backend="serial", objective=Objective("weighted", (1.0, 10.0)))
     assert result.success, result.message
     unit = (expected - np.array(lo)) / (np.array(hi) - np.array(lo))
     for o in result.outcomes:
+        assert [o.values[n] for n in space.names] == expected[o.index].tolist()
         earlier = [p.index for p in result.outcomes if p.chunk == o.chunk and p.order < o.order]
         if not earlier:
             assert o.guess_from == -1

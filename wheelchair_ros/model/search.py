@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable, Mapping, Sequence
 
@@ -160,27 +161,39 @@ class SearchSpace:
         return s[1] if s else math.prod(len(a.values) for a in self.axes)
 
     def points(self) -> np.ndarray:
-        """(size, n_axes) SI values in index order."""
+        """(size, n_axes) SI values in index order (the whole space: use :meth:`rows` for a part)."""
+        return self.rows(range(self.size()))
+
+    def rows(self, indices: Sequence[int]) -> np.ndarray:
+        """(len(indices), n_axes) SI values of some points, without building the whole space (a
+        grid point from its multi-index; Sobol rows by fast-forwarding the seeded sequence to the
+        first index; a Latin hypercube is drawn whole, it has no parts)."""
+        indices = np.asarray(list(indices), dtype=np.int64)
         s = self.sampled()
         if s is None:
-            grids = np.meshgrid(*(np.asarray(a.values, float) for a in self.axes), indexing="ij")
-            return np.stack([g.ravel() for g in grids], axis=1)
-        return _scaled(self._unit_sample(), self.axes)
-
-    def _unit_sample(self) -> np.ndarray:
+            shape = tuple(len(a.values) for a in self.axes)
+            at = np.unravel_index(indices, shape) if len(indices) else [np.zeros(0, np.int64)] * len(shape)
+            return np.column_stack([np.asarray(a.values, float)[k] for a, k in zip(self.axes, at)]).reshape(
+                len(indices), len(self.axes))
         from scipy.stats import qmc
 
-        kind, n = self.sampled()
+        kind, n = s
         d = len(self.axes)
-        if kind == "lhs":
-            return qmc.LatinHypercube(d, seed=self.seed).random(n)
-        sobol = qmc.Sobol(d, scramble=True, seed=self.seed)
-        m = math.ceil(math.log2(max(n, 1)))
-        return sobol.random_base2(m)[:n]          # a power-of-two run keeps the balance; take the first n
+        if kind == "lhs" or not len(indices):
+            unit = qmc.LatinHypercube(d, seed=self.seed).random(n)[indices] if len(indices) else np.zeros((0, d))
+        else:
+            lo, hi = int(indices.min()), int(indices.max()) + 1
+            sobol = qmc.Sobol(d, scramble=True, seed=self.seed)
+            if lo:
+                sobol.fast_forward(lo)
+            with warnings.catch_warnings():      # a part of the sequence is not a power of two long: that is intended
+                warnings.simplefilter("ignore", UserWarning)
+                unit = sobol.random(hi - lo)[indices - lo]
+        return _scaled(unit, self.axes)
 
-    def values_at(self, index: int, points: np.ndarray | None = None) -> dict[str, float]:
-        row = (self.points() if points is None else points)[index]
-        return {name: float(v) for name, v in zip(self.names, row)}
+    def values_at(self, index: int) -> dict[str, float]:
+        """The axes' SI values at one point."""
+        return {name: float(v) for name, v in zip(self.names, self.rows([index])[0])}
 
     def chunks(self) -> list[Chunk]:
         """The chunks (fixed by the axes and, for samples, ``chunk_points``)."""
@@ -429,14 +442,15 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
                 on_point: Callable[[PointOutcome, StrokeResult | None], None] | None = None) -> ChunkResult:
     """Solve a chunk's points in order, each from its first guess (module docstring); ``should_stop``
     is polled before every point (cooperative cancel); ``on_point(outcome, stroke)`` after each."""
-    points = space.points()
+    rows = dict(zip(chunk.indices, space.rows(chunk.indices)))
     sampled = space.sampled() is not None
     shape = tuple(len(a.values) for a in space.axes)
     rebuild = tuple(i for i, a in enumerate(space.axes) if a.name in REBUILD_AXES)
     unit = None
     if sampled:
         low = np.array([a.values[0] for a in space.axes])
-        unit = (points - low) / (np.array([a.values[1] for a in space.axes]) - low)
+        span = np.array([a.values[1] for a in space.axes]) - low
+        unit = {i: (row - low) / span for i, row in rows.items()}
     solved: dict[int, StrokeResult] = {}
     systems: dict[tuple, Any] = {}
     out = []
@@ -444,11 +458,11 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
     for order, index in enumerate(chunk.indices):
         if should_stop is not None and should_stop():
             return ChunkResult(chunk.number, tuple(out), False)
-        values = space.values_at(index, points)
+        values = dict(zip(space.names, map(float, rows[index])))
         guess_from = _nearest(unit, index, solved) if sampled else _grid_neighbour(shape, rebuild, index, solved)
         if guess_from < 0:
             guess_from = last
-        key = tuple(points[index, i] for i in rebuild)
+        key = tuple(rows[index][i] for i in rebuild)
         S = systems.get(key)
         if S is None and not (sampled and rebuild):
             try:
@@ -486,9 +500,9 @@ def _nearest(unit, index, solved) -> int:
     """The solved point nearest to ``index`` in the unit cube (ties: the lowest index); -1 if none."""
     if not solved:
         return -1
-    keys = np.array(sorted(solved))
-    d = np.sum((unit[keys] - unit[index]) ** 2, axis=1)
-    return int(keys[int(np.argmin(d))])
+    keys = sorted(solved)
+    d = [float(np.sum((unit[k] - unit[index]) ** 2)) for k in keys]
+    return keys[int(np.argmin(d))]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -553,24 +567,22 @@ def assemble(space: SearchSpace, objective: Objective, limits: Limits, outcomes:
              *, cancelled: bool, keep_best: int, note: str = "", cache_key: str = "",
              elapsed_s: float = math.nan) -> SearchResult:
     """The SearchResult from the chunks' outcomes (missing points become kind "cancelled")."""
-    points = None
+    missing = [i for i in range(space.size()) if i not in outcomes]
     rows = []
+    fill = dict(zip(missing, space.rows(missing)))
     for i in range(space.size()):
         o = outcomes.get(i)
         if o is None:
-            if points is None:
-                points = space.points()
             o = PointOutcome(False, Status.CANCELLED, note or "cancelled before this point", i,
-                             space.values_at(i, points), "cancelled")
+                             dict(zip(space.names, map(float, fill[i]))), "cancelled")
         rows.append(o.scored(objective, limits))
     ranked = sorted((o for o in rows if o.feasible and o.objective == o.objective), key=lambda o: (o.objective, o.index))
     best = tuple(o.index for o in ranked[:max(int(keep_best), 0)])
     keep = set(best)
     rows = [o if o.index in keep or o.wrist_path is None else replace(o, wrist_path=None) for o in rows]
     n_ok = sum(o.kind == "solved" for o in rows)
-    missing = sum(o.kind == "cancelled" for o in rows)
     status = (Status.CANCELLED if cancelled else Status.SUCCESS if n_ok == len(rows) else Status.PART_FAILED)
-    message = f"{n_ok} of {len(rows)} points solved" + (f"; {missing} not computed" if missing else "")
+    message = f"{n_ok} of {len(rows)} points solved" + (f"; {len(missing)} not computed" if missing else "")
     if cancelled:
         message += " (cancelled)"
     if note and not cancelled:
