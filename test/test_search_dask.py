@@ -5,6 +5,7 @@ One LocalCluster of 2 single-threaded worker processes on 127.0.0.1 serves the m
 from __future__ import annotations
 
 import os
+import pathlib
 import signal
 import time
 
@@ -97,3 +98,44 @@ def test_cancel_reaches_the_workers(params, cluster):
     # 4 chunks of 3 on 2 workers: the first is whole; the one running stops between points, the
     # queued ones before their first point (the flag is set within milliseconds of the first result)
     assert 3 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
+
+
+def _forkserver_children() -> set[int]:
+    """Processes forked by this process's fork server (the pool's and the LocalCluster's workers)."""
+    import multiprocessing.forkserver
+
+    server = multiprocessing.forkserver._forkserver._forkserver_pid      # test-only peek: no public accessor
+    out = set()
+    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == server:
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc").is_dir(), reason="finds the pool's workers in /proc")
+def test_a_broken_pool_is_reported_and_the_search_resumes_from_the_cache(params, serial, tmp_path):
+    from wheelchair_ros.model.search_backends import worker_context
+
+    worker_context()
+    before = _forkserver_children()              # the module's LocalCluster workers stay alive
+    killed = []
+
+    def kill_one(progress) -> None:
+        if not killed:
+            new = sorted(_forkserver_children() - before)
+            os.kill(new[0], signal.SIGKILL)
+            killed.append(new[0])
+
+    broken = run_search(grid3x3(params), backend="pool", workers=2, cache_dir=tmp_path, progress=kill_one)
+    assert killed and not broken.success and "process pool broke" in broken.message
+    assert 3 <= sum(o.kind == "solved" for o in broken.outcomes) < 9
+    cached = list((tmp_path / broken.cache_key).glob("chunk_*.pkl"))
+    assert 1 <= len(cached) < 3
+    resumed = []
+    again = run_search(grid3x3(params), backend="pool", workers=2, cache_dir=tmp_path, progress=resumed.append)
+    assert again.success and same_rows(again.table(), serial.table())
+    assert len(resumed) == 3 * (3 - len(cached))          # only the chunks not in the cache were solved
