@@ -89,15 +89,16 @@ def test_cancel_reaches_the_workers(params, cluster):
     """Cancel after the first finished chunk: workers stop before their next point; the rest is
     kind 'cancelled', and the result says so."""
     c, _ = cluster
-    space = make_space(params, [Axis("elbow_limit", tuple(np.radians([155.0, 160.0, 165.0, 170.0]))),
-                                Axis("upper_arm_end_angle", tuple(np.radians([-35.0, -31.0, -27.0])))], max_points=12)
+    space = make_space(params, [Axis("elbow_limit", tuple(np.radians([155.0, 160.0, 165.0]))),
+                                Axis("upper_arm_end_angle", tuple(np.radians([-35.0, -31.0, -27.0, -24.0]))),
+                                Axis("release1_time", (0.16,))], max_points=12)
     seen = []
     result = run_search(space, scheduler=c.scheduler_address, progress=seen.append, cancel=lambda: bool(seen))
     kinds = [o.kind for o in result.outcomes]
     assert result.cancelled and result.status == 6 and "cancelled" in result.message
-    # 4 chunks of 3 on 2 workers: the first is whole; the one running stops between points, the
-    # queued ones before their first point (the flag is set within milliseconds of the first result)
-    assert 3 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
+    # 3 chunks of 4 on 2 workers: the first is whole; the one running stops between points, the
+    # queued one before its first point (the flag is set within milliseconds of the first result)
+    assert 4 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
 
 
 def _forkserver_children() -> set[int]:
