@@ -98,6 +98,11 @@ def test_characteristics_against_table_9_3(params, name, t1, end_deg, thesis):
     for wrist in (o.wrist_path[0], o.wrist_path[n_push - 1]):        # contact, release
         assert np.linalg.norm(wrist - hub) == pytest.approx(o.pushrim_radius_m, abs=1e-6)  # BVP tolerance 1e-8 rad
     assert o.peak_wrist_height_m == pytest.approx(o.wrist_path[:, 1].max())
+    from wheelchair_ros.model.characteristics import hermite
+    for ph in r.phases.values():              # our vectorised interpolation is SciPy's (Flow.sample)
+        for arc in ph.arcs:
+            t = np.linspace(arc.t0, arc.t1, 17)
+            assert np.abs(hermite(arc.flow.t, arc.flow.y, arc.flow.f, t) - arc.flow.sample(t)).max() <= 1e-13  # seen 2e-15
 
 
 def test_every_outcome_kind_is_kept_with_its_numbers(params):

@@ -9,8 +9,8 @@ points backwards; the shoulder at the origin).  The elbow angle is pi - (th_up -
 cycle.  The wrist lies at L_up u(th_up) + L_fore u(th_fore); the hub at D u(th_hub)
 (docs/modelling-choices.md#push-chain).
 
-Each phase is sampled per arc (cubic Hermite interpolation of the integrated flow,
-:meth:`wheelchair_ros.model.integrate.Flow.sample`) at :data:`SAMPLES_PER_ARC` points including the
+Each phase is sampled per arc (cubic Hermite interpolation of the integrated flow's steps, as
+:meth:`wheelchair_ros.model.integrate.Flow.sample` does) at :data:`SAMPLES_PER_ARC` points including the
 arc's ends, so the phase boundaries (where the extremes of Table 9.3 usually lie) are exact.
 """
 
@@ -40,13 +40,28 @@ class StrokeCharacteristics:
     pushrim_radius: float = 0.0
 
 
+def hermite(t: np.ndarray, y: np.ndarray, f: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation of the steps (t, y, f) at ``times`` (the formula of
+    :meth:`wheelchair_ros.model.integrate.Flow.sample`, vectorised without building a spline)."""
+    if len(t) < 2:
+        return np.repeat(y[:1], len(times), axis=0)
+    i = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 2)
+    h = t[i + 1] - t[i]
+    s = np.divide(times - t[i], h, out=np.zeros_like(h), where=h > 0)[:, None]
+    h = h[:, None]
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * y[i] + (s3 - 2 * s2 + s) * h * f[i] + (3 * s2 - 2 * s3) * y[i + 1]
+            + (s3 - s2) * h * f[i + 1])
+
+
 def arm_angles(result: StrokeResult) -> np.ndarray:
     """(N, 2) horizon angles (th_up, th_fore) over the cycle: Push, Release 1, Release 2 in order."""
     parts = []
     for name in PHASES:
         for arc in result.phases[name].arcs:
             t = np.linspace(arc.t0, arc.t1, SAMPLES_PER_ARC) if arc.t1 > arc.t0 else np.array([arc.t0])
-            parts.append(arc.flow.sample(t)[:, :2])
+            flow = arc.flow
+            parts.append(hermite(flow.t, flow.y[:, :2], flow.f[:, :2], t))
     return np.concatenate(parts)
 
 
