@@ -379,8 +379,8 @@ class PointOutcome(Result):
 
 
 def _solve(space: SearchSpace, values: Mapping[str, float], guess: StrokeResult | None, systems,
-           index: int = -1) -> tuple[PointOutcome, StrokeResult | None]:
-    """Solve one point (no scoring)."""
+           index: int = -1, characteristics: bool = True) -> tuple[PointOutcome, StrokeResult | None]:
+    """Solve one point (no scoring; ``characteristics`` False leaves them NaN, for grid_search)."""
     from wheelchair_ros.model.characteristics import stroke_characteristics
 
     values = dict(values)
@@ -402,8 +402,13 @@ def _solve(space: SearchSpace, values: Mapping[str, float], guess: StrokeResult 
         worst = max(failed, key=lambda ph: ph.residual if ph.residual == ph.residual else math.inf)
         return PointOutcome(False, r.status, r.message, index, values, "not_converged",
                             residual=float(worst.residual), iterations=int(worst.iterations)), r
-    led, ch = r.ledger, stroke_characteristics(r)
-    lock = r.lock_time
+    led, lock = r.ledger, r.lock_time
+    if not characteristics:
+        return PointOutcome(True, Status.SUCCESS, "converged", index, values, "solved",
+                            muscle_energy_J=float(led.muscle_energy), impact_loss_J=float(led.impact_loss),
+                            cost_J_per_m=float(led.cost_per_metre),
+                            lock_time_s=math.nan if lock is None else float(lock)), r
+    ch = stroke_characteristics(r)
     return PointOutcome(True, Status.SUCCESS, "converged", index, values, "solved",
                         muscle_energy_J=float(led.muscle_energy), impact_loss_J=float(led.impact_loss),
                         cost_J_per_m=float(led.cost_per_metre), lock_time_s=math.nan if lock is None else float(lock),
@@ -439,7 +444,8 @@ class ChunkResult:
 
 
 def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool] | None = None,
-                on_point: Callable[[PointOutcome, StrokeResult | None], None] | None = None) -> ChunkResult:
+                on_point: Callable[[PointOutcome, StrokeResult | None], None] | None = None, *,
+                characteristics: bool = True) -> ChunkResult:
     """Solve a chunk's points in order, each from its first guess (module docstring); ``should_stop``
     is polled before every point (cooperative cancel); ``on_point(outcome, stroke)`` after each."""
     rows = dict(zip(chunk.indices, space.rows(chunk.indices)))
@@ -469,7 +475,7 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
                 S = systems[key] = build_systems(*space.parameters(values))
             except StrokeParameterError:
                 S = None
-        outcome, r = _solve(space, values, solved.get(guess_from), S, index)
+        outcome, r = _solve(space, values, solved.get(guess_from), S, index, characteristics)
         outcome = replace(outcome, chunk=chunk.number, order=order, guess_from=guess_from)
         if r is not None and r.success:
             solved[index] = r
@@ -793,7 +799,7 @@ def grid_search(params: StrokeParameters, release1_time_s, upper_arm_end_deg, el
             progress(len(cells), total, cell)
 
     for chunk in space.chunks():
-        result = solve_chunk(space, chunk, cancel, on_point)
+        result = solve_chunk(space, chunk, cancel, on_point, characteristics=False)   # GridCell has none
         if not result.complete:
             cancelled = True
             break
