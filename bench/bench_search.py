@@ -49,9 +49,7 @@ def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, fl
     n = space.size()
     print(f"throughput: {elbows} x {angles} x {times} = {n} strokes in {len(space.chunks())} chunks; "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
-    t = time.perf_counter()
-    worker_context()
-    print(f"  fork server start (imports the model once): {time.perf_counter() - t:.2f} s")
+    worker_context()                                              # the fork server imports the model once
     run_search(_space(1, 1, 1), backend="serial")                 # JIT caches and imports warm here
     out, reference = {}, None
 
@@ -64,7 +62,8 @@ def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, fl
         same = reference is None or _same(table, reference)
         reference = table if reference is None else reference
         out[label] = n / dt
-        print(f"  {label:<10} {dt:8.2f} s  {n / dt:7.1f} strokes/s  {result.message}"
+        kinds = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
+        print(f"  {label:<10} {dt:8.2f} s  {n / dt:7.1f} strokes/s  {kinds}"
               f"{'' if same else '  TABLE DIFFERS FROM SERIAL'}")
 
     timed("serial", backend="serial")
