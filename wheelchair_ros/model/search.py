@@ -32,6 +32,7 @@ plus the searched :class:`Axis` list.  Axis names are the ten clinical parameter
 
 from __future__ import annotations
 
+import heapq
 import math
 import time
 import warnings
@@ -634,10 +635,34 @@ def run_search(space: SearchSpace, *, objective: Objective = Objective(), limits
             todo.append(c)
     total = space.size()
     state = {"failures": sum(o.kind != "solved" for o in outcomes.values()), "best": (math.inf, -1)}
-    for o in outcomes.values():
+
+    top: list[tuple[float, int]] = []           # max-heap (negated) of the best feasible so far: they keep their paths
+
+    def trimmed(o: PointOutcome) -> PointOutcome:
+        """The outcome, its wrist path dropped unless it is among the best so far (memory: a path is
+        about 3 kB; a ten-million-point search keeps only keep_best of them)."""
+        if o.wrist_path is None:
+            return o
+        s = o.scored(objective, limits)
+        if s.feasible and s.objective == s.objective and keep_best > 0:
+            entry = (-s.objective, -o.index)
+            if len(top) < keep_best:
+                heapq.heappush(top, entry)
+                return o
+            if entry > top[0]:
+                _, dropped = heapq.heappushpop(top, entry)
+                old = outcomes.get(-dropped)
+                if old is not None:
+                    outcomes[-dropped] = replace(old, wrist_path=None)
+                return o
+        return replace(o, wrist_path=None)
+
+    for o in list(outcomes.values()):
         _track(state, o, objective)
+        outcomes[o.index] = trimmed(o)
 
     def record(o: PointOutcome) -> None:
+        o = trimmed(o)
         outcomes[o.index] = o
         state["failures"] += o.kind != "solved"
         _track(state, o, objective)

@@ -18,9 +18,11 @@ Every backend returns the same outcomes, because a chunk is computed from the sp
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import tempfile
+import time
 import uuid
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -53,15 +55,25 @@ class FileFlag:
 
 
 class DaskFlag:
-    """A cancel flag on the Dask scheduler (a ``distributed.Event``), checked from a worker's task."""
+    """A cancel flag on the Dask scheduler (a ``distributed.Event``), checked from a worker's task:
+    at most every :data:`DASK_FLAG_SECONDS` (a check is a round trip to the scheduler)."""
 
     def __init__(self, name: str) -> None:
         self.name = name
+        self.checked = -math.inf
 
     def __call__(self) -> bool:
         from distributed import Event
 
+        now = time.monotonic()
+        if now - self.checked < DASK_FLAG_SECONDS:
+            return False
+        self.checked = now
         return Event(self.name).is_set()
+
+
+DASK_FLAG_SECONDS = 0.1
+"""How often a Dask worker asks the scheduler whether the search was cancelled (between points)."""
 
 
 def chunk_task(space, chunk, flag) -> Any:
@@ -170,7 +182,9 @@ def local_cluster(workers: int | None, *, dashboard: bool = False):
     from distributed import LocalCluster
 
     method = worker_context().get_start_method()
-    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+    quiet = {"distributed.worker.multiprocessing-method": method,
+             "distributed.worker.profile.enabled": False}      # the 10 ms statistical profiler costs CPU
+    with dask.config.set(quiet):
         return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
                             silence_logs=40)
