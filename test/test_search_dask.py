@@ -62,6 +62,22 @@ def test_dask_equals_serial_bit_for_bit(params, serial, cluster):
     assert result.success and same_rows(result.table(), serial.table())
 
 
+def test_cancel_reaches_the_workers(params, cluster):
+    """Cancel after the first finished chunk: workers stop before their next point; the rest is
+    kind 'cancelled', and the result says so."""
+    c, _ = cluster
+    space = make_space(params, [Axis("elbow_limit", tuple(np.radians([155.0, 160.0, 165.0]))),
+                                Axis("upper_arm_end_angle", tuple(np.radians([-35.0, -31.0, -27.0, -24.0]))),
+                                Axis("release1_time", (0.16,))], max_points=12)
+    seen = []
+    result = run_search(space, scheduler=c.scheduler_address, progress=seen.append, cancel=lambda: bool(seen))
+    kinds = [o.kind for o in result.outcomes]
+    assert result.cancelled and result.status == 6 and "cancelled" in result.message
+    # 3 chunks of 4 on 2 workers: the first is whole; the one running stops between points, the
+    # queued one before its first point (the flag is set within milliseconds of the first result)
+    assert 4 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
+
+
 def test_a_killed_worker_loses_nothing_and_duplicates_nothing(params, serial, cluster):
     """SIGKILL one worker process while chunks run: the scheduler recomputes its chunk on the other
     (or the restarted) worker; the table equals the serial one, every point once."""
@@ -83,22 +99,6 @@ def test_a_killed_worker_loses_nothing_and_duplicates_nothing(params, serial, cl
     while time.monotonic() < deadline and (len(worker_pids(client)) < 2 or killed[0] in worker_pids(client).values()):
         time.sleep(0.5)
     assert killed[0] not in worker_pids(client).values()
-
-
-def test_cancel_reaches_the_workers(params, cluster):
-    """Cancel after the first finished chunk: workers stop before their next point; the rest is
-    kind 'cancelled', and the result says so."""
-    c, _ = cluster
-    space = make_space(params, [Axis("elbow_limit", tuple(np.radians([155.0, 160.0, 165.0]))),
-                                Axis("upper_arm_end_angle", tuple(np.radians([-35.0, -31.0, -27.0, -24.0]))),
-                                Axis("release1_time", (0.16,))], max_points=12)
-    seen = []
-    result = run_search(space, scheduler=c.scheduler_address, progress=seen.append, cancel=lambda: bool(seen))
-    kinds = [o.kind for o in result.outcomes]
-    assert result.cancelled and result.status == 6 and "cancelled" in result.message
-    # 3 chunks of 4 on 2 workers: the first is whole; the one running stops between points, the
-    # queued one before its first point (the flag is set within milliseconds of the first result)
-    assert 4 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
 
 
 def _forkserver_children() -> set[int]:
