@@ -131,6 +131,22 @@ def test_every_outcome_kind_is_kept_with_its_numbers(params):
     assert stuck.iterations >= 0 and not math.isnan(stuck.residual)
 
 
+def test_the_model_option_axes_reach_the_solver(params):
+    """lock_time fixes the Release 1 lock, pushrim_radius and free_wheel_deceleration rebuild the
+    systems with their values; the table row carries them as given."""
+    space = make_space(params, [Axis("lock_time", (0.12,)), Axis("pushrim_radius", (0.19,)),
+                                Axis("free_wheel_deceleration", (0.5,))], max_points=1)
+    result = run_search(space, backend="serial", keep_best=1)
+    o = result.outcomes[0]
+    assert o.kind == "solved", o.message
+    assert o.lock_time_s == pytest.approx(0.12, abs=1e-12) and o.pushrim_radius_m == 0.19
+    r = evaluate_point(space, o.values, keep_result=True).result
+    assert r.systems.config.wheel.free_deceleration == 0.5 and r.systems.config.wheel.pushrim_radius == 0.19
+    row = result.table().to_pylist()[0]
+    assert (row["lock_time"], row["pushrim_radius"], row["free_wheel_deceleration"]) == (0.12, 0.19, 0.5)
+    assert row["elbow_limit"] == pytest.approx(math.radians(params.elbow_limit_deg), rel=1e-15)
+
+
 def test_sobol_points_start_from_the_nearest_solved_point_of_their_chunk(params):
     """16 seeded Sobol points in 2-D, chunks of 8 in sample order: the points are scipy's, and each
     first guess is the nearest solved earlier point of the same chunk (recomputed here)."""

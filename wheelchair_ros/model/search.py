@@ -230,9 +230,7 @@ class SearchSpace:
         params = self.base.with_values(**changes)
         config = self.system_config
         if "free_wheel_deceleration" in values:
-            from wheelchair_ros.model.config import load_config
-
-            cfg = config if config is not None and not isinstance(config, str) else load_config(config or self.base.system)
+            cfg = _loaded(config, params)
             config = replace(cfg, wheel=replace(cfg.wheel, free_deceleration=float(values["free_wheel_deceleration"]),
                                                 free_deceleration_stated=True))
         return params, config
@@ -245,13 +243,11 @@ class SearchSpace:
             key, deg = _FIELD[name]
             v = getattr(params, key)
             out[name] = math.nan if v is None else (math.radians(v) if deg else float(v))
-        if math.isnan(out["pushrim_radius"]) or "free_wheel_deceleration" not in values:
-            cfg = _loaded(config, params)
-            if math.isnan(out["pushrim_radius"]):
-                out["pushrim_radius"] = cfg.wheel.pushrim_radius
-            out["free_wheel_deceleration"] = float(values.get("free_wheel_deceleration", cfg.wheel.free_deceleration))
-        else:
-            out["free_wheel_deceleration"] = float(values["free_wheel_deceleration"])
+        cfg = _loaded(config, params)
+        if math.isnan(out["pushrim_radius"]):
+            out["pushrim_radius"] = cfg.wheel.pushrim_radius
+        out["free_wheel_deceleration"] = cfg.wheel.free_deceleration
+        out.update((k, float(v)) for k, v in values.items())      # the searched values exactly as given
         return out
 
     def describe(self) -> dict[str, Any]:
@@ -266,6 +262,7 @@ _CONFIGS: dict[Any, Any] = {}
 
 
 def _loaded(config, params):
+    """The configuration as a BodyConfig (a named file is read once per process)."""
     from wheelchair_ros.model.config import load_config
 
     if config is not None and not isinstance(config, str):
