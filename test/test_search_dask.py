@@ -66,16 +66,18 @@ def test_cancel_reaches_the_workers(params, cluster):
     """Cancel after the first finished chunk: workers stop before their next point; the rest is
     kind 'cancelled', and the result says so."""
     c, _ = cluster
-    space = make_space(params, [Axis("elbow_limit", tuple(np.radians([155.0, 160.0, 165.0]))),
+    space = make_space(params, [Axis("elbow_limit", tuple(np.radians(np.arange(155.0, 168.0, 2.5)))),
                                 Axis("upper_arm_end_angle", tuple(np.radians([-35.0, -31.0, -27.0, -24.0]))),
-                                Axis("release1_time", (0.16,))], max_points=12)
+                                Axis("release1_time", (0.16,))], max_points=24)
     seen = []
     result = run_search(space, scheduler=c.scheduler_address, progress=seen.append, cancel=lambda: bool(seen))
     kinds = [o.kind for o in result.outcomes]
     assert result.cancelled and result.status == 6 and "cancelled" in result.message
-    # 3 chunks of 4 on 2 workers: the first is whole; the one running stops between points, the
-    # queued one before its first point (the flag is set within milliseconds of the first result)
-    assert 4 <= kinds.count("solved") < 12 and kinds.count("cancelled") == 12 - kinds.count("solved")
+    # 6 chunks of 4 on 2 workers: the first is whole; a chunk running when the flag is set stops
+    # between points (a worker asks at most every 0.1 s), one started later before its first point:
+    # at most the two or three chunks started by then finish, even on a fast machine
+    assert 4 <= kinds.count("solved") < 24 and kinds.count("cancelled") == 24 - kinds.count("solved"), kinds
+    assert {o.chunk for o in result.outcomes if o.kind == "cancelled"} >= {4, 5}
 
 
 def test_a_killed_worker_loses_nothing_and_duplicates_nothing(params, serial, cluster):

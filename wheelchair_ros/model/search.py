@@ -574,11 +574,12 @@ def assemble(space: SearchSpace, objective: Objective, limits: Limits, outcomes:
     missing = [i for i in range(space.size()) if i not in outcomes]
     rows = []
     fill = dict(zip(missing, space.rows(missing)))
+    where = {i: (c.number, k) for c in space.chunks() for k, i in enumerate(c.indices) if i in fill} if fill else {}
     for i in range(space.size()):
         o = outcomes.get(i)
         if o is None:
             o = PointOutcome(False, Status.CANCELLED, note or "cancelled before this point", i,
-                             dict(zip(space.names, map(float, fill[i]))), "cancelled")
+                             dict(zip(space.names, map(float, fill[i]))), "cancelled", *where[i])
         rows.append(o.scored(objective, limits))
     ranked = sorted((o for o in rows if o.feasible and o.objective == o.objective), key=lambda o: (o.objective, o.index))
     best = tuple(o.index for o in ranked[:max(int(keep_best), 0)])
