@@ -113,9 +113,10 @@ def _take(result, record, finished) -> None:
     finished(result)
 
 
-PRELOAD = ["wheelchair_ros.model.search", "wheelchair_ros.model.characteristics", "distributed"]
+PRELOAD = ["wheelchair_ros.model.search", "wheelchair_ros.model.characteristics", "distributed",
+           "wheelchair_ros.model.search_warm"]
 """What the fork server imports once, so that every worker process forked from it starts warm
-(the model's compiled kernels take seconds to import)."""
+(the model's compiled kernels take seconds to import and to load; search_warm solves one stroke)."""
 
 
 def worker_context():
