@@ -89,13 +89,16 @@ def test_grid_dict_is_strict_json():
     assert cells[1]["muscle_energy_J"] is None and "no admissible lock time" in cells[1]["message"]
 
 
-def test_table_9_2_equals_the_grid_before_the_search_engine(grid):
-    """grid_search now runs through the search engine (issue 15); every cell equals the grid
-    before it (main c9bbc2f, test/data/search/table92_before_engine.json) to 1e-9 J (the axis values
-    pass through radians and back: a rounding of 1e-14 deg)."""
+def test_table_9_2_equals_the_grid_before_the_search_engine():
+    """grid_search now runs through the search engine (issue 15); under the lock rule of that time
+    (lock_margin_deg = None: the family's edge admissible) every cell equals the grid before it
+    (main c9bbc2f, test/data/search/table92_before_engine.json) to 1e-9 J (the axis values pass
+    through radians and back: a rounding of 1e-14 deg), along the same serpentine path."""
     import json
 
     baseline = json.loads((pathlib.Path(__file__).parent / "data" / "search" / "table92_before_engine.json").read_text())
+    params = load_stroke_parameters(CONFIG / "piston_cycle_1.yaml").with_values(lock_margin_deg=None)
+    grid = grid_search(params, baseline["times"], baseline["angles"], [160.0])
     for old in baseline["cells"]:
         new = grid.cell(old["release1_time_s"], old["upper_arm_end_deg"])
         assert abs(new.muscle_energy_J - old["muscle_energy_J"]) <= 1e-9
