@@ -419,7 +419,7 @@ def _run(args: argparse.Namespace) -> int:
     write_yaml(p.partial / "summary.yaml", summary)          # last: a folder with summary.yaml complete: true is whole
     os.replace(p.partial, p.out)
     code = 0 if result.best else 1
-    message = (f"{len(result.best)} feasible of {summary['total']} points; best {label} {summary['best'][0][label_key(label)]:.6g} "
+    message = (f"{summary['feasible']} feasible of {summary['total']} points; best {label} {summary['best'][0][label_key(label)]:.6g} "
                f"at point {result.best[0]}" if result.best else
                f"no feasible point among {summary['total']} ({format_counts(summary['counts'])})")
     return report(args, summary, message, code)
@@ -489,7 +489,8 @@ def summary_of(p: Plan, result, elapsed: float, *, complete: bool, plots=None, e
         "objective": {"kind": p.objective.kind, "weights": list(p.objective.weights)},
         "limits": {k: v for k, v in vars_of(p.limits).items()},
         "backend": p.backend, "workers": p.workers, "scheduler": p.scheduler,
-        "max_points": p.max_points, "max_points_from": p.max_points_from, "cache": str(p.cache),
+        "max_points": p.max_points, "max_points_from": p.max_points_from,
+        "cache": str(p.out / p.cache.relative_to(p.partial) if complete and p.cache.is_relative_to(p.partial) else p.cache),
         "feasible": sum(bool(o.feasible) for o in result.outcomes),
         "best": [point_summary(result.outcomes[i], rank + 1) for rank, i in enumerate(result.best[:10])],
         "pareto": [int(i) for i in result.pareto],
@@ -529,7 +530,7 @@ def report(args: argparse.Namespace, summary: dict, message: str, code: int) -> 
         print(f"{summary['done']} of {summary['total']} points in {summary['elapsed_s']:.1f} s: "
               f"{format_counts(summary['counts'])}; {summary['feasible']} feasible")
         for b in summary["best"][:5]:
-            vals = ", ".join(f"{k} {v:.6g}" for k, v in b["values"].items())
+            vals = ", ".join(f"{k} {v:.6g}" for k, v in b["values"].items() if display_name(k) not in b["values"])
             print(f"  #{b['rank']} point {b['index']}: {vals}: muscle {b['muscle_energy_J']:.4f} J, impact "
                   f"{b['impact_loss_J']:.4f} J, {b['cost_J_per_m']:.4f} J/m")
         print(f"written to {where}" + ("" if summary["complete"] else " (incomplete)"))

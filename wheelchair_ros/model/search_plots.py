@@ -56,7 +56,7 @@ class Table:
         meta = table.schema.metadata or {}
         self.axes: list[str] = json.loads(meta.get(b"axes", b"[]"))
         sample = meta.get(b"sample", b"").decode()
-        self.sampled = sample not in ("", "null", "None", "none")
+        self.sampled = sample not in ("", "grid")
         names = set(table.column_names)
         self.col = {c: table.column(c).to_numpy(zero_copy_only=False) for c in (*COLUMNS, *self.axes, *TABLE_92_AXES)
                     if c in names}
