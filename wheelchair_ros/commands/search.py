@@ -320,6 +320,9 @@ def plan(args: argparse.Namespace) -> Plan:
     partial = out.with_name(out.name + PARTIAL_SUFFIX)
     cache = Path(args.cache) if args.cache else partial / "cache"
     if args.scheduler:
+        from wheelchair_ros.model.search_backends import check_scheduler
+
+        check_scheduler(args.scheduler)               # a closed port: refused here, nothing written
         backend = "dask"
     elif args.workers:
         backend = "dask"

@@ -230,7 +230,7 @@ def trends(t: Table, plots: Path):
     _curves(axes[1], t, rows, time_axis, angle_axis, "impact_loss_J")
     axes[0].set_ylabel("muscle energy (J)")
     axes[1].set_ylabel("impact loss (J)")
-    fig.suptitle(f"upper-arm angle fixed{where}")
+    fig.suptitle(f"{LABELS.get(angle_axis, angle_axis)} fixed{where}")
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     files.append(_save(fig, plots, "fig9_15_trends.png",
                        "Thesis Figure 9.15 (upper-arm angle at the end of Release 1 fixed): its caption says muscular "

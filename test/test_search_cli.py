@@ -1,0 +1,165 @@
+"""`wheelchair-ros search` (issue 15, item 3): the folder it writes, limits and objective wired to the
+engine, --export-best files that `solve` reproduces, the plots (and what is not drawn), the progress
+bar on a terminal, and bad input refused in one line with nothing written."""
+
+import json
+import math
+import os
+import pathlib
+import pty
+import socket
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from wheelchair_ros.cli import EXIT_INPUT, main
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PARAMS = str(ROOT / "config" / "piston_cycle_1.yaml")
+# Table 9.2's three axes, 3 x 3 x 1 points around Piston Cycle 1 (elbow limit 160 deg)
+GRID = ["--vary", "release1_time=0.10:0.16:3", "--vary", "upper_arm_end_angle_deg=-35,-31,-27",
+        "--vary", "elbow_limit_deg=160"]
+IMPACT_LIMIT_J = 1.9          # between the grid's impact losses (1.1-2.0 J): some points break it
+
+
+@pytest.fixture(scope="module")
+def searched(tmp_path_factory):
+    """One search through the command line, as a user runs it (a subprocess, serial backend)."""
+    out = tmp_path_factory.mktemp("search") / "grid"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "search", "--params", PARAMS, *GRID,
+                           "--backend", "serial", "--max-impact-loss", str(IMPACT_LIMIT_J), "--export-best", "2",
+                           "--out", str(out), "--json"], cwd=ROOT, capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    summary = yaml.safe_load((out / "summary.yaml").read_text())
+    return out, json.loads(proc.stdout), summary, proc.stderr
+
+
+def test_folder_summary_and_limits(searched):
+    out, data, summary, stderr = searched
+    for name in ("search.parquet", "search.csv", "best_paths.parquet", "summary.yaml", "best/01_params.yaml",
+                 "best/02_params.yaml"):
+        assert (out / name).is_file(), name
+    assert not out.with_name(out.name + ".partial").exists()          # renamed when complete
+    assert summary["complete"] and summary["total"] == 9 and sum(summary["counts"].values()) == 9
+    assert data["success"] and data["out"] == str(out) and data["counts"] == summary["counts"]
+    assert "stroke/s" not in stderr                                    # no bar: --json and not a terminal
+    assert summary["command"].startswith("wheelchair-ros search --params")
+    # the limit and the objective, checked against the table by hand: feasible = solved and
+    # impact loss <= the limit; best = the cheapest feasible cost per metre
+    rows = pq.read_table(out / "search.parquet").to_pylist()
+    feasible = [r for r in rows if r["kind"] == "solved" and r["impact_loss_J"] <= IMPACT_LIMIT_J]
+    assert 0 < len(feasible) < 9                                       # the limit binds on this grid
+    assert {r["index"] for r in rows if r["feasible"]} == {r["index"] for r in feasible}
+    assert summary["feasible"] == len(feasible)
+    ranked = sorted(feasible, key=lambda r: r["cost_J_per_m"])
+    assert [b["index"] for b in summary["best"]] == [r["index"] for r in ranked][:len(summary["best"])]
+    assert summary["best"][0]["values"]["upper_arm_end_angle_deg"] == pytest.approx(
+        math.degrees(ranked[0]["upper_arm_end_angle"]), abs=1e-12)
+    assert set(summary["pareto"]) == {r["index"] for r in rows if r["pareto"]}
+    assert summary["limits"]["max_impact_loss_J"] == IMPACT_LIMIT_J
+
+
+def test_export_best_solves_to_the_same_energy(searched, capsys):
+    out, _, summary, _ = searched
+    assert main(["solve", "--params", str(out / "best" / "01_params.yaml"), "--json"]) == 0
+    solved = json.loads(capsys.readouterr().out)
+    # the search started this stroke from its neighbour's solution, solve from scratch: both converge
+    # to the solver's tolerance (measured 2e-10 J apart); the issue's bound is 1e-9 J
+    assert solved["muscle_energy_J"] == pytest.approx(summary["best"][0]["muscle_energy_J"], abs=1e-9)
+    assert solved["impact_loss_J"] == pytest.approx(summary["best"][0]["impact_loss_J"], abs=1e-9)
+
+
+def test_plots_are_drawn(searched):
+    out, _, summary, _ = searched
+    plots = summary["plots"]
+    files = [plots["cloud"], *plots["trends"], plots["heatmaps"], plots["pareto"], plots["best_paths"]]
+    assert [pathlib.Path(f).name for f in plots["trends"]] == ["fig9_13_muscle_trends.png", "fig9_14_impact_trends.png",
+                                                             "fig9_15_trends.png"]
+    assert pathlib.Path(plots["cloud"]).name == "fig9_12_cloud.png"
+    assert pathlib.Path(plots["heatmaps"]).name == "heatmap_elbow_limit_160deg.png"
+    for f in files:
+        assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (out / f).stat().st_size > 10_000, f
+
+
+def test_plots_of_other_axes_say_what_is_not_drawn(searched, tmp_path):
+    """A table over two axes has no cloud; a sampled one no heatmaps or trends (a note each)."""
+    from wheelchair_ros.model.search_plots import draw_all
+
+    out = searched[0]
+    table = pq.read_table(out / "search.parquet")
+    meta = dict(table.schema.metadata)
+    for name, axes, sample in (("two", ["release1_time", "upper_arm_end_angle"], b"grid"),
+                               ("sampled", ["release1_time", "upper_arm_end_angle", "elbow_limit"], b"sobol:9")):
+        folder = tmp_path / name
+        folder.mkdir()
+        pq.write_table(table.replace_schema_metadata({**meta, b"axes": json.dumps(axes).encode(), b"sample": sample}),
+                       folder / "search.parquet")
+        drawn = draw_all(folder, folder / "plots")
+        if name == "two":
+            assert drawn["cloud"] == "not drawn: needs three axes (the table has 2: release1_time, upper_arm_end_angle)"
+            assert drawn["heatmaps"] == "plots/heatmap.png" and len(drawn["trends"]) == 3
+        else:
+            assert drawn["cloud"] == "plots/fig9_12_cloud.png"
+            assert drawn["heatmaps"] == drawn["trends"] == "not drawn: needs a grid of at least two axes (this space is sampled)"
+        assert drawn["best_paths"] == "not drawn: needs a feasible solved stroke (best_paths.parquet is empty)"
+
+
+def test_progress_bar_on_a_terminal(monkeypatch):
+    """On a terminal: done/total, strokes/s and the postfix (failures, best so far)."""
+    from wheelchair_ros.commands.search import ProgressBar
+    from wheelchair_ros.model.search import Progress
+
+    master, slave = pty.openpty()
+    with os.fdopen(slave, "w") as tty:
+        monkeypatch.setattr(sys, "stderr", tty)
+        bar = ProgressBar(9, quiet=False, label="cost_per_metre")
+        bar(Progress(done=3, total=9, failures=1, best_objective=12.5, best_index=4, elapsed_s=1.0))
+        bar.bar.refresh()
+        bar.close()
+    text = os.read(master, 4096).decode()
+    os.close(master)
+    for part in ("3/9", "stroke/s", "failures 1", "best cost_per_metre 12.5 (#4)"):
+        assert part in text, (part, text)
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--vary", "elbow_angle=1:2:3"], "unknown axis name 'elbow_angle'"),
+    (["--vary", "release1_time=0.1:0.2:0"], "empty range: N = 0"),
+    (["--vary", "release1_time="], "empty list"),
+    (["--vary", "release1_time=0.04:0.22:1000", "--vary", "upper_arm_end_angle_deg=-51:-20:1000", "--max-points", "500"],
+     "a grid of 1000 x 1000 = 1000000 points is above the limit of 500 (--max-points)"),
+    (["--vary", "release1_time=0.04:0.22:100", "--vary", "upper_arm_end_angle_deg=-51:-20:100"],
+     "a grid of 100 x 100 = 10000 points is above the limit of 2000"),
+    (["--vary", "release1_time=0.1:0.2:2", "--scheduler", "tcp://127.0.0.1:{port}"], "tcp://127.0.0.1:{port}"),
+])
+def test_bad_input_one_line_nothing_written(tmp_path, capsys, options, named):
+    port = _closed_port()
+    options = [o.format(port=port) for o in options]
+    named = named.format(port=port)
+    code = main(["search", "--params", PARAMS, *options, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == EXIT_INPUT
+    assert err.count("\n") == 1 and err.startswith("wheelchair-ros search: error: ") and named in err, err
+    assert list(tmp_path.iterdir()) == []                               # neither out nor out.partial
+    if "2000" in named:
+        assert "config/pipeline.yaml" in err                            # the default limit names its source
+
+
+def test_existing_out_is_refused(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "keep.txt").write_text("data")
+    assert main(["search", "--params", PARAMS, "--vary", "release1_time=0.1:0.2:2", "--out", str(tmp_path / "out"),
+                 "--json"]) == EXIT_INPUT
+    data = json.loads(capsys.readouterr().out)
+    assert not data["success"] and "--out" in data["message"] and "exists already" in data["message"]
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["keep.txt"]
