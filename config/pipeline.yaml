@@ -93,7 +93,8 @@
   ros__parameters:
     default_config: athlete_piston.yaml   # athlete/chair when a request names none
     trajectory_samples: 100  # samples of the returned trajectory (StrokeResult.trajectory: ~0.2 ms each)
-    max_grid_points: 2000    # a larger search is refused (limit named in the result)
+    max_grid_points: 2000    # a larger search is refused (limit named); also `wheelchair-ros search`'s default --max-points
+    search_dir: ""           # each search's table goes into a new folder here ("" = <system temp>/wheelchair_ros_searches)
     max_search_seconds: 600.0  # a search estimated or found to take longer is refused / stopped
     warm_up: true            # solve once at start (numba compile) on the worker thread
     qos:

@@ -33,8 +33,13 @@ def ros():
 
 
 @pytest.fixture(scope="module")
-def solver(ros):
-    proc = spawn(node_args("stroke_solver", "max_grid_points:=50"))
+def search_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("searches")
+
+
+@pytest.fixture(scope="module")
+def solver(ros, search_dir):
+    proc = spawn(node_args("stroke_solver", "max_grid_points:=50", f"search_dir:={search_dir}"))
     yield proc
     rc, out = stop(proc, signal.SIGINT, 20.0)
     assert rc == 0, out
@@ -136,7 +141,7 @@ def _send(ros, client, goal):
     return handle, feedback
 
 
-def test_search_reports_feedback_and_finds_the_best(ros, solver):
+def test_search_reports_feedback_and_finds_the_best(ros, solver, search_dir):
     from action_msgs.msg import GoalStatus
     from rclpy.action import ActionClient
 
@@ -158,6 +163,18 @@ def test_search_reports_feedback_and_finds_the_best(ros, solver):
     vals = np.array(r.objective_values)
     assert r.best_index == int(np.nanargmin(vals)) and feedback[-1].best_value == pytest.approx(np.nanmin(vals))
     assert len(r.failure_reasons) == 4 and all((reason == "") == ok for reason, ok in zip(r.failure_reasons, r.converged))
+    # the engine's progress as feedback, its table and best strokes in the result (issue 15)
+    assert [f.failures for f in feedback] == [0, 0, 0, 0] and feedback[-1].best_index == r.best_index
+    assert all(b.elapsed >= a.elapsed > 0 for a, b in zip(feedback, feedback[1:]))
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(r.table_path).to_pydict()
+    assert r.table_path.startswith(str(search_dir)) and table["index"] == [0, 1, 2, 3]
+    assert r.kinds == table["kind"] == ["solved"] * 4 and list(r.muscle_energies) == table["muscle_energy_J"]
+    assert r.best_indices[0] == r.best_index and sorted(r.best_indices) == [0, 1, 2, 3]
+    best = r.best_strokes[0]
+    assert [best.release1_time, best.upper_arm_end_angle] == list(r.points[2 * r.best_index:2 * r.best_index + 2])
+    assert best.hub_distance == goal.base.hub_distance and best.cycle_time == goal.base.cycle_time
 
 
 def test_search_cancel_is_honoured(ros, solver):

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -196,6 +197,26 @@ def grid_axes(axes: Sequence[AxisSpec], *, max_points: int) -> list[Axis]:
     return out
 
 
+def objective_of(text: str):
+    """The request's objective (:data:`OBJECTIVES`, or ``weighted:WM,WI`` = WM * muscle energy + WI
+    * impact loss) -> the engine's Objective; anything else raises RequestError naming it."""
+    from wheelchair_ros.model.search import Objective
+
+    text = bounded("objective", text) or OBJECTIVES[0]
+    kind, sep, weights = text.partition(":")
+    if kind == "weighted" and sep:
+        try:
+            wm, wi = (float(w) for w in weights.split(","))
+        except ValueError:
+            wm = wi = math.nan
+        if math.isfinite(wm) and math.isfinite(wi) and wm >= 0 and wi >= 0 and wm + wi > 0:
+            return Objective("weighted", (wm, wi))
+    elif kind in OBJECTIVES and not sep:
+        return Objective(kind)
+    raise RequestError(f"objective = {text!r}: choose one of {', '.join(OBJECTIVES)} or weighted:WM,WI "
+                       f"(two weights, finite, not negative, not both zero)")
+
+
 @dataclass
 class SearchResult:
     axis_names: list[str]
@@ -207,6 +228,9 @@ class SearchResult:
     cancelled: bool = False
     timed_out: bool = False
     done: int = 0
+    engine: object = None              # the engine's SearchResult (wheelchair_ros.model.search)
+    table_path: str = ""               # where write_search_table put its table ("" if not written)
+    table_note: str = ""               # why the table was not written
 
     @property
     def best_index(self) -> int:
@@ -216,16 +240,17 @@ class SearchResult:
 
 def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
                make_request: Callable[[ClinicalParameters], Request],
-               progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
+               progress: Callable[[object, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
     """Solve every grid point (row-major over ``axes``, each axis in the order given) through the
     search engine (:func:`wheelchair_ros.model.search.run_search`, serial inside the node: chunks
     per value of the axes that rebuild the systems, serpentine continuation inside a chunk);
-    ``axes`` come from :func:`grid_axes`, which bounds the grid's size."""
-    from wheelchair_ros.model.search import Axis as SearchAxis, Objective, make_space, run_search as engine
+    ``axes`` come from :func:`grid_axes`, which bounds the grid's size. ``progress`` gets the
+    engine's :class:`~wheelchair_ros.model.search.Progress` (the CLI's progress bar shows the same)
+    and the best point's axis values."""
+    from wheelchair_ros.model.search import Axis as SearchAxis, make_space, run_search as engine
 
-    if objective not in OBJECTIVES:
-        raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+    goal = objective_of(objective)
     req = make_request(base)
     space = make_space(req.parameters, [SearchAxis(a.name, tuple(float(v) for v in a.values)) for a in axes],
                        system_config=req.config, max_points=math.prod(len(a.values) for a in axes))
@@ -244,9 +269,9 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
 
     def report(p) -> None:
         res.done = p.done
-        progress(p.done, n, p.best_objective, points[p.best_index].tolist() if p.best_index >= 0 else [])
+        progress(p, points[p.best_index].tolist() if p.best_index >= 0 else [])
 
-    out = engine(space, objective=Objective(objective), backend="serial", progress=report, cancel=stop_now)
+    out = res.engine = engine(space, objective=goal, backend="serial", progress=report, cancel=stop_now)
     for o in out.outcomes:
         if o.kind == "solved":
             res.solved[o.index] = True
@@ -256,6 +281,48 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
         else:
             res.reasons[o.index] = o.message or "did not converge"
     return res
+
+
+def write_search_table(result, directory: str | Path) -> Path:
+    """The engine's table of one search (search.parquet, search.csv, best_paths.parquet) in a new
+    folder ``search_<UTC time>_<n>`` of ``directory``; the Parquet file's path."""
+    from wheelchair_ros.model.search_table import write_table
+
+    root = Path(directory)
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    for n in range(1000):
+        folder = root / f"search_{stamp}_{n}"
+        try:
+            folder.mkdir()
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"{root}: 1000 searches in one second")
+    return write_table(result, folder)["table"]
+
+
+def add_engine_result(out, res: SearchResult, base) -> None:
+    """Into a SearchMotionSpace result: the table's path, every point's kind and muscle energy,
+    and the best points (at most five, feasible, best objective first) as stroke parameters."""
+    engine = res.engine
+    out.table_path = res.table_path
+    out.kinds = [o.kind for o in engine.outcomes]
+    out.muscle_energies = [float(o.muscle_energy_J) for o in engine.outcomes]
+    out.best_indices = [int(i) for i in engine.best]
+    out.best_strokes = [best_stroke(base, engine.outcomes[i].values) for i in engine.best]
+
+
+def best_stroke(base, values: Mapping[str, float]):
+    """The goal's base parameters (a ``wheelchair_msgs/StrokeParameters``) with a point's SI axis
+    values (the axes are clinical parameters, named as the message's fields)."""
+    import copy
+
+    msg = copy.copy(base)
+    for name, v in values.items():
+        setattr(msg, name, float(v))
+    return msg
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
@@ -315,6 +382,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.samples = int(p("trajectory_samples", 100).value)
             self.max_points = int(p("max_grid_points", 2000).value)
             self.max_seconds = float(p("max_search_seconds", 600.0).value)
+            self.search_dir = str(p("search_dir", "").value) or str(Path(tempfile.gettempdir()) / "wheelchair_ros_searches")
             self.solve_seconds = float("nan")         # median-ish time of one solve, from the warm-up
             self.solver_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_solve")
             self.search_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_search")
@@ -460,9 +528,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             try:
                 axes = grid_axes([(a.name, a.values, a.start, a.stop, a.count) for a in goal.axes],
                                  max_points=self.max_points)
-                objective = bounded("objective", goal.objective) or OBJECTIVES[0]
-                if objective not in OBJECTIVES:
-                    raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+                objective = goal.objective
+                objective_of(objective)                      # refused here, before the search
                 base = goal.base
                 self.request_of(base)                        # the base itself must be acceptable
             except ValueError as exc:
@@ -475,17 +542,26 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return self.refuse(handle, "another search is running (one at a time)")
             self.abandoned.clear()
 
-            def feedback(done: int, n: int, best: float, point: list[float]) -> None:
-                handle.publish_feedback(SearchMotionSpace.Feedback(done=done, total=n, best_value=best, best_point=point))
+            def feedback(p, point: list[float]) -> None:
+                handle.publish_feedback(SearchMotionSpace.Feedback(
+                    done=p.done, total=p.total, best_value=p.best_objective, best_point=point, failures=p.failures,
+                    best_index=p.best_index, elapsed=p.elapsed_s))
 
             def work() -> SearchResult:
                 try:
-                    return run_search(clinical_from_msg(base), axes, objective,
-                                      lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
-                                                           base.config_name, base.config_yaml, self.default_config),
-                                      feedback,
-                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
-                                      self.max_seconds)
+                    res = run_search(clinical_from_msg(base), axes, objective,
+                                     lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
+                                                          base.config_name, base.config_yaml, self.default_config),
+                                     feedback,
+                                     lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
+                                     self.max_seconds)
+                    try:                               # on this thread: the executor keeps serving
+                        res.table_path = str(write_search_table(res.engine, self.search_dir))
+                    except OSError as exc:             # the numbers still go back; the reason is told
+                        res.table_note = (f"table not written (parameter search_dir = {self.search_dir}: "
+                                          f"{exc.strerror or exc})")
+                        self.count("table_not_written", res.table_note)
+                    return res
                 finally:
                     self.search_busy.release()
 
@@ -494,6 +570,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
                                            converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
+            add_engine_result(out, res, base)
             if res.cancelled and handle.is_cancel_requested:
                 handle.canceled()
                 out.success, out.message = False, f"cancelled after {res.done} of {total} points"
@@ -513,6 +590,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 handle.succeed()
                 n_ok = int(res.solved.sum())
                 out.success, out.message = n_ok > 0, f"{n_ok} of {total} points solved"
+            if res.table_note:
+                out.message += f"; {res.table_note}"
             return out
 
         def destroy_node(self):
