@@ -2,14 +2,17 @@
 engine, --export-best files that `solve` reproduces, the plots (and what is not drawn), the progress
 bar on a terminal, and bad input refused in one line with nothing written."""
 
+import fcntl
 import json
 import math
 import os
 import pathlib
 import pty
 import socket
+import struct
 import subprocess
 import sys
+import termios
 
 import pyarrow.parquet as pq
 import pytest
@@ -87,25 +90,28 @@ def test_plots_are_drawn(searched):
 
 def test_plots_of_other_axes_say_what_is_not_drawn(searched, tmp_path):
     """A table over two axes has no cloud; a sampled one no heatmaps or trends (a note each)."""
-    from wheelchair_ros.model.search_plots import draw_all
+    from wheelchair_ros.model import search_plots
 
     out = searched[0]
     table = pq.read_table(out / "search.parquet")
     meta = dict(table.schema.metadata)
+    tables = {}
     for name, axes, sample in (("two", ["release1_time", "upper_arm_end_angle"], b"grid"),
                                ("sampled", ["release1_time", "upper_arm_end_angle", "elbow_limit"], b"sobol:9")):
         folder = tmp_path / name
         folder.mkdir()
         pq.write_table(table.replace_schema_metadata({**meta, b"axes": json.dumps(axes).encode(), b"sample": sample}),
                        folder / "search.parquet")
-        drawn = draw_all(folder, folder / "plots")
-        if name == "two":
-            assert drawn["cloud"] == "not drawn: needs three axes (the table has 2: release1_time, upper_arm_end_angle)"
-            assert drawn["heatmaps"] == "plots/heatmap.png" and len(drawn["trends"]) == 3
-        else:
-            assert drawn["cloud"] == "plots/fig9_12_cloud.png"
-            assert drawn["heatmaps"] == drawn["trends"] == "not drawn: needs a grid of at least two axes (this space is sampled)"
-        assert drawn["best_paths"] == "not drawn: needs a feasible solved stroke (best_paths.parquet is empty)"
+        tables[name] = search_plots.Table(folder)
+    two, sampled = tables["two"], tables["sampled"]
+    assert search_plots.cloud(two, tmp_path) == ("not drawn: needs three axes (the table has 2: release1_time, "
+                                                 "upper_arm_end_angle)")
+    assert search_plots.heatmaps(two, tmp_path) == ["heatmap.png"]       # over the first two axes instead
+    note = "not drawn: needs a grid of at least two axes (this space is sampled)"
+    assert search_plots.heatmaps(sampled, tmp_path) == search_plots.trends(sampled, tmp_path) == note
+    assert search_plots.best_paths(two, tmp_path) == ("not drawn: needs a feasible solved stroke "
+                                                      "(best_paths.parquet is empty)")
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["heatmap.png"]
 
 
 def test_progress_bar_on_a_terminal(monkeypatch):
@@ -114,14 +120,24 @@ def test_progress_bar_on_a_terminal(monkeypatch):
     from wheelchair_ros.model.search import Progress
 
     master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))   # a 120-column terminal
     with os.fdopen(slave, "w") as tty:
         monkeypatch.setattr(sys, "stderr", tty)
         bar = ProgressBar(9, quiet=False, label="cost_per_metre")
         bar(Progress(done=3, total=9, failures=1, best_objective=12.5, best_index=4, elapsed_s=1.0))
         bar.bar.refresh()
         bar.close()
-    text = os.read(master, 4096).decode()
+    chunks = []
+    while True:                         # everything the bar wrote (EIO once the terminal is closed and read)
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
     os.close(master)
+    text = b"".join(chunks).decode()
     for part in ("3/9", "stroke/s", "failures 1", "best cost_per_metre 12.5 (#4)"):
         assert part in text, (part, text)
 

@@ -8,8 +8,10 @@
   (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
   are unevenly spaced), solved by the search engine (:func:`wheelchair_ros.model.search.run_search`,
   serial here: one chunk per value of the axes that rebuild the systems, serpentine continuation
-  inside it, docs/search.md). Feedback after every point
-  (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
+  inside it, docs/search.md). Feedback after every point is the engine's progress (done, total,
+  failures, best so far, elapsed; `wheelchair-ros search` shows the same); cancel is checked
+  between points (one solve, tens of ms). The result adds the engine's table (written into a new
+  folder under ``search_dir``), every point's kind and the best points as stroke parameters. A grid
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
 * ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
@@ -36,7 +38,7 @@ A successful answer names the configuration file it used.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
-``warm_up`` and ``qos.cycles.profile``/``.depth``.
+``search_dir``, ``warm_up`` and ``qos.cycles.profile``/``.depth``.
 """
 
 from __future__ import annotations
