@@ -329,7 +329,7 @@ def plan(args: argparse.Namespace) -> Plan:
     else:
         backend = args.backend or "pool"
     if args.optimise:
-        optimiser()                                   # refused here, before the search, when missing
+        optimiser_space(space)                        # refused here, before the search: nothing to optimise
     return Plan(space, objective, limits_of(args), out, partial, cache, max_points, source, backend, args.workers,
                 args.scheduler)
 
@@ -345,16 +345,18 @@ class ProgressBar:
     """tqdm on stderr (done/total, strokes/s, ETA; failures and the best objective in the postfix);
     quiet when stderr is not a terminal (tqdm's disable=None) or with --json."""
 
-    def __init__(self, total: int, *, quiet: bool, label: str) -> None:
+    def __init__(self, total: int, *, quiet: bool, label: str, desc: str = "search") -> None:
         from tqdm import tqdm
 
         self.bar = tqdm(total=total, unit="stroke", file=sys.stderr, disable=True if quiet else None,
-                        desc="search", dynamic_ncols=True)
+                        desc=desc, dynamic_ncols=True)
         self.label = label
         self.last = None
 
     def __call__(self, p) -> None:
         self.last = p
+        if p.total != self.bar.total:                 # the optimiser's budget estimate can grow
+            self.bar.total = p.total
         self.bar.update(p.done - self.bar.n)
         best = f"{p.best_objective:.4g} (#{p.best_index})" if math.isfinite(p.best_objective) else "-"
         self.bar.set_postfix_str(f"failures {p.failures}, best {self.label} {best}", refresh=False)
@@ -394,37 +396,40 @@ def _run(args: argparse.Namespace) -> int:
     created = not p.partial.exists()
     label = p.objective.kind
     started = time.monotonic()
-    bar = ProgressBar(p.space.size(), quiet=args.json, label=label)
-    try:
-        with Interrupt() as interrupt:
+    with Interrupt() as interrupt:
+        bar = ProgressBar(p.space.size(), quiet=args.json, label=label)
+        try:
             result = run_engine(p, bar, interrupt.flag.is_set, keep_best=max(args.export_best, 5))
-    except input_errors():                           # e.g. a closed scheduler port: nothing is left behind
-        if created and p.partial.exists():
-            shutil.rmtree(p.partial)
-        raise
-    finally:
-        bar.close()
-    elapsed = time.monotonic() - started
-    p.partial.mkdir(exist_ok=True)
-    if result.cancelled:
-        summary = summary_of(p, result, elapsed, complete=False)
-        write_yaml(p.partial / "summary.yaml", summary)
-        return report(args, summary, f"interrupted: {summary['done']} of {summary['total']} points solved; run the same "
-                                     f"command to continue from the cache in {p.cache}", EXIT_INTERRUPTED)
-    from wheelchair_ros.model.search_plots import draw_all
-    from wheelchair_ros.model.search_table import write_table
+        except input_errors():                       # e.g. a scheduler gone since plan(): nothing is left behind
+            if created and p.partial.exists():
+                shutil.rmtree(p.partial)
+            raise
+        finally:
+            bar.close()
+        elapsed = time.monotonic() - started
+        p.partial.mkdir(exist_ok=True)
+        if result.cancelled:
+            summary = summary_of(p, result, elapsed, complete=False)
+            write_yaml(p.partial / "summary.yaml", summary)
+            return report(args, summary, f"interrupted: {summary['done']} of {summary['total']} points solved; run the "
+                                         f"same command to continue from the cache in {p.cache}", EXIT_INTERRUPTED)
+        from wheelchair_ros.model.search_plots import draw_all
+        from wheelchair_ros.model.search_table import write_table
 
-    write_table(result, p.partial)
-    plots = draw_all(p.partial, p.partial / "plots")
-    exported = export_best(result, p, args.export_best)
-    optimised = run_optimiser(p, result, args.seed) if args.optimise else None
+        write_table(result, p.partial)
+        plots = draw_all(p.partial, p.partial / "plots")
+        exported = export_best(result, p, args.export_best)
+        optimised = (run_optimiser(p, result, args.seed, quiet=args.json, cancel=interrupt.flag.is_set)
+                     if args.optimise else None)
     summary = summary_of(p, result, elapsed, complete=True, plots=plots, exported=exported, optimised=optimised)
     write_yaml(p.partial / "summary.yaml", summary)          # last: a folder with summary.yaml complete: true is whole
     os.replace(p.partial, p.out)
     code = 0 if result.best else 1
-    message = (f"{summary['feasible']} feasible of {summary['total']} points; best {label} {summary['best'][0][label_key(label)]:.6g} "
-               f"at point {result.best[0]}" if result.best else
+    message = (f"{summary['feasible']} feasible of {summary['total']} points; best {label} "
+               f"{summary['best'][0][label_key(label)]:.6g} at point {result.best[0]}" if result.best else
                f"no feasible point among {summary['total']} ({format_counts(summary['counts'])})")
+    if optimised is not None:
+        message += f"; optimiser: {optimised['message']}"
     return report(args, summary, message, code)
 
 
@@ -546,36 +551,36 @@ def report(args: argparse.Namespace, summary: dict, message: str, code: int) -> 
 
 def export_best(result, p: Plan, n: int) -> list[str]:
     """best/NN_params.yaml for the N best feasible points (rank order), each solvable with
-    ``wheelchair-ros solve --params``; with a varied free-wheel deceleration also NN_athlete.yaml
-    (the athlete/chair file with that deceleration), named by the final folder's absolute path."""
+    ``wheelchair-ros solve --params``."""
+    return [write_params(p, p.space, result.outcomes[i], f"{rank:02d}", f"rank {rank} by {p.objective.kind}")
+            for rank, i in enumerate(result.best[:n], start=1)]
+
+
+def write_params(p: Plan, space, o, stem: str, what: str) -> str:
+    """best/STEM_params.yaml of one point (and STEM_athlete.yaml when the free-wheel deceleration
+    is an axis: it lives in the athlete/chair file, named by the final folder's absolute path)."""
     from wheelchair_ros.model.config import FREE_DECELERATION_KEY, read_mapping
     from wheelchair_ros.share import is_bare_name
 
-    if n == 0:
-        return []
     folder = p.partial / "best"
-    folder.mkdir()
-    written = []
-    for rank, i in enumerate(result.best[:n], start=1):
-        o = result.outcomes[i]
-        params, _ = p.space.parameters(o.values)        # the engine's own conversion (SI -> the file's units)
-        system = params.system if is_bare_name(params.system) else str(Path(params.system).absolute())
-        if "free_wheel_deceleration" in o.values:       # it lives in the athlete/chair file
-            doc, _ = read_mapping(params.system)
-            doc["wheel"] = {**doc["wheel"], FREE_DECELERATION_KEY: math.degrees(o.values["free_wheel_deceleration"])}
-            write_yaml(folder / f"{rank:02d}_athlete.yaml", doc)
-            system = str((p.out / "best" / f"{rank:02d}_athlete.yaml").absolute())
-        doc = {"system": system, "pushrim_radius_m": params.pushrim_radius_m,
-               "parameters": {k: getattr(params, k) for k in params.CLINICAL},
-               "solver": {"lock_time_s": params.lock_time_s, "limit_policy": params.limit_policy}}
-        if params.pushrim_radius_m is None:
-            del doc["pushrim_radius_m"]
-        head = (f"# Point {o.index} of the search in {p.out} (rank {rank} by {p.objective.kind}): muscle energy "
-                f"{o.muscle_energy_J!r} J, impact loss {o.impact_loss_J!r} J, {o.cost_J_per_m!r} J/m.\n"
-                f"# Solve it alone: wheelchair-ros solve --params {p.out / 'best' / f'{rank:02d}_params.yaml'}\n")
-        (folder / f"{rank:02d}_params.yaml").write_text(head + yaml_dump(doc))
-        written.append(f"best/{rank:02d}_params.yaml")
-    return written
+    folder.mkdir(exist_ok=True)
+    params, _ = space.parameters(o.values)          # the engine's own conversion (SI -> the file's units)
+    system = params.system if is_bare_name(params.system) else str(Path(params.system).absolute())
+    if "free_wheel_deceleration" in o.values:
+        doc, _ = read_mapping(params.system)
+        doc["wheel"] = {**doc["wheel"], FREE_DECELERATION_KEY: math.degrees(o.values["free_wheel_deceleration"])}
+        write_yaml(folder / f"{stem}_athlete.yaml", doc)
+        system = str((p.out / "best" / f"{stem}_athlete.yaml").absolute())
+    doc = {"system": system, "pushrim_radius_m": params.pushrim_radius_m,
+           "parameters": {k: getattr(params, k) for k in params.CLINICAL},
+           "solver": {"lock_time_s": params.lock_time_s, "limit_policy": params.limit_policy}}
+    if params.pushrim_radius_m is None:
+        del doc["pushrim_radius_m"]
+    head = (f"# {what} of the search in {p.out}: muscle energy {o.muscle_energy_J!r} J, impact loss "
+            f"{o.impact_loss_J!r} J, {o.cost_J_per_m!r} J/m.\n"
+            f"# Solve it alone: wheelchair-ros solve --params {p.out / 'best' / f'{stem}_params.yaml'}\n")
+    (folder / f"{stem}_params.yaml").write_text(head + yaml_dump(doc))
+    return f"best/{stem}_params.yaml"
 
 
 def yaml_dump(doc: dict) -> str:
@@ -584,13 +589,56 @@ def yaml_dump(doc: dict) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def run_optimiser(p: Plan, result, seed: int) -> dict:
-    """The optimiser over the axes' ranges, warm-started from the search; its summary (and
-    optimise.yaml with its path)."""
+def optimiser_space(space):
+    """The optimiser's box: each varied axis from its lowest to its highest value (grid or sample);
+    an axis of one value is fixed in the base parameters instead."""
+    from dataclasses import replace
+
+    from wheelchair_ros.errors import OptionError
+    from wheelchair_ros.model.search import Axis
+
+    fixed = {a.name: a.values[0] for a in space.axes if len(set(a.values)) == 1}
+    axes = tuple(Axis(a.name, (min(a.values), max(a.values))) for a in space.axes if a.name not in fixed)
+    if not axes:
+        raise OptionError("--optimise", None, "needs an axis with a range to search (every --vary has one value)")
+    base, config = space.parameters(fixed) if fixed else (space.base, space.system_config)
+    return replace(space, base=base, axes=axes, sample=None, system_config=config)
+
+
+def run_optimiser(p: Plan, result, seed: int, *, quiet: bool, cancel) -> dict:
+    """The optimiser (wheelchair_ros.model.optimise) over the search's box, warm-started from its
+    best points; its summary for summary.yaml, optimise.yaml with its path, and
+    best/optimum_params.yaml when it found a feasible optimum."""
     optimise = optimiser()
-    res = optimise(p.space, objective=p.objective, limits=p.limits, seed=seed, warm_start=result)
+    space = optimiser_space(p.space)
+    bar = ProgressBar(1, quiet=quiet, label=p.objective.kind, desc="optimise")
+    try:
+        res = optimise(space, objective=p.objective, limits=p.limits, seed=seed, warm_start=result, progress=bar,
+                       cancel=cancel)
+    finally:
+        bar.close()
     data = {"success": bool(res.success), "status": int(res.status), "message": res.message,
-            "x": {k: float(v) for k, v in res.x.items()}, "outcome": point_summary(res.outcome),
-            "active_limits": list(res.active), "nit": int(res.nit), "nfev": int(res.nfev)}
-    write_yaml(p.partial / "optimise.yaml", {**data, "path": [point_summary(o) for o in res.path]})
+            "x": {k: float(v) for k, v in res.x.items()},
+            "x_display": {display_name(k) if unit_of_axis(k).startswith("rad") else k:
+                          (math.degrees(v) if unit_of_axis(k).startswith("rad") else float(v)) for k, v in res.x.items()},
+            "outcome": point_summary(res.outcome) if res.outcome is not None else None,
+            "active": [a.name for a in res.active if a.active],
+            "limits_and_bounds": [{"name": a.name, "value": finite_or_none(a.value), "limit": finite_or_none(a.limit),
+                                   "margin": finite_or_none(a.margin), "active": bool(a.active)} for a in res.active],
+            "local_check": None if res.local_check is None else {
+                "success": bool(res.local_check.success), "message": res.local_check.message,
+                "perturbations": len(res.local_check.perturbations), "not_worse": len(res.local_check.not_worse)},
+            "nit": int(res.nit), "nfev": int(res.nfev), "strokes": int(res.strokes), "stages": list(res.stages)}
+    path = [{"order": int(q.order), "stage": q.stage, "x": {k: float(v) for k, v in q.x.items()},
+             "objective": finite_or_none(q.objective), "feasible": bool(q.feasible), "kind": q.kind,
+             "violations": list(q.violations), "guess_from": int(q.guess_from)} for q in res.path]
+    write_yaml(p.partial / "optimise.yaml", {**data, "path": path})
+    if res.success and res.outcome is not None:
+        data["exported"] = write_params(p, space, res.outcome, "optimum", f"the optimiser's optimum ({p.objective.kind})")
     return data
+
+
+def unit_of_axis(name: str) -> str:
+    from wheelchair_ros.model.search import AXIS_UNITS
+
+    return AXIS_UNITS.get(name, "")
