@@ -76,6 +76,26 @@ def test_export_best_solves_to_the_same_energy(searched, capsys):
     assert solved["impact_loss_J"] == pytest.approx(summary["best"][0]["impact_loss_J"], abs=1e-9)
 
 
+def test_optimise_starts_from_the_search_and_keeps_the_limit(tmp_path, capsys):
+    """--optimise (a tiny run: one generation of five members, the polish and the local check):
+    its optimum lies in the search's box, keeps the limit, costs no more than the best grid point it
+    started from, and its path and parameter file are written."""
+    out = tmp_path / "opt"
+    code = main(["search", "--params", PARAMS, "--vary", "release1_time=0.13:0.16:2", "--vary",
+                 "upper_arm_end_angle_deg=-35,-31", "--backend", "serial", "--max-impact-loss", str(IMPACT_LIMIT_J),
+                 "--optimise", "--optimise-maxiter", "1", "--optimise-popsize", "2", "--out", str(out), "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0, data["message"]
+    opt = data["optimise"]
+    assert opt["success"] and opt["outcome"]["feasible"] and opt["outcome"]["impact_loss_J"] <= IMPACT_LIMIT_J
+    assert 0.13 <= opt["x"]["release1_time"] <= 0.16
+    assert math.radians(-35) <= opt["x"]["upper_arm_end_angle"] <= math.radians(-31)
+    assert opt["outcome"]["cost_J_per_m"] <= data["best"][0]["cost_J_per_m"]
+    assert opt["exported"] == "best/optimum_params.yaml" and (out / opt["exported"]).is_file()
+    path = yaml.safe_load((out / "optimise.yaml").read_text())["path"]
+    assert len(path) >= opt["strokes"] > 0 and {q["stage"] for q in path} >= {"evolve"}
+
+
 def test_plots_are_drawn(searched):
     out, _, summary, _ = searched
     plots = summary["plots"]

@@ -94,6 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--optimise", action="store_true",
                         help="after the search, run the optimiser (differential evolution with the limits, then a "
                              "local polish) over the axes' ranges, warm-started from the best points; writes optimise.yaml")
+    parser.add_argument("--optimise-maxiter", type=whole(0), default=30, metavar="N",
+                        help="--optimise: differential evolution's generations at most (default 30)")
+    parser.add_argument("--optimise-popsize", type=whole(1), default=10, metavar="N",
+                        help="--optimise: population per axis (default 10; at least 5 members in all)")
     parser.add_argument("--cache", metavar="DIR", help="cache of solved chunks (default OUT/cache): a rerun of an "
                                                        "interrupted search continues from it")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (must not exist yet)")
@@ -329,6 +333,7 @@ def plan(args: argparse.Namespace) -> Plan:
     else:
         backend = args.backend or "pool"
     if args.optimise:
+        optimiser()                                   # imported now, not after the search
         optimiser_space(space)                        # refused here, before the search: nothing to optimise
     return Plan(space, objective, limits_of(args), out, partial, cache, max_points, source, backend, args.workers,
                 args.scheduler)
@@ -419,7 +424,8 @@ def _run(args: argparse.Namespace) -> int:
         write_table(result, p.partial)
         plots = draw_all(p.partial, p.partial / "plots")
         exported = export_best(result, p, args.export_best)
-        optimised = (run_optimiser(p, result, args.seed, quiet=args.json, cancel=interrupt.flag.is_set)
+        optimised = (run_optimiser(p, result, args.seed, quiet=args.json, cancel=interrupt.flag.is_set,
+                                   maxiter=args.optimise_maxiter, popsize=args.optimise_popsize)
                      if args.optimise else None)
     summary = summary_of(p, result, elapsed, complete=True, plots=plots, exported=exported, optimised=optimised)
     write_yaml(p.partial / "summary.yaml", summary)          # last: a folder with summary.yaml complete: true is whole
@@ -605,7 +611,7 @@ def optimiser_space(space):
     return replace(space, base=base, axes=axes, sample=None, system_config=config)
 
 
-def run_optimiser(p: Plan, result, seed: int, *, quiet: bool, cancel) -> dict:
+def run_optimiser(p: Plan, result, seed: int, *, quiet: bool, cancel, maxiter: int, popsize: int) -> dict:
     """The optimiser (wheelchair_ros.model.optimise) over the search's box, warm-started from its
     best points; its summary for summary.yaml, optimise.yaml with its path, and
     best/optimum_params.yaml when it found a feasible optimum."""
@@ -614,7 +620,7 @@ def run_optimiser(p: Plan, result, seed: int, *, quiet: bool, cancel) -> dict:
     bar = ProgressBar(1, quiet=quiet, label=p.objective.kind, desc="optimise")
     try:
         res = optimise(space, objective=p.objective, limits=p.limits, seed=seed, warm_start=result, progress=bar,
-                       cancel=cancel)
+                       cancel=cancel, maxiter=maxiter, popsize=popsize)
     finally:
         bar.close()
     data = {"success": bool(res.success), "status": int(res.status), "message": res.message,
