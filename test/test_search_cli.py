@@ -93,7 +93,8 @@ def test_optimise_starts_from_the_search_and_keeps_the_limit(tmp_path, capsys):
     assert opt["outcome"]["cost_J_per_m"] <= data["best"][0]["cost_J_per_m"]
     assert opt["exported"] == "best/optimum_params.yaml" and (out / opt["exported"]).is_file()
     path = yaml.safe_load((out / "optimise.yaml").read_text())["path"]
-    assert len(path) >= opt["strokes"] > 0 and {q["stage"] for q in path} >= {"evolve"}
+    best = data["best"][0]["values"]                                  # warm start: the search's best point first
+    assert path[0]["stage"] == "init" and path[0]["x"] == {k: best[k] for k in ("release1_time", "upper_arm_end_angle")}
 
 
 def test_plots_are_drawn(searched):
