@@ -163,6 +163,39 @@ def test_progress_bar_on_a_terminal(monkeypatch):
         assert part in text, (part, text)
 
 
+def test_ctrl_c_leaves_a_marked_partial_folder_and_the_rerun_continues(tmp_path, capsys, monkeypatch):
+    """Ctrl-C (SIGINT to the process after the second point): exit 130, OUT.partial with
+    summary.yaml complete: false and the cache; the same command then solves only the rest and
+    renames the folder."""
+    import signal
+
+    from wheelchair_ros.commands import search
+
+    out = tmp_path / "grid"
+    argv = ["search", "--params", PARAMS, "--vary", "release1_time=0.13,0.16", "--vary", "elbow_limit_deg=160,170",
+            "--backend", "serial", "--out", str(out), "--json"]
+    solved = []
+    original = search.ProgressBar.__call__
+
+    def interrupt_after_two(self, p):
+        original(self, p)
+        solved.append(p.done)
+        if p.done == 2:
+            os.kill(os.getpid(), signal.SIGINT)       # the handler only sets the flag (cooperative cancel)
+
+    monkeypatch.setattr(search.ProgressBar, "__call__", interrupt_after_two)
+    assert main(argv) == search.EXIT_INTERRUPTED
+    partial = out.with_name("grid.partial")
+    first = yaml.safe_load((partial / "summary.yaml").read_text())
+    assert not out.exists() and not first["complete"] and first["done"] == 2 and first["counts"]["cancelled"] == 2
+    assert json.loads(capsys.readouterr().out)["complete"] is False
+    solved.clear()
+    assert main(argv) == 0
+    second = yaml.safe_load((out / "summary.yaml").read_text())
+    assert second["complete"] and second["counts"] == {"solved": 4} and not partial.exists()
+    assert solved == [3, 4]                   # the first chunk (elbow 160) came from the cache
+
+
 def _closed_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
