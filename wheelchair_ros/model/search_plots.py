@@ -308,8 +308,8 @@ def pareto(t: Table, plots: Path):
     ax.legend(fontsize=8)
     ax.set_title(f"muscle energy against impact loss: {int(front.sum())} of {int(s.sum())} solved strokes on the front")
     fig.tight_layout(rect=(0, 0.05, 1, 1))
-    return [_save(fig, plots, "pareto.png", "Thesis 9.4 and 10.2: the muscle/impact trade-off; a front point "
-                                            "is cheaper in muscle energy or in impact loss than every other")]
+    return [_save(fig, plots, "pareto.png", "Thesis 9.4 and 10.2: the muscle/impact trade-off; no solved stroke "
+                                            "is cheaper than a front point in both muscle energy and impact loss")]
 
 
 def best_paths(t: Table, plots: Path):
