@@ -396,6 +396,7 @@ class Interrupt:
 
 def _run(args: argparse.Namespace) -> int:
     from wheelchair_ros.cli import input_errors
+    from wheelchair_ros.results import Status
 
     p = plan(args)
     created = not p.partial.exists()
@@ -409,10 +410,23 @@ def _run(args: argparse.Namespace) -> int:
             if created and p.partial.exists():
                 shutil.rmtree(p.partial)
             raise
+        except Exception as exc:                     # noqa: BLE001 - only as the consequence of a Ctrl-C
+            if not interrupt.flag.is_set():
+                raise
+            result = None                            # the terminal's Ctrl-C also reached the local workers
+            broken = f"{type(exc).__name__}: {one_line_of(exc)}"
         finally:
             bar.close()
         elapsed = time.monotonic() - started
         p.partial.mkdir(exist_ok=True)
+        if result is None:
+            summary = {"complete": False, "command": shlex.join(["wheelchair-ros", *sys.argv[1:]]),
+                       "status": int(Status.CANCELLED), "message": f"interrupted; the workers stopped too ({broken})",
+                       "total": p.space.size(), "done": None, "counts": {}, "best": [], "pareto": [],
+                       "cache": str(p.cache), "resume": "run the same command again: solved chunks are read from the cache"}
+            write_yaml(p.partial / "summary.yaml", summary)
+            return report(args, summary, f"interrupted; run the same command to continue from the cache in {p.cache}",
+                          EXIT_INTERRUPTED)
         if result.cancelled:
             summary = summary_of(p, result, elapsed, complete=False)
             write_yaml(p.partial / "summary.yaml", summary)
@@ -437,6 +451,12 @@ def _run(args: argparse.Namespace) -> int:
     if optimised is not None:
         message += f"; optimiser: {optimised['message']}"
     return report(args, summary, message, code)
+
+
+def one_line_of(exc: BaseException) -> str:
+    from wheelchair_ros.cli import one_line
+
+    return one_line(exc)
 
 
 def run_engine(p: Plan, progress, cancel, *, keep_best: int):
@@ -541,8 +561,9 @@ def report(args: argparse.Namespace, summary: dict, message: str, code: int) -> 
                           "plots": summary.get("plots", {}), "exported": summary.get("exported", []),
                           "optimise": summary.get("optimise")}, indent=2))
     else:
-        print(f"{summary['done']} of {summary['total']} points in {summary['elapsed_s']:.1f} s: "
-              f"{format_counts(summary['counts'])}; {summary['feasible']} feasible")
+        if summary["done"] is not None:
+            print(f"{summary['done']} of {summary['total']} points in {summary['elapsed_s']:.1f} s: "
+                  f"{format_counts(summary['counts'])}; {summary['feasible']} feasible")
         for b in summary["best"][:5]:
             vals = ", ".join(f"{k} {v:.6g}" for k, v in b["values"].items() if display_name(k) not in b["values"])
             print(f"  #{b['rank']} point {b['index']}: {vals}: muscle {b['muscle_energy_J']:.4f} J, impact "
