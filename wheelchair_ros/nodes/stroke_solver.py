@@ -8,8 +8,10 @@
   (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
   are unevenly spaced), solved by the search engine (:func:`wheelchair_ros.model.search.run_search`,
   serial here: one chunk per value of the axes that rebuild the systems, serpentine continuation
-  inside it, docs/search.md). Feedback after every point
-  (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
+  inside it, docs/search.md). Feedback after every point is the engine's progress (done, total,
+  failures, best so far, elapsed; `wheelchair-ros search` shows the same); cancel is checked
+  between points (one solve, tens of ms). The result adds the engine's table (written into a new
+  folder under ``search_dir``), every point's kind and the best points as stroke parameters. A grid
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
 * ``cycle_solutions`` (CycleSolution), with ``solve_each_cycle``: every completed cycle solved in
@@ -39,13 +41,15 @@ A successful answer names the configuration file it used.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
-``warm_up``, ``solve_each_cycle``, ``replay`` and ``qos.cycles``/``qos.cycle_solutions`` (``.profile``/``.depth``).
+``search_dir``, ``warm_up``, ``solve_each_cycle``, ``replay`` and ``qos.cycles``/``qos.cycle_solutions``
+(``.profile``/``.depth``).
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -199,6 +203,26 @@ def grid_axes(axes: Sequence[AxisSpec], *, max_points: int) -> list[Axis]:
     return out
 
 
+def objective_of(text: str):
+    """The request's objective (:data:`OBJECTIVES`, or ``weighted:WM,WI`` = WM * muscle energy + WI
+    * impact loss) -> the engine's Objective; anything else raises RequestError naming it."""
+    from wheelchair_ros.model.search import Objective
+
+    text = bounded("objective", text) or OBJECTIVES[0]
+    kind, sep, weights = text.partition(":")
+    if kind == "weighted" and sep:
+        try:
+            wm, wi = (float(w) for w in weights.split(","))
+        except ValueError:
+            wm = wi = math.nan
+        if math.isfinite(wm) and math.isfinite(wi) and wm >= 0 and wi >= 0 and wm + wi > 0:
+            return Objective("weighted", (wm, wi))
+    elif kind in OBJECTIVES and not sep:
+        return Objective(kind)
+    raise RequestError(f"objective = {text!r}: choose one of {', '.join(OBJECTIVES)} or weighted:WM,WI "
+                       f"(two weights, finite, not negative, not both zero)")
+
+
 @dataclass
 class SearchResult:
     axis_names: list[str]
@@ -210,6 +234,9 @@ class SearchResult:
     cancelled: bool = False
     timed_out: bool = False
     done: int = 0
+    engine: object = None              # the engine's SearchResult (wheelchair_ros.model.search)
+    table_path: str = ""               # where write_search_table put its table ("" if not written)
+    table_note: str = ""               # why the table was not written
 
     @property
     def best_index(self) -> int:
@@ -219,16 +246,17 @@ class SearchResult:
 
 def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
                make_request: Callable[[ClinicalParameters], Request],
-               progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
+               progress: Callable[[object, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
     """Solve every grid point (row-major over ``axes``, each axis in the order given) through the
     search engine (:func:`wheelchair_ros.model.search.run_search`, serial inside the node: chunks
     per value of the axes that rebuild the systems, serpentine continuation inside a chunk);
-    ``axes`` come from :func:`grid_axes`, which bounds the grid's size."""
-    from wheelchair_ros.model.search import Axis as SearchAxis, Objective, make_space, run_search as engine
+    ``axes`` come from :func:`grid_axes`, which bounds the grid's size. ``progress`` gets the
+    engine's :class:`~wheelchair_ros.model.search.Progress` (the CLI's progress bar shows the same)
+    and the best point's axis values."""
+    from wheelchair_ros.model.search import Axis as SearchAxis, make_space, run_search as engine
 
-    if objective not in OBJECTIVES:
-        raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+    goal = objective_of(objective)
     req = make_request(base)
     space = make_space(req.parameters, [SearchAxis(a.name, tuple(float(v) for v in a.values)) for a in axes],
                        system_config=req.config, max_points=math.prod(len(a.values) for a in axes))
@@ -247,9 +275,9 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
 
     def report(p) -> None:
         res.done = p.done
-        progress(p.done, n, p.best_objective, points[p.best_index].tolist() if p.best_index >= 0 else [])
+        progress(p, points[p.best_index].tolist() if p.best_index >= 0 else [])
 
-    out = engine(space, objective=Objective(objective), backend="serial", progress=report, cancel=stop_now)
+    out = res.engine = engine(space, objective=goal, backend="serial", progress=report, cancel=stop_now)
     for o in out.outcomes:
         if o.kind == "solved":
             res.solved[o.index] = True
@@ -259,6 +287,48 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
         else:
             res.reasons[o.index] = o.message or "did not converge"
     return res
+
+
+def write_search_table(result, directory: str | Path) -> Path:
+    """The engine's table of one search (search.parquet, search.csv, best_paths.parquet) in a new
+    folder ``search_<UTC time>_<n>`` of ``directory``; the Parquet file's path."""
+    from wheelchair_ros.model.search_table import write_table
+
+    root = Path(directory)
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    for n in range(1000):
+        folder = root / f"search_{stamp}_{n}"
+        try:
+            folder.mkdir()
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"{root}: 1000 searches in one second")
+    return write_table(result, folder)["table"]
+
+
+def add_engine_result(out, res: SearchResult, base) -> None:
+    """Into a SearchMotionSpace result: the table's path, every point's kind and muscle energy,
+    and the best points (at most five, feasible, best objective first) as stroke parameters."""
+    engine = res.engine
+    out.table_path = res.table_path
+    out.kinds = [o.kind for o in engine.outcomes]
+    out.muscle_energies = [float(o.muscle_energy_J) for o in engine.outcomes]
+    out.best_indices = [int(i) for i in engine.best]
+    out.best_strokes = [best_stroke(base, engine.outcomes[i].values) for i in engine.best]
+
+
+def best_stroke(base, values: Mapping[str, float]):
+    """The goal's base parameters (a ``wheelchair_msgs/StrokeParameters``) with a point's SI axis
+    values (the axes are clinical parameters, named as the message's fields)."""
+    import copy
+
+    msg = copy.copy(base)
+    for name, v in values.items():
+        setattr(msg, name, float(v))
+    return msg
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
@@ -319,6 +389,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.samples = int(p("trajectory_samples", 100).value)
             self.max_points = int(p("max_grid_points", 2000).value)
             self.max_seconds = float(p("max_search_seconds", 600.0).value)
+            self.search_dir = str(p("search_dir", "").value) or str(Path(tempfile.gettempdir()) / "wheelchair_ros_searches")
             self.solve_seconds = float("nan")         # median-ish time of one solve, from the warm-up
             self.solver_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_solve")
             self.search_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_search")
@@ -484,9 +555,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             try:
                 axes = grid_axes([(a.name, a.values, a.start, a.stop, a.count) for a in goal.axes],
                                  max_points=self.max_points)
-                objective = bounded("objective", goal.objective) or OBJECTIVES[0]
-                if objective not in OBJECTIVES:
-                    raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+                objective = goal.objective
+                objective_of(objective)                      # refused here, before the search
                 base = goal.base
                 self.request_of(base)                        # the base itself must be acceptable
             except ValueError as exc:
@@ -499,17 +569,26 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return self.refuse(handle, "another search is running (one at a time)")
             self.abandoned.clear()
 
-            def feedback(done: int, n: int, best: float, point: list[float]) -> None:
-                handle.publish_feedback(SearchMotionSpace.Feedback(done=done, total=n, best_value=best, best_point=point))
+            def feedback(p, point: list[float]) -> None:
+                handle.publish_feedback(SearchMotionSpace.Feedback(
+                    done=p.done, total=p.total, best_value=p.best_objective, best_point=point, failures=p.failures,
+                    best_index=p.best_index, elapsed=p.elapsed_s))
 
             def work() -> SearchResult:
                 try:
-                    return run_search(clinical_from_msg(base), axes, objective,
-                                      lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
-                                                           base.config_name, base.config_yaml, self.default_config),
-                                      feedback,
-                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
-                                      self.max_seconds)
+                    res = run_search(clinical_from_msg(base), axes, objective,
+                                     lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
+                                                          base.config_name, base.config_yaml, self.default_config),
+                                     feedback,
+                                     lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
+                                     self.max_seconds)
+                    try:                               # on this thread: the executor keeps serving
+                        res.table_path = str(write_search_table(res.engine, self.search_dir))
+                    except OSError as exc:             # the numbers still go back; the reason is told
+                        res.table_note = (f"table not written (parameter search_dir = {self.search_dir}: "
+                                          f"{exc.strerror or exc})")
+                        self.count("table_not_written", res.table_note)
+                    return res
                 finally:
                     self.search_busy.release()
 
@@ -518,6 +597,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
                                            converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
+            add_engine_result(out, res, base)
             if res.cancelled and handle.is_cancel_requested:
                 handle.canceled()
                 out.success, out.message = False, f"cancelled after {res.done} of {total} points"
@@ -537,6 +617,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 handle.succeed()
                 n_ok = int(res.solved.sum())
                 out.success, out.message = n_ok > 0, f"{n_ok} of {total} points solved"
+            if res.table_note:
+                out.message += f"; {res.table_note}"
             return out
 
         def destroy_node(self):
