@@ -54,11 +54,13 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution, minimize
 from scipy.stats import qmc
 
-from wheelchair_ros.model.search import (Limits, Objective, PointOutcome, Progress, SearchError, SearchResult,
-                                         SearchSpace, evaluate_point)
+from wheelchair_ros.model.clinical import StrokeParameterError
+from wheelchair_ros.model.search import (REBUILD_AXES, Limits, Objective, PointOutcome, Progress, SearchError,
+                                         SearchResult, SearchSpace, evaluate_point)
+from wheelchair_ros.model.stroke import build_systems
 from wheelchair_ros.results import Result, Status
 
-__all__ = ["optimise", "local_check", "OptimiseResult", "PathPoint", "ActiveLimit", "LocalCheck", "Perturbation",
+__all__ = ["optimise", "local_check", "reach_margin", "OptimiseResult", "PathPoint", "ActiveLimit", "LocalCheck", "Perturbation",
            "PENALTY", "FAILED_VIOLATION", "POLISH_STEP", "CHECK_STEP", "ACTIVE_TOLERANCE"]
 
 PENALTY = 1.0e6
@@ -105,7 +107,10 @@ class PathPoint:
 @dataclass(frozen=True)
 class ActiveLimit:
     """A limit at the optimum: its value there, the limit, the margin (>= 0 inside) and whether
-    the margin lies within ``tolerance`` (same unit as the limit)."""
+    the margin lies within ``tolerance`` (same unit as the limit).  The limits are the
+    :class:`~wheelchair_ros.model.search.Limits` given, "reachability" (value and margin: how far
+    inside the arm's reach the contact and release rim points lie, m; :func:`reach_margin`) and
+    each axis's low and high bound."""
 
     name: str
     value: float
@@ -206,6 +211,19 @@ class _Evaluator:
         self.failures = 0
         self.best: tuple[float, int] = (math.inf, -1)
         self.active_limits = [(lf, of, s) for lf, of, s in _LIMITS if getattr(limits, lf) is not None]
+        self.rebuild = tuple(n for n in names if n in REBUILD_AXES)
+        self.systems: dict[tuple[float, ...], object] = {}
+
+    def systems_for(self, values: dict[str, float]):
+        """The solver's systems for ``values``, built once per value of the rebuilding axes (None
+        when they cannot be built: evaluate_point then reports the point)."""
+        key = tuple(values[n] for n in self.rebuild)
+        if key not in self.systems:
+            try:
+                self.systems[key] = build_systems(*self.space.parameters(values))
+            except StrokeParameterError:
+                self.systems[key] = None
+        return self.systems[key]
 
     def values(self, u: np.ndarray) -> dict[str, float]:
         x = self.lo + np.clip(u, 0.0, 1.0) * (self.hi - self.lo)
@@ -224,8 +242,9 @@ class _Evaluator:
             d = np.linalg.norm(np.asarray(self.solved_u) - u, axis=1)
             j = int(np.argmin(d))
             guess, guess_from = self.solved[j][0].result, self.solved[j][1]
-        out = evaluate_point(self.space, self.values(u), objective=self.objective, limits=self.limits, guess=guess,
-                             keep_result=True)
+        values = self.values(u)
+        out = evaluate_point(self.space, values, objective=self.objective, limits=self.limits, guess=guess,
+                             systems=self.systems_for(values), keep_result=True)
         order = len(self.path)
         self.cache[key] = (out, order)
         if out.kind == "solved":
@@ -258,20 +277,6 @@ class _Evaluator:
         return np.array(g + [0.0])
 
 
-def _base_si(base, name: str) -> float | None:
-    """The SI value of axis ``name`` in StrokeParameters ``base`` (None when base leaves it to the
-    system file or the solver)."""
-    deg = {"wheel_speed": "wheel_speed_deg_s", "hub_angle": "hub_angle_deg", "wheel_contact_angle": "contact_angle_deg",
-           "wheel_release_angle": "release_angle_deg", "elbow_limit": "elbow_limit_deg",
-           "upper_arm_end_angle": "upper_arm_end_deg"}
-    si = {"hub_distance": "hub_distance_m", "cycle_time": "cycle_time_s", "recovery_time": "recovery_time_s",
-          "release1_time": "release1_time_s", "lock_time": "lock_time_s", "pushrim_radius": "pushrim_radius_m"}
-    if name in deg:
-        return math.radians(float(getattr(base, deg[name])))
-    value = getattr(base, si[name], None) if name in si else None
-    return None if value is None else float(value)
-
-
 def _within(o: PointOutcome, limits: Limits) -> bool:
     """A solved outcome keeps ``limits`` (judged again: the warm start may have had others)."""
     return all(lim is None or sign * (float(getattr(o, of)) - lim) <= 0.0
@@ -280,14 +285,16 @@ def _within(o: PointOutcome, limits: Limits) -> bool:
 
 def _warm_points(warm: SearchResult | None, limits: Limits, names, lo, hi, count: int) -> np.ndarray:
     """Unit-cube points of the ``count`` best outcomes of ``warm`` (its objective, lowest first)
-    that solved, keep ``limits`` and lie inside the box."""
+    that solved, keep ``limits`` and lie inside the box; an axis ``warm`` did not vary takes its
+    value in ``warm``'s base parameters (``SearchSpace.all_values``)."""
     if warm is None:
         return np.empty((0, len(names)))
     rows = []
     for o in sorted((o for o in warm.outcomes if o.kind == "solved" and _within(o, limits)),
                     key=lambda o: (o.objective, o.index)):
-        x = [o.values.get(n, _base_si(warm.space.base, n)) for n in names]
-        if any(v is None for v in x):
+        every = warm.space.all_values(o.values)
+        x = [o.values.get(n, every[n]) for n in names]
+        if not all(math.isfinite(v) for v in x):
             continue
         u = (np.array(x, dtype=float) - lo) / (hi - lo)
         if np.all(u >= -1e-12) and np.all(u <= 1.0 + 1e-12):
@@ -298,14 +305,37 @@ def _warm_points(warm: SearchResult | None, limits: Limits, names, lo, hi, count
 
 
 def _initial_population(warm_u: np.ndarray, n: int, size: int, seed: int) -> np.ndarray:
-    """Warm points first, then a scrambled Sobol fill (seeded) up to ``size`` members."""
-    fill = qmc.Sobol(d=n, scramble=True, rng=np.random.default_rng(seed)).random(max(size - len(warm_u), 0))
-    return np.vstack([warm_u, fill])[:size] if len(warm_u) else fill
+    """Warm points first, then a scrambled Sobol fill (seeded): the first members of the
+    2**m-point sequence (m the smallest with 2**m >= the members needed), up to ``size``."""
+    need = max(size - len(warm_u), 0)
+    fill = qmc.Sobol(d=n, scramble=True, rng=np.random.default_rng(seed)).random_base2(
+        max(int(math.ceil(math.log2(max(need, 1)))), 0))[:need]
+    return np.vstack([warm_u, fill])[:size]
+
+
+def reach_margin(result) -> float:
+    """How far (m) the optimum's pushrim points at contact and release lie inside the arm's
+    reachable annulus |L1 - L2| <= r <= L1 + L2 (the push chain's reachability,
+    docs/modelling-choices.md#push-chain): the smallest of the four margins."""
+    bc, S = result.boundaries, result.systems
+    L1, L2 = S.arm.config.segments[0].length, S.arm.config.segments[1].length
+    rp = S.config.wheel.pushrim_radius
+    margins = []
+    for th in (bc.contact[2], bc.release[2]):
+        r = math.hypot(bc.hub_distance * math.cos(bc.hub_angle) - rp * math.cos(th),
+                       bc.hub_distance * math.sin(bc.hub_angle) - rp * math.sin(th))
+        margins += [L1 + L2 - r, r - abs(L1 - L2)]
+    return float(min(margins))
 
 
 def _active(space_names, lo, hi, x: dict[str, float], outcome: PointOutcome, limits: Limits,
             tolerance: float) -> tuple[ActiveLimit, ...]:
     rows = []
+    if outcome.result is not None:   # reachability: the tolerance is a fraction of the arm's reach
+        S = outcome.result.systems
+        reach = S.arm.config.segments[0].length + S.arm.config.segments[1].length
+        margin = reach_margin(outcome.result)
+        rows.append(ActiveLimit("reachability", margin, 0.0, margin, tolerance * reach, margin <= tolerance * reach))
     for lf, of, sign in _LIMITS:
         lim = getattr(limits, lf)
         if lim is None:
