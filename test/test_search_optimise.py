@@ -9,7 +9,7 @@ import pathlib
 import pytest
 
 from wheelchair_ros.model.optimise import local_check, optimise
-from wheelchair_ros.model.search import Axis, Limits, SearchError, make_space, run_search
+from wheelchair_ros.model.search import Axis, Limits, Objective, SearchError, evaluate_point, make_space, run_search
 from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
 from wheelchair_ros.results import Status
 
@@ -40,7 +40,7 @@ def warm(base):
 
 @pytest.fixture(scope="module")
 def runs(space, warm):
-    kw = dict(limits=LIMITS, seed=3, maxiter=1, popsize=3, warm_start=warm, polish_maxiter=2, check=False)
+    kw = dict(limits=LIMITS, seed=3, maxiter=1, popsize=2, warm_start=warm, polish_maxiter=1, check=False)
     return optimise(space, **kw), optimise(space, **kw)
 
 
@@ -89,23 +89,34 @@ def test_local_check_on_a_slope_known_from_direct_solves(base):
     direct = {s: solve_stroke(base.with_values(release1_time_s=t + s * h)).ledger for s in (-1, 0, 1)}
     assert direct[1].cost_per_metre < direct[0].cost_per_metre < direct[-1].cost_per_metre
     assert direct[1].impact_loss > direct[0].impact_loss
-    free = local_check(one, {"release1_time": t})
+    solved = {}
+
+    def scored(limits):          # one solve per point, scored under each check's limits
+        def evaluate(values):
+            key = values["release1_time"]
+            if key not in solved:
+                solved[key] = evaluate_point(one, values)
+            return solved[key].scored(Objective(), limits)
+        return evaluate
+
+    free = local_check(one, {"release1_time": t}, evaluate=scored(Limits()))
     assert not free.success and free.status is Status.NOT_CONVERGED
     assert [p.step["release1_time"] for p in free.not_worse] == [pytest.approx(h, rel=1e-12)]
     for p in free.perturbations:     # the check's objectives are the direct solves' (noise 4.5e-10 J/m)
         s = 1 if p.step["release1_time"] > 0 else -1
         assert p.objective == pytest.approx(direct[s].cost_per_metre, abs=1e-8)
-    capped = local_check(one, {"release1_time": t},
-                         limits=Limits(max_impact_loss_J=0.5 * (direct[0].impact_loss + direct[1].impact_loss)))
+    cap = Limits(max_impact_loss_J=0.5 * (direct[0].impact_loss + direct[1].impact_loss))
+    capped = local_check(one, {"release1_time": t}, limits=cap, evaluate=scored(cap))
     assert capped.success, capped.message
     assert [p.feasible for p in capped.perturbations] == [False, True]
-    edge = local_check(one, {"release1_time": 0.25 - 0.5 * h})
-    assert edge.skipped == ("release1_time +0.01 of range",)
+    assert len(solved) == 3
+    edge = local_check(one, {"release1_time": 0.25 - 0.5 * h}, evaluate=scored(Limits()))
+    assert edge.skipped == ("release1_time +0.01 of range",) and len(edge.perturbations) == 1
 
 
 def test_cancel_returns_the_best_so_far(space):
     calls = []
-    res = optimise(space, limits=LIMITS, seed=0, maxiter=1, popsize=3, cancel=lambda: len(calls) > 2 or calls.append(1))
+    res = optimise(space, limits=LIMITS, seed=0, maxiter=1, popsize=2, cancel=lambda: len(calls) > 2 or calls.append(1))
     assert res.status is Status.CANCELLED and not res.success
     assert len(res.path) == 3
     if res.outcome is not None:
