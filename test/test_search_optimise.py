@@ -50,7 +50,9 @@ def test_same_seed_same_path_bit_for_bit(runs):
     assert [(p.x, p.objective, p.feasible, p.guess_from) for p in a.path] == \
            [(p.x, p.objective, p.feasible, p.guess_from) for p in b.path]
     assert a.x == b.x and a.outcome.objective == b.outcome.objective
-    assert a.strokes == len(a.path)                # each point solved once (the cache answers repeats)
+    # each point solved once (the cache answers repeats), twice when a continued stroke did not balance
+    assert len(a.path) <= a.strokes <= 2 * len(a.path)
+    assert all(abs(p.balance_residual_J) <= 1e-6 for p in a.path if p.feasible)
 
 
 def test_warm_start_points_open_the_path(runs, warm):
