@@ -40,7 +40,7 @@ def warm(base):
 
 @pytest.fixture(scope="module")
 def runs(space, warm):
-    kw = dict(limits=LIMITS, seed=3, maxiter=1, popsize=2, warm_start=warm, polish_maxiter=1, check=False)
+    kw = dict(limits=LIMITS, seed=3, maxiter=1, popsize=2, warm_start=warm, polish_maxiter=1, refine=2, check=False)
     return optimise(space, **kw), optimise(space, **kw)
 
 

@@ -38,6 +38,11 @@ How (docs/search_optimise.md):
 * **Balance rule** (:func:`evaluate_balanced`): a solved stroke whose ledger does not balance
   (jumps minus dissipation beyond :data:`BALANCE_TOLERANCE`) is solved again from no guess, and
   is infeasible if it still does not balance (a constraint of its own).
+* **Compass refinement**: from the best feasible point, step +-1 % of each axis's range to the
+  cheapest feasible step that costs less, until none does (at most ``refine`` moves).  SLSQP's
+  finite differences break down where the optimum touches a kink (the rim's reach, where a step
+  is unreachable, or a limit); the compass needs no derivatives and only compares feasible
+  strokes, so it ends where the local check's axis steps all cost more.
 * **Local check** (:func:`local_check`): +-1 % of each axis's range about the optimum (and a few
   seeded random directions of the same unit-cube length); every feasible perturbation must cost
   more, and the ones that do not are reported.
@@ -99,7 +104,7 @@ class _Cancelled(Exception):
 class PathPoint:
     """One evaluated point of the optimiser's path, in evaluation order (``order`` from 0).
 
-    ``stage`` is "init" (DE's initial population), "evolve", "polish" or "check" (a point is
+    ``stage`` is "init" (DE's initial population), "evolve", "polish", "refine" or "check" (a point is
     recorded once, when first evaluated: later calls hit the cache); ``guess_from`` is the
     ``order`` of the point whose solution was the first guess (-1 = none, or solved again from
     no guess because the continued solution did not balance: :func:`evaluate_balanced`);
@@ -452,9 +457,32 @@ def local_check(space: SearchSpace, x: Mapping[str, float], *, objective: Object
                       (), tuple(skipped))
 
 
+def _compass(ev: _Evaluator, u: np.ndarray, step: float, max_moves: int) -> tuple[np.ndarray, int]:
+    """Compass search on the unit cube: from ``u``, evaluate +-``step`` along each axis and move
+    to the cheapest feasible step that costs less; stop when none does (then every feasible
+    axis step of the local check costs more) or after ``max_moves`` moves."""
+    moves = 0
+    while moves < max_moves:
+        here = ev(u).objective
+        better = []
+        for i in range(len(u)):
+            for sign in (1.0, -1.0):
+                v = u.copy()
+                v[i] += sign * step
+                if 0.0 <= v[i] <= 1.0:
+                    o = ev(v)
+                    if o.feasible and o.objective < here:
+                        better.append((o.objective, i, sign, v))
+        if not better:
+            break
+        u = min(better, key=lambda b: b[:3])[3]
+        moves += 1
+    return u, moves
+
+
 def optimise(space: SearchSpace, *, objective: Objective = Objective(), limits: Limits = Limits(), seed: int = 0,
              maxiter: int = 30, popsize: int = 10, warm_start: SearchResult | None = None, polish: bool = True,
-             polish_maxiter: int = 20, check: bool = True, random_directions: int = 4, tol: float = 1e-3,
+             polish_maxiter: int = 20, refine: int = 50, check: bool = True, random_directions: int = 4, tol: float = 1e-3,
              active_tolerance: float = ACTIVE_TOLERANCE,
              progress: Callable[[Progress], None] | None = None,
              cancel: Callable[[], bool] | None = None) -> OptimiseResult:
@@ -462,7 +490,8 @@ def optimise(space: SearchSpace, *, objective: Objective = Objective(), limits: 
 
     ``space.axes`` each give ``(low, high)`` (SI); ``space.base`` the other parameters.
     ``maxiter``/``popsize``/``tol`` are DE's (population = ``popsize * len(axes)``); ``polish``
-    runs SLSQP afterwards (``polish_maxiter`` iterations); ``check`` runs :func:`local_check` at
+    runs SLSQP afterwards (``polish_maxiter`` iterations); ``refine`` bounds the compass
+    refinement's moves from the best feasible point (0: none); ``check`` runs :func:`local_check` at
     the optimum with ``random_directions`` extra directions.  ``progress`` receives a
     :class:`~wheelchair_ros.model.search.Progress` after every evaluation (``total`` is the
     budget estimate ``(maxiter + 1) * population``, raised when exceeded)."""
@@ -503,6 +532,13 @@ def optimise(space: SearchSpace, *, objective: Objective = Objective(), limits: 
                 stages.append(f"SLSQP polish: {pol.message}; not kept (its point is "
                               f"{'feasible' if po.feasible else 'infeasible'}, objective {po.objective:.6g} against "
                               f"{do.objective:.6g})")
+        if refine > 0 and ev.best[1] >= 0:
+            ev.stage = "refine"
+            start = next(k for k, (o, order) in ev.cache.items() if order == ev.best[1])
+            best_u, moves = _compass(ev, np.array(start), CHECK_STEP, refine)
+            stages.append(f"compass refinement (+-{CHECK_STEP:g} of each range): {moves} move(s), "
+                          f"{'stopped: no feasible axis step costs less' if moves < refine else 'move limit reached'}; "
+                          f"objective {ev(best_u).objective:.6g}")
     except _Cancelled:
         cancelled = True
         stages.append(f"cancelled after {len(ev.path)} evaluations")
@@ -512,7 +548,7 @@ def optimise(space: SearchSpace, *, objective: Objective = Objective(), limits: 
         chosen = ev.cache[tuple(float(v) for v in best_u)]
         best_key = tuple(float(v) for v in best_u)
         if feas and min(feas)[0] < chosen[0].objective:
-            stages.append(f"the best feasible evaluation (path order {min(feas)[1]}) is below DE's/the polish's "
+            stages.append(f"the best feasible evaluation (path order {min(feas)[1]}) is below the last stage's "
                           f"final point and is reported instead")
             best_key = min(feas)[2]
     elif feas:
