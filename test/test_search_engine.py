@@ -98,6 +98,11 @@ def test_characteristics_against_table_9_3(params, name, t1, end_deg, thesis):
     for wrist in (o.wrist_path[0], o.wrist_path[n_push - 1]):        # contact, release
         assert np.linalg.norm(wrist - hub) == pytest.approx(o.pushrim_radius_m, abs=1e-6)  # BVP tolerance 1e-8 rad
     assert o.peak_wrist_height_m == pytest.approx(o.wrist_path[:, 1].max())
+    from wheelchair_ros.model.characteristics import hermite
+    for ph in r.phases.values():              # our vectorised interpolation is SciPy's (Flow.sample)
+        for arc in ph.arcs:
+            t = np.linspace(arc.t0, arc.t1, 17)
+            assert np.abs(hermite(arc.flow.t, arc.flow.y, arc.flow.f, t) - arc.flow.sample(t)).max() <= 1e-13  # seen 2e-15
 
 
 def test_every_outcome_kind_is_kept_with_its_numbers(params):
@@ -136,11 +141,13 @@ def test_sobol_points_start_from_the_nearest_solved_point_of_their_chunk(params)
                        sample="sobol:16", seed=3, chunk_points=8, max_points=16)
     expected = qmc.scale(qmc.Sobol(2, scramble=True, seed=3).random_base2(4), lo, hi)
     assert np.array_equal(space.points(), expected)
+    assert np.array_equal(space.rows([9, 10, 12]), expected[[9, 10, 12]])   # a chunk's part, fast-forwarded
     assert [c.indices for c in space.chunks()] == [tuple(range(8)), tuple(range(8, 16))]
     result = run_search(space, backend="serial", objective=Objective("weighted", (1.0, 10.0)))
     assert result.success, result.message
     unit = (expected - np.array(lo)) / (np.array(hi) - np.array(lo))
     for o in result.outcomes:
+        assert [o.values[n] for n in space.names] == expected[o.index].tolist()
         earlier = [p.index for p in result.outcomes if p.chunk == o.chunk and p.order < o.order]
         if not earlier:
             assert o.guess_from == -1
