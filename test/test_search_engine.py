@@ -63,6 +63,10 @@ def test_the_front_is_non_dominated_and_best_is_ranked(serial3x3):
     solved = [o for o in result.outcomes if o.kind == "solved"]
     assert all(0 < o.min_elbow_angle < o.values["elbow_limit"] + 1e-9 for o in solved)   # the limit holds
     assert all(math.isfinite(o.max_shoulder_extension) and o.peak_wrist_height_m < 0 for o in solved)
+    # the balance rule: a solved cycle's jumps sum to its dissipation (here within 1e-9 J, the phases'
+    # tolerances; the rule's limit is 1e-6 J), and nothing needed a cold restart on this small grid
+    assert all(abs(o.balance_residual_J) < 1e-8 and not o.restarted for o in solved)
+    assert result.table().column("balance_residual_J").to_pylist() == [o.balance_residual_J for o in result.outcomes]
 
     def dominated(o):      # brute force: another point <= in both and < in one
         return any(p.muscle_energy_J <= o.muscle_energy_J and p.impact_loss_J <= o.impact_loss_J

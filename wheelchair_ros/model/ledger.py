@@ -23,6 +23,12 @@ import numpy as np
 from wheelchair_ros.model.errors import ModelError
 
 
+BALANCE_TOLERANCE = 1.0e-6
+"""J.  A periodic cycle's jumps sum to the rolling resistance's dissipation
+(:attr:`Ledger.balance_residual`, docs/modelling-choices.md#cycle-balance).  Solved strokes balance
+to about 1e-9 J (the phases' tolerances; Piston Cycle 1: 9e-10 J), so a thousand times that separates
+rounding from a spurious solution (one reached by continuation was off by 8.4 J)."""
+
 @dataclass(frozen=True)
 class LedgerEntry:
     """One velocity jump: where (``boundary``), when (cycle time, s), kind and energies (J).

@@ -35,9 +35,8 @@ How (docs/search_optimise.md):
   point so far (unit-cube distance), the path's analogue of the grid's serpentine order;
   evaluations are cached by their exact values, so DE's objective and constraint calls solve a
   point once.
-* **Balance rule** (:func:`evaluate_balanced`): a solved stroke whose ledger does not balance
-  (jumps minus dissipation beyond :data:`BALANCE_TOLERANCE`) is solved again from no guess, and
-  is infeasible if it still does not balance (a constraint of its own).
+* **Balance rule**: the engine's (docs/search.md#outcomes): a continued stroke whose ledger does not
+  balance is solved again from no guess, and is not_converged (infeasible) if it still does not.
 * **Compass refinement**: from the best feasible point, step +-1 % of each axis's range to the
   cheapest feasible step that costs less, until none does (at most ``refine`` moves).  SLSQP's
   finite differences break down where the optimum touches a kink (the rim's reach, where a step
@@ -56,7 +55,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
@@ -69,7 +68,7 @@ from wheelchair_ros.model.search import (REBUILD_AXES, Limits, Objective, PointO
 from wheelchair_ros.model.stroke import build_systems
 from wheelchair_ros.results import Result, Status
 
-__all__ = ["optimise", "local_check", "reach_margin", "evaluate_balanced", "BALANCE_TOLERANCE", "OptimiseResult", "PathPoint", "ActiveLimit", "LocalCheck", "Perturbation",
+__all__ = ["optimise", "local_check", "reach_margin", "OptimiseResult", "PathPoint", "ActiveLimit", "LocalCheck", "Perturbation",
            "PENALTY", "FAILED_VIOLATION", "POLISH_STEP", "CHECK_STEP", "ACTIVE_TOLERANCE"]
 
 PENALTY = 1.0e6
@@ -81,11 +80,6 @@ POLISH_STEP = 1.0e-3
 """SLSQP's finite-difference step, as a fraction of each axis's range."""
 CHECK_STEP = 0.01
 """The local check's perturbation, as a fraction of each axis's range (issue 15: "1 %")."""
-BALANCE_TOLERANCE = 1.0e-6
-"""J.  The cycle's jumps must sum to the rolling resistance's dissipation (periodic cycle,
-docs/modelling-choices.md#cycle-balance).  Solved strokes balance to ~1e-9 J (Piston Cycle 1:
-9e-10 J, the phases' tolerances), so 1e-6 J, a thousand times that, separates rounding from a
-spurious solution (one found on a continued path was off by 8.4 J)."""
 ACTIVE_TOLERANCE = 0.005
 """A limit is active when the optimum's margin to it is within this fraction of the limit's
 magnitude (an axis bound: within this fraction of the axis's range)."""
@@ -107,7 +101,7 @@ class PathPoint:
     ``stage`` is "init" (DE's initial population), "evolve", "polish", "refine" or "check" (a point is
     recorded once, when first evaluated: later calls hit the cache); ``guess_from`` is the
     ``order`` of the point whose solution was the first guess (-1 = none, or solved again from
-    no guess because the continued solution did not balance: :func:`evaluate_balanced`);
+    no guess because the continued solution did not balance: the engine's balance rule);
     ``balance_residual_J`` is the ledger's (NaN when not solved)."""
 
     order: int
@@ -197,34 +191,6 @@ class OptimiseResult(Result):
         return tuple(a.name for a in self.active if a.active)
 
 
-def _balance(out: PointOutcome) -> float | None:
-    """The ledger's balance residual (J) of a solved outcome that kept its StrokeResult."""
-    r = out.result
-    return float(r.ledger.balance_residual) if r is not None and r.ledger is not None else None
-
-
-def evaluate_balanced(space: SearchSpace, values: Mapping[str, float], *, objective: Objective = Objective(),
-                      limits: Limits = Limits(), guess=None, systems=None) -> tuple[PointOutcome, bool]:
-    """:func:`~wheelchair_ros.model.search.evaluate_point` (keeping the StrokeResult) under the
-    balance rule: a solved stroke whose jumps do not sum to the rolling-resistance dissipation
-    within :data:`BALANCE_TOLERANCE` (docs/modelling-choices.md#cycle-balance) is infeasible,
-    with the residual among its violations.  A stroke continued from ``guess`` that does not
-    balance is solved again from no guess (continuation can land on a converged but unbalanced
-    solution); the second, "cold", outcome is kept.  Returns (outcome, solved cold)."""
-    out = evaluate_point(space, values, objective=objective, limits=limits, guess=guess, systems=systems,
-                         keep_result=True)
-    cold = False
-    residual = _balance(out) if out.kind == "solved" else None
-    if residual is not None and abs(residual) > BALANCE_TOLERANCE and guess is not None:
-        out, cold = evaluate_point(space, values, objective=objective, limits=limits, systems=systems,
-                                   keep_result=True), True
-        residual = _balance(out) if out.kind == "solved" else None
-    if residual is not None and abs(residual) > BALANCE_TOLERANCE:
-        out = replace(out, feasible=False, violations=(*out.violations, f"ledger balance residual {residual:.3g} J "
-                                                       f"exceeds {BALANCE_TOLERANCE:g} J"))
-    return out, cold
-
-
 def _bounds(space: SearchSpace) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
     names, lo, hi = [], [], []
     for ax in space.axes:
@@ -289,25 +255,22 @@ class _Evaluator:
             j = int(np.argmin(d))
             guess, guess_from = self.solved[j][0].result, self.solved[j][1]
         values = self.values(u)
-        out, cold = evaluate_balanced(self.space, values, objective=self.objective, limits=self.limits, guess=guess,
-                                      systems=self.systems_for(values))
-        guess_from = -1 if cold else guess_from
-        self.strokes += 2 if cold else 1
+        out = evaluate_point(self.space, values, objective=self.objective, limits=self.limits, guess=guess,
+                             systems=self.systems_for(values), keep_result=True)
+        guess_from = -1 if out.restarted else guess_from
+        self.strokes += 2 if out.restarted else 1
         order = len(self.path)
         self.cache[key] = (out, order)
-        if out.kind == "solved":
-            if abs(_balance(out)) <= BALANCE_TOLERANCE:       # only balanced strokes seed the next ones
-                self.solved_u.append(u)
-                self.solved.append((out, order))
+        if out.kind == "solved":        # balanced (the engine's balance rule): it may seed the next ones
+            self.solved_u.append(u)
+            self.solved.append((out, order))
         else:
             self.failures += 1
         if out.feasible and out.objective < self.best[0]:
             self.best = (out.objective, order)
         stage = "init" if key in self.init_keys else self.stage
-        residual = _balance(out)
         self.path.append(PathPoint(order, stage, dict(out.values), float(out.objective), bool(out.feasible),
-                                   out.kind, tuple(out.violations), guess_from,
-                                   math.nan if residual is None else residual))
+                                   out.kind, tuple(out.violations), guess_from, float(out.balance_residual_J)))
         if self.progress is not None:
             self.progress(Progress(done=len(self.path), total=max(self.total, len(self.path)), failures=self.failures,
                                    best_objective=self.best[0], best_index=self.best[1],
@@ -319,13 +282,13 @@ class _Evaluator:
         return float(out.objective) if out.kind == "solved" else PENALTY
 
     def constraints(self, u) -> np.ndarray:
-        """g(u) <= 0 when feasible: the limits (J, rad), the ledger's balance (J), then "solved"."""
+        """g(u) <= 0 when feasible: the limits (J, rad), then "solved" (balanced: the engine's rule)."""
         out = self(u)
         if out.kind != "solved":
             miss = out.unreachable_by_m if out.kind == "unreachable" and math.isfinite(out.unreachable_by_m) else 0.0
-            return np.array([FAILED_VIOLATION] * (len(self.active_limits) + 1) + [1.0 + miss])
+            return np.array([FAILED_VIOLATION] * len(self.active_limits) + [1.0 + miss])
         g = [s * (float(getattr(out, of)) - float(getattr(self.limits, lf))) for lf, of, s in self.active_limits]
-        return np.array(g + [abs(_balance(out)) - BALANCE_TOLERANCE, 0.0])
+        return np.array(g + [0.0])
 
 
 def _within(o: PointOutcome, limits: Limits) -> bool:
@@ -416,7 +379,7 @@ def local_check(space: SearchSpace, x: Mapping[str, float], *, objective: Object
     x0 = np.array([float(x[n]) for n in names])
     if evaluate is None:
         def evaluate(values):
-            return evaluate_balanced(space, values, objective=objective, limits=limits, guess=guess)[0]
+            return evaluate_point(space, values, objective=objective, limits=limits, guess=guess)
     ref = reference if reference is not None else evaluate(dict(zip(names, map(float, x0))))
     if not (ref.kind == "solved" and ref.feasible):
         return LocalCheck(False, Status.INADMISSIBLE, f"the point itself is not feasible ({ref.kind}; "

@@ -44,6 +44,7 @@ import numpy as np
 from wheelchair_ros.analysis.clinical import FIELDS
 from wheelchair_ros.errors import WheelchairError
 from wheelchair_ros.model.clinical import StrokeParameterError, StrokeParameters, UnreachableRimError
+from wheelchair_ros.model.ledger import BALANCE_TOLERANCE
 from wheelchair_ros.model.stroke import StrokeResult, build_systems, solve_stroke
 from wheelchair_ros.results import Result, Status
 
@@ -338,7 +339,13 @@ def make_space(base: StrokeParameters, axes: Sequence[Axis | tuple[str, Sequence
 
 @dataclass(frozen=True)
 class PointOutcome(Result):
-    """One point of the space and what became of it (SI; NaN / -1 where not applicable)."""
+    """One point of the space and what became of it (SI; NaN / -1 where not applicable).
+
+    ``balance_residual_J``: the solved cycle's jumps minus its dissipation (Ledger.balance_residual).
+    A stroke continued from a neighbour that does not balance within
+    :data:`~wheelchair_ros.model.ledger.BALANCE_TOLERANCE` is solved again from no first guess
+    (``restarted``; ``guess_from`` is then -1); one that still does not balance is "not_converged"
+    with its residual, and seeds no neighbour."""
 
     success: bool
     status: Status
@@ -362,6 +369,8 @@ class PointOutcome(Result):
     unreachable_by_m: float = math.nan
     residual: float = math.nan
     iterations: int = -1
+    balance_residual_J: float = math.nan
+    restarted: bool = False
     wrist_path: np.ndarray | None = field(default=None, repr=False, compare=False)
     hub: tuple[float, float] = (math.nan, math.nan)
     pushrim_radius_m: float = math.nan
@@ -401,16 +410,25 @@ def _solve(space: SearchSpace, values: Mapping[str, float], guess: StrokeResult 
         return PointOutcome(False, r.status, r.message, index, values, "not_converged",
                             residual=float(worst.residual), iterations=int(worst.iterations)), r
     led, lock = r.ledger, r.lock_time
+    balance = float(led.balance_residual)
+    if abs(balance) > BALANCE_TOLERANCE:
+        if guess is not None:       # continuation can land on a converged but unbalanced solution
+            out, r = _solve(space, values, None, systems, index, characteristics)
+            return replace(out, restarted=True), r
+        return PointOutcome(False, Status.NOT_CONVERGED,
+                            f"the phases converged but the cycle's ledger does not balance: jumps - dissipated = "
+                            f"{balance:.3g} J (more than {BALANCE_TOLERANCE:g} J), so it is no periodic stroke",
+                            index, values, "not_converged", balance_residual_J=balance), None
     if not characteristics:
         return PointOutcome(True, Status.SUCCESS, "converged", index, values, "solved",
                             muscle_energy_J=float(led.muscle_energy), impact_loss_J=float(led.impact_loss),
-                            cost_J_per_m=float(led.cost_per_metre),
+                            cost_J_per_m=float(led.cost_per_metre), balance_residual_J=balance,
                             lock_time_s=math.nan if lock is None else float(lock)), r
     ch = stroke_characteristics(r)
     return PointOutcome(True, Status.SUCCESS, "converged", index, values, "solved",
                         muscle_energy_J=float(led.muscle_energy), impact_loss_J=float(led.impact_loss),
                         cost_J_per_m=float(led.cost_per_metre), lock_time_s=math.nan if lock is None else float(lock),
-                        max_shoulder_extension=ch.max_shoulder_extension, min_elbow_angle=ch.min_elbow_angle,
+                        balance_residual_J=balance, max_shoulder_extension=ch.max_shoulder_extension, min_elbow_angle=ch.min_elbow_angle,
                         peak_wrist_height_m=ch.peak_wrist_height, wrist_path=ch.wrist_path,
                         hub=(float(ch.wrist_path_hub[0]), float(ch.wrist_path_hub[1])),
                         pushrim_radius_m=ch.pushrim_radius), r
@@ -474,7 +492,7 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
             except StrokeParameterError:
                 S = None
         outcome, r = _solve(space, values, solved.get(guess_from), S, index, characteristics)
-        outcome = replace(outcome, chunk=chunk.number, order=order, guess_from=guess_from)
+        outcome = replace(outcome, chunk=chunk.number, order=order, guess_from=-1 if outcome.restarted else guess_from)
         if r is not None and r.success:
             solved[index] = r
             last = index

@@ -7,7 +7,7 @@ ten clinical parameters and the three options at the point (so a plot can read e
 ``elbow_limit`` when it was not varied; ``lock_time`` is NaN when the lock rule chose it);
 kind, status, message; the ledger (muscle_energy_J, impact_loss_J, cost_J_per_m), objective,
 lock_time_s (the lock found), the characteristics (:mod:`.characteristics`), unreachable_by_m,
-residual, iterations (-1 n/a), feasible, violations ("; "-joined), pareto, best_rank (-1 n/a).
+residual, iterations (-1 n/a), balance_residual_J (the ledger's jumps minus dissipation), feasible, violations ("; "-joined), pareto, best_rank (-1 n/a).
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ OUTCOME_COLUMNS = [
     ("muscle_energy_J", pa.float64()), ("impact_loss_J", pa.float64()), ("cost_J_per_m", pa.float64()),
     ("objective", pa.float64()), ("lock_time_s", pa.float64()), ("max_shoulder_extension", pa.float64()),
     ("min_elbow_angle", pa.float64()), ("peak_wrist_height_m", pa.float64()), ("unreachable_by_m", pa.float64()),
-    ("residual", pa.float64()), ("iterations", pa.int64()), ("feasible", pa.bool_()), ("violations", pa.string()),
+    ("residual", pa.float64()), ("iterations", pa.int64()), ("balance_residual_J", pa.float64()),
+    ("feasible", pa.bool_()), ("violations", pa.string()),
     ("pareto", pa.bool_()), ("best_rank", pa.int64()),
 ]
 HEAD_COLUMNS = [("index", pa.int64()), ("chunk", pa.int64()), ("order", pa.int64()), ("guess_from", pa.int64())]
@@ -68,7 +69,7 @@ def to_table(result) -> pa.Table:
         cols["message"].append(o.message)
         for name in ("muscle_energy_J", "impact_loss_J", "cost_J_per_m", "objective", "lock_time_s",
                      "max_shoulder_extension", "min_elbow_angle", "peak_wrist_height_m", "unreachable_by_m",
-                     "residual"):
+                     "residual", "balance_residual_J"):
             cols[name].append(float(getattr(o, name)))
         cols["iterations"].append(int(o.iterations))
         cols["feasible"].append(bool(o.feasible))
