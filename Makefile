@@ -46,7 +46,7 @@ test-py312:
 	@$(MAKE) --no-print-directory test PYTHON=$(PYTHON312) VENV=$(VENV312)
 
 demo: setup
-	$(VENV)/bin/wheelchair-ros demo
+	$(VENV)/bin/wheelchair-ros demo --solve-each-cycle
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
