@@ -1,6 +1,6 @@
-"""Benchmark of the motion-space search's building blocks (issue 15, "Performance"): each section
-prints its figures with a ratio against a baseline measured in the same run (medians of repeats;
-the machine is shared, so the ratio is the figure to compare).
+"""Benchmark: the motion-space search and its building blocks (issue 15, "Performance"); each
+section prints its figures with a ratio against a baseline measured in the same run (medians of
+repeats; the machine is shared, so the ratio is the figure to compare).
 
 * ``solve_end_to_end``: ``wheelchair-ros solve --params config/piston_cycle_1.yaml`` as a fresh
   process, warm (the compiled model loaded from its cache), against a bare interpreter that only
@@ -10,8 +10,15 @@ the machine is shared, so the ratio is the figure to compare).
 * ``one_stroke``: one cold Piston Cycle 1 stroke (straight-line first guesses, the min-cost
   lock-time search included) against the thesis-style baseline of bench/bench_solver.py (its code
   unchanged), interleaved so both see the same load.
+* ``throughput``: strokes per second of one Table 9.4-style grid (elbow limit x upper-arm end angle x
+  Release 1 time; one chunk per elbow limit) on every backend in the same run: serial, the process
+  pool with 2 workers, Dask with 1 and 2 workers.  "Warm": the fork server (the pool's and the
+  LocalCluster's workers are forked from it, the model already imported) and, for Dask, the
+  LocalCluster are started before the clock runs; the cold start-up is printed on its own.  Every
+  backend's table is checked equal to the serial one.
 
     PYTHONPATH=. python bench/bench_search.py [--sections one_stroke,...] [--repeats 5] [--no-cold]
+                                              [--elbows 4] [--angles 5] [--times 4]
 """
 
 from __future__ import annotations
@@ -114,31 +121,89 @@ def one_stroke(repeats: int = 5, rounds: int = 5) -> dict[str, float]:
             "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu}
 
 
+def _space(elbows: int, angles: int, times: int):
+    from wheelchair_ros.model.search import table92_space
+    from wheelchair_ros.model.stroke import load_stroke_parameters
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    return table92_space(params, np.linspace(0.04, 0.22, times), np.linspace(-51.0, -20.0, angles),
+                         np.linspace(160.0, 180.0, elbows) if elbows > 1 else [160.0])
+
+
+def _same(a, b) -> bool:
+    return all(list(map(repr, a.column(n).to_pylist())) == list(map(repr, b.column(n).to_pylist()))
+               for n in a.column_names)
+
+
+def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, float]:
+    """Strokes/s per backend (module docstring); returns {backend: strokes/s}."""
+    from distributed import Client
+
+    from wheelchair_ros.model.search import run_search
+    from wheelchair_ros.model.search_backends import local_cluster, worker_context
+
+    space = _space(elbows, angles, times)
+    n = space.size()
+    print(f"throughput: {elbows} x {angles} x {times} = {n} strokes in {len(space.chunks())} chunks; "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    worker_context()                                              # the fork server imports the model once
+    run_search(_space(1, 1, 1), backend="serial")                 # JIT caches and imports warm here
+    out, reference = {}, None
+
+    def timed(label, **kw):
+        nonlocal reference
+        t0 = time.perf_counter()
+        result = run_search(space, **kw)
+        dt = time.perf_counter() - t0
+        table = result.table()
+        same = reference is None or _same(table, reference)
+        reference = table if reference is None else reference
+        out[label] = n / dt
+        kinds = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
+        print(f"  {label:<10} {dt:8.2f} s  {n / dt:7.1f} strokes/s  {kinds}"
+              f"{'' if same else '  TABLE DIFFERS FROM SERIAL'}")
+
+    timed("serial", backend="serial")
+    timed("pool 2", backend="pool", workers=2)
+    for w in (1, 2):
+        t0 = time.perf_counter()
+        with local_cluster(w) as cluster, Client(cluster) as client:
+            client.wait_for_workers(w)
+            print(f"  LocalCluster({w}) start: {time.perf_counter() - t0:.2f} s")
+            timed(f"dask {w}", scheduler=cluster.scheduler_address)
+    if "pool 2" in out and "dask 2" in out:
+        print(f"  dask 2 / pool 2 = {out['dask 2'] / out['pool 2']:.2f}")
+    return out
+
+
 SECTIONS = ("solve_end_to_end", "one_stroke", "throughput")
-"""Every section this file may define, in the order main runs them (those defined)."""
+"""The bench's sections, in order (each a function of this module)."""
 
 
-def main() -> None:
-    defined = [name for name in SECTIONS if callable(globals().get(name))]
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sections", default=",".join(defined),
-                    help=f"comma-separated sections to run (default: all defined: {', '.join(defined)})")
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help=f"comma-separated sections to run (default: all: {', '.join(SECTIONS)})")
     ap.add_argument("--repeats", type=int, default=5, help="repeats per figure (medians; default 5)")
     ap.add_argument("--no-cold", action="store_true",
-                    help="solve_end_to_end: skip the first solve with an empty cache (it compiles, ~40 s of CPU)")
-    args = ap.parse_args()
+                    help="solve_end_to_end: skip the first solve with an empty cache (it compiles, ~80 s of CPU)")
+    ap.add_argument("--elbows", type=int, default=4)
+    ap.add_argument("--angles", type=int, default=5)
+    ap.add_argument("--times", type=int, default=4)
+    args = ap.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
-    unknown = [s for s in chosen if s not in defined]
+    unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
-        ap.error(f"--sections: unknown section(s) {', '.join(unknown)}; defined: {', '.join(defined)}")
+        ap.error(f"--sections: unknown section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}")
     for name in chosen:
         if name == "solve_end_to_end":
             solve_end_to_end(args.repeats, cold=not args.no_cold)
         elif name == "one_stroke":
             one_stroke(args.repeats, args.repeats)
         else:
-            globals()[name]()
+            throughput(args.elbows, args.angles, args.times)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from wheelchair_ros.commands._options import finite, finite_nonnegative, whole
+from wheelchair_ros.commands._progress import bar
 
 
 def _times(text: str) -> list[float]:
@@ -71,9 +72,14 @@ def _run(args: argparse.Namespace) -> int:
     traj = SampledTrajectory.from_csv(args.trajectory, args.release_time)
     bounds = args.boundaries or phase_boundaries(traj, args.phases, args.push_phases)
     print(f"solving {len(bounds) - 1} phases ...", file=sys.stderr)
-    result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit)
+    with bar(len(bounds) - 1, "inverse", unit="phase", quiet=args.json, mininterval=0) as phases:   # tens: draw each
+        result = solve_inverse(traj, bounds, params, use_elbow_limit=not args.no_elbow_limit,
+                               progress=lambda done, total: phases.update(done - phases.n))
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2))
+        from wheelchair_ros.report.inputs import recorded_inputs
+
+        inputs = recorded_inputs(args, ("trajectory", "release_time", "params", "set", "no_elbow_limit"))
+        print(json.dumps({**result.as_dict(), "inputs": inputs}, indent=2))     # for `report` to solve it again
     else:
         for k, (kind, ph) in enumerate(zip(result.kinds, result.phases)):
             print(f"phase {k + 1:2d} {kind:<7} {ph.duration:6.4f} s  {ph.method:<40} end error {ph.residual:.1e} rad"

@@ -10,7 +10,7 @@ with --one-process. A node that stops with a configuration or input error (exit 
 file or bag that cannot be read, a bad parameter) is not restarted, since retrying cannot help,
 and its one error line is shown once. When the source ends for good (that error, or its restarts
 used up: a capture system that cannot be reached) the whole pipeline is shut down within seconds. A bag or file replay never leads its slowest consumer (recorder, filter_projection,
-kinematics) by more than a window of frames, so nothing is lost however busy the machine; without
+kinematics; the stroke solver too with --solve-each-cycle) by more than a window of frames, so nothing is lost however busy the machine; without
 --loop it ends when every stage has taken in the last frame. Ctrl-C ends the stream the same way
 (a second Ctrl-C stops at once). DDS discovery stays on this machine unless
 `wheelchair-ros --dds-discovery subnet launch ...` is given.
@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from wheelchair_ros.commands import _foxglove
 from wheelchair_ros.commands._options import finite_positive, whole
 
 NAME = "launch"
@@ -53,10 +54,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=finite_positive, help="playback speed factor of a bag/file source (default: 1); the "
                                                    "replay waits for its slowest consumer, so it may take longer")
     parser.add_argument("--loop", action="store_true", help="loop a bag/file source")
+    parser.add_argument("--solve-each-cycle", action="store_true",
+                        help="the stroke solver solves every completed cycle in the background and publishes its "
+                             "cost on cycle_solutions (live it skips cycles when it falls behind, counted on "
+                             "/diagnostics; a bag/file replay solves every cycle and waits for the solutions)")
     parser.add_argument("--max-restarts", type=whole(0), default=3, metavar="N",
                         help="restarts of a node that dies (exit code 1 or a signal) before it is given up "
                              "(default: 3); a source given up ends the launch with exit code 1. A node's "
                              "configuration or input error (its exit code 2) is never restarted")
+    _foxglove.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.loop:
         source_params["loop"] = True
     specs = pipeline_specs(args.source, args.record, args.nodes.split(",") if args.nodes else None,
-                           source_params, args.markers, args.calibration)
+                           source_params, args.markers, args.calibration, solve_each_cycle=args.solve_each_cycle)
+    specs += filter(None, [_foxglove.bridge_spec(args)])
     for spec in specs:
         spec.max_restarts = args.max_restarts
     params_file = args.params_file or default_params_file()

@@ -6,12 +6,17 @@
   reason (the offending parameter and value).
 * ``search_motion_space`` (SearchMotionSpace action): the Cartesian grid of the requested axes
   (a range ``start``/``stop``/``count`` or an explicit ``values`` list, since Table 9.2's angle rows
-  are unevenly spaced). Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit)
-  run through :func:`wheelchair_ros.model.search.grid_search`; other clinical parameters are
-  solved point by point, each warm-started from the previous solution. Feedback after every point
-  (done, total, best so far); cancel is checked between points (one solve, tens of ms). A grid
+  are unevenly spaced), solved by the search engine (:func:`wheelchair_ros.model.search.run_search`,
+  serial here: one chunk per value of the axes that rebuild the systems, serpentine continuation
+  inside it, docs/search.md). Feedback after every point is the engine's progress (done, total,
+  failures, best so far, elapsed; `wheelchair-ros search` shows the same); cancel is checked
+  between points (one solve, tens of ms). The result adds the engine's table (written into a new
+  folder under ``search_dir``), every point's kind and the best points as stroke parameters. A grid
   above ``max_grid_points`` or a search estimated (or found) to take longer than
   ``max_search_seconds`` is refused (or stopped) with the limit named.
+* ``cycle_solutions`` (CycleSolution), with ``solve_each_cycle``: every completed cycle solved in
+  the background, live (a queue of one, skips counted) or in a replay (``replay``: every cycle,
+  the source waits for the solutions); see :mod:`wheelchair_ros.nodes.cycle_costs`.
 * ``solve_last_cycle`` (SolveLastCycle): solves the parameters of the last ``cycles`` message.
   Every request goes message -> :class:`~wheelchair_ros.analysis.clinical.ClinicalParameters` ->
   the solver's degree form, the path ``analyze`` takes for stroke_parameters.yaml.
@@ -36,19 +41,21 @@ A successful answer names the configuration file it used.
 
 Parameters (``config/pipeline.yaml``): ``default_config`` (athlete/chair file, default
 athlete_piston.yaml), ``trajectory_samples``, ``max_grid_points``, ``max_search_seconds``,
-``warm_up`` and ``qos.cycles.profile``/``.depth``.
+``search_dir``, ``warm_up``, ``solve_each_cycle``, ``replay`` and ``qos.cycles``/``qos.cycle_solutions``
+(``.profile``/``.depth``).
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import threading
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +66,6 @@ DEFAULT_NAMESPACE = "/wheelchair"
 NODE_NAME = "stroke_solver"
 PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
 OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
-_SYSTEM_AXES = {"hub_distance", "hub_angle", "elbow_limit"}   # axes that change the solver's systems
 MAX_NAME_CHARS = 128
 """Longest request string that names something (config_name, lock_rule, limit_policy, objective, an axis)."""
 MAX_CONFIG_YAML_BYTES = 64 * 1024
@@ -197,6 +203,26 @@ def grid_axes(axes: Sequence[AxisSpec], *, max_points: int) -> list[Axis]:
     return out
 
 
+def objective_of(text: str):
+    """The request's objective (:data:`OBJECTIVES`, or ``weighted:WM,WI`` = WM * muscle energy + WI
+    * impact loss) -> the engine's Objective; anything else raises RequestError naming it."""
+    from wheelchair_ros.model.search import Objective
+
+    text = bounded("objective", text) or OBJECTIVES[0]
+    kind, sep, weights = text.partition(":")
+    if kind == "weighted" and sep:
+        try:
+            wm, wi = (float(w) for w in weights.split(","))
+        except ValueError:
+            wm = wi = math.nan
+        if math.isfinite(wm) and math.isfinite(wi) and wm >= 0 and wi >= 0 and wm + wi > 0:
+            return Objective("weighted", (wm, wi))
+    elif kind in OBJECTIVES and not sep:
+        return Objective(kind)
+    raise RequestError(f"objective = {text!r}: choose one of {', '.join(OBJECTIVES)} or weighted:WM,WI "
+                       f"(two weights, finite, not negative, not both zero)")
+
+
 @dataclass
 class SearchResult:
     axis_names: list[str]
@@ -208,6 +234,9 @@ class SearchResult:
     cancelled: bool = False
     timed_out: bool = False
     done: int = 0
+    engine: object = None              # the engine's SearchResult (wheelchair_ros.model.search)
+    table_path: str = ""               # where write_search_table put its table ("" if not written)
+    table_note: str = ""               # why the table was not written
 
     @property
     def best_index(self) -> int:
@@ -215,26 +244,23 @@ class SearchResult:
         return int(np.nanargmin(np.where(ok, self.objective, np.nan))) if ok.any() else -1
 
 
-TABLE_AXES = ("release1_time", "upper_arm_end_angle", "elbow_limit")   # the axes of Table 9.2 (model.search)
-_CELL_OBJECTIVE = {"cost_per_metre": "cost_J_per_m", "muscle_energy": "muscle_energy_J", "impact_loss": "impact_loss_J"}
-
-
 def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
                make_request: Callable[[ClinicalParameters], Request],
-               progress: Callable[[int, int, float, list[float]], None], cancelled: Callable[[], bool],
+               progress: Callable[[object, list[float]], None], cancelled: Callable[[], bool],
                time_limit: float) -> SearchResult:
-    """Solve every grid point (row-major over ``axes``, each axis in the order given); ``axes``
-    come from :func:`grid_axes`, which bounds the grid's size.
+    """Solve every grid point (row-major over ``axes``, each axis in the order given) through the
+    search engine (:func:`wheelchair_ros.model.search.run_search`, serial inside the node: chunks
+    per value of the axes that rebuild the systems, serpentine continuation inside a chunk);
+    ``axes`` come from :func:`grid_axes`, which bounds the grid's size. ``progress`` gets the
+    engine's :class:`~wheelchair_ros.model.search.Progress` (the CLI's progress bar shows the same)
+    and the best point's axis values."""
+    from wheelchair_ros.model.search import Axis as SearchAxis, make_space, run_search as engine
 
-    Axes among Table 9.2's (Release 1 time, upper-arm end angle, elbow limit) go to
-    :func:`wheelchair_ros.model.search.grid_search` (serpentine continuation from neighbouring
-    cells); any other clinical parameter is searched point by point, each solve starting from
-    the previous solution.
-    """
-    if objective not in OBJECTIVES:
-        raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
-    grid = np.meshgrid(*(a.values for a in axes), indexing="ij")      # axes from grid_axes: bounded
-    points = np.stack([g.ravel() for g in grid], axis=1).astype(float)
+    goal = objective_of(objective)
+    req = make_request(base)
+    space = make_space(req.parameters, [SearchAxis(a.name, tuple(float(v) for v in a.values)) for a in axes],
+                       system_config=req.config, max_points=math.prod(len(a.values) for a in axes))
+    points = space.points()
     n = len(points)
     res = SearchResult([a.name for a in axes], points, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool),
                        [""] * n)
@@ -247,88 +273,62 @@ def run_search(base: ClinicalParameters, axes: list[Axis], objective: str,
             res.timed_out = True
         return res.cancelled or res.timed_out
 
-    if {a.name for a in axes} <= set(TABLE_AXES):
-        _table_search(base, axes, objective, make_request, progress, stop_now, res)
-    else:
-        _point_search(base, axes, objective, make_request, progress, stop_now, res)
+    def report(p) -> None:
+        res.done = p.done
+        progress(p, points[p.best_index].tolist() if p.best_index >= 0 else [])
+
+    out = res.engine = engine(space, objective=goal, backend="serial", progress=report, cancel=stop_now)
+    for o in out.outcomes:
+        if o.kind == "solved":
+            res.solved[o.index] = True
+            res.objective[o.index], res.impact_loss[o.index] = o.objective, o.impact_loss_J
+        elif o.kind == "cancelled":
+            res.reasons[o.index] = "not reached (time limit)" if res.timed_out else "cancelled before this point"
+        else:
+            res.reasons[o.index] = o.message or "did not converge"
     return res
 
 
-def _record(res: SearchResult, i: int, objective: float, impact: float, reason: str) -> None:
-    if reason:
-        res.reasons[i] = reason
-    else:
-        res.solved[i] = True
-        res.objective[i], res.impact_loss[i] = objective, impact
+def write_search_table(result, directory: str | Path) -> Path:
+    """The engine's table of one search (search.parquet, search.csv, best_paths.parquet) in a new
+    folder ``search_<UTC time>_<n>`` of ``directory``; the Parquet file's path."""
+    from wheelchair_ros.model.search_table import write_table
 
-
-def _report(res: SearchResult, progress) -> None:
-    b = res.best_index
-    progress(res.done, len(res.points), float(res.objective[b]) if b >= 0 else math.nan,
-             res.points[b].tolist() if b >= 0 else [])
-
-
-def _table_search(clinical, axes, objective, make_request, progress, stop_now, res) -> None:
-    from wheelchair_ros.model.search import grid_search
-
-    values = {a.name: a.values for a in axes}
-    req = make_request(clinical)
-    base = req.parameters
-    per_axis = {"release1_time": values.get("release1_time", np.array([base.release1_time_s])),
-                "upper_arm_end_angle": np.degrees(values["upper_arm_end_angle"]) if "upper_arm_end_angle" in values
-                else np.array([base.upper_arm_end_deg]),
-                "elbow_limit": np.degrees(values["elbow_limit"]) if "elbow_limit" in values
-                else np.array([base.elbow_limit_deg])}
-    index = {}
-    for i, p in enumerate(res.points):
-        named = dict(zip(res.axis_names, p))
-        key = (named.get("release1_time", base.release1_time_s),
-               math.degrees(named["upper_arm_end_angle"]) if "upper_arm_end_angle" in named else base.upper_arm_end_deg,
-               math.degrees(named["elbow_limit"]) if "elbow_limit" in named else base.elbow_limit_deg)
-        index[tuple(round(k, 9) for k in key)] = i
-
-    def cell_index(cell) -> int:
-        return index[tuple(round(k, 9) for k in (cell.release1_time_s, cell.upper_arm_end_deg, cell.elbow_limit_deg))]
-
-    def on_cell(done: int, total: int, cell) -> None:
-        _record(res, cell_index(cell), getattr(cell, _CELL_OBJECTIVE[objective]), cell.impact_loss_J,
-                "" if cell.success else cell.message or "did not converge")
-        res.done = done
-        _report(res, progress)
-
-    grid = grid_search(base, per_axis["release1_time"], per_axis["upper_arm_end_angle"], per_axis["elbow_limit"],
-                       progress=on_cell, cancel=stop_now, system_config=req.config)
-    for cell in grid.cells:
-        i = cell_index(cell)
-        if not res.solved[i] and not res.reasons[i]:
-            res.reasons[i] = cell.message
-
-
-def _point_search(base, axes, objective, make_request, progress, stop_now, res) -> None:
-    from wheelchair_ros.model.stroke import build_systems
-
-    reuse = not (_SYSTEM_AXES & {a.name for a in axes})
-    systems = guess = None
-    for i, p in enumerate(res.points):
-        if stop_now():
-            break
+    root = Path(directory)
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    for n in range(1000):
+        folder = root / f"search_{stamp}_{n}"
         try:
-            req = make_request(replace(base, **{a.name: float(v) for a, v in zip(axes, p)}))
-            if reuse and systems is None:
-                systems = build_systems(req.parameters, req.config)
-            r = solve(req, guess=guess, systems=systems if reuse else None)
-        except ValueError as exc:
-            _record(res, i, math.nan, math.nan, str(exc))
-        else:
-            if r.success and r.ledger is not None:
-                _record(res, i, getattr(r.ledger, objective), r.ledger.impact_loss, "")
-                guess = r
-            else:
-                _record(res, i, math.nan, math.nan, r.message or "did not converge")
-        res.done = i + 1
-        _report(res, progress)
-    for i in range(res.done, len(res.points)):
-        res.reasons[i] = "cancelled before this point" if res.cancelled else "not reached (time limit)"
+            folder.mkdir()
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"{root}: 1000 searches in one second")
+    return write_table(result, folder)["table"]
+
+
+def add_engine_result(out, res: SearchResult, base) -> None:
+    """Into a SearchMotionSpace result: the table's path, every point's kind and muscle energy,
+    and the best points (at most five, feasible, best objective first) as stroke parameters."""
+    engine = res.engine
+    out.table_path = res.table_path
+    out.kinds = [o.kind for o in engine.outcomes]
+    out.muscle_energies = [float(o.muscle_energy_J) for o in engine.outcomes]
+    out.best_indices = [int(i) for i in engine.best]
+    out.best_strokes = [best_stroke(base, engine.outcomes[i].values) for i in engine.best]
+
+
+def best_stroke(base, values: Mapping[str, float]):
+    """The goal's base parameters (a ``wheelchair_msgs/StrokeParameters``) with a point's SI axis
+    values (the axes are clinical parameters, named as the message's fields)."""
+    import copy
+
+    msg = copy.copy(base)
+    for name, v in values.items():
+        setattr(msg, name, float(v))
+    return msg
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
@@ -343,6 +343,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
     from wheelchair_msgs.msg import CycleSummary, LedgerEntry, StrokePhase, StrokeSolution
     from wheelchair_msgs.srv import SolveLastCycle, SolveStroke
     from wheelchair_ros.nodes.convert import clinical_from_msg
+    from wheelchair_ros.nodes.cycle_costs import EachCycleSolver
     from wheelchair_ros.nodes.guard import InputGuard, diagnostic_array
     from wheelchair_ros.nodes.qos import declare_qos
 
@@ -388,6 +389,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.samples = int(p("trajectory_samples", 100).value)
             self.max_points = int(p("max_grid_points", 2000).value)
             self.max_seconds = float(p("max_search_seconds", 600.0).value)
+            self.search_dir = str(p("search_dir", "").value) or str(Path(tempfile.gettempdir()) / "wheelchair_ros_searches")
             self.solve_seconds = float("nan")         # median-ish time of one solve, from the warm-up
             self.solver_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_solve")
             self.search_pool = ThreadPoolExecutor(1, thread_name_prefix="stroke_search")
@@ -407,8 +409,14 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             action = self.resolve_topic_name("search_motion_space")
             self.client_topics = (f"{action}/_action/feedback", f"{action}/_action/status")
             self.create_timer(0.25, self.watch_clients)
+            self.warmed = threading.Event()          # set when the warm-up solve is done (or skipped)
             if bool(p("warm_up", True).value):   # a daemon thread: Ctrl-C during a long first compile ends at once
                 threading.Thread(target=self.warm_up, name="stroke_warm_up", daemon=True).start()
+            else:
+                self.warmed.set()
+            self.each_cycle = (EachCycleSolver(self, replay=bool(p("replay", False).value), solve_cycle=self.solve_cycle,
+                                               unexpected=self.unexpected, ready=self.warmed, stop=stop)
+                               if bool(p("solve_each_cycle", False).value) else None)
 
         def warm_up(self) -> None:
             from wheelchair_ros.model.clinical import StrokeParameters
@@ -425,6 +433,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                        f"{1e3 * self.solve_seconds:.0f} ms")
             except Exception as exc:          # the node still answers; each request reports its own failure
                 self.get_logger().warning(f"warm-up solve failed: {exc}")
+            finally:
+                self.warmed.set()
 
         def in_thread(self, pool: ThreadPoolExecutor, fn, *args) -> Future:
             """Run ``fn`` on ``pool``; the returned rclpy Future completes on the executor's side.
@@ -490,6 +500,18 @@ def make_node(stop: threading.Event, parameter_overrides=None):
 
         def on_cycle(self, msg) -> None:
             self.last_cycle = msg
+            if self.each_cycle is not None:
+                self.each_cycle.take(msg)
+
+        def solve_cycle(self, cycle):
+            """solve_each_cycle: (result or None, message, configuration) of one CycleSummary."""
+            try:
+                result = solve(self.request_of(cycle.parameters))
+            except ValueError as exc:                  # RequestError, StrokeParameterError, ModelError
+                self.count("refused_cycle", f"cycle {cycle.cycle_index}: {exc}")
+                return None, f"cycle {cycle.cycle_index} not solved: {exc}", ""
+            used = result.systems.config.source
+            return result, result.message if result.success else f"no solution: {result.message}", used
 
         async def on_solve_last_cycle(self, request, response):
             cycle = self.last_cycle
@@ -533,9 +555,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             try:
                 axes = grid_axes([(a.name, a.values, a.start, a.stop, a.count) for a in goal.axes],
                                  max_points=self.max_points)
-                objective = bounded("objective", goal.objective) or OBJECTIVES[0]
-                if objective not in OBJECTIVES:
-                    raise RequestError(f"objective = {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+                objective = goal.objective
+                objective_of(objective)                      # refused here, before the search
                 base = goal.base
                 self.request_of(base)                        # the base itself must be acceptable
             except ValueError as exc:
@@ -548,17 +569,26 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 return self.refuse(handle, "another search is running (one at a time)")
             self.abandoned.clear()
 
-            def feedback(done: int, n: int, best: float, point: list[float]) -> None:
-                handle.publish_feedback(SearchMotionSpace.Feedback(done=done, total=n, best_value=best, best_point=point))
+            def feedback(p, point: list[float]) -> None:
+                handle.publish_feedback(SearchMotionSpace.Feedback(
+                    done=p.done, total=p.total, best_value=p.best_objective, best_point=point, failures=p.failures,
+                    best_index=p.best_index, elapsed=p.elapsed_s))
 
             def work() -> SearchResult:
                 try:
-                    return run_search(clinical_from_msg(base), axes, objective,
-                                      lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
-                                                           base.config_name, base.config_yaml, self.default_config),
-                                      feedback,
-                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
-                                      self.max_seconds)
+                    res = run_search(clinical_from_msg(base), axes, objective,
+                                     lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
+                                                          base.config_name, base.config_yaml, self.default_config),
+                                     feedback,
+                                     lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
+                                     self.max_seconds)
+                    try:                               # on this thread: the executor keeps serving
+                        res.table_path = str(write_search_table(res.engine, self.search_dir))
+                    except OSError as exc:             # the numbers still go back; the reason is told
+                        res.table_note = (f"table not written (parameter search_dir = {self.search_dir}: "
+                                          f"{exc.strerror or exc})")
+                        self.count("table_not_written", res.table_note)
+                    return res
                 finally:
                     self.search_busy.release()
 
@@ -567,6 +597,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
                                            converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
+            add_engine_result(out, res, base)
             if res.cancelled and handle.is_cancel_requested:
                 handle.canceled()
                 out.success, out.message = False, f"cancelled after {res.done} of {total} points"
@@ -586,9 +617,13 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 handle.succeed()
                 n_ok = int(res.solved.sum())
                 out.success, out.message = n_ok > 0, f"{n_ok} of {total} points solved"
+            if res.table_note:
+                out.message += f"; {res.table_note}"
             return out
 
         def destroy_node(self):
+            if self.each_cycle is not None:
+                self.each_cycle.close()
             self.action.destroy()
             self.solver_pool.shutdown(wait=False, cancel_futures=True)
             self.search_pool.shutdown(wait=False, cancel_futures=True)
