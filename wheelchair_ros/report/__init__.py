@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from wheelchair_ros.report import bag, inverse, stroke, trial
+from wheelchair_ros.report import bag, calibration, inverse, search, stroke, trial
 from wheelchair_ros.report.errors import ReportSourceError
 from wheelchair_ros.report.html import write_page
 
-KINDS = (stroke, inverse, trial, bag)
+KINDS = (stroke, inverse, trial, bag, search, calibration)
 """The report kinds, tried in this order (the first that recognises SOURCE builds its page)."""
 
 
