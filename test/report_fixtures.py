@@ -1,8 +1,8 @@
 """Small inputs for the report tests, each made once per test process (shared by test_report.py and
 test_report_browser.py): a solve --json of the default stroke, a short recorded bag (a 2 s
 synthetic trial's raw markers, a /diagnostics status with drop counters, one live cycle), its
-analysis (written by the bag report's re-run: an analyze output directory), and an inverse --json
-of that analysis's first cycle. Everything goes through the real CLI (in-process)."""
+analysis (written by the bag report's re-run: an analyze output directory), an inverse --json
+of that analysis's first cycle, a 3 x 3 serial search folder and the ktk session's calibration. Everything goes through the real CLI (in-process)."""
 
 from __future__ import annotations
 
@@ -109,13 +109,51 @@ def inverse_json() -> Path:
 
 
 def report(kind: str) -> Path:
-    """The report folder of one kind (stroke, inverse, trial, bag), made once."""
+    """The report folder of one kind (stroke, inverse, trial, bag, search, calibration), made once."""
     key = f"report_{kind}"
     if kind == "bag":
         return bag_report()
     if key not in _made:
-        source = {"stroke": stroke_json, "inverse": inverse_json, "trial": analysis}[kind]()
+        source = {"stroke": stroke_json, "inverse": inverse_json, "trial": analysis, "search": search_dir,
+                  "calibration": calibration_file}[kind]()
         code, out, err = cli("report", str(source), "--out", str(_work / key))
         assert code == 0, err
         _made[key] = _work / key
     return _made[key]
+
+
+SEARCH_VARY = ("upper_arm_end_angle_deg=-45:-25:3", "release1_time=0.08,0.16,0.6")
+"""A 3 x 3 grid: two Release 1 times that solve and one (0.6 s) longer than the recovery, so three
+points are `invalid` (cheap: refused before solving) and the counts have two kinds."""
+KTK = ROOT / "test" / "data" / "ktk"
+KTK_PROBING = {"acromion": "acromion_R", "medial_epicondyle": "medial_epicondyle_R", "olecranon": "olecrane_R",
+               "radial_styloid": "radial_styloid_R", "ulnar_styloid": "ulnar_styloid_R"}
+
+
+def search_dir() -> Path:
+    """A serial 3 x 3 `wheelchair-ros search --out` folder with the best point exported."""
+    if "search" not in _made:
+        out = _work / "search"
+        argv = ["search", "--params", str(ROOT / "config" / "piston_cycle_1.yaml"), "--backend", "serial",
+                "--export-best", "1", "--out", str(out)]
+        for v in SEARCH_VARY:
+            argv += ["--vary", v]
+        code, _, err = cli(*argv)
+        assert code == 0, err
+        _made["search"] = out
+    return _made["search"]
+
+
+def calibration_file() -> Path:
+    """The ktk session's calibration, made by `wheelchair-ros calibrate` as test_cast_cli makes it."""
+    if "calibration" not in _made:
+        out = _work / "calibration_ktk.yaml"
+        argv = ["calibrate", "--static", str(KTK / "kinematics_racing_static.c3d"), "--probe",
+                str(KTK / "probe_ktk.yaml"), "--clusters", str(KTK / "clusters_ktk.yaml"), "--no-plot",
+                "--out", str(out)]
+        for name, stem in KTK_PROBING.items():
+            argv += ["--probing", f"{name}={KTK / f'kinematics_racing_probing_{stem}.c3d'}"]
+        code, _, err = cli(*argv)
+        assert code == 0, err
+        _made["calibration"] = out
+    return _made["calibration"]

@@ -17,6 +17,10 @@ pytestmark = pytest.mark.timeout(600)
 
 NOTHING = "exit 2, one line naming it, no index.html"
 HOSTILE_CASES = [
+    Case("CLI report", "a search folder without search.parquet", f"{NOTHING}: the missing table and how to write it",
+         "test_a_search_folder_without_its_table_is_refused_naming_it"),
+    Case("CLI report", "a calibration file that does not parse (truncated, or a field missing)",
+         f"{NOTHING}: the file and what is wrong", "test_a_calibration_that_does_not_parse_is_refused"),
     Case("CLI report", "a SOURCE that is no kind: a text file, a JSON object of no result, a missing path",
          f"{NOTHING}: the kinds listed", "test_a_source_of_no_kind_is_refused_listing_the_kinds"),
     Case("CLI report", "a bag truncated to half its bytes", f"{NOTHING}: the file and `bag recover`",
@@ -39,7 +43,7 @@ def anim_data(kind: str) -> dict:
     return json.loads(m.group(1).replace("<\\/", "</"))
 
 
-@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag"])
+@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag", "search", "calibration"])
 def test_the_page_is_self_contained(kind):
     """No network, no fetch: every image is inline, nothing is loaded from anywhere; the GIF is beside it."""
     html = page(kind)
@@ -48,18 +52,24 @@ def test_the_page_is_self_contained(kind):
     srcs = re.findall(r'\bsrc="([^"]*)"', html)
     assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs), kind
     assert "<link" not in html
-    gif = (fx.report(kind) / "stroke.gif").read_bytes()
-    assert gif[:6] == b"GIF89a" and 'href="stroke.gif"' in html
+    if kind == "calibration":                         # nothing moves: no animation, nothing beside the page
+        assert "anim-canvas" not in html and not (fx.report(kind) / "stroke.gif").exists()
+    else:
+        gif = (fx.report(kind) / "stroke.gif").read_bytes()
+        assert gif[:6] == b"GIF89a" and 'href="stroke.gif"' in html
     assert not (fx.report(kind) / ".index.html.partial").exists()
 
 
-@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag"])
+@pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag", "search", "calibration"])
 def test_every_figure_has_a_caption_naming_its_thesis_figure(kind):
     caps = re.findall(r"<figcaption>(.*?)</figcaption>", page(kind))
     assert caps
     thesis = [c for c in caps if re.search(r"thesis (Figures?|Table) \d", c)]
     evidence = [c for c in caps if "thesis 3.3" in c or "thesis 5.3" in c]      # the analysis's own plots
-    assert len(thesis) + len(evidence) == len(caps), caps
+    none = [c for c in caps if "(no thesis figure" in c]                         # pareto, wrist paths, calibration
+    assert len(thesis) + len(evidence) + len(none) == len(caps), caps
+    if kind == "calibration":
+        assert len(none) == len(caps)
 
 
 def test_stroke_page_shows_figures_9_5_to_9_9_the_ledger_and_table_9_1():
@@ -230,3 +240,119 @@ def test_inverse_page_warns_at_every_boundary_where_the_arm_is_not_continuous():
     warns = re.search(r'<div class="warn">(.*?)</div>', page("inverse"), re.S)
     named = [int(n) for n in re.findall(r"<li>phase (\d+) \(\w+\) ends at", warns.group(1) if warns else "")]
     assert named == broken
+
+
+def test_search_page_counts_figures_and_best_strokes_match_the_table():
+    """Counted from the table itself (pyarrow, apart from the report) and from summary.yaml."""
+    import pyarrow.parquet as pq
+    import yaml
+
+    folder = fx.search_dir()
+    table = pq.read_table(folder / "search.parquet").to_pydict()
+    summary = yaml.safe_load((folder / "summary.yaml").read_text())
+    html = page("search")
+    counts = html.split("<h2>Points by kind</h2>")[1].split("</table>")[0]
+    for kind in ("solved", "unreachable", "not converged", "invalid", "cancelled"):
+        n = sum(k.replace("_", " ") == kind for k in table["kind"])
+        assert f'<td class="l">{kind}</td><td>{n}</td>' in counts, kind
+    assert summary["counts"] == {"solved": 6, "invalid": 3}          # the grid's design (report_fixtures)
+    caps = " ".join(re.findall(r"<figcaption>(.*?)</figcaption>", html))
+    for fig in ("Figure 9.13", "Figure 9.14", "Figure 9.15", "Table 9.2", "Pareto front"):
+        assert fig in caps, fig
+    best = html.split("<h2>Best strokes</h2>")[1].split("</table>")[0]
+    points = [int(p) for p in re.findall(r'<tr><td class="l">#\d+</td><td>(\d+)</td>', best)]
+    assert points == [b["index"] for b in summary["best"]] and points
+    muscle = [float(m) for m in re.findall(r'<tr><td class="l">#\d+</td><td>\d+</td><td>[-\d.e+]+</td><td>[-\d.e+]+'
+                                           r'</td><td>([-\d.e+]+)</td>', best)]
+    assert np.allclose(muscle, [b["muscle_energy_J"] for b in summary["best"]], rtol=5e-4)   # 4 significant digits
+    assert "PARTIAL" not in html and '<div class="warn"' not in html   # solved again, it gives the table's energy
+
+
+def test_search_animation_is_the_best_stroke_with_the_wrist_on_the_pushrim_during_push():
+    """The animated arm is the exported best stroke's: during Push the wrist is on the pushrim
+    (R_p from the hub, the model's constraint), composed from the horizon angles."""
+    d = anim_data("search")
+    wr, hub, phase = np.array(d["wr"]), np.array(d["hub"]), np.array(d["phase"])
+    push = phase == d["names"].index("Push")
+    assert push.sum() >= 10
+    assert np.max(np.abs(np.linalg.norm(wr[push] - hub[push], axis=1) - d["Rp"])) < 3e-5   # 0.01 mm rounding
+    assert "best/01_params.yaml" in page("search")
+
+
+def test_a_partial_search_says_so_in_a_banner(tmp_path):
+    folder = tmp_path / "partial"
+    shutil.copytree(fx.search_dir(), folder)
+    text = (folder / "summary.yaml").read_text()
+    (folder / "summary.yaml").write_text(text.replace("complete: true", "complete: false"))
+    code, _, err = fx.cli("report", str(folder), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    html = (tmp_path / "out" / "index.html").read_text()
+    assert '<div class="warn" id="partial"><b>This search is partial</b>' in html
+    assert "PARTIAL SEARCH: summary.yaml says complete: False" in html and "(PARTIAL)</h1>" in html
+
+
+def test_a_search_folder_without_its_table_is_refused_naming_it(tmp_path):
+    folder = tmp_path / "search"
+    shutil.copytree(fx.search_dir(), folder)
+    (folder / "search.parquet").unlink()
+    _refused(tmp_path, folder, str(folder), "without search.parquet", "wheelchair-ros search")
+
+
+def test_calibration_page_holds_the_files_spreads_and_landmarks():
+    """The tables against the calibration file (read with plain yaml) and the per-marker misses
+    against the cluster's RMS residual (two computations: sqrt(mean(miss^2)) == fit residual)."""
+    import yaml
+
+    from wheelchair_ros.analysis import cast, io
+    from wheelchair_ros.report.calibration import marker_misses
+
+    cal_path = fx.calibration_file()
+    data = yaml.safe_load(cal_path.read_text())
+    html = page("calibration")
+    spreads = html.split("<h2>Probe-tip spreads per landmark</h2>")[1].split("</section>")[0]
+    for label, lm in data["landmarks"].items():
+        row = re.search(rf'<td class="l">{label}</td><td class="l">{lm["cluster"]}</td><td>([\d.]+)</td>', spreads)
+        assert row and abs(float(row.group(1)) - 1000 * lm["tip_spread"]) <= 5e-4 * 1000 * lm["tip_spread"], label
+    where = html.split("<h2>Landmarks in their cluster frames</h2>")[1]
+    for label, lm in data["landmarks"].items():
+        row = re.search(rf'<td class="l">{label}</td><td class="l">{lm["cluster"]}</td><td>([-\d.]+)</td>'
+                        rf'<td>([-\d.]+)</td><td>([-\d.]+)</td>', where)
+        assert row and np.allclose([float(x) for x in row.groups()], 1000 * np.array(lm["position"]),
+                                   rtol=5e-4, atol=0.05), label     # 4 significant digits
+    assert html.count("(no thesis figure") >= 5 and '<div class="warn"' not in html    # the ktk is within its limits
+    cal = cast.read_calibration(cal_path)
+    static = io.read_trial(cal.provenance["static"], isolate=True)
+    for c in cal.clusters:
+        miss = marker_misses(c, static)
+        rms = np.sqrt(np.mean(miss ** 2, axis=1))
+        res = cast.track_cluster(c, static.labels, static.positions, static.valid).residual
+        ok = np.isfinite(rms)
+        assert ok.sum() > 100 and np.allclose(rms[ok], res[ok], atol=1e-12), c.name
+
+
+def test_a_calibration_without_its_trials_shows_the_file_and_warns(tmp_path):
+    import yaml
+
+    data = yaml.safe_load(fx.calibration_file().read_text())
+    data["provenance"]["static"] = str(tmp_path / "gone.c3d")
+    src = tmp_path / "moved.yaml"
+    src.write_text("# wheelchair-ros calibration (CAST)\n" + yaml.safe_dump(data, sort_keys=False))
+    code, _, err = fx.cli("report", str(src), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    html = (tmp_path / "out" / "index.html").read_text()
+    assert "the trials the calibration was made from are not found (static (" in html and "gone.c3d" in html
+    assert "Probe-tip spreads per landmark" in html and "Cluster fit residuals" not in html
+
+
+def test_a_calibration_that_does_not_parse_is_refused(tmp_path):
+    text = fx.calibration_file().read_text()
+    cut = tmp_path / "cut.yaml"
+    cut.write_text(text[: len(text) // 2] + "\n  - [unclosed\n")
+    _refused(tmp_path, cut, str(cut), "the calibration file does not parse", "wheelchair-ros calibrate")
+    import yaml
+
+    data = yaml.safe_load(text)
+    del data["landmarks"]
+    bare = tmp_path / "nolandmarks.yaml"
+    bare.write_text("# wheelchair-ros calibration (CAST)\n" + yaml.safe_dump(data))
+    _refused(tmp_path, bare, str(bare), "landmarks")
