@@ -1,7 +1,7 @@
 """The report pages in a real browser: headless Chromium (Debian's chromium + chromium-driver)
 driven by selenium. For each kind: the page loads from file:// with no console error and no failed
-request, every image has a natural size, play changes the animation's canvas (its pixels, not a
-readout), and the scrubber moves the arm. Screenshots are kept in tmp_path; with
+request, every image has a natural size; for the kinds with an animation (all but a calibration)
+play changes the animation's canvas (its pixels, not a readout), and the scrubber moves the arm. Screenshots are kept in tmp_path; with
 WHEELCHAIR_REPORT_SCREENSHOTS=1 they are also written to docs/report_<kind>.png for the README."""
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ pytestmark = [pytest.mark.timeout(600),
               pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()),
                                  reason="no /usr/bin/chromium and /usr/bin/chromedriver: install Debian's chromium "
                                         "and chromium-driver (apt-get install chromium chromium-driver; .ci/run does)")]
-KINDS = ("stroke", "inverse", "trial", "bag")
+KINDS = ("stroke", "inverse", "trial", "bag", "search", "calibration")
+ANIMATED = ("stroke", "inverse", "trial", "bag", "search")
+"""The kinds with a stroke animation (a calibration has none: nothing moves)."""
 DOCS = fx.ROOT / "docs"
 
 
@@ -81,6 +83,11 @@ def test_report_in_the_browser(driver, kind, tmp_path):
     sizes = driver.execute_script("return [...document.images].map(i => [i.complete, i.naturalWidth, i.naturalHeight]);")
     assert sizes and all(ok and w > 0 and h > 0 for ok, w, h in sizes), sizes
     driver.save_screenshot(str(tmp_path / f"report_{kind}.png"))
+    if kind not in ANIMATED:
+        assert driver.execute_script("return document.getElementsByTagName('canvas').length") == 0
+        if os.environ.get("WHEELCHAIR_REPORT_SCREENSHOTS") == "1":
+            shutil.copy(tmp_path / f"report_{kind}.png", DOCS / f"report_{kind}.png")
+        return
 
     at_start = canvas(driver)
     driver.find_element("id", "anim-play").click()
