@@ -21,6 +21,11 @@ inline (no network, no fetch: it opens from disk), and stroke.gif beside it for 
   a recorded bag                  topics, counts, QoS, /diagnostics drops, the live cycles (and
                                   their live cost with cycle_solutions), and the analysis re-run on
                                   its markers (into DIR/analysis)
+  a `search --out` folder         counts by kind (a banner when partial), heatmaps (Table 9.2),
+                                  trends (Figures 9.13-9.15), the Pareto front, the best strokes
+                                  and the best stroke's animation
+  a `calibrate --out` file        cluster fit residuals per frame and marker, probe-tip spreads,
+                                  the landmarks in their cluster frames (no animation)
 A solve or inverse result is solved again from the inputs its JSON names and must give its muscle
 energy again. A SOURCE that is none of these, or one that is incomplete, is refused naming what is
 missing, and no index.html is written.
@@ -32,8 +37,8 @@ Example:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("source", metavar="SOURCE", help="a solve/inverse --json file, an analyze output directory "
-                                                         "or a bag")
+    parser.add_argument("source", metavar="SOURCE", help="a solve/inverse --json file, an analyze output directory, "
+                                                         "a bag, a search --out folder or a calibration file")
     parser.add_argument("--out", required=True, metavar="DIR", help="directory for index.html (and stroke.gif)")
     parser.add_argument("--markers", metavar="FILE", help="for a bag: the marker set its markers are analysed with "
                                                           "(default config/markers_thesis.yaml)")
