@@ -60,11 +60,17 @@ def changes(d, before: str, within: float = 20.0) -> bool:
 
 
 def failed_requests(d) -> list[str]:
-    failed = []
+    """The page's requests that failed (loading failed, or an HTTP status >= 400), with their URLs."""
+    failed, urls = [], {}
     for entry in d.get_log("performance"):
         msg = json.loads(entry["message"])["message"]
-        if msg.get("method") == "Network.loadingFailed":
-            failed.append(json.dumps(msg.get("params")))
+        if msg.get("method") == "Network.requestWillBeSent":
+            urls[msg["params"]["requestId"]] = (msg["params"]["request"]["url"][:120], msg["params"].get("documentURL"))
+        # a failure of a request sent before the page was asked for (its requestWillBeSent was in the
+        # log dropped before driver.get: Chromium's own start-up navigation, seen as a Document
+        # failing with ERR_NAME_NOT_RESOLVED now and then) is not the page's
+        if msg.get("method") == "Network.loadingFailed" and msg["params"]["requestId"] in urls:
+            failed.append(json.dumps({**msg.get("params"), "url": urls[msg["params"]["requestId"]]}))
         if msg.get("method") == "Network.responseReceived" and msg["params"]["response"].get("status", 200) >= 400:
             failed.append(json.dumps(msg["params"]["response"].get("url")))
     return failed
