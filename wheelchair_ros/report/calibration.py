@@ -218,13 +218,14 @@ def landmarks_section(cal) -> Section:
 
 
 def build(path: Path, out: Path, **_) -> Page:
+    import yaml
+
     from wheelchair_ros.analysis.cast import read_calibration
+    from wheelchair_ros.errors import WheelchairError
 
     try:
         cal = read_calibration(path)
-    except ReportSourceError:
-        raise
-    except Exception as exc:  # noqa: BLE001  a YAML syntax error, a missing or bad field: one refusal
+    except (WheelchairError, yaml.YAMLError, OSError) as exc:     # a YAML syntax error, a missing or bad field
         problem = getattr(exc, "problem", None) or str(exc).replace("\n", " ")
         raise ReportSourceError(str(path), f"the calibration file does not parse: {problem}; write it again with "
                                            f"`wheelchair-ros calibrate`") from None

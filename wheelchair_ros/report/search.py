@@ -50,11 +50,14 @@ def recognise(path: Path) -> bool:
 
 
 def read_summary(path: Path) -> dict:
+    import yaml
+
+    from wheelchair_ros.errors import WheelchairError
     from wheelchair_ros.yamlsafe import read_yaml
 
     try:
         data = read_yaml(path / "summary.yaml")
-    except Exception as exc:  # noqa: BLE001  any YAML failure is the same refusal
+    except (yaml.YAMLError, OSError, WheelchairError) as exc:
         raise ReportSourceError(str(path / "summary.yaml"), f"does not parse ({exc}); run the search again") from None
     if not isinstance(data, dict) or "complete" not in data:
         raise ReportSourceError(str(path / "summary.yaml"), "is not a search summary (no `complete`): not a "
@@ -73,7 +76,7 @@ def _table(path: Path):
                                     f"--out DIR` again")
     try:
         return PlotTable(path)
-    except Exception as exc:  # noqa: BLE001  a damaged Parquet file
+    except (OSError, ValueError) as exc:        # a damaged Parquet file (pyarrow's ArrowInvalid is a ValueError)
         raise ReportSourceError(str(path / "search.parquet"), f"cannot be read ({exc}); run the search again") from None
 
 
@@ -107,7 +110,8 @@ def caption_of(name: str) -> str:
     return CAPTIONS.get(name, f"{name} (no thesis figure)")
 
 
-def _columns(path: Path) -> dict:
+def _columns(path: Path) -> tuple[dict, dict]:
+    """The table's columns (name -> array) and its schema metadata."""
     from wheelchair_ros.model.search_table import read_table
 
     table = read_table(path / "search.parquet")
