@@ -2,8 +2,8 @@
 
 Each kind of SOURCE is one module with ``NAME``, ``DESCRIBES`` (what it accepts, for the refusal
 message), ``recognise(path) -> bool`` and ``build(path, out, **options) -> Page``; :data:`KINDS`
-lists them in the order they are tried. A new kind (a search output directory, a calibration)
-is a module added to :data:`KINDS`. The page is written only once complete (:func:`.html.write_page`).
+lists them in the order they are tried (a stroke and an inverse result, an analyze folder, a
+recorded bag, a search folder, a calibration); another kind is one more module there. The page is written only once complete (:func:`.html.write_page`).
 """
 
 from __future__ import annotations
