@@ -84,8 +84,8 @@ def test_the_front_is_non_dominated_and_best_is_ranked(serial3x3):
 def test_characteristics_against_table_9_3(params, name, t1, end_deg, thesis):
     """Maximal shoulder extension (the largest upper-arm horizon angle) and minimal elbow angle, in
     the thesis's sense and sign (9.4: 'the maximum upper arm horizon angle (shoulder extension)').
-    Achieved (2026-12-17): PC1-like -7.833 / 90.070 deg, roundest 26.340 / 67.128 deg; worst
-    3.2 deg off; bound 5 deg (margin 1.5x: our strokes are not the thesis's to the degree, see
+    Achieved (2026-12-17): PC1-like -7.831 / 90.052 deg, roundest 26.340 / 67.112 deg; worst
+    3.3 deg off; bound 5 deg (margin 1.5x: our strokes are not the thesis's to the degree, see
     Table 9.2's costs).  The wrist starts and ends Push on the pushrim (independent geometry)."""
     space = make_space(params, [Axis("release1_time", (t1,))], max_points=1)
     o = evaluate_point(space, {"release1_time": t1, "upper_arm_end_angle": math.radians(end_deg)}, keep_result=True)
@@ -101,7 +101,9 @@ def test_characteristics_against_table_9_3(params, name, t1, end_deg, thesis):
     n_push = len(arcs) * 41 if r.phases["push"].duration > 0 else 1
     for wrist in (o.wrist_path[0], o.wrist_path[n_push - 1]):        # contact, release
         assert np.linalg.norm(wrist - hub) == pytest.approx(o.pushrim_radius_m, abs=1e-6)  # BVP tolerance 1e-8 rad
-    assert o.peak_wrist_height_m == pytest.approx(o.wrist_path[:, 1].max())
+    # the extremes are taken on 8 points per integrator step, the drawn path on 41 per arc: the peak is
+    # at least the path's, and the path's misses it by O(h^2) (seen 1.6e-4 m; bound 1e-3 m)
+    assert o.wrist_path[:, 1].max() <= o.peak_wrist_height_m <= o.wrist_path[:, 1].max() + 1e-3
     from wheelchair_ros.model.characteristics import hermite
     for ph in r.phases.values():              # our vectorised interpolation is SciPy's (Flow.sample)
         for arc in ph.arcs:

@@ -10,8 +10,10 @@ cycle.  The wrist lies at L_up u(th_up) + L_fore u(th_fore); the hub at D u(th_h
 (docs/modelling-choices.md#push-chain).
 
 Each phase is sampled per arc (cubic Hermite interpolation of the integrated flow's steps, as
-:meth:`wheelchair_ros.model.integrate.Flow.sample` does) at :data:`SAMPLES_PER_ARC` points including the
-arc's ends, so the phase boundaries (where the extremes of Table 9.3 usually lie) are exact.
+:meth:`wheelchair_ros.model.integrate.Flow.sample` does), the arc's ends included, so the phase
+boundaries (where the extremes of Table 9.3 usually lie) are exact. The extremes are taken on
+:data:`SAMPLES_PER_STEP` points per integrator step; the wrist path keeps :data:`SAMPLES_PER_ARC`
+points per arc (enough to draw, and small in a search's table and cache).
 """
 
 from __future__ import annotations
@@ -24,8 +26,11 @@ import numpy as np
 from wheelchair_ros.model.stroke import PHASES, StrokeResult
 
 SAMPLES_PER_ARC = 41
-"""Points per integrated arc (ends included): the extremes between two samples of a smooth arc
-differ from the sampled ones by O(h^2); with about 40 samples per arc that is below 1e-3 deg."""
+"""Points per integrated arc (ends included) of the wrist path."""
+SAMPLES_PER_STEP = 8
+"""Points per integrator step for the extremes: a smooth extreme between two samples differs from
+the sampled one by O(h^2); per step (not per arc: Release 2's arc takes ~190 steps) that is about
+2e-5 deg (Piston Cycle 1's piston stroke: 41 points per arc missed its shoulder extension by 0.029 deg)."""
 
 
 @dataclass(frozen=True)
@@ -54,13 +59,17 @@ def hermite(t: np.ndarray, y: np.ndarray, f: np.ndarray, times: np.ndarray) -> n
             + (s3 - s2) * h * f[i + 1])
 
 
-def arm_angles(result: StrokeResult) -> np.ndarray:
-    """(N, 2) horizon angles (th_up, th_fore) over the cycle: Push, Release 1, Release 2 in order."""
+def arm_angles(result: StrokeResult, *, per_step: int | None = None) -> np.ndarray:
+    """(N, 2) horizon angles (th_up, th_fore) over the cycle: Push, Release 1, Release 2 in order;
+    :data:`SAMPLES_PER_ARC` points per arc, or ``per_step`` points per integrator step."""
     parts = []
     for name in PHASES:
         for arc in result.phases[name].arcs:
-            t = np.linspace(arc.t0, arc.t1, SAMPLES_PER_ARC) if arc.t1 > arc.t0 else np.array([arc.t0])
             flow = arc.flow
+            n = SAMPLES_PER_ARC
+            if per_step is not None:
+                n = max(n, per_step * int(np.count_nonzero((flow.t > arc.t0) & (flow.t <= arc.t1))) + 1)
+            t = np.linspace(arc.t0, arc.t1, n) if arc.t1 > arc.t0 else np.array([arc.t0])
             parts.append(hermite(flow.t, flow.y[:, :2], flow.f[:, :2], t))
     return np.concatenate(parts)
 
@@ -69,13 +78,16 @@ def stroke_characteristics(result: StrokeResult) -> StrokeCharacteristics:
     """The characteristics of a solved stroke (raises ValueError for a failed one)."""
     if not result.success:
         raise ValueError(f"stroke_characteristics needs a solved stroke: {result.message}")
-    q = arm_angles(result)
     segments = result.systems.arm.config.segments
     l_up, l_fore = segments[0].length, segments[1].length
-    wrist = np.column_stack([l_up * np.cos(q[:, 0]) + l_fore * np.cos(q[:, 1]),
-                             l_up * np.sin(q[:, 0]) + l_fore * np.sin(q[:, 1])])
-    elbow = math.pi - (q[:, 0] - q[:, 1])
+
+    def wrist_of(q: np.ndarray) -> np.ndarray:
+        return np.column_stack([l_up * np.cos(q[:, 0]) + l_fore * np.cos(q[:, 1]),
+                                l_up * np.sin(q[:, 0]) + l_fore * np.sin(q[:, 1])])
+
+    dense = arm_angles(result, per_step=SAMPLES_PER_STEP)
+    elbow = math.pi - (dense[:, 0] - dense[:, 1])
     bc = result.boundaries
     hub = np.array([bc.hub_distance * math.cos(bc.hub_angle), bc.hub_distance * math.sin(bc.hub_angle)])
-    return StrokeCharacteristics(float(q[:, 0].max()), float(elbow.min()), float(wrist[:, 1].max()), wrist, hub,
-                                 float(result.systems.config.wheel.pushrim_radius))
+    return StrokeCharacteristics(float(dense[:, 0].max()), float(elbow.min()), float(wrist_of(dense)[:, 1].max()),
+                                 wrist_of(arm_angles(result)), hub, float(result.systems.config.wheel.pushrim_radius))
