@@ -4,10 +4,10 @@ import math
 
 from numba import njit
 
-from wheelchair_ros.model._jit import INLINED as _INLINED
+from wheelchair_ros.model._jit import JIT as _JIT
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s2_free(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -44,7 +44,7 @@ def accel_s2_free(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s2_l(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -91,7 +91,7 @@ def accel_s2_l(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s2_cs(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -148,7 +148,7 @@ def accel_s2_cs(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s2_csl(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -217,7 +217,7 @@ def accel_s2_csl(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s3_free(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -270,7 +270,7 @@ def accel_s3_free(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s3_l(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -335,7 +335,7 @@ def accel_s3_l(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s3_cs(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -411,7 +411,7 @@ def accel_s3_cs(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s3_csl(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -500,7 +500,7 @@ def accel_s3_csl(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s4_free(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -571,7 +571,7 @@ def accel_s4_free(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s4_l(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -656,7 +656,7 @@ def accel_s4_l(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s4_cs(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -753,7 +753,7 @@ def accel_s4_cs(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accel_s4_csl(p, theta, omega, out):
     c0 = math.cos(theta[0])
     s0 = math.sin(theta[0])
@@ -864,7 +864,7 @@ def accel_s4_csl(p, theta, omega, out):
     out[0] = a0
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def dispatch(code, p, theta, omega, out):
     """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""
     if code == 0:

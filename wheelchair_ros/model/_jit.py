@@ -30,11 +30,6 @@ from pathlib import Path
 from numba.core import caching
 
 JIT = dict(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
-INLINED = dict(JIT, inline="always")
-"""JIT, and inlined into the caller at numba's IR level: the chain derivative -> accelerations_work ->
-dispatch -> unrolled kernel is one function, without the array passing and reference counting of a
-call between compiled functions (measured: about 70 ns per level, 2-3x the 2-segment kernel's own
-arithmetic). The caller must use the same JIT options, so that the inlined arithmetic keeps them."""
 CACHED = dict(cache=True)
 """numba's default options, cached (the integrator: its arithmetic stays IEEE-exact)."""
 

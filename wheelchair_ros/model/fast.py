@@ -21,8 +21,7 @@ hub, or a fixed hub followed by a joint limit) the kernels run straight-line cod
 :mod:`~wheelchair_ros.model.fastgen`; any other structure runs the generic loops. Both compute
 the same algorithm and are tested against the reference.
 
-Kernels (all ``@njit(**_JIT)``; accelerations_work and the unrolled kernels are inlined into their
-callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
+Kernels (all ``@njit(**_JIT)``; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
 
     accelerations(p, theta, omega, out)            out[:s] = Theta-ddot, out[s:s+k] = Lambda
     accelerations_work(p, theta, omega, out, work) same, with a caller-owned scratch array of
@@ -36,8 +35,7 @@ callers; ``theta``, ``omega``, ``y`` are float64 1-D arrays)::
                                                    system (:mod:`.integrate`, RHS_SIGNATURE)
 
 Calling from your own ``@njit`` code: pass ``p`` (and preallocated ``out``/``work``) into it and
-call the kernels like any function (the inlined ones compute with your function's numba options:
-use ``_jit.JIT``'s for the same rounding). The model's own compiled code is cached with one stamp for
+call the kernels like any function. The model's own compiled code is cached with one stamp for
 all its kernel files (:mod:`._jit`); a ``cache=True`` caller elsewhere is stamped by numba with
 its own file only, so it keeps its compiled copy of these kernels after this module changes:
 clear that caller's ``__pycache__/*.nbi``/``*.nbc`` when upgrading.
@@ -55,7 +53,7 @@ import numpy as np
 from numba import njit
 
 from wheelchair_ros.model._fast_kernels import dispatch
-from wheelchair_ros.model._jit import INLINED as _INLINED, JIT as _JIT
+from wheelchair_ros.model._jit import JIT as _JIT
 from wheelchair_ros.model.body import System
 from wheelchair_ros.model.constraints import Constraint
 from wheelchair_ros.model.fastgen import STRUCTURES
@@ -93,7 +91,7 @@ def work_size(p: np.ndarray) -> int:
     return s * s + s * k + k * k + 5 * s + 2 * k  # scratch (s*s + s*k + k*k + 4s + k) + out
 
 
-@njit(**_INLINED)
+@njit(**_JIT)
 def accelerations_work(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.ndarray,
                        work: np.ndarray) -> None:
     """Theta-ddot and Lambda (Eq. 6.30) into ``out`` (length s + k); ``work`` is scratch."""
@@ -239,9 +237,9 @@ def accelerations(p: np.ndarray, theta: np.ndarray, omega: np.ndarray, out: np.n
         generic_accelerations(p, theta, omega, out, np.empty(work_size(p)))
 
 
-@njit(**_INLINED)
-def _derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
-    """:func:`derivative`, inlined into its caller (the integrator's cfunc)."""
+@njit(**_JIT)
+def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
+    """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
     s = int(p[0])
     k = int(p[1])
     n = work.shape[0]
@@ -253,12 +251,6 @@ def _derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) 
         dy[s + i] = out[i]
     for r in range(k):
         work[r] = out[s + r]
-
-
-@njit(**_JIT)
-def derivative(p: np.ndarray, y: np.ndarray, dy: np.ndarray, work: np.ndarray) -> None:
-    """dy = [omega, Theta-ddot] for y = [theta, omega]; Lambda is left in work[:k]."""
-    _derivative(p, y, dy, work)
 
 
 @njit(**_JIT)
@@ -301,7 +293,7 @@ def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float
 def _model_rhs(t, y, p, out, aux):
     """Adapter from :func:`derivative` to the integrator: p = [L, packed (L), scratch], aux = Lambda."""
     n_packed = int(p[0])
-    _derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
+    derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
     for r in range(aux.shape[0]):
         aux[r] = p[1 + n_packed + r]
 
@@ -316,5 +308,5 @@ def model_rhs():
     if not _RHS:
         from numba import cfunc
 
-        _RHS.append(cfunc(RHS_SIGNATURE, **_JIT)(_model_rhs))  # the kernels' options: they are inlined
+        _RHS.append(cfunc(RHS_SIGNATURE, cache=True)(_model_rhs))
     return _RHS[0]

@@ -59,7 +59,7 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
     oc = HEADER
     og, ob = oc + s * s, oc + s * s + s
     oa = ob + s * s + k
-    lines = ["@njit(**_INLINED)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
+    lines = ["@njit(**_JIT)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
     emit = lines.append
     for i in range(s):
         emit(f"    c{i} = math.cos(theta[{i}])")
@@ -130,12 +130,12 @@ def generate_module() -> str:
         "",
         "from numba import njit",
         "",
-        "from wheelchair_ros.model._jit import INLINED as _INLINED",
+        "from wheelchair_ros.model._jit import JIT as _JIT",
         "",
     ]
     for s, kinds in STRUCTURES:
         parts += ["", generate_kernel(s, kinds)]
-    parts += ["", "@njit(**_INLINED)", "def dispatch(code, p, theta, omega, out):",
+    parts += ["", "@njit(**_JIT)", "def dispatch(code, p, theta, omega, out):",
               '    """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""']
     for code, (s, kinds) in enumerate(STRUCTURES):
         word = "if" if code == 0 else "elif"
