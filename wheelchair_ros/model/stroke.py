@@ -846,12 +846,11 @@ def _ke_rec(S, q_arm, v_arm, th_w, w):
     return kinetic_energy(S.recovery, np.array([q_arm[0], q_arm[1], th_w]), np.array([v_arm[0], v_arm[1], w]))
 
 
-def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | None = None,
-                 guess: StrokeResult | None = None, systems: StrokeSystems | None = None) -> StrokeResult:
-    """Solve the three-phase stroke for the ten clinical parameters (see module docstring).
-
-    ``systems`` reuses systems built by :func:`build_systems` for the same configuration, hub
-    and elbow limit (the grid search does)."""
+def systems_and_boundaries(params: StrokeParameters, *, system_config: BodyConfig | str | None = None,
+                           systems: StrokeSystems | None = None
+                           ) -> tuple[StrokeParameters, StrokeSystems, BoundaryConfigurations]:
+    """The coerced parameters, the systems (``systems`` reused, else built) and the boundary
+    configurations they imply; an unreachable rim point names where the arm lengths came from."""
     params = params.coerced()
     S = systems if systems is not None else build_systems(params, system_config)
     w = S.config.wheel
@@ -861,6 +860,17 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
                                      w.free_deceleration)
     except UnreachableRimError as exc:
         raise explain_unreachable(exc, S.config) from None
+    return params, S, bc
+
+
+def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | None = None,
+                 guess: StrokeResult | None = None, systems: StrokeSystems | None = None) -> StrokeResult:
+    """Solve the three-phase stroke for the ten clinical parameters (see module docstring).
+
+    ``systems`` reuses systems built by :func:`build_systems` for the same configuration, hub
+    and elbow limit (the grid search does)."""
+    params, S, bc = systems_and_boundaries(params, system_config=system_config, systems=systems)
+    w = S.config.wheel
     notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
     files = [*(f"parameters {f}" for f in params.files), *([f"configuration {S.config.source}"] if S.config.source else [])]
     if files:

@@ -40,10 +40,10 @@ import numpy as np
 
 from wheelchair_ros.model import BodyConfig, impact, kinetic_energy
 from wheelchair_ros.model.bvp import PhaseSolution, newton, simulate_with_limit
-from wheelchair_ros.model.clinical import ArmGeometry, BoundaryConfigurations, StrokeParameters, boundary_configurations
+from wheelchair_ros.model.clinical import BoundaryConfigurations, StrokeParameters
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
-from wheelchair_ros.model.stroke import (REPRODUCE_TOL_RAD, StrokeSystems, UnreachableRimError, _return_depth,
-                                         _zero_push, build_systems, explain_unreachable, solve_free_phase, solve_push)
+from wheelchair_ros.model.stroke import (REPRODUCE_TOL_RAD, StrokeSystems, _return_depth, _zero_push,
+                                         solve_free_phase, solve_push, systems_and_boundaries)
 from wheelchair_ros.results import Result, Status
 
 RECOVERY_TOL_RAD = 1e-10
@@ -129,15 +129,8 @@ def solve_two_phase(params: StrokeParameters, *, system_config: BodyConfig | str
     """Solve the two-phase cycle for the clinical parameters (module docstring); ``seeds`` are
     further first guesses for the recovery's initial velocities (rad/s), e.g. a three-phase
     stroke's Release 1 velocities."""
-    params = params.coerced()
-    S = systems if systems is not None else build_systems(params, system_config)
+    params, S, bc = systems_and_boundaries(params, system_config=system_config, systems=systems)
     w = S.config.wheel
-    try:
-        bc = boundary_configurations(params, ArmGeometry(S.arm.config.segments[0].length,
-                                                         S.arm.config.segments[1].length, w.pushrim_radius),
-                                     w.free_deceleration)
-    except UnreachableRimError as exc:
-        raise explain_unreachable(exc, S.config) from None
     a, w0 = w.free_deceleration, bc.wheel_speed
     T = bc.release1_time + bc.release2_time
     w_c = w0 - a * T
