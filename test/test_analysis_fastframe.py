@@ -1,4 +1,5 @@
-"""The compiled kernels (analysis.fastframe) equal the numpy forms of their stages to 1e-12."""
+"""The compiled kernels (analysis.fastframe) equal the numpy forms of their stages to 1e-12 (relative to
+magnitudes above 1)."""
 
 from __future__ import annotations
 
@@ -67,11 +68,13 @@ def test_compiled_kinematics_equals_the_numpy_form(trial, rate_estimate):
             pairs += [(a.rated, b.rated), (a.rates, b.rates), (a.energies, b.energies)]
         for u, v in pairs:
             assert np.array_equal(np.isnan(u), np.isnan(v))
-            worst = max(worst, float(np.nanmax(np.abs(u - v), initial=0.0)))
+            worst = max(worst, float(np.nanmax(np.abs(u - v) / np.maximum(1.0, np.abs(v)), initial=0.0)))
         if a.cycle is not None:
             cycles += 1
             da, db = a.cycle.as_dict(), b.cycle.as_dict()
             assert da.pop("notes") == db.pop("notes")
-            assert da == pytest.approx(db, abs=1e-12, nan_ok=True)
+            assert da == pytest.approx(db, rel=1e-12, abs=1e-12, nan_ok=True)
+    # relative to the magnitude (energies are tens of J): the compiled form may contract a*b+c to one
+    # FMA where the CPU has it, numpy never does, so the last bits differ by CPU (seen: 6e-12 J of ~40 J)
     assert worst < 1e-12, worst
     assert nan_frames > 0 and cycles > 3       # the gaps reached the stage; cycles were closed
