@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import report_fixtures as fx
+from selenium.webdriver.support.ui import WebDriverWait
 
 CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 pytestmark = [pytest.mark.timeout(600),
@@ -40,6 +41,7 @@ def driver(tmp_path_factory):
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
     d = webdriver.Chrome(service=Service(str(DRIVER)), options=opts)     # never Selenium Manager's download
     d.set_page_load_timeout(120)
+    d.get("about:blank")                   # the new-tab page's own requests end before the first report
     yield d
     d.quit()
 
@@ -59,19 +61,21 @@ def changes(d, before: str, within: float = 20.0) -> bool:
     return False
 
 
-def failed_requests(d) -> list[str]:
-    """The page's requests that failed (loading failed, or an HTTP status >= 400), with their URLs."""
+def failed_requests(d, page: str) -> list[str]:
+    """The requests of ``page`` (its URL: the page itself and what it asks for) that failed (loading
+    failed, or an HTTP status >= 400), with their URLs."""
     failed, urls = [], {}
     for entry in d.get_log("performance"):
         msg = json.loads(entry["message"])["message"]
-        if msg.get("method") == "Network.requestWillBeSent":
+        if msg.get("method") == "Network.requestWillBeSent" and page in (msg["params"]["request"]["url"],
+                                                                         msg["params"].get("documentURL")):
             urls[msg["params"]["requestId"]] = (msg["params"]["request"]["url"][:120], msg["params"].get("documentURL"))
-        # a failure of a request sent before the page was asked for (its requestWillBeSent was in the
-        # log dropped before driver.get: Chromium's own start-up navigation, seen as a Document
-        # failing with ERR_NAME_NOT_RESOLVED now and then) is not the page's
+        # Chromium's own requests are not the page's: its start-up navigation (seen as a Document
+        # failing with ERR_NAME_NOT_RESOLVED now and then) and its new-tab page's
+        # (chrome-untrusted://new-tab-page/..., seen aborted when the first page replaced it)
         if msg.get("method") == "Network.loadingFailed" and msg["params"]["requestId"] in urls:
             failed.append(json.dumps({**msg.get("params"), "url": urls[msg["params"]["requestId"]]}))
-        if msg.get("method") == "Network.responseReceived" and msg["params"]["response"].get("status", 200) >= 400:
+        if msg.get("method") == "Network.responseReceived" and msg["params"]["requestId"] in urls and msg["params"]["response"].get("status", 200) >= 400:
             failed.append(json.dumps(msg["params"]["response"].get("url")))
     return failed
 
@@ -81,11 +85,15 @@ def test_report_in_the_browser(driver, kind, tmp_path):
     index = fx.report(kind) / "index.html"
     driver.get_log("browser")                         # drop what an earlier page left
     driver.get_log("performance")
-    driver.get(index.resolve().as_uri())
-    assert driver.execute_script("return document.readyState") == "complete"
+    page = index.resolve().as_uri()
+    driver.get(page)
+    # get() returns at the load event as a rule, but now and then at 'interactive' (seen on a busy
+    # machine, the large inline images still decoding): wait for 'complete', as a reader's browser does
+    WebDriverWait(driver, 60, poll_frequency=0.1).until(
+        lambda d: d.execute_script("return document.readyState") == "complete")
     errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR", "WARNING")]
     assert not errors, errors
-    assert not failed_requests(driver)
+    assert not failed_requests(driver, page)
     sizes = driver.execute_script("return [...document.images].map(i => [i.complete, i.naturalWidth, i.naturalHeight]);")
     assert sizes and all(ok and w > 0 and h > 0 for ok, w, h in sizes), sizes
     driver.save_screenshot(str(tmp_path / f"report_{kind}.png"))
@@ -121,3 +129,15 @@ def test_report_in_the_browser(driver, kind, tmp_path):
     if os.environ.get("WHEELCHAIR_REPORT_SCREENSHOTS") == "1":
         driver.execute_script("window.scrollTo(0, 0)")
         shutil.copy(tmp_path / f"report_{kind}.png", DOCS / f"report_{kind}.png")
+
+
+def test_the_request_check_sees_a_page_asking_for_a_missing_file(driver, tmp_path):
+    """The check above is not vacuous: a page whose image is missing is caught, with the file named."""
+    page = tmp_path / "missing.html"
+    page.write_text('<!doctype html><html><body><img src="nowhere.png"></body></html>')
+    driver.get_log("performance")
+    driver.get(page.resolve().as_uri())
+    WebDriverWait(driver, 60, poll_frequency=0.1).until(
+        lambda d: d.execute_script("return document.readyState") == "complete")
+    failed = failed_requests(driver, page.resolve().as_uri())
+    assert failed and "nowhere.png" in failed[0], failed
