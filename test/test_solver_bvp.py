@@ -44,6 +44,20 @@ def test_integrator_matches_closed_form_and_solve_ivp():
 
 
 @pytest.mark.timeout(120)
+def test_flow_sample_is_scipys_cubic_hermite_spline():
+    from scipy.interpolate import CubicHermiteSpline
+
+    fl = integrate(_pendulum, 0.0, 1.3, np.array([2.5, 0.0]), PEND.params)
+    ref = CubicHermiteSpline(fl.t, fl.y, fl.f, axis=0)
+    inside = np.random.default_rng(1).uniform(0.0, 1.3, 500)
+    times = np.concatenate([fl.t, inside, [-0.01, 1.31]])      # the steps, between them, and beyond the run
+    assert fl.sample(times).shape == (len(times), 2)
+    np.testing.assert_allclose(fl.sample(times), ref(times), rtol=1e-14, atol=1e-14)
+    assert fl.sample(np.array(0.7)).shape == (2,)              # a scalar time gives one state, as scipy's
+    np.testing.assert_allclose(fl.sample(inside.reshape(50, 10)), ref(inside.reshape(50, 10)), rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.timeout(120)
 def test_linear_event_arms_from_inside_and_is_located():
     # start past the "limit" theta = 0.2; it may only fire once the pendulum came back inside
     fl = integrate(_pendulum, 0.0, 3.0, np.array([0.5, 0.0]), PEND.params,

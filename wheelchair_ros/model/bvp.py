@@ -33,7 +33,6 @@ from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate, rhs_many
 from wheelchair_ros.results import Result, Status, failure
@@ -588,6 +587,8 @@ def relax_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
                nodes: int = 30, max_nodes: int = 20000) -> tuple[PhaseSolution, object]:
     """Free phase by relaxation (solve_bvp, collocation); returns the phase solution (re-integrated
     from the relaxed initial velocities) and the raw solve_bvp result (for comparisons)."""
+    from scipy.integrate import solve_bvp       # the fallback only: SciPy stays off the shooting path
+
     n = system.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     T = duration
@@ -610,6 +611,7 @@ def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
                       ) -> tuple[PhaseSolution, object]:
     """Constrained phase by relaxation: q(0) = q0, v(0) orthogonal to the constraint normals at q0
     (the complement of ``basis``), q(T)[aim] = qf[aim]; the index-1 dynamics keep the constraint."""
+    from scipy.integrate import solve_bvp
     from scipy.linalg import null_space
 
     n = system.n
@@ -639,6 +641,8 @@ def relax_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
                  max_nodes: int = 20000) -> tuple[PhaseSolution, object]:
     """The lock-at-t_lock phase by relaxation: both arcs rescaled to [0, 1] and stacked, coupled by
     the limit condition, configuration continuity and the projection at the interface."""
+    from scipy.integrate import solve_bvp
+
     n = free.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     T1, T2 = t_lock, duration - t_lock

@@ -4,7 +4,10 @@ When a constraint engages (pushrim contact, a joint reaching its limit) the velo
 the M-projection of the pre-impact velocities onto the tangent space T of the constraint. The
 computation follows 8.5: factor M = W^T W (Cholesky), take an orthonormal basis A of the
 nullspace of (dG/dTheta)^T, QR-factor W A = Q R and solve the triangular systems; no inverse is
-formed.
+formed.  numpy.linalg does each step (its LAPACK Cholesky, SVD and QR: no SciPy on the solve
+path, whose import costs a warm ``solve`` ~0.3 s): the nullspace is the SVD's right singular
+vectors past the numerical rank, with scipy.linalg.null_space's rank rule (singular values above
+eps * max(m, n) * the largest one), and the triangular systems are solved by substitution.
 
 The pre- and post-impact systems may differ (docs/modelling-choices.md#impact-systems): at pushrim contact the
 pre-impact state belongs to the recovery system (arm + free wheel) and the post-impact state to the
@@ -18,7 +21,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import linalg
 
 from wheelchair_ros.model.body import System, push_system, recovery_system
 from wheelchair_ros.model.config import BodyConfig
@@ -30,10 +32,23 @@ from wheelchair_ros.results import Result, Status
 
 
 def tangent_basis(jacobian: np.ndarray) -> np.ndarray:
-    """Orthonormal basis A (s x (s-k)) of the nullspace of J^T, J = dG/dTheta (s x k)."""
+    """Orthonormal basis A (s x (s-k)) of the nullspace of J^T, J = dG/dTheta (s x k): the right
+    singular vectors of J^T past its numerical rank (scipy.linalg.null_space's rule, see module)."""
     if jacobian.shape[1] == 0:
         return np.eye(jacobian.shape[0])
-    return linalg.null_space(jacobian.T)
+    _, sv, vh = np.linalg.svd(jacobian.T, full_matrices=True)
+    tol = np.amax(sv, initial=0.0) * np.finfo(sv.dtype).eps * max(jacobian.shape)
+    return vh[int(np.sum(sv > tol)):].T
+
+
+def _solve_upper(r: np.ndarray, b: np.ndarray, transposed: bool = False) -> np.ndarray:
+    """x with R x = b (``transposed``: R^T x = b) for upper-triangular R, by back (forward) substitution."""
+    n = r.shape[0]
+    x = np.empty(n)
+    for i in (range(n) if transposed else reversed(range(n))):
+        done = r[:i, i] @ x[:i] if transposed else r[i, i + 1:] @ x[i + 1:]
+        x[i] = (b[i] - done) / r[i, i]
+    return x
 
 
 def project_velocity(mass_after: np.ndarray, jacobian: np.ndarray, omega_minus: np.ndarray,
@@ -44,13 +59,13 @@ def project_velocity(mass_after: np.ndarray, jacobian: np.ndarray, omega_minus: 
     v- and R y = z (with one matrix, z = Q^T W v-, exactly the thesis's R y = Q^T b-tilde).
     """
     mass_before = mass_after if mass_before is None else mass_before
-    w = linalg.cholesky(mass_after, lower=False)
+    w = np.linalg.cholesky(mass_after, upper=True)
     a = tangent_basis(jacobian)
     if a.shape[1] == 0:
         return np.zeros_like(omega_minus)
-    _, r = linalg.qr(w @ a, mode="economic")
-    z = linalg.solve_triangular(r, a.T @ (mass_before @ omega_minus), trans="T")
-    return a @ linalg.solve_triangular(r, z)
+    _, r = np.linalg.qr(w @ a, mode="reduced")
+    z = _solve_upper(r, a.T @ (mass_before @ omega_minus), transposed=True)
+    return a @ _solve_upper(r, z)
 
 
 @dataclass(frozen=True)

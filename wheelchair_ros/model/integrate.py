@@ -324,12 +324,28 @@ class Flow:
         return STATUS_TEXT[self.code]
 
     def sample(self, times: np.ndarray) -> np.ndarray:
-        """Cubic Hermite interpolation of the nominal state at ``times`` (inside the run)."""
-        from scipy.interpolate import CubicHermiteSpline
+        """Cubic Hermite interpolation of the nominal state at ``times`` (inside the run).
 
+        On the step [t_i, t_i+1] holding t (the last step at its end, the end steps' cubics beyond
+        the run), with s = t - t_i, h = t_i+1 - t_i, the state y_i, y_i+1 and its derivative f_i,
+        f_i+1 at the ends: y(t) = y_i + f_i s + c2 s^2 + c3 s^3, the cubic with those four values
+        (the Hermite basis in powers of s), c3 = (f_i + f_i+1 - 2 m) / h^2, c2 = (m - f_i) / h - c3 h,
+        m = (y_i+1 - y_i) / h.  The coefficients and the sum are scipy.interpolate.CubicHermiteSpline's
+        (tested equal to it to rounding), built only on the steps that hold a sample."""
         if len(self.t) < 2:
             return np.repeat(self.y[:1], len(np.atleast_1d(times)), axis=0)
-        return CubicHermiteSpline(self.t, self.y, self.f, axis=0)(times)
+        t = np.asarray(times, dtype=float)
+        i = np.clip(np.searchsorted(self.t, t.ravel(), side="right") - 1, 0, len(self.t) - 2)
+        h = (self.t[i + 1] - self.t[i])[:, None]
+        if np.any(h <= 0.0):
+            raise ValueError("Flow.sample: the step times must be strictly increasing")
+        y0, y1, f0, f1 = self.y[i], self.y[i + 1], self.f[i], self.f[i + 1]
+        m = (y1 - y0) / h
+        k = (f0 + f1 - 2.0 * m) / h
+        c3, c2 = k / h, (m - f0) / h - k
+        s = (t.ravel() - self.t[i])[:, None]
+        s2 = s * s
+        return (y0 + f0 * s + c2 * s2 + c3 * (s2 * s)).reshape(t.shape + self.y.shape[1:])
 
 
 _ENTRY: list = []
