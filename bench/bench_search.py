@@ -15,9 +15,10 @@ repeats; the machine is shared, so the ratio is the figure to compare).
   pool with 2 workers, Dask with 1 and 2 workers.  "Warm": the fork server (the pool's and the
   LocalCluster's workers are forked from it, the model already imported) and, for Dask, the
   LocalCluster are started before the clock runs; the cold start-up is printed on its own.  Every
-  backend's table is checked equal to the serial one.
+  backend's table is checked equal to the serial one.  The backends take turns for ``--rounds`` rounds
+  (this machine's speed drifts by tens of percent within a minute) and the medians are compared.
 
-    PYTHONPATH=. python bench/bench_search.py [--sections one_stroke,...] [--repeats 5] [--no-cold]
+    PYTHONPATH=. python bench/bench_search.py [--sections one_stroke,...] [--repeats 5] [--no-cold] [--rounds 3]
                                               [--elbows 4] [--angles 5] [--times 4]
 """
 
@@ -53,7 +54,11 @@ def _child(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, fl
 
 
 def _env(**extra: str) -> dict[str, str]:
+    """The children's environment: this tree on the path, and Python's bytecode cache on as on a
+    user's machine (a sandbox may set PYTHONDONTWRITEBYTECODE, which recompiles every project module
+    from source at each start)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), **extra)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
@@ -135,8 +140,10 @@ def _same(a, b) -> bool:
                for n in a.column_names)
 
 
-def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, float]:
-    """Strokes/s per backend (module docstring); returns {backend: strokes/s}."""
+def throughput(elbows: int = 4, angles: int = 5, times: int = 4, rounds: int = 3) -> dict[str, float]:
+    """Strokes/s per backend (module docstring), the backends taking turns for ``rounds`` rounds so
+    that each sees the same load (this machine's speed drifts by tens of percent within a minute);
+    returns {backend: median strokes/s}."""
     from distributed import Client
 
     from wheelchair_ros.model.search import run_search
@@ -144,11 +151,12 @@ def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, fl
 
     space = _space(elbows, angles, times)
     n = space.size()
-    print(f"throughput: {elbows} x {angles} x {times} = {n} strokes in {len(space.chunks())} chunks; "
-          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    print(f"== throughput: {elbows} x {angles} x {times} = {n} strokes in {len(space.chunks())} chunks, "
+          f"{rounds} rounds  ({_load()})")
     worker_context()                                              # the fork server imports the model once
     run_search(_space(1, 1, 1), backend="serial")                 # JIT caches and imports warm here
-    out, reference = {}, None
+    rates: dict[str, list[float]] = {}
+    reference = None
 
     def timed(label, **kw):
         nonlocal reference
@@ -158,21 +166,28 @@ def throughput(elbows: int = 4, angles: int = 5, times: int = 4) -> dict[str, fl
         table = result.table()
         same = reference is None or _same(table, reference)
         reference = table if reference is None else reference
-        out[label] = n / dt
+        rates.setdefault(label, []).append(n / dt)
         kinds = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"  {label:<10} {dt:8.2f} s  {n / dt:7.1f} strokes/s  {kinds}"
               f"{'' if same else '  TABLE DIFFERS FROM SERIAL'}")
 
-    timed("serial", backend="serial")
-    timed("pool 2", backend="pool", workers=2)
-    for w in (1, 2):
-        t0 = time.perf_counter()
-        with local_cluster(w) as cluster, Client(cluster) as client:
-            client.wait_for_workers(w)
-            print(f"  LocalCluster({w}) start: {time.perf_counter() - t0:.2f} s")
-            timed(f"dask {w}", scheduler=cluster.scheduler_address)
-    if "pool 2" in out and "dask 2" in out:
-        print(f"  dask 2 / pool 2 = {out['dask 2'] / out['pool 2']:.2f}")
+    for k in range(rounds):
+        print(f"  round {k + 1}")
+        timed("serial", backend="serial")
+        timed("pool 2", backend="pool", workers=2)
+        for w in (1, 2):      # a cluster only while it runs: its scheduler's threads would slow the others
+            t0 = time.perf_counter()
+            with local_cluster(w) as cluster, Client(cluster) as client:
+                client.wait_for_workers(w)
+                print(f"  LocalCluster({w}) start: {time.perf_counter() - t0:.2f} s (before the clock runs)")
+                timed(f"dask {w}", scheduler=cluster.scheduler_address)
+    out = {label: float(np.median(r)) for label, r in rates.items()}
+    print("  medians: " + ", ".join(f"{label} {r:.1f}/s" for label, r in out.items()))
+    print(f"  pool 2 / serial = {out['pool 2'] / out['serial']:.2f};  dask 1 / serial = "
+          f"{out['dask 1'] / out['serial']:.2f};  dask 2 / pool 2 = {out['dask 2'] / out['pool 2']:.2f} "
+          f"(target >= 0.90: Dask's overhead under 10 %);  pool 2: {out['pool 2']:.1f} strokes/s (target >= 130)")
+    per_round = [d / p for d, p in zip(rates["dask 2"], rates["pool 2"])]
+    print(f"  dask 2 / pool 2 per round: {', '.join(f'{x:.2f}' for x in per_round)}")
     return out
 
 
@@ -190,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--elbows", type=int, default=4)
     ap.add_argument("--angles", type=int, default=5)
     ap.add_argument("--times", type=int, default=4)
+    ap.add_argument("--rounds", type=int, default=3, help="throughput: rounds of all backends in turn (medians)")
     args = ap.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     unknown = [s for s in chosen if s not in SECTIONS]
@@ -201,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         elif name == "one_stroke":
             one_stroke(args.repeats, args.repeats)
         else:
-            throughput(args.elbows, args.angles, args.times)
+            throughput(args.elbows, args.angles, args.times, args.rounds)
     return 0
 
 

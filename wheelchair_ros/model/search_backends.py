@@ -186,8 +186,11 @@ def local_cluster(workers: int | None, *, dashboard: bool = False):
     quiet = {"distributed.worker.multiprocessing-method": method,
              "distributed.worker.profile.enabled": False}      # the 10 ms statistical profiler costs CPU
     with dask.config.set(quiet):
+        # the scheduler serves HTTP (/health, /metrics; the dashboard too when asked) in any case: on a free
+        # 127.0.0.1 port, never on 8787, where a user's own cluster may be (Dask would warn and move)
         return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
+                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0", "dashboard": dashboard},
                             silence_logs=40)
 
 
