@@ -155,6 +155,9 @@ def test_bag_page_says_what_the_bag_holds():
     assert re.search(r"<td class=\"l\">0</td><td>1243</td><td>0.49</td>", live), live     # 21.7 rad/s = 1243 deg/s
     assert "no cycle_solutions" in html
     assert (fx.analysis() / "report.yaml").is_file()     # the offline re-run, beside the page
+    # it draws only the evidence (analyze --plots evidence); the page draws the angles and energies itself
+    assert sorted(p.name for p in fx.analysis().glob("*.png")) == ["cutoff.png", "pushes.png"]
+    assert "evidence: Winter's residual analysis".replace("'", "&#x27;") in html and "Push detection: the wrist-hub distance" in html
 
 
 def _refused(tmp_path, source, *words):

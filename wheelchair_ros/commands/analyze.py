@@ -103,7 +103,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override a value of the athlete/chair file: free_wheel_deceleration_deg_s2=X (deg/s^2, "
                              "Eq. 3.1; see above), wheel.mass=KG, wheel.radius=M, wheel.chair_mass=KG")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--plots", choices=("all", "evidence", "none"), default="all",
+                        help="which PNG plots to write: all (default); evidence: only cutoff.png and pushes.png, "
+                             "the filter's and the push detection's evidence (what `report` shows of them); none")
+    parser.add_argument("--no-plots", dest="plots", action="store_const", const="none",
+                        help="skip the PNG plots (= --plots none)")
     parser.add_argument("--causal", action="store_true",
                         help="run the live chain's causal twin instead (hold/bridge gaps, causal filter, the "
                              "nodes' settings from --params-file) and write what each topic would carry, one CSV "
@@ -127,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     ms = markerset.load_marker_set(args.markers)
     spec = athlete_spec(args)
     params = athlete.build(spec).params
-    stages = Stages(3 + (not args.no_plots), "analyze")      # read, analyse, tables, plots
+    plots = args.plots != "none"
+    stages = Stages(3 + plots, "analyze")      # read, analyse, tables, plots
     try:
         stages.start(f"reading {args.trial}")
         trial = io.read_trial(args.trial, up_axis=ms.up_axis, expected_rate=args.expected_rate, isolate=True)
@@ -146,16 +151,16 @@ def run(args: argparse.Namespace) -> int:
             stages.say("energies with the subject's measured segments")
             result = pipeline.with_body_parameters(result, ms, replace(options, params=subject.params))
         out = Path(args.out)
-        stages.start(f"writing tables{'' if args.no_plots else ' and plots'} to {out}")
+        stages.start(f"writing tables{' and plots' if plots else ''} to {out}")
         system = str(subject.write(out).resolve())
         paths = write_tables(result, out, system=system, wheel_speed=args.wheel_speed,
                              files=used_files(trial, ms, spec.athlete, chair=spec.chair, calibration=calibration))
         athlete.append_report(paths["report"], subject)
         paths["athlete"] = out / "athlete.yaml"
-        if not args.no_plots:
+        if plots:
             from wheelchair_ros.analysis.report.plots import write_plots
             stages.bar.update(1)                 # the tables are written; the plots are the last stage
-            paths.update(write_plots(result, out))
+            paths.update(write_plots(result, out, evidence_only=args.plots == "evidence"))
     finally:
         stages.close()
     for m in [*result.messages, *solver_input_notes(result)]:

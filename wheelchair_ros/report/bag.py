@@ -154,7 +154,9 @@ def analyse_again(path: Path, out: Path, markers: str | None) -> tuple[str, Path
     folder.mkdir(parents=True, exist_ok=True)
     csv_path = folder / "markers_raw.csv"
     write_csv(tr, csv_path)
-    argv = ["analyze", str(csv_path), "--out", str(folder), *(["--markers", markers] if markers else [])]
+    # the evidence plots only: the page draws the angles and energies itself
+    argv = ["analyze", str(csv_path), "--out", str(folder), "--plots", "evidence",
+            *(["--markers", markers] if markers else [])]
     print(f"report: analysing {topic} again: wheelchair-ros {' '.join(argv)}", file=sys.stderr)
     with contextlib.redirect_stdout(sys.stderr):
         code = cli.main(argv)

@@ -246,7 +246,7 @@ def evidence(a: Analysis) -> tuple:
                        f"Filter cutoff per marker axis, by {f.get('cutoff_method', '?')}: {f.get('kind', '')}."))
     img = a.evidence_png("cutoff.png")
     parts.append(Figure(img, "The cutoff's evidence: Winter's residual analysis or the spectrum, as analyze "
-                             "chose (thesis 3.3).") if img else para("cutoff.png not written (analyze --no-plots)."))
+                             "chose (thesis 3.3).") if img else para("cutoff.png not written (analyze --plots none)."))
     pd = r["push_detection"]
     rej = pd.get("rejected") or []
     parts.append(para(f"Push detection: {len(pd.get('contacts') or [])} contacts; push distance "

@@ -16,8 +16,9 @@ LABELS = {"theta_up": "upper arm", "theta_fore": "forearm", "wheel_contact_angle
           "pushrim_contact_angle": "pushrim contact alpha_wh (Eq. 5.4)"}
 
 
-def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
-    """angles.png, energies.png, cutoff.png and pushes.png (:func:`plot_pushes`) in ``out``.
+def write_plots(result: AnalysisResult, out: Path, *, evidence_only: bool = False) -> dict[str, Path]:
+    """angles.png, energies.png, cutoff.png and pushes.png (:func:`plot_pushes`) in ``out``; with
+    ``evidence_only`` just the last two (the cutoff's and the push detection's evidence).
 
     The time series show the first :data:`PLOT_SECONDS` of a longer trial (said in the title).
     """
@@ -26,13 +27,15 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
+    paths = {"cutoff": plot_cutoff(result, out / "cutoff.png"), "pushes": plot_pushes(result, out / "pushes.png")}
+    if evidence_only:
+        return paths
     shown = min(result.trial.n_frames, int(PLOT_SECONDS * result.trial.rate))
     t = result.trial.times[:shown]
     contacts = [c for c in result.pushes.contacts if c < shown]
     span = "" if shown == result.trial.n_frames else \
         f" (first {t[-1]:.0f} s of {result.trial.n_frames / result.trial.rate:.0f} s)"
-    paths = {"angles": out / "angles.png", "energies": out / "energies.png", "cutoff": out / "cutoff.png",
-             "pushes": plot_pushes(result, out / "pushes.png")}
+    paths.update(angles=out / "angles.png", energies=out / "energies.png")
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for k in ("theta_up", "theta_fore", "wheel_contact_angle"):
         ax[0].plot(t, np.rad2deg(result.angles[k][:shown]), label=LABELS[k])
@@ -78,6 +81,15 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     fig.tight_layout()
     fig.savefig(paths["energies"], dpi=100)
     plt.close(fig)
+    return paths
+
+
+def plot_cutoff(result: AnalysisResult, path: Path) -> Path:
+    """cutoff.png: the evidence for the filter's cutoff (Winter's residual curves with the chosen
+    cutoffs, or the spectrum with its cumulative-power cutoff; thesis 3.3)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ev = result.cutoff_evidence
@@ -97,9 +109,9 @@ def write_plots(result: AnalysisResult, out: Path) -> dict[str, Path]:
     else:
         ax.text(0.5, 0.5, "fixed cutoff: no evidence", ha="center")
     fig.tight_layout()
-    fig.savefig(paths["cutoff"], dpi=100)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
-    return paths
+    return path
 
 
 def plot_pushes(result: AnalysisResult, path: Path) -> Path:
