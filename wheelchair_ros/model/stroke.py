@@ -592,6 +592,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                 break
     cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
     tight: dict[float, _Member] = {}
+    tight_ok: dict[float, bool] = {}
     interior = None
     if cands and cands[0] != boundary:
         times = sorted(family)
@@ -613,9 +614,9 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                 t = float(t)
                 if t not in tight:
                     tight[t] = _lock_member(S, q0, qf, T, t, family[c].solution.v0, objective, name=name)
-                m = tight[t]
-                ok = math.isfinite(m.value) and not _not_admissible(S, m.solution, params.lock_margin_deg)
-                return m.value if ok else math.inf
+                    m = tight[t]   # judged once (the forward simulation is the dearest part of the judgement)
+                    tight_ok[t] = math.isfinite(m.value) and not _not_admissible(S, m.solution, params.lock_margin_deg)
+                return tight[t].value if tight_ok[t] else math.inf
 
             # then on polished members, to 1e-9 of the phase: a cost made of |jumps| (the inverse's
             # sub-phases) has a kink at its minimum that the search tolerance blurs
