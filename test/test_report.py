@@ -60,6 +60,29 @@ def test_the_page_is_self_contained(kind):
     assert not (fx.report(kind) / ".index.html.partial").exists()
 
 
+def test_the_gif_plays_the_stroke_at_the_pages_slow_motion():
+    """The slides' GIF: GIF_FRAMES frames of the motion the page animates, frames that differ (the arm
+    and the wheel move), each shown for the sample spacing over SLOW_MOTION, looping."""
+    from PIL import Image, ImageChops
+
+    from wheelchair_ros.report.animation import GIF_FRAMES, GIF_SIZE, SLOW_MOTION
+
+    data = json.loads(re.search(r'<script type="application/json" id="anim-data">(.*?)</script>', page("stroke"),
+                                re.S).group(1).replace("<\\/", "</"))
+    with Image.open(fx.report("stroke") / "stroke.gif") as im:
+        assert im.size == GIF_SIZE and im.n_frames == min(GIF_FRAMES, len(data["t"])) and im.info["loop"] == 0
+        t = np.asarray(data["t"])
+        shown = t[np.unique(np.linspace(0, len(t) - 1, im.n_frames).round().astype(int))]
+        # a GIF stores the delay in hundredths of a second
+        assert im.info["duration"] == pytest.approx(1000 * np.median(np.diff(shown)) / SLOW_MOTION, abs=10.0)
+        frames = []
+        for k in (0, im.n_frames // 2):
+            im.seek(k)
+            frames.append(im.convert("RGB"))
+    moved = ImageChops.difference(*frames).getbbox()
+    assert moved is not None and (moved[2] - moved[0]) * (moved[3] - moved[1]) > 0.05 * GIF_SIZE[0] * GIF_SIZE[1]
+
+
 @pytest.mark.parametrize("kind", ["stroke", "inverse", "trial", "bag", "search", "calibration"])
 def test_every_figure_has_a_caption_naming_its_thesis_figure(kind):
     caps = re.findall(r"<figcaption>(.*?)</figcaption>", page(kind))

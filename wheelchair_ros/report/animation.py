@@ -2,7 +2,7 @@
 
 In the page it is a canvas with play/pause and a time scrubber, drawn by a small inline script
 over the solved or recorded trajectory (no external library, no fetch: the data is a JSON block in
-the page). For slides the same motion is written as a GIF (matplotlib's PillowWriter).
+the page). For slides the same motion is written as a GIF (drawn with Pillow).
 
 The drawing is the planar (sagittal) frame of the model (docs/modelling-choices.md#planar-frame):
 e_y up, e_x along ``horizon_reference``, which points backwards, so the athlete faces left and a
@@ -14,9 +14,7 @@ the wheel angle, in the direction from the hub to the hand (the wheel segment du
 from __future__ import annotations
 
 import json
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -127,47 +125,65 @@ def canvas_html(motion: ArmMotion, caption: str) -> str:
             f'<script type="application/json" id="anim-data">{data}</script><script>{SCRIPT}</script></div>')
 
 
+GIF_SIZE = (480, 360)
+"""The GIF's size in pixels (drawn at twice the size and scaled down: smooth lines)."""
+
+
 def gif(motion: ArmMotion, title: str) -> bytes:
-    """The same motion as a GIF (at :data:`SLOW_MOTION`, at most :data:`GIF_FRAMES` frames)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
-    from matplotlib.patches import Circle
+    """The same motion as a GIF (at :data:`SLOW_MOTION`, at most :data:`GIF_FRAMES` frames), drawn
+    as the page's script draws its canvas: the wheel with its spokes (the red one turns with the
+    wheel angle), the pushrim, the wrist path, the arm with its joints, the phase and time, and a
+    0.1 m scale bar. Pillow draws each frame directly (a matplotlib figure per frame took ~1 s a GIF)."""
+    import io
+
+    from PIL import Image, ImageDraw, ImageFont
 
     m = motion
     idx = np.unique(np.linspace(0, len(m.t) - 1, min(GIF_FRAMES, len(m.t))).round().astype(int))
-    fig, ax = plt.subplots(figsize=(4.8, 3.6))
+    ss = 2                                                   # supersampling
+    W, H = GIF_SIZE[0] * ss, GIF_SIZE[1] * ss
+    pad, top = 14 * ss, 22 * ss
     pts = np.concatenate([m.shoulder, m.elbow, m.wrist, m.hub - m.wheel_radius, m.hub + m.wheel_radius])
-    ax.set_xlim(pts[:, 0].min() - 0.03, pts[:, 0].max() + 0.03)
-    ax.set_ylim(pts[:, 1].min() - 0.03, pts[:, 1].max() + 0.03)
-    ax.set_aspect("equal")
-    ax.set_axis_off()            # a scale bar instead of axes: tick labels would cost most of each frame
-    x0, y0 = pts[:, 0].min(), pts[:, 1].min() - 0.02
-    ax.plot([x0, x0 + 0.1], [y0, y0], color="k", lw=2)
-    ax.text(x0 + 0.05, y0 + 0.008, "0.1 m", ha="center", fontsize=7)
-    ax.plot(m.wrist[:, 0], m.wrist[:, 1], color="#8ad", lw=1)
-    wheel = ax.add_patch(Circle(m.hub[0], m.wheel_radius, fill=False, color="0.6", lw=1.5))
-    rim = ax.add_patch(Circle(m.hub[0], m.pushrim_radius, fill=False, color="#3a7", lw=1.5))
-    spoke, = ax.plot([], [], color="#c33", lw=2)
-    arm, = ax.plot([], [], "o-", color="#124", lw=3, ms=4)
-    text = ax.set_title(title, fontsize=8)
-    fig.tight_layout()
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo[1] -= 0.03                                            # room for the scale bar
+    k = min((W - 2 * pad) / (hi[0] - lo[0]), (H - 2 * pad - top) / (hi[1] - lo[1]))
 
-    def frame(i):
-        h, a = m.hub[i], m.wheel_angle[i] + np.pi
-        wheel.center = rim.center = h
-        spoke.set_data([h[0], h[0] + m.wheel_radius * np.cos(a)], [h[1], h[1] + m.wheel_radius * np.sin(a)])
-        arm.set_data([m.shoulder[i, 0], m.elbow[i, 0], m.wrist[i, 0]], [m.shoulder[i, 1], m.elbow[i, 1], m.wrist[i, 1]])
-        text.set_text(f"{title}: {m.phase_names[m.phase[i]]}, t = {m.t[i]:.3f} s")
-        return arm, spoke
+    def px(p) -> tuple[float, float]:
+        return pad + (p[0] - lo[0]) * k, H - pad - (p[1] - lo[1]) * k
 
+    try:
+        font = ImageFont.load_default(size=13 * ss)
+    except TypeError:                                        # Pillow < 10.1: the bitmap font
+        font = ImageFont.load_default()
+    base = Image.new("RGB", (W, H), "white")
+    d = ImageDraw.Draw(base)
+    d.line([px(w) for w in m.wrist], fill="#88aadd", width=ss, joint="curve")
+    x0, y0 = px((lo[0], lo[1] + 0.01))
+    d.line([(x0, y0), (x0 + 0.1 * k, y0)], fill="black", width=2 * ss)
+    d.text((x0 + 0.05 * k, y0 - 3 * ss), "0.1 m", fill="black", font=font, anchor="ms")
+    frames, palette = [], None
+    for i in idx:
+        im = base.copy()
+        d = ImageDraw.Draw(im)
+        h = m.hub[i]
+        for radius, colour in ((m.wheel_radius, "#999999"), (m.pushrim_radius, "#33aa77")):
+            (cx, cy), r = px(h), radius * k
+            d.ellipse([cx - r, cy - r, cx + r, cy + r], outline=colour, width=2 * ss)
+        for j in (*range(1, 6), 0):                          # the red spoke last, on top
+            a = m.wheel_angle[i] + np.pi + j * np.pi / 3
+            d.line([px(h), px(h + m.wheel_radius * np.array([np.cos(a), np.sin(a)]))],
+                   fill="#cc3333" if j == 0 else "#cccccc", width=(3 if j == 0 else 1) * ss)
+        d.line([px(m.shoulder[i]), px(m.elbow[i]), px(m.wrist[i])], fill="#112244", width=5 * ss, joint="curve")
+        for p in (m.shoulder[i], m.elbow[i], m.wrist[i], h):
+            cx, cy = px(p)
+            d.ellipse([cx - 4 * ss, cy - 4 * ss, cx + 4 * ss, cy + 4 * ss], fill="#112244")
+        d.text((pad, 6 * ss), f"{title}: {m.phase_names[m.phase[i]]}, t = {m.t[i]:.3f} s", fill="black", font=font)
+        im = im.resize(GIF_SIZE, Image.Resampling.BOX)       # 2 x 2 averages: the anti-aliasing
+        # one palette for all frames (the first frame's, which holds every colour), no dithering
+        palette = palette or im.quantize(colors=64, dither=Image.Dither.NONE)
+        frames.append(im.quantize(palette=palette, dither=Image.Dither.NONE))
     dt = float(np.median(np.diff(m.t[idx]))) if len(idx) > 1 else 0.04
-    fps = max(1.0, min(25.0, SLOW_MOTION / dt))
-    anim = FuncAnimation(fig, frame, frames=idx, blit=False)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "stroke.gif"
-        anim.save(path, writer=PillowWriter(fps=fps), dpi=60)
-        data = path.read_bytes()
-    plt.close(fig)
-    return data
+    duration_ms = int(round(1000.0 * min(1.0, max(0.04, dt / SLOW_MOTION))))
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=duration_ms, loop=0)
+    return buf.getvalue()
