@@ -204,11 +204,13 @@ def _open(path: Path):
         raise BagReadError(path, f"cannot open: {exc.strerror}") from exc
 
 
-def _file_messages(path: Path) -> Iterator[BagMessage]:
+def _file_messages(path: Path, topics: set[str] | None = None) -> Iterator[BagMessage]:
     with _open(path) as fh:
         try:
             reader = make_reader(fh, validate_crcs=True)
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
+            # the topic filter goes to the reader: it builds no message objects for the other channels
+            for schema, channel, message in reader.iter_messages(topics=None if topics is None else sorted(topics),
+                                                                 log_time_order=True):
                 yield BagMessage(channel.topic, schema.name if schema else "", message.data,
                                  message.log_time, message.publish_time)
         except BagReadError:
@@ -220,11 +222,8 @@ def _file_messages(path: Path) -> Iterator[BagMessage]:
 
 def iter_messages(path: str | Path, topics: set[str] | None = None) -> Iterator[BagMessage]:
     """Every message of the bag (optionally only ``topics``) in log-time order across its files."""
-    streams = [_file_messages(f) for f in bag_files(path)]
-    merged = heapq.merge(*streams, key=lambda m: m.log_time_ns)
-    for m in merged:
-        if topics is None or m.topic in topics:
-            yield m
+    streams = [_file_messages(f, topics) for f in bag_files(path)]
+    yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
 
 
 def channel_qos(path: str | Path) -> dict[str, tuple[str, str]]:
