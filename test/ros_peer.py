@@ -52,6 +52,7 @@ def fill(msg, seed: int = 1):
 
 def _publish(types: list[str]) -> None:
     import rclpy
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     rclpy.init()
@@ -65,7 +66,7 @@ def _publish(types: list[str]) -> None:
             for pub, msg in pubs:
                 pub.publish(msg)
             rclpy.spin_once(node, timeout_sec=0.05)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):   # SIGINT: in Python, or rclpy's handler mid-wait
         pass
 
 
@@ -73,7 +74,7 @@ def _serve() -> None:
     import rclpy
     from rclpy.action import ActionServer, CancelResponse
     from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
     from wheelchair_msgs.action import SearchMotionSpace
     from wheelchair_msgs.srv import SolveStroke
@@ -121,7 +122,7 @@ def _serve() -> None:
     print("ready", flush=True)
     try:
         executor.spin()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):   # SIGINT: in Python, or rclpy's handler mid-wait
         pass
 
 
