@@ -55,7 +55,7 @@ def changes(d, before: str, within: float = 20.0) -> bool:
     few animation frames; the wait ends at the first change)."""
     deadline = time.monotonic() + within
     while time.monotonic() < deadline:
-        time.sleep(0.3)
+        time.sleep(0.1)
         if canvas(d) != before:
             return True
     return False
@@ -105,8 +105,8 @@ def test_report_in_the_browser(driver, kind, tmp_path):
 
     at_start = canvas(driver)
     driver.find_element("id", "anim-play").click()
-    time.sleep(0.6)                                   # the stroke plays at 0.25x: 0.6 s is 0.15 s of motion
-    first = canvas(driver)
+    assert changes(driver, at_start), "the canvas did not change after a click on play"
+    first = canvas(driver)                            # two drawings while playing: they differ too
     assert changes(driver, first), "the canvas did not change while playing"
     driver.find_element("id", "anim-play").click()   # pause
     assert driver.find_element("id", "anim-play").text == "Play"
