@@ -21,6 +21,11 @@ from wheelchair_ros.commands._options import finite_positive
 NAME = "demo"
 HELP = "replay the sample trial through the node pipeline, record it, solve the last stroke, summarise"
 DESCRIPTION = __doc__
+SERVICE_WAIT = 30.0
+"""Seconds the demo waits for the stroke solver's solve_stroke service to come up."""
+SOLVE_WAIT = 120.0
+"""Seconds the demo waits for solve_stroke's answer (a stroke takes well under a second on an idle
+machine; a very busy one can take far longer)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -155,13 +160,21 @@ def run(args: argparse.Namespace) -> int:
         cycles = capture.messages["cycles"]
         print(f"[demo] stream done: {capture.count('energies')} energy frames, {capture.count('events')} events, "
               f"{len(cycles)} cycles", file=sys.stderr)
-        solution = None
-        if cycles and not stop.is_set():
+        solution, unsolved = None, "no cycle completed: nothing to solve"
+        if cycles and stop.is_set():
+            unsolved = "interrupted before solve_stroke: the last cycle is not solved"
+        elif cycles:
             client = node.create_client(SolveStroke, "solve_stroke")
-            session.spin_until(ex, client.service_is_ready, 30.0)
-            fut = client.call_async(SolveStroke.Request(parameters=cycles[-1].parameters))
-            session.spin_until(ex, fut.done, 120.0)
-            solution = fut.result()
+            if not session.spin_until(ex, client.service_is_ready, SERVICE_WAIT):
+                unsolved = (f"solve_stroke: the stroke solver's service did not come up within {SERVICE_WAIT:g} s: "
+                            f"the last cycle is not solved")
+            else:
+                fut = client.call_async(SolveStroke.Request(parameters=cycles[-1].parameters))
+                if session.spin_until(ex, fut.done, SOLVE_WAIT):
+                    solution = fut.result()
+                else:
+                    unsolved = (f"solve_stroke did not answer within {SOLVE_WAIT:g} s (a busy machine?): the last "
+                                f"cycle is not solved; its parameters are in the table above")
     except TimeoutError as exc:
         print(f"demo: the pipeline did not come up: {exc}", file=sys.stderr)
         return 1
@@ -176,11 +189,13 @@ def run(args: argparse.Namespace) -> int:
         ex.shutdown()
         if rclpy.ok():
             rclpy.shutdown()
-    code = _summary(capture, solution, bag_dir, time.monotonic() - t_start, nodes.failed, data_missing)
+    code = _summary(capture, solution, unsolved, bag_dir, time.monotonic() - t_start, nodes.failed, data_missing)
     return code if args.no_report or _report(bag_dir) else max(code, 1)
 
 
-def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str], data_missing: bool) -> int:
+def _summary(capture, solution, unsolved: str, bag_dir: Path, elapsed: float, failed: list[str],
+             data_missing: bool) -> int:
+    """Print the run's summary; ``unsolved`` says why ``solution`` is None."""
     from wheelchair_ros.bags.reading import BagReadError, iter_messages
     from wheelchair_ros.launch import EXIT_GAPS
 
@@ -192,7 +207,7 @@ def _summary(capture, solution, bag_dir: Path, elapsed: float, failed: list[str]
         print("clinical parameters per cycle (thesis 9.1):")
         print(_cycle_table(cycles))
     if solution is None:
-        print("\nno cycle completed: nothing to solve")
+        print(f"\n{unsolved}")
     else:
         print(f"\nsolve_stroke with the last cycle's parameters: success={solution.success} ({solution.message})")
         if solution.solution.ledger:
