@@ -233,3 +233,31 @@ def test_existing_out_is_refused(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     assert not data["success"] and "--out" in data["message"] and "exists already" in data["message"]
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["keep.txt"]
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_on_a_terminal_stops_a_pool_search_without_worker_tracebacks(tmp_path):
+    """A terminal's Ctrl-C goes to the whole process group: the command, the fork server and the pool
+    workers. Only the command acts on it (its cancel flag stops the workers between points): it
+    exits 130 with its one-line message, and neither the server nor a worker prints a traceback."""
+    import signal
+    import time
+
+    out = tmp_path / "grid"
+    proc = subprocess.Popen([sys.executable, "-m", "wheelchair_ros.cli", "search", "--params", PARAMS,
+                             "--vary", "release1_time=0.04:0.22:8", "--vary", "elbow_limit_deg=165,170,175,180",
+                             "--backend", "pool", "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)       # its own process group, as a terminal's job
+    deadline = time.monotonic() + 90.0
+    while time.monotonic() < deadline and proc.poll() is None and not out.with_name("grid.partial").exists():
+        time.sleep(0.05)
+    # early, while the fork server still imports the model for the workers: it died there with a
+    # KeyboardInterrupt traceback before it was started with SIGINT ignored
+    time.sleep(0.5)
+    assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert out.with_name("grid.partial").is_dir() and not out.exists()

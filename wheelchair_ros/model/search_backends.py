@@ -3,7 +3,8 @@
 
 * ``serial``: chunk after chunk here; ``cancel`` is polled before every point.
 * ``pool``: :class:`concurrent.futures.ProcessPoolExecutor` on a ``forkserver`` context (``spawn``
-  where there is none), ``workers`` processes (default the CPU count).  Cancel: a flag file the
+  where there is none), ``workers`` processes (default the CPU count), which ignore SIGINT (a
+  terminal's Ctrl-C reaches the parent, which sets the cancel flag).  Cancel: a flag file the
   workers look for before every point.  A broken pool (a worker killed) is reported in the
   result's message; the finished chunks are in the cache, so a rerun resumes.
 * ``dask``: ``scheduler="tcp://HOST:PORT"`` connects to a running scheduler (checked first with a
@@ -20,8 +21,10 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import socket
 import tempfile
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -129,8 +132,26 @@ def worker_context():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
-    multiprocessing.forkserver.ensure_running()     # started now, with our preload (Dask would set its own)
+    # started now, with our preload (Dask would set its own), and with SIGINT ignored: a terminal's
+    # Ctrl-C reaches the whole process group, and the server would die in its seconds of preloading
+    # with a KeyboardInterrupt traceback (it ignores SIGINT only afterwards); the ignored disposition
+    # is inherited by the server and, through it, by every worker forked from it
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return ctx
+
+
+def ignore_sigint() -> None:
+    """A pool worker's initializer: a terminal's Ctrl-C reaches the whole process group, but only
+    the parent decides (it sets the cancel flag the workers poll); a worker would otherwise die
+    printing a KeyboardInterrupt traceback (a worker forked from the fork server already ignores
+    it; a spawned one does not)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _pool(space, chunks, workers, record, finished, cancel) -> Run:
@@ -142,7 +163,7 @@ def _pool(space, chunks, workers, record, finished, cancel) -> Run:
     with tempfile.TemporaryDirectory(prefix="wheelchair_search_") as tmp:
         flag = FileFlag(os.path.join(tmp, "cancel"))
         cancelled = False
-        with ProcessPoolExecutor(n, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(n, mp_context=ctx, initializer=ignore_sigint) as pool:
             pending = {pool.submit(chunk_task, space, c, flag) for c in chunks}
             try:
                 while pending:
