@@ -14,6 +14,7 @@ import subprocess
 import sys
 import termios
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -261,3 +262,18 @@ def test_ctrl_c_on_a_terminal_stops_a_pool_search_without_worker_tracebacks(tmp_
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert out.with_name("grid.partial").is_dir() and not out.exists()
+
+
+def test_heatmap_labels_are_black_on_light_cells_and_white_on_dark_ones():
+    """viridis_r runs from yellow (the cheapest strokes) to dark purple: white labels were unreadable
+    on the yellow cells, where the interesting strokes are."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from wheelchair_ros.model.search_plots import _ink
+
+    fig, ax = plt.subplots()
+    im = ax.imshow(np.array([[30.0, 90.0]]), cmap="viridis_r")
+    assert (_ink(im, 30.0), _ink(im, 90.0), _ink(im, math.nan)) == ("k", "w", "k")
+    plt.close(fig)

@@ -269,8 +269,7 @@ def heatmaps(t: Table, plots: Path):
         im = ax.imshow(grid, origin="lower", cmap="viridis_r", aspect="auto")
         for a in range(len(rows_v)):
             for b in range(len(cols)):
-                ax.text(b, a, text[a][b], ha="center", va="center", fontsize=7,
-                        color="w" if np.isfinite(grid[a, b]) else "k")
+                ax.text(b, a, text[a][b], ha="center", va="center", fontsize=7, color=_ink(im, grid[a, b]))
         ax.set_xticks(range(len(cols)), [f"{v:.4g}" for v in shown(col_axis, cols)])
         ax.set_yticks(range(len(rows_v)), [f"{v:.4g}" for v in shown(row_axis, rows_v)])
         ax.set_xlabel(label(col_axis))
@@ -336,3 +335,12 @@ def best_paths(t: Table, plots: Path):
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return [_save(fig, plots, "best_paths.png", "The best strokes' wrist paths over the cycle, planar frame "
                                                 "of the stroke solver, pushrim circle dashed, hub +")]
+
+
+def _ink(image, value: float) -> str:
+    """Black or white, whichever reads better on ``image``'s colour at ``value`` (its relative
+    luminance, ITU-R BT.709); black on an empty (NaN) cell."""
+    if not np.isfinite(value):
+        return "k"
+    r, g, b, _ = image.cmap(image.norm(value))
+    return "k" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.45 else "w"
