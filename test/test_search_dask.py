@@ -83,18 +83,24 @@ def test_cancel_reaches_the_workers(params, cluster):
 def test_a_killed_worker_loses_nothing_and_duplicates_nothing(params, serial, cluster):
     """SIGKILL one worker process while chunks run: the scheduler recomputes its chunk on the other
     (or the restarted) worker; the table equals the serial one, every point once."""
+    from distributed import default_client
+
     c, client = cluster
     before = worker_pids(client)
-    killed = []
+    killed, current = [], []
 
     def kill_one(progress) -> None:
+        # the search's own client is the current one, not this test's (which was made first): a
+        # result lost with the killed worker is waited for on the search client's event loop (once,
+        # with the test's client current, result() failed: "bound to a different event loop")
+        current.append(default_client() is not client)
         if not killed:                   # at the first finished chunk the other worker is busy
             pid = sorted(before.values())[0]
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
     result = run_search(grid3x3(params), scheduler=c.scheduler_address, progress=kill_one)
-    assert killed and result.success
+    assert killed and result.success and current and all(current)
     assert sorted(o.index for o in result.outcomes) == list(range(9))
     assert same_rows(result.table(), serial.table())
     deadline = time.monotonic() + 120.0            # the nanny restarts the worker (busy machine: generous)

@@ -231,28 +231,33 @@ def _dask(space, chunks, workers, scheduler, record, finished, cancel, dashboard
         cluster = local_cluster(workers, dashboard=dashboard)
         client = Client(cluster)
     try:
-        name = f"wheelchair-search-cancel-{uuid.uuid4().hex}"
-        event = Event(name, client=client)
-        flag = DaskFlag(name)
-        futures = [client.submit(chunk_task, space, c, flag, pure=False, key=f"chunk-{c.number}-{name}")
-                   for c in chunks]
-        pending, taken, cancelled = set(futures), set(), False
-        while pending:
-            try:
-                done = wait(list(pending), timeout=0.2, return_when="FIRST_COMPLETED").done
-            except DaskTimeout:
-                done = set()
-            for f in done:
-                pending.discard(f)
-                result = f.result()
-                if result.number not in taken:
-                    taken.add(result.number)
-                    _take(result, record, finished)
-                    cancelled |= not result.complete
-            if not cancelled and cancel is not None and cancel():
-                event.set()
-                cancelled = True
-        return Run(cancelled)
+        # this client is the current one while the search runs: distributed.wait() works on the
+        # default client's event loop, and with another client already in the process (a notebook's,
+        # a test's) a future lost with a killed worker then failed in result() ("bound to a different
+        # event loop") instead of waiting for its recomputation
+        with client.as_current():
+            name = f"wheelchair-search-cancel-{uuid.uuid4().hex}"
+            event = Event(name, client=client)
+            flag = DaskFlag(name)
+            futures = [client.submit(chunk_task, space, c, flag, pure=False, key=f"chunk-{c.number}-{name}")
+                       for c in chunks]
+            pending, taken, cancelled = set(futures), set(), False
+            while pending:
+                try:
+                    done = wait(list(pending), timeout=0.2, return_when="FIRST_COMPLETED").done
+                except DaskTimeout:
+                    done = set()
+                for f in done:
+                    pending.discard(f)
+                    result = f.result()
+                    if result.number not in taken:
+                        taken.add(result.number)
+                        _take(result, record, finished)
+                        cancelled |= not result.complete
+                if not cancelled and cancel is not None and cancel():
+                    event.set()
+                    cancelled = True
+            return Run(cancelled)
     finally:
         client.close()
         if cluster is not None:
