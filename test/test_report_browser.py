@@ -80,17 +80,21 @@ def failed_requests(d, page: str) -> list[str]:
     return failed
 
 
+def load(d, path: Path) -> str:
+    """Open ``path`` from disk, the logs of earlier pages dropped; returns its URL. get() returns at
+    the load event as a rule, but now and then at 'interactive' (seen on a busy machine, the large
+    inline images still decoding): wait for 'complete', as a reader's browser does."""
+    d.get_log("browser")
+    d.get_log("performance")
+    url = path.resolve().as_uri()
+    d.get(url)
+    WebDriverWait(d, 60, poll_frequency=0.1).until(lambda d: d.execute_script("return document.readyState") == "complete")
+    return url
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_report_in_the_browser(driver, kind, tmp_path):
-    index = fx.report(kind) / "index.html"
-    driver.get_log("browser")                         # drop what an earlier page left
-    driver.get_log("performance")
-    page = index.resolve().as_uri()
-    driver.get(page)
-    # get() returns at the load event as a rule, but now and then at 'interactive' (seen on a busy
-    # machine, the large inline images still decoding): wait for 'complete', as a reader's browser does
-    WebDriverWait(driver, 60, poll_frequency=0.1).until(
-        lambda d: d.execute_script("return document.readyState") == "complete")
+    page = load(driver, fx.report(kind) / "index.html")
     errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR", "WARNING")]
     assert not errors, errors
     assert not failed_requests(driver, page)
@@ -135,9 +139,5 @@ def test_the_request_check_sees_a_page_asking_for_a_missing_file(driver, tmp_pat
     """The check above is not vacuous: a page whose image is missing is caught, with the file named."""
     page = tmp_path / "missing.html"
     page.write_text('<!doctype html><html><body><img src="nowhere.png"></body></html>')
-    driver.get_log("performance")
-    driver.get(page.resolve().as_uri())
-    WebDriverWait(driver, 60, poll_frequency=0.1).until(
-        lambda d: d.execute_script("return document.readyState") == "complete")
-    failed = failed_requests(driver, page.resolve().as_uri())
+    failed = failed_requests(driver, load(driver, page))
     assert failed and "nowhere.png" in failed[0], failed

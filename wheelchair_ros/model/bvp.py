@@ -612,12 +612,13 @@ def relax_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     """Constrained phase by relaxation: q(0) = q0, v(0) orthogonal to the constraint normals at q0
     (the complement of ``basis``), q(T)[aim] = qf[aim]; the index-1 dynamics keep the constraint."""
     from scipy.integrate import solve_bvp
-    from scipy.linalg import null_space
+
+    from wheelchair_ros.model.impact import tangent_basis
 
     n = system.n
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     basis = np.asarray(basis, float).reshape(n, -1)
-    normals = null_space(basis.T)
+    normals = tangent_basis(basis)          # the nullspace of basis^T: the constraint normals
     aim = list(aim)
     T = duration
 
