@@ -92,6 +92,42 @@ def test_accelerations_and_multipliers_equal_reference(unrolled):
             kinetic_energy(system, theta, omega), rel=TOL)
 
 
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("unrolled", [True, False])
+def test_integrator_rhs_equals_derivative_row_by_row(unrolled):
+    """The integrator's right-hand side (fast.model_rhs: the unrolled ``rows`` kernels, or the
+    generic loops row by row) gives, for a batch of states, every row's derivative equal to
+    fast.derivative on that row alone, and row 0's multipliers in aux: to rounding (the same
+    expressions; the compiler may contract a*b+c into one FMA differently in the two forms; the
+    worst seen is 5.5e-16, so the bound leaves a factor of about 20)."""
+    from wheelchair_ros.model.stroke import compiled_system
+
+    rng = np.random.default_rng(7)
+    rhs = fast.model_rhs()
+    for label, system, cons, theta, omega in CASES:
+        sys_c = compiled_system(label, system, cons)
+        params = sys_c.params.copy()
+        if not unrolled:
+            params[1 + 4] = -1.0              # packed p[4]: force the generic loops
+        packed = params[1:1 + int(params[0])]
+        Y = np.vstack([np.concatenate([theta, omega]),
+                       np.concatenate([theta, omega]) + rng.normal(0.0, 0.2, (4, 2 * system.n))])
+        out = np.empty_like(Y)
+        aux = np.full(sys_c.n_aux, np.nan)
+        _call_rhs(rhs, Y, params, out, aux)
+        for r in range(len(Y)):
+            dy, work = np.empty(2 * system.n), np.empty(fast.work_size(packed))
+            fast.derivative(packed, Y[r], dy, work)
+            assert relative_error(out[r], dy) <= 1e-14, (label, r, relative_error(out[r], dy))
+            if r == 0 and sys_c.n_aux:
+                assert relative_error(aux, work[:sys_c.n_aux]) <= 1e-14, label
+
+
+@njit(cache=False)
+def _call_rhs(rhs, Y, p, out, aux):
+    rhs(0.0, Y, p, out, aux)
+
+
 @njit(cache=False)  # a cached caller would keep stale copies of the kernels after edits
 def _euler(p, y0, dt, steps):
     """A compiled integrator loop calling the fast path (what the solver does)."""

@@ -14,15 +14,17 @@ G_OVER_L = 9.81 / 0.5
 
 
 @nb.cfunc(RHS_SIGNATURE, cache=True)
-def _pendulum(t, y, p, out, aux):
-    out[0] = y[1]
-    out[1] = -p[0] * math.sin(y[0])
+def _pendulum(t, Y, p, out, aux):
+    for r in range(Y.shape[0]):
+        out[r, 0] = Y[r, 1]
+        out[r, 1] = -p[0] * math.sin(Y[r, 0])
 
 
 @nb.cfunc(RHS_SIGNATURE, cache=True)
-def _oscillator(t, y, p, out, aux):
-    out[0] = y[1]
-    out[1] = -p[0] * y[0]
+def _oscillator(t, Y, p, out, aux):
+    for r in range(Y.shape[0]):
+        out[r, 0] = Y[r, 1]
+        out[r, 1] = -p[0] * Y[r, 0]
 
 
 PEND = CompiledSystem("pendulum", _pendulum, np.array([G_OVER_L]), 1)
@@ -101,10 +103,11 @@ def test_newton_reports_failure_without_hanging():
 
 
 @nb.cfunc(RHS_SIGNATURE, cache=True)
-def _oscillator_watched(t, y, p, out, aux):
-    out[0] = y[1]
-    out[1] = -p[0] * y[0]
-    aux[0] = y[0]
+def _oscillator_watched(t, Y, p, out, aux):
+    for r in range(Y.shape[0]):
+        out[r, 0] = Y[r, 1]
+        out[r, 1] = -p[0] * Y[r, 0]
+    aux[0] = Y[0, 0]
 
 
 @pytest.mark.timeout(120)

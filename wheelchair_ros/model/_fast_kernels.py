@@ -865,8 +865,931 @@ def accel_s4_csl(p, theta, omega, out):
 
 
 @njit(**_JIT)
+def rows_s2_free(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 2]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 3]
+        q1 = w1 * w1
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 2 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 2 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[10] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[12] * w0 - p[13] * w1
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[11] - p[8] * (s1 * c0 - c1 * s0) * q0 - p[14] * w0 - p[15] * w1
+        if iw == 1:
+            f1 -= rr
+        m00 = p[6]
+        m10 = p[8] * (c1 * c0 + s1 * s0)
+        m11 = p[9]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        a1 = (z1) * r1
+        dY[r, 3] = a1
+        a0 = (z0 - l10 * a1) * r0
+        dY[r, 2] = a0
+
+
+@njit(**_JIT)
+def rows_s2_l(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 2]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 3]
+        q1 = w1 * w1
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 2 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 2 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[10] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[12] * w0 - p[13] * w1
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[11] - p[8] * (s1 * c0 - c1 * s0) * q0 - p[14] * w0 - p[15] * w1
+        if iw == 1:
+            f1 -= rr
+        m00 = p[6]
+        m10 = p[8] * (c1 * c0 + s1 * s0)
+        m11 = p[9]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        y0_0 = (p[17]) * r0
+        y1_0 = (p[18] - l10 * y0_0) * r1
+        b0 = -(0.0) - y0_0 * z0 - y1_0 * z1
+        n00 = y0_0 * y0_0 + y1_0 * y1_0
+        t0 = 1.0 / math.sqrt(n00)
+        u0 = (b0) * t0
+        v0 = (u0) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0
+        z1 += y1_0 * v0
+        a1 = (z1) * r1
+        dY[r, 3] = a1
+        a0 = (z0 - l10 * a1) * r0
+        dY[r, 2] = a0
+
+
+@njit(**_JIT)
+def rows_s2_cs(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 2]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 3]
+        q1 = w1 * w1
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 2 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 2 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[10] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[12] * w0 - p[13] * w1
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[11] - p[8] * (s1 * c0 - c1 * s0) * q0 - p[14] * w0 - p[15] * w1
+        if iw == 1:
+            f1 -= rr
+        m00 = p[6]
+        m10 = p[8] * (c1 * c0 + s1 * s0)
+        m11 = p[9]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        y0_0 = (p[18] * s0) * r0
+        y1_0 = (p[19] * s1 - l10 * y0_0) * r1
+        b0 = -(p[18] * c0 * q0 + p[19] * c1 * q1) - y0_0 * z0 - y1_0 * z1
+        n00 = y0_0 * y0_0 + y1_0 * y1_0
+        y0_1 = (-p[20] * c0) * r0
+        y1_1 = (-p[21] * c1 - l10 * y0_1) * r1
+        b1 = -(p[20] * s0 * q0 + p[21] * s1 * q1) - y0_1 * z0 - y1_1 * z1
+        n10 = y0_1 * y0_0 + y1_1 * y1_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        v1 = (u1) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1
+        z1 += y1_0 * v0 + y1_1 * v1
+        a1 = (z1) * r1
+        dY[r, 3] = a1
+        a0 = (z0 - l10 * a1) * r0
+        dY[r, 2] = a0
+
+
+@njit(**_JIT)
+def rows_s2_csl(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 2]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 3]
+        q1 = w1 * w1
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 2 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 2 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[10] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[12] * w0 - p[13] * w1
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[11] - p[8] * (s1 * c0 - c1 * s0) * q0 - p[14] * w0 - p[15] * w1
+        if iw == 1:
+            f1 -= rr
+        m00 = p[6]
+        m10 = p[8] * (c1 * c0 + s1 * s0)
+        m11 = p[9]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        y0_0 = (p[19] * s0) * r0
+        y1_0 = (p[20] * s1 - l10 * y0_0) * r1
+        b0 = -(p[19] * c0 * q0 + p[20] * c1 * q1) - y0_0 * z0 - y1_0 * z1
+        n00 = y0_0 * y0_0 + y1_0 * y1_0
+        y0_1 = (-p[21] * c0) * r0
+        y1_1 = (-p[22] * c1 - l10 * y0_1) * r1
+        b1 = -(p[21] * s0 * q0 + p[22] * s1 * q1) - y0_1 * z0 - y1_1 * z1
+        n10 = y0_1 * y0_0 + y1_1 * y1_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1
+        y0_2 = (p[23]) * r0
+        y1_2 = (p[24] - l10 * y0_2) * r1
+        b2 = -(0.0) - y0_2 * z0 - y1_2 * z1
+        n20 = y0_2 * y0_0 + y1_2 * y1_0
+        n21 = y0_2 * y0_1 + y1_2 * y1_1
+        n22 = y0_2 * y0_2 + y1_2 * y1_2
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        g20 = (n20) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        g21 = (n21 - g20 * g10) * t1
+        t2 = 1.0 / math.sqrt(n22 - g20 * g20 - g21 * g21)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        u2 = (b2 - g20 * u0 - g21 * u1) * t2
+        v2 = (u2) * t2
+        if r == 0 and aux.shape[0] > 2:
+            aux[2] = v2
+        v1 = (u1 - g21 * v2) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1 - g20 * v2) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1 + y0_2 * v2
+        z1 += y1_0 * v0 + y1_1 * v1 + y1_2 * v2
+        a1 = (z1) * r1
+        dY[r, 3] = a1
+        a0 = (z0 - l10 * a1) * r0
+        dY[r, 2] = a0
+
+
+@njit(**_JIT)
+def rows_s3_free(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 3]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 4]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 5]
+        q2 = w2 * w2
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 3 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 3 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[15] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[18] * w0 - p[19] * w1 - p[20] * w2
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[16] - p[9] * (s1 * c0 - c1 * s0) * q0 - p[11] * (s1 * c2 - c1 * s2) * q2 - p[21] * w0 - p[22] * w1 - p[23] * w2
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[17] - p[12] * (s2 * c0 - c2 * s0) * q0 - p[13] * (s2 * c1 - c2 * s1) * q1 - p[24] * w0 - p[25] * w1 - p[26] * w2
+        if iw == 2:
+            f2 -= rr
+        m00 = p[6]
+        m10 = p[9] * (c1 * c0 + s1 * s0)
+        m11 = p[10]
+        m20 = p[12] * (c2 * c0 + s2 * s0)
+        m21 = p[13] * (c2 * c1 + s2 * s1)
+        m22 = p[14]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        a2 = (z2) * r2
+        dY[r, 5] = a2
+        a1 = (z1 - l21 * a2) * r1
+        dY[r, 4] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2) * r0
+        dY[r, 3] = a0
+
+
+@njit(**_JIT)
+def rows_s3_l(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 3]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 4]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 5]
+        q2 = w2 * w2
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 3 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 3 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[15] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[18] * w0 - p[19] * w1 - p[20] * w2
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[16] - p[9] * (s1 * c0 - c1 * s0) * q0 - p[11] * (s1 * c2 - c1 * s2) * q2 - p[21] * w0 - p[22] * w1 - p[23] * w2
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[17] - p[12] * (s2 * c0 - c2 * s0) * q0 - p[13] * (s2 * c1 - c2 * s1) * q1 - p[24] * w0 - p[25] * w1 - p[26] * w2
+        if iw == 2:
+            f2 -= rr
+        m00 = p[6]
+        m10 = p[9] * (c1 * c0 + s1 * s0)
+        m11 = p[10]
+        m20 = p[12] * (c2 * c0 + s2 * s0)
+        m21 = p[13] * (c2 * c1 + s2 * s1)
+        m22 = p[14]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        y0_0 = (p[28]) * r0
+        y1_0 = (p[29] - l10 * y0_0) * r1
+        y2_0 = (p[30] - l20 * y0_0 - l21 * y1_0) * r2
+        b0 = -(0.0) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0
+        t0 = 1.0 / math.sqrt(n00)
+        u0 = (b0) * t0
+        v0 = (u0) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0
+        z1 += y1_0 * v0
+        z2 += y2_0 * v0
+        a2 = (z2) * r2
+        dY[r, 5] = a2
+        a1 = (z1 - l21 * a2) * r1
+        dY[r, 4] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2) * r0
+        dY[r, 3] = a0
+
+
+@njit(**_JIT)
+def rows_s3_cs(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 3]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 4]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 5]
+        q2 = w2 * w2
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 3 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 3 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[15] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[18] * w0 - p[19] * w1 - p[20] * w2
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[16] - p[9] * (s1 * c0 - c1 * s0) * q0 - p[11] * (s1 * c2 - c1 * s2) * q2 - p[21] * w0 - p[22] * w1 - p[23] * w2
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[17] - p[12] * (s2 * c0 - c2 * s0) * q0 - p[13] * (s2 * c1 - c2 * s1) * q1 - p[24] * w0 - p[25] * w1 - p[26] * w2
+        if iw == 2:
+            f2 -= rr
+        m00 = p[6]
+        m10 = p[9] * (c1 * c0 + s1 * s0)
+        m11 = p[10]
+        m20 = p[12] * (c2 * c0 + s2 * s0)
+        m21 = p[13] * (c2 * c1 + s2 * s1)
+        m22 = p[14]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        y0_0 = (p[29] * s0) * r0
+        y1_0 = (p[30] * s1 - l10 * y0_0) * r1
+        y2_0 = (p[31] * s2 - l20 * y0_0 - l21 * y1_0) * r2
+        b0 = -(p[29] * c0 * q0 + p[30] * c1 * q1 + p[31] * c2 * q2) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0
+        y0_1 = (-p[32] * c0) * r0
+        y1_1 = (-p[33] * c1 - l10 * y0_1) * r1
+        y2_1 = (-p[34] * c2 - l20 * y0_1 - l21 * y1_1) * r2
+        b1 = -(p[32] * s0 * q0 + p[33] * s1 * q1 + p[34] * s2 * q2) - y0_1 * z0 - y1_1 * z1 - y2_1 * z2
+        n10 = y0_1 * y0_0 + y1_1 * y1_0 + y2_1 * y2_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1 + y2_1 * y2_1
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        v1 = (u1) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1
+        z1 += y1_0 * v0 + y1_1 * v1
+        z2 += y2_0 * v0 + y2_1 * v1
+        a2 = (z2) * r2
+        dY[r, 5] = a2
+        a1 = (z1 - l21 * a2) * r1
+        dY[r, 4] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2) * r0
+        dY[r, 3] = a0
+
+
+@njit(**_JIT)
+def rows_s3_csl(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 3]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 4]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 5]
+        q2 = w2 * w2
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 3 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 3 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[15] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[18] * w0 - p[19] * w1 - p[20] * w2
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[16] - p[9] * (s1 * c0 - c1 * s0) * q0 - p[11] * (s1 * c2 - c1 * s2) * q2 - p[21] * w0 - p[22] * w1 - p[23] * w2
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[17] - p[12] * (s2 * c0 - c2 * s0) * q0 - p[13] * (s2 * c1 - c2 * s1) * q1 - p[24] * w0 - p[25] * w1 - p[26] * w2
+        if iw == 2:
+            f2 -= rr
+        m00 = p[6]
+        m10 = p[9] * (c1 * c0 + s1 * s0)
+        m11 = p[10]
+        m20 = p[12] * (c2 * c0 + s2 * s0)
+        m21 = p[13] * (c2 * c1 + s2 * s1)
+        m22 = p[14]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        y0_0 = (p[30] * s0) * r0
+        y1_0 = (p[31] * s1 - l10 * y0_0) * r1
+        y2_0 = (p[32] * s2 - l20 * y0_0 - l21 * y1_0) * r2
+        b0 = -(p[30] * c0 * q0 + p[31] * c1 * q1 + p[32] * c2 * q2) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0
+        y0_1 = (-p[33] * c0) * r0
+        y1_1 = (-p[34] * c1 - l10 * y0_1) * r1
+        y2_1 = (-p[35] * c2 - l20 * y0_1 - l21 * y1_1) * r2
+        b1 = -(p[33] * s0 * q0 + p[34] * s1 * q1 + p[35] * s2 * q2) - y0_1 * z0 - y1_1 * z1 - y2_1 * z2
+        n10 = y0_1 * y0_0 + y1_1 * y1_0 + y2_1 * y2_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1 + y2_1 * y2_1
+        y0_2 = (p[36]) * r0
+        y1_2 = (p[37] - l10 * y0_2) * r1
+        y2_2 = (p[38] - l20 * y0_2 - l21 * y1_2) * r2
+        b2 = -(0.0) - y0_2 * z0 - y1_2 * z1 - y2_2 * z2
+        n20 = y0_2 * y0_0 + y1_2 * y1_0 + y2_2 * y2_0
+        n21 = y0_2 * y0_1 + y1_2 * y1_1 + y2_2 * y2_1
+        n22 = y0_2 * y0_2 + y1_2 * y1_2 + y2_2 * y2_2
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        g20 = (n20) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        g21 = (n21 - g20 * g10) * t1
+        t2 = 1.0 / math.sqrt(n22 - g20 * g20 - g21 * g21)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        u2 = (b2 - g20 * u0 - g21 * u1) * t2
+        v2 = (u2) * t2
+        if r == 0 and aux.shape[0] > 2:
+            aux[2] = v2
+        v1 = (u1 - g21 * v2) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1 - g20 * v2) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1 + y0_2 * v2
+        z1 += y1_0 * v0 + y1_1 * v1 + y1_2 * v2
+        z2 += y2_0 * v0 + y2_1 * v1 + y2_2 * v2
+        a2 = (z2) * r2
+        dY[r, 5] = a2
+        a1 = (z1 - l21 * a2) * r1
+        dY[r, 4] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2) * r0
+        dY[r, 3] = a0
+
+
+@njit(**_JIT)
+def rows_s4_free(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 4]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 5]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 6]
+        q2 = w2 * w2
+        c3 = math.cos(Y[r, 3])
+        s3 = math.sin(Y[r, 3])
+        w3 = Y[r, 7]
+        q3 = w3 * w3
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        dY[r, 3] = w3
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 4 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 4 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[22] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[9] * (s0 * c3 - c0 * s3) * q3 - p[26] * w0 - p[27] * w1 - p[28] * w2 - p[29] * w3
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[23] - p[10] * (s1 * c0 - c1 * s0) * q0 - p[12] * (s1 * c2 - c1 * s2) * q2 - p[13] * (s1 * c3 - c1 * s3) * q3 - p[30] * w0 - p[31] * w1 - p[32] * w2 - p[33] * w3
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[24] - p[14] * (s2 * c0 - c2 * s0) * q0 - p[15] * (s2 * c1 - c2 * s1) * q1 - p[17] * (s2 * c3 - c2 * s3) * q3 - p[34] * w0 - p[35] * w1 - p[36] * w2 - p[37] * w3
+        if iw == 2:
+            f2 -= rr
+        f3 = -c3 * p[25] - p[18] * (s3 * c0 - c3 * s0) * q0 - p[19] * (s3 * c1 - c3 * s1) * q1 - p[20] * (s3 * c2 - c3 * s2) * q2 - p[38] * w0 - p[39] * w1 - p[40] * w2 - p[41] * w3
+        if iw == 3:
+            f3 -= rr
+        m00 = p[6]
+        m10 = p[10] * (c1 * c0 + s1 * s0)
+        m11 = p[11]
+        m20 = p[14] * (c2 * c0 + s2 * s0)
+        m21 = p[15] * (c2 * c1 + s2 * s1)
+        m22 = p[16]
+        m30 = p[18] * (c3 * c0 + s3 * s0)
+        m31 = p[19] * (c3 * c1 + s3 * s1)
+        m32 = p[20] * (c3 * c2 + s3 * s2)
+        m33 = p[21]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        l30 = (m30) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        l31 = (m31 - l30 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        l32 = (m32 - l30 * l20 - l31 * l21) * r2
+        r3 = 1.0 / math.sqrt(m33 - l30 * l30 - l31 * l31 - l32 * l32)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        z3 = (f3 - l30 * z0 - l31 * z1 - l32 * z2) * r3
+        a3 = (z3) * r3
+        dY[r, 7] = a3
+        a2 = (z2 - l32 * a3) * r2
+        dY[r, 6] = a2
+        a1 = (z1 - l21 * a2 - l31 * a3) * r1
+        dY[r, 5] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2 - l30 * a3) * r0
+        dY[r, 4] = a0
+
+
+@njit(**_JIT)
+def rows_s4_l(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 4]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 5]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 6]
+        q2 = w2 * w2
+        c3 = math.cos(Y[r, 3])
+        s3 = math.sin(Y[r, 3])
+        w3 = Y[r, 7]
+        q3 = w3 * w3
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        dY[r, 3] = w3
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 4 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 4 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[22] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[9] * (s0 * c3 - c0 * s3) * q3 - p[26] * w0 - p[27] * w1 - p[28] * w2 - p[29] * w3
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[23] - p[10] * (s1 * c0 - c1 * s0) * q0 - p[12] * (s1 * c2 - c1 * s2) * q2 - p[13] * (s1 * c3 - c1 * s3) * q3 - p[30] * w0 - p[31] * w1 - p[32] * w2 - p[33] * w3
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[24] - p[14] * (s2 * c0 - c2 * s0) * q0 - p[15] * (s2 * c1 - c2 * s1) * q1 - p[17] * (s2 * c3 - c2 * s3) * q3 - p[34] * w0 - p[35] * w1 - p[36] * w2 - p[37] * w3
+        if iw == 2:
+            f2 -= rr
+        f3 = -c3 * p[25] - p[18] * (s3 * c0 - c3 * s0) * q0 - p[19] * (s3 * c1 - c3 * s1) * q1 - p[20] * (s3 * c2 - c3 * s2) * q2 - p[38] * w0 - p[39] * w1 - p[40] * w2 - p[41] * w3
+        if iw == 3:
+            f3 -= rr
+        m00 = p[6]
+        m10 = p[10] * (c1 * c0 + s1 * s0)
+        m11 = p[11]
+        m20 = p[14] * (c2 * c0 + s2 * s0)
+        m21 = p[15] * (c2 * c1 + s2 * s1)
+        m22 = p[16]
+        m30 = p[18] * (c3 * c0 + s3 * s0)
+        m31 = p[19] * (c3 * c1 + s3 * s1)
+        m32 = p[20] * (c3 * c2 + s3 * s2)
+        m33 = p[21]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        l30 = (m30) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        l31 = (m31 - l30 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        l32 = (m32 - l30 * l20 - l31 * l21) * r2
+        r3 = 1.0 / math.sqrt(m33 - l30 * l30 - l31 * l31 - l32 * l32)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        z3 = (f3 - l30 * z0 - l31 * z1 - l32 * z2) * r3
+        y0_0 = (p[43]) * r0
+        y1_0 = (p[44] - l10 * y0_0) * r1
+        y2_0 = (p[45] - l20 * y0_0 - l21 * y1_0) * r2
+        y3_0 = (p[46] - l30 * y0_0 - l31 * y1_0 - l32 * y2_0) * r3
+        b0 = -(0.0) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2 - y3_0 * z3
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0 + y3_0 * y3_0
+        t0 = 1.0 / math.sqrt(n00)
+        u0 = (b0) * t0
+        v0 = (u0) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0
+        z1 += y1_0 * v0
+        z2 += y2_0 * v0
+        z3 += y3_0 * v0
+        a3 = (z3) * r3
+        dY[r, 7] = a3
+        a2 = (z2 - l32 * a3) * r2
+        dY[r, 6] = a2
+        a1 = (z1 - l21 * a2 - l31 * a3) * r1
+        dY[r, 5] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2 - l30 * a3) * r0
+        dY[r, 4] = a0
+
+
+@njit(**_JIT)
+def rows_s4_cs(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 4]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 5]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 6]
+        q2 = w2 * w2
+        c3 = math.cos(Y[r, 3])
+        s3 = math.sin(Y[r, 3])
+        w3 = Y[r, 7]
+        q3 = w3 * w3
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        dY[r, 3] = w3
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 4 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 4 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[22] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[9] * (s0 * c3 - c0 * s3) * q3 - p[26] * w0 - p[27] * w1 - p[28] * w2 - p[29] * w3
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[23] - p[10] * (s1 * c0 - c1 * s0) * q0 - p[12] * (s1 * c2 - c1 * s2) * q2 - p[13] * (s1 * c3 - c1 * s3) * q3 - p[30] * w0 - p[31] * w1 - p[32] * w2 - p[33] * w3
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[24] - p[14] * (s2 * c0 - c2 * s0) * q0 - p[15] * (s2 * c1 - c2 * s1) * q1 - p[17] * (s2 * c3 - c2 * s3) * q3 - p[34] * w0 - p[35] * w1 - p[36] * w2 - p[37] * w3
+        if iw == 2:
+            f2 -= rr
+        f3 = -c3 * p[25] - p[18] * (s3 * c0 - c3 * s0) * q0 - p[19] * (s3 * c1 - c3 * s1) * q1 - p[20] * (s3 * c2 - c3 * s2) * q2 - p[38] * w0 - p[39] * w1 - p[40] * w2 - p[41] * w3
+        if iw == 3:
+            f3 -= rr
+        m00 = p[6]
+        m10 = p[10] * (c1 * c0 + s1 * s0)
+        m11 = p[11]
+        m20 = p[14] * (c2 * c0 + s2 * s0)
+        m21 = p[15] * (c2 * c1 + s2 * s1)
+        m22 = p[16]
+        m30 = p[18] * (c3 * c0 + s3 * s0)
+        m31 = p[19] * (c3 * c1 + s3 * s1)
+        m32 = p[20] * (c3 * c2 + s3 * s2)
+        m33 = p[21]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        l30 = (m30) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        l31 = (m31 - l30 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        l32 = (m32 - l30 * l20 - l31 * l21) * r2
+        r3 = 1.0 / math.sqrt(m33 - l30 * l30 - l31 * l31 - l32 * l32)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        z3 = (f3 - l30 * z0 - l31 * z1 - l32 * z2) * r3
+        y0_0 = (p[44] * s0) * r0
+        y1_0 = (p[45] * s1 - l10 * y0_0) * r1
+        y2_0 = (p[46] * s2 - l20 * y0_0 - l21 * y1_0) * r2
+        y3_0 = (p[47] * s3 - l30 * y0_0 - l31 * y1_0 - l32 * y2_0) * r3
+        b0 = -(p[44] * c0 * q0 + p[45] * c1 * q1 + p[46] * c2 * q2 + p[47] * c3 * q3) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2 - y3_0 * z3
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0 + y3_0 * y3_0
+        y0_1 = (-p[48] * c0) * r0
+        y1_1 = (-p[49] * c1 - l10 * y0_1) * r1
+        y2_1 = (-p[50] * c2 - l20 * y0_1 - l21 * y1_1) * r2
+        y3_1 = (-p[51] * c3 - l30 * y0_1 - l31 * y1_1 - l32 * y2_1) * r3
+        b1 = -(p[48] * s0 * q0 + p[49] * s1 * q1 + p[50] * s2 * q2 + p[51] * s3 * q3) - y0_1 * z0 - y1_1 * z1 - y2_1 * z2 - y3_1 * z3
+        n10 = y0_1 * y0_0 + y1_1 * y1_0 + y2_1 * y2_0 + y3_1 * y3_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1 + y2_1 * y2_1 + y3_1 * y3_1
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        v1 = (u1) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1
+        z1 += y1_0 * v0 + y1_1 * v1
+        z2 += y2_0 * v0 + y2_1 * v1
+        z3 += y3_0 * v0 + y3_1 * v1
+        a3 = (z3) * r3
+        dY[r, 7] = a3
+        a2 = (z2 - l32 * a3) * r2
+        dY[r, 6] = a2
+        a1 = (z1 - l21 * a2 - l31 * a3) * r1
+        dY[r, 5] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2 - l30 * a3) * r0
+        dY[r, 4] = a0
+
+
+@njit(**_JIT)
+def rows_s4_csl(p, Y, dY, aux):
+    for r in range(Y.shape[0]):
+        c0 = math.cos(Y[r, 0])
+        s0 = math.sin(Y[r, 0])
+        w0 = Y[r, 4]
+        q0 = w0 * w0
+        c1 = math.cos(Y[r, 1])
+        s1 = math.sin(Y[r, 1])
+        w1 = Y[r, 5]
+        q1 = w1 * w1
+        c2 = math.cos(Y[r, 2])
+        s2 = math.sin(Y[r, 2])
+        w2 = Y[r, 6]
+        q2 = w2 * w2
+        c3 = math.cos(Y[r, 3])
+        s3 = math.sin(Y[r, 3])
+        w3 = Y[r, 7]
+        q3 = w3 * w3
+        dY[r, 0] = w0
+        dY[r, 1] = w1
+        dY[r, 2] = w2
+        dY[r, 3] = w3
+        iw = int(p[4])
+        rr = 0.0
+        if iw >= 0:
+            if Y[r, 4 + iw] > 0.0:
+                rr = p[3]
+            elif Y[r, 4 + iw] < 0.0:
+                rr = -p[3]
+        f0 = -c0 * p[22] - p[7] * (s0 * c1 - c0 * s1) * q1 - p[8] * (s0 * c2 - c0 * s2) * q2 - p[9] * (s0 * c3 - c0 * s3) * q3 - p[26] * w0 - p[27] * w1 - p[28] * w2 - p[29] * w3
+        if iw == 0:
+            f0 -= rr
+        f1 = -c1 * p[23] - p[10] * (s1 * c0 - c1 * s0) * q0 - p[12] * (s1 * c2 - c1 * s2) * q2 - p[13] * (s1 * c3 - c1 * s3) * q3 - p[30] * w0 - p[31] * w1 - p[32] * w2 - p[33] * w3
+        if iw == 1:
+            f1 -= rr
+        f2 = -c2 * p[24] - p[14] * (s2 * c0 - c2 * s0) * q0 - p[15] * (s2 * c1 - c2 * s1) * q1 - p[17] * (s2 * c3 - c2 * s3) * q3 - p[34] * w0 - p[35] * w1 - p[36] * w2 - p[37] * w3
+        if iw == 2:
+            f2 -= rr
+        f3 = -c3 * p[25] - p[18] * (s3 * c0 - c3 * s0) * q0 - p[19] * (s3 * c1 - c3 * s1) * q1 - p[20] * (s3 * c2 - c3 * s2) * q2 - p[38] * w0 - p[39] * w1 - p[40] * w2 - p[41] * w3
+        if iw == 3:
+            f3 -= rr
+        m00 = p[6]
+        m10 = p[10] * (c1 * c0 + s1 * s0)
+        m11 = p[11]
+        m20 = p[14] * (c2 * c0 + s2 * s0)
+        m21 = p[15] * (c2 * c1 + s2 * s1)
+        m22 = p[16]
+        m30 = p[18] * (c3 * c0 + s3 * s0)
+        m31 = p[19] * (c3 * c1 + s3 * s1)
+        m32 = p[20] * (c3 * c2 + s3 * s2)
+        m33 = p[21]
+        r0 = 1.0 / math.sqrt(m00)
+        l10 = (m10) * r0
+        l20 = (m20) * r0
+        l30 = (m30) * r0
+        r1 = 1.0 / math.sqrt(m11 - l10 * l10)
+        l21 = (m21 - l20 * l10) * r1
+        l31 = (m31 - l30 * l10) * r1
+        r2 = 1.0 / math.sqrt(m22 - l20 * l20 - l21 * l21)
+        l32 = (m32 - l30 * l20 - l31 * l21) * r2
+        r3 = 1.0 / math.sqrt(m33 - l30 * l30 - l31 * l31 - l32 * l32)
+        z0 = (f0) * r0
+        z1 = (f1 - l10 * z0) * r1
+        z2 = (f2 - l20 * z0 - l21 * z1) * r2
+        z3 = (f3 - l30 * z0 - l31 * z1 - l32 * z2) * r3
+        y0_0 = (p[45] * s0) * r0
+        y1_0 = (p[46] * s1 - l10 * y0_0) * r1
+        y2_0 = (p[47] * s2 - l20 * y0_0 - l21 * y1_0) * r2
+        y3_0 = (p[48] * s3 - l30 * y0_0 - l31 * y1_0 - l32 * y2_0) * r3
+        b0 = -(p[45] * c0 * q0 + p[46] * c1 * q1 + p[47] * c2 * q2 + p[48] * c3 * q3) - y0_0 * z0 - y1_0 * z1 - y2_0 * z2 - y3_0 * z3
+        n00 = y0_0 * y0_0 + y1_0 * y1_0 + y2_0 * y2_0 + y3_0 * y3_0
+        y0_1 = (-p[49] * c0) * r0
+        y1_1 = (-p[50] * c1 - l10 * y0_1) * r1
+        y2_1 = (-p[51] * c2 - l20 * y0_1 - l21 * y1_1) * r2
+        y3_1 = (-p[52] * c3 - l30 * y0_1 - l31 * y1_1 - l32 * y2_1) * r3
+        b1 = -(p[49] * s0 * q0 + p[50] * s1 * q1 + p[51] * s2 * q2 + p[52] * s3 * q3) - y0_1 * z0 - y1_1 * z1 - y2_1 * z2 - y3_1 * z3
+        n10 = y0_1 * y0_0 + y1_1 * y1_0 + y2_1 * y2_0 + y3_1 * y3_0
+        n11 = y0_1 * y0_1 + y1_1 * y1_1 + y2_1 * y2_1 + y3_1 * y3_1
+        y0_2 = (p[53]) * r0
+        y1_2 = (p[54] - l10 * y0_2) * r1
+        y2_2 = (p[55] - l20 * y0_2 - l21 * y1_2) * r2
+        y3_2 = (p[56] - l30 * y0_2 - l31 * y1_2 - l32 * y2_2) * r3
+        b2 = -(0.0) - y0_2 * z0 - y1_2 * z1 - y2_2 * z2 - y3_2 * z3
+        n20 = y0_2 * y0_0 + y1_2 * y1_0 + y2_2 * y2_0 + y3_2 * y3_0
+        n21 = y0_2 * y0_1 + y1_2 * y1_1 + y2_2 * y2_1 + y3_2 * y3_1
+        n22 = y0_2 * y0_2 + y1_2 * y1_2 + y2_2 * y2_2 + y3_2 * y3_2
+        t0 = 1.0 / math.sqrt(n00)
+        g10 = (n10) * t0
+        g20 = (n20) * t0
+        t1 = 1.0 / math.sqrt(n11 - g10 * g10)
+        g21 = (n21 - g20 * g10) * t1
+        t2 = 1.0 / math.sqrt(n22 - g20 * g20 - g21 * g21)
+        u0 = (b0) * t0
+        u1 = (b1 - g10 * u0) * t1
+        u2 = (b2 - g20 * u0 - g21 * u1) * t2
+        v2 = (u2) * t2
+        if r == 0 and aux.shape[0] > 2:
+            aux[2] = v2
+        v1 = (u1 - g21 * v2) * t1
+        if r == 0 and aux.shape[0] > 1:
+            aux[1] = v1
+        v0 = (u0 - g10 * v1 - g20 * v2) * t0
+        if r == 0 and aux.shape[0] > 0:
+            aux[0] = v0
+        z0 += y0_0 * v0 + y0_1 * v1 + y0_2 * v2
+        z1 += y1_0 * v0 + y1_1 * v1 + y1_2 * v2
+        z2 += y2_0 * v0 + y2_1 * v1 + y2_2 * v2
+        z3 += y3_0 * v0 + y3_1 * v1 + y3_2 * v2
+        a3 = (z3) * r3
+        dY[r, 7] = a3
+        a2 = (z2 - l32 * a3) * r2
+        dY[r, 6] = a2
+        a1 = (z1 - l21 * a2 - l31 * a3) * r1
+        dY[r, 5] = a1
+        a0 = (z0 - l10 * a1 - l20 * a2 - l30 * a3) * r0
+        dY[r, 4] = a0
+
+
+@njit(**_JIT)
 def dispatch(code, p, theta, omega, out):
-    """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""
+    """Run the unrolled ``accel`` kernel number ``code`` (index into fastgen.STRUCTURES)."""
     if code == 0:
         accel_s2_free(p, theta, omega, out)
     elif code == 1:
@@ -891,3 +1814,32 @@ def dispatch(code, p, theta, omega, out):
         accel_s4_cs(p, theta, omega, out)
     elif code == 11:
         accel_s4_csl(p, theta, omega, out)
+
+
+@njit(**_JIT)
+def rows_dispatch(code, p, Y, dY, aux):
+    """Run the unrolled ``rows`` kernel number ``code`` (index into fastgen.STRUCTURES)."""
+    if code == 0:
+        rows_s2_free(p, Y, dY, aux)
+    elif code == 1:
+        rows_s2_l(p, Y, dY, aux)
+    elif code == 2:
+        rows_s2_cs(p, Y, dY, aux)
+    elif code == 3:
+        rows_s2_csl(p, Y, dY, aux)
+    elif code == 4:
+        rows_s3_free(p, Y, dY, aux)
+    elif code == 5:
+        rows_s3_l(p, Y, dY, aux)
+    elif code == 6:
+        rows_s3_cs(p, Y, dY, aux)
+    elif code == 7:
+        rows_s3_csl(p, Y, dY, aux)
+    elif code == 8:
+        rows_s4_free(p, Y, dY, aux)
+    elif code == 9:
+        rows_s4_l(p, Y, dY, aux)
+    elif code == 10:
+        rows_s4_cs(p, Y, dY, aux)
+    elif code == 11:
+        rows_s4_csl(p, Y, dY, aux)

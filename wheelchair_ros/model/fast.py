@@ -52,7 +52,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from wheelchair_ros.model._fast_kernels import dispatch
+from wheelchair_ros.model._fast_kernels import dispatch, rows_dispatch
 from wheelchair_ros.model._jit import JIT as _JIT
 from wheelchair_ros.model.body import System
 from wheelchair_ros.model.constraints import Constraint
@@ -290,10 +290,17 @@ def kinetic_energy(p: np.ndarray, theta: np.ndarray, omega: np.ndarray) -> float
     return 0.5 * e
 
 
-def _model_rhs(t, y, p, out, aux):
-    """Adapter from :func:`derivative` to the integrator: p = [L, packed (L), scratch], aux = Lambda."""
+def _model_rhs(t, Y, p, out, aux):
+    """The integrator's right-hand side for every row of Y: p = [L, packed (L), scratch],
+    out = dY/dt, aux = Lambda of row 0.  A structure of ``fastgen.STRUCTURES`` runs its unrolled
+    ``rows`` kernel on the arrays as given; any other runs :func:`derivative` row by row."""
+    code = int(p[1 + 4])
+    if code >= 0:
+        rows_dispatch(code, p, Y, out, aux)
+        return
     n_packed = int(p[0])
-    derivative(p[1:1 + n_packed], y, out, p[1 + n_packed:])
+    for r in range(Y.shape[0] - 1, -1, -1):  # row 0 last: its multipliers stay in the scratch
+        derivative(p[1:1 + n_packed], Y[r], out[r], p[1 + n_packed:])
     for r in range(aux.shape[0]):
         aux[r] = p[1 + n_packed + r]
 

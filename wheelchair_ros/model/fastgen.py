@@ -49,48 +49,74 @@ def _emit_forward(emit: Callable[[str], None], n: int, factor: str, reciprocal: 
         emit(f"    {out}{i} = " + _minus(f"{rhs}{i}", products) + f" * {reciprocal}{i}")
 
 
-def kernel_name(s: int, kinds: tuple[int, ...]) -> str:
-    return f"accel_s{s}_" + ("".join("lcs"[k] for k in kinds) or "free")
+def kernel_name(s: int, kinds: tuple[int, ...], form: str = "accel") -> str:
+    return f"{form}_s{s}_" + ("".join("lcs"[k] for k in kinds) or "free")
 
 
-def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
-    """Source of one ``@njit`` kernel ``(p, theta, omega, out)`` for s coordinates and rows."""
+def generate_kernel(s: int, kinds: tuple[int, ...], form: str = "accel") -> str:
+    """Source of one ``@njit`` kernel for s coordinates and rows, in one of two forms with the
+    same arithmetic:
+
+    * ``accel``: ``(p, theta, omega, out)``, p the packed system, out = [Theta-ddot, Lambda];
+    * ``rows``: ``(p, Y, dY, aux)``, the integrator's right-hand side (``fast.model_rhs``) for
+      every row of a batch: p is [len(packed), packed, scratch] (the packed system from p[1]),
+      Y[r] = [theta, omega], dY[r] = [omega, Theta-ddot], aux[:len(aux)] = Lambda of row 0.  It
+      indexes the arrays it is given and makes no views of them: on this scale a view, or a call,
+      costs as much as the kernel."""
     k = len(kinds)
+    base = 1 if form == "rows" else 0
     oc = HEADER
     og, ob = oc + s * s, oc + s * s + s
     oa = ob + s * s + k
-    lines = ["@njit(**_JIT)", f"def {kernel_name(s, kinds)}(p, theta, omega, out):"]
-    emit = lines.append
+
+    def P(i: int) -> str:
+        return f"p[{i + base}]"
+
+    if form == "rows":
+        theta, omega, omega_iw = (lambda i: f"Y[r, {i}]"), (lambda i: f"Y[r, {s + i}]"), f"Y[r, {s} + iw]"
+        args = "p, Y, dY, aux"
+    else:
+        theta, omega, omega_iw = (lambda i: f"theta[{i}]"), (lambda i: f"omega[{i}]"), "omega[iw]"
+        args = "p, theta, omega, out"
+    lines = ["@njit(**_JIT)", f"def {kernel_name(s, kinds, form)}({args}):"]
+    if form == "rows":
+        lines.append("    for r in range(Y.shape[0]):")
+        emit = lambda line: lines.append("    " + line)  # noqa: E731 (the row loop's body)
+    else:
+        emit = lines.append
     for i in range(s):
-        emit(f"    c{i} = math.cos(theta[{i}])")
-        emit(f"    s{i} = math.sin(theta[{i}])")
-        emit(f"    w{i} = omega[{i}]")
+        emit(f"    c{i} = math.cos({theta(i)})")
+        emit(f"    s{i} = math.sin({theta(i)})")
+        emit(f"    w{i} = {omega(i)}")
         emit(f"    q{i} = w{i} * w{i}")
-    emit("    iw = int(p[3])")
+    if form == "rows":
+        for i in range(s):
+            emit(f"    dY[r, {i}] = w{i}")
+    emit(f"    iw = int({P(3)})")
     emit("    rr = 0.0")
     emit("    if iw >= 0:")
-    emit("        if omega[iw] > 0.0:")
-    emit("            rr = p[2]")
-    emit("        elif omega[iw] < 0.0:")
-    emit("            rr = -p[2]")
+    emit(f"        if {omega_iw} > 0.0:")
+    emit(f"            rr = {P(2)}")
+    emit(f"        elif {omega_iw} < 0.0:")
+    emit(f"            rr = -{P(2)}")
     for i in range(s):
-        terms = [f"-c{i} * p[{og + i}]"]
-        terms += [f"p[{oc + i * s + j}] * (s{i} * c{j} - c{i} * s{j}) * q{j}"
+        terms = [f"-c{i} * {P(og + i)}"]
+        terms += [f"{P(oc + i * s + j)} * (s{i} * c{j} - c{i} * s{j}) * q{j}"
                   for j in range(s) if j != i]
-        terms += [f"p[{ob + i * s + j}] * w{j}" for j in range(s)]
+        terms += [f"{P(ob + i * s + j)} * w{j}" for j in range(s)]
         emit(f"    f{i} = " + " - ".join(terms))
         emit(f"    if iw == {i}:")
         emit(f"        f{i} -= rr")
     for i in range(s):
         for j in range(i + 1):
             trig = "" if i == j else f" * (c{i} * c{j} + s{i} * s{j})"
-            emit(f"    m{i}{j} = p[{oc + i * s + j}]{trig}")
+            emit(f"    m{i}{j} = {P(oc + i * s + j)}{trig}")
     _emit_cholesky(emit, s, matrix="m", factor="l", reciprocal="r")
     _emit_forward(emit, s, factor="l", reciprocal="r", rhs="f", out="z")
     for r, kind in enumerate(kinds):
         hterms = []
         for i in range(s):
-            a = f"p[{oa + r * s + i}]"
+            a = P(oa + r * s + i)
             if kind == LINEAR:
                 jv = a
             elif kind == COS:
@@ -110,19 +136,24 @@ def generate_kernel(s: int, kinds: tuple[int, ...]) -> str:
     for i in reversed(range(k)):
         emit(f"    v{i} = " + _minus(f"u{i}", [f"g{m}{i} * v{m}" for m in range(i + 1, k)])
              + f" * t{i}")
-        emit(f"    out[{s + i}] = v{i}")
+        if form == "rows":
+            emit(f"    if r == 0 and aux.shape[0] > {i}:")
+            emit(f"        aux[{i}] = v{i}")
+        else:
+            emit(f"    out[{s + i}] = v{i}")
     for i in range(s):
         if k:
             emit(f"    z{i} += " + " + ".join(f"y{i}_{r} * v{r}" for r in range(k)))
     for i in reversed(range(s)):
         emit(f"    a{i} = " + _minus(f"z{i}", [f"l{m}{i} * a{m}" for m in range(i + 1, s)])
              + f" * r{i}")
-        emit(f"    out[{i}] = a{i}")
+        emit(f"    dY[r, {s + i}] = a{i}" if form == "rows" else f"    out[{i}] = a{i}")
     return "\n".join(lines) + "\n"
 
 
 def generate_module() -> str:
-    """The whole generated module: imports, one kernel per structure, and ``dispatch``."""
+    """The whole generated module: imports, one kernel per structure in each form, ``dispatch``
+    (the ``accel`` form) and ``rows_dispatch`` (the ``rows`` form)."""
     parts = [
         '"""GENERATED by wheelchair_ros.model.fastgen; do not edit. Unrolled Eq. 6.30 kernels."""',
         "",
@@ -133,14 +164,21 @@ def generate_module() -> str:
         "from wheelchair_ros.model._jit import JIT as _JIT",
         "",
     ]
-    for s, kinds in STRUCTURES:
-        parts += ["", generate_kernel(s, kinds)]
+    for form in ("accel", "rows"):
+        for s, kinds in STRUCTURES:
+            parts += ["", generate_kernel(s, kinds, form)]
     parts += ["", "@njit(**_JIT)", "def dispatch(code, p, theta, omega, out):",
-              '    """Run the unrolled kernel number ``code`` (index into fastgen.STRUCTURES)."""']
+              '    """Run the unrolled ``accel`` kernel number ``code`` (index into fastgen.STRUCTURES)."""']
     for code, (s, kinds) in enumerate(STRUCTURES):
         word = "if" if code == 0 else "elif"
         parts += [f"    {word} code == {code}:",
                   f"        {kernel_name(s, kinds)}(p, theta, omega, out)"]
+    parts += ["", "", "@njit(**_JIT)", "def rows_dispatch(code, p, Y, dY, aux):",
+              '    """Run the unrolled ``rows`` kernel number ``code`` (index into fastgen.STRUCTURES)."""']
+    for code, (s, kinds) in enumerate(STRUCTURES):
+        word = "if" if code == 0 else "elif"
+        parts += [f"    {word} code == {code}:",
+                  f"        {kernel_name(s, kinds, 'rows')}(p, Y, dY, aux)"]
     return "\n".join(parts) + "\n"
 
 

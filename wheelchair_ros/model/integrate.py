@@ -9,11 +9,14 @@ discrete map ("internal numerical differentiation"), so the shooting Jacobian is
 control noise that spoils finite differences over an adaptive solver (the thesis-style baseline of
 7.2).
 
-Right-hand sides are numba ``cfunc`` objects of :data:`RHS_SIGNATURE`, ``rhs(t, y, p, out, aux)``
-(a first-class function type, so the integrator is compiled and cached once for every system):
-``y`` is the state (angles then angular velocities), ``p`` a float64 parameter array, ``out``
-receives dy/dt and ``aux`` receives by-products the loop can watch (Lagrange multipliers of active
-constraints, Eq. 6.31); ``aux`` may have length 0.
+Right-hand sides are numba ``cfunc`` objects of :data:`RHS_SIGNATURE`, ``rhs(t, Y, p, out, aux)``
+(a first-class function type, so the integrator is compiled and cached once for every system),
+called once per stage for the whole batch: every row of ``Y`` is a state (angles then angular
+velocities), ``p`` a float64 parameter array, row r of ``out`` receives dy/dt of row r and ``aux``
+receives by-products of row 0 that the loop can watch (Lagrange multipliers of active
+constraints, Eq. 6.31); ``aux`` may have length 0.  (One call per stage rather than per row: for
+the project's small systems the call through a function pointer costs as much as the
+right-hand side itself.)
 
 Two kinds of events stop a run (on the nominal row):
 
@@ -39,9 +42,9 @@ from numba import types
 from wheelchair_ros.model._jit import CACHED
 from wheelchair_ros.results import Status
 
-RHS_SIGNATURE = types.void(types.float64, types.float64[::1], types.float64[::1], types.float64[::1],
+RHS_SIGNATURE = types.void(types.float64, types.float64[:, ::1], types.float64[::1], types.float64[:, ::1],
                            types.float64[::1])
-"""Signature of a compiled right-hand side: rhs(t, y, p, out, aux) -> None."""
+"""Signature of a compiled right-hand side: rhs(t, Y, p, out, aux) -> None, Y and out (m, d)."""
 
 # Dormand & Prince (1980) RK5(4)7FM coefficients (Hairer, Norsett & Wanner, Table II.5.2).
 _C2, _C3, _C4, _C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -74,45 +77,45 @@ STATUS_TEXT = {
 @nb.njit(**CACHED)
 def _step(rhs, t, Y, F0, h, p, K, Ynew, Fnew, aux, err_row0):
     """One Dormand-Prince step of size h for every row; returns the scaled error norm of row 0
-    (``err_row0`` holds rtol, atol on entry)."""
+    (``err_row0`` holds rtol, atol on entry).  ``K`` (6, m, d) is scratch: the stage states, then
+    the stage derivatives.  aux ends describing row 0 at the step's end."""
     m, d = Y.shape
-    tmp = np.empty(d)
-    err = 0.0
+    S, K0, K1, K2, K3, K4 = K[0], K[1], K[2], K[3], K[4], K[5]
     for r in range(m):
-        y = Y[r]
         for i in range(d):
-            tmp[i] = y[i] + h * _A21 * F0[r, i]
-        rhs(t + _C2 * h, tmp, p, K[0], aux)
+            S[r, i] = Y[r, i] + h * _A21 * F0[r, i]
+    rhs(t + _C2 * h, S, p, K0, aux)
+    for r in range(m):
         for i in range(d):
-            tmp[i] = y[i] + h * (_A31 * F0[r, i] + _A32 * K[0, i])
-        rhs(t + _C3 * h, tmp, p, K[1], aux)
+            S[r, i] = Y[r, i] + h * (_A31 * F0[r, i] + _A32 * K0[r, i])
+    rhs(t + _C3 * h, S, p, K1, aux)
+    for r in range(m):
         for i in range(d):
-            tmp[i] = y[i] + h * (_A41 * F0[r, i] + _A42 * K[0, i] + _A43 * K[1, i])
-        rhs(t + _C4 * h, tmp, p, K[2], aux)
+            S[r, i] = Y[r, i] + h * (_A41 * F0[r, i] + _A42 * K0[r, i] + _A43 * K1[r, i])
+    rhs(t + _C4 * h, S, p, K2, aux)
+    for r in range(m):
         for i in range(d):
-            tmp[i] = y[i] + h * (_A51 * F0[r, i] + _A52 * K[0, i] + _A53 * K[1, i] + _A54 * K[2, i])
-        rhs(t + _C5 * h, tmp, p, K[3], aux)
+            S[r, i] = Y[r, i] + h * (_A51 * F0[r, i] + _A52 * K0[r, i] + _A53 * K1[r, i] + _A54 * K2[r, i])
+    rhs(t + _C5 * h, S, p, K3, aux)
+    for r in range(m):
         for i in range(d):
-            tmp[i] = y[i] + h * (_A61 * F0[r, i] + _A62 * K[0, i] + _A63 * K[1, i] + _A64 * K[2, i]
-                                 + _A65 * K[3, i])
-        rhs(t + h, tmp, p, K[4], aux)
+            S[r, i] = Y[r, i] + h * (_A61 * F0[r, i] + _A62 * K0[r, i] + _A63 * K1[r, i] + _A64 * K2[r, i]
+                                     + _A65 * K3[r, i])
+    rhs(t + h, S, p, K4, aux)
+    for r in range(m):
         for i in range(d):
-            Ynew[r, i] = y[i] + h * (_B1 * F0[r, i] + _B3 * K[1, i] + _B4 * K[2, i] + _B5 * K[3, i]
-                                     + _B6 * K[4, i])
-        rhs(t + h, Ynew[r], p, Fnew[r], aux)
-        if r == 0:
-            rtol = err_row0[0]
-            atol = err_row0[1]
-            acc = 0.0
-            for i in range(d):
-                e = h * (_E1 * F0[0, i] + _E3 * K[1, i] + _E4 * K[2, i] + _E5 * K[3, i]
-                         + _E6 * K[4, i] + _E7 * Fnew[0, i])
-                sc = atol + rtol * max(abs(y[i]), abs(Ynew[0, i]))
-                acc += (e / sc) ** 2
-            err = np.sqrt(acc / d)
-    # aux must describe row 0 at the step end: re-evaluate it last.
-    rhs(t + h, Ynew[0], p, Fnew[0], aux)
-    return err
+            Ynew[r, i] = Y[r, i] + h * (_B1 * F0[r, i] + _B3 * K1[r, i] + _B4 * K2[r, i] + _B5 * K3[r, i]
+                                        + _B6 * K4[r, i])
+    rhs(t + h, Ynew, p, Fnew, aux)
+    rtol = err_row0[0]
+    atol = err_row0[1]
+    acc = 0.0
+    for i in range(d):
+        e = h * (_E1 * F0[0, i] + _E3 * K1[0, i] + _E4 * K2[0, i] + _E5 * K3[0, i]
+                 + _E6 * K4[0, i] + _E7 * Fnew[0, i])
+        sc = atol + rtol * max(abs(Y[0, i]), abs(Ynew[0, i]))
+        acc += (e / sc) ** 2
+    return np.sqrt(acc / d)
 
 
 @nb.njit(**CACHED)
@@ -138,13 +141,11 @@ def integrate_batch(rhs, t0, t1, Y0, p, rtol, atol, hmax, max_steps, A, b, armed
     F = np.empty((m, d))
     Ynew = np.empty((m, d))
     Fnew = np.empty((m, d))
-    K = np.empty((5, d))
+    K = np.empty((6, m, d))
     aux = np.zeros(n_aux)
     aux_old = np.zeros(n_aux)
     tol = np.array([rtol, atol])
-    for r in range(m):
-        rhs(t0, Y[r], p, F[r], aux)
-    rhs(t0, Y[0], p, F[0], aux)
+    rhs(t0, Y, p, F, aux)
     aux_old[:] = aux
     armed = armed_in.copy()
     g_old = _event_values(A, b, Y[0])
@@ -286,9 +287,14 @@ def rhs_many(rhs, t, Y, p, n_aux):
     """dy/dt (rows of Y, at times t) and the aux by-products per row, in one compiled loop."""
     out = np.empty_like(Y)
     aux = np.zeros((Y.shape[0], n_aux))
+    y = np.empty((1, Y.shape[1]))
+    f = np.empty((1, Y.shape[1]))
+    a = np.zeros(n_aux)
     for i in range(Y.shape[0]):
-        a = np.zeros(n_aux)
-        rhs(t[i], Y[i], p, out[i], a)
+        y[0] = Y[i]
+        a[:] = 0.0
+        rhs(t[i], y, p, f, a)
+        out[i] = f[0]
         aux[i] = a
     return out, aux
 
