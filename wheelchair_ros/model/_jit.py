@@ -34,7 +34,7 @@ CACHED = dict(cache=True)
 """numba's default options, cached (the integrator: its arithmetic stays IEEE-exact)."""
 
 HERE = Path(__file__).resolve().parent
-KERNEL_FILES = ("_jit.py", "_fast_kernels.py", "fast.py", "integrate.py")
+KERNEL_FILES = ("_jit.py", "_fast_kernels.py", "fast.py", "integrate.py", "shooting_kernels.py")
 """The model modules that hold numba-compiled code (in this directory); one stamp for all."""
 
 _DIGESTS: dict[tuple, str] = {}

@@ -34,7 +34,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from wheelchair_ros.model.integrate import Flow, STATUS_LIMIT, STATUS_RELEASE, integrate, rhs_many
+from wheelchair_ros.model.integrate import MAX_STEPS, Flow, STATUS_LIMIT, STATUS_RELEASE, integrate, rhs_many
+from wheelchair_ros.model.shooting_kernels import two_arc
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -403,18 +404,24 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
 class LinearLimit:
     """A linear joint limit g(q) = a . q - b <= 0 inside (6.5.1), with what the impact needs:
     ``project(q, v)`` the post-impact velocities (the model's projection, 8.18), ``basis`` the
-    tangent space of the limit (constant for a linear limit) and ``mass(q)`` the mass matrix, for
-    the projection theorem's condition B^T M (v+ - v-) = 0 (8.16) used as a shooting equation."""
+    tangent space of the limit (constant for a linear limit) and ``mass_coupling`` C of the free
+    system, whose mass matrix M(q)_ij = C_ij cos(q_i - q_j) (Table 6.1) enters the projection
+    theorem's condition B^T M (v+ - v-) = 0 (8.16), used as a shooting equation."""
 
     a: np.ndarray
     b: float
     project: Callable[[np.ndarray, np.ndarray], np.ndarray]
     basis: np.ndarray
-    mass: Callable[[np.ndarray], np.ndarray]
+    mass_coupling: np.ndarray
     name: str = "joint limit"
 
     def g(self, q: np.ndarray) -> float:
         return float(self.a @ q - self.b)
+
+    def mass(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (Table 6.1)."""
+        q = np.asarray(q, dtype=float)
+        return self.mass_coupling * np.cos(q[:, None] - q[None, :])
 
     def events(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
@@ -437,48 +444,20 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     aims = [aim] if np.ndim(aim) == 0 else list(aim)
 
-    d = 2 * n
+    aims_arr = np.asarray(aims, dtype=np.int64)
+    C = np.ascontiguousarray(limit.mass_coupling, dtype=float)
+    a = np.ascontiguousarray(limit.a, dtype=float)
+    Bc = np.ascontiguousarray(B)
+    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 2 * n)), np.empty((MAX_STEPS + 2, 2 * n)))
 
     def problem(x, rtol, jac):
-        v, sp = x[:n], x[n:]
-        vp = B @ sp
-        Y1 = np.empty((n + 1 if jac else 1, d))
-        Y1[:, :n] = q0
-        Y1[:, n:] = v
-        if jac:
-            h = _fd_steps(v, range(n))
-            Y1[1:, n:] += np.diag(h)
-        f1 = free.flow(0.0, t_lock, Y1, rtol=rtol, atol=rtol * 0.1)
-        if not f1.success:
-            return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
-        qc, vc = f1.y_end[:, :n], f1.y_end[:, n:]
-        rows = len(qc)
-        Y2 = np.empty((rows + (m if jac else 0), d))
-        Y2[:rows, :n] = qc
-        Y2[:, n:] = vp
-        if jac:
-            hs = _fd_steps(sp, range(m))
-            Y2[rows:, :n] = qc[0]
-            Y2[rows:, n:] += (B * hs).T
-        f2 = locked.flow(t_lock, duration, Y2, rtol=rtol, atol=rtol * 0.1)
-        if not f2.success or abs(f2.t_end - duration) > 1e-12:
-            return np.full(n + m, np.nan), np.full((n + m, n + m), np.nan)
-        g = qc @ limit.a - limit.b
-        BtM0 = B.T @ limit.mass(qc[0])
-        proj0 = BtM0 @ (vp - vc[0])
-        e = f2.y_end[:, aims] - qf[aims]
-        r = np.concatenate([g[:1], proj0, e[0]])
-        last.update(x=x.copy(), flows=(f1, f2))
-        if not jac:
-            return r, None
-        proj = np.array([B.T @ limit.mass(qc[k]) @ (vp - vc[k]) for k in range(1, rows)])
-        J = np.zeros((len(r), n + m))
-        J[0, :n] = (g[1:] - g[0]) / h
-        J[1:1 + m, :n] = ((proj - proj0) / h[:, None]).T
-        J[1:1 + m, n:] = BtM0 @ B
-        J[1 + m:, :n] = ((e[1:1 + n] - e[0]) / h[:, None]).T
-        J[1 + m:, n:] = ((e[1 + n:] - e[0]) / hs[:, None]).T
-        return r, J
+        ok, r, J, arc1, arc2 = two_arc(free.rhs, free.params, locked.rhs, locked.params, locked.n_aux, q0, x, Bc, C,
+                                       a, float(limit.b), float(t_lock), float(duration), aims_arr, qf,
+                                       float(rtol), bool(jac), *scratch)
+        if not ok:
+            return r, J
+        last.update(x=x.copy(), arcs=(arc1, arc2))
+        return r, (J if jac else None)
 
     last: dict = {}
     f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
@@ -489,7 +468,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     if polish or not out.success or not np.array_equal(last.get("x"), out.x):
         return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name, method)
     # search member: keep Newton's last runs, post-impact velocities from the solved tangent speeds
-    f1, f2 = last["flows"]
+    f1, f2 = (Flow(int(code), float(t_end), y_end, t, y, f, -1) for code, t_end, y_end, t, y, f in last["arcs"])
     qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
     res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
     return PhaseSolution(name, True, Status.SUCCESS, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,

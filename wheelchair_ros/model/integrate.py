@@ -64,6 +64,9 @@ STATUS_MAX_STEPS = -1
 STATUS_STEP_TOO_SMALL = -2
 STATUS_NOT_FINITE = -3
 
+MAX_STEPS = 20000
+"""Default step limit of one run (accepted and rejected steps)."""
+
 STATUS_TEXT = {
     STATUS_DONE: "reached the end time",
     STATUS_LIMIT: "a joint reached its limit",
@@ -386,7 +389,7 @@ def _no_events(d: int, n_aux: int) -> tuple:
 
 
 def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol: float = 1e-11,
-              atol: float = 1e-12, hmax: float = np.inf, max_steps: int = 20000,
+              atol: float = 1e-12, hmax: float = np.inf, max_steps: int = MAX_STEPS,
               events: tuple[np.ndarray, np.ndarray] | None = None, armed: np.ndarray | None = None,
               n_aux: int = 0, watch_aux: np.ndarray | None = None) -> Flow:
     """Integrate ``rhs`` (compiled, see module docstring) from t0 to t1.

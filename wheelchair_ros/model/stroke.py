@@ -226,7 +226,7 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
 
     # elbow <= alpha  <=>  g(q) = -(q_up - q_fore) + (pi - alpha) <= 0
     limit = LinearLimit(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
-                       tangent_basis(elbow.jacobian(np.zeros(2))), lambda q: mass_matrix(arm, q), "elbow limit")
+                       tangent_basis(elbow.jacobian(np.zeros(2))), arm.mass_coupling, "elbow limit")
     return StrokeSystems(cfg, arm, rec, push, hub, elbow, arm_c, locked_c, push_c, limit)
 
 

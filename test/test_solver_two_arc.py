@@ -1,0 +1,74 @@
+"""The compiled two-arc end map of the lock phase (model/shooting_kernels.py) against numpy.
+
+Its residual is recomposed here from the integrator's runs and the projection condition written
+out with the reference mass matrix (dynamics.mass_matrix, Table 6.1), and its Jacobian (internal
+numerical differentiation on the integrator's batch) is compared with central differences of the
+residual."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+import pytest
+
+from wheelchair_ros.model.bvp import TIGHT_RTOL
+from wheelchair_ros.model.dynamics import mass_matrix
+from wheelchair_ros.model.integrate import MAX_STEPS
+from wheelchair_ros.model.shooting_kernels import two_arc
+from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, solve_stroke
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _problem():
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml", {"lock_time_s": 0.12})
+    S = build_systems(params)
+    r1 = solve_stroke(params, systems=S).phases["release1"]
+    B = np.ascontiguousarray(S.limit.basis, dtype=float).reshape(2, -1)
+    s = np.linalg.lstsq(B, r1.events[0].v_after, rcond=None)[0]
+    x = np.concatenate([r1.v0, s]) + np.array([0.3, -0.2, 0.1])   # off the solution: a non-zero residual
+    return S, r1, B, x
+
+
+def _two_arc(S, r1, B, x, rtol, jac):
+    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 4)), np.empty((MAX_STEPS + 2, 4)))
+    return two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0, x, B,
+                   np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float), float(S.limit.b),
+                   float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol, jac, *scratch)
+
+
+@pytest.mark.timeout(120)
+def test_residual_equals_the_numpy_composition():
+    S, r1, B, x = _problem()
+    t_lock, T = r1.events[0].time, r1.duration
+    ok, r, _, arc1, arc2 = _two_arc(S, r1, B, x, TIGHT_RTOL, False)
+    assert ok
+    f1 = S.arm_c.flow(0.0, t_lock, np.concatenate([r1.q0, x[:2]]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+    qc, vc = f1.y_end[0, :2], f1.y_end[0, 2:]
+    vp = B @ x[2:]
+    f2 = S.locked_c.flow(t_lock, T, np.concatenate([qc, vp]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+    ref = np.concatenate([[S.limit.a @ qc - S.limit.b], B.T @ mass_matrix(S.arm, qc) @ (vp - vc),
+                          [f2.y_end[0, 0] - r1.qf[0]]])
+    # the same runs, so the same steps: equal up to the products' rounding (0 seen; bound 1e-13 rad)
+    assert np.max(np.abs(r - ref)) <= 1e-13, (r, ref)
+    assert np.array_equal(arc1[3], f1.t) and np.array_equal(arc2[4], f2.y)
+
+
+@pytest.mark.timeout(120)
+def test_jacobian_equals_central_differences():
+    S, r1, B, x = _problem()
+    ok, _, J, _, _ = _two_arc(S, r1, B, x, TIGHT_RTOL, True)
+    assert ok
+    rtol, eps = 1e-13, 1e-5
+    fd = np.empty_like(J)
+    for k in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[k] = eps
+        up = _two_arc(S, r1, B, x + dx, rtol, False)[1]
+        down = _two_arc(S, r1, B, x - dx, rtol, False)[1]
+        fd[:, k] = (up - down) / (2 * eps)
+    # forward differences of step 1e-7 (J) against central ones of step 1e-5: both carry O(step)
+    # and step-control noise; they agree to 1.9e-7 of the largest entry (bound 1e-5: a margin of ~50)
+    scale = np.max(np.abs(fd))
+    assert np.max(np.abs(J - fd)) <= 1e-5 * scale, (J, fd)
