@@ -20,12 +20,13 @@ UNDER_LOAD = os.environ.get("WHEELCHAIR_UNDER_LOAD") == "1"   # tools/under_load
 
 def recorded_so_far(bag_dir, topic: str, files: str = "") -> int:
     """Messages of ``topic`` in the flushed part of a bag directory that is still being written
-    (only files whose name holds ``files``)."""
+    (only the files whose stem ends with ``files``, e.g. "_0": the bag's first file; a substring
+    test would also match the bag name's time of day, "..._001818_1")."""
     from mcap.records import Channel, Message
     from mcap.stream_reader import StreamReader
 
     count = 0
-    for path in (p for p in bag_dir.glob("*.mcap") if files in p.name):
+    for path in (p for p in bag_dir.glob("*.mcap") if p.stem.endswith(files)):
         channels = set()
         with open(path, "rb") as fh:
             try:
