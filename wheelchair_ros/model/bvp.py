@@ -34,7 +34,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from wheelchair_ros.model.integrate import MAX_STEPS, Flow, STATUS_LIMIT, STATUS_RELEASE, integrate, rhs_many
+from wheelchair_ros.model.integrate import (MAX_STEPS, STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate,
+                                              rhs_many)
 from wheelchair_ros.model.shooting_kernels import two_arc
 from wheelchair_ros.results import Result, Status, failure
 
@@ -443,17 +444,20 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     m = B.shape[1]
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     aims = [aim] if np.ndim(aim) == 0 else list(aim)
-
+    # the compiled end map's arguments, in the exact types it was compiled for (see entry_point)
     aims_arr = np.asarray(aims, dtype=np.int64)
     C = np.ascontiguousarray(limit.mass_coupling, dtype=float)
     a = np.ascontiguousarray(limit.a, dtype=float)
     Bc = np.ascontiguousarray(B)
+    q0c, qfc = np.ascontiguousarray(q0), np.ascontiguousarray(qf)
+    b, t_lock, duration = float(limit.b), float(t_lock), float(duration)
     scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 2 * n)), np.empty((MAX_STEPS + 2, 2 * n)))
 
     def problem(x, rtol, jac):
-        ok, r, J, arc1, arc2 = two_arc(free.rhs, free.params, locked.rhs, locked.params, locked.n_aux, q0, x, Bc, C,
-                                       a, float(limit.b), float(t_lock), float(duration), aims_arr, qf,
-                                       float(rtol), bool(jac), *scratch)
+        ok, r, J, arc1, arc2 = entry_point(two_arc)(
+            free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
+            np.ascontiguousarray(x, dtype=float), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol),
+            bool(jac), *scratch)
         if not ok:
             return r, J
         last.update(x=x.copy(), arcs=(arc1, arc2))

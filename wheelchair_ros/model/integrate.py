@@ -357,22 +357,20 @@ class Flow:
         return (y0 + f0 * s + c2 * s2 + c3 * (s2 * s)).reshape(t.shape + self.y.shape[1:])
 
 
-_ENTRY: list = []
+_ENTRIES: dict = {}
 
 
-def _compiled_entry():
-    """The compiled integrate_batch without the dispatcher's per-call argument typing (every
-    call uses the same argument types, and cfuncs share one first-class function type)."""
-    if _ENTRY:
-        return _ENTRY[0]
-    if not integrate_batch.signatures:
-        return _first_call
-    _ENTRY.append(integrate_batch.overloads[integrate_batch.signatures[0]].entry_point)
-    return _ENTRY[0]
-
-
-def _first_call(*args):
-    return integrate_batch(*args)
+def entry_point(dispatcher):
+    """The compiled overload of a numba ``dispatcher`` without the dispatcher's per-call argument
+    typing, for a function whose every call uses the same argument types (its callers convert
+    them): typing a cfunc argument builds a new function type each call, which cost more than a
+    short integration.  Before the first call (nothing compiled or loaded yet), the dispatcher."""
+    entry = _ENTRIES.get(dispatcher)
+    if entry is None:
+        if not dispatcher.signatures:
+            return dispatcher
+        entry = _ENTRIES[dispatcher] = dispatcher.overloads[dispatcher.signatures[0]].entry_point
+    return entry
 
 
 _NO_EVENTS: dict = {}
@@ -416,7 +414,7 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
     T_out = np.empty(cap)
     Y_out = np.empty((cap, d))
     F_out = np.empty((cap, d))
-    status, n, t_end, Y_end, event = _compiled_entry()(
+    status, n, t_end, Y_end, event = entry_point(integrate_batch)(
         rhs, float(t0), float(t1), Y0, p, float(rtol), float(atol), float(min(hmax, 1e300)), int(max_steps),
         A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
     return Flow(int(status), float(t_end), Y_end, T_out[:n].copy(), Y_out[:n].copy(), F_out[:n].copy(),
