@@ -1,4 +1,6 @@
-"""Compiled residual and Jacobian of the two-arc shooting problem (:func:`.bvp.shoot_locked`).
+"""Compiled pieces of the lock phase: the residual and Jacobian of its two-arc shooting problem
+(:func:`.bvp.shoot_locked`), and the depth of a run's return inside the limit (the admissible
+rule's margin, :func:`.stroke._return_depth`).
 
 A Newton iteration of the lock phase (thesis 8.2-8.3: free motion, an impact onto the joint limit
 at a prescribed time, motion on the limit) needs both arcs integrated with their perturbed copies
@@ -137,3 +139,29 @@ def two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a
         for c in range(k_aims):
             J[1 + m + c, n + j] = (Y2e[rows + j, aims[c]] - Y2e[0, aims[c]]) / hs[j]
     return True, r, J, arc1, arc2
+
+
+@nb.njit(**CACHED)
+def limit_excursion(t, y, f, a, b, per_step):
+    """The largest -g(q) = b - a . q over a run (the deepest return inside a linear limit), with q
+    from the cubic Hermite of the run's steps (t, y, f: its times, states and derivatives, as
+    :meth:`.integrate.Flow.sample` interpolates) at ``per_step`` equally spaced points a step and at
+    the run's end; at least 0."""
+    n = a.shape[0]
+    deepest = 0.0
+    for i in range(t.shape[0] - 1):
+        h = t[i + 1] - t[i]
+        for k in range(per_step):
+            s = (t[i] + h * (k / per_step)) - t[i]
+            s2 = s * s
+            aq = 0.0
+            for j in range(n):
+                m = (y[i + 1, j] - y[i, j]) / h
+                kk = (f[i, j] + f[i + 1, j] - 2.0 * m) / h
+                c3, c2 = kk / h, (m - f[i, j]) / h - kk
+                aq += a[j] * (y[i, j] + f[i, j] * s + c2 * s2 + c3 * (s2 * s))
+            deepest = max(deepest, b - aq)
+    aq = 0.0
+    for j in range(n):
+        aq += a[j] * y[t.shape[0] - 1, j]
+    return max(deepest, b - aq)

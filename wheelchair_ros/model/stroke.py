@@ -68,8 +68,9 @@ from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSyst
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, UnreachableRimError, boundary_configurations,
                                            unmeasured_reasons)
-from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow
+from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow, entry_point
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
+from wheelchair_ros.model.shooting_kernels import limit_excursion
 from wheelchair_ros.results import Result, Status
 
 PHASES = ("push", "release1", "release2")
@@ -507,12 +508,8 @@ def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
     """How far (rad) the elbow comes back inside its limit on the free arc before the lock: the
     largest -g(q) over that arc (cubic Hermite between the integrator's steps, 16 points a step)."""
     fl = sol.arcs[0].flow
-    if len(fl.t) < 2:
-        return max(0.0, -S.limit.g(fl.y[0, :2]))
-    frac = np.linspace(0.0, 1.0, 17)[:-1]
-    t = np.append((fl.t[:-1, None] + np.diff(fl.t)[:, None] * frac[None, :]).ravel(), fl.t[-1])
-    g = fl.sample(t)[:, :2] @ S.limit.a - S.limit.b
-    return max(0.0, float(-g.min()))
+    t, y, f, a = (np.ascontiguousarray(x, dtype=float) for x in (fl.t, fl.y, fl.f, S.limit.a))
+    return float(entry_point(limit_excursion)(t, y, f, a, float(S.limit.b), 16))
 
 
 def _not_admissible(S: StrokeSystems, sol: PhaseSolution, margin_deg: float | None) -> str:

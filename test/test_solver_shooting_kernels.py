@@ -1,9 +1,9 @@
-"""The compiled two-arc end map of the lock phase (model/shooting_kernels.py) against numpy.
+"""The compiled pieces of the lock phase (model/shooting_kernels.py) against numpy.
 
-Its residual is recomposed here from the integrator's runs and the projection condition written
+The two-arc end map: its residual is recomposed here from the integrator's runs and the projection condition written
 out with the reference mass matrix (dynamics.mass_matrix, Table 6.1), and its Jacobian (internal
 numerical differentiation on the integrator's batch) is compared with central differences of the
-residual."""
+residual.  The return depth: against the run's cubic Hermite as Flow.sample evaluates it."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import pytest
 from wheelchair_ros.model.bvp import TIGHT_RTOL
 from wheelchair_ros.model.dynamics import mass_matrix
 from wheelchair_ros.model.integrate import MAX_STEPS
-from wheelchair_ros.model.shooting_kernels import two_arc
+from wheelchair_ros.model.shooting_kernels import limit_excursion, two_arc
 from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, solve_stroke
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -72,3 +72,22 @@ def test_jacobian_equals_central_differences():
     # and step-control noise; they agree to 1.9e-7 of the largest entry (bound 1e-5: a margin of ~50)
     scale = np.max(np.abs(fd))
     assert np.max(np.abs(J - fd)) <= 1e-5 * scale, (J, fd)
+
+
+@pytest.mark.timeout(120)
+def test_limit_excursion_equals_the_sampled_hermite():
+    """limit_excursion = max(0, max -g) over 16 points a step of Flow.sample's cubic Hermite and the
+    run's end, for free-arm runs that come back inside the elbow limit by different depths."""
+    S, r1, _, _ = _problem()
+    a, b = S.limit.a.astype(float), float(S.limit.b)
+    depths = []
+    for dv in (np.zeros(2), np.array([2.0, -1.0]), np.array([-3.0, 3.0])):
+        fl = S.arm_c.flow(0.0, r1.duration, np.concatenate([r1.q0, r1.v0 + dv]), rtol=TIGHT_RTOL)
+        frac = np.arange(16) / 16.0
+        t = np.append((fl.t[:-1, None] + np.diff(fl.t)[:, None] * frac[None, :]).ravel(), fl.t[-1])
+        ref = max(0.0, float(np.max(b - fl.sample(t)[:, :2] @ a)))
+        got = limit_excursion(fl.t, fl.y, fl.f, a, b, 16)
+        # the same cubic, summed in another order: equal up to rounding (0 seen; bound 1e-13 rad)
+        assert abs(got - ref) <= 1e-13, (got, ref)
+        depths.append(got)
+    assert len(set(np.round(depths, 6))) == 3 and max(depths) > 0.0, depths
