@@ -91,3 +91,38 @@ def test_limit_excursion_equals_the_sampled_hermite():
         assert abs(got - ref) <= 1e-13, (got, ref)
         depths.append(got)
     assert len(set(np.round(depths, 6))) == 3 and max(depths) > 0.0, depths
+
+
+def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter):
+    from wheelchair_ros.model.shooting_kernels import newton_two_arc
+
+    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 4)), np.empty((MAX_STEPS + 2, 4)))
+    return newton_two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0,
+                          x0, B, np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float),
+                          float(S.limit.b), float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol,
+                          *scratch, tol, max_iter, 20.0)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("max_iter", [40, 2])
+def test_compiled_newton_takes_the_python_newtons_steps(max_iter):
+    """newton_two_arc against bvp.newton on the same end map: the same iterate, residual and
+    iteration count, converged (40 iterations) or not (2)."""
+    from wheelchair_ros.model.bvp import SEARCH_RTOL, newton
+    from wheelchair_ros.model.shooting_kernels import NEWTON_CONVERGED, NEWTON_MAX_ITER
+
+    S, r1, B, x0 = _problem()
+
+    def fun(x):
+        ok, r, J, _, _ = _two_arc(S, r1, B, x, SEARCH_RTOL, True)
+        return r, J
+
+    ref = newton(fun, x0, tol=1e-7, max_iter=max_iter, max_step=20.0)
+    code, x, norm, iterations, J, arc1, _ = _newton_two_arc(S, r1, B, x0, SEARCH_RTOL, 1e-7, max_iter)
+    assert code == (NEWTON_CONVERGED if ref.success else NEWTON_MAX_ITER)
+    assert ref.success == (max_iter == 40)
+    # the same steps on the same numbers: equal here bit for bit; the bounds allow numpy's and
+    # SciPy's LAPACK builds (numba solves through SciPy's) to round differently on another CPU
+    assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
+    assert iterations == ref.iterations and np.max(np.abs(J - ref.jacobian)) <= 1e-12 * np.max(np.abs(J))
+    assert arc1[4][0, 2:] == pytest.approx(x[:2], abs=0)            # the arcs are x's runs

@@ -36,7 +36,8 @@ import numpy as np
 
 from wheelchair_ros.model.integrate import (MAX_STEPS, STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate,
                                               rhs_many)
-from wheelchair_ros.model.shooting_kernels import two_arc
+from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
+                                                   NEWTON_SINGULAR, newton_two_arc, two_arc)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -249,12 +250,27 @@ def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if len(r) else 0.0
 
 
-def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> NewtonOutcome:
+_NEWTON_OUTCOMES = {
+    NEWTON_CONVERGED: (Status.SUCCESS, "converged"),
+    NEWTON_MAX_ITER: (Status.NOT_CONVERGED, "no convergence in {max_iter} iterations"),
+    NEWTON_NO_START: (Status.INTEGRATION_FAILED, "the first guess cannot be integrated"),
+    NEWTON_SINGULAR: (Status.NOT_CONVERGED, "singular Jacobian"),
+    NEWTON_LINE_SEARCH: (Status.NOT_CONVERGED, "line search failed to reduce the residual"),
+}
+"""The compiled Newton's outcomes (shooting_kernels.NEWTON_*) as :func:`newton` reports them."""
+
+
+def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True,
+           newton_at: Callable[[float, np.ndarray, float], NewtonOutcome] | None = None) -> NewtonOutcome:
     """Newton at LOOSE_RTOL, then (``polish``) chord iterations with the loose Jacobian at
     TIGHT_RTOL; a full tight Newton only if the chord stalls.  Without ``polish`` Newton runs at
-    SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``."""
-    out = newton(lambda x: problem(x, LOOSE_RTOL if polish else SEARCH_RTOL, True), x0,
-                 tol=max(tol, 1e-8 if polish else 1e-7), max_iter=max_iter, max_step=max_step)
+    SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``; ``newton_at(rtol, x0, tol)``,
+    when given, is :func:`newton` on ``problem`` at that integrator tolerance in another form (a
+    compiled one)."""
+    if newton_at is None:
+        def newton_at(rtol, x, tol_):
+            return newton(lambda y: problem(y, rtol, True), x, tol=tol_, max_iter=max_iter, max_step=max_step)
+    out = newton_at(LOOSE_RTOL if polish else SEARCH_RTOL, x0, max(tol, 1e-8 if polish else 1e-7))
     if not out.success or not polish:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
@@ -263,7 +279,7 @@ def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True) -> Newt
         if _norm(r) <= tol:
             return NewtonOutcome(x, _norm(r), out.iterations + k, True, Status.SUCCESS, "converged", out.jacobian)
         x = x - pinv @ r
-    full = newton(lambda x: problem(x, TIGHT_RTOL, True), x, tol=tol, max_iter=max_iter, max_step=max_step)
+    full = newton_at(TIGHT_RTOL, x, tol)
     return replace(full, iterations=out.iterations + 5 + full.iterations)
 
 
@@ -463,11 +479,22 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
         last.update(x=x.copy(), arcs=(arc1, arc2))
         return r, (J if jac else None)
 
+    def compiled_newton(rtol, x, tol_):
+        code, x, norm, iterations, J, arc1, arc2 = entry_point(newton_two_arc)(
+            free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
+            np.ascontiguousarray(x, dtype=float), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol), *scratch,
+            float(tol_), int(max_iter), float(max_step))
+        if code != NEWTON_NO_START:
+            last.update(x=x.copy(), arcs=(arc1, arc2))
+        status, message = _NEWTON_OUTCOMES[int(code)]
+        return NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
+                             message.format(max_iter=max_iter), None if code == NEWTON_NO_START else J)
+
     last: dict = {}
     f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
     s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.success else np.zeros(m)
     out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
-                 polish=polish)
+                 polish=polish, newton_at=compiled_newton)
     method = "two-arc shooting through the lock"
     if polish or not out.success or not np.array_equal(last.get("x"), out.x):
         return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name, method)

@@ -165,3 +165,71 @@ def limit_excursion(t, y, f, a, b, per_step):
     for j in range(n):
         aq += a[j] * y[t.shape[0] - 1, j]
     return max(deepest, b - aq)
+
+
+NEWTON_CONVERGED, NEWTON_MAX_ITER, NEWTON_NO_START, NEWTON_SINGULAR, NEWTON_LINE_SEARCH = 0, 1, 2, 3, 4
+"""Outcomes of :func:`newton_two_arc`, the cases of :func:`.bvp.newton`."""
+
+
+@nb.njit(**CACHED)
+def _inf_norm(r):
+    """max |r_i| (NaN if any entry is NaN; 0 for an empty r), as :func:`.bvp._norm`."""
+    out = 0.0
+    for v in r:
+        if v != v:
+            return np.nan
+        out = max(out, abs(v))
+    return out
+
+
+@nb.njit(**CACHED)
+def _newton_step(J, r):
+    """The Newton step J^-1 r: LU for a square finite Jacobian, least squares (rcond 1e-13) when
+    it is singular or not square (as :func:`.bvp._step_solve`)."""
+    if J.shape[0] == J.shape[1] and np.all(np.isfinite(J)):
+        try:
+            return np.linalg.solve(J, r)
+        except Exception:   # noqa: BLE001 -- numba raises LinAlgError for a singular matrix
+            pass
+    return np.linalg.lstsq(J, r, 1e-13)[0]
+
+
+@nb.njit(**CACHED)
+def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration,
+                   aims, qf, rtol, T_out, Y_out, F_out, tol, max_iter, max_step):
+    """:func:`.bvp.newton` (damped Gauss-Newton: the step capped at ``max_step``, halved until the
+    residual's inf-norm decreases by the Armijo factor) on :func:`two_arc` at integrator tolerance
+    ``rtol``, in one compiled loop.  Returns (outcome, x, residual norm, iterations, J, arc1, arc2):
+    outcome one of the NEWTON_* codes, J the Jacobian at x, the arcs of x's runs."""
+    x = x0.copy()
+    ok, r, J, arc1, arc2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
+                                   duration, aims, qf, rtol, True, T_out, Y_out, F_out)
+    norm = _inf_norm(r)
+    if not np.isfinite(norm):
+        return NEWTON_NO_START, x, norm, 0, J, arc1, arc2
+    for it in range(1, max_iter + 1):
+        if norm <= tol:
+            return NEWTON_CONVERGED, x, norm, it - 1, J, arc1, arc2
+        dx = -_newton_step(J, r)
+        big = _inf_norm(dx)
+        if not np.isfinite(big):
+            return NEWTON_SINGULAR, x, norm, it, J, arc1, arc2
+        if big > max_step:
+            dx *= max_step / big
+        alpha = 1.0
+        found = False
+        for _ in range(30):
+            x_try = x + alpha * dx
+            ok, r_try, J_try, a1, a2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x_try, B, C,
+                                               a, b, t_lock, duration, aims, qf, rtol, True, T_out, Y_out, F_out)
+            n_try = _inf_norm(r_try)
+            if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
+                found = True
+                break
+            alpha *= 0.5
+        if not found:
+            return NEWTON_LINE_SEARCH, x, norm, it, J, arc1, arc2
+        x, r, J, norm, arc1, arc2 = x_try, r_try, J_try, n_try, a1, a2
+        if alpha * big < 1e-15 * max(1.0, _inf_norm(x)):
+            break
+    return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), x, norm, max_iter, J, arc1, arc2
