@@ -126,3 +126,36 @@ def test_compiled_newton_takes_the_python_newtons_steps(max_iter):
     assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
     assert iterations == ref.iterations and np.max(np.abs(J - ref.jacobian)) <= 1e-12 * np.max(np.abs(J))
     assert arc1[4][0, 2:] == pytest.approx(x[:2], abs=0)            # the arcs are x's runs
+
+
+@pytest.mark.timeout(120)
+def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
+    """multiple_shooting_map against the same residual and Jacobian assembled in numpy from
+    bvp._end_map per segment (each segment's end state minus the next node; the last one's end
+    configuration minus qf; identity blocks for the nodes)."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, _end_map
+    from wheelchair_ros.model.shooting_kernels import multiple_shooting_map
+
+    S, r1, _, _ = _problem()
+    system, q0, qf, T, K = S.arm_c, r1.q0, r1.qf, r1.duration, 3
+    n, d = 2, 4
+    times = np.linspace(0.0, T, K + 1)
+    rng = np.random.default_rng(3)
+    z = np.concatenate([r1.v0] + [np.concatenate([q0 + (qf - q0) * t / T, (qf - q0) / T]) for t in times[1:-1]])
+    z = z + rng.normal(0.0, 0.05, z.shape)
+    states = [np.concatenate([q0, z[:n]])] + [z[n + k * d: n + (k + 1) * d] for k in range(K - 1)]
+    r_ref, J_ref = np.empty(d * (K - 1) + n), np.zeros((d * (K - 1) + n, len(z)))
+    for k in range(K):
+        cols = range(n, d) if k == 0 else range(d)
+        end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
+        rows = d if k < K - 1 else n
+        r_ref[k * d:k * d + rows] = end[:rows] - (states[k + 1] if k < K - 1 else qf)
+        col0 = 0 if k == 0 else n + (k - 1) * d
+        J_ref[k * d:k * d + rows, col0:col0 + len(cols)] = D[:rows]
+        if k < K - 1:
+            J_ref[k * d:k * d + rows, n + k * d:n + (k + 1) * d] -= np.eye(d)
+    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, d)), np.empty((MAX_STEPS + 2, d)))
+    r, J = multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL, *scratch)
+    # the same runs and differences: equal up to rounding (0 seen; bounds 1e-13 rad and 1e-10 of J's scale)
+    assert np.max(np.abs(r - r_ref)) <= 1e-13
+    assert np.max(np.abs(J - J_ref)) <= 1e-10 * np.max(np.abs(J_ref))

@@ -37,7 +37,7 @@ import numpy as np
 from wheelchair_ros.model.integrate import (MAX_STEPS, STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate,
                                               rhs_many)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, newton_two_arc, two_arc)
+                                                   NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, two_arc)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -58,7 +58,8 @@ class CompiledSystem:
     def derivatives(self, t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """dy/dt and aux at states Y (shape (m, 2n)) and times t, in one compiled loop."""
         t = np.broadcast_to(np.asarray(t, dtype=float), (Y.shape[0],)).copy()
-        return rhs_many(self.rhs, t, np.ascontiguousarray(Y, dtype=float), self.params, self.n_aux)
+        return entry_point(rhs_many)(self.rhs, t, np.ascontiguousarray(Y, dtype=float),
+                                     np.ascontiguousarray(self.params, dtype=float), int(self.n_aux))
 
 
 @dataclass(frozen=True)
@@ -362,22 +363,12 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
     nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
     z0 = np.concatenate([v_guess] + nodes)
 
+    args = (system.rhs, np.ascontiguousarray(system.params, dtype=float), int(system.n_aux),
+            np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(qf, dtype=float), times)
+    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, d)), np.empty((MAX_STEPS + 2, d)))
+
     def fun(z):
-        states = [np.concatenate([q0, z[:n]])] + [z[n + k * d: n + (k + 1) * d] for k in range(K - 1)]
-        m_rows = d * (K - 1) + n
-        r = np.empty(m_rows)
-        J = np.zeros((m_rows, len(z)))
-        for k in range(K):
-            cols = range(n, d) if k == 0 else range(d)
-            end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
-            rows = d if k < K - 1 else n
-            row = slice(k * d, k * d + rows)
-            r[row] = end - states[k + 1] if k < K - 1 else end[:n] - qf
-            col0 = 0 if k == 0 else n + (k - 1) * d
-            J[row, col0:col0 + len(cols)] = D[:rows]
-            if k < K - 1:
-                J[row, n + k * d: n + (k + 1) * d] -= np.eye(d)
-        return r, J
+        return entry_point(multiple_shooting_map)(*args, np.ascontiguousarray(z, dtype=float), LOOSE_RTOL, *scratch)
 
     out = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=max_step)
     if not out.success:

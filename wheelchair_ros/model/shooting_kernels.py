@@ -1,6 +1,7 @@
-"""Compiled pieces of the lock phase: the residual and Jacobian of its two-arc shooting problem
-(:func:`.bvp.shoot_locked`), and the depth of a run's return inside the limit (the admissible
-rule's margin, :func:`.stroke._return_depth`).
+"""Compiled pieces of the phase BVPs: the residual and Jacobian of the lock phase's two-arc
+shooting problem (:func:`.bvp.shoot_locked`) and Newton's loop on it, the depth of a run's return
+inside the limit (the admissible rule's margin, :func:`.stroke._return_depth`), and the residual
+and Jacobian of multiple shooting (:func:`.bvp._multiple_shooting`).
 
 A Newton iteration of the lock phase (thesis 8.2-8.3: free motion, an impact onto the joint limit
 at a prescribed time, motion on the limit) needs both arcs integrated with their perturbed copies
@@ -233,3 +234,53 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
         if alpha * big < 1e-15 * max(1.0, _inf_norm(x)):
             break
     return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), x, norm, max_iter, J, arc1, arc2
+
+
+@nb.njit(**CACHED)
+def multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, T_out, Y_out, F_out):
+    """Residual and Jacobian of multiple shooting over the segments ``times`` (K + 1 node times)
+    for a free phase q(0) = q0, q(T) = qf (:func:`.bvp._multiple_shooting`): z = [v0 (n), the
+    K - 1 interior node states (2n each)]; rows per segment: its end state minus the next node
+    (the last segment: its end configuration minus qf).  Each segment's block of the Jacobian comes
+    from its batch of perturbed runs, steps 1e-7 max(1, |y|); a segment that fails gives NaN rows."""
+    n = q0.shape[0]
+    d = 2 * n
+    K = times.shape[0] - 1
+    m_rows = d * (K - 1) + n
+    r = np.empty(m_rows)
+    J = np.zeros((m_rows, z.shape[0]))
+    max_steps = T_out.shape[0] - 2
+    no_A, no_b, no_armed = np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_)
+    watch = np.zeros(n_aux, dtype=np.bool_)
+    y = np.empty(d)
+    for k in range(K):
+        if k == 0:
+            for i in range(n):
+                y[i] = q0[i]
+                y[n + i] = z[i]
+        else:
+            for i in range(d):
+                y[i] = z[n + (k - 1) * d + i]
+        c0 = n if k == 0 else 0        # the perturbed columns: v0 on the first segment, the node state after
+        nc = d - c0
+        Y = np.empty((nc + 1, d))
+        h = np.empty(nc)
+        for row in range(nc + 1):
+            for i in range(d):
+                Y[row, i] = y[i]
+        for j in range(nc):
+            h[j] = _fd_step(y[c0 + j])
+            Y[1 + j, c0 + j] += h[j]
+        code, _, t_end, Ye, _ = integrate_batch(rhs, times[k], times[k + 1], Y, p, rtol, rtol * 0.1, 1e300,
+                                                max_steps, no_A, no_b, no_armed, n_aux, watch, T_out, Y_out, F_out)
+        ok = code >= 0 and abs(t_end - times[k + 1]) <= 1e-12
+        rows = d if k < K - 1 else n
+        col0 = 0 if k == 0 else n + (k - 1) * d
+        for i in range(rows):
+            target = z[n + k * d + i] if k < K - 1 else qf[i]
+            r[k * d + i] = Ye[0, i] - target if ok else np.nan
+            for j in range(nc):
+                J[k * d + i, col0 + j] = (Ye[1 + j, i] - Ye[0, i]) / h[j] if ok else np.nan
+            if k < K - 1:
+                J[k * d + i, n + k * d + i] -= 1.0
+    return r, J
