@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from numba import njit
+
 from wheelchair_ros.model import _jit
 
 CALLER = """from numba import njit
@@ -95,3 +97,24 @@ def test_the_model_kernels_use_the_kernel_set_stamp():
         locator = dispatcher._cache._impl.locator
         assert type(locator) in _jit.LOCATORS
         assert locator.get_source_stamp()[1] == _jit.kernel_digest()
+
+
+@njit(cache=False)
+def _callee(x, flag):
+    return x + 1.0 if flag else x - 1.0
+
+
+@njit(cache=False)
+def _caller(x):
+    return _callee(x, True)     # compiles _callee for Literal[bool](True)
+
+
+def test_entry_point_fixes_the_overload_of_its_callers_types():
+    """integrate.entry_point: after a caller has compiled a callee with a literal argument type,
+    the entry point still runs the overload of the types Python passes (here: flag False)."""
+    from wheelchair_ros.model.integrate import entry_point
+
+    assert _caller(1.0) == 2.0
+    assert any("Literal" in str(sig) for sig in _callee.signatures)
+    call = entry_point(_callee)
+    assert call(1.0, False) == 0.0 and call(1.0, False) == 0.0 and call(3.0, True) == 4.0

@@ -35,7 +35,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from wheelchair_ros.model.integrate import (MAX_STEPS, STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate,
-                                              rhs_many)
+                                              kernel_array, rhs_many)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
                                                    NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, two_arc)
 from wheelchair_ros.results import Result, Status, failure
@@ -58,8 +58,8 @@ class CompiledSystem:
     def derivatives(self, t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """dy/dt and aux at states Y (shape (m, 2n)) and times t, in one compiled loop."""
         t = np.broadcast_to(np.asarray(t, dtype=float), (Y.shape[0],)).copy()
-        return entry_point(rhs_many)(self.rhs, t, np.ascontiguousarray(Y, dtype=float),
-                                     np.ascontiguousarray(self.params, dtype=float), int(self.n_aux))
+        return entry_point(rhs_many)(self.rhs, t, kernel_array(Y),
+                                     kernel_array(self.params), int(self.n_aux))
 
 
 @dataclass(frozen=True)
@@ -363,12 +363,12 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
     nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
     z0 = np.concatenate([v_guess] + nodes)
 
-    args = (system.rhs, np.ascontiguousarray(system.params, dtype=float), int(system.n_aux),
-            np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(qf, dtype=float), times)
+    args = (system.rhs, kernel_array(system.params), int(system.n_aux),
+            kernel_array(q0), kernel_array(qf), times)
     scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, d)), np.empty((MAX_STEPS + 2, d)))
 
     def fun(z):
-        return entry_point(multiple_shooting_map)(*args, np.ascontiguousarray(z, dtype=float), LOOSE_RTOL, *scratch)
+        return entry_point(multiple_shooting_map)(*args, kernel_array(z), LOOSE_RTOL, *scratch)
 
     out = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=max_step)
     if not out.success:
@@ -452,18 +452,18 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     aims = [aim] if np.ndim(aim) == 0 else list(aim)
     # the compiled end map's arguments, in the exact types it was compiled for (see entry_point)
-    aims_arr = np.asarray(aims, dtype=np.int64)
-    C = np.ascontiguousarray(limit.mass_coupling, dtype=float)
-    a = np.ascontiguousarray(limit.a, dtype=float)
-    Bc = np.ascontiguousarray(B)
-    q0c, qfc = np.ascontiguousarray(q0), np.ascontiguousarray(qf)
+    aims_arr = kernel_array(aims, np.int64)
+    C = kernel_array(limit.mass_coupling)
+    a = kernel_array(limit.a)
+    Bc = kernel_array(B)
+    q0c, qfc = kernel_array(q0), kernel_array(qf)
     b, t_lock, duration = float(limit.b), float(t_lock), float(duration)
     scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 2 * n)), np.empty((MAX_STEPS + 2, 2 * n)))
 
     def problem(x, rtol, jac):
         ok, r, J, arc1, arc2 = entry_point(two_arc)(
             free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
-            np.ascontiguousarray(x, dtype=float), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol),
+            kernel_array(x), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol),
             bool(jac), *scratch)
         if not ok:
             return r, J
@@ -473,7 +473,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     def compiled_newton(rtol, x, tol_):
         code, x, norm, iterations, J, arc1, arc2 = entry_point(newton_two_arc)(
             free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
-            np.ascontiguousarray(x, dtype=float), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol), *scratch,
+            kernel_array(x), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol), *scratch,
             float(tol_), int(max_iter), float(max_step))
         if code != NEWTON_NO_START:
             last.update(x=x.copy(), arcs=(arc1, arc2))

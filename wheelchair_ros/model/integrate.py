@@ -360,17 +360,40 @@ class Flow:
 _ENTRIES: dict = {}
 
 
+def kernel_array(x, dtype=float) -> np.ndarray:
+    """``x`` as the compiled entry points take arrays: C-contiguous, writable, of ``dtype`` (a copy
+    only when it is not one already).  numba types a read-only array differently, so one would
+    compile a second signature that :func:`entry_point` does not use."""
+    return np.require(x, dtype=dtype, requirements="CW")
+
+
 def entry_point(dispatcher):
-    """The compiled overload of a numba ``dispatcher`` without the dispatcher's per-call argument
-    typing, for a function whose every call uses the same argument types (its callers convert
-    them): typing a cfunc argument builds a new function type each call, which cost more than a
-    short integration.  Before the first call (nothing compiled or loaded yet), the dispatcher."""
+    """A numba ``dispatcher`` called without its per-call argument typing, for a function whose
+    every call from Python uses the same argument types (its callers convert them, see
+    :func:`kernel_array`): typing a cfunc argument builds a new function type each call, which
+    costs more than a short integration.  The first call goes through the dispatcher (which
+    compiles, or loads from the cache, the overload for exactly those types) and fixes that
+    overload; later calls go straight to it.  (Not "the dispatcher's first overload": compiling a
+    caller also compiles its callees with literal argument types, which would be the wrong one.)"""
     entry = _ENTRIES.get(dispatcher)
     if entry is None:
-        if not dispatcher.signatures:
-            return dispatcher
-        entry = _ENTRIES[dispatcher] = dispatcher.overloads[dispatcher.signatures[0]].entry_point
+        entry = _ENTRIES[dispatcher] = _Entry(dispatcher)
     return entry
+
+
+class _Entry:
+    def __init__(self, dispatcher) -> None:
+        self.dispatcher = dispatcher
+        self.call = self._first
+
+    def __call__(self, *args):
+        return self.call(*args)
+
+    def _first(self, *args):
+        result = self.dispatcher(*args)
+        signature = tuple(self.dispatcher.typeof_pyval(a) for a in args)
+        self.call = self.dispatcher.overloads[signature].entry_point
+        return result
 
 
 _NO_EVENTS: dict = {}
@@ -397,19 +420,19 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
     ``armed`` marks rows already armed at the start (default: armed iff inside at t0).
     ``watch_aux`` flags the aux entries whose sign change stops the run."""
     Y0 = y0 if (type(y0) is np.ndarray and y0.ndim == 2 and y0.dtype == np.float64
-                and y0.flags.c_contiguous) else np.ascontiguousarray(np.atleast_2d(np.asarray(y0, dtype=float)))
+                and y0.flags.c_contiguous and y0.flags.writeable) else kernel_array(np.atleast_2d(y0))
     d = Y0.shape[1]
     A, b, arm, watch = _no_events(d, n_aux)
     if events is not None:
-        A = np.ascontiguousarray(np.atleast_2d(np.asarray(events[0], dtype=float)))
-        b = np.ascontiguousarray(np.asarray(events[1], dtype=float).ravel())
+        A = kernel_array(np.atleast_2d(events[0]))
+        b = kernel_array(np.ravel(events[1]))
         arm = np.zeros(A.shape[0], dtype=np.bool_)
     if armed is not None:
-        arm = np.asarray(armed, dtype=np.bool_)
+        arm = kernel_array(armed, np.bool_)
     if watch_aux is not None:
-        watch = np.asarray(watch_aux, dtype=np.bool_)
-    if not (type(p) is np.ndarray and p.dtype == np.float64 and p.flags.c_contiguous):
-        p = np.ascontiguousarray(p, dtype=float)
+        watch = kernel_array(watch_aux, np.bool_)
+    if not (type(p) is np.ndarray and p.dtype == np.float64 and p.flags.c_contiguous and p.flags.writeable):
+        p = kernel_array(p)
     cap = max_steps + 2
     T_out = np.empty(cap)
     Y_out = np.empty((cap, d))

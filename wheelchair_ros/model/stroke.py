@@ -68,7 +68,7 @@ from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSyst
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, UnreachableRimError, boundary_configurations,
                                            unmeasured_reasons)
-from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow, entry_point
+from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow, entry_point, kernel_array
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
 from wheelchair_ros.model.shooting_kernels import limit_excursion
 from wheelchair_ros.results import Result, Status
@@ -508,7 +508,7 @@ def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
     """How far (rad) the elbow comes back inside its limit on the free arc before the lock: the
     largest -g(q) over that arc (cubic Hermite between the integrator's steps, 16 points a step)."""
     fl = sol.arcs[0].flow
-    t, y, f, a = (np.ascontiguousarray(x, dtype=float) for x in (fl.t, fl.y, fl.f, S.limit.a))
+    t, y, f, a = (kernel_array(x) for x in (fl.t, fl.y, fl.f, S.limit.a))
     return float(entry_point(limit_excursion)(t, y, f, a, float(S.limit.b), 16))
 
 
