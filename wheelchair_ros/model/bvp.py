@@ -426,11 +426,6 @@ class LinearLimit:
     def g(self, q: np.ndarray) -> float:
         return float(self.a @ q - self.b)
 
-    def mass(self, q: np.ndarray) -> np.ndarray:
-        """M(q) (Table 6.1)."""
-        q = np.asarray(q, dtype=float)
-        return self.mass_coupling * np.cos(q[:, None] - q[None, :])
-
     def events(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
 
