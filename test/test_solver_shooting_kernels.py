@@ -14,7 +14,7 @@ import pytest
 
 from wheelchair_ros.model.bvp import TIGHT_RTOL
 from wheelchair_ros.model.dynamics import mass_matrix
-from wheelchair_ros.model.integrate import MAX_STEPS
+from wheelchair_ros.model.integrate import run_buffers
 from wheelchair_ros.model.shooting_kernels import limit_excursion, two_arc
 from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, solve_stroke
 
@@ -32,7 +32,7 @@ def _problem():
 
 
 def _two_arc(S, r1, B, x, rtol, jac):
-    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 4)), np.empty((MAX_STEPS + 2, 4)))
+    scratch = run_buffers(4)
     return two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0, x, B,
                    np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float), float(S.limit.b),
                    float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol, jac, *scratch)
@@ -96,7 +96,7 @@ def test_limit_excursion_equals_the_sampled_hermite():
 def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter):
     from wheelchair_ros.model.shooting_kernels import newton_two_arc
 
-    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 4)), np.empty((MAX_STEPS + 2, 4)))
+    scratch = run_buffers(4)
     return newton_two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0,
                           x0, B, np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float),
                           float(S.limit.b), float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol,
@@ -154,7 +154,7 @@ def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
         J_ref[k * d:k * d + rows, col0:col0 + len(cols)] = D[:rows]
         if k < K - 1:
             J_ref[k * d:k * d + rows, n + k * d:n + (k + 1) * d] -= np.eye(d)
-    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, d)), np.empty((MAX_STEPS + 2, d)))
+    scratch = run_buffers(d)
     r, J = multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL, *scratch)
     # the same runs and differences: equal up to rounding (0 seen; bounds 1e-13 rad and 1e-10 of J's scale)
     assert np.max(np.abs(r - r_ref)) <= 1e-13

@@ -34,8 +34,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from wheelchair_ros.model.integrate import (MAX_STEPS, STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate,
-                                              kernel_array, rhs_many)
+from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
+                                              rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
                                                    NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, two_arc)
 from wheelchair_ros.results import Result, Status, failure
@@ -365,7 +365,7 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
 
     args = (system.rhs, kernel_array(system.params), int(system.n_aux),
             kernel_array(q0), kernel_array(qf), times)
-    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, d)), np.empty((MAX_STEPS + 2, d)))
+    scratch = run_buffers(d)
 
     def fun(z):
         return entry_point(multiple_shooting_map)(*args, kernel_array(z), LOOSE_RTOL, *scratch)
@@ -447,19 +447,15 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     aims = [aim] if np.ndim(aim) == 0 else list(aim)
     # the compiled end map's arguments, in the exact types it was compiled for (see entry_point)
-    aims_arr = kernel_array(aims, np.int64)
-    C = kernel_array(limit.mass_coupling)
-    a = kernel_array(limit.a)
-    Bc = kernel_array(B)
-    q0c, qfc = kernel_array(q0), kernel_array(qf)
-    b, t_lock, duration = float(limit.b), float(t_lock), float(duration)
-    scratch = (np.empty(MAX_STEPS + 2), np.empty((MAX_STEPS + 2, 2 * n)), np.empty((MAX_STEPS + 2, 2 * n)))
+    systems = (free.rhs, kernel_array(free.params), locked.rhs, kernel_array(locked.params), int(locked.n_aux),
+               kernel_array(q0))
+    shape = (kernel_array(B), kernel_array(limit.mass_coupling), kernel_array(limit.a), float(limit.b), float(t_lock),
+             float(duration), kernel_array(aims, np.int64), kernel_array(qf))
+    scratch = run_buffers(2 * n)
 
     def problem(x, rtol, jac):
-        ok, r, J, arc1, arc2 = entry_point(two_arc)(
-            free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
-            kernel_array(x), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol),
-            bool(jac), *scratch)
+        ok, r, J, arc1, arc2 = entry_point(two_arc)(*systems, kernel_array(x), *shape, float(rtol), bool(jac),
+                                                    *scratch)
         if not ok:
             return r, J
         last.update(x=x.copy(), arcs=(arc1, arc2))
@@ -467,9 +463,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
 
     def compiled_newton(rtol, x, tol_):
         code, x, norm, iterations, J, arc1, arc2 = entry_point(newton_two_arc)(
-            free.rhs, free.params, locked.rhs, locked.params, int(locked.n_aux), q0c,
-            kernel_array(x), Bc, C, a, b, t_lock, duration, aims_arr, qfc, float(rtol), *scratch,
-            float(tol_), int(max_iter), float(max_step))
+            *systems, kernel_array(x), *shape, float(rtol), *scratch, float(tol_), int(max_iter), float(max_step))
         if code != NEWTON_NO_START:
             last.update(x=x.copy(), arcs=(arc1, arc2))
         status, message = _NEWTON_OUTCOMES[int(code)]

@@ -367,6 +367,14 @@ def kernel_array(x, dtype=float) -> np.ndarray:
     return np.require(x, dtype=dtype, requirements="CW")
 
 
+def run_buffers(d: int, max_steps: int = MAX_STEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arrays a compiled run writes its nominal trajectory into (times, states, derivatives;
+    one row per accepted step, the start and an event's end included): T_out, Y_out, F_out of
+    :func:`integrate_batch` for a state of size d; a run may reuse them."""
+    cap = max_steps + 2
+    return np.empty(cap), np.empty((cap, d)), np.empty((cap, d))
+
+
 def entry_point(dispatcher):
     """A numba ``dispatcher`` called without its per-call argument typing, for a function whose
     every call from Python uses the same argument types (its callers convert them, see
@@ -433,10 +441,7 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
         watch = kernel_array(watch_aux, np.bool_)
     if not (type(p) is np.ndarray and p.dtype == np.float64 and p.flags.c_contiguous and p.flags.writeable):
         p = kernel_array(p)
-    cap = max_steps + 2
-    T_out = np.empty(cap)
-    Y_out = np.empty((cap, d))
-    F_out = np.empty((cap, d))
+    T_out, Y_out, F_out = run_buffers(d, max_steps)
     status, n, t_end, Y_end, event = entry_point(integrate_batch)(
         rhs, float(t0), float(t1), Y0, p, float(rtol), float(atol), float(min(hmax, 1e300)), int(max_steps),
         A, b, arm, int(n_aux), watch, T_out, Y_out, F_out)
