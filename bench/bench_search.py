@@ -4,7 +4,9 @@ repeats; the machine is shared, so the ratio is the figure to compare).
 
 * ``solve_end_to_end``: ``wheelchair-ros solve --params config/piston_cycle_1.yaml`` as a fresh
   process, warm (the compiled model loaded from its cache), against a bare interpreter that only
-  imports numpy, SciPy's optimisers and numba (the floor any solve pays); then the first solve
+  imports numpy, SciPy's optimisers and numba (the floor any solve pays; numba without the
+  ``coverage`` package, as the command runs it, see ``wheelchair_ros.cli.run``) and against the same
+  solve through ``cli.main`` in a plain interpreter (without run's start-up and exit savings); then the first solve
   after ``make setup`` (an empty numba cache, setup's warm-up step, then the solve) and the
   warm-up step itself when the cache is already fresh (what every later ``make setup`` pays).
 * ``one_stroke``: one cold Piston Cycle 1 stroke (straight-line first guesses, the min-cost
@@ -39,7 +41,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "bench"), str(ROOT / "tools")]
 
 SOLVE = [sys.executable, "-m", "wheelchair_ros.cli", "solve", "--params", "config/piston_cycle_1.yaml"]
-FLOOR = [sys.executable, "-c", "import numpy, scipy.optimize, numba"]
+SOLVE_MAIN = [sys.executable, "-c", "import sys; from wheelchair_ros.cli import main; "
+              "sys.exit(main(['solve', '--params', 'config/piston_cycle_1.yaml']))"]
+FLOOR = [sys.executable, "-c", "import sys; sys.modules['coverage'] = None; import numpy, scipy.optimize, numba"]
 
 
 def _child(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
@@ -77,16 +81,20 @@ def solve_end_to_end(repeats: int = 5, cold: bool = True) -> dict[str, float]:
 
     print(f"== solve_end_to_end: {' '.join(SOLVE[1:])}  ({_load()})")
     _child(SOLVE)                                  # make sure this tree's cache is fresh
-    solve, floor = [], []
-    for _ in range(repeats):                       # interleaved: both see the same load
+    solve, plain, floor = [], [], []
+    for _ in range(repeats):                       # interleaved: all see the same load
         solve.append(_child(SOLVE))
+        plain.append(_child(SOLVE_MAIN))
         floor.append(_child(FLOOR))
-    (sw, sc, sb), (fw, fc, fb) = _medians(solve), _medians(floor)
+    (sw, sc, sb), (pw, pc, pb), (fw, fc, fb) = _medians(solve), _medians(plain), _medians(floor)
     print(f"  solve, warm        {sw:7.2f} s wall, {sc:6.2f} s CPU, best {sb:6.2f} s   (target <= 1 s wall)")
+    print(f"  through cli.main   {pw:7.2f} s wall, {pc:6.2f} s CPU, best {pb:6.2f} s   "
+          f"(coverage imported, the exit's full collection: run() saves {pw - sw:.2f} s)")
     print(f"  floor (imports)    {fw:7.2f} s wall, {fc:6.2f} s CPU, best {fb:6.2f} s   "
-          f"(python -c 'import numpy, scipy.optimize, numba')")
+          f"(python -c 'import numpy, scipy.optimize, numba', without coverage)")
     print(f"  ratio solve/floor  {sw / fw:7.2f} x wall, {sc / fc:6.2f} x CPU")
-    out = {"solve_warm_wall_s": sw, "solve_warm_cpu_s": sc, "floor_wall_s": fw, "floor_cpu_s": fc}
+    out = {"solve_warm_wall_s": sw, "solve_warm_cpu_s": sc, "solve_main_wall_s": pw, "floor_wall_s": fw,
+           "floor_cpu_s": fc}
     warm = [sys.executable, "-c", WARM_SCRIPT]
     fresh = [_child(warm) for _ in range(max(1, repeats // 2))]
     ww, wc, _ = _medians(fresh)

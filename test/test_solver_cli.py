@@ -86,9 +86,10 @@ def test_help_via_subprocess():
 
 
 OFF_THE_SOLVE_PATH = ("scipy.interpolate", "scipy.integrate", "matplotlib", "rclpy", "wheelchair_ros.analysis",
-                      "wheelchair_ros.report.stroke", "wheelchair_ros.nodes")
+                      "wheelchair_ros.report.stroke", "wheelchair_ros.nodes", "coverage")
 """What `solve --json` leaves unimported (issue 15): SciPy's interpolation and BVP solver (the
-relaxation fallback imports solve_bvp when it runs), plotting, ROS and the report's page kinds."""
+relaxation fallback imports solve_bvp when it runs), plotting, ROS, the report's page kinds, and the
+``coverage`` package that numba would import for nothing (wheelchair_ros.cli.run)."""
 
 
 @pytest.mark.timeout(120)
@@ -97,9 +98,13 @@ def test_solve_json_imports_only_what_it_uses():
             f"sys.argv = ['wheelchair-ros', 'solve', '--params', {PARAMS!r}, '--json']\n"
             "try:\n    runpy.run_module('wheelchair_ros.cli', run_name='__main__')\n"
             "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
-            f"print(sorted(m for m in sys.modules if m.startswith({OFF_THE_SOLVE_PATH!r})), file=sys.stderr)")
+            "import gc\n"
+            "print('frozen for the exit:', gc.get_freeze_count() > 0, file=sys.stderr)\n"
+            f"print(sorted(m for m in sys.modules if m.startswith({OFF_THE_SOLVE_PATH!r}) and sys.modules[m] is not None), "
+            "file=sys.stderr)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env={"PYTHONPATH": str(ROOT), "PATH": ""})
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["success"]
     assert out.stderr.strip().splitlines()[-1] == "[]"
+    assert out.stderr.strip().splitlines()[-2] == "frozen for the exit: True"      # the exit skips the full collection

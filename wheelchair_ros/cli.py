@@ -11,6 +11,7 @@ missing file). Anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import pkgutil
@@ -122,5 +123,31 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT
 
 
+def run() -> int:
+    """The console script: :func:`main` in a process of its own, with two start-up and shut-down
+    costs of a command that loads the compiled model left out (bench/bench_search.py measures them:
+    together about 0.2 s of a 1.2 s warm ``solve``):
+
+    - numba imports the ``coverage`` package when it is installed (colcon-core, which builds the
+      messages, pulls it in through pytest-cov), only to report compiled lines to a coverage session
+      that is already running.  When none runs (``coverage`` not imported yet), this process does
+      without it.
+    - At exit the interpreter runs a full garbage collection over every object (numba's types and
+      the compiled model make that 0.15 s).  The command has closed everything it wrote by then
+      (every file is written in a ``with`` block), so the objects left are frozen
+      (:func:`gc.freeze`) and the collection skips them; memory goes back to the system with the
+      process.
+
+    In-process callers of :func:`main` (tests, notebooks) keep their imports and collections."""
+    if "coverage" not in sys.modules and "numba" not in sys.modules:
+        sys.modules["coverage"] = None      # `import coverage` now raises ImportError: numba's fallback
+    try:
+        return main()
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        gc.freeze()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())
