@@ -38,6 +38,7 @@
     split_duration: 0.0      # [s] start a new file after this long (0: never)
     flush_interval: 0.5      # [s] a kill -9 loses at most about this much
     discovery_period: 0.5    # [s] how often new topics are looked for
+    standby_warn_after: 10.0 # [s] the standby warns of a listed topic it has not subscribed to by then
     queue_depth: 10000       # per topic: 10 s at 1 kHz before a slow disk/CPU loses messages (live sources)
 
 /**/player:

@@ -35,7 +35,9 @@ CPU share but never preempts the live chain; its deep queues absorb the wait.
 
 Parameters: output (bag directory; never overwritten: an existing one gets ``_1``, ``_2``, ...),
 topics, exclude, include_hidden (also record hidden topics such as an action's ``_action/status``;
-default false, as ``ros2 bag record``), split_size_mb, split_duration, flush_interval, discovery_period, queue_depth.
+default false, as ``ros2 bag record``), split_size_mb, split_duration, flush_interval, discovery_period, queue_depth,
+standby_warn_after (a standby names each topic the bag lists that it has not subscribed to after this
+many seconds; default 10).
 """
 
 from __future__ import annotations
@@ -102,6 +104,7 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
                                 split_duration=float(p("split_duration", 0.0).value),
                                 flush_interval=float(p("flush_interval", 0.5).value))
             self.discovery_period = float(p("discovery_period", 0.5).value)
+            self.standby_warn_after = float(p("standby_warn_after", 10.0).value)   # read by a standby only
             self.recording: Recording | None = None
             self.topics: dict[str, tuple[str, str]] = {}     # topic -> (type, offered QoS YAML)
             self.subs = {}
@@ -211,6 +214,7 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
             super().__init__(f"{NODE_NAME}_standby", namespace=DEFAULT_NAMESPACE)
             self.recorder = Recorder()
             self.spinning = False
+            self.unsubscribed: dict[str, float] = {}      # listed topic -> when the standby first saw it listed
             self.get_logger().info(f"warm standby for {self.recorder.output}")
             self.poll = self.create_timer(TAKEOVER_POLL, self.try_takeover)
             self.create_timer(self.recorder.discovery_period, self.follow)
@@ -218,7 +222,28 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
         def follow(self) -> None:
             """Subscribe to what the recording bag lists (while standing by)."""
             if self.recorder.recording is None:
-                self.recorder.discover(allowed=listed_topics(self.recorder.output))
+                listed = listed_topics(self.recorder.output)
+                self.recorder.discover(allowed=listed)
+                self.name_unsubscribed(listed)
+
+        def name_unsubscribed(self, listed: set[str]) -> None:
+            """A topic the bag lists that this standby has not subscribed to after ``standby_warn_after``
+            s (its publisher not in this process's view of the DDS graph) would be missing from the
+            bag after a takeover: said once per topic, in a warning and on /diagnostics (WARN)."""
+            now = time.monotonic()
+            r = self.recorder
+            for topic in sorted(listed - set(r.subs) - r.skipped):
+                since = self.unsubscribed.setdefault(topic, now)
+                if since is not None and now - since >= r.standby_warn_after:
+                    self.unsubscribed[topic] = None       # said
+                    seen = len(r.get_publishers_info_by_topic(topic))
+                    message = (f"standby not subscribed to {topic} after {now - since:.0f} s, although the bag "
+                               f"lists it ({seen} publishers visible to the standby): if the recorder dies, the "
+                               f"continued bag will miss this topic")
+                    self.get_logger().warning(message)
+                    r.diagnostics.publish(diagnostic_array(time.time_ns(), f"{NODE_NAME}_standby", message,
+                                                           {"topic": topic, "publishers_visible": seen},
+                                                           level="warn"))
 
         def try_takeover(self) -> None:
             out = self.recorder.output
