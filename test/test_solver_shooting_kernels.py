@@ -14,7 +14,7 @@ import pytest
 
 from wheelchair_ros.model.bvp import TIGHT_RTOL
 from wheelchair_ros.model.dynamics import mass_matrix
-from wheelchair_ros.model.integrate import run_buffers
+from wheelchair_ros.model.integrate import kernel_array, run_buffers
 from wheelchair_ros.model.shooting_kernels import limit_excursion, two_arc
 from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, solve_stroke
 
@@ -33,8 +33,10 @@ def _problem():
 
 def _two_arc(S, r1, B, x, rtol, jac):
     scratch = run_buffers(4)
+    # the arrays in the types bvp.shoot_locked passes (kernel_array: writable), so the test runs the
+    # overload the solver runs instead of compiling another (a read-only array is another type)
     return two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0, x, B,
-                   np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float), float(S.limit.b),
+                   kernel_array(S.limit.mass_coupling), S.limit.a.astype(float), float(S.limit.b),
                    float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol, jac, *scratch)
 
 
@@ -98,7 +100,7 @@ def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter):
 
     scratch = run_buffers(4)
     return newton_two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0,
-                          x0, B, np.ascontiguousarray(S.limit.mass_coupling), S.limit.a.astype(float),
+                          x0, B, kernel_array(S.limit.mass_coupling), S.limit.a.astype(float),
                           float(S.limit.b), float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol,
                           *scratch, tol, max_iter, 20.0)
 

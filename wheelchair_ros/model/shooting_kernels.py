@@ -78,8 +78,11 @@ def two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a
             Y1[1 + i, n + i] += h[i]
     max_steps = T_out.shape[0] - 2
     no_A, no_b, no_armed = np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_)
+    # np.int64(0), not 0: numba compiles a callee once per literal argument, so a literal 0 would
+    # compile a second integrate_batch besides the one Python calls (the same holds for jac below)
     code1, n1, t1, Y1e, _ = integrate_batch(rhs_free, 0.0, t_lock, Y1, p_free, rtol, atol, 1e300, max_steps,
-                                            no_A, no_b, no_armed, 0, np.zeros(0, dtype=np.bool_), T_out, Y_out, F_out)
+                                            no_A, no_b, no_armed, np.int64(0), np.zeros(0, dtype=np.bool_), T_out,
+                                            Y_out, F_out)
     arc1 = (code1, t1, Y1e, T_out[:n1].copy(), Y_out[:n1].copy(), F_out[:n1].copy())
     empty = (np.int64(-99), np.nan, np.zeros((0, d)), np.zeros(0), np.zeros((0, d)), np.zeros((0, d)))
     if code1 < 0:
@@ -204,7 +207,7 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
     outcome one of the NEWTON_* codes, J the Jacobian at x, the arcs of x's runs."""
     x = x0.copy()
     ok, r, J, arc1, arc2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
-                                   duration, aims, qf, rtol, True, T_out, Y_out, F_out)
+                                   duration, aims, qf, rtol, np.bool_(True), T_out, Y_out, F_out)   # not a literal
     norm = _inf_norm(r)
     if not np.isfinite(norm):
         return NEWTON_NO_START, x, norm, 0, J, arc1, arc2
@@ -222,7 +225,8 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
         for _ in range(30):
             x_try = x + alpha * dx
             ok, r_try, J_try, a1, a2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x_try, B, C,
-                                               a, b, t_lock, duration, aims, qf, rtol, True, T_out, Y_out, F_out)
+                                               a, b, t_lock, duration, aims, qf, rtol, np.bool_(True), T_out, Y_out,
+                                               F_out)
             n_try = _inf_norm(r_try)
             if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
                 found = True
