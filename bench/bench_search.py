@@ -11,7 +11,8 @@ repeats; the machine is shared, so the ratio is the figure to compare).
   warm-up step itself when the cache is already fresh (what every later ``make setup`` pays).
 * ``one_stroke``: one cold Piston Cycle 1 stroke (straight-line first guesses, the min-cost
   lock-time search included) against the thesis-style baseline of bench/bench_solver.py (its code
-  unchanged), interleaved so both see the same load.
+  unchanged), interleaved so both see the same load; then the part of the stroke spent in compiled
+  code (what the ratio would be with no Python around it).
 * ``throughput``: strokes per second of one Table 9.4-style grid (elbow limit x upper-arm end angle x
   Release 1 time; one chunk per elbow limit) on every backend in the same run: serial, the process
   pool with 2 workers, Dask with 1 and 2 workers.  "Warm": the fork server (the pool's and the
@@ -130,8 +131,37 @@ def one_stroke(repeats: int = 5, rounds: int = 5) -> dict[str, float]:
     print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU, best {base_best * 1e3:7.2f} ms")
     print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU, {base_best / ours_best:6.1f} x best"
           f"   (target >= 100 x)")
+    compiled, kernels = _compiled_share(lambda: solve_stroke(params, systems=S), repeats)
+    print(f"  of which compiled code {compiled * 1e3:6.2f} ms a stroke ({', '.join(kernels)}): with no Python "
+          f"around it the ratio would be {base / compiled:.1f} x")
     return {"stroke_wall_ms": ours * 1e3, "stroke_cpu_ms": ours_cpu * 1e3, "baseline_wall_ms": base * 1e3,
-            "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu}
+            "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu, "compiled_ms": compiled * 1e3}
+
+
+def _compiled_share(stroke, repeats: int) -> tuple[float, list[str]]:
+    """Seconds a stroke spends inside the compiled entry points (integrate.entry_point: every call
+    from Python into compiled code goes through one), and the dearest of them (ms a stroke)."""
+    from wheelchair_ros.model import integrate
+
+    spent: dict[str, float] = {}
+    call = integrate._Entry.__call__
+
+    def timed(entry, *args):
+        t = time.perf_counter()
+        try:
+            return entry.call(*args)
+        finally:
+            name = entry.dispatcher.py_func.__name__
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - t
+
+    integrate._Entry.__call__ = timed
+    try:
+        for _ in range(repeats):
+            stroke()
+    finally:
+        integrate._Entry.__call__ = call
+    top = sorted(spent.items(), key=lambda kv: -kv[1])[:3]
+    return sum(spent.values()) / repeats, [f"{k} {v / repeats * 1e3:.2f}" for k, v in top]
 
 
 def _space(elbows: int, angles: int, times: int):
