@@ -11,8 +11,10 @@ repeats; the machine is shared, so the ratio is the figure to compare).
   warm-up step itself when the cache is already fresh (what every later ``make setup`` pays).
 * ``one_stroke``: one cold Piston Cycle 1 stroke (straight-line first guesses, the min-cost
   lock-time search included) against the thesis-style baseline of bench/bench_solver.py (its code
-  unchanged), interleaved so both see the same load; then the part of the stroke spent in compiled
-  code (what the ratio would be with no Python around it).
+  unchanged), interleaved so both see the same load; the same stroke with its lock time given (the
+  baseline's work: one Release 1 member, where the stroke searches the lock times and judges
+  admissibility; context only, the target is the stroke's); then the part of the stroke spent in
+  compiled code (what the ratio would be with no Python around it).
 * ``throughput``: strokes per second of one Table 9.4-style grid (elbow limit x upper-arm end angle x
   Release 1 time; one chunk per elbow limit) on every backend in the same run: serial, the process
   pool with 2 workers, Dask with 1 and 2 workers.  "Warm": the fork server (the pool's and the
@@ -35,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -124,18 +127,24 @@ def one_stroke(repeats: int = 5, rounds: int = 5) -> dict[str, float]:
     ref = solve_stroke(params, systems=S)
     t_lock = ref.lock_time
     baseline_stroke(params, S, t_lock)              # warm both (SciPy's first calls)
-    (ours, ours_cpu, ours_best), (base, base_cpu, base_best) = _interleaved(
-        [(lambda: solve_stroke(params, systems=S), repeats), (lambda: baseline_stroke(params, S, t_lock), 1)], rounds)
+    fixed = replace(params, lock_time_s=t_lock)    # the baseline's work: one Release 1 member, its lock time given
+    (ours, ours_cpu, ours_best), (base, base_cpu, base_best), (one, one_cpu, _) = _interleaved(
+        [(lambda: solve_stroke(params, systems=S), repeats), (lambda: baseline_stroke(params, S, t_lock), 1),
+         (lambda: solve_stroke(fixed, systems=S), repeats)], rounds)
     print(f"  library  {ours * 1e3:9.2f} ms wall, {ours_cpu * 1e3:8.2f} ms CPU, best {ours_best * 1e3:7.2f} ms   "
           f"(muscle {ref.ledger.muscle_energy:.9f} J, impact {ref.ledger.impact_loss:.9f} J)")
     print(f"  baseline {base * 1e3:9.2f} ms wall, {base_cpu * 1e3:8.2f} ms CPU, best {base_best * 1e3:7.2f} ms")
     print(f"  ratio    {base / ours:9.1f} x wall, {base_cpu / ours_cpu:6.1f} x CPU, {base_best / ours_best:6.1f} x best"
           f"   (target >= 100 x)")
+    print(f"  like for like: the library with the lock time given ({t_lock:.6f} s, lock_time_s) {one * 1e3:.2f} ms, "
+          f"{base / one:.1f} x the baseline (the baseline solves that one Release 1 member; the stroke above "
+          f"searches the lock times and judges each member's admissibility)")
     compiled, kernels = _compiled_share(lambda: solve_stroke(params, systems=S), repeats)
     print(f"  of which compiled code {compiled * 1e3:6.2f} ms a stroke ({', '.join(kernels)}): with no Python "
           f"around it the ratio would be {base / compiled:.1f} x")
     return {"stroke_wall_ms": ours * 1e3, "stroke_cpu_ms": ours_cpu * 1e3, "baseline_wall_ms": base * 1e3,
-            "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu, "compiled_ms": compiled * 1e3}
+            "ratio_wall": base / ours, "ratio_cpu": base_cpu / ours_cpu, "compiled_ms": compiled * 1e3,
+            "fixed_lock_wall_ms": one * 1e3, "fixed_lock_ratio": base / one}
 
 
 def _compiled_share(stroke, repeats: int) -> tuple[float, list[str]]:
