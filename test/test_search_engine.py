@@ -57,6 +57,40 @@ def test_table_9_2_path_inside_a_chunk_is_todays_serpentine(params):
     assert [o.guess_from for o in order] == [-1, 0, 1, 3]
 
 
+def test_a_point_that_fails_with_no_first_guess_is_solved_again_from_its_neighbour(params):
+    """The second pass (search.solve_chunk): at elbow 180 deg, upper arm -51 deg, Release 1 0.04 s,
+    Release 2 does not converge from straight lines (the first point of its chunk). The next point
+    solves with no first guess; the failed one is then solved from it, after the chunk, and equals
+    solve_stroke from that neighbour directly; the first failure stays in its message. A point
+    that fails with no solved neighbour keeps its failure and is reported once."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model.search import solve_chunk
+    from wheelchair_ros.model.stroke import solve_stroke
+
+    space = table92_space(params, [0.04, 0.10], [-51.0], [180.0])
+    (chunk,) = space.chunks()
+    seen = []
+    result = solve_chunk(space, chunk, on_point=lambda o, r: seen.append(o.index))
+    first, second = result.outcomes
+    assert second.kind == "solved" and second.order == 1 and second.guess_from == -1       # the main pass
+    assert first.kind == "solved" and first.order == 2 and first.guess_from == 1            # then the retry
+    assert "second pass, from point 1" in first.message and "did not converge: release2" in first.message
+    assert sorted(seen) == [0, 1] and seen[-1] == 0                                        # once each
+    at = lambda t1: replace(params, release1_time_s=t1, upper_arm_end_deg=-51.0, elbow_limit_deg=180.0)  # noqa: E731
+    assert not solve_stroke(at(0.04)).success                                              # the first failure
+    direct = solve_stroke(at(0.04), guess=solve_stroke(at(0.10)))
+    assert first.muscle_energy_J == pytest.approx(direct.ledger.muscle_energy, abs=1e-12)
+    assert first.impact_loss_J == pytest.approx(direct.ledger.impact_loss, abs=1e-12)
+    assert abs(first.balance_residual_J) < 1e-6                                            # a periodic cycle
+    stuck_space = make_space(params, [Axis("elbow_limit", (math.radians(60.0),)), Axis("release1_time", (0.13,))],
+                             max_points=1)
+    seen.clear()
+    (stuck,) = solve_chunk(stuck_space, stuck_space.chunks()[0], on_point=lambda o, r: seen.append(o.index)).outcomes
+    assert stuck.kind == "not_converged" and stuck.order == 0 and stuck.guess_from == -1 and seen == [0]
+    assert "second pass" not in stuck.message
+
+
 def test_the_front_is_non_dominated_and_best_is_ranked(serial3x3):
     result = serial3x3
     assert result.success and [o.chunk for o in result.outcomes] == [0, 0, 0, 1, 1, 1, 2, 2, 2]

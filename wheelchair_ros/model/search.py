@@ -14,7 +14,9 @@ plus the searched :class:`Axis` list.  Axis names are the ten clinical parameter
   limit) is one chunk and Figure 9.12's volume one chunk per elbow slice.  Inside a chunk the
   points follow a serpentine path (docs/modelling-choices.md#first-guesses): each starts from a
   solved neighbour (the fastest axis first, the one before, then the one after; then the slower
-  axes) or else from the last solved point of the chunk -- today's Table 9.2 path exactly.  A chunk
+  axes) or else from the last solved point of the chunk -- today's Table 9.2 path exactly; a point
+  that fails with no first guess is solved once more from its neighbour after the chunk's other
+  points (:func:`solve_chunk`).  A chunk
   that would hold more than :data:`MAX_CHUNK_POINTS` is sliced along its slowest axes.  Sampled
   points are cut into chunks of ``chunk_points`` in sample order; each point starts from the
   nearest solved point of its chunk (Euclidean in the axes scaled to [0, 1]).  A chunk never
@@ -463,7 +465,14 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
                 on_point: Callable[[PointOutcome, StrokeResult | None], None] | None = None, *,
                 characteristics: bool = True) -> ChunkResult:
     """Solve a chunk's points in order, each from its first guess (module docstring); ``should_stop``
-    is polled before every point (cooperative cancel); ``on_point(outcome, stroke)`` after each."""
+    is polled before every point (cooperative cancel); ``on_point(outcome, stroke)`` after each
+    point's final outcome.
+
+    Second pass: a point that did not converge with no first guess (the chunk's first point, or
+    one with no solved point yet to start from) is solved once more after the chunk's other points,
+    from its solved neighbour by the same rule.  It keeps its place in the outcomes; its ``order``
+    (after the chunk's last) and ``guess_from`` say it was solved then, and a solved retry's message
+    keeps the first attempt's failure."""
     rows = dict(zip(chunk.indices, space.rows(chunk.indices)))
     sampled = space.sampled() is not None
     shape = tuple(len(a.values) for a in space.axes)
@@ -477,13 +486,12 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
     systems: dict[tuple, Any] = {}
     out = []
     last = -1
-    for order, index in enumerate(chunk.indices):
-        if should_stop is not None and should_stop():
-            return ChunkResult(chunk.number, tuple(out), False)
+
+    def neighbour(index: int) -> int:
+        return _nearest(unit, index, solved) if sampled else _grid_neighbour(shape, rebuild, index, solved)
+
+    def solve_point(index: int, order: int, guess_from: int) -> tuple[PointOutcome, StrokeResult | None]:
         values = dict(zip(space.names, map(float, rows[index])))
-        guess_from = _nearest(unit, index, solved) if sampled else _grid_neighbour(shape, rebuild, index, solved)
-        if guess_from < 0:
-            guess_from = last
         key = tuple(rows[index][i] for i in rebuild)
         S = systems.get(key)
         if S is None and not (sampled and rebuild):
@@ -492,13 +500,36 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
             except StrokeParameterError:
                 S = None
         outcome, r = _solve(space, values, solved.get(guess_from), S, index, characteristics)
-        outcome = replace(outcome, chunk=chunk.number, order=order, guess_from=-1 if outcome.restarted else guess_from)
+        return replace(outcome, chunk=chunk.number, order=order,
+                       guess_from=-1 if outcome.restarted else guess_from), r
+
+    retry = []            # places in out of the points the second pass solves again
+    for order, index in enumerate(chunk.indices):
+        if should_stop is not None and should_stop():
+            return ChunkResult(chunk.number, tuple(out), False)
+        guess_from = neighbour(index)
+        outcome, r = solve_point(index, order, last if guess_from < 0 else guess_from)
         if r is not None and r.success:
             solved[index] = r
             last = index
         out.append(outcome)
-        if on_point is not None:
+        if outcome.kind == "not_converged" and outcome.guess_from < 0 and not outcome.restarted:
+            retry.append((len(out) - 1, r))   # reported after its second attempt
+        elif on_point is not None:
             on_point(outcome, r)
+    for order, (k, r_first) in enumerate(retry, start=len(chunk.indices)):
+        if should_stop is not None and should_stop():
+            return ChunkResult(chunk.number, tuple(out), False)
+        first, r = out[k], r_first
+        guess_from = neighbour(first.index)
+        if guess_from >= 0:
+            outcome, again = solve_point(first.index, order, guess_from)
+            if outcome.kind == "solved":
+                solved[first.index], r = again, again
+                out[k] = replace(outcome, message=f"{outcome.message} (second pass, from point {guess_from}; "
+                                                  f"with no first guess: {first.message})")
+        if on_point is not None:
+            on_point(out[k], r)
     return ChunkResult(chunk.number, tuple(out), True)
 
 
