@@ -214,7 +214,7 @@ def make_node(stop, parameter_overrides=None, standby: bool = False):
             super().__init__(f"{NODE_NAME}_standby", namespace=DEFAULT_NAMESPACE)
             self.recorder = Recorder()
             self.spinning = False
-            self.unsubscribed: dict[str, float] = {}      # listed topic -> when the standby first saw it listed
+            self.unsubscribed: dict[str, float | None] = {}   # listed topic -> first seen listed (None: said)
             self.get_logger().info(f"warm standby for {self.recorder.output}")
             self.poll = self.create_timer(TAKEOVER_POLL, self.try_takeover)
             self.create_timer(self.recorder.discovery_period, self.follow)
