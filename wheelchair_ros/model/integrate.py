@@ -427,8 +427,7 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
     (A, b) for linear event functions A y - b (stop when one crosses to >= 0 from inside);
     ``armed`` marks rows already armed at the start (default: armed iff inside at t0).
     ``watch_aux`` flags the aux entries whose sign change stops the run."""
-    Y0 = y0 if (type(y0) is np.ndarray and y0.ndim == 2 and y0.dtype == np.float64
-                and y0.flags.c_contiguous and y0.flags.writeable) else kernel_array(np.atleast_2d(y0))
+    Y0 = kernel_array(np.atleast_2d(y0))
     d = Y0.shape[1]
     A, b, arm, watch = _no_events(d, n_aux)
     if events is not None:
@@ -439,8 +438,7 @@ def integrate(rhs, t0: float, t1: float, y0: np.ndarray, p: np.ndarray, *, rtol:
         arm = kernel_array(armed, np.bool_)
     if watch_aux is not None:
         watch = kernel_array(watch_aux, np.bool_)
-    if not (type(p) is np.ndarray and p.dtype == np.float64 and p.flags.c_contiguous and p.flags.writeable):
-        p = kernel_array(p)
+    p = kernel_array(p)
     T_out, Y_out, F_out = run_buffers(d, max_steps)
     status, n, t_end, Y_end, event = entry_point(integrate_batch)(
         rhs, float(t0), float(t1), Y0, p, float(rtol), float(atol), float(min(hmax, 1e300)), int(max_steps),
