@@ -118,3 +118,19 @@ def test_entry_point_fixes_the_overload_of_its_callers_types():
     assert any("Literal" in str(sig) for sig in _callee.signatures)
     call = entry_point(_callee)
     assert call(1.0, False) == 0.0 and call(1.0, False) == 0.0 and call(3.0, True) == 4.0
+
+
+def test_the_solver_caches_no_literal_overload_of_the_shared_kernels():
+    """Compiled callers pass typed values (np.int64(0), np.bool_(True)), not literal constants, to
+    integrate_batch and two_arc, so the cache holds only the overloads Python calls too: numba
+    compiles a callee once more for each literal-typed call site (setup's first compile took
+    51.9 s with them, 43.1 s without)."""
+    from wheelchair_ros.model.integrate import integrate_batch
+    from wheelchair_ros.model.shooting_kernels import two_arc
+    from wheelchair_ros.model.stroke import load_stroke_parameters, solve_stroke
+
+    assert solve_stroke(load_stroke_parameters("piston_cycle_1.yaml")).success
+    for dispatcher in (integrate_batch, two_arc):
+        index = dispatcher._cache._cache_file._load_index()    # {(signature, target, ...): file}, this stamp's
+        literal = [key[0] for key in index if any("Literal" in str(t) for t in key[0])]
+        assert index and not literal, (dispatcher.py_func.__name__, literal)
