@@ -134,3 +134,50 @@ def test_bad_margin_names_the_option(params):
         solve_stroke(params.with_values(lock_margin_deg=-1.0))
     with pytest.raises(StrokeParameterError, match="lock_margin_deg.*must be a number"):
         solve_stroke(params.with_values(lock_margin_deg="wide"))
+
+
+class _Fake:
+    """A polished member as _parabola_vertex reads it: its cost (value) and a solution its jumps
+    are computed from (here the lock time itself)."""
+
+    def __init__(self, t, cost):
+        self.solution, self.value = t, cost(t)
+
+
+def _vertex(cost, jumps, c=0.30, h=1e-3):
+    from wheelchair_ros.model.stroke import _parabola_vertex
+    return _parabola_vertex(lambda t: _Fake(t, cost), cost, c, (c - h, c + h), jumps)
+
+
+def test_parabola_vertex_against_closed_forms():
+    """The interior refinement's parabolic step (stroke._parabola_vertex) on costs whose minimum is
+    known: a parabola's vertex to round-off (measured 4.4e-14 s); with a cubic term (the minimum of
+    a (t - m)^2 + k (t - m)^3 at m) off by less than the stated first-order bound h^2 f3 / (6 f2)
+    (f2 = 2a, f3 = 6k: 2.5e-7 s at h = 1e-3 s; measured 1.3e-7 s); a kink (a jump changing sign inside the
+    bracket) or a minimum outside the bracket gives None (the caller's Brent search)."""
+    m = 0.3004
+    v = _vertex(lambda t: 2.0 * (t - m) ** 2 + 7.0, lambda t: (2.0 * (t - m) ** 2 + 7.0,))
+    assert v == pytest.approx(m, abs=1e-12)     # round-off: eps |f| / (f2 h) = 4e-13 s
+    k, a, h = 1.0, 2.0, 1e-3
+    v = _vertex(lambda t: a * (t - m) ** 2 + k * (t - m) ** 3 + 7.0, lambda t: (1.0,), h=h)
+    assert abs(v - m) < h ** 2 * (6.0 * k) / (6.0 * 2.0 * a)
+    assert _vertex(lambda t: abs(t - m) + (t - m) ** 2, lambda t: (t - m,)) is None     # the kink of |jump|
+    assert _vertex(lambda t: (t - 0.35) ** 2, lambda t: (1.0,)) is None                 # minimum beyond the bracket
+
+
+def test_parabolic_refinement_agrees_with_brent(params, systems, monkeypatch):
+    """At a 180 deg elbow limit (Release 1 starts inside it: an interior minimum on polished
+    members) the parabolic step and the bounded Brent search it replaces (xatol 1e-9 of the phase)
+    choose the same member: cost equal to 1e-11 J (measured 7e-15 J; the polished cost is smooth to
+    1e-14 J), lock time to 1e-8 s (measured 2.5e-9 s: the vertex's cubic term and the Brent
+    tolerance, 1.7e-10 s)."""
+    from wheelchair_ros.model import stroke
+
+    p = params.with_values(elbow_limit_deg=180.0)
+    S = build_systems(p)
+    fast = solve_stroke(p, systems=S)
+    assert "interior minimum (refined on polished members)" in fast.phases["release1"].rule
+    monkeypatch.setattr(stroke, "_parabola_vertex", lambda *args: None)
+    brent = solve_stroke(p, systems=S)
+    assert fast.ledger.muscle_energy == pytest.approx(brent.ledger.muscle_energy, abs=1e-11)
+    assert fast.lock_time == pytest.approx(brent.lock_time, abs=1e-8)

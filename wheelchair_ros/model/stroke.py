@@ -344,6 +344,19 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     return _Member(sol, approach, objective(sol), "")
 
 
+@dataclass(frozen=True)
+class JumpCost:
+    """A lock phase's objective made of velocity jumps: ``jumps(solution)`` gives them signed (J),
+    the cost is the sum of their magnitudes (the stroke's muscle energy, thesis 9.2).  Knowing the
+    jumps lets the lock-time search tell a smooth minimum from the kink where a jump changes sign
+    (:func:`_parabola_vertex`)."""
+
+    jumps: Any
+
+    def __call__(self, solution: PhaseSolution) -> float:
+        return sum(abs(j) for j in self.jumps(solution))
+
+
 def _check_start(S, q0, params) -> list[str]:
     if S.limit.g(q0) < -1e-12:
         return []
@@ -607,20 +620,30 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
             cands = sorted((t for t in family if candidate(t)), key=lambda t: family[t].value)
             c = cands[0]
 
-            def tight_cost(t: float) -> float:
+            def polished(t: float) -> _Member:
                 t = float(t)
                 if t not in tight:
                     tight[t] = _lock_member(S, q0, qf, T, t, family[c].solution.v0, objective, name=name)
-                    m = tight[t]   # judged once (the forward simulation is the dearest part of the judgement)
+                return tight[t]
+
+            def tight_cost(t: float) -> float:
+                t = float(t)
+                if t not in tight_ok:   # judged once (the forward simulation is the dearest part of the judgement)
+                    m = polished(t)
                     tight_ok[t] = math.isfinite(m.value) and not _not_admissible(S, m.solution, params.lock_margin_deg)
                 return tight[t].value if tight_ok[t] else math.inf
 
-            # then on polished members, to 1e-9 of the phase: a cost made of |jumps| (the inverse's
-            # sub-phases) has a kink at its minimum that the search tolerance blurs
-            found = minimize_scalar(tight_cost, bounds=(max(left, c - 1e-4 * T), min(right, c + 1e-4 * T)),
-                                    method="bounded", options={"xatol": 1e-9 * T, "maxiter": 40})
-            if math.isfinite(found.fun):
-                interior = min((t for t in tight if math.isfinite(tight_cost(t))), key=lambda t: tight[t].value)
+            # then on polished members: where the cost is smooth about c, the vertex of the parabola
+            # through three of them; else (a cost made of |jumps|, as the inverse's sub-phases, has a
+            # kink at its minimum that the search tolerance blurs) a bounded Brent search to 1e-9 of the phase
+            bounds = (max(left, c - 1e-4 * T), min(right, c + 1e-4 * T))
+            interior = (_parabola_vertex(polished, tight_cost, c, bounds, objective.jumps)
+                        if isinstance(objective, JumpCost) else None)
+            if interior is None:
+                found = minimize_scalar(tight_cost, bounds=bounds, method="bounded",
+                                        options={"xatol": 1e-9 * T, "maxiter": 40})
+                if math.isfinite(found.fun):
+                    interior = min((t for t in tight if math.isfinite(tight_cost(t))), key=lambda t: tight[t].value)
     refused = []
     if edge is not None and family[edge].solution.success:
         polished_edge = _lock_member(S, q0, qf, T, edge, family[edge].solution.v0, objective, name=name)
@@ -667,6 +690,47 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                               f"simulation to {REPRODUCE_TOL_RAD:g} rad; {solved}"),
                    on_family_edge=False, iterations=sum(m.solution.iterations for m in family.values()),
                    notes=(*sol.notes, *notes, *refused))
+
+
+PARABOLA_AGREEMENT = 1e-3
+"""How closely (a fraction of the rise from the middle sample to the dearer outer one) the cost at
+the vertex must equal the parabola's value there for :func:`_parabola_vertex` to take it."""
+
+
+def _parabola_vertex(polished, cost, c: float, bounds: tuple[float, float], jumps) -> float | None:
+    """An interior minimum of the lock-time cost on polished members, by one parabolic step: the
+    polished members (``polished(t).value``) at the two ends of ``bounds`` and at ``c`` (the loose
+    search's minimum) fix a parabola; its vertex ``v`` is returned when (1) the middle sample is
+    the cheapest of the three (the minimum lies between the ends), (2) every jump of the cost
+    (``jumps(solution)``, signed) has one sign at the four members, so the sum of their magnitudes is
+    smooth there (a jump changing sign puts a kink in the cost, which a parabola does not fit),
+    (3) the cost at ``v`` is at most the middle one and equals the parabola's value there to
+    :data:`PARABOLA_AGREEMENT` of the rise, and (4) ``cost(v)``, the full judgement with the forward
+    simulation, is finite.  Otherwise None: the caller falls back to the bounded Brent search.
+
+    For a smooth cost the vertex is off the minimum by the cubic term, to first order h^2 f3 / (6 f2)
+    in time for a half-width h (f2, f3 the second and third derivatives), so its cost is off by f2/2
+    times that squared: round-off for a half-width of 1e-4 of the phase (test_solver_admissible.py
+    compares it with the Brent search's member: 2.5e-9 s and 7e-15 J apart at a 180 deg limit)."""
+    a, b = bounds
+    if not a < c < b:
+        return None
+    fa, fc, fb = (polished(t).value for t in (a, c, b))
+    if not (math.isfinite(fa) and math.isfinite(fb) and fc < fa and fc < fb):
+        return None
+    p, q = (c - a) * (fc - fb), (c - b) * (fc - fa)
+    v = c - 0.5 * ((c - a) * p - (c - b) * q) / (p - q)
+    if not a < v < b:
+        return None
+    fv = polished(v).value
+    signs = {tuple(np.sign(jumps(polished(t).solution))) for t in (a, c, b, v)}
+    if len(signs) != 1 or 0.0 in next(iter(signs)):
+        return None
+    predicted = (fa * (v - c) * (v - b) / ((a - c) * (a - b)) + fc * (v - a) * (v - b) / ((c - a) * (c - b))
+                 + fb * (v - a) * (v - c) / ((b - a) * (b - c)))
+    if not (fv <= fc and abs(fv - predicted) <= PARABOLA_AGREEMENT * (max(fa, fb) - fc)):
+        return None
+    return float(v) if math.isfinite(cost(v)) else None
 
 
 _TIMES = re.compile(r"(?: at)? -?\d+\.\d+ s(?: < -?\d+\.\d+ s)?|^at -?\d+\.\d+ s ")
@@ -895,10 +959,12 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     ke_push_end = kinetic_energy(S.push, bc.release, push.y_end[3:])
     ke_r2_start = _ke_rec(S, bc.release1_end, r2.v0, th_w1, w1)
 
-    def muscle_cost(r1: PhaseSolution) -> float:
+    def muscle_jumps(r1: PhaseSolution) -> tuple[float, float]:
         ke0 = _ke_rec(S, bc.release[:2], r1.v0, bc.release[2], bc.wheel_speed)
         ke1 = _ke_rec(S, bc.release1_end, r1.y_end[2:], th_w1, w1)
-        return abs(ke0 - ke_push_end) + abs(ke_r2_start - ke1)
+        return ke0 - ke_push_end, ke_r2_start - ke1     # the release and the Release 1 -> Release 2 jumps
+
+    muscle_cost = JumpCost(muscle_jumps)
 
     r1 = _guarded_phase(lambda: solve_release1(S, bc, params, muscle_cost, g_phase("release1")), "release1",
                         bc.release[:2], bc.release1_end, bc.release1_time)
