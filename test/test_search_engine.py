@@ -76,6 +76,7 @@ def test_a_point_that_fails_with_no_first_guess_is_solved_again_from_its_neighbo
     assert second.kind == "solved" and second.order == 1 and second.guess_from == -1       # the main pass
     assert first.kind == "solved" and first.order == 2 and first.guess_from == 1            # then the retry
     assert "second pass, from point 1" in first.message and "did not converge: release2" in first.message
+    assert "relaxation (solve_bvp) not tried yet" in first.message          # left to the second pass
     assert sorted(seen) == [0, 1] and seen[-1] == 0                                        # once each
     at = lambda t1: replace(params, release1_time_s=t1, upper_arm_end_deg=-51.0, elbow_limit_deg=180.0)  # noqa: E731
     assert not solve_stroke(at(0.04)).success                                              # the first failure
@@ -89,6 +90,30 @@ def test_a_point_that_fails_with_no_first_guess_is_solved_again_from_its_neighbo
     (stuck,) = solve_chunk(stuck_space, stuck_space.chunks()[0], on_point=lambda o, r: seen.append(o.index)).outcomes
     assert stuck.kind == "not_converged" and stuck.order == 0 and stuck.guess_from == -1 and seen == [0]
     assert "second pass" not in stuck.message
+
+
+def test_a_point_only_relaxation_solves_is_solved_in_the_second_pass(params):
+    """At elbow 180 deg and upper arm -51 deg neither Release 1 time 0.04 s nor 0.0625 s solves
+    Release 2 by shooting from straight lines; relaxation solves the second alone (solve_stroke:
+    "seeded by relaxation") and not the first.  The first pass skips relaxation for both; the
+    second pass, with no solved neighbour, solves 0.04 s alone with relaxation (failing as
+    solve_stroke does), then 0.0625 s alone (solved, equal to solve_stroke to round-off), then
+    0.04 s again from it: what the search found before relaxation moved to the second pass."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model.search import solve_chunk
+    from wheelchair_ros.model.stroke import solve_stroke
+
+    space = table92_space(params, [0.04, 0.0625], [-51.0], [180.0])
+    (chunk,) = space.chunks()
+    first, second = solve_chunk(space, chunk).outcomes
+    assert second.kind == "solved" and second.guess_from == -1 and "alone, with relaxation" in second.message
+    assert "relaxation (solve_bvp) not tried yet" in second.message                      # its first attempt
+    assert first.kind == "solved" and first.guess_from == 1 and first.order > second.order
+    assert "relaxation fallback (solve_bvp) stopped" in first.message                    # its attempt alone
+    direct = solve_stroke(replace(params, release1_time_s=0.0625, upper_arm_end_deg=-51.0, elbow_limit_deg=180.0))
+    assert "seeded by relaxation" in direct.phases["release2"].method
+    assert second.muscle_energy_J == pytest.approx(direct.ledger.muscle_energy, abs=1e-12)
 
 
 def test_the_front_is_non_dominated_and_best_is_ranked(serial3x3):

@@ -353,9 +353,16 @@ def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name):
                          [Arc(system.name, fl)])
 
 
+MULTIPLE_SHOOTING_MAX_ITER = 20
+"""Newton iterations multiple shooting may take (at most; a caller's smaller max_iter wins).  From the
+straight line it converges in 3-11 (the tests, the bench's grids and the 9.4 volume); a start it
+cannot solve stalls on a residual plateau, and its next fallback (more segments, relaxation) should
+not wait 40 iterations, each with up to 30 line-search halvings, to start."""
+
+
 def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step):
-    """Multiple shooting with K segments at LOOSE_RTOL; returns (v0, iterations, message), v0 None
-    on failure."""
+    """Multiple shooting with K segments at LOOSE_RTOL (at most :data:`MULTIPLE_SHOOTING_MAX_ITER`
+    Newton iterations); returns (v0, iterations, message), v0 None on failure."""
     n = system.n
     d = 2 * n
     times = np.linspace(0.0, duration, K + 1)
@@ -370,7 +377,7 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
     def fun(z):
         return entry_point(multiple_shooting_map)(*args, kernel_array(z), LOOSE_RTOL, *scratch)
 
-    out = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=max_step)
+    out = newton(fun, z0, tol=1e-8, max_iter=min(max_iter, MULTIPLE_SHOOTING_MAX_ITER), max_step=max_step)
     if not out.success:
         return None, out.iterations, out.message
     return out.x[:n], out.iterations, out.message

@@ -388,8 +388,10 @@ class PointOutcome(Result):
 
 
 def _solve(space: SearchSpace, values: Mapping[str, float], guess: StrokeResult | None, systems,
-           index: int = -1, characteristics: bool = True) -> tuple[PointOutcome, StrokeResult | None]:
-    """Solve one point (no scoring; ``characteristics`` False leaves them NaN, for grid_search)."""
+           index: int = -1, characteristics: bool = True, relaxation: bool = True
+           ) -> tuple[PointOutcome, StrokeResult | None]:
+    """Solve one point (no scoring; ``characteristics`` False leaves them NaN, for grid_search;
+    ``relaxation`` as in :func:`.stroke.solve_stroke`)."""
     from wheelchair_ros.model.characteristics import stroke_characteristics
 
     values = dict(values)
@@ -397,7 +399,7 @@ def _solve(space: SearchSpace, values: Mapping[str, float], guess: StrokeResult 
         params, config = space.parameters(values)
         if systems is None:
             systems = build_systems(params, config)
-        r = solve_stroke(params, systems=systems, guess=guess)
+        r = solve_stroke(params, systems=systems, guess=guess, relaxation=relaxation)
     except UnreachableRimError as exc:
         g = exc.geometry
         reach, inner = g.upper_arm + g.forearm, abs(g.upper_arm - g.forearm)
@@ -471,8 +473,17 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
     Second pass: a point that did not converge with no first guess (the chunk's first point, or
     one with no solved point yet to start from) is solved once more after the chunk's other points,
     from its solved neighbour by the same rule.  It keeps its place in the outcomes; its ``order``
-    (after the chunk's last) and ``guess_from`` say it was solved then, and a solved retry's message
-    keeps the first attempt's failure."""
+    (after the chunk's last) and ``guess_from`` say when and from what its reported attempt ran,
+    and a solved retry's message keeps the first attempt's failure.
+
+    The first attempt at such a point (in a chunk of more than one point) skips the last fallback
+    of Push and Release 2, relaxation: it can take half a second, mostly to fail where shooting
+    from straight lines failed, while the neighbour the second pass starts from usually solves it
+    at once.  So the second pass has relaxation, and where no point it could start from has been
+    solved it solves a point whose first attempt skipped relaxation alone again, with it; a point
+    solved that way can be the neighbour another needs, so the pass goes on while it solves
+    points.  Each point is tried at most once from a neighbour and once alone with relaxation: a
+    point fails only where the rule solving it alone fails too and no neighbour leads to it."""
     rows = dict(zip(chunk.indices, space.rows(chunk.indices)))
     sampled = space.sampled() is not None
     shape = tuple(len(a.values) for a in space.axes)
@@ -490,7 +501,8 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
     def neighbour(index: int) -> int:
         return _nearest(unit, index, solved) if sampled else _grid_neighbour(shape, rebuild, index, solved)
 
-    def solve_point(index: int, order: int, guess_from: int) -> tuple[PointOutcome, StrokeResult | None]:
+    def solve_point(index: int, order: int, guess_from: int, relaxation: bool = True
+                    ) -> tuple[PointOutcome, StrokeResult | None]:
         values = dict(zip(space.names, map(float, rows[index])))
         key = tuple(rows[index][i] for i in rebuild)
         S = systems.get(key)
@@ -499,7 +511,9 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
                 S = systems[key] = build_systems(*space.parameters(values))
             except StrokeParameterError:
                 S = None
-        outcome, r = _solve(space, values, solved.get(guess_from), S, index, characteristics)
+        guess = solved.get(guess_from)
+        outcome, r = _solve(space, values, guess, S, index, characteristics,
+                            relaxation=relaxation or guess is not None)
         return replace(outcome, chunk=chunk.number, order=order,
                        guess_from=-1 if outcome.restarted else guess_from), r
 
@@ -508,29 +522,51 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
         if should_stop is not None and should_stop():
             return ChunkResult(chunk.number, tuple(out), False)
         guess_from = neighbour(index)
-        outcome, r = solve_point(index, order, last if guess_from < 0 else guess_from)
+        one = len(chunk.indices) == 1                      # no second pass to leave relaxation to
+        outcome, r = solve_point(index, order, last if guess_from < 0 else guess_from, relaxation=one)
         if r is not None and r.success:
             solved[index] = r
             last = index
         out.append(outcome)
         if outcome.kind == "not_converged" and outcome.guess_from < 0 and not outcome.restarted:
-            retry.append((len(out) - 1, r))   # reported after its second attempt
+            deferred = not one and r is not None and any(not r.phases[k].success for k in _RELAXED if k in r.phases)
+            retry.append((len(out) - 1, r, deferred))   # reported after its second attempt
         elif on_point is not None:
             on_point(outcome, r)
-    for order, (k, r_first) in enumerate(retry, start=len(chunk.indices)):
+    order = len(chunk.indices)
+    strokes = {k: r for k, r, _ in retry}                # the stroke each retried point reports with
+    alone = {k for k, _, deferred in retry if deferred}  # to try alone again, now with relaxation
+    pending = [k for k, _, _ in retry]
+    while pending:
         if should_stop is not None and should_stop():
             return ChunkResult(chunk.number, tuple(out), False)
-        first, r = out[k], r_first
-        guess_from = neighbour(first.index)
-        if guess_from >= 0:
-            outcome, again = solve_point(first.index, order, guess_from)
-            if outcome.kind == "solved":
-                solved[first.index], r = again, again
-                out[k] = replace(outcome, message=f"{outcome.message} (second pass, from point {guess_from}; "
-                                                  f"with no first guess: {first.message})")
+        k = next((k for k in pending if neighbour(out[k].index) >= 0), None)
+        if k is None:
+            k = next((k for k in pending if k in alone), None)
+            if k is None:
+                break
+        first, guess_from = out[k], neighbour(out[k].index)
+        outcome, again = solve_point(first.index, order, guess_from)     # with relaxation; -1: alone
+        order += 1
+        alone.discard(k)
+        strokes[k] = again if again is not None else strokes[k]
+        if outcome.kind == "solved":
+            solved[first.index] = again
+        if guess_from >= 0 or outcome.kind == "solved":        # its last attempt
+            pending.remove(k)
+            where = f"from point {guess_from}" if guess_from >= 0 else "alone, with relaxation"
+            out[k] = replace(outcome, message=f"{outcome.message} (second pass, {where}; "
+                                              f"with no first guess: {first.message})")
+        else:      # failed alone with relaxation too; a neighbour solved later may still lead to it
+            out[k] = outcome
+    for k, _, _ in retry:
         if on_point is not None:
-            on_point(out[k], r)
+            on_point(out[k], strokes[k])
     return ChunkResult(chunk.number, tuple(out), True)
+
+
+_RELAXED = ("push", "release2")
+"""The phases whose last fallback is relaxation (:func:`.stroke.solve_stroke`'s ``relaxation``)."""
 
 
 def _grid_neighbour(shape, rebuild, index, solved) -> int:

@@ -242,15 +242,18 @@ def _zero_push(S: StrokeSystems, q: np.ndarray, v: np.ndarray) -> PhaseSolution:
                          0.0, q, q, 0.0, v.copy(), [Arc(S.push_c.name, flow)])
 
 
-def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
-               ) -> PhaseSolution:
-    """Push: contact -> release with the hub fixed, shot on its one tangent-space speed (docs/modelling-choices.md#push-shooting)."""
+def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None, *,
+               relaxation: bool = True) -> PhaseSolution:
+    """Push: contact -> release with the hub fixed, shot on its one tangent-space speed (docs/modelling-choices.md#push-shooting);
+    if shooting fails, relaxation seeds it (unless ``relaxation`` is False, see :func:`solve_stroke`)."""
     q0, qf, T = bc.contact, bc.release, bc.push_time
     basis = tangent_basis(S.hub.jacobian(q0))
     if basis[2, 0] < 0:
         basis = -basis
     y0 = basis.T @ guess.v0 if guess is not None else np.array([(qf[2] - q0[2]) / T / basis[2, 0]])
     sol = shoot_constrained(S.push_c, q0, qf, T, basis, [2], y0, name="push")
+    if not sol.success and not relaxation:
+        return _not_relaxed(sol, T)
     if not sol.success:
         shooting = sol.message
         relaxed, _ = relax_constrained(S.push_c, q0, qf, T, basis, [2], name="push")
@@ -262,16 +265,19 @@ def solve_push(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolutio
     return sol
 
 
-def solve_release2(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None
-                   ) -> PhaseSolution:
+def solve_release2(S: StrokeSystems, bc: BoundaryConfigurations, guess: PhaseSolution | None = None, *,
+                   relaxation: bool = True) -> PhaseSolution:
     """Release 2: free arm from the end of Release 1 to the contact configuration."""
-    return solve_free_phase(S, bc.release1_end, bc.contact[:2], bc.release2_time, guess, name="release2")
+    return solve_free_phase(S, bc.release1_end, bc.contact[:2], bc.release2_time, guess, name="release2",
+                            relaxation=relaxation)
 
 
 def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
-                     guess: PhaseSolution | None = None, *, name: str = "release2") -> PhaseSolution:
+                     guess: PhaseSolution | None = None, *, name: str = "release2",
+                     relaxation: bool = True) -> PhaseSolution:
     """A free-arm phase: shooting from the guess's velocities if given, else multiple shooting
-    from the straight line (8, then 16 segments), else relaxation (solve_bvp) seeding shooting."""
+    from the straight line (8, then 16 segments), else (unless ``relaxation`` is False, see
+    :func:`solve_stroke`) relaxation (solve_bvp) seeding shooting."""
     if guess is not None:
         sol = shoot_free(S.arm_c, q0, qf, T, guess.v0, name=name)
         if sol.success:
@@ -280,12 +286,21 @@ def solve_free_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         sol = shoot_free(S.arm_c, q0, qf, T, segments=segments, name=name)
         if sol.success:
             return sol
+    if not relaxation:
+        return _not_relaxed(sol, T)
     shooting = sol.message
     relaxed, _ = relax_free(S.arm_c, q0, qf, T, name=name)
     retry = shoot_free(S.arm_c, q0, qf, T, relaxed.v0, name=name)
     sol = retry if retry.success else relaxed
     sol = replace(sol, method=sol.method + " (seeded by relaxation)")
     return sol if sol.success else _no_trajectory(sol, T, shooting, relaxed.message)
+
+
+def _not_relaxed(sol: PhaseSolution, T: float) -> PhaseSolution:
+    """``sol`` (shooting failed) with a message that says relaxation was left for later."""
+    return replace(sol, message=f"shooting found no ballistic trajectory joining the phase's boundary configurations "
+                                f"in {T:.4g} s ({sol.message}); relaxation (solve_bvp) not tried yet: a search first "
+                                f"solves the point again from a solved neighbour")
 
 
 def _no_trajectory(sol: PhaseSolution, T: float, shooting: str, relaxation: str) -> PhaseSolution:
@@ -926,11 +941,15 @@ def systems_and_boundaries(params: StrokeParameters, *, system_config: BodyConfi
 
 
 def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | None = None,
-                 guess: StrokeResult | None = None, systems: StrokeSystems | None = None) -> StrokeResult:
+                 guess: StrokeResult | None = None, systems: StrokeSystems | None = None,
+                 relaxation: bool = True) -> StrokeResult:
     """Solve the three-phase stroke for the ten clinical parameters (see module docstring).
 
     ``systems`` reuses systems built by :func:`build_systems` for the same configuration, hub
-    and elbow limit (the grid search does)."""
+    and elbow limit (the grid search does).  ``relaxation`` False skips the last fallback of
+    Push and Release 2 (relaxation by solve_bvp seeding shooting, which can take half a second
+    to fail): the search engine's first pass over a point with no first guess, which it solves
+    again from a solved neighbour, and only then with relaxation (:func:`.search.solve_chunk`)."""
     params, S, bc = systems_and_boundaries(params, system_config=system_config, systems=systems)
     w = S.config.wheel
     notes = [f"pushrim radius R_p = {w.pushrim_radius:g} m, wheel radius {w.radius:g} m (distance, inertia)"]
@@ -945,14 +964,14 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     th_w1 = bc.release[2] + bc.wheel_speed * t1 - 0.5 * a * t1 ** 2
 
     # Release 2 and the pushrim impact do not depend on Release 1
-    r2 = _guarded_phase(lambda: solve_release2(S, bc, g_phase("release2")), "release2", bc.release1_end,
-                        bc.contact[:2], bc.release2_time)
+    r2 = _guarded_phase(lambda: solve_release2(S, bc, g_phase("release2"), relaxation=relaxation), "release2",
+                        bc.release1_end, bc.contact[:2], bc.release2_time)
     phases["release2"] = r2
     pre = np.array([*r2.y_end[2:], w2])
     hit = impact(S.push, [S.hub], bc.contact, pre, before=S.recovery)
     if bc.push_time > 0.0:
-        push = _guarded_phase(lambda: solve_push(S, bc, g_phase("push")), "push", bc.contact, bc.release,
-                              bc.push_time)
+        push = _guarded_phase(lambda: solve_push(S, bc, g_phase("push"), relaxation=relaxation), "push",
+                              bc.contact, bc.release, bc.push_time)
     else:
         push = _zero_push(S, bc.contact, hit.omega_plus)
     phases["push"] = push
