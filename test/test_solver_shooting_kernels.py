@@ -161,3 +161,40 @@ def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
     # the same runs and differences: equal up to rounding (0 seen; bounds 1e-13 rad and 1e-10 of J's scale)
     assert np.max(np.abs(r - r_ref)) <= 1e-13
     assert np.max(np.abs(J - J_ref)) <= 1e-10 * np.max(np.abs(J_ref))
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("lock_time", [0.12, 0.01])
+def test_search_member_equals_shoot_locked_and_the_python_judgement(lock_time):
+    """bvp.search_locked (one compiled call: the first guess, Newton, the judgement's two runs)
+    against bvp.shoot_locked without polish and the judgement as stroke._lock_member makes it in
+    numpy (the free run with the limit's event, the lock multiplier from CompiledSystem.derivatives):
+    the same solution and arcs, the same early-arrival verdict, the same lock torques, to 1e-12
+    (equal here bit for bit; numba's lstsq of the first guess goes through SciPy's LAPACK).  At
+    0.01 s (before the family's edge, 0.0172 s) the elbow enters its range at the lock (approach speed
+    -2.7 rad/s): no judgement is made."""
+    from wheelchair_ros.model.bvp import SEARCH_RTOL, search_locked, shoot_locked
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    r1 = solve_stroke(params, systems=S).phases["release1"]
+    q0, qf, T = r1.q0, r1.qf, r1.duration
+    v_line = (qf - q0) / T
+    ref = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, lock_time, v_line, polish=False)
+    sol, judged = search_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, lock_time, v_line,
+                                judge_until=lock_time * (1.0 - 1e-6))
+    assert sol.success and ref.success and sol.iterations == ref.iterations
+    assert np.max(np.abs(sol.v0 - ref.v0)) <= 1e-12 and abs(sol.residual - ref.residual) <= 1e-12
+    for a, b in zip(sol.arcs, ref.arcs):
+        assert a.flow.y.shape == b.flow.y.shape and np.max(np.abs(a.flow.y - b.flow.y)) <= 1e-12
+    ev, ev_ref = sol.events[0], ref.events[0]
+    assert np.max(np.abs(ev.v_after - ev_ref.v_after)) <= 1e-12
+    approach = float(S.limit.a @ ev_ref.v_before)
+    assert (judged is not None) == (approach > 0.0) and (approach > 0.0) == (lock_time == 0.12)
+    if judged is None:
+        return
+    early = S.arm_c.flow(0.0, lock_time * (1.0 - 1e-6), np.concatenate([q0, ref.v0]), rtol=SEARCH_RTOL,
+                         atol=SEARCH_RTOL * 0.1, events=S.limit.events(2))
+    assert judged.early_code == early.code and judged.early_t == pytest.approx(early.t_end, abs=1e-12)
+    lam = S.locked_c.derivatives(ref.arcs[1].flow.t, ref.arcs[1].flow.y)[1][:, 0]
+    assert np.max(np.abs(judged.lock_multiplier - lam)) <= 1e-12 * np.max(np.abs(lam))

@@ -37,7 +37,8 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, two_arc)
+                                                   NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, search_member,
+                                                   two_arc)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -492,6 +493,50 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     return PhaseSolution(name, True, Status.SUCCESS, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,
                          duration, out.x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
                          [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ out.x[n:])])
+
+
+@dataclass(frozen=True)
+class SearchJudgement:
+    """The two runs :func:`search_locked` makes to judge a converged member: ``early_code`` and
+    ``early_t`` end the free run from its start state to just before the lock with the limit as an
+    event (``STATUS_LIMIT``: the elbow reached it from inside earlier), ``lock_multiplier`` is the lock
+    torque (aux[0] of the locked system) at the locked arc's steps."""
+
+    early_code: int
+    early_t: float
+    lock_multiplier: np.ndarray
+
+
+def search_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
+                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
+                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40, max_step: float = 20.0,
+                  judge_until: float = 0.0) -> tuple[PhaseSolution, SearchJudgement | None]:
+    """:func:`shoot_locked` without its polish (a member of a lock-time search, at SEARCH_RTOL), in
+    one compiled call (:func:`.shooting_kernels.search_member`), with the runs that judge it when
+    ``judge_until`` > 0 (the early run's end) and the elbow reaches the limit from inside; the
+    judgement is None otherwise.  A member that does not converge is reported as
+    :func:`shoot_locked` reports it (re-integrated at TIGHT_RTOL)."""
+    n = free.n
+    B = np.asarray(limit.basis, float).reshape(n, -1)
+    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
+    code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = entry_point(search_member)(
+        free.rhs, kernel_array(free.params), locked.rhs, kernel_array(locked.params), int(locked.n_aux),
+        kernel_array(q0), kernel_array(v_guess), kernel_array(B), kernel_array(limit.mass_coupling),
+        kernel_array(limit.a), float(limit.b), float(t_lock), float(duration), kernel_array([aim], np.int64),
+        kernel_array(qf), LOOSE_RTOL, SEARCH_RTOL, *run_buffers(2 * n), float(max(tol, 1e-7)), int(max_iter),
+        float(max_step), float(judge_until))
+    method = "two-arc shooting through the lock"
+    if code != NEWTON_CONVERGED:
+        status, message = _NEWTON_OUTCOMES[int(code)]
+        out = NewtonOutcome(x, float(norm), int(iterations), False, status, message.format(max_iter=max_iter))
+        return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, x[:n], out, name, method), None
+    f1, f2 = (Flow(int(c), float(t_end), y_end, t, y, f, -1) for c, t_end, y_end, t, y, f in (arc1, arc2))
+    qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
+    res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
+    sol = PhaseSolution(name, True, Status.SUCCESS, "converged", method + " (search tolerance)", int(iterations), res,
+                        q0, qf, duration, x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
+                        [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ x[n:])])
+    return sol, (SearchJudgement(int(early_code), float(early_t), lam) if judged else None)
 
 
 def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method):

@@ -1,7 +1,8 @@
 """Compiled pieces of the phase BVPs: the residual and Jacobian of the lock phase's two-arc
-shooting problem (:func:`.bvp.shoot_locked`) and Newton's loop on it, the depth of a run's return
-inside the limit (the admissible rule's margin, :func:`.stroke._return_depth`), and the residual
-and Jacobian of multiple shooting (:func:`.bvp._multiple_shooting`).
+shooting problem (:func:`.bvp.shoot_locked`) and Newton's loop on it, a whole member of the
+lock-time search with the runs that judge it (:func:`.bvp.search_locked`), the depth of a run's
+return inside the limit (the admissible rule's margin, :func:`.stroke._return_depth`), and the
+residual and Jacobian of multiple shooting (:func:`.bvp._multiple_shooting`).
 
 A Newton iteration of the lock phase (thesis 8.2-8.3: free motion, an impact onto the joint limit
 at a prescribed time, motion on the limit) needs both arcs integrated with their perturbed copies
@@ -22,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from wheelchair_ros.model._jit import CACHED
-from wheelchair_ros.model.integrate import integrate_batch
+from wheelchair_ros.model.integrate import integrate_batch, rhs_many
 
 
 @nb.njit(**CACHED)
@@ -238,6 +239,63 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
         if alpha * big < 1e-15 * max(1.0, _inf_norm(x)):
             break
     return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), x, norm, max_iter, J, arc1, arc2
+
+
+@nb.njit(**CACHED)
+def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
+                  aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, early_end):
+    """One member of a lock-time search in one compiled call (:func:`.bvp.search_locked`): the
+    free run from (q0, ``v_guess``) to the lock at ``guess_rtol`` gives the first guess of the
+    post-impact tangent speeds (least squares on the basis B, zero if that run fails);
+    :func:`newton_two_arc` at ``rtol`` solves the member; then, when ``early_end`` > 0, Newton
+    converged and the elbow reaches the limit from inside (approach speed a . v- > 0), the
+    judgement's two runs (:func:`.stroke._lock_member`): the free run from the solution to
+    ``early_end`` with the limit as an event (an earlier arrival from inside stops it), and the
+    lock multiplier (aux[0] of the locked system) at the locked arc's steps.
+
+    Returns (outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam): judged
+    False when the judgement's runs were not made (early_code -99, early_t NaN, lam empty)."""
+    n = q0.shape[0]
+    m = B.shape[1]
+    d = 2 * n
+    max_steps = T_out.shape[0] - 2
+    no_A, no_b, no_armed = np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_)
+    no_watch = np.zeros(0, dtype=np.bool_)
+    Y0 = np.empty((1, d))
+    for i in range(n):
+        Y0[0, i] = q0[i]
+        Y0[0, n + i] = v_guess[i]
+    code, _, _, Ye, _ = integrate_batch(rhs_free, 0.0, t_lock, Y0, p_free, guess_rtol, guess_rtol * 0.1, 1e300,
+                                        max_steps, no_A, no_b, no_armed, np.int64(0), no_watch, T_out, Y_out, F_out)
+    x0 = np.zeros(n + m)
+    for i in range(n):
+        x0[i] = v_guess[i]
+    if code >= 0:
+        s = np.linalg.lstsq(B, Ye[0, n:].copy())[0]
+        for j in range(m):
+            x0[n + j] = s[j]
+    outcome, x, norm, iterations, _, arc1, arc2 = newton_two_arc(
+        rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf, rtol,
+        T_out, Y_out, F_out, tol, max_iter, max_step)
+    early_code, early_t, lam = np.int64(-99), np.nan, np.zeros(0)
+    approach = 0.0
+    if outcome == NEWTON_CONVERGED and arc1[2].shape[0] > 0:
+        for i in range(n):
+            approach += a[i] * arc1[2][0, n + i]
+    judged = early_end > 0.0 and outcome == NEWTON_CONVERGED and approach > 0.0
+    if judged:
+        A = np.zeros((1, d))
+        for i in range(n):
+            A[0, i] = a[i]
+            Y0[0, n + i] = x[i]
+        bb = np.full(1, b)
+        early_code, _, early_t, _, _ = integrate_batch(rhs_free, 0.0, early_end, Y0, p_free, rtol, rtol * 0.1, 1e300,
+                                                       max_steps, A, bb, np.zeros(1, dtype=np.bool_), np.int64(0),
+                                                       no_watch, T_out, Y_out, F_out)
+        t_arc, y_arc = arc2[3], arc2[4]
+        _, aux = rhs_many(rhs_locked, t_arc, y_arc, p_locked, n_aux_locked)
+        lam = aux[:, 0].copy()
+    return outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam
 
 
 @nb.njit(**CACHED)

@@ -62,9 +62,9 @@ from scipy.optimize import brentq, minimize_scalar
 from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
                                   impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   recovery_system, tangent_basis)
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution, guarded,
-                                      relax_constrained, relax_free, relax_locked, shoot_constrained, shoot_free,
-                                      shoot_locked)
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
+                                      SearchJudgement, guarded, relax_constrained, relax_free, relax_locked,
+                                      search_locked, shoot_constrained, shoot_free, shoot_locked)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, UnreachableRimError, boundary_configurations,
                                            unmeasured_reasons)
@@ -334,7 +334,11 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
     the lock torque must keep the sign that holds it until the end (else it would release).
     Without ``judge`` only the approach speed is computed (value nan: not yet judged)."""
-    sol = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name, polish=polish)
+    if polish:
+        sol, judged = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name), None
+    else:     # a search member: solved and judged in one compiled call
+        sol, judged = search_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name,
+                                    judge_until=t_lock * (1.0 - 1e-6) if judge else 0.0)
     if not sol.success:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     ev = sol.events[0]
@@ -344,16 +348,19 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
-    rtol = TIGHT_RTOL if polish else SEARCH_RTOL
-    early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
-                         events=S.limit.events(2))
-    if early.code == STATUS_LIMIT:
-        return _Member(sol, approach, math.inf,
-                       f"the elbow already reaches the limit from inside at {early.t_end:.5f} s < {t_lock:.5f} s")
-    t_arc, y_arc = sol.arcs[1].flow.t, sol.arcs[1].flow.y
-    _, lam = S.locked_c.derivatives(t_arc, y_arc)
-    if not (S.elbow.holds(float(lam[:, 0].min())) and S.elbow.holds(float(lam[:, 0].max()))):
-        holds = np.array([S.elbow.holds(x) for x in lam[:, 0]])  # the lock's sign test is a threshold
+    t_arc = sol.arcs[1].flow.t
+    if judged is None:
+        rtol = TIGHT_RTOL if polish else SEARCH_RTOL
+        early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
+                             events=S.limit.events(2))
+        lam = S.locked_c.derivatives(t_arc, sol.arcs[1].flow.y)[1][:, 0]
+        judged = SearchJudgement(early.code, early.t_end, lam)
+    if judged.early_code == STATUS_LIMIT:
+        return _Member(sol, approach, math.inf, f"the elbow already reaches the limit from inside at "
+                                                f"{judged.early_t:.5f} s < {t_lock:.5f} s")
+    lam = judged.lock_multiplier
+    if not (S.elbow.holds(float(lam.min())) and S.elbow.holds(float(lam.max()))):
+        holds = np.array([S.elbow.holds(x) for x in lam])  # the lock's sign test is a threshold
         return _Member(sol, approach, math.inf,
                        f"the lock torque changes sign at {t_arc[np.argmin(holds)]:.5f} s (the lock would release)")
     return _Member(sol, approach, objective(sol), "")
