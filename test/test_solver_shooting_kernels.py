@@ -165,36 +165,69 @@ def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("lock_time", [0.12, 0.01])
-def test_search_member_equals_shoot_locked_and_the_python_judgement(lock_time):
+def test_search_member_equals_its_numpy_composition(lock_time):
     """bvp.search_locked (one compiled call: the first guess, Newton, the judgement's two runs)
-    against bvp.shoot_locked without polish and the judgement as stroke._lock_member makes it in
-    numpy (the free run with the limit's event, the lock multiplier from CompiledSystem.derivatives):
-    the same solution and arcs, the same early-arrival verdict, the same lock torques, to 1e-12
-    (equal here bit for bit; numba's lstsq of the first guess goes through SciPy's LAPACK).  At
-    0.01 s (before the family's edge, 0.0172 s) the elbow enters its range at the lock (approach speed
-    -2.7 rad/s): no judgement is made."""
-    from wheelchair_ros.model.bvp import SEARCH_RTOL, search_locked, shoot_locked
+    against the same steps made one by one: the first guess from Integrate's free run and numpy's
+    lstsq, newton_two_arc on it, and the judgement as stroke._lock_member made it in numpy (the
+    free run with the limit's event, the lock multiplier from CompiledSystem.derivatives): the same
+    solution and arcs, the same early-arrival verdict, the same lock torques, to 1e-12 (equal here
+    bit for bit; numba's lstsq goes through SciPy's LAPACK).  At 0.01 s (before the family's edge,
+    0.0172 s) the elbow enters its range at the lock (approach speed -2.7 rad/s): no judgement."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, SEARCH_RTOL, search_locked
 
-    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
-    S = build_systems(params)
-    r1 = solve_stroke(params, systems=S).phases["release1"]
+    S, r1, B, _ = _problem()
     q0, qf, T = r1.q0, r1.qf, r1.duration
     v_line = (qf - q0) / T
-    ref = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, lock_time, v_line, polish=False)
+    guess = S.arm_c.flow(0.0, lock_time, np.concatenate([q0, v_line]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
+    x0 = np.concatenate([v_line, np.linalg.lstsq(B, guess.y_end[0, 2:], rcond=None)[0]])
+    at = _replace_lock(r1, lock_time)
+    code, x, _, iterations, _, arc1, arc2 = _newton_two_arc(S, at, B, x0, SEARCH_RTOL, 1e-7, 40)
     sol, judged = search_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, lock_time, v_line,
                                 judge_until=lock_time * (1.0 - 1e-6))
-    assert sol.success and ref.success and sol.iterations == ref.iterations
-    assert np.max(np.abs(sol.v0 - ref.v0)) <= 1e-12 and abs(sol.residual - ref.residual) <= 1e-12
-    for a, b in zip(sol.arcs, ref.arcs):
-        assert a.flow.y.shape == b.flow.y.shape and np.max(np.abs(a.flow.y - b.flow.y)) <= 1e-12
-    ev, ev_ref = sol.events[0], ref.events[0]
-    assert np.max(np.abs(ev.v_after - ev_ref.v_after)) <= 1e-12
-    approach = float(S.limit.a @ ev_ref.v_before)
+    assert code == 0 and sol.success and sol.iterations == iterations
+    assert np.max(np.abs(sol.v0 - x[:2])) <= 1e-12
+    for arc, ref in zip(sol.arcs, (arc1, arc2)):
+        assert arc.flow.y.shape == ref[4].shape and np.max(np.abs(arc.flow.y - ref[4])) <= 1e-12
+    assert np.max(np.abs(sol.events[0].v_after - B @ x[2:])) <= 1e-12
+    approach = float(S.limit.a @ arc1[2][0, 2:])
     assert (judged is not None) == (approach > 0.0) and (approach > 0.0) == (lock_time == 0.12)
     if judged is None:
         return
-    early = S.arm_c.flow(0.0, lock_time * (1.0 - 1e-6), np.concatenate([q0, ref.v0]), rtol=SEARCH_RTOL,
+    early = S.arm_c.flow(0.0, lock_time * (1.0 - 1e-6), np.concatenate([q0, x[:2]]), rtol=SEARCH_RTOL,
                          atol=SEARCH_RTOL * 0.1, events=S.limit.events(2))
     assert judged.early_code == early.code and judged.early_t == pytest.approx(early.t_end, abs=1e-12)
-    lam = S.locked_c.derivatives(ref.arcs[1].flow.t, ref.arcs[1].flow.y)[1][:, 0]
+    lam = S.locked_c.derivatives(arc2[3], arc2[4])[1][:, 0]
     assert np.max(np.abs(judged.lock_multiplier - lam)) <= 1e-12 * np.max(np.abs(lam))
+
+
+def _replace_lock(r1, lock_time):
+    """r1 with its lock at ``lock_time`` (what _newton_two_arc reads of it: the lock's time)."""
+    from dataclasses import replace
+    return replace(r1, events=[replace(r1.events[0], time=lock_time)])
+
+
+@pytest.mark.timeout(120)
+def test_polished_two_arc_takes_bvp_solves_stages():
+    """shooting_kernels.polish_two_arc (bvp.shoot_locked's solve) against bvp._solve, the stages
+    it compiles (Newton at LOOSE_RTOL, chord iterations at TIGHT_RTOL), on the two-arc end map
+    from the same first guess: the same iterate, residual and iteration count, to 1e-12."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL, _solve, _two_arc_args
+    from wheelchair_ros.model.integrate import entry_point
+    from wheelchair_ros.model.shooting_kernels import polish_two_arc
+
+    S, r1, B, x0 = _problem()
+    q0, qf, T, t_lock = r1.q0, r1.qf, r1.duration, r1.events[0].time
+    v_guess = x0[:2]
+    guess = S.arm_c.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
+    start = np.concatenate([v_guess, np.linalg.lstsq(B, guess.y_end[0, 2:], rcond=None)[0]])
+
+    def problem(x, rtol, jac):
+        ok, r, J, _, _ = _two_arc(S, r1, B, x, rtol, jac)
+        return r, (J if jac else None)
+
+    ref = _solve(problem, start, tol=1e-10, max_iter=40, max_step=20.0)
+    code, x, norm, iterations = entry_point(polish_two_arc)(
+        *_two_arc_args(S.arm_c, S.locked_c, S.limit, q0, v_guess, qf, T, t_lock, 0), LOOSE_RTOL, TIGHT_RTOL,
+        *run_buffers(4), 1e-10, 40, 20.0)
+    assert ref.success and code == 0 and iterations == ref.iterations
+    assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12

@@ -37,8 +37,7 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, multiple_shooting_map, newton_two_arc, search_member,
-                                                   two_arc)
+                                                   NEWTON_SINGULAR, multiple_shooting_map, polish_two_arc, search_member)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -262,18 +261,13 @@ _NEWTON_OUTCOMES = {
 """The compiled Newton's outcomes (shooting_kernels.NEWTON_*) as :func:`newton` reports them."""
 
 
-def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True,
-           newton_at: Callable[[float, np.ndarray, float], NewtonOutcome] | None = None) -> NewtonOutcome:
-    """Newton at LOOSE_RTOL, then (``polish``) chord iterations with the loose Jacobian at
-    TIGHT_RTOL; a full tight Newton only if the chord stalls.  Without ``polish`` Newton runs at
-    SEARCH_RTOL only.  ``problem(x, rtol, jac) -> (r, J or None)``; ``newton_at(rtol, x0, tol)``,
-    when given, is :func:`newton` on ``problem`` at that integrator tolerance in another form (a
-    compiled one)."""
-    if newton_at is None:
-        def newton_at(rtol, x, tol_):
-            return newton(lambda y: problem(y, rtol, True), x, tol=tol_, max_iter=max_iter, max_step=max_step)
-    out = newton_at(LOOSE_RTOL if polish else SEARCH_RTOL, x0, max(tol, 1e-8 if polish else 1e-7))
-    if not out.success or not polish:
+def _solve(problem, x0, *, tol, max_iter, max_step) -> NewtonOutcome:
+    """Newton at LOOSE_RTOL, then chord iterations with the loose Jacobian at TIGHT_RTOL; a full
+    tight Newton only if the chord stalls.  ``problem(x, rtol, jac) -> (r, J or None)``.  (The lock
+    phase's two-arc problem takes the same stages compiled: :func:`.shooting_kernels.polish_two_arc`.)"""
+    out = newton(lambda y: problem(y, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
+                 max_step=max_step)
+    if not out.success:
         return out
     x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
     for k in range(1, 6):
@@ -281,7 +275,7 @@ def _solve(problem, x0, *, tol, max_iter, max_step, polish: bool = True,
         if _norm(r) <= tol:
             return NewtonOutcome(x, _norm(r), out.iterations + k, True, Status.SUCCESS, "converged", out.jacobian)
         x = x - pinv @ r
-    full = newton_at(TIGHT_RTOL, x, tol)
+    full = newton(lambda y: problem(y, TIGHT_RTOL, True), x, tol=tol, max_iter=max_iter, max_step=max_step)
     return replace(full, iterations=out.iterations + 5 + full.iterations)
 
 
@@ -438,61 +432,41 @@ class LinearLimit:
         return np.concatenate([self.a, np.zeros(n)])[None, :], np.array([self.b])
 
 
+def _two_arc_args(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0, v_guess, qf, duration,
+                  t_lock, aim) -> tuple:
+    """The compiled two-arc kernels' leading arguments (systems, start, first guess, the lock's
+    shape and times, the aimed coordinates, the end), in the exact types they were compiled for
+    (see :func:`.integrate.entry_point`)."""
+    n = free.n
+    return (free.rhs, kernel_array(free.params), locked.rhs, kernel_array(locked.params), int(locked.n_aux),
+            kernel_array(q0), kernel_array(v_guess), kernel_array(np.asarray(limit.basis, float).reshape(n, -1)),
+            kernel_array(limit.mass_coupling), kernel_array(limit.a), float(limit.b), float(t_lock), float(duration),
+            kernel_array([aim] if np.ndim(aim) == 0 else list(aim), np.int64), kernel_array(qf))
+
+
 def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
-                 max_step: float = 20.0, polish: bool = True) -> PhaseSolution:
+                 max_step: float = 20.0) -> PhaseSolution:
     """Free motion on [0, t_lock] ending on the limit (g = 0), impact, locked motion on
-    [t_lock, T] ending with q[aim] = qf[aim] (the other coordinates follow from the lock).
-    Without ``polish`` the solution stays at the loose iteration tolerance (family searches).
+    [t_lock, T] ending with q[aim] = qf[aim] (the other coordinates follow from the lock), solved
+    to ``tol`` at TIGHT_RTOL (:func:`search_locked` stops at the search tolerance).
 
     Two-arc shooting: unknowns are the initial velocities v0 and the post-impact tangent speeds s
     (v+ = basis @ s); equations are g(q(t_lock)) = 0, the projection condition
-    basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate."""
-    n = free.n
-    B = np.asarray(limit.basis, float).reshape(n, -1)
-    m = B.shape[1]
+    basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate.  Newton at
+    LOOSE_RTOL, then chord iterations at TIGHT_RTOL (:func:`_solve`'s stages), in one compiled call
+    (:func:`.shooting_kernels.polish_two_arc`); the reported trajectory is re-integrated from v0 at
+    TIGHT_RTOL with the model's projection at the lock."""
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    aims = [aim] if np.ndim(aim) == 0 else list(aim)
-    # the compiled end map's arguments, in the exact types it was compiled for (see entry_point)
-    systems = (free.rhs, kernel_array(free.params), locked.rhs, kernel_array(locked.params), int(locked.n_aux),
-               kernel_array(q0))
-    shape = (kernel_array(B), kernel_array(limit.mass_coupling), kernel_array(limit.a), float(limit.b), float(t_lock),
-             float(duration), kernel_array(aims, np.int64), kernel_array(qf))
-    scratch = run_buffers(2 * n)
-
-    def problem(x, rtol, jac):
-        ok, r, J, arc1, arc2 = entry_point(two_arc)(*systems, kernel_array(x), *shape, float(rtol), bool(jac),
-                                                    *scratch)
-        if not ok:
-            return r, J
-        last.update(x=x.copy(), arcs=(arc1, arc2))
-        return r, (J if jac else None)
-
-    def compiled_newton(rtol, x, tol_):
-        code, x, norm, iterations, J, arc1, arc2 = entry_point(newton_two_arc)(
-            *systems, kernel_array(x), *shape, float(rtol), *scratch, float(tol_), int(max_iter), float(max_step))
-        if code != NEWTON_NO_START:
-            last.update(x=x.copy(), arcs=(arc1, arc2))
-        status, message = _NEWTON_OUTCOMES[int(code)]
-        return NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
-                             message.format(max_iter=max_iter), None if code == NEWTON_NO_START else J)
-
-    last: dict = {}
-    f_guess = free.flow(0.0, t_lock, np.concatenate([q0, v_guess]), rtol=LOOSE_RTOL, atol=LOOSE_RTOL * 0.1)
-    s_guess = np.linalg.lstsq(B, f_guess.y_end[0, n:], rcond=None)[0] if f_guess.success else np.zeros(m)
-    out = _solve(problem, np.concatenate([v_guess, s_guess]), tol=tol, max_iter=max_iter, max_step=max_step,
-                 polish=polish, newton_at=compiled_newton)
-    method = "two-arc shooting through the lock"
-    if polish or not out.success or not np.array_equal(last.get("x"), out.x):
-        return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, out.x[:n], out, name, method)
-    # search member: keep Newton's last runs, post-impact velocities from the solved tangent speeds
-    f1, f2 = (Flow(int(code), float(t_end), y_end, t, y, f, -1) for code, t_end, y_end, t, y, f in last["arcs"])
-    qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
-    res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
-    return PhaseSolution(name, True, Status.SUCCESS, out.message, method + " (search tolerance)", out.iterations, res, q0, qf,
-                         duration, out.x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
-                         [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ out.x[n:])])
+    code, x, norm, iterations = entry_point(polish_two_arc)(
+        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, TIGHT_RTOL,
+        *run_buffers(2 * free.n), float(tol), int(max_iter), float(max_step))
+    status, message = _NEWTON_OUTCOMES[int(code)]
+    out = NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
+                        message.format(max_iter=max_iter))
+    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, x[:free.n], out, name,
+                            "two-arc shooting through the lock")
 
 
 @dataclass(frozen=True)
@@ -520,11 +494,8 @@ def search_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
     B = np.asarray(limit.basis, float).reshape(n, -1)
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
     code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = entry_point(search_member)(
-        free.rhs, kernel_array(free.params), locked.rhs, kernel_array(locked.params), int(locked.n_aux),
-        kernel_array(q0), kernel_array(v_guess), kernel_array(B), kernel_array(limit.mass_coupling),
-        kernel_array(limit.a), float(limit.b), float(t_lock), float(duration), kernel_array([aim], np.int64),
-        kernel_array(qf), LOOSE_RTOL, SEARCH_RTOL, *run_buffers(2 * n), float(max(tol, 1e-7)), int(max_iter),
-        float(max_step), float(judge_until))
+        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, SEARCH_RTOL,
+        *run_buffers(2 * n), float(max(tol, 1e-7)), int(max_iter), float(max_step), float(judge_until))
     method = "two-arc shooting through the lock"
     if code != NEWTON_CONVERGED:
         status, message = _NEWTON_OUTCOMES[int(code)]

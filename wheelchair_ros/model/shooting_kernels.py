@@ -242,31 +242,19 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
 
 
 @nb.njit(**CACHED)
-def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
-                  aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, early_end):
-    """One member of a lock-time search in one compiled call (:func:`.bvp.search_locked`): the
-    free run from (q0, ``v_guess``) to the lock at ``guess_rtol`` gives the first guess of the
-    post-impact tangent speeds (least squares on the basis B, zero if that run fails);
-    :func:`newton_two_arc` at ``rtol`` solves the member; then, when ``early_end`` > 0, Newton
-    converged and the elbow reaches the limit from inside (approach speed a . v- > 0), the
-    judgement's two runs (:func:`.stroke._lock_member`): the free run from the solution to
-    ``early_end`` with the limit as an event (an earlier arrival from inside stops it), and the
-    lock multiplier (aux[0] of the locked system) at the locked arc's steps.
-
-    Returns (outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam): judged
-    False when the judgement's runs were not made (early_code -99, early_t NaN, lam empty)."""
+def _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, rtol, T_out, Y_out, F_out):
+    """x0 = [v_guess, s] for the two-arc Newton: s the least-squares tangent speeds (on the basis B)
+    of the free run's velocity at the lock, from (q0, v_guess) at ``rtol``; s = 0 if that run fails."""
     n = q0.shape[0]
     m = B.shape[1]
     d = 2 * n
-    max_steps = T_out.shape[0] - 2
-    no_A, no_b, no_armed = np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_)
-    no_watch = np.zeros(0, dtype=np.bool_)
     Y0 = np.empty((1, d))
     for i in range(n):
         Y0[0, i] = q0[i]
         Y0[0, n + i] = v_guess[i]
-    code, _, _, Ye, _ = integrate_batch(rhs_free, 0.0, t_lock, Y0, p_free, guess_rtol, guess_rtol * 0.1, 1e300,
-                                        max_steps, no_A, no_b, no_armed, np.int64(0), no_watch, T_out, Y_out, F_out)
+    code, _, _, Ye, _ = integrate_batch(rhs_free, 0.0, t_lock, Y0, p_free, rtol, rtol * 0.1, 1e300,
+                                        T_out.shape[0] - 2, np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_),
+                                        np.int64(0), np.zeros(0, dtype=np.bool_), T_out, Y_out, F_out)
     x0 = np.zeros(n + m)
     for i in range(n):
         x0[i] = v_guess[i]
@@ -274,6 +262,24 @@ def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gu
         s = np.linalg.lstsq(B, Ye[0, n:].copy())[0]
         for j in range(m):
             x0[n + j] = s[j]
+    return x0
+
+
+@nb.njit(**CACHED)
+def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
+                  aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, early_end):
+    """One member of a lock-time search in one compiled call (:func:`.bvp.search_locked`): the
+    first guess (:func:`_first_guess` at ``guess_rtol``), :func:`newton_two_arc` at ``rtol``, then,
+    when ``early_end`` > 0, Newton converged and the elbow reaches the limit from inside (approach
+    speed a . v- > 0), the judgement's two runs (:func:`.stroke._lock_member`): the free run from the
+    solution to ``early_end`` with the limit as an event (an earlier arrival from inside stops it),
+    and the lock multiplier (aux[0] of the locked system) at the locked arc's steps.
+
+    Returns (outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam): judged
+    False when the judgement's runs were not made (early_code -99, early_t NaN, lam empty)."""
+    n = q0.shape[0]
+    d = 2 * n
+    x0 = _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, guess_rtol, T_out, Y_out, F_out)
     outcome, x, norm, iterations, _, arc1, arc2 = newton_two_arc(
         rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf, rtol,
         T_out, Y_out, F_out, tol, max_iter, max_step)
@@ -284,18 +290,49 @@ def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gu
             approach += a[i] * arc1[2][0, n + i]
     judged = early_end > 0.0 and outcome == NEWTON_CONVERGED and approach > 0.0
     if judged:
+        Y0 = np.empty((1, d))
         A = np.zeros((1, d))
         for i in range(n):
-            A[0, i] = a[i]
+            Y0[0, i] = q0[i]
             Y0[0, n + i] = x[i]
-        bb = np.full(1, b)
+            A[0, i] = a[i]
         early_code, _, early_t, _, _ = integrate_batch(rhs_free, 0.0, early_end, Y0, p_free, rtol, rtol * 0.1, 1e300,
-                                                       max_steps, A, bb, np.zeros(1, dtype=np.bool_), np.int64(0),
-                                                       no_watch, T_out, Y_out, F_out)
-        t_arc, y_arc = arc2[3], arc2[4]
-        _, aux = rhs_many(rhs_locked, t_arc, y_arc, p_locked, n_aux_locked)
+                                                       T_out.shape[0] - 2, A, np.full(1, b),
+                                                       np.zeros(1, dtype=np.bool_), np.int64(0),
+                                                       np.zeros(0, dtype=np.bool_), T_out, Y_out, F_out)
+        _, aux = rhs_many(rhs_locked, arc2[3], arc2[4], p_locked, n_aux_locked)
         lam = aux[:, 0].copy()
     return outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam
+
+
+@nb.njit(**CACHED)
+def polish_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
+                   aims, qf, loose_rtol, tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step):
+    """The polished solve of :func:`.bvp.shoot_locked` in one call, as :func:`.bvp._solve` makes it:
+    the first guess (:func:`_first_guess`) and :func:`newton_two_arc` at ``loose_rtol`` to
+    max(tol, 1e-8); then at most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse
+    (rcond 1e-13) of Newton's last Jacobian, until the residual's inf-norm is at most ``tol``; if
+    they do not get there, Newton at ``tight_rtol`` from where they stopped.
+
+    Returns (outcome, x, norm, iterations): the iterations of all stages."""
+    x0 = _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, loose_rtol, T_out, Y_out, F_out)
+    outcome, x, norm, iterations, J, _, _ = newton_two_arc(
+        rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf,
+        loose_rtol, T_out, Y_out, F_out, max(tol, 1e-8), max_iter, max_step)
+    if outcome != NEWTON_CONVERGED:
+        return outcome, x, norm, iterations
+    P = np.linalg.pinv(J, 1e-13)
+    for k in range(1, 6):
+        _, r, _, _, _ = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
+                                duration, aims, qf, tight_rtol, np.bool_(False), T_out, Y_out, F_out)
+        norm = _inf_norm(r)
+        if norm <= tol:
+            return NEWTON_CONVERGED, x, norm, iterations + k
+        x = x - P @ r
+    outcome, x, norm, full, _, _, _ = newton_two_arc(
+        rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock, duration, aims, qf,
+        tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step)
+    return outcome, x, norm, iterations + 5 + full
 
 
 @nb.njit(**CACHED)
