@@ -31,6 +31,43 @@ def _problem():
     return S, r1, B, x
 
 
+def _end_map(system, t0, t1, y, cols, rtol, jac=True):
+    """The numpy reference of the compiled shooting maps: the end state of the run from y and (jac)
+    its derivative with respect to y[cols], from one batch run of y and its copies perturbed by
+    h = 1e-7 max(1, |y_c|) in column c (Integrate's rows share the nominal run's steps)."""
+    cols = list(cols) if jac else []
+    h = 1e-7 * np.maximum(1.0, np.abs(y[cols]))
+    Y = np.repeat(y[None, :], len(cols) + 1, axis=0)
+    for k, c in enumerate(cols):
+        Y[k + 1, c] += h[k]
+    fl = system.flow(t0, t1, Y, rtol=rtol, atol=rtol * 0.1)
+    if not fl.success or abs(fl.t_end - t1) > 1e-12:
+        return np.full(len(y), np.nan), np.full((len(y), len(cols)), np.nan)
+    end = fl.y_end[0]
+    return end, ((fl.y_end[1:] - end[None, :]).T / h[None, :] if jac else None)
+
+
+def _staged_newton(problem, x0, tol):
+    """The numpy reference of the compiled polished solves: bvp.newton at LOOSE_RTOL to
+    max(tol, 1e-8), then at most 5 chord iterations at TIGHT_RTOL with the pseudo-inverse (rcond
+    1e-13) of its Jacobian, then bvp.newton at TIGHT_RTOL if they stall."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL, newton
+
+    out = newton(lambda y: problem(y, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=40, max_step=20.0)
+    if not out.success:
+        return out
+    x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
+    for k in range(1, 6):
+        r, _ = problem(x, TIGHT_RTOL, False)
+        if np.max(np.abs(r)) <= tol:
+            return replace(out, x=x, residual=float(np.max(np.abs(r))), iterations=out.iterations + k)
+        x = x - pinv @ r
+    full = newton(lambda y: problem(y, TIGHT_RTOL, True), x, tol=tol, max_iter=40, max_step=20.0)
+    return replace(full, iterations=out.iterations + 5 + full.iterations)
+
+
 def _two_arc(S, r1, B, x, rtol, jac):
     scratch = run_buffers(4)
     # the arrays in the types bvp.shoot_locked passes (kernel_array: writable), so the test runs the
@@ -133,9 +170,9 @@ def test_compiled_newton_takes_the_python_newtons_steps(max_iter):
 @pytest.mark.timeout(120)
 def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
     """multiple_shooting_map against the same residual and Jacobian assembled in numpy from
-    bvp._end_map per segment (each segment's end state minus the next node; the last one's end
+    _end_map per segment (each segment's end state minus the next node; the last one's end
     configuration minus qf; identity blocks for the nodes)."""
-    from wheelchair_ros.model.bvp import LOOSE_RTOL, _end_map
+    from wheelchair_ros.model.bvp import LOOSE_RTOL
     from wheelchair_ros.model.shooting_kernels import multiple_shooting_map
 
     S, r1, _, _ = _problem()
@@ -149,7 +186,7 @@ def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
     r_ref, J_ref = np.empty(d * (K - 1) + n), np.zeros((d * (K - 1) + n, len(z)))
     for k in range(K):
         cols = range(n, d) if k == 0 else range(d)
-        end, D, _ = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
+        end, D = _end_map(system, times[k], times[k + 1], states[k], cols, LOOSE_RTOL)
         rows = d if k < K - 1 else n
         r_ref[k * d:k * d + rows] = end[:rows] - (states[k + 1] if k < K - 1 else qf)
         col0 = 0 if k == 0 else n + (k - 1) * d
@@ -208,10 +245,11 @@ def _replace_lock(r1, lock_time):
 
 @pytest.mark.timeout(120)
 def test_polished_two_arc_takes_bvp_solves_stages():
-    """shooting_kernels.polish_two_arc (bvp.shoot_locked's solve) against bvp._solve, the stages
-    it compiles (Newton at LOOSE_RTOL, chord iterations at TIGHT_RTOL), on the two-arc end map
-    from the same first guess: the same iterate, residual and iteration count, to 1e-12."""
-    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL, _solve, _two_arc_args
+    """shooting_kernels.polish_two_arc (bvp.shoot_locked's solve) against the stages it compiles
+    made in numpy (_staged_newton: Newton at LOOSE_RTOL, chord iterations at TIGHT_RTOL) on the
+    two-arc end map from the same first guess: the same iterate, residual and iteration count, to
+    1e-12."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL, _two_arc_args
     from wheelchair_ros.model.integrate import entry_point
     from wheelchair_ros.model.shooting_kernels import polish_two_arc
 
@@ -225,9 +263,49 @@ def test_polished_two_arc_takes_bvp_solves_stages():
         ok, r, J, _, _ = _two_arc(S, r1, B, x, rtol, jac)
         return r, (J if jac else None)
 
-    ref = _solve(problem, start, tol=1e-10, max_iter=40, max_step=20.0)
+    ref = _staged_newton(problem, start, 1e-10)
     code, x, norm, iterations = entry_point(polish_two_arc)(
         *_two_arc_args(S.arm_c, S.locked_c, S.limit, q0, v_guess, qf, T, t_lock, 0), LOOSE_RTOL, TIGHT_RTOL,
         *run_buffers(4), 1e-10, 40, 20.0)
     assert ref.success and code == 0 and iterations == ref.iterations
     assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("phase", ["release2", "push"])
+def test_polished_shooting_takes_the_numpy_stages(phase):
+    """shooting_kernels.polish_shooting (bvp.shoot_free for Release 2: basis I, both coordinates
+    aimed; bvp.shoot_constrained for Push: the hub's one-column tangent basis, the wheel aimed)
+    against _staged_newton on the numpy end map (_end_map, D[aims] @ basis), from a first guess off
+    the solution: the same iterate, residual and iteration count, to 1e-12 (equal here bit for bit)."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL
+    from wheelchair_ros.model.impact import tangent_basis
+    from wheelchair_ros.model.integrate import entry_point
+    from wheelchair_ros.model.shooting_kernels import polish_shooting
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    stroke = solve_stroke(params, systems=S)
+    ph = stroke.phases[phase]
+    q0, qf, T = ph.q0, ph.qf, ph.duration
+    if phase == "release2":
+        system, basis, aims = S.arm_c, np.eye(2), [0, 1]
+        u0 = ph.v0 * 1.05
+    else:
+        system, aims = S.push_c, [2]
+        basis = tangent_basis(S.hub.jacobian(q0))
+        basis = -basis if basis[2, 0] < 0 else basis
+        u0 = basis.T @ ph.v0 * 1.05
+    n = system.n
+
+    def problem(u, rtol, jac):
+        end, D = _end_map(system, 0.0, T, np.concatenate([q0, basis @ u]), range(n, 2 * n), rtol, jac)
+        return end[aims] - qf[aims], (D[aims] @ basis if jac else None)
+
+    ref = _staged_newton(problem, u0, 1e-10)
+    code, u, norm, iterations = entry_point(polish_shooting)(
+        system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf), float(T),
+        kernel_array(basis), kernel_array(aims, np.int64), kernel_array(u0), LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * n),
+        1e-10, 40, 20.0)
+    assert ref.success and code == 0 and iterations == ref.iterations and iterations > 1
+    assert np.max(np.abs(u - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12

@@ -37,7 +37,8 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, multiple_shooting_map, polish_two_arc, search_member)
+                                                   NEWTON_SINGULAR, multiple_shooting_map, polish_shooting,
+                                                   polish_two_arc, search_member)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -261,52 +262,22 @@ _NEWTON_OUTCOMES = {
 """The compiled Newton's outcomes (shooting_kernels.NEWTON_*) as :func:`newton` reports them."""
 
 
-def _solve(problem, x0, *, tol, max_iter, max_step) -> NewtonOutcome:
-    """Newton at LOOSE_RTOL, then chord iterations with the loose Jacobian at TIGHT_RTOL; a full
-    tight Newton only if the chord stalls.  ``problem(x, rtol, jac) -> (r, J or None)``.  (The lock
-    phase's two-arc problem takes the same stages compiled: :func:`.shooting_kernels.polish_two_arc`.)"""
-    out = newton(lambda y: problem(y, LOOSE_RTOL, True), x0, tol=max(tol, 1e-8), max_iter=max_iter,
-                 max_step=max_step)
-    if not out.success:
-        return out
-    x, pinv = out.x, np.linalg.pinv(out.jacobian, rcond=1e-13)
-    for k in range(1, 6):
-        r, _ = problem(x, TIGHT_RTOL, False)
-        if _norm(r) <= tol:
-            return NewtonOutcome(x, _norm(r), out.iterations + k, True, Status.SUCCESS, "converged", out.jacobian)
-        x = x - pinv @ r
-    full = newton(lambda y: problem(y, TIGHT_RTOL, True), x, tol=tol, max_iter=max_iter, max_step=max_step)
-    return replace(full, iterations=out.iterations + 5 + full.iterations)
-
-
 # ----------------------------------------------------------------------------------------------
 # Single and multiple shooting for free phases
 
 
-def _perturbed(y: np.ndarray, cols: Sequence[int], h: np.ndarray) -> np.ndarray:
-    Y = np.repeat(y[None, :], len(cols) + 1, axis=0)
-    for k, c in enumerate(cols):
-        Y[k + 1, c] += h[k]
-    return Y
-
-
-def _fd_steps(y: np.ndarray, cols: Sequence[int]) -> np.ndarray:
-    picked = y[cols.start:cols.stop] if type(cols) is range and cols.step == 1 else y[list(cols)]
-    return 1e-7 * np.maximum(1.0, np.abs(picked))
-
-
-def _end_map(system: CompiledSystem, t0: float, t1: float, y: np.ndarray, cols: Sequence[int],
-             rtol: float, jac: bool = True) -> tuple[np.ndarray, np.ndarray | None, Flow]:
-    """End state of the run from y and (``jac``) its derivative with respect to y[cols], from
-    the batch of perturbed runs that share the nominal run's steps."""
-    cols = cols if jac else range(0)
-    h = _fd_steps(y, cols)
-    fl = system.flow(t0, t1, _perturbed(y, cols, h), rtol=rtol, atol=rtol * 0.1)
-    if not fl.success or abs(fl.t_end - t1) > 1e-12:
-        return np.full(len(y), np.nan), np.full((len(y), len(cols)), np.nan), fl
-    end = fl.y_end[0]
-    D = (fl.y_end[1:] - end[None, :]).T / h[None, :] if jac else None
-    return end, D, fl
+def _shoot(system: CompiledSystem, q0, qf, duration, basis, aims, u0, tol, max_iter, max_step) -> NewtonOutcome:
+    """Single shooting with v0 = basis @ u, aimed at qf[aims], from u0: Newton at LOOSE_RTOL, then
+    chord iterations with the loose Jacobian at TIGHT_RTOL, a full tight Newton only if the chord
+    stalls, in one compiled call (:func:`.shooting_kernels.polish_shooting`; the lock phase's
+    two-arc problem takes the same stages: :func:`.shooting_kernels.polish_two_arc`)."""
+    code, u, norm, iterations = entry_point(polish_shooting)(
+        system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
+        float(duration), kernel_array(basis), kernel_array(list(aims), np.int64), kernel_array(u0), LOOSE_RTOL,
+        TIGHT_RTOL, *run_buffers(2 * system.n), float(tol), int(max_iter), float(max_step))
+    status, message = _NEWTON_OUTCOMES[int(code)]
+    return NewtonOutcome(u, float(norm), int(iterations), status is Status.SUCCESS, status,
+                         message.format(max_iter=max_iter))
 
 
 def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
@@ -330,11 +301,7 @@ def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
                                  v_guess, [Arc(system.name, fl)])
         v_guess = v_start
 
-    def problem(v, rtol, jac):
-        end, D, _ = _end_map(system, 0.0, duration, np.concatenate([q0, v]), range(n, 2 * n), rtol, jac)
-        return end[:n] - qf, (D[:n] if jac else None)
-
-    out = _solve(problem, v_guess, tol=tol, max_iter=max_iter, max_step=max_step)
+    out = _shoot(system, q0, qf, duration, np.eye(n), range(n), v_guess, tol, max_iter, max_step)
     method = "shooting" if segments == 1 else f"multiple shooting ({segments} segments) + shooting"
     return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name)
 
@@ -395,12 +362,7 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     if y_guess is None:
         y_guess = np.linalg.lstsq(basis, (qf - q0) / duration, rcond=None)[0]
 
-    def problem(yv, rtol, jac):
-        end, D, _ = _end_map(system, 0.0, duration, np.concatenate([q0, basis @ yv]), range(n, 2 * n),
-                             rtol, jac)
-        return end[aim] - qf[aim], (D[aim] @ basis if jac else None)
-
-    out = _solve(problem, np.asarray(y_guess, float), tol=tol, max_iter=max_iter, max_step=max_step)
+    out = _shoot(system, q0, qf, duration, basis, aim, np.asarray(y_guess, float), tol, max_iter, max_step)
     sol = _free_solution(system, q0, qf, duration, basis @ out.x, out, out.iterations,
                          "shooting in free coordinates", name)
     return sol.noted(f"aimed at coordinates {aim}; `residual` is the largest end error of all coordinates")

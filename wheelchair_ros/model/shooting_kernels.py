@@ -308,8 +308,7 @@ def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gu
 @nb.njit(**CACHED)
 def polish_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
                    aims, qf, loose_rtol, tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step):
-    """The polished solve of :func:`.bvp.shoot_locked` in one call, as :func:`.bvp._solve` makes it:
-    the first guess (:func:`_first_guess`) and :func:`newton_two_arc` at ``loose_rtol`` to
+    """The polished solve of :func:`.bvp.shoot_locked` in one call: the first guess (:func:`_first_guess`) and :func:`newton_two_arc` at ``loose_rtol`` to
     max(tol, 1e-8); then at most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse
     (rcond 1e-13) of Newton's last Jacobian, until the residual's inf-norm is at most ``tol``; if
     they do not get there, Newton at ``tight_rtol`` from where they stopped.
@@ -333,6 +332,113 @@ def polish_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_g
         rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock, duration, aims, qf,
         tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step)
     return outcome, x, norm, iterations + 5 + full
+
+
+@nb.njit(**CACHED)
+def shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, jac, T_out, Y_out, F_out):
+    """Residual and (``jac``) Jacobian of single shooting for a phase q(0) = q0 with
+    v0 = basis @ u: r = q(T)[aims] - qf[aims] (:func:`.bvp.shoot_free`: basis I, every coordinate
+    aimed; :func:`.bvp.shoot_constrained`: a basis of the constraints' tangent space, one aimed
+    coordinate per degree of freedom).  The Jacobian is D[aims] @ basis, D the derivative of the end
+    state with respect to v0 from the batch of runs with v0 perturbed by 1e-7 max(1, |v0_j|)
+    (internal numerical differentiation, :mod:`.integrate`).  NaN when the run fails or stops early."""
+    n = q0.shape[0]
+    d = 2 * n
+    k = u.shape[0]
+    rows = n + 1 if jac else 1
+    Y = np.empty((rows, d))
+    for i in range(n):
+        acc = 0.0
+        for j in range(k):
+            acc += basis[i, j] * u[j]
+        for row in range(rows):
+            Y[row, i] = q0[i]
+            Y[row, n + i] = acc
+    h = np.empty(n)
+    if jac:
+        for j in range(n):
+            h[j] = _fd_step(Y[0, n + j])
+            Y[1 + j, n + j] += h[j]
+    code, _, t_end, Ye, _ = integrate_batch(rhs, 0.0, duration, Y, p, rtol, rtol * 0.1, 1e300, T_out.shape[0] - 2,
+                                            np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_), n_aux,
+                                            np.zeros(n_aux, dtype=np.bool_), T_out, Y_out, F_out)
+    m = aims.shape[0]
+    r = np.full(m, np.nan)
+    J = np.full((m, k), np.nan)
+    if code < 0 or abs(t_end - duration) > 1e-12:
+        return r, J
+    for c in range(m):
+        r[c] = Ye[0, aims[c]] - qf[aims[c]]
+    if jac:
+        for c in range(m):
+            for kk in range(k):
+                acc = 0.0
+                for j in range(n):
+                    acc += (Ye[1 + j, aims[c]] - Ye[0, aims[c]]) / h[j] * basis[j, kk]
+                J[c, kk] = acc
+    return r, J
+
+
+@nb.njit(**CACHED)
+def _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, rtol, T_out, Y_out, F_out, tol, max_iter,
+                     max_step):
+    """:func:`.bvp.newton` on :func:`shooting_map` (the loop of :func:`newton_two_arc`).  Returns
+    (outcome, u, residual norm, iterations, J)."""
+    u = u0.copy()
+    r, J = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, np.bool_(True), T_out, Y_out, F_out)
+    norm = _inf_norm(r)
+    if not np.isfinite(norm):
+        return NEWTON_NO_START, u, norm, 0, J
+    for it in range(1, max_iter + 1):
+        if norm <= tol:
+            return NEWTON_CONVERGED, u, norm, it - 1, J
+        du = -_newton_step(J, r)
+        big = _inf_norm(du)
+        if not np.isfinite(big):
+            return NEWTON_SINGULAR, u, norm, it, J
+        if big > max_step:
+            du *= max_step / big
+        alpha = 1.0
+        found = False
+        for _ in range(30):
+            u_try = u + alpha * du
+            r_try, J_try = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u_try, rtol, np.bool_(True),
+                                        T_out, Y_out, F_out)
+            n_try = _inf_norm(r_try)
+            if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
+                found = True
+                break
+            alpha *= 0.5
+        if not found:
+            return NEWTON_LINE_SEARCH, u, norm, it, J
+        u, r, J, norm = u_try, r_try, J_try, n_try
+        if alpha * big < 1e-15 * max(1.0, _inf_norm(u)):
+            break
+    return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), u, norm, max_iter, J
+
+
+@nb.njit(**CACHED)
+def polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol, tight_rtol, T_out, Y_out, F_out,
+                    tol, max_iter, max_step):
+    """Single shooting's solve in one call (:func:`.bvp.shoot_free`, :func:`.bvp.shoot_constrained`), in
+    the stages of :func:`polish_two_arc`: Newton on :func:`shooting_map` at ``loose_rtol`` to max(tol, 1e-8), at
+    most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse (rcond 1e-13) of its last
+    Jacobian, Newton at ``tight_rtol`` if they stall.  Returns (outcome, u, norm, iterations)."""
+    outcome, u, norm, iterations, J = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol,
+                                                       T_out, Y_out, F_out, max(tol, 1e-8), max_iter, max_step)
+    if outcome != NEWTON_CONVERGED:
+        return outcome, u, norm, iterations
+    P = np.linalg.pinv(J, 1e-13)
+    for k in range(1, 6):
+        r, _ = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol, np.bool_(False), T_out,
+                            Y_out, F_out)
+        norm = _inf_norm(r)
+        if norm <= tol:
+            return NEWTON_CONVERGED, u, norm, iterations + k
+        u = u - P @ r
+    outcome, u, norm, full, _ = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol, T_out,
+                                                 Y_out, F_out, tol, max_iter, max_step)
+    return outcome, u, norm, iterations + 5 + full
 
 
 @nb.njit(**CACHED)
