@@ -39,6 +39,7 @@ Dynamics (reference, readable matrix form, Table 6.1)::
                                    reactions, residual)                      (Eq. 6.30-6.31)
     state_derivative(system, y, constraints=()) -> dy/dt  (for solve_ivp: lambda t, y: ...)
     kinetic_energy(system, theta, omega), potential_energy(system, theta)    (Eq. 6.14-6.15)
+    quadratic_energy(M, omega)                       (Eq. 6.15 with M already evaluated)
 
 Constraints (``Constraint`` subclasses bound to a system: residual, jacobian (s x k),
 hessian_term, reactions)::
@@ -85,8 +86,8 @@ from wheelchair_ros.model.config import BodyConfig, config_path, load_config
 from wheelchair_ros.model.constraints import Constraint, FixedHub, JointLimit, JointRange
 from wheelchair_ros.model.dynamics import (ConstrainedAcceleration, applied_forces,
                                            constrained_acceleration, kinetic_energy, mass_matrix,
-                                           potential_energy, sine_matrix, state_derivative,
-                                           unconstrained_acceleration)
+                                           potential_energy, quadratic_energy, sine_matrix,
+                                           state_derivative, unconstrained_acceleration)
 from wheelchair_ros.model.errors import (ConfigError, ConstraintViolationError,
                                          IncompatibleSystemsError, InvalidParameterError,
                                          ModelError, SingularConstraintError, StateShapeError,
@@ -104,6 +105,6 @@ __all__ = [
     "applied_forces", "arm_system", "build_system", "config_path", "constrained_acceleration",
     "frustum_inertia", "impact", "kinetic_energy", "load_config", "mass_matrix",
     "point_positions", "point_velocities", "potential_energy", "project_velocity",
-    "push_system", "pushrim_contact", "recovery_system", "segment_ends", "sine_matrix",
+    "push_system", "pushrim_contact", "quadratic_energy", "recovery_system", "segment_ends", "sine_matrix",
     "state_derivative", "tangent_basis", "unconstrained_acceleration",
 ]

@@ -33,7 +33,13 @@ def sine_matrix(system: System, theta: np.ndarray) -> np.ndarray:
 def kinetic_energy(system: System, theta: np.ndarray, omega: np.ndarray) -> float:
     """T = 1/2 Theta-dot^T M Theta-dot (Eq. 6.15), J."""
     theta, omega = system.check_state(theta, omega)
-    return 0.5 * float(omega @ mass_matrix(system, theta) @ omega)
+    return quadratic_energy(mass_matrix(system, theta), omega)
+
+
+def quadratic_energy(mass: np.ndarray, omega: np.ndarray) -> float:
+    """T = 1/2 Theta-dot^T M Theta-dot (Eq. 6.15), J, with the mass matrix M already evaluated (one
+    configuration, many velocities: the lock-time search)."""
+    return 0.5 * float(omega @ mass @ omega)
 
 
 def potential_energy(system: System, theta: np.ndarray) -> float:

@@ -51,16 +51,18 @@ def _solve_upper(r: np.ndarray, b: np.ndarray, transposed: bool = False) -> np.n
     return x
 
 
-def project_velocity(mass_after: np.ndarray, jacobian: np.ndarray, omega_minus: np.ndarray,
-                     mass_before: np.ndarray | None = None) -> np.ndarray:
+def project_velocity(mass_after: np.ndarray, jacobian: np.ndarray | None, omega_minus: np.ndarray,
+                     mass_before: np.ndarray | None = None, *, basis: np.ndarray | None = None) -> np.ndarray:
     """Post-impact velocity v+ = A y with (A^T M_after A) y = A^T M_before v- (8.18, 8.19-8.20).
 
     Steps of 8.5: M_after = W^T W; A spans the tangent space; W A = Q R; then R^T z = A^T M_before
     v- and R y = z (with one matrix, z = Q^T W v-, exactly the thesis's R y = Q^T b-tilde).
+    ``basis`` is A when the caller has it (a constraint whose Jacobian does not depend on the
+    configuration, e.g. a joint lock); else it is :func:`tangent_basis` of ``jacobian``.
     """
     mass_before = mass_after if mass_before is None else mass_before
     w = np.linalg.cholesky(mass_after, upper=True)
-    a = tangent_basis(jacobian)
+    a = tangent_basis(jacobian) if basis is None else basis
     if a.shape[1] == 0:
         return np.zeros_like(omega_minus)
     _, r = np.linalg.qr(w @ a, mode="reduced")

@@ -363,7 +363,12 @@ _ENTRIES: dict = {}
 def kernel_array(x, dtype=float) -> np.ndarray:
     """``x`` as the compiled entry points take arrays: C-contiguous, writable, of ``dtype`` (a copy
     only when it is not one already).  numba types a read-only array differently, so one would
-    compile a second signature that :func:`entry_point` does not use."""
+    compile a second signature that :func:`entry_point` does not use.  (An array that already is one
+    is returned at once: a search passes hundreds of them a stroke, and np.require costs 0.8 us.)"""
+    if type(x) is np.ndarray and x.dtype == dtype:
+        flags = x.flags
+        if flags.c_contiguous and flags.writeable:
+            return x
     return np.require(x, dtype=dtype, requirements="CW")
 
 

@@ -61,7 +61,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
                                   impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
-                                  recovery_system, tangent_basis)
+                                  quadratic_energy, recovery_system, tangent_basis)
 from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
                                       SearchJudgement, guarded, relax_constrained, relax_free, relax_locked,
                                       search_locked, shoot_constrained, shoot_free, shoot_locked)
@@ -221,13 +221,16 @@ def build_systems(params: StrokeParameters, system_config: BodyConfig | str | No
     locked_c = compiled_system("arm locked at the elbow limit", arm, [elbow])
     push_c = compiled_system("push (fixed hub)", push, [hub])
 
+    # the lock's tangent space does not depend on q, so off-limit iterates project cleanly, and
+    # its basis is computed once
+    basis = tangent_basis(elbow.jacobian(np.zeros(2)))
+
     def project(q, v):
-        # the lock's tangent space does not depend on q, so off-limit iterates project cleanly
-        return project_velocity(mass_matrix(arm, q), elbow.jacobian(q), v)
+        return project_velocity(mass_matrix(arm, q), None, v, basis=basis)
 
     # elbow <= alpha  <=>  g(q) = -(q_up - q_fore) + (pi - alpha) <= 0
-    limit = LinearLimit(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project,
-                       tangent_basis(elbow.jacobian(np.zeros(2))), arm.mass_coupling, "elbow limit")
+    limit = LinearLimit(np.array([-1.0, 1.0]), -(math.pi - elbow.limit), project, basis, arm.mass_coupling,
+                        "elbow limit")
     return StrokeSystems(cfg, arm, rec, push, hub, elbow, arm_c, locked_c, push_c, limit)
 
 
@@ -985,9 +988,13 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     ke_push_end = kinetic_energy(S.push, bc.release, push.y_end[3:])
     ke_r2_start = _ke_rec(S, bc.release1_end, r2.v0, th_w1, w1)
 
+    # Release 1's two ends have fixed configurations: their mass matrices once, for every member
+    m_release = mass_matrix(S.recovery, np.array([bc.release[0], bc.release[1], bc.release[2]]))
+    m_end = mass_matrix(S.recovery, np.array([bc.release1_end[0], bc.release1_end[1], th_w1]))
+
     def muscle_jumps(r1: PhaseSolution) -> tuple[float, float]:
-        ke0 = _ke_rec(S, bc.release[:2], r1.v0, bc.release[2], bc.wheel_speed)
-        ke1 = _ke_rec(S, bc.release1_end, r1.y_end[2:], th_w1, w1)
+        ke0 = quadratic_energy(m_release, np.array([r1.v0[0], r1.v0[1], bc.wheel_speed]))
+        ke1 = quadratic_energy(m_end, np.array([r1.y_end[2], r1.y_end[3], w1]))
         return ke0 - ke_push_end, ke_r2_start - ke1     # the release and the Release 1 -> Release 2 jumps
 
     muscle_cost = JumpCost(muscle_jumps)
