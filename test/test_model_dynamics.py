@@ -11,7 +11,7 @@ from scipy import linalg
 from model_fixtures import config, relative_error, sympy_model
 from wheelchair_ros.model import (FixedHub, JointLimit, build_system, constrained_acceleration,
                                   kinetic_energy, mass_matrix, point_positions, point_velocities,
-                                  potential_energy, segment_ends, unconstrained_acceleration)
+                                  potential_energy, quadratic_energy, segment_ends, unconstrained_acceleration)
 
 N_STATES = 24
 TOL = 1e-9
@@ -46,6 +46,9 @@ def test_energies_match_sympy(name, wheel):
         assert mass_matrix(system, theta) == pytest.approx(ref.mass(theta), rel=1e-12, abs=1e-14)
         assert kinetic_energy(system, theta, omega) == pytest.approx(ref.kinetic(theta, omega),
                                                                      rel=1e-12)
+        # with the mass matrix evaluated once (the lock-time search): sympy's energy, to the same bound
+        assert quadratic_energy(mass_matrix(system, theta), omega) == pytest.approx(ref.kinetic(theta, omega),
+                                                                                   rel=1e-12)
         assert potential_energy(system, theta) == pytest.approx(ref.potential(theta), rel=1e-12,
                                                                 abs=1e-12)
 
