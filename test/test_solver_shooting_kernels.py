@@ -245,13 +245,13 @@ def _replace_lock(r1, lock_time):
 
 @pytest.mark.timeout(120)
 def test_polished_two_arc_takes_bvp_solves_stages():
-    """shooting_kernels.polish_two_arc (bvp.shoot_locked's solve) against the stages it compiles
+    """shooting_kernels.lock_member polishing (bvp.shoot_locked's solve) against the stages it compiles
     made in numpy (_staged_newton: Newton at LOOSE_RTOL, chord iterations at TIGHT_RTOL) on the
     two-arc end map from the same first guess: the same iterate, residual and iteration count, to
     1e-12."""
     from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL, _two_arc_args
     from wheelchair_ros.model.integrate import entry_point
-    from wheelchair_ros.model.shooting_kernels import polish_two_arc
+    from wheelchair_ros.model.shooting_kernels import lock_member
 
     S, r1, B, x0 = _problem()
     q0, qf, T, t_lock = r1.q0, r1.qf, r1.duration, r1.events[0].time
@@ -264,9 +264,9 @@ def test_polished_two_arc_takes_bvp_solves_stages():
         return r, (J if jac else None)
 
     ref = _staged_newton(problem, start, 1e-10)
-    code, x, norm, iterations = entry_point(polish_two_arc)(
-        *_two_arc_args(S.arm_c, S.locked_c, S.limit, q0, v_guess, qf, T, t_lock, 0), LOOSE_RTOL, TIGHT_RTOL,
-        *run_buffers(4), 1e-10, 40, 20.0)
+    code, x, norm, iterations, *_ = entry_point(lock_member)(
+        *_two_arc_args(S.arm_c, S.locked_c, S.limit, q0, v_guess, qf, T, t_lock, 0), LOOSE_RTOL, LOOSE_RTOL, TIGHT_RTOL,
+        *run_buffers(4), 1e-8, 1e-10, 40, 20.0, 0.0)
     assert ref.success and code == 0 and iterations == ref.iterations
     assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
 

@@ -38,7 +38,7 @@ from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, 
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
                                                    NEWTON_SINGULAR, multiple_shooting_map, polish_shooting,
-                                                   polish_two_arc, search_member)
+                                                   lock_member)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -270,7 +270,7 @@ def _shoot(system: CompiledSystem, q0, qf, duration, basis, aims, u0, tol, max_i
     """Single shooting with v0 = basis @ u, aimed at qf[aims], from u0: Newton at LOOSE_RTOL, then
     chord iterations with the loose Jacobian at TIGHT_RTOL, a full tight Newton only if the chord
     stalls, in one compiled call (:func:`.shooting_kernels.polish_shooting`; the lock phase's
-    two-arc problem takes the same stages: :func:`.shooting_kernels.polish_two_arc`)."""
+    two-arc problem takes the same stages: :func:`.shooting_kernels.lock_member`)."""
     code, u, norm, iterations = entry_point(polish_shooting)(
         system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
         float(duration), kernel_array(basis), kernel_array(list(aims), np.int64), kernel_array(u0), LOOSE_RTOL,
@@ -418,12 +418,12 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     (v+ = basis @ s); equations are g(q(t_lock)) = 0, the projection condition
     basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate.  Newton at
     LOOSE_RTOL, then chord iterations at TIGHT_RTOL (:func:`_solve`'s stages), in one compiled call
-    (:func:`.shooting_kernels.polish_two_arc`); the reported trajectory is re-integrated from v0 at
+    (:func:`.shooting_kernels.lock_member`); the reported trajectory is re-integrated from v0 at
     TIGHT_RTOL with the model's projection at the lock."""
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    code, x, norm, iterations = entry_point(polish_two_arc)(
-        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, TIGHT_RTOL,
-        *run_buffers(2 * free.n), float(tol), int(max_iter), float(max_step))
+    code, x, norm, iterations, *_ = entry_point(lock_member)(
+        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, LOOSE_RTOL,
+        TIGHT_RTOL, *run_buffers(2 * free.n), float(max(tol, 1e-8)), float(tol), int(max_iter), float(max_step), 0.0)
     status, message = _NEWTON_OUTCOMES[int(code)]
     out = NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
                         message.format(max_iter=max_iter))
@@ -448,16 +448,17 @@ def search_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
                   name: str = "phase", tol: float = 1e-10, max_iter: int = 40, max_step: float = 20.0,
                   judge_until: float = 0.0) -> tuple[PhaseSolution, SearchJudgement | None]:
     """:func:`shoot_locked` without its polish (a member of a lock-time search, at SEARCH_RTOL), in
-    one compiled call (:func:`.shooting_kernels.search_member`), with the runs that judge it when
+    one compiled call (:func:`.shooting_kernels.lock_member`), with the runs that judge it when
     ``judge_until`` > 0 (the early run's end) and the elbow reaches the limit from inside; the
     judgement is None otherwise.  A member that does not converge is reported as
     :func:`shoot_locked` reports it (re-integrated at TIGHT_RTOL)."""
     n = free.n
     B = np.asarray(limit.basis, float).reshape(n, -1)
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = entry_point(search_member)(
-        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, SEARCH_RTOL,
-        *run_buffers(2 * n), float(max(tol, 1e-7)), int(max_iter), float(max_step), float(judge_until))
+    code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = entry_point(lock_member)(
+        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, SEARCH_RTOL, 0.0,
+        *run_buffers(2 * n), float(max(tol, 1e-7)), float(max(tol, 1e-7)), int(max_iter), float(max_step),
+        float(judge_until))
     method = "two-arc shooting through the lock"
     if code != NEWTON_CONVERGED:
         status, message = _NEWTON_OUTCOMES[int(code)]

@@ -1,6 +1,7 @@
 """Compiled pieces of the phase BVPs: the residual and Jacobian of the lock phase's two-arc
 shooting problem (:func:`.bvp.shoot_locked`) and Newton's loop on it, a whole member of the
-lock-time search with the runs that judge it (:func:`.bvp.search_locked`), the depth of a run's
+lock-time search with the runs that judge it (:func:`.bvp.search_locked`) or polished
+(:func:`.bvp.shoot_locked`), single shooting (:func:`.bvp.shoot_free`), the depth of a run's
 return inside the limit (the admissible rule's margin, :func:`.stroke._return_depth`), and the
 residual and Jacobian of multiple shooting (:func:`.bvp._multiple_shooting`).
 
@@ -266,24 +267,49 @@ def _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, rtol, T_out, Y_out, F
 
 
 @nb.njit(**CACHED)
-def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
-                  aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, early_end):
-    """One member of a lock-time search in one compiled call (:func:`.bvp.search_locked`): the
-    first guess (:func:`_first_guess` at ``guess_rtol``), :func:`newton_two_arc` at ``rtol``, then,
-    when ``early_end`` > 0, Newton converged and the elbow reaches the limit from inside (approach
-    speed a . v- > 0), the judgement's two runs (:func:`.stroke._lock_member`): the free run from the
-    solution to ``early_end`` with the limit as an event (an earlier arrival from inside stops it),
-    and the lock multiplier (aux[0] of the locked system) at the locked arc's steps.
+def lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
+                aims, qf, guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out, tol, polish_tol, max_iter, max_step,
+                early_end):
+    """A lock-phase member in one compiled call: the first guess (:func:`_first_guess` at
+    ``guess_rtol``) and :func:`newton_two_arc` at ``rtol`` to ``tol``, then one of two endings.  (One
+    kernel for both: each compiled kernel is a library of about 1 MB that every command loads at
+    start-up, some 40 ms.)
+
+    * ``polish_rtol`` > 0, the polished solve of :func:`.bvp.shoot_locked` (the stages of
+      :func:`.bvp._shoot`): at most 5 chord iterations at ``polish_rtol`` with the pseudo-inverse
+      (rcond 1e-13) of Newton's last Jacobian until the residual's inf-norm is at most
+      ``polish_tol``, then, if they do not get there, Newton at ``polish_rtol`` to ``polish_tol``
+      from where they stopped.  The arcs returned are Newton's runs (the caller re-integrates).
+    * else a member of a lock-time search (:func:`.bvp.search_locked`): when ``early_end`` > 0,
+      Newton converged and the elbow reaches the limit from inside (approach speed a . v- > 0), the
+      judgement's two runs (:func:`.stroke._lock_member`): the free run from the solution to
+      ``early_end`` with the limit as an event (an earlier arrival from inside stops it), and the
+      lock multiplier (aux[0] of the locked system) at the locked arc's steps.
 
     Returns (outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam): judged
     False when the judgement's runs were not made (early_code -99, early_t NaN, lam empty)."""
     n = q0.shape[0]
     d = 2 * n
     x0 = _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, guess_rtol, T_out, Y_out, F_out)
-    outcome, x, norm, iterations, _, arc1, arc2 = newton_two_arc(
+    outcome, x, norm, iterations, J, arc1, arc2 = newton_two_arc(
         rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf, rtol,
         T_out, Y_out, F_out, tol, max_iter, max_step)
     early_code, early_t, lam = np.int64(-99), np.nan, np.zeros(0)
+    if polish_rtol > 0.0:
+        if outcome != NEWTON_CONVERGED:
+            return outcome, x, norm, iterations, arc1, arc2, False, early_code, early_t, lam
+        P = np.linalg.pinv(J, 1e-13)
+        for k in range(1, 6):
+            _, r, _, _, _ = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
+                                    duration, aims, qf, polish_rtol, np.bool_(False), T_out, Y_out, F_out)
+            norm = _inf_norm(r)
+            if norm <= polish_tol:
+                return NEWTON_CONVERGED, x, norm, iterations + k, arc1, arc2, False, early_code, early_t, lam
+            x = x - P @ r
+        outcome, x, norm, full, _, arc1, arc2 = newton_two_arc(
+            rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock, duration, aims, qf,
+            polish_rtol, T_out, Y_out, F_out, polish_tol, max_iter, max_step)
+        return outcome, x, norm, iterations + 5 + full, arc1, arc2, False, early_code, early_t, lam
     approach = 0.0
     if outcome == NEWTON_CONVERGED and arc1[2].shape[0] > 0:
         for i in range(n):
@@ -303,35 +329,6 @@ def search_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gu
         _, aux = rhs_many(rhs_locked, arc2[3], arc2[4], p_locked, n_aux_locked)
         lam = aux[:, 0].copy()
     return outcome, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam
-
-
-@nb.njit(**CACHED)
-def polish_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_guess, B, C, a, b, t_lock, duration,
-                   aims, qf, loose_rtol, tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step):
-    """The polished solve of :func:`.bvp.shoot_locked` in one call: the first guess (:func:`_first_guess`) and :func:`newton_two_arc` at ``loose_rtol`` to
-    max(tol, 1e-8); then at most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse
-    (rcond 1e-13) of Newton's last Jacobian, until the residual's inf-norm is at most ``tol``; if
-    they do not get there, Newton at ``tight_rtol`` from where they stopped.
-
-    Returns (outcome, x, norm, iterations): the iterations of all stages."""
-    x0 = _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, loose_rtol, T_out, Y_out, F_out)
-    outcome, x, norm, iterations, J, _, _ = newton_two_arc(
-        rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf,
-        loose_rtol, T_out, Y_out, F_out, max(tol, 1e-8), max_iter, max_step)
-    if outcome != NEWTON_CONVERGED:
-        return outcome, x, norm, iterations
-    P = np.linalg.pinv(J, 1e-13)
-    for k in range(1, 6):
-        _, r, _, _, _ = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
-                                duration, aims, qf, tight_rtol, np.bool_(False), T_out, Y_out, F_out)
-        norm = _inf_norm(r)
-        if norm <= tol:
-            return NEWTON_CONVERGED, x, norm, iterations + k
-        x = x - P @ r
-    outcome, x, norm, full, _, _, _ = newton_two_arc(
-        rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock, duration, aims, qf,
-        tight_rtol, T_out, Y_out, F_out, tol, max_iter, max_step)
-    return outcome, x, norm, iterations + 5 + full
 
 
 @nb.njit(**CACHED)
@@ -421,7 +418,7 @@ def _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, rtol, T_o
 def polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol, tight_rtol, T_out, Y_out, F_out,
                     tol, max_iter, max_step):
     """Single shooting's solve in one call (:func:`.bvp.shoot_free`, :func:`.bvp.shoot_constrained`), in
-    the stages of :func:`polish_two_arc`: Newton on :func:`shooting_map` at ``loose_rtol`` to max(tol, 1e-8), at
+    the polished stages of :func:`lock_member`: Newton on :func:`shooting_map` at ``loose_rtol`` to max(tol, 1e-8), at
     most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse (rcond 1e-13) of its last
     Jacobian, Newton at ``tight_rtol`` if they stall.  Returns (outcome, u, norm, iterations)."""
     outcome, u, norm, iterations, J = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol,
