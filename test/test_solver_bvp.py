@@ -119,3 +119,23 @@ def test_multiplier_sign_change_stops_the_run_at_the_zero():
                    watch_aux=np.array([True]))
     assert fl.code == STATUS_RELEASE
     assert abs(fl.t_end - math.pi / (2 * w)) < 1e-9
+
+
+def test_multiple_shooting_gives_up_on_a_plateau():
+    """bvp.MULTIPLE_SHOOTING_STALL: from straight lines at the 160-180 deg volume's elbow-180 chunk
+    start (upper arm -51 deg, Release 2 0.41 s) 8-segment multiple shooting sits at a residual of
+    about 2 rad; it stops after 7 iterations (was 20, the cap, then 40) saying it stalled, and the
+    solvable Piston Cycle 1 Release 2 still converges in 5, as before the rule."""
+    import pathlib
+
+    from wheelchair_ros.model.bvp import MULTIPLE_SHOOTING_STALL, _multiple_shooting
+    from wheelchair_ros.model.stroke import build_systems, load_stroke_parameters, systems_and_boundaries
+
+    params = load_stroke_parameters(pathlib.Path(__file__).resolve().parents[1] / "config" / "piston_cycle_1.yaml")
+    params, S, bc = systems_and_boundaries(params, systems=build_systems(params))
+    q0, qf, T = np.array([-0.89011792, -1.0064732]), bc.contact[:2], 0.41
+    v, iterations, message = _multiple_shooting(S.arm_c, q0, qf, T, (qf - q0) / T, 8, 40, 20.0)
+    assert v is None and "stalled" in message and MULTIPLE_SHOOTING_STALL < iterations <= 8
+    q0, T = bc.release1_end, bc.release2_time
+    v, iterations, message = _multiple_shooting(S.arm_c, q0, qf, T, (qf - q0) / T, 8, 40, 20.0)
+    assert v is not None and iterations == 5 and message == "converged"

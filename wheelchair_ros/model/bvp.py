@@ -202,13 +202,16 @@ class NewtonOutcome(Result):
 
 
 def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray, *,
-           tol: float = 1e-11, max_iter: int = 40, max_step: float = np.inf) -> NewtonOutcome:
+           tol: float = 1e-11, max_iter: int = 40, max_step: float = np.inf,
+           stall: int | None = None) -> NewtonOutcome:
     """Damped Gauss-Newton for ``fun(x) -> (r, J)``; least-squares steps handle consistent
     over-determined systems (a rank-deficient end map on a constraint manifold).  The step is
-    capped at ``max_step`` (inf-norm) and halved until ||r|| decreases (Armijo)."""
+    capped at ``max_step`` (inf-norm) and halved until ||r|| decreases (Armijo).  With ``stall``
+    it gives up when ``stall`` iterations in a row have not halved the residual (a plateau)."""
     x = np.array(x0, dtype=float)
     r, J = fun(x)
     norm = _norm(r)
+    norms = [norm]
     if not np.isfinite(norm):
         return NewtonOutcome(x, norm, 0, False, Status.INTEGRATION_FAILED, "the first guess cannot be integrated", None)
     for it in range(1, max_iter + 1):
@@ -231,6 +234,10 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
         else:
             return NewtonOutcome(x, norm, it, False, Status.NOT_CONVERGED, "line search failed to reduce the residual", J)
         x, r, J, norm = x_try, r_try, J_try, n_try
+        norms.append(norm)
+        if stall is not None and norm > tol and len(norms) > stall and norm > 0.5 * norms[-1 - stall]:
+            return NewtonOutcome(x, norm, it, False, Status.NOT_CONVERGED,
+                                 f"stalled: {stall} iterations did not halve the residual ({norm:.3g})", J)
         if alpha * big < 1e-15 * max(1.0, np.max(np.abs(x))):
             break
     return NewtonOutcome(x, norm, max_iter, norm <= tol, failure(norm <= tol, Status.NOT_CONVERGED),
@@ -320,6 +327,11 @@ MULTIPLE_SHOOTING_MAX_ITER = 20
 straight line it converges in 3-11 (the tests, the bench's grids and the 9.4 volume); a start it
 cannot solve stalls on a residual plateau, and its next fallback (more segments, relaxation) should
 not wait 40 iterations, each with up to 30 line-search halvings, to start."""
+MULTIPLE_SHOOTING_STALL = 5
+"""Multiple shooting gives up when this many Newton iterations in a row have not halved the
+residual: no converging run in the tests and grids has such a stretch (they halve it at every
+iteration but the first two or three), while a start it cannot solve sits on a plateau (the
+160-180 deg volume's elbow-180 chunk starts: about 2.0 from the fifth iteration on)."""
 
 
 def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step):
@@ -339,7 +351,8 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
     def fun(z):
         return entry_point(multiple_shooting_map)(*args, kernel_array(z), LOOSE_RTOL, *scratch)
 
-    out = newton(fun, z0, tol=1e-8, max_iter=min(max_iter, MULTIPLE_SHOOTING_MAX_ITER), max_step=max_step)
+    out = newton(fun, z0, tol=1e-8, max_iter=min(max_iter, MULTIPLE_SHOOTING_MAX_ITER), max_step=max_step,
+                 stall=MULTIPLE_SHOOTING_STALL)
     if not out.success:
         return None, out.iterations, out.message
     return out.x[:n], out.iterations, out.message
