@@ -552,14 +552,16 @@ def solve_chunk(space: SearchSpace, chunk: Chunk, should_stop: Callable[[], bool
         strokes[k] = again if again is not None else strokes[k]
         if outcome.kind == "solved":
             solved[first.index] = again
-        if guess_from >= 0 or outcome.kind == "solved":        # its last attempt
+        if guess_from >= 0 or outcome.kind == "solved":        # its last attempt: reported now
             pending.remove(k)
             where = f"from point {guess_from}" if guess_from >= 0 else "alone, with relaxation"
             out[k] = replace(outcome, message=f"{outcome.message} (second pass, {where}; "
                                               f"with no first guess: {first.message})")
+            if on_point is not None:
+                on_point(out[k], strokes[k])
         else:      # failed alone with relaxation too; a neighbour solved later may still lead to it
             out[k] = outcome
-    for k, _, _ in retry:
+    for k in pending:                                          # no attempt left: reported as they are
         if on_point is not None:
             on_point(out[k], strokes[k])
     return ChunkResult(chunk.number, tuple(out), True)
