@@ -37,8 +37,8 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, multiple_shooting_map, polish_shooting,
-                                                   lock_member)
+                                                   NEWTON_SINGULAR, lock_member, multiple_shooting_map,
+                                                   polish_shooting)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -430,7 +430,7 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     Two-arc shooting: unknowns are the initial velocities v0 and the post-impact tangent speeds s
     (v+ = basis @ s); equations are g(q(t_lock)) = 0, the projection condition
     basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate.  Newton at
-    LOOSE_RTOL, then chord iterations at TIGHT_RTOL (:func:`_solve`'s stages), in one compiled call
+    LOOSE_RTOL, then chord iterations at TIGHT_RTOL (:func:`_shoot`'s stages), in one compiled call
     (:func:`.shooting_kernels.lock_member`); the reported trajectory is re-integrated from v0 at
     TIGHT_RTOL with the model's projection at the lock."""
     q0, qf = np.asarray(q0, float), np.asarray(qf, float)
