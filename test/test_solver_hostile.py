@@ -349,6 +349,23 @@ SHORT_LEASE = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
+def _first_answer(executor, client, request, proc, timeout: float = 90.0, every: float = 5.0):
+    """Call ``client`` until one answer comes back, the request sent again every ``every`` s.
+    ``service_is_ready`` only says that the server's request reader has matched this client; a reply
+    the server sends before it has discovered this client's reply reader can be dropped (Fast DDS),
+    most often on a busy machine. Replies sent after one has arrived cannot be lost that way."""
+    from ros_helpers import spin_until
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        fut = client.call_async(request)
+        spin_until(executor, lambda: fut.done() or proc.poll() is not None, every)
+        if fut.done():
+            return fut.result()
+    raise AssertionError(f"no answer to a probe request in {timeout:g} s (the server "
+                         f"{'died' if proc.poll() is not None else 'still runs'})")
+
+
 def _wait_line(proc, word: str, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -364,8 +381,8 @@ def _wait_line(proc, word: str, timeout: float) -> bool:
 
 @pytest.mark.timeout(240)
 def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, executor, tmp_path, piston_solution):
-    """Item 4-8 burst: 10 hostile service calls and 9 hostile goals at once, then a client that
-    is killed while its long search runs. The node is the same process, stops the abandoned
+    """Item 4-8 burst: 10 hostile service calls and 9 hostile goals at once (once a probe call has
+    been answered: the reply path is matched), then a client that is killed while its long search runs. The node is the same process, stops the abandoned
     search, accepts the next goal, and answers a good request exactly as the library does."""
     from action_msgs.msg import GoalStatus
     from diagnostic_msgs.msg import DiagnosticArray
@@ -397,6 +414,8 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
         service = node.create_client(SolveStroke, f"{BURST_NS}/solve_stroke")
         until(service.service_is_ready, 90.0, "solve_stroke service")
+        probe = _first_answer(executor, service, SolveStroke.Request(parameters=params(release1_time=float("nan"))), solver)
+        assert not probe.success and "release1_time" in probe.message, probe.message
         futures = [service.call_async(SolveStroke.Request(parameters=params(**change))) for _, change, _ in BURST_CALLS]
         until(lambda: all(f.done() for f in futures), 120.0, "answers to the hostile calls")
         for (what, _, word), f in zip(BURST_CALLS, futures):
@@ -461,6 +480,8 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
         if doomed is not None and doomed.poll() is None:
             os.killpg(doomed.pid, signal.SIGKILL)
         rc, out = stop(solver, signal.SIGINT, 20.0)
+        if sys.exc_info()[0] is not None:
+            print(f"\nthe stroke solver's output (exit {rc}):\n{out[-3000:]}")   # for a failure above
     assert rc == 0, out[-3000:]
     assert out.count("(refused_request)") == 1 and "Traceback" not in out, out[-3000:]
 
