@@ -64,3 +64,16 @@ def test_the_package_installed_into_a_fresh_prefix_finds_its_config_and_sample_b
                             timeout=150)              # numba compiles afresh for a new install path: ~25 s
     assert solved.returncode == 0, solved.stderr
     assert json.loads(solved.stdout)["success"] is True
+
+
+@pytest.mark.parametrize("name, why", [("1" * 400, "the system cannot look the name up (File name too long)"),
+                                       ("dir/" + "a" * 300 + ".yaml", "")])
+def test_a_name_too_long_for_the_file_system_is_a_clear_config_error(name, why):
+    """A configuration name longer than the file system allows (found by test_fuzz_yaml's pipeline
+    file on Python 3.12, where pathlib's is_file raises ENAMETOOLONG for it), or a long path that
+    does not exist: a ConfigError naming it cut to 80 characters with its length, not an OSError."""
+    from wheelchair_ros.model.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"no configuration file .{60}\.\.\. \(\d+ characters\)") as info:
+        load_config(name)
+    assert why in str(info.value) and len(str(info.value)) < 200

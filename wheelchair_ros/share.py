@@ -55,20 +55,36 @@ def config_dir() -> Path:
     return share_dir() / "config"
 
 
+def _shown(value: str | os.PathLike) -> str:
+    """A name or path as a message shows it: at most 80 characters, with the length when cut."""
+    text = str(value)
+    return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
+
+
+def _is_file(path: Path, value: str | os.PathLike) -> bool:
+    """``path.is_file()``; a name the operating system refuses to look up (longer than the file
+    system allows, ENAMETOOLONG, which pathlib raises) is a DataNotFoundError naming it."""
+    try:
+        return path.is_file()
+    except OSError as exc:
+        raise DataNotFoundError(f"no configuration file {_shown(value)}: the system cannot look the name up "
+                                f"({exc.strerror})") from None
+
+
 def config_file(value: str | os.PathLike) -> Path:
     """A configuration file: a bare name (``.yaml`` optional) from the share directory's
     ``config/``, a path as typed. DataNotFoundError names what was tried and what exists."""
     if not is_bare_name(value):
         path = Path(value)
-        if not path.is_file():
-            raise DataNotFoundError(f"no configuration file {path}" + (" (a directory)" if path.is_dir() else ""))
+        if not _is_file(path, value):
+            raise DataNotFoundError(f"no configuration file {_shown(path)}" + (" (a directory)" if path.is_dir() else ""))
         return path
     name = str(value)
     path = config_dir() / (name if name.endswith((".yaml", ".yml")) else f"{name}.yaml")
-    if not path.is_file():
+    if not _is_file(path, value):
         known = sorted(p.name for p in config_dir().glob("*.yaml"))
-        raise DataNotFoundError(f"no configuration {name!r} in {config_dir()}; available: {', '.join(known)} "
-                                f"(a file elsewhere needs its path, e.g. ./{name})")
+        raise DataNotFoundError(f"no configuration {_shown(name)!r} in {config_dir()}; available: {', '.join(known)} "
+                                f"(a file elsewhere needs its path, e.g. ./{_shown(name)})")
     return path
 
 
