@@ -181,3 +181,31 @@ def test_parabolic_refinement_agrees_with_brent(params, systems, monkeypatch):
     brent = solve_stroke(p, systems=S)
     assert fast.ledger.muscle_energy == pytest.approx(brent.ledger.muscle_energy, abs=1e-11)
     assert fast.lock_time == pytest.approx(brent.lock_time, abs=1e-8)
+
+
+def test_edge_judged_from_its_search_member_agrees_with_the_polished_edge(strokes, params, systems):
+    """The note's edge refusal comes from the edge's search member when it falls short of the
+    margin (no polish: stroke._edge_refusal); polishing it and judging it in full finds the same:
+    no lock event in forward simulation, the same miss to the note's three digits."""
+    from wheelchair_ros.model.stroke import _not_admissible, _not_reproduced
+
+    S = systems
+    old = strokes[None].phases["release1"]                  # the polished edge (the old rule chooses it)
+    full = _not_admissible(S, old, 0.5)
+    note = next(n for n in strokes[0.5].phases["release1"].notes if "family's edge" in n)
+    assert "0.5 deg margin" in full and full in note        # the margin's finding, word for word
+    assert _not_reproduced(S, old) in note                  # and forward simulation's: no lock event, 0.962 rad
+
+
+def test_events_only_reproduction_ignores_the_end_miss(strokes, systems):
+    """``events_only``: one lock is enough, whatever the end miss (a search member's start state is
+    known to the search tolerance only); the full check refuses the same state by its miss."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model.stroke import _not_reproduced
+
+    r1 = strokes[0.5].phases["release1"]
+    assert _not_reproduced(systems, r1) == ""                     # the chosen member is reproduced
+    nudged = replace(r1, v0=r1.v0 + 1e-6)                         # a start state off by a search tolerance
+    assert "rad from the end configuration" in _not_reproduced(systems, nudged)
+    assert _not_reproduced(systems, nudged, events_only=True) == ""

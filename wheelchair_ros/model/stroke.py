@@ -553,24 +553,32 @@ def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
 def _not_admissible(S: StrokeSystems, sol: PhaseSolution, margin_deg: float | None) -> str:
     """Why a converged lock member breaks the admissibility rule (docs/modelling-choices.md#lock-rule),
     or "" when it keeps it: (1) when the phase starts on or past the limit (the limit armed from
-    inside), the elbow must come back inside by at least ``margin_deg`` before the lock; (2)
-    forward simulation with event detection from the member's own start state must reproduce it:
-    one lock, no release, the end configuration within :data:`REPRODUCE_TOL_RAD`."""
+    inside), the elbow must come back inside by at least ``margin_deg`` before the lock
+    (:func:`_short_of_margin`); (2) forward simulation with event detection from the member's own
+    start state must reproduce it: one lock, no release, the end configuration within
+    :data:`REPRODUCE_TOL_RAD` (:func:`_not_reproduced`)."""
     if margin_deg is None:
         return ""
-    margin = math.radians(margin_deg)
-    t_lock = sol.events[0].time
-    if S.limit.g(sol.q0) >= 0.0:
-        depth = _return_depth(S, sol)
-        if depth < margin:
-            return (f"the elbow comes back inside its limit by {math.degrees(depth):.3g} deg before the lock at "
-                    f"{t_lock:.5f} s, less than the {margin_deg:g} deg margin (lock_margin_deg)")
-    return _not_reproduced(S, sol)
+    return _short_of_margin(S, sol, margin_deg) or _not_reproduced(S, sol)
 
 
-def _not_reproduced(S: StrokeSystems, sol: PhaseSolution) -> str:
+def _short_of_margin(S: StrokeSystems, sol: PhaseSolution, margin_deg: float) -> str:
+    """Condition (1) of :func:`_not_admissible` alone: why the member's elbow does not come back
+    inside its limit by ``margin_deg`` before the lock, or "" (it does, or the phase starts inside)."""
+    if S.limit.g(sol.q0) < 0.0:
+        return ""
+    depth = _return_depth(S, sol)
+    if depth >= math.radians(margin_deg):
+        return ""
+    return (f"the elbow comes back inside its limit by {math.degrees(depth):.3g} deg before the lock at "
+            f"{sol.events[0].time:.5f} s, less than the {margin_deg:g} deg margin (lock_margin_deg)")
+
+
+def _not_reproduced(S: StrokeSystems, sol: PhaseSolution, *, events_only: bool = False) -> str:
     """"" when :func:`.bvp.simulate_with_limit` from (q0, v0) of ``sol`` gives one lock and ends
-    within :data:`REPRODUCE_TOL_RAD` of the end configuration; else what it gives instead."""
+    within :data:`REPRODUCE_TOL_RAD` of the end configuration; else what it gives instead.  With
+    ``events_only`` one lock is enough, whatever the end miss (for a member known only to the search
+    tolerance, whose start state misses by that tolerance; its events are a finding all the same)."""
     from wheelchair_ros.model.bvp import simulate_with_limit
 
     try:
@@ -580,12 +588,31 @@ def _not_reproduced(S: StrokeSystems, sol: PhaseSolution) -> str:
         return f"forward simulation from the member's start state fails ({exc})"
     miss = float(np.max(np.abs(arcs[-1].flow.y[-1, :2] - sol.qf)))
     kinds = [e.kind for e in events]
-    if kinds == ["lock"] and miss <= REPRODUCE_TOL_RAD:
+    if kinds == ["lock"] and (miss <= REPRODUCE_TOL_RAD or events_only):
         return ""
     seen = ("no lock event" if not kinds else
             ", ".join(f"{e.kind} at {e.time:.5f} s" for e in events))
     return (f"forward simulation with event detection from its start state (policy arm_from_inside) finds "
             f"{seen} and ends {miss:.3g} rad from the end configuration (> {REPRODUCE_TOL_RAD:g} rad)")
+
+
+def _edge_refusal(S, q0, qf, T, edge: float, m: _Member, objective, margin_deg: float, name: str) -> str:
+    """Why the family's edge (lock at ``edge``, search member ``m``) is inadmissible, "" if it is not
+    (it is never chosen, docs/modelling-choices.md#lock-rule; the note reports it).  Both findings,
+    the margin's first.  When the search member already falls short of the margin (the usual edge:
+    a return of about 0 before a grazing arrival) that is decisive, so the member is not polished and
+    forward simulation from its start state reports its events only (``events_only``); otherwise the
+    edge is polished and judged in full, as a chosen member would be."""
+    short = "" if m.reason else _short_of_margin(S, m.solution, margin_deg)
+    if short:
+        sim_why = _not_reproduced(S, m.solution, events_only=True)
+        return "; ".join(w for w in (short, sim_why) if w)
+    polished = _lock_member(S, q0, qf, T, edge, m.solution.v0, objective, name=name)
+    if polished.reason or not polished.solution.success:
+        return polished.reason
+    margin_why = _not_admissible(S, polished.solution, margin_deg)
+    sim_why = _not_reproduced(S, polished.solution)
+    return margin_why if margin_why == sim_why else "; ".join(w for w in (margin_why, sim_why) if w)
 
 
 def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name) -> PhaseSolution:
@@ -671,12 +698,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                     interior = min((t for t in tight if math.isfinite(tight_cost(t))), key=lambda t: tight[t].value)
     refused = []
     if edge is not None and family[edge].solution.success:
-        polished_edge = _lock_member(S, q0, qf, T, edge, family[edge].solution.v0, objective, name=name)
-        why = polished_edge.reason
-        if polished_edge.solution.success and not why:
-            margin_why = _not_admissible(S, polished_edge.solution, params.lock_margin_deg)
-            sim_why = _not_reproduced(S, polished_edge.solution)   # both findings, the margin's first
-            why = margin_why if margin_why == sim_why else "; ".join(w for w in (margin_why, sim_why) if w)
+        why = _edge_refusal(S, q0, qf, T, edge, family[edge], objective, params.lock_margin_deg, name)
         if why:
             refused.append(f"the family's edge (lock at {edge:.5f} s, no lock loss) is inadmissible: {why}")
     chosen = None
