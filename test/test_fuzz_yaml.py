@@ -132,7 +132,7 @@ def test_athlete_config_file(workdir, text):
 def test_request_config_yaml(text):
     clinical = ClinicalParameters.from_si({name: 1.0 for name in FIELDS})
     try:
-        request = to_request(clinical, "", 0.0, "", "", text, "athlete_piston.yaml")
+        request = to_request(clinical, "", 0.0, "", "", text, "athlete_piston.yaml", lock_margin_deg=0.5)
     except RequestError:
         return
     assert request.config.source == "config_yaml" if text.strip() else request.config == "athlete_piston.yaml"
@@ -180,15 +180,18 @@ numbers = st.floats() | st.sampled_from([0.0, -0.0, 1e308, -1e308, 5e-324])
 
 @FUZZ
 @given(si=st.fixed_dictionaries({name: numbers for name in FIELDS}), lock_rule=strings, lock_time=numbers,
-       limit_policy=strings, config_name=strings, config_yaml=st.sampled_from(["", "segments: 7", "[[["]) | hostile())
-def test_stroke_parameters_requests(si, lock_rule, lock_time, limit_policy, config_name, config_yaml):
+       limit_policy=strings, config_name=strings, config_yaml=st.sampled_from(["", "segments: 7", "[[["]) | hostile(),
+       lock_margin_deg=numbers)
+def test_stroke_parameters_requests(si, lock_rule, lock_time, limit_policy, config_name, config_yaml, lock_margin_deg):
     try:
         request = to_request(ClinicalParameters.from_si(si), lock_rule, lock_time, limit_policy, config_name,
-                             config_yaml, "athlete_piston.yaml")
+                             config_yaml, "athlete_piston.yaml", lock_margin_deg=lock_margin_deg)
     except RequestError:
         return
     assert all(math.isfinite(v) for v in si.values())
     assert request.parameters.limit_policy in ("arm_from_inside", "strict")
+    margin = request.parameters.lock_margin_deg
+    assert (margin is None) == math.isnan(lock_margin_deg) and (margin is None or math.isfinite(margin))
 
 
 axis_names = st.sampled_from(FIELDS) | st.text(max_size=20) | st.just("x" * 1000)

@@ -80,7 +80,36 @@ def test_solve_stroke_good_request(ros, solver):
     assert math.degrees(sol.pushrim_pre_impact_velocities[2]) == pytest.approx(1211.6, rel=5e-3)   # Table 9.1
 
 
+def test_solve_stroke_honours_the_lock_margin(ros, solver):
+    """lock_margin_deg over the service is the parameter files' option: NaN the rule without a margin
+    (the family's edge), 1.0 deg a later lock; each answer equals the in-process solve of the same
+    request (live and offline run the same code), and the message's default is the model's."""
+    from wheelchair_msgs.srv import SolveStroke
+
+    from wheelchair_ros.model.clinical import LOCK_MARGIN_DEG
+    from wheelchair_ros.nodes.convert import clinical_from_msg
+    from wheelchair_ros.nodes.stroke_solver import solve, to_request
+
+    assert thesis_parameters().lock_margin_deg == LOCK_MARGIN_DEG
+    client = ros[0].create_client(SolveStroke, "/wheelchair/solve_stroke")
+    energies = {}
+    for margin in (float("nan"), 1.0):
+        p = thesis_parameters()
+        p.lock_margin_deg = margin
+        reply = call(ros, client, SolveStroke.Request(parameters=p))
+        assert reply.success, reply.message
+        ref = solve(to_request(clinical_from_msg(p), "", 0.0, "", "", "", "athlete_piston.yaml", lock_margin_deg=margin))
+        assert ref.success and reply.solution.muscle_energy == ref.ledger.muscle_energy
+        assert reply.solution.impact_loss == ref.ledger.impact_loss
+        rule = ref.phases["release1"].rule
+        assert ("(admissible, margin" not in rule) if math.isnan(margin) else ("(admissible, margin 1 deg)" in rule)
+        energies[margin] = ref.ledger.muscle_energy
+    assert energies[1.0] > min(energies.values())             # the wider margin locks later, at a higher cost
+
+
 @pytest.mark.parametrize("change, named", [
+    ({"lock_margin_deg": -1.0}, "lock_margin_deg"),
+    ({"lock_margin_deg": float("inf")}, "lock_margin_deg"),
     ({"recovery_time": 0.5}, "recovery_time"),                 # not shorter than the cycle
     ({"hub_distance": 2.0}, "reach"),                          # the wrist cannot reach the pushrim
     ({"release1_time": float("nan")}, "release1_time"),

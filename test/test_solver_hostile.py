@@ -58,10 +58,11 @@ def alias_bomb(levels: int = 9, fan: int = 9) -> str:
 def request(**options):
     """to_request with the thesis parameters and the given request fields."""
     clinical = ClinicalParameters.from_si({**THESIS_SI, **{k: v for k, v in options.items() if k in THESIS_SI}})
-    fields = {"lock_rule": "", "lock_time": 0.0, "limit_policy": "", "config_name": "", "config_yaml": ""}
+    fields = {"lock_rule": "", "lock_time": 0.0, "limit_policy": "", "config_name": "", "config_yaml": "",
+              "lock_margin_deg": 0.5}
     fields.update({k: v for k, v in options.items() if k not in THESIS_SI})
     return to_request(clinical, fields["lock_rule"], fields["lock_time"], fields["limit_policy"],
-                      fields["config_name"], fields["config_yaml"], DEFAULT)
+                      fields["config_name"], fields["config_yaml"], DEFAULT, lock_margin_deg=fields["lock_margin_deg"])
 
 
 # ------------------------------------------------------------------ items 4-6: request strings and YAML
@@ -78,6 +79,17 @@ def test_a_long_config_name_is_refused_with_the_limit(length):
 def test_long_option_strings_are_refused_with_the_limit(field):
     with pytest.raises(RequestError, match=f"{field}: 100000 characters, longer than the limit"):
         request(**{field: "x" * 100_000})
+
+
+@pytest.mark.parametrize("margin", [float("inf"), float("-inf")])
+def test_an_infinite_lock_margin_is_a_request_error(margin):
+    with pytest.raises(RequestError, match="lock_margin_deg = -?inf: give the margin in degrees, or NaN"):
+        request(lock_margin_deg=margin)
+
+
+def test_a_nan_lock_margin_is_the_rule_without_one():
+    assert request(lock_margin_deg=float("nan")).parameters.lock_margin_deg is None
+    assert request(lock_margin_deg=1.0).parameters.lock_margin_deg == 1.0
 
 
 def test_a_config_name_with_a_nul_byte_is_a_request_error():
@@ -491,6 +503,8 @@ HOSTILE_CASES = (
           f"test_a_long_config_name_is_refused_with_the_limit[{n}]") for n in (251, 255, 300, 5000)]
     + [Case("stroke_solver request", f"{f} of 100000 characters", "RequestError naming the limit",
             f"test_long_option_strings_are_refused_with_the_limit[{f}]") for f in ("lock_rule", "limit_policy")]
+    + [Case("stroke_solver request", f"lock_margin_deg {m}", "RequestError: give the margin in degrees, or NaN",
+            f"test_an_infinite_lock_margin_is_a_request_error[{m}]") for m in ("inf", "-inf")]
     + [Case("stroke_solver request", "config_name with a NUL byte", "RequestError: no such file",
             "test_a_config_name_with_a_nul_byte_is_a_request_error"),
        Case("stroke_solver request", "config_yaml nested 500 levels deep", "RequestError: nested deeper than 64 levels",

@@ -15,6 +15,9 @@ float64 release1_time                 # 10) t1 [s]
 string lock_rule                      # Release 1 lock rule: "" or "min_cost" (default), "lock_time"
 float64 lock_time                     # [s] after the start of Release 1; used when lock_rule == "lock_time"
 string limit_policy                   # start state past a joint limit: "" or "arm_from_inside" (default), "strict"
+float64 lock_margin_deg 0.5          # [deg] admissible lock rule: the elbow returns inside its Release 1 limit by this
+                                      # much before a lock (0.5 = the model default); NaN = no margin, the rule before
+                                      # issue 15 (the family's edge allowed); as lock_margin_deg in a parameter file
 
 string config_name                    # athlete/chair configuration by name (a file in config/), "" = default
 string config_yaml                    # inline athlete/chair configuration (YAML text); overrides config_name when set

@@ -127,8 +127,10 @@ def config_from_request(config_name: str, config_yaml: str, default: str):
 
 
 def to_request(clinical: ClinicalParameters, lock_rule: str, lock_time: float, limit_policy: str, config_name: str,
-               config_yaml: str, default_config: str) -> Request:
-    """The ten clinical parameters (SI) and a request's model options -> the model's parameters (clinical units)."""
+               config_yaml: str, default_config: str, *, lock_margin_deg: float) -> Request:
+    """The ten clinical parameters (SI) and a request's model options -> the model's parameters (clinical units).
+    ``lock_margin_deg`` NaN is the parameter files' ``lock_margin_deg: null`` (no margin); the model
+    checks its range."""
     from wheelchair_ros.model.clinical import LIMIT_POLICIES
 
     for name in CLINICAL_FIELDS:
@@ -141,9 +143,12 @@ def to_request(clinical: ClinicalParameters, lock_rule: str, lock_time: float, l
     policy = bounded("limit_policy", limit_policy) or LIMIT_POLICIES[0]
     if policy not in LIMIT_POLICIES:
         raise RequestError(f"limit_policy = {limit_policy!r}: choose one of {', '.join(LIMIT_POLICIES)}")
+    margin = float(lock_margin_deg)
+    if math.isinf(margin):
+        raise RequestError(f"lock_margin_deg = {margin}: give the margin in degrees, or NaN for the rule without one")
     config = config_from_request(config_name, config_yaml, default_config)
     params = clinical.to_stroke_parameters(lock_time_s=float(lock_time) if rule == "lock_time" else None,
-                                           limit_policy=policy,
+                                           limit_policy=policy, lock_margin_deg=None if math.isnan(margin) else margin,
                                            system=config if isinstance(config, str) else default_config)
     return Request(params, config)
 
@@ -458,7 +463,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
         def request_of(self, p, config_name: str | None = None) -> Request:
             """A ``wheelchair_msgs/StrokeParameters`` -> ClinicalParameters -> the solver's request."""
             return to_request(clinical_from_msg(p), p.lock_rule, p.lock_time, p.limit_policy,
-                              p.config_name if config_name is None else config_name, p.config_yaml, self.default_config)
+                              p.config_name if config_name is None else config_name, p.config_yaml, self.default_config,
+                              lock_margin_deg=p.lock_margin_deg)
 
         def count(self, kind: str, detail: str) -> None:
             """One refused or failed request: counted (the first of a kind logged) and on /diagnostics."""
@@ -578,7 +584,8 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                 try:
                     res = run_search(clinical_from_msg(base), axes, objective,
                                      lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
-                                                          base.config_name, base.config_yaml, self.default_config),
+                                                          base.config_name, base.config_yaml, self.default_config,
+                                                          lock_margin_deg=base.lock_margin_deg),
                                      feedback,
                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
                                      self.max_seconds)
