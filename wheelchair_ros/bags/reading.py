@@ -226,9 +226,8 @@ def iter_messages(path: str | Path, topics: set[str] | None = None) -> Iterator[
     yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
 
 
-def channel_qos(path: str | Path) -> dict[str, tuple[str, str]]:
-    """topic -> (type name, offered_qos_profiles YAML) from the channels of every file."""
-    out: dict[str, tuple[str, str]] = {}
+def _summaries(path: str | Path) -> Iterator:
+    """The MCAP summary of every file of the bag."""
     for f in bag_files(path):
         with _open(f) as fh:
             try:
@@ -237,9 +236,54 @@ def channel_qos(path: str | Path) -> dict[str, tuple[str, str]]:
                 raise BagReadError(f, f"not a readable MCAP file ({exc})") from exc
             if summary is None:
                 raise BagReadError(f, "MCAP file without a summary section")
-            for ch in summary.channels.values():
-                schema = summary.schemas.get(ch.schema_id)
-                out.setdefault(ch.topic, (schema.name if schema else "", ch.metadata.get("offered_qos_profiles", "")))
+            yield summary
+
+
+def channel_qos(path: str | Path) -> dict[str, tuple[str, str]]:
+    """topic -> (type name, offered_qos_profiles YAML) from the channels of every file."""
+    out: dict[str, tuple[str, str]] = {}
+    for summary in _summaries(path):
+        for ch in summary.channels.values():
+            schema = summary.schemas.get(ch.schema_id)
+            out.setdefault(ch.topic, (schema.name if schema else "", ch.metadata.get("offered_qos_profiles", "")))
+    return out
+
+
+def channel_definitions(path: str | Path) -> dict[str, tuple[str, str, str]]:
+    """topic -> (type name, schema encoding, the message definition the bag carries for it: for
+    ``ros2msg`` the complete text, :func:`.definitions.complete_definition`'s format)."""
+    out: dict[str, tuple[str, str, str]] = {}
+    for summary in _summaries(path):
+        for ch in summary.channels.values():
+            schema = summary.schemas.get(ch.schema_id)
+            if schema is not None:
+                out.setdefault(ch.topic, (schema.name, schema.encoding, schema.data.decode("utf-8", "replace")))
+    return out
+
+
+def outdated_topics(path: str | Path) -> dict[str, str]:
+    """topic -> type name, for the topics whose ``ros2msg`` definition in the bag lays the message
+    out otherwise than the installed one (a field added, removed or retyped since it was recorded,
+    so its bytes follow the bag's definition only).  Fields are compared as rosbags parses them, so
+    comments and blank lines do not count.  Types not installed here are left out."""
+    from rosbags.typesys import get_types_from_msg
+
+    from wheelchair_ros.bags.definitions import DefinitionNotFound, complete_definition
+
+    out: dict[str, str] = {}
+    for topic, (type_name, encoding, text) in channel_definitions(path).items():
+        if encoding != "ros2msg" or not text.strip():
+            continue
+        try:
+            installed = complete_definition(type_name)
+        except DefinitionNotFound:
+            continue
+        try:
+            same = text == installed or get_types_from_msg(text, type_name) == get_types_from_msg(installed, type_name)
+        except Exception:        # rosbags refuses a definition it cannot parse: not the installed one
+            same = False
+        if not same:
+            out[topic] = type_name
     return out
 
 

@@ -26,7 +26,7 @@ def make_node(stop, parameter_overrides=None):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from wheelchair_ros.bags.reading import channel_qos, iter_messages
+    from wheelchair_ros.bags.reading import channel_qos, iter_messages, outdated_topics
     from wheelchair_ros.nodes.convert import ns_to_stamp
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import qos_list_from_yaml, qos_profile
@@ -54,7 +54,15 @@ def make_node(stop, parameter_overrides=None):
             unknown = sorted(set(wanted) - set(channels))
             if unknown:
                 raise ValueError(f"player: {self.bag} has no topic {', '.join(unknown)}; it has {sorted(channels)}")
-            self.topics = set(wanted or channels)
+            outdated = outdated_topics(self.bag)
+            for topic in sorted(outdated):
+                why = (f"{topic} ({outdated[topic]}) was recorded under another definition of its type than the "
+                       f"installed one, so subscribers would misread its bytes; replay it with the version that "
+                       f"recorded it (`wheelchair-ros report` reads it by the bag's own definition)")
+                if topic in wanted:
+                    raise ValueError(f"player: {why}")
+                self.get_logger().warning(f"not replayed: {why}")
+            self.topics = set(wanted or channels) - set(outdated)
             self.pubs = {}
             for topic in sorted(self.topics):
                 type_name, qos_yaml = channels[topic]
