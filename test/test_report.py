@@ -255,6 +255,20 @@ def test_recorded_inputs_are_read_as_the_command_read_them(tmp_path):
     assert resolved(inputs, "missing") is None
 
 
+def test_a_set_system_path_is_read_from_the_recorded_directory(tmp_path, monkeypatch):
+    """``solve --set system=conf/a.yaml`` read conf/ in its working directory; the report, run from
+    elsewhere, solves with that same file (the JSON's ``inputs`` hold the directory)."""
+    from wheelchair_ros.report.inputs import stroke_parameters
+
+    inputs = {"cwd": str(tmp_path), "params": "piston_cycle_1.yaml", "set": ["system=conf/a.yaml",
+                                                                              "elbow_limit_deg=165"]}
+    monkeypatch.chdir(tmp_path.parent)
+    p = stroke_parameters(tmp_path / "r.json", {"inputs": inputs})
+    assert p.system == str(tmp_path / "conf" / "a.yaml") and p.elbow_limit_deg == 165.0
+    inputs["set"] = ["system=athlete_trunk.yaml"]           # a bare name stays the installed config's
+    assert stroke_parameters(tmp_path / "r.json", {"inputs": inputs}).system == "athlete_trunk.yaml"
+
+
 def test_inverse_page_warns_at_every_boundary_where_the_arm_is_not_continuous():
     """Each boundary where a phase ends at another arm configuration than the next starts at (read
     from the solved phases here, by index) is named in the page's warnings, and no other."""

@@ -60,6 +60,8 @@ def stroke_parameters(source: Path, data: dict, *, athlete_key: str = "athlete")
     inputs = data.get("inputs")
     if isinstance(inputs, dict) and inputs.get("params"):
         overrides = parse_overrides(list(inputs.get("set") or []))
+        if "system" in overrides:        # --set system=FILE: a path, read from the recorded directory
+            overrides["system"] = resolved({"cwd": inputs.get("cwd"), "system": overrides["system"]}, "system")
         athlete = resolved(inputs, athlete_key)
         if athlete:
             overrides["system"] = athlete
