@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_node(node)
     try:
         p = thesis_parameters()
-        req = to_request(clinical_from_msg(p), "", 0.0, "", "", "", "athlete_piston.yaml")
+        req = to_request(clinical_from_msg(p), "", 0.0, "", "", "", "athlete_piston.yaml", lock_margin_deg=p.lock_margin_deg)
         solve(req)
         local = []
         for _ in range(args.calls):
