@@ -128,6 +128,23 @@ def test_solve_stroke_bad_request(ros, solver, change, named):
     assert named in reply.message, reply.message
 
 
+def test_a_burst_of_calls_is_answered_in_full(ros, solver):
+    """50 calls sent at once are all answered: the services hold qos.requests.depth (1000) requests
+    until the executor takes them (rclpy's default of 10 answered 11 of 30 such calls)."""
+    from wheelchair_ros.nodes.session import spin_until
+    from wheelchair_msgs.srv import SolveStroke
+
+    node, ex = ros
+    p = thesis_parameters()
+    p.release1_time = float("nan")                           # refused at once: the burst tests the queue
+    client = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
+    assert not call(ros, client, SolveStroke.Request(parameters=p)).success   # the reply path is matched
+    futures = [client.call_async(SolveStroke.Request(parameters=p)) for _ in range(50)]
+    spin_until(ex, lambda: all(f.done() for f in futures), 60.0)
+    assert sum(f.done() for f in futures) == 50
+    assert all(not f.result().success and "release1_time" in f.result().message for f in futures)
+
+
 def test_solve_last_cycle_without_and_with_a_cycle(ros, solver):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 

@@ -68,6 +68,9 @@ PHASE_NAMES = {"push": "push", "release1": "release_1", "release2": "release_2"}
 OBJECTIVES = ("cost_per_metre", "muscle_energy", "impact_loss")
 MAX_NAME_CHARS = 128
 """Longest request string that names something (config_name, lock_rule, limit_policy, objective, an axis)."""
+REQUEST_QUEUE_DEPTH = 1000
+"""Requests the node's services and search action hold before the executor takes them (parameter
+``qos.requests.depth``): a client may send a burst of calls at once and expects every answer."""
 MAX_CONFIG_YAML_BYTES = 64 * 1024
 """Largest inline ``config_yaml`` (a configuration file is about 3 kB)."""
 ABANDON_SECONDS = 2.0
@@ -405,12 +408,17 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             self.guard = InputGuard(self.get_logger(), "requests")   # refusals and failures, logged once per kind
             self.unexpected_logged: set[str] = set()
             self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-            self.create_service(SolveStroke, "solve_stroke", self.on_solve_stroke)
-            self.create_service(SolveLastCycle, "solve_last_cycle", self.on_solve_last_cycle)
+            # requests wait in the reader's history until the executor takes them: rclpy's default
+            # (KEEP_LAST 10) dropped the 11th and later of a burst (11 of 30 answered), so a deeper one
+            requests = declare_qos(self, "requests", "reliable", REQUEST_QUEUE_DEPTH)
+            self.create_service(SolveStroke, "solve_stroke", self.on_solve_stroke, qos_profile=requests)
+            self.create_service(SolveLastCycle, "solve_last_cycle", self.on_solve_last_cycle, qos_profile=requests)
             self.create_subscription(CycleSummary, "cycles", self.on_cycle, declare_qos(self, "cycles", "reliable"))
             self.action = ActionServer(self, SearchMotionSpace, "search_motion_space", execute_callback=self.execute,
                                        goal_callback=lambda goal: GoalResponse.ACCEPT,
-                                       cancel_callback=lambda handle: CancelResponse.ACCEPT)
+                                       cancel_callback=lambda handle: CancelResponse.ACCEPT,
+                                       goal_service_qos_profile=requests, result_service_qos_profile=requests,
+                                       cancel_service_qos_profile=requests)
             action = self.resolve_topic_name("search_motion_space")
             self.client_topics = (f"{action}/_action/feedback", f"{action}/_action/status")
             self.create_timer(0.25, self.watch_clients)
