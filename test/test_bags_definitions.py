@@ -133,11 +133,42 @@ def test_the_player_does_not_replay_a_topic_recorded_under_another_definition(tm
     assert "player: /wheelchair/cycles (wheelchair_msgs/msg/CycleSummary) was recorded under another" in err, err
 
 
+def test_a_marker_source_refuses_frames_recorded_under_another_definition(tmp_path):
+    """bag_marker_frames (the bag source, the bag report's re-analysis) names the topic instead of
+    decoding frames whose recorded MarkerFrame has another field."""
+    from rosbags.typesys import get_types_from_msg
+
+    from wheelchair_ros.nodes.sources import SourceError, bag_marker_frames
+
+    frame = "wheelchair_msgs/msg/MarkerFrame"
+    text = complete_definition(frame)
+    assert outdated_topics(_frames_bag(tmp_path / "now.mcap", text)) == {}
+    changed = text.replace("\n", "\nfloat64 exposure_time\n", 1)            # a field added at the top
+    assert frame in get_types_from_msg(changed, frame)                   # a valid definition, one field more
+    path = _frames_bag(tmp_path / "changed.mcap", changed)
+    assert outdated_topics(path) == {"/wheelchair/markers/raw": frame}
+    with pytest.raises(SourceError, match="markers/raw was recorded under another definition of MarkerFrame"):
+        bag_marker_frames(str(path))
+
+
+def _frames_bag(path, definition: str):
+    """One MarkerFrame-typed channel under ``definition`` (no messages: the check reads the summary)."""
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema("wheelchair_msgs/msg/MarkerFrame", "ros2msg", definition.encode())
+        w.register_channel("/wheelchair/markers/raw", "cdr", sid)
+        w.finish()
+    return path
+
+
 # the registry of what this file tries, for docs/reliability.md (tools/reliability_table.py)
 HOSTILE_CASES = [
     Case("player", "a topic recorded under an older definition of its type", "not replayed, one warning naming it; "
          "the other topics play; asked for by name: exit 2, one line",
          "test_the_player_does_not_replay_a_topic_recorded_under_another_definition"),
+    Case("bag source", "MarkerFrames recorded under another definition", "SourceError naming the topic",
+         "test_a_marker_source_refuses_frames_recorded_under_another_definition"),
     *[Case("report bag", f"cycles recorded under the {d} definition", "read field for field by the bag's own definition",
            f"test_cycles_are_read_by_the_definition_the_bag_carries[{d}]") for d in ("old", "installed")],
 ]

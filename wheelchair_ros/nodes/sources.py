@@ -65,7 +65,7 @@ def bag_marker_frames(path: str, topic: str = "") -> tuple[str, Iterator]:
     from rclpy.serialization import deserialize_message
 
     from wheelchair_msgs.msg import MarkerFrame
-    from wheelchair_ros.bags.reading import BagReadError, channel_qos, iter_messages
+    from wheelchair_ros.bags.reading import BagReadError, channel_qos, iter_messages, outdated_topics
 
     try:
         channels = channel_qos(path)
@@ -79,6 +79,9 @@ def bag_marker_frames(path: str, topic: str = "") -> tuple[str, Iterator]:
         topic = frames[0]
     else:
         raise SourceError(f"{path}: {len(frames)} MarkerFrame topics ({frames}); set the bag_topic parameter")
+    if topic in outdated_topics(path):
+        raise SourceError(f"{path}: {topic} was recorded under another definition of MarkerFrame than the installed "
+                          f"one, so its bytes would be misread; read it with the version that recorded it")
 
     def messages():
         for m in iter_messages(path, {topic}):
