@@ -365,6 +365,47 @@ def test_search_over_any_clinical_parameter(ros, solver):
     assert not r.converged[2] and "recovery_time" in r.failure_reasons[2]    # reported with its reason, not dropped
 
 
+def test_search_over_the_model_options_matches_the_engine(ros, solver):
+    """The action takes the model options as axes, as ``wheelchair-ros search --vary`` does: a
+    pushrim radius x lock time grid equals the engine's own run of the same space point for point,
+    and the best stroke sent back to solve_stroke solves that point's stroke."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+
+    from wheelchair_msgs.action import SearchMotionSpace
+    from wheelchair_msgs.srv import SolveStroke
+    from wheelchair_ros.model.search import Axis, Objective, make_space, run_search
+    from wheelchair_ros.nodes.convert import clinical_from_msg
+    from wheelchair_ros.nodes.session import spin_until
+    from wheelchair_ros.nodes.stroke_solver import to_request
+
+    base = thesis_parameters()
+    radii, locks = [0.180, 0.186], [0.03, 0.05]
+    client = ActionClient(ros[0], SearchMotionSpace, "/wheelchair/search_motion_space")
+    goal = SearchMotionSpace.Goal(base=base, objective="muscle_energy",
+                                  axes=[_axis("pushrim_radius", values=radii), _axis("lock_time", values=locks)])
+    handle, _ = _send(ros, client, goal)
+    res_fut = handle.get_result_async()
+    assert spin_until(ros[1], res_fut.done, 120.0)
+    assert res_fut.result().status == GoalStatus.STATUS_SUCCEEDED, res_fut.result().result.message
+    r = res_fut.result().result
+    assert list(r.axis_names) == ["pushrim_radius", "lock_time"] and all(r.converged)
+    req = to_request(clinical_from_msg(base), "", 0.0, "", "", "", "athlete_piston.yaml", lock_margin_deg=0.5)
+    space = make_space(req.parameters, [Axis("pushrim_radius", tuple(radii)), Axis("lock_time", tuple(locks))],
+                       system_config=req.config, max_points=4)
+    ref = run_search(space, objective=Objective("muscle_energy"), backend="serial")
+    assert r.points == pytest.approx([v for o in ref.outcomes for v in o.values.values()], abs=0)
+    assert list(r.objective_values) == [o.objective for o in ref.outcomes]         # the same engine, bit for bit
+    best = r.best_strokes[0]
+    at = dict(zip(r.axis_names, r.points[2 * r.best_index:2 * r.best_index + 2]))
+    assert best.lock_rule == "lock_time" and best.lock_time == at["lock_time"]
+    assert best.config_name == "" and f"pushrim_radius: {at['pushrim_radius']}" in best.config_yaml
+    reply = call(ros, ros[0].create_client(SolveStroke, "/wheelchair/solve_stroke"), SolveStroke.Request(parameters=best))
+    assert reply.success, reply.message
+    # achieved: 0 to 3.4e-15 relative over the four points (a cold solve against the search's continuation)
+    assert reply.solution.muscle_energy == pytest.approx(r.muscle_energies[r.best_index], rel=1e-9)
+
+
 def test_ctrl_c_during_the_warm_up_compile_ends_the_node(ros, tmp_path):
     """The warm-up solve runs on a daemon thread: SIGINT while numba still compiles (an empty cache
     forces the compile) ends the process at once instead of waiting for the compile to finish."""

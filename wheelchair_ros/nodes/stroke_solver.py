@@ -184,13 +184,16 @@ def grid_axes(axes: Sequence[AxisSpec], *, max_points: int) -> list[Axis]:
 
     Names, counts and the grid's size (:func:`grid_size`, at most ``max_points``) are checked
     before any axis's values are built."""
+    from wheelchair_ros.model.search import AXIS_NAMES
+
     if not axes:
         raise RequestError("axes: at least one axis is needed")
     names: list[str] = []
     for name, values, start, stop, count in axes:
         bounded("axis name", name)
-        if name not in CLINICAL_FIELDS:
-            raise RequestError(f"axis name {name!r}: not a clinical parameter; choose from {', '.join(CLINICAL_FIELDS)}")
+        if name not in AXIS_NAMES:
+            raise RequestError(f"axis name {name!r}: not a clinical parameter or model option; choose from "
+                               f"{', '.join(AXIS_NAMES)}")
         if name in names:
             raise RequestError(f"axis {name!r} given twice")
         if not len(values) and count < 1:
@@ -317,26 +320,59 @@ def write_search_table(result, directory: str | Path) -> Path:
     return write_table(result, folder)["table"]
 
 
-def add_engine_result(out, res: SearchResult, base) -> None:
+def add_engine_result(out, res: SearchResult, base, config_text: str = "") -> None:
     """Into a SearchMotionSpace result: the table's path, every point's kind and muscle energy,
-    and the best points (at most five, feasible, best objective first) as stroke parameters."""
+    and the best points (at most five, feasible, best objective first) as stroke parameters
+    (:func:`best_stroke`; ``config_text`` the base's configuration, for wheel axes)."""
     engine = res.engine
     out.table_path = res.table_path
     out.kinds = [o.kind for o in engine.outcomes]
     out.muscle_energies = [float(o.muscle_energy_J) for o in engine.outcomes]
     out.best_indices = [int(i) for i in engine.best]
-    out.best_strokes = [best_stroke(base, engine.outcomes[i].values) for i in engine.best]
+    out.best_strokes = [best_stroke(base, engine.outcomes[i].values, config_text) for i in engine.best]
 
 
-def best_stroke(base, values: Mapping[str, float]):
+WHEEL_AXES = ("pushrim_radius", "free_wheel_deceleration")
+"""Model options that are the athlete/chair configuration's wheel values (no message field)."""
+
+
+def best_stroke(base, values: Mapping[str, float], config_text: str = ""):
     """The goal's base parameters (a ``wheelchair_msgs/StrokeParameters``) with a point's SI axis
-    values (the axes are clinical parameters, named as the message's fields)."""
+    values, such that ``solve_stroke`` on it solves that point's stroke: a clinical parameter is the
+    message's field of its name; ``lock_time`` fixes the lock (lock_rule "lock_time"); a wheel axis
+    (:data:`WHEEL_AXES`) goes into ``config_yaml``, the base's configuration ``config_text`` with
+    ``wheel.pushrim_radius`` or ``wheel.free_wheel_deceleration_deg_s2`` replaced."""
     import copy
 
+    import yaml
+
+    from wheelchair_ros.model.config import FREE_DECELERATION_KEY
+
     msg = copy.copy(base)
+    wheel = {}
     for name, v in values.items():
-        setattr(msg, name, float(v))
+        if name == "lock_time":
+            msg.lock_rule, msg.lock_time = "lock_time", float(v)
+        elif name == "pushrim_radius":
+            wheel["pushrim_radius"] = float(v)
+        elif name == "free_wheel_deceleration":
+            wheel[FREE_DECELERATION_KEY] = math.degrees(float(v))
+        else:
+            setattr(msg, name, float(v))
+    if wheel:
+        doc = yaml.safe_load(config_text)
+        doc["wheel"] = {**doc.get("wheel", {}), **wheel}
+        msg.config_yaml, msg.config_name = yaml.safe_dump(doc, sort_keys=False), ""
     return msg
+
+
+def config_text(config_name: str, config_yaml: str, default: str) -> str:
+    """The YAML text of a request's athlete/chair configuration: ``config_yaml`` when given, else
+    the config/ file :func:`config_from_request` names (checked by it first)."""
+    from wheelchair_ros.share import config_dir
+
+    named = config_from_request(config_name, config_yaml, default)
+    return config_yaml if not isinstance(named, str) else (config_dir() / named).read_text(encoding="utf-8")
 
 
 def make_node(stop: threading.Event, parameter_overrides=None):
@@ -612,7 +648,9 @@ def make_node(stop: threading.Event, parameter_overrides=None):
                                            objective_values=res.objective.tolist(), impact_losses=res.impact_loss.tolist(),
                                            converged=res.solved.tolist(), failure_reasons=res.reasons,
                                            best_index=res.best_index)
-            add_engine_result(out, res, base)
+            wheel = any(a.name in WHEEL_AXES for a in axes)
+            add_engine_result(out, res, base,
+                              config_text(base.config_name, base.config_yaml, self.default_config) if wheel else "")
             if res.cancelled and handle.is_cancel_requested:
                 handle.canceled()
                 out.success, out.message = False, f"cancelled after {res.done} of {total} points"
