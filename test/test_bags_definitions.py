@@ -40,8 +40,8 @@ def _bag(path, definition: str, cycles: int = 3):
 
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(definition, CYCLE))
-    T = {name: store.types[name] for name in store.types}
-    fields = {f for f in T["wheelchair_msgs/msg/StrokeParameters"].__dataclass_fields__}
+    T = store.types
+    fields = set(T["wheelchair_msgs/msg/StrokeParameters"].__dataclass_fields__)
     with open(path, "wb") as fh:
         w = Writer(fh)
         w.start(profile="ros2", library="test")

@@ -262,29 +262,31 @@ def channel_definitions(path: str | Path) -> dict[str, tuple[str, str, str]]:
 
 
 def outdated_topics(path: str | Path) -> dict[str, str]:
-    """topic -> type name, for the topics whose ``ros2msg`` definition in the bag lays the message
-    out otherwise than the installed one (a field added, removed or retyped since it was recorded,
-    so its bytes follow the bag's definition only).  Fields are compared as rosbags parses them, so
-    comments and blank lines do not count.  Types not installed here are left out."""
+    """topic -> type name, for the topics whose recorded definition :func:`definition_differs` from
+    the installed one."""
+    return {topic: type_name for topic, (type_name, encoding, text) in channel_definitions(path).items()
+            if definition_differs(type_name, encoding, text)}
+
+
+def definition_differs(type_name: str, encoding: str, text: str) -> bool:
+    """Whether a recorded ``ros2msg`` definition of ``type_name`` lays the message out otherwise than
+    the installed one (a field added, removed or retyped since it was recorded, so its bytes follow
+    the recorded definition only).  Fields are compared as rosbags parses them, so comments and blank
+    lines do not count.  False for other encodings, an empty definition and types not installed here."""
     from rosbags.typesys import get_types_from_msg
 
     from wheelchair_ros.bags.definitions import DefinitionNotFound, complete_definition
 
-    out: dict[str, str] = {}
-    for topic, (type_name, encoding, text) in channel_definitions(path).items():
-        if encoding != "ros2msg" or not text.strip():
-            continue
-        try:
-            installed = complete_definition(type_name)
-        except DefinitionNotFound:
-            continue
-        try:
-            same = text == installed or get_types_from_msg(text, type_name) == get_types_from_msg(installed, type_name)
-        except Exception:        # rosbags refuses a definition it cannot parse: not the installed one
-            same = False
-        if not same:
-            out[topic] = type_name
-    return out
+    if encoding != "ros2msg" or not text.strip():
+        return False
+    try:
+        installed = complete_definition(type_name)
+    except DefinitionNotFound:
+        return False
+    try:
+        return text != installed and get_types_from_msg(text, type_name) != get_types_from_msg(installed, type_name)
+    except Exception:        # rosbags refuses a definition it cannot parse: not the installed one
+        return True
 
 
 def bag_info(path: str | Path) -> BagInfo:

@@ -604,15 +604,14 @@ def _edge_refusal(S, q0, qf, T, edge: float, m: _Member, objective, margin_deg: 
     forward simulation from its start state reports its events only (``events_only``); otherwise the
     edge is polished and judged in full, as a chosen member would be."""
     short = "" if m.reason else _short_of_margin(S, m.solution, margin_deg)
-    if short:
-        sim_why = _not_reproduced(S, m.solution, events_only=True)
-        return "; ".join(w for w in (short, sim_why) if w)
-    polished = _lock_member(S, q0, qf, T, edge, m.solution.v0, objective, name=name)
-    if polished.reason or not polished.solution.success:
-        return polished.reason
-    margin_why = _not_admissible(S, polished.solution, margin_deg)
-    sim_why = _not_reproduced(S, polished.solution)
-    return margin_why if margin_why == sim_why else "; ".join(w for w in (margin_why, sim_why) if w)
+    judged, events_only = m.solution, True
+    if not short:
+        polished = _lock_member(S, q0, qf, T, edge, m.solution.v0, objective, name=name)
+        if polished.reason or not polished.solution.success:
+            return polished.reason
+        judged, events_only = polished.solution, False
+        short = _short_of_margin(S, judged, margin_deg)
+    return "; ".join(w for w in (short, _not_reproduced(S, judged, events_only=events_only)) if w)
 
 
 def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name) -> PhaseSolution:

@@ -504,9 +504,11 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             pool.submit(fn, *args).add_done_callback(done)
             return fut
 
-        def request_of(self, p, config_name: str | None = None) -> Request:
-            """A ``wheelchair_msgs/StrokeParameters`` -> ClinicalParameters -> the solver's request."""
-            return to_request(clinical_from_msg(p), p.lock_rule, p.lock_time, p.limit_policy,
+        def request_of(self, p, config_name: str | None = None, clinical: ClinicalParameters | None = None) -> Request:
+            """A ``wheelchair_msgs/StrokeParameters`` -> ClinicalParameters -> the solver's request
+            (``clinical`` in place of the message's ten values: a search point on the message's options)."""
+            return to_request(clinical_from_msg(p) if clinical is None else clinical, p.lock_rule, p.lock_time,
+                              p.limit_policy,
                               p.config_name if config_name is None else config_name, p.config_yaml, self.default_config,
                               lock_margin_deg=p.lock_margin_deg)
 
@@ -627,9 +629,7 @@ def make_node(stop: threading.Event, parameter_overrides=None):
             def work() -> SearchResult:
                 try:
                     res = run_search(clinical_from_msg(base), axes, objective,
-                                     lambda c: to_request(c, base.lock_rule, base.lock_time, base.limit_policy,
-                                                          base.config_name, base.config_yaml, self.default_config,
-                                                          lock_margin_deg=base.lock_margin_deg),
+                                     lambda c: self.request_of(base, clinical=c),
                                      feedback,
                                      lambda: handle.is_cancel_requested or self.abandoned.is_set() or stop.is_set(),
                                      self.max_seconds)

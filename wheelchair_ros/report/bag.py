@@ -48,19 +48,20 @@ def _qos(text: str) -> str:
 
 def _messages(path: Path, topic: str, type_name: str):
     """Deserialized messages of one topic: with the installed class (rclpy), or, for a topic
-    recorded under another layout of its type (:func:`.bags.reading.outdated_topics`: a message
+    recorded under another layout of its type (:func:`.bags.reading.definition_differs`: a message
     gained a field since), with rosbags from the definition the bag carries, the same field names.
     None when the type is not installed here."""
     from rclpy.serialization import deserialize_message
 
-    from wheelchair_ros.bags.reading import channel_definitions, iter_messages, outdated_topics
+    from wheelchair_ros.bags.reading import channel_definitions, definition_differs, iter_messages
     from wheelchair_ros.nodes.session import message_class
 
-    if topic in outdated_topics(path):
+    _, encoding, recorded = channel_definitions(path).get(topic, ("", "", ""))
+    if definition_differs(type_name, encoding, recorded):
         from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
         store = get_typestore(Stores.EMPTY)
-        store.register(get_types_from_msg(channel_definitions(path)[topic][2], type_name))
+        store.register(get_types_from_msg(recorded, type_name))
         return [store.deserialize_cdr(m.data, type_name) for m in iter_messages(path, {topic})]
     try:
         cls = message_class(type_name)

@@ -42,9 +42,11 @@ def resolved(inputs: dict, name: str) -> str | None:
     recorded working directory; a bare name (``piston_cycle_1.yaml``, no directory part) left to the
     installed config/ lookup, which never reads the working directory (wheelchair_ros.share)."""
     value = inputs.get(name)
-    if value is None:
-        return None
-    text = str(value)
+    return None if value is None else _as_read(inputs, name, str(value))
+
+
+def _as_read(inputs: dict, name: str, text: str) -> str:
+    """:func:`resolved`'s rule for one value ``text`` of option ``name``."""
     if Path(text).is_absolute() or ("/" not in text and name != "trajectory"):
         return text
     return str(Path(inputs.get("cwd") or ".") / text)
@@ -61,7 +63,7 @@ def stroke_parameters(source: Path, data: dict, *, athlete_key: str = "athlete")
     if isinstance(inputs, dict) and inputs.get("params"):
         overrides = parse_overrides(list(inputs.get("set") or []))
         if "system" in overrides:        # --set system=FILE: a path, read from the recorded directory
-            overrides["system"] = resolved({"cwd": inputs.get("cwd"), "system": overrides["system"]}, "system")
+            overrides["system"] = _as_read(inputs, "system", overrides["system"])
         athlete = resolved(inputs, athlete_key)
         if athlete:
             overrides["system"] = athlete
