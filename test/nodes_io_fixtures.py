@@ -16,6 +16,19 @@ ROOT = Path(__file__).resolve().parents[1]
 MARKERS = ("SHO", "ELB", "WRI", "HUB")
 T0_NS = 1_700_000_000_000_000_000  # capture stamps of the sample bags (a fixed past instant)
 
+# A reliable MarkerFrame subscriber (``python -c``) that prints a line per frame: a test freezes it
+# with SIGSTOP after its first frame to stand for a process starved on a busy machine.
+STALLED_SUBSCRIBER = """
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from wheelchair_msgs.msg import MarkerFrame
+rclpy.init()
+node = rclpy.create_node("stalled_subscriber")
+node.create_subscription(MarkerFrame, "/wheelchair/markers/raw", lambda m: print("frame", m.frame_number, flush=True),
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+rclpy.spin(node)
+"""
+
 
 def marker_positions(k: int) -> np.ndarray:
     """Deterministic positions of frame k (metres)."""

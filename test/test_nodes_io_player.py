@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
 import time
 
 import pytest
-from nodes_io_fixtures import T0_NS, OutputWatcher, marker_frame, node_cmd
+from hostile_cases import Case
+from nodes_io_fixtures import STALLED_SUBSCRIBER, T0_NS, OutputWatcher, marker_frame, node_cmd
 from ros_helpers import spawn, spin_until
 
 MARKERS_TOPIC = "/wheelchair/markers/raw"
@@ -102,3 +106,71 @@ def test_player_start_offset_and_loop(bag, node_and_executor):
     assert numbers[50:100] == list(range(1050, 1100))      # and again: the loop restarts at the offset
     notes = [m.data for m in got["other"]]
     assert notes[:5] == [f"note {k}" for k in range(50, 100, 10)]
+
+
+@pytest.mark.timeout(90)
+def test_player_never_ends_0_with_messages_unacknowledged(bag):
+    """A subscriber frozen mid-replay (SIGSTOP: starved on a busy machine) never acknowledges the
+    rest: after ``ack_timeout`` the player names the topic and exits 3, not 0 (it used to ignore
+    wait_for_all_acked's answer)."""
+    sub = spawn(["-c", STALLED_SUBSCRIBER])
+    sub_out = OutputWatcher(sub)
+    proc = spawn(node_cmd("player", f"bag:={bag}", "rate:=0.33", f"topics:=[{MARKERS_TOPIC}]",
+                          "wait_for_subscribers:=1", "ack_timeout:=2.0"))        # 3 s of replay
+    out = OutputWatcher(proc)
+    try:
+        assert sub_out.wait_for("frame", 40.0), out.text + "\n".join(sub_out.lines)
+        os.killpg(sub.pid, signal.SIGSTOP)
+        rc = out.wait(40.0)
+    finally:
+        os.killpg(sub.pid, signal.SIGCONT)
+        sub_out.stop()
+        out.stop()
+    assert rc == 3, out.text
+    assert (f"data missing: not every subscriber acknowledged every message of {MARKERS_TOPIC} within 2 s"
+            in out.text), out.text
+
+
+@pytest.mark.timeout(120)
+def test_a_launched_player_with_data_missing_is_not_replayed_again(bag):
+    """The launcher restarts a node that died, but a player that ended with 3 (a subscriber did not
+    acknowledge everything) finished its replay: a second one would duplicate what did arrive. It
+    is not restarted, and the launch ends with 3, naming the data missing."""
+    import io
+
+    from wheelchair_ros.launch import Launcher, NodeSpec
+
+    sub = spawn(["-c", STALLED_SUBSCRIBER])
+    sub_out = OutputWatcher(sub)
+    out = io.StringIO()
+    spec = NodeSpec("player", {"bag": str(bag), "rate": 0.33, "topics": [MARKERS_TOPIC],
+                               "wait_for_subscribers": 1, "ack_timeout": 2.0})
+    launcher = Launcher([spec], out=out)
+
+    def freeze():                      # the launcher must run in the main thread (signal handlers)
+        if sub_out.wait_for("frame", 60.0):
+            os.killpg(sub.pid, signal.SIGSTOP)
+
+    t = threading.Thread(target=freeze, daemon=True)
+    t.start()
+    try:
+        rc = launcher.run()
+    finally:
+        t.join(5.0)
+        os.killpg(sub.pid, signal.SIGCONT)
+        sub_out.stop()
+    text = out.getvalue()
+    assert rc == 3, text
+    assert text.count("started player") == 1 and "restarting" not in text, text
+    assert "player exited (exit code 3, data missing)" in text, text
+    assert "completed with data missing (exit code 3)" in text.splitlines()[-1], text
+
+
+HOSTILE_CASES = [
+    Case("slow subscriber", "player: a subscriber frozen (SIGSTOP) mid-replay",
+         "exit 3, the topic named as not acknowledged; never a silent 0",
+         "test_player_never_ends_0_with_messages_unacknowledged"),
+    Case("slow subscriber", "launched player: a subscriber frozen (SIGSTOP) mid-replay",
+         "exit 3, not restarted (no duplicate replay), the launch ends with 3",
+         "test_a_launched_player_with_data_missing_is_not_replayed_again"),
+]

@@ -7,6 +7,7 @@ import hashlib
 import math
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from nodes_io_fixtures import MARKERS, ROOT, OutputWatcher, node_cmd
+from hostile_cases import Case
+from nodes_io_fixtures import MARKERS, ROOT, STALLED_SUBSCRIBER, OutputWatcher, node_cmd
 from ros_helpers import spawn, spin_until
 
 TOPIC = "/wheelchair/markers/raw"
@@ -113,6 +115,46 @@ def test_unreadable_source_exits_2_with_one_line(tmp_path, node_and_executor):
     assert "Traceback" not in err + proc.stdout.read()
     (status,) = got["diag"]
     assert status["source_errors"] == "1" and status["source"] == f"file:{tmp_path}/corrupt.c3d"
+
+
+@pytest.mark.timeout(90)
+def test_a_source_on_its_own_never_ends_0_with_frames_unacknowledged(tmp_path, node_and_executor):
+    """Without the launcher's flow gate, the end of a replay waits for every reliable subscriber to
+    acknowledge every frame. A subscriber frozen mid-stream (SIGSTOP: a process starved on a busy
+    machine) never does: after ``ack_timeout`` the source names it as possibly missing, on
+    /diagnostics and in the log, and exits 3, not 0 (it used to ignore wait_for_all_acked's answer)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from wheelchair_ros.analysis.io import write_csv
+    from wheelchair_ros.analysis.trial import Trial
+
+    node, ex = node_and_executor
+    diag = []
+    node.create_subscription(DiagnosticArray, "/diagnostics",
+                             lambda d: diag.extend({kv.key: kv.value for kv in s.values} for s in d.status), 50)
+    n, rate = 300, 100.0                                          # 3 s: the subscriber is frozen well before the end
+    pos = np.stack([np.stack([np.full(n, 0.1 * i), np.linspace(0, 1, n), np.full(n, 1.0)], axis=1)
+                    for i in range(len(MARKERS))], axis=1)
+    write_csv(Trial(labels=MARKERS, rate=rate, positions=pos, valid=np.ones((n, len(MARKERS)), bool)),
+              tmp_path / "t.csv")
+    sub = spawn(["-c", STALLED_SUBSCRIBER])
+    sub_out = OutputWatcher(sub)
+    source = spawn(node_cmd("marker_source", f"source:=file:{tmp_path}/t.csv", "wait_for_subscribers:=1",
+                            "ack_timeout:=2.0"))
+    out = OutputWatcher(source)
+    try:
+        assert sub_out.wait_for("frame", 40.0), out.text + "\n".join(sub_out.lines)
+        os.killpg(sub.pid, signal.SIGSTOP)                        # frozen after its first frame
+        rc = out.wait(40.0)
+        assert spin_until(ex, lambda: any("missing.0" in d for d in diag), 10.0), out.text
+    finally:
+        os.killpg(sub.pid, signal.SIGCONT)
+        sub_out.stop()
+        out.stop()
+    assert rc == 3, out.text
+    assert "data missing: markers/raw: not every subscriber acknowledged every frame within 2 s" in out.text, out.text
+    (final,) = [d for d in diag if "missing.0" in d]
+    assert "acknowledged" in final["missing.0"]
 
 
 @pytest.mark.timeout(60)
@@ -384,3 +426,10 @@ def test_mocap4r2_relay(node_and_executor, mocap4r2_env):
     final = got["diag"][-1]
     assert final["frames_dropped"] == "3" and final["bad_input_total"] == "3"
     assert "frame number at 100 Hz" in final["stamp"]
+
+
+HOSTILE_CASES = [
+    Case("slow subscriber", "marker_source on its own: a subscriber frozen (SIGSTOP) mid-replay",
+         "exit 3, named as possibly missing on /diagnostics and in the log; never a silent 0",
+         "test_a_source_on_its_own_never_ends_0_with_frames_unacknowledged"),
+]

@@ -12,7 +12,9 @@ child that exits with :data:`EXIT_CONFIG` (2: a configuration or input error, e.
 cannot be read; its one error line is shown once) is never restarted, since retrying cannot help,
 and the launch ends with :data:`EXIT_FAILED`. The child with ``ends_launch`` (the source) ends the
 launch when it ends for good: exiting cleanly (a bag at its end: 0, or 3 with data missing), or
-failing with no restart left (:data:`EXIT_FAILED`, the reason in one line). Shutdown (Ctrl-C,
+failing with no restart left (:data:`EXIT_FAILED`, the reason in one line). Another child that
+ends with 3 (a player whose subscribers did not acknowledge everything) is not restarted, since a
+second replay would duplicate what did arrive; the launch's end names the data missing. Shutdown (Ctrl-C,
 SIGTERM, or that end) stops children in :data:`SHUTDOWN_ORDER` with SIGINT (SIGTERM after a
 failure), so the source stops first and the recorder, started first, closes its bag last.
 
@@ -418,8 +420,9 @@ class Launcher:
                      + "; shutting the pipeline down")
             self.stop.set()
             return
-        if rc == 0:
-            self.say("launch", f"{child.spec.name} exited ({how})")
+        if rc in (EXIT_COMPLETE, EXIT_GAPS):    # done; a replay with data missing (3) is not replayed again
+            self.data_missing = self.data_missing or rc == EXIT_GAPS
+            self.say("launch", f"{child.spec.name} exited ({how}" + (", data missing" if rc == EXIT_GAPS else "") + ")")
             self.children.remove(child)
             if child.standby is not None and child.standby.poll() is None:
                 os.killpg(child.standby.pid, signal.SIGTERM)     # nothing left to stand by for

@@ -23,6 +23,10 @@ source waits:
   has taken in the last message its producers published (:meth:`FlowLedger.complete`), then
   compares counts: every message published and not taken in is a :class:`Gap`. The wait is guarded:
   when no report changes for ``end_timeout`` seconds, what is not confirmed is reported as gaps.
+* **Acknowledgement.** A replay that ends (gated or not: a source or player started on its own
+  has no reports to count) first waits for every reliable subscriber to acknowledge every message
+  it was sent (:func:`unacknowledged`); one that has not after :data:`ACK_TIMEOUT` is named, never
+  passed over with exit code 0.
 
 This module holds the bookkeeping (no ROS); :class:`ProgressReporter` and :class:`FlowGate` are the
 thin rclpy sides.
@@ -42,6 +46,7 @@ REPORT_EVERY = 16        # [frames] a consumer reports at least this often while
 HEARTBEAT = 0.25         # [s] and at least this often in any case (its liveness)
 STALL_TIMEOUT = 3.0      # [s] a consumer silent this long is not waited for until it reports again
 END_TIMEOUT = 10.0       # [s] hang guard of the end: no report changed for this long
+ACK_TIMEOUT = 10.0       # [s] how long the end waits for reliable subscribers to acknowledge every message
 FLOW_NODES = ("recorder", "filter_projection", "kinematics")   # the consumers a replay waits for
 EACH_CYCLE_NODE = "stroke_solver"   # waited for too when it solves each cycle (solve_each_cycle)
 
@@ -305,6 +310,23 @@ class FlowLedger:
                        else f"{node} did not take them in")
                 out.append(Gap(topic, node, want - got, want, why, frames, affects if node != "recorder" else ()))
         return out
+
+
+def unacknowledged(publishers: dict, timeout: float, stop: threading.Event) -> list[str]:
+    """The topics of ``publishers`` (name -> rclpy publisher) whose reliable subscribers have not
+    all acknowledged every message within ``timeout`` seconds (DDS acks: the messages reached the
+    subscriber's process). A best-effort publisher never waits; ``stop`` ends the wait unconfirmed."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout
+    pending = {topic: pub for topic, pub in publishers.items() if pub.qos_profile.reliability.name == "RELIABLE"}
+    while pending and not stop.is_set():
+        left = deadline - time.monotonic()
+        slice_ = Duration(seconds=max(0.0, min(0.5, left)))
+        pending = {topic: pub for topic, pub in pending.items() if not pub.wait_for_all_acked(slice_)}
+        if left <= 0:
+            break
+    return sorted(pending)
 
 
 def report_from_msg(msg, now: float) -> Report:

@@ -9,7 +9,9 @@ invalid (NaN, never zeros). Dropped frames (frame-number gaps) and bad input (Na
 unknown markers, wrong lengths, time going backwards: logged once per kind, skipped) are counted
 on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once per ``diagnostics_period`` and at the end).
 A bag or file source without ``loop`` ends the process (exit code 0, 3 with data missing) after
-its last frame; a live source that cannot reach or loses its capture system ends it with exit code
+its last frame, once every reliable subscriber has acknowledged every frame (``ack_timeout``, 10 s:
+a frame not acknowledged by then is named as possibly missing, exit code 3, never a silent 0); a
+live source that cannot reach or loses its capture system ends it with exit code
 1, so the launcher can restart it. A source that cannot be read (a bad source spec, a file or bag
 that does not exist or does not parse, at the start or later in the replay) ends it with exit code
 2 (``runtime.EXIT_CONFIG``) and one error line (at the start, counted on /diagnostics first):
@@ -20,7 +22,7 @@ are logged once.
 Parameters: source, rate (playback speed factor), loop, bag_topic, marker_names
 (the marker set; empty accepts any), capture_rate (mocap4r2 restamping, Hz; 0 keeps the driver's
 stamp), frame_id (empty: "lab" for file and QTM, the driver's frame for a relay),
-wait_for_subscribers / wait_for_graph / match_grace / wait_timeout (see below),
+wait_for_subscribers / wait_for_graph / match_grace / wait_timeout (see below), ack_timeout,
 diagnostics_period, qos.markers_raw.{profile,depth} (default: reliable for bag/file, sensor_data
 for live sources), qos.mocap4r2.{profile,depth}.
 
@@ -90,6 +92,7 @@ def make_node(stop, parameter_overrides=None):
             window = int(p("flow_window", flow.WINDOW).value)
             stall = float(p("flow_stall_timeout", flow.STALL_TIMEOUT).value)
             end_timeout = float(p("flow_end_timeout", flow.END_TIMEOUT).value)
+            self.ack_timeout = float(p("ack_timeout", flow.ACK_TIMEOUT).value)
             period = float(p("diagnostics_period", 1.0).value)
             if self.rate <= 0:
                 raise SourceError(f"rate must be > 0 (a playback speed factor), got {self.rate}")
@@ -275,16 +278,18 @@ def make_node(stop, parameter_overrides=None):
 
         def _end(self, how: str) -> None:
             """The end of a paced stream: wait for the pipeline, report what is missing, finish."""
-            if self.qos.reliability.name == "RELIABLE":
-                self.pub.wait_for_all_acked(Duration(seconds=5.0))
-            code, gaps = 0, []
+            acked = not flow.unacknowledged({TOPIC: self.pub}, self.ack_timeout, self.stop)
+            gaps = []
             if self.gate.active:
                 complete, pending = self.gate.wait_for_end(self.stop)
                 gaps = [g.line() for g in self.gate.gaps()]
                 if not complete:
                     gaps.append(f"hang guard: nothing reported progress for {self.gate.end_timeout:g} s; "
                                 f"not confirmed: {', '.join(pending)}")
-                code = 3 if gaps else 0
+            if not acked:
+                gaps.append(f"{TOPIC}: not every subscriber acknowledged every frame within "
+                            f"{self.ack_timeout:g} s (ack_timeout); frames may not have reached them")
+            code = 3 if gaps else 0
             self.missing = gaps
             self.idle = self.gate.idle_stages()
             self.report(final=True)

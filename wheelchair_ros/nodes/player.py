@@ -5,11 +5,13 @@ Messages go out at their recorded log-time spacing divided by ``rate``, with eac
 recorded QoS (``qos_override`` = a profile name replaces it for every topic). ``clock`` publishes
 ``rosgraph_msgs/Clock`` on ``/clock`` with the recorded log time of each message (and every
 ``clock_period`` s in between), for nodes run with ``use_sim_time``. Without ``loop`` the process
-ends (exit code 0) after the last message.
+ends after the last message, once every reliable subscriber has acknowledged every message: exit
+code 0, or 3 naming the topics a subscriber has not acknowledged within ``ack_timeout`` (10 s),
+whose last messages may not have reached it.
 
 Parameters: bag, rate, loop, topics (exact names; empty = all), start_offset (s into the bag),
 clock, clock_period, wait_for_subscribers / wait_timeout (hold playback until every topic has
-that many subscribers), qos_override.
+that many subscribers), qos_override, ack_timeout.
 """
 
 from __future__ import annotations
@@ -22,11 +24,11 @@ NODE_NAME = "player"
 
 
 def make_node(stop, parameter_overrides=None):
-    from rclpy.duration import Duration
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
     from wheelchair_ros.bags.reading import channel_qos, iter_messages, outdated_topics
+    from wheelchair_ros.nodes import flow
     from wheelchair_ros.nodes.convert import ns_to_stamp
     from wheelchair_ros.nodes.params import declare_string_list
     from wheelchair_ros.nodes.qos import qos_list_from_yaml, qos_profile
@@ -49,6 +51,7 @@ def make_node(stop, parameter_overrides=None):
             self.clock_period = float(p("clock_period", 0.01).value)
             self.wait_for = int(p("wait_for_subscribers", 0).value)
             self.wait_timeout = float(p("wait_timeout", 10.0).value)
+            self.ack_timeout = float(p("ack_timeout", flow.ACK_TIMEOUT).value)
             override = p("qos_override", "").value
             channels = channel_qos(self.bag)
             unknown = sorted(set(wanted) - set(channels))
@@ -125,10 +128,13 @@ def make_node(stop, parameter_overrides=None):
                     pass
                 if self.stop.is_set():
                     return
-                for pub in self.pubs.values():
-                    pub.wait_for_all_acked(Duration(seconds=5.0))
+                missing = flow.unacknowledged(self.pubs, self.ack_timeout, self.stop)
                 self.get_logger().info(f"bag ended after {self.published} messages")
-                self.stop.finish(0)
+                if missing:
+                    self.get_logger().warning(
+                        f"data missing: not every subscriber acknowledged every message of {', '.join(missing)} "
+                        f"within {self.ack_timeout:g} s (ack_timeout); the last messages may not have reached them")
+                self.stop.finish(3 if missing else 0, "data missing" if missing else "")
             except Exception as exc:  # end the process with the reason instead of a silent thread death
                 self.get_logger().error(f"playback failed: {type(exc).__name__}: {exc}")
                 self.stop.finish(1, str(exc))
