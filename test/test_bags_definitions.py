@@ -14,7 +14,7 @@ from mcap.writer import Writer
 
 from wheelchair_ros.bags.definitions import complete_definition
 from wheelchair_ros.bags.reading import bag_info, outdated_topics
-from wheelchair_ros.report.bag import _messages, live_cycles
+from wheelchair_ros.report.bag import live_cycles, read_report_topics
 
 CYCLE = "wheelchair_msgs/msg/CycleSummary"
 SI = {"wheel_speed": math.radians(1244.1), "hub_distance": 0.49, "hub_angle": math.radians(-41.971),
@@ -78,7 +78,8 @@ def test_outdated_topics_go_by_the_fields_not_the_text(tmp_path):
     recommented = complete_definition(CYCLE).replace("# 0-based", "# counted from zero").replace("\n\n", "\n")
     path = _bag(tmp_path / "recommented.mcap", recommented, cycles=1)
     assert outdated_topics(path) == {}                                   # the same fields: read as installed
-    assert hasattr(_messages(path, "/wheelchair/cycles", CYCLE)[0], "get_fields_and_field_types")
+    cycles = read_report_topics(path, bag_info(path).topics)["/wheelchair/cycles"]
+    assert hasattr(cycles[0], "get_fields_and_field_types")
 
 
 @pytest.mark.parametrize("definition", ["old", "installed"])
@@ -86,13 +87,14 @@ def test_cycles_are_read_by_the_definition_the_bag_carries(tmp_path, definition)
     text = _old_definition() if definition == "old" else complete_definition(CYCLE)
     assert ("lock_margin_deg" in text) == (definition == "installed")
     path = _bag(tmp_path / f"{definition}.mcap", text)
-    cycles = _messages(path, "/wheelchair/cycles", CYCLE)
+    read = read_report_topics(path, bag_info(path).topics)
+    cycles = read["/wheelchair/cycles"]
     assert [int(c.cycle_index) for c in cycles] == [0, 1, 2] and [list(c.notes) for c in cycles][2] == ["cycle 2"]
     assert [c.parameters.release1_time for c in cycles] == [0.17 + 0.001 * k for k in range(3)]
     assert all(c.parameters.hub_distance == 0.49 for c in cycles)
     # the installed class is used for the installed definition only (rclpy objects have get_fields_and_field_types)
     assert hasattr(cycles[0], "get_fields_and_field_types") == (definition == "installed")
-    table, notes = live_cycles(path, bag_info(path).topics)
+    table, notes = live_cycles(bag_info(path).topics, read)
     assert [row[0] for row in table.rows] == [0, 1, 2] and [row[10] for row in table.rows] == [0.17 + 0.001 * k for k in range(3)]
     assert math.degrees(SI["elbow_limit"]) == pytest.approx(table.rows[0][8])
 
@@ -172,3 +174,47 @@ HOSTILE_CASES = [
     *[Case("report bag", f"cycles recorded under the {d} definition", "read field for field by the bag's own definition",
            f"test_cycles_are_read_by_the_definition_the_bag_carries[{d}]") for d in ("old", "installed")],
 ]
+
+
+def test_the_report_reads_cycles_solutions_and_diagnostics_in_one_pass(tmp_path, monkeypatch):
+    """A session bag's cycles, cycle_solutions and /diagnostics come out of one pass over the bag
+    (a pass per sparse topic would decompress nearly every chunk again for each); a cycle without a
+    solution says so, and each status keeps its last drop counters."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    from wheelchair_msgs.msg import CycleSolution, CycleSummary
+    from wheelchair_ros.bags import reading
+    from wheelchair_ros.bags.writer import BagWriter
+    from wheelchair_ros.report.bag import diagnostics_table
+
+    path = tmp_path / "session.mcap"
+    with BagWriter(path, flush_interval=None) as w:
+        w.add_topic("/wheelchair/cycles", CYCLE)
+        w.add_topic("/wheelchair/cycle_solutions", "wheelchair_msgs/msg/CycleSolution")
+        w.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        for k in range(3):
+            t = (k + 1) * 10 ** 9
+            cycle = CycleSummary(cycle_index=k)
+            cycle.parameters.release1_time = 0.17 + 0.001 * k
+            w.write("/wheelchair/cycles", serialize_message(cycle), t)
+            if k != 1:
+                w.write("/wheelchair/cycle_solutions", serialize_message(
+                    CycleSolution(cycle_index=k, converged=True, muscle_energy=20.0 + k, cost_per_metre=5.0 + k,
+                                  impact_loss=2.0)), t + 1)
+            status = DiagnosticStatus(name="kinematics", message=f"report {k}",
+                                      values=[KeyValue(key="frames_dropped", value=str(k))])
+            w.write("/diagnostics", serialize_message(DiagnosticArray(status=[status])), t + 2)
+    passes = []
+    real = reading.iter_messages
+    monkeypatch.setattr(reading, "iter_messages", lambda p, topics=None: (passes.append(topics), real(p, topics))[1])
+    topics = bag_info(path).topics
+    read = read_report_topics(path, topics)
+    assert passes == [{"/wheelchair/cycles", "/wheelchair/cycle_solutions", "/diagnostics"}]
+    table, notes = live_cycles(topics, read)
+    assert notes == []
+    assert [row[0] for row in table.rows] == [0, 1, 2]
+    assert [row[-4:] for row in table.rows][::2] == [(20.0, 5.0, 2.0, "converged"), (22.0, 7.0, 2.0, "converged")]
+    assert table.rows[1][-1] == "none received" and math.isnan(table.rows[1][-4])
+    (diag,) = diagnostics_table(topics, read).rows
+    assert diag == ("kinematics", "ok", "report 2", "frames_dropped = 2")

@@ -46,37 +46,67 @@ def _qos(text: str) -> str:
     return ", ".join(f"{k} {q[k]}" for k in ("reliability", "durability", "history", "depth") if k in q) or "?"
 
 
-def _messages(path: Path, topic: str, type_name: str):
-    """Deserialized messages of one topic: with the installed class (rclpy), or, for a topic
-    recorded under another layout of its type (:func:`.bags.reading.definition_differs`: a message
-    gained a field since), with rosbags from the definition the bag carries, the same field names.
-    None when the type is not installed here."""
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+CYCLES_TYPE = "wheelchair_msgs/msg/CycleSummary"
+
+
+def report_topics(topics: dict) -> dict[str, str]:
+    """The topics the page reads besides the markers (topic -> type name): /diagnostics, the
+    live chain's cycles and its cycle_solutions, where the bag has them."""
+    out = {}
+    for type_name in (DIAGNOSTICS_TYPE, CYCLES_TYPE):
+        name = next((t for t, i in topics.items() if i.type_name == type_name), None)
+        if name is not None:
+            out[name] = type_name
+    sol = next((t for t in topics if t.endswith("/cycle_solutions")), None)
+    if sol is not None:
+        out[sol] = topics[sol].type_name
+    return out
+
+
+def read_report_topics(path: Path, topics: dict) -> dict[str, list | None]:
+    """The deserialized messages of :func:`report_topics`, read in one pass over the bag (sparse
+    topics such as the 1 Hz /diagnostics sit in most chunks, so a pass per topic would decompress
+    the bag once for each). Each topic with the installed class (rclpy) or, when it was recorded
+    under another layout of its type (:func:`.bags.reading.definition_differs`: a message gained a
+    field since), with rosbags from the definition the bag carries, the same field names; None for
+    a type not installed here."""
     from rclpy.serialization import deserialize_message
 
     from wheelchair_ros.bags.reading import channel_definitions, definition_differs, iter_messages
     from wheelchair_ros.nodes.session import message_class
 
-    _, encoding, recorded = channel_definitions(path).get(topic, ("", "", ""))
-    if definition_differs(type_name, encoding, recorded):
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    wanted = report_topics(topics)
+    definitions = channel_definitions(path)
+    decode = {}
+    for topic, type_name in wanted.items():
+        _, encoding, recorded = definitions.get(topic, ("", "", ""))
+        if definition_differs(type_name, encoding, recorded):
+            from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-        store = get_typestore(Stores.EMPTY)
-        store.register(get_types_from_msg(recorded, type_name))
-        return [store.deserialize_cdr(m.data, type_name) for m in iter_messages(path, {topic})]
-    try:
-        cls = message_class(type_name)
-    except (ImportError, AttributeError, ValueError):
-        return None
-    return [deserialize_message(m.data, cls) for m in iter_messages(path, {topic})]
+            store = get_typestore(Stores.EMPTY)
+            store.register(get_types_from_msg(recorded, type_name))
+            decode[topic] = lambda data, store=store, type_name=type_name: store.deserialize_cdr(data, type_name)
+            continue
+        try:
+            cls = message_class(type_name)
+        except (ImportError, AttributeError, ValueError):
+            continue
+        decode[topic] = lambda data, cls=cls: deserialize_message(data, cls)
+    out: dict[str, list | None] = {t: ([] if t in decode else None) for t in wanted}
+    for m in iter_messages(path, set(decode)) if decode else ():
+        out[m.topic].append(decode[m.topic](m.data))
+    return out
 
 
-def diagnostics_table(path: Path, topics: dict) -> Table | str:
-    """Per status name on /diagnostics: its last level and message and the drop counters it carried."""
-    name = next((t for t, i in topics.items() if i.type_name == "diagnostic_msgs/msg/DiagnosticArray"), None)
+def diagnostics_table(topics: dict, read: dict) -> Table | str:
+    """Per status name on /diagnostics: its last level and message and the drop counters it
+    carried (``read``: :func:`read_report_topics`)."""
+    name = next((t for t, i in topics.items() if i.type_name == DIAGNOSTICS_TYPE), None)
     if name is None:
         return para("The bag holds no /diagnostics: no drop counts recorded.")
     last: dict[str, tuple] = {}
-    for arr in _messages(path, name, "diagnostic_msgs/msg/DiagnosticArray") or []:
+    for arr in read[name] or []:
         for st in arr.status:
             last[st.name] = (int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
                              st.message, {kv.key: kv.value for kv in st.values})
@@ -88,17 +118,18 @@ def diagnostics_table(path: Path, topics: dict) -> Table | str:
                  f"{name}: the last status each node published, with its drop counters.")
 
 
-def live_cycles(path: Path, topics: dict) -> tuple[Table | str, list[str]]:
-    """The live chain's cycles topic (ten parameters) with each cycle's live cost from cycle_solutions."""
+def live_cycles(topics: dict, read: dict) -> tuple[Table | str, list[str]]:
+    """The live chain's cycles topic (ten parameters) with each cycle's live cost from
+    cycle_solutions (``read``: :func:`read_report_topics`)."""
     notes = []
-    cyc = next((t for t, i in topics.items() if i.type_name == "wheelchair_msgs/msg/CycleSummary"), None)
+    cyc = next((t for t, i in topics.items() if i.type_name == CYCLES_TYPE), None)
     if cyc is None:
         return para("The bag holds no cycles topic (a raw capture): the cycles below are the offline re-run's."), notes
-    cycles = _messages(path, cyc, "wheelchair_msgs/msg/CycleSummary") or []
+    cycles = read[cyc] or []
     sol_topic = next((t for t in topics if t.endswith("/cycle_solutions")), None)
     live = None
     if sol_topic is not None:
-        sols = _messages(path, sol_topic, topics[sol_topic].type_name)
+        sols = read[sol_topic]
         if sols is None:
             notes.append(f"{sol_topic}: its type {topics[sol_topic].type_name} is not installed here: live costs "
                          "not shown")
@@ -183,7 +214,8 @@ def build(path: Path, out: Path, *, markers: str | None = None, **_) -> Page:
                    tuple((t, i.type_name, i.message_count, _qos(i.offered_qos_profiles))
                          for t, i in sorted(info.topics.items())),
                    f"{info.message_count} messages over {info.duration_s:.3f} s in {len(info.files)} file(s).")
-    live, notes = live_cycles(path, info.topics)
+    read = read_report_topics(path, info.topics)
+    live, notes = live_cycles(info.topics, read)
     topic, folder = analyse_again(path, out, markers)
     a = trial.Analysis(folder)
     secs, warnings, beside = trial.sections(a)
@@ -191,7 +223,7 @@ def build(path: Path, out: Path, *, markers: str | None = None, **_) -> Page:
                 meta=(f"source: {path} (bag)", *(f"file: {f}" for f in info.files),
                       f"offline analysis of {topic} again: {folder}"),
                 warnings=tuple(warnings) + tuple(notes) + tuple(a.report.get("messages") or ()),
-                sections=(Section("What the bag holds", (topics, diagnostics_table(path, info.topics))),
+                sections=(Section("What the bag holds", (topics, diagnostics_table(info.topics, read))),
                           Section("Live cycles", (live,)),
                           *(Section(f"Offline re-run: {s.heading}", s.parts) for s in secs)),
                 beside=beside)
