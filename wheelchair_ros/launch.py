@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import TextIO
 
 from wheelchair_ros import rosenv
-from wheelchair_ros.nodes.flow import EACH_CYCLE_NODE, END_TIMEOUT, FLOW_NODES
+from wheelchair_ros.nodes.flow import ACK_TIMEOUT, EACH_CYCLE_NODE, END_TIMEOUT, FLOW_NODES
 from wheelchair_ros.nodes.runtime import EXIT_CONFIG
 
 NODES = {
@@ -192,7 +192,7 @@ def pipeline_specs(source: str, record: str | None = None, nodes: Sequence[str] 
         is_source = name == "marker_source"
         recorder = name == "recorder"
         specs.append(NodeSpec(name, params, ends_launch=is_source, standby=recorder, continues=recorder,
-                              stop_timeout=10.0 + (END_TIMEOUT if is_source else 0.0)))
+                              stop_timeout=10.0 + (END_TIMEOUT + ACK_TIMEOUT if is_source else 0.0)))
     return specs
 
 
