@@ -149,13 +149,17 @@ def test_the_ktk_session_calibrated_analysed_and_solved(tmp_path, capsys):
     # athlete file, labelled assumed above), wheel speed 1244.1 deg/s (Piston Cycle 1, --set). The
     # racing push sweeps the hand 212 deg round the rim in 0.11 s and Release 1 has no stiff-arm
     # plateau: the three-phase model does not represent this stroke, and the message says which
-    # phases and why (measured: Release 2 converges; Push and Release 1 do not)
+    # phase and why (measured: Push does not converge; Release 2 does, and Release 1's lock time is
+    # chosen without the release jump, which has no Push end state to start from, and says so:
+    # before, that choice was made on the diverged Push's 1e50 rad/s and flipped with the CPU)
     rc, stdout, stderr = run_cli(["solve", "--params", out / "stroke_parameters.yaml", "--set",
                                   "wheel_speed_deg_s=1244.1"], capsys)
     print(stdout + stderr)
     last = stderr.strip().splitlines()[-1]
     assert rc == 1 and "Traceback" not in stderr, stderr          # a model that does not fit: not bad input
-    assert "did not converge: push" in last and "release1" in last and "does not represent this phase" in last
+    assert "did not converge: push" in last and "release1" not in last
+    assert ("note: Release 1: lock time chosen without the release jump (Push did not converge)"
+            in stdout + stderr), stdout + stderr
     assert "R_p = 0.1" in stdout + stderr and str(out / "athlete.yaml") in stdout + stderr   # the subject's athlete
     assert "note: given with --set (not measured): wheel_speed_deg_s=1244.1" in stderr   # each assumption labelled
     assert any(x.endswith("option: body_mass") for x in stderr.splitlines())

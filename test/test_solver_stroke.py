@@ -255,3 +255,64 @@ def test_event_driven_simulation_reproduces_release1(pc1, params):
         assert np.max(np.abs(arcs[-1].flow.y[-1, :2] - r1.qf)) < 1e-8
     with pytest.raises(ValueError, match="strict"):
         simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, r1.v0, r1.duration, policy="strict")
+
+
+KTK = pathlib.Path(__file__).resolve().parent / "data" / "ktk"
+
+
+def _scaled(solve, scale):
+    """``solve`` with its solution's velocities and trajectory scaled: a failure that stopped elsewhere."""
+    from dataclasses import replace
+
+    def scaled(*args, **kw):
+        sol = solve(*args, **kw)
+        return replace(sol, v0=sol.v0 * scale, arcs=tuple(replace(a, flow=replace(a.flow, y=a.flow.y * scale))
+                                                          for a in sol.arcs))
+    return scaled
+
+
+def test_a_diverged_push_does_not_steer_release1(monkeypatch):
+    """Release 1's lock time minimises the stroke's muscle energy, whose release jump starts from
+    Push's end. The ktk session's Push does not converge: its relaxation stops at ~1e50 rad/s, and
+    the choice among Release 1's members came down to rounding (0.0086 s here, 0.0014 s or 0.0374 s
+    when that garbage is scaled by 1e-45 or 1e-49; "no admissible member" on another CPU). The jump
+    is left out, and said: the member is the same wherever the failed Push stopped."""
+    from wheelchair_ros.model import stroke
+
+    params = load_stroke_parameters(KTK / "session_stroke_parameters.yaml",
+                                    {"system": str(KTK / "session_athlete.yaml"), "wheel_speed_deg_s": 1244.1})
+    real, members = stroke.solve_push, []
+    for scale in (1.0, 1e-45, 1e-49):
+        monkeypatch.setattr(stroke, "solve_push", _scaled(real, scale))
+        result = solve_stroke(params)
+        assert not result.phases["push"].success and result.message.startswith("phase(s) did not converge: push")
+        r1 = result.phases["release1"]
+        members.append((r1.success, r1.events[0].time, r1.v0.tolist()))
+        assert any(n.startswith("lock time chosen without the release jump (Push did not converge)")
+                   for n in r1.notes), r1.notes
+    assert members[0][0] and members.count(members[0]) == 3, members
+
+
+def test_a_failed_release2_is_left_out_of_release1s_choice(params, monkeypatch):
+    """The same for the Release 1 -> Release 2 jump, which ends at Release 2's start (a failure
+    injected into Piston Cycle 1's Release 2): the same member wherever it stopped, and said."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model import stroke
+    from wheelchair_ros.results import Status
+
+    real, members = stroke.solve_release2, []
+    for scale in (1e50, -3e20):
+        failed = (lambda s: lambda *a, **k: replace(s(*a, **k), success=False, status=Status.NOT_CONVERGED,
+                                                    message="stopped (injected)"))(_scaled(real, scale))
+        monkeypatch.setattr(stroke, "solve_release2", failed)
+        result = solve_stroke(params)
+        r1 = result.phases["release1"]
+        assert not result.success and "release2" in result.message
+        members.append((r1.success, r1.events[0].time, r1.v0.tolist()))
+        assert any("lock time chosen without the Release 1 -> Release 2 jump (Release 2 did not converge)" in n
+                   for n in r1.notes), r1.notes
+        assert any(n.startswith("Release 1: lock time chosen without") for n in result.notes)
+    assert members[0][0] and members[0] == members[1], members
+    monkeypatch.setattr(stroke, "solve_release2", real)
+    assert not any("chosen without" in n for n in solve_stroke(params).phases["release1"].notes)

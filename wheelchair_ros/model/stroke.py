@@ -1013,15 +1013,27 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     m_release = mass_matrix(S.recovery, np.array([bc.release[0], bc.release[1], bc.release[2]]))
     m_end = mass_matrix(S.recovery, np.array([bc.release1_end[0], bc.release1_end[1], th_w1]))
 
+    # A neighbour that did not converge has no end state: its y_end / v0 are wherever its solver
+    # stopped (a diverged Push reaches 1e50 rad/s), so its jump is left out of Release 1's objective
+    # and that is said, instead of a lock time (and an admissibility verdict) chosen by rounding noise
+    push_ok, r2_ok = push.success, r2.success
+
     def muscle_jumps(r1: PhaseSolution) -> tuple[float, float]:
         ke0 = quadratic_energy(m_release, np.array([r1.v0[0], r1.v0[1], bc.wheel_speed]))
         ke1 = quadratic_energy(m_end, np.array([r1.y_end[2], r1.y_end[3], w1]))
-        return ke0 - ke_push_end, ke_r2_start - ke1     # the release and the Release 1 -> Release 2 jumps
+        # the release and the Release 1 -> Release 2 jumps
+        return (ke0 - ke_push_end if push_ok else 0.0), (ke_r2_start - ke1 if r2_ok else 0.0)
 
     muscle_cost = JumpCost(muscle_jumps)
 
     r1 = _guarded_phase(lambda: solve_release1(S, bc, params, muscle_cost, g_phase("release1")), "release1",
                         bc.release[:2], bc.release1_end, bc.release1_time)
+    left_out = [f"the {j} jump ({PHASE_TITLES[k]} did not converge)"
+                for k, j, ok in (("push", "release", push_ok), ("release2", "Release 1 -> Release 2", r2_ok)) if not ok]
+    if left_out and params.lock_time_s is None:
+        r1 = r1.noted(f"lock time chosen without {' and '.join(left_out)}: a phase that did not converge has "
+                      f"no end state to jump from, so this member is not the stroke's min-cost one")
+        notes.append(f"Release 1: {r1.notes[-1]}")
     phases["release1"] = r1
     phases = {k: phases[k] for k in PHASES}
     impact_info = {"pre_deg_s": np.degrees(pre).tolist(), "post_deg_s": np.degrees(hit.omega_plus).tolist(),
