@@ -1016,7 +1016,8 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     # A neighbour that did not converge has no end state: its y_end / v0 are wherever its solver
     # stopped (a diverged Push reaches 1e50 rad/s), so its jump is left out of Release 1's objective
     # and that is said, instead of a lock time (and an admissibility verdict) chosen by rounding noise
-    push_ok, r2_ok = push.success, r2.success
+    r2_ok = r2.success
+    push_ok = push.success and (bc.push_time > 0.0 or r2_ok)    # a zero-length Push projects Release 2's end
 
     def muscle_jumps(r1: PhaseSolution) -> tuple[float, float]:
         ke0 = quadratic_energy(m_release, np.array([r1.v0[0], r1.v0[1], bc.wheel_speed]))
@@ -1028,8 +1029,10 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
 
     r1 = _guarded_phase(lambda: solve_release1(S, bc, params, muscle_cost, g_phase("release1")), "release1",
                         bc.release[:2], bc.release1_end, bc.release1_time)
-    left_out = [f"the {j} jump ({PHASE_TITLES[k]} did not converge)"
-                for k, j, ok in (("push", "release", push_ok), ("release2", "Release 1 -> Release 2", r2_ok)) if not ok]
+    left_out = [f"the {j} jump ({why})" for j, why, ok in
+                (("release", "Push did not converge" if bc.push_time > 0.0 else
+                  "the zero-length Push projects a Release 2 that did not converge", push_ok),
+                 ("Release 1 -> Release 2", "Release 2 did not converge", r2_ok)) if not ok]
     if left_out and params.lock_time_s is None:
         r1 = r1.noted(f"lock time chosen without {' and '.join(left_out)}: a phase that did not converge has "
                       f"no end state to jump from, so this member is not the stroke's min-cost one")
