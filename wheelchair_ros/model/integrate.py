@@ -33,7 +33,6 @@ Public entry point: :func:`integrate`, a thin Python wrapper returning a :class:
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 
 import numba as nb
@@ -373,25 +372,12 @@ def kernel_array(x, dtype=float) -> np.ndarray:
     return np.require(x, dtype=dtype, requirements="CW")
 
 
-_BUFFERS = threading.local()
-
-
 def run_buffers(d: int, max_steps: int = MAX_STEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The arrays a compiled run writes its nominal trajectory into (times, states, derivatives;
     one row per accepted step, the start and an event's end included): T_out, Y_out, F_out of
-    :func:`integrate_batch` for a state of size d.
-
-    One set per (d, max_steps) and thread, shared by every run: a run writes a row before it reads
-    it, and every caller copies out the rows it keeps before the next run (:func:`integrate`, the
-    shooting kernels' arcs).  A fresh set is 1.4 MB for d = 4, which costs ~20 us to map and as
-    much again to fault in its first rows, some 40 times a stroke."""
-    sets = _BUFFERS.__dict__
-    key = (d, max_steps)
-    buffers = sets.get(key)
-    if buffers is None:
-        cap = max_steps + 2
-        buffers = sets[key] = (np.empty(cap), np.empty((cap, d)), np.empty((cap, d)))
-    return buffers
+    :func:`integrate_batch` for a state of size d; a run may reuse them."""
+    cap = max_steps + 2
+    return np.empty(cap), np.empty((cap, d)), np.empty((cap, d))
 
 
 def entry_point(dispatcher):
