@@ -298,6 +298,7 @@ def test_a_failed_release2_is_left_out_of_release1s_choice(params, monkeypatch):
     injected into Piston Cycle 1's Release 2): the same member wherever it stopped, and said."""
     from dataclasses import replace
 
+    from wheelchair_ros.commands.solve import format_result
     from wheelchair_ros.model import stroke
     from wheelchair_ros.results import Status
 
@@ -313,6 +314,11 @@ def test_a_failed_release2_is_left_out_of_release1s_choice(params, monkeypatch):
         assert any("lock time chosen without the Release 1 -> Release 2 jump (Release 2 did not converge)" in n
                    for n in r1.notes), r1.notes
         assert any(n.startswith("Release 1: lock time chosen without") for n in result.notes)
+        # the text output does not print where the failed solver stopped as if it were a result
+        text = format_result(result)
+        (line,) = [ln for ln in text.splitlines() if ln.startswith("release2 ")]
+        assert "FAILED (not converged): end error" in line and "where the solver stopped: v0" in line, line
+        assert "Release 2 did not converge, so this is not a result" in text
     assert members[0][0] and members[0] == members[1], members
     monkeypatch.setattr(stroke, "solve_release2", real)
     assert not any("chosen without" in n for n in solve_stroke(params).phases["release1"].notes)

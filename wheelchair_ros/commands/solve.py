@@ -195,8 +195,11 @@ def format_result(result) -> str:
 
     lines = [f"converged: {result.success} ({result.message})", ""]
     for name, ph in result.phases.items():
+        v0 = np.round(np.degrees(ph.v0), 3).tolist()
         lines.append(f"{name:<9} {ph.duration:6.3f} s  {ph.method:<46} iterations {ph.iterations:4d}  "
-                     f"end error {ph.residual:.1e} rad  v0 (deg/s) {np.round(np.degrees(ph.v0), 3).tolist()}")
+                     + (f"end error {ph.residual:.1e} rad  v0 (deg/s) {v0}" if ph.success else
+                        f"FAILED ({ph.status.name.lower().replace('_', ' ')}): end error {ph.residual:.1e} rad, "
+                        f"where the solver stopped: v0 (deg/s) {v0}"))
         if ph.rule:
             lines.append(f"          rule: {ph.rule}")
         if ph.rule.startswith("min_cost"):
@@ -205,7 +208,11 @@ def format_result(result) -> str:
     lines += ["", "pushrim impact (deg/s)      upper arm    forearm      wheel",
               "  pre-impact            " + "".join(f"{v:11.3f}" for v in imp["pre_deg_s"]),
               "  post-impact           " + "".join(f"{v:11.3f}" for v in imp["post_deg_s"]),
-              f"  energy loss {imp['energy_loss_J']:.4f} J", ""]
+              f"  energy loss {imp['energy_loss_J']:.4f} J"]
+    r2 = result.phases.get("release2")
+    if r2 is not None and not r2.success:
+        lines.append("  (from where Release 2's solver stopped: Release 2 did not converge, so this is not a result)")
+    lines.append("")
     if result.ledger is not None:
         lines.append(result.ledger.table())
     lines += [""] + [f"note: {n}" for n in result.notes]
