@@ -71,3 +71,31 @@ def test_csv_round_trip_and_bad_input(loop, tmp_path):
         solve_inverse(traj, [0.0, 0.2, three[-1]], load_stroke_parameters(CONFIG / "piston_cycle_1.yaml"))
     with pytest.raises(StrokeParameterError, match="increase"):
         SampledTrajectory(np.array([0.0, 0.0, 1.0]), np.zeros((3, 3)), 0.5)
+
+
+@pytest.mark.timeout(300)
+def test_a_failed_free_phase_does_not_steer_the_lock_phase(loop, monkeypatch):
+    """The lock phase's objective is its jumps in and out; the free phase after it is injected as a
+    failure stopped at two different states. Its jump is left out, and said: the lock member is
+    the same either way (before, its garbage end state entered the choice)."""
+    from dataclasses import replace
+
+    from wheelchair_ros.model import inverse
+    from wheelchair_ros.results import Status
+
+    params, _, traj, three = loop
+    real, members = inverse._free, []
+    for scale in (1e40, -7.0):
+        def failed(*args, scale=scale, **kw):
+            sol = real(*args, **kw)
+            return replace(sol, success=False, status=Status.NOT_CONVERGED, message="stopped (injected)",
+                           v0=sol.v0 * scale, arcs=tuple(replace(a, flow=replace(a.flow, y=a.flow.y * scale))
+                                                          for a in sol.arcs))
+        monkeypatch.setattr(inverse, "_free", failed)
+        inv = solve_inverse(traj, three, params)
+        assert not inv.success and inv.kinds == ("push", "lock", "free")
+        lock = inv.phases[1]
+        members.append((lock.success, lock.events[0].time, lock.v0.tolist()))
+        assert any(n.startswith("lock time chosen without the jump(s) to phase 3 (free)") for n in lock.notes), \
+            lock.notes
+    assert members[0][0] and members[0] == members[1], members
