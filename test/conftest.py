@@ -1,9 +1,10 @@
 """Test session set-up shared by every test module.
 
 Every test run gets a private ROS domain (1-101, held by a lock file so parallel runs on one
-machine never share one), localhost-only discovery, the project's Fast DDS profile and a
-temporary ROS_LOG_DIR, all through ``os.environ`` so child processes inherit them. At the end the
-Fast DDS shared-memory files left by killed processes are removed.
+machine never share one), localhost-only discovery, the project's Fast DDS profile, a temporary
+ROS_LOG_DIR and Python's fault handler (a child that crashes prints its stack), all through
+``os.environ`` so child processes inherit them. At the end the Fast DDS shared-memory files left
+by killed processes are removed.
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ def pytest_configure(config):
     log_dir = tempfile.mkdtemp(prefix="wheelchair_ros_logs_")
     os.environ.update(rosenv.ros_environment(domain_id=_reserve_domain_id(), log_dir=log_dir))
     os.environ["PYTHONUNBUFFERED"] = "1"
+    # a child that dies of SIGSEGV/SIGABRT prints every thread's Python stack: a crash in a node's
+    # teardown (seen once under load: test_node_process_stops_promptly_while_a_worker_thread_is_busy,
+    # rc -11) then says where it was
+    os.environ["PYTHONFAULTHANDLER"] = "1"
 
 
 def pytest_unconfigure(config):
