@@ -284,7 +284,7 @@ def solve_inverse(traj: SampledTrajectory, boundaries: Sequence[float], params: 
         phases[k] = guarded(lambda: solve_lock_phase(S, Q[k, :2], Q[k + 1, :2], T, params, objective,
                                                      name=f"phase {k + 1} (lock)"),
                             f"phase {k + 1} (lock)", Q[k, :2], Q[k + 1, :2], T, _what(k, "lock", b))
-        left_out = _left_out(phases, k)
+        left_out = [phases[j].name for j in sorted(_failed_neighbours(phases, k))]
         if left_out and params.lock_time_s is None:
             phases[k] = phases[k].noted(f"lock time chosen without the jump(s) to {' and '.join(left_out)}: a phase "
                                         f"that did not converge has no end state to jump from")
@@ -323,23 +323,23 @@ def _state(S, kinds, phases, wheel, Q, k, end):
     return S.recovery, q, np.array([y[2], y[3], wheel[k][1 if end else 0]])
 
 
-def _left_out(phases, k) -> list[str]:
+def _failed_neighbours(phases, k) -> set[int]:
     """The neighbours of lock phase k that did not converge: their end state is only where their
     solver stopped, so their jump is left out of its objective (:func:`_lock_objective`)."""
-    return [phases[j].name for j in (k - 1, k + 1)
-            if 0 <= j < len(phases) and phases[j] is not None and not phases[j].success]
+    return {j for j in (k - 1, k + 1) if 0 <= j < len(phases) and phases[j] is not None and not phases[j].success}
 
 
 def _lock_objective(S, traj, b, Q, kinds, phases, wheel, k):
     """|jump into phase k| + |jump out of it|: the lock phase's share of the muscle energy, without
-    the jump of a neighbour that did not converge (:func:`_left_out`)."""
+    the jump of a neighbour that did not converge (:func:`_failed_neighbours`)."""
+    failed = _failed_neighbours(phases, k)
+
     def value(sol: PhaseSolution) -> float:
         trial = list(phases)
         trial[k] = sol
         total = 0.0
-        for j in (k, k + 1):       # the jump into phase k (from k - 1), then out of it (to k + 1)
-            neighbour = trial[j - 1] if j == k else trial[j] if j < len(trial) else None
-            if 0 < j < len(trial) and trial[j - 1] is not None and trial[j] is not None and neighbour.success:
+        for j in (k, k + 1):       # the jump from phase j - 1 to phase j: into phase k, then out of it
+            if 0 < j < len(trial) and trial[j - 1] is not None and trial[j] is not None and not {j - 1, j} & failed:
                 s0, q0, v0 = _state(S, kinds, trial, wheel, Q, j - 1, True)
                 s1, q1, v1 = _state(S, kinds, trial, wheel, Q, j, False)
                 total += abs(kinetic_energy(s1, q1, v1) - kinetic_energy(s0, q0, v0))

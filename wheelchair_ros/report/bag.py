@@ -50,18 +50,21 @@ DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 CYCLES_TYPE = "wheelchair_msgs/msg/CycleSummary"
 
 
+def _topic_of(topics: dict, type_name: str) -> str | None:
+    """The bag's (first) topic of ``type_name``, or None."""
+    return next((t for t, i in topics.items() if i.type_name == type_name), None)
+
+
+def _solutions_topic(topics: dict) -> str | None:
+    """The live chain's cycle_solutions topic, or None."""
+    return next((t for t in topics if t.endswith("/cycle_solutions")), None)
+
+
 def report_topics(topics: dict) -> dict[str, str]:
     """The topics the page reads besides the markers (topic -> type name): /diagnostics, the
     live chain's cycles and its cycle_solutions, where the bag has them."""
-    out = {}
-    for type_name in (DIAGNOSTICS_TYPE, CYCLES_TYPE):
-        name = next((t for t, i in topics.items() if i.type_name == type_name), None)
-        if name is not None:
-            out[name] = type_name
-    sol = next((t for t in topics if t.endswith("/cycle_solutions")), None)
-    if sol is not None:
-        out[sol] = topics[sol].type_name
-    return out
+    found = (_topic_of(topics, DIAGNOSTICS_TYPE), _topic_of(topics, CYCLES_TYPE), _solutions_topic(topics))
+    return {t: topics[t].type_name for t in found if t is not None}
 
 
 def read_report_topics(path: Path, topics: dict) -> dict[str, list | None]:
@@ -102,7 +105,7 @@ def read_report_topics(path: Path, topics: dict) -> dict[str, list | None]:
 def diagnostics_table(topics: dict, read: dict) -> Table | str:
     """Per status name on /diagnostics: its last level and message and the drop counters it
     carried (``read``: :func:`read_report_topics`)."""
-    name = next((t for t, i in topics.items() if i.type_name == DIAGNOSTICS_TYPE), None)
+    name = _topic_of(topics, DIAGNOSTICS_TYPE)
     if name is None:
         return para("The bag holds no /diagnostics: no drop counts recorded.")
     last: dict[str, tuple] = {}
@@ -122,11 +125,11 @@ def live_cycles(topics: dict, read: dict) -> tuple[Table | str, list[str]]:
     """The live chain's cycles topic (ten parameters) with each cycle's live cost from
     cycle_solutions (``read``: :func:`read_report_topics`)."""
     notes = []
-    cyc = next((t for t, i in topics.items() if i.type_name == CYCLES_TYPE), None)
+    cyc = _topic_of(topics, CYCLES_TYPE)
     if cyc is None:
         return para("The bag holds no cycles topic (a raw capture): the cycles below are the offline re-run's."), notes
     cycles = read[cyc] or []
-    sol_topic = next((t for t in topics if t.endswith("/cycle_solutions")), None)
+    sol_topic = _solutions_topic(topics)
     live = None
     if sol_topic is not None:
         sols = read[sol_topic]
