@@ -39,7 +39,13 @@ def test_a_bare_name_is_read_from_the_share_directory_never_from_the_working_dir
 def test_the_package_installed_into_a_fresh_prefix_finds_its_config_and_sample_bag(tmp_path):
     """pip install into a new prefix (from a copy of the sources, so the checkout is not touched),
     then run from outside any checkout: the package, its config and the sample bag come from the
-    prefix's share/wheelchair_ros, and `solve` with a bare parameter-file name works."""
+    prefix's share/wheelchair_ros, and `solve` with a bare parameter-file name works.
+
+    The checkout's compiled-model cache is copied into the install first: its entries are stamped
+    with a digest of the kernel files' contents, not their path (wheelchair_ros.model._jit), so the
+    install loads them instead of compiling the model afresh (90 s of this test on a slow 2-core
+    host; compiling from an empty cache is what `make setup` does on every fresh clone).  A stale
+    copy is recompiled, so the test holds either way."""
     src = tmp_path / "src"
     src.mkdir()
     for name in ("setup.py", "setup.cfg", "package.xml", "resource", "config", "launch", "bags", "wheelchair_ros"):
@@ -51,6 +57,10 @@ def test_the_package_installed_into_a_fresh_prefix_finds_its_config_and_sample_b
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
                     "--ignore-installed", "--prefix", str(prefix), str(src)], check=True, capture_output=True, timeout=150)
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    cache = site / "wheelchair_ros" / "model" / "__pycache__"
+    cache.mkdir(exist_ok=True)
+    for entry in (ROOT / "wheelchair_ros" / "model" / "__pycache__").glob("*.nb[ic]"):
+        shutil.copy2(entry, cache / entry.name)
     env = {"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
     where = subprocess.run([sys.executable, "-c", "import wheelchair_ros, wheelchair_ros.share as s; "
                             "print(wheelchair_ros.__file__); print(s.share_dir()); "
@@ -61,7 +71,7 @@ def test_the_package_installed_into_a_fresh_prefix_finds_its_config_and_sample_b
     assert Path(bag).is_file() and Path(bag).stat().st_size == (ROOT / "bags" / "sample_trial.mcap").stat().st_size
     solved = subprocess.run([sys.executable, "-m", "wheelchair_ros.cli", "solve", "--params", "piston_cycle_1.yaml",
                              "--json"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                            timeout=150)              # numba compiles afresh for a new install path: ~25 s
+                            timeout=150)              # ~90 s on a slow host if the copied cache is stale
     assert solved.returncode == 0, solved.stderr
     assert json.loads(solved.stdout)["success"] is True
 
