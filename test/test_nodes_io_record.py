@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from hostile_cases import Case
 from nodes_io_fixtures import (MARKERS, T0_NS, OutputWatcher, marker_frame, node_cmd, read_bag_messages,
                                write_marker_bag)
 from ros_helpers import spawn, spin_until
@@ -143,10 +144,21 @@ def test_recorder_killed_mid_stream_is_recovered(tmp_path, node, executor):
     assert rec_out.text
 
 
+HOSTILE_CASES = [
+    Case("bag source", "a MarkerFrame bag with NaN positions, wrong array lengths, unknown marker names and a "
+                       "stamp going backwards; the first three also stamped a day ahead",
+         "each kind logged once and counted on /diagnostics, the frame skipped without being paced on; exit 0",
+         "test_bad_input_is_logged_once_per_kind_and_skipped"),
+]
+
+
 @pytest.mark.timeout(60)
 def test_bad_input_is_logged_once_per_kind_and_skipped(tmp_path, node, executor):
     """NaN positions, unknown markers, wrong lengths and time going backwards: each kind logged once
-    with a count on diagnostics, the frame skipped, the stream goes on."""
+    with a count on diagnostics, the frame skipped, the stream goes on.  The first three are stamped
+    a day ahead (a corrupt stamp as well): a skipped frame is never paced on, so the replay does not
+    wait for that day (the source used to pace a frame before checking it: 15 s of this test at a
+    minute ahead; a day would be 6 h at 4x)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Point
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -155,18 +167,18 @@ def test_bad_input_is_logged_once_per_kind_and_skipped(tmp_path, node, executor)
     from wheelchair_ros.nodes.convert import ns_to_stamp
 
     def bad_nan(k):
-        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 60)
+        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 86400)
         m.positions[0] = Point(x=float("nan"), y=0.0, z=0.0)
         m.valid = [True] * len(MARKERS)
         return m
 
     def bad_length(k):
-        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 60)
+        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 86400)
         m.valid = m.valid[:2]
         return m
 
     def bad_name(k):
-        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 60)
+        m = marker_frame(k, 5000 + k, T0_NS + 10**9 * 86400)
         m.names = [*MARKERS[:3], "TOE"]
         return m
 

@@ -131,25 +131,32 @@ def make_node(stop, parameter_overrides=None):
                 self.announced = hz
                 self.rate_pub.publish(Float64(data=float(hz)))
 
-        def emit(self, msg) -> bool:
-            """Check, count and publish one MarkerFrame; False if it was bad input (skipped)."""
-            if not self.guard.marker_msg_ok(msg):
-                return False
-            self.pub.publish(msg)
-            self.published += 1
-            self.gate.sent(stamp_to_ns(msg.header.stamp))
-            return True
+        def checked(self, item) -> bool:
+            """The input guard's verdict on one frame (a MarkerFrame, or arrays with ``stamp_ns``):
+            False for bad input, which the guard counts and logs once per kind."""
+            if hasattr(item, "stamp_ns"):
+                return self.guard.frame_ok(item.names, item.positions, item.valid, item.stamp_ns,
+                                           int(item.frame_number))
+            return self.guard.marker_msg_ok(item)
+
+        def send(self, item) -> None:
+            """Publish one checked frame: a MarkerFrame as it is, arrays serialized directly (no
+            Point objects: a live 1 kHz stream costs a few microseconds per frame)."""
+            if hasattr(item, "stamp_ns"):
+                self._publish_arrays(item)
+                self.gate.sent(item.stamp_ns)
+            else:
+                self.pub.publish(item)
+                self.published += 1
+                self.gate.sent(stamp_to_ns(item.header.stamp))
 
         def emit_arrays(self, frame) -> bool:
-            """Check, count and publish one frame given as arrays, serialized directly (no Point
-            objects: a live 1 kHz stream costs a few microseconds per frame)."""
-            if not self.guard.frame_ok(frame.names, frame.positions, frame.valid, frame.stamp_ns,
-                                       int(frame.frame_number)):
+            """Check, count and publish one live frame given as arrays; False if it was bad input (skipped)."""
+            if not self.checked(frame):
                 return False
             if self._qtm is not None:
                 self.announce_rate(self._qtm.rate)     # QTM's General/Frequency, known before its first frame
-            self._publish_arrays(frame)
-            self.gate.sent(frame.stamp_ns)
+            self.send(frame)
             return True
 
         def _publish_arrays(self, frame) -> None:
@@ -231,12 +238,16 @@ def make_node(stop, parameter_overrides=None):
             """Publish frames at their capture spacing divided by ``rate``, never more than the flow
             window ahead of the slowest consumer; ``passes`` yields iterators. At the end (or on
             Ctrl-C) wait until the pipeline has taken in what was sent, and exit 0 when nothing is
-            missing, 3 when something is (each gap named on /diagnostics and in the log)."""
+            missing, 3 when something is (each gap named on /diagnostics and in the log).  A frame
+            is checked before it is paced: bad input is skipped at once, so a wild stamp on a
+            frame that is not published (a corrupt stamp a minute ahead) never stalls the replay."""
             try:
                 self._wait_for_subscribers()
                 t_wall0, t_cap0 = time.monotonic(), None
                 for frames in passes:
                     for item in self._read(frames):
+                        if not self.checked(item):
+                            continue
                         t_cap = item.stamp_ns if hasattr(item, "stamp_ns") else stamp_to_ns(item.header.stamp)
                         t_cap0 = t_cap if t_cap0 is None else t_cap0
                         delay = t_wall0 + (t_cap - t_cap0) / 1e9 / self.rate - time.monotonic()
@@ -251,7 +262,7 @@ def make_node(stop, parameter_overrides=None):
                             t_wall0 += waited          # the replay takes longer; no burst after
                         if self.stop.is_set():
                             return
-                        (self.emit_arrays if hasattr(item, "stamp_ns") else self.emit)(item)
+                        self.send(item)
                 self._end("source ended")
             except SourceError as exc:  # the same bytes would fail again: not restartable
                 self.get_logger().error(f"source failed after {self.published} frames: {exc}; reading it "
