@@ -9,7 +9,8 @@ Steps, each skipped when its inputs did not change (a stamp file holds the hash 
 5. build and install msg_schemas/ (wheelchair_msgs) into the venv with CMake;
 6. install wheelchair_ros itself in editable mode;
 7. warm the compiled model's cache: one small solve in the venv, so the first `wheelchair-ros solve`
-   loads compiled code instead of compiling it (about 40 s). When the cache is fresh this is one
+   loads compiled code instead of compiling it (about 80 s on a slow 2-core host); it starts after
+   step 3 and runs while steps 4-6 do. When the cache is fresh this is one
    process that loads it (about a second); numba decides freshness (wheelchair_ros/model/_jit.py),
    so no stamp is kept here.
 
@@ -248,14 +249,22 @@ print(f"{time.perf_counter() - t:.1f}")
 """
 
 
-def warm_compiled_cache() -> float:
-    """Compile (or just load, when fresh) the model's numba kernels with one Piston Cycle 1 stroke
-    (thesis 9.2) in the venv; returns the seconds it took."""
-    out = subprocess.run([str(venv_python()), "-c", WARM_SCRIPT], env=clean_env(), cwd=ROOT,
-                         capture_output=True, text=True)
-    if out.returncode != 0:
-        raise SetupError(f"warming the compiled model failed:\n{out.stderr[-2000:]}")
-    return float(out.stdout.strip().splitlines()[-1])
+def start_warm_up() -> subprocess.Popen:
+    """Start compiling (or just loading, when fresh) the model's numba kernels with one Piston
+    Cycle 1 stroke (thesis 9.2) in the venv, in the background.  It needs only the pinned
+    requirements and the checkout (it runs in ROOT, whose wheelchair_ros it imports and whose
+    __pycache__ the editable install shares), so it runs while the messages build: on two cores the
+    compile (one core, ~80 s) and the CMake build (~55 s) overlap instead of adding up."""
+    return subprocess.Popen([str(venv_python()), "-c", WARM_SCRIPT], env=clean_env(), cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish_warm_up(proc: subprocess.Popen) -> float:
+    """Wait for :func:`start_warm_up`'s process; returns the seconds its stroke took."""
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        raise SetupError(f"warming the compiled model failed:\n{err[-2000:]}")
+    return float(out.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -267,10 +276,16 @@ def main(argv: list[str] | None = None) -> int:
         check_prerequisites()
         ensure_venv()
         reinstalled = install_requirements()
-        patched = patch_cmake_exports()
-        build_messages(force=patched > 0)
-        install_project(force=reinstalled)
-        seconds = warm_compiled_cache()
+        warm_up = start_warm_up()
+        try:
+            patched = patch_cmake_exports()
+            build_messages(force=patched > 0)
+            install_project(force=reinstalled)
+        except BaseException:
+            warm_up.kill()
+            warm_up.wait()
+            raise
+        seconds = finish_warm_up(warm_up)
         if seconds > 5.0:
             log(f"compiled the model's kernels in {seconds:.0f} s (cached for the next runs)")
     except SetupError as exc:
