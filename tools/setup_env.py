@@ -254,7 +254,9 @@ def start_warm_up() -> subprocess.Popen:
     Cycle 1 stroke (thesis 9.2) in the venv, in the background.  It needs only the pinned
     requirements and the checkout (it runs in ROOT, whose wheelchair_ros it imports and whose
     __pycache__ the editable install shares), so it runs while the messages build: on two cores the
-    compile (one core, ~80 s) and the CMake build (~55 s) overlap instead of adding up."""
+    compile (one core, 80-87 s alone) and the CMake build (60-64 s alone) overlap instead of adding
+    up (the two steps from scratch, alternated on one host: 142 and 152 s in turn, 117 and 123 s
+    overlapped)."""
     return subprocess.Popen([str(venv_python()), "-c", WARM_SCRIPT], env=clean_env(), cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
