@@ -25,6 +25,9 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     from wheelchair_msgs.srv import SolveStroke
     from wheelchair_ros.nodes import session
 
+    trial, _ = bag_trial()
+    ref = stream_reference(trial)[:FRAMES]
+    ref_events = [(kind, f) for r in ref for kind, _, f in r.kinematics.events]
     proc = spawn(["-c", CODE])
     node = Node("one_process_test", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
@@ -32,6 +35,8 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     try:
         cap = replay_through_chain(node, ex, ("angles", "events"), FRAMES, "angles", FRAMES - 2)
         assert cap.count("angles") >= FRAMES - 2, cap.count("angles")
+        # an event found at the last frames is published after that frame's angles: let it arrive
+        session.spin_until(ex, lambda: cap.count("events") >= len(ref_events), 10.0)
         client = node.create_client(SolveStroke, session.topic("solve_stroke"))
         assert session.spin_until(ex, client.service_is_ready, 30.0)
         fut = client.call_async(SolveStroke.Request())          # all zeros: refused, with the reason
@@ -42,11 +47,8 @@ def test_one_process_pipeline_matches_the_library(ros_context):
         ex.shutdown()
         node.destroy_node()
     assert rc == 0, out
-    trial, _ = bag_trial()
-    ref = stream_reference(trial)[:FRAMES]
     got = np.array([m.position[0] for m in cap.messages["angles"]])
     want = np.array([r.kinematics.angles[ANGLE_KEYS.index("theta_up")] for r in ref[1:FRAMES - 1]])
     assert np.max(np.abs(got - want)) < 1e-9
-    ref_events = [(kind, f) for r in ref for kind, _, f in r.kinematics.events]
     assert [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
             for e in cap.messages["events"]] == ref_events

@@ -37,12 +37,19 @@ def reference(trial):
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, reference):
     import rclpy
+
+    from wheelchair_ros.nodes.session import spin_until
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     r = start_pipeline(ctx, tmp_path_factory.mktemp("nodes_sci") / "bag")
+    # events and cycles travel on their own topics, after their frame's energies (a reliable sample
+    # repaired late arrives after later frames): let every one the reference has arrive
+    events = sum(len(x.kinematics.events) for x in reference)
+    cycles = sum(x.kinematics.cycle is not None for x in reference)
+    spin_until(r.executor, lambda: r.capture.count("events") >= events and r.capture.count("cycles") >= cycles, 10.0)
     yield r
     stop_pipeline(r)
     r.executor.shutdown()
