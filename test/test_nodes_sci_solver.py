@@ -130,14 +130,18 @@ def test_solve_stroke_bad_request(ros, solver, change, named):
 
 def test_a_burst_of_calls_is_answered_in_full(ros, solver):
     """50 calls sent at once are all answered: the services hold qos.requests.depth (1000) requests
-    until the executor takes them (rclpy's default of 10 answered 11 of 30 such calls)."""
+    until the executor takes them (rclpy's default of 10 answered 11 of 30 such calls).  The client
+    holds as many: with rclpy's default client queue (depth 10, for its requests and its answers)
+    44 of 50 came back once, on a busy machine (docs/nodes_science.md)."""
+    from rclpy.qos import QoSProfile
+
     from wheelchair_ros.nodes.session import spin_until
     from wheelchair_msgs.srv import SolveStroke
 
     node, ex = ros
     p = thesis_parameters()
     p.release1_time = float("nan")                           # refused at once: the burst tests the queue
-    client = node.create_client(SolveStroke, "/wheelchair/solve_stroke")
+    client = node.create_client(SolveStroke, "/wheelchair/solve_stroke", qos_profile=QoSProfile(depth=1000))
     assert not call(ros, client, SolveStroke.Request(parameters=p)).success   # the reply path is matched
     futures = [client.call_async(SolveStroke.Request(parameters=p)) for _ in range(50)]
     spin_until(ex, lambda: all(f.done() for f in futures), 60.0)

@@ -400,6 +400,7 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
     from diagnostic_msgs.msg import DiagnosticArray
     from nodes_sci_fixtures import node_args
     from rclpy.action import ActionClient
+    from rclpy.qos import QoSProfile
 
     from wheelchair_msgs.action import SearchMotionSpace
     from wheelchair_msgs.msg import SearchAxis, StrokeParameters
@@ -424,7 +425,8 @@ def test_a_burst_of_hostile_requests_leaves_the_same_node_answering(node, execut
     try:
         diagnostics = []
         node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
-        service = node.create_client(SolveStroke, f"{BURST_NS}/solve_stroke")
+        # the client holds the whole burst too (rclpy's default depth of 10 loses calls, docs/nodes_science.md)
+        service = node.create_client(SolveStroke, f"{BURST_NS}/solve_stroke", qos_profile=QoSProfile(depth=1000))
         until(service.service_is_ready, 90.0, "solve_stroke service")
         probe = _first_answer(executor, service, SolveStroke.Request(parameters=params(release1_time=float("nan"))), solver)
         assert not probe.success and "release1_time" in probe.message, probe.message
