@@ -103,6 +103,19 @@ def start_pipeline(ctx, bag_dir: Path) -> PipelineRun:
     return PipelineRun(capture, node, executor, procs, bag_dir, frames)
 
 
+def wait_for_late_outputs(executor, capture, reference, topics=("events", "cycles"), timeout: float = 10.0) -> None:
+    """Spin until ``capture`` holds every event and/or cycle (``topics``) of the streaming
+    ``reference``: kinematics publishes angles, energies, events and cycles in turn, each on its own
+    reliable topic, so one found at the last frames can arrive after the last energies (a sample
+    repaired late); a test that stopped at the energies missed a contact once. One that never
+    comes still fails the test's own comparison."""
+    from wheelchair_ros.nodes.session import spin_until
+
+    want = {"events": sum(len(r.kinematics.events) for r in reference),
+            "cycles": sum(r.kinematics.cycle is not None for r in reference)}
+    spin_until(executor, lambda: all(capture.count(t) >= want[t] for t in topics), timeout)
+
+
 def replay_through_chain(node, executor, outputs: tuple[str, ...], n_frames: int, done_topic: str,
                          done_count: int, speed: float = 4.0):
     """Capture ``outputs``, wait for filter_projection's and kinematics' inputs and a ``done_topic``

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from nodes_sci_fixtures import bag_trial, node_args, replay_through_chain, stream_reference
+from nodes_sci_fixtures import bag_trial, node_args, replay_through_chain, stream_reference, wait_for_late_outputs
 from ros_helpers import spawn, stop
 from wheelchair_ros.analysis.angles import ANGLE_KEYS
 from wheelchair_ros.analysis.clinical import clinical_parameters
@@ -29,12 +29,8 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
 
     from wheelchair_ros.analysis import energies as en
 
-    from wheelchair_ros.nodes.session import spin_until
-
     trial, raw = bag_trial()
     ref = stream_reference(trial)[:FRAMES]
-    want_cycles = sum(r.kinematics.cycle is not None for r in ref)
-    want_events = sum(len(r.kinematics.events) for r in ref)
     procs = {"filter_projection": spawn(node_args("filter_projection")),
              "kinematics": spawn(node_args("kinematics", "rate_estimate:=backward"))}
     node = Node("backward_test", context=ros_context)
@@ -43,10 +39,7 @@ def test_backward_rates_are_published_at_their_own_frame(ros_context):
     try:
         cap = replay_through_chain(node, ex, ("angles", "energies", "events", "cycles"), FRAMES, "energies", FRAMES - 1)
         assert cap.count("energies") >= FRAMES - 1, cap.count("energies")
-        # an event or a cycle found at the last frames is published after that frame's energies
-        # (kinematics publishes angles, energies, events, cycles in turn): let them arrive (a contact
-        # at frame 714 was missed once, read before it had come)
-        spin_until(ex, lambda: cap.count("cycles") >= want_cycles and cap.count("events") >= want_events, 10.0)
+        wait_for_late_outputs(ex, cap, ref)
     finally:
         outs = {name: stop(p, signal.SIGINT, 20.0) for name, p in procs.items()}
         ex.shutdown()

@@ -7,7 +7,7 @@ import signal
 
 import numpy as np
 import pytest
-from nodes_sci_fixtures import PARAMS, bag_trial, replay_through_chain, stream_reference
+from nodes_sci_fixtures import PARAMS, bag_trial, replay_through_chain, stream_reference, wait_for_late_outputs
 from ros_helpers import spawn, stop
 from wheelchair_ros.analysis.angles import ANGLE_KEYS
 
@@ -27,7 +27,6 @@ def test_one_process_pipeline_matches_the_library(ros_context):
 
     trial, _ = bag_trial()
     ref = stream_reference(trial)[:FRAMES]
-    ref_events = [(kind, f) for r in ref for kind, _, f in r.kinematics.events]
     proc = spawn(["-c", CODE])
     node = Node("one_process_test", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
@@ -35,8 +34,7 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     try:
         cap = replay_through_chain(node, ex, ("angles", "events"), FRAMES, "angles", FRAMES - 2)
         assert cap.count("angles") >= FRAMES - 2, cap.count("angles")
-        # an event found at the last frames is published after that frame's angles: let it arrive
-        session.spin_until(ex, lambda: cap.count("events") >= len(ref_events), 10.0)
+        wait_for_late_outputs(ex, cap, ref, ("events",))
         client = node.create_client(SolveStroke, session.topic("solve_stroke"))
         assert session.spin_until(ex, client.service_is_ready, 30.0)
         fut = client.call_async(SolveStroke.Request())          # all zeros: refused, with the reason
@@ -50,5 +48,6 @@ def test_one_process_pipeline_matches_the_library(ros_context):
     got = np.array([m.position[0] for m in cap.messages["angles"]])
     want = np.array([r.kinematics.angles[ANGLE_KEYS.index("theta_up")] for r in ref[1:FRAMES - 1]])
     assert np.max(np.abs(got - want)) < 1e-9
+    ref_events = [(kind, f) for r in ref for kind, _, f in r.kinematics.events]
     assert [({0: "contact", 1: "release", 2: "cycle"}[e.kind], int(e.frame_number) - 1)
             for e in cap.messages["events"]] == ref_events

@@ -20,7 +20,7 @@ import json
 import numpy as np
 import pytest
 from nodes_sci_fixtures import (BAG, ROOT, GOLDEN, bag_trial, start_pipeline, stop_pipeline, stream_reference,
-                                wait_closed)
+                                wait_closed, wait_for_late_outputs)
 
 
 pytestmark = pytest.mark.timeout(240)
@@ -40,16 +40,10 @@ def reference(trial):
 def run(tmp_path_factory, reference):
     import rclpy
 
-    from wheelchair_ros.nodes.session import spin_until
-
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     r = start_pipeline(ctx, tmp_path_factory.mktemp("nodes_sci") / "bag")
-    # events and cycles travel on their own topics, after their frame's energies (a reliable sample
-    # repaired late arrives after later frames): let every one the reference has arrive
-    events = sum(len(x.kinematics.events) for x in reference)
-    cycles = sum(x.kinematics.cycle is not None for x in reference)
-    spin_until(r.executor, lambda: r.capture.count("events") >= events and r.capture.count("cycles") >= cycles, 10.0)
+    wait_for_late_outputs(r.executor, r.capture, reference)
     yield r
     stop_pipeline(r)
     r.executor.shutdown()
