@@ -419,6 +419,100 @@ def _two_arc_args(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
             kernel_array([aim] if np.ndim(aim) == 0 else list(aim), np.int64), kernel_array(qf))
 
 
+class LockShooting:
+    """The two-arc problem of a lock phase with everything but the lock time and the first guess
+    fixed: free motion from ``q0`` on [0, t_lock] ending on the limit, impact, locked motion to
+    ``qf`` at ``duration`` (see :func:`shoot_locked`).  A lock-time search solves many members of
+    one phase, so the kernels' fixed arguments are converted once (:func:`_two_arc_args`) and the
+    integrator's scratch is allocated once (an instance is not shared between threads)."""
+
+    def __init__(self, free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
+                 qf: np.ndarray, duration: float, *, aim: int = 0, name: str = "phase") -> None:
+        self.free, self.locked, self.limit, self.name = free, locked, limit, name
+        self.q0, self.qf, self.duration = np.asarray(q0, float), np.asarray(qf, float), float(duration)
+        args = _two_arc_args(free, locked, limit, self.q0, self.q0, self.qf, duration, 0.0, aim)
+        self._head, self._middle, self._tail = args[:6], args[7:11], args[12:]
+        self.basis = args[7]
+        self._scratch = run_buffers(2 * free.n)
+
+    def _member(self, t_lock: float, v_guess: np.ndarray, *rest) -> tuple:
+        return entry_point(lock_member)(*self._head, kernel_array(v_guess), *self._middle, float(t_lock), *self._tail,
+                                        *rest[:3], *self._scratch, *rest[3:])
+
+    def polished(self, t_lock: float, v_guess: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
+                 max_step: float = 20.0) -> PhaseSolution:
+        """:func:`shoot_locked` of this problem."""
+        code, x, norm, iterations, *_ = self._member(t_lock, v_guess, LOOSE_RTOL, LOOSE_RTOL, TIGHT_RTOL,
+                                                     float(max(tol, 1e-8)), float(tol), int(max_iter),
+                                                     float(max_step), 0.0)
+        status, message = _NEWTON_OUTCOMES[int(code)]
+        out = NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
+                            message.format(max_iter=max_iter))
+        return _locked_solution(self.free, self.locked, self.limit, self.q0, self.qf, self.duration, t_lock,
+                                x[:self.free.n], out, self.name, "two-arc shooting through the lock")
+
+    def search(self, t_lock: float, v_guess: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
+               max_step: float = 20.0, judge_until: float = 0.0) -> tuple[PhaseSolution | SearchRun,
+                                                                           SearchJudgement | None]:
+        """:func:`search_locked` of this problem, a converged member returned as a :class:`SearchRun`
+        (its :class:`PhaseSolution` built when first asked for)."""
+        code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = self._member(
+            t_lock, v_guess, LOOSE_RTOL, SEARCH_RTOL, 0.0, float(max(tol, 1e-7)), float(max(tol, 1e-7)),
+            int(max_iter), float(max_step), float(judge_until))
+        if code != NEWTON_CONVERGED:
+            status, message = _NEWTON_OUTCOMES[int(code)]
+            out = NewtonOutcome(x, float(norm), int(iterations), False, status, message.format(max_iter=max_iter))
+            return _locked_solution(self.free, self.locked, self.limit, self.q0, self.qf, self.duration, t_lock,
+                                    x[:self.free.n], out, self.name, "two-arc shooting through the lock"), None
+        run = SearchRun(self, float(t_lock), x, int(iterations), arc1, arc2)
+        return run, (SearchJudgement(int(early_code), float(early_t), lam) if judged else None)
+
+
+class SearchRun:
+    """A converged member of a lock-time search as the compiled kernel returned it: the quantities
+    the search reads of every member (``v0``, ``y_end``, ``v_before`` the velocities just before the
+    lock, ``free_run`` the free arc's times, states and derivatives, and the problem's ``q0``, ``qf``,
+    ``duration``) at once, and its :class:`PhaseSolution` (``solution``, exactly the one
+    :func:`search_locked` returns) only when asked for: most members are only compared, and building
+    the solution's objects costs about half as much as solving the member.  Any other attribute is
+    the solution's, so an objective may read a run as it reads a PhaseSolution."""
+
+    __slots__ = ("problem", "t_lock", "x", "iterations", "arc1", "arc2", "v0", "_solution")
+    success = True
+
+    def __init__(self, problem: LockShooting, t_lock: float, x: np.ndarray, iterations: int, arc1: tuple,
+                 arc2: tuple) -> None:
+        self.problem, self.t_lock, self.x, self.iterations, self.arc1, self.arc2 = (problem, t_lock, x, iterations,
+                                                                                    arc1, arc2)
+        self.v0 = x[:problem.free.n].copy()
+        self._solution = None
+
+    q0 = property(lambda self: self.problem.q0)
+    qf = property(lambda self: self.problem.qf)
+    duration = property(lambda self: self.problem.duration)
+    y_end = property(lambda self: self.arc2[4][-1].copy(), doc="State at the end of the phase (PhaseSolution.y_end).")
+    v_before = property(lambda self: self.arc1[2][0, self.problem.free.n:].copy(),
+                        doc="Velocities just before the lock (the lock event's v_before).")
+    free_run = property(lambda self: self.arc1[3:6], doc="The free arc's step times, states and derivatives.")
+
+    @property
+    def solution(self) -> PhaseSolution:
+        if self._solution is None:
+            P, n = self.problem, self.problem.free.n
+            f1, f2 = (Flow(int(c), float(t_end), y_end, t, y, f, -1) for c, t_end, y_end, t, y, f in (self.arc1, self.arc2))
+            qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
+            res = float(max(np.max(np.abs(f2.y_end[0, :n] - P.qf)), abs(P.limit.g(qc))))
+            self._solution = PhaseSolution(
+                P.name, True, Status.SUCCESS, "converged", "two-arc shooting through the lock (search tolerance)",
+                self.iterations, res, P.q0, P.qf, P.duration, self.x[:n].copy(),
+                [Arc(P.free.name, f1), Arc(P.locked.name, f2)],
+                [PhaseEvent("lock", self.t_lock, qc.copy(), vc.copy(), P.basis @ self.x[n:])])
+        return self._solution
+
+    def __getattr__(self, name: str):
+        return getattr(self.solution, name)
+
+
 def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimit, q0: np.ndarray,
                  qf: np.ndarray, duration: float, t_lock: float, v_guess: np.ndarray, *, aim: int = 0,
                  name: str = "phase", tol: float = 1e-10, max_iter: int = 40,
@@ -432,16 +526,10 @@ def shoot_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLimi
     basis^T M (v+ - v-) = 0 at the lock (Eq. 8.16) and the aimed end coordinate.  Newton at
     LOOSE_RTOL, then chord iterations at TIGHT_RTOL (:func:`_shoot`'s stages), in one compiled call
     (:func:`.shooting_kernels.lock_member`); the reported trajectory is re-integrated from v0 at
-    TIGHT_RTOL with the model's projection at the lock."""
-    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    code, x, norm, iterations, *_ = entry_point(lock_member)(
-        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, LOOSE_RTOL,
-        TIGHT_RTOL, *run_buffers(2 * free.n), float(max(tol, 1e-8)), float(tol), int(max_iter), float(max_step), 0.0)
-    status, message = _NEWTON_OUTCOMES[int(code)]
-    out = NewtonOutcome(x, float(norm), int(iterations), status is Status.SUCCESS, status,
-                        message.format(max_iter=max_iter))
-    return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, x[:free.n], out, name,
-                            "two-arc shooting through the lock")
+    TIGHT_RTOL with the model's projection at the lock.  (A search over the lock time solves one
+    :class:`LockShooting` many times.)"""
+    return LockShooting(free, locked, limit, q0, qf, duration, aim=aim, name=name).polished(
+        t_lock, v_guess, tol=tol, max_iter=max_iter, max_step=max_step)
 
 
 @dataclass(frozen=True)
@@ -464,26 +552,11 @@ def search_locked(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
     one compiled call (:func:`.shooting_kernels.lock_member`), with the runs that judge it when
     ``judge_until`` > 0 (the early run's end) and the elbow reaches the limit from inside; the
     judgement is None otherwise.  A member that does not converge is reported as
-    :func:`shoot_locked` reports it (re-integrated at TIGHT_RTOL)."""
-    n = free.n
-    B = np.asarray(limit.basis, float).reshape(n, -1)
-    q0, qf = np.asarray(q0, float), np.asarray(qf, float)
-    code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = entry_point(lock_member)(
-        *_two_arc_args(free, locked, limit, q0, v_guess, qf, duration, t_lock, aim), LOOSE_RTOL, SEARCH_RTOL, 0.0,
-        *run_buffers(2 * n), float(max(tol, 1e-7)), float(max(tol, 1e-7)), int(max_iter), float(max_step),
-        float(judge_until))
-    method = "two-arc shooting through the lock"
-    if code != NEWTON_CONVERGED:
-        status, message = _NEWTON_OUTCOMES[int(code)]
-        out = NewtonOutcome(x, float(norm), int(iterations), False, status, message.format(max_iter=max_iter))
-        return _locked_solution(free, locked, limit, q0, qf, duration, t_lock, x[:n], out, name, method), None
-    f1, f2 = (Flow(int(c), float(t_end), y_end, t, y, f, -1) for c, t_end, y_end, t, y, f in (arc1, arc2))
-    qc, vc = f1.y_end[0, :n], f1.y_end[0, n:]
-    res = float(max(np.max(np.abs(f2.y_end[0, :n] - qf)), abs(limit.g(qc))))
-    sol = PhaseSolution(name, True, Status.SUCCESS, "converged", method + " (search tolerance)", int(iterations), res,
-                        q0, qf, duration, x[:n].copy(), [Arc(free.name, f1), Arc(locked.name, f2)],
-                        [PhaseEvent("lock", t_lock, qc.copy(), vc.copy(), B @ x[n:])])
-    return sol, (SearchJudgement(int(early_code), float(early_t), lam) if judged else None)
+    :func:`shoot_locked` reports it (re-integrated at TIGHT_RTOL).  (A search solves one
+    :class:`LockShooting` many times, with its members as :class:`SearchRun`.)"""
+    sol, judged = LockShooting(free, locked, limit, q0, qf, duration, aim=aim, name=name).search(
+        t_lock, v_guess, tol=tol, max_iter=max_iter, max_step=max_step, judge_until=judge_until)
+    return (sol.solution if isinstance(sol, SearchRun) else sol), judged
 
 
 def _locked_solution(free, locked, limit, q0, qf, duration, t_lock, v0, out, name, method):

@@ -62,9 +62,9 @@ from scipy.optimize import brentq, minimize_scalar
 from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
                                   impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
                                   quadratic_energy, recovery_system, tangent_basis)
-from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, PhaseSolution,
-                                      SearchJudgement, guarded, relax_constrained, relax_free, relax_locked,
-                                      search_locked, shoot_constrained, shoot_free, shoot_locked)
+from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, LockShooting,
+                                      PhaseSolution, SearchJudgement, SearchRun, guarded, relax_constrained,
+                                      relax_free, relax_locked, shoot_constrained, shoot_free)
 from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, StrokeParameterError,
                                            StrokeParameters, UnreachableRimError, boundary_configurations,
                                            unmeasured_reasons)
@@ -316,13 +316,27 @@ def _no_trajectory(sol: PhaseSolution, T: float, shooting: str, relaxation: str)
 
 @dataclass(frozen=True)
 class _Member:
-    """One member of the Release 1 family: its solution, approach speed into the limit at the lock
-    (rad/s, > 0 for a lock reached from inside), objective value (inf if inadmissible), reason."""
+    """One member of the Release 1 family: what its solver returned (``found``: a
+    :class:`~.bvp.PhaseSolution`, or for a converged search member a :class:`~.bvp.SearchRun` whose
+    solution is built when first asked for), approach speed into the limit at the lock (rad/s, > 0
+    for a lock reached from inside), objective value (inf if inadmissible), reason."""
 
-    solution: PhaseSolution
+    found: PhaseSolution | SearchRun
     approach: float
     value: float
     reason: str
+
+    @property
+    def solution(self) -> PhaseSolution:
+        return self.found.solution if isinstance(self.found, SearchRun) else self.found
+
+    @property
+    def success(self) -> bool:
+        return self.found.success
+
+    @property
+    def v0(self) -> np.ndarray:
+        return self.found.v0
 
 
 def _refused(sol: PhaseSolution, message: str) -> PhaseSolution:
@@ -331,32 +345,28 @@ def _refused(sol: PhaseSolution, message: str) -> PhaseSolution:
     return replace(sol, success=False, status=Status.INADMISSIBLE if sol.success else sol.status, message=message)
 
 
-def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish=True, name="release1",
-                 judge=True) -> _Member:
-    """Solve the lock phase with the lock at ``t_lock`` and judge the member's admissibility: the elbow
-    must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival) and
-    the lock torque must keep the sign that holds it until the end (else it would release).
+def _lock_member(S: StrokeSystems, P: LockShooting, t_lock, v_guess, objective, polish=True, judge=True) -> _Member:
+    """Solve the lock phase ``P`` with the lock at ``t_lock`` and judge the member's admissibility: the
+    elbow must reach the limit from inside at t_lock (approach speed > 0, no earlier armed arrival)
+    and the lock torque must keep the sign that holds it until the end (else it would release).
     Without ``judge`` only the approach speed is computed (value nan: not yet judged)."""
     if polish:
-        sol, judged = shoot_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name), None
+        sol, judged = P.polished(t_lock, v_guess), None
     else:     # a search member: solved and judged in one compiled call
-        sol, judged = search_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, v_guess, name=name,
-                                    judge_until=t_lock * (1.0 - 1e-6) if judge else 0.0)
+        sol, judged = P.search(t_lock, v_guess, judge_until=t_lock * (1.0 - 1e-6) if judge else 0.0)
     if not sol.success:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
-    ev = sol.events[0]
-    approach = float(S.limit.a @ ev.v_before)
+    approach = float(S.limit.a @ (sol.v_before if isinstance(sol, SearchRun) else sol.events[0].v_before))
     if not judge:
         return _Member(sol, approach, math.nan, "not judged")
     if approach <= 0.0:
         return _Member(sol, approach, math.inf,
                        f"at {t_lock:.5f} s the elbow enters its range instead of reaching the limit from inside")
-    t_arc = sol.arcs[1].flow.t
     if judged is None:
         rtol = TIGHT_RTOL if polish else SEARCH_RTOL
-        early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([q0, sol.v0]), rtol=rtol, atol=rtol * 0.1,
-                             events=S.limit.events(2))
-        lam = S.locked_c.derivatives(t_arc, sol.arcs[1].flow.y)[1][:, 0]
+        early = S.arm_c.flow(0.0, t_lock * (1.0 - 1e-6), np.concatenate([P.q0, sol.v0]), rtol=rtol,
+                             atol=rtol * 0.1, events=S.limit.events(2))
+        lam = S.locked_c.derivatives(sol.arcs[1].flow.t, sol.arcs[1].flow.y)[1][:, 0]
         judged = SearchJudgement(early.code, early.t_end, lam)
     if judged.early_code == STATUS_LIMIT:
         return _Member(sol, approach, math.inf, f"the elbow already reaches the limit from inside at "
@@ -364,8 +374,8 @@ def _lock_member(S: StrokeSystems, q0, qf, T, t_lock, v_guess, objective, polish
     lam = judged.lock_multiplier
     if not (S.elbow.holds(float(lam.min())) and S.elbow.holds(float(lam.max()))):
         holds = np.array([S.elbow.holds(x) for x in lam])  # the lock's sign test is a threshold
-        return _Member(sol, approach, math.inf,
-                       f"the lock torque changes sign at {t_arc[np.argmin(holds)]:.5f} s (the lock would release)")
+        return _Member(sol, approach, math.inf, f"the lock torque changes sign at "
+                                                f"{sol.arcs[1].flow.t[np.argmin(holds)]:.5f} s (the lock would release)")
     return _Member(sol, approach, objective(sol), "")
 
 
@@ -435,12 +445,13 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     around an interior minimum.  ``guess`` (a neighbouring solution) seeds velocities and lock time."""
     notes = _check_start(S, q0, params)
     v_line = (qf - q0) / T
+    P = LockShooting(S.arm_c, S.locked_c, S.limit, q0, qf, T, name=name)
     if params.lock_time_s is not None:
         t_lock = params.lock_time_s
-        m = _lock_member(S, q0, qf, T, t_lock, guess.v0 if guess is not None else v_line, objective, name=name)
+        m = _lock_member(S, P, t_lock, guess.v0 if guess is not None else v_line, objective)
         if not m.solution.success:
             relaxed, _ = relax_locked(S.arm_c, S.locked_c, S.limit, q0, qf, T, t_lock, name=name)
-            m = _lock_member(S, q0, qf, T, t_lock, relaxed.v0, objective, name=name)
+            m = _lock_member(S, P, t_lock, relaxed.v0, objective)
         sol = replace(m.solution, rule=f"lock time fixed at {t_lock:.6g} s (lock_time_s)",
                       notes=(*m.solution.notes, *notes))
         reason = m.reason or (_not_admissible(S, sol, params.lock_margin_deg) if sol.success else "")
@@ -450,24 +461,23 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
 
     def seed_for(t_lock: float) -> np.ndarray:
         pool = {**probes, **family}
-        done = sorted((t for t in pool if pool[t].solution.success), key=lambda t: abs(t - t_lock))
+        done = sorted((t for t in pool if pool[t].success), key=lambda t: abs(t - t_lock))
         if len(done) >= 2:  # secant predictor along the family
-            (ta, tb), (va, vb) = done[:2], (pool[done[0]].solution.v0, pool[done[1]].solution.v0)
+            (ta, tb), (va, vb) = done[:2], (pool[done[0]].v0, pool[done[1]].v0)
             return va + (vb - va) * (t_lock - ta) / (tb - ta)
-        return pool[done[0]].solution.v0 if done else (guess.v0 if guess is not None else v_line)
+        return pool[done[0]].v0 if done else (guess.v0 if guess is not None else v_line)
 
     def member(t_lock: float) -> _Member:
         t_lock = float(t_lock)
         if t_lock not in family:
-            family[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False, name=name)
+            family[t_lock] = _lock_member(S, P, t_lock, seed_for(t_lock), objective, polish=False)
         return family[t_lock]
 
     def approach(t_lock: float) -> float:
         """Approach speed only (root finding for the family's edge)."""
         t_lock = float(t_lock)
         if t_lock not in family and t_lock not in probes:
-            probes[t_lock] = _lock_member(S, q0, qf, T, t_lock, seed_for(t_lock), objective, polish=False,
-                                          name=name, judge=False)
+            probes[t_lock] = _lock_member(S, P, t_lock, seed_for(t_lock), objective, polish=False, judge=False)
         return (family.get(t_lock) or probes[t_lock]).approach
 
     def usable(m: _Member) -> bool:
@@ -476,7 +486,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             return False
         if params.lock_margin_deg is None or S.limit.g(q0) < 0.0:
             return True
-        return _return_depth(S, m.solution) >= math.radians(params.lock_margin_deg)
+        return _return_depth(S, m.found) >= math.radians(params.lock_margin_deg)
 
     lo_t, hi_t = 0.01 * T, T * (1.0 - 1e-4)
     edge = None
@@ -488,7 +498,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         times = sorted(family)
         for a, b in zip(times[:-1], times[1:]):
             ma, mb = family[a], family[b]
-            if edge is None and ma.solution.success and mb.solution.success and ma.approach <= 0.0 < mb.approach:
+            if edge is None and ma.success and mb.success and ma.approach <= 0.0 < mb.approach:
                 try:
                     t_star = brentq(approach, a, b, xtol=1e-5 * T)
                 except ValueError:        # SciPy refuses the NaN approach of a member that did not converge
@@ -502,7 +512,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             break  # otherwise look again on a finer scan before giving up; a phase starting inside the limit
             # has no edge to guide the admissible rule, so it always takes the finer scan
     if params.lock_margin_deg is not None:
-        return _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name)
+        return _admissible_choice(S, P, params, objective, family, member, edge, notes)
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
         sol = family[max(family)].solution
@@ -520,12 +530,12 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                         options={"xatol": 1e-5 * T, "maxiter": 30})
         best = min((t for t in family if math.isfinite(family[t].value)), key=lambda t: family[t].value)
     at_edge = best == edge or family[best].approach < 1e-3
-    polished = _lock_member(S, q0, qf, T, best, family[best].solution.v0, objective, name=name)
+    polished = _lock_member(S, P, best, family[best].v0, objective)
     nudge = 1e-5 * T
     while at_edge and polished.approach <= 0.0 and nudge < 1e-2 * T:
         # the tight integration moved the edge past the loose one: step inside the family
         best += nudge
-        polished = _lock_member(S, q0, qf, T, best, polished.solution.v0, objective, name=name)
+        polished = _lock_member(S, P, best, polished.v0, objective)
         nudge *= 4.0
     sol = _refused(polished.solution, polished.reason) if polished.reason else polished.solution
     where = ("the family's edge (zero approach speed, no lock loss)" if at_edge else
@@ -533,7 +543,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     return replace(sol, rule=(f"min_cost: lock time {best:.6g} s minimises the stroke's muscle energy over the "
                               f"admissible lock times, at {where}; {len(family) + len(probes)} members solved"),
                    on_family_edge=at_edge,
-                   iterations=sum(m.solution.iterations for m in (*family.values(), *probes.values())),
+                   iterations=sum(m.found.iterations for m in (*family.values(), *probes.values())),
                    notes=(*sol.notes, *notes))
 
 
@@ -542,11 +552,12 @@ REPRODUCE_TOL_RAD = 1e-8
 policy arm_from_inside) must land on the phase's end configuration for the member to be admissible."""
 
 
-def _return_depth(S: StrokeSystems, sol: PhaseSolution) -> float:
+def _return_depth(S: StrokeSystems, sol: PhaseSolution | SearchRun) -> float:
     """How far (rad) the elbow comes back inside its limit on the free arc before the lock: the
     largest -g(q) over that arc (cubic Hermite between the integrator's steps, 16 points a step)."""
-    fl = sol.arcs[0].flow
-    t, y, f, a = (kernel_array(x) for x in (fl.t, fl.y, fl.f, S.limit.a))
+    fl = sol.arcs[0].flow if isinstance(sol, PhaseSolution) else None
+    run = (fl.t, fl.y, fl.f) if fl is not None else sol.free_run
+    t, y, f, a = (kernel_array(x) for x in (*run, S.limit.a))
     return float(entry_point(limit_excursion)(t, y, f, a, float(S.limit.b), 16))
 
 
@@ -596,17 +607,17 @@ def _not_reproduced(S: StrokeSystems, sol: PhaseSolution, *, events_only: bool =
             f"{seen} and ends {miss:.3g} rad from the end configuration (> {REPRODUCE_TOL_RAD:g} rad)")
 
 
-def _edge_refusal(S, q0, qf, T, edge: float, m: _Member, objective, margin_deg: float, name: str) -> str:
+def _edge_refusal(S, P: LockShooting, edge: float, m: _Member, objective, margin_deg: float) -> str:
     """Why the family's edge (lock at ``edge``, search member ``m``) is inadmissible, "" if it is not
     (it is never chosen, docs/modelling-choices.md#lock-rule; the note reports it).  Both findings,
     the margin's first.  When the search member already falls short of the margin (the usual edge:
     a return of about 0 before a grazing arrival) that is decisive, so the member is not polished and
     forward simulation from its start state reports its events only (``events_only``); otherwise the
     edge is polished and judged in full, as a chosen member would be."""
-    short = "" if m.reason else _short_of_margin(S, m.solution, margin_deg)
-    judged, events_only = m.solution, True
+    short = "" if m.reason else _short_of_margin(S, m.found, margin_deg)
+    judged, events_only = m.found, True
     if not short:
-        polished = _lock_member(S, q0, qf, T, edge, m.solution.v0, objective, name=name)
+        polished = _lock_member(S, P, edge, m.v0, objective)
         if polished.reason or not polished.solution.success:
             return polished.reason
         judged, events_only = polished.solution, False
@@ -614,13 +625,14 @@ def _edge_refusal(S, q0, qf, T, edge: float, m: _Member, objective, margin_deg: 
     return "; ".join(w for w in (short, _not_reproduced(S, judged, events_only=events_only)) if w)
 
 
-def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, notes, name) -> PhaseSolution:
+def _admissible_choice(S, P: LockShooting, params, objective, family, member, edge, notes) -> PhaseSolution:
     """The admissible rule (docs/modelling-choices.md#lock-rule): the member of least stroke muscle
     energy among those that satisfy the two-arc conditions of :func:`_lock_member` and
     :func:`_not_admissible`.  The margin's boundary (where the inside excursion equals the margin)
     is located by Brent's method between scanned members; an interior minimum is refined by a
     bounded Brent search; the cheapest candidates are polished and forward-simulated in turn.  The
     family's edge, when there is one, is judged too and reported in ``notes``, never chosen."""
+    q0, T, name = P.q0, P.duration, P.name
     title = PHASE_TITLES.get(name, name)
     margin = math.radians(params.lock_margin_deg)
     start_inside = S.limit.g(q0) < 0.0
@@ -631,7 +643,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
         t = float(t)
         if t not in depths:
             m = member(t)
-            depths[t] = _return_depth(S, m.solution) if m.solution.success else math.nan
+            depths[t] = _return_depth(S, m.found) if m.success else math.nan
         return depths[t]
 
     def candidate(t: float) -> bool:
@@ -641,7 +653,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
 
     boundary = None
     if not start_inside:
-        times = sorted(t for t in family if family[t].solution.success and (edge is None or t >= edge))
+        times = sorted(t for t in family if family[t].success and (edge is None or t >= edge))
         for a, b in zip(times[:-1], times[1:]):
             if depth(a) < margin <= depth(b) and math.isfinite(family[b].value):
                 try:
@@ -674,7 +686,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
             def polished(t: float) -> _Member:
                 t = float(t)
                 if t not in tight:
-                    tight[t] = _lock_member(S, q0, qf, T, t, family[c].solution.v0, objective, name=name)
+                    tight[t] = _lock_member(S, P, t, family[c].v0, objective)
                 return tight[t]
 
             def tight_cost(t: float) -> float:
@@ -696,15 +708,15 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                 if math.isfinite(found.fun):
                     interior = min((t for t in tight if math.isfinite(tight_cost(t))), key=lambda t: tight[t].value)
     refused = []
-    if edge is not None and family[edge].solution.success:
-        why = _edge_refusal(S, q0, qf, T, edge, family[edge], objective, params.lock_margin_deg, name)
+    if edge is not None and family[edge].success:
+        why = _edge_refusal(S, P, edge, family[edge], objective, params.lock_margin_deg)
         if why:
             refused.append(f"the family's edge (lock at {edge:.5f} s, no lock loss) is inadmissible: {why}")
     chosen = None
     if interior is not None:
         chosen, best = tight[interior], interior
     for t in cands[:4] if chosen is None else ():
-        polished = _lock_member(S, q0, qf, T, t, family[t].solution.v0, objective, name=name)
+        polished = _lock_member(S, P, t, family[t].v0, objective)
         why = polished.reason or _not_admissible(S, polished.solution, params.lock_margin_deg)
         if not why:
             chosen, best = polished, t
@@ -734,7 +746,7 @@ def _admissible_choice(S, q0, qf, T, params, objective, family, member, edge, no
                               f"minimises the stroke's muscle energy over the admissible lock times, at {where}; "
                               f"inside excursion {math.degrees(_return_depth(S, sol)):.4g} deg; reproduced by forward "
                               f"simulation to {REPRODUCE_TOL_RAD:g} rad; {solved}"),
-                   on_family_edge=False, iterations=sum(m.solution.iterations for m in family.values()),
+                   on_family_edge=False, iterations=sum(m.found.iterations for m in family.values()),
                    notes=(*sol.notes, *notes, *refused))
 
 
@@ -790,7 +802,7 @@ def _reasons(family: dict[float, _Member]) -> str:
         if family[t].reason:
             kinds.setdefault(_TIMES.sub("", family[t].reason).strip(), []).append(t)
     if not kinds:
-        converged = sum(m.solution.success for m in family.values())
+        converged = sum(m.success for m in family.values())
         return (f"none of the {len(family)} lock times scanned ({min(family):.5f}-{max(family):.5f} s) gives an "
                 f"admissible member ({converged} converged, none with a finite cost)")
     return "; ".join(f"{len(ts)} of {len(family)} lock times ({ts[0]:.5f}" + (f"-{ts[-1]:.5f}" if len(ts) > 1 else "")
