@@ -12,7 +12,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from wheelchair_ros.model.bvp import TIGHT_RTOL
+from wheelchair_ros.model.bvp import SEARCH_RTOL, TIGHT_RTOL
 from wheelchair_ros.model.dynamics import mass_matrix
 from wheelchair_ros.model.integrate import kernel_array, run_buffers
 from wheelchair_ros.model.shooting_kernels import limit_excursion, two_arc
@@ -132,14 +132,14 @@ def test_limit_excursion_equals_the_sampled_hermite():
     assert len(set(np.round(depths, 6))) == 3 and max(depths) > 0.0, depths
 
 
-def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter):
+def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter, lean=False):
     from wheelchair_ros.model.shooting_kernels import newton_two_arc
 
     scratch = run_buffers(4)
     return newton_two_arc(S.arm_c.rhs, S.arm_c.params, S.locked_c.rhs, S.locked_c.params, S.locked_c.n_aux, r1.q0,
                           x0, B, kernel_array(S.limit.mass_coupling), S.limit.a.astype(float),
                           float(S.limit.b), float(r1.events[0].time), float(r1.duration), np.array([0]), r1.qf, rtol,
-                          *scratch, tol, max_iter, 20.0)
+                          *scratch, tol, max_iter, 20.0, np.bool_(lean))
 
 
 @pytest.mark.timeout(120)
@@ -147,7 +147,7 @@ def _newton_two_arc(S, r1, B, x0, rtol, tol, max_iter):
 def test_compiled_newton_takes_the_python_newtons_steps(max_iter):
     """newton_two_arc against bvp.newton on the same end map: the same iterate, residual and
     iteration count, converged (40 iterations) or not (2)."""
-    from wheelchair_ros.model.bvp import SEARCH_RTOL, newton
+    from wheelchair_ros.model.bvp import newton
     from wheelchair_ros.model.shooting_kernels import NEWTON_CONVERGED, NEWTON_MAX_ITER
 
     S, r1, B, x0 = _problem()
@@ -165,6 +165,34 @@ def test_compiled_newton_takes_the_python_newtons_steps(max_iter):
     assert np.max(np.abs(x - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
     assert iterations == ref.iterations and np.max(np.abs(J - ref.jacobian)) <= 1e-12 * np.max(np.abs(J))
     assert arc1[4][0, 2:] == pytest.approx(x[:2], abs=0)            # the arcs are x's runs
+
+
+@pytest.mark.timeout(120)
+def test_lean_newton_takes_the_same_steps_without_the_last_jacobian():
+    """newton_two_arc with ``lean`` (a search member: no Jacobian wanted at the converged x) against
+    the full one from first guesses of several distances (1 to 4 iterations): the same outcome,
+    iterate, residual, iteration count and nominal runs, bit for bit (the nominal row's run does not
+    depend on the perturbed rows); the Jacobian is NaN at a converged x only when the last step was
+    expected to converge, and equal otherwise."""
+    S, r1, B, x0 = _problem()
+    x_sol = _newton_two_arc(S, r1, B, x0, SEARCH_RTOL, 1e-7, 40)[1]
+    skipped, counts = 0, set()
+    for scale in (1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 1.0):
+        start = x_sol + scale * (x0 - x_sol)
+        full = _newton_two_arc(S, r1, B, start, SEARCH_RTOL, 1e-7, 40)
+        lean = _newton_two_arc(S, r1, B, start, SEARCH_RTOL, 1e-7, 40, lean=True)
+        assert full[0] == lean[0] == 0 and full[3] == lean[3], (scale, full[0], lean[0], full[3], lean[3])
+        assert np.array_equal(full[1], lean[1]) and full[2] == lean[2]
+        for arc_full, arc_lean in zip(full[5:], lean[5:]):   # (code, t_end, end states of the batch, t, y, f)
+            assert arc_full[0] == arc_lean[0] and arc_full[1] == arc_lean[1]
+            assert np.array_equal(arc_full[2][0], arc_lean[2][0])     # the nominal row (a lean run has no other)
+            assert all(np.array_equal(u, v) for u, v in zip(arc_full[3:], arc_lean[3:]))
+        if np.isnan(lean[4]).all():
+            skipped += 1
+        else:
+            assert np.array_equal(full[4], lean[4])
+        counts.add(full[3])
+    assert skipped >= 1 and len(counts) >= 3, (skipped, counts)
 
 
 @pytest.mark.timeout(120)

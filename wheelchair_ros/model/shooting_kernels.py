@@ -202,20 +202,30 @@ def _newton_step(J, r):
 
 @nb.njit(**CACHED)
 def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration,
-                   aims, qf, rtol, T_out, Y_out, F_out, tol, max_iter, max_step):
+                   aims, qf, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, lean):
     """:func:`.bvp.newton` (damped Gauss-Newton: the step capped at ``max_step``, halved until the
     residual's inf-norm decreases by the Armijo factor) on :func:`two_arc` at integrator tolerance
     ``rtol``, in one compiled loop.  Returns (outcome, x, residual norm, iterations, J, arc1, arc2):
-    outcome one of the NEWTON_* codes, J the Jacobian at x, the arcs of x's runs."""
+    outcome one of the NEWTON_* codes, J the Jacobian at x, the arcs of x's runs.
+
+    ``lean``: the caller has no use for the Jacobian at the converged x (J is then NaN when Newton
+    converged), so a full step that is expected to converge is tried without the perturbed rows:
+    expected when the last two residuals ``norm_prev``, ``norm`` extrapolate quadratically
+    (``norm^3 / norm_prev^2``) to at most a tenth of ``tol``.  When the step is taken but does not
+    converge, the Jacobian is computed there after all.  The nominal row's run does not depend on
+    the perturbed rows (the step size follows row 0 alone, :mod:`.integrate`), so x, the residuals
+    and the arcs are the same bit for bit either way; only the work differs."""
     x = x0.copy()
     ok, r, J, arc1, arc2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock,
                                    duration, aims, qf, rtol, np.bool_(True), T_out, Y_out, F_out)   # not a literal
     norm = _inf_norm(r)
     if not np.isfinite(norm):
         return NEWTON_NO_START, x, norm, 0, J, arc1, arc2
+    norm_prev = np.inf
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NEWTON_CONVERGED, x, norm, it - 1, J, arc1, arc2
+        expect = lean and norm_prev < np.inf and norm * norm * norm <= 0.1 * tol * norm_prev * norm_prev
         dx = -_newton_step(J, r)
         big = _inf_norm(dx)
         if not np.isfinite(big):
@@ -224,11 +234,12 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
             dx *= max_step / big
         alpha = 1.0
         found = False
+        jac = np.bool_(True)
         for _ in range(30):
             x_try = x + alpha * dx
+            jac = np.bool_(not (expect and alpha == 1.0))
             ok, r_try, J_try, a1, a2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x_try, B, C,
-                                               a, b, t_lock, duration, aims, qf, rtol, np.bool_(True), T_out, Y_out,
-                                               F_out)
+                                               a, b, t_lock, duration, aims, qf, rtol, jac, T_out, Y_out, F_out)
             n_try = _inf_norm(r_try)
             if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
                 found = True
@@ -236,6 +247,11 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
             alpha *= 0.5
         if not found:
             return NEWTON_LINE_SEARCH, x, norm, it, J, arc1, arc2
+        if not jac and n_try > tol:   # expected to converge, but did not: the Jacobian there after all
+            ok, r_try, J_try, a1, a2 = two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x_try, B, C,
+                                               a, b, t_lock, duration, aims, qf, rtol, np.bool_(True), T_out, Y_out,
+                                               F_out)
+        norm_prev = norm
         x, r, J, norm, arc1, arc2 = x_try, r_try, J_try, n_try, a1, a2
         if alpha * big < 1e-15 * max(1.0, _inf_norm(x)):
             break
@@ -280,7 +296,8 @@ def lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gues
       (rcond 1e-13) of Newton's last Jacobian until the residual's inf-norm is at most
       ``polish_tol``, then, if they do not get there, Newton at ``polish_rtol`` to ``polish_tol``
       from where they stopped.  The arcs returned are Newton's runs (the caller re-integrates).
-    * else a member of a lock-time search (:func:`.bvp.search_locked`): when ``early_end`` > 0,
+    * else a member of a lock-time search (:func:`.bvp.search_locked`; Newton ``lean``, as its
+      Jacobian is not used after convergence): when ``early_end`` > 0,
       Newton converged and the elbow reaches the limit from inside (approach speed a . v- > 0), the
       judgement's two runs (:func:`.stroke._lock_member`): the free run from the solution to
       ``early_end`` with the limit as an event (an earlier arrival from inside stops it), and the
@@ -293,7 +310,7 @@ def lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gues
     x0 = _first_guess(rhs_free, p_free, q0, v_guess, B, t_lock, guess_rtol, T_out, Y_out, F_out)
     outcome, x, norm, iterations, J, arc1, arc2 = newton_two_arc(
         rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration, aims, qf, rtol,
-        T_out, Y_out, F_out, tol, max_iter, max_step)
+        T_out, Y_out, F_out, tol, max_iter, max_step, np.bool_(polish_rtol <= 0.0))
     early_code, early_t, lam = np.int64(-99), np.nan, np.zeros(0)
     if polish_rtol > 0.0:
         if outcome != NEWTON_CONVERGED:
@@ -308,7 +325,7 @@ def lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v_gues
             x = x - P @ r
         outcome, x, norm, full, _, arc1, arc2 = newton_two_arc(
             rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x, B, C, a, b, t_lock, duration, aims, qf,
-            polish_rtol, T_out, Y_out, F_out, polish_tol, max_iter, max_step)
+            polish_rtol, T_out, Y_out, F_out, polish_tol, max_iter, max_step, np.bool_(False))
         return outcome, x, norm, iterations + 5 + full, arc1, arc2, False, early_code, early_t, lam
     approach = 0.0
     if outcome == NEWTON_CONVERGED and arc1[2].shape[0] > 0:
