@@ -222,10 +222,51 @@ def test_multiple_shooting_map_equals_the_segment_by_segment_composition():
         if k < K - 1:
             J_ref[k * d:k * d + rows, n + k * d:n + (k + 1) * d] -= np.eye(d)
     scratch = run_buffers(d)
-    r, J = multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL, *scratch)
+    r, J = multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL, np.bool_(True),
+                                 *scratch)
     # the same runs and differences: equal up to rounding (0 seen; bounds 1e-13 rad and 1e-10 of J's scale)
     assert np.max(np.abs(r - r_ref)) <= 1e-13
     assert np.max(np.abs(J - J_ref)) <= 1e-10 * np.max(np.abs(J_ref))
+    # without the Jacobian: the nominal runs alone, the same residual bit for bit, J NaN
+    r_lean, J_lean = multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL,
+                                           np.bool_(False), *scratch)
+    assert np.array_equal(r_lean, r) and np.isnan(J_lean).all()
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("segments, max_iter, outcome", [(8, 20, "converged"), (16, 20, "converged"),
+                                                         (8, 2, "max_iter"), (3, 20, "stalled")])
+def test_compiled_multiple_shooting_takes_the_python_newtons_steps(segments, max_iter, outcome):
+    """newton_multiple_shooting (lean, one compiled call) against bvp.newton with the stall rule on
+    multiple_shooting_map with its Jacobian at every iterate, on Release 2 from the straight line:
+    the same outcome, iterate, residual and iteration count, converged (8 and 16 segments, as
+    solve_free_phase takes them), out of iterations (2) or stalled (3 segments: a plateau); equal
+    here bit for bit, the bounds allow numpy's and SciPy's LAPACK builds to round differently."""
+    from wheelchair_ros.model.bvp import (LOOSE_RTOL, MULTIPLE_SHOOTING_STALL, newton)
+    from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_MAX_ITER, NEWTON_STALLED,
+                                                       multiple_shooting_map, newton_multiple_shooting)
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    r2 = solve_stroke(params, systems=S).phases["release2"]        # a free phase: the straight line to start
+    system, q0, qf, T = S.arm_c, r2.q0, r2.qf, r2.duration
+    times = np.linspace(0.0, T, segments + 1)
+    v_line = (qf - q0) / T
+    z0 = np.concatenate([v_line] + [np.concatenate([q0 + (qf - q0) * (t / T), v_line]) for t in times[1:-1]])
+    scratch = run_buffers(4)
+
+    def fun(z):
+        return multiple_shooting_map(system.rhs, system.params, system.n_aux, q0, qf, times, z, LOOSE_RTOL,
+                                     np.bool_(True), *scratch)
+
+    ref = newton(fun, z0, tol=1e-8, max_iter=max_iter, max_step=20.0, stall=MULTIPLE_SHOOTING_STALL)
+    code, z, norm, iterations = newton_multiple_shooting(system.rhs, system.params, system.n_aux, q0, qf, times, z0,
+                                                         LOOSE_RTOL, *scratch, 1e-8, max_iter, 20.0,
+                                                         MULTIPLE_SHOOTING_STALL)
+    expected = {"converged": NEWTON_CONVERGED, "max_iter": NEWTON_MAX_ITER, "stalled": NEWTON_STALLED}[outcome]
+    assert ref.message.startswith({"converged": "converged", "max_iter": "no convergence", "stalled": "stalled"}[outcome])
+    assert code == expected and iterations == ref.iterations and iterations >= 2, (code, iterations, ref.message)
+    assert np.max(np.abs(z - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
 
 
 @pytest.mark.timeout(120)

@@ -37,8 +37,8 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, lock_member, multiple_shooting_map,
-                                                   polish_shooting)
+                                                   NEWTON_SINGULAR, NEWTON_STALLED, lock_member,
+                                                   newton_multiple_shooting, polish_shooting)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -265,6 +265,7 @@ _NEWTON_OUTCOMES = {
     NEWTON_NO_START: (Status.INTEGRATION_FAILED, "the first guess cannot be integrated"),
     NEWTON_SINGULAR: (Status.NOT_CONVERGED, "singular Jacobian"),
     NEWTON_LINE_SEARCH: (Status.NOT_CONVERGED, "line search failed to reduce the residual"),
+    NEWTON_STALLED: (Status.NOT_CONVERGED, "stalled: {stall} iterations did not halve the residual ({norm:.3g})"),
 }
 """The compiled Newton's outcomes (shooting_kernels.NEWTON_*) as :func:`newton` reports them."""
 
@@ -336,26 +337,24 @@ iteration but the first two or three), while a start it cannot solve sits on a p
 
 def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step):
     """Multiple shooting with K segments at LOOSE_RTOL (at most :data:`MULTIPLE_SHOOTING_MAX_ITER`
-    Newton iterations); returns (v0, iterations, message), v0 None on failure."""
+    Newton iterations, :func:`newton`'s steps with its stall rule, in one compiled call:
+    :func:`.shooting_kernels.newton_multiple_shooting`); returns (v0, iterations, message), v0 None
+    on failure."""
     n = system.n
-    d = 2 * n
     times = np.linspace(0.0, duration, K + 1)
     v_line = (qf - q0) / duration
     nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
     z0 = np.concatenate([v_guess] + nodes)
-
-    args = (system.rhs, kernel_array(system.params), int(system.n_aux),
-            kernel_array(q0), kernel_array(qf), times)
-    scratch = run_buffers(d)
-
-    def fun(z):
-        return entry_point(multiple_shooting_map)(*args, kernel_array(z), LOOSE_RTOL, *scratch)
-
-    out = newton(fun, z0, tol=1e-8, max_iter=min(max_iter, MULTIPLE_SHOOTING_MAX_ITER), max_step=max_step,
-                 stall=MULTIPLE_SHOOTING_STALL)
-    if not out.success:
-        return None, out.iterations, out.message
-    return out.x[:n], out.iterations, out.message
+    max_iter = min(max_iter, MULTIPLE_SHOOTING_MAX_ITER)
+    code, z, norm, iterations = entry_point(newton_multiple_shooting)(
+        system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf), times,
+        kernel_array(z0), LOOSE_RTOL, *run_buffers(2 * n), 1e-8, int(max_iter), float(max_step),
+        int(MULTIPLE_SHOOTING_STALL))
+    status, message = _NEWTON_OUTCOMES[int(code)]
+    message = message.format(max_iter=max_iter, stall=MULTIPLE_SHOOTING_STALL, norm=float(norm))
+    if status is not Status.SUCCESS:
+        return None, int(iterations), message
+    return z[:n], int(iterations), message
 
 
 # ----------------------------------------------------------------------------------------------

@@ -173,8 +173,8 @@ def limit_excursion(t, y, f, a, b, per_step):
     return max(deepest, b - aq)
 
 
-NEWTON_CONVERGED, NEWTON_MAX_ITER, NEWTON_NO_START, NEWTON_SINGULAR, NEWTON_LINE_SEARCH = 0, 1, 2, 3, 4
-"""Outcomes of :func:`newton_two_arc`, the cases of :func:`.bvp.newton`."""
+NEWTON_CONVERGED, NEWTON_MAX_ITER, NEWTON_NO_START, NEWTON_SINGULAR, NEWTON_LINE_SEARCH, NEWTON_STALLED = range(6)
+"""Outcomes of :func:`newton_two_arc` and :func:`newton_multiple_shooting`, the cases of :func:`.bvp.newton`."""
 
 
 @nb.njit(**CACHED)
@@ -456,12 +456,13 @@ def polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol
 
 
 @nb.njit(**CACHED)
-def multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, T_out, Y_out, F_out):
-    """Residual and Jacobian of multiple shooting over the segments ``times`` (K + 1 node times)
-    for a free phase q(0) = q0, q(T) = qf (:func:`.bvp._multiple_shooting`): z = [v0 (n), the
+def multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, jac, T_out, Y_out, F_out):
+    """Residual and (``jac``) Jacobian of multiple shooting over the segments ``times`` (K + 1 node
+    times) for a free phase q(0) = q0, q(T) = qf (:func:`.bvp._multiple_shooting`): z = [v0 (n), the
     K - 1 interior node states (2n each)]; rows per segment: its end state minus the next node
     (the last segment: its end configuration minus qf).  Each segment's block of the Jacobian comes
-    from its batch of perturbed runs, steps 1e-7 max(1, |y|); a segment that fails gives NaN rows."""
+    from its batch of perturbed runs, steps 1e-7 max(1, |y|); a segment that fails gives NaN rows.
+    Without ``jac`` only the nominal runs are made and J is NaN."""
     n = q0.shape[0]
     d = 2 * n
     K = times.shape[0] - 1
@@ -481,7 +482,7 @@ def multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, T_out, Y_out, F
             for i in range(d):
                 y[i] = z[n + (k - 1) * d + i]
         c0 = n if k == 0 else 0        # the perturbed columns: v0 on the first segment, the node state after
-        nc = d - c0
+        nc = d - c0 if jac else 0
         Y = np.empty((nc + 1, d))
         h = np.empty(nc)
         for row in range(nc + 1):
@@ -502,4 +503,59 @@ def multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, T_out, Y_out, F
                 J[k * d + i, col0 + j] = (Ye[1 + j, i] - Ye[0, i]) / h[j] if ok else np.nan
             if k < K - 1:
                 J[k * d + i, n + k * d + i] -= 1.0
+    if not jac:
+        J[:, :] = np.nan
     return r, J
+
+
+@nb.njit(**CACHED)
+def newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, z0, rtol, T_out, Y_out, F_out, tol, max_iter, max_step,
+                             stall):
+    """:func:`.bvp.newton` with its ``stall`` rule (``stall`` > 0) on :func:`multiple_shooting_map`, in one
+    compiled loop, lean as :func:`newton_two_arc` (the caller uses the converged z only, not its
+    Jacobian).  Returns (outcome, z, residual norm, iterations), outcome one of the NEWTON_* codes."""
+    z = z0.copy()
+    r, J = multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z, rtol, np.bool_(True), T_out, Y_out, F_out)
+    norm = _inf_norm(r)
+    if not np.isfinite(norm):
+        return NEWTON_NO_START, z, norm, 0
+    norms = np.empty(max_iter + 1)
+    norms[0] = norm
+    count = 1
+    norm_prev = np.inf
+    for it in range(1, max_iter + 1):
+        if norm <= tol:
+            return NEWTON_CONVERGED, z, norm, it - 1
+        expect = norm_prev < np.inf and norm * norm * norm <= 0.1 * tol * norm_prev * norm_prev
+        dz = -_newton_step(J, r)
+        big = _inf_norm(dz)
+        if not np.isfinite(big):
+            return NEWTON_SINGULAR, z, norm, it
+        if big > max_step:
+            dz *= max_step / big
+        alpha = 1.0
+        found = False
+        jac = np.bool_(True)
+        for _ in range(30):
+            z_try = z + alpha * dz
+            jac = np.bool_(not (expect and alpha == 1.0))
+            r_try, J_try = multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z_try, rtol, jac, T_out, Y_out, F_out)
+            n_try = _inf_norm(r_try)
+            if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
+                found = True
+                break
+            alpha *= 0.5
+        if not found:
+            return NEWTON_LINE_SEARCH, z, norm, it
+        if not jac and n_try > tol:   # expected to converge, but did not: the Jacobian there after all
+            r_try, J_try = multiple_shooting_map(rhs, p, n_aux, q0, qf, times, z_try, rtol, np.bool_(True), T_out,
+                                                 Y_out, F_out)
+        norm_prev = norm
+        z, r, J, norm = z_try, r_try, J_try, n_try
+        norms[count] = norm
+        count += 1
+        if stall > 0 and norm > tol and count > stall and norm > 0.5 * norms[count - 1 - stall]:
+            return NEWTON_STALLED, z, norm, it
+        if alpha * big < 1e-15 * max(1.0, _inf_norm(z)):
+            break
+    return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), z, norm, max_iter
