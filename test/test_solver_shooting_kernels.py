@@ -378,3 +378,66 @@ def test_polished_shooting_takes_the_numpy_stages(phase):
         1e-10, 40, 20.0)
     assert ref.success and code == 0 and iterations == ref.iterations and iterations > 1
     assert np.max(np.abs(u - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("kind", ["approach", "depth"])
+def test_family_root_is_scipys_brentq_over_the_same_members(kind):
+    """bvp.LockShooting.family_root (shooting_kernels.lock_family_root: brentq.c's steps compiled,
+    members solved inside) against scipy.optimize.brentq calling Python for every value, each a
+    member solved by LockShooting.search from stroke.solve_lock_phase's seed (the secant through the
+    two nearest converged members of the pool): the same root and the same members in the same
+    order, bit for bit.  Release 1 of Piston Cycle 1, bracketing the family's edge (the approach
+    speed changes sign near 0.0172 s) and the admissible rule's margin boundary (the inside
+    excursion reaches 0.5 deg near 0.0268 s)."""
+    import math
+
+    from scipy.optimize import brentq
+
+    from wheelchair_ros.model.bvp import LockShooting
+    from wheelchair_ros.model.shooting_kernels import ROOT_APPROACH, ROOT_CONVERGED, ROOT_DEPTH, limit_excursion
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    r1 = solve_stroke(params, systems=S).phases["release1"]
+    P = LockShooting(S.arm_c, S.locked_c, S.limit, r1.q0, r1.qf, r1.duration, name="release1")
+    T, v_line = r1.duration, (r1.qf - r1.q0) / r1.duration
+    depth_kind = kind == "depth"
+    margin = math.radians(0.5) if depth_kind else 0.0
+    pool: dict[float, object] = {}
+
+    def seed(t):
+        done = sorted((u for u in pool if pool[u].success), key=lambda u: abs(u - t))
+        if len(done) >= 2:
+            (ta, tb), (va, vb) = done[:2], (pool[done[0]].v0, pool[done[1]].v0)
+            return va + (vb - va) * (t - ta) / (tb - ta)
+        return pool[done[0]].v0 if done else v_line
+
+    def value(t):
+        if t not in pool:
+            pool[t] = P.search(t, seed(t), judge_until=t * (1.0 - 1e-6) if depth_kind else 0.0)[0]
+        run = pool[t]
+        if not run.success:
+            return math.nan
+        if depth_kind:
+            return limit_excursion(*run.free_run, S.limit.a.astype(float), float(S.limit.b), 16) - margin
+        return float(S.limit.a @ run.v_before)
+
+    a, b = (0.0175, 0.06) if depth_kind else (0.06 * T, 0.5 * T)
+    for t in (a, b):
+        value(t)
+    start = dict(pool)
+    known = {t: value(t) for t in start}
+    assert known[a] < 0.0 < known[b], known
+    ref = brentq(value, a, b, xtol=1e-5 * T)
+    solved = [t for t in pool if t not in start]
+    outcome, got, new = P.family_root(ROOT_DEPTH if depth_kind else ROOT_APPROACH, a, b, 1e-5 * T,
+                                      [(t, m.success, m.v0, not depth_kind) for t, m in start.items()], known, v_line,
+                                      margin=margin)
+    assert outcome == ROOT_CONVERGED and got == ref and len(solved) >= 4, (outcome, got, ref, solved)
+    assert [t for t, *_ in new] == solved
+    for t, run, judged, depth in new:
+        assert np.array_equal(run.v0, pool[t].v0) and np.array_equal(run.y_end, pool[t].y_end)
+        assert (judged is not None) == depth_kind
+        if depth_kind:
+            assert depth - margin == value(t)

@@ -37,7 +37,7 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, NEWTON_STALLED, lock_member,
+                                                   NEWTON_SINGULAR, NEWTON_STALLED, lock_family_root, lock_member,
                                                    newton_multiple_shooting, polish_shooting)
 from wheelchair_ros.results import Result, Status, failure
 
@@ -455,9 +455,35 @@ class LockShooting:
                                                                            SearchJudgement | None]:
         """:func:`search_locked` of this problem, a converged member returned as a :class:`SearchRun`
         (its :class:`PhaseSolution` built when first asked for)."""
-        code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = self._member(
-            t_lock, v_guess, LOOSE_RTOL, SEARCH_RTOL, 0.0, float(max(tol, 1e-7)), float(max(tol, 1e-7)),
-            int(max_iter), float(max_step), float(judge_until))
+        return self._searched(t_lock, self._member(t_lock, v_guess, LOOSE_RTOL, SEARCH_RTOL, 0.0,
+                                                   float(max(tol, 1e-7)), float(max(tol, 1e-7)), int(max_iter),
+                                                   float(max_step), float(judge_until)), max_iter)
+
+    def family_root(self, kind: int, xa: float, xb: float, xtol: float, pool: Sequence[tuple[float, bool, np.ndarray, bool]],
+                    known: dict[float, float], fallback: np.ndarray, *, margin: float = 0.0, tol: float = 1e-10,
+                    max_iter: int = 40, max_step: float = 20.0) -> tuple[int, float, list[tuple]]:
+        """scipy.optimize.brentq(f, xa, xb, xtol=xtol) where f(t) is the approach speed
+        (``kind`` ROOT_APPROACH) or the inside excursion minus ``margin`` (ROOT_DEPTH) of the
+        search member at lock time t, in one compiled call (:func:`.shooting_kernels.lock_family_root`):
+        ``known`` the values at the lock times already solved, ``pool`` the search's members
+        (lock time, converged, v0, is a probe) in the order its seeds look them up, ``fallback``
+        the seed when none converged.  Returns (outcome, root, new members), each new member
+        (t, what :meth:`search` returns for it, its depth)."""
+        n = self.free.n
+        pool_t = np.array([m[0] for m in pool], dtype=float)
+        pool_ok = np.array([m[1] for m in pool], dtype=np.bool_)
+        pool_v0 = np.array([m[2] if m[1] else np.zeros(n) for m in pool], dtype=float).reshape(len(pool), n)
+        pool_probe = np.array([m[3] for m in pool], dtype=np.bool_)
+        known_t, known_f = np.array(list(known), dtype=float), np.array(list(known.values()), dtype=float)
+        tol = float(max(tol, 1e-7))
+        outcome, root, members = entry_point(lock_family_root)(
+            *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, *self._scratch, tol, int(max_iter),
+            float(max_step), pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f, kernel_array(fallback),
+            int(kind), float(margin), float(xa), float(xb), float(xtol), 4 * np.finfo(float).eps, 100)
+        return int(outcome), float(root), [(t, *self._searched(t, out, max_iter), depth) for t, out, depth in members]
+
+    def _searched(self, t_lock, out, max_iter):
+        code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = out
         if code != NEWTON_CONVERGED:
             status, message = _NEWTON_OUTCOMES[int(code)]
             out = NewtonOutcome(x, float(norm), int(iterations), False, status, message.format(max_iter=max_iter))

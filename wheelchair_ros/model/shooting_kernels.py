@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numba.typed import List
 
 from wheelchair_ros.model._jit import CACHED
 from wheelchair_ros.model.integrate import integrate_batch, rhs_many
@@ -559,3 +560,172 @@ def newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, z0, rtol, T_out, Y_ou
         if alpha * big < 1e-15 * max(1.0, _inf_norm(z)):
             break
     return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), z, norm, max_iter
+
+
+
+ROOT_CONVERGED, ROOT_NAN, ROOT_SIGN, ROOT_NOT_CONVERGED = 0, 1, 2, 3
+"""Outcomes of :func:`lock_family_root`: scipy.optimize.brentq's converged root, its ValueError for
+a NaN function value and for f(a), f(b) of one sign, its RuntimeError after ``maxiter`` iterations."""
+ROOT_APPROACH, ROOT_DEPTH = 0, 1
+"""What :func:`lock_family_root` finds the root of: the approach speed a . v- into the limit at
+the lock (members not judged: the family's edge), or the inside excursion before the lock minus
+``margin`` (judged members: the admissible rule's boundary)."""
+
+
+@nb.njit(**CACHED)
+def _family_seed(pool_t, pool_ok, pool_v0, count, t, fallback):
+    """stroke.solve_lock_phase's seed_for: the secant through the two successful members nearest to
+    ``t`` (the pool's order breaks ties, as a stable sort does), the nearest one's v0 when it is
+    alone, ``fallback`` when there is none."""
+    i1, i2 = -1, -1
+    d1, d2 = np.inf, np.inf
+    for i in range(count):
+        if pool_ok[i]:
+            d = abs(pool_t[i] - t)
+            if i1 < 0 or d < d1:
+                i2, d2 = i1, d1
+                i1, d1 = i, d
+            elif i2 < 0 or d < d2:
+                i2, d2 = i, d
+    if i2 >= 0:
+        ta, tb = pool_t[i1], pool_t[i2]
+        return pool_v0[i1] + (pool_v0[i2] - pool_v0[i1]) * (t - ta) / (tb - ta)
+    if i1 >= 0:
+        return pool_v0[i1].copy()
+    return fallback.copy()
+
+
+@nb.njit(**CACHED)
+def _family_insert(pt, pok, pv, pprobe, count, t, ok, v0, probe):
+    """A new member at lock time t in the pool of :func:`lock_family_root`, where Python's dicts put
+    it in {**probes, **family}: a probe after the last probe; a family member in place of the probe
+    at the same time, else at the end.  Returns the pool's new size."""
+    if probe:
+        k = 0
+        while k < count and pprobe[k]:
+            k += 1
+        for i in range(count, k, -1):
+            pt[i], pok[i], pv[i], pprobe[i] = pt[i - 1], pok[i - 1], pv[i - 1], pprobe[i - 1]
+        pt[k], pok[k], pv[k], pprobe[k] = t, ok, v0, True
+        return count + 1
+    for i in range(count):
+        if pprobe[i] and pt[i] == t:
+            pok[i], pv[i] = ok, v0
+            return count
+    pt[count], pok[count], pv[count], pprobe[count] = t, ok, v0, False
+    return count + 1
+
+
+@nb.njit(**CACHED)
+def lock_family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b, duration, aims, qf,
+                     guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, pool_t, pool_ok, pool_v0,
+                     pool_probe, known_t, known_f, fallback, kind, margin, xa, xb, xtol, rtol_root, maxiter):
+    """scipy.optimize.brentq (its C code, Zeros/brentq.c, step for step, with its wrapper's NaN
+    check) on a function of the lock time whose values come from lock-time search members solved
+    as :func:`lock_member` solves them (search tolerance), in one compiled call.  ``kind``:
+    ROOT_APPROACH, the approach speed of a member not judged (stroke.solve_lock_phase's
+    ``approach``), or ROOT_DEPTH, the inside excursion of a judged member minus ``margin`` (the
+    admissible rule's ``depth``).
+
+    A lock time already solved takes its value from ``known_t`` / ``known_f``; a new one is solved
+    from the seed :func:`_family_seed` gives over the search's pool (``pool_*``: its members in the
+    order of {**probes, **family}, ``pool_probe`` marking the probes' keys), which grows as Python's
+    dicts would (:func:`_family_insert`).  Returns (outcome, root, members): ``members`` the new ones
+    in order, each (t, lock_member's result, depth: NaN unless ROOT_DEPTH and converged)."""
+    n = q0.shape[0]
+    n_pool, n_known = pool_t.shape[0], known_t.shape[0]
+    cap = n_pool + maxiter + 2
+    pt, pok, pv, pprobe = np.empty(cap), np.zeros(cap, dtype=np.bool_), np.zeros((cap, n)), np.zeros(cap, dtype=np.bool_)
+    pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
+    kt, kf = np.empty(n_known + maxiter + 2), np.empty(n_known + maxiter + 2)
+    kt[:n_known], kf[:n_known] = known_t, known_f
+    count = n_pool
+    members = List()
+    xpre, xcur = xa, xb
+    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
+    fpre, fcur = 0.0, 0.0
+    for step in range(maxiter + 2):
+        # the function value at x: the first two calls at xa, xb; then the loop's new estimate
+        x = xa if step == 0 else (xb if step == 1 else xcur)
+        f = np.nan
+        found = False
+        for i in range(n_known):
+            if kt[i] == x:
+                f, found = kf[i], True
+                break
+        if not found:
+            seed = _family_seed(pt, pok, pv, count, x, fallback)
+            judge_until = x * (1.0 - 1e-6) if kind == ROOT_DEPTH else 0.0
+            out = lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, seed, B, C, a, b, x, duration,
+                              aims, qf, guess_rtol, rtol, 0.0, T_out, Y_out, F_out, tol, tol, max_iter, max_step,
+                              judge_until)
+            ok = out[0] == NEWTON_CONVERGED
+            depth = np.nan
+            if ok:
+                arc1 = out[4]
+                if kind == ROOT_APPROACH:
+                    f = 0.0
+                    for i in range(n):
+                        f += a[i] * arc1[2][0, n + i]
+                else:
+                    depth = limit_excursion(arc1[3], arc1[4], arc1[5], a, b, 16)
+                    f = depth - margin
+            members.append((x, out, depth))
+            kt[n_known], kf[n_known] = x, f
+            n_known += 1
+            count = _family_insert(pt, pok, pv, pprobe, count, x, ok, out[1][:n].copy(), kind == ROOT_APPROACH)
+        if f != f:
+            return ROOT_NAN, x, members
+        if step == 0:
+            fpre = f
+            continue
+        fcur = f
+        if step == 1:
+            if fpre * fcur > 0:
+                return ROOT_SIGN, 0.0, members
+            if fpre == 0:
+                return ROOT_CONVERGED, xpre, members
+            if fcur == 0:
+                return ROOT_CONVERGED, xcur, members
+        if step == maxiter + 1:
+            break
+        # one iteration of brentq.c's loop, ending with the next estimate xcur
+        if fpre != 0 and fcur != 0 and (np.signbit(fpre) != np.signbit(fcur)):
+            xblk = xpre
+            fblk = fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre = xcur
+            xcur = xblk
+            xblk = xpre
+            fpre = fcur
+            fcur = fblk
+            fblk = fpre
+        delta = (xtol + rtol_root * abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        if fcur == 0 or abs(sbis) < delta:
+            return ROOT_CONVERGED, xcur, members
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)    # interpolate
+            else:                                               # extrapolate
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            bound = 3 * abs(sbis) - delta
+            if 2 * abs(stry) < (abs(spre) if abs(spre) < bound else bound):   # brentq.c's MIN(a, b)
+                spre = scur       # good short step
+                scur = stry
+            else:
+                spre = sbis       # bisect
+                scur = sbis
+        else:
+            spre = sbis           # bisect
+            scur = sbis
+        xpre = xcur
+        fpre = fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0 else -delta
+    return ROOT_NOT_CONVERGED, xcur, members

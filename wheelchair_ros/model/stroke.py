@@ -57,7 +57,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
                                   impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
@@ -70,7 +70,8 @@ from wheelchair_ros.model.clinical import (ArmGeometry, BoundaryConfigurations, 
                                            unmeasured_reasons)
 from wheelchair_ros.model.integrate import STATUS_LIMIT, Flow, entry_point, kernel_array
 from wheelchair_ros.model.ledger import Ledger, LedgerEntry
-from wheelchair_ros.model.shooting_kernels import limit_excursion
+from wheelchair_ros.model.shooting_kernels import (ROOT_APPROACH, ROOT_DEPTH, ROOT_NAN, ROOT_NOT_CONVERGED, ROOT_SIGN,
+                                                   limit_excursion)
 from wheelchair_ros.results import Result, Status
 
 PHASES = ("push", "release1", "release2")
@@ -354,6 +355,13 @@ def _lock_member(S: StrokeSystems, P: LockShooting, t_lock, v_guess, objective, 
         sol, judged = P.polished(t_lock, v_guess), None
     else:     # a search member: solved and judged in one compiled call
         sol, judged = P.search(t_lock, v_guess, judge_until=t_lock * (1.0 - 1e-6) if judge else 0.0)
+    return _judged(S, P, t_lock, sol, judged, objective, polish=polish, judge=judge)
+
+
+def _judged(S: StrokeSystems, P: LockShooting, t_lock, sol, judged: SearchJudgement | None, objective, *,
+            polish: bool, judge: bool) -> _Member:
+    """The member of :func:`_lock_member` from its solution ``sol`` and, for a search member, the
+    judgement's runs made with it (``judged``; None: made here)."""
     if not sol.success:
         return _Member(sol, math.nan, math.inf, f"no convergence at lock time {t_lock:.5f} s: {sol.message}")
     approach = float(S.limit.a @ (sol.v_before if isinstance(sol, SearchRun) else sol.events[0].v_before))
@@ -480,6 +488,30 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             probes[t_lock] = _lock_member(S, P, t_lock, seed_for(t_lock), objective, polish=False, judge=False)
         return (family.get(t_lock) or probes[t_lock]).approach
 
+    def root(kind: int, a: float, b: float, known: dict[float, float], margin: float = 0.0) -> tuple[float, dict]:
+        """brentq(f, a, b, xtol=1e-5 T) with f the approach speed (ROOT_APPROACH, as ``approach``)
+        or the inside excursion minus ``margin`` (ROOT_DEPTH, of ``member``), ``known`` its values
+        at the lock times solved, in one compiled call (:meth:`.bvp.LockShooting.family_root`); the
+        members it solves join the probes or the family in turn, judged as ``approach`` and
+        ``member`` judge them.  Returns the root and the new members' depths (ROOT_DEPTH); raises
+        what SciPy's brentq raises (ValueError for a NaN value, RuntimeError for no convergence)."""
+        pool = [(t, m.success, m.v0, t in probes) for t, m in {**probes, **family}.items()]
+        outcome, t_root, new = P.family_root(kind, a, b, 1e-5 * T, pool, known,
+                                             guess.v0 if guess is not None else v_line, margin=margin)
+        depths = {}
+        for t, sol, judged, depth in new:
+            m = _judged(S, P, t, sol, judged, objective, polish=False, judge=kind == ROOT_DEPTH)
+            if kind == ROOT_DEPTH:
+                family[t], depths[t] = m, depth
+            else:
+                probes[t] = m
+        if outcome in (ROOT_NAN, ROOT_SIGN):
+            raise ValueError(f"brentq stopped at lock time {t_root}: "
+                             + ("a member did not converge" if outcome == ROOT_NAN else "no sign change"))
+        if outcome == ROOT_NOT_CONVERGED:
+            raise RuntimeError(f"Failed to converge after 100 iterations, value is {t_root}")
+        return t_root, depths
+
     def usable(m: _Member) -> bool:
         """A member the rule could choose (the admissible rule: one that returns by the margin)."""
         if not math.isfinite(m.value):
@@ -500,8 +532,9 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             ma, mb = family[a], family[b]
             if edge is None and ma.success and mb.success and ma.approach <= 0.0 < mb.approach:
                 try:
-                    t_star = brentq(approach, a, b, xtol=1e-5 * T)
-                except ValueError:        # SciPy refuses the NaN approach of a member that did not converge
+                    known = {t: (family.get(t) or probes[t]).approach for t in {**probes, **family}}
+                    t_star, _ = root(ROOT_APPROACH, a, b, known)
+                except ValueError:        # the NaN approach of a member that did not converge
                     for t in np.linspace(lo_t, hi_t, 16):
                         member(t)         # the admissible members a fixed lock time could choose
                     return _edge_lost(family, probes, a, b, notes, PHASE_TITLES.get(name, name))
@@ -512,7 +545,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             break  # otherwise look again on a finer scan before giving up; a phase starting inside the limit
             # has no edge to guide the admissible rule, so it always takes the finer scan
     if params.lock_margin_deg is not None:
-        return _admissible_choice(S, P, params, objective, family, member, edge, notes)
+        return _admissible_choice(S, P, params, objective, family, member, root, edge, notes)
     admissible = [t for t in family if math.isfinite(family[t].value)]
     if not admissible:
         sol = family[max(family)].solution
@@ -625,7 +658,7 @@ def _edge_refusal(S, P: LockShooting, edge: float, m: _Member, objective, margin
     return "; ".join(w for w in (short, _not_reproduced(S, judged, events_only=events_only)) if w)
 
 
-def _admissible_choice(S, P: LockShooting, params, objective, family, member, edge, notes) -> PhaseSolution:
+def _admissible_choice(S, P: LockShooting, params, objective, family, member, root, edge, notes) -> PhaseSolution:
     """The admissible rule (docs/modelling-choices.md#lock-rule): the member of least stroke muscle
     energy among those that satisfy the two-arc conditions of :func:`_lock_member` and
     :func:`_not_admissible`.  The margin's boundary (where the inside excursion equals the margin)
@@ -657,9 +690,10 @@ def _admissible_choice(S, P: LockShooting, params, objective, family, member, ed
         for a, b in zip(times[:-1], times[1:]):
             if depth(a) < margin <= depth(b) and math.isfinite(family[b].value):
                 try:
-                    t_star = brentq(lambda t: depth(t) - margin, a, b, xtol=1e-5 * T)
+                    t_star, new_depths = root(ROOT_DEPTH, a, b, {t: depth(t) - margin for t in family}, margin)
                 except ValueError:   # a member between them did not converge (NaN depth)
                     break
+                depths.update(new_depths)
                 boundary = min(b, t_star + 1e-4 * T)
                 member(boundary)
                 break
