@@ -383,7 +383,7 @@ def test_polished_shooting_takes_the_numpy_stages(phase):
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("kind", ["approach", "depth"])
 def test_family_root_is_scipys_brentq_over_the_same_members(kind):
-    """bvp.LockShooting.family_root (shooting_kernels.lock_family_root: brentq.c's steps compiled,
+    """bvp.LockShooting.family_root (shooting_kernels.lock_members: brentq.c's steps compiled,
     members solved inside) against scipy.optimize.brentq calling Python for every value, each a
     member solved by LockShooting.search from stroke.solve_lock_phase's seed (the secant through the
     two nearest converged members of the pool): the same root and the same members in the same

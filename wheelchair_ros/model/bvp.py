@@ -37,8 +37,7 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, NEWTON_STALLED, lock_family_root, lock_member,
-                                                   newton_multiple_shooting, polish_shooting)
+                                                   NEWTON_SINGULAR, NEWTON_STALLED, MEMBER, free_phase, lock_members)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -274,15 +273,20 @@ _NEWTON_OUTCOMES = {
 # Single and multiple shooting for free phases
 
 
+_NO_TIMES, _NO_BASIS, _NO_AIMS = np.zeros(0), np.zeros((0, 0)), np.zeros(0, dtype=np.int64)
+"""The arguments of :func:`.shooting_kernels.free_phase` that the other of its two solves takes."""
+
+
 def _shoot(system: CompiledSystem, q0, qf, duration, basis, aims, u0, tol, max_iter, max_step) -> NewtonOutcome:
     """Single shooting with v0 = basis @ u, aimed at qf[aims], from u0: Newton at LOOSE_RTOL, then
     chord iterations with the loose Jacobian at TIGHT_RTOL, a full tight Newton only if the chord
-    stalls, in one compiled call (:func:`.shooting_kernels.polish_shooting`; the lock phase's
+    stalls, in one compiled call (:func:`.shooting_kernels.polish_shooting`, through
+    :func:`.shooting_kernels.free_phase`; the lock phase's
     two-arc problem takes the same stages: :func:`.shooting_kernels.lock_member`)."""
-    code, u, norm, iterations = entry_point(polish_shooting)(
-        system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
-        float(duration), kernel_array(basis), kernel_array(list(aims), np.int64), kernel_array(u0), LOOSE_RTOL,
-        TIGHT_RTOL, *run_buffers(2 * system.n), float(tol), int(max_iter), float(max_step))
+    code, u, norm, iterations = entry_point(free_phase)(
+        False, system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
+        float(duration), _NO_TIMES, kernel_array(basis), kernel_array(list(aims), np.int64), kernel_array(u0),
+        LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * system.n), float(tol), int(max_iter), float(max_step), 0)
     status, message = _NEWTON_OUTCOMES[int(code)]
     return NewtonOutcome(u, float(norm), int(iterations), status is Status.SUCCESS, status,
                          message.format(max_iter=max_iter))
@@ -338,18 +342,18 @@ iteration but the first two or three), while a start it cannot solve sits on a p
 def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step):
     """Multiple shooting with K segments at LOOSE_RTOL (at most :data:`MULTIPLE_SHOOTING_MAX_ITER`
     Newton iterations, :func:`newton`'s steps with its stall rule, in one compiled call:
-    :func:`.shooting_kernels.newton_multiple_shooting`); returns (v0, iterations, message), v0 None
-    on failure."""
+    :func:`.shooting_kernels.newton_multiple_shooting` through :func:`.shooting_kernels.free_phase`);
+    returns (v0, iterations, message), v0 None on failure."""
     n = system.n
     times = np.linspace(0.0, duration, K + 1)
     v_line = (qf - q0) / duration
     nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
     z0 = np.concatenate([v_guess] + nodes)
     max_iter = min(max_iter, MULTIPLE_SHOOTING_MAX_ITER)
-    code, z, norm, iterations = entry_point(newton_multiple_shooting)(
-        system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf), times,
-        kernel_array(z0), LOOSE_RTOL, *run_buffers(2 * n), 1e-8, int(max_iter), float(max_step),
-        int(MULTIPLE_SHOOTING_STALL))
+    code, z, norm, iterations = entry_point(free_phase)(
+        True, system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
+        float(duration), times, _NO_BASIS, _NO_AIMS, kernel_array(z0), LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * n),
+        1e-8, int(max_iter), float(max_step), int(MULTIPLE_SHOOTING_STALL))
     status, message = _NEWTON_OUTCOMES[int(code)]
     message = message.format(max_iter=max_iter, stall=MULTIPLE_SHOOTING_STALL, norm=float(norm))
     if status is not Status.SUCCESS:
@@ -418,6 +422,11 @@ def _two_arc_args(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
             kernel_array([aim] if np.ndim(aim) == 0 else list(aim), np.int64), kernel_array(qf))
 
 
+_NO_POOL = (np.zeros(0), np.zeros(0, dtype=np.bool_), np.zeros((0, 1)), np.zeros(0, dtype=np.bool_), np.zeros(0),
+            np.zeros(0))
+"""The search-pool arguments of :func:`.shooting_kernels.lock_members` when it solves one member."""
+
+
 class LockShooting:
     """The two-arc problem of a lock phase with everything but the lock time and the first guess
     fixed: free motion from ``q0`` on [0, t_lock] ending on the limit, impact, locked motion to
@@ -434,9 +443,14 @@ class LockShooting:
         self.basis = args[7]
         self._scratch = run_buffers(2 * free.n)
 
-    def _member(self, t_lock: float, v_guess: np.ndarray, *rest) -> tuple:
-        return entry_point(lock_member)(*self._head, kernel_array(v_guess), *self._middle, float(t_lock), *self._tail,
-                                        *rest[:3], *self._scratch, *rest[3:])
+    def _member(self, t_lock: float, v_guess: np.ndarray, guess_rtol, rtol, polish_rtol, tol, polish_tol, max_iter,
+                max_step, early_end) -> tuple:
+        """:func:`.shooting_kernels.lock_member`'s result at ``t_lock`` from ``v_guess`` (through
+        :func:`.shooting_kernels.lock_members`, the one entry point of the lock phase's kernels)."""
+        _, _, *packed = entry_point(lock_members)(
+            *self._head, *self._middle, *self._tail, guess_rtol, rtol, polish_rtol, *self._scratch, tol, polish_tol,
+            max_iter, max_step, early_end, *_NO_POOL, kernel_array(v_guess), MEMBER, 0.0, float(t_lock), 0.0, 0.0, 0.0, 0)
+        return unpack_members(*packed)[0][1]
 
     def polished(self, t_lock: float, v_guess: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
                  max_step: float = 20.0) -> PhaseSolution:
@@ -464,7 +478,7 @@ class LockShooting:
                     max_iter: int = 40, max_step: float = 20.0) -> tuple[int, float, list[tuple]]:
         """scipy.optimize.brentq(f, xa, xb, xtol=xtol) where f(t) is the approach speed
         (``kind`` ROOT_APPROACH) or the inside excursion minus ``margin`` (ROOT_DEPTH) of the
-        search member at lock time t, in one compiled call (:func:`.shooting_kernels.lock_family_root`):
+        search member at lock time t, in one compiled call (:func:`.shooting_kernels.lock_members`):
         ``known`` the values at the lock times already solved, ``pool`` the search's members
         (lock time, converged, v0, is a probe) in the order its seeds look them up, ``fallback``
         the seed when none converged.  Returns (outcome, root, new members), each new member
@@ -476,11 +490,13 @@ class LockShooting:
         pool_probe = np.array([m[3] for m in pool], dtype=np.bool_)
         known_t, known_f = np.array(list(known), dtype=float), np.array(list(known.values()), dtype=float)
         tol = float(max(tol, 1e-7))
-        outcome, root, members = entry_point(lock_family_root)(
-            *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, *self._scratch, tol, int(max_iter),
-            float(max_step), pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f, kernel_array(fallback),
-            int(kind), float(margin), float(xa), float(xb), float(xtol), 4 * np.finfo(float).eps, 100)
-        return int(outcome), float(root), [(t, *self._searched(t, out, max_iter), depth) for t, out, depth in members]
+        outcome, root, *packed = entry_point(lock_members)(
+            *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, 0.0, *self._scratch, tol, tol,
+            int(max_iter), float(max_step), 0.0, pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f,
+            kernel_array(fallback), int(kind), float(margin), float(xa), float(xb), float(xtol),
+            4 * np.finfo(float).eps, 100)
+        return int(outcome), float(root), [(t, *self._searched(t, out, max_iter), depth)
+                                           for t, out, depth in unpack_members(*packed)]
 
     def _searched(self, t_lock, out, max_iter):
         code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = out
@@ -491,6 +507,25 @@ class LockShooting:
                                     x[:self.free.n], out, self.name, "two-arc shooting through the lock"), None
         run = SearchRun(self, float(t_lock), x, int(iterations), arc1, arc2)
         return run, (SearchJudgement(int(early_code), float(early_t), lam) if judged else None)
+
+
+def unpack_members(ints, floats, xs, times, states, slopes, ends, lam) -> list[tuple]:
+    """The members :func:`.shooting_kernels.lock_members` packed, each as (t, the result tuple
+    of :func:`.shooting_kernels.lock_member`, depth); their arrays are views of the packed ones."""
+    members, i_step, i_row, i_lam = [], 0, 0, 0
+    for k in range(len(ints)):
+        runs = []
+        for j in range(2):
+            code, steps, rows = (int(v) for v in ints[k, 4 + 3 * j:7 + 3 * j])
+            runs.append((code, float(floats[k, 4 + j]), ends[i_row:i_row + rows], times[i_step:i_step + steps],
+                         states[i_step:i_step + steps], slopes[i_step:i_step + steps]))
+            i_step, i_row = i_step + steps, i_row + rows
+        n_lam = int(floats[k, 6])
+        out = (int(ints[k, 0]), xs[k], float(floats[k, 1]), int(ints[k, 1]), runs[0], runs[1], bool(ints[k, 2]),
+               int(ints[k, 3]), float(floats[k, 2]), lam[i_lam:i_lam + n_lam])
+        members.append((float(floats[k, 0]), out, float(floats[k, 3])))
+        i_lam += n_lam
+    return members
 
 
 class SearchRun:

@@ -563,13 +563,30 @@ def newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, z0, rtol, T_out, Y_ou
 
 
 
+
+@nb.njit(**CACHED)
+def free_phase(multiple, rhs, p, n_aux, q0, qf, duration, times, basis, aims, u0, loose_rtol, tight_rtol, T_out, Y_out,
+               F_out, tol, max_iter, max_step, stall):
+    """A free (or constrained, in free coordinates) phase's shooting, from Python in one compiled
+    call: :func:`newton_multiple_shooting` on the segments ``times`` at ``loose_rtol`` when
+    ``multiple`` (z0 = ``u0``), else :func:`polish_shooting` (``duration``, ``basis``, ``aims``).  One
+    entry point for both, as :func:`lock_members` is for the lock phase.  Returns (outcome, u,
+    residual norm, iterations)."""
+    if multiple:
+        return newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, u0, loose_rtol, T_out, Y_out, F_out, tol, max_iter,
+                                        max_step, stall)
+    return polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol, tight_rtol, T_out, Y_out,
+                           F_out, tol, max_iter, max_step)
+
 ROOT_CONVERGED, ROOT_NAN, ROOT_SIGN, ROOT_NOT_CONVERGED = 0, 1, 2, 3
-"""Outcomes of :func:`lock_family_root`: scipy.optimize.brentq's converged root, its ValueError for
-a NaN function value and for f(a), f(b) of one sign, its RuntimeError after ``maxiter`` iterations."""
-ROOT_APPROACH, ROOT_DEPTH = 0, 1
-"""What :func:`lock_family_root` finds the root of: the approach speed a . v- into the limit at
-the lock (members not judged: the family's edge), or the inside excursion before the lock minus
-``margin`` (judged members: the admissible rule's boundary)."""
+"""Outcomes of :func:`lock_members`' root finds: scipy.optimize.brentq's converged root, its
+ValueError for a NaN function value and for f(a), f(b) of one sign, its RuntimeError after
+``maxiter`` iterations."""
+MEMBER, ROOT_APPROACH, ROOT_DEPTH = 0, 1, 2
+"""What :func:`lock_members` does: solve one member (:func:`lock_member`), or find the lock time
+where the approach speed a . v- into the limit at the lock vanishes (members not judged: the
+family's edge), or where the inside excursion before the lock equals ``margin`` (judged members:
+the admissible rule's boundary)."""
 
 
 @nb.njit(**CACHED)
@@ -597,7 +614,7 @@ def _family_seed(pool_t, pool_ok, pool_v0, count, t, fallback):
 
 @nb.njit(**CACHED)
 def _family_insert(pt, pok, pv, pprobe, count, t, ok, v0, probe):
-    """A new member at lock time t in the pool of :func:`lock_family_root`, where Python's dicts put
+    """A new member at lock time t in the pool of :func:`_family_root`, where Python's dicts put
     it in {**probes, **family}: a probe after the last probe; a family member in place of the probe
     at the same time, else at the end.  Returns the pool's new size."""
     if probe:
@@ -617,9 +634,68 @@ def _family_insert(pt, pok, pv, pprobe, count, t, ok, v0, probe):
 
 
 @nb.njit(**CACHED)
-def lock_family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b, duration, aims, qf,
-                     guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, pool_t, pool_ok, pool_v0,
-                     pool_probe, known_t, known_f, fallback, kind, margin, xa, xb, xtol, rtol_root, maxiter):
+def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b, duration, aims, qf,
+                 guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out, tol, polish_tol, max_iter, max_step, early_end,
+                 pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f, fallback, kind, margin, xa, xb, xtol,
+                 rtol_root, maxiter):
+    """The lock phase's members, from Python in one compiled call: ``kind`` MEMBER solves one,
+    :func:`lock_member` at lock time ``xa`` from the first guess ``fallback`` (its other arguments
+    ``guess_rtol`` to ``early_end``); ROOT_APPROACH and ROOT_DEPTH find a root over search members,
+    :func:`_family_root` (the ``pool_*``, ``known_*``, ``margin``, ``xb``, ``xtol``, ``rtol_root``,
+    ``maxiter`` arguments are its).  One entry point for both: each compiled entry is a library of
+    about 1 MB that a command loads when it first calls it (some 60 ms).  The members are packed
+    into arrays (a list of them would need numba's typed-list helpers, compiled afresh by every
+    process that reads one): returns (outcome, root, ints, floats, x, runs, lam); member k's
+    lock_member result is rebuilt by :func:`.bvp.unpack_members`."""
+    if kind == MEMBER:
+        members = List()
+        members.append((xa, lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, fallback, B, C, a, b,
+                                        xa, duration, aims, qf, guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out,
+                                        tol, polish_tol, max_iter, max_step, early_end), np.nan))
+        outcome, root = ROOT_CONVERGED, xa
+    else:
+        outcome, root, members = _family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b,
+                                              duration, aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter,
+                                              max_step, pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f,
+                                              fallback, kind, margin, xa, xb, xtol, rtol_root, maxiter)
+    M, d = len(members), 2 * q0.shape[0]
+    ints = np.zeros((M, 11), dtype=np.int64)    # outcome, iterations, judged, early code, per run: code, steps, rows
+    floats = np.zeros((M, 7))                    # t, norm, early t, depth, per run: t_end; lam's length (as float)
+    xs = np.zeros((M, B.shape[0] + B.shape[1]))
+    steps, rows, n_lam = 0, 0, 0
+    for k in range(M):
+        t, out, depth = members[k]
+        steps += out[4][3].shape[0] + out[5][3].shape[0]
+        rows += out[4][2].shape[0] + out[5][2].shape[0]
+        n_lam += out[9].shape[0]
+    times, states, slopes, ends, lam = np.empty(steps), np.empty((steps, d)), np.empty((steps, d)), \
+        np.empty((rows, d)), np.empty(n_lam)
+    i_step, i_row, i_lam = 0, 0, 0
+    for k in range(M):
+        t, out, depth = members[k]
+        ints[k, 0], ints[k, 1], ints[k, 2], ints[k, 3] = out[0], out[3], out[6], out[7]
+        floats[k, 0], floats[k, 1], floats[k, 2], floats[k, 3] = t, out[2], out[8], depth
+        xs[k] = out[1]
+        for j in range(2):
+            run = out[4] if j == 0 else out[5]
+            ns, nr = run[3].shape[0], run[2].shape[0]
+            ints[k, 4 + 3 * j], ints[k, 5 + 3 * j], ints[k, 6 + 3 * j] = run[0], ns, nr
+            floats[k, 4 + j] = run[1]
+            times[i_step:i_step + ns], states[i_step:i_step + ns], slopes[i_step:i_step + ns] = run[3], run[4], run[5]
+            ends[i_row:i_row + nr] = run[2]
+            i_step += ns
+            i_row += nr
+        nl = out[9].shape[0]
+        floats[k, 6] = nl
+        lam[i_lam:i_lam + nl] = out[9]
+        i_lam += nl
+    return outcome, root, ints, floats, xs, times, states, slopes, ends, lam
+
+
+@nb.njit(**CACHED)
+def _family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b, duration, aims, qf,
+                 guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, pool_t, pool_ok, pool_v0,
+                 pool_probe, known_t, known_f, fallback, kind, margin, xa, xb, xtol, rtol_root, maxiter):
     """scipy.optimize.brentq (its C code, Zeros/brentq.c, step for step, with its wrapper's NaN
     check) on a function of the lock time whose values come from lock-time search members solved
     as :func:`lock_member` solves them (search tolerance), in one compiled call.  ``kind``:
