@@ -128,6 +128,28 @@ def _call_rhs(rhs, Y, p, out, aux):
     rhs(0.0, Y, p, out, aux)
 
 
+@pytest.mark.timeout(120)
+def test_system_rhs_equals_model_rhs_bit_for_bit():
+    """fast.system_rhs (the cfunc of one structure's ``rows`` kernel, what compiled_system gives
+    the integrator) against fast.model_rhs (which chooses that kernel at every call) on batches of
+    states of every case: the same derivatives and multipliers bit for bit (the same kernel); a
+    structure outside fastgen.STRUCTURES gets model_rhs itself."""
+    from wheelchair_ros.model.stroke import compiled_system
+
+    rng = np.random.default_rng(11)
+    for label, system, cons, theta, omega in CASES:
+        sys_c = compiled_system(label, system, cons)
+        Y = np.concatenate([theta, omega]) + rng.normal(0.0, 0.2, (5, 2 * system.n))
+        (out_a, aux_a), (out_b, aux_b) = [(np.empty_like(Y), np.full(sys_c.n_aux, np.nan)) for _ in range(2)]
+        _call_rhs(fast.system_rhs(sys_c.params), Y, sys_c.params, out_a, aux_a)
+        _call_rhs(fast.model_rhs(), Y, sys_c.params, out_b, aux_b)
+        assert np.array_equal(out_a, out_b) and np.array_equal(aux_a, aux_b, equal_nan=True), label
+        assert (fast.system_rhs(sys_c.params) is fast.model_rhs()) == (sys_c.params[1 + 4] < 0), label
+    generic = compiled_system(*CASES[0][:3]).params.copy()
+    generic[1 + 4] = -1.0
+    assert fast.system_rhs(generic) is fast.model_rhs()
+
+
 @njit(cache=False)  # a cached caller would keep stale copies of the kernels after edits
 def _euler(p, y0, dt, steps):
     """A compiled integrator loop calling the fast path (what the solver does)."""

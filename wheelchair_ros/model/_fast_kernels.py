@@ -1843,3 +1843,72 @@ def rows_dispatch(code, p, Y, dY, aux):
         rows_s4_cs(p, Y, dY, aux)
     elif code == 11:
         rows_s4_csl(p, Y, dY, aux)
+
+
+def rhs_s2_free(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s2_free."""
+    rows_s2_free(p, Y, out, aux)
+
+
+def rhs_s2_l(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s2_l."""
+    rows_s2_l(p, Y, out, aux)
+
+
+def rhs_s2_cs(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s2_cs."""
+    rows_s2_cs(p, Y, out, aux)
+
+
+def rhs_s2_csl(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s2_csl."""
+    rows_s2_csl(p, Y, out, aux)
+
+
+def rhs_s3_free(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s3_free."""
+    rows_s3_free(p, Y, out, aux)
+
+
+def rhs_s3_l(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s3_l."""
+    rows_s3_l(p, Y, out, aux)
+
+
+def rhs_s3_cs(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s3_cs."""
+    rows_s3_cs(p, Y, out, aux)
+
+
+def rhs_s3_csl(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s3_csl."""
+    rows_s3_csl(p, Y, out, aux)
+
+
+def rhs_s4_free(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s4_free."""
+    rows_s4_free(p, Y, out, aux)
+
+
+def rhs_s4_l(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s4_l."""
+    rows_s4_l(p, Y, out, aux)
+
+
+def rhs_s4_cs(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s4_cs."""
+    rows_s4_cs(p, Y, out, aux)
+
+
+def rhs_s4_csl(t, Y, p, out, aux):
+    """The integrator's right-hand side (RHS_SIGNATURE) of this structure alone: rows_s4_csl."""
+    rows_s4_csl(p, Y, out, aux)
+
+
+RHS = (
+    rhs_s2_free, rhs_s2_l, rhs_s2_cs, rhs_s2_csl,
+    rhs_s3_free, rhs_s3_l, rhs_s3_cs, rhs_s3_csl,
+    rhs_s4_free, rhs_s4_l, rhs_s4_cs, rhs_s4_csl,
+)
+"""The right-hand sides above in the order of fastgen.STRUCTURES (plain functions:
+fast.system_rhs compiles each as a cfunc)."""

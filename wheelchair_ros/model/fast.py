@@ -33,6 +33,8 @@ Kernels (all ``@njit(**_JIT)``; ``theta``, ``omega``, ``y`` are float64 1-D arra
 
     model_rhs() -> cfunc                           the integrator's right-hand side for a packed
                                                    system (:mod:`.integrate`, RHS_SIGNATURE)
+    system_rhs(params) -> cfunc                    the same for one system, without the choice of
+                                                   its structure's kernel at every call
 
 Calling from your own ``@njit`` code: pass ``p`` (and preallocated ``out``/``work``) into it and
 call the kernels like any function. The model's own compiled code is cached with one stamp for
@@ -52,7 +54,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from wheelchair_ros.model._fast_kernels import dispatch, rows_dispatch
+from wheelchair_ros.model._fast_kernels import RHS, dispatch, rows_dispatch
 from wheelchair_ros.model._jit import JIT as _JIT
 from wheelchair_ros.model.body import System
 from wheelchair_ros.model.constraints import Constraint
@@ -317,3 +319,22 @@ def model_rhs():
 
         _RHS.append(cfunc(RHS_SIGNATURE, cache=True)(_model_rhs))
     return _RHS[0]
+
+
+_STRUCTURE_RHS: dict[int, object] = {}
+
+
+def system_rhs(params: np.ndarray):
+    """The integrator's right-hand side for the system whose parameter array (``[len(packed),
+    packed, scratch]``) is ``params``: for a structure of ``fastgen.STRUCTURES`` the cfunc of its
+    unrolled ``rows`` kernel alone (``_fast_kernels.RHS``; :func:`model_rhs` would choose the same
+    kernel at every call, and the choice costs about as much as the kernel of a small system),
+    else :func:`model_rhs`.  Each is built on first use and cached as :func:`model_rhs` is."""
+    code = int(params[1 + 4])
+    if code < 0:
+        return model_rhs()
+    if code not in _STRUCTURE_RHS:
+        from numba import cfunc
+
+        _STRUCTURE_RHS[code] = cfunc(RHS_SIGNATURE, cache=True)(RHS[code])
+    return _STRUCTURE_RHS[code]

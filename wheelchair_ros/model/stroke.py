@@ -179,7 +179,7 @@ def compiled_system(name: str, system: Any, constraints: Sequence[Any] = ()) -> 
     packed = fast.pack(system, constraints)
     scratch = np.zeros(fast.work_size(packed))
     params = np.concatenate([[float(len(packed))], packed, scratch])
-    return CompiledSystem(name, fast.model_rhs(), params, system.n, n_aux=int(packed[1]))
+    return CompiledSystem(name, fast.system_rhs(params), params, system.n, n_aux=int(packed[1]))
 
 
 @dataclass(frozen=True)
