@@ -66,3 +66,15 @@ def test_hessian_term_is_second_time_derivative():
     assert second == pytest.approx(expected, rel=1e-6, abs=1e-6)
     first = (g(h) - g(-h)) / (2 * h)
     assert first == pytest.approx(hub.jacobian(theta).T @ omega, rel=1e-6, abs=1e-8)
+
+
+@pytest.mark.parametrize("bound", ["max", "min"])
+def test_holds_all_is_holds_of_every_multiplier(bound):
+    """JointLimit.holds_all (one reduction) equals all(holds(x)) over the multipliers, with zeros,
+    both signs and a NaN (never holds)."""
+    arm = build_system(config("athlete_piston"), "none")
+    lock = JointLimit(arm, "upper_arm", "forearm", math.radians(160), bound)
+    rng = np.random.default_rng(5)
+    for lam in [np.zeros(4), -np.abs(rng.normal(size=6)), np.abs(rng.normal(size=6)), rng.normal(size=6),
+                np.array([0.0, -1.0, 2.0]), np.array([-1.0, np.nan]), np.array([1.0, np.nan])]:
+        assert lock.holds_all(lam) == all(lock.holds(float(x)) for x in lam), (bound, lam)

@@ -166,3 +166,22 @@ def test_root_with_origin_at_its_distal_end_matches_sympy():
                                   ref.free_acceleration(theta, omega)) <= TOL
             assert potential_energy(system, theta) == pytest.approx(ref.potential(theta),
                                                                     rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_quadratic_form_is_quadratic_energy_in_python_floats(n):
+    """dynamics.QuadraticForm (Python floats, M fixed) against quadratic_energy (numpy) on random
+    symmetric positive definite M and velocities: the same sums in the same order, so equal to
+    rounding; the bound, 4 eps relative, allows numpy's build to contract a product and a sum into
+    one FMA where Python rounds both (equal bit for bit on the machines we run: 0 of 2000 differ)."""
+    from wheelchair_ros.model.dynamics import QuadraticForm
+
+    rng = np.random.default_rng(n)
+    worst = 0.0
+    for _ in range(2000):
+        a = rng.normal(size=(n, n))
+        mass = a @ a.T + n * np.eye(n)
+        omega = rng.normal(size=n) * 10.0
+        ref = quadratic_energy(mass, omega)
+        worst = max(worst, abs(QuadraticForm(mass)(*(float(w) for w in omega)) - ref) / ref)
+    assert worst <= 4 * np.finfo(float).eps, worst

@@ -40,6 +40,7 @@ Dynamics (reference, readable matrix form, Table 6.1)::
     state_derivative(system, y, constraints=()) -> dy/dt  (for solve_ivp: lambda t, y: ...)
     kinetic_energy(system, theta, omega), potential_energy(system, theta)    (Eq. 6.14-6.15)
     quadratic_energy(M, omega)                       (Eq. 6.15 with M already evaluated)
+    QuadraticForm(M)(*omega)                         (the same in Python floats, M fixed)
 
 Constraints (``Constraint`` subclasses bound to a system: residual, jacobian (s x k),
 hessian_term, reactions)::
@@ -84,7 +85,7 @@ from wheelchair_ros.model.body import (System, arm_system, build_system, push_sy
                                        recovery_system)
 from wheelchair_ros.model.config import BodyConfig, config_path, load_config
 from wheelchair_ros.model.constraints import Constraint, FixedHub, JointLimit, JointRange
-from wheelchair_ros.model.dynamics import (ConstrainedAcceleration, applied_forces,
+from wheelchair_ros.model.dynamics import (ConstrainedAcceleration, QuadraticForm, applied_forces,
                                            constrained_acceleration, kinetic_energy, mass_matrix,
                                            potential_energy, quadratic_energy, sine_matrix,
                                            state_derivative, unconstrained_acceleration)
@@ -100,7 +101,7 @@ from wheelchair_ros.model.kinematics import point_positions, point_velocities, s
 __all__ = [
     "BodyConfig", "ConfigError", "ConstrainedAcceleration", "Constraint",
     "ConstraintViolationError", "FixedHub", "FrustumInertia", "ImpactResult",
-    "IncompatibleSystemsError", "InvalidParameterError", "JointLimit", "JointRange", "ModelError",
+    "IncompatibleSystemsError", "InvalidParameterError", "JointLimit", "JointRange", "ModelError", "QuadraticForm",
     "SingularConstraintError", "StateShapeError", "System", "UnknownSegmentError",
     "applied_forces", "arm_system", "build_system", "config_path", "constrained_acceleration",
     "frustum_inertia", "impact", "kinetic_energy", "load_config", "mass_matrix",

@@ -133,6 +133,11 @@ class JointLimit(Constraint):
         """True while the lock torque has the sign the limit can supply (else: release it)."""
         return multiplier <= 0.0 if self.bound == "max" else multiplier >= 0.0
 
+    def holds_all(self, multipliers: np.ndarray) -> bool:
+        """:meth:`holds` for every one of ``multipliers`` (False if any is NaN), by the one extreme
+        that can break it."""
+        return self.holds(float(multipliers.max() if self.bound == "max" else multipliers.min()))
+
 
 class JointRange:
     """Anatomical range [minimum, maximum] of one joint (6.5.1); hands out :class:`JointLimit`."""

@@ -42,6 +42,30 @@ def quadratic_energy(mass: np.ndarray, omega: np.ndarray) -> float:
     return 0.5 * float(omega @ mass @ omega)
 
 
+class QuadraticForm:
+    """T = 1/2 Theta-dot^T M Theta-dot (Eq. 6.15) for one configuration's mass matrix M and many
+    velocities, in Python floats: the lock-time search books two jumps a member with M fixed at the
+    phase's ends, and numpy's small-array calls cost ten times the arithmetic.  The sums run as
+    :func:`quadratic_energy`'s do (u = omega @ M column by column, then u @ omega, in index order;
+    equal to it bit for bit where numpy does not contract them into FMAs, as on the machines we
+    test: test_model_dynamics)."""
+
+    def __init__(self, mass: np.ndarray) -> None:
+        self._columns = tuple(tuple(float(x) for x in col) for col in np.asarray(mass, dtype=float).T)
+
+    def __call__(self, *omega: float) -> float:
+        u = [0.0] * len(omega)
+        for j, col in enumerate(self._columns):
+            acc = omega[0] * col[0]
+            for i in range(1, len(omega)):
+                acc = acc + omega[i] * col[i]
+            u[j] = acc
+        total = u[0] * omega[0]
+        for j in range(1, len(omega)):
+            total = total + u[j] * omega[j]
+        return 0.5 * total
+
+
 def potential_energy(system: System, theta: np.ndarray) -> float:
     """V = g (sin theta)^T R^T M ones_tilde (Eq. 6.14) plus the fixed pivots' heights, J."""
     theta, _ = system.check_state(theta)

@@ -59,9 +59,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, arm_system, config_path, fast,
-                                  impact, kinetic_energy, load_config, mass_matrix, project_velocity, push_system,
-                                  quadratic_energy, recovery_system, tangent_basis)
+from wheelchair_ros.model import (BodyConfig, ConfigError, FixedHub, JointLimit, QuadraticForm, arm_system,
+                                  config_path, fast, impact, kinetic_energy, load_config, mass_matrix,
+                                  project_velocity, push_system, recovery_system, tangent_basis)
 from wheelchair_ros.model.bvp import (SEARCH_RTOL, TIGHT_RTOL, Arc, CompiledSystem, LinearLimit, LockShooting,
                                       PhaseSolution, SearchJudgement, SearchRun, guarded, relax_constrained,
                                       relax_free, relax_locked, shoot_constrained, shoot_free)
@@ -380,7 +380,7 @@ def _judged(S: StrokeSystems, P: LockShooting, t_lock, sol, judged: SearchJudgem
         return _Member(sol, approach, math.inf, f"the elbow already reaches the limit from inside at "
                                                 f"{judged.early_t:.5f} s < {t_lock:.5f} s")
     lam = judged.lock_multiplier
-    if not (S.elbow.holds(float(lam.min())) and S.elbow.holds(float(lam.max()))):
+    if not S.elbow.holds_all(lam):
         holds = np.array([S.elbow.holds(x) for x in lam])  # the lock's sign test is a threshold
         return _Member(sol, approach, math.inf, f"the lock torque changes sign at "
                                                 f"{sol.arcs[1].flow.t[np.argmin(holds)]:.5f} s (the lock would release)")
@@ -1065,9 +1065,12 @@ def solve_stroke(params: StrokeParameters, *, system_config: BodyConfig | str | 
     r2_ok = r2.success
     push_ok = push.success and (bc.push_time > 0.0 or r2_ok)    # a zero-length Push projects Release 2's end
 
+    ke_release, ke_end = QuadraticForm(m_release), QuadraticForm(m_end)
+
     def muscle_jumps(r1: PhaseSolution) -> tuple[float, float]:
-        ke0 = quadratic_energy(m_release, np.array([r1.v0[0], r1.v0[1], bc.wheel_speed]))
-        ke1 = quadratic_energy(m_end, np.array([r1.y_end[2], r1.y_end[3], w1]))
+        v0, y_end = r1.v0, r1.y_end
+        ke0 = ke_release(float(v0[0]), float(v0[1]), float(bc.wheel_speed))
+        ke1 = ke_end(float(y_end[2]), float(y_end[3]), float(w1))
         # the release and the Release 1 -> Release 2 jumps
         return (ke0 - ke_push_end if push_ok else 0.0), (ke_r2_start - ke1 if r2_ok else 0.0)
 
