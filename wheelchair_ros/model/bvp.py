@@ -513,18 +513,15 @@ def unpack_members(ints, floats, xs, times, states, slopes, ends, lam) -> list[t
     """The members :func:`.shooting_kernels.lock_members` packed, each as (t, the result tuple
     of :func:`.shooting_kernels.lock_member`, depth); their arrays are views of the packed ones."""
     members, i_step, i_row, i_lam = [], 0, 0, 0
-    for k in range(len(ints)):
-        runs = []
-        for j in range(2):
-            code, steps, rows = (int(v) for v in ints[k, 4 + 3 * j:7 + 3 * j])
-            runs.append((code, float(floats[k, 4 + j]), ends[i_row:i_row + rows], times[i_step:i_step + steps],
-                         states[i_step:i_step + steps], slopes[i_step:i_step + steps]))
-            i_step, i_row = i_step + steps, i_row + rows
-        n_lam = int(floats[k, 6])
-        out = (int(ints[k, 0]), xs[k], float(floats[k, 1]), int(ints[k, 1]), runs[0], runs[1], bool(ints[k, 2]),
-               int(ints[k, 3]), float(floats[k, 2]), lam[i_lam:i_lam + n_lam])
-        members.append((float(floats[k, 0]), out, float(floats[k, 3])))
-        i_lam += n_lam
+    for (outcome, iterations, judged, early_code, c1, s1, r1, c2, s2, r2, _), (t, norm, early_t, depth, end1, end2,
+                                                                               n_lam), x in zip(ints.tolist(),
+                                                                                                floats.tolist(), xs):
+        j1, j2, k1, n_lam = i_step + s1, i_step + s1 + s2, i_row + r1, int(n_lam)
+        run1 = (c1, end1, ends[i_row:k1], times[i_step:j1], states[i_step:j1], slopes[i_step:j1])
+        run2 = (c2, end2, ends[k1:k1 + r2], times[j1:j2], states[j1:j2], slopes[j1:j2])
+        members.append((t, (outcome, x, norm, iterations, run1, run2, bool(judged), early_code, early_t,
+                            lam[i_lam:i_lam + n_lam]), depth))
+        i_step, i_row, i_lam = j2, k1 + r2, i_lam + n_lam
     return members
 
 
