@@ -346,8 +346,9 @@ def test_polished_shooting_takes_the_numpy_stages(phase):
     """shooting_kernels.polish_shooting (bvp.shoot_free for Release 2: basis I, both coordinates
     aimed; bvp.shoot_constrained for Push: the hub's one-column tangent basis, the wheel aimed)
     against _staged_newton on the numpy end map (_end_map, D[aims] @ basis), from a first guess off
-    the solution: the same iterate, residual and iteration count, to 1e-12 (equal here bit for bit)."""
-    from wheelchair_ros.model.bvp import LOOSE_RTOL, TIGHT_RTOL
+    the solution: the same iterate, residual and iteration count, to 1e-12 (equal here bit for bit);
+    and the run it returns is the reported trajectory's (bvp._free_solution takes it)."""
+    from wheelchair_ros.model.bvp import LOOSE_RTOL
     from wheelchair_ros.model.impact import tangent_basis
     from wheelchair_ros.model.integrate import entry_point
     from wheelchair_ros.model.shooting_kernels import polish_shooting
@@ -372,12 +373,16 @@ def test_polished_shooting_takes_the_numpy_stages(phase):
         return end[aims] - qf[aims], (D[aims] @ basis if jac else None)
 
     ref = _staged_newton(problem, u0, 1e-10)
-    code, u, norm, iterations = entry_point(polish_shooting)(
+    code, u, norm, iterations, run = entry_point(polish_shooting)(
         system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf), float(T),
         kernel_array(basis), kernel_array(aims, np.int64), kernel_array(u0), LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * n),
         1e-10, 40, 20.0)
     assert ref.success and code == 0 and iterations == ref.iterations and iterations > 1
     assert np.max(np.abs(u - ref.x)) <= 1e-12 and abs(norm - ref.residual) <= 1e-12
+    # the run it hands back is the one a fresh integration from u at TIGHT_RTOL makes, bit for bit
+    fl = system.flow(0.0, T, np.concatenate([q0, basis @ u]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+    assert run[0] == fl.code and run[1] == fl.t_end and np.array_equal(run[2], fl.y_end)
+    assert all(np.array_equal(a, b) for a, b in zip(run[3:], (fl.t, fl.y, fl.f)))
 
 
 @pytest.mark.timeout(120)

@@ -277,19 +277,21 @@ _NO_TIMES, _NO_BASIS, _NO_AIMS = np.zeros(0), np.zeros((0, 0)), np.zeros(0, dtyp
 """The arguments of :func:`.shooting_kernels.free_phase` that the other of its two solves takes."""
 
 
-def _shoot(system: CompiledSystem, q0, qf, duration, basis, aims, u0, tol, max_iter, max_step) -> NewtonOutcome:
+def _shoot(system: CompiledSystem, q0, qf, duration, basis, aims, u0, tol, max_iter, max_step
+           ) -> tuple[NewtonOutcome, Flow | None]:
     """Single shooting with v0 = basis @ u, aimed at qf[aims], from u0: Newton at LOOSE_RTOL, then
     chord iterations with the loose Jacobian at TIGHT_RTOL, a full tight Newton only if the chord
     stalls, in one compiled call (:func:`.shooting_kernels.polish_shooting`, through
     :func:`.shooting_kernels.free_phase`; the lock phase's
     two-arc problem takes the same stages: :func:`.shooting_kernels.lock_member`)."""
-    code, u, norm, iterations = entry_point(free_phase)(
+    code, u, norm, iterations, (run_code, *run) = entry_point(free_phase)(
         False, system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
         float(duration), _NO_TIMES, kernel_array(basis), kernel_array(list(aims), np.int64), kernel_array(u0),
         LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * system.n), float(tol), int(max_iter), float(max_step), 0)
     status, message = _NEWTON_OUTCOMES[int(code)]
-    return NewtonOutcome(u, float(norm), int(iterations), status is Status.SUCCESS, status,
-                         message.format(max_iter=max_iter))
+    out = NewtonOutcome(u, float(norm), int(iterations), status is Status.SUCCESS, status,
+                        message.format(max_iter=max_iter))
+    return out, (Flow(int(run_code), float(run[0]), *run[1:], -1) if run_code != -99 else None)
 
 
 def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration: float,
@@ -313,13 +315,16 @@ def shoot_free(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, duration:
                                  v_guess, [Arc(system.name, fl)])
         v_guess = v_start
 
-    out = _shoot(system, q0, qf, duration, np.eye(n), range(n), v_guess, tol, max_iter, max_step)
+    out, run = _shoot(system, q0, qf, duration, np.eye(n), range(n), v_guess, tol, max_iter, max_step)
     method = "shooting" if segments == 1 else f"multiple shooting ({segments} segments) + shooting"
-    return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name)
+    return _free_solution(system, q0, qf, duration, out.x, out, total + out.iterations, method, name, run)
 
 
-def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name):
-    fl = system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL, atol=TIGHT_RTOL * 0.1)
+def _free_solution(system, q0, qf, duration, v0, out, iterations, method, name, run: Flow | None = None):
+    """The reported phase: the run from (q0, v0) at TIGHT_RTOL (``run``: the solver's own last run
+    from there, the same steps; else integrated here)."""
+    fl = run if run is not None else system.flow(0.0, duration, np.concatenate([q0, v0]), rtol=TIGHT_RTOL,
+                                                 atol=TIGHT_RTOL * 0.1)
     res = float(np.max(np.abs(fl.y_end[0, :system.n] - qf))) if fl.success else np.inf
     status = out.status if fl.success else Status.INTEGRATION_FAILED
     msg = out.message if fl.success else f"integration failed: {fl.message}"
@@ -350,7 +355,7 @@ def _multiple_shooting(system, q0, qf, duration, v_guess, K, max_iter, max_step)
     nodes = [np.concatenate([q0 + (qf - q0) * (t / duration), v_line]) for t in times[1:-1]]
     z0 = np.concatenate([v_guess] + nodes)
     max_iter = min(max_iter, MULTIPLE_SHOOTING_MAX_ITER)
-    code, z, norm, iterations = entry_point(free_phase)(
+    code, z, norm, iterations, _ = entry_point(free_phase)(
         True, system.rhs, kernel_array(system.params), int(system.n_aux), kernel_array(q0), kernel_array(qf),
         float(duration), times, _NO_BASIS, _NO_AIMS, kernel_array(z0), LOOSE_RTOL, TIGHT_RTOL, *run_buffers(2 * n),
         1e-8, int(max_iter), float(max_step), int(MULTIPLE_SHOOTING_STALL))
@@ -378,9 +383,9 @@ def shoot_constrained(system: CompiledSystem, q0: np.ndarray, qf: np.ndarray, du
     if y_guess is None:
         y_guess = np.linalg.lstsq(basis, (qf - q0) / duration, rcond=None)[0]
 
-    out = _shoot(system, q0, qf, duration, basis, aim, np.asarray(y_guess, float), tol, max_iter, max_step)
+    out, run = _shoot(system, q0, qf, duration, basis, aim, np.asarray(y_guess, float), tol, max_iter, max_step)
     sol = _free_solution(system, q0, qf, duration, basis @ out.x, out, out.iterations,
-                         "shooting in free coordinates", name)
+                         "shooting in free coordinates", name, run)
     return sol.noted(f"aimed at coordinates {aim}; `residual` is the largest end error of all coordinates")
 
 

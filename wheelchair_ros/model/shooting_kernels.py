@@ -356,7 +356,8 @@ def shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, jac, T_o
     aimed; :func:`.bvp.shoot_constrained`: a basis of the constraints' tangent space, one aimed
     coordinate per degree of freedom).  The Jacobian is D[aims] @ basis, D the derivative of the end
     state with respect to v0 from the batch of runs with v0 perturbed by 1e-7 max(1, |v0_j|)
-    (internal numerical differentiation, :mod:`.integrate`).  NaN when the run fails or stops early."""
+    (internal numerical differentiation, :mod:`.integrate`).  NaN when the run fails or stops early.
+    Returns (r, J, run), ``run`` the nominal row's (code, t_end, end state (1, 2n), t, y, f)."""
     n = q0.shape[0]
     d = 2 * n
     k = u.shape[0]
@@ -374,14 +375,16 @@ def shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, jac, T_o
         for j in range(n):
             h[j] = _fd_step(Y[0, n + j])
             Y[1 + j, n + j] += h[j]
-    code, _, t_end, Ye, _ = integrate_batch(rhs, 0.0, duration, Y, p, rtol, rtol * 0.1, 1e300, T_out.shape[0] - 2,
-                                            np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_), n_aux,
-                                            np.zeros(n_aux, dtype=np.bool_), T_out, Y_out, F_out)
+    code, n_run, t_end, Ye, _ = integrate_batch(rhs, 0.0, duration, Y, p, rtol, rtol * 0.1, 1e300,
+                                                T_out.shape[0] - 2, np.zeros((0, d)), np.zeros(0),
+                                                np.zeros(0, dtype=np.bool_), n_aux, np.zeros(n_aux, dtype=np.bool_),
+                                                T_out, Y_out, F_out)
+    run = (code, t_end, Ye[:1].copy(), T_out[:n_run].copy(), Y_out[:n_run].copy(), F_out[:n_run].copy())
     m = aims.shape[0]
     r = np.full(m, np.nan)
     J = np.full((m, k), np.nan)
     if code < 0 or abs(t_end - duration) > 1e-12:
-        return r, J
+        return r, J, run
     for c in range(m):
         r[c] = Ye[0, aims[c]] - qf[aims[c]]
     if jac:
@@ -391,45 +394,46 @@ def shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, jac, T_o
                 for j in range(n):
                     acc += (Ye[1 + j, aims[c]] - Ye[0, aims[c]]) / h[j] * basis[j, kk]
                 J[c, kk] = acc
-    return r, J
+    return r, J, run
 
 
 @nb.njit(**CACHED)
 def _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, rtol, T_out, Y_out, F_out, tol, max_iter,
                      max_step):
     """:func:`.bvp.newton` on :func:`shooting_map` (the loop of :func:`newton_two_arc`).  Returns
-    (outcome, u, residual norm, iterations, J)."""
+    (outcome, u, residual norm, iterations, J, the nominal run from u)."""
     u = u0.copy()
-    r, J = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, np.bool_(True), T_out, Y_out, F_out)
+    r, J, run = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, rtol, np.bool_(True), T_out, Y_out,
+                             F_out)
     norm = _inf_norm(r)
     if not np.isfinite(norm):
-        return NEWTON_NO_START, u, norm, 0, J
+        return NEWTON_NO_START, u, norm, 0, J, run
     for it in range(1, max_iter + 1):
         if norm <= tol:
-            return NEWTON_CONVERGED, u, norm, it - 1, J
+            return NEWTON_CONVERGED, u, norm, it - 1, J, run
         du = -_newton_step(J, r)
         big = _inf_norm(du)
         if not np.isfinite(big):
-            return NEWTON_SINGULAR, u, norm, it, J
+            return NEWTON_SINGULAR, u, norm, it, J, run
         if big > max_step:
             du *= max_step / big
         alpha = 1.0
         found = False
         for _ in range(30):
             u_try = u + alpha * du
-            r_try, J_try = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u_try, rtol, np.bool_(True),
-                                        T_out, Y_out, F_out)
+            r_try, J_try, run_try = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u_try, rtol,
+                                                 np.bool_(True), T_out, Y_out, F_out)
             n_try = _inf_norm(r_try)
             if np.isfinite(n_try) and (n_try < (1.0 - 1e-4 * alpha) * norm or n_try <= tol):
                 found = True
                 break
             alpha *= 0.5
         if not found:
-            return NEWTON_LINE_SEARCH, u, norm, it, J
-        u, r, J, norm = u_try, r_try, J_try, n_try
+            return NEWTON_LINE_SEARCH, u, norm, it, J, run
+        u, r, J, norm, run = u_try, r_try, J_try, n_try, run_try
         if alpha * big < 1e-15 * max(1.0, _inf_norm(u)):
             break
-    return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), u, norm, max_iter, J
+    return (NEWTON_CONVERGED if norm <= tol else NEWTON_MAX_ITER), u, norm, max_iter, J, run
 
 
 @nb.njit(**CACHED)
@@ -438,22 +442,26 @@ def polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol
     """Single shooting's solve in one call (:func:`.bvp.shoot_free`, :func:`.bvp.shoot_constrained`), in
     the polished stages of :func:`lock_member`: Newton on :func:`shooting_map` at ``loose_rtol`` to max(tol, 1e-8), at
     most 5 chord iterations at ``tight_rtol`` with the pseudo-inverse (rcond 1e-13) of its last
-    Jacobian, Newton at ``tight_rtol`` if they stall.  Returns (outcome, u, norm, iterations)."""
-    outcome, u, norm, iterations, J = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol,
-                                                       T_out, Y_out, F_out, max(tol, 1e-8), max_iter, max_step)
+    Jacobian, Newton at ``tight_rtol`` if they stall.  Returns (outcome, u, norm, iterations, run):
+    ``run`` the nominal run from u at ``tight_rtol`` (what :func:`.bvp.shoot_free` reports) when it
+    converged, else a run with code -99."""
+    outcome, u, norm, iterations, J, run = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0,
+                                                            loose_rtol, T_out, Y_out, F_out, max(tol, 1e-8), max_iter,
+                                                            max_step)
+    none = (np.int64(-99), np.nan, run[2][:0], run[3][:0], run[4][:0], run[5][:0])
     if outcome != NEWTON_CONVERGED:
-        return outcome, u, norm, iterations
+        return outcome, u, norm, iterations, none
     P = np.linalg.pinv(J, 1e-13)
     for k in range(1, 6):
-        r, _ = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol, np.bool_(False), T_out,
-                            Y_out, F_out)
+        r, _, run = shooting_map(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol, np.bool_(False), T_out,
+                                 Y_out, F_out)
         norm = _inf_norm(r)
         if norm <= tol:
-            return NEWTON_CONVERGED, u, norm, iterations + k
+            return NEWTON_CONVERGED, u, norm, iterations + k, run
         u = u - P @ r
-    outcome, u, norm, full, _ = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol, T_out,
-                                                 Y_out, F_out, tol, max_iter, max_step)
-    return outcome, u, norm, iterations + 5 + full
+    outcome, u, norm, full, _, run = _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u, tight_rtol,
+                                                      T_out, Y_out, F_out, tol, max_iter, max_step)
+    return outcome, u, norm, iterations + 5 + full, (run if outcome == NEWTON_CONVERGED else none)
 
 
 @nb.njit(**CACHED)
@@ -571,10 +579,13 @@ def free_phase(multiple, rhs, p, n_aux, q0, qf, duration, times, basis, aims, u0
     call: :func:`newton_multiple_shooting` on the segments ``times`` at ``loose_rtol`` when
     ``multiple`` (z0 = ``u0``), else :func:`polish_shooting` (``duration``, ``basis``, ``aims``).  One
     entry point for both, as :func:`lock_members` is for the lock phase.  Returns (outcome, u,
-    residual norm, iterations)."""
+    residual norm, iterations, run): ``run`` polish_shooting's (multiple shooting: code -99)."""
     if multiple:
-        return newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, u0, loose_rtol, T_out, Y_out, F_out, tol, max_iter,
-                                        max_step, stall)
+        outcome, z, norm, iterations = newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, u0, loose_rtol, T_out,
+                                                                Y_out, F_out, tol, max_iter, max_step, stall)
+        d = 2 * q0.shape[0]
+        return outcome, z, norm, iterations, (np.int64(-99), np.nan, np.zeros((0, d)), np.zeros(0), np.zeros((0, d)),
+                                              np.zeros((0, d)))
     return polish_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, loose_rtol, tight_rtol, T_out, Y_out,
                            F_out, tol, max_iter, max_step)
 
