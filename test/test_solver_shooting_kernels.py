@@ -446,3 +446,40 @@ def test_family_root_is_scipys_brentq_over_the_same_members(kind):
         assert (judged is not None) == depth_kind
         if depth_kind:
             assert depth - margin == value(t)
+
+
+@pytest.mark.timeout(120)
+def test_scan_is_search_at_each_time_in_turn():
+    """bvp.LockShooting.scan (lock_members, SCAN: judged members at given lock times, each seeded
+    from the pool grown by the ones before it) against LockShooting.search called in turn from
+    stroke.solve_lock_phase's seed over the same growing pool: the same members (start velocities,
+    end states, judgements) bit for bit; Release 1 of Piston Cycle 1 on the 16-point scan."""
+    from wheelchair_ros.model.bvp import LockShooting
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    r1 = solve_stroke(params, systems=S).phases["release1"]
+    P = LockShooting(S.arm_c, S.locked_c, S.limit, r1.q0, r1.qf, r1.duration, name="release1")
+    T, v_line = r1.duration, (r1.qf - r1.q0) / r1.duration
+    times = [float(t) for t in np.linspace(0.01 * T, T * (1.0 - 1e-4), 16)]
+    pool: dict[float, object] = {}
+
+    def seed(t):
+        done = sorted((u for u in pool if pool[u][0].success), key=lambda u: abs(u - t))
+        if len(done) >= 2:
+            (ta, tb), (va, vb) = done[:2], (pool[done[0]][0].v0, pool[done[1]][0].v0)
+            return va + (vb - va) * (t - ta) / (tb - ta)
+        return pool[done[0]][0].v0 if done else v_line
+
+    for t in times:
+        pool[t] = P.search(t, seed(t), judge_until=t * (1.0 - 1e-6))
+    got = P.scan(times, [], v_line)
+    assert [t for t, *_ in got] == times and sum(run.success for run, _ in pool.values()) >= 12
+    for t, run, judged in got:
+        ref, ref_judged = pool[t]
+        assert run.success == ref.success and np.array_equal(run.v0, ref.v0), t
+        if run.success:
+            assert np.array_equal(run.y_end, ref.y_end) and (judged is None) == (ref_judged is None), t
+            if judged is not None:
+                assert judged.early_code == ref_judged.early_code
+                assert np.array_equal(judged.lock_multiplier, ref_judged.lock_multiplier)

@@ -37,7 +37,7 @@ import numpy as np
 from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
                                               rhs_many, run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, NEWTON_STALLED, MEMBER, free_phase, lock_members)
+                                                   NEWTON_SINGULAR, NEWTON_STALLED, MEMBER, SCAN, free_phase, lock_members)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -427,6 +427,14 @@ def _two_arc_args(free: CompiledSystem, locked: CompiledSystem, limit: LinearLim
             kernel_array([aim] if np.ndim(aim) == 0 else list(aim), np.int64), kernel_array(qf))
 
 
+def _pool_arrays(pool: Sequence[tuple[float, bool, np.ndarray, bool]], n: int) -> tuple[np.ndarray, ...]:
+    """A lock-time search's members (lock time, converged, v0, is a probe) as the arrays of
+    :func:`.shooting_kernels.lock_members`."""
+    return (np.array([m[0] for m in pool], dtype=float), np.array([m[1] for m in pool], dtype=np.bool_),
+            np.array([m[2] if m[1] else np.zeros(n) for m in pool], dtype=float).reshape(len(pool), n),
+            np.array([m[3] for m in pool], dtype=np.bool_))
+
+
 _NO_POOL = (np.zeros(0), np.zeros(0, dtype=np.bool_), np.zeros((0, 1)), np.zeros(0, dtype=np.bool_), np.zeros(0),
             np.zeros(0))
 """The search-pool arguments of :func:`.shooting_kernels.lock_members` when it solves one member."""
@@ -454,7 +462,8 @@ class LockShooting:
         :func:`.shooting_kernels.lock_members`, the one entry point of the lock phase's kernels)."""
         _, _, *packed = entry_point(lock_members)(
             *self._head, *self._middle, *self._tail, guess_rtol, rtol, polish_rtol, *self._scratch, tol, polish_tol,
-            max_iter, max_step, early_end, *_NO_POOL, kernel_array(v_guess), MEMBER, 0.0, float(t_lock), 0.0, 0.0, 0.0, 0)
+            max_iter, max_step, early_end, *_NO_POOL, kernel_array(v_guess), _NO_TIMES, MEMBER, 0.0, float(t_lock), 0.0,
+            0.0, 0.0, 0)
         return unpack_members(*packed)[0][1]
 
     def polished(self, t_lock: float, v_guess: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40,
@@ -488,20 +497,30 @@ class LockShooting:
         (lock time, converged, v0, is a probe) in the order its seeds look them up, ``fallback``
         the seed when none converged.  Returns (outcome, root, new members), each new member
         (t, what :meth:`search` returns for it, its depth)."""
-        n = self.free.n
-        pool_t = np.array([m[0] for m in pool], dtype=float)
-        pool_ok = np.array([m[1] for m in pool], dtype=np.bool_)
-        pool_v0 = np.array([m[2] if m[1] else np.zeros(n) for m in pool], dtype=float).reshape(len(pool), n)
-        pool_probe = np.array([m[3] for m in pool], dtype=np.bool_)
+        pool_t, pool_ok, pool_v0, pool_probe = _pool_arrays(pool, self.free.n)
         known_t, known_f = np.array(list(known), dtype=float), np.array(list(known.values()), dtype=float)
         tol = float(max(tol, 1e-7))
         outcome, root, *packed = entry_point(lock_members)(
             *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, 0.0, *self._scratch, tol, tol,
             int(max_iter), float(max_step), 0.0, pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f,
-            kernel_array(fallback), int(kind), float(margin), float(xa), float(xb), float(xtol),
+            kernel_array(fallback), _NO_TIMES, int(kind), float(margin), float(xa), float(xb), float(xtol),
             4 * np.finfo(float).eps, 100)
         return int(outcome), float(root), [(t, *self._searched(t, out, max_iter), depth)
                                            for t, out, depth in unpack_members(*packed)]
+
+    def scan(self, times: Sequence[float], pool: Sequence[tuple[float, bool, np.ndarray, bool]],
+             fallback: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40, max_step: float = 20.0) -> list[tuple]:
+        """:meth:`search` (judged) at each of ``times`` in turn, each from the seed over ``pool``
+        (as :meth:`family_root` takes it) grown by the members before it, in one compiled call
+        (:func:`.shooting_kernels.lock_members`, SCAN).  Returns (t, what :meth:`search` returns)
+        per time."""
+        pool_t, pool_ok, pool_v0, pool_probe = _pool_arrays(pool, self.free.n)
+        tol = float(max(tol, 1e-7))
+        _, _, *packed = entry_point(lock_members)(
+            *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, 0.0, *self._scratch, tol, tol,
+            int(max_iter), float(max_step), 0.0, pool_t, pool_ok, pool_v0, pool_probe, *_NO_POOL[4:],
+            kernel_array(fallback), kernel_array(np.asarray(times, dtype=float)), SCAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+        return [(t, *self._searched(t, out, max_iter)) for t, out, _ in unpack_members(*packed)]
 
     def _searched(self, t_lock, out, max_iter):
         code, x, norm, iterations, arc1, arc2, judged, early_code, early_t, lam = out

@@ -593,11 +593,11 @@ ROOT_CONVERGED, ROOT_NAN, ROOT_SIGN, ROOT_NOT_CONVERGED = 0, 1, 2, 3
 """Outcomes of :func:`lock_members`' root finds: scipy.optimize.brentq's converged root, its
 ValueError for a NaN function value and for f(a), f(b) of one sign, its RuntimeError after
 ``maxiter`` iterations."""
-MEMBER, ROOT_APPROACH, ROOT_DEPTH = 0, 1, 2
+MEMBER, ROOT_APPROACH, ROOT_DEPTH, SCAN = 0, 1, 2, 3
 """What :func:`lock_members` does: solve one member (:func:`lock_member`), or find the lock time
 where the approach speed a . v- into the limit at the lock vanishes (members not judged: the
 family's edge), or where the inside excursion before the lock equals ``margin`` (judged members:
-the admissible rule's boundary)."""
+the admissible rule's boundary), or solve judged members at given lock times in turn (a scan)."""
 
 
 @nb.njit(**CACHED)
@@ -647,13 +647,14 @@ def _family_insert(pt, pok, pv, pprobe, count, t, ok, v0, probe):
 @nb.njit(**CACHED)
 def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b, duration, aims, qf,
                  guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out, tol, polish_tol, max_iter, max_step, early_end,
-                 pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f, fallback, kind, margin, xa, xb, xtol,
+                 pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f, fallback, times, kind, margin, xa, xb, xtol,
                  rtol_root, maxiter):
     """The lock phase's members, from Python in one compiled call: ``kind`` MEMBER solves one,
     :func:`lock_member` at lock time ``xa`` from the first guess ``fallback`` (its other arguments
     ``guess_rtol`` to ``early_end``); ROOT_APPROACH and ROOT_DEPTH find a root over search members,
     :func:`_family_root` (the ``pool_*``, ``known_*``, ``margin``, ``xb``, ``xtol``, ``rtol_root``,
-    ``maxiter`` arguments are its).  One entry point for both: each compiled entry is a library of
+    ``maxiter`` arguments are its); SCAN solves judged members at ``times`` in turn, each from the
+    seed over the pool as it grows (as a family member of ROOT_DEPTH).  One entry point for all: each compiled entry is a library of
     about 1 MB that a command loads when it first calls it (some 60 ms).  The members are packed
     into arrays (a list of them would need numba's typed-list helpers, compiled afresh by every
     process that reads one): returns (outcome, root, ints, floats, x, runs, lam); member k's
@@ -664,6 +665,23 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
                                         xa, duration, aims, qf, guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out,
                                         tol, polish_tol, max_iter, max_step, early_end), np.nan))
         outcome, root = ROOT_CONVERGED, xa
+    elif kind == SCAN:
+        members = List()
+        n_pool = pool_t.shape[0]
+        cap = n_pool + times.shape[0]
+        n = q0.shape[0]
+        pt, pok, pv = np.empty(cap), np.zeros(cap, dtype=np.bool_), np.zeros((cap, n))
+        pprobe = np.zeros(cap, dtype=np.bool_)
+        pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
+        count = n_pool
+        for x in times:
+            seed = _family_seed(pt, pok, pv, count, x, fallback)
+            out = lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, seed, B, C, a, b, x, duration,
+                              aims, qf, guess_rtol, rtol, 0.0, T_out, Y_out, F_out, tol, tol, max_iter, max_step,
+                              x * (1.0 - 1e-6))
+            members.append((x, out, np.nan))
+            count = _family_insert(pt, pok, pv, pprobe, count, x, out[0] == NEWTON_CONVERGED, out[1][:n].copy(), False)
+        outcome, root = ROOT_CONVERGED, np.nan
     else:
         outcome, root, members = _family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C, a, b,
                                               duration, aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter,

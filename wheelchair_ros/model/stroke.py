@@ -481,6 +481,13 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
             family[t_lock] = _lock_member(S, P, t_lock, seed_for(t_lock), objective, polish=False)
         return family[t_lock]
 
+    def members(times) -> None:
+        """``member`` at each of ``times`` in turn, in one compiled call (:meth:`.bvp.LockShooting.scan`)."""
+        new = [t for t in dict.fromkeys(float(t) for t in times) if t not in family]
+        pool = [(t, m.success, m.v0, t in probes) for t, m in {**probes, **family}.items()]
+        for t, sol, judged in P.scan(new, pool, guess.v0 if guess is not None else v_line):
+            family[t] = _judged(S, P, t, sol, judged, objective, polish=False, judge=True)
+
     def approach(t_lock: float) -> float:
         """Approach speed only (root finding for the family's edge)."""
         t_lock = float(t_lock)
@@ -525,8 +532,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     if guess is not None and guess.events and guess.on_family_edge:
         edge = _track_edge(member, approach, min(max(guess.events[0].time, lo_t), hi_t), lo_t, hi_t, T)
     for scan in (np.linspace(0.06 * T, hi_t, 3), np.linspace(lo_t, hi_t, 16)):
-        for t in scan:
-            member(t)
+        members(scan)
         times = sorted(family)
         for a, b in zip(times[:-1], times[1:]):
             ma, mb = family[a], family[b]
@@ -535,8 +541,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
                     known = {t: (family.get(t) or probes[t]).approach for t in {**probes, **family}}
                     t_star, _ = root(ROOT_APPROACH, a, b, known)
                 except ValueError:        # the NaN approach of a member that did not converge
-                    for t in np.linspace(lo_t, hi_t, 16):
-                        member(t)         # the admissible members a fixed lock time could choose
+                    members(np.linspace(lo_t, hi_t, 16))   # the admissible members a fixed lock time could choose
                     return _edge_lost(family, probes, a, b, notes, PHASE_TITLES.get(name, name))
                 edge = t_star + 1e-5 * T
                 member(edge)
