@@ -483,3 +483,69 @@ def test_scan_is_search_at_each_time_in_turn():
             if judged is not None:
                 assert judged.early_code == ref_judged.early_code
                 assert np.array_equal(judged.lock_multiplier, ref_judged.lock_multiplier)
+
+
+def _simulate_in_python(free, locked, limit, q0, v0, duration, rtol, max_events=10):
+    """bvp.simulate_with_limit's loop made of Python calls: CompiledSystem.flow for each arc (the
+    limit as an event on the free arm, the lock multiplier watched on the locked one) and
+    LinearLimit.project (impact.project_velocity in numpy) at each lock."""
+    from wheelchair_ros.model.bvp import Arc, PhaseEvent
+    from wheelchair_ros.model.integrate import STATUS_LIMIT, STATUS_RELEASE
+
+    n = free.n
+    A, b = limit.events(n)
+    arcs, events = [], []
+    t, y, on_limit = 0.0, np.concatenate([q0, v0]), False
+    for _ in range(max_events + 1):
+        if not on_limit:
+            fl = free.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1, events=(A, b))
+            arcs.append(Arc(free.name, fl))
+            if fl.code == STATUS_LIMIT and fl.t_end < duration - 1e-12:
+                qc, vc = fl.y_end[0, :n], fl.y_end[0, n:]
+                vp = limit.project(qc, vc)
+                events.append(PhaseEvent("lock", fl.t_end, qc.copy(), vc.copy(), vp.copy()))
+                t, y, on_limit = fl.t_end, np.concatenate([qc, vp]), True
+                continue
+        else:
+            fl = locked.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1, watch_aux=np.ones(locked.n_aux, dtype=bool))
+            arcs.append(Arc(locked.name, fl))
+            if fl.code == STATUS_RELEASE and fl.t_end < duration - 1e-12:
+                yc = fl.y_end[0]
+                events.append(PhaseEvent("release", fl.t_end, yc[:n].copy(), yc[n:].copy(), yc[n:].copy()))
+                t, y, on_limit = fl.t_end, yc.copy(), False
+                continue
+        break
+    return arcs, events
+
+
+@pytest.mark.timeout(120)
+def test_compiled_forward_simulation_is_the_python_loop():
+    """bvp.simulate_with_limit (shooting_kernels.simulate_limit: the event loop and the projection
+    onto the limit compiled) against the same loop made of Python calls (_simulate_in_python) from
+    Release 1's start with its own and 40 perturbed start velocities, over Release 1 and over 0.4 s
+    (locks, a lock then a release, no event): the same events and arcs; equal here bit for bit (the
+    bound, 1e-12, allows numba's and numpy's LAPACK builds to round the projection differently)."""
+    from wheelchair_ros.model.bvp import TIGHT_RTOL, simulate_with_limit
+
+    params = load_stroke_parameters(ROOT / "config" / "piston_cycle_1.yaml")
+    S = build_systems(params)
+    r1 = solve_stroke(params, systems=S).phases["release1"]
+    rng = np.random.default_rng(1)
+    starts = [r1.v0] + [r1.v0 + rng.normal(size=2) * 4.0 for _ in range(40)]
+    seen = set()
+    for duration in (r1.duration, 0.4):
+        for v0 in starts:
+            try:
+                ref = _simulate_in_python(S.arm_c, S.locked_c, S.limit, r1.q0, v0, duration, TIGHT_RTOL)
+            except RuntimeError:
+                continue
+            arcs, events = simulate_with_limit(S.arm_c, S.locked_c, S.limit, r1.q0, v0, duration)
+            kinds = tuple(e.kind for e in events)
+            assert kinds == tuple(e.kind for e in ref[1]) and len(arcs) == len(ref[0]), (kinds, v0)
+            seen.add(kinds)
+            for got, want in zip(events, ref[1]):
+                assert abs(got.time - want.time) <= 1e-12 and np.max(np.abs(got.v_after - want.v_after)) <= 1e-12
+            for got, want in zip(arcs, ref[0]):
+                assert got.system == want.system and got.flow.code == want.flow.code
+                assert np.max(np.abs(got.flow.y[-1] - want.flow.y[-1])) <= 1e-12
+    assert {(), ("lock",), ("lock", "release")} <= seen, seen

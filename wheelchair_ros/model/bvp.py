@@ -34,10 +34,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from wheelchair_ros.model.integrate import (STATUS_LIMIT, STATUS_RELEASE, Flow, entry_point, integrate, kernel_array,
-                                              rhs_many, run_buffers)
+from wheelchair_ros.model.integrate import (STATUS_TEXT, Flow, entry_point, integrate, kernel_array, rhs_many,
+                                              run_buffers)
 from wheelchair_ros.model.shooting_kernels import (NEWTON_CONVERGED, NEWTON_LINE_SEARCH, NEWTON_MAX_ITER, NEWTON_NO_START,
-                                                   NEWTON_SINGULAR, NEWTON_STALLED, MEMBER, SCAN, free_phase, lock_members)
+                                                   NEWTON_SINGULAR, NEWTON_STALLED, MEMBER, SCAN, SIM_FREE, SIMULATE,
+                                                   free_phase, lock_members)
 from wheelchair_ros.results import Result, Status, failure
 
 
@@ -460,7 +461,7 @@ class LockShooting:
                 max_step, early_end) -> tuple:
         """:func:`.shooting_kernels.lock_member`'s result at ``t_lock`` from ``v_guess`` (through
         :func:`.shooting_kernels.lock_members`, the one entry point of the lock phase's kernels)."""
-        _, _, *packed = entry_point(lock_members)(
+        _, _, *packed, _ = entry_point(lock_members)(
             *self._head, *self._middle, *self._tail, guess_rtol, rtol, polish_rtol, *self._scratch, tol, polish_tol,
             max_iter, max_step, early_end, *_NO_POOL, kernel_array(v_guess), _NO_TIMES, MEMBER, 0.0, float(t_lock), 0.0,
             0.0, 0.0, 0)
@@ -500,13 +501,21 @@ class LockShooting:
         pool_t, pool_ok, pool_v0, pool_probe = _pool_arrays(pool, self.free.n)
         known_t, known_f = np.array(list(known), dtype=float), np.array(list(known.values()), dtype=float)
         tol = float(max(tol, 1e-7))
-        outcome, root, *packed = entry_point(lock_members)(
+        outcome, root, *packed, _ = entry_point(lock_members)(
             *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, 0.0, *self._scratch, tol, tol,
             int(max_iter), float(max_step), 0.0, pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f,
             kernel_array(fallback), _NO_TIMES, int(kind), float(margin), float(xa), float(xb), float(xtol),
             4 * np.finfo(float).eps, 100)
         return int(outcome), float(root), [(t, *self._searched(t, out, max_iter), depth)
                                            for t, out, depth in unpack_members(*packed)]
+
+    def simulated(self, v0: np.ndarray, rtol: float, max_events: int) -> tuple:
+        """:func:`.shooting_kernels.simulate_limit`'s result from (q0, v0) over the duration, through
+        :func:`.shooting_kernels.lock_members` (SIMULATE)."""
+        *_, sim = entry_point(lock_members)(
+            *self._head, *self._middle, *self._tail, LOOSE_RTOL, float(rtol), 0.0, *self._scratch, 1e-7, 1e-7, 40,
+            20.0, 0.0, *_NO_POOL, kernel_array(v0), _NO_TIMES, SIMULATE, 0.0, 0.0, 0.0, 0.0, 0.0, int(max_events))
+        return sim
 
     def scan(self, times: Sequence[float], pool: Sequence[tuple[float, bool, np.ndarray, bool]],
              fallback: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40, max_step: float = 20.0) -> list[tuple]:
@@ -516,7 +525,7 @@ class LockShooting:
         per time."""
         pool_t, pool_ok, pool_v0, pool_probe = _pool_arrays(pool, self.free.n)
         tol = float(max(tol, 1e-7))
-        _, _, *packed = entry_point(lock_members)(
+        _, _, *packed, _ = entry_point(lock_members)(
             *self._head, *self._middle, *self._tail, LOOSE_RTOL, SEARCH_RTOL, 0.0, *self._scratch, tol, tol,
             int(max_iter), float(max_step), 0.0, pool_t, pool_ok, pool_v0, pool_probe, *_NO_POOL[4:],
             kernel_array(fallback), kernel_array(np.asarray(times, dtype=float)), SCAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
@@ -666,40 +675,26 @@ def simulate_with_limit(free: CompiledSystem, locked: CompiledSystem, limit: Lin
                         q0: np.ndarray, v0: np.ndarray, duration: float, *, policy: str = "arm_from_inside",
                         rtol: float = TIGHT_RTOL, max_events: int = 10) -> tuple[list[Arc], list[PhaseEvent]]:
     """Integrate from (q0, v0): free until the armed limit is reached, project, continue locked
-    until the lock multiplier (aux[0] of ``locked``) changes sign, release, and so on.
+    until the lock multiplier (aux[0] of ``locked``) changes sign, release, and so on (in one
+    compiled call, :func:`.shooting_kernels.simulate_limit` through ``lock_members``; its projection
+    takes the steps of :func:`.impact.project_velocity`, 8.5, onto the limit's basis).
 
     ``policy`` 'arm_from_inside' arms a limit the start state is on or past the first time the
     joint is inside; 'strict' raises ValueError for such a start (docs/modelling-choices.md#limit-policy)."""
-    n = free.n
     if policy == "strict" and limit.g(q0) >= 0.0:
         raise ValueError(f"{limit.name}: start state is on or past the limit (g = {limit.g(q0):.3g}) "
                          f"and the policy is 'strict'")
-    A, b = limit.events(n)
-    arcs: list[Arc] = []
-    events: list[PhaseEvent] = []
-    t, y, on_limit = 0.0, np.concatenate([q0, v0]), False
-    for _ in range(max_events + 1):
-        if not on_limit:
-            fl = free.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1, events=(A, b))
-            arcs.append(Arc(free.name, fl))
-            if fl.code == STATUS_LIMIT and fl.t_end < duration - 1e-12:
-                qc, vc = fl.y_end[0, :n], fl.y_end[0, n:]
-                vp = limit.project(qc, vc)
-                events.append(PhaseEvent("lock", fl.t_end, qc.copy(), vc.copy(), vp.copy()))
-                t, y, on_limit = fl.t_end, np.concatenate([qc, vp]), True
-                continue
-        else:
-            fl = locked.flow(t, duration, y, rtol=rtol, atol=rtol * 0.1,
-                             watch_aux=np.ones(locked.n_aux, dtype=bool))
-            arcs.append(Arc(locked.name, fl))
-            if fl.code == STATUS_RELEASE and fl.t_end < duration - 1e-12:
-                yc = fl.y_end[0]
-                events.append(PhaseEvent("release", fl.t_end, yc[:n].copy(), yc[n:].copy(), yc[n:].copy()))
-                t, y, on_limit = fl.t_end, yc.copy(), False
-                continue
-        if not fl.success:
-            raise RuntimeError(f"integration failed at t = {fl.t_end:.6g} s: {fl.message}")
-        break
+    (failed, at), (kinds, ends, states, t, y, f), (ev_kind, ev_t, ev_q, ev_vb, ev_va) = \
+        LockShooting(free, locked, limit, q0, q0, duration).simulated(v0, rtol, max_events)
+    arcs, i = [], 0
+    for (system, code, steps, event), t_end, end in zip(kinds.tolist(), ends.tolist(), states):
+        flow = Flow(code, t_end, end[None, :].copy(), t[i:i + steps], y[i:i + steps], f[i:i + steps], event)
+        arcs.append(Arc(free.name if system == SIM_FREE else locked.name, flow))
+        i += steps
+    events = [PhaseEvent("lock" if kind == 0 else "release", te, q.copy(), vb.copy(), va.copy())
+              for kind, te, q, vb, va in zip(ev_kind.tolist(), ev_t.tolist(), ev_q, ev_vb, ev_va)]
+    if failed < 0:
+        raise RuntimeError(f"integration failed at t = {at:.6g} s: {STATUS_TEXT[int(failed)]}")
     return arcs, events
 
 

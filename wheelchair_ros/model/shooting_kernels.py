@@ -25,7 +25,7 @@ import numpy as np
 from numba.typed import List
 
 from wheelchair_ros.model._jit import CACHED
-from wheelchair_ros.model.integrate import integrate_batch, rhs_many
+from wheelchair_ros.model.integrate import STATUS_LIMIT, STATUS_RELEASE, integrate_batch, rhs_many
 
 
 @nb.njit(**CACHED)
@@ -593,11 +593,12 @@ ROOT_CONVERGED, ROOT_NAN, ROOT_SIGN, ROOT_NOT_CONVERGED = 0, 1, 2, 3
 """Outcomes of :func:`lock_members`' root finds: scipy.optimize.brentq's converged root, its
 ValueError for a NaN function value and for f(a), f(b) of one sign, its RuntimeError after
 ``maxiter`` iterations."""
-MEMBER, ROOT_APPROACH, ROOT_DEPTH, SCAN = 0, 1, 2, 3
+MEMBER, ROOT_APPROACH, ROOT_DEPTH, SCAN, SIMULATE = 0, 1, 2, 3, 4
 """What :func:`lock_members` does: solve one member (:func:`lock_member`), or find the lock time
 where the approach speed a . v- into the limit at the lock vanishes (members not judged: the
 family's edge), or where the inside excursion before the lock equals ``margin`` (judged members:
-the admissible rule's boundary), or solve judged members at given lock times in turn (a scan)."""
+the admissible rule's boundary), or solve judged members at given lock times in turn (a scan), or
+simulate forward with the limit's events (:func:`simulate_limit`)."""
 
 
 @nb.njit(**CACHED)
@@ -657,15 +658,26 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
     seed over the pool as it grows (as a family member of ROOT_DEPTH).  One entry point for all: each compiled entry is a library of
     about 1 MB that a command loads when it first calls it (some 60 ms).  The members are packed
     into arrays (a list of them would need numba's typed-list helpers, compiled afresh by every
-    process that reads one): returns (outcome, root, ints, floats, x, runs, lam); member k's
-    lock_member result is rebuilt by :func:`.bvp.unpack_members`."""
+    process that reads one): returns (outcome, root, ints, floats, x, runs, lam, sim); member k's
+    lock_member result is rebuilt by :func:`.bvp.unpack_members`; ``sim`` is SIMULATE's result
+    (:func:`simulate_limit` from (q0, ``fallback``) over ``duration`` at ``rtol``, at most
+    ``maxiter`` events), empty for the other kinds."""
+    d = 2 * q0.shape[0]
+    if kind == SIMULATE:
+        sim = simulate_limit(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, fallback, B, C, a, b, duration,
+                             rtol, maxiter, T_out, Y_out, F_out)
+    else:
+        sim = ((np.int64(0), 0.0), (np.zeros((0, 4), dtype=np.int64), np.zeros(0), np.zeros((0, d)), np.zeros(0),
+                                    np.zeros((0, d)), np.zeros((0, d))),
+               (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, d // 2)), np.zeros((0, d // 2)),
+                np.zeros((0, d // 2))))
     if kind == MEMBER:
         members = List()
         members.append((xa, lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, fallback, B, C, a, b,
                                         xa, duration, aims, qf, guess_rtol, rtol, polish_rtol, T_out, Y_out, F_out,
                                         tol, polish_tol, max_iter, max_step, early_end), np.nan))
         outcome, root = ROOT_CONVERGED, xa
-    elif kind == SCAN:
+    elif kind == SCAN or kind == SIMULATE:
         members = List()
         n_pool = pool_t.shape[0]
         cap = n_pool + times.shape[0]
@@ -674,7 +686,7 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
         pprobe = np.zeros(cap, dtype=np.bool_)
         pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
         count = n_pool
-        for x in times:
+        for x in times if kind == SCAN else times[:0]:
             seed = _family_seed(pt, pok, pv, count, x, fallback)
             out = lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, seed, B, C, a, b, x, duration,
                               aims, qf, guess_rtol, rtol, 0.0, T_out, Y_out, F_out, tol, tol, max_iter, max_step,
@@ -687,7 +699,7 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
                                               duration, aims, qf, guess_rtol, rtol, T_out, Y_out, F_out, tol, max_iter,
                                               max_step, pool_t, pool_ok, pool_v0, pool_probe, known_t, known_f,
                                               fallback, kind, margin, xa, xb, xtol, rtol_root, maxiter)
-    M, d = len(members), 2 * q0.shape[0]
+    M = len(members)
     ints = np.zeros((M, 11), dtype=np.int64)    # outcome, iterations, judged, early code, per run: code, steps, rows
     floats = np.zeros((M, 7))                    # t, norm, early t, depth, per run: t_end; lam's length (as float)
     xs = np.zeros((M, B.shape[0] + B.shape[1]))
@@ -697,7 +709,7 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
         steps += out[4][3].shape[0] + out[5][3].shape[0]
         rows += out[4][2].shape[0] + out[5][2].shape[0]
         n_lam += out[9].shape[0]
-    times, states, slopes, ends, lam = np.empty(steps), np.empty((steps, d)), np.empty((steps, d)), \
+    run_t, states, slopes, ends, lam = np.empty(steps), np.empty((steps, d)), np.empty((steps, d)), \
         np.empty((rows, d)), np.empty(n_lam)
     i_step, i_row, i_lam = 0, 0, 0
     for k in range(M):
@@ -710,7 +722,7 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
             ns, nr = run[3].shape[0], run[2].shape[0]
             ints[k, 4 + 3 * j], ints[k, 5 + 3 * j], ints[k, 6 + 3 * j] = run[0], ns, nr
             floats[k, 4 + j] = run[1]
-            times[i_step:i_step + ns], states[i_step:i_step + ns], slopes[i_step:i_step + ns] = run[3], run[4], run[5]
+            run_t[i_step:i_step + ns], states[i_step:i_step + ns], slopes[i_step:i_step + ns] = run[3], run[4], run[5]
             ends[i_row:i_row + nr] = run[2]
             i_step += ns
             i_row += nr
@@ -718,7 +730,7 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
         floats[k, 6] = nl
         lam[i_lam:i_lam + nl] = out[9]
         i_lam += nl
-    return outcome, root, ints, floats, xs, times, states, slopes, ends, lam
+    return outcome, root, ints, floats, xs, run_t, states, slopes, ends, lam, sim
 
 
 @nb.njit(**CACHED)
@@ -834,3 +846,116 @@ def _family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
         else:
             xcur += delta if sbis > 0 else -delta
     return ROOT_NOT_CONVERGED, xcur, members
+
+
+SIM_FREE, SIM_LOCKED = 0, 1
+"""The systems of :func:`simulate_limit`'s arcs (its events: 0 a lock, 1 a release)."""
+
+
+@nb.njit(**CACHED)
+def _project_on_limit(B, C, q, v):
+    """impact.project_velocity's steps (8.5) onto the limit's tangent basis B, the free system's mass
+    M(q)_ij = C_ij cos(q_i - q_j) before and after: W = chol(M) upper, Q R = W B, R^T z = B^T M v,
+    R y = z, v+ = B y (the model's projection, LinearLimit.project, in compiled code)."""
+    n, m = B.shape
+    M = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = C[i, j] * np.cos(q[i] - q[j])
+    W = np.ascontiguousarray(np.linalg.cholesky(M).T)
+    _, R = np.linalg.qr(W @ B)
+    rhs = B.T @ (M @ v)
+    z = np.empty(m)
+    for i in range(m):                     # R^T z = rhs (forward substitution)
+        done = 0.0
+        for k in range(i):
+            done += R[k, i] * z[k]
+        z[i] = (rhs[i] - done) / R[i, i]
+    y = np.empty(m)
+    for i in range(m - 1, -1, -1):         # R y = z (back substitution)
+        done = 0.0
+        for k in range(i + 1, m):
+            done += R[i, k] * y[k]
+        y[i] = (z[i] - done) / R[i, i]
+    return B @ y
+
+
+@nb.njit(**CACHED)
+def simulate_limit(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, v0, B, C, a, b, duration, rtol,
+                   max_events, T_out, Y_out, F_out):
+    """:func:`.bvp.simulate_with_limit` in one compiled call: from (q0, v0) free until the armed limit
+    a . q = b is reached (armed from inside: a start on or past it arms it when the joint first comes
+    back inside), projection (:func:`_project_on_limit`), locked until the lock multiplier (aux[0])
+    changes sign, release, and so on, at most ``max_events`` events.  Returns (failed, arcs, events):
+    ``failed`` the (code, time) of a run that failed (code >= 0: none), ``arcs`` packed as (system,
+    code, steps, event index; t_end; end state; t, y, f of all arcs in turn), ``events`` as (kind,
+    time, q, velocities before, after)."""
+    n = q0.shape[0]
+    d = 2 * n
+    max_steps = T_out.shape[0] - 2
+    A = np.zeros((1, d))
+    for i in range(n):
+        A[0, i] = a[i]
+    bb = np.full(1, b)
+    no_A, no_b, no_armed = np.zeros((0, d)), np.zeros(0), np.zeros(0, dtype=np.bool_)
+    watch = np.ones(n_aux_locked, dtype=np.bool_)
+    arc_ints = np.zeros((max_events + 1, 4), dtype=np.int64)
+    arc_ends = np.zeros(max_events + 1)
+    arc_states = np.zeros((max_events + 1, d))
+    runs = List()
+    ev_kind = np.zeros(max_events + 1, dtype=np.int64)
+    ev_t = np.zeros(max_events + 1)
+    ev_q, ev_vb, ev_va = np.zeros((max_events + 1, n)), np.zeros((max_events + 1, n)), np.zeros((max_events + 1, n))
+    n_arcs, n_ev = 0, 0
+    failed_code, failed_t = np.int64(0), 0.0
+    t = 0.0
+    y = np.empty((1, d))
+    y[0, :n] = q0
+    y[0, n:] = v0
+    on_limit = False
+    for _ in range(max_events + 1):
+        if not on_limit:
+            code, steps, t_end, Ye, event = integrate_batch(rhs_free, t, duration, y, p_free, rtol, rtol * 0.1, 1e300,
+                                                            max_steps, A, bb, np.zeros(1, dtype=np.bool_),
+                                                            np.int64(0), np.zeros(0, dtype=np.bool_), T_out, Y_out,
+                                                            F_out)
+            system = SIM_FREE
+        else:
+            code, steps, t_end, Ye, event = integrate_batch(rhs_locked, t, duration, y, p_locked, rtol, rtol * 0.1,
+                                                            1e300, max_steps, no_A, no_b, no_armed, n_aux_locked,
+                                                            watch, T_out, Y_out, F_out)
+            system = SIM_LOCKED
+        arc_ints[n_arcs, 0], arc_ints[n_arcs, 1], arc_ints[n_arcs, 2], arc_ints[n_arcs, 3] = system, code, steps, event
+        arc_ends[n_arcs] = t_end
+        arc_states[n_arcs] = Ye[0]
+        runs.append((T_out[:steps].copy(), Y_out[:steps].copy(), F_out[:steps].copy()))
+        n_arcs += 1
+        if system == SIM_FREE and code == STATUS_LIMIT and t_end < duration - 1e-12:
+            qc, vc = Ye[0, :n].copy(), Ye[0, n:].copy()
+            vp = _project_on_limit(B, C, qc, vc)
+            ev_kind[n_ev], ev_t[n_ev], ev_q[n_ev], ev_vb[n_ev], ev_va[n_ev] = 0, t_end, qc, vc, vp
+            n_ev += 1
+            t, on_limit = t_end, True
+            y[0, :n], y[0, n:] = qc, vp
+            continue
+        if system == SIM_LOCKED and code == STATUS_RELEASE and t_end < duration - 1e-12:
+            ev_kind[n_ev], ev_t[n_ev], ev_q[n_ev], ev_vb[n_ev], ev_va[n_ev] = 1, t_end, Ye[0, :n], Ye[0, n:], Ye[0, n:]
+            n_ev += 1
+            t, on_limit = t_end, False
+            y[0] = Ye[0]
+            continue
+        if code < 0:
+            failed_code, failed_t = code, t_end
+        break
+    total = 0
+    for k in range(n_arcs):
+        total += runs[k][0].shape[0]
+    times, states, slopes = np.empty(total), np.empty((total, d)), np.empty((total, d))
+    i = 0
+    for k in range(n_arcs):
+        s = runs[k][0].shape[0]
+        times[i:i + s], states[i:i + s], slopes[i:i + s] = runs[k][0], runs[k][1], runs[k][2]
+        i += s
+    return ((failed_code, failed_t), (arc_ints[:n_arcs].copy(), arc_ends[:n_arcs].copy(), arc_states[:n_arcs].copy(),
+                                      times, states, slopes),
+            (ev_kind[:n_ev].copy(), ev_t[:n_ev].copy(), ev_q[:n_ev].copy(), ev_vb[:n_ev].copy(), ev_va[:n_ev].copy()))
