@@ -20,12 +20,21 @@ the perturbed rows of each batch (internal numerical differentiation, :mod:`.int
 
 from __future__ import annotations
 
+import warnings
+
 import numba as nb
 import numpy as np
+from numba.core.errors import NumbaExperimentalFeatureWarning
 from numba.typed import List
 
 from wheelchair_ros.model._jit import CACHED
 from wheelchair_ros.model.integrate import STATUS_LIMIT, STATUS_RELEASE, integrate_batch, rhs_many
+
+warnings.filterwarnings("ignore", message="First-class function type feature is experimental",
+                        category=NumbaExperimentalFeatureWarning)
+"""The kernels take the right-hand sides as first-class functions (:mod:`.integrate`'s design);
+lock_members passes them on from several branches, and numba then flags that use, once, when it
+compiles, which tells a user running a command nothing."""
 
 
 @nb.njit(**CACHED)
