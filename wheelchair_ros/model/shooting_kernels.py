@@ -211,6 +211,24 @@ def _newton_step(J, r):
 
 
 @nb.njit(**CACHED)
+def _damped_step(J, r, max_step):
+    """The Newton loops' step: -J^-1 r (:func:`_newton_step`) capped at ``max_step`` in inf-norm,
+    and its inf-norm before the cap (not finite: a singular Jacobian)."""
+    dx = -_newton_step(J, r)
+    big = _inf_norm(dx)
+    if np.isfinite(big) and big > max_step:
+        dx *= max_step / big
+    return dx, big
+
+
+@nb.njit(**CACHED)
+def _expects_convergence(norm, norm_prev, tol):
+    """A lean Newton loop's guess that the next full step converges: the last two residuals
+    ``norm_prev``, ``norm`` extrapolated quadratically (norm^3 / norm_prev^2) reach a tenth of ``tol``."""
+    return norm_prev < np.inf and norm * norm * norm <= 0.1 * tol * norm_prev * norm_prev
+
+
+@nb.njit(**CACHED)
 def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0, B, C, a, b, t_lock, duration,
                    aims, qf, rtol, T_out, Y_out, F_out, tol, max_iter, max_step, lean):
     """:func:`.bvp.newton` (damped Gauss-Newton: the step capped at ``max_step``, halved until the
@@ -235,13 +253,10 @@ def newton_two_arc(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, x0,
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NEWTON_CONVERGED, x, norm, it - 1, J, arc1, arc2
-        expect = lean and norm_prev < np.inf and norm * norm * norm <= 0.1 * tol * norm_prev * norm_prev
-        dx = -_newton_step(J, r)
-        big = _inf_norm(dx)
+        expect = lean and _expects_convergence(norm, norm_prev, tol)
+        dx, big = _damped_step(J, r, max_step)
         if not np.isfinite(big):
             return NEWTON_SINGULAR, x, norm, it, J, arc1, arc2
-        if big > max_step:
-            dx *= max_step / big
         alpha = 1.0
         found = False
         jac = np.bool_(True)
@@ -420,12 +435,9 @@ def _newton_shooting(rhs, p, n_aux, q0, qf, duration, basis, aims, u0, rtol, T_o
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NEWTON_CONVERGED, u, norm, it - 1, J, run
-        du = -_newton_step(J, r)
-        big = _inf_norm(du)
+        du, big = _damped_step(J, r, max_step)
         if not np.isfinite(big):
             return NEWTON_SINGULAR, u, norm, it, J, run
-        if big > max_step:
-            du *= max_step / big
         alpha = 1.0
         found = False
         for _ in range(30):
@@ -544,13 +556,10 @@ def newton_multiple_shooting(rhs, p, n_aux, q0, qf, times, z0, rtol, T_out, Y_ou
     for it in range(1, max_iter + 1):
         if norm <= tol:
             return NEWTON_CONVERGED, z, norm, it - 1
-        expect = norm_prev < np.inf and norm * norm * norm <= 0.1 * tol * norm_prev * norm_prev
-        dz = -_newton_step(J, r)
-        big = _inf_norm(dz)
+        expect = _expects_convergence(norm, norm_prev, tol)
+        dz, big = _damped_step(J, r, max_step)
         if not np.isfinite(big):
             return NEWTON_SINGULAR, z, norm, it
-        if big > max_step:
-            dz *= max_step / big
         alpha = 1.0
         found = False
         jac = np.bool_(True)
@@ -634,6 +643,17 @@ def _family_seed(pool_t, pool_ok, pool_v0, count, t, fallback):
 
 
 @nb.njit(**CACHED)
+def _family_pool(pool_t, pool_ok, pool_v0, pool_probe, extra):
+    """A copy of the search's pool (lock times, converged, v0, is a probe) with room for ``extra``
+    new members, as :func:`_family_insert` grows it."""
+    n_pool, n = pool_t.shape[0], pool_v0.shape[1]
+    cap = n_pool + extra
+    pt, pok, pv, pprobe = np.empty(cap), np.zeros(cap, dtype=np.bool_), np.zeros((cap, n)), np.zeros(cap, dtype=np.bool_)
+    pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
+    return pt, pok, pv, pprobe
+
+
+@nb.njit(**CACHED)
 def _family_insert(pt, pok, pv, pprobe, count, t, ok, v0, probe):
     """A new member at lock time t in the pool of :func:`_family_root`, where Python's dicts put
     it in {**probes, **family}: a probe after the last probe; a family member in place of the probe
@@ -688,13 +708,9 @@ def lock_members(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
         outcome, root = ROOT_CONVERGED, xa
     elif kind == SCAN or kind == SIMULATE:
         members = List()
-        n_pool = pool_t.shape[0]
-        cap = n_pool + times.shape[0]
         n = q0.shape[0]
-        pt, pok, pv = np.empty(cap), np.zeros(cap, dtype=np.bool_), np.zeros((cap, n))
-        pprobe = np.zeros(cap, dtype=np.bool_)
-        pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
-        count = n_pool
+        pt, pok, pv, pprobe = _family_pool(pool_t, pool_ok, pool_v0, pool_probe, times.shape[0])
+        count = pool_t.shape[0]
         for x in times if kind == SCAN else times[:0]:
             seed = _family_seed(pt, pok, pv, count, x, fallback)
             out = lock_member(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, seed, B, C, a, b, x, duration,
@@ -760,9 +776,7 @@ def _family_root(rhs_free, p_free, rhs_locked, p_locked, n_aux_locked, q0, B, C,
     in order, each (t, lock_member's result, depth: NaN unless ROOT_DEPTH and converged)."""
     n = q0.shape[0]
     n_pool, n_known = pool_t.shape[0], known_t.shape[0]
-    cap = n_pool + maxiter + 2
-    pt, pok, pv, pprobe = np.empty(cap), np.zeros(cap, dtype=np.bool_), np.zeros((cap, n)), np.zeros(cap, dtype=np.bool_)
-    pt[:n_pool], pok[:n_pool], pv[:n_pool], pprobe[:n_pool] = pool_t, pool_ok, pool_v0, pool_probe
+    pt, pok, pv, pprobe = _family_pool(pool_t, pool_ok, pool_v0, pool_probe, maxiter + 2)
     kt, kf = np.empty(n_known + maxiter + 2), np.empty(n_known + maxiter + 2)
     kt[:n_known], kf[:n_known] = known_t, known_f
     count = n_pool

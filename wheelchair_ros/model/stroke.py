@@ -467,6 +467,11 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     family: dict[float, _Member] = {}
     probes: dict[float, _Member] = {}
 
+    def pool() -> list[tuple[float, bool, np.ndarray, bool]]:
+        """The members a seed is taken from, in seed_for's order, as the compiled calls take them:
+        (lock time, converged, v0, is a probe)."""
+        return [(t, m.success, m.v0, t in probes) for t, m in {**probes, **family}.items()]
+
     def seed_for(t_lock: float) -> np.ndarray:
         pool = {**probes, **family}
         done = sorted((t for t in pool if pool[t].success), key=lambda t: abs(t - t_lock))
@@ -484,8 +489,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
     def members(times) -> None:
         """``member`` at each of ``times`` in turn, in one compiled call (:meth:`.bvp.LockShooting.scan`)."""
         new = [t for t in dict.fromkeys(float(t) for t in times) if t not in family]
-        pool = [(t, m.success, m.v0, t in probes) for t, m in {**probes, **family}.items()]
-        for t, sol, judged in P.scan(new, pool, guess.v0 if guess is not None else v_line):
+        for t, sol, judged in P.scan(new, pool(), guess.v0 if guess is not None else v_line):
             family[t] = _judged(S, P, t, sol, judged, objective, polish=False, judge=True)
 
     def approach(t_lock: float) -> float:
@@ -502,8 +506,7 @@ def solve_lock_phase(S: StrokeSystems, q0: np.ndarray, qf: np.ndarray, T: float,
         members it solves join the probes or the family in turn, judged as ``approach`` and
         ``member`` judge them.  Returns the root and the new members' depths (ROOT_DEPTH); raises
         what SciPy's brentq raises (ValueError for a NaN value, RuntimeError for no convergence)."""
-        pool = [(t, m.success, m.v0, t in probes) for t, m in {**probes, **family}.items()]
-        outcome, t_root, new = P.family_root(kind, a, b, 1e-5 * T, pool, known,
+        outcome, t_root, new = P.family_root(kind, a, b, 1e-5 * T, pool(), known,
                                              guess.v0 if guess is not None else v_line, margin=margin)
         depths = {}
         for t, sol, judged, depth in new:
